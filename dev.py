@@ -1,0 +1,59 @@
+#!/usr/bin/env python3
+"""Quick start for a fresh machine with only Python 3.11: sets up .venv, then runs the job.
+
+    python3 dev.py run [spider run options]   # the main job on the built-in default (sim)
+    python3 dev.py test [pytest options]      # the whole test suite
+    python3 dev.py spider ...                 # any spider subcommand inside the venv
+
+The venv is (re)installed when pyproject.toml changes (its hash is kept in .venv/.installed).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+EXTRAS = "real,dev"
+PY = VENV / "bin" / "python"
+
+
+def ensure_venv() -> None:
+    if sys.version_info < (3, 11):
+        sys.exit(f"Python >= 3.11 is needed, this is {sys.version.split()[0]}")
+    stamp = VENV / ".installed"
+    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + EXTRAS.encode()).hexdigest()
+    if stamp.exists() and stamp.read_text() == want and PY.exists():
+        return
+    if not PY.exists():
+        print(f"dev.py: creating {VENV}", flush=True)
+        venv.EnvBuilder(with_pip=True).create(VENV)
+    print(f"dev.py: installing spider-twin[{EXTRAS}] into {VENV} (about a minute)", flush=True)
+    subprocess.check_call([str(PY), "-m", "pip", "install", "-q", "--upgrade", "pip"])
+    subprocess.check_call([str(PY), "-m", "pip", "install", "-q", "-e", f"{ROOT}[{EXTRAS}]"])
+    stamp.write_text(want)
+
+
+def main() -> int:
+    if len(sys.argv) < 2 or sys.argv[1] not in ("run", "test", "spider"):
+        print(__doc__)
+        return 2
+    ensure_venv()
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), BLINKA_SKIP_DEPENDENCY_CHECK="1")
+    what, rest = sys.argv[1], sys.argv[2:]
+    if what == "test":
+        cmd = [str(PY), "-m", "pytest", *rest]
+    elif what == "run":
+        cmd = [str(PY), "-m", "spider.cli", "run", *rest]
+    else:
+        cmd = [str(PY), "-m", "spider.cli", *rest]
+    return subprocess.call(cmd, cwd=os.getcwd(), env=env)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

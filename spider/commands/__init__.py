@@ -1,0 +1,1 @@
+"""Subcommands of the `spider` CLI, one module each (see spider/cli.py)."""
