@@ -3,7 +3,8 @@
 ``GridMap.data`` follows nav_msgs/OccupancyGrid: int8, -1 unknown, 0..100 occupied percent,
 row 0 is the *lowest* y (so ``data[row, col]`` covers x = origin_x + (col + 0.5) * res,
 y = origin_y + (row + 0.5) * res). Image files run top row first, so rows flip on I/O.
-Writer as Nav2's map_saver (trinary): occupied 0, free 254, unknown 205, thresholds 0.65 / 0.25.
+Writer as Nav2's map_saver (trinary): occupied 0, free 254, unknown 205, thresholds 0.65 / 0.196 (ROS map_saver; with
+Nav2's 0.25 the unknown shade 205 would read back as free).
 Reader as map_server: p = (255 - pixel) / 255 (negate 0), p > occupied_thresh -> 100,
 p < free_thresh -> 0, else unknown.
 """
@@ -77,7 +78,7 @@ def write_map(yaml_path: str | Path, grid: GridMap, png: bool = True) -> Path:
         "origin": [float(v) for v in grid.origin],
         "negate": 0,
         "occupied_thresh": 0.65,
-        "free_thresh": 0.25,
+        "free_thresh": 0.196,  # 205 (unknown) reads back as unknown, as ROS map_saver writes
     }
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path
