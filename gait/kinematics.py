@@ -47,3 +47,43 @@ def foot_positions(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
     r, z = leg_plane_fk(geom, q[:, 1], q[:, 2])
     heading = geom.yaw + q[:, 0]
     return geom.mount + np.stack([r * np.cos(heading), r * np.sin(heading), z], axis=-1)
+
+
+def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles for foot centres in the body frame (8, 3) -> (q (8, 3) [rad], reachable (8,) bool).
+
+    Law of cosines in the leg plane with the knee-up elbow (q_tibia <= 0). A target out of reach
+    (too far, too close, or needing angles beyond the joint limits) is moved to the nearest
+    reachable point of the leg's workspace (by clamping the distance and the joint angles): the
+    result is always finite and within limits, and ``reachable`` is False for that leg.
+    """
+    p = np.asarray(foot_body, dtype=float) - geom.mount
+    heading = np.arctan2(p[:, 1], p[:, 0])
+    q_coxa = np.arctan2(np.sin(heading - geom.yaw), np.cos(heading - geom.yaw))
+    r = np.hypot(p[:, 0], p[:, 1]) - geom.coxa
+    z = p[:, 2]
+    d = np.hypot(r, z)
+    d_min = abs(geom.femur - geom.tibia) + 1e-9
+    d_max = geom.femur + geom.tibia - 1e-9
+    reachable = (d >= d_min) & (d <= d_max)
+    d_c = np.clip(d, d_min, d_max)
+    cos_knee = (geom.femur**2 + geom.tibia**2 - d_c**2) / (2 * geom.femur * geom.tibia)
+    q_tibia = -(np.pi - np.arccos(np.clip(cos_knee, -1.0, 1.0)))  # knee up
+    cos_a = (geom.femur**2 + d_c**2 - geom.tibia**2) / (2 * geom.femur * d_c)
+    q_femur = np.arctan2(z, r) + np.arccos(np.clip(cos_a, -1.0, 1.0))
+    q = np.stack([q_coxa, q_femur, q_tibia], axis=-1)
+    clamped = np.clip(q, geom.lower, geom.upper)
+    reachable &= np.all(np.abs(clamped - q) < 1e-12, axis=1)
+    return clamped, reachable
+
+
+def neutral_feet(geom: LegGeometry, foot_radius_m: float, body_height_m: float, foot_ball_m: float) -> np.ndarray:
+    """Neutral standing foot centres in the body frame (8, 3) [m].
+
+    Each foot sits ``foot_radius_m`` out from its coxa axis along the leg's yaw, its ball touching
+    the ground ``body_height_m`` below the coxa axes.
+    """
+    out = np.stack([np.cos(geom.yaw), np.sin(geom.yaw), np.zeros(8)], axis=-1) * foot_radius_m
+    feet = geom.mount + out
+    feet[:, 2] = geom.mount[:, 2] - body_height_m + foot_ball_m
+    return feet

@@ -264,3 +264,14 @@ def write_calibration(path: str | Path, trim_deg: np.ndarray) -> None:
     rows = [f"    - [{', '.join(f'{v:g}' for v in row)}]" for row in trim]
     p.write_text("\n".join(lines[: start + 1] + rows + lines[end:]) + "\n")
     load_description(p)  # the file must still parse
+
+
+def neutral_joints(desc: RobotDescription) -> np.ndarray:
+    """Joint angles (8, 3) [rad] of the neutral standing pose (stance section of the description)."""
+    from gait.kinematics import leg_ik, neutral_feet
+
+    geom = desc.geometry()
+    q, ok = leg_ik(geom, neutral_feet(geom, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m))
+    if not ok.all():
+        raise ConfigError("robot description: the neutral stance is out of the legs' reach or joint limits")
+    return q
