@@ -52,15 +52,26 @@ def foot_positions(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
 def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles for foot centres in the body frame (8, 3) -> (q (8, 3) [rad], reachable (8,) bool).
 
-    Law of cosines in the leg plane with the knee-up elbow (q_tibia <= 0). A target out of reach
-    (too far, too close, or needing angles beyond the joint limits) is moved to the nearest
-    reachable point of the leg's workspace (by clamping the distance and the joint angles): the
-    result is always finite and within limits, and ``reachable`` is False for that leg.
+    Law of cosines in the leg plane with the knee-up elbow (q_tibia <= 0; the tibia limits keep
+    every in-limit pose knee-up, so the solution is unique and FK/IK agree over the whole range).
+    The leg plane may hold the foot *behind* the coxa axis (r < 0 in ``leg_plane_fk``, e.g. femur
+    folded up and tibia folded in): the horizontal heading is then the leg direction + pi, and
+    that branch is taken when the direct one needs a coxa angle outside the limits.
+
+    Reachable set: the feet of in-limit joint angles, exactly. Anything else (too far, too close,
+    or needing angles beyond the limits) is projected: the leg-plane distance is clamped to the
+    two-link annulus, then each joint angle to its limits. The result is always finite and within
+    limits (near, not always nearest, to the target), and ``reachable`` is False for that leg.
     """
     p = np.asarray(foot_body, dtype=float) - geom.mount
-    heading = np.arctan2(p[:, 1], p[:, 0])
-    q_coxa = np.arctan2(np.sin(heading - geom.yaw), np.cos(heading - geom.yaw))
-    r = np.hypot(p[:, 0], p[:, 1]) - geom.coxa
+    rho = np.hypot(p[:, 0], p[:, 1])
+    phi = np.where(rho > 0.0, np.arctan2(p[:, 1], p[:, 0]), geom.yaw)
+    q_fwd = _wrap(phi - geom.yaw)  # foot ahead of the coxa axis (the usual case)
+    q_back = _wrap(q_fwd + np.pi)  # foot behind it: signed horizontal distance -rho
+    fwd_ok = (q_fwd >= geom.lower[0] - _TOL) & (q_fwd <= geom.upper[0] + _TOL)
+    back = ~fwd_ok & (q_back >= geom.lower[0] - _TOL) & (q_back <= geom.upper[0] + _TOL)
+    q_coxa = np.where(back, q_back, q_fwd)
+    r = np.where(back, -rho, rho) - geom.coxa
     z = p[:, 2]
     d = np.hypot(r, z)
     d_min = abs(geom.femur - geom.tibia) + 1e-9
@@ -70,11 +81,19 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     cos_knee = (geom.femur**2 + geom.tibia**2 - d_c**2) / (2 * geom.femur * geom.tibia)
     q_tibia = -(np.pi - np.arccos(np.clip(cos_knee, -1.0, 1.0)))  # knee up
     cos_a = (geom.femur**2 + d_c**2 - geom.tibia**2) / (2 * geom.femur * d_c)
-    q_femur = np.arctan2(z, r) + np.arccos(np.clip(cos_a, -1.0, 1.0))
+    q_femur = _wrap(np.arctan2(z, r) + np.arccos(np.clip(cos_a, -1.0, 1.0)))
     q = np.stack([q_coxa, q_femur, q_tibia], axis=-1)
     clamped = np.clip(q, geom.lower, geom.upper)
-    reachable &= np.all(np.abs(clamped - q) < 1e-12, axis=1)
+    reachable &= np.all(np.abs(clamped - q) <= _TOL, axis=1)
     return clamped, reachable
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi) [rad]."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+_TOL = 1e-9  # [rad] joint-limit tolerance of the reachability flag (round-off at the limits)
 
 
 def neutral_feet(geom: LegGeometry, foot_radius_m: float, body_height_m: float, foot_ball_m: float) -> np.ndarray:
