@@ -1,0 +1,172 @@
+"""The MuJoCo backend of the robot contract (spider.hal.Robot): the digital twin the stack drives.
+
+Commands take the real robot's path: joint targets -> ServoLayer.joints_to_ticks (validation,
+clamping, 12-bit quantisation) -> ticks_to_joints -> the servos' position setpoints. Like a
+PCA9685 at 50 Hz, a new pulse width takes effect at the start of the next PWM period: targets are
+latched on 20 ms boundaries of sim time (10 physics steps of 2 ms). Servo power off disables the
+actuator group (zero torque; gearbox damping and friction remain); power on holds the last target,
+the servo slewing there from wherever the horn is at no-load speed.
+
+Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
+``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
+``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from spider.description import RobotDescription, load_description, neutral_joints
+from spider.hal import LidarScan
+from spider.servo import ServoLayer, pca9685_frequency
+from spider_sim.scene import build_scene
+from spider_sim.spider_model import ACTUATOR_GROUP
+
+
+class SimRobot:
+    """The spider in MuJoCo. ``world``: built-in name, map YAML path, a World, or None (flat floor).
+
+    Args:
+        world: the floor plan to build (see spider_sim.world); None gives an empty flat floor.
+        seed: seeds everything random in the sim (lidar noise and drop-outs).
+        description: the robot description (default: models/spider.yaml).
+        lidar: sweep the lidar every physics step (False: no scans, fastest physics).
+        wall_height_m: height of the walls built from the floor plan [m].
+    """
+
+    def __init__(self, world="office", seed: int = 0, description: RobotDescription | None = None,
+                 lidar: bool = True, wall_height_m: float = 0.5):
+        self.description = description if description is not None else load_description()
+        if isinstance(world, (str, Path)):
+            from spider_sim.world import load_world
+
+            world = load_world(world)
+        self.world = world
+        self.model, self.ids = build_scene(self.description, world, wall_height_m)
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        period_s = 1.0 / pca9685_frequency(self.description.boards[0].reference_clock_hz, self.description.servo.pwm_frequency_hz)
+        self.latch_steps = max(1, round(period_s / self.dt))  # PWM period in physics steps (10)
+        self._use_lidar = lidar
+        self.reset(seed)
+
+    # the contract ---------------------------------------------------------------------------
+    def now(self) -> float:
+        """Sim time [s]."""
+        return float(self.data.time)
+
+    def sleep_until(self, t: float) -> None:
+        """Step physics (2 ms steps) until sim time reaches ``t``; targets latch on PWM periods."""
+        m, d, lidar, latch = self.model, self.data, self._lidar, self.latch_steps
+        end = int(np.ceil(t / self.dt - 1e-6))
+        while self._step < end:
+            if self._pending is not None and self._step % latch == 0:
+                d.ctrl[self.ids.ctrl] = self._pending
+                self._pending = None
+            n = min(end, (self._step // latch + 1) * latch) - self._step
+            if lidar is None:
+                mujoco.mj_step(m, d, n)
+            else:
+                for _ in range(n):
+                    mujoco.mj_step(m, d)
+                    lidar.step(d)
+            self._step += n
+        mujoco.mj_kinematics(m, d)  # poses and sites agree with qpos for the sim-only readers
+
+    def set_servo_power(self, on: bool) -> None:
+        """Off: every servo limp (no torque). On: hold the last target (slewing from the horn's angle)."""
+        if on and not self._powered:
+            self.data.act[self.ids.act] = self.data.qpos[self.ids.joint_qpos]
+        self.model.opt.disableactuator = 0 if on else (1 << ACTUATOR_GROUP)
+        self._powered = bool(on)
+
+    def command_joints(self, q: np.ndarray) -> None:
+        """Joint targets (8, 3) [rad]: clamped and quantised by the servo layer; NaN raises, nothing changes."""
+        ticks = self.servo.joints_to_ticks(q)
+        self._pending = self.servo.ticks_to_joints(ticks)
+
+    def scans(self) -> list[LidarScan]:
+        """Complete lidar revolutions since the last call, oldest first (empty without a lidar)."""
+        return [] if self._lidar is None else self._lidar.pop_scans()
+
+    def close(self) -> None:
+        """Power the servos down."""
+        self.set_servo_power(False)
+
+    # sim-only -------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Back to the spawn pose, neutral joints, servo power off, time 0; reseeds the lidar."""
+        if seed is not None:
+            self.seed = int(seed)
+        m, d, ids = self.model, self.data, self.ids
+        mujoco.mj_resetData(m, d)
+        self.servo = ServoLayer(self.description)
+        q0 = neutral_joints(self.description)
+        d.qpos[ids.joint_qpos] = q0
+        target = self.servo.ticks_to_joints(self.servo.joints_to_ticks(q0))
+        d.ctrl[ids.ctrl] = target
+        d.act[ids.act] = q0
+        self._pending: np.ndarray | None = None
+        self._powered = True
+        self.set_servo_power(False)
+        self._step = 0
+        mujoco.mj_forward(m, d)
+        self._lidar = None
+        if self._use_lidar:
+            from spider_sim.lidar import SweepingLidar
+
+            rng = np.random.default_rng(self.seed)
+            self._lidar = SweepingLidar(m, d, self.description.lidar, ids.lidar_site, rng)
+
+    @property
+    def servo_power(self) -> bool:
+        return self._powered
+
+    def true_pose(self) -> tuple[float, float, float]:
+        """Ground-truth SE(2) body pose in the world: x [m], y [m], yaw [rad]."""
+        pos, rot = self.data.xpos[self.ids.body], self.data.xmat[self.ids.body]
+        return float(pos[0]), float(pos[1]), float(np.arctan2(rot[3], rot[0]))
+
+    def true_pose_3d(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth body position (3,) [m] and orientation quaternion (4,) w, x, y, z."""
+        return self.data.xpos[self.ids.body].copy(), self.data.xquat[self.ids.body].copy()
+
+    def body_rpy(self) -> np.ndarray:
+        """Body roll, pitch, yaw (3,) [rad] (ZYX Euler angles)."""
+        w, x, y, z = self.data.xquat[self.ids.body]
+        roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return np.array([roll, pitch, yaw])
+
+    def body_height(self) -> float:
+        """Height of the body origin (the coxa axes' plane) above the floor [m]."""
+        return float(self.data.xpos[self.ids.body, 2])
+
+    def joint_positions(self) -> np.ndarray:
+        """Measured joint angles (8, 3) [rad]."""
+        return self.data.qpos[self.ids.joint_qpos]
+
+    def joint_velocities(self) -> np.ndarray:
+        """Joint velocities (8, 3) [rad/s]."""
+        return self.data.qvel[self.ids.joint_dof]
+
+    def actuator_torques(self) -> np.ndarray:
+        """Servo output torques (8, 3) [N m] of the last step (zero with power off)."""
+        return self.data.actuator_force[self.ids.actuator]
+
+    def servo_targets(self) -> np.ndarray:
+        """The quantised joint targets the servos are holding now (8, 3) [rad]."""
+        return self.data.ctrl[self.ids.ctrl]
+
+    def foot_contacts(self) -> np.ndarray:
+        """Which feet touch anything (8,) bool, from the last step's contacts."""
+        touching = self.data.contact.geom[: self.data.ncon].ravel()
+        return np.isin(self.ids.foot_geom, touching)
+
+    def foot_sites(self) -> np.ndarray:
+        """Foot centres in the world frame (8, 3) [m]."""
+        return self.data.site_xpos[self.ids.foot_site].copy()
