@@ -1,0 +1,87 @@
+"""How good a sim run was: trajectory error and map scores against the world's raster (ground truth).
+
+* ``ate_rmse_m``: absolute trajectory error, RMSE of the xy position error over matched stamps,
+  with NO alignment (SLAM starts at the known spawn pose, so its frame is the world frame).
+* ``map_precision``: share of the SLAM map's occupied cells that have a true wall within one cell.
+* ``map_recall``: share of the true wall cells that have a SLAM occupied cell within one cell.
+  True wall cells are the raster's occupied cells next to free space (its wall surface): the
+  inside of a thick wall is seen by no lidar. Walls the robot never saw do count against recall.
+* ``map_chamfer_m``: symmetric chamfer distance, the mean of the two directional mean distances
+  (SLAM occupied -> nearest true wall, true wall -> nearest SLAM occupied) [m].
+
+"Within one cell" means the 3x3 neighbourhood: distance between cell centres <= sqrt(2) cells of
+the coarser of the two grids.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from slam.map_io import GridMap
+
+
+def ate_rmse_m(stamps: np.ndarray, poses: np.ndarray, truth_stamps: np.ndarray, truth_poses: np.ndarray) -> float:
+    """RMSE [m] of the xy error of ``poses`` (N, 3) against the truth at the same stamps (no alignment).
+
+    Stamps are matched exactly (within 1 us); poses without a truth sample are skipped.
+    """
+    stamps, truth_stamps = np.asarray(stamps, float), np.asarray(truth_stamps, float)
+    if len(stamps) == 0 or len(truth_stamps) == 0:
+        return float("nan")
+    order = np.argsort(truth_stamps)
+    ts = truth_stamps[order]
+    idx = np.clip(np.searchsorted(ts, stamps), 0, len(ts) - 1)
+    prev = np.clip(idx - 1, 0, len(ts) - 1)
+    idx = np.where(np.abs(ts[prev] - stamps) < np.abs(ts[idx] - stamps), prev, idx)
+    ok = np.abs(ts[idx] - stamps) < 1e-6
+    if not ok.any():
+        return float("nan")
+    err = np.asarray(poses, float)[ok, :2] - np.asarray(truth_poses, float)[order][idx[ok], :2]
+    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+
+
+def wall_surface(grid: GridMap) -> np.ndarray:
+    """Occupied cells (H, W) bool with at least one free 4-neighbour."""
+    occ = grid.occupied()
+    free = grid.data == 0
+    near_free = ndimage.binary_dilation(free, structure=ndimage.generate_binary_structure(2, 1))
+    return occ & near_free
+
+
+def map_scores(slam_map: GridMap, truth: GridMap) -> dict[str, float]:
+    """``map_precision``, ``map_recall``, ``map_chamfer_m`` of a SLAM map against the true raster."""
+    tol = np.sqrt(2.0) * max(slam_map.resolution, truth.resolution) + 1e-9
+    est_xy = slam_map.cell_centers(slam_map.occupied())  # (K, 2)
+    true_xy = truth.cell_centers(wall_surface(truth))  # (M, 2)
+    if len(est_xy) == 0 or len(true_xy) == 0:
+        return {"map_precision": 0.0, "map_recall": 0.0, "map_chamfer_m": float("inf")}
+    d_est = _nearest(true_xy, est_xy)
+    d_true = _nearest(est_xy, true_xy)
+    return {
+        "map_precision": float(np.mean(d_est <= tol)),
+        "map_recall": float(np.mean(d_true <= tol)),
+        "map_chamfer_m": float(0.5 * (d_est.mean() + d_true.mean())),
+    }
+
+
+def map_precision(slam_map: GridMap, truth: GridMap) -> float:
+    """Share of the SLAM map's occupied cells with a true wall within one cell."""
+    return map_scores(slam_map, truth)["map_precision"]
+
+
+def map_recall(slam_map: GridMap, truth: GridMap) -> float:
+    """Share of the true wall surface cells with a SLAM occupied cell within one cell."""
+    return map_scores(slam_map, truth)["map_recall"]
+
+
+def map_chamfer_m(slam_map: GridMap, truth: GridMap) -> float:
+    """Symmetric chamfer distance between SLAM occupied cells and true wall cells [m]."""
+    return map_scores(slam_map, truth)["map_chamfer_m"]
+
+
+def _nearest(reference: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Euclidean distance [m] from each query point (K, 2) to the nearest reference point (M, 2)."""
+    dist, _ = cKDTree(reference).query(query)
+    return dist
