@@ -1,0 +1,309 @@
+"""The gait engine: commands in, joint targets out, one 50 Hz tick at a time.
+
+Per tick: apply the command, slew posture and body twist within their limits, advance the cycle
+phase, move stance feet with the ground and swing feet along their lift/land curves (walking
+frame), place the body over the feet (posture), and solve leg IK. Modes: stand, walk, stopping
+(finish the cycle, feet down at neutral, as the original SingleLegGait's pre-stop/stopping states),
+single (one leg driven, seven stand), recover (that leg swings back to neutral), limp (power off).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gait import commands as cmd
+from gait.body import feet_in_body, feet_in_walk, posture_pose
+from gait.foot_trajectory import foot_velocity, hermite5, stance_step, swing_height, touchdown_targets
+from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
+from gait.odometry import GaitOdometry
+from gait.params import GaitParams
+from gait.phase import leg_phases, pattern
+
+_EPS = 1e-9
+
+
+class GaitEngine:
+    """Omnidirectional eight-leg gait over a LegGeometry; ``step(command, dt) -> q (8, 3) [rad]``."""
+
+    def __init__(self, geom: LegGeometry, params: GaitParams) -> None:
+        self.geom, self.params = geom, params
+        self.neutral = neutral_feet(geom, params.stance_foot_radius_m, params.body_height_m, params.foot_ball_m)  # (8, 3)
+        self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
+        self.mode = "stand"
+        self._set_pattern(params.pattern)
+        self.phi = 0.0
+        self.phases = np.zeros(8)  # (8,) per-leg cycle phase in [0, 1)
+        self.in_stance = np.ones(8, dtype=bool)  # (8,)
+        self.twist = np.zeros(3)  # executed body twist (vx, vy, wz) after limits
+        self.target_twist = np.zeros(3)
+        self._lift_xy = np.zeros((8, 2))
+        self._lift_v = np.zeros((8, 2))
+        self._lift_z = self.neutral[:, 2].copy()
+        self._lift_phase = np.zeros(8)
+        self._pending_pattern: str | None = None
+        self.height_m = params.body_height_m
+        self.lean = np.zeros(2)  # (roll, pitch) [rad]
+        self._posture_target = np.array([params.body_height_m, 0.0, 0.0])
+        self._single: tuple[int, str, np.ndarray] | None = None  # active (leg, "joints"|"foot", target)
+        self._single_request: tuple[int, str, np.ndarray] | None = None
+        self._single_q = np.zeros(3)
+        self._recover_t = 0.0
+        self._recover_leg = 0
+        self.ik_clamped_ticks = 0  # leg-ticks whose foot target was out of reach
+        self.odom = GaitOdometry(params.odom_sigma_xy_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_rad)
+        self.foot_targets = np.zeros((8, 3))  # (8, 3) foot centres in the body frame [m]
+        self.q = np.zeros((8, 3))
+        self._solve()
+
+    # ---- public API -------------------------------------------------------------------------
+    def step(self, command: cmd.Command | None, dt: float) -> np.ndarray:
+        """Advance one tick of ``dt`` [s] under ``command`` (None: keep the last) -> q (8, 3) [rad]."""
+        if command is not None:
+            self._apply(command)
+        self._slew_posture(dt)
+        self._slew_twist(dt)
+        if self.mode in ("walk", "stopping"):
+            self._walk(dt)
+        elif self.mode == "single":
+            self._drive_single(dt)
+        elif self.mode == "recover":
+            self._recover(dt)
+        if self.mode == "stand":
+            self._from_stand()
+        self.odom.integrate(self.twist, dt)
+        self._solve()
+        return self.q.copy()
+
+    def odometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integrated commanded body motion: pose (3,) (x, y, yaw) in the start frame, covariance (3, 3)."""
+        return self.odom.pose.copy(), self.odom.cov.copy()
+
+    @property
+    def body_pose(self) -> np.ndarray:
+        """Body pose (6,) relative to the walking frame (x, y, z, roll, pitch, yaw)."""
+        return posture_pose(self.height_m, self.params.body_height_m, self.lean[0], self.lean[1])
+
+    @property
+    def pattern_name(self) -> str:
+        return self.pattern.name
+
+    @property
+    def standing_still(self) -> bool:
+        """True once stopped at neutral with posture reached (nothing moving)."""
+        return self.mode == "stand" and not np.any(np.abs(self._posture_target - [self.height_m, *self.lean]) > 1e-6)
+
+    # ---- commands -----------------------------------------------------------------------------
+    def _apply(self, c: cmd.Command) -> None:
+        if isinstance(c, cmd.Walk):
+            self.target_twist = np.array([c.vx, c.vy, c.wz], dtype=float)
+            if not np.all(np.isfinite(self.target_twist)):
+                raise ValueError(f"Walk needs finite vx, vy, wz, got {c}")
+            self._single_request = None
+            self._release_leg()
+        elif isinstance(c, cmd.Stop):
+            self.target_twist = np.zeros(3)
+            self._single_request = None
+            self._release_leg()
+        elif isinstance(c, cmd.ServoPower):
+            self._power(bool(c.on))
+        elif isinstance(c, (cmd.LegJoints, cmd.LegFoot)):
+            self._request_leg(c)
+        elif isinstance(c, cmd.SetPattern):
+            pattern(c.name)  # validates
+            if self.mode in ("walk", "stopping"):
+                self._pending_pattern = c.name
+            else:
+                self._set_pattern(c.name)
+        elif isinstance(c, cmd.Posture):
+            target = np.array([c.height_m, c.roll, c.pitch], dtype=float)
+            if not np.all(np.isfinite(target)) or target[0] <= 0:
+                raise ValueError(f"Posture needs a positive height and finite lean, got {c}")
+            self._posture_target = target
+        else:
+            raise ValueError(f"unknown command {c!r}; expected one of Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture")
+
+    def _power(self, on: bool) -> None:
+        if not on:
+            self.mode, self.twist, self.target_twist = "limp", np.zeros(3), np.zeros(3)
+            self._single = self._single_request = None
+        elif self.mode == "limp":  # stand up from lying: sit pose, then the height slews up
+            self.mode = "stand"
+            self.feet = self.neutral.copy()
+            self.height_m = self.params.lying_height_m
+            self.lean = np.zeros(2)
+            self.in_stance[:] = True
+
+    def _request_leg(self, c: cmd.LegJoints | cmd.LegFoot) -> None:
+        if not (isinstance(c.leg, (int, np.integer)) and 0 <= int(c.leg) < 8):
+            raise ValueError(f"leg must be 0..7 (L1 L2 L3 L4 R1 R2 R3 R4), got {c.leg!r}")
+        kind = "joints" if isinstance(c, cmd.LegJoints) else "foot"
+        target = cmd.as_vector3(c.q3 if kind == "joints" else c.xyz_body, kind)
+        self.target_twist = np.zeros(3)
+        leg = int(c.leg)
+        if self.mode == "single" and self._single is not None and self._single[0] == leg:
+            if kind == "joints" and self._single[1] != kind:
+                self._single_q = self.q[leg].copy()
+            self._single = (leg, kind, target)
+            return
+        self._single_request = (leg, kind, target)
+        self._release_leg()
+
+    def _release_leg(self) -> None:
+        """Leave single-leg mode: the driven leg swings back to neutral (mode recover)."""
+        if self.mode == "single" and self._single is not None:
+            leg = self._single[0]
+            self.mode, self._recover_t, self._recover_leg = "recover", 0.0, leg
+            self._lift_xy[leg] = self.feet[leg, :2]
+            self._lift_z[leg] = self.feet[leg, 2]
+            self._single = None
+
+    def _set_pattern(self, name: str) -> None:
+        self.pattern = pattern(name)
+        self.cycle_time_s, self.duty = self.params.cycle(name)
+
+    # ---- slews --------------------------------------------------------------------------------
+    def _slew_posture(self, dt: float) -> None:
+        p = self.params
+        self.height_m += float(np.clip(self._posture_target[0] - self.height_m, -p.height_rate_mps * dt, p.height_rate_mps * dt))
+        self.lean += np.clip(self._posture_target[1:] - self.lean, -p.lean_rate_rad_s * dt, p.lean_rate_rad_s * dt)
+
+    def _limited_target(self) -> np.ndarray:
+        """Target twist within speed, yaw-rate and stride limits (scaled as a whole: keeps its direction)."""
+        p, t = self.params, self.target_twist.copy()
+        speed = float(np.hypot(t[0], t[1]))
+        if speed > p.max_speed_mps:
+            t[:2] *= p.max_speed_mps / speed
+        t[2] = float(np.clip(t[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s))
+        stride = np.linalg.norm(foot_velocity(self.neutral[:, :2], t), axis=1).max() * self.duty * self.cycle_time_s
+        return t * min(1.0, p.max_stride_m / stride) if stride > _EPS else t
+
+    def _slew_twist(self, dt: float) -> None:
+        p = self.params
+        want = self._limited_target() if self.mode in ("walk", "stopping") else np.zeros(3)
+        dv = want[:2] - self.twist[:2]
+        n = float(np.hypot(*dv))
+        if n > p.max_accel_mps2 * dt:
+            dv *= p.max_accel_mps2 * dt / n
+        self.twist[:2] += dv
+        self.twist[2] += float(np.clip(want[2] - self.twist[2], -p.max_yaw_accel_rad_s2 * dt, p.max_yaw_accel_rad_s2 * dt))
+        if self.mode == "walk" and not np.any(self.target_twist):
+            self.mode = "stopping"
+        elif self.mode == "stopping" and np.any(self.target_twist):
+            self.mode = "walk"
+
+    # ---- walking ------------------------------------------------------------------------------
+    def _from_stand(self) -> None:
+        if self._single_request is not None:
+            self._single, self._single_request = self._single_request, None
+            self._single_q = self.q[self._single[0]].copy()
+            self.mode = "single"
+        elif np.any(self.target_twist) and abs(self._posture_target[0] - self.height_m) < 0.002:
+            self.phi = self._entry_phase(np.zeros(8, dtype=bool))
+            self.phases = leg_phases(self.phi, self.pattern.offsets)
+            self.mode = "walk"
+
+    def _walk(self, dt: float) -> None:
+        T, d = self.cycle_time_s, self.duty
+        old = self.phases
+        self.phi = (self.phi + dt / T) % 1.0
+        p = leg_phases(self.phi, self.pattern.offsets)
+        swinging = ~self.in_stance
+        stance_t = d * T
+        targets = touchdown_targets(self.neutral[:, :2], self.twist, stance_t)  # (8, 2)
+        # touch-down: the swing phase wrapped past 1
+        down = swinging & (p < old)
+        self.feet[down, :2] = targets[down]
+        self.feet[down, 2] = self.neutral[down, 2]
+        swinging &= ~down
+        crossing = (old < d) & (p >= d)
+        # pattern switch at a moment with every foot down
+        if self._pending_pattern is not None and not swinging.any():
+            self._set_pattern(self._pending_pattern)
+            self._pending_pattern = None
+            T, d = self.cycle_time_s, self.duty
+            self.phi = self._entry_phase(down)
+            p = leg_phases(self.phi, self.pattern.offsets)
+            crossing = p >= d
+            targets = touchdown_targets(self.neutral[:, :2], self.twist, d * T)
+        # stance feet move with the ground
+        planted = ~swinging
+        self.feet[planted, :2] = stance_step(self.feet[planted, :2], self.twist, dt)
+        # lift-off (a stopping foot already at neutral stays down; too short a swing waits a cycle)
+        lift = planted & crossing & ~down & ((1.0 - p) * T >= 0.5 * (1.0 - d) * T)
+        if self.mode == "stopping" and not np.any(self.twist):
+            lift &= np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) > self.params.settle_tol_m
+        self._lift_xy[lift] = self.feet[lift, :2]
+        self._lift_v[lift] = foot_velocity(self.feet[lift, :2], self.twist)
+        self._lift_z[lift] = self.neutral[lift, 2]
+        self._lift_phase[lift] = p[lift]
+        swinging |= lift
+        # swing feet along their curves
+        for i in np.flatnonzero(swinging):
+            span = 1.0 - self._lift_phase[i]
+            s = (p[i] - self._lift_phase[i]) / span if p[i] >= self._lift_phase[i] else 1.0
+            v1 = foot_velocity(targets[i : i + 1], self.twist)[0]
+            self.feet[i, :2] = hermite5(self._lift_xy[i], self._lift_v[i], targets[i], v1, span * T, s)
+            self.feet[i, 2] = self.neutral[i, 2] + swing_height(s, self.params.step_height_m)
+        self.phases, self.in_stance = p, ~swinging
+        if self.mode == "stopping" and not np.any(self.twist) and not swinging.any():
+            settled = np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) <= self.params.settle_tol_m
+            if settled.all():
+                self.mode = "stand"
+
+    def _entry_phase(self, just_down: np.ndarray) -> float:
+        """Cycle phase to (re)enter the pattern: feet where the pattern expects them, no one mid-swing."""
+        T, d, off = self.cycle_time_s, self.duty, self.pattern.offsets
+        touch = touchdown_targets(self.neutral[:, :2], self.twist, d * T)
+        vel = foot_velocity(self.neutral[:, :2], self.twist)
+        scale = max(float(np.linalg.norm(vel, axis=1).max()) * d * T, 0.01)
+        best, best_cost = 0.0, np.inf
+        for phi in np.unique(np.concatenate([(d - off) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]])):
+            ph = leg_phases(phi, off)
+            swing = ph >= d
+            cost = 10.0 * float(np.sum((ph[swing] - d) / (1.0 - d))) + 10.0 * float(np.sum(swing & just_down))
+            expect = touch + vel * (ph * T)[:, None]
+            cost += float(np.sum(np.linalg.norm(self.feet[~swing, :2] - expect[~swing], axis=1))) / scale
+            if cost < best_cost - 1e-9:
+                best, best_cost = float(phi), cost
+        return best
+
+    # ---- one leg ------------------------------------------------------------------------------
+    def _drive_single(self, dt: float) -> None:
+        leg, kind, target = self._single
+        if kind == "joints":
+            goal = np.clip(target, self.geom.lower, self.geom.upper)
+            step = self.params.joint_speed_rad_s * dt
+            self._single_q = self._single_q + np.clip(goal - self._single_q, -step, step)
+            q = self.q.copy()
+            q[leg] = self._single_q
+            self.feet[leg] = feet_in_walk(foot_positions(self.geom, q)[leg : leg + 1], self.body_pose)[0]
+            return
+        goal = feet_in_walk(target[None, :], self.body_pose)[0]
+        delta = goal - self.feet[leg]
+        n = float(np.linalg.norm(delta))
+        step = self.params.leg_speed_mps * dt
+        self.feet[leg] += delta if n <= step else delta * (step / n)
+
+    def _recover(self, dt: float) -> None:
+        leg = self._recover_leg
+        duration = (1.0 - self.duty) * self.cycle_time_s
+        self._recover_t += dt
+        s = min(self._recover_t / duration, 1.0)
+        zero = np.zeros(2)
+        self.feet[leg, :2] = hermite5(self._lift_xy[leg], zero, self.neutral[leg, :2], zero, duration, s)
+        blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+        z0 = self._lift_z[leg]
+        self.feet[leg, 2] = z0 + (self.neutral[leg, 2] - z0) * blend + swing_height(s, self.params.step_height_m)
+        if s >= 1.0:
+            self.feet = self.neutral.copy()
+            self.mode = "stand"
+
+    # ---- output -------------------------------------------------------------------------------
+    def _solve(self) -> None:
+        self.foot_targets = feet_in_body(self.feet, self.body_pose)
+        q, ok = leg_ik(self.geom, self.foot_targets)
+        if self.mode == "single" and self._single is not None and self._single[1] == "joints":
+            q[self._single[0]] = self._single_q
+            ok[self._single[0]] = True
+        self.ik_clamped_ticks += int(np.sum(~ok))
+        self.q = q

@@ -1,0 +1,55 @@
+"""Foot trajectories in the walking frame: stance moves with the ground, swing lifts and lands softly.
+
+Stance: a planted foot moves opposite to the body twist (v, w), so its ground speed is zero when
+the body follows the command. Swing: a quintic Hermite curve in x, y from lift-off to touch-down
+that starts and ends at the stance velocity (no scuff at either end), with zero acceleration at
+both ends, and a bump 64 s^3 (1 - s)^3 in z (zero height, vertical velocity and acceleration at
+lift-off and touch-down; peak ``step_height`` at mid-swing).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def foot_velocity(feet_xy: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """Velocity (N, 2) [m/s] in the body frame of ground-fixed points at feet_xy (N, 2) under twist (vx, vy, wz)."""
+    vx, vy, wz = twist
+    return -np.stack([vx - wz * feet_xy[:, 1], vy + wz * feet_xy[:, 0]], axis=-1)
+
+
+def stance_step(feet_xy: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
+    """Planted feet (N, 2) [m] after the body moved by ``twist`` (vx, vy, wz) for ``dt`` [s] (exact SE(2))."""
+    vx, vy, wz = twist
+    th = wz * dt
+    if abs(th) < 1e-9:
+        dx, dy = vx * dt, vy * dt
+    else:  # body displacement along the arc, in the old body frame
+        s, c = np.sin(th), np.cos(th)
+        dx = (vx * s - vy * (1 - c)) / wz
+        dy = (vx * (1 - c) + vy * s) / wz
+    c, s = np.cos(th), np.sin(th)
+    rel = feet_xy - np.array([dx, dy])
+    return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=-1)
+
+
+def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, duration_s: float, s: float) -> np.ndarray:
+    """Quintic Hermite point at s in [0, 1]: positions p0, p1 (N, 2), velocities v0, v1 [m/s], zero end accelerations."""
+    s = float(np.clip(s, 0.0, 1.0))
+    s3, s4, s5 = s**3, s**4, s**5
+    h00 = 1 - 10 * s3 + 15 * s4 - 6 * s5
+    h10 = s - 6 * s3 + 8 * s4 - 3 * s5
+    h01 = 10 * s3 - 15 * s4 + 6 * s5
+    h11 = -4 * s3 + 7 * s4 - 3 * s5
+    return h00 * p0 + h10 * duration_s * v0 + h01 * p1 + h11 * duration_s * v1
+
+
+def swing_height(s: float, step_height_m: float) -> float:
+    """Foot lift [m] at swing progress s in [0, 1]: 0 at both ends with zero velocity, peak at 0.5."""
+    s = float(np.clip(s, 0.0, 1.0))
+    return step_height_m * 64.0 * s**3 * (1.0 - s) ** 3
+
+
+def touchdown_targets(neutral_xy: np.ndarray, twist: np.ndarray, stance_time_s: float) -> np.ndarray:
+    """Touch-down points (N, 2) [m]: half a stride ahead of neutral, so stance is centred on it."""
+    return neutral_xy - 0.5 * stance_time_s * foot_velocity(neutral_xy, twist)

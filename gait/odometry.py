@@ -1,0 +1,61 @@
+"""Gait odometry: the body twist the gait executed, integrated into an SE(2) pose with a growing covariance.
+
+A legged robot has no wheel encoders; this is the commanded motion after the engine's limits,
+a weak motion prior for SLAM. Noise model (per step, in the body frame, like wheel-odometry
+models): translation variance grows with distance travelled, heading variance with distance and
+with the angle turned. Propagated as P <- F P F^T + G Q G^T.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class GaitOdometry:
+    """SE(2) pose (x, y, yaw) of the body in the start frame and its covariance (3, 3)."""
+
+    sigma_xy_per_sqrt_m: float = 0.05  # along/across track std after 1 m [m / sqrt(m)]
+    sigma_yaw_per_sqrt_m: float = 0.05  # heading std from walking 1 m [rad / sqrt(m)]
+    sigma_yaw_per_sqrt_rad: float = 0.1  # heading std after turning 1 rad [rad / sqrt(rad)]
+    pose: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [m, m, rad]
+    cov: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # (3, 3)
+    distance_m: float = 0.0
+    turned_rad: float = 0.0
+
+    def integrate(self, twist: np.ndarray, dt: float) -> None:
+        """Add the body motion of twist (vx, vy, wz) [m/s, m/s, rad/s] over dt [s]."""
+        vx, vy, wz = (float(v) for v in twist)
+        dx, dy, dth = vx * dt, vy * dt, wz * dt
+        x, y, th = self.pose
+        mid = th + 0.5 * dth  # midpoint heading
+        c, s = np.cos(mid), np.sin(mid)
+        self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, _wrap(th + dth)])
+        ds, da = float(np.hypot(dx, dy)), abs(dth)
+        if ds == 0.0 and da == 0.0:
+            return
+        f = np.array([[1.0, 0.0, -s * dx - c * dy], [0.0, 1.0, c * dx - s * dy], [0.0, 0.0, 1.0]])
+        g = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        q = np.diag(
+            [
+                self.sigma_xy_per_sqrt_m**2 * ds,
+                self.sigma_xy_per_sqrt_m**2 * ds,
+                self.sigma_yaw_per_sqrt_m**2 * ds + self.sigma_yaw_per_sqrt_rad**2 * da,
+            ]
+        )
+        self.cov = f @ self.cov @ f.T + g @ q @ g.T
+        self.distance_m += ds
+        self.turned_rad += da
+
+    def reset(self, pose: np.ndarray | None = None) -> None:
+        """Restart at ``pose`` (3,) (default the origin) with zero covariance."""
+        self.pose = np.zeros(3) if pose is None else np.asarray(pose, dtype=float).copy()
+        self.cov = np.zeros((3, 3))
+        self.distance_m = 0.0
+        self.turned_rad = 0.0
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
