@@ -1,0 +1,199 @@
+"""Live and recorded visualisation in Rerun, and a do-nothing viewer so the loop never branches on it.
+
+Entity tree (one timeline, ``robot_time``; REP 103 frames, z up, logged once as static):
+
+    world/map                    occupancy map (GridMap, RViz map colours) in the world frame
+    world/truth_map              the world's raster (sim), static, faint
+    world/spider                 body pose (Transform3D): sim ground truth, else the SLAM pose
+    world/spider/body            body box (and the sim's other body geoms)
+    world/spider/legs            leg segments: the sim's capsule geoms, or the kinematic model
+    world/spider/lidar           points of the last scan (sensor frame)
+    world/trajectory/slam        estimated trajectory (line strip)
+    world/trajectory/truth       true trajectory (sim)
+    plots/gait_phase             eight leg phases [0, 1)
+    plots/servo_targets          the 24 joint targets [rad]
+    slam/correlation_grid        correlation grid of the last match (image)
+    slam/score_grid              the matcher's score grid (image)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spider.description import JOINT_NAMES, LEG_NAMES, RobotDescription
+
+
+class NullViewer:
+    """Stands in when no viewer is wanted: every call does nothing."""
+
+    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: tuple[np.ndarray, np.ndarray], robot: Any) -> None:
+        pass
+
+    def scan(self, t: float, points_xy: np.ndarray) -> None:
+        pass
+
+    def slam(self, t: float, grid: Any, slam_xy: np.ndarray, truth_xy: np.ndarray | None, debug: dict) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _leg_chain(desc: RobotDescription, q: np.ndarray) -> np.ndarray:
+    """Points (8, 4, 3) [m] of each leg in the body frame: coxa axis, femur axis, knee, foot."""
+    heading = desc.yaw_rad + q[:, 0]
+    out_dir = np.stack([np.cos(heading), np.sin(heading), np.zeros(8)], axis=1)
+    up = np.array([0.0, 0.0, 1.0])
+    p0 = desc.mount_m
+    p1 = p0 + desc.coxa_m * out_dir
+    a1, a2 = q[:, 1], q[:, 1] + q[:, 2]
+    p2 = p1 + desc.femur_m * (np.cos(a1)[:, None] * out_dir + np.sin(a1)[:, None] * up)
+    p3 = p2 + desc.tibia_m * (np.cos(a2)[:, None] * out_dir + np.sin(a2)[:, None] * up)
+    return np.stack([p0, p1, p2, p3], axis=1)
+
+
+class RerunViewer:
+    """Logs the run to Rerun: ``rrd_path`` records to a file, ``spawn`` opens the viewer."""
+
+    def __init__(self, description: RobotDescription, rrd_path: str | Path | None = None, spawn: bool = False,
+                 app_id: str = "spider", body_hz: float = 10.0, plot_flush_s: float = 1.0, truth_grid: Any = None) -> None:
+        import rerun as rr
+
+        self.rr = rr
+        self.desc = description
+        rr.init(app_id, spawn=False)
+        if rrd_path is not None:
+            rr.save(str(rrd_path))
+        elif spawn:
+            rr.spawn()
+        self._body_period = 1.0 / body_hz
+        self._next_body = 0.0
+        self._plot_flush_s = plot_flush_s
+        self._plot_t: list[float] = []
+        self._plot_phase: list[np.ndarray] = []
+        self._plot_q: list[np.ndarray] = []
+        rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rr.log("plots/gait_phase", rr.SeriesLines(names=list(LEG_NAMES)), static=True)
+        rr.log("plots/servo_targets", rr.SeriesLines(names=[f"{leg}/{j}" for leg in LEG_NAMES for j in JOINT_NAMES]), static=True)
+        rr.log("world/spider/body", rr.Boxes3D(half_sizes=[description.body_size_m / 2], colors=[(70, 90, 120)]), static=True)
+        if truth_grid is not None:
+            self._log_grid("world/truth_map", truth_grid, static=True, opacity=0.3)
+
+    # per tick -------------------------------------------------------------------------------
+    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: tuple[np.ndarray, np.ndarray], robot: Any) -> None:
+        """Joint targets (8, 3), leg phases (8,), body (position (3,), quaternion wxyz (4,))."""
+        self._plot_t.append(t)
+        self._plot_phase.append(np.asarray(phases, float).copy())
+        self._plot_q.append(np.asarray(q, float).reshape(24).copy())
+        if self._plot_t[-1] - self._plot_t[0] >= self._plot_flush_s:
+            self._flush_plots()
+        if t + 1e-9 < self._next_body:
+            return
+        self._next_body = t + self._body_period
+        rr = self.rr
+        rr.set_time("robot_time", duration=t)
+        pos, quat = body_pose
+        rr.log("world/spider", rr.Transform3D(translation=pos, quaternion=rr.Quaternion(xyzw=[quat[1], quat[2], quat[3], quat[0]])))
+        geoms = self._sim_leg_capsules(robot)
+        if geoms is not None:
+            rr.log("world/spider/legs", rr.Capsules3D(**geoms, colors=[(200, 160, 60)]))
+        else:
+            measured = getattr(robot, "joint_positions", None)
+            chain = _leg_chain(self.desc, measured() if callable(measured) else np.asarray(q))
+            rr.log("world/spider/legs", rr.LineStrips3D(list(chain), radii=0.008, colors=[(200, 160, 60)]))
+
+    def _flush_plots(self) -> None:
+        if not self._plot_t:
+            return
+        rr = self.rr
+        times = rr.TimeColumn("robot_time", duration=np.asarray(self._plot_t))
+        n = len(self._plot_t)
+        rr.send_columns("plots/gait_phase", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_phase)).partition([8] * n))
+        rr.send_columns("plots/servo_targets", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_q)).partition([24] * n))
+        self._plot_t, self._plot_phase, self._plot_q = [], [], []
+
+    # per scan and per SLAM update -------------------------------------------------------------
+    def scan(self, t: float, points_xy: np.ndarray) -> None:
+        """The last scan's points (N, 2) [m] in the body frame (valid returns only)."""
+        rr = self.rr
+        rr.set_time("robot_time", duration=t)
+        z = np.full((len(points_xy), 1), float(self.desc.lidar.mount_m[2]))
+        rr.log("world/spider/lidar", rr.Points3D(np.hstack([points_xy, z]), radii=0.01, colors=[(230, 40, 40)]))
+
+    def slam(self, t: float, grid: Any, slam_xy: np.ndarray, truth_xy: np.ndarray | None, debug: dict) -> None:
+        """Map (slam.map_io.GridMap or None), trajectories (K, 2) [m], the engine's debug images."""
+        rr = self.rr
+        rr.set_time("robot_time", duration=t)
+        if grid is not None:
+            self._log_grid("world/map", grid)
+        if len(slam_xy) > 1:
+            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_xy)], radii=0.01, colors=[(40, 120, 230)]))
+        if truth_xy is not None and len(truth_xy) > 1:
+            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_xy)], radii=0.01, colors=[(40, 180, 60)]))
+        for key in ("correlation_grid", "score_grid"):
+            image = debug.get(key) if debug else None
+            if image is not None and np.size(image) > 0:
+                rr.log(f"slam/{key}", rr.Image(_to_u8(image)))
+
+    def _log_grid(self, path: str, grid: Any, static: bool = False, opacity: float = 1.0) -> None:
+        rr = self.rr
+        data = np.ascontiguousarray(grid.data.astype(np.int8))
+        h, w = data.shape
+        rr.log(
+            path,
+            rr.GridMap(
+                data=data.tobytes(),
+                format=rr.components.ImageFormat(width=w, height=h, color_model="L", channel_datatype="U8"),
+                cell_size=float(grid.resolution),
+                translation=[float(grid.origin[0]), float(grid.origin[1]), 0.0 if not static else -0.001],
+                colormap=rr.components.Colormap.RvizMap,
+                opacity=opacity,
+            ),
+            static=static,
+        )
+
+    def _sim_leg_capsules(self, robot: Any) -> dict | None:
+        """The sim's leg capsule geoms in the body frame, as Capsules3D fields; None off the sim."""
+        model, data, ids = getattr(robot, "model", None), getattr(robot, "data", None), getattr(robot, "ids", None)
+        if model is None or data is None or ids is None:
+            return None
+        if getattr(self, "_capsules", None) is None:
+            import mujoco
+
+            self._capsules = np.nonzero((model.geom_group == 1) & (model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE))[0]
+        g = self._capsules
+        body_pos, body_rot = data.xpos[ids.body], data.xmat[ids.body].reshape(3, 3)
+        rot = np.einsum("ji,njk->nik", body_rot, data.geom_xmat[g].reshape(-1, 3, 3))  # (n, 3, 3) body frame
+        half = model.geom_size[g, 1]
+        centre = (data.geom_xpos[g] - body_pos) @ body_rot
+        quat = np.array([_mat_to_xyzw(r) for r in rot])
+        return {"lengths": 2 * half, "radii": model.geom_size[g, 0], "translations": centre - rot[:, :, 2] * half[:, None], "quaternions": quat}
+
+    def close(self) -> None:
+        self._flush_plots()
+        self.rr.disconnect()
+
+
+def _lift(xy: np.ndarray, z: float = 0.02) -> np.ndarray:
+    xy = np.asarray(xy, float)
+    return np.hstack([xy, np.full((len(xy), 1), z)])
+
+
+def _to_u8(image: np.ndarray) -> np.ndarray:
+    """A float image scaled to 0..255 (its own min..max), rows flipped so +y is up."""
+    a = np.asarray(image, dtype=float)
+    a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
+    lo, hi = float(a.min()), float(a.max())
+    scaled = (a - lo) / (hi - lo) if hi > lo else np.zeros_like(a)
+    return (scaled[::-1] * 255).astype(np.uint8)
+
+
+def _mat_to_xyzw(r: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, r.reshape(9))
+    return np.array([q[1], q[2], q[3], q[0]])
