@@ -116,20 +116,28 @@ def test_commands_take_effect_at_the_next_50_hz_period_as_quantised_pulses():
     assert np.all(np.abs(expected - q) <= step_rad / 2 + 1e-12) and np.any(expected != q)
 
 
-def _trajectory(seed: int) -> np.ndarray:
-    robot = SimRobot(world="office", seed=seed, lidar=False)
+def _run(seed: int) -> tuple[np.ndarray, list]:
+    robot = SimRobot(world="office", seed=seed, lidar=True)
     robot.set_servo_power(True)
-    poses = []
+    poses, scans = [], []
     for k in range(1, 76):  # 1.5 s of a wiggling 50 Hz loop
         q = Q0 + 0.2 * np.sin(0.2 * k + np.arange(24).reshape(8, 3))
         robot.command_joints(q)
         robot.sleep_until(k * 0.02)
         poses.append(robot.data.qpos.copy())
-    return np.array(poses)
+        scans += robot.scans()
+    return np.array(poses), scans
 
 
-def test_the_same_seed_gives_the_identical_trajectory():
-    np.testing.assert_array_equal(_trajectory(3), _trajectory(3))
+def test_the_same_seed_gives_the_identical_trajectory_and_scans():
+    (poses_a, scans_a), (poses_b, scans_b) = _run(3), _run(3)
+    np.testing.assert_array_equal(poses_a, poses_b)
+    assert len(scans_a) == len(scans_b) >= 7  # 5.5 Hz for 1.5 s
+    for a, b in zip(scans_a, scans_b):
+        assert a.stamp == b.stamp
+        np.testing.assert_array_equal(a.ranges, b.ranges)
+    _, scans_c = _run(4)
+    assert not np.array_equal(scans_a[0].ranges, scans_c[0].ranges, equal_nan=True)  # the seed drives the noise
 
 
 def test_reset_returns_to_the_spawn_state():
