@@ -1,0 +1,182 @@
+"""Lidar input: adafruit_rplidar's standard scan assembled into the same LidarScan as the sim.
+
+The reader thread runs ``iter_measurements`` (never express mode: broken in this library) and cuts
+revolutions at the sensor's start flag. Conversion to the contract: clockwise degrees -> CCW
+radians in [0, 2 pi) sorted ascending, mm -> m, distance 0 or quality 0 -> NaN, per-sample time
+offsets from the angle swept since the first sample times the measured revolution period.
+Known failure modes are recovered from without restarting the process (stop, wait, clear the
+input, start again; each counted by reason): a stale stream at start ("Incorrect descriptor
+starting bytes"), a silent or stalled sensor ("Descriptor length mismatch", "Wrong body size"),
+garbage on the line (flag / check-bit errors), and a consumer too slow (input buffer overflow;
+the library's own silent node dropping is turned off). A half revolution is never published.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import Counter, deque
+from typing import Any, Callable
+
+import numpy as np
+
+from spider.errors import BackendError
+from spider.hal import LidarScan
+
+REASONS = {
+    "Incorrect descriptor starting bytes": "stale_stream",
+    "Descriptor length mismatch": "no_descriptor",
+    "Wrong body size": "stall",
+    "New scan flags mismatch": "garbage",
+    "Check bit not equal to 1": "garbage",
+}
+
+
+def revolution_to_scan(t0: float, period_s: float, cw_deg: np.ndarray, dist_mm: np.ndarray, quality: np.ndarray) -> LidarScan:
+    """One revolution in acquisition order -> LidarScan (CCW rad ascending, m, NaN, offsets [s])."""
+    swept = np.mod(cw_deg - cw_deg[0], 360.0)  # clockwise travel since the first sample [deg]
+    offsets = swept / 360.0 * period_s
+    angles = np.mod(-np.deg2rad(cw_deg), 2 * math.pi)
+    angles[angles >= 2 * math.pi] = 0.0
+    ranges = np.where((dist_mm > 0) & (quality > 0), dist_mm / 1000.0, np.nan)
+    order = np.argsort(angles, kind="stable")
+    return LidarScan(
+        stamp=t0,
+        angles=angles[order],
+        ranges=ranges[order],
+        offsets=offsets[order],
+        quality=quality[order].astype(np.uint8),
+    )
+
+
+class _Overflow(Exception):
+    pass
+
+
+class LidarInput:
+    """An RPLidar on a serial port, read by a background thread into complete LidarScans."""
+
+    def __init__(self, port: str = "/dev/ttyUSB0", *, serial_factory: Callable[..., Any] | None = None,
+                 baudrate: int = 115200, timeout_s: float = 1.0, max_buffer_nodes: int = 500,
+                 min_samples: int = 20, settle_s: float = 0.05, max_backoff_s: float = 2.0,
+                 clock: Callable[[], float] = time.monotonic, queue_size: int = 16):
+        self.port, self.baudrate, self.timeout_s = port, baudrate, timeout_s
+        self.serial_factory = serial_factory
+        self.max_buffer_bytes = max_buffer_nodes * 5
+        self.min_samples, self.settle_s, self.max_backoff_s = min_samples, settle_s, max_backoff_s
+        self.clock = clock
+        self.recoveries: Counter[str] = Counter()  # reason -> count
+        self.scans_published = 0
+        self.scans_dropped = 0  # revolutions too short, or the queue was full (oldest dropped)
+        self.info: dict | None = None
+        self._queue: deque[LidarScan] = deque(maxlen=queue_size)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lidar: Any = None
+
+    # lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Open the port, start the motor and the reader thread."""
+        from adafruit_rplidar import RPLidar, RPLidarException
+
+        factory = self.serial_factory
+
+        class _Lidar(RPLidar):
+            def connect(self) -> None:  # open through the injected factory (a pty in tests)
+                if factory is None:
+                    return super().connect()
+                self._serial_port = factory(self.port, self.baudrate, timeout=self.timeout)
+
+        try:
+            self._lidar = _Lidar(None, self.port, baudrate=self.baudrate, timeout=self.timeout_s)
+        except (RPLidarException, OSError) as exc:
+            raise BackendError(f"cannot open the lidar on {self.port}: {exc}; check the USB cable or pass another serial port") from exc
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="rplidar-reader", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread, the scan and the motor; close the port."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=self.timeout_s + 1.0)
+        if self._lidar is not None:
+            for action in (self._lidar.stop, self._lidar.stop_motor, self._lidar.disconnect):
+                try:
+                    action()
+                except Exception:  # shutting down: best effort on a sensor that may be gone
+                    pass
+            self._lidar = None
+
+    def scans(self) -> list[LidarScan]:
+        """Complete revolutions since the last call, oldest first."""
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+    @property
+    def recovery_count(self) -> int:
+        return sum(self.recoveries.values())
+
+    # the reader thread ----------------------------------------------------------------------
+    def _run(self) -> None:
+        from adafruit_rplidar import RPLidarException
+
+        failures = 0
+        while not self._stop.is_set():
+            try:
+                self._read_until_error()
+            except RPLidarException as exc:
+                self._recover(REASONS.get(str(exc), "protocol"), failures)
+            except _Overflow:
+                self._recover("buffer_overflow", failures)
+            except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
+                self._recover("serial_error", failures)
+                if self._stop.wait(min(self.max_backoff_s, 0.2 * 2**failures)):
+                    break
+            else:
+                continue
+            failures = min(failures + 1, 6)
+
+    def _read_until_error(self) -> None:
+        lidar = self._lidar
+        rev: list[tuple[float, float, int]] | None = None  # (cw deg, mm, quality) since the last start flag
+        t_start = 0.0
+        for new_scan, quality, angle, dist in lidar.iter_measurements(max_buf_meas=0):
+            if self._stop.is_set():
+                return
+            if lidar._serial_port.in_waiting > self.max_buffer_bytes:
+                raise _Overflow
+            if new_scan:
+                t = self.clock()
+                if rev is not None:
+                    self._publish(t_start, t - t_start, rev)
+                rev, t_start = [], t
+            if rev is not None:
+                rev.append((angle, dist, quality))
+
+    def _publish(self, t0: float, period_s: float, rev: list[tuple[float, float, int]]) -> None:
+        if len(rev) < self.min_samples:
+            self.scans_dropped += 1
+            return
+        a = np.array(rev, dtype=float)  # (N, 3)
+        scan = revolution_to_scan(t0, period_s, a[:, 0], a[:, 1], a[:, 2].astype(np.int64))
+        with self._lock:
+            if len(self._queue) == self._queue.maxlen:
+                self.scans_dropped += 1
+            self._queue.append(scan)
+            self.scans_published += 1
+
+    def _recover(self, reason: str, failures: int) -> None:
+        """Stop the scan, let the line go quiet, clear the input; the loop then starts again."""
+        self.recoveries[reason] += 1
+        lidar = self._lidar
+        try:
+            lidar.stop()  # STOP, then clear_input
+            self._stop.wait(self.settle_s * (1 + failures))
+            lidar._serial_port.reset_input_buffer()
+        except Exception:  # the port itself failed: the next start() reports it again
+            lidar.scanning = False
