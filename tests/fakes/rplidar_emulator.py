@@ -79,6 +79,7 @@ class RPLidarEmulator:
         self.revolutions = 0
         self._stall_until = 0.0
         self._pending_garbage = b""
+        self._flood = 0
         self._inbuf = bytearray()
         self._node = 0
         self._running = True
@@ -93,6 +94,10 @@ class RPLidarEmulator:
     def inject_garbage(self, nbytes: int = 7) -> None:
         """Put random bytes on the line between two nodes (misaligns the 5-byte framing)."""
         self._pending_garbage = self.rng.integers(0, 256, nbytes, dtype=np.uint8).tobytes()
+
+    def flood(self, n_nodes: int) -> None:
+        """Send ``n_nodes`` nodes at once, as a consumer that fell behind finds them waiting."""
+        self._flood = n_nodes
 
     def expected_range_m(self, ccw_rad: np.ndarray) -> np.ndarray:
         """Ground truth for the room at CCW sensor angles [rad] (the backend's convention) [m]."""
@@ -188,6 +193,8 @@ class RPLidarEmulator:
                 t_last = now
                 continue
             due = int((now - t_last) / period)
+            if self._flood:
+                due, self._flood = due + self._flood, 0
             if due:
                 t_last += due * period
                 data = self._nodes(due)

@@ -1,0 +1,115 @@
+"""The real backend's lidar input: the real adafruit_rplidar against a pty RPLidar emulator."""
+
+import time
+
+import numpy as np
+import pytest
+
+from spider.description import load_description
+from spider_real.lidar_input import LidarInput
+from spider_real.robot import RealRobot
+from tests.fakes.pca9685_bus import FakeI2CBus
+from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
+
+
+@pytest.fixture
+def emulator(request):
+    emu = RPLidarEmulator(rate_hz=10.0, range_max_m=2.6, **getattr(request, "param", {}))
+    yield emu
+    emu.close()
+
+
+def open_input(emu, **kw):
+    lidar = LidarInput(emu.port, serial_factory=PtySerial, timeout_s=0.25, **kw)
+    lidar.start()
+    return lidar
+
+
+def collect(lidar, seconds):
+    time.sleep(seconds)
+    return lidar.scans()
+
+
+def assert_scan_matches_room(scan, emu):
+    assert 355 <= len(scan.angles) <= 360
+    assert np.all(np.diff(scan.angles) > 0) and 0 <= scan.angles[0] and scan.angles[-1] < 2 * np.pi
+    truth = emu.expected_range_m(scan.angles)
+    hit = truth <= 2.6 - 0.01
+    np.testing.assert_allclose(scan.ranges[hit], truth[hit], atol=1e-3)  # 1/64 deg, 0.25 mm quantisation
+    assert np.all(np.isnan(scan.ranges[truth > 2.6 + 0.01]))  # no return beyond the range
+    assert np.isnan(scan.ranges).sum() > 10  # the emulated room does have far corners
+    assert 0 <= scan.offsets.min() < 0.005 and 0.08 < scan.offsets.max() < 0.12  # one 10 Hz turn
+    assert set(np.unique(scan.quality[hit])) == {47}
+
+
+def test_scans_have_ccw_angles_and_metric_ranges_of_the_emulated_room(emulator):
+    lidar = open_input(emulator)
+    scans = collect(lidar, 1.0)
+    lidar.stop()
+    assert len(scans) >= 6
+    for scan in scans:
+        assert_scan_matches_room(scan, emulator)
+    stamps = [s.stamp for s in scans]
+    assert np.all(np.diff(stamps) > 0.07)
+    assert lidar.recovery_count == 0
+    assert emulator.motor_pwm == 0 and 0xF0 in emulator.commands  # motor started, then stopped
+    assert 0x20 in emulator.commands and 0x82 not in emulator.commands  # standard scan, never express
+
+
+@pytest.mark.parametrize("emulator", [{"stale_stream": True}], indirect=True)
+def test_a_stale_stream_at_start_is_recovered_from(emulator):
+    lidar = open_input(emulator)
+    scans = collect(lidar, 1.0)
+    lidar.stop()
+    assert lidar.recoveries["stale_stream"] >= 1
+    assert len(scans) >= 5
+    for scan in scans:
+        assert_scan_matches_room(scan, emulator)
+
+
+def test_a_stall_in_mid_scan_is_recovered_and_no_half_revolution_is_published(emulator):
+    lidar = open_input(emulator)
+    collect(lidar, 0.45)
+    emulator.stall(0.6)
+    scans = collect(lidar, 1.6)
+    lidar.stop()
+    assert lidar.recoveries["stall"] >= 1
+    assert len(scans) >= 6
+    for scan in scans:
+        assert_scan_matches_room(scan, emulator)
+
+
+def test_garbage_on_the_line_causes_a_resync_not_a_crash(emulator):
+    lidar = open_input(emulator)
+    collect(lidar, 0.35)
+    emulator.inject_garbage(7)
+    collect(lidar, 0.4)
+    assert lidar.recoveries["garbage"] >= 1
+    scans = collect(lidar, 0.5)
+    lidar.stop()
+    assert len(scans) >= 3
+    for scan in scans:
+        assert_scan_matches_room(scan, emulator)
+
+
+def test_a_full_input_buffer_is_cleared_and_the_scan_restarted(emulator):
+    lidar = open_input(emulator, max_buffer_nodes=100)
+    collect(lidar, 0.35)
+    emulator.flood(600)
+    collect(lidar, 0.4)
+    assert lidar.recoveries["buffer_overflow"] >= 1
+    scans = collect(lidar, 0.5)
+    lidar.stop()
+    assert len(scans) >= 3
+    assert_scan_matches_room(scans[-1], emulator)
+
+
+def test_the_real_robot_serves_scans_from_its_serial_port(emulator):
+    robot = RealRobot(load_description(), i2c=FakeI2CBus(), lidar_port=emulator.port, serial_factory=PtySerial,
+                      lidar_timeout_s=0.25, ramp_stagger_s=0.0)
+    time.sleep(0.7)
+    scans = robot.scans()
+    robot.close()
+    assert len(scans) >= 3
+    assert_scan_matches_room(scans[-1], emulator)
+    assert robot.status()["lidar_recoveries"] == {}
