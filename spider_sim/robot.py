@@ -7,6 +7,10 @@ latched on 20 ms boundaries of sim time (10 physics steps of 2 ms). Servo power 
 actuator group (zero torque; gearbox damping and friction remain); power on holds the last target,
 the servo slewing there from wherever the horn is at no-load speed.
 
+The lidar casts inside each physics step, between ``mj_step1`` (poses computed for the current
+``data.time``) and ``mj_step2`` (integration): after a plain ``mj_step`` the site pose would lag
+the clock by one step. The split is bit-identical to ``mj_step`` for the physics.
+
 Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
 ``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``.
@@ -70,9 +74,10 @@ class SimRobot:
             if lidar is None:
                 mujoco.mj_step(m, d, n)
             else:
-                for _ in range(n):
-                    mujoco.mj_step(m, d)
+                for _ in range(n):  # cast between the two halves: poses are exact at data.time
+                    mujoco.mj_step1(m, d)
                     lidar.step(d)
+                    mujoco.mj_step2(m, d)
             self._step += n
         mujoco.mj_kinematics(m, d)  # poses and sites agree with qpos for the sim-only readers
 
