@@ -16,3 +16,11 @@ def __getattr__(name: str) -> Any:
 
         return SimRobot
     raise AttributeError(f"module 'spider_sim' has no attribute '{name}'")
+
+# Gymnasium envs (spider/Walk-v0, spider/GaitTune-v0): registered on import, MuJoCo loads on make().
+try:
+    from spider_sim.envs import register_envs
+
+    register_envs()
+except ImportError:  # gymnasium missing: the backend still works
+    pass

@@ -1,0 +1,261 @@
+"""The part both spider envs share: the twin (SimRobot), observation, reward terms, episode end, rendering.
+
+The task (what an action means) lives in the subclasses (walk.py, gait_tune.py); this class owns
+the twin (dm_control's split: the SimRobot is the robot in its arena, the env is the task). Joint
+targets take the robot's own path, ``SimRobot.command_joints``: ``spider.servo.ServoLayer``
+validates, clamps to the joint limits and quantises to PCA9685 ticks, the target latches at the
+start of the next 50 Hz PWM period, and the MJCF's ``pid`` servos limit speed (slewmax) and torque
+(forcerange). So a target sequence means the same here as on the robot.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from spider.description import RobotDescription, load_description, neutral_joints
+from spider.errors import ConfigError
+from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
+from spider_sim.robot import SimRobot
+
+DEFAULT_CAMERA_CONFIG = {"distance": 0.9, "elevation": -25.0, "azimuth": 135.0}
+RENDER_MODES = ["human", "rgb_array", "depth_array"]
+
+
+def has_display() -> bool:
+    """True when a window can be opened (render_mode "human")."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class SpiderEnv(gym.Env):
+    """Base of spider/Walk-v0 and spider/GaitTune-v0 (their docstrings are the spec)."""
+
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 100}
+    action_dim: int = 24
+
+    def __init__(
+        self,
+        description: str | Path | RobotDescription | None = None,
+        world: Any = None,
+        frame_skip: int = 5,
+        target_heading_rad: float = 0.0,
+        forward_reward_weight: float = 10.0,
+        ctrl_cost_weight: float = 0.02,
+        energy_cost_weight: float = 0.05,
+        healthy_reward: float = 0.5,
+        terminate_when_unhealthy: bool = True,
+        healthy_z_range: tuple[float, float] = (0.05, 0.30),
+        max_tilt_rad: float = 1.0,
+        reset_noise_scale: float = 0.01,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera_id: int | None = None,
+        camera_name: str | None = None,
+        default_camera_config: dict[str, Any] | None = None,
+    ):
+        if int(frame_skip) < 1:
+            raise ConfigError(f"frame_skip must be >= 1, got {frame_skip}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ConfigError(f"unknown render_mode '{render_mode}'; choose one of: {', '.join(RENDER_MODES)}")
+        if render_mode == "human" and not has_display():
+            raise ConfigError("render_mode 'human' needs a display; headless, use 'rgb_array' or 'depth_array' with MUJOCO_GL=egl")
+        desc = description if isinstance(description, RobotDescription) else load_description(description)
+        self.robot = SimRobot(world=world, description=desc, lidar=False)
+        self.desc, self.model, self.data, self.ids = desc, self.robot.model, self.robot.data, self.robot.ids
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, int(width))
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, int(height))
+        self.frame_skip = int(frame_skip)
+        self.target_heading_rad = float(target_heading_rad)
+        self.weights = RewardWeights(forward_reward_weight, ctrl_cost_weight, energy_cost_weight, healthy_reward)
+        self._terminate_when_unhealthy = bool(terminate_when_unhealthy)
+        self._healthy_z_range = (float(healthy_z_range[0]), float(healthy_z_range[1]))
+        self._max_tilt_rad = float(max_tilt_rad)
+        self._reset_noise_scale = float(reset_noise_scale)
+        self.q_neutral = neutral_joints(desc)  # (8, 3) [rad]
+        self._act = self.ids.actuator.ravel()  # (24,) servo actuator ids, [leg, joint] order
+        self._dof = self.ids.joint_dof.ravel()  # (24,)
+        if self.model.nu != 24:
+            raise ConfigError(f"the scene must have exactly the 24 servo actuators, found {self.model.nu}")
+        self._force, self._speed = self.data.actuator_force, self.data.actuator_velocity  # live views (nu,)
+        self._step_s = float(self.model.opt.timestep)
+        self._foot_of_geom = np.full(self.model.ngeom, 8)
+        self._foot_of_geom[self.ids.foot_geom] = np.arange(8)
+        self._steps = 0  # physics steps since reset
+        self._last_action = np.zeros(self.action_dim)
+        # Headless, "human" is left out of this instance's modes (GLFW would abort the process).
+        modes = RENDER_MODES if has_display() else [m for m in RENDER_MODES if m != "human"]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": int(round(1.0 / self.dt))}
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+        from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
+
+        cam = dict(DEFAULT_CAMERA_CONFIG if default_camera_config is None else default_camera_config)
+        self._track_body = camera_id is None and camera_name is None  # free camera kept on the body
+        self.mujoco_renderer = MujocoRenderer(self.model, self.data, cam, self.width, self.height, 1000, camera_id, camera_name)
+        self.observation_structure = {**BASE_STRUCTURE, "last_action": self.action_dim, **self._task_structure()}
+        n_obs = sum(self.observation_structure.values())
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
+
+    # -- what the task defines ----------------------------------------------------------------
+    def _targets(self, action: np.ndarray) -> np.ndarray:
+        """Joint targets (8, 3) [rad] for an action clipped to [-1, 1]."""
+        raise NotImplementedError
+
+    def _task_reset(self) -> np.ndarray:
+        """Reset the task's state; returns the "last action" of the first step."""
+        return np.zeros(self.action_dim)
+
+    def _task_structure(self) -> dict[str, int]:
+        return {}
+
+    def _task_observation(self) -> list[np.ndarray]:
+        return []
+
+    def _task_info(self) -> dict[str, Any]:
+        return {}
+
+    # -- physics and state --------------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """Duration of one env step [s]: 2 ms physics step * frame_skip."""
+        return self._step_s * self.frame_skip
+
+    def _simulate(self) -> float:
+        """Advance ``frame_skip`` physics steps; returns the servos' mechanical work sum |tau w| dt [J]."""
+        force, speed, robot, step_s = self._force, self._speed, self.robot, self._step_s
+        work = 0.0
+        for _ in range(self.frame_skip):
+            self._steps += 1
+            robot.sleep_until(self._steps * step_s)  # latches a pending target on a PWM period
+            work += float(np.abs(force).dot(np.abs(speed)))
+        return work * step_s
+
+    def _foot_contacts(self) -> np.ndarray:
+        """(8,) 1.0 where a foot touches anything (robot geoms collide only with the world)."""
+        out = np.zeros(9)
+        leg = self._foot_of_geom[self.data.contact.geom[: self.data.ncon].ravel()]
+        out[leg] = 1.0  # index 8 collects the non-foot geoms
+        return out[:8]
+
+    def _observation(self) -> np.ndarray:
+        d, ids, r = self.data, self.ids, self.ids.root_qpos
+        rot = d.xmat[ids.body].reshape(3, 3)
+        v = ids.root_dof
+        parts = [
+            d.qpos[r + 2 : r + 7],  # body height [m], orientation quaternion (w, x, y, z)
+            rot.T @ d.qvel[v : v + 3],  # body linear velocity in the body frame [m/s]
+            d.qvel[v + 3 : v + 6],  # body angular velocity in the body frame [rad/s]
+            d.ctrl[ids.ctrl].ravel(),  # quantised joint targets the servos hold [rad]
+            d.qpos[ids.joint_qpos].ravel(),  # joint positions [rad]
+            d.qvel[self._dof],  # joint velocities [rad/s]
+            self._foot_contacts(),  # 1 where a foot touches anything
+            self._last_action,
+        ]
+        return np.concatenate(parts + self._task_observation())
+
+    def observation_slices(self) -> dict[str, slice]:
+        """Where each ``observation_structure`` part sits in the observation vector."""
+        out, start = {}, 0
+        for name, size in self.observation_structure.items():
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
+    @property
+    def is_healthy(self) -> bool:
+        """Finite state, body height within ``healthy_z_range``, tilt at most ``max_tilt_rad``."""
+        return healthy(self.data, self.ids.body, self.ids.root_qpos, self._healthy_z_range, self._max_tilt_rad)
+
+    def _state_info(self) -> dict[str, Any]:
+        x, y, z = self.data.qpos[self.ids.root_qpos : self.ids.root_qpos + 3]
+        sx, sy, _ = self.ids.spawn
+        roll, pitch, yaw = self.robot.body_rpy()
+        return {
+            "x_position": float(x),
+            "y_position": float(y),
+            "z_position": float(z),
+            "distance_from_origin": float(np.hypot(x - sx, y - sy)),
+            "roll": float(roll),
+            "pitch": float(pitch),
+            "yaw": float(yaw),
+        }
+
+    # -- gymnasium API ------------------------------------------------------------------------
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_dim), -1.0, 1.0)
+        r = self.ids.root_qpos
+        xy_before = self.data.qpos[r : r + 2].copy()
+        clamp_before = self.robot.servo.clamp_events
+        self.robot.command_joints(self._targets(a))  # the servo layer: validate, clamp, quantise
+        work_j = self._simulate()
+        velocity = (self.data.qpos[r : r + 2] - xy_before) / self.dt  # (2,) world frame [m/s]
+        v_heading = heading_velocity(velocity, self.target_heading_rad)
+        is_healthy = self.is_healthy
+        terms = reward_terms(self.weights, v_heading, a, self._last_action, work_j / self.dt, is_healthy)
+        reward = float(sum(terms.values()))
+        self._last_action = a
+        terminated = (not is_healthy) and self._terminate_when_unhealthy
+        info = {
+            **self._state_info(),
+            "x_velocity": float(velocity[0]),
+            "y_velocity": float(velocity[1]),
+            "heading_velocity": v_heading,
+            "power_w": work_j / self.dt,
+            "work_j": work_j,
+            "clamped_joints": self.robot.servo.clamp_events - clamp_before,
+            **terms,
+            **self._task_info(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, False, info  # truncation: TimeLimit wrapper
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if options and "target_heading_rad" in options:
+            self.target_heading_rad = float(options["target_heading_rad"])
+        self.robot.reset()
+        self.robot.set_servo_power(True)
+        self._steps = 0
+        d, ids, s = self.data, self.ids, self._reset_noise_scale
+        d.qpos[ids.joint_qpos] += self.np_random.uniform(-s, s, size=(8, 3))
+        d.qvel[:] = s * self.np_random.standard_normal(self.model.nv)
+        mujoco.mj_forward(self.model, d)
+        self._last_action = np.asarray(self._task_reset(), dtype=np.float64)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), {**self._state_info(), **self._task_info()}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' (or depth_array, human) to make()")
+            return None
+        viewer = self.mujoco_renderer._get_viewer(self.render_mode)
+        viewer.make_context_current()  # another env's close() may have released the current GL context
+        if self._track_body:
+            viewer.cam.lookat[:] = self.data.xpos[self.ids.body]
+        return self.mujoco_renderer.render(self.render_mode)
+
+    def close(self):
+        if self.mujoco_renderer is not None:
+            self.mujoco_renderer.close()
+
+
+BASE_STRUCTURE = {
+    "body_height": 1,
+    "body_orientation": 4,
+    "body_linear_velocity": 3,
+    "body_angular_velocity": 3,
+    "joint_targets": 24,
+    "joint_positions": 24,
+    "joint_velocities": 24,
+    "foot_contacts": 8,
+}

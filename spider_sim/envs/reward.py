@@ -1,0 +1,50 @@
+"""Reward terms and the health check of the spider envs, as plain functions (they add up to the reward).
+
+    reward_forward = w_forward * v_heading              v_heading = (dxy / dt) . (cos h, sin h)  [m/s]
+    reward_ctrl    = -w_ctrl * sum_i (a_i - a_prev_i)^2 (action rate: jerk on the servos)
+    reward_energy  = -w_energy * P_mech                 P_mech = sum_j |tau_j * qdot_j|, step mean [W]
+    reward_survive = w_survive if healthy else 0
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+
+
+class RewardWeights(NamedTuple):
+    """Weights of the four reward terms."""
+
+    forward: float  # per m/s along the target heading
+    ctrl: float  # per unit squared action change
+    energy: float  # per W of mechanical servo power
+    survive: float  # per healthy step
+
+
+def heading_velocity(velocity_xy: np.ndarray, heading_rad: float) -> float:
+    """Body velocity (2,) [m/s] projected on the target heading (world frame) [m/s]."""
+    return float(velocity_xy[0] * np.cos(heading_rad) + velocity_xy[1] * np.sin(heading_rad))
+
+
+def reward_terms(
+    w: RewardWeights, v_heading: float, action: np.ndarray, last_action: np.ndarray, power_w: float, is_healthy: bool
+) -> dict[str, float]:
+    """The named reward terms of one step; the reward is their sum."""
+    return {
+        "reward_forward": w.forward * v_heading,
+        "reward_ctrl": -w.ctrl * float(np.sum(np.square(action - last_action))),
+        "reward_energy": -w.energy * float(power_w),
+        "reward_survive": w.survive if is_healthy else 0.0,
+    }
+
+
+def healthy(data: mujoco.MjData, body: int, root_qpos: int, z_range: tuple[float, float], max_tilt_rad: float) -> bool:
+    """True while the state is finite, the body height is in ``z_range`` [m] and its tilt <= ``max_tilt_rad``."""
+    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+        return False
+    z = data.qpos[root_qpos + 2]
+    up_z = data.xmat[body][8]  # world z component of the body's z axis = cos(tilt)
+    return bool(z_range[0] <= z <= z_range[1] and up_z >= np.cos(max_tilt_rad))
