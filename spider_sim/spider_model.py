@@ -36,6 +36,10 @@ ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # collides with the world (contype 1), 
 HIP_SERVO_SIZE_M = (0.020, 0.010, 0.020)  # DS3218 half sizes, 40 x 20 x 40 mm
 SEGMENT_RADIUS_M = {"coxa": 0.014, "femur": 0.011, "tibia": 0.007}
 POSITION_INPUT = int(mujoco.mjtCtrlInput.mjINPUT_POS)  # one ctrl per servo: the position setpoint
+# Foot contacts use sliding friction only (condim 3). The description's torsional and rolling
+# coefficients are stored on the foot geom but act only with condim 4 / 6, which cost +10% / +23%
+# per step here for a negligible effect on a point-contact rubber ball.
+FOOT_CONDIM = 3
 PITCH_AXIS = (0.0, -1.0, 0.0)  # femur/tibia: positive angle lifts the distal end
 COLORS = {"body": (0.25, 0.27, 0.3, 1), "leg": (0.85, 0.55, 0.15, 1), "foot": (0.1, 0.1, 0.1, 1), "lidar": (0.1, 0.2, 0.6, 1)}
 
@@ -76,7 +80,7 @@ def _add_leg(spec: mujoco.MjSpec, parent: mujoco.MjsBody, desc: RobotDescription
         pos, quat = [length, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     # The foot: a massless rubber ball (its mass is in tibia_mass_kg) centred at the tibia's end.
     foot = _robot_geom(body, f"foot_{leg}", mujoco.mjtGeom.mjGEOM_SPHERE, [desc.foot_radius_m], 0.0, COLORS["foot"], True, pos=[desc.tibia_m, 0, 0])
-    foot.friction = list(desc.foot_friction)
+    foot.friction, foot.condim = list(desc.foot_friction), FOOT_CONDIM
     foot.priority = 1  # the foot's friction wins over the floor's in a contact
     body.add_site(name=f"foot_{leg}", pos=[desc.tibia_m, 0, 0], size=[0.004, 0, 0])
 
