@@ -85,3 +85,12 @@ def test_robot_geoms_are_outside_the_lidar_group_and_only_feet_body_and_lidar_co
     assert colliding == {"body", "lidar"} | {f"foot_{leg}" for leg in desc.leg_names}
     # robot geoms never collide with each other (contype & conaffinity is empty both ways)
     assert not np.any(model.geom_contype[:, None] & model.geom_conaffinity[None, :])
+
+
+def test_the_lidar_site_sits_at_the_description_mount_on_top_of_the_body(desc):
+    model, ids = build_scene(desc, None)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    rot = data.xmat[ids.body].reshape(3, 3)
+    np.testing.assert_allclose((data.site_xpos[ids.lidar_site] - data.xpos[ids.body]) @ rot, desc.lidar.mount_m, atol=1e-12)
+    assert desc.lidar.mount_m[2] > desc.body_size_m[2] / 2
