@@ -1,0 +1,165 @@
+"""spider/Walk-v0 and spider/GaitTune-v0: Gymnasium invariants and behaviour measured in the twin."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before gymnasium/mujoco are imported
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import spider_sim  # noqa: F401  (registers the envs)
+
+ENV_IDS = ["spider/Walk-v0", "spider/GaitTune-v0"]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_check_env_passes_including_rendering(env_id):
+    env = gym.make(env_id, render_mode="rgb_array", width=64, height=48)
+    check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_reward_equals_the_sum_of_its_terms(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        _, reward, terminated, _, info = env.step(rng.uniform(-0.3, 0.3, env.action_space.shape).astype(np.float32))
+        terms = [info["reward_forward"], info["reward_ctrl"], info["reward_energy"], info["reward_survive"]]
+        assert reward == pytest.approx(sum(terms), abs=1e-12)
+        assert info["reward_ctrl"] <= 0 and info["reward_energy"] <= 0 and info["power_w"] >= 0
+        if terminated:
+            break
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_resets_are_deterministic_for_a_seed(env_id):
+    env = gym.make(env_id)
+    actions = np.random.default_rng(5).uniform(-0.2, 0.2, (10,) + env.action_space.shape).astype(np.float32)
+
+    def rollout(seed):
+        obs, _ = env.reset(seed=seed)
+        return np.concatenate([obs] + [env.step(a)[0] for a in actions])
+
+    first, again, other = rollout(7), rollout(7), rollout(8)
+    np.testing.assert_array_equal(first, again)
+    assert not np.allclose(first, other)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observation_layout_matches_observation_structure(env_id):
+    env = gym.make(env_id)
+    u = env.unwrapped
+    obs, info = env.reset(seed=2)
+    assert sum(u.observation_structure.values()) == obs.shape[0] == env.observation_space.shape[0]
+    action = np.random.default_rng(1).uniform(-0.5, 0.5, env.action_space.shape).astype(np.float32)
+    for _ in range(20):
+        obs, _, _, _, info = env.step(action)
+    part = {name: obs[s] for name, s in u.observation_slices().items()}
+    robot = u.robot
+    assert part["body_height"][0] == pytest.approx(info["z_position"])
+    np.testing.assert_allclose(part["body_orientation"], robot.true_pose_3d()[1], atol=1e-12)
+    np.testing.assert_array_equal(part["joint_positions"], robot.joint_positions().ravel())
+    np.testing.assert_array_equal(part["joint_velocities"], robot.joint_velocities().ravel())
+    np.testing.assert_array_equal(part["joint_targets"], robot.servo_targets().ravel())
+    np.testing.assert_array_equal(part["foot_contacts"], robot.foot_contacts().astype(float))
+    np.testing.assert_allclose(part["last_action"], action, atol=1e-7)
+    assert {"x_position", "y_position", "x_velocity", "y_velocity", "heading_velocity"} <= set(info)
+    if env_id == "spider/GaitTune-v0":
+        assert info["gait_mode"] == "walk"
+        np.testing.assert_array_equal(part["gait_stance"], u.engine.in_stance.astype(float))
+        assert part["gait_params"][0] == pytest.approx(info["cycle_time_s"])
+    env.close()
+
+
+def test_joint_targets_are_quantised_and_latch_only_at_50_hz_pwm_periods():
+    env = gym.make("spider/Walk-v0")  # frame_skip 5: one step = 10 ms = half a PWM period
+    u = env.unwrapped
+    env.reset(seed=0)
+    part = u.observation_slices()["joint_targets"]
+    bent = u.neutral_action.copy()
+    bent[1::3] += 0.2  # every femur up
+    obs1 = env.step(u.neutral_action)[0]  # t = 0: a period starts, neutral latches
+    obs2 = env.step(bent)[0]  # t = 10 ms: mid-period, nothing latches
+    obs3 = env.step(bent)[0]  # t = 20 ms: the next period latches the bent pose
+    np.testing.assert_array_equal(obs1[part], obs2[part])
+    servo = u.robot.servo
+    target = obs3[part].reshape(8, 3)
+    np.testing.assert_allclose(servo.ticks_to_joints(servo.joints_to_ticks(target)), target, atol=1e-12)  # on the tick grid
+    np.testing.assert_allclose(target, u.action_to_joints(bent), atol=servo.tick_resolution_rad().max())
+    env.close()
+
+
+def test_out_of_limit_residual_targets_are_clamped_by_the_servo_layer():
+    env = gym.make("spider/GaitTune-v0", action_mode="joints", joint_residual_range_rad=1.5)
+    u = env.unwrapped
+    env.reset(seed=0)
+    obs, _, _, _, info = env.step(np.ones(24, np.float32))  # coxa 1.5 rad: past its 50 deg limit
+    assert info["clamped_joints"] > 0
+    targets = obs[u.observation_slices()["joint_targets"]].reshape(8, 3)
+    tick = u.robot.servo.tick_resolution_rad()
+    assert np.all(targets <= u.desc.joint_upper_rad + tick) and np.all(targets >= u.desc.joint_lower_rad - tick)
+    env.close()
+
+
+def test_a_flipped_spider_terminates_without_survival_reward():
+    env = gym.make("spider/Walk-v0")
+    u = env.unwrapped
+    env.reset(seed=0)
+    r = u.ids.root_qpos
+    u.data.qpos[r + 2] = 0.2
+    u.data.qpos[r + 3 : r + 7] = [0.0, 1.0, 0.0, 0.0]  # upside down
+    _, _, terminated, truncated, info = env.step(u.neutral_action)
+    assert terminated and not truncated and info["reward_survive"] == 0.0
+    env.close()
+
+
+def test_episodes_are_truncated_by_the_time_limit():
+    env = gym.make("spider/Walk-v0", max_episode_steps=3)
+    env.reset(seed=0)
+    flags = [env.step(env.unwrapped.neutral_action)[3] for _ in range(3)]
+    assert flags == [False, False, True]
+    assert gym.spec("spider/Walk-v0").max_episode_steps == 1000
+    env.close()
+
+
+def test_zero_residual_gait_tune_episode_walks_forward():
+    env = gym.make("spider/GaitTune-v0", command_vx_mps=0.1)
+    _, info = env.reset(seed=0)
+    x0 = info["x_position"]
+    zero = np.zeros(env.action_space.shape, np.float32)
+    for _ in range(300):  # 3 s
+        _, _, terminated, _, info = env.step(zero)
+        assert not terminated
+    assert info["x_position"] - x0 > 0.18  # commanded 0.3 m in 3 s, after a 0.2 s speed-up
+    assert abs(info["y_position"]) < 0.05 and abs(info["yaw"]) < 0.1
+    env.close()
+
+
+def test_async_vector_env_with_two_workers_steps_and_resets():
+    envs = gym.make_vec("spider/Walk-v0", num_envs=2, vectorization_mode="async")
+    obs, info = envs.reset(seed=[3, 4])
+    assert obs.shape == (2, 115) and not np.allclose(obs[0], obs[1])
+    neutral = np.tile(gym.make("spider/Walk-v0").unwrapped.neutral_action, (2, 1)).astype(np.float32)
+    for _ in range(5):
+        obs, reward, terminated, truncated, info = envs.step(neutral)
+    assert obs.shape == (2, 115) and reward.shape == (2,) and not terminated.any()
+    assert np.all(np.abs(info["z_position"] - 0.11) < 0.02)
+    obs2, _ = envs.reset(seed=[3, 4])
+    np.testing.assert_array_equal(obs2, envs.reset(seed=[3, 4])[0])
+    envs.close()
+
+
+@pytest.mark.parametrize("mode,shape", [("rgb_array", (72, 96, 3)), ("depth_array", (72, 96))])
+def test_render_returns_an_image_of_the_configured_size(mode, shape):
+    env = gym.make("spider/Walk-v0", render_mode=mode, width=96, height=72)
+    env.reset(seed=0)
+    image = env.render()
+    assert image.shape == shape
+    assert image.std() > 0  # not blank: the spider and the floor are in view
+    env.close()
