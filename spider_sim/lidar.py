@@ -4,9 +4,11 @@ The head turns clockwise seen from above, as the real RPLidar does: sample ``j``
 fires at ``t0 + (k * N + j) / (N * rate)`` with the beam at CCW angle ``phase - 2 pi j / N`` in the
 sensor frame (the lidar site: x forward, y left, z up; the scan plane is the site's xy plane, so
 it tilts with the body). ``phase`` is a random fraction of one sample step, so the angles do not
-sit on whole degrees. Each call to :meth:`SweepingLidar.step` (after every ``mj_step``) casts the
-samples due since the previous call with ONE ``mujoco.mj_multiRay`` from the site's pose at that
-time, against geom group 0 only (floor and walls; the robot is in groups >= 1).
+sit on whole degrees. :meth:`SweepingLidar.step` is called once per physics step (SimRobot calls
+it between ``mj_step1`` and ``mj_step2``, where the site pose belongs to ``data.time``); it casts
+the samples due since the previous call with ONE ``mujoco.mj_multiRay`` from the site's pose then,
+against geom group 0 only (floor and walls; the robot is in groups >= 1). Cost: the call's setup
+(bounding angles of every wall geom within range) dominates, about 0.4 us per wall box here.
 
 A revolution becomes a :class:`spider.hal.LidarScan`: samples sorted by angle (CCW, ascending, in
 [0, 2 pi)), each keeping its own time offset (the cast time minus ``stamp``, the cast time of the
@@ -94,17 +96,16 @@ class SweepingLidar:
             self._k = 0
         j0 = self._k % self.n
         views = self._views.get((j0, n)) or self._make_views(j0, n)
-        dirs, vec, vec_flat, dist, geom, normal_flat = views
+        dirs, vec, vec_flat, dist, geom, normal_flat, times = views
         if data is not self._data:
             self._bind(data)
         np.matmul(dirs, self._xmat_t, out=vec)
         mujoco.mj_multiRay(self.model, data, self._xpos, vec_flat, self._groups, 1, -1, geom, dist, normal_flat, n, self._cutoff)
         self._k = k_end
-        if j0 + n < self.n:
-            self._time[j0:j0 + n] = t
-        elif j0 + n == self.n:
-            self._time[j0:] = t
-            self._finish_revolution()
+        if j0 + n <= self.n:
+            times.fill(t)
+            if j0 + n == self.n:
+                self._finish_revolution()
         else:  # the rays wrap: some close this revolution, the rest open the next one
             a, normal = self.n - j0, normal_flat.reshape(n, 3)
             self._vec[j0:], self._dist[j0:], self._normal[j0:], self._time[j0:] = vec[:a], dist[:a], normal[:a], t
@@ -125,7 +126,7 @@ class SweepingLidar:
             vec, dist, geom, normal = self._vec[s], self._dist[s], self._geom[s], self._normal[s]
         else:
             vec, dist, geom, normal = self._w_vec[:n], self._w_dist[:n], self._w_geom[:n], self._w_normal[:n]
-        views = (self._dirs[j0:j0 + n], vec, vec.reshape(-1), dist, geom, normal.reshape(-1))
+        views = (self._dirs[j0:j0 + n], vec, vec.reshape(-1), dist, geom, normal.reshape(-1), self._time[j0:j0 + n])
         self._views[(j0, n)] = views
         return views
 
