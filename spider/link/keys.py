@@ -1,0 +1,58 @@
+"""The key a station and its robot share: a file of 32 random bytes (hex), owner-only permissions.
+
+Pairing = the same key file on both ends (docs/robot.md). The first use creates the file at the
+default location (``$XDG_CONFIG_HOME/spider/link.key``, i.e. ``~/.config/spider/link.key``) with
+mode 0600 in a 0700 directory; a key file readable by others is refused, as ssh refuses keys.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import secrets
+import stat
+from pathlib import Path
+
+from spider.errors import ConfigError
+
+KEY_BYTES = 32
+
+
+def default_key_path() -> Path:
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "spider" / "link.key"
+
+
+def create_key(path: Path) -> bytes:
+    """Write a new random key to ``path`` (which must not exist) with mode 0600."""
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    key = secrets.token_bytes(KEY_BYTES)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(key.hex() + "\n")
+    return key
+
+
+def load_key(path: str | Path | None = None, *, create: bool = True) -> bytes:
+    """The link key from ``path`` (default location if None), created on first use if ``create``."""
+    p = Path(path).expanduser() if path is not None else default_key_path()
+    if not p.exists():
+        if not create:
+            raise ConfigError(f"link key file {p} does not exist; copy the robot's key there (docs/robot.md, pairing)")
+        return create_key(p)
+    mode = stat.S_IMODE(p.stat().st_mode)
+    if mode & 0o077:
+        raise ConfigError(f"link key file {p} is accessible by others (mode {mode:o}); run: chmod 600 {p}")
+    text = p.read_text().strip()
+    try:
+        key = bytes.fromhex(text)
+    except ValueError as exc:
+        raise ConfigError(f"link key file {p} must hold {KEY_BYTES} bytes as hex") from exc
+    if len(key) < 16:
+        raise ConfigError(f"link key file {p} holds {len(key)} bytes; at least 16 are needed ({KEY_BYTES} when generated)")
+    return key
+
+
+def fingerprint(key: bytes) -> str:
+    """Short fingerprint both ends print, to check they are paired without showing the key."""
+    return hashlib.sha256(b"spider-link" + key).hexdigest()[:12]

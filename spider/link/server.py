@@ -1,0 +1,206 @@
+"""The robot side of the link (``spider serve``): one loop that owns the backend.
+
+Per tick (50 Hz): wait on the socket until the tick's wall time, applying the newest valid
+setpoint the moment it arrives (latest wins: the verifier only accepts strictly newer datagrams,
+so the last one of a burst is the newest); then ``robot.sleep_until`` the tick's robot time (the
+sim steps physics to it: sim time paced by the wall clock; the real robot returns at once), the
+watchdog, scans out in chunks, status out. Only the paired station moves the robot: every datagram
+is checked (protocol.Verifier); a setpoint whose joints are NaN or beyond the joint limits by more
+than ``range_margin_rad`` is dropped too (within the margin the servo layer clamps, as in-process).
+The peer is whoever sent the last authentic datagram.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import threading
+import time
+from collections import deque
+from typing import Any, Callable
+
+import numpy as np
+
+from spider.hal import Robot
+from spider.link.protocol import MsgType, Signer, Verifier
+from spider.link.scan_chunks import scan_to_chunks
+from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
+
+
+class LinkServer:
+    """Hosts ``robot`` on a UDP socket for one paired station.
+
+    Args:
+        robot: any spider.hal.Robot (RealRobot on the Pi, SimRobot for tests and demos).
+        key: the shared link key (spider.link.keys.load_key).
+        bind: (host, port) to listen on; port 0 picks a free one (see ``address``).
+        watchdog: hold / power-down timing.
+        rate_hz, status_hz: tick rate, status message rate.
+        range_margin_rad: how far beyond the joint limits a setpoint may go before it is dropped.
+        truth: sim-only ground truth pose (x, y, yaw) reported in status for evaluation; default the
+            backend's ``true_pose`` if it has one.
+    """
+
+    def __init__(self, robot: Robot, key: bytes, bind: tuple[str, int] = ("127.0.0.1", 0), *,
+                 watchdog: WatchdogConfig | None = None, rate_hz: float = 50.0, status_hz: float = 20.0,
+                 range_margin_rad: float = 0.1, max_clock_skew_s: float = 60.0,
+                 truth: Callable[[], Any] | None = None, backend_name: str = ""):
+        self.robot, self.backend_name = robot, backend_name
+        desc = robot.description
+        self.lower, self.upper = desc.joint_lower_rad - range_margin_rad, desc.joint_upper_rad + range_margin_rad
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.signer, self.verifier = Signer(key), Verifier(key, max_clock_skew_s=max_clock_skew_s)
+        self.watchdog = Watchdog(watchdog)
+        self.rest = rest_joints(desc, self.watchdog.config.rest_body_height_m)
+        self.dt, self.status_every = 1.0 / rate_hz, max(1, round(rate_hz / status_hz))
+        self.truth = truth if truth is not None else getattr(robot, "true_pose", None)
+        self.peer: tuple[str, int] | None = None
+        self.powered = self.latched = False
+        self.last_q: np.ndarray | None = None
+        self._sit_from: np.ndarray | None = None
+        self.applied: deque[tuple[int, float, float]] = deque(maxlen=100_000)  # (seq, sender stamp, applied at)
+        self.commands_applied = self.ignored_latched = self.scans_sent = self.overruns = self.send_errors = 0
+        self.last_heartbeat: float | None = None
+        self._scan_id = 0
+        self._stop = threading.Event()
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    # the loop ----------------------------------------------------------------------------
+    def serve(self, duration_s: float | None = None) -> None:
+        """Run until ``stop()`` or ``duration_s`` of wall time. Does not close the robot."""
+        robot, dt = self.robot, self.dt
+        end = math.inf if duration_s is None else time.monotonic() + duration_s
+        wall_next, robot_next, k = time.monotonic() + dt, robot.now() + dt, 0
+        while not self._stop.is_set() and time.monotonic() < end:
+            self._receive_until(wall_next)
+            robot.sleep_until(robot_next)
+            k += 1
+            now = time.monotonic()
+            if now - wall_next > 2 * dt:  # the tick's work ran long (slow physics, busy CPU)
+                self.overruns += 1
+                wall_next, robot_next = now, robot.now()
+            wall_next, robot_next = wall_next + dt, robot_next + dt
+            self._watchdog_tick(now)
+            for scan in robot.scans():
+                self._scan_id = (self._scan_id + 1) & 0xFFFFFFFF
+                for chunk in scan_to_chunks(scan, self._scan_id):
+                    self._send(MsgType.SCAN, chunk)
+                self.scans_sent += 1
+            if k % self.status_every == 0:
+                self._send(MsgType.STATUS, self.status())
+
+    def _receive_until(self, deadline: float) -> None:
+        while True:
+            ready, _, _ = select.select([self.sock], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                return
+            newest = None
+            while True:
+                try:
+                    data, addr = self.sock.recvfrom(65536)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # e.g. ICMP port unreachable from an old peer
+                    continue
+                newest = self._handle(data, addr) or newest
+            if newest is not None:
+                self._apply(*newest)
+
+    def _handle(self, data: bytes, addr: tuple[str, int]) -> tuple | None:
+        msg = self.verifier.accept(data)
+        if msg is None:
+            return None
+        self.peer = addr
+        if msg.type == MsgType.HEARTBEAT:
+            self.last_heartbeat = time.monotonic()
+            return None
+        if msg.type != MsgType.SETPOINT:
+            self.verifier.drop("bad_type")
+            return None
+        p, q = msg.body.get("p"), msg.body.get("q")
+        if not isinstance(p, bool) or not (q is None or (isinstance(q, bytes) and len(q) == 8 * 24)):
+            self.verifier.drop("bad_body")
+            return None
+        if q is not None:
+            q = np.frombuffer(q, "<f8").reshape(8, 3).copy()
+            if not np.all(np.isfinite(q)):
+                self.verifier.drop("nan")
+                return None
+            if np.any((q < self.lower) | (q > self.upper)):
+                self.verifier.drop("out_of_range")
+                return None
+        return msg.seq, msg.stamp, p, q
+
+    def _apply(self, seq: int, stamp: float, power: bool, q: np.ndarray | None) -> None:
+        now = time.monotonic()
+        if self.latched:  # after a watchdog power-down: only "power off" re-arms
+            if power:
+                self.ignored_latched += 1
+                return
+            self.latched = False
+            self.watchdog.rearm(now)
+        if q is not None:
+            self.robot.command_joints(q)
+            self.last_q = q
+        if power != self.powered:
+            self.robot.set_servo_power(power)
+            self.powered = power
+        self.watchdog.command(now, self.powered)
+        self.commands_applied += 1
+        self.applied.append((seq, stamp, time.monotonic()))
+
+    def _watchdog_tick(self, now: float) -> None:
+        before = self.watchdog.state
+        if before not in ("ok", "hold", "sitting"):
+            return
+        state = self.watchdog.update(now)
+        if state == "sitting":
+            if before != "sitting":
+                self.latched = True
+                self._sit_from = self.last_q if self.last_q is not None else self.rest
+            f = self.watchdog.sit_fraction(now)
+            self.robot.command_joints(self._sit_from + f * (self.rest - self._sit_from))
+        if state == "off":
+            self.latched = True
+            self.robot.set_servo_power(False)
+            self.powered = False
+
+    # out ---------------------------------------------------------------------------------
+    def _send(self, kind: MsgType, body: dict) -> None:
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(self.signer.pack(kind, body), self.peer)
+        except OSError:
+            self.send_errors += 1
+
+    def status(self) -> dict:
+        """What the station sees of the robot (also the robot's heartbeat)."""
+        body = {
+            "t": float(self.robot.now()), "backend": self.backend_name, "power": self.powered,
+            "latched": self.latched, "wd": self.watchdog.state, "trips": dict(self.watchdog.trips),
+            "rx": dict(self.verifier.counters), "applied": self.commands_applied, "ignored_latched": self.ignored_latched,
+            "cmd_seq": self.applied[-1][0] if self.applied else 0, "scans": self.scans_sent,
+            "overruns": self.overruns, "send_errors": self.send_errors,
+        }
+        extra = getattr(self.robot, "status", None)
+        if callable(extra):
+            s = extra()
+            body["lidar_recoveries"] = s.get("lidar_recoveries", {})
+            body["clamp_events"] = s.get("clamp_events", 0)
+        if self.truth is not None:
+            body["truth"] = [float(v) for v in self.truth()]  # sim only: for evaluation, never for control
+        return body
