@@ -1,0 +1,99 @@
+"""Benchmark the spider envs against Gymnasium's Ant-v5 in the same run; prints one JSON object.
+
+    .venv/bin/python scripts/bench_env.py [--steps 3000]
+
+Keys: ``env_steps_per_s`` (spider/Walk-v0, one env, frame_skip 5 = 10 ms of sim per step, random
+actions, resets on episode end, through gymnasium.make's wrappers), ``vec_env_steps_per_s`` (total
+of an async vector env with 2 workers), ``gait_tune_steps_per_s`` (spider/GaitTune-v0 zero
+residuals: the gait engine's cost included), ``ant_v5_steps_per_s`` (Ant-v5 the same way),
+``walk_vs_ant`` (ratio), and the machine (cores, load average at the start: the numbers are
+noisy by 15-50% on a shared 2-core machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym
+import numpy as np
+
+import spider_sim  # noqa: F401  (registers the spider envs)
+
+
+def single_env_rate(env_id: str, steps: int, zero_action: bool = False, **kwargs) -> float:
+    """Env steps per wall second of one env (random or zero actions, reset at episode end)."""
+    env = gym.make(env_id, **kwargs)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, env.action_space.dtype)
+    actions = [zero if zero_action else env.action_space.sample() for _ in range(steps)]
+    for a in actions[:50]:  # warm up
+        env.step(a)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def vec_env_rate(env_id: str, steps: int, num_envs: int = 2) -> float:
+    """Total env steps per wall second of an async vector env (autoreset)."""
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="async")
+    envs.action_space.seed(0)
+    envs.reset(seed=0)
+    for _ in range(20):
+        envs.step(envs.action_space.sample())
+    n = steps // num_envs
+    actions = [envs.action_space.sample() for _ in range(n)]
+    start = time.perf_counter()
+    for a in actions:
+        envs.step(a)
+    rate = n * num_envs / (time.perf_counter() - start)
+    envs.close()
+    return rate
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000, help="env steps per measurement")
+    args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
+    print(f"load average {load:.2f}; measuring Ant-v5 ...", file=sys.stderr)
+    ant = single_env_rate("Ant-v5", args.steps)
+    print("spider/Walk-v0 ...", file=sys.stderr)
+    walk = single_env_rate("spider/Walk-v0", args.steps)
+    walk_fs10 = single_env_rate("spider/Walk-v0", args.steps // 2, frame_skip=10)
+    print("spider/GaitTune-v0 ...", file=sys.stderr)
+    tune = single_env_rate("spider/GaitTune-v0", args.steps, zero_action=True)
+    print("async vector env, 2 workers ...", file=sys.stderr)
+    vec = vec_env_rate("spider/Walk-v0", 2 * args.steps)
+    result = {
+        "env_steps_per_s": round(walk, 1),
+        "vec_env_steps_per_s": round(vec, 1),
+        "vec_env_workers": 2,
+        "vec_speedup": round(vec / walk, 2),
+        "ant_v5_steps_per_s": round(ant, 1),
+        "walk_vs_ant": round(walk / ant, 2),
+        "env_steps_per_s_frame_skip_10": round(walk_fs10, 1),
+        "gait_tune_steps_per_s": round(tune, 1),
+        "frame_skip": 5,
+        "sim_s_per_step": 0.01,
+        "steps": args.steps,
+        "cpu_count": os.cpu_count(),
+        "load_average_1min_at_start": round(load, 2),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
