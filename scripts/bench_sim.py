@@ -6,9 +6,10 @@ Prints ONE JSON object on stdout (progress on stderr):
   lidar_rtf     the same with the lidar sweeping (one mj_multiRay per 2 ms physics step)
   steps_per_s   physics steps per wall second, lidar off (and lidar_steps_per_s with it)
   lidar_us_per_step  what the lidar adds to one physics step [us]
-plus the machine (cpu model, cores, load average). The process is pinned to one core; each
-figure is the best of ``--repeats`` runs (the machine is shared: the best run is the least
-disturbed one) and the median is reported beside it.
+  *_cpu         the same per CPU second of this process (robust when the machine is shared)
+plus the machine (cpu model, cores, load average). Sim and lidar are single-threaded (one core;
+``--pin`` also pins the process to one core). Each figure is the best of ``--repeats`` runs (on a
+shared machine the best run is the least disturbed one); the medians are reported beside them.
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ def pin_to_one_core() -> int | None:
     return core
 
 
-def measure_rtf(world: str, lidar: bool, sim_seconds: float, settle_s: float = 0.5) -> tuple[float, float]:
-    """Sim seconds per wall second of a standing spider (after ``settle_s`` of sim to stand up), and the timestep [s]."""
+def measure_rtf(world: str, lidar: bool, sim_seconds: float, settle_s: float = 0.5) -> tuple[float, float, float]:
+    """Sim seconds per wall second and per CPU second of a standing spider, and the timestep [s]."""
     from spider.description import neutral_joints
     from spider_sim.robot import SimRobot
 
@@ -54,16 +55,16 @@ def measure_rtf(world: str, lidar: bool, sim_seconds: float, settle_s: float = 0
     robot.command_joints(neutral_joints(robot.description))
     robot.sleep_until(settle_s)
     robot.scans()
-    t0_sim, t0_wall = robot.now(), time.perf_counter()
+    t0_sim, t0_wall, t0_cpu = robot.now(), time.perf_counter(), time.process_time()
     t, scans = t0_sim, 0
     while t < t0_sim + sim_seconds - 1e-9:  # a 50 Hz loop that holds the pose, as a standing robot's would
         t = round(t + 0.02, 9)
         robot.sleep_until(t)
         scans += len(robot.scans())
-    wall = time.perf_counter() - t0_wall
+    wall, cpu = time.perf_counter() - t0_wall, time.process_time() - t0_cpu
     if lidar and scans < sim_seconds * robot.description.lidar.rate_hz * 0.9:
         raise RuntimeError(f"lidar produced only {scans} scans in {sim_seconds} s")
-    return (robot.now() - t0_sim) / wall, robot.dt
+    return (robot.now() - t0_sim) / wall, (robot.now() - t0_sim) / cpu, robot.dt
 
 
 def main() -> int:
@@ -71,17 +72,19 @@ def main() -> int:
     parser.add_argument("--world", default="office", help="built-in world or map YAML (default: office)")
     parser.add_argument("--sim-seconds", type=float, default=10.0, help="sim time per run [s]")
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration; the best one counts")
+    parser.add_argument("--pin", action="store_true", help="pin the process to one core")
     args = parser.parse_args()
 
     import mujoco
 
-    core = pin_to_one_core()
-    runs: dict[str, list[float]] = {"physics": [], "lidar": []}
+    core = pin_to_one_core() if args.pin else None
+    runs: dict[str, list[float]] = {"physics": [], "lidar": [], "physics_cpu": [], "lidar_cpu": []}
     for rep in range(args.repeats):
         for kind in ("physics", "lidar"):
-            rtf, dt = measure_rtf(args.world, kind == "lidar", args.sim_seconds)
+            rtf, rtf_cpu, dt = measure_rtf(args.world, kind == "lidar", args.sim_seconds)
             runs[kind].append(rtf)
-            print(f"run {rep + 1}/{args.repeats} {kind}: rtf {rtf:.1f}", file=sys.stderr)
+            runs[kind + "_cpu"].append(rtf_cpu)
+            print(f"run {rep + 1}/{args.repeats} {kind}: rtf {rtf:.1f} (per cpu s {rtf_cpu:.1f})", file=sys.stderr)
     best = {k: max(v) for k, v in runs.items()}
     result = {
         "physics_rtf": round(best["physics"], 2),
@@ -89,6 +92,9 @@ def main() -> int:
         "steps_per_s": round(best["physics"] / dt),
         "lidar_steps_per_s": round(best["lidar"] / dt),
         "lidar_us_per_step": round((1 / best["lidar"] - 1 / best["physics"]) * dt * 1e6, 1),
+        "physics_rtf_cpu": round(best["physics_cpu"], 2),
+        "lidar_rtf_cpu": round(best["lidar_cpu"], 2),
+        "lidar_us_per_step_cpu": round((1 / best["lidar_cpu"] - 1 / best["physics_cpu"]) * dt * 1e6, 1),
         "physics_rtf_median": round(statistics.median(runs["physics"]), 2),
         "lidar_rtf_median": round(statistics.median(runs["lidar"]), 2),
         "world": args.world,

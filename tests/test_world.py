@@ -197,3 +197,18 @@ def test_a_missing_pgm_names_the_image(tmp_path: Path) -> None:
     path.with_suffix(".pgm").unlink()
     with pytest.raises(ConfigError, match="image 'lonely.pgm' not found"):
         load_world(path)
+
+
+def test_the_built_in_worlds_are_what_scripts_make_worlds_generates(tmp_path: Path) -> None:
+    import importlib.util
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "make_worlds.py"
+    spec = importlib.util.spec_from_file_location("make_worlds", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    module.main(tmp_path)
+    assert sorted(module.WORLDS) == builtin_worlds() == ["loop", "office", "room"]
+    for name in builtin_worlds():
+        fresh, stored = load_world(tmp_path / f"{name}.yaml"), load_world(name)
+        assert np.array_equal(fresh.grid.data, stored.grid.data), f"{name}: run scripts/make_worlds.py"
+        assert fresh.spawn == stored.spawn and fresh.grid.origin == stored.grid.origin
