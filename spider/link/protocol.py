@@ -10,7 +10,8 @@ the Unix epoch] must move forward per sender link id, as in MAVLink 2 message si
 signature is HMAC-SHA256(key, everything before it) truncated to 8 bytes (MAVLink: 6 bytes of
 SHA-256(key + message)). A receiver accepts a link id's first datagram only if its sign time is
 within ``max_clock_skew_s`` of its own wall clock (so old captures cannot be replayed after a
-restart), then only strictly newer ones. Duplicated, reordered and replayed datagrams are thus
+restart), then only strictly newer ones (one window per link id and message type, so a reordered
+setpoint is not shadowed by a newer heartbeat). Duplicated, reordered and replayed datagrams are thus
 dropped alike: "duplicate" when the sequence number was seen recently, else "stale".
 Drop reasons: oversized, malformed, wrong_version, unsigned, bad_signature, clock_skew, stale,
 duplicate, bad_type (and the body checks of the server/station: bad_body, nan, out_of_range).
@@ -92,8 +93,8 @@ class Verifier:
         self.max_skew_us = int(max_clock_skew_s * 1e6)
         self._clock = wall_clock
         self.counters: Counter[str] = Counter()  # "accepted" and one entry per drop reason
-        self._last_us: dict[int, int] = {}
-        self._recent: dict[int, deque[int]] = {}
+        self._last_us: dict[tuple[int, int], int] = {}
+        self._recent: dict[tuple[int, int], deque[int]] = {}
 
     def drop(self, reason: str) -> None:
         self.counters[reason] += 1
@@ -125,14 +126,15 @@ class Verifier:
         signed, signature = data[:-SIGNATURE_BYTES], data[-SIGNATURE_BYTES:]
         if not hmac.compare_digest(sign(self.key, signed), signature):
             return "bad_signature", None
-        last = self._last_us.get(link_id)
+        stream = (link_id, kind)  # one replay window per sender and message type
+        last = self._last_us.get(stream)
         if last is None:
             if abs(sign_us - int(self._clock() * 1e6)) > self.max_skew_us:
                 return "clock_skew", None
         elif sign_us <= last:
-            return ("duplicate" if seq in self._recent[link_id] else "stale"), None
-        self._last_us[link_id] = sign_us  # authentic and fresh: the replay window moves forward
-        self._recent.setdefault(link_id, deque(maxlen=64)).append(seq)
+            return ("duplicate" if seq in self._recent[stream] else "stale"), None
+        self._last_us[stream] = sign_us  # authentic and fresh: the replay window moves forward
+        self._recent.setdefault(stream, deque(maxlen=64)).append(seq)
         try:
             body = msgpack.unpackb(signed[HEADER.size :], raw=False, strict_map_key=True)
         except Exception:  # msgpack raises several types (ExtraData, FormatError, ValueError, ...)
