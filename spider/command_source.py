@@ -84,6 +84,7 @@ class KeyboardSource:
         self.state = state or TeleopState()
         self.echo = echo  # callable(str) for what a key did, or None
         self._power = self.state.power
+        self.status = "keys: i , j l k  q z  p P  r R  Ctrl-C"  # what the last key did
 
     @property
     def mapping(self) -> bool:
@@ -95,9 +96,9 @@ class KeyboardSource:
 
     def command(self, t: float) -> Command:
         for key in self.keys.poll(t):
-            what = self.state.press(key)
+            self.status = self.state.press(key)
             if self.echo is not None:
-                self.echo(what)
+                self.echo(self.status)
         if self.state.power != self._power or not self.state.power:  # a power switch, or limp
             self._power = self.state.power
             return ServoPower(self.state.power)

@@ -35,7 +35,10 @@ class NullViewer:
     def scan(self, t: float, points_xy: np.ndarray) -> None:
         pass
 
-    def slam(self, t: float, grid: Any, slam_xy: np.ndarray, truth_xy: np.ndarray | None, debug: dict) -> None:
+    def slam(self, t: float, runner: Any, truth_poses: list | None) -> None:
+        pass
+
+    def final(self, t: float, grid: Any, slam_poses: np.ndarray, truth_poses: np.ndarray | None) -> None:
         pass
 
     def close(self) -> None:
@@ -59,7 +62,8 @@ class RerunViewer:
     """Logs the run to Rerun: ``rrd_path`` records to a file, ``spawn`` opens the viewer."""
 
     def __init__(self, description: RobotDescription, rrd_path: str | Path | None = None, spawn: bool = False,
-                 app_id: str = "spider", body_hz: float = 10.0, plot_flush_s: float = 1.0, truth_grid: Any = None) -> None:
+                 app_id: str = "spider", body_hz: float = 10.0, plot_flush_s: float = 1.0, truth_grid: Any = None,
+                 slam_period_s: float = 1.0, map_period_s: float = 3.0, map_resolution_m: float = 0.05) -> None:
         import rerun as rr
 
         self.rr = rr
@@ -72,6 +76,9 @@ class RerunViewer:
         self._body_period = 1.0 / body_hz
         self._next_body = 0.0
         self._plot_flush_s = plot_flush_s
+        self._slam_period, self._map_period, self._map_resolution = slam_period_s, map_period_s, map_resolution_m
+        self._next_slam = self._next_map = 0.0
+        self._last_grid = None
         self._plot_t: list[float] = []
         self._plot_phase: list[np.ndarray] = []
         self._plot_q: list[np.ndarray] = []
@@ -123,20 +130,43 @@ class RerunViewer:
         z = np.full((len(points_xy), 1), float(self.desc.lidar.mount_m[2]))
         rr.log("world/spider/lidar", rr.Points3D(np.hstack([points_xy, z]), radii=0.01, colors=[(230, 40, 40)]))
 
-    def slam(self, t: float, grid: Any, slam_xy: np.ndarray, truth_xy: np.ndarray | None, debug: dict) -> None:
-        """Map (slam.map_io.GridMap or None), trajectories (K, 2) [m], the engine's debug images."""
+    def slam(self, t: float, runner: Any, truth_poses: list | None) -> None:
+        """After a scan: trajectories, debug images (every ``slam_period_s``) and the map (every ``map_period_s``)."""
+        if t + 1e-9 < self._next_slam:
+            return
+        self._next_slam = t + self._slam_period
+        if t + 1e-9 >= self._next_map:
+            self._next_map = t + self._map_period
+            runner.request_map(self._map_resolution)
+        rr = self.rr
+        rr.set_time("robot_time", duration=t)
+        grid = runner.latest_map
+        if grid is not None and grid is not self._last_grid:
+            self._last_grid = grid
+            self._log_grid("world/map", grid)
+        results = list(runner.results)
+        if len(results) > 1:
+            slam_xy = np.array([r.pose[:2] for r in results])
+            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_xy)], radii=0.01, colors=[(40, 120, 230)]))
+        if truth_poses is not None and len(truth_poses) > 1:
+            truth_xy = np.array(truth_poses[::5])[:, :2]
+            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_xy)], radii=0.01, colors=[(40, 180, 60)]))
+        debug = runner.debug() or {}
+        for key in ("correlation_grid", "score_grid"):
+            image = debug.get(key)
+            if image is not None and np.size(image) > 0:
+                rr.log(f"slam/{key}", rr.Image(_to_u8(image)))
+
+    def final(self, t: float, grid: Any, slam_poses: np.ndarray, truth_poses: np.ndarray | None) -> None:
+        """After the final optimisation: the map and the optimised trajectory."""
         rr = self.rr
         rr.set_time("robot_time", duration=t)
         if grid is not None:
             self._log_grid("world/map", grid)
-        if len(slam_xy) > 1:
-            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_xy)], radii=0.01, colors=[(40, 120, 230)]))
-        if truth_xy is not None and len(truth_xy) > 1:
-            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_xy)], radii=0.01, colors=[(40, 180, 60)]))
-        for key in ("correlation_grid", "score_grid"):
-            image = debug.get(key) if debug else None
-            if image is not None and np.size(image) > 0:
-                rr.log(f"slam/{key}", rr.Image(_to_u8(image)))
+        if len(slam_poses) > 1:
+            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_poses[:, :2])], radii=0.01, colors=[(40, 120, 230)]))
+        if truth_poses is not None and len(truth_poses) > 1:
+            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_poses[:, :2])], radii=0.01, colors=[(40, 180, 60)]))
 
     def _log_grid(self, path: str, grid: Any, static: bool = False, opacity: float = 1.0) -> None:
         rr = self.rr
