@@ -36,9 +36,10 @@ class Plan:
         self.wall = np.zeros((rows, cols), dtype=bool)  # row 0 = lowest y
 
     def _cells(self, x0: float, y0: float, x1: float, y1: float) -> tuple[slice, slice]:
-        c0, c1 = (round((min(x0, x1) + MARGIN_M) / RES_M), round((max(x0, x1) + MARGIN_M) / RES_M))
-        r0, r1 = (round((min(y0, y1) + MARGIN_M) / RES_M), round((max(y0, y1) + MARGIN_M) / RES_M))
-        return slice(r0, r1), slice(c0, c1)
+        def cell(v: float) -> int:  # half a cell rounds up, always (round() would round half to even)
+            return math.floor((v + MARGIN_M) / RES_M + 0.5 + 1e-6)
+
+        return slice(cell(min(y0, y1)), cell(max(y0, y1))), slice(cell(min(x0, x1)), cell(max(x0, x1)))
 
     def box(self, x0: float, y0: float, x1: float, y1: float) -> None:
         """Fill the rectangle [x0, x1] x [y0, y1] [m] with wall."""
@@ -109,9 +110,9 @@ def office() -> tuple[Plan, tuple[float, float, float]]:
     south_y, north_y = 4.25, 5.75  # corridor walls
     p.hwall(south_y, 0, 16), p.hwall(north_y, 0, 16)
     for x in (4.0, 8.0, 12.0):
-        p.vwall(x, north_y, 10.0)
+        p.vwall(x, north_y, 10.0 - WALL_M)
     for x in (5.5, 10.5):
-        p.vwall(x, 0.0, south_y)
+        p.vwall(x, WALL_M, south_y)
     for x in (1.2, 5.6, 8.8, 13.4):  # north doorways
         p.clear(x, north_y - 0.2, x + 0.9, north_y + 0.2)
     for x in (2.0, 7.0, 13.0):  # south doorways
