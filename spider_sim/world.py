@@ -18,7 +18,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import yaml
 from scipy import ndimage
 
 from slam.map_io import GridMap, MapFormatError, read_map, read_map_yaml
@@ -43,11 +42,14 @@ def builtin_worlds() -> list[str]:
 
 def _resolve(name_or_path: str | Path) -> Path:
     text = str(name_or_path)
+    names = ", ".join(builtin_worlds())
     if text.endswith((".yaml", ".yml")) or "/" in text or Path(text).is_file():
+        if not Path(text).is_file():
+            raise ConfigError(f"world map not found: {text} (built-in worlds: {names})")
         return Path(text)
     path = WORLDS_DIR / f"{text}.yaml"
     if not path.is_file():
-        raise ConfigError(f"unknown world '{text}'; built-in worlds: {', '.join(builtin_worlds())} (or a path to a map YAML)")
+        raise ConfigError(f"unknown world '{text}'; built-in worlds: {names} (or a path to a map YAML)")
     return path
 
 
@@ -86,8 +88,6 @@ def load_world(name_or_path: str | Path) -> World:
         grid = read_map(path)
     except MapFormatError as exc:
         raise ConfigError(f"cannot load world: {exc}") from exc
-    except yaml.YAMLError as exc:  # pragma: no cover - read_map_yaml wraps these already
-        raise ConfigError(f"cannot load world {path}: {exc}") from exc
     return World(name=path.stem, yaml_path=path, grid=grid, spawn=_parse_spawn(meta, grid, path))
 
 

@@ -170,9 +170,11 @@ def test_a_path_to_a_map_yaml_works_like_a_built_in_name(tmp_path: Path) -> None
     assert world.name == "flat" and grid.data[row, col] == 0
 
 
-def test_an_unknown_world_name_lists_the_built_in_worlds() -> None:
+def test_an_unknown_world_name_or_a_missing_file_lists_the_built_in_worlds(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown world 'ofice'; built-in worlds: loop, office, room"):
         load_world("ofice")
+    with pytest.raises(ConfigError, match="world map not found: .*nowhere.yaml \\(built-in worlds: loop, office, room\\)"):
+        load_world(tmp_path / "nowhere.yaml")
 
 
 def test_a_malformed_yaml_names_the_file_and_the_problem(tmp_path: Path) -> None:
