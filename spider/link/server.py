@@ -142,16 +142,16 @@ class LinkServer:
             if np.any((q < self.lower) | (q > self.upper)):
                 self.verifier.drop("out_of_range")
                 return None
+        if self.latched and not p:  # re-arm even when a newer setpoint of the same burst wins
+            self.latched = False
+            self.watchdog.rearm(time.monotonic())
         return msg.seq, msg.stamp, p, q
 
     def _apply(self, seq: int, stamp: float, power: bool, q: np.ndarray | None) -> None:
         now = time.monotonic()
-        if self.latched:  # after a watchdog power-down: only "power off" re-arms
-            if power:
-                self.ignored_latched += 1
-                return
-            self.latched = False
-            self.watchdog.rearm(now)
+        if self.latched:  # after a watchdog power-down: only "power off" re-arms (see _handle)
+            self.ignored_latched += 1
+            return
         if q is not None:
             self.robot.command_joints(q)
             self.last_q = q
@@ -174,6 +174,8 @@ class LinkServer:
             f = self.watchdog.sit_fraction(now)
             self.robot.command_joints(self._sit_from + f * (self.rest - self._sit_from))
         if state == "off":
+            if before == "sitting":
+                self.robot.command_joints(self.rest)  # the sit-down ends exactly at the rest pose
             self.latched = True
             self.robot.set_servo_power(False)
             self.powered = False

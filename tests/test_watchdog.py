@@ -1,0 +1,124 @@
+"""The robot-side watchdog over the link: hold at 0.5 s, staged power-down at 2 s, latched until re-armed.
+
+Measured on the wall clock at the PCA9685 registers (fake I2C bus, real driver) with tolerance.
+"""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from spider.description import load_description, neutral_joints
+from spider.link.server import LinkServer
+from spider.link.station import StationRobot
+from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
+from spider.servo import ServoLayer
+from spider_real.robot import RealRobot
+from tests.fakes.pca9685_bus import FakeI2CBus
+
+KEY = bytes(range(50, 82))
+DESC = load_description()
+TOL_S = 0.12
+
+
+def serve(config):
+    bus = FakeI2CBus()
+    robot = RealRobot(DESC, i2c=bus, lidar_port=None, ramp_stagger_s=0.0, hold_before_off_s=0.0)
+    server = LinkServer(robot, KEY, watchdog=config)
+    thread = threading.Thread(target=server.serve, daemon=True)
+    thread.start()
+    station = StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=KEY)
+    return bus, robot, server, thread, station
+
+
+def stop(server, thread, station, robot):
+    station.close()
+    server.stop()
+    thread.join(timeout=2)
+    server.close()
+    robot.close()
+
+
+def walk_then_go_silent(station, seconds=0.4):
+    station.set_servo_power(True)
+    q = neutral_joints(DESC)
+    for i in range(int(seconds * 50)):
+        q2 = q.copy()
+        q2[:, 1] += 0.1 * np.sin(0.3 * i)
+        station.command_joints(q2)
+        time.sleep(0.02)
+
+
+def test_no_command_for_half_a_second_holds_and_for_two_seconds_powers_down():
+    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.5, power_down_after_s=2.0, sit_down_s=0.0))
+    try:
+        walk_then_go_silent(station)
+        time.sleep(2.4)
+        t_last = server.applied[-1][2]
+        events = dict((s, t) for t, s in server.watchdog.events)
+        assert abs(events["hold"] - t_last - 0.5) < TOL_S
+        assert abs(events["off"] - t_last - 2.0) < TOL_S
+        writes = bus.led_writes(since=t_last + 1e-6)
+        assert len(writes) == 32 and all(w.data[3] & 0x10 for w in writes)  # only the full-off writes
+        assert abs(writes[0].t - t_last - 2.0) < TOL_S  # nothing changed during the hold
+        assert all(p is None for p in bus.pulses().values())
+        status = station.status()
+        assert status["power"] is False and status["latched"] and status["trips"] == {"hold": 1, "power_down": 1}
+    finally:
+        stop(server, thread, station, robot)
+
+
+def test_commands_resume_from_hold_but_a_power_down_is_latched_until_rearmed():
+    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.3, power_down_after_s=0.8, sit_down_s=0.0))
+    try:
+        walk_then_go_silent(station, 0.2)
+        time.sleep(0.5)
+        assert server.watchdog.state == "hold"
+        station.command_joints(neutral_joints(DESC))
+        time.sleep(0.1)
+        assert server.watchdog.state == "ok" and server.powered
+        time.sleep(1.0)
+        assert server.watchdog.state == "off" and not server.powered
+        n = len(bus.led_writes())
+        station.set_servo_power(True)  # still asking for power: ignored while latched
+        station.command_joints(neutral_joints(DESC))
+        time.sleep(0.1)
+        assert len(bus.led_writes()) == n and server.ignored_latched >= 1
+        station.set_servo_power(False)  # re-arm
+        station.set_servo_power(True)
+        station.command_joints(neutral_joints(DESC))
+        time.sleep(0.1)
+        assert server.powered and sum(p is not None for p in bus.pulses().values()) == 24
+    finally:
+        stop(server, thread, station, robot)
+
+
+def test_the_power_down_is_staged_sitting_the_body_down_before_switching_off():
+    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.5, power_down_after_s=1.0, sit_down_s=0.4))
+    try:
+        walk_then_go_silent(station, 0.2)
+        time.sleep(1.7)
+        t_last = server.applied[-1][2]
+        events = dict((s, t) for t, s in server.watchdog.events)
+        assert abs(events["sitting"] - t_last - 1.0) < TOL_S and abs(events["off"] - t_last - 1.4) < TOL_S
+        moving = [w for w in bus.led_writes(since=t_last + 1e-6) if not w.data[3] & 0x10]
+        assert len(moving) > 24 and all(events["sitting"] - 0.03 <= w.t <= events["off"] + 0.03 for w in moving)
+        rest_ticks = ServoLayer(DESC).joints_to_ticks(rest_joints(DESC, server.watchdog.config.rest_body_height_m))
+        np.testing.assert_array_equal(robot.layer.last_ticks, rest_ticks)  # the last pose before power-off
+        assert all(p is None for p in bus.pulses().values())
+    finally:
+        stop(server, thread, station, robot)
+
+
+def test_watchdog_state_machine_on_a_given_clock():
+    wd = Watchdog(WatchdogConfig(hold_after_s=0.5, power_down_after_s=2.0, sit_down_s=1.0))
+    wd.command(10.0, powered=True)
+    assert [wd.update(t) for t in (10.4, 10.5, 11.9, 12.0, 12.5, 13.0)] == ["ok", "hold", "hold", "sitting", "sitting", "off"]
+    assert wd.sit_fraction(12.5) == pytest.approx(0.5)
+    assert dict(wd.trips) == {"hold": 1, "power_down": 1}
+
+
+def test_watchdog_timing_is_validated():
+    with pytest.raises(ValueError, match="hold_after_s"):
+        WatchdogConfig(hold_after_s=3.0, power_down_after_s=2.0)
