@@ -99,7 +99,7 @@ class SweepingLidar:
         dirs, vec, vec_flat, dist, geom, normal_flat, times = views
         if data is not self._data:
             self._bind(data)
-        np.matmul(dirs, self._xmat_t, out=vec)
+        np.dot(dirs, self._xmat_t, out=vec)
         mujoco.mj_multiRay(self.model, data, self._xpos, vec_flat, self._groups, 1, -1, geom, dist, normal_flat, n, self._cutoff)
         self._k = k_end
         if j0 + n <= self.n:
