@@ -121,7 +121,7 @@ def office() -> tuple[Plan, tuple[float, float, float]]:
     for x0, y0, x1, y1 in ((1.0, 8.3, 2.6, 9.1), (5.0, 8.6, 7.0, 9.4), (9.0, 7.0, 9.8, 8.6), (13.0, 8.3, 14.6, 9.1),
                            (1.0, 1.0, 2.6, 1.8), (7.0, 1.0, 8.6, 1.8), (12.0, 2.0, 13.0, 3.0), (14.8, 0.15, 15.85, 1.2)):
         p.box(x0, y0, x1, y1)  # desks and cabinets
-    p.box(6.0, 5.75, 6.6, 6.1)  # a printer in a corridor niche
+    p.box(10.0, 5.35, 10.6, 5.75)  # a printer against the corridor wall
     return p, (1.0, 5.0, 0.0)
 
 
