@@ -135,7 +135,7 @@ def loop() -> tuple[Plan, tuple[float, float, float]]:
     p.alcove(3.0, 4.2, north=True), p.alcove(8.5, 9.3, north=True), p.alcove(5.0, 6.5, north=False)
     for cx, cy in ((0.45, 3.0), (13.55, 7.0), (10.0, 0.45)):
         p.disc(cx, cy, 0.2)  # pillars
-    p.box(w + 2.0, w, w + 2.6, w + 0.4), p.box(14.0 - w - 0.5, 4.0, 14.0 - w, 5.5)  # boxes on the inner wall
+    p.box(w + 2.0, w - 0.45, w + 2.6, w), p.box(14.0 - w, 4.0, 14.0 - w + 0.45, 5.5)  # boxes against the inner walls
     p.box(0.15, 7.5, 0.55, 8.7)  # a cabinet on the west wall
     return p, (0.95, 5.0, math.pi / 2)
 
