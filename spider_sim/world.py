@@ -3,9 +3,9 @@
 A world is a map YAML (Nav2 conventions, see slam/map_io.py) whose occupied pixels are walls,
 plus the extra key ``spawn: [x, y, yaw]`` (world frame [m, m, rad]) for the robot's start pose.
 A built-in name (``models/worlds/<name>.yaml``) and a path to any map YAML work the same; a map
-without ``spawn`` starts at the free cell farthest from any wall, yaw 0. Unknown pixels are
-neither floor nor wall: nothing is built there. The origin's yaw is ignored (as Nav2's costmap
-does); walls are axis-aligned in the map frame.
+without ``spawn`` starts at the free cell farthest from any non-free cell, yaw 0. Unknown pixels
+build no wall (the floor plane spans the whole map). The origin's yaw is ignored (as Nav2's
+costmap does); walls are axis-aligned in the map frame.
 
 Walls are geom group 0 (with the floor), so the lidar, which casts against group 0 only, sees
 the world and never the robot (group >= 1).
