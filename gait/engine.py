@@ -20,6 +20,7 @@ from gait.params import GaitParams
 from gait.phase import leg_phases, pattern
 
 _EPS = 1e-9
+_MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nominal time left
 
 
 class GaitEngine:
@@ -168,14 +169,22 @@ class GaitEngine:
         self.lean += np.clip(self._posture_target[1:] - self.lean, -p.lean_rate_rad_s * dt, p.lean_rate_rad_s * dt)
 
     def _limited_target(self) -> np.ndarray:
-        """Target twist within speed, yaw-rate and stride limits (scaled as a whole: keeps its direction)."""
+        """Target twist within speed, yaw-rate, stride and swing-speed limits (scaled as a whole: keeps its direction).
+
+        The swing-speed limit is what the servos can follow: a swing covers the stance stroke in
+        (1 - duty) / duty of the stance time, so slow patterns (wave, duty 7/8) walk slowly.
+        """
         p, t = self.params, self.target_twist.copy()
         speed = float(np.hypot(t[0], t[1]))
         if speed > p.max_speed_mps:
             t[:2] *= p.max_speed_mps / speed
         t[2] = float(np.clip(t[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s))
-        stride = np.linalg.norm(foot_velocity(self.neutral[:, :2], t), axis=1).max() * self.duty * self.cycle_time_s
-        return t * min(1.0, p.max_stride_m / stride) if stride > _EPS else t
+        foot_speed = float(np.linalg.norm(foot_velocity(self.neutral[:, :2], t), axis=1).max())
+        if foot_speed < _EPS:
+            return t
+        stride = foot_speed * self.duty * self.cycle_time_s
+        swing_speed = foot_speed * self.duty / (1.0 - self.duty)  # mean foot speed over the body in swing
+        return t * min(1.0, p.max_stride_m / stride, p.max_swing_speed_mps / swing_speed)
 
     def _slew_twist(self, dt: float) -> None:
         p = self.params
@@ -199,7 +208,8 @@ class GaitEngine:
             self.mode = "single"
         elif np.any(self.target_twist) and abs(self._posture_target[0] - self.height_m) < 0.002:
             self.phi = self._entry_phase(np.zeros(8, dtype=bool))
-            self.phases = leg_phases(self.phi, self.pattern.offsets)
+            self.phases = leg_phases(self.phi - 1e-9, self.pattern.offsets)  # legs in swing lift on the first tick
+            self.phases = np.where(self.phases >= self.duty, self.duty - 1e-9, self.phases)
             self.mode = "walk"
 
     def _walk(self, dt: float) -> None:
@@ -209,7 +219,8 @@ class GaitEngine:
         p = leg_phases(self.phi, self.pattern.offsets)
         swinging = ~self.in_stance
         stance_t = d * T
-        targets = touchdown_targets(self.neutral[:, :2], self.twist, stance_t)  # (8, 2)
+        ahead = self._limited_target()  # touch down where the twist is heading: stance centred on neutral
+        targets = touchdown_targets(self.neutral[:, :2], ahead, stance_t)  # (8, 2)
         # touch-down: the swing phase wrapped past 1
         down = swinging & (p < old)
         self.feet[down, :2] = targets[down]
@@ -224,16 +235,17 @@ class GaitEngine:
             self.phi = self._entry_phase(down)
             p = leg_phases(self.phi, self.pattern.offsets)
             crossing = p >= d
-            targets = touchdown_targets(self.neutral[:, :2], self.twist, d * T)
+            targets = touchdown_targets(self.neutral[:, :2], ahead, d * T)
         # stance feet move with the ground
         planted = ~swinging
         self.feet[planted, :2] = stance_step(self.feet[planted, :2], self.twist, dt)
+        self._roll_feet(planted)
         # lift-off (a stopping foot already at neutral stays down; too short a swing waits a cycle)
-        lift = planted & crossing & ~down & ((1.0 - p) * T >= 0.5 * (1.0 - d) * T)
+        lift = planted & crossing & ~down & ((1.0 - p) >= _MIN_SWING * (1.0 - d))
         if self.mode == "stopping" and not np.any(self.twist):
             lift &= np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) > self.params.settle_tol_m
         self._lift_xy[lift] = self.feet[lift, :2]
-        self._lift_v[lift] = foot_velocity(self.feet[lift, :2], self.twist)
+        self._lift_v[lift] = self.params.swing_end_velocity_frac * foot_velocity(self.feet[lift, :2], self.twist)
         self._lift_z[lift] = self.neutral[lift, 2]
         self._lift_phase[lift] = p[lift]
         swinging |= lift
@@ -241,7 +253,7 @@ class GaitEngine:
         for i in np.flatnonzero(swinging):
             span = 1.0 - self._lift_phase[i]
             s = (p[i] - self._lift_phase[i]) / span if p[i] >= self._lift_phase[i] else 1.0
-            v1 = foot_velocity(targets[i : i + 1], self.twist)[0]
+            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets[i : i + 1], self.twist)[0]
             self.feet[i, :2] = hermite5(self._lift_xy[i], self._lift_v[i], targets[i], v1, span * T, s)
             self.feet[i, 2] = self.neutral[i, 2] + swing_height(s, self.params.step_height_m)
         self.phases, self.in_stance = p, ~swinging
@@ -250,19 +262,44 @@ class GaitEngine:
             if settled.all():
                 self.mode = "stand"
 
+    def _roll_feet(self, planted: np.ndarray) -> None:
+        """Rolling of the ball feet: a ball turning by d(alpha) moves its centre by -r d(alpha) along the leg.
+
+        alpha = q_femur + q_tibia is the tibia's pitch in the leg plane; without this the body
+        walks faster or slower than commanded by the feet's rolling (6 % too fast in the twin at 0.1 m/s, 3.5 % with it).
+        """
+        if not planted.any() or self.params.foot_ball_m <= 0:
+            return
+        q_new, _ = leg_ik(self.geom, feet_in_body(self.feet, self.body_pose))
+        d_alpha = (q_new[:, 1] + q_new[:, 2]) - (self.q[:, 1] + self.q[:, 2])
+        heading = self.geom.yaw + q_new[:, 0]
+        shift = -self.params.foot_ball_m * d_alpha[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        self.feet[planted, :2] += shift[planted]
+
     def _entry_phase(self, just_down: np.ndarray) -> float:
-        """Cycle phase to (re)enter the pattern: feet where the pattern expects them, no one mid-swing."""
+        """Cycle phase to (re)enter the pattern: where every foot is closest to where the pattern wants it.
+
+        Expected positions are the steady-state ones for the target twist (stance: on the stroke,
+        swing: on the swing curve). A leg just put down must not lift again at once, and a swing
+        cannot start with less than half its nominal time left.
+        """
         T, d, off = self.cycle_time_s, self.duty, self.pattern.offsets
-        touch = touchdown_targets(self.neutral[:, :2], self.twist, d * T)
-        vel = foot_velocity(self.neutral[:, :2], self.twist)
+        twist = self._limited_target()
+        touch = touchdown_targets(self.neutral[:, :2], twist, d * T)  # (8, 2)
+        vel = foot_velocity(self.neutral[:, :2], twist)
+        lift = touch + vel * (d * T)
         scale = max(float(np.linalg.norm(vel, axis=1).max()) * d * T, 0.01)
+        a = self.params.swing_end_velocity_frac
         best, best_cost = 0.0, np.inf
         for phi in np.unique(np.concatenate([(d - off) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]])):
             ph = leg_phases(phi, off)
             swing = ph >= d
-            cost = 10.0 * float(np.sum((ph[swing] - d) / (1.0 - d))) + 10.0 * float(np.sum(swing & just_down))
             expect = touch + vel * (ph * T)[:, None]
-            cost += float(np.sum(np.linalg.norm(self.feet[~swing, :2] - expect[~swing], axis=1))) / scale
+            for i in np.flatnonzero(swing):
+                expect[i] = hermite5(lift[i], a * vel[i], touch[i], a * vel[i], (1 - d) * T, (ph[i] - d) / (1 - d))
+            cost = float(np.sum(np.linalg.norm(self.feet[:, :2] - expect, axis=1))) / scale
+            cost += 100.0 * float(np.sum(swing & (just_down | ((1.0 - ph) < 0.5 * (1.0 - d) - 1e-9))))
+            cost += 1e-3 * float(np.sum(swing))
             if cost < best_cost - 1e-9:
                 best, best_cost = float(phi), cost
         return best

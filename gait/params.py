@@ -25,11 +25,13 @@ class GaitParams:
     pattern: str = "tetrapod"
     timing: dict[str, tuple[float, float]] = field(default_factory=_default_timing)  # name -> (cycle_time_s, duty)
     step_height_m: float = 0.04
+    swing_end_velocity_frac: float = 1.0  # swing starts/ends at this fraction of the stance foot velocity (1: no scuff)
     max_speed_mps: float = 0.30  # |(vx, vy)| limit
     max_yaw_rate_rad_s: float = 1.0
     max_accel_mps2: float = 0.5
     max_yaw_accel_rad_s2: float = 2.0
-    max_stride_m: float = 0.12  # longest stance stroke of any foot
+    max_stride_m: float = 0.14  # longest stance stroke of any foot (reach: +-0.07 m keeps 13 deg from the limits)
+    max_swing_speed_mps: float = 0.26  # mean foot speed over the body in swing (the servos' no-load speed bounds it)
     height_rate_mps: float = 0.06  # posture height slew (also the stand-up speed)
     lean_rate_rad_s: float = 0.5
     lying_height_m: float = 0.025  # coxa-axis height with the body lying on the floor
