@@ -21,7 +21,7 @@ from spider.paths import ROUTES_DIR
 from spider.teleop_keys import TeleopState
 from spider.vocabulary import Command, ServoPower, Stop, Walk
 
-DEFAULT_ROUTE = "office_loop"
+DEFAULT_ROUTE = "room_loop"
 
 
 class CommandSource(Protocol):

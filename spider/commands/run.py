@@ -11,9 +11,9 @@ from typing import Any
 
 HELP = "run the robot: commands -> gait -> robot -> lidar -> SLAM; writes map, trajectories and metrics"
 EXAMPLES = """examples:
-  spider run                                   # built-in default: sim, office world, route office_loop, 60 s
+  spider run                                   # built-in default: sim, room world, route room_loop, 60 s
   spider run --duration 30 --out runs/short    # shorter, into a folder of your choice
-  spider run --world room --route room_square --rrd run.rrd
+  spider run --world office --route office_loop --rrd run.rrd
   spider run --commands my_route.txt --viz --realtime
   spider run --backend real --commands walk.txt   # the robot: paced by the wall clock
   spider run --record run.msgpack && spider slam run.msgpack --out replay
@@ -22,8 +22,8 @@ command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_le
 stop power_on power_off), '#' comments; each command is held until the next line.
 """
 
-DEFAULT_WORLD = "office"
-DEFAULT_ROUTE = "office_loop"
+DEFAULT_WORLD = "room"
+DEFAULT_ROUTE = "room_loop"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
