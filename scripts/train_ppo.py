@@ -1,0 +1,115 @@
+"""Train Stable-Baselines3 PPO on spider/Walk-v0 (CPU torch); saves the model, prints one JSON summary.
+
+    .venv/bin/python scripts/train_ppo.py --timesteps 200000 --n-envs 2 --out runs/ppo
+    .venv/bin/python scripts/train_ppo.py --env spider/GaitTune-v0 --timesteps 50000   # from the gait
+
+Needs the [rl] extra (stable-baselines3, torch==2.13.0 CPU). The saved ``model.zip`` loads with
+``PPO.load``; ``evaluate`` replays it deterministically. Walk-v0 from scratch needs millions of
+steps to walk; GaitTune-v0 starts from a walking gait and improves on it far sooner.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def make_env(env_id: str, seed: int | None = None, **kwargs: Any):
+    """One monitored env; importable in subprocess workers (it registers the spider envs itself)."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+
+    import spider_sim  # noqa: F401  (registers spider/Walk-v0, spider/GaitTune-v0)
+
+    env = Monitor(gym.make(env_id, **kwargs))
+    env.reset(seed=seed)
+    return env
+
+
+def train(
+    out: Path,
+    env_id: str = "spider/Walk-v0",
+    total_timesteps: int = 100_000,
+    n_envs: int = 2,
+    n_steps: int = 1024,
+    batch_size: int = 256,
+    seed: int = 0,
+    subprocess: bool = True,
+    env_kwargs: dict[str, Any] | None = None,
+    verbose: int = 0,
+) -> Path:
+    """Train PPO and save it to ``out/model.zip``; returns the path."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    torch.set_num_threads(1)  # a small MLP: threads only fight the sims for the cores
+    fns = [lambda i=i: make_env(env_id, seed + i, **(env_kwargs or {})) for i in range(n_envs)]
+    venv = SubprocVecEnv(fns) if subprocess and n_envs > 1 else DummyVecEnv(fns)
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=batch_size, seed=seed, device="cpu", verbose=verbose)
+    model.learn(total_timesteps=total_timesteps)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "model.zip"
+    model.save(path)
+    venv.close()
+    return path
+
+
+def evaluate(model_path: Path, env_id: str = "spider/Walk-v0", episodes: int = 2, seed: int = 100, max_steps: int = 1000,
+             env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+    """Deterministic replay: mean return, length, distance along the heading and speed per episode."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(model_path, device="cpu")
+    env = make_env(env_id, seed, **(env_kwargs or {}))
+    returns, lengths, distances = [], [], []
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k)
+        x0, total, n = info["x_position"], 0.0, 0
+        for n in range(1, max_steps + 1):
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        returns.append(total)
+        lengths.append(n)
+        distances.append(info["x_position"] - x0)
+    dt = env.unwrapped.dt
+    env.close()
+    return {
+        "mean_return": float(np.mean(returns)),
+        "mean_length": float(np.mean(lengths)),
+        "mean_distance_m": float(np.mean(distances)),
+        "mean_speed_mps": float(np.mean(np.array(distances) / (np.array(lengths) * dt))),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="spider/Walk-v0", help="spider/Walk-v0 or spider/GaitTune-v0")
+    parser.add_argument("--timesteps", type=int, default=100_000)
+    parser.add_argument("--n-envs", type=int, default=2, help="parallel envs (subprocesses)")
+    parser.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length per env")
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
+    parser.add_argument("--eval-episodes", type=int, default=2)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed, verbose=1)
+    seconds = time.perf_counter() - start
+    summary = {"model": str(path), "env": args.env, "timesteps": args.timesteps, "train_s": round(seconds, 1),
+               "train_steps_per_s": round(args.timesteps / seconds, 1), **evaluate(path, args.env, args.eval_episodes)}
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
