@@ -64,6 +64,8 @@ class SimRobot:
 
     def sleep_until(self, t: float) -> None:
         """Step physics (2 ms steps) until sim time reaches ``t``; targets latch on PWM periods."""
+        if not np.isfinite(t):
+            raise ValueError(f"sleep_until needs a finite time [s], got {t}")
         m, d, lidar, latch = self.model, self.data, self._lidar, self.latch_steps
         end = int(np.ceil(t / self.dt - 1e-6))
         while self._step < end:
