@@ -72,18 +72,18 @@ class PoseHistory:
         self.t: list[float] = []
         self.pose: list[np.ndarray] = []
 
-    def add(self, t: float, pose: np.ndarray) -> None:
+    def add(self, t: float, pose: Any) -> None:
         self.t.append(float(t))
-        self.pose.append(np.asarray(pose, dtype=float))
+        self.pose.append(pose)
 
     def at(self, t: float) -> np.ndarray:
         i = bisect.bisect_left(self.t, t)
         if i <= 0:
-            return self.pose[0].copy()
+            return np.array(self.pose[0], dtype=float)
         if i >= len(self.t):
-            return self.pose[-1].copy()
+            return np.array(self.pose[-1], dtype=float)
         t0, t1 = self.t[i - 1], self.t[i]
-        a, b = self.pose[i - 1], self.pose[i]
+        a, b = np.asarray(self.pose[i - 1], dtype=float), np.asarray(self.pose[i], dtype=float)
         s = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
         d = se2.relative(a, b)
         return se2.compose(a, d * s)
@@ -185,11 +185,10 @@ class ControlLoop:
         self.powered = on
 
     def _sample(self, t: float) -> None:
-        """Gait odometry (world frame) and ground truth at robot time ``t``."""
-        pose, _ = self.gait.odometry()
-        self.odom.add(t, se2.compose(self.spawn, pose))
+        """Gait odometry (its start frame) and ground truth at robot time ``t`` (cheap: every tick)."""
+        self.odom.add(t, self.gait.odometry()[0])
         if self.truth is not None:
-            self.truth_history.add(t, np.asarray(self.truth(), dtype=float))
+            self.truth_history.add(t, self.truth())
 
     def _handle_scans(self) -> None:
         st = self.record.stages
@@ -201,7 +200,7 @@ class ControlLoop:
         _, cov = self.gait.odometry()
         cov_w = world_cov(float(self.spawn[2]), cov)
         for scan in scans:
-            odom = self.odom.at(scan.stamp)
+            odom = se2.compose(self.spawn, self.odom.at(scan.stamp))
             truth = self.truth_history.at(scan.stamp) if self.truth is not None else None
             self.record.scan_stamps.append(float(scan.stamp))
             self.record.odom_at_scan.append(odom)
@@ -242,7 +241,7 @@ class ControlLoop:
         if hasattr(self.robot, "true_pose_3d"):
             return self.robot.true_pose_3d()
         latest = self.slam.latest
-        x, y, yaw = latest.pose if latest is not None else self.odom.pose[-1]
+        x, y, yaw = latest.pose if latest is not None else se2.compose(self.spawn, np.asarray(self.odom.pose[-1]))
         h = getattr(self.gait, "height_m", 0.1)
         return np.array([x, y, h]), np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
