@@ -132,6 +132,13 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     # -- gait parameters ----------------------------------------------------------------------
     def _base_params(self) -> GaitParams:
         raw = dict(self.desc.gait_defaults)
+        own = raw.get("pattern", "tetrapod")
+        chosen = self._overrides["pattern"] or own
+        if chosen != own:  # the YAML's top-level timing belongs to its own pattern, not the chosen one
+            timing = {k: raw.pop(k) for k in ("cycle_time_s", "duty_factor") if k in raw}
+            patterns = {name: dict(v) for name, v in dict(raw.get("patterns") or {}).items()}
+            patterns[own] = {**patterns.get(own, {}), **timing}
+            raw["patterns"] = patterns
         raw.update({k: v for k, v in self._overrides.items() if v is not None})
         height = self.desc.stance_body_height_m if self._body_height_m is None else float(self._body_height_m)
         try:
