@@ -41,8 +41,8 @@ _WAVE = _swing_order([3, 2, 1, 0, 7, 6, 5, 4], 8)
 
 PATTERNS: dict[str, Pattern] = {
     "tetrapod": Pattern("tetrapod", _TETRAPOD, 0.5, 0.8),
-    "ripple": Pattern("ripple", _RIPPLE, 0.75, 1.0),
-    "wave": Pattern("wave", _WAVE, 0.875, 1.6),
+    "ripple": Pattern("ripple", _RIPPLE, 0.75, 1.2),
+    "wave": Pattern("wave", _WAVE, 0.875, 2.4),
 }
 
 

@@ -101,3 +101,9 @@ gait:
   cycle_time_s: 0.8
   duty_factor: 0.5
   step_height_m: 0.04
+  # Tuned in the twin (scripts/bench_gait.py): mean swing foot speed the DS3218s can follow, and
+  # per-pattern timing (ripple/wave swing 0.3 s; their speed is bounded by the swing-speed limit).
+  max_swing_speed_mps: 0.26
+  patterns:
+    ripple: {cycle_time_s: 1.2, duty_factor: 0.75}
+    wave: {cycle_time_s: 2.4, duty_factor: 0.875}
