@@ -166,8 +166,11 @@ def test_render_returns_an_image_of_the_configured_size(mode, shape):
 
 
 def test_choosing_another_pattern_takes_that_patterns_timing_not_the_yamls():
+    from gait.phase import PATTERNS
+
+    ripple = PATTERNS["ripple"]
     u = gym.make("spider/GaitTune-v0", pattern="ripple").unwrapped
-    assert u.base_params.pattern == "ripple" and u.base_params.cycle("ripple") == (1.0, 0.75)
+    assert u.base_params.pattern == "ripple" and u.base_params.cycle("ripple") == (ripple.cycle_time_s, ripple.duty_factor)
     assert u.base_params.cycle("tetrapod") == (0.8, 0.5)  # models/spider.yaml's gait: section
     v = gym.make("spider/GaitTune-v0", pattern="wave", cycle_time_s=1.2, step_height_m=0.03).unwrapped
-    assert v.base_params.cycle("wave") == (1.2, 0.875) and v.base_params.step_height_m == 0.03
+    assert v.base_params.cycle("wave") == (1.2, PATTERNS["wave"].duty_factor) and v.base_params.step_height_m == 0.03
