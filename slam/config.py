@@ -1,0 +1,111 @@
+"""SLAM configuration: one frozen dataclass per subsystem, units in the field names, two presets.
+
+Parts are built from plain values (engine.py unpacks these); the core never sees SlamConfig.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Scan -> points: range gate, de-skew, voxel filters."""
+
+    min_range_m: float = 0.15
+    max_range_m: float = 12.0
+    match_voxel_m: float = 0.05  # downsampling for scan matching
+    insert_voxel_m: float = 0.025  # downsampling for submap insertion / the final map
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Local SLAM: real-time correlative search + Gauss-Newton refinement, motion filter."""
+
+    resolution_m: float = 0.05
+    linear_window_m: float = 0.2  # correlative search half-width around the prediction
+    angular_window_rad: float = np.deg2rad(10.0)
+    search_depth: int = 3  # branch-and-bound levels (2^depth cells at the top)
+    refine_iterations: int = 8
+    translation_weight: float = 0.1  # pull of the refinement towards the motion prediction
+    rotation_weight: float = 0.1
+    keyframe_distance_m: float = 0.15  # motion filter
+    keyframe_angle_rad: float = np.deg2rad(3.0)
+    keyframe_time_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class SubmapConfig:
+    """Submaps: probability grids of consecutive keyframes (Cartographer-style hit/miss odds)."""
+
+    scans_per_submap: int = 30  # keyframes inserted into each of the two active submaps before it is finished
+    hit_probability: float = 0.55
+    miss_probability: float = 0.49
+    min_probability: float = 0.12
+    max_probability: float = 0.95
+
+
+@dataclass(frozen=True)
+class LoopClosureConfig:
+    """Global SLAM: node-to-finished-submap search and the pose graph schedule."""
+
+    every_n_nodes: int = 2  # search for constraints on every n-th keyframe
+    max_distance_m: float = 8.0  # finished submaps whose centre is within this of the node
+    max_submaps_per_node: int = 3
+    min_score: float = 0.62  # branch-and-bound acceptance (mean uint8 probability / 255)
+    base_linear_window_m: float = 0.3  # window grows with the distance travelled since the submap
+    linear_window_per_m: float = 0.03
+    max_linear_window_m: float = 3.0
+    base_angular_window_rad: float = np.deg2rad(4.0)
+    angular_window_per_m: float = np.deg2rad(0.3)
+    max_angular_window_rad: float = np.deg2rad(25.0)
+    search_depth: int = 6
+    cache_submaps: int = 48  # precomputed max-grids kept in memory (LRU)
+    optimize_every_n_nodes: int = 60
+    optimize_iterations: int = 4
+    final_iterations: int = 30
+    intra_sigma_m: float = 0.02  # node-in-submap constraints from local SLAM
+    intra_sigma_rad: float = np.deg2rad(0.5)
+    odom_sigma_m: float = 0.03  # consecutive-node constraints from local SLAM
+    odom_sigma_rad: float = np.deg2rad(0.8)
+    loop_sigma_m: float = 0.03
+    loop_sigma_rad: float = np.deg2rad(0.8)
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Everything the engine needs; presets for our robot and for the CARMEN datasets."""
+
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
+    submap: SubmapConfig = field(default_factory=SubmapConfig)
+    loop_closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
+    use_odometry: bool = True  # ignore odom_pose when False (the --no-odometry flag)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (for the effective config saved with a run)."""
+        return asdict(self)
+
+    @classmethod
+    def for_lidar_360(cls) -> "SlamConfig":
+        """Our robot: RPLidar A1-like, 360 deg, 5.5 Hz, 0.15-12 m, no wheel odometry, slow walking."""
+        return cls(
+            preprocess=PreprocessConfig(min_range_m=0.15, max_range_m=12.0),
+            front_end=FrontEndConfig(linear_window_m=0.25, angular_window_rad=np.deg2rad(15.0)),
+        )
+
+    @classmethod
+    def for_carmen(cls) -> "SlamConfig":
+        """The CARMEN benchmark logs: 180 deg SICK lasers with wheel odometry."""
+        return cls(
+            preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0),
+            # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
+            # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0)),
+        )
+
+    def with_changes(self, **sections) -> "SlamConfig":
+        """Copy with whole sections or fields replaced: cfg.with_changes(use_odometry=False)."""
+        return replace(self, **sections)

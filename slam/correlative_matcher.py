@@ -1,0 +1,168 @@
+"""Real-time correlative scan matching with exact branch-and-bound over precomputed max-grids.
+
+Olson, "Real-time correlative scan matching", ICRA 2009, and Hess et al., "Real-time loop closure
+in 2D LIDAR SLAM", ICRA 2016 (Cartographer, sec. V). The score of a pose is the mean probability of
+the grid cells its scan points fall into. Level d of the precomputation stores, per cell, the max of
+the 2^d x 2^d block starting there, so the level-d score of a translation (dr, dc) bounds the score
+of every translation in [dr, dr + 2^d) x [dc, dc + 2^d). Depth-first best-first search over
+(theta, dr, dc) with these bounds finds the same optimum as brute force, visiting a fraction of it.
+Grids are uint8 (probability * 255), as Cartographer stores its precomputation grids.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+
+class MatchResult(NamedTuple):
+    """Best pose found in the grid frame, its score (mean probability 0..1) and whether it beat min_score."""
+
+    pose: np.ndarray  # (3,) [m, m, rad]
+    score: float
+    found: bool
+
+
+def to_uint8(prob: np.ndarray) -> np.ndarray:
+    """Probability grid (H, W) float in [0, 1] -> uint8 (H, W)."""
+    return np.round(np.clip(prob, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def max_grid_levels(base: np.ndarray, depth: int) -> np.ndarray:
+    """Precomputation grids (depth + 1, H, W) uint8: level d = max over the 2^d block at each cell."""
+    h, w = base.shape
+    levels = np.zeros((depth + 1, h, w), dtype=np.uint8)
+    levels[0] = base
+    for d in range(1, depth + 1):
+        s = 1 << (d - 1)
+        rows = levels[d - 1].copy()
+        if s < h:
+            np.maximum(rows[:-s], levels[d - 1][s:], out=rows[:-s])
+        cur = rows.copy()
+        if s < w:
+            np.maximum(cur[:, :-s], rows[:, s:], out=cur[:, :-s])
+        levels[d] = cur
+    return levels
+
+
+def angular_step(points: np.ndarray, resolution_m: float) -> float:
+    """Rotation step that moves the farthest point by about one cell (Olson 2009) [rad]."""
+    r_max = max(float(np.max(np.hypot(points[:, 0], points[:, 1]))) if len(points) else 1.0, 3.0 * resolution_m)
+    return math.acos(1.0 - resolution_m**2 / (2.0 * r_max**2))
+
+
+def discretize_scans(points: np.ndarray, pose: np.ndarray, thetas: np.ndarray, origin: np.ndarray,
+                     resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cell indices (T, K) row and col of ``points`` (K, 2) at (pose x, pose y, each theta)."""
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    x = pose[0] + c * points[None, :, 0] - s * points[None, :, 1]
+    y = pose[1] + s * points[None, :, 0] + c * points[None, :, 1]
+    cols = np.floor((x - origin[0]) / resolution_m).astype(np.int32)
+    rows = np.floor((y - origin[1]) / resolution_m).astype(np.int32)
+    return rows, cols
+
+
+@numba.njit(cache=True)
+def _score(level, width, rows, cols, dr, dc):  # noqa: ANN001
+    h, w = level.shape
+    s = 0
+    for k in range(len(rows)):
+        r, c = rows[k] + dr, cols[k] + dc
+        if r >= h or c >= w or r + width <= 0 or c + width <= 0:
+            continue
+        s += level[max(r, 0), max(c, 0)]
+    return s
+
+
+@numba.njit(cache=True)
+def _branch_and_bound(levels, rows, cols, win, min_sum):  # noqa: ANN001
+    depth = levels.shape[0] - 1
+    n_theta = rows.shape[0]
+    top = 1 << depth
+    side = (2 * win) // top + 1
+    cap = n_theta * side * side + 8 * (depth + 2)
+    st_t = np.empty(cap, np.int64)
+    st_r = np.empty(cap, np.int64)
+    st_c = np.empty(cap, np.int64)
+    st_d = np.empty(cap, np.int64)
+    st_s = np.empty(cap, np.int64)
+    n = 0
+    for t in range(n_theta):
+        for i in range(side):
+            for j in range(side):
+                dr, dc = -win + i * top, -win + j * top
+                s = _score(levels[depth], top, rows[t], cols[t], dr, dc)
+                if s > min_sum:
+                    st_t[n], st_r[n], st_c[n], st_d[n], st_s[n] = t, dr, dc, depth, s
+                    n += 1
+    order = np.argsort(st_s[:n], kind="mergesort")
+    st_t[:n], st_r[:n], st_c[:n], st_d[:n], st_s[:n] = st_t[order], st_r[order], st_c[order], st_d[order], st_s[order]
+    best_s, best_t, best_r, best_c = min_sum, -1, 0, 0
+    ct = np.empty(4, np.int64)
+    cr = np.empty(4, np.int64)
+    cc = np.empty(4, np.int64)
+    cs = np.empty(4, np.int64)
+    while n > 0:
+        n -= 1
+        t, dr, dc, d, s = st_t[n], st_r[n], st_c[n], st_d[n], st_s[n]
+        if s <= best_s:
+            continue
+        if d == 0:
+            best_s, best_t, best_r, best_c = s, t, dr, dc
+            continue
+        half = 1 << (d - 1)
+        m = 0
+        for a in range(2):
+            for b in range(2):
+                r2, c2 = dr + a * half, dc + b * half
+                if r2 > win or c2 > win:
+                    continue
+                s2 = _score(levels[d - 1], half, rows[t], cols[t], r2, c2)
+                if s2 > best_s:
+                    k = m  # insertion sort, ascending, so the best child is popped first
+                    while k > 0 and cs[k - 1] > s2:
+                        ct[k], cr[k], cc[k], cs[k] = ct[k - 1], cr[k - 1], cc[k - 1], cs[k - 1]
+                        k -= 1
+                    ct[k], cr[k], cc[k], cs[k] = t, r2, c2, s2
+                    m += 1
+        for k in range(m):
+            st_t[n], st_r[n], st_c[n], st_d[n], st_s[n] = ct[k], cr[k], cc[k], d - 1, cs[k]
+            n += 1
+    return best_t, best_r, best_c, best_s
+
+
+@numba.njit(cache=True)
+def score_window(level0, rows, cols, win):  # noqa: ANN001
+    """Brute-force scores (2 win + 1, 2 win + 1) over translations at one rotation (for debugging/tests)."""
+    out = np.zeros((2 * win + 1, 2 * win + 1))
+    for i in range(2 * win + 1):
+        for j in range(2 * win + 1):
+            out[i, j] = _score(level0, 1, rows, cols, i - win, j - win)
+    return out / (255.0 * max(len(rows), 1))
+
+
+def match(levels: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,
+          initial_pose: np.ndarray, linear_window_m: float, angular_window_rad: float,
+          min_score: float = 0.0) -> MatchResult:
+    """Best pose of ``points`` (K, 2, sensor frame) in the grid within the search window.
+
+    levels: max_grid_levels() of the grid (uint8); origin (2,) of cell (0, 0) [m]; initial_pose (3,)
+    in the grid frame. The optimum is exact on the (theta, x, y) lattice of the window.
+    """
+    initial_pose = np.asarray(initial_pose, dtype=float)
+    if len(points) == 0:
+        return MatchResult(initial_pose.copy(), 0.0, False)
+    step = angular_step(points, resolution_m)
+    n = int(math.ceil(angular_window_rad / step)) if angular_window_rad > 0 else 0
+    thetas = initial_pose[2] + step * np.arange(-n, n + 1)
+    rows, cols = discretize_scans(points, initial_pose, thetas, origin, resolution_m)
+    win = int(math.ceil(linear_window_m / resolution_m))
+    min_sum = int(math.floor(min_score * 255.0 * len(points)))
+    t, dr, dc, s = _branch_and_bound(levels, rows, cols, win, min_sum)
+    if t < 0:
+        return MatchResult(initial_pose.copy(), 0.0, False)
+    pose = np.array([initial_pose[0] + dc * resolution_m, initial_pose[1] + dr * resolution_m, thetas[t]])
+    return MatchResult(pose, s / (255.0 * len(points)), True)

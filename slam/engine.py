@@ -1,0 +1,145 @@
+"""SlamEngine: the scan-in, pose-out SLAM loop (preprocess -> local SLAM -> global SLAM).
+
+Per scan: drop invalid ranges and de-skew with the current velocity (preprocess.py); match against
+the active submap and maybe insert (local_slam.py); hand keyframes to the pose graph with loop
+closure search (global_slam.py). Every scan keeps its pose relative to the latest keyframe, so
+trajectory() gives each scan a pose in the optimised map frame. Runs in step: deterministic.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from slam import se2
+from slam.config import SlamConfig
+from slam.correlative_matcher import discretize_scans, score_window
+from slam.global_slam import GlobalSlam
+from slam.local_slam import LocalSlam
+from slam.map_io import GridMap
+from slam.occupancy_map import occupancy_map
+from slam.preprocess import scan_to_points, voxel_filter
+
+
+class ScanResult(NamedTuple):
+    """What add_scan returns: the scan's current pose estimate in the map frame."""
+
+    stamp: float
+    pose: np.ndarray  # (3,) [m, m, rad]
+    score: float  # correlative match score 0..1
+    is_keyframe: bool
+
+
+class SlamEngine:
+    """2D lidar SLAM over one trajectory: add_scan() per revolution, trajectory()/occupancy_map() any time."""
+
+    def __init__(self, config: SlamConfig | None = None, initial_pose: np.ndarray | None = None) -> None:
+        self.config = cfg = config or SlamConfig()
+        fe, sm = cfg.front_end, cfg.submap
+        self.local = LocalSlam(
+            np.zeros(3) if initial_pose is None else np.asarray(initial_pose, dtype=float),
+            resolution_m=fe.resolution_m, linear_window_m=fe.linear_window_m,
+            angular_window_rad=fe.angular_window_rad, search_depth=fe.search_depth,
+            refine_iterations=fe.refine_iterations, translation_weight=fe.translation_weight,
+            rotation_weight=fe.rotation_weight, keyframe_distance_m=fe.keyframe_distance_m,
+            keyframe_angle_rad=fe.keyframe_angle_rad, keyframe_time_s=fe.keyframe_time_s,
+            scans_per_submap=sm.scans_per_submap,
+            grid_kwargs=dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
+                             p_min=sm.min_probability, p_max=sm.max_probability),
+        )
+        self.glob = GlobalSlam(cfg.loop_closure)
+        self._stamps: list[float] = []
+        self._anchor: list[int] = []  # keyframe index each scan hangs off
+        self._rel: list[np.ndarray] = []  # scan pose in the anchor keyframe's local frame
+        self._map_points: list[np.ndarray] = []  # keyframe end points for the final map (sensor frame)
+        self._last_global: np.ndarray | None = None
+        self._finished = False
+        self._prev_odom: tuple[float, np.ndarray] | None = None  # (stamp, odometry pose) of the last scan
+
+    @property
+    def loop_closures(self) -> int:
+        """Accepted loop-closure constraints (to submaps at least 6 m of travel back)."""
+        return self.glob.loop_closures
+
+    def add_scan(self, scan, odom_pose: np.ndarray | None = None, odom_cov: np.ndarray | None = None) -> ScanResult:  # noqa: ANN001
+        """Process one scan (.stamp, .angles, .ranges, .offsets); odometry pose (3,) at scan.stamp if any."""
+        cfg = self.config
+        pre = cfg.preprocess
+        if not cfg.use_odometry:
+            odom_pose = None
+        # deskew with the current velocity estimate, then downsample for matching and insertion
+        offsets = getattr(scan, "offsets", None)
+        pts = scan_to_points(scan.angles, scan.ranges, offsets, pre.min_range_m, pre.max_range_m, self._deskew_velocity(scan.stamp, odom_pose))
+        match_pts = voxel_filter(pts, pre.match_voxel_m)
+        insert_pts = voxel_filter(pts, pre.insert_voxel_m)
+        scale = 1.0
+        if odom_cov is not None and odom_pose is not None:
+            sig = float(np.sqrt(max(odom_cov[0, 0], odom_cov[1, 1])))
+            scale = float(np.clip(3.0 * sig / cfg.front_end.linear_window_m, 0.5, 3.0))
+        # local SLAM: scan-to-submap match, motion filter, submap insertion
+        res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, scale)
+        # global SLAM: keyframes become graph nodes, with loop closure search and periodic optimisation
+        if res.is_keyframe:
+            k = self.glob.add(res, match_pts)
+            self._map_points.append(insert_pts.astype(np.float32))
+        else:
+            k = len(self.glob.node_graph) - 1
+        self._stamps.append(float(scan.stamp))
+        self._anchor.append(k)
+        rel = se2.relative(self.glob.node_local[k], res.local_pose)
+        self._rel.append(rel)
+        pose = se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
+        return ScanResult(float(scan.stamp), pose, float(res.score), bool(res.is_keyframe))
+
+    def _deskew_velocity(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
+        """Body twist for de-skewing: from the odometry increment when there is odometry.
+
+        (Added by the run loop's helper: de-skewing with the velocity of the last two matches
+        feeds each match's error into the next scan and oscillates on the walking robot; the
+        odometry twist is smooth. Without odometry the match velocity is used as before.)
+        """
+        vel = self.local.velocity
+        if odom_pose is not None:
+            odom_pose = np.asarray(odom_pose, dtype=float)
+            if self._prev_odom is not None and stamp - self._prev_odom[0] > 1e-3:
+                vel = se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
+            self._prev_odom = (float(stamp), odom_pose)
+        return vel
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps (N,), poses (N, 3)) of every scan added, in the optimised map frame, in add order."""
+        if not self._stamps:
+            return np.zeros(0), np.zeros((0, 3))
+        kf = self.glob.keyframe_poses()
+        return np.asarray(self._stamps), se2.compose(kf[np.asarray(self._anchor)], np.asarray(self._rel))
+
+    def finish(self) -> None:
+        """Final pose-graph optimisation (call once after the last scan)."""
+        if not self._finished and self.glob.node_graph:
+            self.glob.optimize(self.config.loop_closure.final_iterations)
+        self._finished = True
+
+    def occupancy_map(self, resolution: float = 0.05) -> GridMap:
+        """Occupancy map of all keyframe scans at their optimised poses."""
+        return occupancy_map(self.glob.keyframe_poses(), self._map_points, resolution)
+
+    def debug(self) -> dict:
+        """Visualiser data: the grid the last scan was matched against and the search scores at its best theta."""
+        lm = self.local.last_match
+        if not lm:
+            return {"correlation_grid": None, "correlation_grid_origin": None, "resolution": None, "score_grid": None}
+        sm = lm["submap"]
+        res = sm.grid.resolution
+        origin_local = se2.transform_points(sm.local_pose, sm.grid.origin[None, :])[0]
+        win = int(np.ceil(lm["window_m"] / res))
+        rows, cols = discretize_scans(lm["points"], lm["pose"], np.array([lm["pose"][2]]), lm["crop_origin"], res)
+        return {
+            "correlation_grid": sm.grid.prob,
+            "correlation_grid_origin": (float(origin_local[0]), float(origin_local[1])),
+            "resolution": res,
+            "score_grid": score_window(lm["levels0"], rows[0], cols[0], win),
+            "submap_index": sm.index,
+            "loop_closures": self.glob.loop_closures,
+            "constraints": self.glob.constraints,
+        }

@@ -1,0 +1,143 @@
+"""Local SLAM: pose extrapolation, scan-to-submap matching, motion filter, active submaps.
+
+Per scan: predict the pose (odometry increment, else constant velocity), search the older active
+submap with the real-time correlative matcher (branch-and-bound, correlative_matcher.py) in a small
+window around the prediction, refine with Gauss-Newton on the grid (refine.py); if the motion
+filter passes, insert the scan into the active submaps. The hand-off to global SLAM is LocalResult.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from slam import se2
+from slam.correlative_matcher import match, max_grid_levels, to_uint8
+from slam.preprocess import se2_exp
+from slam.refine import refine_pose
+from slam.submap import Submap
+
+
+class LocalResult(NamedTuple):
+    """One scan after local SLAM (poses in the local frame)."""
+
+    stamp: float
+    local_pose: np.ndarray  # (3,)
+    score: float  # correlative score against the matched submap (0..1), 1 for the first scan
+    is_keyframe: bool
+    inserted_into: tuple[int, ...]  # submap indices the scan went into (keyframes only)
+    new_submap: Submap | None  # a submap started by this scan
+    finished_submap: Submap | None  # a submap finished by this scan
+
+
+class LocalSlam:
+    """Front end over one trajectory; see the module docstring."""
+
+    def __init__(self, initial_pose: np.ndarray, resolution_m: float = 0.05, linear_window_m: float = 0.2,
+                 angular_window_rad: float = 0.17, search_depth: int = 3, refine_iterations: int = 8,
+                 translation_weight: float = 1.0, rotation_weight: float = 2.0,
+                 keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
+                 keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
+                 grid_kwargs: dict | None = None) -> None:
+        self.pose = np.asarray(initial_pose, dtype=float).copy()
+        self.resolution = resolution_m
+        self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
+        self.search_depth, self.refine_iterations = search_depth, refine_iterations
+        self.translation_weight, self.rotation_weight = translation_weight, rotation_weight
+        self.kf_dist, self.kf_angle, self.kf_time = keyframe_distance_m, keyframe_angle_rad, keyframe_time_s
+        self.half = max(scans_per_submap // 2, 1)
+        self.grid_kwargs = grid_kwargs or {}
+        self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
+        self.active: list[Submap] = []
+        self.num_submaps = 0
+        self._stamp: float | None = None
+        self._odom: np.ndarray | None = None
+        self._kf_pose: np.ndarray | None = None
+        self._kf_stamp = -np.inf
+        self.last_match: dict = {}
+
+    def predict(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
+        """Prior pose at ``stamp``: last pose moved by the odometry increment or the velocity."""
+        if odom_pose is not None and self._odom is not None:
+            return se2.compose(self.pose, se2.relative(self._odom, odom_pose))
+        return self.predict_velocity(stamp)
+
+    def predict_velocity(self, stamp: float) -> np.ndarray:
+        """Constant-velocity prior at ``stamp`` (the last pose if time did not advance)."""
+        if self._stamp is None or stamp <= self._stamp:
+            return self.pose.copy()
+        return se2.compose(self.pose, se2_exp(self.velocity * (stamp - self._stamp)))
+
+    def add(self, stamp: float, match_points: np.ndarray, insert_points: np.ndarray,
+            odom_pose: np.ndarray | None = None, window_scale: float = 1.0) -> LocalResult:
+        """Localise one preprocessed scan (sensor-frame points) and maybe insert it."""
+        prior = self.predict(stamp, odom_pose)
+        score = 1.0
+        if self.active and len(match_points) >= 3:
+            pose, score = self._match(self.active[0], prior, match_points, window_scale)
+            # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
+            # prior disagrees with it by more than half the window, search there too and keep the better
+            alt = self.predict_velocity(stamp) if odom_pose is not None else None
+            if alt is not None:
+                d = se2.relative(prior, alt)
+                if math.hypot(d[0], d[1]) > 0.5 * self.linear_window_m or abs(d[2]) > 0.5 * self.angular_window_rad:
+                    pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
+                    if score2 > score:
+                        pose, score = pose2, score2
+            prior = pose
+        if self._stamp is not None:
+            dt = stamp - self._stamp
+            if dt > 1e-3:
+                d = se2.relative(self.pose, prior)
+                self.velocity = np.array([d[0], d[1], d[2]]) / dt
+        self.pose, self._stamp = prior, stamp
+        if odom_pose is not None:
+            self._odom = np.asarray(odom_pose, dtype=float)
+        keyframe = self._motion_filter(stamp)
+        inserted, new, finished = (), None, None
+        if keyframe:
+            self._kf_pose, self._kf_stamp = self.pose.copy(), stamp
+            if not self.active or self.active[-1].num_scans >= self.half:
+                new = Submap(self.num_submaps, self.pose, self.resolution, **self.grid_kwargs)
+                self.num_submaps += 1
+                self.active.append(new)
+            for sm in self.active:
+                sm.insert(self.pose, insert_points)
+            inserted = tuple(sm.index for sm in self.active)
+            if self.active[0].num_scans >= 2 * self.half:
+                finished = self.active.pop(0)
+                finished.finish()
+        return LocalResult(stamp, self.pose.copy(), score, keyframe, inserted, new, finished)
+
+    def _motion_filter(self, stamp: float) -> bool:
+        if self._kf_pose is None:
+            return True
+        d = se2.relative(self._kf_pose, self.pose)
+        return bool(math.hypot(d[0], d[1]) > self.kf_dist or abs(d[2]) > self.kf_angle
+                    or stamp - self._kf_stamp > self.kf_time)
+
+    def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float):
+        """Correlative search + refinement against ``submap``; returns (local pose, score)."""
+        grid = submap.grid
+        prior = se2.relative(submap.local_pose, prior_local)
+        lin, ang = self.linear_window_m * window_scale, self.angular_window_rad * window_scale
+        res = grid.resolution
+        pts_w = se2.transform_points(prior, points)
+        margin = int(math.ceil(lin / res)) + (1 << self.search_depth) + 2
+        h, w = grid.prob.shape
+        c0, r0 = np.floor((pts_w.min(axis=0) - grid.origin) / res).astype(int) - margin
+        c1, r1 = np.floor((pts_w.max(axis=0) - grid.origin) / res).astype(int) + margin + 1
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
+        if c1 - c0 < 2 or r1 - r0 < 2:
+            return prior_local, 0.0
+        levels = max_grid_levels(to_uint8(grid.prob[r0:r1, c0:c1]), self.search_depth)
+        crop_origin = grid.origin + np.array([c0, r0]) * res
+        result = match(levels, crop_origin, res, points, prior, lin, ang)
+        start = result.pose if result.found else prior
+        refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
+                              self.refine_iterations)
+        self.last_match = {"submap": submap, "levels0": levels[0], "crop_origin": crop_origin,
+                           "points": points, "pose": result.pose, "window_m": lin}
+        return se2.compose(submap.local_pose, refined), result.score

@@ -1,0 +1,50 @@
+"""Loop closure: match a keyframe against a finished submap with branch-and-bound, then refine.
+
+Hess et al. 2016 (Cartographer), sec. V: finished submaps get precomputed max-grids (here uint8,
+``depth + 1`` levels, kept in an LRU cache so memory stays bounded on long runs); a node is searched
+in a window around its current global estimate and accepted if the exact best score reaches
+``min_score``; the lattice optimum is refined by Gauss-Newton on the submap's probability grid.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from slam.correlative_matcher import MatchResult, match, max_grid_levels, to_uint8
+from slam.refine import refine_pose
+from slam.submap import Submap
+
+
+class LoopClosureSearch:
+    """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids."""
+
+    def __init__(self, search_depth: int = 6, min_score: float = 0.6, cache_submaps: int = 48) -> None:
+        self.search_depth, self.min_score, self.cache_size = search_depth, min_score, cache_submaps
+        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self.searches = 0
+
+    def levels(self, submap: Submap) -> np.ndarray:
+        """Precomputed max-grids (depth + 1, H, W) uint8 of a finished submap (cached)."""
+        lv = self._cache.get(submap.index)
+        if lv is None:
+            lv = max_grid_levels(to_uint8(submap.grid.prob), self.search_depth)
+            self._cache[submap.index] = lv
+            while len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(submap.index)
+        return lv
+
+    def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
+               angular_window_rad: float) -> MatchResult:
+        """Pose (3,) of ``points`` (K, 2, sensor frame) in the submap frame, if one scores >= min_score."""
+        self.searches += 1
+        grid = submap.grid
+        result = match(self.levels(submap), grid.origin, grid.resolution, points, initial_pose,
+                       linear_window_m, angular_window_rad, self.min_score)
+        if not result.found:
+            return result
+        refined = refine_pose(grid, points, result.pose, None, 0.05, 0.05, 10)
+        return MatchResult(refined, result.score, True)

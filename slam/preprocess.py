@@ -1,0 +1,59 @@
+"""Scan preprocessing: range gating, de-skewing with per-sample time offsets, voxel downsampling.
+
+De-skew (as KISS-ICP / Cartographer do for rotating heads): sample k was taken at stamp + offset_k
+while the body moved with velocity v = (vx, vy, omega) in its own frame; under constant velocity
+the sensor pose at that time, seen from the pose at the stamp, is exp(v * offset_k), so the
+point in the stamp frame is exp(v * offset_k) * p_k.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def se2_exp(twist: np.ndarray) -> np.ndarray:
+    """Pose(s) (..., 3) reached by moving with body twist (..., 3) [vx*t, vy*t, w*t] for unit time."""
+    twist = np.asarray(twist, dtype=float)
+    vx, vy, w = twist[..., 0], twist[..., 1], twist[..., 2]
+    small = np.abs(w) < 1e-9
+    ws = np.where(small, 1.0, w)
+    a = np.where(small, 1.0 - w * w / 6.0, np.sin(ws) / ws)  # sin(w)/w
+    b = np.where(small, w / 2.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
+    return np.stack([a * vx - b * vy, b * vx + a * vy, w], axis=-1)
+
+
+def scan_to_points(
+    angles: np.ndarray,  # (N,) [rad]
+    ranges: np.ndarray,  # (N,) [m], NaN = no return
+    offsets: np.ndarray | None = None,  # (N,) [s] since the stamp
+    min_range_m: float = 0.15,
+    max_range_m: float = 12.0,
+    velocity: np.ndarray | None = None,  # (3,) body twist [m/s, m/s, rad/s]
+) -> np.ndarray:
+    """Valid returns as points (K, 2) [m] in the sensor frame at the scan stamp (de-skewed)."""
+    angles, ranges = np.asarray(angles, dtype=float), np.asarray(ranges, dtype=float)
+    keep = np.isfinite(ranges) & (ranges >= min_range_m) & (ranges <= max_range_m)
+    a, r = angles[keep], ranges[keep]
+    pts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)  # (K, 2)
+    if velocity is None or offsets is None or not np.any(velocity):
+        return pts
+    dt = np.asarray(offsets, dtype=float)[keep]
+    if not np.any(dt):
+        return pts
+    poses = se2_exp(np.asarray(velocity, dtype=float)[None, :] * dt[:, None])  # (K, 3)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    return np.stack([poses[:, 0] + c * pts[:, 0] - s * pts[:, 1], poses[:, 1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
+
+
+def voxel_filter(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One point per occupied voxel (the centroid of its points), in first-seen order. (K, 2) -> (M, 2)."""
+    if len(points) == 0 or voxel_m <= 0:
+        return np.asarray(points, dtype=float).reshape(-1, 2)
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    key = keys[:, 0] * 1_000_003 + keys[:, 1]
+    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    counts = np.bincount(inv, minlength=len(uniq))
+    cx = np.bincount(inv, weights=points[:, 0], minlength=len(uniq)) / counts
+    cy = np.bincount(inv, weights=points[:, 1], minlength=len(uniq)) / counts
+    return np.stack([cx, cy], axis=1)[np.argsort(first)]

@@ -1,0 +1,125 @@
+"""Probability grid of a submap: hit/miss odds updates along rays (Cartographer's range data inserter).
+
+Each inserted scan multiplies the odds p / (1 - p) of its end-point cells by odds(p_hit) and of the
+cells its rays cross by odds(p_miss); a cell is updated at most once per scan and hits win over
+misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grows as scans arrive
+(in blocks, so growth is rare). Per cell it also keeps the mean sub-cell position of the end points
+that fell into it, so refinement (refine.py) can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res (GridMap layout).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from slam.raycast import ray_cells
+
+GROW_BLOCK = 64  # [cells]
+
+
+@numba.njit(cache=True)
+def _odds_update(p: float, factor: float, first: float, p_min: float, p_max: float) -> float:
+    if p == 0.0:
+        return first
+    o = p / (1.0 - p) * factor
+    q = o / (1.0 + o)
+    return min(max(q, p_min), p_max)
+
+
+@numba.njit(cache=True)
+def _insert(prob, marks, sums, counts, mark, u0, v0, us, vs, p_hit, p_miss, p_min, p_max, insert_free):  # noqa: ANN001
+    h, w = prob.shape
+    hit_f = p_hit / (1.0 - p_hit)
+    miss_f = p_miss / (1.0 - p_miss)
+    for k in range(len(us)):
+        c, r = int(math.floor(us[k])), int(math.floor(vs[k]))
+        if 0 <= r < h and 0 <= c < w:
+            if counts[r, c] < 60000:
+                sums[r, c, 0] += us[k] - c
+                sums[r, c, 1] += vs[k] - r
+                counts[r, c] += 1
+            if marks[r, c] != mark:
+                marks[r, c] = mark
+                prob[r, c] = _odds_update(prob[r, c], hit_f, p_hit, p_min, p_max)
+    if not insert_free:
+        return
+    cap = 4 * (h + w)
+    bc = np.empty(cap, dtype=np.int64)
+    br = np.empty(cap, dtype=np.int64)
+    for k in range(len(us)):
+        n = ray_cells(u0, v0, us[k], vs[k], bc, br)
+        for m in range(n - 1):
+            c, r = bc[m], br[m]
+            if 0 <= r < h and 0 <= c < w and marks[r, c] != mark:
+                marks[r, c] = mark
+                prob[r, c] = _odds_update(prob[r, c], miss_f, p_miss, p_min, p_max)
+
+
+class ProbabilityGrid:
+    """A growable float32 probability grid (0 = unknown) in its own (submap) frame."""
+
+    def __init__(self, resolution_m: float, p_hit: float = 0.55, p_miss: float = 0.49,
+                 p_min: float = 0.12, p_max: float = 0.95) -> None:
+        self.resolution = float(resolution_m)
+        self.p_hit, self.p_miss, self.p_min, self.p_max = p_hit, p_miss, p_min, p_max
+        self.origin = np.zeros(2)  # (x, y) of the lower-left corner of cell (0, 0) [m]
+        self.prob = np.zeros((0, 0), dtype=np.float32)  # (H, W)
+        self._marks = np.zeros((0, 0), dtype=np.int32)
+        self.sums = np.zeros((0, 0, 2), dtype=np.float32)  # (H, W, 2) summed (col, row) offsets in the cell [cells]
+        self.counts = np.zeros((0, 0), dtype=np.uint16)  # (H, W) end points per cell
+        self._inserted = 0
+
+    def ensure_covers(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Grow so that the box [lo, hi] (x, y) [m] lies inside the grid."""
+        res = self.resolution
+        if self.prob.size == 0:
+            c0 = np.floor(lo / res / GROW_BLOCK) * GROW_BLOCK - GROW_BLOCK // 2
+            c1 = np.ceil(hi / res / GROW_BLOCK) * GROW_BLOCK + GROW_BLOCK // 2
+            self.origin = c0 * res
+            w, h = (c1 - c0).astype(int)
+            self.prob = np.zeros((h, w), dtype=np.float32)
+            self._marks = np.zeros((h, w), dtype=np.int32)
+            self.sums = np.zeros((h, w, 2), dtype=np.float32)
+            self.counts = np.zeros((h, w), dtype=np.uint16)
+            return
+        h, w = self.prob.shape
+        lo_c = np.floor((lo - self.origin) / res).astype(int)
+        hi_c = np.floor((hi - self.origin) / res).astype(int)
+        pad_lo = np.where(lo_c < 0, (-lo_c // GROW_BLOCK + 1) * GROW_BLOCK, 0)
+        pad_hi = np.where(hi_c >= (w, h), ((hi_c - (w, h)) // GROW_BLOCK + 1) * GROW_BLOCK, 0)
+        if not (pad_lo.any() or pad_hi.any()):
+            return
+        pad = ((pad_lo[1], pad_hi[1]), (pad_lo[0], pad_hi[0]))
+        self.prob = np.pad(self.prob, pad)
+        self._marks = np.pad(self._marks, pad)
+        self.sums = np.pad(self.sums, pad + ((0, 0),))
+        self.counts = np.pad(self.counts, pad)
+        self.origin = self.origin - pad_lo * res
+
+    def insert(self, sensor_xy: np.ndarray, points: np.ndarray, insert_free: bool = True) -> None:
+        """Insert one scan: sensor position (2,) and its end points (K, 2), both in the grid frame [m]."""
+        if len(points) == 0:
+            return
+        lo = np.minimum(points.min(axis=0), sensor_xy)
+        hi = np.maximum(points.max(axis=0), sensor_xy)
+        self.ensure_covers(lo, hi)
+        self._inserted += 1
+        uv = (points - self.origin) / self.resolution
+        u0, v0 = (sensor_xy - self.origin) / self.resolution
+        _insert(self.prob, self._marks, self.sums, self.counts, np.int32(self._inserted), float(u0), float(v0),
+                np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]),
+                self.p_hit, self.p_miss, self.p_min, self.p_max, insert_free)
+
+    def release_marks(self) -> None:
+        """Drop the per-scan update marks (once no more scans will be inserted)."""
+        self._marks = np.zeros((0, 0), dtype=np.int32)
+
+    @property
+    def num_insertions(self) -> int:
+        return self._inserted
+
+    def world_to_uv(self, xy: np.ndarray) -> np.ndarray:
+        """Grid-frame points (K, 2) [m] -> continuous cell coordinates (K, 2) (col, row)."""
+        return (np.asarray(xy) - self.origin) / self.resolution
