@@ -174,3 +174,20 @@ def test_choosing_another_pattern_takes_that_patterns_timing_not_the_yamls():
     assert u.base_params.cycle("tetrapod") == (0.8, 0.5)  # models/spider.yaml's gait: section
     v = gym.make("spider/GaitTune-v0", pattern="wave", cycle_time_s=1.2, step_height_m=0.03).unwrapped
     assert v.base_params.cycle("wave") == (1.2, PATTERNS["wave"].duty_factor) and v.base_params.step_height_m == 0.03
+
+
+def test_parameter_residuals_retime_the_gait_and_move_the_posture():
+    env = gym.make("spider/GaitTune-v0", action_mode="params")
+    u = env.unwrapped
+    env.reset(seed=0)
+    a = np.zeros(6, np.float32)
+    a[0], a[3] = -1.0, -1.0  # cycle time 0.8 - 0.3 s, body 3 cm lower
+    phase0 = u.engine.phi
+    for _ in range(50):
+        obs, _, terminated, _, info = env.step(a)
+        assert not terminated
+    assert info["cycle_time_s"] == pytest.approx(0.5)
+    assert (u.engine.phi - phase0) % 1.0 == pytest.approx((50 * u.dt / 0.5) % 1.0, abs=1e-6)
+    assert obs[u.observation_slices()["gait_params"]][3] == pytest.approx(u.desc.stance_body_height_m - 0.03)
+    assert info["z_position"] < u.desc.stance_body_height_m - 0.015  # the body really went down
+    env.close()

@@ -152,7 +152,8 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         cycle_s, duty = p.cycle(p.pattern)
         return np.array([cycle_s, duty, p.step_height_m, p.body_height_m, 0.0, 0.0])
 
-    def _apply_params(self, residual: np.ndarray) -> None:
+    def _apply_params(self, residual: np.ndarray) -> Posture | None:
+        """Set the engine's timing and step height; returns a Posture command when the posture changed."""
         v = self._nominal() + residual * self._param_scale
         v[0] = max(v[0], self._min_cycle_time_s)
         v[1] = float(np.clip(v[1], 0.3, 0.95))
@@ -160,15 +161,14 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         v[3] = max(v[3], 0.03)
         e = self.engine
         e.cycle_time_s, e.duty, e.params.step_height_m = float(v[0]), float(v[1]), float(v[2])
-        if np.any(np.abs(v[3:] - self._effective[3:]) > 1e-9):
-            e.step(Posture(float(v[3]), float(v[4]), float(v[5])), 0.0)  # a new posture target (slewed)
+        changed = bool(np.any(np.abs(v[3:] - self._effective[3:]) > 1e-9))
         self._effective = v
+        return Posture(float(v[3]), float(v[4]), float(v[5])) if changed else None  # slewed by the engine
 
     # -- the task -----------------------------------------------------------------------------
     def _targets(self, action: np.ndarray) -> np.ndarray:
-        if self._n_params:
-            self._apply_params(action[: self._n_params])
-        self._gait_q = self.engine.step(None, self.dt)  # the engine keeps walking the command
+        posture = self._apply_params(action[: self._n_params]) if self._n_params else None
+        self._gait_q = self.engine.step(posture, self.dt)  # None: the engine keeps walking the command
         q = self._gait_q
         if self._n_joints:
             q = q + self._joint_scale * action[self._n_params :].reshape(8, 3)
