@@ -7,7 +7,7 @@
   True wall cells are the raster's occupied cells next to free space (its wall surface): the
   inside of a thick wall is seen by no lidar. Walls the robot never saw do count against recall.
 * ``map_chamfer_m``: symmetric chamfer distance, the mean of the two directional mean distances
-  (SLAM occupied -> nearest true wall, true wall -> nearest SLAM occupied) [m].
+  (SLAM occupied -> nearest true wall cell, true wall surface -> nearest SLAM occupied) [m].
 
 "Within one cell" means the 3x3 neighbourhood: distance between cell centres <= sqrt(2) cells of
 the coarser of the two grids.
@@ -54,11 +54,12 @@ def map_scores(slam_map: GridMap, truth: GridMap) -> dict[str, float]:
     """``map_precision``, ``map_recall``, ``map_chamfer_m`` of a SLAM map against the true raster."""
     tol = np.sqrt(2.0) * max(slam_map.resolution, truth.resolution) + 1e-9
     est_xy = slam_map.cell_centers(slam_map.occupied())  # (K, 2)
-    true_xy = truth.cell_centers(wall_surface(truth))  # (M, 2)
-    if len(est_xy) == 0 or len(true_xy) == 0:
+    wall_xy = truth.cell_centers(truth.occupied())  # (M, 2) any wall cell, for precision
+    surface_xy = truth.cell_centers(wall_surface(truth))  # (S, 2) the visible wall surface, for recall
+    if len(est_xy) == 0 or len(surface_xy) == 0:
         return {"map_precision": 0.0, "map_recall": 0.0, "map_chamfer_m": float("inf")}
-    d_est = _nearest(true_xy, est_xy)
-    d_true = _nearest(est_xy, true_xy)
+    d_est = _nearest(wall_xy, est_xy)
+    d_true = _nearest(est_xy, surface_xy)
     return {
         "map_precision": float(np.mean(d_est <= tol)),
         "map_recall": float(np.mean(d_true <= tol)),
