@@ -15,11 +15,12 @@ from gait import commands as cmd
 from gait.body import feet_in_body, feet_in_walk, posture_pose
 from gait.foot_trajectory import foot_velocity, hermite5, stance_step, swing_height, touchdown_targets
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
+from gait.limits import limit_twist, slew_twist
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import leg_phases, pattern
+from gait.transitions import entry_phase
 
-_EPS = 1e-9
 _MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nominal time left
 
 
@@ -169,32 +170,12 @@ class GaitEngine:
         self.lean += np.clip(self._posture_target[1:] - self.lean, -p.lean_rate_rad_s * dt, p.lean_rate_rad_s * dt)
 
     def _limited_target(self) -> np.ndarray:
-        """Target twist within speed, yaw-rate, stride and swing-speed limits (scaled as a whole: keeps its direction).
-
-        The swing-speed limit is what the servos can follow: a swing covers the stance stroke in
-        (1 - duty) / duty of the stance time, so slow patterns (wave, duty 7/8) walk slowly.
-        """
-        p, t = self.params, self.target_twist.copy()
-        speed = float(np.hypot(t[0], t[1]))
-        if speed > p.max_speed_mps:
-            t[:2] *= p.max_speed_mps / speed
-        t[2] = float(np.clip(t[2], -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s))
-        foot_speed = float(np.linalg.norm(foot_velocity(self.neutral[:, :2], t), axis=1).max())
-        if foot_speed < _EPS:
-            return t
-        stride = foot_speed * self.duty * self.cycle_time_s
-        swing_speed = foot_speed * self.duty / (1.0 - self.duty)  # mean foot speed over the body in swing
-        return t * min(1.0, p.max_stride_m / stride, p.max_swing_speed_mps / swing_speed)
+        """The target twist within the limits of the current pattern (gait/limits.py)."""
+        return limit_twist(self.target_twist, self.neutral[:, :2], self.duty, self.cycle_time_s, self.params)
 
     def _slew_twist(self, dt: float) -> None:
-        p = self.params
         want = self._limited_target() if self.mode in ("walk", "stopping") else np.zeros(3)
-        dv = want[:2] - self.twist[:2]
-        n = float(np.hypot(*dv))
-        if n > p.max_accel_mps2 * dt:
-            dv *= p.max_accel_mps2 * dt / n
-        self.twist[:2] += dv
-        self.twist[2] += float(np.clip(want[2] - self.twist[2], -p.max_yaw_accel_rad_s2 * dt, p.max_yaw_accel_rad_s2 * dt))
+        self.twist = slew_twist(self.twist, want, dt, self.params)
         if self.mode == "walk" and not np.any(self.target_twist):
             self.mode = "stopping"
         elif self.mode == "stopping" and np.any(self.target_twist):
@@ -266,7 +247,8 @@ class GaitEngine:
         """Rolling of the ball feet: a ball turning by d(alpha) moves its centre by -r d(alpha) along the leg.
 
         alpha = q_femur + q_tibia is the tibia's pitch in the leg plane; without this the body
-        walks faster or slower than commanded by the feet's rolling (6 % too fast in the twin at 0.1 m/s, 3.5 % with it).
+        walks faster or slower than commanded by the feet's rolling (in the twin at 0.1 m/s: 6 % too
+        fast without, 3.5 % with it).
         """
         if not planted.any() or self.params.foot_ball_m <= 0:
             return
@@ -277,32 +259,8 @@ class GaitEngine:
         self.feet[planted, :2] += shift[planted]
 
     def _entry_phase(self, just_down: np.ndarray) -> float:
-        """Cycle phase to (re)enter the pattern: where every foot is closest to where the pattern wants it.
-
-        Expected positions are the steady-state ones for the target twist (stance: on the stroke,
-        swing: on the swing curve). A leg just put down must not lift again at once, and a swing
-        cannot start with less than half its nominal time left.
-        """
-        T, d, off = self.cycle_time_s, self.duty, self.pattern.offsets
-        twist = self._limited_target()
-        touch = touchdown_targets(self.neutral[:, :2], twist, d * T)  # (8, 2)
-        vel = foot_velocity(self.neutral[:, :2], twist)
-        lift = touch + vel * (d * T)
-        scale = max(float(np.linalg.norm(vel, axis=1).max()) * d * T, 0.01)
-        a = self.params.swing_end_velocity_frac
-        best, best_cost = 0.0, np.inf
-        for phi in np.unique(np.concatenate([(d - off) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]])):
-            ph = leg_phases(phi, off)
-            swing = ph >= d
-            expect = touch + vel * (ph * T)[:, None]
-            for i in np.flatnonzero(swing):
-                expect[i] = hermite5(lift[i], a * vel[i], touch[i], a * vel[i], (1 - d) * T, (ph[i] - d) / (1 - d))
-            cost = float(np.sum(np.linalg.norm(self.feet[:, :2] - expect, axis=1))) / scale
-            cost += 100.0 * float(np.sum(swing & (just_down | ((1.0 - ph) < 0.5 * (1.0 - d) - 1e-9))))
-            cost += 1e-3 * float(np.sum(swing))
-            if cost < best_cost - 1e-9:
-                best, best_cost = float(phi), cost
-        return best
+        return entry_phase(self.pattern, self.duty, self.cycle_time_s, self.feet[:, :2], self.neutral[:, :2],
+                           self._limited_target(), self.params.swing_end_velocity_frac, just_down)
 
     # ---- one leg ------------------------------------------------------------------------------
     def _drive_single(self, dt: float) -> None:

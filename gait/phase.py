@@ -61,22 +61,3 @@ def leg_phases(phi: float, offsets: np.ndarray) -> np.ndarray:
 def in_stance(phases: np.ndarray, duty_factor: float) -> np.ndarray:
     """Stance mask (8,) bool for per-leg phases."""
     return phases < duty_factor
-
-
-def entry_phase(offsets: np.ndarray, duty_factor: float, allowed_swing: np.ndarray | None = None) -> float:
-    """Cycle phase at which to (re)enter a pattern with no leg caught in mid-swing.
-
-    Among candidate phases, picks the one where the legs in swing have done the least of their
-    swing; legs in ``allowed_swing`` (8,) bool may start their swing right away at no cost.
-    Used at start (all feet down) and when switching pattern at a moment all feet are down.
-    """
-    best, best_cost = 0.0, np.inf
-    for phi in np.unique(np.concatenate([(duty_factor - offsets) % 1.0, (-offsets) % 1.0])):
-        p = leg_phases(phi, offsets)
-        done = np.where(p >= duty_factor, (p - duty_factor) / (1.0 - duty_factor), 0.0)
-        cost = float(np.sum(done)) + 1e-3 * float(np.sum(p >= duty_factor))
-        if allowed_swing is not None:
-            cost += float(np.sum((p >= duty_factor) & ~allowed_swing))
-        if cost < best_cost - 1e-12:
-            best, best_cost = float(phi), cost
-    return best

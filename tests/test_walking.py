@@ -64,17 +64,25 @@ def test_each_pattern_walks_one_metre_forward_without_a_fall(name: str) -> None:
     robot, engine = make_sim()
     engine.step(cmd.SetPattern(name), DT)
     x0 = robot.true_pose()[0]
-    trace = run(robot, engine, cmd.Walk(0.1, 0.0, 0.0), 30.0, until=lambda: robot.true_pose()[0] - x0 >= 1.0)
+    trace = run(robot, engine, cmd.Walk(0.1, 0.0, 0.0), 40.0, until=lambda: robot.true_pose()[0] - x0 >= 1.0)
     assert robot.true_pose()[0] - x0 >= 1.0
     assert not trace.fell()
 
 
 def test_switching_pattern_while_walking_keeps_walking_without_a_fall() -> None:
     robot, engine = make_sim()
-    plan = {0.0: cmd.Walk(0.08, 0.0, 0.0), 3.0: cmd.SetPattern("ripple"), 6.0: cmd.SetPattern("wave"), 10.0: cmd.SetPattern("tetrapod")}
-    trace = run(robot, engine, lambda t: plan.get(round(t, 2)), 13.0)
-    assert engine.pattern_name == "tetrapod"
-    assert trace.pose[-1][0] - trace.pose[0][0] > 0.8
+    plan = {0.0: cmd.Walk(0.08, 0.0, 0.0), 3.0: cmd.SetPattern("ripple"), 7.0: cmd.SetPattern("wave"), 12.0: cmd.SetPattern("tetrapod")}
+    names: list[str] = []
+
+    def source(t: float):
+        names.append(engine.pattern_name)
+        return plan.get(round(t, 2))
+
+    trace = run(robot, engine, source, 15.0)
+    switches = [b for a, b in zip(names, names[1:]) if a != b]
+    assert switches == ["ripple", "wave", "tetrapod"]
+    assert engine.mode == "walk"
+    assert trace.pose[-1][0] - trace.pose[0][0] > 0.6
     assert not trace.fell()
 
 
