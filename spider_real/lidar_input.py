@@ -92,7 +92,7 @@ class LidarInput:
         try:
             self._lidar = _Lidar(None, self.port, baudrate=self.baudrate, timeout=self.timeout_s)
         except (RPLidarException, OSError) as exc:
-            raise BackendError(f"cannot open the lidar on {self.port}: {exc}; check the USB cable or pass another serial port") from exc
+            raise BackendError(f"cannot open the lidar on {self.port}: {exc}; check the USB cable, pass another port (--lidar-port) or run without the lidar (--no-lidar)") from exc
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="rplidar-reader", daemon=True)
         self._thread.start()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from spider.description import load_description, neutral_joints
-from spider.errors import BackendError
+from spider.errors import BackendError, JointTargetError
 from spider.link.protocol import HEADER, MAGIC, MsgType, Signer, header_fields, sign
 from spider.link.server import LinkServer
 from spider.link.station import StationRobot
@@ -177,6 +177,18 @@ def test_a_station_with_another_key_cannot_connect_and_is_told_why(served):
     with pytest.raises(BackendError, match="same key"):
         StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=bytes(32), connect_timeout_s=0.5)
     assert server.verifier.counters["bad_signature"] >= 1 and len(bus.led_writes()) == n
+
+
+def test_nan_targets_raise_at_the_station_and_nothing_is_sent(served):
+    server, bus = served
+    station = StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=KEY)
+    q = neutral_joints(DESC)
+    q[1, 2] = np.inf
+    with pytest.raises(JointTargetError):
+        station.command_joints(q)
+    time.sleep(0.1)
+    assert server.commands_applied == 0 and server.verifier.counters["nan"] == 0 and len(bus.led_writes()) == 32
+    station.close()
 
 
 def test_the_station_clock_follows_the_robot_clock(served):

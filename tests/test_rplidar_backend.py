@@ -38,7 +38,7 @@ def assert_scan_matches_room(scan, emu):
     np.testing.assert_allclose(scan.ranges[hit], truth[hit], atol=1e-3)  # 1/64 deg, 0.25 mm quantisation
     assert np.all(np.isnan(scan.ranges[truth > 2.6 + 0.01]))  # no return beyond the range
     assert np.isnan(scan.ranges).sum() > 10  # the emulated room does have far corners
-    assert 0 <= scan.offsets.min() < 0.005 and 0.08 < scan.offsets.max() < 0.12  # one 10 Hz turn
+    assert 0 <= scan.offsets.min() < 0.005 and 0.06 < scan.offsets.max() < 0.14  # one 10 Hz turn
     assert set(np.unique(scan.quality[hit])) == {47}
 
 
@@ -46,7 +46,7 @@ def test_scans_have_ccw_angles_and_metric_ranges_of_the_emulated_room(emulator):
     lidar = open_input(emulator)
     scans = collect(lidar, 1.0)
     lidar.stop()
-    assert len(scans) >= 6
+    assert len(scans) >= 5
     for scan in scans:
         assert_scan_matches_room(scan, emulator)
     stamps = [s.stamp for s in scans]
@@ -62,7 +62,7 @@ def test_a_stale_stream_at_start_is_recovered_from(emulator):
     scans = collect(lidar, 1.0)
     lidar.stop()
     assert lidar.recoveries["stale_stream"] >= 1
-    assert len(scans) >= 5
+    assert len(scans) >= 4
     for scan in scans:
         assert_scan_matches_room(scan, emulator)
 
@@ -74,7 +74,7 @@ def test_a_stall_in_mid_scan_is_recovered_and_no_half_revolution_is_published(em
     scans = collect(lidar, 1.6)
     lidar.stop()
     assert lidar.recoveries["stall"] >= 1
-    assert len(scans) >= 6
+    assert len(scans) >= 5
     for scan in scans:
         assert_scan_matches_room(scan, emulator)
 

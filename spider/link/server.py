@@ -148,7 +148,6 @@ class LinkServer:
         return msg.seq, msg.stamp, p, q
 
     def _apply(self, seq: int, stamp: float, power: bool, q: np.ndarray | None) -> None:
-        now = time.monotonic()
         if self.latched:  # after a watchdog power-down: only "power off" re-arms (see _handle)
             self.ignored_latched += 1
             return
@@ -158,9 +157,10 @@ class LinkServer:
         if power != self.powered:
             self.robot.set_servo_power(power)
             self.powered = power
+        now = time.monotonic()  # after the robot calls: a power-on ramp takes a second on the real robot
         self.watchdog.command(now, self.powered)
         self.commands_applied += 1
-        self.applied.append((seq, stamp, time.monotonic()))
+        self.applied.append((seq, stamp, now))
 
     def _watchdog_tick(self, now: float) -> None:
         before = self.watchdog.state

@@ -12,7 +12,6 @@ Angles on the wire are clockwise seen from above, as on the real sensor.
 from __future__ import annotations
 
 import errno
-import math
 import os
 import select
 import struct
