@@ -28,6 +28,8 @@ class FrontEndConfig:
     linear_window_m: float = 0.2  # correlative search half-width around the prediction
     angular_window_rad: float = np.deg2rad(10.0)
     search_depth: int = 3  # branch-and-bound levels (2^depth cells at the top)
+    prior_sigma_m: float = 0.5  # Gaussian motion prior multiplied into the correlative score
+    prior_sigma_rad: float = np.deg2rad(20.0)
     refine_iterations: int = 8
     translation_weight: float = 0.1  # pull of the refinement towards the motion prediction
     rotation_weight: float = 0.1
@@ -51,16 +53,16 @@ class SubmapConfig:
 class LoopClosureConfig:
     """Global SLAM: node-to-finished-submap search and the pose graph schedule."""
 
-    every_n_nodes: int = 2  # search for constraints on every n-th keyframe
-    max_distance_m: float = 8.0  # finished submaps whose centre is within this of the node
+    every_n_nodes: int = 3  # search for constraints on every n-th keyframe
+    max_distance_m: float = 15.0  # finished submaps whose centre is within this of the node
     max_submaps_per_node: int = 3
-    min_score: float = 0.62  # branch-and-bound acceptance (mean uint8 probability / 255)
+    min_score: float = 0.5  # branch-and-bound acceptance (mean uint8 probability / 255)
     base_linear_window_m: float = 0.3  # window grows with the distance travelled since the submap
-    linear_window_per_m: float = 0.03
-    max_linear_window_m: float = 3.0
+    linear_window_per_m: float = 0.05
+    max_linear_window_m: float = 5.0
     base_angular_window_rad: float = np.deg2rad(4.0)
     angular_window_per_m: float = np.deg2rad(0.3)
-    max_angular_window_rad: float = np.deg2rad(25.0)
+    max_angular_window_rad: float = np.deg2rad(30.0)
     search_depth: int = 6
     cache_submaps: int = 48  # precomputed max-grids kept in memory (LRU)
     optimize_every_n_nodes: int = 60

@@ -78,7 +78,17 @@ def _score(level, width, rows, cols, dr, dc):  # noqa: ANN001
 
 
 @numba.njit(cache=True)
-def _branch_and_bound(levels, rows, cols, win, min_sum):  # noqa: ANN001
+def _prior_factor(dr, dc, width, inv2s2):  # noqa: ANN001
+    """Largest motion-prior factor exp(-d^2 / 2 sigma^2) over translations [dr, dr + width) x [dc, dc + width)."""
+    if inv2s2 == 0.0:
+        return 1.0
+    r = 0 if dr <= 0 <= dr + width - 1 else min(abs(dr), abs(dr + width - 1))
+    c = 0 if dc <= 0 <= dc + width - 1 else min(abs(dc), abs(dc + width - 1))
+    return math.exp(-inv2s2 * (r * r + c * c))
+
+
+@numba.njit(cache=True)
+def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  # noqa: ANN001
     depth = levels.shape[0] - 1
     n_theta = rows.shape[0]
     top = 1 << depth
@@ -88,13 +98,13 @@ def _branch_and_bound(levels, rows, cols, win, min_sum):  # noqa: ANN001
     st_r = np.empty(cap, np.int64)
     st_c = np.empty(cap, np.int64)
     st_d = np.empty(cap, np.int64)
-    st_s = np.empty(cap, np.int64)
+    st_s = np.empty(cap, np.float64)
     n = 0
     for t in range(n_theta):
         for i in range(side):
             for j in range(side):
                 dr, dc = -win + i * top, -win + j * top
-                s = _score(levels[depth], top, rows[t], cols[t], dr, dc)
+                s = _score(levels[depth], top, rows[t], cols[t], dr, dc) * theta_factor[t] * _prior_factor(dr, dc, top, inv2s2)
                 if s > min_sum:
                     st_t[n], st_r[n], st_c[n], st_d[n], st_s[n] = t, dr, dc, depth, s
                     n += 1
@@ -104,7 +114,7 @@ def _branch_and_bound(levels, rows, cols, win, min_sum):  # noqa: ANN001
     ct = np.empty(4, np.int64)
     cr = np.empty(4, np.int64)
     cc = np.empty(4, np.int64)
-    cs = np.empty(4, np.int64)
+    cs = np.empty(4, np.float64)
     while n > 0:
         n -= 1
         t, dr, dc, d, s = st_t[n], st_r[n], st_c[n], st_d[n], st_s[n]
@@ -120,7 +130,7 @@ def _branch_and_bound(levels, rows, cols, win, min_sum):  # noqa: ANN001
                 r2, c2 = dr + a * half, dc + b * half
                 if r2 > win or c2 > win:
                     continue
-                s2 = _score(levels[d - 1], half, rows[t], cols[t], r2, c2)
+                s2 = _score(levels[d - 1], half, rows[t], cols[t], r2, c2) * theta_factor[t] * _prior_factor(r2, c2, half, inv2s2)
                 if s2 > best_s:
                     k = m  # insertion sort, ascending, so the best child is popped first
                     while k > 0 and cs[k - 1] > s2:
@@ -146,11 +156,13 @@ def score_window(level0, rows, cols, win):  # noqa: ANN001
 
 def match(levels: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,
           initial_pose: np.ndarray, linear_window_m: float, angular_window_rad: float,
-          min_score: float = 0.0) -> MatchResult:
+          min_score: float = 0.0, prior_sigma_m: float = np.inf, prior_sigma_rad: float = np.inf) -> MatchResult:
     """Best pose of ``points`` (K, 2, sensor frame) in the grid within the search window.
 
     levels: max_grid_levels() of the grid (uint8); origin (2,) of cell (0, 0) [m]; initial_pose (3,)
-    in the grid frame. The optimum is exact on the (theta, x, y) lattice of the window.
+    in the grid frame. The optimum is exact on the (theta, x, y) lattice of the window. With finite
+    prior sigmas the score is multiplied by the Gaussian motion prior exp(-d^2/2s^2) around initial_pose
+    (Olson 2009's motion model term), which picks the candidate nearest the prediction in a corridor.
     """
     initial_pose = np.asarray(initial_pose, dtype=float)
     if len(points) == 0:
@@ -161,7 +173,10 @@ def match(levels: np.ndarray, origin: np.ndarray, resolution_m: float, points: n
     rows, cols = discretize_scans(points, initial_pose, thetas, origin, resolution_m)
     win = int(math.ceil(linear_window_m / resolution_m))
     min_sum = int(math.floor(min_score * 255.0 * len(points)))
-    t, dr, dc, s = _branch_and_bound(levels, rows, cols, win, min_sum)
+    dth = thetas - initial_pose[2]
+    theta_factor = np.exp(-0.5 * (dth / prior_sigma_rad) ** 2) if np.isfinite(prior_sigma_rad) else np.ones(len(thetas))
+    inv2s2 = 0.5 * (resolution_m / prior_sigma_m) ** 2 if np.isfinite(prior_sigma_m) else 0.0
+    t, dr, dc, s = _branch_and_bound(levels, rows, cols, win, float(min_sum), theta_factor, inv2s2)
     if t < 0:
         return MatchResult(initial_pose.copy(), 0.0, False)
     pose = np.array([initial_pose[0] + dc * resolution_m, initial_pose[1] + dr * resolution_m, thetas[t]])

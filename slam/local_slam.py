@@ -40,7 +40,7 @@ class LocalSlam:
                  translation_weight: float = 1.0, rotation_weight: float = 2.0,
                  keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
                  keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
-                 grid_kwargs: dict | None = None) -> None:
+                 grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35) -> None:
         self.pose = np.asarray(initial_pose, dtype=float).copy()
         self.resolution = resolution_m
         self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
@@ -49,6 +49,7 @@ class LocalSlam:
         self.kf_dist, self.kf_angle, self.kf_time = keyframe_distance_m, keyframe_angle_rad, keyframe_time_s
         self.half = max(scans_per_submap // 2, 1)
         self.grid_kwargs = grid_kwargs or {}
+        self.prior_sigma_m, self.prior_sigma_rad = prior_sigma_m, prior_sigma_rad
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
         self.num_submaps = 0
@@ -134,7 +135,7 @@ class LocalSlam:
             return prior_local, 0.0
         levels = max_grid_levels(to_uint8(grid.prob[r0:r1, c0:c1]), self.search_depth)
         crop_origin = grid.origin + np.array([c0, r0]) * res
-        result = match(levels, crop_origin, res, points, prior, lin, ang)
+        result = match(levels, crop_origin, res, points, prior, lin, ang, 0.0, self.prior_sigma_m, self.prior_sigma_rad)
         start = result.pose if result.found else prior
         refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
