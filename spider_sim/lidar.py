@@ -80,6 +80,7 @@ class SweepingLidar:
         self._t0 = float(data.time)
         self._k = 0  # next sample to cast (counted from t0)
         self._last_t = self._t0
+        self._chunks: list[tuple[int, int, float]] = []  # (first index, count, cast time) of this revolution
 
     def step(self, data: mujoco.MjData) -> None:
         """Cast the rays due since the previous call, from the lidar site's current pose."""
@@ -92,32 +93,34 @@ class SweepingLidar:
         if n <= 0:
             return
         if n > self.n:  # a long gap: start a fresh revolution now
-            self._t0, n, k_end = t, 1, 1
-            self._k = 0
+            self.reset(data)
+            n = k_end = 1
         j0 = self._k % self.n
-        views = self._views.get((j0, n)) or self._make_views(j0, n)
-        dirs, vec, vec_flat, dist, geom, normal_flat, times = views
+        self._k = k_end
+        dirs, vec, vec_flat, dist, geom, normal_flat = self._views.get((j0, n)) or self._make_views(j0, n)
         if data is not self._data:
             self._bind(data)
-        np.dot(dirs, self._xmat_t, out=vec)
+        mujoco.mju_mulMatMatT(vec, dirs, self._xmat)  # site frame -> world: vec = dirs R^T
         mujoco.mj_multiRay(self.model, data, self._xpos, vec_flat, self._groups, 1, -1, geom, dist, normal_flat, n, self._cutoff)
-        self._k = k_end
-        if j0 + n <= self.n:
-            times.fill(t)
-            if j0 + n == self.n:
-                self._finish_revolution()
-        else:  # the rays wrap: some close this revolution, the rest open the next one
-            a, normal = self.n - j0, normal_flat.reshape(n, 3)
-            self._vec[j0:], self._dist[j0:], self._normal[j0:], self._time[j0:] = vec[:a], dist[:a], normal[:a], t
+        if j0 + n < self.n:
+            self._chunks.append((j0, n, t))  # cast times are filled in once per revolution
+            return
+        if j0 + n == self.n:
+            self._chunks.append((j0, n, t))
             self._finish_revolution()
-            b = n - a
-            self._vec[:b], self._dist[:b], self._normal[:b], self._time[:b] = vec[a:], dist[a:], normal[a:], t
+            return
+        a, b, normal = self.n - j0, j0 + n - self.n, normal_flat.reshape(n, 3)  # the rays wrap into the next revolution
+        self._vec[j0:], self._dist[j0:], self._normal[j0:] = vec[:a], dist[:a], normal[:a]
+        self._chunks.append((j0, a, t))
+        self._finish_revolution()
+        self._vec[:b], self._dist[:b], self._normal[:b] = vec[a:], dist[a:], normal[a:]
+        self._chunks.append((0, b, t))
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Cache views of the site's pose in ``data`` (they stay valid for the MjData's life)."""
         self._data = data
         self._xpos = data.site_xpos[self.site_id]  # (3,)
-        self._xmat_t = data.site_xmat[self.site_id].reshape(3, 3).T  # (3, 3) view
+        self._xmat = data.site_xmat[self.site_id].reshape(3, 3)  # (3, 3) view, site -> world
 
     def _make_views(self, j0: int, n: int) -> tuple[np.ndarray, ...]:
         """Buffers for ``n`` rays starting at firing index ``j0``: in place, or scratch when they wrap."""
@@ -126,12 +129,15 @@ class SweepingLidar:
             vec, dist, geom, normal = self._vec[s], self._dist[s], self._geom[s], self._normal[s]
         else:
             vec, dist, geom, normal = self._w_vec[:n], self._w_dist[:n], self._w_geom[:n], self._w_normal[:n]
-        views = (self._dirs[j0:j0 + n], vec, vec.reshape(-1), dist, geom, normal.reshape(-1), self._time[j0:j0 + n])
+        views = (self._dirs[j0:j0 + n], vec, vec.reshape(-1), dist, geom, normal.reshape(-1))
         self._views[(j0, n)] = views
         return views
 
     def _finish_revolution(self) -> None:
         s, n = self.spec, self.n
+        _, counts, cast_t = zip(*self._chunks)  # the chunks cover 0..N-1 in firing order
+        self._time[:] = np.repeat(cast_t, counts)
+        self._chunks.clear()
         cos_inc = np.abs(np.einsum("ij,ij->i", self._vec, self._normal))  # (N,)
         r = self._dist + self.rng.normal(0.0, s.range_noise_m, n)
         ok = (self._dist >= 0) & (cos_inc >= self._cos_grazing) & (self.rng.random(n) >= s.dropout_prob)

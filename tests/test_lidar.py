@@ -194,3 +194,18 @@ def test_the_real_spider_never_sees_itself_and_measures_the_room(tmp_path: Path)
     geom, dist = np.zeros(n, dtype=np.int32), np.zeros(n)
     mujoco.mj_multiRay(robot.model, robot.data, robot.data.site_xpos[site], vec, None, 1, -1, geom, dist, None, n, 20.0)
     assert np.all(robot.model.geom_group[geom] >= 1) and dist.max() < 0.1
+
+
+def test_a_long_gap_between_calls_restarts_the_sweep_without_a_torn_revolution() -> None:
+    x, y, yaw = 2.2, 1.4, 0.7
+    model, data, lidar = sensor_scene((x, y, yaw))
+    sweep(model, data, lidar, 0.1)  # half a revolution
+    for _ in range(200):  # 0.4 s of physics the lidar does not see
+        mujoco.mj_step(model, data)
+    gap_end = data.time
+    scans = sweep(model, data, lidar, 0.4)
+    assert len(scans) == 2 and scans[0].stamp >= gap_end
+    for scan in scans:
+        ok = np.isfinite(scan.ranges)
+        assert np.median(np.abs(scan.ranges[ok] - room_distance(x, y, yaw + scan.angles)[ok])) <= 0.01
+        assert scan.offsets.max() <= 1 / SPEC.rate_hz + 0.002
