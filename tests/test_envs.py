@@ -191,3 +191,15 @@ def test_parameter_residuals_retime_the_gait_and_move_the_posture():
     assert obs[u.observation_slices()["gait_params"]][3] == pytest.approx(u.desc.stance_body_height_m - 0.03)
     assert info["z_position"] < u.desc.stance_body_height_m - 0.015  # the body really went down
     env.close()
+
+
+def test_a_diverged_simulation_terminates_even_after_mujoco_resets_its_state():
+    env = gym.make("spider/Walk-v0")
+    u = env.unwrapped
+    env.reset(seed=0)
+    u.data.qvel[u.ids.root_dof] = np.nan  # MuJoCo warns (bad qvel) and resets the data to qpos0
+    _, reward, terminated, _, info = env.step(u.neutral_action)
+    assert terminated and info["reward_survive"] == 0.0 and np.isfinite(reward)
+    obs, _ = env.reset(seed=0)  # a reset clears the warning: healthy again
+    assert not env.step(u.neutral_action)[2]
+    env.close()

@@ -41,9 +41,17 @@ def reward_terms(
     }
 
 
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+def diverged(data: mujoco.MjData) -> bool:
+    """True once MuJoCo met a NaN/inf/huge state since the last mj_resetData (it then resets the data itself)."""
+    return any(data.warning[w].number > 0 for w in _DIVERGED)
+
+
 def healthy(data: mujoco.MjData, body: int, root_qpos: int, z_range: tuple[float, float], max_tilt_rad: float) -> bool:
     """True while the state is finite, the body height is in ``z_range`` [m] and its tilt <= ``max_tilt_rad``."""
-    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+    if diverged(data) or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return False
     z = data.qpos[root_qpos + 2]
     up_z = data.xmat[body][8]  # world z component of the body's z axis = cos(tilt)

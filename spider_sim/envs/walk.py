@@ -75,7 +75,8 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
 
     ## Episode End
     ### Termination
-    If `terminate_when_unhealthy` (default), when unhealthy: the state is not finite, the body height
+    If `terminate_when_unhealthy` (default), when unhealthy: the state is not finite (or MuJoCo
+    flagged a NaN/inf/huge state and reset its data, which would otherwise look healthy), the body height
     is outside `healthy_z_range` (too low: lying on the floor), or the body's tilt (angle between its
     z axis and the world's) exceeds `max_tilt_rad` (flipped or falling over).
     ### Truncation
