@@ -134,6 +134,7 @@ class SweepingLidar:
         return views
 
     def _finish_revolution(self) -> None:
+        """Noise, drop-outs, quantisation and quality for the revolution just cast; queue its LidarScan."""
         s, n = self.spec, self.n
         _, counts, cast_t = zip(*self._chunks)  # the chunks cover 0..N-1 in firing order
         self._time[:] = np.repeat(cast_t, counts)
