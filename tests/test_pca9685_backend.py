@@ -1,5 +1,8 @@
 """The real backend's servo output, driving the real adafruit_pca9685 against a register-level fake bus."""
 
+import os
+import signal
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -8,7 +11,9 @@ import pytest
 from spider.description import ServoBoard, load_description, neutral_joints
 from spider.errors import BackendError, JointTargetError
 from spider.servo import ServoLayer
+from spider.backends import open_robot
 from spider_real.i2c_bus import open_i2c_bus
+from spider_real.lifecycle import powered_down_on_exit
 from spider_real.robot import LEG_ORDER, RealRobot
 from tests.fakes.pca9685_bus import FakeI2CBus
 
@@ -149,3 +154,29 @@ def test_close_powers_off_and_is_idempotent():
 def test_opening_the_i2c_bus_on_a_pc_names_what_is_missing():
     with pytest.raises(BackendError, match="Raspberry Pi"):
         open_i2c_bus()
+    with pytest.raises(BackendError, match="Raspberry Pi"):
+        open_robot("real", lidar_port=None)
+
+
+def test_sigterm_inside_the_lifecycle_guard_powers_every_channel_off():
+    bus = FakeI2CBus()
+    robot = make_robot(bus)
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(SystemExit) as exit_info:
+        with powered_down_on_exit(robot):
+            robot.set_servo_power(True)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler raises here
+    assert exit_info.value.code == 128 + signal.SIGTERM
+    assert all(p is None for p in bus.pulses().values()) and robot.state == "finalized"
+    assert signal.getsignal(signal.SIGTERM) == before  # the previous handler is back
+
+
+def test_an_unhandled_error_inside_the_lifecycle_guard_powers_off():
+    bus = FakeI2CBus()
+    robot = make_robot(bus)
+    with pytest.raises(ZeroDivisionError):
+        with powered_down_on_exit(robot):
+            robot.set_servo_power(True)
+            1 / 0
+    assert all(p is None for p in bus.pulses().values())
