@@ -231,10 +231,11 @@ class GaitEngine:
         self._lift_phase[lift] = p[lift]
         swinging |= lift
         # swing feet along their curves
-        for i in np.flatnonzero(swinging):
+        i = np.flatnonzero(swinging)
+        if i.size:
             span = 1.0 - self._lift_phase[i]
-            s = (p[i] - self._lift_phase[i]) / span if p[i] >= self._lift_phase[i] else 1.0
-            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets[i : i + 1], self.twist)[0]
+            s = np.where(p[i] >= self._lift_phase[i], (p[i] - self._lift_phase[i]) / span, 1.0)
+            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets[i], self.twist)
             self.feet[i, :2] = hermite5(self._lift_xy[i], self._lift_v[i], targets[i], v1, span * T, s)
             self.feet[i, 2] = self.neutral[i, 2] + swing_height(s, self.params.step_height_m)
         self.phases, self.in_stance = p, ~swinging

@@ -33,21 +33,27 @@ def stance_step(feet_xy: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray
     return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=-1)
 
 
-def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, duration_s: float, s: float) -> np.ndarray:
-    """Quintic Hermite point at s in [0, 1]: positions p0, p1 (N, 2), velocities v0, v1 [m/s], zero end accelerations."""
-    s = float(np.clip(s, 0.0, 1.0))
+def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, duration_s, s) -> np.ndarray:
+    """Quintic Hermite point at progress s in [0, 1] (zero end accelerations).
+
+    Positions p0, p1 (..., 2) [m], velocities v0, v1 (..., 2) [m/s]; ``duration_s`` [s] and ``s``
+    are scalars or arrays over the leading axes (...,).
+    """
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)[..., None]
+    dur = np.asarray(duration_s, dtype=float)[..., None]
     s3, s4, s5 = s**3, s**4, s**5
     h00 = 1 - 10 * s3 + 15 * s4 - 6 * s5
     h10 = s - 6 * s3 + 8 * s4 - 3 * s5
     h01 = 10 * s3 - 15 * s4 + 6 * s5
     h11 = -4 * s3 + 7 * s4 - 3 * s5
-    return h00 * p0 + h10 * duration_s * v0 + h01 * p1 + h11 * duration_s * v1
+    return h00 * p0 + h10 * dur * v0 + h01 * p1 + h11 * dur * v1
 
 
-def swing_height(s: float, step_height_m: float) -> float:
-    """Foot lift [m] at swing progress s in [0, 1]: 0 at both ends with zero velocity, peak at 0.5."""
-    s = float(np.clip(s, 0.0, 1.0))
-    return step_height_m * 64.0 * s**3 * (1.0 - s) ** 3
+def swing_height(s, step_height_m: float):
+    """Foot lift [m] at swing progress s in [0, 1] (scalar or array): 0 at both ends with zero velocity, peak at 0.5."""
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    z = step_height_m * 64.0 * s**3 * (1.0 - s) ** 3
+    return float(z) if z.ndim == 0 else z
 
 
 def touchdown_targets(neutral_xy: np.ndarray, twist: np.ndarray, stance_time_s: float) -> np.ndarray:

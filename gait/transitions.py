@@ -18,16 +18,15 @@ MIN_START_SWING = 0.5  # a swing entered mid-way keeps at least this fraction of
 
 def expected_feet(phases: np.ndarray, neutral_xy: np.ndarray, twist: np.ndarray, duty: float, cycle_time_s: float,
                   end_velocity_frac: float) -> np.ndarray:
-    """Steady-state foot positions (8, 2) [m] at per-leg phases for a constant twist."""
+    """Steady-state foot positions (..., 8, 2) [m] at per-leg phases (..., 8) for a constant twist."""
     T, d = cycle_time_s, duty
     touch = touchdown_targets(neutral_xy, twist, d * T)  # (8, 2)
     vel = foot_velocity(neutral_xy, twist)
-    expect = touch + vel * (phases * T)[:, None]
-    for i in np.flatnonzero(phases >= d):
-        s = (phases[i] - d) / (1 - d)
-        v = end_velocity_frac * vel[i]
-        expect[i] = hermite5(touch[i] + vel[i] * d * T, v, touch[i], v, (1 - d) * T, s)
-    return expect
+    stance = touch + vel * (phases * T)[..., None]
+    s = np.clip((phases - d) / (1 - d), 0.0, 1.0)
+    v = end_velocity_frac * vel
+    swing = hermite5(touch + vel * d * T, v, touch, v, (1 - d) * T, s)
+    return np.where((phases >= d)[..., None], swing, stance)
 
 
 def entry_phase(pattern: Pattern, duty: float, cycle_time_s: float, feet_xy: np.ndarray, neutral_xy: np.ndarray,
@@ -35,15 +34,11 @@ def entry_phase(pattern: Pattern, duty: float, cycle_time_s: float, feet_xy: np.
     """Cycle phase in [0, 1) at which to (re)enter ``pattern`` with the feet at ``feet_xy`` (8, 2)."""
     vel = foot_velocity(neutral_xy, twist)
     scale = max(float(np.linalg.norm(vel, axis=1).max()) * duty * cycle_time_s, 0.01)  # stride [m]
-    candidates = np.unique(np.concatenate([(duty - pattern.offsets) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]]))
-    best, best_cost = 0.0, np.inf
-    for phi in candidates:
-        ph = leg_phases(phi, pattern.offsets)
-        swing = ph >= duty
-        expect = expected_feet(ph, neutral_xy, twist, duty, cycle_time_s, end_velocity_frac)
-        cost = float(np.sum(np.linalg.norm(feet_xy - expect, axis=1))) / scale
-        too_late = (1.0 - ph) < MIN_START_SWING * (1.0 - duty) - 1e-9
-        cost += 100.0 * float(np.sum(swing & (just_down | too_late))) + 1e-3 * float(np.sum(swing))
-        if cost < best_cost - 1e-9:
-            best, best_cost = float(phi), cost
-    return best
+    candidates = np.unique(np.concatenate([(duty - pattern.offsets) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]]))  # (K,)
+    ph = leg_phases(candidates[:, None], pattern.offsets)  # (K, 8)
+    swing = ph >= duty
+    expect = expected_feet(ph, neutral_xy, twist, duty, cycle_time_s, end_velocity_frac)  # (K, 8, 2)
+    cost = np.linalg.norm(feet_xy - expect, axis=-1).sum(axis=1) / scale
+    too_late = (1.0 - ph) < MIN_START_SWING * (1.0 - duty) - 1e-9
+    cost += 100.0 * np.sum(swing & (just_down | too_late), axis=1) + 1e-3 * np.sum(swing, axis=1)
+    return float(candidates[int(np.argmin(cost))])

@@ -57,7 +57,18 @@ def _walk(name: str, twist: tuple[float, float, float], hold_s: float) -> dict:
         "cot": float(np.mean(a["power_w"][k:]) / (mass * 9.81 * speed)) if speed > 1e-3 else None,
         "peak_torque_frac": float(a["torque"].max() / robot.description.servo.stall_torque_nm),
         "odometry_drift": float(np.linalg.norm(odom[:2] - truth[:2]) / path_m) if path_m > 0.05 else None,
+        "odometry_sigma_m": float(np.sqrt(np.trace(engine.odometry()[1][:2, :2]))),
+        "odometry_error_m": float(np.linalg.norm(odom[:2] - truth[:2])),
+        "limits": _limits(engine),
     }
+
+
+def _limits(engine) -> tuple[float, float]:
+    """The engine's speed cap [m/s] and in-place yaw-rate cap [rad/s] for its current pattern."""
+    from gait.limits import limit_twist
+
+    xy, d, T, p = engine.neutral[:, :2], engine.duty, engine.cycle_time_s, engine.params
+    return float(limit_twist(np.array([10.0, 0, 0]), xy, d, T, p)[0]), float(limit_twist(np.array([0, 0, 10.0]), xy, d, T, p)[2])
 
 
 def bench_pattern(name: str, hold_s: float) -> dict:
@@ -87,6 +98,10 @@ def bench_pattern(name: str, hold_s: float) -> dict:
         "peak_torque_frac": round(max(peak, turn["peak_torque_frac"]), 3),
         "odometry_drift": round(base["odometry_drift"], 4) if base["odometry_drift"] is not None else None,
         "fell_at_0_1_mps": base["fell"],
+        "odometry_error_m": round(base["odometry_error_m"], 4),  # end-point error after the 0.1 m/s walk
+        "odometry_sigma_m": round(base["odometry_sigma_m"], 4),  # what the odometry covariance claims
+        "speed_limit_mps": round(base["limits"][0], 4),  # engine cap for this pattern (servo speed, reach)
+        "yaw_rate_limit_rad_s": round(base["limits"][1], 4),
     }
 
 

@@ -11,6 +11,15 @@ from tests.walk_helpers import DT, FALL_HEIGHT_M, make_sim, run, stand_up, wrap
 SETTLE_S = 2.0  # start-up transient left out of speed averages [s]
 
 
+def _feet_in_body(robot) -> np.ndarray:
+    """The sim's foot sites (8, 3) in its body frame [m]."""
+    pos, (w, x, y, z) = robot.true_pose_3d()
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return (robot.foot_sites() - pos) @ rot
+
+
 def _mean_velocity(trace, start_s: float = SETTLE_S) -> tuple[np.ndarray, float]:
     """Mean world velocity expressed in the start heading (vx, vy) and mean yaw rate over the trace tail."""
     a = trace.arrays()
@@ -93,6 +102,7 @@ def test_stop_puts_all_feet_down_at_neutral_within_one_cycle_and_the_body_comes_
     assert engine.mode == "stand"
     assert robot.foot_contacts().all()
     assert np.abs(engine.feet - engine.neutral).max() <= engine.params.settle_tol_m
+    assert np.linalg.norm(_feet_in_body(robot) - engine.foot_targets, axis=1).max() < 0.01  # sim feet near neutral
     rest = run(robot, engine, None, 0.5)
     moved = np.linalg.norm(np.asarray(rest.pose[-1][:2]) - rest.pose[0][:2])
     assert moved < 0.002
@@ -104,14 +114,8 @@ def test_single_leg_reaches_a_commanded_foot_position_within_5_mm_with_the_body_
     leg = 0  # L1, lifted forward and up
     target = engine.neutral[leg] + np.array([0.03, 0.0, 0.06])
     trace = run(robot, engine, cmd.LegFoot(leg, tuple(target)), 2.5)
-    # the commanded body-frame point, in the world, against the sim's foot site
-    pos, quat = robot.true_pose_3d()
-    w, x, y, z = quat
-    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    want = pos + rot @ target
-    assert np.linalg.norm(robot.foot_sites()[leg] - want) <= 0.005
+    # the commanded body-frame point against the sim's foot site, seen from the sim's body
+    assert np.linalg.norm(_feet_in_body(robot)[leg] - target) <= 0.005
     assert min(trace.height) > 0.09
     assert not trace.fell()
     # and it returns to the stance when the leg is released
