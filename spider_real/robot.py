@@ -3,7 +3,7 @@
 Lifecycle as ros2_control's hardware components: unconfigured -> ``configure()`` (bus up, both
 boards probed, 50 Hz set, every output off, lidar started) -> inactive -> ``activate()`` (servo
 power on, leg by leg to the neutral standing pose: hobby servos have no feedback, the first pulse
-snaps the joint, so the legs come up one at a time from a known pose) -> active ->
+snaps the joint, so the legs come up one at a time from a known pose) -> activating -> active ->
 ``deactivate()`` (hold, then full-off on every channel) -> inactive; ``close()`` finalizes. The
 constructor configures; ``set_servo_power(True/False)`` activates / deactivates. Power goes off
 on ``close()``, at interpreter exit, on SIGINT/SIGTERM (see spider_real.lifecycle) and when a bus
@@ -77,30 +77,52 @@ class RealRobot:
                 raise
         self.state = "inactive"
 
-    def activate(self) -> None:
-        """Servo power on: leg by leg to the neutral standing pose."""
-        if self.state == "active":
+    def activate(self, wait: bool = False) -> None:
+        """Servo power on: leg by leg to the neutral standing pose, ``ramp_stagger_s`` apart.
+
+        The ramp runs on while the caller keeps calling the contract (``sleep_until``,
+        ``command_joints``, ``scans``), so a 50 Hz loop or the link server never blocks on it;
+        ``wait=True`` blocks until it is done. Commands during the ramp are kept and written once
+        every leg is up (state ``activating`` -> ``active``).
+        """
+        if self.state in ("active", "activating"):
             return
         self._require("inactive", "activate")
-        ticks = self.layer.joints_to_ticks(self.neutral)
+        self._ramp_start = time.monotonic()
+        self._ramp_ticks = self.layer.joints_to_ticks(self.neutral)
+        self._commanded_during_ramp = False
+        self.state = "activating"
+        self._advance_ramp()
+        while wait and self.state == "activating":
+            time.sleep(0.005)
+            self._advance_ramp()
+
+    def _advance_ramp(self) -> None:
+        if self.state != "activating":
+            return
+        stagger = self.ramp_stagger_s
+        elapsed = time.monotonic() - self._ramp_start
+        n_legs = len(LEG_ORDER) if stagger <= 0 else min(len(LEG_ORDER), 1 + int(elapsed / stagger))
         legs = np.zeros((8, 3), dtype=bool)
+        legs[list(LEG_ORDER[:n_legs])] = True
         try:
-            for i, leg in enumerate(LEG_ORDER):
-                legs[leg] = True
-                self.output.write_ticks(ticks, mask=legs)
-                if i < len(LEG_ORDER) - 1 and self.ramp_stagger_s > 0:
-                    time.sleep(self.ramp_stagger_s)
+            self.output.write_ticks(self._ramp_ticks, mask=legs)  # writes only the legs just added
+            if n_legs == len(LEG_ORDER):
+                self.state = "active"
+                if self._commanded_during_ramp:
+                    self.output.write_ticks(self.target_ticks)
+                else:
+                    self.target_ticks = self._ramp_ticks
         except OSError as exc:
             self._emergency_off()
+            self.state = "inactive"
             raise BackendError(f"I2C write failed while powering on: {exc}") from exc
-        self.target_ticks = ticks
-        self.state = "active"
 
     def deactivate(self) -> None:
         """Hold the last pulses for a moment, then full-off on every channel."""
-        if self.state != "active":
+        if self.state not in ("active", "activating"):
             return
-        if self.hold_before_off_s > 0:
+        if self.state == "active" and self.hold_before_off_s > 0:
             time.sleep(self.hold_before_off_s)
         self._emergency_off()
         self.state = "inactive"
@@ -120,6 +142,9 @@ class RealRobot:
         return time.monotonic()
 
     def sleep_until(self, t: float) -> None:
+        while self.state == "activating" and time.monotonic() < t:  # step the power-on ramp meanwhile
+            self._advance_ramp()
+            time.sleep(max(0.0, min(0.005, t - time.monotonic())))
         dt = t - time.monotonic()
         if dt > 0:
             time.sleep(dt)
@@ -131,6 +156,10 @@ class RealRobot:
         """Validate and clamp (servo layer), then write the changed channels if powered."""
         ticks = self.layer.joints_to_ticks(q)  # raises JointTargetError before anything moves
         self.target_ticks = ticks
+        if self.state == "activating":
+            self._commanded_during_ramp = True
+            self._advance_ramp()
+            return
         if self.state != "active":
             return  # unpowered servos get no pulses; activate() starts from the neutral pose
         try:
@@ -140,6 +169,7 @@ class RealRobot:
             raise BackendError(f"I2C write failed, servos switched off: {exc}") from exc
 
     def scans(self) -> list[LidarScan]:
+        self._advance_ramp()
         return self.lidar.scans() if self.lidar is not None else []
 
     def close(self) -> None:
@@ -156,7 +186,7 @@ class RealRobot:
         """Lifecycle state, servo power and counters, for the link's status messages."""
         return {
             "state": self.state,
-            "power": self.state == "active",
+            "power": self.state in ("active", "activating"),
             "channel_writes": self.output.channel_writes if self.output else 0,
             "clamp_events": self.layer.clamp_events,
             "lidar_recoveries": dict(self.lidar.recoveries) if self.lidar else {},

@@ -104,17 +104,24 @@ def test_commands_while_unpowered_reach_no_servo_and_nan_reaches_nothing():
     assert len(bus.led_writes()) == n
 
 
-def test_power_on_ramps_leg_by_leg_to_the_neutral_pose():
+def test_power_on_ramps_leg_by_leg_to_the_neutral_pose_without_blocking():
     bus = FakeI2CBus()
     robot = RealRobot(DESC, i2c=bus, lidar_port=None, ramp_stagger_s=0.03)
     t = bus.log[-1].t
     robot.set_servo_power(True)
+    assert robot.state == "activating" and sum(p is not None for p in bus.pulses().values()) == 3  # first leg only
+    q = neutral_joints(DESC)
+    q[7, 0] += 0.1
+    robot.command_joints(q)  # kept until every leg is up
+    robot.sleep_until(robot.now() + 0.3)  # the ramp advances while the loop sleeps
+    assert robot.state == "active"
     writes = bus.led_writes(since=t + 1e-9)
     legs = [_leg_of(w.address, (w.register - 6) // 4) for w in writes]
     assert [legs[i] for i in range(0, 24, 3)] == list(LEG_ORDER)
     starts = [writes[i].t for i in range(0, 24, 3)]
     assert min(np.diff(starts)) > 0.025
-    np.testing.assert_array_equal(robot.output.written, ServoLayer(DESC).joints_to_ticks(neutral_joints(DESC)))
+    assert [legs[i] for i in range(24, len(legs))] == [7]  # then the command, on the only channel it changes
+    np.testing.assert_array_equal(robot.output.written, ServoLayer(DESC).joints_to_ticks(q))
 
 
 def _leg_of(address: int, channel: int) -> int:
