@@ -48,21 +48,36 @@ def max_grid_levels(base: np.ndarray, depth: int) -> np.ndarray:
     return levels
 
 
-def angular_step(points: np.ndarray, resolution_m: float) -> float:
-    """Rotation step that moves the farthest point by about one cell (Olson 2009) [rad]."""
-    r_max = max(float(np.max(np.hypot(points[:, 0], points[:, 1]))) if len(points) else 1.0, 3.0 * resolution_m)
+def angular_step(points: np.ndarray, resolution_m: float, max_range_m: float = 10.0) -> float:
+    """Rotation step that moves a far point (95th percentile range, at most max_range_m) by one cell [rad].
+
+    Olson 2009 / Cartographer use the farthest point; the few beyond the cap then move by a little
+    more than a cell per step, which the continuous refinement absorbs, at a fraction of the cost.
+    """
+    r = np.hypot(points[:, 0], points[:, 1]) if len(points) else np.ones(1)
+    r_max = min(max(float(np.percentile(r, 95)), 3.0 * resolution_m), max_range_m)
     return math.acos(1.0 - resolution_m**2 / (2.0 * r_max**2))
+
+
+@numba.njit(cache=True)
+def _discretize(px, py, x, y, thetas, ox, oy, res):  # noqa: ANN001
+    rows = np.empty((len(thetas), len(px)), np.int32)
+    cols = np.empty((len(thetas), len(px)), np.int32)
+    for t in range(len(thetas)):
+        c, s = math.cos(thetas[t]), math.sin(thetas[t])
+        for k in range(len(px)):
+            cols[t, k] = int(math.floor((x + c * px[k] - s * py[k] - ox) / res))
+            rows[t, k] = int(math.floor((y + s * px[k] + c * py[k] - oy) / res))
+    return rows, cols
 
 
 def discretize_scans(points: np.ndarray, pose: np.ndarray, thetas: np.ndarray, origin: np.ndarray,
                      resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Cell indices (T, K) row and col of ``points`` (K, 2) at (pose x, pose y, each theta)."""
-    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
-    x = pose[0] + c * points[None, :, 0] - s * points[None, :, 1]
-    y = pose[1] + s * points[None, :, 0] + c * points[None, :, 1]
-    cols = np.floor((x - origin[0]) / resolution_m).astype(np.int32)
-    rows = np.floor((y - origin[1]) / resolution_m).astype(np.int32)
-    return rows, cols
+    pts = np.asarray(points, dtype=np.float64)
+    return _discretize(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), float(pose[0]),
+                       float(pose[1]), np.asarray(thetas, dtype=np.float64), float(origin[0]), float(origin[1]),
+                       float(resolution_m))
 
 
 @numba.njit(cache=True)

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from slam import se2
+from slam import fast_se2, se2
 from slam.config import SlamConfig
 from slam.correlative_matcher import discretize_scans, score_window
 from slam.global_slam import GlobalSlam
@@ -87,9 +87,9 @@ class SlamEngine:
             k = len(self.glob.node_graph) - 1
         self._stamps.append(float(scan.stamp))
         self._anchor.append(k)
-        rel = se2.relative(self.glob.node_local[k], res.local_pose)
+        rel = fast_se2.relative(self.glob.node_local[k], res.local_pose)
         self._rel.append(rel)
-        pose = se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
+        pose = fast_se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
         return ScanResult(float(scan.stamp), pose, float(res.score), bool(res.is_keyframe))
 
     def _deskew_velocity(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
@@ -103,7 +103,7 @@ class SlamEngine:
         if odom_pose is not None:
             odom_pose = np.asarray(odom_pose, dtype=float)
             if self._prev_odom is not None and stamp - self._prev_odom[0] > 1e-3:
-                vel = se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
+                vel = fast_se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
             self._prev_odom = (float(stamp), odom_pose)
         return vel
 

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from slam import se2
+from slam import fast_se2 as se2
 from slam.correlative_matcher import match, max_grid_levels, to_uint8
 from slam.preprocess import se2_exp
 from slam.refine import refine_pose
