@@ -203,3 +203,20 @@ def test_a_diverged_simulation_terminates_even_after_mujoco_resets_its_state():
     obs, _ = env.reset(seed=0)  # a reset clears the warning: healthy again
     assert not env.step(u.neutral_action)[2]
     env.close()
+
+
+@pytest.mark.parametrize("env_id,parts,size", [
+    ("spider/Walk-v0", "robot", 48),
+    ("spider/GaitTune-v0", "robot", 24 + 30 + 40),
+    ("spider/Walk-v0", ["foot_contacts", "body_height"], 9),
+])
+def test_observation_parts_select_slices_of_the_full_observation(env_id, parts, size):
+    full_env, part_env = gym.make(env_id), gym.make(env_id, observation_parts=parts)
+    full, _ = full_env.reset(seed=4)
+    part, _ = part_env.reset(seed=4)
+    assert part.shape == (size,) == part_env.observation_space.shape
+    full_slices = full_env.unwrapped.observation_slices()
+    for name, s in part_env.unwrapped.observation_slices().items():
+        np.testing.assert_array_equal(part[s], full[full_slices[name]])
+    with pytest.raises(Exception, match="valid: body_height"):
+        gym.make(env_id, observation_parts=["joint_angles"])

@@ -59,6 +59,7 @@ class SpiderEnv(gym.Env):
         camera_id: int | None = None,
         camera_name: str | None = None,
         default_camera_config: dict[str, Any] | None = None,
+        observation_parts: str | tuple[str, ...] | list[str] | None = None,
     ):
         if int(frame_skip) < 1:
             raise ConfigError(f"frame_skip must be >= 1, got {frame_skip}")
@@ -99,7 +100,8 @@ class SpiderEnv(gym.Env):
         cam = dict(DEFAULT_CAMERA_CONFIG if default_camera_config is None else default_camera_config)
         self._track_body = camera_id is None and camera_name is None  # free camera kept on the body
         self.mujoco_renderer = MujocoRenderer(self.model, self.data, cam, self.width, self.height, 1000, camera_id, camera_name)
-        self.observation_structure = {**BASE_STRUCTURE, "last_action": self.action_dim, **self._task_structure()}
+        full = {**BASE_STRUCTURE, "last_action": self.action_dim, **self._task_structure()}
+        self.observation_structure, self._obs_index = select_parts(full, observation_parts)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
@@ -159,7 +161,8 @@ class SpiderEnv(gym.Env):
             self._foot_contacts(),  # 1 where a foot touches anything
             self._last_action,
         ]
-        return np.concatenate(parts + self._task_observation())
+        obs = np.concatenate(parts + self._task_observation())
+        return obs if self._obs_index is None else obs[self._obs_index]
 
     def observation_slices(self) -> dict[str, slice]:
         """Where each ``observation_structure`` part sits in the observation vector."""
@@ -248,6 +251,32 @@ class SpiderEnv(gym.Env):
         if self.mujoco_renderer is not None:
             self.mujoco_renderer.close()
 
+
+def select_parts(full: dict[str, int], parts: str | tuple[str, ...] | list[str] | None) -> tuple[dict[str, int], np.ndarray | None]:
+    """The observation structure restricted to ``parts`` (kept in canonical order) and the indices to take.
+
+    ``parts``: None (everything), "robot" (only what the real robot knows too) or part names.
+    """
+    if parts is None:
+        return dict(full), None
+    if isinstance(parts, str):
+        if parts != "robot":
+            raise ConfigError(f"observation_parts must be None, 'robot' or a list of part names ({', '.join(full)}), got {parts!r}")
+        parts = [p for p in full if p in ROBOT_KNOWN_PARTS]
+    unknown = [p for p in parts if p not in full]
+    if unknown or not parts:
+        raise ConfigError(f"unknown observation part(s) {', '.join(unknown) or '(none given)'}; valid: {', '.join(full)}")
+    index, start, kept = [], 0, {}
+    for name, size in full.items():
+        if name in parts:
+            index.append(np.arange(start, start + size))
+            kept[name] = size
+        start += size
+    return kept, np.concatenate(index)
+
+
+# What the real robot also knows: its own commands (the DS3218 reports no position, there is no IMU).
+ROBOT_KNOWN_PARTS = ("joint_targets", "last_action", "gait_phase", "gait_params", "gait_targets", "gait_stance")
 
 BASE_STRUCTURE = {
     "body_height": 1,

@@ -47,7 +47,8 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     height and lean rates (while standing, walking starts only once the height has settled).
 
     ## Observation Space
-    Walk-v0's 91 state entries and the last action (n), then (``observation_structure`` order):
+    Walk-v0's 91 state entries and the last action (n), then (``observation_structure`` order;
+    ``observation_parts="robot"`` keeps `joint_targets`, `last_action` and these four, all known on the robot):
 
     | Part            | Size | Observation                                                               |
     |-----------------|------|---------------------------------------------------------------------------|

@@ -55,6 +55,8 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
     | 91-114  | the last action (clipped to [-1, 1])                | `last_action`                | -         |
 
     The x, y position is not observed (position-agnostic policies, as Ant-v5); it is in ``info``.
+    Everything but `joint_targets` and `last_action` is sim truth the real robot does not measure
+    (its servos report no position, it has no IMU): ``observation_parts="robot"`` keeps only those.
 
     ## Rewards
     ``reward = reward_forward + reward_ctrl + reward_energy + reward_survive`` with
@@ -105,6 +107,7 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
     | `healthy_z_range`          | (float, float) | `(0.05, 0.30)` | healthy body heights [m] (standing: 0.11)        |
     | `max_tilt_rad`             | float       | `1.0`         | largest healthy body tilt [rad]                       |
     | `reset_noise_scale`        | float       | `0.01`        | s of the starting state noise                         |
+    | `observation_parts`        | str / list  | `None`        | keep only these parts (canonical order); `"robot"`: only what the real robot knows too (its commands: `joint_targets`, `last_action`) |
     | `render_mode`              | str         | `None`        | `human`, `rgb_array` or `depth_array`                 |
     | `width`, `height`          | int         | `480`         | image size [px]                                       |
     | `camera_id`, `camera_name` | int / str   | `None`        | a model camera; default: free camera following the body |
