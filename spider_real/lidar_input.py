@@ -79,7 +79,10 @@ class LidarInput:
     # lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
         """Open the port, start the motor and the reader thread."""
-        from adafruit_rplidar import RPLidar, RPLidarException
+        try:
+            from adafruit_rplidar import RPLidar, RPLidarException
+        except ImportError as exc:
+            raise BackendError(f"the lidar needs adafruit-circuitpython-rplidar and pyserial ({exc}): pip install -e .[real]") from exc
 
         factory = self.serial_factory
 

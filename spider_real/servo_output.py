@@ -32,7 +32,10 @@ class ServoOutput:
 
     def configure(self) -> None:
         """Probe every board, set the PWM frequency, switch every output off."""
-        from adafruit_pca9685 import PCA9685
+        try:
+            from adafruit_pca9685 import PCA9685
+        except ImportError as exc:
+            raise BackendError(f"the real backend needs adafruit-circuitpython-pca9685 ({exc}): pip install -e .[real]") from exc
 
         self.boards = []
         for i, board in enumerate(self.desc.boards):

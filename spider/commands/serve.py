@@ -40,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--power-down-after", type=float, default=2.0, help="sit down and power off after this long [s] (default 2)")
     parser.add_argument("--sit-down", type=float, default=1.0, help="duration of the sit-down before power off [s] (default 1; 0: off at once)")
     parser.add_argument("--rate", type=float, default=50.0, help="tick rate [Hz] (default 50)")
+    parser.add_argument("--max-clock-skew", type=float, default=60.0, help="accept a sender's first datagram only this close to our wall clock [s] (default 60)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: run until stopped)")
 
 
@@ -68,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         robot = open_robot("real", description=desc, lidar_port=None if args.no_lidar else args.lidar_port)
     with powered_down_on_exit(robot):
-        server = LinkServer(robot, key, args.bind, watchdog=watchdog, rate_hz=args.rate, backend_name=args.backend)
+        server = LinkServer(robot, key, args.bind, watchdog=watchdog, rate_hz=args.rate,
+                            max_clock_skew_s=args.max_clock_skew, backend_name=args.backend)
         host, port = server.address
         print(f"spider serve: {args.backend} robot on udp://{host}:{port} (key {fingerprint(key)})", flush=True)
         try:
