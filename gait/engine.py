@@ -52,7 +52,9 @@ class GaitEngine:
         self._recover_t = 0.0
         self._recover_leg = 0
         self.ik_clamped_ticks = 0  # leg-ticks whose foot target was out of reach
-        self.odom = GaitOdometry(params.odom_sigma_xy_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_rad)
+        self.odom = GaitOdometry(
+            params.odom_sigma_xy_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_rad
+        )
         self.foot_targets = np.zeros((8, 3))  # (8, 3) foot centres in the body frame [m]
         self.q = np.zeros((8, 3))
         self._solve()
@@ -122,7 +124,9 @@ class GaitEngine:
                 raise ValueError(f"Posture needs a positive height and finite lean, got {c}")
             self._posture_target = target
         else:
-            raise ValueError(f"unknown command {c!r}; expected one of Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture")
+            raise ValueError(
+                f"unknown command {c!r}; expected one of Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture"
+            )
 
     def _power(self, on: bool) -> None:
         if not on:

@@ -64,7 +64,9 @@ def gait_params_from(
     unknown = sorted(set(raw) - set(_KEYS))
     if unknown:
         raise ValueError(f"unknown gait setting(s) {', '.join(unknown)}; valid: {', '.join(_KEYS)}")
-    params = GaitParams(stance_foot_radius_m=float(stance_foot_radius_m), body_height_m=float(body_height_m), foot_ball_m=float(foot_ball_m))
+    params = GaitParams(
+        stance_foot_radius_m=float(stance_foot_radius_m), body_height_m=float(body_height_m), foot_ball_m=float(foot_ball_m)
+    )
     for key in _SCALARS & set(raw):
         setattr(params, key, str(raw[key]) if key == "pattern" else float(raw[key]))
     pattern(params.pattern)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gait import commands as cmd
+from gait.body import rotation_rpy
 from gait.engine import GaitEngine
 from gait.foot_trajectory import foot_velocity
 from gait.kinematics import foot_positions
@@ -56,7 +57,11 @@ def test_support_never_drops_below_the_pattern_minimum_and_feet_stay_above_groun
     e = _engine()
     e.step(cmd.SetPattern(name), DT)
     supports, lows = [], []
-    _run(e, cmd.Walk(0.1, 0.02, 0.1), 8.0, every=lambda e: (supports.append(e.in_stance.sum()), lows.append((e.feet[:, 2] - e.neutral[:, 2]).min())))
+    def watch(e: GaitEngine) -> None:
+        supports.append(e.in_stance.sum())
+        lows.append((e.feet[:, 2] - e.neutral[:, 2]).min())
+
+    _run(e, cmd.Walk(0.1, 0.02, 0.1), 8.0, every=watch)
     assert min(supports) >= MIN_SUPPORT[name]
     assert min(lows) >= -1e-12
     assert e.ik_clamped_ticks == 0
@@ -111,7 +116,8 @@ def test_switching_pattern_while_walking_never_catches_a_leg_mid_swing() -> None
             e.step(cmd.SetPattern(name) if k == 0 else None, DT)
             names.append(e.pattern_name)
             if e.pattern_name != was:
-                at_switch.append((np.linalg.norm(e.feet - before, axis=1).max(), e.in_stance.sum(), (e.feet[:, 2] > e.neutral[:, 2]).sum()))
+                jump = np.linalg.norm(e.feet - before, axis=1).max()
+                at_switch.append((jump, e.in_stance.sum(), (e.feet[:, 2] > e.neutral[:, 2]).sum()))
     assert names[-1] == "tetrapod" and len(at_switch) == 3
     for jump, support, lifted in at_switch:
         assert jump < 0.005  # no foot jumps at the switch [m per tick]
@@ -127,11 +133,21 @@ def test_single_leg_foot_and_joint_commands_reach_their_targets_while_seven_legs
     assert np.allclose(e.foot_targets[2], target, atol=1e-9)
     assert np.allclose(np.delete(e.feet, 2, axis=0), np.delete(e.neutral, 2, axis=0))
     q3 = (0.2, 0.5, -1.0)
-    q = [e.step(cmd.LegJoints(2, q3), DT)]
-    _run(e, None, 1.0)
+    _run(e, cmd.LegJoints(2, q3), 1.0)
     assert np.allclose(e.q[2], q3) and np.allclose(foot_positions(e.geom, e.q)[2], e.foot_targets[2])
+    assert np.allclose(np.delete(e.q, 2, axis=0), np.delete(neutral_joints(DESC), 2, axis=0))
     _run(e, cmd.Walk(0.1, 0.0, 0.0), 1.0)  # release: the leg swings home, then it walks
-    assert e.mode == "walk" and q
+    assert e.mode == "walk"
+
+
+def test_a_leg_command_while_walking_stops_first_then_drives_the_leg() -> None:
+    e = _engine()
+    _run(e, cmd.Walk(0.1, 0.0, 0.0), 2.0)
+    modes = []
+    _run(e, cmd.LegJoints(5, (0.0, 0.4, -1.2)), 2.5, every=lambda e: modes.append(e.mode))
+    assert modes[0] == "stopping" and modes[-1] == "single"
+    assert set(modes[: modes.index("single")]) <= {"stopping", "stand"}  # never drives a leg while walking
+    assert np.allclose(e.q[5], (0.0, 0.4, -1.2))
 
 
 def test_power_off_goes_limp_and_power_on_stands_up_from_lying() -> None:
@@ -148,7 +164,7 @@ def test_posture_sets_height_and_lean_at_the_slew_rates() -> None:
     e = _engine()
     _run(e, cmd.Posture(0.12, 0.1, -0.05), 1.0)
     assert np.isclose(e.height_m, 0.12) and np.allclose(e.lean, [0.1, -0.05])
-    feet_world = e.foot_targets @ np.asarray(__import__("gait.body", fromlist=["x"]).rotation_rpy(0.1, -0.05, 0)).T
+    feet_world = e.foot_targets @ rotation_rpy(0.1, -0.05, 0).T
     assert np.ptp(feet_world[:, 2]) < 1e-9  # feet stay on one level floor under the lean
 
 

@@ -80,7 +80,9 @@ def test_each_pattern_walks_one_metre_forward_without_a_fall(name: str) -> None:
 
 def test_switching_pattern_while_walking_keeps_walking_without_a_fall() -> None:
     robot, engine = make_sim()
-    plan = {0.0: cmd.Walk(0.08, 0.0, 0.0), 3.0: cmd.SetPattern("ripple"), 7.0: cmd.SetPattern("wave"), 12.0: cmd.SetPattern("tetrapod")}
+    plan = {
+        0.0: cmd.Walk(0.08, 0.0, 0.0), 3.0: cmd.SetPattern("ripple"), 7.0: cmd.SetPattern("wave"), 12.0: cmd.SetPattern("tetrapod"),
+    }
     names: list[str] = []
 
     def source(t: float):
@@ -144,3 +146,14 @@ def test_power_off_collapses_and_power_on_stands_up_again_without_tipping() -> N
     assert tilt < np.deg2rad(20.0)
     walk = run(robot, engine, cmd.Walk(0.1, 0.0, 0.0), 3.0)
     assert not walk.fell()
+
+
+def test_posture_sets_body_height_and_lean_standing_and_while_walking() -> None:
+    robot, engine = make_sim()
+    run(robot, engine, cmd.Posture(0.13, 0.1, -0.08), 2.0)
+    assert abs(robot.body_height() - 0.13) < 0.005
+    assert np.allclose(robot.body_rpy()[:2], [0.1, -0.08], atol=0.01)
+    trace = run(robot, engine, cmd.Walk(0.1, 0.0, 0.0), 5.0)
+    rpy = np.asarray(trace.rpy)[int(SETTLE_S / DT):, :2]
+    assert np.allclose(rpy.mean(axis=0), [0.1, -0.08], atol=0.01)
+    assert not trace.fell()
