@@ -21,6 +21,7 @@ from gymnasium import spaces
 
 from spider.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
+from spider_sim.envs.observation import BASE_STRUCTURE, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
 from spider_sim.robot import SimRobot
 
@@ -80,7 +81,6 @@ class SpiderEnv(gym.Env):
         self._max_tilt_rad = float(max_tilt_rad)
         self._reset_noise_scale = float(reset_noise_scale)
         self.q_neutral = neutral_joints(desc)  # (8, 3) [rad]
-        self._act = self.ids.actuator.ravel()  # (24,) servo actuator ids, [leg, joint] order
         self._dof = self.ids.joint_dof.ravel()  # (24,)
         if self.model.nu != 24:
             raise ConfigError(f"the scene must have exactly the 24 servo actuators, found {self.model.nu}")
@@ -250,41 +250,3 @@ class SpiderEnv(gym.Env):
     def close(self):
         if self.mujoco_renderer is not None:
             self.mujoco_renderer.close()
-
-
-def select_parts(full: dict[str, int], parts: str | tuple[str, ...] | list[str] | None) -> tuple[dict[str, int], np.ndarray | None]:
-    """The observation structure restricted to ``parts`` (kept in canonical order) and the indices to take.
-
-    ``parts``: None (everything), "robot" (only what the real robot knows too) or part names.
-    """
-    if parts is None:
-        return dict(full), None
-    if isinstance(parts, str):
-        if parts != "robot":
-            raise ConfigError(f"observation_parts must be None, 'robot' or a list of part names ({', '.join(full)}), got {parts!r}")
-        parts = [p for p in full if p in ROBOT_KNOWN_PARTS]
-    unknown = [p for p in parts if p not in full]
-    if unknown or not parts:
-        raise ConfigError(f"unknown observation part(s) {', '.join(unknown) or '(none given)'}; valid: {', '.join(full)}")
-    index, start, kept = [], 0, {}
-    for name, size in full.items():
-        if name in parts:
-            index.append(np.arange(start, start + size))
-            kept[name] = size
-        start += size
-    return kept, np.concatenate(index)
-
-
-# What the real robot also knows: its own commands (the DS3218 reports no position, there is no IMU).
-ROBOT_KNOWN_PARTS = ("joint_targets", "last_action", "gait_phase", "gait_params", "gait_targets", "gait_stance")
-
-BASE_STRUCTURE = {
-    "body_height": 1,
-    "body_orientation": 4,
-    "body_linear_velocity": 3,
-    "body_angular_velocity": 3,
-    "joint_targets": 24,
-    "joint_positions": 24,
-    "joint_velocities": 24,
-    "foot_contacts": 8,
-}
