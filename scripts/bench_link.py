@@ -4,7 +4,8 @@
 - command_to_servo_ms: station sends a setpoint -> the real adafruit_pca9685 driver has written it
   to the PCA9685 registers (register-level fake I2C bus) behind `LinkServer` + `RealRobot`.
 - scan_ms: an RPLidar revolution (pty emulator, real adafruit_rplidar, 5.5 Hz) -> whole on the
-  station: "link" from the first chunk sent, "end_to_end" from the revolution's last sample.
+  station: "link" from the first chunk sent, "end_to_end" from the revolution's last sample
+  (its stamp + largest offset; the robot clock is this machine's monotonic clock).
 - datagrams_per_s: highest rate (tried in steps) at which a receiver process verifies every signed
   datagram with none lost, for setpoint-sized and scan-chunk-sized datagrams.
 Needed: 50 Hz commands + 5.5 Hz scans (6 chunks) + 20 Hz status + 5 Hz heartbeats ~ 110 datagrams/s.
@@ -85,14 +86,11 @@ def bench_commands_and_scans(seconds: float) -> dict:
     server.close()
     robot.close()
     emulator.close()
-    end_to_end = []
-    for arrived, s in scans:  # last sample of the revolution: stamp + its largest offset
-        end_to_end.append(arrived - (s.stamp + float(np.max(s.offsets))))
     return {
         "commands_sent": len(sent), "commands_applied": len(applied),
         "command_to_servo_ms": stats_ms([at - stamp for _, stamp, at in applied]),
         "scans_received": len(scans), "scans_incomplete": status["scans_incomplete"],
-        "scan_ms": {"link": stats_ms(list(station.scan_latencies)), "end_to_end": stats_ms(end_to_end)},
+        "scan_ms": {"link": stats_ms(list(station.scan_latencies)), "end_to_end": stats_ms(list(station.scan_ages))},
         "robot_rx": status["rx"], "lidar_recoveries": status.get("lidar_recoveries", {}),
     }
 

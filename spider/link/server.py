@@ -1,7 +1,7 @@
 """The robot side of the link (``spider serve``): one loop that owns the backend.
 
-Per tick (50 Hz): wait on the socket until the tick's wall time, applying the newest valid
-setpoint the moment it arrives (latest wins: the verifier only accepts strictly newer datagrams,
+Per tick (50 Hz): wait on the socket until the tick's wall time (forwarding lidar scans every
+5 ms meanwhile), applying the newest valid setpoint the moment it arrives (latest wins: the verifier only accepts strictly newer datagrams,
 so the last one of a burst is the newest); then ``robot.sleep_until`` the tick's robot time (the
 sim steps physics to it: sim time paced by the wall clock; the real robot returns at once), the
 watchdog, scans out in chunks, status out. Only the paired station moves the robot: every datagram
@@ -66,6 +66,7 @@ class LinkServer:
         self.commands_applied = self.ignored_latched = self.scans_sent = self.overruns = self.send_errors = 0
         self.last_heartbeat: float | None = None
         self._scan_id = 0
+        self.scan_poll_s = 0.005  # how often scans are looked for between ticks
         self._stop = threading.Event()
 
     @property
@@ -94,19 +95,19 @@ class LinkServer:
                 wall_next, robot_next = now, robot.now()
             wall_next, robot_next = wall_next + dt, robot_next + dt
             self._watchdog_tick(now)
-            for scan in robot.scans():
-                self._scan_id = (self._scan_id + 1) & 0xFFFFFFFF
-                for chunk in scan_to_chunks(scan, self._scan_id):
-                    self._send(MsgType.SCAN, chunk)
-                self.scans_sent += 1
+            self._send_scans()
             if k % self.status_every == 0:
                 self._send(MsgType.STATUS, self.status())
 
     def _receive_until(self, deadline: float) -> None:
         while True:
-            ready, _, _ = select.select([self.sock], [], [], max(0.0, deadline - time.monotonic()))
-            if not ready:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
                 return
+            ready, _, _ = select.select([self.sock], [], [], min(remaining, self.scan_poll_s))
+            if not ready:
+                self._send_scans()  # the real lidar's revolutions go out within scan_poll_s
+                continue
             newest = None
             while True:
                 try:
@@ -181,6 +182,13 @@ class LinkServer:
             self.powered = False
 
     # out ---------------------------------------------------------------------------------
+    def _send_scans(self) -> None:
+        for scan in self.robot.scans():
+            self._scan_id = (self._scan_id + 1) & 0xFFFFFFFF
+            for chunk in scan_to_chunks(scan, self._scan_id):
+                self._send(MsgType.SCAN, chunk)
+            self.scans_sent += 1
+
     def _send(self, kind: MsgType, body: dict) -> None:
         if self.peer is None:
             return

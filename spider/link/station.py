@@ -69,6 +69,7 @@ class StationRobot:
         self._lock = threading.Lock()
         self._scans: deque[LidarScan] = deque(maxlen=64)
         self.scan_latencies: deque[float] = deque(maxlen=10_000)  # first chunk sent -> scan whole [s], one machine only
+        self.scan_ages: deque[float] = deque(maxlen=10_000)  # last sample -> scan whole [s], one machine, real backend only
         self._scan_first_stamp: dict[int, float] = {}
         self._status: dict = {}
         self._offsets: deque[tuple[float, float]] = deque()
@@ -208,7 +209,9 @@ class StationRobot:
                 self.verifier.drop("bad_body")
                 return
             if scan is not None:
-                self.scan_latencies.append(time.monotonic() - self._scan_first_stamp.pop(sid, msg.stamp))
+                done = time.monotonic()
+                self.scan_latencies.append(done - self._scan_first_stamp.pop(sid, msg.stamp))
+                self.scan_ages.append(done - scan.stamp - float(np.max(scan.offsets, initial=0.0)))
                 for old in [k for k in self._scan_first_stamp if k < sid - 8]:
                     del self._scan_first_stamp[old]
                 with self._lock:
