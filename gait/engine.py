@@ -114,8 +114,10 @@ class GaitEngine:
             self._request_leg(c)
         elif isinstance(c, cmd.SetPattern):
             pattern(c.name)  # validates
-            if self.mode in ("walk", "stopping"):
-                self._pending_pattern = c.name
+            if c.name == self.pattern.name:
+                self._pending_pattern = None  # repeated every tick by a source, or a switch taken back
+            elif self.mode in ("walk", "stopping"):
+                self._pending_pattern = c.name  # taken at the next moment with every foot down
             else:
                 self._set_pattern(c.name)
         elif isinstance(c, cmd.Posture):

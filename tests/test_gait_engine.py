@@ -125,6 +125,17 @@ def test_switching_pattern_while_walking_never_catches_a_leg_mid_swing() -> None
         assert support >= 4
 
 
+def test_commands_repeated_every_tick_change_nothing_after_the_first() -> None:
+    once, every = _engine(), _engine()
+    once.step(cmd.SetPattern("ripple"), DT)
+    every.step(cmd.SetPattern("ripple"), DT)
+    for k in range(300):
+        c = cmd.Walk(0.08, 0.0, 0.1) if k < 200 else cmd.SetPattern("tetrapod")
+        q1 = once.step(c if k in (0, 200) else None, DT)
+        q2 = every.step(c, DT)
+        assert np.array_equal(q1, q2)
+
+
 def test_single_leg_foot_and_joint_commands_reach_their_targets_while_seven_legs_stand() -> None:
     e = _engine()
     target = e.neutral[2] + np.array([0.0, 0.03, 0.05])
