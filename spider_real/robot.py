@@ -88,7 +88,7 @@ class RealRobot:
         if self.state in ("active", "activating"):
             return
         self._require("inactive", "activate")
-        self._ramp_start = time.monotonic()
+        self._ramp_legs, self._ramp_next_t = 0, time.monotonic()
         self._ramp_ticks = self.layer.joints_to_ticks(self.neutral)
         self._commanded_during_ramp = False
         self.state = "activating"
@@ -100,9 +100,13 @@ class RealRobot:
     def _advance_ramp(self) -> None:
         if self.state != "activating":
             return
-        stagger = self.ramp_stagger_s
-        elapsed = time.monotonic() - self._ramp_start
-        n_legs = len(LEG_ORDER) if stagger <= 0 else min(len(LEG_ORDER), 1 + int(elapsed / stagger))
+        now = time.monotonic()
+        if self.ramp_stagger_s <= 0:
+            self._ramp_legs = len(LEG_ORDER)
+        elif now >= self._ramp_next_t:  # one more leg, never two at once (inrush current)
+            self._ramp_legs += 1
+            self._ramp_next_t = now + self.ramp_stagger_s
+        n_legs = self._ramp_legs
         legs = np.zeros((8, 3), dtype=bool)
         legs[list(LEG_ORDER[:n_legs])] = True
         try:
