@@ -62,7 +62,7 @@ class RerunViewer:
     """Logs the run to Rerun: ``rrd_path`` records to a file, ``spawn`` opens the viewer."""
 
     def __init__(self, description: RobotDescription, rrd_path: str | Path | None = None, spawn: bool = False,
-                 app_id: str = "spider", body_hz: float = 10.0, plot_flush_s: float = 1.0, truth_grid: Any = None,
+                 app_id: str = "spider", body_hz: float = 10.0, flush_s: float = 1.0, truth_grid: Any = None,
                  slam_period_s: float = 1.0, map_period_s: float = 3.0, map_resolution_m: float = 0.05) -> None:
         import rerun as rr
 
@@ -75,60 +75,88 @@ class RerunViewer:
             rr.spawn()
         self._body_period = 1.0 / body_hz
         self._next_body = 0.0
-        self._plot_flush_s = plot_flush_s
+        self._flush_s = flush_s
         self._slam_period, self._map_period, self._map_resolution = slam_period_s, map_period_s, map_resolution_m
         self._next_slam = self._next_map = 0.0
         self._last_grid = None
         self._plot_t: list[float] = []
         self._plot_phase: list[np.ndarray] = []
         self._plot_q: list[np.ndarray] = []
+        self._body_t: list[float] = []
+        self._body_pos: list[np.ndarray] = []
+        self._body_quat: list[np.ndarray] = []
+        self._legs: list[dict] = []
+        self._scan_t: list[float] = []
+        self._scan_pts: list[np.ndarray] = []
         rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rr.log("plots/gait_phase", rr.SeriesLines(names=list(LEG_NAMES)), static=True)
         rr.log("plots/servo_targets", rr.SeriesLines(names=[f"{leg}/{j}" for leg in LEG_NAMES for j in JOINT_NAMES]), static=True)
         rr.log("world/spider/body", rr.Boxes3D(half_sizes=[description.body_size_m / 2], colors=[(70, 90, 120)]), static=True)
+        self._static_styles()
         if truth_grid is not None:
             self._log_grid("world/truth_map", truth_grid, static=True, opacity=0.3)
 
-    # per tick -------------------------------------------------------------------------------
+    def _static_styles(self) -> None:
+        """Colours and sizes once, as static components; the per-tick columns carry only the data."""
+        rr = self.rr
+        leg = (200, 160, 60)
+        rr.log("world/spider/legs", rr.Capsules3D.from_fields(colors=[leg]), static=True)
+        rr.log("world/spider/legs", rr.LineStrips3D.from_fields(colors=[leg], radii=[0.008]), static=True)
+        rr.log("world/spider/lidar", rr.Points3D.from_fields(colors=[(230, 40, 40)], radii=[0.01]), static=True)
+
+    # per tick (buffered: one send_columns per entity and second of robot time) ------------------
     def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: tuple[np.ndarray, np.ndarray], robot: Any) -> None:
         """Joint targets (8, 3), leg phases (8,), body (position (3,), quaternion wxyz (4,))."""
         self._plot_t.append(t)
         self._plot_phase.append(np.asarray(phases, float).copy())
         self._plot_q.append(np.asarray(q, float).reshape(24).copy())
-        if self._plot_t[-1] - self._plot_t[0] >= self._plot_flush_s:
-            self._flush_plots()
-        if t + 1e-9 < self._next_body:
-            return
-        self._next_body = t + self._body_period
-        rr = self.rr
-        rr.set_time("robot_time", duration=t)
-        pos, quat = body_pose
-        rr.log("world/spider", rr.Transform3D(translation=pos, quaternion=rr.Quaternion(xyzw=[quat[1], quat[2], quat[3], quat[0]])))
-        geoms = self._sim_leg_capsules(robot)
-        if geoms is not None:
-            rr.log("world/spider/legs", rr.Capsules3D(**geoms, colors=[(200, 160, 60)]))
-        else:
-            measured = getattr(robot, "joint_positions", None)
-            chain = _leg_chain(self.desc, measured() if callable(measured) else np.asarray(q))
-            rr.log("world/spider/legs", rr.LineStrips3D(list(chain), radii=0.008, colors=[(200, 160, 60)]))
+        if t + 1e-9 >= self._next_body:
+            self._next_body = t + self._body_period
+            pos, quat = body_pose
+            self._body_t.append(t)
+            self._body_pos.append(np.asarray(pos, float).copy())
+            self._body_quat.append(np.array([quat[1], quat[2], quat[3], quat[0]], float))  # xyzw
+            geoms = self._sim_leg_capsules(robot)
+            if geoms is None:
+                measured = getattr(robot, "joint_positions", None)
+                geoms = {"strips": _leg_chain(self.desc, measured() if callable(measured) else np.asarray(q))}
+            self._legs.append(geoms)
+        if self._plot_t[-1] - self._plot_t[0] >= self._flush_s:
+            self._flush()
 
-    def _flush_plots(self) -> None:
-        if not self._plot_t:
-            return
+    def _flush(self) -> None:
+        """Send the buffered plots, body poses, legs and scans as columns (far cheaper than rr.log each)."""
         rr = self.rr
-        times = rr.TimeColumn("robot_time", duration=np.asarray(self._plot_t))
-        n = len(self._plot_t)
-        rr.send_columns("plots/gait_phase", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_phase)).partition([8] * n))
-        rr.send_columns("plots/servo_targets", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_q)).partition([24] * n))
+        if self._plot_t:
+            times = rr.TimeColumn("robot_time", duration=np.asarray(self._plot_t))
+            n = len(self._plot_t)
+            rr.send_columns("plots/gait_phase", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_phase)).partition([8] * n))
+            rr.send_columns("plots/servo_targets", indexes=[times], columns=rr.Scalars.columns(scalars=np.concatenate(self._plot_q)).partition([24] * n))
+        if self._body_t:
+            times = rr.TimeColumn("robot_time", duration=np.asarray(self._body_t))
+            rr.send_columns("world/spider", indexes=[times],
+                            columns=rr.Transform3D.columns(translation=np.array(self._body_pos), quaternion=np.array(self._body_quat)))
+            if "strips" in self._legs[0]:
+                strips = [strip for frame in self._legs for strip in frame["strips"]]
+                rr.send_columns("world/spider/legs", indexes=[times], columns=rr.LineStrips3D.columns(strips=strips).partition([8] * len(self._legs)))
+            else:
+                cols = {k: np.concatenate([frame[k] for frame in self._legs]) for k in ("lengths", "radii", "translations", "quaternions")}
+                sizes = [len(frame["lengths"]) for frame in self._legs]
+                rr.send_columns("world/spider/legs", indexes=[times], columns=rr.Capsules3D.columns(**cols).partition(sizes))
+        if self._scan_t:
+            times = rr.TimeColumn("robot_time", duration=np.asarray(self._scan_t))
+            sizes = [len(p) for p in self._scan_pts]
+            rr.send_columns("world/spider/lidar", indexes=[times], columns=rr.Points3D.columns(positions=np.concatenate(self._scan_pts)).partition(sizes))
         self._plot_t, self._plot_phase, self._plot_q = [], [], []
+        self._body_t, self._body_pos, self._body_quat, self._legs = [], [], [], []
+        self._scan_t, self._scan_pts = [], []
 
     # per scan and per SLAM update -------------------------------------------------------------
     def scan(self, t: float, points_xy: np.ndarray) -> None:
-        """The last scan's points (N, 2) [m] in the body frame (valid returns only)."""
-        rr = self.rr
-        rr.set_time("robot_time", duration=t)
+        """The last scan's points (N, 2) [m] in the body frame (valid returns only); buffered."""
         z = np.full((len(points_xy), 1), float(self.desc.lidar.mount_m[2]))
-        rr.log("world/spider/lidar", rr.Points3D(np.hstack([points_xy, z]), radii=0.01, colors=[(230, 40, 40)]))
+        self._scan_t.append(t)
+        self._scan_pts.append(np.hstack([points_xy, z]))
 
     def slam(self, t: float, runner: Any, truth_poses: list | None) -> None:
         """After a scan: trajectories, debug images (every ``slam_period_s``) and the map (every ``map_period_s``)."""
@@ -203,7 +231,7 @@ class RerunViewer:
         return {"lengths": 2 * half, "radii": model.geom_size[g, 0], "translations": centre - rot[:, :, 2] * half[:, None], "quaternions": quat}
 
     def close(self) -> None:
-        self._flush_plots()
+        self._flush()
         self.rr.disconnect()
 
 

@@ -90,4 +90,5 @@ def test_the_rrd_loads_in_rerun_and_holds_the_named_entities(default_run):
     assert printed.returncode == 0, printed.stderr
     for entity in ENTITIES:
         assert f"{entity}@" in printed.stdout, entity
-    assert "robot_time" in printed.stdout
+    headers = subprocess.run([cli, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert "index_name: robot_time" in headers.stdout  # one timeline on robot time
