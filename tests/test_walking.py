@@ -135,6 +135,7 @@ def test_single_leg_joint_angles_are_reached_while_seven_legs_stand() -> None:
 
 def test_power_off_collapses_and_power_on_stands_up_again_without_tipping() -> None:
     robot, engine = make_sim()
+    run(robot, engine, cmd.Walk(0.2, 0.0, 0.3), 2.3)  # cut the power mid-stride
     engine.step(cmd.ServoPower(False), DT)
     robot.set_servo_power(False)
     limp = run(robot, engine, None, 1.5)
