@@ -15,7 +15,7 @@ pytest.importorskip("matplotlib", reason="the [scale] extra (ray[tune], matplotl
 
 from gait.params import gait_params_from  # noqa: E402
 from spider.cli import main  # noqa: E402
-from spider.commands.sweep import best_row, gait_yaml, replace_gait_section  # noqa: E402
+from spider.sweep_report import best_gait, best_row, gait_section, replace_gait_section  # noqa: E402
 from spider.description import load_description  # noqa: E402
 from spider.paths import DEFAULT_DESCRIPTION  # noqa: E402
 from spider_sim.envs.gait_eval import evaluate_gait  # noqa: E402
@@ -72,10 +72,14 @@ def test_the_best_gait_replaces_only_the_gait_section_of_a_description(tmp_path)
     shutil.copy(DEFAULT_DESCRIPTION, path)
     before = load_description(path)
     rows = [_row("ripple", 0.12, 0.9, cycle_time_s=1.1, duty_factor=0.7), _row("tetrapod", 0.1, 2.0)]
-    replace_gait_section(path, gait_yaml(rows))
+    replace_gait_section(path, gait_section(best_gait(rows, base=before.gait_defaults), "test"))
     after = load_description(path)
     assert after.gait_defaults["pattern"] == "ripple" and after.gait_defaults["cycle_time_s"] == 1.1
     assert after.gait_defaults["patterns"]["tetrapod"] == {"cycle_time_s": 0.8, "duty_factor": 0.5}
+    assert set(before.gait_defaults) <= set(after.gait_defaults)  # keys the sweep does not search stay
+    untouched = set(before.gait_defaults.get("patterns") or {}) - {"ripple", "tetrapod"}
+    for name in untouched:
+        assert after.gait_defaults["patterns"][name] == before.gait_defaults["patterns"][name]
     np.testing.assert_array_equal(after.trim_deg, before.trim_deg)
     np.testing.assert_array_equal(after.channel, before.channel)
     assert after.stance_body_height_m == before.stance_body_height_m
