@@ -40,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
     parser.add_argument("--realtime", action="store_true", help="hold the sim to the wall clock (SLAM then runs beside the loop)")
     parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
+    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -59,13 +60,14 @@ class RunOptions:
     realtime: bool = False
     record: Path | None = None
     progress: bool = True
+    key: str | None = None  # link key file (udp backend)
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
     return RunOptions(
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
-        progress=not args.quiet,
+        progress=not args.quiet, key=args.key,
     )
 
 
@@ -119,6 +121,9 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
         world = load_world(world_name)
         robot = open_robot("sim", world=world, seed=opts.seed)
         spawn = np.asarray(world.spawn, dtype=float)
+    elif opts.backend.startswith("udp://"):
+        robot = open_robot(opts.backend, key_file=opts.key)
+        spawn = np.zeros(3)
     else:
         robot = open_robot(opts.backend)
         spawn = np.zeros(3)

@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     viz.add_argument("--rrd", type=Path, default=None, help="record a Rerun file")
     viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
     parser.add_argument("--record", type=Path, default=None, help="msgpack log for `spider slam`")
+    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
 
     opts = RunOptions(
         backend=args.backend, world=args.world, duration_s=args.duration if args.duration else float("inf"), seed=args.seed,
-        out=args.out, rrd=args.rrd, viz=args.viz, realtime=True, record=args.record,
+        out=args.out, rrd=args.rrd, viz=args.viz, realtime=True, record=args.record, key=args.key,
     )
     from spider.progress import summary_lines
 
