@@ -67,13 +67,14 @@ def test_a_stale_stream_at_start_is_recovered_from(emulator):
         assert_scan_matches_room(scan, emulator)
 
 
-def test_a_stall_in_mid_scan_is_recovered_and_no_half_revolution_is_published(emulator):
+def test_a_stall_in_mid_scan_and_a_silent_sensor_are_recovered_and_no_half_revolution_is_published(emulator):
     lidar = open_input(emulator)
     collect(lidar, 0.45)
-    emulator.stall(0.6)
-    scans = collect(lidar, 1.6)
+    emulator.stall(0.8)
+    scans = collect(lidar, 1.8)
     lidar.stop()
-    assert lidar.recoveries["stall"] >= 1
+    assert lidar.recoveries["stall"] >= 1  # "Wrong body size" in mid-scan
+    assert lidar.recoveries["no_descriptor"] >= 1  # "Descriptor length mismatch" while it stays silent
     assert len(scans) >= 5
     for scan in scans:
         assert_scan_matches_room(scan, emulator)

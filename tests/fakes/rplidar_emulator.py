@@ -87,7 +87,7 @@ class RPLidarEmulator:
 
     # fault injection ---------------------------------------------------------------------
     def stall(self, seconds: float) -> None:
-        """Stop sending for ``seconds`` in mid-scan (the stream then resumes where it was)."""
+        """Go silent for ``seconds`` in mid-scan: no nodes, no answers (the stream then resumes)."""
         self._stall_until = time.monotonic() + seconds
 
     def inject_garbage(self, nbytes: int = 7) -> None:
@@ -114,6 +114,9 @@ class RPLidarEmulator:
 
     # the device --------------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
+        if time.monotonic() < self._stall_until:
+            self.dropped_bytes += len(data)  # a hung sensor answers nothing
+            return
         try:
             n = os.write(self.master, data)
         except OSError as exc:
