@@ -101,12 +101,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--eval-episodes", type=int, default=2)
+    parser.add_argument("--env-kwargs", type=json.loads, default={}, metavar="JSON",
+                        help='keyword arguments of the env, e.g. \'{"frame_skip": 10, "observation_parts": "robot"}\'')
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed, verbose=1)
+    path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed,
+                 env_kwargs=args.env_kwargs, verbose=1)
     seconds = time.perf_counter() - start
-    summary = {"model": str(path), "env": args.env, "timesteps": args.timesteps, "train_s": round(seconds, 1),
-               "train_steps_per_s": round(args.timesteps / seconds, 1), **evaluate(path, args.env, args.eval_episodes)}
+    summary = {"model": str(path), "env": args.env, "env_kwargs": args.env_kwargs, "timesteps": args.timesteps,
+               "train_s": round(seconds, 1), "train_steps_per_s": round(args.timesteps / seconds, 1),
+               **evaluate(path, args.env, args.eval_episodes, env_kwargs=args.env_kwargs)}
     print(json.dumps(summary))
     return 0
 
