@@ -15,7 +15,9 @@ import numpy as np
 
 from slam import fast_se2 as se2
 from slam.correlative_matcher import match, max_grid_levels, to_uint8
-from slam.preprocess import se2_exp
+from collections import deque
+
+from slam.preprocess import se2_exp, se2_log
 from slam.refine import refine_pose
 from slam.submap import Submap
 
@@ -40,7 +42,8 @@ class LocalSlam:
                  translation_weight: float = 1.0, rotation_weight: float = 2.0,
                  keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
                  keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
-                 grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35) -> None:
+                 grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35,
+                 velocity_window_s: float = 0.5) -> None:
         self.pose = np.asarray(initial_pose, dtype=float).copy()
         self.resolution = resolution_m
         self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
@@ -50,6 +53,8 @@ class LocalSlam:
         self.half = max(scans_per_submap // 2, 1)
         self.grid_kwargs = grid_kwargs or {}
         self.prior_sigma_m, self.prior_sigma_rad = prior_sigma_m, prior_sigma_rad
+        self.velocity_window_s = velocity_window_s
+        self._history: deque = deque()
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
         self.num_submaps = 0
@@ -88,11 +93,7 @@ class LocalSlam:
                     if score2 > score:
                         pose, score = pose2, score2
             prior = pose
-        if self._stamp is not None:
-            dt = stamp - self._stamp
-            if dt > 1e-3:
-                d = se2.relative(self.pose, prior)
-                self.velocity = np.array([d[0], d[1], d[2]]) / dt
+        self._update_velocity(stamp, prior)
         self.pose, self._stamp = prior, stamp
         if odom_pose is not None:
             self._odom = np.asarray(odom_pose, dtype=float)
@@ -111,6 +112,21 @@ class LocalSlam:
                 finished = self.active.pop(0)
                 finished.finish()
         return LocalResult(stamp, self.pose.copy(), score, keyframe, inserted, new, finished)
+
+    def _update_velocity(self, stamp: float, pose: np.ndarray) -> None:
+        """Body twist over the last ``velocity_window_s`` of matched poses (constant-curvature fit).
+
+        A baseline of several scans keeps one match's error from feeding the next prediction and
+        de-skew (a two-pose estimate oscillates on a rotating-head lidar).
+        """
+        if self._history and stamp <= self._history[-1][0]:
+            self._history.clear()  # time went backwards (CARMEN logs): restart the estimate
+        self._history.append((stamp, pose.copy()))
+        while len(self._history) > 2 and stamp - self._history[1][0] >= self.velocity_window_s:
+            self._history.popleft()
+        t0, p0 = self._history[0]
+        if stamp - t0 > 1e-3:
+            self.velocity = se2_log(se2.relative(p0, pose)) / (stamp - t0)
 
     def _motion_filter(self, stamp: float) -> bool:
         if self._kf_pose is None:

@@ -22,6 +22,16 @@ def se2_exp(twist: np.ndarray) -> np.ndarray:
     return np.stack([a * vx - b * vy, b * vx + a * vy, w], axis=-1)
 
 
+def se2_log(pose: np.ndarray) -> np.ndarray:
+    """Body twist (3,) for unit time that se2_exp maps to ``pose`` (3,) (constant-curvature motion)."""
+    x, y, w = float(pose[0]), float(pose[1]), float(pose[2])
+    if abs(w) < 1e-9:
+        return np.array([x, y, w])
+    a, b = np.sin(w) / w, (1.0 - np.cos(w)) / w
+    det = a * a + b * b
+    return np.array([(a * x + b * y) / det, (-b * x + a * y) / det, w])
+
+
 def scan_to_points(
     angles: np.ndarray,  # (N,) [rad]
     ranges: np.ndarray,  # (N,) [m], NaN = no return

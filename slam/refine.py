@@ -5,7 +5,7 @@ the continuous optimum. Grid interpolation (Hector, Cartographer's Ceres matcher
 cell centres, a bias of up to half a cell on axis-aligned walls; here each occupied cell keeps the
 mean of the end points that fell into it (probability_grid.py), so the model is the surface itself.
 Per iteration and scan point q: nearest occupied cell mean m within ``search_cells``; the line
-normal n from the cell means around m (PCA, Censi's PLICP, ICRA 2008); residual n . (q - m) with
+normal n from the cell means in the 5 x 5 cells around m (PCA, points with fewer than 3 are skipped; Censi's PLICP, ICRA 2008); residual n . (q - m) with
 a Huber weight. Gauss-Newton on (1/K) sum w r^2 + w_t^2 |t - t_prior|^2 + w_r^2 (theta - theta_prior)^2:
 the prior (the motion prediction) keeps degenerate scenes (a corridor) where they were predicted.
 """
@@ -52,8 +52,8 @@ def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr
                 continue
             # line normal from the cell means around the match (PCA of up to 3 x 3 means)
             sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
-            for rr in range(max(br - 1, 0), min(br + 2, h)):
-                for cc in range(max(bc - 1, 0), min(bc + 2, w)):
+            for rr in range(max(br - 2, 0), min(br + 3, h)):
+                for cc in range(max(bc - 2, 0), min(bc + 3, w)):
                     if counts[rr, cc] == 0 or prob[rr, cc] < occ:
                         continue
                     ax, ay = _cell_mean(sums, counts, rr, cc)
@@ -63,15 +63,11 @@ def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr
                     sxy += ax * ay
                     syy += ay * ay
                     m += 1
-            if m >= 2:
-                cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
-                ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)  # principal (line) direction
-                nx, ny = -math.sin(ang), math.cos(ang)
-            else:
-                d = math.sqrt(best)
-                if d < 1e-9:
-                    continue
-                nx, ny = (qx - mx) / d, (qy - my) / d
+            if m < 3:  # too sparse for a line: a point-to-point pull would drag along the surface
+                continue
+            cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
+            ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)  # principal (line) direction
+            nx, ny = -math.sin(ang), math.cos(ang)
             r = nx * (qx - mx) + ny * (qy - my)  # [cells]
             wgt = 1.0 if abs(r) <= hub else hub / abs(r)
             dqx, dqy = (-s * px[k] - c * py[k]) / res, (c * px[k] - s * py[k]) / res
