@@ -132,6 +132,7 @@ def test_malformed_chunks_raise_value_error():
 
 
 def test_key_file_is_created_owner_only_and_read_back(tmp_path, monkeypatch):
+    monkeypatch.delenv("SPIDER_LINK_KEY", raising=False)
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
     path = default_key_path()
     assert path == tmp_path / "spider" / "link.key"
@@ -139,6 +140,12 @@ def test_key_file_is_created_owner_only_and_read_back(tmp_path, monkeypatch):
     assert len(key) == 32 and stat.S_IMODE(path.stat().st_mode) == 0o600
     assert stat.S_IMODE(path.parent.stat().st_mode) == 0o700
     assert load_key(path) == key and fingerprint(key) == fingerprint(load_key())
+
+
+def test_the_key_location_can_be_set_by_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("SPIDER_LINK_KEY", str(tmp_path / "pair" / "robot1.key"))
+    key = load_key()
+    assert (tmp_path / "pair" / "robot1.key").read_text().strip() == key.hex()
 
 
 def test_a_key_file_readable_by_others_is_refused(tmp_path):

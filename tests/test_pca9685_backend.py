@@ -24,6 +24,25 @@ def make_robot(bus=None, **kw):
     return RealRobot(DESC, i2c=bus or FakeI2CBus(), lidar_port=None, ramp_stagger_s=0.0, hold_before_off_s=0.0, **kw)
 
 
+def test_the_fake_chip_models_auto_increment_and_a_sleep_gated_prescale():
+    bus = FakeI2CBus(addresses=(0x40,))
+    chip = bus.chips[0x40]
+    bus.writeto(0x40, bytes([0x00, 0x00]))  # MODE1: awake, auto-increment off
+    bus.writeto(0x40, bytes([0xFE, 50]))
+    assert chip.regs[0xFE] == 0x1E  # PRE_SCALE ignored while the oscillator runs
+    bus.writeto(0x40, bytes([0x06, 1, 2, 3, 4]))
+    assert list(chip.regs[6:10]) == [4, 0, 0, 0x10]  # without AI every byte lands in LED0_ON_L
+    bus.writeto(0x40, bytes([0x00, 0x10]))  # sleep
+    bus.writeto(0x40, bytes([0xFE, 50]))
+    assert chip.regs[0xFE] == 50
+    bus.writeto(0x40, bytes([0x00, 0xA0]))  # restart + auto-increment: RESTART reads back cleared
+    assert chip.regs[0x00] == 0x20
+    bus.writeto(0x40, bytes([0x06, 0, 0, 0x33, 0x01]))
+    assert chip.on_off(0) == (0, 0x133) and chip.pulse_ticks(0) == 0x133
+    with pytest.raises(OSError):
+        bus.writeto(0x41, b"")
+
+
 def test_configure_sets_50hz_auto_increment_and_all_outputs_off():
     bus = FakeI2CBus()
     make_robot(bus)

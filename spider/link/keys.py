@@ -1,7 +1,8 @@
 """The key a station and its robot share: a file of 32 random bytes (hex), owner-only permissions.
 
 Pairing = the same key file on both ends (docs/robot.md). The first use creates the file at the
-default location (``$XDG_CONFIG_HOME/spider/link.key``, i.e. ``~/.config/spider/link.key``) with
+default location (``$SPIDER_LINK_KEY``, else ``$XDG_CONFIG_HOME/spider/link.key``, i.e.
+``~/.config/spider/link.key``) with
 mode 0600 in a 0700 directory; a key file readable by others is refused, as ssh refuses keys.
 """
 
@@ -19,6 +20,9 @@ KEY_BYTES = 32
 
 
 def default_key_path() -> Path:
+    """$SPIDER_LINK_KEY if set, else $XDG_CONFIG_HOME/spider/link.key (~/.config/spider/link.key)."""
+    if os.environ.get("SPIDER_LINK_KEY"):
+        return Path(os.environ["SPIDER_LINK_KEY"]).expanduser()
     base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
     return Path(base) / "spider" / "link.key"
 
