@@ -4,7 +4,7 @@
     .venv/bin/python scripts/plot_run.py --run-default     # runs `spider run` defaults, then plots
 
 Grey: the world's walls (ground truth raster); black: occupied cells of the SLAM map; light:
-free space SLAM saw; green: true trajectory; blue: SLAM trajectory; circle: start.
+free space SLAM saw; green (wide, underneath): true trajectory; blue: SLAM trajectory; circle: start.
 """
 
 from __future__ import annotations
@@ -56,9 +56,9 @@ def render(slam_map: GridMap, truth: GridMap | None, slam_xy: np.ndarray, truth_
     def to_px(p: np.ndarray) -> list[tuple[float, float]]:
         return [((x - ox) / res * SCALE, (h - (y - oy) / res) * SCALE) for x, y in p]
 
-    for xy_path, colour in ((truth_xy, (30, 160, 60)), (slam_xy, (30, 90, 220))):
+    for xy_path, colour, width in ((truth_xy, (60, 190, 80), 9), (slam_xy, (30, 90, 220), 3)):  # truth wide, under
         if len(xy_path) > 1:
-            draw.line(to_px(xy_path), fill=colour, width=3)
+            draw.line(to_px(xy_path), fill=colour, width=width)
     if len(truth_xy):
         (sx, sy), r = to_px(truth_xy[:1])[0], 3 * SCALE
         draw.ellipse([sx - r, sy - r, sx + r, sy + r], outline=(200, 40, 40), width=3)

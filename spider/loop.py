@@ -173,6 +173,7 @@ class ControlLoop:
             rec.ticks += 1
             self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m,
                                  getattr(self.source, "status", ""))
+        self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m, force=True)
         rec.sim_s = robot.now() - t_start
         rec.wall_s = time.perf_counter() - wall_start
         return rec

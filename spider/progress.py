@@ -28,10 +28,10 @@ class Progress:
         self._t0 = None  # robot time at the first update [s]
         self._wall0 = time.perf_counter()
 
-    def update(self, sim_s: float, scans: int, loop_closures: int, distance_m: float, note: str = "") -> None:
-        """Report the state at robot time ``sim_s`` (elapsed since the start) [s]."""
+    def update(self, sim_s: float, scans: int, loop_closures: int, distance_m: float, note: str = "", force: bool = False) -> None:
+        """Report the state at robot time ``sim_s`` (elapsed since the start) [s]; redraws at most ``refresh_hz``."""
         now = time.perf_counter()
-        if now - self._last < self._period:
+        if now - self._last < self._period and not force:
             return
         self._last = now
         rtf = sim_s / max(now - self._wall0, 1e-9)
