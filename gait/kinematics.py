@@ -59,9 +59,9 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     that branch is taken when the direct one needs a coxa angle outside the limits.
 
     Reachable set: the feet of in-limit joint angles, exactly. Anything else (too far, too close,
-    or needing angles beyond the limits) is projected: the leg-plane distance is clamped to the
-    two-link annulus, then each joint angle to its limits. The result is always finite and within
-    limits (near, not always nearest, to the target), and ``reachable`` is False for that leg.
+    or needing angles beyond the limits) goes to the nearest reachable point (exact, see
+    ``_nearest_in_limits``). The result is always finite and within limits, and ``reachable`` is
+    False for that leg.
     """
     p = np.asarray(foot_body, dtype=float) - geom.mount
     rho = np.hypot(p[:, 0], p[:, 1])
@@ -85,7 +85,55 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     q = np.stack([q_coxa, q_femur, q_tibia], axis=-1)
     clamped = np.clip(q, geom.lower, geom.upper)
     reachable &= np.all(np.abs(clamped - q) <= _TOL, axis=1)
+    if not reachable.all():
+        out = ~reachable
+        clamped[out] = _nearest_in_limits(geom, np.flatnonzero(out), clamped[out], p[out])
     return clamped, reachable
+
+
+def _nearest_in_limits(geom: LegGeometry, legs: np.ndarray, q0: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """In-limit joint angles (N, 3) whose feet are nearest to targets ``p`` (N, 3) (relative to the mounts).
+
+    Exact: for a fixed leg-plane point the best coxa angle is the in-limit one closest to the
+    target's bearing (points ahead of the coxa axis) or to the bearing + pi (points behind it);
+    for each of those two, the nearest point of the leg-plane workspace is the target itself if
+    it is inside, else the nearest point of its boundary, four circular arcs (one joint at a limit).
+    """
+    lo, hi = geom.lower, geom.upper
+    f, t = geom.femur, geom.tibia
+    rho, z_t = np.hypot(p[:, 0], p[:, 1]), p[:, 2]
+    bearing = _wrap(np.arctan2(p[:, 1], p[:, 0]) - geom.yaw[legs])
+    best_q, best_d2 = q0.copy(), np.full(len(p), np.inf)
+    for coxa in (_arc_clamp(bearing, lo[0], hi[0]), _arc_clamp(bearing + np.pi, lo[0], hi[0])):
+        off = bearing - coxa
+        r_t = rho * np.cos(off) - geom.coxa  # target in the leg plane, from the femur axis
+        lateral2 = (rho * np.sin(off)) ** 2
+        cands = []  # (q_femur, q_tibia) candidates
+        for q2 in (lo[2], hi[2]):  # tibia at a limit: arc about the femur axis
+            beta = np.arctan2(t * np.sin(q2), f + t * np.cos(q2))
+            cands.append((_arc_clamp(np.arctan2(z_t, r_t) - beta, lo[1], hi[1]), np.full_like(r_t, q2)))
+        for q1 in (lo[1], hi[1]):  # femur at a limit: arc about the knee
+            kr, kz = f * np.cos(q1), f * np.sin(q1)
+            cands.append((np.full_like(r_t, q1), _arc_clamp(np.arctan2(z_t - kz, r_t - kr) - q1, lo[2], hi[2])))
+        d = np.hypot(r_t, z_t)  # inside the workspace: the plane IK itself
+        cos_knee = np.clip((f**2 + t**2 - d**2) / (2 * f * t), -1.0, 1.0)
+        q2_in = -(np.pi - np.arccos(cos_knee))
+        q1_in = _wrap(np.arctan2(z_t, r_t) + np.arccos(np.clip((f**2 + d**2 - t**2) / (2 * f * np.maximum(d, 1e-12)), -1.0, 1.0)))
+        cands.append((np.clip(q1_in, lo[1], hi[1]), np.clip(q2_in, lo[2], hi[2])))
+        for q1, q2 in cands:
+            r = f * np.cos(q1) + t * np.cos(q1 + q2)
+            z = f * np.sin(q1) + t * np.sin(q1 + q2)
+            d2 = (r - r_t) ** 2 + (z - z_t) ** 2 + lateral2
+            better = d2 < best_d2
+            best_d2 = np.where(better, d2, best_d2)
+            best_q[better] = np.stack([coxa, q1, q2], axis=-1)[better]
+    return best_q
+
+
+def _arc_clamp(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """The angle in [lo, hi] nearest to ``a`` on the circle [rad] (hi - lo < 2 pi)."""
+    mid = 0.5 * (lo + hi)
+    return np.clip(mid + _wrap(np.asarray(a) - mid), lo, hi)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

@@ -72,3 +72,23 @@ def test_far_target_is_clamped_towards_it() -> None:
 def test_neutral_stance_is_reachable_with_the_knee_up() -> None:
     q, ok = leg_ik(GEOM, neutral_feet(GEOM, 0.15, 0.11, 0.012))
     assert ok.all() and np.all(q[:, 2] < 0)
+
+
+_SAMPLES = GEOM.lower + np.random.default_rng(0).random((20000, 3)) * (GEOM.upper - GEOM.lower)  # (S, 3)
+_SAMPLE_R, _SAMPLE_Z = leg_plane_fk(GEOM, _SAMPLES[:, 1], _SAMPLES[:, 2])
+
+
+def _sampled_feet(leg: int) -> np.ndarray:
+    heading = GEOM.yaw[leg] + _SAMPLES[:, 0]
+    return GEOM.mount[leg] + np.stack([_SAMPLE_R * np.cos(heading), _SAMPLE_R * np.sin(heading), _SAMPLE_Z], axis=-1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-0.4, 0.4), min_size=24, max_size=24))
+def test_an_unreachable_target_goes_to_the_nearest_reachable_point(xyz: list[float]) -> None:
+    target = np.asarray(xyz).reshape(8, 3)
+    q, ok = leg_ik(GEOM, target)
+    got = np.linalg.norm(foot_positions(GEOM, q) - target, axis=1)
+    for leg in np.flatnonzero(~ok):
+        nearest_sampled = np.linalg.norm(_sampled_feet(leg) - target[leg], axis=1).min()
+        assert got[leg] <= nearest_sampled + 1e-9
