@@ -14,12 +14,14 @@ Keys (one character each; a script is just a string of them):
 
 from __future__ import annotations
 
+import time
 from typing import Callable, Iterable
 
 import numpy as np
 
 from spider.description import JOINT_NAMES, RobotDescription, neutral_joints, write_calibration
 from spider.servo import ServoLayer
+from spider_real.robot import LEG_ORDER
 from spider_real.servo_output import ServoOutput
 
 MAX_TRIM_DEG = 30.0
@@ -30,8 +32,9 @@ class Calibrator:
     """Key-driven calibration session over a configured ServoOutput."""
 
     def __init__(self, desc: RobotDescription, output: ServoOutput, *, step_deg: float = 0.5,
-                 echo: Callable[[str], None] = print):
+                 stagger_s: float = 0.15, echo: Callable[[str], None] = print):
         self.desc, self.output, self.step_deg, self.echo = desc, output, step_deg, echo
+        self.stagger_s = stagger_s  # legs come up one after another at the start
         self.trims = desc.trim_deg.copy()  # (8, 3) servo degrees, being edited
         self.saved_trims = self.trims.copy()
         self.neutral = neutral_joints(desc)
@@ -54,9 +57,9 @@ class Calibrator:
         }[self.mode]
         return q
 
-    def move(self) -> None:
+    def move(self, mask: np.ndarray | None = None) -> None:
         layer = ServoLayer(self.desc.with_trims(self.trims))
-        self.output.write_ticks(layer.joints_to_ticks(self.target()))
+        self.output.write_ticks(layer.joints_to_ticks(self.target()), mask=mask)
 
     def describe(self) -> str:
         leg, j = self.joint
@@ -100,7 +103,11 @@ class Calibrator:
 
     def run(self, keys: Iterable[str]) -> np.ndarray:
         """Start at mid, handle keys until 'q' or their end; returns the trims (8, 3) [servo deg]."""
-        self.move()
+        legs = np.zeros((8, 3), dtype=bool)
+        for leg in LEG_ORDER:  # power the legs up one at a time, as RealRobot.activate does
+            legs[leg] = True
+            self.move(legs)
+            time.sleep(self.stagger_s)
         self.echo(HELP_LINE)
         self.echo(self.describe())
         for key in keys:

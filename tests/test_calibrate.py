@@ -30,7 +30,7 @@ def yaml_copy(tmp_path):
 
 def session(path, keys, bus):
     lines = []
-    trims = calibrate_session(str(path), iter(keys), i2c=bus, echo=lines.append)
+    trims = calibrate_session(str(path), iter(keys), i2c=bus, stagger_s=0.0, echo=lines.append)
     return trims, lines
 
 

@@ -52,7 +52,7 @@ def keyboard() -> Iterator[str]:
 
 
 def calibrate_session(description: str | None, keys: Iterable[str], *, i2c: Any = None, step_deg: float = 0.5,
-                      echo: Callable[[str], None] = print):
+                      stagger_s: float = 0.15, echo: Callable[[str], None] = print):
     """Open the servo boards (``i2c`` injected in tests), run the key stream, power off; returns the trims."""
     from spider.description import load_description
     from spider_real.calibration import Calibrator
@@ -62,7 +62,7 @@ def calibrate_session(description: str | None, keys: Iterable[str], *, i2c: Any 
     desc = load_description(description)
     robot = RealRobot(desc, i2c=i2c, lidar_port=None)
     with powered_down_on_exit(robot):
-        return Calibrator(desc, robot.output, step_deg=step_deg, echo=echo).run(keys)
+        return Calibrator(desc, robot.output, step_deg=step_deg, stagger_s=stagger_s, echo=echo).run(keys)
 
 
 def run(args: argparse.Namespace) -> int:
