@@ -3,6 +3,7 @@
 from slam.config import FrontEndConfig, LoopClosureConfig, PreprocessConfig, SlamConfig, SubmapConfig
 from slam.engine import ScanResult, SlamEngine
 from slam.local_slam import LocalResult
+from slam import se2
 from slam.map_io import GridMap, read_map, write_map
 from slam.occupancy_map import occupancy_map
 
