@@ -1,9 +1,28 @@
-"""--record FILE: every scan, command and (sim) ground-truth pose of a run, as a msgpack log."""
+"""--record FILE: every scan, command and (sim) ground-truth pose of a run, as a msgpack log for `spider slam`.
+
+The file is a stream of msgpack maps (``msgpack.Unpacker(f)`` yields them in order), each with a
+``kind``:
+
+    header   format "spider-log", version 1, robot, lidar (the LidarSpec fields), world (sim, else
+             None), spawn [x, y, yaw] (the SLAM start pose), seed, rate_hz
+    command  t [s], command (class name: Walk, Stop, ServoPower, ...), fields {name: value}
+    scan     stamp [s], angles, ranges, offsets (little-endian float64 bytes, (N,) each; ranges NaN
+             = no return), quality (uint8 bytes), odom [x, y, yaw] (gait odometry, world frame, at
+             the stamp), odom_cov (9 floats, row major), truth [x, y, yaw] at the stamp or None
+
+Scans are flushed as they come, so a run cut short still leaves a readable log.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
+
+import msgpack
+import numpy as np
+
+FORMAT, VERSION = "spider-log", 1
 
 
 class NullRecorder:
@@ -19,6 +38,54 @@ class NullRecorder:
         pass
 
 
-def make_recorder(path: str | Path | None, **header: Any) -> NullRecorder:
+def _f8(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a, dtype="<f8").tobytes()
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, (np.ndarray, tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+class MsgpackRecorder:
+    """Writes the log described above to ``path`` (created with its folder)."""
+
+    def __init__(self, path: str | Path, description: Any, world: str | None, spawn: np.ndarray, seed: int,
+                 rate_hz: float = 50.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")
+        self._packer = msgpack.Packer(use_bin_type=True)
+        lidar = {k: _plain(v) for k, v in dataclasses.asdict(description.lidar).items()}
+        self._write({"kind": "header", "format": FORMAT, "version": VERSION, "robot": description.name, "lidar": lidar,
+                     "world": world, "spawn": _plain(np.asarray(spawn, float)), "seed": int(seed), "rate_hz": float(rate_hz)})
+        self.scans = 0
+
+    def _write(self, message: dict) -> None:
+        self._file.write(self._packer.pack(message))
+
+    def command(self, t: float, command: Any) -> None:
+        fields = {k: _plain(v) for k, v in dataclasses.asdict(command).items()} if dataclasses.is_dataclass(command) else {}
+        self._write({"kind": "command", "t": float(t), "command": type(command).__name__, "fields": fields})
+
+    def scan(self, scan: Any, odom_pose: Any, odom_cov: Any, truth_pose: Any) -> None:
+        self._write({
+            "kind": "scan", "stamp": float(scan.stamp), "angles": _f8(scan.angles), "ranges": _f8(scan.ranges),
+            "offsets": _f8(scan.offsets), "quality": np.ascontiguousarray(scan.quality, dtype=np.uint8).tobytes(),
+            "odom": _plain(np.asarray(odom_pose, float)), "odom_cov": _plain(np.asarray(odom_cov, float).reshape(9)),
+            "truth": None if truth_pose is None else _plain(np.asarray(truth_pose, float)),
+        })
+        self.scans += 1
+        self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+def make_recorder(path: str | Path | None, **header: Any) -> NullRecorder | MsgpackRecorder:
     """A msgpack recorder writing to ``path``, or the do-nothing recorder when ``path`` is None."""
-    return NullRecorder()
+    return NullRecorder() if path is None else MsgpackRecorder(path, **header)

@@ -81,6 +81,24 @@ def test_the_default_run_is_accurate(default_run):
     assert metrics["ate_rmse_m"] < metrics["odometry_ate_rmse_m"]  # SLAM beats dead reckoning
 
 
+def test_the_record_log_holds_every_scan_command_and_true_pose(default_run):
+    import msgpack
+
+    out, _, record = default_run
+    with open(record, "rb") as f:
+        messages = list(msgpack.Unpacker(f, raw=False))
+    header, kinds = messages[0], [m["kind"] for m in messages]
+    assert header["kind"] == "header" and header["format"] == "spider-log" and header["world"] == "room"
+    scans = [m for m in messages if m["kind"] == "scan"]
+    assert len(scans) == json.loads((out / "metrics.json").read_text())["scans"]
+    assert kinds.count("command") >= 2  # power_on, then the walk
+    first = scans[0]
+    ranges = np.frombuffer(first["ranges"], dtype="<f8")
+    assert len(ranges) == len(np.frombuffer(first["angles"], dtype="<f8")) >= 300
+    truth = _tum(out / "ground_truth.tum")
+    assert np.allclose(first["truth"][:2], truth[0, 1:3], atol=1e-6)
+
+
 def test_the_rrd_loads_in_rerun_and_holds_the_named_entities(default_run):
     _, rrd, _ = default_run
     cli = _rerun_cli()

@@ -145,12 +145,12 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     finally:
         progress.close()
         robot.close()
+        recorder.close()
     t0 = time.perf_counter()
     runner.finish()
     stamps, poses = runner.engine.trajectory()
     slam_map = runner.engine.occupancy_map(0.05) if len(stamps) else None
     finish_s = time.perf_counter() - t0
-    recorder.close()
     truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
     viewer.final(robot.now(), slam_map, poses, truth)
     viewer.close()
