@@ -13,7 +13,9 @@ import numpy as np
 
 from gait import commands as cmd
 from gait.body import feet_in_body, feet_in_walk, posture_pose
-from gait.foot_trajectory import foot_velocity, hermite5, stance_step, swing_height, touchdown_targets
+from gait.foot_trajectory import (
+    foot_velocity, hermite5, return_swing, slew_point, stance_step, swing_height, touchdown_targets,
+)
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
 from gait.limits import limit_twist, slew_twist
 from gait.odometry import GaitOdometry
@@ -222,6 +224,7 @@ class GaitEngine:
             self.phi = self._entry_phase(down)
             p = leg_phases(self.phi, self.pattern.offsets)
             crossing = p >= d
+            ahead = self._limited_target()  # the new pattern's limits
             targets = touchdown_targets(self.neutral[:, :2], ahead, d * T)
         # stance feet move with the ground
         planted = ~swinging
@@ -272,30 +275,23 @@ class GaitEngine:
     # ---- one leg ------------------------------------------------------------------------------
     def _drive_single(self, dt: float) -> None:
         leg, kind, target = self._single
-        if kind == "joints":
-            goal = np.clip(target, self.geom.lower, self.geom.upper)
+        if kind == "joints":  # joint slew; the foot follows by FK
             step = self.params.joint_speed_rad_s * dt
-            self._single_q = self._single_q + np.clip(goal - self._single_q, -step, step)
+            self._single_q = self._single_q + np.clip(np.clip(target, self.geom.lower, self.geom.upper) - self._single_q, -step, step)
             q = self.q.copy()
             q[leg] = self._single_q
             self.feet[leg] = feet_in_walk(foot_positions(self.geom, q)[leg : leg + 1], self.body_pose)[0]
-            return
-        goal = feet_in_walk(target[None, :], self.body_pose)[0]
-        delta = goal - self.feet[leg]
-        n = float(np.linalg.norm(delta))
-        step = self.params.leg_speed_mps * dt
-        self.feet[leg] += delta if n <= step else delta * (step / n)
+        else:  # straight-line foot slew towards the body-frame target
+            goal = feet_in_walk(target[None, :], self.body_pose)[0]
+            self.feet[leg] = slew_point(self.feet[leg], goal, self.params.leg_speed_mps, dt)
 
     def _recover(self, dt: float) -> None:
+        """The released leg swings back to neutral in one nominal swing time, then the robot stands."""
         leg = self._recover_leg
-        duration = (1.0 - self.duty) * self.cycle_time_s
         self._recover_t += dt
-        s = min(self._recover_t / duration, 1.0)
-        zero = np.zeros(2)
-        self.feet[leg, :2] = hermite5(self._lift_xy[leg], zero, self.neutral[leg, :2], zero, duration, s)
-        blend = 10 * s**3 - 15 * s**4 + 6 * s**5
-        z0 = self._lift_z[leg]
-        self.feet[leg, 2] = z0 + (self.neutral[leg, 2] - z0) * blend + swing_height(s, self.params.step_height_m)
+        s = min(self._recover_t / ((1.0 - self.duty) * self.cycle_time_s), 1.0)
+        start = np.array([*self._lift_xy[leg], self._lift_z[leg]])
+        self.feet[leg] = return_swing(start, self.neutral[leg], s, self.params.step_height_m)
         if s >= 1.0:
             self.feet = self.neutral.copy()
             self.mode = "stand"

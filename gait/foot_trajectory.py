@@ -59,3 +59,20 @@ def swing_height(s, step_height_m: float):
 def touchdown_targets(neutral_xy: np.ndarray, twist: np.ndarray, stance_time_s: float) -> np.ndarray:
     """Touch-down points (N, 2) [m]: half a stride ahead of neutral, so stance is centred on it."""
     return neutral_xy - 0.5 * stance_time_s * foot_velocity(neutral_xy, twist)
+
+
+def return_swing(p0: np.ndarray, p1: np.ndarray, s: float, step_height_m: float) -> np.ndarray:
+    """A foot (3,) [m] on its way from p0 (3,) back down to p1 (3,) at progress s: minimum jerk, lifted by the bump."""
+    s = float(np.clip(s, 0.0, 1.0))
+    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+    out = p0 + (p1 - p0) * blend
+    out[2] += swing_height(s, step_height_m)
+    return out
+
+
+def slew_point(p: np.ndarray, goal: np.ndarray, speed: float, dt: float) -> np.ndarray:
+    """``p`` moved straight towards ``goal`` by at most speed * dt [m]."""
+    delta = np.asarray(goal, dtype=float) - p
+    n = float(np.linalg.norm(delta))
+    step = speed * dt
+    return p + (delta if n <= step else delta * (step / n))
