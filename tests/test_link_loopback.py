@@ -6,6 +6,7 @@ reached the servos" is read from the PCA9685 registers the real driver wrote.
 
 import socket
 import threading
+from dataclasses import replace
 import time
 
 import msgpack
@@ -189,6 +190,15 @@ def test_nan_targets_raise_at_the_station_and_nothing_is_sent(served):
     time.sleep(0.1)
     assert server.commands_applied == 0 and server.verifier.counters["nan"] == 0 and len(bus.led_writes()) == 32
     station.close()
+
+
+def test_a_station_with_another_robot_geometry_is_refused(served):
+    server, _ = served
+    other = replace(DESC, femur_m=DESC.femur_m + 0.01)
+    with pytest.raises(BackendError, match="another robot description"):
+        StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=KEY, description=other)
+    calibrated = DESC.with_trims(np.full((8, 3), 1.5))  # trims are the robot's own business
+    StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=KEY, description=calibrated).close()
 
 
 def test_the_station_clock_follows_the_robot_clock(served):

@@ -31,6 +31,7 @@ from enum import IntEnum
 from typing import Any, Callable
 
 import msgpack
+import numpy as np
 
 VERSION = 1
 MAGIC = b"SP"
@@ -146,6 +147,15 @@ class Verifier:
         except ValueError:
             return "bad_type", None
         return None, Message(kind, link_id, seq, stamp, sign_us, body)
+
+
+def description_fingerprint(desc: Any) -> str:
+    """Hash of what the station's gait relies on: geometry and joint limits (not trims, boards)."""
+    h = hashlib.sha256()
+    for arr in (desc.mount_m, desc.yaw_rad, desc.joint_lower_rad, desc.joint_upper_rad):
+        h.update(np.round(np.asarray(arr, dtype=float), 9).tobytes())
+    h.update(repr((desc.coxa_m, desc.femur_m, desc.tibia_m)).encode())
+    return h.hexdigest()[:12]
 
 
 def header_fields(data: bytes) -> dict[str, Any] | None:

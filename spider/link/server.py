@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from spider.hal import Robot
-from spider.link.protocol import MsgType, Signer, Verifier
+from spider.link.protocol import MsgType, Signer, Verifier, description_fingerprint
 from spider.link.scan_chunks import scan_to_chunks
 from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
 
@@ -58,6 +58,7 @@ class LinkServer:
         self.rest = rest_joints(desc, self.watchdog.config.rest_body_height_m)
         self.dt, self.status_every = 1.0 / rate_hz, max(1, round(rate_hz / status_hz))
         self.truth = truth if truth is not None else getattr(robot, "true_pose", None)
+        self.description_id = description_fingerprint(desc)
         self.peer: tuple[str, int] | None = None
         self.powered = self.latched = False
         self.last_q: np.ndarray | None = None
@@ -200,7 +201,7 @@ class LinkServer:
     def status(self) -> dict:
         """What the station sees of the robot (also the robot's heartbeat)."""
         body = {
-            "t": float(self.robot.now()), "backend": self.backend_name, "power": self.powered,
+            "t": float(self.robot.now()), "backend": self.backend_name, "desc": self.description_id, "power": self.powered,
             "latched": self.latched, "wd": self.watchdog.state, "trips": dict(self.watchdog.trips),
             "rx": dict(self.verifier.counters), "applied": self.commands_applied, "ignored_latched": self.ignored_latched,
             "cmd_seq": self.applied[-1][0] if self.applied else 0, "scans": self.scans_sent,

@@ -26,7 +26,7 @@ from spider.description import RobotDescription, load_description
 from spider.errors import BackendError, ConfigError
 from spider.hal import LidarScan
 from spider.link.keys import fingerprint, load_key
-from spider.link.protocol import Message, MsgType, Signer, Verifier
+from spider.link.protocol import Message, MsgType, Signer, Verifier, description_fingerprint
 from spider.link.scan_chunks import ScanAssembler
 from spider.servo import validate_joint_targets
 
@@ -91,6 +91,12 @@ class StationRobot:
                     f"dropped here: {counts or 'nothing received'}): is `spider serve` running there, and do both ends "
                     "use the same key file (docs/robot.md, pairing)?")
             time.sleep(0.01)
+        mine, theirs = description_fingerprint(self.description), self._status.get("desc")
+        if theirs != mine:
+            self.close(send_power_off=False)
+            raise BackendError(
+                f"the robot at {url} runs another robot description (geometry/limits {theirs}, here {mine}): "
+                "use the same models/spider.yaml on both ends (trims and board clocks may differ)")
 
     # link state --------------------------------------------------------------------------
     @property
