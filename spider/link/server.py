@@ -110,13 +110,13 @@ class LinkServer:
                 self._send_scans()  # the real lidar's revolutions go out within scan_poll_s
                 continue
             newest = None
-            while True:
+            for _ in range(256):  # bounded: a flood of datagrams cannot starve the tick
                 try:
                     data, addr = self.sock.recvfrom(65536)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:  # e.g. ICMP port unreachable from an old peer
+                except ConnectionRefusedError:  # ICMP port unreachable from an old peer: reported once
                     continue
+                except OSError:  # nothing more to read (BlockingIOError) or the socket is gone
+                    break
                 newest = self._handle(data, addr) or newest
             if newest is not None:
                 self._apply(*newest)
