@@ -122,8 +122,6 @@ class StationRobot:
     def now(self) -> float:
         mono = time.monotonic()
         with self._lock:
-            while len(self._offsets) > 1 and self._offsets[0][0] < mono - 1.0:
-                self._offsets.popleft()
             offset = max(o for _, o in self._offsets) if self._offsets else 0.0
             self._last_now = max(self._last_now, mono + offset)  # never runs backwards
             return self._last_now
@@ -206,6 +204,8 @@ class StationRobot:
             with self._lock:
                 self._status = msg.body
                 self._offsets.append((received, t - received))
+                while self._offsets[0][0] < received - 1.0:  # keep the last second
+                    self._offsets.popleft()
         elif msg.type == MsgType.SCAN:
             try:
                 sid = int(msg.body.get("id", -1))
