@@ -39,7 +39,7 @@ def _accumulate(logodds, seen, marks, mark, u0, v0, us, vs, l_hit, l_free, l_min
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
-                  p_hit: float = 0.7, p_free: float = 0.35, margin_m: float = 0.5) -> GridMap:
+                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5) -> GridMap:
     """GridMap from scans (list of (K, 2) end points, sensor frame) taken at ``poses`` (N, 3) [m, rad].
 
     Cell values: -1 unknown, else round(100 * p) of the posterior occupancy probability.
