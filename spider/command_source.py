@@ -21,8 +21,6 @@ from spider.paths import ROUTES_DIR
 from spider.teleop_keys import TeleopState
 from spider.vocabulary import Command, ServoPower, Stop, Walk
 
-DEFAULT_ROUTE = "room_loop"
-
 
 class CommandSource(Protocol):
     """What the control loop reads every tick."""

@@ -23,7 +23,18 @@ stop power_on power_off), '#' comments; each command is held until the next line
 """
 
 DEFAULT_WORLD = "room"
-DEFAULT_ROUTE = "room_loop"
+DEFAULT_ROUTES = {"room": "room_loop", "office": "office_loop"}  # built-in world -> its built-in route
+
+
+def default_route(world: str) -> str:
+    """The built-in route written for a built-in world; ConfigError when there is none."""
+    from spider.command_source import builtin_routes
+    from spider.errors import ConfigError
+
+    if world in DEFAULT_ROUTES:
+        return DEFAULT_ROUTES[world]
+    raise ConfigError(f"no built-in route for world '{world}': give --commands FILE or --route NAME "
+                      f"(built-in routes: {', '.join(builtin_routes())})")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default=None, help=f"sim world: built-in name or a map YAML (default: {DEFAULT_WORLD})")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--commands", type=Path, default=None, help="command file to drive the robot")
-    src.add_argument("--route", default=None, help=f"built-in route (default: {DEFAULT_ROUTE})")
+    src.add_argument("--route", default=None, help="built-in route (default: the world's own, room_loop in room, office_loop in office)")
     parser.add_argument("--duration", type=float, default=None, help="robot seconds to run (default: until the last command line)")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
@@ -107,18 +118,23 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     sim = opts.backend == "sim"
     if not sim and opts.world is not None:
         raise ConfigError("--world applies to the sim backend only")
-    # everything that can be wrong is checked before the robot starts
-    if source is None:
-        source = ScriptSource.from_file(opts.commands) if opts.commands else ScriptSource.from_route(opts.route or DEFAULT_ROUTE)
-    duration_s = opts.duration_s if opts.duration_s is not None else getattr(source, "end_s", float("inf"))
-    if not duration_s > 0:
-        raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
-    out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
     world_name = opts.world or DEFAULT_WORLD
+    # everything that can be wrong is checked before the robot starts
     if sim:
         from spider_sim.world import load_world
 
         world = load_world(world_name)
+    if source is None and opts.commands:
+        source = ScriptSource.from_file(opts.commands)
+    elif source is None:
+        if opts.route is None and not sim:
+            raise ConfigError("on the robot, give --commands FILE or --route NAME (the built-in routes are written for the sim worlds)")
+        source = ScriptSource.from_route(opts.route or default_route(world_name))
+    duration_s = opts.duration_s if opts.duration_s is not None else getattr(source, "end_s", float("inf"))
+    if not duration_s > 0:
+        raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
+    out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
+    if sim:
         robot = open_robot("sim", world=world, seed=opts.seed)
         spawn = np.asarray(world.spawn, dtype=float)
     elif opts.backend.startswith("udp://"):
