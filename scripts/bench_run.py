@@ -5,7 +5,9 @@
 Prints ONE JSON object: ``rtf`` (sim seconds per wall second, the whole `spider run` code path
 including the final optimisation and map), ``stage_share`` (fraction of wall time per stage:
 physics, lidar, gait, slam, viz, io, other) and the raw seconds. The lidar's share is measured
-by replaying the same run's ticks without the lidar (physics only) and subtracting.
+by replaying the same run's ticks without the lidar (physics only) and subtracting. ``rtf_cpu``
+(sim seconds per CPU second of this process) is what an idle core would give: on a shared
+machine the wall-clock ``rtf`` also counts the time other processes held the CPU.
 """
 
 from __future__ import annotations
@@ -61,7 +63,9 @@ def main() -> int:
         opts = RunOptions(world=args.world, route=args.route, duration_s=args.duration, seed=args.seed, out=out,
                           rrd=Path(tmp) / "run.rrd" if args.rrd else None, progress=False)
         print(f"bench_run: {args.duration:g} s of sim in '{args.world}' (route {args.route}) ...", file=sys.stderr)
+        cpu0 = time.process_time()
         _, metrics = execute(opts, echo=None)
+        cpu_s = time.process_time() - cpu0
     st = metrics["stage_wall_s"]
     print("bench_run: physics without the lidar ...", file=sys.stderr)
     physics = min(physics_only_s(args.world, args.route, args.duration, args.seed), st["physics"])
@@ -82,6 +86,8 @@ def main() -> int:
         "wall_s": wall,
         "rtf": metrics["rtf"],
         "rtf_goal": 5.0,
+        "cpu_s": round(cpu_s, 3),
+        "rtf_cpu": round(metrics["sim_s"] / cpu_s, 3),  # sim s per CPU s: the rtf on an idle core
         "stage_share": {k: round(v / wall, 3) for k, v in stages.items()},
         "stage_wall_s": {k: round(v, 3) for k, v in stages.items()},
         "stage_ms_per_sim_s": {k: round(1000 * v / metrics["sim_s"], 1) for k, v in stages.items()},
