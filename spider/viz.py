@@ -72,7 +72,7 @@ class RerunViewer:
         if rrd_path is not None:
             rr.save(str(rrd_path))
         elif spawn:
-            rr.spawn()
+            _spawn_viewer(rr)
         self._body_period = 1.0 / body_hz
         self._next_body = 0.0
         self._flush_s = flush_s
@@ -233,6 +233,19 @@ class RerunViewer:
     def close(self) -> None:
         self._flush()
         self.rr.disconnect()
+
+
+def _spawn_viewer(rr: Any) -> None:
+    """Start the Rerun viewer (the one installed beside this Python first, then PATH's)."""
+    import sys
+
+    from spider.errors import ConfigError
+
+    beside = Path(sys.executable).parent / "rerun"
+    try:
+        rr.spawn(executable_path=str(beside) if beside.exists() else None)
+    except RuntimeError as exc:
+        raise ConfigError(f"cannot start the Rerun viewer ({str(exc).splitlines()[0]}); record with --rrd FILE and open it with `rerun FILE`") from exc
 
 
 def _lift(xy: np.ndarray, z: float = 0.02) -> np.ndarray:
