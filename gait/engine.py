@@ -27,9 +27,14 @@ _MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nom
 
 
 class GaitEngine:
-    """Omnidirectional eight-leg gait over a LegGeometry; ``step(command, dt) -> q (8, 3) [rad]``."""
+    """Omnidirectional eight-leg gait over a LegGeometry; ``step(command, dt) -> q (8, 3) [rad]``.
 
-    def __init__(self, geom: LegGeometry, params: GaitParams) -> None:
+    A new engine assumes the robot stands at neutral (the sim spawns so). ``start_limp=True``
+    assumes it lies unpowered (the real robot at boot): the first ServoPower(True) then stands it
+    up from lying (sit pose, then the body height slews up) instead of snapping to neutral.
+    """
+
+    def __init__(self, geom: LegGeometry, params: GaitParams, start_limp: bool = False) -> None:
         self.geom, self.params = geom, params
         self.neutral = neutral_feet(geom, params.stance_foot_radius_m, params.body_height_m, params.foot_ball_m)  # (8, 3)
         self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
@@ -59,6 +64,8 @@ class GaitEngine:
         )
         self.foot_targets = np.zeros((8, 3))  # (8, 3) foot centres in the body frame [m]
         self.q = np.zeros((8, 3))
+        if start_limp:
+            self.mode = "limp"
         self._solve()
 
     # ---- public API -------------------------------------------------------------------------

@@ -171,6 +171,17 @@ def test_power_off_goes_limp_and_power_on_stands_up_from_lying() -> None:
     assert e.standing_still and e.ik_clamped_ticks == 0
 
 
+def test_an_engine_started_limp_stands_up_from_lying_at_the_first_power_on() -> None:
+    p = gait_params_from(DESC.gait_defaults, DESC.stance_foot_radius_m, DESC.stance_body_height_m, DESC.foot_radius_m)
+    e = GaitEngine(DESC.geometry(), p, start_limp=True)
+    assert e.mode == "limp"
+    e.step(cmd.Walk(0.1, 0.0, 0.0), DT)  # held while limp: no motion without power
+    e.step(cmd.ServoPower(True), DT)
+    assert e.height_m < 0.03 and e.mode == "stand"
+    _run(e, None, 2.0)
+    assert np.isclose(e.height_m, p.body_height_m) and e.mode == "walk"  # up first, then the held Walk
+
+
 def test_posture_sets_height_and_lean_at_the_slew_rates() -> None:
     e = _engine()
     _run(e, cmd.Posture(0.12, 0.1, -0.05), 1.0)
