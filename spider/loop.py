@@ -121,8 +121,6 @@ class ControlLoop:
         t_start = robot.now()
         wall_start = time.perf_counter()
         self._sample(t_start)
-        if cfg.power_on_at_start:
-            self._switch_power(True, dt)
         k = 0
         last_command: Command | None = None
         while not self.source.done and robot.now() - t_start < cfg.duration_s - 1e-9:
@@ -130,18 +128,21 @@ class ControlLoop:
             # command for this tick
             t0 = time.perf_counter()
             command = self.source.command(t - t_start)
+            if k == 0 and cfg.power_on_at_start and not isinstance(command, ServoPower):
+                command = ServoPower(True)  # the first tick switches the servos on
             t1 = time.perf_counter()
             st.command += t1 - t0
-            if isinstance(command, ServoPower) and command.on != self.powered:
-                self._switch_power(command.on, dt)
             if command != last_command:
                 self.recorder.command(t, command)
                 last_command = command
-            # gait -> joint targets
+            # gait -> joint targets (a power switch: the gait's sit/limp pose first, then the servos)
             q = self.gait.step(command, dt)
             t2 = time.perf_counter()
             st.gait += t2 - t1
             robot.command_joints(q)
+            if isinstance(command, ServoPower) and command.on != self.powered:
+                robot.set_servo_power(command.on)
+                self.powered = command.on
             st.robot_io += time.perf_counter() - t2
             # step / wait to the next tick
             k += 1
@@ -179,12 +180,6 @@ class ControlLoop:
         return rec
 
     # ---- stages -------------------------------------------------------------------------------
-    def _switch_power(self, on: bool, dt: float) -> None:
-        """Servo power: the gait takes its sit/limp pose first, then the servos switch."""
-        self.robot.command_joints(self.gait.step(ServoPower(on), dt))
-        self.robot.set_servo_power(on)
-        self.powered = on
-
     def _sample(self, t: float) -> None:
         """Gait odometry (its start frame) and ground truth at robot time ``t`` (cheap: every tick)."""
         self.odom.add(t, self.gait.odometry()[0])
