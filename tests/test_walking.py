@@ -46,6 +46,9 @@ def test_tetrapod_forward_at_0_1_mps_for_20_s_holds_speed_and_heading_without_a_
     assert abs(v[0] - 0.1) <= 0.015, v
     assert heading_drift <= np.deg2rad(10.0)
     assert not trace.fell()
+    a = trace.arrays()
+    k = int(round(engine.cycle_time_s / DT))  # after the first cycle (its swings start part-way)
+    assert a["mid_swing"][k:].any() and not np.any(a["mid_swing"][k:] & a["contacts"][k:])  # swing feet clear the floor
 
 
 @pytest.mark.parametrize("vx, vy", [(-0.1, 0.0), (0.0, 0.1), (0.0, -0.1)], ids=["backward", "left", "right"])

@@ -27,6 +27,8 @@ class Trace:
     power_w: list = field(default_factory=list)  # sum |tau * omega|
     torque: list = field(default_factory=list)  # max |tau| over the servos
     odom: list = field(default_factory=list)  # engine odometry pose
+    contacts: list = field(default_factory=list)  # (8,) bool, sim foot contacts
+    mid_swing: list = field(default_factory=list)  # (8,) bool, engine has the leg in the middle half of its swing
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -75,6 +77,9 @@ def run(robot, engine: GaitEngine, command: cmd.Command | Callable[[float], cmd.
         trace.power_w.append(float(np.sum(np.abs(tau * w))))
         trace.torque.append(float(np.max(np.abs(tau))))
         trace.odom.append(engine.odometry()[0])
+        trace.contacts.append(robot.foot_contacts())
+        swing_s = (engine.phases - engine.duty) / (1.0 - engine.duty)
+        trace.mid_swing.append(~engine.in_stance & (swing_s > 0.25) & (swing_s < 0.75))
         if until is not None and until():
             break
     return trace
