@@ -165,11 +165,11 @@ class ControlLoop:
             self._sample(robot.now())
             self._handle_scans()
             t5 = time.perf_counter()
-            self._watch_falls()
-            body = self._body_pose()
+            if k % 5 == 0:  # 10 Hz is plenty to see a fall
+                self._watch_falls()
             st.robot_io += time.perf_counter() - t5
             t6 = time.perf_counter()
-            self.viewer.tick(robot.now(), q, self.gait.phases, body, robot)
+            self.viewer.tick(robot.now(), q, self.gait.phases, self._body_pose, robot)
             st.viz += time.perf_counter() - t6
             rec.ticks += 1
             self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m,

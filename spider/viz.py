@@ -19,7 +19,7 @@ Entity tree (one timeline, ``robot_time``; REP 103 frames, z up, logged once as 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from spider.description import JOINT_NAMES, LEG_NAMES, RobotDescription
 class NullViewer:
     """Stands in when no viewer is wanted: every call does nothing."""
 
-    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: tuple[np.ndarray, np.ndarray], robot: Any) -> None:
+    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: Callable[[], tuple[np.ndarray, np.ndarray]], robot: Any) -> None:
         pass
 
     def scan(self, t: float, points_xy: np.ndarray) -> None:
@@ -105,14 +105,14 @@ class RerunViewer:
         rr.log("world/spider/lidar", rr.Points3D.from_fields(colors=[(230, 40, 40)], radii=[0.01]), static=True)
 
     # per tick (buffered: one send_columns per entity and second of robot time) ------------------
-    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: tuple[np.ndarray, np.ndarray], robot: Any) -> None:
-        """Joint targets (8, 3), leg phases (8,), body (position (3,), quaternion wxyz (4,))."""
+    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: Callable[[], tuple[np.ndarray, np.ndarray]], robot: Any) -> None:
+        """Joint targets (8, 3), leg phases (8,), ``body_pose()`` -> (position (3,), quaternion wxyz (4,))."""
         self._plot_t.append(t)
         self._plot_phase.append(np.asarray(phases, float).copy())
         self._plot_q.append(np.asarray(q, float).reshape(24).copy())
         if t + 1e-9 >= self._next_body:
             self._next_body = t + self._body_period
-            pos, quat = body_pose
+            pos, quat = body_pose()
             self._body_t.append(t)
             self._body_pos.append(np.asarray(pos, float).copy())
             self._body_quat.append(np.array([quat[1], quat[2], quat[3], quat[0]], float))  # xyzw
