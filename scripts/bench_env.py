@@ -6,7 +6,8 @@ Keys: ``env_steps_per_s`` (spider/Walk-v0, one env, frame_skip 5 = 10 ms of sim 
 actions, resets on episode end, through gymnasium.make's wrappers), ``vec_env_steps_per_s`` (total
 of an async vector env with 2 workers), ``gait_tune_steps_per_s`` (spider/GaitTune-v0 zero
 residuals: the gait engine's cost included), ``ant_v5_steps_per_s`` (Ant-v5 the same way),
-``walk_vs_ant`` (ratio), and the machine (cores, load average at the start: the numbers are
+``walk_vs_ant`` (ratio), ``vec_env_1_worker_steps_per_s`` (the same async env with one worker:
+its inter-process overhead, the base of the 2-worker speed-up), and the machine (cores, load average at the start: the numbers are
 noisy by 15-50% on a shared 2-core machine).
 """
 
@@ -76,11 +77,13 @@ def main(argv: list[str] | None = None) -> int:
     tune = single_env_rate("spider/GaitTune-v0", args.steps, zero_action=True)
     print("async vector env, 2 workers ...", file=sys.stderr)
     vec = vec_env_rate("spider/Walk-v0", 2 * args.steps)
+    vec1 = vec_env_rate("spider/Walk-v0", args.steps, num_envs=1)
     result = {
         "env_steps_per_s": round(walk, 1),
         "vec_env_steps_per_s": round(vec, 1),
         "vec_env_workers": 2,
         "vec_speedup": round(vec / walk, 2),
+        "vec_env_1_worker_steps_per_s": round(vec1, 1),
         "ant_v5_steps_per_s": round(ant, 1),
         "walk_vs_ant": round(walk / ant, 2),
         "env_steps_per_s_frame_skip_10": round(walk_fs10, 1),
