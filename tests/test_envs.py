@@ -220,3 +220,28 @@ def test_observation_parts_select_slices_of_the_full_observation(env_id, parts, 
         np.testing.assert_array_equal(part[s], full[full_slices[name]])
     with pytest.raises(Exception, match="valid: body_height"):
         gym.make(env_id, observation_parts=["joint_angles"])
+
+
+def test_with_frame_skip_10_every_action_latches():
+    env = gym.make("spider/Walk-v0", frame_skip=10)  # one step = one 20 ms PWM period
+    u = env.unwrapped
+    env.reset(seed=0)
+    part = u.observation_slices()["joint_targets"]
+    tick = u.robot.servo.tick_resolution_rad().max()
+    for k in range(3):
+        a = u.neutral_action.copy()
+        a[1::3] += 0.1 * (k + 1)
+        obs = env.step(a)[0]
+        np.testing.assert_allclose(obs[part], u.action_to_joints(a).ravel(), atol=tick)
+    assert u.dt == pytest.approx(0.02) and u.metadata["render_fps"] == 50
+    env.close()
+
+
+def test_human_rendering_without_a_display_is_refused_with_a_clear_error(monkeypatch):
+    from spider.errors import ConfigError
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ConfigError, match="rgb_array"):
+        gym.make("spider/Walk-v0", render_mode="human")
+    assert "human" not in gym.make("spider/Walk-v0").unwrapped.metadata["render_modes"]
