@@ -5,6 +5,7 @@ import os
 import shutil
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # a single-node Ray on loopback only (before ray loads)
 
 import numpy as np
 import pytest

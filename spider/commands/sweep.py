@@ -128,6 +128,8 @@ def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.address:  # one machine: keep Ray on loopback (it binds the outward IP otherwise)
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import matplotlib  # noqa: F401
         import ray  # noqa: F401
