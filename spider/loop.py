@@ -59,6 +59,8 @@ class RunRecord:
     truth_at_scan: list[np.ndarray] = field(default_factory=list)  # (3,) sim only
     ticks: int = 0
     overruns: int = 0
+    interrupted: bool = False  # Ctrl-C ended the run (the outputs are still written)
+    t_end: float = 0.0  # robot time at the end [s]
     falls: int | None = None
     sim_s: float = 0.0
     wall_s: float = 0.0
@@ -116,11 +118,25 @@ class ControlLoop:
 
     # ---- one run ------------------------------------------------------------------------------
     def run(self) -> RunRecord:
-        cfg, robot, rec, st = self.config, self.robot, self.record, self.record.stages
-        dt = 1.0 / cfg.rate_hz
+        """Tick until the duration is over, the source is done or Ctrl-C; returns what was collected."""
+        robot, rec = self.robot, self.record
+        dt = 1.0 / self.config.rate_hz
         t_start = robot.now()
         wall_start = time.perf_counter()
         self._sample(t_start)
+        try:
+            self._ticks(t_start, wall_start, dt)
+        except KeyboardInterrupt:
+            rec.interrupted = True
+        self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m, force=True)
+        rec.t_end = robot.now()
+        rec.sim_s = rec.t_end - t_start
+        rec.wall_s = time.perf_counter() - wall_start
+        return rec
+
+    def _ticks(self, t_start: float, wall_start: float, dt: float) -> None:
+        """The 50 Hz ticks until the duration is over or the source is done."""
+        cfg, robot, rec, st = self.config, self.robot, self.record, self.record.stages
         k = 0
         last_command: Command | None = None
         while not self.source.done and robot.now() - t_start < cfg.duration_s - 1e-9:
@@ -174,10 +190,6 @@ class ControlLoop:
             rec.ticks += 1
             self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m,
                                  getattr(self.source, "status", ""))
-        self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m, force=True)
-        rec.sim_s = robot.now() - t_start
-        rec.wall_s = time.perf_counter() - wall_start
-        return rec
 
     # ---- stages -------------------------------------------------------------------------------
     def _sample(self, t: float) -> None:

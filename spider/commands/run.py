@@ -168,7 +168,7 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     slam_map = runner.engine.occupancy_map(0.05) if len(stamps) else None
     finish_s = time.perf_counter() - t0
     truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
-    viewer.final(robot.now(), slam_map, poses, truth)
+    viewer.final(record.t_end, slam_map, poses, truth)
     viewer.close()
     wall_s = record.wall_s + finish_s
     st = record.stages
@@ -185,6 +185,7 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
         "ticks": record.ticks,
         "tick_overruns": record.overruns if pace != "sim" else None,
         "ik_clamped_ticks": int(getattr(gait, "ik_clamped_ticks", 0)),
+        "interrupted": record.interrupted,
         "stage_wall_s": {**{k: round(v, 4) for k, v in asdict(st).items()}, "slam_engine": round(runner.busy_s, 4), "slam_finish": round(finish_s, 4)},
     }
     config = {
