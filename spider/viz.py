@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from spider.description import JOINT_NAMES, LEG_NAMES, RobotDescription
 
@@ -227,7 +228,7 @@ class RerunViewer:
         rot = np.einsum("ji,njk->nik", body_rot, data.geom_xmat[g].reshape(-1, 3, 3))  # (n, 3, 3) body frame
         half = model.geom_size[g, 1]
         centre = (data.geom_xpos[g] - body_pos) @ body_rot
-        quat = np.array([_mat_to_xyzw(r) for r in rot])
+        quat = Rotation.from_matrix(rot).as_quat()  # (n, 4) xyzw
         return {"lengths": 2 * half, "radii": model.geom_size[g, 0], "translations": centre - rot[:, :, 2] * half[:, None], "quaternions": quat}
 
     def close(self) -> None:
@@ -260,11 +261,3 @@ def _to_u8(image: np.ndarray) -> np.ndarray:
     lo, hi = float(a.min()), float(a.max())
     scaled = (a - lo) / (hi - lo) if hi > lo else np.zeros_like(a)
     return (scaled[::-1] * 255).astype(np.uint8)
-
-
-def _mat_to_xyzw(r: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, r.reshape(9))
-    return np.array([q[1], q[2], q[3], q[0]])
