@@ -57,6 +57,10 @@ class LoopClosureConfig:
     max_distance_m: float = 15.0  # finished submaps whose centre is within this of the node
     max_submaps_per_node: int = 3
     min_score: float = 0.5  # branch-and-bound acceptance (mean uint8 probability / 255)
+    global_min_score: float = 0.55  # acceptance for submaps more than loop_min_travel_m of travel back
+    loop_min_travel_m: float = 6.0
+    robust_kernel: str = "cauchy"  # on loop-closure edges: 'huber' or 'cauchy' (redescends: false matches fade)
+    robust_delta: float = 3.0  # [sigmas]
     base_linear_window_m: float = 0.3  # window grows with the distance travelled since the submap
     linear_window_per_m: float = 0.05
     max_linear_window_m: float = 5.0

@@ -49,13 +49,13 @@ def max_grid_levels(base: np.ndarray, depth: int) -> np.ndarray:
 
 
 def angular_step(points: np.ndarray, resolution_m: float, max_range_m: float = 10.0) -> float:
-    """Rotation step that moves a far point (95th percentile range, at most max_range_m) by one cell [rad].
+    """Rotation step that moves the farthest point (at most max_range_m away) by one cell [rad].
 
     Olson 2009 / Cartographer use the farthest point; the few beyond the cap then move by a little
     more than a cell per step, which the continuous refinement absorbs, at a fraction of the cost.
     """
-    r = np.hypot(points[:, 0], points[:, 1]) if len(points) else np.ones(1)
-    r_max = min(max(float(np.percentile(r, 95)), 3.0 * resolution_m), max_range_m)
+    r2 = float(np.max(points[:, 0] ** 2 + points[:, 1] ** 2)) if len(points) else 1.0
+    r_max = min(max(math.sqrt(r2), 3.0 * resolution_m), max_range_m)
     return math.acos(1.0 - resolution_m**2 / (2.0 * r_max**2))
 
 

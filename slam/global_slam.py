@@ -28,9 +28,9 @@ def _information(sigma_m: float, sigma_rad: float) -> np.ndarray:
 class GlobalSlam:
     """Pose graph over keyframes and submaps; see the module docstring."""
 
-    def __init__(self, cfg, loop_min_travel_m: float = 6.0) -> None:  # noqa: ANN001  (LoopClosureConfig)
+    def __init__(self, cfg) -> None:  # noqa: ANN001  (LoopClosureConfig)
         self.cfg = cfg
-        self.graph = PoseGraph()
+        self.graph = PoseGraph(cfg.robust_kernel, cfg.robust_delta)
         self.search = LoopClosureSearch(cfg.search_depth, cfg.min_score, cfg.cache_submaps)
         self.submaps: dict[int, Submap] = {}
         self.submap_node: dict[int, int] = {}  # submap index -> graph node
@@ -39,7 +39,7 @@ class GlobalSlam:
         self.node_local: list[np.ndarray] = []  # keyframe local poses (3,)
         self.node_points: list[np.ndarray] = []  # keyframe match points (K, 2) sensor frame
         self.node_travel: list[float] = []
-        self.loop_min_travel_m = loop_min_travel_m
+        self.loop_min_travel_m = cfg.loop_min_travel_m
         self.loop_closures = 0  # accepted constraints to submaps at least loop_min_travel_m back
         self.constraints = 0  # all accepted node-to-finished-submap constraints
         self._last_try: dict[int, int] = {}
@@ -113,11 +113,13 @@ class GlobalSlam:
             lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * travel, cfg.max_angular_window_rad)
             initial = se2.relative(self._pose(self.submap_node[s]), pose)
-            res = self.search.search(sm, self.node_points[k], initial, lin, ang)
+            far = travel >= self.loop_min_travel_m
+            res = self.search.search(sm, self.node_points[k], initial, lin, ang,
+                                     cfg.global_min_score if far else cfg.min_score)
             if res.found:
                 self.graph.add_edge(self.submap_node[s], node, res.pose, self.info_loop, robust=True)
                 self.constraints += 1
-                if travel >= self.loop_min_travel_m:
+                if far:
                     self.loop_closures += 1
 
     def optimize(self, iterations: int) -> dict:

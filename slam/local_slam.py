@@ -55,6 +55,9 @@ class LocalSlam:
         self.prior_sigma_m, self.prior_sigma_rad = prior_sigma_m, prior_sigma_rad
         self.velocity_window_s = velocity_window_s
         self._history: deque = deque()
+        self._levels_key: tuple[int, int] | None = None
+        self._levels_cache = np.zeros((1, 0, 0), dtype=np.uint8)
+        self._levels_box = (0, 0, 0, 0)
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
         self.num_submaps = 0
@@ -135,22 +138,34 @@ class LocalSlam:
         return bool(math.hypot(d[0], d[1]) > self.kf_dist or abs(d[2]) > self.kf_angle
                     or stamp - self._kf_stamp > self.kf_time)
 
+    def _levels(self, submap: Submap, pts_grid: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
+        """Max-grid levels of a crop of the submap around ``pts_grid`` (K, 2) and the crop's origin.
+
+        The crop (with an extra metre) is reused until the submap changes or the scan leaves it.
+        """
+        grid, res = submap.grid, submap.grid.resolution
+        h, w = grid.prob.shape
+        lo = np.floor((pts_grid.min(axis=0) - grid.origin) / res).astype(int) - margin
+        hi = np.floor((pts_grid.max(axis=0) - grid.origin) / res).astype(int) + margin + 1
+        key = (submap.index, submap.num_scans)
+        box = self._levels_box
+        if not (self._levels_key == key and lo[0] >= box[0] and lo[1] >= box[1] and hi[0] <= box[2] and hi[1] <= box[3]):
+            extra = int(1.0 / res)
+            c0, r0 = max(lo[0] - extra, 0), max(lo[1] - extra, 0)
+            c1, r1 = min(hi[0] + extra, w), min(hi[1] + extra, h)
+            self._levels_key, self._levels_box = key, (c0, r0, c1, r1)
+            self._levels_cache = max_grid_levels(to_uint8(grid.prob[r0:r1, c0:c1]), self.search_depth)
+        c0, r0 = self._levels_box[:2]
+        return self._levels_cache, grid.origin + np.array([c0, r0]) * res
+
     def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""
         grid = submap.grid
         prior = se2.relative(submap.local_pose, prior_local)
         lin, ang = self.linear_window_m * window_scale, self.angular_window_rad * window_scale
         res = grid.resolution
-        pts_w = se2.transform_points(prior, points)
         margin = int(math.ceil(lin / res)) + (1 << self.search_depth) + 2
-        h, w = grid.prob.shape
-        c0, r0 = np.floor((pts_w.min(axis=0) - grid.origin) / res).astype(int) - margin
-        c1, r1 = np.floor((pts_w.max(axis=0) - grid.origin) / res).astype(int) + margin + 1
-        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
-        if c1 - c0 < 2 or r1 - r0 < 2:
-            return prior_local, 0.0
-        levels = max_grid_levels(to_uint8(grid.prob[r0:r1, c0:c1]), self.search_depth)
-        crop_origin = grid.origin + np.array([c0, r0]) * res
+        levels, crop_origin = self._levels(submap, se2.transform_points(prior, points), margin)
         result = match(levels, crop_origin, res, points, prior, lin, ang, 0.0, self.prior_sigma_m, self.prior_sigma_rad)
         start = result.pose if result.found else prior
         refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,

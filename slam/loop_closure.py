@@ -3,7 +3,7 @@
 Hess et al. 2016 (Cartographer), sec. V: finished submaps get precomputed max-grids (here uint8,
 ``depth + 1`` levels, kept in an LRU cache so memory stays bounded on long runs); a node is searched
 in a window around its current global estimate and accepted if the exact best score reaches
-``min_score``; the lattice optimum is refined by Gauss-Newton on the submap's probability grid.
+``min_score``; the lattice optimum is refined by point-to-line ICP on the submap (refine.py).
 """
 
 from __future__ import annotations
@@ -38,12 +38,12 @@ class LoopClosureSearch:
         return lv
 
     def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
-               angular_window_rad: float) -> MatchResult:
+               angular_window_rad: float, min_score: float | None = None) -> MatchResult:
         """Pose (3,) of ``points`` (K, 2, sensor frame) in the submap frame, if one scores >= min_score."""
         self.searches += 1
         grid = submap.grid
         result = match(self.levels(submap), grid.origin, grid.resolution, points, initial_pose,
-                       linear_window_m, angular_window_rad, self.min_score)
+                       linear_window_m, angular_window_rad, self.min_score if min_score is None else min_score)
         if not result.found:
             return result
         refined = refine_pose(grid, points, result.pose, None, 0.05, 0.05, 10)
