@@ -93,6 +93,19 @@ def default_out_dir(base: Path | None = None) -> Path:
     return out
 
 
+def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
+    """The robot and the SLAM start pose: the world's spawn in the sim, the origin on the robot."""
+    import numpy as np
+
+    from spider.backends import open_robot
+
+    if opts.backend == "sim":
+        return open_robot("sim", world=world, seed=opts.seed), np.asarray(world.spawn, dtype=float)
+    if opts.backend.startswith("udp://"):
+        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
+    return open_robot(opts.backend), np.zeros(3)
+
+
 def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dict]:
     """Build the stack, run the loop, write the outputs; returns (out dir, metrics).
 
@@ -105,11 +118,10 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     from gait.engine import GaitEngine
     from gait.params import gait_params_from
     from slam import SlamConfig, SlamEngine
-    from spider.backends import open_robot
     from spider.command_source import ScriptSource
     from spider.errors import ConfigError
     from spider.loop import ControlLoop, LoopConfig
-    from spider.outputs import write_outputs
+    from spider.outputs import MAP_RESOLUTION_M, write_outputs
     from spider.progress import Progress, summary_lines
     from spider.recorder import make_recorder
     from spider.slam_runner import make_slam_runner
@@ -134,15 +146,7 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     if not duration_s > 0:
         raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
     out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
-    if sim:
-        robot = open_robot("sim", world=world, seed=opts.seed)
-        spawn = np.asarray(world.spawn, dtype=float)
-    elif opts.backend.startswith("udp://"):
-        robot = open_robot(opts.backend, key_file=opts.key)
-        spawn = np.zeros(3)
-    else:
-        robot = open_robot(opts.backend)
-        spawn = np.zeros(3)
+    robot, spawn = open_backend(opts, world if sim else None)
     threaded = opts.realtime or not sim
     desc = robot.description
     params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
@@ -165,7 +169,7 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     t0 = time.perf_counter()
     runner.finish()
     stamps, poses = runner.engine.trajectory()
-    slam_map = runner.engine.occupancy_map(0.05) if len(stamps) else None
+    slam_map = runner.engine.occupancy_map(MAP_RESOLUTION_M) if len(stamps) else None
     finish_s = time.perf_counter() - t0
     truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
     viewer.final(record.t_end, slam_map, poses, truth)
