@@ -46,13 +46,14 @@ def main() -> int:
     ensure_venv()
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), BLINKA_SKIP_DEPENDENCY_CHECK="1")
     what, rest = sys.argv[1], sys.argv[2:]
+    cwd = os.getcwd()
     if what == "test":
-        cmd = [str(PY), "-m", "pytest", *rest]
+        cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes from the root
     elif what == "run":
         cmd = [str(PY), "-m", "spider.cli", "run", *rest]
     else:
         cmd = [str(PY), "-m", "spider.cli", *rest]
-    return subprocess.call(cmd, cwd=os.getcwd(), env=env)
+    return subprocess.call(cmd, cwd=cwd, env=env)
 
 
 if __name__ == "__main__":
