@@ -1,0 +1,222 @@
+"""Sparse SE(2) pose graph optimiser: Konolige et al. 2010 sparse pose adjustment (SPA) with a robust loss.
+
+Nodes are poses [x, y, theta] in the global frame; an edge (i, j, z, Omega) says "pose j seen from
+pose i is z" with information Omega (3, 3). Error (SPA, eq. 2): e_t = R_z^T (R_i^T (t_j - t_i) - t_z),
+e_theta = wrap(theta_j - theta_i - theta_z). Each Levenberg-Marquardt iteration:
+  1. residuals and analytic Jacobians of every edge at once (numpy, no loop over edges);
+  2. IRLS weights from the robust kernel (Huber or Cauchy on sqrt(e^T Omega e)) for robust edges;
+  3. the normal equations H dx = -b assembled as one COO matrix (36 entries per edge), fixed nodes
+     (the first node unless others are marked) removed;
+  4. (H + lambda diag(H)) dx = -b solved by SuperLU (scipy.sparse.linalg.splu, symmetric mode,
+     minimum-degree ordering on A^T + A); the step is kept if the robust cost drops, else lambda grows.
+Solver choice: scipy's SuperLU needs no extra dependency, runs a 14k-node / 30k-edge graph in a
+fraction of a second per iteration on this machine (tests/test_pose_graph.py measures it), and keeps the
+whole optimiser in ~150 lines of numpy that the tests can check against finite differences. gtsam (or
+CHOLMOD via scikit-sparse) would factor faster on huge graphs, but is a heavy compiled dependency whose
+SE(2) factors we would have to wrap anyway; at SLAM sizes here the assembly, not the factorisation,
+dominates and is vectorised.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from slam.se2 import wrap_angle
+
+KERNELS = ("huber", "cauchy")
+
+
+class _Buffer:
+    """A growable numpy array (amortised O(1) append)."""
+
+    def __init__(self, shape: tuple[int, ...], dtype: type = float) -> None:
+        self.data = np.zeros((16, *shape), dtype=dtype)
+        self.n = 0
+
+    def append(self, row: np.ndarray) -> int:
+        if self.n == len(self.data):
+            self.data = np.concatenate([self.data, np.zeros_like(self.data)])
+        self.data[self.n] = row
+        self.n += 1
+        return self.n - 1
+
+    @property
+    def view(self) -> np.ndarray:
+        return self.data[: self.n]
+
+
+def edge_errors(poses: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """SPA errors (E, 3) of edges i -> j with measurements z (E, 3) at ``poses`` (N, 3)."""
+    pi, pj = poses[i], poses[j]
+    ci, si = np.cos(pi[:, 2]), np.sin(pi[:, 2])
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    dx, dy = pj[:, 0] - pi[:, 0], pj[:, 1] - pi[:, 1]
+    lx, ly = ci * dx + si * dy - z[:, 0], -si * dx + ci * dy - z[:, 1]  # R_i^T (t_j - t_i) - t_z
+    return np.stack([cz * lx + sz * ly, -sz * lx + cz * ly, wrap_angle(pj[:, 2] - pi[:, 2] - z[:, 2])], axis=1)
+
+
+def edge_jacobians(poses: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians of edge_errors w.r.t. pose i and pose j: (E, 3, 3) each."""
+    pi, pj = poses[i], poses[j]
+    ci, si = np.cos(pi[:, 2]), np.sin(pi[:, 2])
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    dx, dy = pj[:, 0] - pi[:, 0], pj[:, 1] - pi[:, 1]
+    e = len(i)
+    rit = np.empty((e, 2, 2))  # R_i^T
+    rit[:, 0, 0], rit[:, 0, 1], rit[:, 1, 0], rit[:, 1, 1] = ci, si, -si, ci
+    rzt = np.empty((e, 2, 2))  # R_z^T
+    rzt[:, 0, 0], rzt[:, 0, 1], rzt[:, 1, 0], rzt[:, 1, 1] = cz, sz, -sz, cz
+    rzt_rit = rzt @ rit  # (E, 2, 2)
+    drit_d = np.stack([-si * dx + ci * dy, -ci * dx - si * dy], axis=1)  # d(R_i^T)/dtheta_i (t_j - t_i)
+    a = np.zeros((e, 3, 3))
+    b = np.zeros((e, 3, 3))
+    a[:, :2, :2] = -rzt_rit
+    a[:, :2, 2] = np.einsum("eab,eb->ea", rzt, drit_d)
+    a[:, 2, 2] = -1.0
+    b[:, :2, :2] = rzt_rit
+    b[:, 2, 2] = 1.0
+    return a, b
+
+
+def robust_weights(chi2: np.ndarray, kernel: str, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """IRLS weights rho'(chi2) and robust costs rho(chi2) for squared Mahalanobis errors (E,)."""
+    if kernel == "huber":
+        r = np.sqrt(chi2)
+        inlier = r <= delta
+        return np.where(inlier, 1.0, delta / np.maximum(r, 1e-300)), np.where(inlier, chi2, 2.0 * delta * r - delta**2)
+    if kernel == "cauchy":
+        return 1.0 / (1.0 + chi2 / delta**2), delta**2 * np.log1p(chi2 / delta**2)
+    raise ValueError(f"unknown robust kernel '{kernel}'; valid: {', '.join(KERNELS)}")
+
+
+class PoseGraph:
+    """SE(2) pose graph: add nodes and relative-pose edges, then ``optimize()`` in place."""
+
+    def __init__(self, robust_kernel: str = "huber", robust_delta: float = 3.0) -> None:
+        """robust_kernel: 'huber' or 'cauchy'; robust_delta: kernel scale in sigmas (sqrt of chi2)."""
+        if robust_kernel not in KERNELS:
+            raise ValueError(f"unknown robust kernel '{robust_kernel}'; valid: {', '.join(KERNELS)}")
+        if not robust_delta > 0:
+            raise ValueError("robust_delta must be > 0")
+        self.robust_kernel, self.robust_delta = robust_kernel, float(robust_delta)
+        self._poses, self._fixed = _Buffer((3,)), _Buffer((), bool)
+        self._ij, self._z, self._info, self._robust = _Buffer((2,), np.int64), _Buffer((3,)), _Buffer((3, 3)), _Buffer((), bool)
+        self.edge_weights = np.ones(0)  # (E,) IRLS weights of the last optimize() (1 = full weight)
+
+    @property
+    def num_nodes(self) -> int:
+        return self._poses.n
+
+    @property
+    def num_edges(self) -> int:
+        return self._ij.n
+
+    @property
+    def poses(self) -> np.ndarray:
+        """Current node poses (N, 3) [m, m, rad] (a copy)."""
+        return self._poses.view.copy()
+
+    def add_node(self, pose: np.ndarray, fixed: bool = False) -> int:
+        """Add a node at ``pose`` (3,); the first node is always held fixed. Returns its index."""
+        pose = np.asarray(pose, dtype=float).reshape(3)
+        if not np.all(np.isfinite(pose)):
+            raise ValueError(f"node pose must be finite, got {pose}")
+        self._fixed.append(fixed or self._poses.n == 0)
+        return self._poses.append(pose)
+
+    def set_pose(self, i: int, pose: np.ndarray) -> None:
+        """Overwrite the pose (3,) of node ``i``."""
+        self._check_node(i)
+        self._poses.data[i] = np.asarray(pose, dtype=float).reshape(3)
+
+    def add_edge(self, i: int, j: int, measurement: np.ndarray, information: np.ndarray, robust: bool = True) -> int:
+        """Constraint: pose j in the frame of pose i is ``measurement`` (3,), information (3, 3). Returns its index."""
+        self._check_node(i), self._check_node(j)
+        if i == j:
+            raise ValueError(f"an edge needs two different nodes, got {i} -> {j}")
+        info = np.asarray(information, dtype=float).reshape(3, 3)
+        z = np.asarray(measurement, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(info))):
+            raise ValueError("edge measurement and information must be finite")
+        self._ij.append(np.array([i, j])), self._z.append(z), self._info.append(0.5 * (info + info.T))
+        return self._robust.append(bool(robust))
+
+    def _check_node(self, i: int) -> None:
+        if not 0 <= i < self._poses.n:
+            raise IndexError(f"node {i} does not exist; the graph has {self._poses.n} nodes")
+
+    def _cost(self, poses: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """Robust cost, errors (E, 3) and IRLS weights (E,) at ``poses``."""
+        ij, z, info = self._ij.view, self._z.view, self._info.view
+        err = edge_errors(poses, ij[:, 0], ij[:, 1], z)
+        chi2 = np.einsum("ea,eab,eb->e", err, info, err)
+        w, rho = robust_weights(chi2, self.robust_kernel, self.robust_delta)
+        robust = self._robust.view
+        w, rho = np.where(robust, w, 1.0), np.where(robust, rho, chi2)
+        return 0.5 * float(rho.sum()), err, w
+
+    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9) -> dict:
+        """Levenberg-Marquardt with IRLS robust weights; updates the poses in place.
+
+        Returns dict(iterations, initial_cost, final_cost, time_s).
+        """
+        t0 = time.perf_counter()
+        poses = self._poses.view
+        n, e = len(poses), self.num_edges
+        cost, err, w = self._cost(poses)
+        result = {"iterations": 0, "initial_cost": cost, "final_cost": cost, "time_s": 0.0}
+        if e == 0 or n < 2:
+            self.edge_weights = w
+            return result
+        var = np.full(n, -1, dtype=np.int64)  # node -> first state index, -1 if held fixed
+        free = ~self._fixed.view
+        var[free] = 3 * np.arange(int(free.sum()))
+        m = 3 * int(free.sum())
+        if m == 0:
+            self.edge_weights = w
+            return result
+        ij, z, info = self._ij.view, self._z.view, self._info.view
+        lam = 1e-4
+        for it in range(max_iterations):
+            a, b = edge_jacobians(poses, ij[:, 0], ij[:, 1], z)
+            winfo = info * w[:, None, None]  # (E, 3, 3)
+            jac = np.concatenate([a, b], axis=2)  # (E, 3, 6)
+            h_e = np.einsum("eai,eab,ebj->eij", jac, winfo, jac)  # (E, 6, 6)
+            g_e = np.einsum("eai,eab,eb->ei", jac, winfo, err)  # (E, 6)
+            idx = (var[ij][:, :, None] + np.arange(3)).reshape(e, 6)  # state index of each Jacobian column
+            idx[np.repeat(var[ij] < 0, 3, axis=1)] = -1
+            rows, cols = np.broadcast_to(idx[:, :, None], h_e.shape), np.broadcast_to(idx[:, None, :], h_e.shape)
+            keep = (rows >= 0) & (cols >= 0)
+            h = sp.coo_matrix((h_e[keep], (rows[keep], cols[keep])), shape=(m, m)).tocsc()
+            g = np.bincount(idx[idx >= 0], weights=g_e[idx >= 0], minlength=m)
+            diag = h.diagonal()
+            improved = False
+            while lam < 1e12:
+                damped = h + sp.diags(lam * np.maximum(diag, 1e-9), format="csc")
+                lu = spla.splu(damped, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+                dx = -lu.solve(g)
+                trial = poses.copy()
+                trial[free] += dx.reshape(-1, 3)
+                trial[:, 2] = wrap_angle(trial[:, 2])
+                new_cost, new_err, new_w = self._cost(trial)
+                if new_cost <= cost:
+                    improved = True
+                    break
+                lam *= 10.0
+            result["iterations"] = it + 1
+            if not improved:
+                break
+            poses[:] = trial
+            decrease = cost - new_cost
+            cost, err, w = new_cost, new_err, new_w
+            lam = max(lam / 10.0, 1e-9)
+            if decrease <= tolerance * max(cost, 1e-12) or np.max(np.abs(dx)) < 1e-10:
+                break
+        self.edge_weights = w
+        result["final_cost"] = cost
+        result["time_s"] = time.perf_counter() - t0
+        return result
