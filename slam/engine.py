@@ -131,12 +131,14 @@ class SlamEngine:
             return {"correlation_grid": None, "correlation_grid_origin": None, "resolution": None, "score_grid": None}
         sm = lm["submap"]
         res = sm.grid.resolution
-        origin_local = se2.transform_points(sm.local_pose, sm.grid.origin[None, :])[0]
+        sm_global = self.glob._pose(self.glob.submap_node[sm.index])  # noqa: SLF001
+        origin = fast_se2.transform_points(sm_global, sm.grid.origin[None, :])[0]
         win = int(np.ceil(lm["window_m"] / res))
         rows, cols = discretize_scans(lm["points"], lm["pose"], np.array([lm["pose"][2]]), lm["crop_origin"], res)
         return {
-            "correlation_grid": sm.grid.prob,
-            "correlation_grid_origin": (float(origin_local[0]), float(origin_local[1])),
+            "correlation_grid": sm.grid.prob,  # (H, W) probability, 0 = unknown; row 0 = lowest y
+            "correlation_grid_origin": (float(origin[0]), float(origin[1])),  # map frame [m]
+            "correlation_grid_yaw": float(sm_global[2]),  # grid axes vs map axes (about 0) [rad]
             "resolution": res,
             "score_grid": score_window(lm["levels0"], rows[0], cols[0], win),
             "submap_index": sm.index,
