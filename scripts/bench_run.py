@@ -7,7 +7,8 @@ including the final optimisation and map), ``stage_share`` (fraction of wall tim
 physics, lidar, gait, slam, viz, io, other) and the raw seconds. The lidar's share is measured
 by replaying the same run's ticks without the lidar (physics only) and subtracting. ``rtf_cpu``
 (sim seconds per CPU second of this process) is what an idle core would give: on a shared
-machine the wall-clock ``rtf`` also counts the time other processes held the CPU.
+machine the wall-clock ``rtf`` also counts the time other processes held the CPU. Both count the
+loop and the final optimisation and map, not the start-up (imports, MuJoCo model compile).
 """
 
 from __future__ import annotations
