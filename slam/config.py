@@ -31,6 +31,7 @@ class FrontEndConfig:
     prior_sigma_m: float = 0.5  # Gaussian motion prior multiplied into the correlative score
     prior_sigma_rad: float = np.deg2rad(20.0)
     refine_iterations: int = 8
+    fast_path_ratio: float = 0.0  # > 0: try refinement from the prediction first, keep it if its score >= ratio * running score
     translation_weight: float = 0.1  # pull of the refinement towards the motion prediction
     rotation_weight: float = 0.1
     keyframe_distance_m: float = 0.15  # motion filter

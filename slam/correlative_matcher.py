@@ -160,6 +160,27 @@ def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  
 
 
 @numba.njit(cache=True)
+def _mean_probability(prob, px, py, x, y, th, ox, oy, res):  # noqa: ANN001
+    h, w = prob.shape
+    c, s = math.cos(th), math.sin(th)
+    total = 0.0
+    for k in range(len(px)):
+        col = int(math.floor((x + c * px[k] - s * py[k] - ox) / res))
+        row = int(math.floor((y + s * px[k] + c * py[k] - oy) / res))
+        if 0 <= row < h and 0 <= col < w:
+            total += prob[row, col]
+    return total / max(len(px), 1)
+
+
+def score_pose(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray, pose: np.ndarray) -> float:
+    """Correlative score (mean cell probability, 0..1) of ``points`` (K, 2) at one ``pose`` (3,)."""
+    pts = np.asarray(points, dtype=np.float64)
+    return float(_mean_probability(prob, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                                   float(pose[0]), float(pose[1]), float(pose[2]), float(origin[0]),
+                                   float(origin[1]), float(resolution_m)))
+
+
+@numba.njit(cache=True)
 def score_window(level0, rows, cols, win):  # noqa: ANN001
     """Brute-force scores (2 win + 1, 2 win + 1) over translations at one rotation (for debugging/tests)."""
     out = np.zeros((2 * win + 1, 2 * win + 1))

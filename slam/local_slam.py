@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from slam import fast_se2 as se2
-from slam.correlative_matcher import match, max_grid_levels, to_uint8
+from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
 from collections import deque
 
 from slam.preprocess import se2_exp, se2_log
@@ -43,7 +43,7 @@ class LocalSlam:
                  keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
                  keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
                  grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35,
-                 velocity_window_s: float = 0.5) -> None:
+                 velocity_window_s: float = 0.5, fast_path_ratio: float = 0.0) -> None:
         self.pose = np.asarray(initial_pose, dtype=float).copy()
         self.resolution = resolution_m
         self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
@@ -58,6 +58,9 @@ class LocalSlam:
         self._levels_key: tuple[int, int] | None = None
         self._levels_cache = np.zeros((1, 0, 0), dtype=np.uint8)
         self._levels_box = (0, 0, 0, 0)
+        self.fast_path_ratio = fast_path_ratio
+        self._score_ref: float | None = None
+        self.fast_matches = 0
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
         self.num_submaps = 0
@@ -85,7 +88,9 @@ class LocalSlam:
         prior = self.predict(stamp, odom_pose)
         score = 1.0
         if self.active and len(match_points) >= 3:
-            pose, score = self._match(self.active[0], prior, match_points, window_scale)
+            pose, score = self._fast_match(self.active[0], prior, match_points)
+            if pose is None:
+                pose, score = self._match(self.active[0], prior, match_points, window_scale)
             # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
             # prior disagrees with it by more than half the window, search there too and keep the better
             alt = self.predict_velocity(stamp) if odom_pose is not None else None
@@ -96,6 +101,7 @@ class LocalSlam:
                     if score2 > score:
                         pose, score = pose2, score2
             prior = pose
+            self._score_ref = score if self._score_ref is None else 0.9 * self._score_ref + 0.1 * score
         self._update_velocity(stamp, prior)
         self.pose, self._stamp = prior, stamp
         if odom_pose is not None:
@@ -157,6 +163,21 @@ class LocalSlam:
             self._levels_cache = max_grid_levels(to_uint8(grid.prob[r0:r1, c0:c1]), self.search_depth)
         c0, r0 = self._levels_box[:2]
         return self._levels_cache, grid.origin + np.array([c0, r0]) * res
+
+    def _fast_match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray):
+        """Refinement straight from the prediction (Cartographer's default front end), kept only if its
+        score reaches ``fast_path_ratio`` of the running score; else (None, 0) and the full search runs."""
+        if self.fast_path_ratio <= 0 or self._score_ref is None:
+            return None, 0.0
+        grid = submap.grid
+        prior = se2.relative(submap.local_pose, prior_local)
+        refined = refine_pose(grid, points, prior, prior, self.translation_weight, self.rotation_weight,
+                              self.refine_iterations)
+        score = score_pose(grid.prob, grid.origin, grid.resolution, points, refined)
+        if score < self.fast_path_ratio * self._score_ref:
+            return None, 0.0
+        self.fast_matches += 1
+        return se2.compose(submap.local_pose, refined), score
 
     def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""

@@ -8,6 +8,9 @@ point in the stamp frame is exp(v * offset_k) * p_k.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
@@ -55,15 +58,41 @@ def scan_to_points(
     return np.stack([poses[:, 0] + c * pts[:, 0] - s * pts[:, 1], poses[:, 1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
 
 
+@numba.njit(cache=True)
+def _voxel_means(px, py, voxel):  # noqa: ANN001
+    n = len(px)
+    keys = np.empty(n, np.int64)
+    for k in range(n):
+        keys[k] = int(math.floor(px[k] / voxel)) * 2_000_003 + int(math.floor(py[k] / voxel))
+    order = np.argsort(keys, kind="mergesort")  # stable: ties keep scan order
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    cnt = np.zeros(n)
+    first = np.empty(n, np.int64)
+    m = -1
+    last = 0
+    for i in range(n):
+        k = order[i]
+        if m < 0 or keys[k] != last:
+            m += 1
+            last = keys[k]
+            first[m] = k
+        sx[m] += px[k]
+        sy[m] += py[k]
+        cnt[m] += 1.0
+    m += 1
+    out = np.empty((m, 2))
+    idx = np.argsort(first[:m])  # first-seen (scan) order
+    for j in range(m):
+        g = idx[j]
+        out[j, 0] = sx[g] / cnt[g]
+        out[j, 1] = sy[g] / cnt[g]
+    return out
+
+
 def voxel_filter(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """One point per occupied voxel (the centroid of its points), in first-seen order. (K, 2) -> (M, 2)."""
-    if len(points) == 0 or voxel_m <= 0:
-        return np.asarray(points, dtype=float).reshape(-1, 2)
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    key = keys[:, 0] * 1_000_003 + keys[:, 1]
-    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
-    inv = inv.ravel()
-    counts = np.bincount(inv, minlength=len(uniq))
-    cx = np.bincount(inv, weights=points[:, 0], minlength=len(uniq)) / counts
-    cy = np.bincount(inv, weights=points[:, 1], minlength=len(uniq)) / counts
-    return np.stack([cx, cy], axis=1)[np.argsort(first)]
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0 or voxel_m <= 0:
+        return pts
+    return _voxel_means(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), float(voxel_m))
