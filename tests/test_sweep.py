@@ -3,6 +3,12 @@
 import csv
 import os
 import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # a single-node Ray on loopback only (before ray loads)
@@ -22,9 +28,50 @@ from spider.paths import DEFAULT_DESCRIPTION  # noqa: E402
 from spider_sim.envs.gait_eval import evaluate_gait  # noqa: E402
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture()
+def ray_cluster_on_loopback():
+    """An existing Ray cluster (`ray start --head`, one node, loopback only) in its own process."""
+    port = _free_port()
+    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    head = subprocess.Popen(
+        [str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+         "--include-dashboard=false", "--disable-usage-stats"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.5)
+    yield f"127.0.0.1:{port}"
+    head.terminate()  # `ray start --block` stops the cluster's processes on SIGTERM
+    try:
+        head.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(head.pid, signal.SIGKILL)
+
+
+def test_a_sweep_joins_an_existing_ray_cluster_with_address(ray_cluster_on_loopback, tmp_path):
+    assert not ray.is_initialized()
+    out = tmp_path / "cluster"
+    argv = ["sweep", "--address", ray_cluster_on_loopback, "--samples", "2", "--patterns", "tetrapod",
+            "--duration-s", "0.6", "--warmup-s", "0.4", "--out", str(out)]
+    assert main(argv) == 0
+    with (out / "results.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == 2
+    assert not ray.is_initialized()  # the driver left the cluster
+
+
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)  # a new instance, never a running one
     yield
     ray.shutdown()
 
@@ -84,3 +131,10 @@ def test_the_best_gait_replaces_only_the_gait_section_of_a_description(tmp_path)
     np.testing.assert_array_equal(after.trim_deg, before.trim_deg)
     np.testing.assert_array_equal(after.channel, before.channel)
     assert after.stance_body_height_m == before.stance_body_height_m
+
+
+def test_only_local_and_loopback_ray_addresses_are_kept_on_loopback():
+    from spider.commands.sweep import on_loopback
+
+    assert on_loopback(None) and on_loopback("127.0.0.1:6379") and on_loopback("ray://localhost:10001")
+    assert not on_loopback("ray://10.0.0.5:10001") and not on_loopback("head.cluster:6379")

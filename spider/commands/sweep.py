@@ -102,7 +102,7 @@ def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
         if args.address:
             ray.init(address=args.address, log_to_driver=False)
         else:
-            ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+            ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
     try:
         tuner = tune.Tuner(
             tune.with_resources(gait_trial, {"cpu": args.cpus_per_trial}),
@@ -127,8 +127,16 @@ def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
     return rows
 
 
+def on_loopback(address: str | None) -> bool:
+    """True for no address (a local Ray) or a Ray address on this machine's loopback."""
+    if not address:
+        return True
+    host = address.split("://", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
 def run(args: argparse.Namespace) -> int:
-    if not args.address:  # one machine: keep Ray on loopback (it binds the outward IP otherwise)
+    if on_loopback(args.address):  # one machine: Ray on loopback (it would bind and dial the outward IP)
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import matplotlib  # noqa: F401
