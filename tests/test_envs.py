@@ -145,11 +145,12 @@ def test_async_vector_env_with_two_workers_steps_and_resets():
     envs = gym.make_vec("spider/Walk-v0", num_envs=2, vectorization_mode="async")
     obs, info = envs.reset(seed=[3, 4])
     assert obs.shape == (2, 115) and not np.allclose(obs[0], obs[1])
-    neutral = np.tile(gym.make("spider/Walk-v0").unwrapped.neutral_action, (2, 1)).astype(np.float32)
+    single = gym.make("spider/Walk-v0").unwrapped
+    neutral = np.tile(single.neutral_action, (2, 1)).astype(np.float32)
     for _ in range(5):
         obs, reward, terminated, truncated, info = envs.step(neutral)
     assert obs.shape == (2, 115) and reward.shape == (2,) and not terminated.any()
-    assert np.all(np.abs(info["z_position"] - 0.11) < 0.02)
+    assert np.all(np.abs(info["z_position"] - single.desc.stance_body_height_m) < 0.02)  # both stand
     obs2, _ = envs.reset(seed=[3, 4])
     np.testing.assert_array_equal(obs2, envs.reset(seed=[3, 4])[0])
     envs.close()
