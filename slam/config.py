@@ -110,7 +110,8 @@ class SlamConfig:
             preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0),
             # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
-            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0)),
+            # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
         )
 
     def with_changes(self, **sections) -> "SlamConfig":

@@ -44,6 +44,7 @@ class GlobalSlam:
         self.constraints = 0  # all accepted node-to-finished-submap constraints
         self._last_try: dict[int, int] = {}
         self._since_opt = 0
+        self._loops_at_opt = 0
         self.info_intra = _information(cfg.intra_sigma_m, cfg.intra_sigma_rad)
         self.info_odom = _information(cfg.odom_sigma_m, cfg.odom_sigma_rad)
         self.info_loop = _information(cfg.loop_sigma_m, cfg.loop_sigma_rad)
@@ -88,7 +89,9 @@ class GlobalSlam:
         if k % self.cfg.every_n_nodes == 0:
             self._search_constraints(k)
         self._since_opt += 1
-        if self._since_opt >= self.cfg.optimize_every_n_nodes:
+        n_opt = self.cfg.optimize_every_n_nodes
+        # optimise every n nodes when a loop was closed since the last time (else the chain is already consistent)
+        if self._since_opt >= n_opt and (self.loop_closures > self._loops_at_opt or self._since_opt >= 4 * n_opt):
             self.optimize(self.cfg.optimize_iterations)
         return k
 
@@ -96,15 +99,16 @@ class GlobalSlam:
         cfg = self.cfg
         node = self.node_graph[k]
         pose = self._pose(node).copy()
-        cands = []
-        for s, sm in self.submaps.items():
-            if not sm.finished or k in sm.node_ids:
-                continue
-            sp = self._pose(self.submap_node[s])
-            centre = se2.transform_points(sp, sm.centre[None, :])[0]
-            dist = math.hypot(centre[0] - pose[0], centre[1] - pose[1])
-            if dist <= cfg.max_distance_m:
-                cands.append((self._last_try.get(s, -1), dist, s))
+        fin = [s for s, sm in self.submaps.items() if sm.finished and (not sm.node_ids or sm.node_ids[-1] != k)]
+        if not fin:
+            return
+        sp = self.graph._poses.data[[self.submap_node[s] for s in fin]]  # noqa: SLF001  (M, 3)
+        local = np.array([self.submaps[s].centre for s in fin])  # (M, 2) in each submap's frame
+        c, si = np.cos(sp[:, 2]), np.sin(sp[:, 2])
+        cx = sp[:, 0] + c * local[:, 0] - si * local[:, 1]
+        cy = sp[:, 1] + si * local[:, 0] + c * local[:, 1]
+        dist = np.hypot(cx - pose[0], cy - pose[1])
+        cands = [(self._last_try.get(s, -1), float(d), s) for s, d in zip(fin, dist) if d <= cfg.max_distance_m]
         cands.sort()
         for _, _, s in cands[: cfg.max_submaps_per_node]:
             self._last_try[s] = k
@@ -125,6 +129,7 @@ class GlobalSlam:
     def optimize(self, iterations: int) -> dict:
         """Optimise the pose graph now."""
         self._since_opt = 0
+        self._loops_at_opt = self.loop_closures
         self.optimizations += 1
         return self.graph.optimize(max_iterations=iterations)
 
