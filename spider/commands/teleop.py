@@ -12,16 +12,16 @@ EXAMPLES = f"""keys:
 {KEYS_HELP}
 
 examples:
-  spider teleop --viz                      # the sim (office world), Rerun viewer live
-  spider teleop --world room --rrd drive.rrd --out runs/drive
-  spider teleop --backend udp://192.168.1.50:9870 --viz
+  spider teleop --viz                      # the sim (room world), Rerun viewer live
+  spider teleop --world office --rrd drive.rrd --out runs/drive
+  spider teleop --backend udp://192.168.1.50:7770 --viz
 The run ends with Ctrl-C (or Ctrl-D); then the map, trajectories and metrics are written as by `spider run`.
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
-    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: office)")
+    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
     parser.add_argument("--duration", type=float, default=None, help="end after this many robot seconds (default: at Ctrl-C)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
