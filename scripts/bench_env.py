@@ -7,7 +7,8 @@ actions, resets on episode end, through gymnasium.make's wrappers), ``vec_env_st
 of an async vector env with 2 workers), ``gait_tune_steps_per_s`` (spider/GaitTune-v0 zero
 residuals: the gait engine's cost included), ``ant_v5_steps_per_s`` (Ant-v5 the same way),
 ``walk_vs_ant`` (ratio), ``vec_env_1_worker_steps_per_s`` (the same async env with one worker:
-its inter-process overhead, the base of the 2-worker speed-up), and the machine (cores, load average at the start: the numbers are
+its inter-process overhead, the base of the 2-worker speed-up), ``ant_v5_vec_env_steps_per_s``
+(Ant-v5 in the same 2-worker async env: how far this machine lets any env scale), and the machine (cores, load average at the start: the numbers are
 noisy by 15-50% on a shared 2-core machine).
 """
 
@@ -78,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     print("async vector env, 2 workers ...", file=sys.stderr)
     vec = vec_env_rate("spider/Walk-v0", 2 * args.steps)
     vec1 = vec_env_rate("spider/Walk-v0", args.steps, num_envs=1)
+    ant_vec = vec_env_rate("Ant-v5", 2 * args.steps)
     result = {
         "env_steps_per_s": round(walk, 1),
         "vec_env_steps_per_s": round(vec, 1),
@@ -86,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         "vec_env_1_worker_steps_per_s": round(vec1, 1),
         "ant_v5_steps_per_s": round(ant, 1),
         "walk_vs_ant": round(walk / ant, 2),
+        "ant_v5_vec_env_steps_per_s": round(ant_vec, 1),
         "env_steps_per_s_frame_skip_10": round(walk_fs10, 1),
         "gait_tune_steps_per_s": round(tune, 1),
         "frame_skip": 5,
