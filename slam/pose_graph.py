@@ -166,41 +166,25 @@ class PoseGraph:
         """
         t0 = time.perf_counter()
         poses = self._poses.view
-        n, e = len(poses), self.num_edges
         cost, err, w = self._cost(poses)
         result = {"iterations": 0, "initial_cost": cost, "final_cost": cost, "time_s": 0.0}
-        if e == 0 or n < 2:
-            self.edge_weights = w
-            return result
-        var = np.full(n, -1, dtype=np.int64)  # node -> first state index, -1 if held fixed
         free = ~self._fixed.view
-        var[free] = 3 * np.arange(int(free.sum()))
-        m = 3 * int(free.sum())
-        if m == 0:
+        if self.num_edges == 0 or not free.any():
             self.edge_weights = w
             return result
         ij, z, info = self._ij.view, self._z.view, self._info.view
+        system = _NormalEquations(ij, free)
         lam = 1e-4
         for it in range(max_iterations):
             a, b = edge_jacobians(poses, ij[:, 0], ij[:, 1], z)
-            winfo = info * w[:, None, None]  # (E, 3, 3)
             jac = np.concatenate([a, b], axis=2)  # (E, 3, 6)
-            h_e = np.einsum("eai,eab,ebj->eij", jac, winfo, jac)  # (E, 6, 6)
-            g_e = np.einsum("eai,eab,eb->ei", jac, winfo, err)  # (E, 6)
-            idx = (var[ij][:, :, None] + np.arange(3)).reshape(e, 6)  # state index of each Jacobian column
-            idx[np.repeat(var[ij] < 0, 3, axis=1)] = -1
-            rows, cols = np.broadcast_to(idx[:, :, None], h_e.shape), np.broadcast_to(idx[:, None, :], h_e.shape)
-            keep = (rows >= 0) & (cols >= 0)
-            h = sp.coo_matrix((h_e[keep], (rows[keep], cols[keep])), shape=(m, m)).tocsc()
-            g = np.bincount(idx[idx >= 0], weights=g_e[idx >= 0], minlength=m)
-            diag = h.diagonal()
+            jtw = np.transpose(jac, (0, 2, 1)) @ (info * w[:, None, None])  # (E, 6, 3)
+            h, g = system.assemble(jtw @ jac, (jtw @ err[:, :, None])[:, :, 0])
             improved = False
             while lam < 1e12:
-                damped = h + sp.diags(lam * np.maximum(diag, 1e-9), format="csc")
-                lu = spla.splu(damped, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-                dx = -lu.solve(g)
+                dx = system.solve(h, g, lam)
                 trial = poses.copy()
-                trial[free] += dx.reshape(-1, 3)
+                trial[free] += dx
                 trial[:, 2] = wrap_angle(trial[:, 2])
                 new_cost, new_err, new_w = self._cost(trial)
                 if new_cost <= cost:
@@ -220,3 +204,54 @@ class PoseGraph:
         result["final_cost"] = cost
         result["time_s"] = time.perf_counter() - t0
         return result
+
+
+class _NormalEquations:
+    """Sparsity structure of H = J^T W J for fixed edges, built once per optimize() call.
+
+    Free nodes are numbered in a fill-reducing order (minimum degree on the node graph, 9x smaller
+    than H), so SuperLU factors H in that order with no ordering of its own ("NATURAL").
+    """
+
+    def __init__(self, ij: np.ndarray, free: np.ndarray) -> None:
+        n, nf = len(free), int(free.sum())
+        free_ids = np.flatnonzero(free)
+        both = free[ij[:, 0]] & free[ij[:, 1]]
+        local = np.full(n, -1, dtype=np.int64)
+        local[free_ids] = np.arange(nf)
+        li, lj = local[ij[both, 0]], local[ij[both, 1]]
+        adjacency = sp.coo_matrix((np.ones(len(li)), (li, lj)), shape=(nf, nf))
+        adjacency = (adjacency + adjacency.T + sp.eye(nf) * (2.0 * len(li) + 1.0)).tocsc()  # diagonally dominant
+        order = spla.splu(adjacency, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}).perm_c
+        var = np.full(n, -1, dtype=np.int64)  # node -> its first row in H, -1 if held fixed
+        var[free_ids] = 3 * order
+        self.order = order  # free node k sits at block order[k] of H
+        self.m = 3 * nf
+        idx = (var[ij][:, :, None] + np.arange(3)).reshape(len(ij), 6)  # (E, 6) row of each Jacobian column
+        idx[np.repeat(var[ij] < 0, 3, axis=1)] = -1
+        self.idx = idx
+        rows, cols = np.broadcast_to(idx[:, :, None], (len(ij), 6, 6)), np.broadcast_to(idx[:, None, :], (len(ij), 6, 6))
+        self.keep = (rows >= 0) & (cols >= 0)  # (E, 6, 6)
+        diag = np.arange(self.m)
+        keys = np.concatenate([cols[self.keep] * self.m + rows[self.keep], diag * self.m + diag])  # column-major
+        unique, self.slot = np.unique(keys, return_inverse=True)
+        self.indices = (unique % self.m).astype(np.int32)
+        self.indptr = np.searchsorted(unique // self.m, np.arange(self.m + 1)).astype(np.int32)
+        self.diag_slot = self.slot[-self.m :]
+        self.nnz = len(unique)
+        self.g_idx = idx >= 0
+
+    def assemble(self, h_e: np.ndarray, g_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Data of H (nnz,) from edge blocks (E, 6, 6), and gradient b (m,) from (E, 6)."""
+        values = np.concatenate([h_e[self.keep], np.zeros(self.m)])
+        h = np.bincount(self.slot, weights=values, minlength=self.nnz)
+        g = np.bincount(self.idx[self.g_idx], weights=g_e[self.g_idx], minlength=self.m)
+        return h, g
+
+    def solve(self, h: np.ndarray, g: np.ndarray, lam: float) -> np.ndarray:
+        """Step dx (free nodes, 3), in node order, solving (H + lam diag(H)) dx = -g."""
+        data = h.copy()
+        data[self.diag_slot] += lam * np.maximum(h[self.diag_slot], 1e-9)
+        mat = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.m, self.m))
+        lu = spla.splu(mat, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        return -lu.solve(g).reshape(-1, 3)[self.order]
