@@ -19,7 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
-EXTRAS = "real,dev"
+EXTRAS = "real,scale,rl,dev"
 PY = VENV / "bin" / "python"
 
 
