@@ -54,7 +54,7 @@ class SubmapConfig:
 class LoopClosureConfig:
     """Global SLAM: node-to-finished-submap search and the pose graph schedule."""
 
-    every_n_nodes: int = 3  # search for constraints on every n-th keyframe
+    every_n_nodes: int = 2  # search for constraints on every n-th keyframe
     max_distance_m: float = 15.0  # finished submaps whose centre is within this of the node
     max_submaps_per_node: int = 3
     min_score: float = 0.5  # branch-and-bound acceptance (mean uint8 probability / 255)
@@ -69,6 +69,7 @@ class LoopClosureConfig:
     angular_window_per_m: float = np.deg2rad(0.3)
     max_angular_window_rad: float = np.deg2rad(30.0)
     search_depth: int = 6
+    search_voxel_m: float = 0.1  # scan downsampling for the branch-and-bound stage (refinement uses all points)
     cache_submaps: int = 48  # precomputed max-grids kept in memory (LRU)
     optimize_every_n_nodes: int = 60
     optimize_iterations: int = 4
@@ -77,8 +78,8 @@ class LoopClosureConfig:
     intra_sigma_rad: float = np.deg2rad(0.5)
     odom_sigma_m: float = 0.03  # consecutive-node constraints from local SLAM
     odom_sigma_rad: float = np.deg2rad(0.8)
-    loop_sigma_m: float = 0.03
-    loop_sigma_rad: float = np.deg2rad(0.8)
+    loop_sigma_m: float = 0.05
+    loop_sigma_rad: float = np.deg2rad(1.4)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from slam import fast_se2 as se2
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.pose_graph import PoseGraph
+from slam.preprocess import voxel_filter
 from slam.submap import Submap
 
 
@@ -110,6 +111,7 @@ class GlobalSlam:
         dist = np.hypot(cx - pose[0], cy - pose[1])
         cands = [(self._last_try.get(s, -1), float(d), s) for s, d in zip(fin, dist) if d <= cfg.max_distance_m]
         cands.sort()
+        coarse = None
         for _, _, s in cands[: cfg.max_submaps_per_node]:
             self._last_try[s] = k
             sm = self.submaps[s]
@@ -118,8 +120,10 @@ class GlobalSlam:
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * travel, cfg.max_angular_window_rad)
             initial = se2.relative(self._pose(self.submap_node[s]), pose)
             far = travel >= self.loop_min_travel_m
+            if coarse is None:
+                coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
             res = self.search.search(sm, self.node_points[k], initial, lin, ang,
-                                     cfg.global_min_score if far else cfg.min_score)
+                                     cfg.global_min_score if far else cfg.min_score, coarse)
             if res.found:
                 self.graph.add_edge(self.submap_node[s], node, res.pose, self.info_loop, robust=True)
                 self.constraints += 1

@@ -38,11 +38,17 @@ class LoopClosureSearch:
         return lv
 
     def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
-               angular_window_rad: float, min_score: float | None = None) -> MatchResult:
-        """Pose (3,) of ``points`` (K, 2, sensor frame) in the submap frame, if one scores >= min_score."""
+               angular_window_rad: float, min_score: float | None = None,
+               search_points: np.ndarray | None = None) -> MatchResult:
+        """Pose (3,) of ``points`` (K, 2, sensor frame) in the submap frame, if one scores >= min_score.
+
+        search_points: a sparser set for the branch-and-bound stage (default ``points``); the
+        refinement always uses ``points``.
+        """
         self.searches += 1
         grid = submap.grid
-        result = match(self.levels(submap), grid.origin, grid.resolution, points, initial_pose,
+        coarse = points if search_points is None else search_points
+        result = match(self.levels(submap), grid.origin, grid.resolution, coarse, initial_pose,
                        linear_window_m, angular_window_rad, self.min_score if min_score is None else min_score)
         if not result.found:
             return result
