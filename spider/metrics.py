@@ -19,27 +19,22 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from slam.evaluation import absolute_trajectory_error
 from slam.map_io import GridMap
 
 
 def ate_rmse_m(stamps: np.ndarray, poses: np.ndarray, truth_stamps: np.ndarray, truth_poses: np.ndarray) -> float:
-    """RMSE [m] of the xy error of ``poses`` (N, 3) against the truth at the same stamps (no alignment).
+    """RMSE [m] of the xy error of ``poses`` (N, 3) against the truth at the same stamps, no alignment.
 
-    Stamps are matched exactly (within 1 us); poses without a truth sample are skipped.
+    The loop samples the truth at every scan stamp, so stamps match exactly (1 ms tolerance);
+    slam.evaluation.absolute_trajectory_error does the association. NaN when nothing matches.
     """
-    stamps, truth_stamps = np.asarray(stamps, float), np.asarray(truth_stamps, float)
     if len(stamps) == 0 or len(truth_stamps) == 0:
         return float("nan")
-    order = np.argsort(truth_stamps)
-    ts = truth_stamps[order]
-    idx = np.clip(np.searchsorted(ts, stamps), 0, len(ts) - 1)
-    prev = np.clip(idx - 1, 0, len(ts) - 1)
-    idx = np.where(np.abs(ts[prev] - stamps) < np.abs(ts[idx] - stamps), prev, idx)
-    ok = np.abs(ts[idx] - stamps) < 1e-6
-    if not ok.any():
+    try:
+        return absolute_trajectory_error(stamps, poses, truth_stamps, truth_poses, align=False, max_dt_s=1e-3)["rmse"]
+    except ValueError:
         return float("nan")
-    err = np.asarray(poses, float)[ok, :2] - np.asarray(truth_poses, float)[order][idx[ok], :2]
-    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
 def wall_surface(grid: GridMap) -> np.ndarray:

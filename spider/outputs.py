@@ -16,20 +16,10 @@ from typing import Any
 import numpy as np
 
 from slam.map_io import GridMap, write_map
+from slam.tum import write_tum
 from spider import metrics as M
 
 MAP_RESOLUTION_M = 0.05
-
-
-def write_tum(path: Path, stamps: np.ndarray, poses: np.ndarray) -> None:
-    """TUM trajectory ``t x y z qx qy qz qw`` from SE(2) poses (N, 3): z = 0, yaw about z."""
-    stamps, poses = np.asarray(stamps, float).reshape(-1), np.asarray(poses, float).reshape(-1, 3)
-    half = poses[:, 2] / 2
-    rows = np.column_stack([stamps, poses[:, 0], poses[:, 1], np.zeros(len(stamps)), np.zeros(len(stamps)),
-                            np.zeros(len(stamps)), np.sin(half), np.cos(half)])
-    with open(path, "w") as f:
-        f.write("# timestamp tx ty tz qx qy qz qw\n")
-        np.savetxt(f, rows, fmt="%.6f %.6f %.6f %.6f %.9f %.9f %.9f %.9f")
 
 
 def _json_default(value: Any) -> Any:

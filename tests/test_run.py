@@ -17,6 +17,8 @@ import pytest
 from PIL import Image
 
 from slam.map_io import read_map
+from slam.spider_log import load_log
+from slam.tum import read_tum
 from spider.cli import main
 
 ENTITIES = (
@@ -32,10 +34,10 @@ def _rerun_cli() -> str:
 
 
 def _tum(path: Path) -> np.ndarray:
-    data = np.loadtxt(path, ndmin=2)
-    assert data.shape[1] == 8 and np.all(np.isfinite(data))
-    assert np.allclose(np.linalg.norm(data[:, 4:8], axis=1), 1.0, atol=1e-6)  # unit quaternions
-    return data
+    """(N, 4) rows t, x, y, yaw read with the project's TUM reader (it checks format and quaternions)."""
+    stamps, poses = read_tum(path)
+    assert np.all(np.isfinite(poses))
+    return np.column_stack([stamps, poses])
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +65,7 @@ def test_the_default_run_writes_every_output_and_they_parse(default_run, capsys)
     for name in ("map.pgm", "map.png"):
         assert Image.open(out / name).size == (grid.shape[1], grid.shape[0])
     traj, odom, truth = (_tum(out / n) for n in ("trajectory.tum", "odometry.tum", "ground_truth.tum"))
+    assert np.array_equal(traj[:, 0], truth[: len(traj), 0])  # one pose per scan, at the scan's stamp
     assert len(traj) > 150 and len(odom) == len(truth) >= len(traj)
     config = json.loads((out / "config.json").read_text())
     assert config["backend"] == "sim" and config["world"] == "room" and config["slam_runner"] == "in-step"
@@ -81,22 +84,18 @@ def test_the_default_run_is_accurate(default_run):
     assert metrics["ate_rmse_m"] < metrics["odometry_ate_rmse_m"]  # SLAM beats dead reckoning
 
 
-def test_the_record_log_holds_every_scan_command_and_true_pose(default_run):
-    import msgpack
-
+def test_the_record_log_holds_every_scan_and_spider_slam_replays_it(default_run, tmp_path):
     out, _, record = default_run
-    with open(record, "rb") as f:
-        messages = list(msgpack.Unpacker(f, raw=False))
-    header, kinds = messages[0], [m["kind"] for m in messages]
-    assert header["kind"] == "header" and header["format"] == "spider-log" and header["world"] == "room"
-    scans = [m for m in messages if m["kind"] == "scan"]
+    header, scans = load_log(record)  # the reader `spider slam` uses
+    assert header["format"] == "spider-log" and header["world"] == "room"
     assert len(scans) == json.loads((out / "metrics.json").read_text())["scans"]
-    assert kinds.count("command") >= 2  # power_on, then the walk
-    first = scans[0]
-    ranges = np.frombuffer(first["ranges"], dtype="<f8")
-    assert len(ranges) == len(np.frombuffer(first["angles"], dtype="<f8")) >= 300
+    assert len(scans[0].ranges) >= 300 and scans[0].odom_pose is not None
     truth = _tum(out / "ground_truth.tum")
-    assert np.allclose(first["truth"][:2], truth[0, 1:3], atol=1e-6)
+    assert np.allclose(scans[0].truth_pose[:2], truth[0, 1:3], atol=1e-6)
+    assert main(["slam", str(record), "--out", str(tmp_path / "replay")]) == 0
+    replay = _tum(tmp_path / "replay" / "trajectory.tum")
+    assert len(replay) == len(scans)
+    assert np.sqrt(np.mean(np.sum((replay[:, 1:3] - truth[:, 1:3]) ** 2, axis=1))) <= 0.05  # replay is as good
 
 
 def test_the_rrd_loads_in_rerun_and_holds_the_named_entities(default_run):

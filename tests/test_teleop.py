@@ -8,6 +8,7 @@ import termios
 
 import numpy as np
 
+from slam.tum import read_tum
 from spider.command_source import KeyboardSource, ScriptedKeys, TerminalKeys
 from spider.commands.run import RunOptions, execute
 from spider.teleop_keys import TeleopState
@@ -15,9 +16,8 @@ from spider.vocabulary import ServoPower, Stop, Walk
 
 
 def _truth(out_dir):
-    data = np.loadtxt(out_dir / "ground_truth.tum", ndmin=2)
-    yaw = 2 * np.arctan2(data[:, 6], data[:, 7])
-    return data[:, 0], data[:, 1:3], np.unwrap(yaw)
+    t, poses = read_tum(out_dir / "ground_truth.tum")
+    return t, poses[:, :2], np.unwrap(poses[:, 2])
 
 
 def test_keys_map_to_commands_as_teleop_twist_keyboard():
