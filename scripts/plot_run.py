@@ -19,16 +19,16 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from slam.map_io import GridMap, read_map
+from slam.tum import read_tum
 
 SCALE = 4  # output pixels per 5 cm cell
 
 
 def read_tum_xy(path: Path) -> np.ndarray:
-    """(N, 2) positions from a TUM file (t x y z qx qy qz qw)."""
-    if not path.is_file() or path.stat().st_size == 0:
+    """(N, 2) positions from a TUM file; none when the file is missing (a real-robot run has no truth)."""
+    if not path.is_file():
         return np.zeros((0, 2))
-    data = np.loadtxt(path, comments="#", ndmin=2)
-    return data[:, 1:3]
+    return read_tum(path)[1][:, :2]
 
 
 def render(slam_map: GridMap, truth: GridMap | None, slam_xy: np.ndarray, truth_xy: np.ndarray, title: str) -> Image.Image:
