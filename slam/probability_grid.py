@@ -113,8 +113,17 @@ class ProbabilityGrid:
                 self.p_hit, self.p_miss, self.p_min, self.p_max, insert_free)
 
     def release_marks(self) -> None:
-        """Drop the per-scan update marks (once no more scans will be inserted)."""
+        """Drop the per-scan update marks and crop to the observed cells (once no more scans will be inserted)."""
         self._marks = np.zeros((0, 0), dtype=np.int32)
+        seen = self.prob > 0
+        if not seen.any():
+            return
+        rows, cols = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        self.prob = self.prob[r0:r1, c0:c1].copy()
+        self.sums = self.sums[r0:r1, c0:c1].copy()
+        self.counts = self.counts[r0:r1, c0:c1].copy()
+        self.origin = self.origin + np.array([c0, r0]) * self.resolution
 
     @property
     def num_insertions(self) -> int:
