@@ -64,9 +64,8 @@ def main() -> int:
         opts = RunOptions(world=args.world, route=args.route, duration_s=args.duration, seed=args.seed, out=out,
                           rrd=Path(tmp) / "run.rrd" if args.rrd else None, progress=False)
         print(f"bench_run: {args.duration:g} s of sim in '{args.world}' (route {args.route}) ...", file=sys.stderr)
-        cpu0 = time.process_time()
         _, metrics = execute(opts, echo=None)
-        cpu_s = time.process_time() - cpu0
+        cpu_s = metrics["cpu_s"]  # the same span as wall_s: the loop, the final optimisation and map
     st = metrics["stage_wall_s"]
     print("bench_run: physics without the lidar ...", file=sys.stderr)
     physics = min(physics_only_s(args.world, args.route, args.duration, args.seed), st["physics"])

@@ -64,6 +64,7 @@ class RunRecord:
     falls: int | None = None
     sim_s: float = 0.0
     wall_s: float = 0.0
+    cpu_s: float = 0.0  # CPU time of this process during the loop (all its threads) [s]
     stages: StageTimes = field(default_factory=StageTimes)
 
 
@@ -122,7 +123,7 @@ class ControlLoop:
         robot, rec = self.robot, self.record
         dt = 1.0 / self.config.rate_hz
         t_start = robot.now()
-        wall_start = time.perf_counter()
+        wall_start, cpu_start = time.perf_counter(), time.process_time()
         self._sample(t_start)
         try:
             self._ticks(t_start, wall_start, dt)
@@ -132,6 +133,7 @@ class ControlLoop:
         rec.t_end = robot.now()
         rec.sim_s = rec.t_end - t_start
         rec.wall_s = time.perf_counter() - wall_start
+        rec.cpu_s = time.process_time() - cpu_start
         return rec
 
     def _ticks(self, t_start: float, wall_start: float, dt: float) -> None:

@@ -166,11 +166,11 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
         progress.close()
         robot.close()
         recorder.close()
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     runner.finish()
     stamps, poses = runner.engine.trajectory()
     slam_map = runner.engine.occupancy_map(MAP_RESOLUTION_M) if len(stamps) else None
-    finish_s = time.perf_counter() - t0
+    finish_s, finish_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
     truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
     viewer.final(record.t_end, slam_map, poses, truth)
     viewer.close()
@@ -180,6 +180,7 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
         "sim_s": round(record.sim_s, 6),
         "wall_s": round(wall_s, 3),
         "rtf": record.sim_s / wall_s if wall_s > 0 else None,
+        "cpu_s": round(record.cpu_s + finish_cpu_s, 3),
         "scans": len(record.scan_stamps),
         "scans_mapped": len(stamps),
         "dropped_scans": runner.dropped,
