@@ -1,6 +1,7 @@
 """--record FILE: every scan, command and (sim) ground-truth pose of a run, as a msgpack log for `spider slam`.
 
-The file is a stream of msgpack maps (``msgpack.Unpacker(f)`` yields them in order), each with a
+The format is the one slam/spider_log.py reads (its docstring is the reference); this writer uses:
+a stream of msgpack maps (``msgpack.Unpacker(f)`` yields them in order), each with a
 ``kind``:
 
     header   format "spider-log", version 1, robot, lidar (the LidarSpec fields), world (sim, else
