@@ -90,10 +90,10 @@ def iter_log(path: str | Path) -> Iterator[dict | LogScan]:
     odom = cov = truth = None
     with open(path, "rb") as f:
         unpacker = msgpack.Unpacker(f, raw=False, strict_map_key=False)
-        number = 0
+        number = end = 0
         try:
             for msg in unpacker:
-                number += 1
+                number, end = number + 1, unpacker.tell()
                 where = f"{path}: message {number}"
                 if not isinstance(msg, dict):
                     raise SpiderLogError(f"{where}: expected a map, got {type(msg).__name__}")
@@ -133,8 +133,8 @@ def iter_log(path: str | Path) -> Iterator[dict | LogScan]:
             raise SpiderLogError(f"{path}: message {number + 1}: corrupt msgpack data: {exc}") from exc
         if number == 0:
             raise SpiderLogError(f"{path}: empty log (no header)")
-        if unpacker.tell() != size:
-            raise SpiderLogError(f"{path}: message {number + 1}: truncated ({size - unpacker.tell()} trailing bytes of a cut-off message)")
+        if end != size:
+            raise SpiderLogError(f"{path}: message {number + 1}: truncated ({size - end} trailing bytes of a cut-off message)")
 
 
 def load_log(path: str | Path) -> tuple[dict, list[LogScan]]:
