@@ -88,7 +88,7 @@ def test_an_unknown_route_names_the_built_in_routes():
 
 
 def test_every_built_in_route_parses_and_starts_with_power_on():
-    assert {"room_loop", "office_loop"} <= set(builtin_routes())
+    assert {"room_loop", "office_loop", "loop_corridor"} <= set(builtin_routes())
     for name in builtin_routes():
         cmds = load_command_file(route_path(name))
         assert cmds[0].command == ServoPower(True)

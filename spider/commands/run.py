@@ -23,7 +23,7 @@ stop power_on power_off), '#' comments; each command is held until the next line
 """
 
 DEFAULT_WORLD = "room"
-DEFAULT_ROUTES = {"room": "room_loop", "office": "office_loop"}  # built-in world -> its built-in route
+DEFAULT_ROUTES = {"room": "room_loop", "office": "office_loop", "loop": "loop_corridor"}  # built-in world -> its built-in route
 
 
 def default_route(world: str) -> str:
