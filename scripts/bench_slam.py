@@ -1,0 +1,102 @@
+"""Benchmark the SLAM engine on the CARMEN datasets (Kuemmerle 2009 relations): one JSON object on stdout.
+
+Each dataset (a .log/.clf[.gz] with a NAME.relations beside it) runs in its own child process, so
+peak_rss_mb (resource.getrusage ru_maxrss) is that dataset's own peak. Progress goes to stderr.
+  .venv/bin/python scripts/bench_slam.py                       # all datasets in ../shared/datasets
+  .venv/bin/python scripts/bench_slam.py --only mit-csail --no-odometry
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PUBLISHED = {  # relations translational error [m], mean (datasets README): Cartographer, graph mapping, GMapping
+    "intel": {"cartographer": 0.0229, "graph_mapping": 0.031, "gmapping": 0.070},
+    "mit-csail": {"cartographer": 0.0319, "graph_mapping": 0.004, "gmapping": 0.049},
+}
+
+
+def find_datasets(folder: Path) -> dict[str, tuple[Path, Path]]:
+    """name -> (log, relations) for every log with a NAME.relations beside it."""
+    found = {}
+    for log in sorted(folder.iterdir()):
+        name = log.name.split(".")[0]
+        if log.suffix in (".log", ".clf", ".gz") and (folder / f"{name}.relations").is_file():
+            found[name] = (log, folder / f"{name}.relations")
+    return found
+
+
+def machine() -> dict:
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), platform.processor()) if os.path.exists("/proc/cpuinfo") else platform.processor()
+    import numpy
+    import scipy
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0], "python": platform.python_version(),
+            "numpy": numpy.__version__, "scipy": scipy.__version__, "platform": platform.platform()}
+
+
+def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None) -> dict:
+    """Run the engine over one log in this process -> metrics dict."""
+    sys.path.insert(0, str(REPO))
+    from slam.evaluation import evaluate_relations_file
+    from spider.commands.slam import load_scans, run_engine
+
+    t0 = time.perf_counter()
+    kind, scans, start = load_scans(log, max_scans)
+    load_s = time.perf_counter() - t0
+    engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True)
+    stamps, poses = engine.trajectory()
+    r = evaluate_relations_file(stamps, poses, relations)
+    return {
+        "trans_mean": r["trans_mean"], "trans_std": r["trans_std"], "rot_mean_deg": r["rot_mean_deg"], "rot_std_deg": r["rot_std_deg"],
+        "relations_scored": r["count"], "relations_missing": r["missing"],
+        "realtime_factor": metrics["realtime_factor"], "scans_per_s": metrics["scans_per_s"], "wall_s": metrics["wall_s"],
+        "data_s": metrics["data_s"], "load_s": load_s, "scans": metrics["scans"], "loop_closures": metrics["loop_closures"],
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "odometry": use_odometry,
+    }
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--datasets", type=Path, default=REPO.parent / "shared" / "datasets", help="folder of logs + .relations")
+    p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="dataset names (default: all found)")
+    p.add_argument("--no-odometry", action="store_true", help="scan matching only")
+    p.add_argument("--max-scans", type=int, default=None, help="first N scans of each log")
+    p.add_argument("--child", nargs=2, metavar=("LOG", "RELATIONS"), help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.child:
+        print(json.dumps(run_one(Path(args.child[0]), Path(args.child[1]), not args.no_odometry, args.max_scans)))
+        return 0
+    datasets = find_datasets(args.datasets)
+    if args.only:
+        missing = sorted(set(args.only) - set(datasets))
+        if missing:
+            p.error(f"unknown dataset(s) {', '.join(missing)}; found: {', '.join(datasets)}")
+        datasets = {k: v for k, v in datasets.items() if k in args.only}
+    result = {"machine": machine(), "datasets": {}, "published_trans_mean_m": PUBLISHED}
+    for name, (log, relations) in datasets.items():
+        print(f"bench_slam: {name} ({log.name})", file=sys.stderr)
+        cmd = [sys.executable, __file__, "--child", str(log), str(relations)]
+        cmd += ["--no-odometry"] if args.no_odometry else []
+        cmd += ["--max-scans", str(args.max_scans)] if args.max_scans else []
+        child = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=False)
+        if child.returncode != 0:
+            result["datasets"][name] = {"error": f"exit code {child.returncode}"}
+            continue
+        result["datasets"][name] = json.loads(child.stdout.strip().splitlines()[-1])
+        print(f"bench_slam: {name}: {json.dumps(result['datasets'][name])}", file=sys.stderr)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
