@@ -38,7 +38,8 @@ class Progress:
         self._bar.n = round(sim_s, 2)
         postfix = f"rtf {rtf:.1f}x, scans {scans}, loops {loop_closures}, {distance_m:.2f} m"
         self._bar.set_postfix_str(postfix + (f", {note}" if note else ""), refresh=False)
-        self._bar.refresh()
+        if not force:  # the final state is drawn once, by close()
+            self._bar.refresh()
 
     def close(self) -> None:
         self._bar.close()
