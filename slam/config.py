@@ -70,8 +70,8 @@ class LoopClosureConfig:
     max_angular_window_rad: float = np.deg2rad(30.0)
     search_depth: int = 6
     search_voxel_m: float = 0.1  # scan downsampling for the branch-and-bound stage (refinement uses all points)
-    cache_submaps: int = 48  # precomputed max-grids kept in memory (LRU)
-    optimize_every_n_nodes: int = 60
+    cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU)
+    optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
     final_iterations: int = 30
     intra_sigma_m: float = 0.02  # node-in-submap constraints from local SLAM

@@ -44,6 +44,9 @@ class GlobalSlam:
         self.loop_closures = 0  # accepted constraints to submaps at least loop_min_travel_m back
         self.constraints = 0  # all accepted node-to-finished-submap constraints
         self._last_try: dict[int, int] = {}
+        self._fin_ids: list[int] = []  # finished submaps, in finishing order
+        self._fin_nodes = np.zeros(0, dtype=np.int64)  # their graph nodes
+        self._fin_centres = np.zeros((0, 2))  # their centres in their own frames
         self._since_opt = 0
         self._loops_at_opt = 0
         self.info_intra = _information(cfg.intra_sigma_m, cfg.intra_sigma_rad)
@@ -87,6 +90,8 @@ class GlobalSlam:
         if k:
             self.graph.add_edge(self.node_graph[k - 1], node, se2.relative(self.node_local[k - 1], result.local_pose),
                                 self.info_odom, robust=False)
+        if result.finished_submap is not None:
+            self._add_finished(result.finished_submap)
         if k % self.cfg.every_n_nodes == 0:
             self._search_constraints(k)
         self._since_opt += 1
@@ -96,20 +101,33 @@ class GlobalSlam:
             self.optimize(self.cfg.optimize_iterations)
         return k
 
+    def _add_finished(self, sm: Submap) -> None:
+        """Register a finished submap as a loop-closure candidate (arrays for the vectorised distance test)."""
+        m = len(self._fin_ids)
+        if m == len(self._fin_nodes):
+            self._fin_nodes = np.concatenate([self._fin_nodes, np.zeros(max(m, 16), dtype=np.int64)])
+            self._fin_centres = np.concatenate([self._fin_centres, np.zeros((max(m, 16), 2))])
+        self._fin_ids.append(sm.index)
+        self._fin_nodes[m] = self.submap_node[sm.index]
+        self._fin_centres[m] = sm.centre
+
     def _search_constraints(self, k: int) -> None:
         cfg = self.cfg
         node = self.node_graph[k]
         pose = self._pose(node).copy()
-        fin = [s for s, sm in self.submaps.items() if sm.finished and (not sm.node_ids or sm.node_ids[-1] != k)]
-        if not fin:
+        m = len(self._fin_ids)
+        if m == 0:
             return
-        sp = self.graph._poses.data[[self.submap_node[s] for s in fin]]  # noqa: SLF001  (M, 3)
-        local = np.array([self.submaps[s].centre for s in fin])  # (M, 2) in each submap's frame
+        fin = self._fin_ids
+        sp = self.graph._poses.data[self._fin_nodes[:m]]  # noqa: SLF001  (M, 3) current submap poses
+        local = self._fin_centres[:m]  # (M, 2) centres in each submap's frame
         c, si = np.cos(sp[:, 2]), np.sin(sp[:, 2])
         cx = sp[:, 0] + c * local[:, 0] - si * local[:, 1]
         cy = sp[:, 1] + si * local[:, 0] + c * local[:, 1]
         dist = np.hypot(cx - pose[0], cy - pose[1])
-        cands = [(self._last_try.get(s, -1), float(d), s) for s, d in zip(fin, dist) if d <= cfg.max_distance_m]
+        near = np.flatnonzero(dist <= cfg.max_distance_m)
+        cands = [(self._last_try.get(fin[i], -1), float(dist[i]), fin[i]) for i in near
+                 if self.submaps[fin[i]].node_ids[-1] != k]  # not the submap this node just finished
         cands.sort()
         coarse = None
         for _, _, s in cands[: cfg.max_submaps_per_node]:
