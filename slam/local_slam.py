@@ -61,6 +61,7 @@ class LocalSlam:
         self.fast_path_ratio = fast_path_ratio
         self._score_ref: float | None = None
         self.fast_matches = 0
+        self._kf_empty = False
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
         self.num_submaps = 0
@@ -106,10 +107,12 @@ class LocalSlam:
         self.pose, self._stamp = prior, stamp
         if odom_pose is not None:
             self._odom = np.asarray(odom_pose, dtype=float)
-        keyframe = self._motion_filter(stamp)
+        # a keyframe after an empty one as soon as there is something to insert (else the submap stays blank)
+        keyframe = self._motion_filter(stamp) or (self._kf_empty and len(insert_points) >= 3)
         inserted, new, finished = (), None, None
         if keyframe:
             self._kf_pose, self._kf_stamp = self.pose.copy(), stamp
+            self._kf_empty = len(insert_points) < 3
             if not self.active or self.active[-1].num_scans >= self.half:
                 new = Submap(self.num_submaps, self.pose, self.resolution, **self.grid_kwargs)
                 self.num_submaps += 1

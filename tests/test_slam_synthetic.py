@@ -89,3 +89,15 @@ def test_loop_path_is_continuous():
     step = np.hypot(*np.diff(p[:, :2], axis=0).T)
     assert step.max() < 0.01
     assert np.abs(se2.wrap_angle(np.diff(p[:, 2]))).max() < 0.01
+
+
+def test_empty_scans_and_a_robot_standing_still_keep_finite_poses():
+    scans, truth = simulate(4.0, np.random.default_rng(2), speed_mps=0.0)
+    blank = [type(s)(s.stamp, s.angles, np.full_like(s.ranges, np.nan), s.offsets) for s in scans[:3]]
+    engine = SlamEngine(SlamConfig.for_lidar_360(), initial_pose=truth[0])
+    results = [engine.add_scan(s) for s in blank + scans[3:]]
+    engine.finish()
+    _, poses = engine.trajectory()
+    assert len(poses) == len(scans) and np.all(np.isfinite(poses))
+    assert np.max(np.hypot(*(poses[:, :2] - truth[0, :2]).T)) < 0.01  # standing still stays put
+    assert results[-1].score > 0.3
