@@ -6,6 +6,11 @@ submap it was inserted into and one to the previous keyframe (both from local SL
 n-th keyframe, constraints to nearby finished submaps found by LoopClosureSearch (robust edges). The
 graph is optimised in step every ``optimize_every_n_nodes`` keyframes, so runs are deterministic.
 New nodes enter the global frame through the latest submap's local -> global correction.
+Solver: slam/pose_graph.py (SPA, Levenberg-Marquardt with IRLS, scipy SuperLU): no extra compiled
+dependency, and at these sizes (6k keyframes, 19k edges on Intel) an optimisation takes ~0.1 s;
+loop edges use the Cauchy kernel so a false match fades instead of bending the map.
+Submaps are searched for a keyframe in order of least-recently-tried, nearest first, with a window
+that grows with the distance travelled since the submap (drift grows with it).
 """
 
 from __future__ import annotations
