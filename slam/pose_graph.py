@@ -162,12 +162,12 @@ class PoseGraph:
     def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9) -> dict:
         """Levenberg-Marquardt with IRLS robust weights; updates the poses in place.
 
-        Returns dict(iterations, initial_cost, final_cost, time_s).
+        Returns dict(iterations, rejected (LM steps that raised the cost), initial_cost, final_cost, time_s).
         """
         t0 = time.perf_counter()
         poses = self._poses.view
         cost, err, w = self._cost(poses)
-        result = {"iterations": 0, "initial_cost": cost, "final_cost": cost, "time_s": 0.0}
+        result = {"iterations": 0, "rejected": 0, "initial_cost": cost, "final_cost": cost, "time_s": 0.0}
         free = ~self._fixed.view
         if self.num_edges == 0 or not free.any():
             self.edge_weights = w
@@ -190,6 +190,7 @@ class PoseGraph:
                 if new_cost <= cost:
                     improved = True
                     break
+                result["rejected"] += 1
                 lam *= 10.0
             result["iterations"] = it + 1
             if not improved:
@@ -229,22 +230,37 @@ class _NormalEquations:
         self.m = 3 * nf
         idx = (var[ij][:, :, None] + np.arange(3)).reshape(len(ij), 6)  # (E, 6) row of each Jacobian column
         idx[np.repeat(var[ij] < 0, 3, axis=1)] = -1
-        self.idx = idx
-        rows, cols = np.broadcast_to(idx[:, :, None], (len(ij), 6, 6)), np.broadcast_to(idx[:, None, :], (len(ij), 6, 6))
-        self.keep = (rows >= 0) & (cols >= 0)  # (E, 6, 6)
-        diag = np.arange(self.m)
-        keys = np.concatenate([cols[self.keep] * self.m + rows[self.keep], diag * self.m + diag])  # column-major
-        unique, self.slot = np.unique(keys, return_inverse=True)
-        self.indices = (unique % self.m).astype(np.int32)
-        self.indptr = np.searchsorted(unique // self.m, np.arange(self.m + 1)).astype(np.int32)
-        self.diag_slot = self.slot[-self.m :]
-        self.nnz = len(unique)
-        self.g_idx = idx >= 0
+        self.idx, self.g_idx = idx, idx >= 0
+        # H is made of 3x3 blocks: find the distinct (row block, column block) pairs on the node level,
+        # then place each block's 9 entries straight into CSC arrays (columns sorted, rows sorted)
+        blk = np.where(var >= 0, var // 3, -1)
+        bi, bj = blk[ij[:, 0]], blk[ij[:, 1]]
+        rb, cb = np.stack([bi, bi, bj, bj], axis=1), np.stack([bi, bj, bi, bj], axis=1)  # (E, 4): ii, ij, ji, jj
+        self.valid = (rb >= 0) & (cb >= 0)
+        keys = np.concatenate([cb[self.valid] * nf + rb[self.valid], np.arange(nf) * (nf + 1)])  # + every diagonal block
+        blocks, inverse = np.unique(keys, return_inverse=True)
+        bcol, brow = blocks // nf, blocks % nf
+        bptr = np.searchsorted(bcol, np.arange(nf + 1))
+        self.indptr = np.concatenate([[0], np.cumsum(np.repeat(3 * np.diff(bptr), 3))]).astype(np.int32)
+        rank = np.arange(len(blocks)) - bptr[bcol]
+        a3 = np.arange(3)
+        self.pos = self.indptr[3 * bcol[:, None, None] + a3[None, None, :]] + 3 * rank[:, None, None] + a3[None, :, None]  # (U, 3 row, 3 col)
+        self.nnz = int(self.indptr[-1])
+        self.indices = np.empty(self.nnz, dtype=np.int32)
+        self.indices[self.pos] = 3 * brow[:, None, None] + a3[None, :, None]
+        self.diag_slot = self.pos[brow == bcol][:, a3, a3].ravel()
+        # CSC position of every entry of every edge's 6x6 block (E, 6, 6), for one bincount per assembly
+        block = np.full(self.valid.shape, -1)
+        block[self.valid] = inverse[: int(self.valid.sum())]
+        quad = block.reshape(-1, 2, 2)[:, :, None, :, None]  # (E, 2 row half, 1, 2 col half, 1)
+        full = np.broadcast_to(quad, (len(ij), 2, 3, 2, 3)).reshape(len(ij), 6, 6)
+        self.keep = full >= 0
+        a6 = np.arange(6) % 3
+        self.slot = self.pos[full[self.keep], np.broadcast_to(a6[:, None], full.shape)[self.keep], np.broadcast_to(a6[None, :], full.shape)[self.keep]]
 
     def assemble(self, h_e: np.ndarray, g_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Data of H (nnz,) from edge blocks (E, 6, 6), and gradient b (m,) from (E, 6)."""
-        values = np.concatenate([h_e[self.keep], np.zeros(self.m)])
-        h = np.bincount(self.slot, weights=values, minlength=self.nnz)
+        h = np.bincount(self.slot, weights=h_e[self.keep], minlength=self.nnz)
         g = np.bincount(self.idx[self.g_idx], weights=g_e[self.g_idx], minlength=self.m)
         return h, g
 
