@@ -135,15 +135,22 @@ class PoseGraph:
 
     def add_edge(self, i: int, j: int, measurement: np.ndarray, information: np.ndarray, robust: bool = True) -> int:
         """Constraint: pose j in the frame of pose i is ``measurement`` (3,), information (3, 3). Returns its index."""
-        self._check_node(i), self._check_node(j)
+        n = self._poses.n
+        if not (0 <= i < n and 0 <= j < n):
+            raise IndexError(f"node {i if not 0 <= i < n else j} does not exist; the graph has {n} nodes")
         if i == j:
             raise ValueError(f"an edge needs two different nodes, got {i} -> {j}")
-        info = np.asarray(information, dtype=float).reshape(3, 3)
-        z = np.asarray(measurement, dtype=float).reshape(3)
-        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(info))):
+        info = np.asarray(information, dtype=float)
+        z = np.asarray(measurement, dtype=float)
+        if z.shape != (3,) or info.shape != (3, 3):
+            raise ValueError(f"measurement must have shape (3,) and information (3, 3), got {z.shape} and {info.shape}")
+        if not np.isfinite(z.sum() + info.sum()):
             raise ValueError("edge measurement and information must be finite")
-        self._ij.append(np.array([i, j])), self._z.append(z), self._info.append(0.5 * (info + info.T))
-        return self._robust.append(bool(robust))
+        k = self._robust.append(bool(robust))
+        self._ij.append((i, j)), self._z.append(z), self._info.append(info)
+        self._info.data[k] += info.T
+        self._info.data[k] *= 0.5  # symmetric part
+        return k
 
     def _check_node(self, i: int) -> None:
         if not 0 <= i < self._poses.n:
