@@ -31,6 +31,7 @@ class FrontEndConfig:
     prior_sigma_m: float = 0.5  # Gaussian motion prior multiplied into the correlative score
     prior_sigma_rad: float = np.deg2rad(20.0)
     refine_iterations: int = 8
+    velocity_window_s: float = 0.5  # baseline of the constant-velocity estimate (0: the last two scans)
     fast_path_ratio: float = 0.0  # > 0: try refinement from the prediction first, keep it if its score >= ratio * running score
     translation_weight: float = 0.1  # pull of the refinement towards the motion prediction
     rotation_weight: float = 0.1
@@ -112,7 +113,9 @@ class SlamConfig:
             # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
-            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
+            # (velocity from the last two scans: these lasers have no per-beam times to de-skew, and MIT turns fast)
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9,
+                                     velocity_window_s=0.0),
         )
 
     def with_changes(self, **sections) -> "SlamConfig":

@@ -45,7 +45,7 @@ class SlamEngine:
             rotation_weight=fe.rotation_weight, keyframe_distance_m=fe.keyframe_distance_m,
             keyframe_angle_rad=fe.keyframe_angle_rad, keyframe_time_s=fe.keyframe_time_s,
             scans_per_submap=sm.scans_per_submap, prior_sigma_m=fe.prior_sigma_m, prior_sigma_rad=fe.prior_sigma_rad,
-            fast_path_ratio=fe.fast_path_ratio,
+            fast_path_ratio=fe.fast_path_ratio, velocity_window_s=fe.velocity_window_s,
             grid_kwargs=dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
                              p_min=sm.min_probability, p_max=sm.max_probability),
         )

@@ -89,7 +89,8 @@ class LocalSlam:
         prior = self.predict(stamp, odom_pose)
         score = 1.0
         if self.active and len(match_points) >= 3:
-            pose, score = self._fast_match(self.active[0], prior, match_points)
+            # fast path only on an odometry prior: a constant-velocity guess is not trusted without a search
+            pose, score = self._fast_match(self.active[0], prior, match_points) if odom_pose is not None else (None, 0.0)
             if pose is None:
                 pose, score = self._match(self.active[0], prior, match_points, window_scale)
             # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
