@@ -31,6 +31,8 @@ from spider.description import LidarSpec
 from spider.errors import ConfigError
 from spider.hal import LidarScan
 
+mj_ray, mju_mulMatMatT = mujoco.mj_ray, mujoco.mju_mulMatMatT
+
 ANGLE_STEP_DEG = 1.0 / 64.0  # RPLidar angle_q6
 RANGE_STEP_M = 0.25e-3  # RPLidar distance_q2 [mm / 4]
 QUALITY_FULL_RANGE_M = 3.0  # quality falls off as 1 / range beyond this
@@ -74,6 +76,7 @@ class SweepingLidar:
         self._scans: deque[LidarScan] = deque(maxlen=MAX_QUEUED_SCANS)
         self.dropped = 0  # scans lost because nobody popped them
         self.reset(data)
+        self._bind(data)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Restart the sweep at ``data.time``; the partial revolution is dropped."""
@@ -84,24 +87,37 @@ class SweepingLidar:
 
     def step(self, data: mujoco.MjData) -> None:
         """Cast the rays due since the previous call, from the lidar site's current pose."""
-        t = data.time
+        if data is not self._data:
+            self._bind(data)
+        self.cast(data.time)
+
+    def cast(self, t: float) -> None:
+        """Cast the rays due up to time ``t`` [s] from the site pose now in the bound MjData.
+
+        The fast path of :meth:`step` for a caller that knows the time the pose belongs to (SimRobot
+        casts right after ``mj_step``, whose poses belong to the time before the step). The MjData
+        is the one given to the constructor or to the last :meth:`step`.
+        """
         if t < self._last_t:
-            self.reset(data)
+            self.reset(self._data)
+            self._t0 = t
         self._last_t = t
         k_end = int((t - self._t0) * self._rate + 1e-9) + 1  # samples due up to t
         n = k_end - self._k
         if n <= 0:
             return
         if n > self.n:  # a long gap: start a fresh revolution now
-            self.reset(data)
+            self.reset(self._data)
+            self._t0 = self._last_t = t
             n = k_end = 1
         j0 = self._k % self.n
         self._k = k_end
-        dirs, vec, vec_flat, dist, geom, normal_flat = self._views.get((j0, n)) or self._make_views(j0, n)
-        if data is not self._data:
-            self._bind(data)
-        mujoco.mju_mulMatMatT(vec, dirs, self._xmat)  # site frame -> world: vec = dirs R^T
-        mujoco.mj_multiRay(self.model, data, self._xpos, vec_flat, self._groups, 1, -1, geom, dist, normal_flat, n, self._cutoff)
+        views = self._views.get((j0, n)) or self._make_views(j0, n)
+        dirs, vec, rows, dist, geoms, normals = views
+        mju_mulMatMatT(vec, dirs, self._xmat)  # site frame -> world: vec = dirs R^T
+        m, d, pnt, groups, ray = self.model, self._data, self._xpos, self._groups, mj_ray
+        for i in range(n):  # one mj_ray per ray: cheaper than mj_multiRay's per-call setup for a few rays
+            dist[i] = ray(m, d, pnt, rows[i], groups, 1, -1, geoms[i], normals[i])
         if j0 + n < self.n:
             self._chunks.append((j0, n, t))  # cast times are filled in once per revolution
             return
@@ -109,7 +125,8 @@ class SweepingLidar:
             self._chunks.append((j0, n, t))
             self._finish_revolution()
             return
-        a, b, normal = self.n - j0, j0 + n - self.n, normal_flat.reshape(n, 3)  # the rays wrap into the next revolution
+        a, b = self.n - j0, j0 + n - self.n  # the rays wrap into the next revolution
+        normal = self._w_normal[:n]
         self._vec[j0:], self._dist[j0:], self._normal[j0:] = vec[:a], dist[:a], normal[:a]
         self._chunks.append((j0, a, t))
         self._finish_revolution()
@@ -122,14 +139,15 @@ class SweepingLidar:
         self._xpos = data.site_xpos[self.site_id]  # (3,)
         self._xmat = data.site_xmat[self.site_id].reshape(3, 3)  # (3, 3) view, site -> world
 
-    def _make_views(self, j0: int, n: int) -> tuple[np.ndarray, ...]:
+    def _make_views(self, j0: int, n: int) -> tuple:
         """Buffers for ``n`` rays starting at firing index ``j0``: in place, or scratch when they wrap."""
         if j0 + n <= self.n:
             s = slice(j0, j0 + n)
             vec, dist, geom, normal = self._vec[s], self._dist[s], self._geom[s], self._normal[s]
         else:
             vec, dist, geom, normal = self._w_vec[:n], self._w_dist[:n], self._w_geom[:n], self._w_normal[:n]
-        views = (self._dirs[j0:j0 + n], vec, vec.reshape(-1), dist, geom, normal.reshape(-1))
+        rows = [vec[i] for i in range(n)]  # (3,) views, one per ray
+        views = (self._dirs[j0:j0 + n], vec, rows, dist, [geom[i:i + 1] for i in range(n)], [normal[i] for i in range(n)])
         self._views[(j0, n)] = views
         return views
 

@@ -7,9 +7,10 @@ latched on 20 ms boundaries of sim time (10 physics steps of 2 ms). Servo power 
 actuator group (zero torque; gearbox damping and friction remain); power on holds the last target,
 the servo slewing there from wherever the horn is at no-load speed.
 
-The lidar casts inside each physics step, between ``mj_step1`` (poses computed for the current
-``data.time``) and ``mj_step2`` (integration): after a plain ``mj_step`` the site pose would lag
-the clock by one step. The split is bit-identical to ``mj_step`` for the physics.
+The lidar casts once per physics step, right after ``mj_step``: the poses (xpos, site_xpos,
+geom_xpos) it leaves behind are those of the time BEFORE the step (it computes them, then
+integrates), so each ray is cast at that time and stamped with it. This is exactly the old
+``mj_step1`` / cast / ``mj_step2`` split, one binding call cheaper.
 
 Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
@@ -28,6 +29,8 @@ from spider.hal import LidarScan
 from spider.servo import ServoLayer, pca9685_frequency
 from spider_sim.scene import build_scene
 from spider_sim.spider_model import ACTUATOR_GROUP
+
+mj_step = mujoco.mj_step
 
 
 class SimRobot:
@@ -66,7 +69,7 @@ class SimRobot:
         """Step physics (2 ms steps) until sim time reaches ``t``; targets latch on PWM periods."""
         if not np.isfinite(t):
             raise ValueError(f"sleep_until needs a finite time [s], got {t}")
-        m, d, lidar, latch = self.model, self.data, self._lidar, self.latch_steps
+        m, d, lidar, latch, dt = self.model, self.data, self._lidar, self.latch_steps, self.dt
         end = int(np.ceil(t / self.dt - 1e-6))
         while self._step < end:
             if self._pending is not None and self._step % latch == 0:
@@ -74,12 +77,13 @@ class SimRobot:
                 self._pending = None
             n = min(end, (self._step // latch + 1) * latch) - self._step
             if lidar is None:
-                mujoco.mj_step(m, d, n)
+                mj_step(m, d, n)
             else:
-                for _ in range(n):  # cast between the two halves: poses are exact at data.time
-                    mujoco.mj_step1(m, d)
-                    lidar.step(d)
-                    mujoco.mj_step2(m, d)
+                cast, t_step = lidar.cast, d.time
+                for _ in range(n):  # the poses after mj_step belong to the time before it
+                    mj_step(m, d)
+                    cast(t_step)
+                    t_step += dt  # exactly as MuJoCo advances data.time
             self._step += n
         mujoco.mj_kinematics(m, d)  # poses and sites agree with qpos for the sim-only readers
 
