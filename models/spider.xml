@@ -2,7 +2,7 @@
 <mujoco model="spider">
   <compiler angle="radian"/>
 
-  <option integrator="implicitfast"/>
+  <option integrator="implicitfast" solver="CG"/>
 
   <worldbody>
     <body name="body" pos="0 0 0.11">

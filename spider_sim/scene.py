@@ -49,6 +49,7 @@ def build_scene_spec(desc: RobotDescription, world=None, wall_height_m: float = 
     robot = build_spider_spec(desc)
     spec.option.timestep = robot.option.timestep
     spec.option.integrator = robot.option.integrator
+    spec.option.solver = robot.option.solver
     if world is None:
         add_plain_floor(spec)
         spawn = (0.0, 0.0, 0.0)

@@ -30,6 +30,10 @@ import numpy as np
 from spider.description import JOINT_NAMES, RobotDescription
 
 TIMESTEP_S = 0.002
+# Constraint solver: CG. It solves the same convex problem as Newton (converging in one warm-started
+# iteration while standing) without Newton's Hessian factorisation: a standing step costs 43 us
+# instead of 51 us here. PGS costs 63 us.
+SOLVER = mujoco.mjtSolver.mjSOL_CG
 ROBOT_GEOM_GROUP = 1
 ACTUATOR_GROUP = 0  # toggled as a whole by SimRobot.set_servo_power (opt.disableactuator)
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # collides with the world (contype 1), never with itself
@@ -92,6 +96,7 @@ def build_spider_spec(desc: RobotDescription) -> mujoco.MjSpec:
     spec.compiler.degree = False
     spec.option.timestep = TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.solver = SOLVER
     body = spec.worldbody.add_body(name="body", pos=[0, 0, desc.stance_body_height_m - float(desc.mount_m[:, 2].mean())])
     body.add_freejoint(name="root")
     _robot_geom(body, "body", mujoco.mjtGeom.mjGEOM_BOX, desc.body_size_m / 2, desc.body_mass_kg, COLORS["body"], True)
