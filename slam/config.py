@@ -113,9 +113,8 @@ class SlamConfig:
             # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
-            # (velocity from the last two scans: these lasers have no per-beam times to de-skew, and MIT turns fast)
-            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9,
-                                     velocity_window_s=0.0),
+            # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
         )
 
     def with_changes(self, **sections) -> "SlamConfig":
