@@ -22,7 +22,7 @@ class PreprocessConfig:
 
 @dataclass(frozen=True)
 class FrontEndConfig:
-    """Local SLAM: real-time correlative search + Gauss-Newton refinement, motion filter."""
+    """Local SLAM: real-time correlative search + point-to-line ICP refinement, motion filter."""
 
     resolution_m: float = 0.05
     linear_window_m: float = 0.2  # correlative search half-width around the prediction

@@ -2,8 +2,11 @@
 
 Per scan: predict the pose (odometry increment, else constant velocity), search the older active
 submap with the real-time correlative matcher (branch-and-bound, correlative_matcher.py) in a small
-window around the prediction, refine with Gauss-Newton on the grid (refine.py); if the motion
-filter passes, insert the scan into the active submaps. The hand-off to global SLAM is LocalResult.
+window around the prediction (and, when odometry and constant velocity disagree, around both),
+refine with point-to-line ICP against the submap's cell means (refine.py); if the motion filter
+passes, insert the scan into the active submaps. The hand-off to global SLAM is LocalResult.
+Fast path (fast_path_ratio > 0, odometry only): refine straight from the prediction and skip the
+search while the score holds up (Cartographer's default front end has no correlative search).
 """
 
 from __future__ import annotations
