@@ -4,11 +4,14 @@ The head turns clockwise seen from above, as the real RPLidar does: sample ``j``
 fires at ``t0 + (k * N + j) / (N * rate)`` with the beam at CCW angle ``phase - 2 pi j / N`` in the
 sensor frame (the lidar site: x forward, y left, z up; the scan plane is the site's xy plane, so
 it tilts with the body). ``phase`` is a random fraction of one sample step, so the angles do not
-sit on whole degrees. :meth:`SweepingLidar.step` is called once per physics step (SimRobot calls
-it between ``mj_step1`` and ``mj_step2``, where the site pose belongs to ``data.time``); it casts
-the samples due since the previous call with ONE ``mujoco.mj_multiRay`` from the site's pose then,
-against geom group 0 only (floor and walls; the robot is in groups >= 1). Cost: the call's setup
-(bounding angles of every wall geom within range) dominates, about 0.4 us per wall box here.
+sit on whole degrees. Every physics step casts the samples due up to that step's time from the
+site's pose then: :meth:`SweepingLidar.step_physics` (what SimRobot calls) runs ``mj_step`` and,
+after each, casts at the step's start time (the poses ``mj_step`` leaves behind belong to that
+time), at C speed through spider_sim/lidar_kernel.py; :meth:`SweepingLidar.step` casts up to
+``data.time`` from the current poses for callers that step physics themselves. Rays hit geom group
+0 only (floor and walls; the robot is in groups >= 1). One ``mujoco.mj_ray`` per sample (~1 us
+in C): ``mj_multiRay`` would give the same hits but its per-call setup (bounding angles of every
+geom within range, ~0.4 us per wall box) costs ~20 us for the ~4 rays of a step.
 
 A revolution becomes a :class:`spider.hal.LidarScan`: samples sorted by angle (CCW, ascending, in
 [0, 2 pi)), each keeping its own time offset (the cast time minus ``stamp``, the cast time of the
@@ -30,6 +33,7 @@ import numpy as np
 from spider.description import LidarSpec
 from spider.errors import ConfigError
 from spider.hal import LidarScan
+from spider_sim.lidar_kernel import direct_entry, mujoco_functions
 
 mj_ray, mju_mulMatMatT = mujoco.mj_ray, mujoco.mju_mulMatMatT
 
@@ -59,31 +63,34 @@ class SweepingLidar:
         dirs = np.stack([np.cos(true_angle), np.sin(true_angle), np.zeros(n)], axis=1)  # (N, 3) site frame
         self._dirs = np.ascontiguousarray(np.concatenate([dirs, dirs]))  # (2N, 3): due rays are one slice
         self._groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # floor and walls only
-        self._cutoff = spec.range_max_m + 5 * spec.range_noise_m + 0.01
         self._cos_grazing = np.cos(np.deg2rad(spec.grazing_dropout_deg))
-        # one revolution, in firing order, written in place by mj_multiRay
-        self._vec = np.zeros((n, 3))  # world ray directions
-        self._dist = np.full(n, -1.0)
-        self._geom = np.full(n, -1, dtype=np.int32)
-        self._normal = np.zeros((n, 3))
-        self._time = np.zeros(n)
-        # scratch for the one step per revolution whose rays wrap into the next revolution
-        self._w_vec, self._w_dist = np.zeros((n, 3)), np.zeros(n)
-        self._w_geom, self._w_normal = np.zeros(n, dtype=np.int32), np.zeros((n, 3))
+        # Sample k of the sweep lives in row k - k_rev (k_rev: first sample of this revolution):
+        # rows 0..N-1 are the revolution being cast, rows N.. the samples past its end (at most
+        # one step's worth) that move to the front once the revolution is finished.
+        self._vec = np.zeros((2 * n, 3))  # world ray directions
+        self._dist = np.full(2 * n, -1.0)
+        self._geom = np.full(2 * n, -1, dtype=np.int32)
+        self._normal = np.zeros((2 * n, 3))
+        self._time = np.zeros(2 * n)  # cast time of each sample [s]
+        self._rows = [(self._vec[i], self._geom[i:i + 1], self._normal[i]) for i in range(2 * n)]  # per-ray views
         self._rate = spec.rate_hz * n  # samples per second
-        self._views: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
         self._data: mujoco.MjData | None = None
         self._scans: deque[LidarScan] = deque(maxlen=MAX_QUEUED_SCANS)
         self.dropped = 0  # scans lost because nobody popped them
+        # C-speed stepping (spider_sim/lidar_kernel.py) if libmujoco is reachable and a step is short
+        self._c_functions = mujoco_functions() if self._rate * float(model.opt.timestep) < n / 4 else None
         self.reset(data)
         self._bind(data)
 
     def reset(self, data: mujoco.MjData) -> None:
         """Restart the sweep at ``data.time``; the partial revolution is dropped."""
-        self._t0 = float(data.time)
+        self._restart(float(data.time))
+
+    def _restart(self, t: float) -> None:
+        self._t0 = t
         self._k = 0  # next sample to cast (counted from t0)
-        self._last_t = self._t0
-        self._chunks: list[tuple[int, int, float]] = []  # (first index, count, cast time) of this revolution
+        self._k_rev = 0  # first sample of the revolution being cast
+        self._last_t = t
 
     def step(self, data: mujoco.MjData) -> None:
         """Cast the rays due since the previous call, from the lidar site's current pose."""
@@ -94,81 +101,84 @@ class SweepingLidar:
     def cast(self, t: float) -> None:
         """Cast the rays due up to time ``t`` [s] from the site pose now in the bound MjData.
 
-        The fast path of :meth:`step` for a caller that knows the time the pose belongs to (SimRobot
-        casts right after ``mj_step``, whose poses belong to the time before the step). The MjData
-        is the one given to the constructor or to the last :meth:`step`.
+        For a caller that knows the time the pose belongs to (after ``mj_step`` the poses belong to
+        the time before the step). The MjData is the one given to the constructor or the last
+        :meth:`step`. A gap longer than a revolution or time running backwards restarts the sweep.
         """
         if t < self._last_t:
-            self.reset(self._data)
-            self._t0 = t
+            self._restart(t)
         self._last_t = t
         k_end = int((t - self._t0) * self._rate + 1e-9) + 1  # samples due up to t
         n = k_end - self._k
         if n <= 0:
             return
         if n > self.n:  # a long gap: start a fresh revolution now
-            self.reset(self._data)
-            self._t0 = self._last_t = t
+            self._restart(t)
             n = k_end = 1
-        j0 = self._k % self.n
+        row0, j0 = self._k - self._k_rev, self._k % self.n
         self._k = k_end
-        views = self._views.get((j0, n)) or self._make_views(j0, n)
-        dirs, vec, rows, dist, geoms, normals = views
-        mju_mulMatMatT(vec, dirs, self._xmat)  # site frame -> world: vec = dirs R^T
-        m, d, pnt, groups, ray = self.model, self._data, self._xpos, self._groups, mj_ray
-        for i in range(n):  # one mj_ray per ray: cheaper than mj_multiRay's per-call setup for a few rays
-            dist[i] = ray(m, d, pnt, rows[i], groups, 1, -1, geoms[i], normals[i])
-        if j0 + n < self.n:
-            self._chunks.append((j0, n, t))  # cast times are filled in once per revolution
-            return
-        if j0 + n == self.n:
-            self._chunks.append((j0, n, t))
+        mju_mulMatMatT(self._vec[row0:row0 + n], self._dirs[j0:j0 + n], self._xmat)  # site -> world: vec = dirs R^T
+        m, d, pnt, groups, ray, rows, dist = self.model, self._data, self._xpos, self._groups, mj_ray, self._rows, self._dist
+        for i in range(row0, row0 + n):  # one mj_ray per ray: cheaper than mj_multiRay's per-call setup for a few rays
+            vec, geom, normal = rows[i]
+            dist[i] = ray(m, d, pnt, vec, groups, 1, -1, geom, normal)
+        self._time[row0:row0 + n] = t
+        if self._k - self._k_rev >= self.n:
             self._finish_revolution()
+
+    def step_physics(self, data: mujoco.MjData, nsteps: int) -> None:
+        """``nsteps`` mj_steps of ``data``, each followed by the casts due at the step's start time."""
+        if data is not self._data:
+            self._bind(data)
+        c = self._c_functions
+        if c is None:
+            cast, t, dt = self.cast, data.time, float(self.model.opt.timestep)
+            for _ in range(nsteps):  # the poses after mj_step belong to the time before it
+                mujoco.mj_step(self.model, data)
+                cast(t)
+                t += dt  # exactly as MuJoCo advances data.time
             return
-        a, b = self.n - j0, j0 + n - self.n  # the rays wrap into the next revolution
-        normal = self._w_normal[:n]
-        self._vec[j0:], self._dist[j0:], self._normal[j0:] = vec[:a], dist[:a], normal[:a]
-        self._chunks.append((j0, a, t))
-        self._finish_revolution()
-        self._vec[:b], self._dist[:b], self._normal[:b] = vec[a:], dist[a:], normal[a:]
-        self._chunks.append((0, b, t))
+        maddr, daddr, dt, n = self.model._address, data._address, float(self.model.opt.timestep), self.n
+        while nsteps > 0:
+            t = float(data.time)
+            if t < self._last_t or int((t - self._t0) * self._rate + 1e-9) + 1 - self._k > n:
+                self._restart(t)  # time ran backwards or a long gap: as cast() does
+            args = (c[0], c[1], maddr, daddr, nsteps, t, dt, self._t0, self._rate, self._k, self._k_rev, n, self._dirs,
+                    self._xpos, self._xmat, self._groups, self._vec, self._dist, self._geom, self._normal, self._time)
+            if self._kernel is None:
+                self._kernel = direct_entry(*args)
+            done, t_last, self._k = self._kernel(*args)
+            self._last_t = t_last
+            nsteps -= done
+            if self._k - self._k_rev >= n:
+                self._finish_revolution()
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Cache views of the site's pose in ``data`` (they stay valid for the MjData's life)."""
-        self._data = data
+        self._data, self._kernel = data, None
         self._xpos = data.site_xpos[self.site_id]  # (3,)
         self._xmat = data.site_xmat[self.site_id].reshape(3, 3)  # (3, 3) view, site -> world
 
-    def _make_views(self, j0: int, n: int) -> tuple:
-        """Buffers for ``n`` rays starting at firing index ``j0``: in place, or scratch when they wrap."""
-        if j0 + n <= self.n:
-            s = slice(j0, j0 + n)
-            vec, dist, geom, normal = self._vec[s], self._dist[s], self._geom[s], self._normal[s]
-        else:
-            vec, dist, geom, normal = self._w_vec[:n], self._w_dist[:n], self._w_geom[:n], self._w_normal[:n]
-        rows = [vec[i] for i in range(n)]  # (3,) views, one per ray
-        views = (self._dirs[j0:j0 + n], vec, rows, dist, [geom[i:i + 1] for i in range(n)], [normal[i] for i in range(n)])
-        self._views[(j0, n)] = views
-        return views
-
     def _finish_revolution(self) -> None:
-        """Noise, drop-outs, quantisation and quality for the revolution just cast; queue its LidarScan."""
+        """Noise, drop-outs, quantisation and quality for the revolution in rows 0..N-1; queue its LidarScan."""
         s, n = self.spec, self.n
-        _, counts, cast_t = zip(*self._chunks)  # the chunks cover 0..N-1 in firing order
-        self._time[:] = np.repeat(cast_t, counts)
-        self._chunks.clear()
-        cos_inc = np.abs(np.einsum("ij,ij->i", self._vec, self._normal))  # (N,)
-        r = self._dist + self.rng.normal(0.0, s.range_noise_m, n)
-        ok = (self._dist >= 0) & (cos_inc >= self._cos_grazing) & (self.rng.random(n) >= s.dropout_prob)
+        vec, dist, normal, time = self._vec[:n], self._dist[:n], self._normal[:n], self._time[:n]
+        cos_inc = np.abs(np.einsum("ij,ij->i", vec, normal))  # (N,)
+        r = dist + self.rng.normal(0.0, s.range_noise_m, n)
+        ok = (dist >= 0) & (cos_inc >= self._cos_grazing) & (self.rng.random(n) >= s.dropout_prob)
         ok &= (r >= s.range_min_m) & (r <= s.range_max_m)
         ranges = np.where(ok, np.round(r / RANGE_STEP_M) * RANGE_STEP_M, np.nan)
         strength = cos_inc * np.minimum(1.0, QUALITY_FULL_RANGE_M / np.where(ok, r, 1.0))
         quality = np.where(ok, np.clip(np.round(63 * strength), 1, 63), 0).astype(np.uint8)
-        o, stamp = self._order, float(self._time[0])
+        o, stamp = self._order, float(time[0])
         if len(self._scans) == self._scans.maxlen:
             self.dropped += 1
         self._scans.append(LidarScan(stamp=stamp, angles=self._angle[o], ranges=ranges[o],
-                                     offsets=self._time[o] - stamp, quality=quality[o]))
+                                     offsets=time[o] - stamp, quality=quality[o]))
+        extra = self._k - self._k_rev - n  # samples already cast for the next revolution
+        for buf in (self._vec, self._dist, self._geom, self._normal, self._time):
+            buf[:extra] = buf[n:n + extra]
+        self._k_rev += n
 
     def pop_scans(self) -> list[LidarScan]:
         """Complete revolutions since the last call, oldest first."""

@@ -69,7 +69,7 @@ class SimRobot:
         """Step physics (2 ms steps) until sim time reaches ``t``; targets latch on PWM periods."""
         if not np.isfinite(t):
             raise ValueError(f"sleep_until needs a finite time [s], got {t}")
-        m, d, lidar, latch, dt = self.model, self.data, self._lidar, self.latch_steps, self.dt
+        m, d, lidar, latch = self.model, self.data, self._lidar, self.latch_steps
         end = int(np.ceil(t / self.dt - 1e-6))
         while self._step < end:
             if self._pending is not None and self._step % latch == 0:
@@ -79,11 +79,7 @@ class SimRobot:
             if lidar is None:
                 mj_step(m, d, n)
             else:
-                cast, t_step = lidar.cast, d.time
-                for _ in range(n):  # the poses after mj_step belong to the time before it
-                    mj_step(m, d)
-                    cast(t_step)
-                    t_step += dt  # exactly as MuJoCo advances data.time
+                lidar.step_physics(d, n)  # mj_step n times, casting after each
             self._step += n
         mujoco.mj_kinematics(m, d)  # poses and sites agree with qpos for the sim-only readers
 
