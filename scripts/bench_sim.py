@@ -3,10 +3,11 @@
 Usage: ``python scripts/bench_sim.py [--world office] [--sim-seconds 10] [--repeats 3]``
 Prints ONE JSON object on stdout (progress on stderr):
   physics_rtf   sim seconds per wall second, robot standing, lidar off (the world's walls present)
-  lidar_rtf     the same with the lidar sweeping (one mj_multiRay per 2 ms physics step)
+  lidar_rtf     the same with the lidar sweeping (the rays due in each 2 ms physics step cast then)
   steps_per_s   physics steps per wall second, lidar off (and lidar_steps_per_s with it)
   lidar_us_per_step  what the lidar adds to one physics step [us]
   *_cpu         the same per CPU second of this process (robust when the machine is shared)
+  lidar_c_speed  whether the lidar stepped through spider_sim/lidar_kernel.py (else the bindings)
 plus the machine (cpu model, cores, load average). Sim and lidar are single-threaded (one core;
 ``--pin`` also pins the process to one core). Each figure is the best of ``--repeats`` runs (on a
 shared machine the best run is the least disturbed one); the medians are reported beside them.
@@ -77,6 +78,9 @@ def main() -> int:
 
     import mujoco
 
+    from spider_sim.lidar_kernel import mujoco_functions
+
+    c_speed = mujoco_functions() is not None
     core = pin_to_one_core() if args.pin else None
     runs: dict[str, list[float]] = {"physics": [], "lidar": [], "physics_cpu": [], "lidar_cpu": []}
     for rep in range(args.repeats):
@@ -97,6 +101,7 @@ def main() -> int:
         "lidar_us_per_step_cpu": round((1 / best["lidar_cpu"] - 1 / best["physics_cpu"]) * dt * 1e6, 1),
         "physics_rtf_median": round(statistics.median(runs["physics"]), 2),
         "lidar_rtf_median": round(statistics.median(runs["lidar"]), 2),
+        "lidar_c_speed": c_speed,
         "world": args.world,
         "sim_seconds_per_run": args.sim_seconds,
         "repeats": args.repeats,
