@@ -2,7 +2,9 @@
 <mujoco model="spider">
   <compiler angle="radian"/>
 
-  <option integrator="implicitfast" solver="CG"/>
+  <option integrator="implicitfast" solver="CG">
+    <flag island="disable"/>
+  </option>
 
   <worldbody>
     <body name="body" pos="0 0 0.11">

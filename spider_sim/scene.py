@@ -50,6 +50,7 @@ def build_scene_spec(desc: RobotDescription, world=None, wall_height_m: float = 
     spec.option.timestep = robot.option.timestep
     spec.option.integrator = robot.option.integrator
     spec.option.solver = robot.option.solver
+    spec.option.disableflags = robot.option.disableflags
     if world is None:
         add_plain_floor(spec)
         spawn = (0.0, 0.0, 0.0)

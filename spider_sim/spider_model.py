@@ -34,6 +34,9 @@ TIMESTEP_S = 0.002
 # iteration while standing) without Newton's Hessian factorisation: a standing step costs 43 us
 # instead of 51 us here. PGS costs 63 us.
 SOLVER = mujoco.mjtSolver.mjSOL_CG
+# Constraint islands off: the spider is one island, so splitting the problem into islands only
+# adds bookkeeping (the same solution; 44 -> 40 us per standing step here).
+DISABLE_FLAGS = int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
 ROBOT_GEOM_GROUP = 1
 ACTUATOR_GROUP = 0  # toggled as a whole by SimRobot.set_servo_power (opt.disableactuator)
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1  # collides with the world (contype 1), never with itself
@@ -97,6 +100,7 @@ def build_spider_spec(desc: RobotDescription) -> mujoco.MjSpec:
     spec.option.timestep = TIMESTEP_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.solver = SOLVER
+    spec.option.disableflags = DISABLE_FLAGS
     body = spec.worldbody.add_body(name="body", pos=[0, 0, desc.stance_body_height_m - float(desc.mount_m[:, 2].mean())])
     body.add_freejoint(name="root")
     _robot_geom(body, "body", mujoco.mjtGeom.mjGEOM_BOX, desc.body_size_m / 2, desc.body_mass_kg, COLORS["body"], True)
