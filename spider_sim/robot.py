@@ -7,10 +7,11 @@ latched on 20 ms boundaries of sim time (10 physics steps of 2 ms). Servo power 
 actuator group (zero torque; gearbox damping and friction remain); power on holds the last target,
 the servo slewing there from wherever the horn is at no-load speed.
 
-The lidar casts once per physics step, right after ``mj_step``: the poses (xpos, site_xpos,
-geom_xpos) it leaves behind are those of the time BEFORE the step (it computes them, then
-integrates), so each ray is cast at that time and stamped with it. This is exactly the old
-``mj_step1`` / cast / ``mj_step2`` split, one binding call cheaper.
+With the lidar on, ``SweepingLidar.step_physics`` runs the steps: after each ``mj_step`` it casts
+the rays due, from the poses (site_xpos, geom_xpos) ``mj_step`` leaves behind, which are those of
+the time BEFORE the step (it computes them, then integrates), stamped with that time: the same as
+casting between ``mj_step1`` and ``mj_step2``. It runs a PWM period per call at C speed
+(spider_sim/lidar_kernel.py); the physics is bit-identical to plain ``mj_step``.
 
 Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
