@@ -8,12 +8,15 @@ Feet fixed in the walking frame are seen in the body frame at R^T (p - t).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation matrix (3, 3) R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -25,9 +28,11 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 def feet_in_body(feet_walk: np.ndarray, body_pose: np.ndarray) -> np.ndarray:
     """Feet (N, 3) [m] given in the walking frame, seen from a body at pose (x, y, z, roll, pitch, yaw) -> (N, 3)."""
-    pose = np.asarray(body_pose, dtype=float)
-    rot = rotation_rpy(pose[3], pose[4], pose[5])
-    return (np.asarray(feet_walk, dtype=float) - pose[:3]) @ rot  # rows: R^T (p - t)
+    x, y, z, roll, pitch, yaw = np.asarray(body_pose, dtype=float).tolist()
+    rel = np.asarray(feet_walk, dtype=float) - (x, y, z)
+    if roll == pitch == yaw == 0.0:
+        return rel  # level body: R = I exactly, the product would only cost time
+    return rel @ rotation_rpy(roll, pitch, yaw)  # rows: R^T (p - t)
 
 
 def feet_in_walk(feet_body: np.ndarray, body_pose: np.ndarray) -> np.ndarray:

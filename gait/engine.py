@@ -24,6 +24,8 @@ from gait.phase import leg_phases, pattern
 from gait.transitions import entry_phase
 
 _MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nominal time left
+_ZERO_TWIST = np.zeros(3)
+_ZERO_TWIST.flags.writeable = False
 
 
 class GaitEngine:
@@ -50,6 +52,8 @@ class GaitEngine:
         self._lift_z = self.neutral[:, 2].copy()
         self._lift_phase = np.zeros(8)
         self._pending_pattern: str | None = None
+        self._targets_key: tuple | None = None  # what _targets() was last computed for
+        self._targets_value: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros((8, 2)))
         self.height_m = params.body_height_m
         self.lean = np.zeros(2)  # (roll, pitch) [rad]
         self._posture_target = np.array([params.body_height_m, 0.0, 0.0])
@@ -181,19 +185,37 @@ class GaitEngine:
     # ---- slews --------------------------------------------------------------------------------
     def _slew_posture(self, dt: float) -> None:
         p = self.params
-        self.height_m += float(np.clip(self._posture_target[0] - self.height_m, -p.height_rate_mps * dt, p.height_rate_mps * dt))
-        self.lean += np.clip(self._posture_target[1:] - self.lean, -p.lean_rate_rad_s * dt, p.lean_rate_rad_s * dt)
+        height, roll, pitch = self._posture_target.tolist()
+        if height != self.height_m:
+            step = p.height_rate_mps * dt
+            self.height_m += min(max(height - self.height_m, -step), step)
+        if [roll, pitch] != self.lean.tolist():
+            self.lean += np.clip(self._posture_target[1:] - self.lean, -p.lean_rate_rad_s * dt, p.lean_rate_rad_s * dt)
 
     def _limited_target(self) -> np.ndarray:
         """The target twist within the limits of the current pattern (gait/limits.py)."""
-        return limit_twist(self.target_twist, self.neutral[:, :2], self.duty, self.cycle_time_s, self.params)
+        return self._targets()[0]
+
+    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """(limited target twist (3,), touch-down points (8, 2)), recomputed only when what they depend on changes.
+
+        Keyed on values, not on events: a caller may also set ``duty``, ``cycle_time_s`` or ``params`` directly.
+        """
+        p, d, T = self.params, self.duty, self.cycle_time_s
+        key = (*self.target_twist.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
+        if key != self._targets_key:
+            ahead = limit_twist(self.target_twist, self.neutral[:, :2], d, T, p)
+            touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
+            ahead.flags.writeable = touch.flags.writeable = False  # shared between ticks
+            self._targets_key, self._targets_value = key, (ahead, touch)
+        return self._targets_value
 
     def _slew_twist(self, dt: float) -> None:
-        want = self._limited_target() if self.mode in ("walk", "stopping") else np.zeros(3)
+        want = self._limited_target() if self.mode in ("walk", "stopping") else _ZERO_TWIST
         self.twist = slew_twist(self.twist, want, dt, self.params)
-        if self.mode == "walk" and not np.any(self.target_twist):
+        if self.mode == "walk" and not self.target_twist.any():
             self.mode = "stopping"
-        elif self.mode == "stopping" and np.any(self.target_twist):
+        elif self.mode == "stopping" and self.target_twist.any():
             self.mode = "walk"
 
     # ---- walking ------------------------------------------------------------------------------
@@ -202,26 +224,27 @@ class GaitEngine:
             self._single, self._single_request = self._single_request, None
             self._single_q = self.q[self._single[0]].copy()
             self.mode = "single"
-        elif np.any(self.target_twist) and abs(self._posture_target[0] - self.height_m) < 0.002:
+        elif self.target_twist.any() and abs(self._posture_target[0] - self.height_m) < 0.002:
             self.phi = self._entry_phase(np.zeros(8, dtype=bool))
             self.phases = leg_phases(self.phi - 1e-9, self.pattern.offsets)  # legs in swing lift on the first tick
             self.phases = np.where(self.phases >= self.duty, self.duty - 1e-9, self.phases)
             self.mode = "walk"
 
     def _walk(self, dt: float) -> None:
+        """One walking tick. Per-leg work runs on all eight legs at once and is written back under a mask
+        (np.copyto): on arrays this small, numpy's cost is per call, not per element."""
         T, d = self.cycle_time_s, self.duty
         old = self.phases
         self.phi = (self.phi + dt / T) % 1.0
         p = leg_phases(self.phi, self.pattern.offsets)
         swinging = ~self.in_stance
-        stance_t = d * T
-        ahead = self._limited_target()  # touch down where the twist is heading: stance centred on neutral
-        targets = touchdown_targets(self.neutral[:, :2], ahead, stance_t)  # (8, 2)
+        targets = self._targets()[1]  # touch down where the twist is heading (8, 2)
         # touch-down: the swing phase wrapped past 1
         down = swinging & (p < old)
-        self.feet[down, :2] = targets[down]
-        self.feet[down, 2] = self.neutral[down, 2]
-        swinging &= ~down
+        if down.any():
+            self.feet[down, :2] = targets[down]
+            self.feet[down, 2] = self.neutral[down, 2]
+            swinging &= ~down
         crossing = (old < d) & (p >= d)
         # pattern switch at a moment with every foot down
         if self._pending_pattern is not None and not swinging.any():
@@ -231,31 +254,31 @@ class GaitEngine:
             self.phi = self._entry_phase(down)
             p = leg_phases(self.phi, self.pattern.offsets)
             crossing = p >= d
-            ahead = self._limited_target()  # the new pattern's limits
-            targets = touchdown_targets(self.neutral[:, :2], ahead, d * T)
+            targets = self._targets()[1]  # the new pattern's limits
         # stance feet move with the ground
         planted = ~swinging
-        self.feet[planted, :2] = stance_step(self.feet[planted, :2], self.twist, dt)
+        np.copyto(self.feet[:, :2], stance_step(self.feet[:, :2], self.twist, dt), where=planted[:, None])
         self._roll_feet(planted)
         # lift-off (a stopping foot already at neutral stays down; too short a swing waits a cycle)
         lift = planted & crossing & ~down & ((1.0 - p) >= _MIN_SWING * (1.0 - d))
-        if self.mode == "stopping" and not np.any(self.twist):
-            lift &= np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) > self.params.settle_tol_m
-        self._lift_xy[lift] = self.feet[lift, :2]
-        self._lift_v[lift] = self.params.swing_end_velocity_frac * foot_velocity(self.feet[lift, :2], self.twist)
-        self._lift_z[lift] = self.neutral[lift, 2]
-        self._lift_phase[lift] = p[lift]
-        swinging |= lift
+        if lift.any():
+            if self.mode == "stopping" and not self.twist.any():
+                lift &= np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) > self.params.settle_tol_m
+            self._lift_xy[lift] = self.feet[lift, :2]
+            self._lift_v[lift] = self.params.swing_end_velocity_frac * foot_velocity(self.feet[lift, :2], self.twist)
+            self._lift_z[lift] = self.neutral[lift, 2]
+            self._lift_phase[lift] = p[lift]
+            swinging |= lift
         # swing feet along their curves
-        i = np.flatnonzero(swinging)
-        if i.size:
-            span = 1.0 - self._lift_phase[i]
-            s = np.where(p[i] >= self._lift_phase[i], (p[i] - self._lift_phase[i]) / span, 1.0)
-            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets[i], self.twist)
-            self.feet[i, :2] = hermite5(self._lift_xy[i], self._lift_v[i], targets[i], v1, span * T, s)
-            self.feet[i, 2] = self.neutral[i, 2] + swing_height(s, self.params.step_height_m)
+        if swinging.any():
+            span = 1.0 - self._lift_phase  # (8,) of the swing left at lift-off
+            s = np.where(p >= self._lift_phase, (p - self._lift_phase) / span, 1.0)
+            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)
+            xy = hermite5(self._lift_xy, self._lift_v, targets, v1, span * T, s)
+            np.copyto(self.feet[:, :2], xy, where=swinging[:, None])
+            np.copyto(self.feet[:, 2], self.neutral[:, 2] + swing_height(s, self.params.step_height_m), where=swinging)
         self.phases, self.in_stance = p, ~swinging
-        if self.mode == "stopping" and not np.any(self.twist) and not swinging.any():
+        if self.mode == "stopping" and not self.twist.any() and not swinging.any():
             settled = np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) <= self.params.settle_tol_m
             if settled.all():
                 self.mode = "stand"
@@ -269,11 +292,14 @@ class GaitEngine:
         """
         if not planted.any() or self.params.foot_ball_m <= 0:
             return
-        q_new, _ = leg_ik(self.geom, feet_in_body(self.feet, self.body_pose))
-        d_alpha = (q_new[:, 1] + q_new[:, 2]) - (self.q[:, 1] + self.q[:, 2])
-        heading = self.geom.yaw + q_new[:, 0]
-        shift = -self.params.foot_ball_m * d_alpha[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-        self.feet[planted, :2] += shift[planted]
+        legs = np.flatnonzero(planted)  # leg_ik works leg by leg: solve only these
+        geom = self.geom._replace(mount=self.geom.mount[legs], yaw=self.geom.yaw[legs])
+        q_new, _ = leg_ik(geom, feet_in_body(self.feet[legs], self.body_pose))
+        d_alpha = (q_new[:, 1] + q_new[:, 2]) - (self.q[legs, 1] + self.q[legs, 2])
+        heading = geom.yaw + q_new[:, 0]
+        shift = -self.params.foot_ball_m * d_alpha  # (n,) [m] along the leg
+        self.feet[legs, 0] += shift * np.cos(heading)
+        self.feet[legs, 1] += shift * np.sin(heading)
 
     def _entry_phase(self, just_down: np.ndarray) -> float:
         return entry_phase(self.pattern, self.duty, self.cycle_time_s, self.feet[:, :2], self.neutral[:, :2],
@@ -310,5 +336,5 @@ class GaitEngine:
         if self.mode == "single" and self._single is not None and self._single[1] == "joints":
             q[self._single[0]] = self._single_q
             ok[self._single[0]] = True
-        self.ik_clamped_ticks += int(np.sum(~ok))
+        self.ik_clamped_ticks += len(ok) - int(np.count_nonzero(ok))
         self.q = q

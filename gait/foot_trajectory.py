@@ -9,28 +9,33 @@ lift-off and touch-down; peak ``step_height`` at mid-swing).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def foot_velocity(feet_xy: np.ndarray, twist: np.ndarray) -> np.ndarray:
     """Velocity (N, 2) [m/s] in the body frame of ground-fixed points at feet_xy (N, 2) under twist (vx, vy, wz)."""
     vx, vy, wz = twist
-    return -np.stack([vx - wz * feet_xy[:, 1], vy + wz * feet_xy[:, 0]], axis=-1)
+    feet_xy = np.asarray(feet_xy, dtype=float)
+    out = np.empty_like(feet_xy)
+    out[..., 0] = wz * feet_xy[..., 1] - vx
+    out[..., 1] = -(vy + wz * feet_xy[..., 0])
+    return out
 
 
 def stance_step(feet_xy: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
     """Planted feet (N, 2) [m] after the body moved by ``twist`` (vx, vy, wz) for ``dt`` [s] (exact SE(2))."""
-    vx, vy, wz = twist
+    vx, vy, wz = np.asarray(twist, dtype=float).tolist()
     th = wz * dt
+    c, s = math.cos(th), math.sin(th)
     if abs(th) < 1e-9:
         dx, dy = vx * dt, vy * dt
     else:  # body displacement along the arc, in the old body frame
-        s, c = np.sin(th), np.cos(th)
         dx = (vx * s - vy * (1 - c)) / wz
         dy = (vx * (1 - c) + vy * s) / wz
-    c, s = np.cos(th), np.sin(th)
-    rel = feet_xy - np.array([dx, dy])
-    return np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=-1)
+    rel = np.asarray(feet_xy, dtype=float) - (dx, dy)
+    return rel @ np.array([[c, -s], [s, c]])  # rows: R(th)^T rel
 
 
 def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, duration_s, s) -> np.ndarray:
@@ -39,19 +44,28 @@ def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, dur
     Positions p0, p1 (..., 2) [m], velocities v0, v1 (..., 2) [m/s]; ``duration_s`` [s] and ``s``
     are scalars or arrays over the leading axes (...,).
     """
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)[..., None]
+    s = _clip01(np.asarray(s, dtype=float))[..., None]
     dur = np.asarray(duration_s, dtype=float)[..., None]
-    s3, s4, s5 = s**3, s**4, s**5
-    h00 = 1 - 10 * s3 + 15 * s4 - 6 * s5
-    h10 = s - 6 * s3 + 8 * s4 - 3 * s5
-    h01 = 10 * s3 - 15 * s4 + 6 * s5
-    h11 = -4 * s3 + 7 * s4 - 3 * s5
+    h = _HERMITE5[0] + _HERMITE5[1] * s + _HERMITE5[2] * s**3 + _HERMITE5[3] * s**4 + _HERMITE5[4] * s**5  # (..., 4)
+    h00, h10, h01, h11 = h[..., 0:1], h[..., 1:2], h[..., 2:3], h[..., 3:4]
     return h00 * p0 + h10 * dur * v0 + h01 * p1 + h11 * dur * v1
+
+
+# The quintic Hermite basis (zero end accelerations), one column per basis function, one row per power of s.
+_HERMITE5 = np.array(
+    [  # h00 (p0), h10 (T v0), h01 (p1), h11 (T v1)
+        [1.0, 0.0, 0.0, 0.0],  # 1
+        [0.0, 1.0, 0.0, 0.0],  # s
+        [-10.0, -6.0, 10.0, -4.0],  # s^3
+        [15.0, 8.0, -15.0, 7.0],  # s^4
+        [-6.0, -3.0, 6.0, -3.0],  # s^5
+    ]
+)
 
 
 def swing_height(s, step_height_m: float):
     """Foot lift [m] at swing progress s in [0, 1] (scalar or array): 0 at both ends with zero velocity, peak at 0.5."""
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    s = _clip01(np.asarray(s, dtype=float))
     z = step_height_m * 64.0 * s**3 * (1.0 - s) ** 3
     return float(z) if z.ndim == 0 else z
 
@@ -76,3 +90,8 @@ def slew_point(p: np.ndarray, goal: np.ndarray, speed: float, dt: float) -> np.n
     n = float(np.linalg.norm(delta))
     step = speed * dt
     return p + (delta if n <= step else delta * (step / n))
+
+
+def _clip01(s: np.ndarray) -> np.ndarray:
+    """``s`` clipped to [0, 1] (np.clip's overhead is several times that of the two ufuncs on small arrays)."""
+    return np.minimum(np.maximum(s, 0.0), 1.0)

@@ -16,6 +16,7 @@ Convention (one leg, all legs at once with arrays):
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -64,31 +65,41 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     False for that leg.
     """
     p = np.asarray(foot_body, dtype=float) - geom.mount
-    rho = np.hypot(p[:, 0], p[:, 1])
-    phi = np.where(rho > 0.0, np.arctan2(p[:, 1], p[:, 0]), geom.yaw)
-    q_fwd = _wrap(phi - geom.yaw)  # foot ahead of the coxa axis (the usual case)
-    q_back = _wrap(q_fwd + np.pi)  # foot behind it: signed horizontal distance -rho
-    fwd_ok = (q_fwd >= geom.lower[0] - _TOL) & (q_fwd <= geom.upper[0] + _TOL)
-    back = ~fwd_ok & (q_back >= geom.lower[0] - _TOL) & (q_back <= geom.upper[0] + _TOL)
-    q_coxa = np.where(back, q_back, q_fwd)
-    r = np.where(back, -rho, rho) - geom.coxa
-    z = p[:, 2]
-    d = np.hypot(r, z)
-    d_min = abs(geom.femur - geom.tibia) + 1e-9
-    d_max = geom.femur + geom.tibia - 1e-9
-    reachable = (d >= d_min) & (d <= d_max)
-    d_c = np.clip(d, d_min, d_max)
-    cos_knee = (geom.femur**2 + geom.tibia**2 - d_c**2) / (2 * geom.femur * geom.tibia)
-    q_tibia = -(np.pi - np.arccos(np.clip(cos_knee, -1.0, 1.0)))  # knee up
-    cos_a = (geom.femur**2 + d_c**2 - geom.tibia**2) / (2 * geom.femur * d_c)
-    q_femur = _wrap(np.arctan2(z, r) + np.arccos(np.clip(cos_a, -1.0, 1.0)))
-    q = np.stack([q_coxa, q_femur, q_tibia], axis=-1)
-    clamped = np.clip(q, geom.lower, geom.upper)
-    reachable &= np.all(np.abs(clamped - q) <= _TOL, axis=1)
+    limits = (*geom.lower.tolist(), *geom.upper.tolist())
+    # One leg at a time in plain floats: for a handful of legs this is faster than numpy, whose
+    # cost is per call, not per element (the gait solves every leg twice per 50 Hz tick).
+    solved = [_leg_ik_one(x, y, z, yaw, geom.coxa, geom.femur, geom.tibia, limits)
+              for (x, y, z), yaw in zip(p.tolist(), geom.yaw.tolist())]
+    clamped = np.array([s[:3] for s in solved]).reshape(len(p), 3)
+    reachable = np.array([s[3] for s in solved], dtype=bool)
     if not reachable.all():
         out = ~reachable
         clamped[out] = _nearest_in_limits(geom, np.flatnonzero(out), clamped[out], p[out])
     return clamped, reachable
+
+
+def _leg_ik_one(x: float, y: float, z: float, yaw: float, coxa: float, f: float, t: float,
+                limits: tuple[float, ...]) -> tuple[float, float, float, bool]:
+    """``leg_ik`` for one foot (x, y, z) relative to its mount -> (q_coxa, q_femur, q_tibia) clamped, reachable."""
+    lo0, lo1, lo2, hi0, hi1, hi2 = limits
+    rho = math.hypot(x, y)
+    q0 = _wrap1(math.atan2(y, x) - yaw) if rho > 0.0 else 0.0  # foot ahead of the coxa axis (the usual case)
+    r = rho
+    if not lo0 - _TOL <= q0 <= hi0 + _TOL:
+        q_back = _wrap1(q0 + math.pi)  # foot behind it: signed horizontal distance -rho
+        if lo0 - _TOL <= q_back <= hi0 + _TOL:
+            q0, r = q_back, -rho
+    r -= coxa
+    d = math.hypot(r, z)
+    d_min, d_max = abs(f - t) + 1e-9, f + t - 1e-9
+    d_c = min(max(d, d_min), d_max)
+    cos_knee = (f**2 + t**2 - d_c**2) / (2 * f * t)
+    q2 = math.acos(min(max(cos_knee, -1.0), 1.0)) - math.pi  # knee up
+    cos_a = (f**2 + d_c**2 - t**2) / (2 * f * d_c)
+    q1 = _wrap1(math.atan2(z, r) + math.acos(min(max(cos_a, -1.0), 1.0)))
+    c0, c1, c2 = min(max(q0, lo0), hi0), min(max(q1, lo1), hi1), min(max(q2, lo2), hi2)
+    ok = d_min <= d <= d_max and abs(c0 - q0) <= _TOL and abs(c1 - q1) <= _TOL and abs(c2 - q2) <= _TOL
+    return c0, c1, c2, ok
 
 
 def _nearest_in_limits(geom: LegGeometry, legs: np.ndarray, q0: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -134,6 +145,11 @@ def _arc_clamp(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """The angle in [lo, hi] nearest to ``a`` on the circle [rad] (hi - lo < 2 pi)."""
     mid = 0.5 * (lo + hi)
     return np.clip(mid + _wrap(np.asarray(a) - mid), lo, hi)
+
+
+def _wrap1(a: float) -> float:
+    """One angle wrapped to [-pi, pi) [rad] (the same arithmetic as ``_wrap``)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

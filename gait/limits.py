@@ -7,6 +7,8 @@ stance time, so patterns with a long stance (wave, duty 7/8) must walk slowly.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from gait.foot_trajectory import foot_velocity
@@ -30,11 +32,10 @@ def limit_twist(target: np.ndarray, neutral_xy: np.ndarray, duty: float, cycle_t
 
 def slew_twist(current: np.ndarray, want: np.ndarray, dt: float, p: GaitParams) -> np.ndarray:
     """``current`` moved towards ``want`` within the linear and yaw acceleration limits over ``dt`` [s]."""
-    out = np.asarray(current, dtype=float).copy()
-    dv = want[:2] - out[:2]
-    n = float(np.hypot(*dv))
-    if n > p.max_accel_mps2 * dt:
-        dv *= p.max_accel_mps2 * dt / n
-    out[:2] += dv
-    out[2] += float(np.clip(want[2] - out[2], -p.max_yaw_accel_rad_s2 * dt, p.max_yaw_accel_rad_s2 * dt))
-    return out
+    (vx, vy, wz), (want_vx, want_vy, want_wz) = np.asarray(current, dtype=float).tolist(), np.asarray(want, dtype=float).tolist()
+    dvx, dvy = want_vx - vx, want_vy - vy
+    n, step = math.hypot(dvx, dvy), p.max_accel_mps2 * dt
+    if n > step:
+        dvx, dvy = dvx * (step / n), dvy * (step / n)
+    yaw_step = p.max_yaw_accel_rad_s2 * dt
+    return np.array([vx + dvx, vy + dvy, wz + min(max(want_wz - wz, -yaw_step), yaw_step)])

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 
 
@@ -27,25 +29,27 @@ class GaitOdometry:
 
     def integrate(self, twist: np.ndarray, dt: float) -> None:
         """Add the body motion of twist (vx, vy, wz) [m/s, m/s, rad/s] over dt [s]."""
-        vx, vy, wz = (float(v) for v in twist)
+        vx, vy, wz = np.asarray(twist, dtype=float).tolist()
         dx, dy, dth = vx * dt, vy * dt, wz * dt
-        x, y, th = self.pose
+        x, y, th = self.pose.tolist()
         mid = th + 0.5 * dth  # midpoint heading
-        c, s = np.cos(mid), np.sin(mid)
+        c, s = math.cos(mid), math.sin(mid)
         self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, _wrap(th + dth)])
-        ds, da = float(np.hypot(dx, dy)), abs(dth)
+        ds, da = math.hypot(dx, dy), abs(dth)
         if ds == 0.0 and da == 0.0:
             return
-        f = np.array([[1.0, 0.0, -s * dx - c * dy], [0.0, 1.0, c * dx - s * dy], [0.0, 0.0, 1.0]])
-        g = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        q = np.diag(
-            [
-                self.sigma_xy_per_sqrt_m**2 * ds,
-                self.sigma_xy_per_sqrt_m**2 * ds,
-                self.sigma_yaw_per_sqrt_m**2 * ds + self.sigma_yaw_per_sqrt_rad**2 * da,
-            ]
-        )
-        self.cov = f @ self.cov @ f.T + g @ q @ g.T
+        # F = I with (a, b) in the last column (d pose / d yaw). Q's translation block is isotropic, so the
+        # rotation G of the body-frame noise leaves it unchanged: G Q G^T = Q. Written out on the six
+        # entries of the symmetric P (scalar math: 3x3 matrix products cost ten times more in numpy).
+        a, b = -s * dx - c * dy, c * dx - s * dy
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self.cov.tolist()
+        q_xy = self.sigma_xy_per_sqrt_m**2 * ds
+        q_yaw = self.sigma_yaw_per_sqrt_m**2 * ds + self.sigma_yaw_per_sqrt_rad**2 * da
+        c02, c12 = p02 + a * p22, p12 + b * p22  # (F P F^T)[0, 2] and [1, 2]
+        c00 = p00 + a * p02 + a * c02 + q_xy
+        c01 = p01 + b * p02 + a * c12
+        c11 = p11 + b * p12 + b * c12 + q_xy
+        self.cov = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, p22 + q_yaw]])
         self.distance_m += ds
         self.turned_rad += da
 
