@@ -16,6 +16,10 @@ from spider.description import RobotDescription
 from spider_sim.spider_model import build_spider_spec, joint_names, yaw_quat
 
 PREFIX = "spider/"
+# Midphase (a BVH over a body's geoms) only prunes collision checks. Between the world body (floor
+# + walls) and each robot body it costs more than it saves for small worlds: built-in worlds of
+# 19-43 world geoms step 1.5-8 us faster without it, a 128-geom clutter world 6.6 us slower.
+MIDPHASE_MIN_WORLD_GEOMS = 64
 
 
 class SceneIds(NamedTuple):
@@ -59,6 +63,8 @@ def build_scene_spec(desc: RobotDescription, world=None, wall_height_m: float = 
 
         add_world_to_spec(spec, world, wall_height_m=wall_height_m)
         spawn = tuple(float(v) for v in world.spawn)
+    if len(spec.worldbody.geoms) < MIDPHASE_MIN_WORLD_GEOMS:
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
     frame = spec.worldbody.add_frame(pos=[spawn[0], spawn[1], 0.0], quat=yaw_quat(spawn[2]))
     spec.attach(robot, frame=frame, prefix=PREFIX)
     return spec, spawn  # type: ignore[return-value]
