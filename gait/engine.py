@@ -14,7 +14,7 @@ import numpy as np
 from gait import commands as cmd
 from gait.body import feet_in_body, feet_in_walk, posture_pose
 from gait.foot_trajectory import (
-    foot_velocity, hermite5, return_swing, slew_point, stance_step, swing_height, touchdown_targets,
+    foot_velocity, hermite5_point, return_swing, slew_point, stance_step, swing_height, touchdown_targets,
 )
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
 from gait.limits import limit_twist, slew_twist
@@ -269,14 +269,17 @@ class GaitEngine:
             self._lift_z[lift] = self.neutral[lift, 2]
             self._lift_phase[lift] = p[lift]
             swinging |= lift
-        # swing feet along their curves
-        if swinging.any():
-            span = 1.0 - self._lift_phase  # (8,) of the swing left at lift-off
-            s = np.where(p >= self._lift_phase, (p - self._lift_phase) / span, 1.0)
-            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)
-            xy = hermite5(self._lift_xy, self._lift_v, targets, v1, span * T, s)
-            np.copyto(self.feet[:, :2], xy, where=swinging[:, None])
-            np.copyto(self.feet[:, 2], self.neutral[:, 2] + swing_height(s, self.params.step_height_m), where=swinging)
+        # swing feet along their curves, leg by leg in floats (a few legs: numpy would cost more per call)
+        legs = np.flatnonzero(swinging).tolist()
+        if legs:
+            v1 = (self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)).tolist()
+            lift_xy, lift_v, lift_phase = self._lift_xy.tolist(), self._lift_v.tolist(), self._lift_phase.tolist()
+            phase, touch, ground_z = p.tolist(), targets.tolist(), self.neutral[:, 2].tolist()
+            for i in legs:
+                span = 1.0 - lift_phase[i]  # of the cycle, from lift-off to touch-down
+                s = (phase[i] - lift_phase[i]) / span if phase[i] >= lift_phase[i] else 1.0
+                x, y = hermite5_point(lift_xy[i], lift_v[i], touch[i], v1[i], span * T, s)
+                self.feet[i] = (x, y, ground_z[i] + swing_height(s, self.params.step_height_m))
         self.phases, self.in_stance = p, ~swinging
         if self.mode == "stopping" and not self.twist.any() and not swinging.any():
             settled = np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) <= self.params.settle_tol_m

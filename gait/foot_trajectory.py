@@ -46,25 +46,29 @@ def hermite5(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray, dur
     """
     s = _clip01(np.asarray(s, dtype=float))[..., None]
     dur = np.asarray(duration_s, dtype=float)[..., None]
-    h = _HERMITE5[0] + _HERMITE5[1] * s + _HERMITE5[2] * s**3 + _HERMITE5[3] * s**4 + _HERMITE5[4] * s**5  # (..., 4)
-    h00, h10, h01, h11 = h[..., 0:1], h[..., 1:2], h[..., 2:3], h[..., 3:4]
+    h00, h10, h01, h11 = _hermite5_basis(s)
     return h00 * p0 + h10 * dur * v0 + h01 * p1 + h11 * dur * v1
 
 
-# The quintic Hermite basis (zero end accelerations), one column per basis function, one row per power of s.
-_HERMITE5 = np.array(
-    [  # h00 (p0), h10 (T v0), h01 (p1), h11 (T v1)
-        [1.0, 0.0, 0.0, 0.0],  # 1
-        [0.0, 1.0, 0.0, 0.0],  # s
-        [-10.0, -6.0, 10.0, -4.0],  # s^3
-        [15.0, 8.0, -15.0, 7.0],  # s^4
-        [-6.0, -3.0, 6.0, -3.0],  # s^5
-    ]
-)
+def hermite5_point(p0, v0, p1, v1, duration_s: float, s: float) -> tuple[float, float]:
+    """``hermite5`` for one foot in plain floats (the engine's per-tick path): p0, v0, p1, v1 are (x, y) pairs."""
+    h00, h10, h01, h11 = _hermite5_basis(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+    dur = duration_s
+    return (h00 * p0[0] + h10 * dur * v0[0] + h01 * p1[0] + h11 * dur * v1[0],
+            h00 * p0[1] + h10 * dur * v0[1] + h01 * p1[1] + h11 * dur * v1[1])
+
+
+def _hermite5_basis(s):
+    """The quintic Hermite basis (h00, h10, h01, h11) at s in [0, 1], a float or an array."""
+    s3, s4, s5 = s**3, s**4, s**5
+    return 1 - 10 * s3 + 15 * s4 - 6 * s5, s - 6 * s3 + 8 * s4 - 3 * s5, 10 * s3 - 15 * s4 + 6 * s5, -4 * s3 + 7 * s4 - 3 * s5
 
 
 def swing_height(s, step_height_m: float):
     """Foot lift [m] at swing progress s in [0, 1] (scalar or array): 0 at both ends with zero velocity, peak at 0.5."""
+    if isinstance(s, (float, int)):  # plain float path (no numpy scalars)
+        s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else float(s)
+        return float(step_height_m * 64.0 * s**3 * (1.0 - s) ** 3)
     s = _clip01(np.asarray(s, dtype=float))
     z = step_height_m * 64.0 * s**3 * (1.0 - s) ** 3
     return float(z) if z.ndim == 0 else z

@@ -65,23 +65,27 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     False for that leg.
     """
     p = np.asarray(foot_body, dtype=float) - geom.mount
-    limits = (*geom.lower.tolist(), *geom.upper.tolist())
+    f, t = geom.femur, geom.tibia
+    d_min, d_max = abs(f - t) + 1e-9, f + t - 1e-9
+    consts = (geom.coxa, d_min, d_max, f**2 + t**2, 2 * f * t, f**2, t**2, 2 * f, *geom.lower.tolist(), *geom.upper.tolist())
     # One leg at a time in plain floats: for a handful of legs this is faster than numpy, whose
     # cost is per call, not per element (the gait solves every leg twice per 50 Hz tick).
-    solved = [_leg_ik_one(x, y, z, yaw, geom.coxa, geom.femur, geom.tibia, limits)
-              for (x, y, z), yaw in zip(p.tolist(), geom.yaw.tolist())]
-    clamped = np.array([s[:3] for s in solved]).reshape(len(p), 3)
-    reachable = np.array([s[3] for s in solved], dtype=bool)
+    rows = [_leg_ik_one(x, y, z, yaw, consts) for (x, y, z), yaw in zip(p.tolist(), geom.yaw.tolist())]
+    solved = np.array(rows, dtype=float).reshape(len(p), 4)
+    clamped, reachable = solved[:, :3], solved[:, 3] > 0.5
     if not reachable.all():
         out = ~reachable
         clamped[out] = _nearest_in_limits(geom, np.flatnonzero(out), clamped[out], p[out])
     return clamped, reachable
 
 
-def _leg_ik_one(x: float, y: float, z: float, yaw: float, coxa: float, f: float, t: float,
-                limits: tuple[float, ...]) -> tuple[float, float, float, bool]:
-    """``leg_ik`` for one foot (x, y, z) relative to its mount -> (q_coxa, q_femur, q_tibia) clamped, reachable."""
-    lo0, lo1, lo2, hi0, hi1, hi2 = limits
+def _leg_ik_one(x: float, y: float, z: float, yaw: float, consts: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """``leg_ik`` for one foot (x, y, z) relative to its mount -> (q_coxa, q_femur, q_tibia) clamped, 1.0 if reachable else 0.0.
+
+    ``consts``: coxa, the reach d_min, d_max [m], with femur f and tibia t: f^2 + t^2, 2 f t, f^2, t^2, 2 f (the law of
+    cosines' constant parts), the lower then upper joint limits [rad].
+    """
+    coxa, d_min, d_max, f2_t2, two_ft, f2, t2, two_f, lo0, lo1, lo2, hi0, hi1, hi2 = consts
     rho = math.hypot(x, y)
     q0 = _wrap1(math.atan2(y, x) - yaw) if rho > 0.0 else 0.0  # foot ahead of the coxa axis (the usual case)
     r = rho
@@ -91,15 +95,14 @@ def _leg_ik_one(x: float, y: float, z: float, yaw: float, coxa: float, f: float,
             q0, r = q_back, -rho
     r -= coxa
     d = math.hypot(r, z)
-    d_min, d_max = abs(f - t) + 1e-9, f + t - 1e-9
-    d_c = min(max(d, d_min), d_max)
-    cos_knee = (f**2 + t**2 - d_c**2) / (2 * f * t)
-    q2 = math.acos(min(max(cos_knee, -1.0), 1.0)) - math.pi  # knee up
-    cos_a = (f**2 + d_c**2 - t**2) / (2 * f * d_c)
-    q1 = _wrap1(math.atan2(z, r) + math.acos(min(max(cos_a, -1.0), 1.0)))
-    c0, c1, c2 = min(max(q0, lo0), hi0), min(max(q1, lo1), hi1), min(max(q2, lo2), hi2)
+    d_c = _clamp(d, d_min, d_max)
+    cos_knee = (f2_t2 - d_c**2) / two_ft
+    q2 = math.acos(_clamp(cos_knee, -1.0, 1.0)) - math.pi  # knee up
+    cos_a = (f2 + d_c**2 - t2) / (two_f * d_c)
+    q1 = _wrap1(math.atan2(z, r) + math.acos(_clamp(cos_a, -1.0, 1.0)))
+    c0, c1, c2 = _clamp(q0, lo0, hi0), _clamp(q1, lo1, hi1), _clamp(q2, lo2, hi2)
     ok = d_min <= d <= d_max and abs(c0 - q0) <= _TOL and abs(c1 - q1) <= _TOL and abs(c2 - q2) <= _TOL
-    return c0, c1, c2, ok
+    return c0, c1, c2, float(ok)
 
 
 def _nearest_in_limits(geom: LegGeometry, legs: np.ndarray, q0: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -145,6 +148,11 @@ def _arc_clamp(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """The angle in [lo, hi] nearest to ``a`` on the circle [rad] (hi - lo < 2 pi)."""
     mid = 0.5 * (lo + hi)
     return np.clip(mid + _wrap(np.asarray(a) - mid), lo, hi)
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    """``v`` limited to [lo, hi] (builtin min(max()) costs ten times more)."""
+    return lo if v < lo else hi if v > hi else v
 
 
 def _wrap1(a: float) -> float:
