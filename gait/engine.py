@@ -231,8 +231,8 @@ class GaitEngine:
             self.mode = "walk"
 
     def _walk(self, dt: float) -> None:
-        """One walking tick. Per-leg work runs on all eight legs at once and is written back under a mask
-        (np.copyto): on arrays this small, numpy's cost is per call, not per element."""
+        """One walking tick. Stance moves all eight legs at once and writes back under the mask (np.copyto);
+        the few swing feet are evaluated leg by leg in floats: on arrays this small, numpy costs per call."""
         T, d = self.cycle_time_s, self.duty
         old = self.phases
         self.phi = (self.phi + dt / T) % 1.0
@@ -269,7 +269,7 @@ class GaitEngine:
             self._lift_z[lift] = self.neutral[lift, 2]
             self._lift_phase[lift] = p[lift]
             swinging |= lift
-        # swing feet along their curves, leg by leg in floats (a few legs: numpy would cost more per call)
+        # swing feet along their curves
         legs = np.flatnonzero(swinging).tolist()
         if legs:
             v1 = (self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)).tolist()

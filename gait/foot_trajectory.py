@@ -54,8 +54,9 @@ def hermite5_point(p0, v0, p1, v1, duration_s: float, s: float) -> tuple[float, 
     """``hermite5`` for one foot in plain floats (the engine's per-tick path): p0, v0, p1, v1 are (x, y) pairs."""
     h00, h10, h01, h11 = _hermite5_basis(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
     dur = duration_s
-    return (h00 * p0[0] + h10 * dur * v0[0] + h01 * p1[0] + h11 * dur * v1[0],
-            h00 * p0[1] + h10 * dur * v0[1] + h01 * p1[1] + h11 * dur * v1[1])
+    x = h00 * p0[0] + h10 * dur * v0[0] + h01 * p1[0] + h11 * dur * v1[0]  # the same arithmetic as hermite5
+    y = h00 * p0[1] + h10 * dur * v0[1] + h01 * p1[1] + h11 * dur * v1[1]
+    return x, y
 
 
 def _hermite5_basis(s):
