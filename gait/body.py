@@ -29,7 +29,7 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 def feet_in_body(feet_walk: np.ndarray, body_pose: np.ndarray) -> np.ndarray:
     """Feet (N, 3) [m] given in the walking frame, seen from a body at pose (x, y, z, roll, pitch, yaw) -> (N, 3)."""
     x, y, z, roll, pitch, yaw = np.asarray(body_pose, dtype=float).tolist()
-    rel = np.asarray(feet_walk, dtype=float) - (x, y, z)
+    rel = np.asarray(feet_walk, dtype=float) - np.array([x, y, z])
     if roll == pitch == yaw == 0.0:
         return rel  # level body: R = I exactly, the product would only cost time
     return rel @ rotation_rpy(roll, pitch, yaw)  # rows: R^T (p - t)

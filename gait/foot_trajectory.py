@@ -34,7 +34,7 @@ def stance_step(feet_xy: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray
     else:  # body displacement along the arc, in the old body frame
         dx = (vx * s - vy * (1 - c)) / wz
         dy = (vx * (1 - c) + vy * s) / wz
-    rel = np.asarray(feet_xy, dtype=float) - (dx, dy)
+    rel = np.asarray(feet_xy, dtype=float) - np.array([dx, dy])
     return rel @ np.array([[c, -s], [s, c]])  # rows: R(th)^T rel
 
 

@@ -73,7 +73,7 @@ def leg_ik(geom: LegGeometry, foot_body: np.ndarray) -> tuple[np.ndarray, np.nda
     rows = [_leg_ik_one(x, y, z, yaw, consts) for (x, y, z), yaw in zip(p.tolist(), geom.yaw.tolist())]
     solved = np.array(rows, dtype=float).reshape(len(p), 4)
     clamped, reachable = solved[:, :3], solved[:, 3] > 0.5
-    if not reachable.all():
+    if not all(row[3] for row in rows):
         out = ~reachable
         clamped[out] = _nearest_in_limits(geom, np.flatnonzero(out), clamped[out], p[out])
     return clamped, reachable
