@@ -9,8 +9,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
-pytest.importorskip("torch", reason="the [rl] extra (stable-baselines3, torch) is not installed")
+if os.environ.get("CI"):  # CI installs the [rl] extra: there a missing one fails, it does not skip
+    import stable_baselines3  # noqa: F401
+    import torch  # noqa: F401
+else:
+    pytest.importorskip("stable_baselines3", reason="the [rl] extra (stable-baselines3, torch) is not installed")
+    pytest.importorskip("torch", reason="the [rl] extra (stable-baselines3, torch) is not installed")
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "train_ppo.py"
 

@@ -17,8 +17,12 @@ import numpy as np
 import pytest
 import yaml
 
-ray = pytest.importorskip("ray", reason="the [scale] extra (ray[tune], matplotlib) is not installed")
-pytest.importorskip("matplotlib", reason="the [scale] extra (ray[tune], matplotlib) is not installed")
+if os.environ.get("CI"):  # CI installs the [scale] extra: there a missing one fails, it does not skip
+    import matplotlib  # noqa: F401
+    import ray
+else:
+    ray = pytest.importorskip("ray", reason="the [scale] extra (ray[tune], matplotlib) is not installed")
+    pytest.importorskip("matplotlib", reason="the [scale] extra (ray[tune], matplotlib) is not installed")
 
 from gait.params import gait_params_from  # noqa: E402
 from spider.cli import main  # noqa: E402
