@@ -73,7 +73,10 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
 
     from slam import SlamConfig, SlamEngine
 
-    config = SlamConfig.for_carmen() if kind == "carmen" else SlamConfig.for_lidar_360()
+    if kind == "carmen":
+        config = SlamConfig.for_carmen() if use_odometry else SlamConfig.for_carmen_no_odometry()
+    else:
+        config = SlamConfig.for_lidar_360()
     if not use_odometry:
         config = config.with_changes(use_odometry=False)
     engine = SlamEngine(config, initial_pose=start)
