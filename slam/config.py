@@ -34,9 +34,6 @@ class FrontEndConfig:
     velocity_window_s: float = 0.5  # baseline of the constant-velocity estimate (0: the last two scans)
     fast_path_ratio: float = 0.0  # > 0: try refinement from the prediction first, keep it if its score >= ratio * running score
     velocity_window_scans: int = 0  # > 0: predict the mean motion per scan over this many scans (stamps ignored)
-    recovery_ratio: float = 0.0  # > 0, no odometry: wide re-search when a score drops below ratio * running score
-    recovery_linear_window_m: float = 0.6
-    recovery_angular_window_rad: float = np.deg2rad(45.0)
     translation_weight: float = 0.1  # pull of the refinement towards the motion prediction
     rotation_weight: float = 0.1
     keyframe_distance_m: float = 0.15  # motion filter
@@ -126,12 +123,11 @@ class SlamConfig:
         """The CARMEN logs by scan matching alone (--no-odometry): motion predicted per scan, not per second.
 
         Intel's stamps go backwards 631 times and jump by up to 3.5 s at an even scan rate (its motion
-        per scan does not grow with the stamp gap), so a per-second velocity overshoots; MIT turns up to
-        ~85 deg between scans, which the recovery search (45 deg, no motion prior) catches.
+        per scan does not grow with the stamp gap), so a per-second velocity overshoots. (A wide re-search
+        without motion prior on a score drop did not help either log and hurt Intel: not used.)
         """
         base = cls.for_carmen()
-        return base.with_changes(use_odometry=False, front_end=replace(
-            base.front_end, velocity_window_scans=2, recovery_ratio=0.8))
+        return base.with_changes(use_odometry=False, front_end=replace(base.front_end, velocity_window_scans=2))
 
     def with_changes(self, **sections) -> "SlamConfig":
         """Copy with whole sections or fields replaced: cfg.with_changes(use_odometry=False)."""

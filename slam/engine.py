@@ -46,9 +46,7 @@ class SlamEngine:
             keyframe_angle_rad=fe.keyframe_angle_rad, keyframe_time_s=fe.keyframe_time_s,
             scans_per_submap=sm.scans_per_submap, prior_sigma_m=fe.prior_sigma_m, prior_sigma_rad=fe.prior_sigma_rad,
             fast_path_ratio=fe.fast_path_ratio, velocity_window_s=fe.velocity_window_s,
-            velocity_window_scans=fe.velocity_window_scans, recovery_ratio=fe.recovery_ratio,
-            recovery_linear_window_m=fe.recovery_linear_window_m,
-            recovery_angular_window_rad=fe.recovery_angular_window_rad,
+            velocity_window_scans=fe.velocity_window_scans,
             grid_kwargs=dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
                              p_min=sm.min_probability, p_max=sm.max_probability),
         )

@@ -8,9 +8,7 @@ passes, insert the scan into the active submaps. The hand-off to global SLAM is 
 Fast path (fast_path_ratio > 0, odometry only): refine straight from the prediction and skip the
 search while the score holds up (Cartographer's default front end has no correlative search).
 Without odometry on logs whose stamps jump (Intel: backwards 631 times, gaps of seconds at an even
-scan rate), velocity_window_scans > 0 predicts the mean motion per scan instead of per second, and
-recovery_ratio > 0 re-searches a wide window (no motion prior) when a match scores below that
-fraction of the running score (a fast turn the prediction missed).
+scan rate), velocity_window_scans > 0 predicts the mean motion per scan instead of per second.
 """
 
 from __future__ import annotations
@@ -50,9 +48,7 @@ class LocalSlam:
                  keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
                  keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
                  grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35,
-                 velocity_window_s: float = 0.5, fast_path_ratio: float = 0.0, velocity_window_scans: int = 0,
-                 recovery_ratio: float = 0.0, recovery_linear_window_m: float = 0.6,
-                 recovery_angular_window_rad: float = 0.8) -> None:
+                 velocity_window_s: float = 0.5, fast_path_ratio: float = 0.0, velocity_window_scans: int = 0) -> None:
         self.pose = np.asarray(initial_pose, dtype=float).copy()
         self.resolution = resolution_m
         self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
@@ -66,9 +62,6 @@ class LocalSlam:
         self.velocity_window_scans = velocity_window_scans
         self.step_twist = np.zeros(3)  # mean motion per scan over the last velocity_window_scans [m, m, rad]
         self._steps: deque = deque()  # recent matched poses (step mode)
-        self.recovery_ratio = recovery_ratio
-        self.recovery_window = (recovery_linear_window_m, recovery_angular_window_rad)
-        self.recoveries = 0
         self._history: deque = deque()
         self._levels_key: tuple[int, int] | None = None
         self._levels_cache = np.zeros((1, 0, 0), dtype=np.uint8)
@@ -93,7 +86,7 @@ class LocalSlam:
         return self.predict_velocity(stamp)
 
     def predict_velocity(self, stamp: float) -> np.ndarray:
-        """Constant-velocity prior at ``stamp`` (the last pose if time did not advance)."""
+        """Constant-velocity prior at ``stamp`` (the last pose if time did not advance; per scan in step mode)."""
         if self.velocity_window_scans > 0:
             return se2.compose(self.pose, se2_exp(self.step_twist))
         if self._stamp is None or stamp <= self._stamp:
@@ -119,9 +112,6 @@ class LocalSlam:
                     pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
                     if score2 > score:
                         pose, score = pose2, score2
-            if odom_pose is None and self.recovery_ratio > 0 and self._score_ref is not None \
-                    and score < self.recovery_ratio * self._score_ref:
-                pose, score = self._recover(self.active[0], prior, pose, match_points)
             prior = pose
             self._score_ref = score if self._score_ref is None else 0.9 * self._score_ref + 0.1 * score
         self._update_velocity(stamp, prior)
@@ -209,32 +199,17 @@ class LocalSlam:
         self.fast_matches += 1
         return se2.compose(submap.local_pose, refined), score
 
-    def _recover(self, submap: Submap, prior_local: np.ndarray, pose_local: np.ndarray, points: np.ndarray):
-        """Wide search without a motion prior around the prediction; keeps whichever of it and the first
-        match (pose_local) scores higher without the prior -> (local pose, score)."""
-        lin, ang = self.recovery_window
-        first = score_pose(submap.grid.prob, submap.grid.origin, self.resolution, points, se2.relative(submap.local_pose, pose_local))
-        pose2, _ = self._match(submap, prior_local, points, 1.0, lin, ang, free=True)
-        second = score_pose(submap.grid.prob, submap.grid.origin, self.resolution, points, se2.relative(submap.local_pose, pose2))
-        if second > first:
-            self.recoveries += 1
-            return pose2, second
-        return pose_local, first
-
-    def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float,
-               linear_window_m: float | None = None, angular_window_rad: float | None = None, free: bool = False):
+    def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""
         grid = submap.grid
         prior = se2.relative(submap.local_pose, prior_local)
-        lin = (linear_window_m or self.linear_window_m) * window_scale
-        ang = (angular_window_rad or self.angular_window_rad) * window_scale
-        sig_m, sig_rad = (np.inf, np.inf) if free else (self.prior_sigma_m, self.prior_sigma_rad)
+        lin, ang = self.linear_window_m * window_scale, self.angular_window_rad * window_scale
         res = grid.resolution
         margin = int(math.ceil(lin / res)) + (1 << self.search_depth) + 2
         levels, crop_origin = self._levels(submap, se2.transform_points(prior, points), margin)
-        result = match(levels, crop_origin, res, points, prior, lin, ang, 0.0, sig_m, sig_rad)
+        result = match(levels, crop_origin, res, points, prior, lin, ang, 0.0, self.prior_sigma_m, self.prior_sigma_rad)
         start = result.pose if result.found else prior
-        refined = refine_pose(grid, points, start, start if free else prior, self.translation_weight, self.rotation_weight,
+        refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
         self.last_match = {"submap": submap, "levels0": levels[0], "crop_origin": crop_origin,
                            "points": points, "pose": result.pose, "window_m": lin}
