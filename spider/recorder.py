@@ -23,7 +23,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-FORMAT, VERSION = "spider-log", 1
+from slam.spider_log import FORMAT, VERSION  # one format definition for writer and reader
 
 
 class NullRecorder:
