@@ -5,6 +5,7 @@ Measured on the wall clock at the PCA9685 registers (fake I2C bus, real driver) 
 
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -22,22 +23,28 @@ DESC = load_description()
 TOL_S = 0.12
 
 
-def serve(config):
+@contextmanager
+def served(config):
+    """(bus, robot, server, station): a link server with this watchdog over a fake bus, stopped on exit."""
     bus = FakeI2CBus()
     robot = RealRobot(DESC, i2c=bus, lidar_port=None, ramp_stagger_s=0.0, hold_before_off_s=0.0)
     server = LinkServer(robot, KEY, watchdog=config)
     thread = threading.Thread(target=server.serve, daemon=True)
     thread.start()
     station = StationRobot(f"udp://127.0.0.1:{server.address[1]}", key=KEY)
-    return bus, robot, server, thread, station
+    try:
+        yield bus, robot, server, station
+    finally:
+        station.close()
+        server.stop()
+        thread.join(timeout=2)
+        server.close()
+        robot.close()
 
 
-def stop(server, thread, station, robot):
-    station.close()
-    server.stop()
-    thread.join(timeout=2)
-    server.close()
-    robot.close()
+def command_neutral(station):
+    station.command_joints(neutral_joints(DESC))
+    time.sleep(0.1)
 
 
 def walk_then_go_silent(station, seconds=0.4):
@@ -51,8 +58,7 @@ def walk_then_go_silent(station, seconds=0.4):
 
 
 def test_no_command_for_half_a_second_holds_and_for_two_seconds_powers_down():
-    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.5, power_down_after_s=2.0, sit_down_s=0.0))
-    try:
+    with served(WatchdogConfig(hold_after_s=0.5, power_down_after_s=2.0, sit_down_s=0.0)) as (bus, robot, server, station):
         walk_then_go_silent(station)
         time.sleep(2.4)
         t_last = server.applied[-1][2]
@@ -65,38 +71,29 @@ def test_no_command_for_half_a_second_holds_and_for_two_seconds_powers_down():
         assert all(p is None for p in bus.pulses().values())
         status = station.status()
         assert status["power"] is False and status["latched"] and status["trips"] == {"hold": 1, "power_down": 1}
-    finally:
-        stop(server, thread, station, robot)
 
 
 def test_commands_resume_from_hold_but_a_power_down_is_latched_until_rearmed():
-    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.3, power_down_after_s=0.8, sit_down_s=0.0))
-    try:
+    with served(WatchdogConfig(hold_after_s=0.3, power_down_after_s=0.8, sit_down_s=0.0)) as (bus, robot, server, station):
         walk_then_go_silent(station, 0.2)
         time.sleep(0.5)
         assert server.watchdog.state == "hold"
-        station.command_joints(neutral_joints(DESC))
-        time.sleep(0.1)
+        command_neutral(station)
         assert server.watchdog.state == "ok" and server.powered
         time.sleep(1.0)
         assert server.watchdog.state == "off" and not server.powered
         n = len(bus.led_writes())
         station.set_servo_power(True)  # still asking for power: ignored while latched
-        station.command_joints(neutral_joints(DESC))
-        time.sleep(0.1)
+        command_neutral(station)
         assert len(bus.led_writes()) == n and server.ignored_latched >= 1
         station.set_servo_power(False)  # re-arm
         station.set_servo_power(True)
-        station.command_joints(neutral_joints(DESC))
-        time.sleep(0.1)
+        command_neutral(station)
         assert server.powered and sum(p is not None for p in bus.pulses().values()) == 24
-    finally:
-        stop(server, thread, station, robot)
 
 
 def test_the_power_down_is_staged_sitting_the_body_down_before_switching_off():
-    bus, robot, server, thread, station = serve(WatchdogConfig(hold_after_s=0.5, power_down_after_s=1.0, sit_down_s=0.4))
-    try:
+    with served(WatchdogConfig(hold_after_s=0.5, power_down_after_s=1.0, sit_down_s=0.4)) as (bus, robot, server, station):
         walk_then_go_silent(station, 0.2)
         time.sleep(1.7)
         t_last = server.applied[-1][2]
@@ -107,8 +104,6 @@ def test_the_power_down_is_staged_sitting_the_body_down_before_switching_off():
         rest_ticks = ServoLayer(DESC).joints_to_ticks(rest_joints(DESC, server.watchdog.config.rest_body_height_m))
         np.testing.assert_array_equal(robot.layer.last_ticks, rest_ticks)  # the last pose before power-off
         assert all(p is None for p in bus.pulses().values())
-    finally:
-        stop(server, thread, station, robot)
 
 
 def test_watchdog_state_machine_on_a_given_clock():
