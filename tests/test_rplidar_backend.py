@@ -80,27 +80,28 @@ def test_a_stall_in_mid_scan_and_a_silent_sensor_are_recovered_and_no_half_revol
         assert_scan_matches_room(scan, emulator)
 
 
-def test_garbage_on_the_line_causes_a_resync_not_a_crash(emulator):
-    lidar = open_input(emulator)
+def recoveries_then_scans(lidar, disturb):
+    """Start the stream, ``disturb()`` it, then (recovery counts 0.4 s later, the scans of the next 0.5 s)."""
     collect(lidar, 0.35)
-    emulator.inject_garbage(7)
+    disturb()
     collect(lidar, 0.4)
-    assert lidar.recoveries["garbage"] >= 1
+    recoveries = lidar.recoveries.copy()
     scans = collect(lidar, 0.5)
     lidar.stop()
+    return recoveries, scans
+
+
+def test_garbage_on_the_line_causes_a_resync_not_a_crash(emulator):
+    recoveries, scans = recoveries_then_scans(open_input(emulator), lambda: emulator.inject_garbage(7))
+    assert recoveries["garbage"] >= 1
     assert len(scans) >= 3
     for scan in scans:
         assert_scan_matches_room(scan, emulator)
 
 
 def test_a_full_input_buffer_is_cleared_and_the_scan_restarted(emulator):
-    lidar = open_input(emulator, max_buffer_nodes=100)
-    collect(lidar, 0.35)
-    emulator.flood(600)
-    collect(lidar, 0.4)
-    assert lidar.recoveries["buffer_overflow"] >= 1
-    scans = collect(lidar, 0.5)
-    lidar.stop()
+    recoveries, scans = recoveries_then_scans(open_input(emulator, max_buffer_nodes=100), lambda: emulator.flood(600))
+    assert recoveries["buffer_overflow"] >= 1
     assert len(scans) >= 3
     assert_scan_matches_room(scans[-1], emulator)
 
