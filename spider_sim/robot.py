@@ -20,6 +20,7 @@ Sim-only extras (ground truth for evaluation code, never on the contract): ``tru
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import mujoco
@@ -68,10 +69,10 @@ class SimRobot:
 
     def sleep_until(self, t: float) -> None:
         """Step physics (2 ms steps) until sim time reaches ``t``; targets latch on PWM periods."""
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f"sleep_until needs a finite time [s], got {t}")
         m, d, lidar, latch = self.model, self.data, self._lidar, self.latch_steps
-        end = int(np.ceil(t / self.dt - 1e-6))
+        end = math.ceil(t / self.dt - 1e-6)
         while self._step < end:
             if self._pending is not None and self._step % latch == 0:
                 d.ctrl[self.ids.ctrl] = self._pending
