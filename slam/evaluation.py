@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from slam import se2
+from slam.text_table import read_rows
 
 
 class RelationsFormatError(ValueError):
@@ -25,23 +26,9 @@ class RelationsFormatError(ValueError):
 
 def read_relations(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Read ``t1 t2 x y z roll pitch yaw`` lines -> t1 (R,), t2 (R,), relative poses (R, 3) [m, m, rad]."""
-    path = Path(path)
-    if not path.is_file():
-        raise RelationsFormatError(f"relations file not found: {path}")
-    rows = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
-        tokens = line.split()
-        if not tokens or tokens[0].startswith("#"):
-            continue
-        if len(tokens) != 8:
-            raise RelationsFormatError(f"{path}:{number}: expected 8 fields 't1 t2 x y z roll pitch yaw', got {len(tokens)}")
-        try:
-            rows.append([float(t) for t in tokens])
-        except ValueError:
-            raise RelationsFormatError(f"{path}:{number}: non-numeric field in '{line.strip()}'") from None
-    if not rows:
+    a = read_rows(path, "t1 t2 x y z roll pitch yaw", RelationsFormatError, "relations file")
+    if not len(a):
         raise RelationsFormatError(f"{path}: no relations")
-    a = np.array(rows)
     return a[:, 0], a[:, 1], np.stack([a[:, 2], a[:, 3], a[:, 7]], axis=1)
 
 

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from slam.text_table import read_rows
+
 
 class TumFormatError(ValueError):
     """A TUM trajectory file is malformed; the message names file and line."""
@@ -33,32 +35,20 @@ def write_tum(path: str | Path, stamps: np.ndarray, poses: np.ndarray) -> Path:
     return path
 
 
+def _check_row(values: list[float]) -> str | None:
+    if not np.all(np.isfinite(values)):
+        return "non-finite value"
+    q = np.array(values[4:])
+    if not 0.5 < np.linalg.norm(q) < 1.5:
+        return f"quaternion {q} is not unit length"
+    return None
+
+
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a TUM file -> stamps (N,) [s], SE(2) poses (N, 3) [m, m, rad] (yaw from the quaternion)."""
-    path = Path(path)
-    if not path.is_file():
-        raise TumFormatError(f"TUM trajectory not found: {path}")
-    rows = []
-    with open(path) as f:
-        for number, line in enumerate(f, start=1):
-            tokens = line.split()
-            if not tokens or tokens[0].startswith("#"):
-                continue
-            if len(tokens) != 8:
-                raise TumFormatError(f"{path}:{number}: expected 8 fields 't x y z qx qy qz qw', got {len(tokens)}")
-            try:
-                values = [float(t) for t in tokens]
-            except ValueError:
-                raise TumFormatError(f"{path}:{number}: non-numeric field in '{line.strip()}'") from None
-            if not np.all(np.isfinite(values)):
-                raise TumFormatError(f"{path}:{number}: non-finite value")
-            q = np.array(values[4:])
-            if not 0.5 < np.linalg.norm(q) < 1.5:
-                raise TumFormatError(f"{path}:{number}: quaternion {q} is not unit length")
-            rows.append(values)
-    if not rows:
+    a = read_rows(path, "t x y z qx qy qz qw", TumFormatError, "TUM trajectory", _check_row)
+    if not len(a):
         raise TumFormatError(f"{path}: no poses (empty trajectory)")
-    a = np.array(rows)
     qx, qy, qz, qw = (a[:, k] / np.linalg.norm(a[:, 4:], axis=1) for k in (4, 5, 6, 7))
     yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy**2 + qz**2))
     return a[:, 0], np.stack([a[:, 1], a[:, 2], yaw], axis=1)
