@@ -55,6 +55,8 @@ class SimRobot:
             world = load_world(world)
         self.world = world
         self.model, self.ids = build_scene(self.description, world, wall_height_m)
+        self._foot_of_geom = np.full(self.model.ngeom, 8)  # (ngeom,) geom id -> leg index, 8: not a foot
+        self._foot_of_geom[self.ids.foot_geom] = np.arange(8)
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         period_s = 1.0 / pca9685_frequency(self.description.boards[0].reference_clock_hz, self.description.servo.pwm_frequency_hz)
@@ -173,8 +175,9 @@ class SimRobot:
 
     def foot_contacts(self) -> np.ndarray:
         """Which feet touch anything (8,) bool, from the last step's contacts."""
-        touching = self.data.contact.geom[: self.data.ncon].ravel()
-        return np.isin(self.ids.foot_geom, touching)
+        touching = np.zeros(9, dtype=bool)
+        touching[self._foot_of_geom[self.data.contact.geom[: self.data.ncon].ravel()]] = True
+        return touching[:8]  # index 8 collects the non-foot geoms
 
     def foot_sites(self) -> np.ndarray:
         """Foot centres in the world frame (8, 3) [m]."""

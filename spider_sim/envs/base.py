@@ -86,8 +86,6 @@ class SpiderEnv(gym.Env):
             raise ConfigError(f"the scene must have exactly the 24 servo actuators, found {self.model.nu}")
         self._force, self._speed = self.data.actuator_force, self.data.actuator_velocity  # live views (nu,)
         self._step_s = float(self.model.opt.timestep)
-        self._foot_of_geom = np.full(self.model.ngeom, 8)
-        self._foot_of_geom[self.ids.foot_geom] = np.arange(8)
         self._steps = 0  # physics steps since reset
         self._last_action = np.zeros(self.action_dim)
         # Headless, "human" is left out of this instance's modes (GLFW would abort the process).
@@ -140,13 +138,6 @@ class SpiderEnv(gym.Env):
             work += float(np.abs(force).dot(np.abs(speed)))
         return work * step_s
 
-    def _foot_contacts(self) -> np.ndarray:
-        """(8,) 1.0 where a foot touches anything (robot geoms collide only with the world)."""
-        out = np.zeros(9)
-        leg = self._foot_of_geom[self.data.contact.geom[: self.data.ncon].ravel()]
-        out[leg] = 1.0  # index 8 collects the non-foot geoms
-        return out[:8]
-
     def _observation(self) -> np.ndarray:
         d, ids, r = self.data, self.ids, self.ids.root_qpos
         rot = d.xmat[ids.body].reshape(3, 3)
@@ -158,7 +149,7 @@ class SpiderEnv(gym.Env):
             d.ctrl[ids.ctrl].ravel(),  # quantised joint targets the servos hold [rad]
             d.qpos[ids.joint_qpos].ravel(),  # joint positions [rad]
             d.qvel[self._dof],  # joint velocities [rad/s]
-            self._foot_contacts(),  # 1 where a foot touches anything
+            self.robot.foot_contacts().astype(np.float64),  # 1 where a foot touches anything
             self._last_action,
         ]
         obs = np.concatenate(parts + self._task_observation())
