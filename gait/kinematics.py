@@ -21,6 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gait.angles import wrap_angle as _wrap1, wrap_angles as _wrap
+
 
 class LegGeometry(NamedTuple):
     """Geometry of the eight legs, the kinematic part of the robot description."""
@@ -153,16 +155,6 @@ def _arc_clamp(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
 def _clamp(v: float, lo: float, hi: float) -> float:
     """``v`` limited to [lo, hi] (builtin min(max()) costs ten times more)."""
     return lo if v < lo else hi if v > hi else v
-
-
-def _wrap1(a: float) -> float:
-    """One angle wrapped to [-pi, pi) [rad] (the same arithmetic as ``_wrap``)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi) [rad]."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 _TOL = 1e-9  # [rad] joint-limit tolerance of the reachability flag (round-off at the limits)

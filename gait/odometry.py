@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from gait.angles import wrap_angle
+
 
 @dataclass
 class GaitOdometry:
@@ -34,7 +36,7 @@ class GaitOdometry:
         x, y, th = self.pose.tolist()
         mid = th + 0.5 * dth  # midpoint heading
         c, s = math.cos(mid), math.sin(mid)
-        self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, _wrap(th + dth)])
+        self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, wrap_angle(th + dth)])
         ds, da = math.hypot(dx, dy), abs(dth)
         if ds == 0.0 and da == 0.0:
             return
@@ -59,7 +61,3 @@ class GaitOdometry:
         self.cov = np.zeros((3, 3))
         self.distance_m = 0.0
         self.turned_rad = 0.0
-
-
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)

@@ -8,6 +8,7 @@ from typing import Callable
 import numpy as np
 
 from gait import commands as cmd
+from gait.angles import wrap_angles as wrap  # noqa: F401 (re-exported for the walking tests and bench_gait)
 from gait.engine import GaitEngine
 from gait.params import gait_params_from
 
@@ -91,7 +92,3 @@ def stand_up(robot, engine: GaitEngine, timeout_s: float = 4.0) -> Trace:
     robot.command_joints(q)
     robot.set_servo_power(True)
     return run(robot, engine, None, timeout_s, until=lambda: engine.standing_still)
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
