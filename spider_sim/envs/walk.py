@@ -124,7 +124,7 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
         super().__init__(**kwargs)
         lo, hi = self.desc.joint_lower_rad, self.desc.joint_upper_rad
         self._mid, self._half = (lo + hi) / 2, (hi - lo) / 2  # (8, 3) [rad]
-        self.neutral_action = ((self.q_neutral - self._mid) / self._half).ravel()  # (24,)
+        self.neutral_action = self.joints_to_action(self.q_neutral)  # (24,)
 
     def action_to_joints(self, action: np.ndarray) -> np.ndarray:
         """Normalised action (24,) in [-1, 1] -> joint targets (8, 3) [rad]."""
