@@ -128,7 +128,3 @@ class ProbabilityGrid:
     @property
     def num_insertions(self) -> int:
         return self._inserted
-
-    def world_to_uv(self, xy: np.ndarray) -> np.ndarray:
-        """Grid-frame points (K, 2) [m] -> continuous cell coordinates (K, 2) (col, row)."""
-        return (np.asarray(xy) - self.origin) / self.resolution

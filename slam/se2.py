@@ -42,9 +42,3 @@ def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     c, s = np.cos(pose[2]), np.sin(pose[2])
     pts = np.asarray(points, dtype=float)
     return np.stack([pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
-
-
-def to_matrix(pose: np.ndarray) -> np.ndarray:
-    """(3,) pose -> (3, 3) homogeneous matrix."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.array([[c, -s, pose[0]], [s, c, pose[1]], [0.0, 0.0, 1.0]])

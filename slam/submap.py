@@ -26,13 +26,11 @@ class Submap:
         self.node_ids: list[int] = []  # keyframe nodes inserted (global SLAM indices)
         self._position_sum = np.zeros(2)
 
-    def insert(self, scan_pose_local: np.ndarray, points: np.ndarray, node_id: int | None = None) -> None:
+    def insert(self, scan_pose_local: np.ndarray, points: np.ndarray) -> None:
         """Insert scan end points (K, 2) in the sensor frame taken at ``scan_pose_local`` (3,)."""
         pose = se2.relative(self.local_pose, scan_pose_local)
         self.grid.insert(pose[:2], se2.transform_points(pose, points))
         self._position_sum += pose[:2]
-        if node_id is not None:
-            self.node_ids.append(node_id)
 
     def finish(self) -> None:
         """No more insertions."""
