@@ -14,14 +14,13 @@ scan rate), velocity_window_scans > 0 predicts the mean motion per scan instead 
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
 
 from slam import fast_se2 as se2
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
-from collections import deque
-
 from slam.preprocess import se2_exp, se2_log
 from slam.refine import refine_pose
 from slam.submap import Submap

@@ -50,7 +50,7 @@ def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr
                         best, bc, br, mx, my = d, cc, rr, ax, ay
             if bc < 0:
                 continue
-            # line normal from the cell means around the match (PCA of up to 3 x 3 means)
+            # line normal from the cell means around the match (PCA of up to 5 x 5 means)
             sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
             for rr in range(max(br - 2, 0), min(br + 3, h)):
                 for cc in range(max(bc - 2, 0), min(bc + 3, w)):
