@@ -83,10 +83,7 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
     t0 = time.perf_counter()
     for scan in tqdm(scans, desc="slam", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
         odom = scan.odom_pose if use_odometry else None
-        if odom is not None and kind == "spider" and getattr(scan, "odom_cov", None) is not None:
-            engine.add_scan(scan, odom_pose=odom, odom_cov=scan.odom_cov)
-        else:
-            engine.add_scan(scan, odom_pose=odom)
+        engine.add_scan(scan, odom_pose=odom, odom_cov=getattr(scan, "odom_cov", None))  # CARMEN scans have no covariance
     engine.finish()
     wall = time.perf_counter() - t0
     stamps = np.array([s.stamp for s in scans])
