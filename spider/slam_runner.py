@@ -74,6 +74,7 @@ class ThreadedSlam(InStepSlam):
         self._cv = threading.Condition()
         self._map_resolution: float | None = None
         self._debug: dict = {}
+        self._debug_wanted = False  # set by the first debug() call: headless runs never pay for it
         self._stop = False
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="slam", daemon=True)
@@ -94,6 +95,8 @@ class ThreadedSlam(InStepSlam):
             self._cv.notify()
 
     def debug(self) -> dict:
+        """The engine's debug data as of the last scan the worker processed after the first call."""
+        self._debug_wanted = True
         return self._debug
 
     def _work(self) -> None:
@@ -112,7 +115,8 @@ class ThreadedSlam(InStepSlam):
                     result = self.engine.add_scan(scan, odom_pose=pose, odom_cov=cov)
                     self.results.append(result)
                     self.latest = result
-                    self._debug = self.engine.debug()
+                    if self._debug_wanted:
+                        self._debug = self.engine.debug()
                 if res is not None:
                     self.latest_map = self.engine.occupancy_map(res)
                 self.busy_s += time.perf_counter() - t0
