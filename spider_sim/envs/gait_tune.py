@@ -125,10 +125,7 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         self._joint_scale = float(joint_residual_range_rad)
         self._min_cycle_time_s = float(min_cycle_time_s)
         super().__init__(**kwargs)
-        self.base_params = self._base_params()
-        self.engine = GaitEngine(self.desc.geometry(), self.base_params)
-        self._effective = self._nominal()
-        self._gait_q = self.engine.q.copy()
+        self._task_reset()  # base_params, engine, _effective, _gait_q
 
     # -- gait parameters ----------------------------------------------------------------------
     def _base_params(self) -> GaitParams:
