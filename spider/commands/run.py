@@ -155,10 +155,11 @@ def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dic
     runner = make_slam_runner(SlamEngine(slam_config, initial_pose=spawn), threaded=threaded)
     truth_grid = world.grid if sim else None
     viewer = RerunViewer(desc, rrd_path=opts.rrd, spawn=opts.viz, truth_grid=truth_grid) if (opts.rrd or opts.viz) else NullViewer()
-    recorder = make_recorder(opts.record, description=desc, world=world_name if sim else None, spawn=spawn, seed=opts.seed)
     progress = Progress(duration_s, enabled=opts.progress)
     pace = "wall" if not sim else ("realtime" if opts.realtime else "sim")
     loop_cfg = LoopConfig(duration_s=duration_s, pace=pace)
+    recorder = make_recorder(opts.record, description=desc, world=world_name if sim else None, spawn=spawn, seed=opts.seed,
+                             rate_hz=loop_cfg.rate_hz)
     loop = ControlLoop(robot, gait, source, runner, viewer, recorder, progress, spawn, loop_cfg)
     try:
         record = loop.run()
