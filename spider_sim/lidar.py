@@ -54,7 +54,6 @@ class SweepingLidar:
             raise ConfigError(f"lidar: site id {site_id} out of range 0..{model.nsite - 1}")
         self.model, self.spec, self.site_id, self.rng = model, spec, site_id, rng
         self.n = n = int(spec.samples_per_rev)
-        self.sample_dt_s = 1.0 / (spec.rate_hz * n)
         phase = rng.uniform(0.0, 2 * np.pi / n)
         true_angle = np.mod(phase - 2 * np.pi * np.arange(n) / n, 2 * np.pi)  # (N,) CCW, in firing order
         q6 = np.round(np.rad2deg(true_angle) / ANGLE_STEP_DEG).astype(np.int64) % round(360 / ANGLE_STEP_DEG)
