@@ -54,10 +54,3 @@ class GaitOdometry:
         self.cov = np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, p22 + q_yaw]])
         self.distance_m += ds
         self.turned_rad += da
-
-    def reset(self, pose: np.ndarray | None = None) -> None:
-        """Restart at ``pose`` (3,) (default the origin) with zero covariance."""
-        self.pose = np.zeros(3) if pose is None else np.asarray(pose, dtype=float).copy()
-        self.cov = np.zeros((3, 3))
-        self.distance_m = 0.0
-        self.turned_rad = 0.0
