@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from gait.kinematics import LegGeometry
+from gait.kinematics import LegGeometry, leg_ik, neutral_feet
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
 
@@ -268,8 +268,6 @@ def write_calibration(path: str | Path, trim_deg: np.ndarray) -> None:
 
 def neutral_joints(desc: RobotDescription) -> np.ndarray:
     """Joint angles (8, 3) [rad] of the neutral standing pose (stance section of the description)."""
-    from gait.kinematics import leg_ik, neutral_feet
-
     geom = desc.geometry()
     q, ok = leg_ik(geom, neutral_feet(geom, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m))
     if not ok.all():
