@@ -41,4 +41,8 @@ def entry_phase(pattern: Pattern, duty: float, cycle_time_s: float, feet_xy: np.
     cost = np.linalg.norm(feet_xy - expect, axis=-1).sum(axis=1) / scale
     too_late = (1.0 - ph) < MIN_START_SWING * (1.0 - duty) - 1e-9
     cost += 100.0 * np.sum(swing & (just_down | too_late), axis=1) + 1e-3 * np.sum(swing, axis=1)
+    # Symmetric patterns tie at the start (tetrapod: phi and phi + 0.5 mirror each other; wave: four phases):
+    # argmin takes the first minimum of the ascending candidates, so round-off decides among equal costs
+    # (deterministic for given inputs; a tolerance-based tie-break would change the wave's and the
+    # strafing tetrapod's entry phase).
     return float(candidates[int(np.argmin(cost))])
