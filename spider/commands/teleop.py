@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from spider.commands.run import add_run_arguments
 from spider.teleop_keys import HELP as KEYS_HELP
 
 HELP = "drive the robot from the keyboard (keys as ROS teleop_twist_keyboard), live map in Rerun with --viz"
@@ -20,16 +20,8 @@ The run ends with Ctrl-C (or Ctrl-D); then the map, trajectories and metrics are
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
-    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
+    add_run_arguments(parser)
     parser.add_argument("--duration", type=float, default=None, help="end after this many robot seconds (default: at Ctrl-C)")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
-    viz = parser.add_mutually_exclusive_group()
-    viz.add_argument("--rrd", type=Path, default=None, help="record a Rerun file")
-    viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
-    parser.add_argument("--record", type=Path, default=None, help="msgpack log for `spider slam`")
-    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
 
 
 def run(args: argparse.Namespace) -> int:
