@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
             server.serve(args.duration)
         finally:
             server.close()
-            summary = {k: server.status()[k] for k in ("rx", "applied", "trips", "scans", "overruns", "send_errors")}
+            status = server.status()
+            summary = {k: status[k] for k in ("rx", "applied", "trips", "scans", "overruns", "send_errors")}
             print("spider serve: stopped " + json.dumps(summary), file=sys.stderr, flush=True)
     return 0
