@@ -1,7 +1,8 @@
 """Scalar SE(2) operations on single (3,) poses for the per-scan hot path.
 
 slam.se2 is vectorised over leading axes; on one pose its numpy overhead (stack, wrap) costs
-tens of microseconds a call, which adds up at hundreds of scans per second. Same conventions.
+tens of microseconds a call, which adds up at hundreds of scans per second. Same conventions;
+transform_points is slam.se2's (already one vectorised expression).
 """
 
 from __future__ import annotations
@@ -9,6 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from slam.se2 import transform_points  # noqa: F401  (one numpy expression: as fast on one pose)
 
 
 def _wrap(a: float) -> float:
@@ -33,9 +36,3 @@ def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     dx, dy = b[0] - a[0], b[1] - a[1]
     return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
 
-
-def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (N, 2) in the frame of ``pose`` (3,) -> parent frame (N, 2)."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    rot = np.array([[c, s], [-s, c]])
-    return points @ rot + np.array([pose[0], pose[1]])
