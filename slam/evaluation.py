@@ -32,6 +32,13 @@ def read_relations(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return a[:, 0], a[:, 1], np.stack([a[:, 2], a[:, 3], a[:, 7]], axis=1)
 
 
+def _bracket(t: np.ndarray, query: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices (Q,) into sorted stamps ``t`` (at least one): the stamps before and after each query, and the nearer."""
+    k = np.clip(np.searchsorted(t, query), 1, max(len(t) - 1, 1))
+    lo, hi = k - 1, np.minimum(k, len(t) - 1)
+    return lo, hi, np.where(np.abs(t[lo] - query) <= np.abs(t[hi] - query), lo, hi)
+
+
 def poses_at(stamps: np.ndarray, poses: np.ndarray, query: np.ndarray, tolerance_s: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Poses (Q, 3) at ``query`` stamps; also boolean masks (Q,) found and interpolated.
 
@@ -40,9 +47,7 @@ def poses_at(stamps: np.ndarray, poses: np.ndarray, query: np.ndarray, tolerance
     order = np.argsort(stamps, kind="stable")
     t, p = np.asarray(stamps, dtype=float)[order], np.asarray(poses, dtype=float)[order]
     query = np.asarray(query, dtype=float)
-    k = np.clip(np.searchsorted(t, query), 1, len(t) - 1) if len(t) > 1 else np.zeros(len(query), dtype=int)
-    lo, hi = np.maximum(k - 1, 0), k
-    nearest = np.where(np.abs(t[lo] - query) <= np.abs(t[hi] - query), lo, hi)
+    lo, hi, nearest = _bracket(t, query)
     exact = np.abs(t[nearest] - query) <= tolerance_s
     inside = (query > t[0]) & (query < t[-1]) & ~exact
     out = np.full((len(query), 3), np.nan)
@@ -92,10 +97,7 @@ def absolute_trajectory_error(stamps: np.ndarray, poses: np.ndarray, gt_stamps: 
     order = np.argsort(gt_stamps, kind="stable")
     gt_t, gt_p = gt_stamps[order], gt_poses[order]
     stamps = np.asarray(stamps, dtype=float)
-    k = np.clip(np.searchsorted(gt_t, stamps), 1, max(len(gt_t) - 1, 1))
-    lo = np.maximum(k - 1, 0)
-    hi = np.minimum(k, len(gt_t) - 1)
-    nearest = np.where(np.abs(gt_t[lo] - stamps) <= np.abs(gt_t[hi] - stamps), lo, hi)
+    nearest = _bracket(gt_t, stamps)[2]
     ok = np.abs(gt_t[nearest] - stamps) <= max_dt_s
     if not ok.any():
         raise ValueError(f"no trajectory stamp within {max_dt_s} s of a ground-truth stamp")
