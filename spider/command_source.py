@@ -1,7 +1,21 @@
-"""Where the loop's commands come from: a command file, a built-in route, or the keyboard.
+"""Where the loop's commands come from: command files, routes, keyboard, the station, the navigator.
 
-Every source answers ``command(t)`` with the command held at robot time ``t`` (seconds since the
-run started) and tells the loop whether mapping is on and whether it wants the run to end.
+Every source answers ``command(t)`` with the command it holds at robot time ``t`` (seconds since
+the run started), or None when it has no opinion, and says with ``done`` whether it wants the run
+to end. A source may also have ``events() -> list[LoopCommand]``: one-shot commands for the loop
+(mapping on/off, lidar mode, goals, set pose) given while it keeps holding its gait command.
+
+``CommandStack`` stacks sources by priority (DESIGN.md: person > navigation > script):
+
+- person sources first (keyboard, station): the first with an opinion wins; a person's Stop
+  also cancels the navigator's goal, so a person's Stop always wins;
+- then the navigator, while it has a goal (it turns Goal/Explore into walking);
+- then the other sources (command files, routes);
+- nobody: ``Stop()``.
+
+A loop command held by a source (a command-file line ``t goto X Y``) is an event once, when the
+source starts holding it, and leaves that source without a gait opinion until its next line.
+Goal, Explore and CancelGoal go to the navigator; the rest come out of ``pop_events()`` for the loop.
 """
 
 from __future__ import annotations
@@ -19,16 +33,109 @@ from spider.command_file import TimedCommand, load_command_file
 from spider.errors import ConfigError
 from spider.paths import ROUTES_DIR
 from spider.teleop_keys import TeleopState
-from spider.vocabulary import Command, ServoPower, Stop, Walk
+from spider.vocabulary import (
+    CancelGoal, Command, Explore, GaitCommand, Goal, LoopCommand, ServoPower, SetMapping, Stop, Walk, is_gait_command,
+)
 
 
 class CommandSource(Protocol):
-    """What the control loop reads every tick."""
+    """What the command stack reads every tick. ``t``: robot seconds since the run started."""
 
-    mapping: bool  # feed scans to SLAM
+    name: str  # shown in status and snapshots
     done: bool  # the source asks the run to end
 
-    def command(self, t: float) -> Command: ...
+    def command(self, t: float) -> Command | None: ...
+
+
+class Navigator(Protocol):
+    """What the stack needs of navigation (nav/ behind spider/navigation.py)."""
+
+    active: bool  # has a goal or an exploration in progress
+
+    def handle(self, command: LoopCommand) -> None:
+        """Goal, Explore or CancelGoal."""
+        ...
+
+    def command(self, t: float) -> GaitCommand | None:
+        """The walk command of this tick while active."""
+        ...
+
+
+NAV_COMMANDS = (Goal, Explore, CancelGoal)
+
+
+class CommandStack:
+    """Sources stacked by priority; see the module docstring for the rule."""
+
+    name = "stack"
+
+    def __init__(self, sources: Iterable[CommandSource] = (), persons: Iterable[CommandSource] = (),
+                 navigator: Navigator | None = None) -> None:
+        self.persons = list(persons)
+        self.sources = list(sources)
+        self.navigator = navigator
+        self._last: dict[int, Command | None] = {}
+        self._events: list[LoopCommand] = []
+        self.source_name = "none"  # who gave the command of the last tick
+        self.status = ""
+
+    @property
+    def done(self) -> bool:
+        return any(s.done for s in self.persons + self.sources)
+
+    @property
+    def mapping(self) -> bool:  # kept for sources that still carry the flag (teleop state)
+        return all(getattr(s, "mapping", True) for s in self.persons + self.sources)
+
+    def add_person(self, source: CommandSource) -> None:
+        self.persons.insert(0, source)
+
+    def _poll(self, src: CommandSource, t: float, person: bool) -> GaitCommand | None:
+        c = src.command(t)
+        changed = self._last.get(id(src), None) != c
+        self._last[id(src)] = c
+        events = getattr(src, "events", None)
+        for e in (events() if events is not None else ()):
+            self._event(e)
+        if c is None:
+            return None
+        if not is_gait_command(c):
+            if changed:
+                self._event(c)
+            return None
+        if person and changed and isinstance(c, (Stop, ServoPower)) and self.navigator is not None and self.navigator.active:
+            self.navigator.handle(CancelGoal())  # a person's Stop always wins
+        return c
+
+    def _event(self, e: LoopCommand) -> None:
+        if isinstance(e, NAV_COMMANDS) and self.navigator is not None:
+            self.navigator.handle(e)
+        else:
+            self._events.append(e)
+
+    def command(self, t: float) -> GaitCommand:
+        person = [self._poll(s, t, True) for s in self.persons]
+        other = [self._poll(s, t, False) for s in self.sources]
+        for src, c in zip(self.persons, person):
+            if c is not None:
+                self.source_name, self.status = src.name, getattr(src, "status", "")
+                return c
+        if self.navigator is not None and self.navigator.active:
+            c = self.navigator.command(t)
+            if c is not None:
+                self.source_name, self.status = "navigator", getattr(self.navigator, "status", "")
+                return c
+        for src, c in zip(self.sources, other):
+            if c is not None:
+                self.source_name, self.status = src.name, getattr(src, "status", "")
+                return c
+        self.source_name = "none"
+        return Stop()
+
+    def pop_events(self) -> list[LoopCommand]:
+        """Loop commands given since the last call (mapping, lidar mode, set pose, ...), oldest first."""
+        out, self._events = self._events, []
+        return out
 
 
 def builtin_routes() -> list[str]:

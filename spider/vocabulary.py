@@ -7,11 +7,16 @@ power_on, power_off) are constructors; ``parse_word`` turns a command-file word 
 
 from __future__ import annotations
 
-from gait.commands import Command, LegFoot, LegJoints, Posture, ServoPower, SetPattern, Stop, Walk
+from gait.commands import (
+    GAIT_COMMANDS, LOOP_COMMANDS, CancelGoal, Command, Explore, GaitCommand, GlobalLocalize, Goal, LegFoot, LegJoints,
+    LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern, SetPose, Stop, Walk, is_gait_command,
+)
 from spider.errors import ConfigError
 
 __all__ = [
-    "Command", "LegFoot", "LegJoints", "Posture", "ServoPower", "SetPattern", "Stop", "Walk",
+    "Command", "GaitCommand", "LoopCommand", "GAIT_COMMANDS", "LOOP_COMMANDS", "is_gait_command",
+    "LegFoot", "LegJoints", "Posture", "ServoPower", "SetPattern", "Stop", "Walk",
+    "Goal", "Explore", "CancelGoal", "SetMapping", "LidarMode", "SetPose", "GlobalLocalize",
     "forward", "backward", "rotate_left", "rotate_right", "stop", "power_on", "power_off",
     "parse_word", "WORDS", "DEFAULT_SPEED_MPS", "DEFAULT_RATE_RAD_S",
 ]
