@@ -15,7 +15,8 @@ casting between ``mj_step1`` and ``mj_step2``. It runs a PWM period per call at 
 
 Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
-``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``.
+``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``,
+``collisions`` (contacts of the robot with walls and boxes) and ``place_box`` (movable obstacles).
 """
 
 from __future__ import annotations
@@ -57,6 +58,12 @@ class SimRobot:
         self.model, self.ids = build_scene(self.description, world, wall_height_m)
         self._foot_of_geom = np.full(self.model.ngeom, 8)  # (ngeom,) geom id -> leg index, 8: not a foot
         self._foot_of_geom[self.ids.foot_geom] = np.arange(8)
+        robot_bodies = np.flatnonzero(self.model.body_rootid == self.model.body_rootid[self.ids.body])
+        self._robot_geom = np.isin(self.model.geom_bodyid, robot_bodies)  # (ngeom,) geoms of the spider
+        floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._world_geom = ~self._robot_geom  # walls and movable boxes, not the floor
+        if floor >= 0:
+            self._world_geom[floor] = False
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         period_s = 1.0 / pca9685_frequency(self.description.boards[0].reference_clock_hz, self.description.servo.pwm_frequency_hz)
@@ -182,3 +189,32 @@ class SimRobot:
     def foot_sites(self) -> np.ndarray:
         """Foot centres in the world frame (8, 3) [m]."""
         return self.data.site_xpos[self.ids.foot_site].copy()
+
+    def collisions(self) -> list[tuple[str, str]]:
+        """Contacts now between the robot (body or legs) and world geometry other than the floor: (robot geom, world geom) names.
+
+        Evaluation only (never on the contract): a navigation run should have none.
+        """
+        n = self.data.ncon
+        if n == 0:
+            return []
+        g = self.data.contact.geom[:n]
+        a, b = g[:, 0], g[:, 1]
+        hit = (self._robot_geom[a] & self._world_geom[b]) | (self._robot_geom[b] & self._world_geom[a])
+        out = []
+        for i in np.flatnonzero(hit):
+            r, w = (a[i], b[i]) if self._robot_geom[a[i]] else (b[i], a[i])
+            out.append((mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, int(r)) or str(r),
+                        mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, int(w)) or str(w)))
+        return out
+
+    def place_box(self, index: int, x: float, y: float, yaw: float = 0.0) -> None:
+        """Put movable box ``index`` of the world down at (x, y) [m] (sim-only: the obstacle that appears)."""
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"movable_{index}")
+        if body < 0:
+            raise KeyError(f"the world has no movable box {index}")
+        mid = int(self.model.body_mocapid[body])
+        h = float(self.model.geom_size[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"movable_{index}"), 2])
+        self.data.mocap_pos[mid] = [x, y, h]
+        self.data.mocap_quat[mid] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        mujoco.mj_kinematics(self.model, self.data)

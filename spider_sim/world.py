@@ -25,6 +25,22 @@ from spider.errors import ConfigError
 from spider.paths import WORLDS_DIR
 
 
+@dataclass(frozen=True)
+class MovableBox:
+    """A box the sim can place anywhere at run time (a mocap body): an obstacle that appears mid-run.
+
+    It starts hidden high above the floor (out of the lidar's plane and the robot's reach);
+    ``SimRobot.place_box(i, x, y)`` puts it down. Not in the floor plan: the map does not know it.
+    """
+
+    half_x_m: float = 0.2
+    half_y_m: float = 0.2
+    height_m: float = 0.5
+
+
+HIDDEN_Z_M = 20.0  # where a movable box waits [m]
+
+
 @dataclass
 class World:
     """A floor plan loaded for the sim."""
@@ -33,6 +49,7 @@ class World:
     yaml_path: Path
     grid: GridMap
     spawn: tuple[float, float, float]  # x [m], y [m], yaw [rad] in the world (map) frame
+    movable: tuple[MovableBox, ...] = ()  # boxes placed at run time (names movable_<i>)
 
 
 def builtin_worlds() -> list[str]:
@@ -144,6 +161,10 @@ def add_world_to_spec(spec: mujoco.MjSpec, world: World, wall_height_m: float = 
     for i, (bx, by, hx, hy) in enumerate(boxes):
         body.add_geom(name=f"wall_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[bx, by, wall_height_m / 2],
                       size=[hx, hy, wall_height_m / 2], rgba=[0.78, 0.76, 0.72, 1.0], group=0)
+    for i, mb in enumerate(world.movable):
+        mbody = body.add_body(name=f"movable_{i}", mocap=True, pos=[cx, cy, HIDDEN_Z_M])
+        mbody.add_geom(name=f"movable_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[mb.half_x_m, mb.half_y_m, mb.height_m / 2],
+                       rgba=[0.75, 0.45, 0.2, 1.0], group=0)
     body.add_light(name="sun", pos=[cx, cy, 8.0], dir=[0.0, 0.0, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7],
                    castshadow=False)
     return boxes

@@ -1,0 +1,147 @@
+"""The explorer: picks the next frontier to visit, blacklists the unreachable, says when it is done.
+
+Two selection rules, chosen by name so the benchmark runs both in the same harness:
+
+- ``explore_lite`` (the baseline, m-explore's explore_lite): lowest
+  potential_scale * Euclidean distance to the frontier - gain_scale * frontier size, re-chosen at
+  every map update (it switches whenever another frontier becomes cheaper); the goal is the
+  frontier's centroid snapped to the nearest reachable cell; a goal that cannot be planned to or
+  brings no progress for ``progress_timeout_s`` is blacklisted.
+- ``gain`` (ours): information gain per metre of the *real* path, gain_m2 / (travel_m + 1), where
+  travel_m comes from one Dijkstra distance field over the costmap (so a frontier behind a wall is
+  as far as the way round it, and one that cannot be reached is skipped without a wasted attempt)
+  and the gain is the unknown area within the lidar's useful reach of the frontier; the current
+  target is kept until it is reached or gone unless another scores ``hysteresis`` times better
+  (no dithering between two frontiers). The goal is the reachable cell of the frontier nearest the
+  robot along the path, so the robot stops as soon as it can see past the frontier.
+
+Both stop when no frontier at least ``min_frontier_size_m`` long is left that is not blacklisted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from nav.costmap import Costmap
+from nav.frontiers import Frontier, explore_lite_cost, find_frontiers, gain_score
+from nav.planner import PlannerConfig, distance_field
+
+RULES = ("gain", "explore_lite")
+
+
+@dataclass(frozen=True)
+class ExplorerConfig:
+    rule: str = "gain"
+    potential_scale: float = 3.0  # explore_lite's defaults
+    gain_scale: float = 1.0
+    min_frontier_size_m: float = 0.5
+    gain_radius_m: float = 2.5  # unknown area counted around a frontier [m]
+    reach_m: float = 0.6  # how far from the frontier a goal cell may be (it only has to see past it) [m]
+    blacklist_radius_m: float = 0.5
+    hysteresis: float = 1.5
+    progress_timeout_s: float = 30.0  # explore_lite's progress_timeout
+    progress_min_m: float = 0.1  # less than this much closer to the goal in the timeout: no progress
+
+    def __post_init__(self) -> None:
+        if self.rule not in RULES:
+            raise ValueError(f"unknown exploration rule '{self.rule}'; choose one of {', '.join(RULES)}")
+
+
+@dataclass
+class Choice:
+    goal: np.ndarray  # (2,) world [m]
+    frontier: Frontier
+    score: float
+    candidates: int  # frontiers considered (not blacklisted)
+    reason: str = ""
+
+
+@dataclass
+class Explorer:
+    cfg: ExplorerConfig = field(default_factory=ExplorerConfig)
+    blacklist: list = field(default_factory=list)  # (2,) world points
+    current: Choice | None = None
+    frontiers: list = field(default_factory=list)  # of the last update
+    _best_dist: float = math.inf
+    _progress_t: float = 0.0
+
+    def blacklisted(self, xy: np.ndarray) -> bool:
+        r = self.cfg.blacklist_radius_m
+        return any(math.hypot(xy[0] - b[0], xy[1] - b[1]) <= r for b in self.blacklist)
+
+    def add_blacklist(self, xy: np.ndarray) -> None:
+        self.blacklist.append(np.asarray(xy, dtype=float).copy())
+        self.current = None
+
+    def choose(self, data: np.ndarray, costmap: Costmap, robot_xy: np.ndarray, t: float) -> Choice | None:
+        """The frontier to go to now (None: nothing worth visiting is left) on the latest map."""
+        cfg = self.cfg
+        res, origin = costmap.resolution, costmap.origin
+        fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m)
+        field_m = distance_field(costmap, robot_xy, PlannerConfig(allow_unknown=False))
+        k = max(int(round(cfg.reach_m / res)), 1)
+        live = []
+        for f in fronts:
+            goal, travel = self._goal_of(f, field_m, costmap, k)
+            if goal is None or self.blacklisted(goal) or self.blacklisted(f.centroid):
+                continue
+            f.goal, f.travel_m = goal, travel
+            live.append(f)
+        self.frontiers = live
+        if not live:
+            self.current = None
+            return None
+        if cfg.rule == "explore_lite":
+            costs = [explore_lite_cost(f, cfg.potential_scale, cfg.gain_scale) for f in live]
+            i = int(np.argmin(costs))
+            best = Choice(live[i].goal, live[i], -costs[i], len(live))
+        else:
+            scores = [gain_score(f) for f in live]
+            i = int(np.argmax(scores))
+            best = Choice(live[i].goal, live[i], scores[i], len(live))
+            if self.current is not None:
+                keep = [f for f in live if math.hypot(*(f.goal - self.current.goal)) <= 2 * cfg.reach_m]
+                if keep:
+                    cur = max(keep, key=gain_score)
+                    if best.score < cfg.hysteresis * gain_score(cur):
+                        best = Choice(self.current.goal, cur, gain_score(cur), len(live))
+        self._track(best, robot_xy, t)
+        return self.current
+
+    def _goal_of(self, f: Frontier, field_m: np.ndarray, costmap: Costmap, k: int) -> tuple[np.ndarray | None, float]:
+        """A reachable cell within ``k`` cells of the frontier: nearest along the path (gain) or to the centroid (explore_lite)."""
+        h, w = field_m.shape
+        r0, c0 = np.maximum(f.cells.min(axis=0) - k, 0)
+        r1, c1 = np.minimum(f.cells.max(axis=0) + k + 1, (h, w))
+        win = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        win[f.cells[:, 0] - r0, f.cells[:, 1] - c0] = True
+        near = ndimage.binary_dilation(win, structure=np.ones((3, 3), bool), iterations=k)
+        d = np.where(near, field_m[r0:r1, c0:c1], np.inf)
+        if not np.isfinite(d).any():
+            return None, math.inf
+        if self.cfg.rule == "explore_lite":
+            rr, cc = np.nonzero(np.isfinite(d))
+            xy = costmap.cell_to_world(np.stack([rr + r0, cc + c0], axis=1))
+            i = int(np.argmin(np.hypot(*(xy - f.centroid).T)))
+            return xy[i], float(d[rr[i], cc[i]])
+        i = int(np.argmin(d))
+        rr, cc = divmod(i, d.shape[1])
+        return costmap.cell_to_world(np.array([rr + r0, cc + c0])), float(d[rr, cc])
+
+    def _track(self, best: Choice, robot_xy: np.ndarray, t: float) -> None:
+        """Progress bookkeeping for the progress timeout (explore_lite's)."""
+        new = self.current is None or math.hypot(*(best.goal - self.current.goal)) > 1e-6
+        self.current = best
+        d = math.hypot(*(best.goal - np.asarray(robot_xy)[:2]))
+        if new:
+            self._best_dist, self._progress_t = d, t
+        elif d < self._best_dist - self.cfg.progress_min_m:
+            self._best_dist, self._progress_t = d, t
+
+    def timed_out(self, t: float) -> bool:
+        """No progress towards the current goal for ``progress_timeout_s``: the caller blacklists it."""
+        return self.current is not None and t - self._progress_t > self.cfg.progress_timeout_s

@@ -1,0 +1,79 @@
+"""Frontier search (explore_lite's frontier_search, pure): occupancy grid in, frontiers out.
+
+A frontier cell is an unknown cell with a free 4-neighbour; frontiers are 8-connected groups of
+such cells (scipy.ndimage.label). Each frontier carries what both selection rules need: size,
+centroid, the cell nearest the robot (explore_lite's ``min_distance``) and its information gain
+(unknown area within the sensor's reach of the frontier). The cost formulas sit in one function
+each: ``explore_lite_cost`` (the baseline) and ``gain_score`` (ours; see nav/explorer.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclass
+class Frontier:
+    cells: np.ndarray  # (K, 2) (row, col) of the frontier's unknown cells
+    size_m: float  # K * resolution: explore_lite's size in metres
+    centroid: np.ndarray  # (2,) world [m]
+    nearest: np.ndarray  # (2,) world [m] of the frontier cell nearest the robot
+    min_distance_m: float  # Euclidean robot -> nearest cell [m]
+    gain_m2: float = 0.0  # unknown area within gain_radius of the centroid [m^2]
+    goal: np.ndarray | None = None  # (2,) reachable free cell to drive to [m], filled by the explorer
+    travel_m: float = np.inf  # path cost from the robot to ``goal`` [m], filled by the explorer
+
+
+def frontier_mask(data: np.ndarray, free_thresh: int = 25) -> np.ndarray:
+    """Unknown cells (H, W) bool with at least one free 4-neighbour."""
+    free = (data >= 0) & (data < free_thresh)
+    unknown = data < 0
+    near_free = ndimage.binary_dilation(free, structure=ndimage.generate_binary_structure(2, 1))
+    return unknown & near_free
+
+
+def find_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, min_size_m: float = 0.5,
+                   gain_radius_m: float = 2.0, free_thresh: int = 25) -> list[Frontier]:
+    """Frontiers of an occupancy grid (int8, -1 unknown, row 0 = lowest y) at least ``min_size_m`` long."""
+    mask = frontier_mask(data, free_thresh)
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    if n == 0:
+        return []
+    origin = np.asarray(origin_xy, dtype=float)[:2]
+    robot = np.asarray(robot_xy, dtype=float)[:2]
+    unknown = (data < 0).astype(np.float32)
+    k = max(int(round(gain_radius_m / resolution_m)), 1)
+    gain_map = ndimage.uniform_filter(unknown, size=2 * k + 1, mode="constant") * (2 * k + 1) ** 2 * resolution_m ** 2
+    rows, cols = np.nonzero(labels)
+    lab = labels[rows, cols]
+    order = np.argsort(lab, kind="stable")
+    rows, cols, lab = rows[order], cols[order], lab[order]
+    starts = np.searchsorted(lab, np.arange(1, n + 1))
+    ends = np.append(starts[1:], len(lab))
+    out: list[Frontier] = []
+    for s, e in zip(starts, ends):
+        size_m = (e - s) * resolution_m
+        if size_m < min_size_m:
+            continue
+        rc = np.stack([rows[s:e], cols[s:e]], axis=1)
+        xy = origin + (rc[:, ::-1] + 0.5) * resolution_m
+        d = np.hypot(xy[:, 0] - robot[0], xy[:, 1] - robot[1])
+        i = int(np.argmin(d))
+        centroid = xy.mean(axis=0)
+        cr, cc = np.clip(((centroid - origin) / resolution_m).astype(int)[::-1], 0, np.array(data.shape) - 1)
+        out.append(Frontier(cells=rc, size_m=float(size_m), centroid=centroid, nearest=xy[i], min_distance_m=float(d[i]),
+                            gain_m2=float(gain_map[cr, cc])))
+    return out
+
+
+def explore_lite_cost(f: Frontier, potential_scale: float = 3.0, gain_scale: float = 1.0) -> float:
+    """explore_lite's frontier cost (lower is better): potential_scale * min_distance - gain_scale * size [m]."""
+    return potential_scale * f.min_distance_m - gain_scale * f.size_m
+
+
+def gain_score(f: Frontier, travel_offset_m: float = 1.0) -> float:
+    """Our rule (higher is better): information gain per metre of real path, gain_m2 / (travel_m + offset)."""
+    return f.gain_m2 / (f.travel_m + travel_offset_m)

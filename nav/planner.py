@@ -1,0 +1,316 @@
+"""Global planner: A* over the 8-connected costmap (numba), then a line-of-sight smoothed path.
+
+Step cost: the step's length [m] times (1 + cost_weight * cost / 252) of the cell stepped into,
+so the search trades length against clearance as NavFn/Smac do with their cost factor; the
+octile distance is an admissible heuristic (the multiplier is >= 1), so the path is optimal for
+that cost. Inscribed (253) and lethal (254) cells are walls; unknown (255) is a wall unless
+``allow_unknown`` (exploration). Diagonal steps may not cut a wall's corner.
+
+A goal outside the map, inside an obstacle or unreachable is rejected with a reason; like NavFn's
+``tolerance`` the nearest reachable cell is offered (and used when it is within ``tolerance_m``).
+Written in numba because a binary-heap A* in Python is ~100x slower: a 40 x 40 m map at 5 cm is
+640 000 cells, and scipy's csgraph Dijkstra has no heuristic and needs the graph built first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from nav.costmap import INSCRIBED, LETHAL, MAX_INFLATED, UNKNOWN, Costmap
+
+SQRT2 = math.sqrt(2.0)
+DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
+DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    cost_weight: float = 3.0  # how much an inflated cell's cost lengthens a step (0: shortest path)
+    unknown_multiplier: float = 1.5  # step multiplier in unknown cells when they are allowed
+    allow_unknown: bool = False  # Nav2 NavFn's allow_unknown (goals: False; exploration: True)
+    tolerance_m: float = 0.0  # NavFn's tolerance: plan to the nearest reachable cell within this of the goal
+    escape_m: float = 0.35  # the start may lie in the inscribed zone: cells within this of it are passable
+    smooth: bool = True
+    spacing_m: float = 0.05  # waypoint spacing of the returned path
+
+
+@dataclass
+class Plan:
+    """What plan() returns. ``ok``: a path to the goal (or to the accepted nearest point)."""
+
+    ok: bool
+    path: np.ndarray  # (N, 2) world [m], start to goal; empty when not ok
+    reason: str = ""  # why not ok: outside_map, start_outside_map, start_in_obstacle, goal_in_obstacle, unreachable
+    nearest: np.ndarray | None = None  # (2,) nearest reachable point to the goal [m] (offered)
+    length_m: float = 0.0
+    cost: float = 0.0  # A* cost of the cell path
+    expanded: int = 0
+    clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) distance to the nearest obstacle per waypoint
+    goal_used: np.ndarray | None = None  # (2,) the goal actually planned to
+
+
+def step_multipliers(cost: np.ndarray, allow_unknown: bool, cost_weight: float, unknown_mult: float) -> np.ndarray:
+    """Per-cell step multiplier (H, W) float32: 1 + cost_weight * cost / 252, unknown_mult or -1 (a wall)."""
+    m = (1.0 + cost_weight * cost.astype(np.float32) / MAX_INFLATED).astype(np.float32)
+    m[cost >= INSCRIBED] = -1.0
+    m[cost == UNKNOWN] = unknown_mult if allow_unknown else -1.0
+    return m
+
+
+def _with_escape(mult: np.ndarray, cost: np.ndarray, sr: int, sc: int, escape_cells: int, cost_weight: float) -> np.ndarray:
+    """The inscribed cells within ``escape_cells`` of the start become passable (the robot may start near a wall)."""
+    r0, r1 = max(sr - escape_cells, 0), sr + escape_cells + 1
+    c0, c1 = max(sc - escape_cells, 0), sc + escape_cells + 1
+    win = cost[r0:r1, c0:c1]
+    if not (win == INSCRIBED).any():
+        return mult
+    mult = mult.copy()
+    mult[r0:r1, c0:c1][win == INSCRIBED] = 1.0 + cost_weight
+    return mult
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(mult, sr, sc, gr, gc, use_heuristic):
+    """A* (Dijkstra when gr < 0 or not use_heuristic) over step multipliers (H, W) (< 0: wall)
+    -> (g (H*W) float64 in cells, parent (H*W) int32, found, expanded).
+
+    A binary heap of (f, cell) with lazy deletion; the heap grows by doubling.
+    """
+    h, w = mult.shape
+    n = h * w
+    flat = mult.ravel()
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int32)
+    closed = np.zeros(n, dtype=np.bool_)
+    cap = 4096
+    hf = np.empty(cap)
+    hi = np.empty(cap, dtype=np.int32)
+    s = sr * w + sc
+    g[s] = 0.0
+    hf[0] = 0.0
+    hi[0] = s
+    size = 1
+    goal = gr * w + gc if gr >= 0 else -1
+    expanded = 0
+    found = False
+    while size > 0:
+        cur = hi[0]
+        size -= 1
+        if size > 0:  # sift the last element down from the root
+            lf, li = hf[size], hi[size]
+            k = 0
+            while True:
+                a = 2 * k + 1
+                if a >= size:
+                    break
+                b = a + 1
+                if b < size and hf[b] < hf[a]:
+                    a = b
+                if hf[a] < lf:
+                    hf[k] = hf[a]
+                    hi[k] = hi[a]
+                    k = a
+                else:
+                    break
+            hf[k] = lf
+            hi[k] = li
+        if closed[cur]:
+            continue
+        closed[cur] = True
+        expanded += 1
+        if cur == goal:
+            found = True
+            break
+        r = cur // w
+        c = cur - r * w
+        gcur = g[cur]
+        for d in range(8):
+            rr = r + DR[d]
+            cc = c + DC[d]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            nb = rr * w + cc
+            if closed[nb]:
+                continue
+            m = flat[nb]
+            if m < 0:
+                continue
+            if DR[d] != 0 and DC[d] != 0:
+                if flat[r * w + cc] < 0 or flat[rr * w + c] < 0:  # no corner cutting
+                    continue
+                ng = gcur + SQRT2 * m
+            else:
+                ng = gcur + m
+            if ng < g[nb]:
+                g[nb] = ng
+                parent[nb] = cur
+                fv = ng
+                if goal >= 0 and use_heuristic:
+                    dr_ = abs(rr - gr)
+                    dc_ = abs(cc - gc)
+                    fv += (dr_ + dc_) + (SQRT2 - 2.0) * min(dr_, dc_)
+                if size >= cap:
+                    cap *= 2
+                    nf = np.empty(cap)
+                    ni = np.empty(cap, dtype=np.int32)
+                    nf[:size] = hf[:size]
+                    ni[:size] = hi[:size]
+                    hf = nf
+                    hi = ni
+                k = size
+                size += 1
+                while k > 0:  # sift up
+                    p = (k - 1) // 2
+                    if hf[p] <= fv:
+                        break
+                    hf[k] = hf[p]
+                    hi[k] = hi[p]
+                    k = p
+                hf[k] = fv
+                hi[k] = nb
+    return g, parent, found, expanded
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_ok(cost, r0, c0, r1, c1, limit, allow_unknown):
+    """Every cell a straight line from (r0, c0) to (r1, c1) touches has cost <= limit (supercover walk)."""
+    dr, dc = r1 - r0, c1 - c0
+    n = max(abs(dr), abs(dc)) * 3 + 1
+    for i in range(n + 1):
+        t = i / n
+        r = int(math.floor(r0 + 0.5 + dr * t))
+        c = int(math.floor(c0 + 0.5 + dc * t))
+        v = cost[r, c]
+        if v == UNKNOWN:
+            if not allow_unknown:
+                return False
+            continue
+        if v > limit:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _shortcut(cost, rows, cols, allow_unknown, slack):
+    """Greedy string pulling: from each kept cell, jump to the farthest later cell in line of sight whose
+    line never crosses a cell costlier than the costliest cell of the path it replaces (+ slack)."""
+    n = rows.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    i = 0
+    while i < n - 1:
+        best = i + 1
+        worst = 0
+        for j in range(i + 1, n):
+            v = cost[rows[j], cols[j]]
+            if v != UNKNOWN and v > worst:
+                worst = v
+            limit = INSCRIBED if worst >= INSCRIBED else min(worst + slack, MAX_INFLATED)  # >= INSCRIBED: the start's escape zone
+            if _line_ok(cost, rows[i], cols[i], rows[j], cols[j], limit, allow_unknown):
+                best = j
+            elif j - best > 40:
+                break
+        keep[best] = True
+        i = best
+    return keep
+
+
+def _cells_of(parent: np.ndarray, goal: int, w: int) -> np.ndarray:
+    out = []
+    cur = goal
+    while cur >= 0:
+        out.append(cur)
+        cur = parent[cur]
+    idx = np.asarray(out[::-1], dtype=np.int64)
+    return np.stack([idx // w, idx % w], axis=1)
+
+
+def densify(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Polyline (N, 2) resampled at ``spacing_m`` along its length (ends kept)."""
+    pts = np.asarray(points, dtype=float)
+    if len(pts) < 2:
+        return pts.copy()
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return pts[:1].copy()
+    t = np.linspace(0.0, s[-1], max(int(np.ceil(s[-1] / spacing_m)), 1) + 1)
+    return np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
+
+
+def path_length(path: np.ndarray) -> float:
+    p = np.asarray(path, dtype=float)
+    return float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
+
+
+def distance_field(costmap: Costmap, start_xy, cfg: PlannerConfig | None = None) -> np.ndarray:
+    """Dijkstra from the start over the costmap: cost-to-reach (H, W) [m-equivalent], inf where unreachable."""
+    cfg = cfg or PlannerConfig()
+    rc = costmap.world_to_cell(np.asarray(start_xy, dtype=float)[:2])
+    if not costmap.inside(rc):
+        return np.full(costmap.shape, np.inf)
+    mult = _with_escape(step_multipliers(costmap.cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier), costmap.cost,
+                        int(rc[0]), int(rc[1]), int(round(cfg.escape_m / costmap.resolution)), cfg.cost_weight)
+    g, _, _, _ = _search(mult, int(rc[0]), int(rc[1]), -1, -1, False)
+    return g.reshape(costmap.shape) * costmap.resolution
+
+
+def plan(costmap: Costmap, start_xy, goal_xy, cfg: PlannerConfig | None = None) -> Plan:
+    """A path from ``start_xy`` to ``goal_xy`` (world [m]) on the costmap, or a reason and the nearest reachable point."""
+    cfg = cfg or PlannerConfig()
+    start_xy, goal_xy = np.asarray(start_xy, dtype=float)[:2], np.asarray(goal_xy, dtype=float)[:2]
+    empty = np.zeros((0, 2))
+    if costmap.cost.size == 0:
+        return Plan(False, empty, "no_map")
+    s, gcell = costmap.world_to_cell(start_xy), costmap.world_to_cell(goal_xy)
+    if not costmap.inside(s):
+        return Plan(False, empty, "start_outside_map")
+    cost = costmap.cost
+    if cost[s[0], s[1]] == LETHAL:
+        return Plan(False, empty, "start_in_obstacle")
+    escape = int(round(cfg.escape_m / costmap.resolution))
+    mult = _with_escape(step_multipliers(cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier), cost, int(s[0]), int(s[1]),
+                        escape, cfg.cost_weight)
+    goal_inside = bool(costmap.inside(gcell))
+    goal_ok = goal_inside and mult[gcell[0], gcell[1]] >= 0
+    if goal_ok:
+        g, parent, found, expanded = _search(mult, int(s[0]), int(s[1]), int(gcell[0]), int(gcell[1]), True)
+        if found:
+            return _finish(costmap, cfg, parent, int(gcell[0]) * costmap.shape[1] + int(gcell[1]), float(g[gcell[0] * costmap.shape[1] + gcell[1]]),
+                           expanded, start_xy, goal_xy)
+        reason = "unreachable"
+    else:
+        reason = "outside_map" if not goal_inside else ("goal_in_obstacle" if cost[gcell[0], gcell[1]] != UNKNOWN else "goal_in_unknown")
+        g, parent, _, expanded = _search(mult, int(s[0]), int(s[1]), -1, -1, False)
+    # nearest reachable cell to the goal (NavFn's tolerance)
+    reach = np.flatnonzero(np.isfinite(g))
+    w = costmap.shape[1]
+    centres = costmap.cell_to_world(np.stack([reach // w, reach % w], axis=1))
+    d = np.hypot(*(centres - goal_xy).T)
+    k = int(np.argmin(d))
+    nearest = centres[k]
+    if cfg.tolerance_m > 0 and d[k] <= cfg.tolerance_m:
+        res = _finish(costmap, cfg, parent, int(reach[k]), float(g[reach[k]]), expanded, start_xy, nearest)
+        res.nearest = nearest
+        return res
+    return Plan(False, empty, reason, nearest=nearest, expanded=expanded)
+
+
+def _finish(costmap: Costmap, cfg: PlannerConfig, parent, goal_idx: int, g_goal: float, expanded: int, start_xy, goal_xy) -> Plan:
+    cells = _cells_of(parent, goal_idx, costmap.shape[1])
+    if cfg.smooth and len(cells) > 2:
+        keep = _shortcut(costmap.cost, cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10)
+        cells = cells[keep]
+    pts = costmap.cell_to_world(cells)
+    pts[0] = start_xy
+    pts[-1] = goal_xy if len(pts) > 1 else pts[-1]
+    if len(pts) == 1:
+        pts = np.stack([start_xy, goal_xy])
+    path = densify(pts, cfg.spacing_m)
+    return Plan(True, path, "", length_m=path_length(path), cost=g_goal * costmap.resolution, expanded=expanded,
+                clearance_m=costmap.clearance_at(path), goal_used=np.asarray(goal_xy, float))
