@@ -126,7 +126,8 @@ class PurePursuit:
         xy = np.array([x, y])
         i = self._closest(xy)
         look = float(np.clip(speed_now * cfg.lookahead_time, cfg.min_lookahead_dist, cfg.max_lookahead_dist))
-        d = np.hypot(self.path[i:, 0] - x, self.path[i:, 1] - y)
+        i_hi = int(np.searchsorted(self._s, self._s[i] + 2.0 * look + 0.2)) + 1  # a window: the carrot is within it
+        d = np.hypot(self.path[i:i_hi, 0] - x, self.path[i:i_hi, 1] - y)
         beyond = np.flatnonzero(d >= look)
         j = i + int(beyond[0]) if beyond.size else len(self.path) - 1
         carrot = self.path[j]

@@ -31,7 +31,7 @@ from nav.explorer import Explorer, ExplorerConfig
 from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
 from nav.planner import Plan, PlannerConfig, plan
 from nav.recovery import Behaviour, Recovery, RecoveryConfig
-from slam import se2
+from slam import fast_se2 as se2  # scalar SE(2) on single poses (every tick)
 from spider.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
 
 FINAL_REASONS = ("outside_map", "goal_in_obstacle", "start_outside_map", "start_in_obstacle", "no_map")
@@ -145,7 +145,8 @@ class Navigator:
     # ---- the Navigator protocol -------------------------------------------------------------
     @property
     def active(self) -> bool:
-        return self.state not in ("idle",)
+        """A goal or an exploration is in progress (a finished one leaves the robot to the other sources: Stop)."""
+        return self.state not in ("idle", "succeeded", "failed", "canceled")
 
     @property
     def status(self) -> str:
@@ -169,8 +170,8 @@ class Navigator:
         if isinstance(command, Goal):
             if not all(math.isfinite(v) for v in (command.x, command.y)) or (command.yaw is not None and not math.isfinite(command.yaw)):
                 self.state, self.reason = "failed", "goal_not_finite"
-                self.goals.append({"goal": [command.x, command.y, command.yaw], "status": "failed", "reason": "goal_not_finite"})
-                self.state = "idle"
+                self.goals.append({"goal": [command.x, command.y, command.yaw], "kind": "goal", "status": "failed", "reason": "goal_not_finite",
+                                   "t_start": self.t, "t_end": self.t, "time_s": 0.0, "path_m": 0.0, "plan_m": None})
                 return
             with self._lock:
                 self.exploring = self.returning = False
@@ -200,9 +201,6 @@ class Navigator:
         self._raise_worker_error()
         if not self.active:
             return None
-        if self.state in ("succeeded", "failed", "canceled"):
-            self.state = "idle"
-            return Stop()
         with self._lock:
             fail, p = self._fail, self._plan
         if fail is not None:
@@ -237,8 +235,9 @@ class Navigator:
             if free < need:
                 return self._blocked(t, twist)
             # not faster than what stops within the free distance
-            twist = self.controller.compute(self.pose, goal_yaw, self._speed, free_ahead_m=free - self.cfg.obstacles.stop_margin_m,
-                                            xy_reached=self.checker.xy_reached)
+            v, cap = math.hypot(twist[0], twist[1]), math.sqrt(2.0 * self.cfg.obstacles.max_decel_mps2 * max(free - self.cfg.obstacles.stop_margin_m, 0.0))
+            if v > cap:
+                twist = np.array([twist[0] * cap / v, twist[1] * cap / v, twist[2]])
         self._blocked_since = None
         self._check_progress(t)
         self._last_twist = twist
@@ -319,7 +318,7 @@ class Navigator:
         self._speed = 0.0
 
     def _end(self, status: str, reason: str) -> None:
-        if self.state == "idle":
+        if not self.active:
             return
         self._finish_goal(status, reason)
 

@@ -1,0 +1,250 @@
+"""Navigation benchmark: goals across worlds, planning time on a 40 x 40 m map, exploration vs explore_lite.
+
+Prints ONE JSON object (progress on stderr):
+
+- ``goals``: random reachable start/goal pairs (>= 3 m apart on the true map) across the built-in
+  worlds (room, office, loop) and generated office-like worlds (spider_sim/floorplan.py: rooms,
+  corridor, doors 0.85-1.1 m). Each world runs one sim session (SimRobot + gait + SLAM + navigator
+  on the world's floor plan as the saved map); its goals are walked one after the other, each
+  starting where the last ended. Per goal: success, collisions, path walked (truth) against the
+  shortest path on the true map (robot centre, footprint radius kept), time against that shortest
+  path at the gait's top speed. Goals: success >= 95 %, collisions 0, mean path ratio <= 1.2.
+- ``planning``: A* + smoothing on a generated 40 x 40 m office at 5 cm (640 000 cells), random
+  far-apart pairs: median and max [ms]. Goal <= 100 ms.
+- ``exploration``: the office world, unknown at the start (SLAM map only), both rules
+  (``gain``: ours, ``explore_lite``: the baseline) in the same harness: sim time and distance
+  walked until 95 % of the reachable free area is mapped, coverage at the end, whether it ended by
+  itself within the limit. Goal >= 95 % within 10 min of sim time.
+
+Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def world_by_name(name: str):
+    from spider_sim.floorplan import generated_world
+    from spider_sim.world import load_world
+
+    if name.startswith("gen"):
+        seed = int(name[3:] or 0)
+        return generated_world(name, width_m=18.0, height_m=11.0, rooms_x=4, seed=seed)
+    return load_world(name)
+
+
+def true_costmap(world, cfg):
+    from nav.costmap import Costmap
+
+    cm = Costmap(cfg)
+    g = world.grid
+    cm.update_map(g.data, g.resolution, g.origin)
+    return cm
+
+
+def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.0) -> list[tuple[float, float]]:
+    """``n`` goals on free cells reachable in sequence from ``start_xy``, each >= min_dist_m of path from the last."""
+    from nav.planner import PlannerConfig, distance_field
+
+    cm = true_costmap(world, cfg)
+    rng = np.random.default_rng(seed)
+    goals, here = [], np.asarray(start_xy, float)
+    field = distance_field(cm, here, PlannerConfig(cost_weight=0.0))
+    ok = np.isfinite(field) & (cm.cost < 128)  # well clear of walls
+    cells = np.argwhere(ok)
+    for _ in range(n):
+        for _try in range(200):
+            rc = cells[rng.integers(len(cells))]
+            xy = cm.cell_to_world(rc)
+            if np.hypot(*(xy - here)) >= min_dist_m:
+                break
+        goals.append((float(xy[0]), float(xy[1])))
+        here = xy
+    return goals
+
+
+def run_world(name: str, n_goals: int, seed: int) -> list[dict]:
+    """One sim session in world ``name`` walking ``n_goals`` random goals in a row."""
+    from gait.commands import Goal
+    from nav.planner import PlannerConfig, plan
+    from spider.nav_harness import NavHarness
+
+    world = world_by_name(name)
+    h = NavHarness(world, seed=seed, static_map=True)
+    cfg = h.nav.cfg.costmap
+    top = h.nav.controller.max_speed
+    cm = true_costmap(world, cfg)
+    goals = random_goals(world, n_goals, seed, cfg, world.spawn[:2])
+    h.run(0.5)
+    out = []
+    for gx, gy in goals:
+        start = np.asarray(h.robot.true_pose())[:2]
+        best = plan(cm, start, (gx, gy), PlannerConfig(cost_weight=0.0))
+        n0, c0, t0 = len(h.record.truth), h.record.collisions, h.record.t[-1]
+        h.nav.handle(Goal(gx, gy))
+        h.run(max(120.0, 6.0 * best.length_m / top), until=lambda hh: not hh.nav.active)
+        if h.nav.active:  # over time: cancel and count as failed
+            from gait.commands import CancelGoal
+
+            h.nav.handle(CancelGoal())
+            h.run(1.0)
+        rec = h.nav.goals[-1]
+        tr = np.asarray(h.record.truth[n0 - 1:])
+        walked = float(np.hypot(*np.diff(tr[:, :2], axis=0).T).sum())
+        end_err = float(np.hypot(tr[-1, 0] - gx, tr[-1, 1] - gy))
+        out.append({
+            "world": name, "goal": [gx, gy], "start": start.tolist(), "status": rec["status"], "reason": rec["reason"],
+            "success": rec["status"] == "succeeded" and end_err < 0.25, "end_error_m": end_err,
+            "time_s": h.record.t[-1] - t0, "walked_m": walked, "shortest_m": best.length_m if best.ok else None,
+            "path_ratio": walked / best.length_m if best.ok and best.length_m > 0 else None,
+            "time_ratio": (h.record.t[-1] - t0) / (best.length_m / top) if best.ok and best.length_m > 0 else None,
+            "collisions": h.record.collisions - c0,
+        })
+        print(f"[goals] {name} -> ({gx:.1f}, {gy:.1f}) {rec['status']} {rec['reason']} walked {walked:.1f} m "
+              f"best {best.length_m:.1f} m in {h.record.t[-1] - t0:.0f} s", file=sys.stderr)
+        if out[-1]["collisions"]:
+            print(f"[goals] collisions: {sorted(h.record.collision_pairs)}", file=sys.stderr)
+    out_min = h.record.min_clearance_m
+    h.close()
+    for o in out:
+        o["world_min_clearance_m"] = out_min
+    return out
+
+
+def run_exploration(rule: str, limit_s: float, world_name: str = "office", seed: int = 0) -> dict:
+    from gait.commands import Explore
+    from spider.nav_harness import NavHarness
+
+    world = world_by_name(world_name)
+    h = NavHarness(world, seed=seed, static_map=False, rule=rule, map_period_s=2.0)
+    h.at(0.5, lambda hh: hh.nav.handle(Explore()))
+    t_95 = [None, None]
+    last = [0.0]
+
+    def until(hh):
+        cov = hh.record.coverage
+        if cov and t_95[0] is None and cov[-1][1] >= 0.95:
+            t_95[0], t_95[1] = cov[-1][0], hh.walked_m()
+        if hh.record.t[-1] - last[0] > 30:
+            last[0] = hh.record.t[-1]
+            print(f"[explore {rule}] t={hh.record.t[-1]:.0f} s coverage {cov[-1][1] if cov else 0:.3f} {hh.nav.status}", file=sys.stderr)
+        return hh.record.t[-1] > 1.0 and not hh.nav.active
+
+    h.run(limit_s, until=until)
+    h.slam.request_map(0.05)
+    h._map = h.slam.latest_map
+    m = h.metrics()
+    ended = not h.nav.active
+    h.close()
+    return {
+        "rule": rule, "world": world_name, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
+        "coverage_end": h.coverage(), "ended_by_itself": ended, "sim_s": m["sim_s"], "walked_m": m["walked_m"],
+        "collisions": m["collisions"], "explore_goals": m["nav"]["counters"]["explore_goals"],
+        "blacklisted": m["nav"]["counters"]["blacklisted"], "returned_home": bool(m["goals"] and m["goals"][-1]["status"] == "succeeded"),
+        "wall_s": m["wall_s"], "coverage_vs_time": m.get("coverage_vs_time", [])[::5],
+    }
+
+
+def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
+    from nav.costmap import Costmap
+    from nav.planner import plan
+    from spider.description import load_description
+    from spider.navigation import NavConfig
+    from spider_sim.floorplan import office_grid
+
+    grid, spawn = office_grid(width_m=39.0, height_m=39.0, rooms_x=8, seed=seed, corridor_m=2.0)
+    cfg = NavConfig.for_robot(load_description())
+    cm = Costmap(cfg.costmap)
+    t0 = time.perf_counter()
+    cm.update_map(grid.data, grid.resolution, grid.origin)
+    full_ms = (time.perf_counter() - t0) * 1e3
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(cm.cost < 100)
+    plan(cm, spawn[:2], cm.cell_to_world(free[0]))  # compile
+    times, lengths, fails = [], [], 0
+    while len(times) < pairs:
+        a, b = cm.cell_to_world(free[rng.integers(len(free))]), cm.cell_to_world(free[rng.integers(len(free))])
+        if np.hypot(*(a - b)) < 20.0:
+            continue
+        t0 = time.perf_counter()
+        p = plan(cm, a, b, cfg.planner)
+        times.append((time.perf_counter() - t0) * 1e3)
+        lengths.append(p.length_m)
+        fails += not p.ok
+    d2 = grid.data.copy()
+    d2[400:410, 400:410] = 100
+    t0 = time.perf_counter()
+    kind = cm.update_map(d2, grid.resolution, grid.origin)
+    inc_ms = (time.perf_counter() - t0) * 1e3
+    return {"map_m": [grid.shape[1] * grid.resolution, grid.shape[0] * grid.resolution], "cells": int(grid.data.size),
+            "pairs": pairs, "plan_ms_median": float(np.median(times)), "plan_ms_p90": float(np.percentile(times, 90)),
+            "plan_ms_max": float(np.max(times)), "path_m_mean": float(np.mean(lengths)), "failed": fails,
+            "costmap_full_ms": full_ms, "costmap_incremental_ms": inc_ms, "incremental_kind": kind}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=50)
+    ap.add_argument("--worlds", default="room,office,loop,gen0,gen1")
+    ap.add_argument("--explore-limit", type=float, default=600.0, help="sim seconds per exploration run")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: goals, planning, exploration")
+    args = ap.parse_args()
+    skip = set(filter(None, args.skip.split(",")))
+    t_start = time.perf_counter()
+    out: dict = {"machine": {"cpus": os.cpu_count(), "load_avg_start": os.getloadavg()[0]}}
+    if "planning" not in skip:
+        out["planning"] = planning_benchmark()
+        print(f"[planning] {out['planning']}", file=sys.stderr)
+    worlds = args.worlds.split(",")
+    per = [args.pairs // len(worlds) + (i < args.pairs % len(worlds)) for i in range(len(worlds))]
+    jobs = []
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        if "exploration" not in skip:
+            for rule in ("gain", "explore_lite"):
+                jobs.append(("explore", pool.submit(run_exploration, rule, args.explore_limit)))
+        if "goals" not in skip:
+            for i, (w, n) in enumerate(zip(worlds, per)):
+                if n:
+                    jobs.append(("goals", pool.submit(run_world, w, n, args.seed + i)))
+        goals, explore = [], []
+        for kind, fut in [(k, f) for k, f in jobs]:
+            res = fut.result()
+            (goals.extend(res) if kind == "goals" else explore.append(res))
+    if goals:
+        ok = [g for g in goals if g["success"]]
+        ratios = [g["path_ratio"] for g in ok if g["path_ratio"]]
+        tratios = [g["time_ratio"] for g in ok if g["time_ratio"]]
+        out["goals"] = {
+            "pairs": len(goals), "success_rate": len(ok) / len(goals), "collisions": int(sum(g["collisions"] for g in goals)),
+            "path_ratio_mean": float(np.mean(ratios)) if ratios else None, "path_ratio_max": float(np.max(ratios)) if ratios else None,
+            "time_ratio_mean": float(np.mean(tratios)) if tratios else None,
+            "time_s_mean": float(np.mean([g["time_s"] for g in ok])) if ok else None,
+            "min_clearance_m": float(min(g["world_min_clearance_m"] for g in goals)),
+            "failures": [{k: g[k] for k in ("world", "start", "goal", "status", "reason", "end_error_m")} for g in goals if not g["success"]],
+            "per_world": {w: {"pairs": sum(1 for g in goals if g["world"] == w), "success": sum(1 for g in goals if g["world"] == w and g["success"])}
+                          for w in worlds},
+        }
+    if explore:
+        out["exploration"] = {e["rule"]: e for e in explore}
+    out["wall_s"] = time.perf_counter() - t_start
+    print(json.dumps(out, default=lambda v: v.tolist() if isinstance(v, np.ndarray) else str(v)))
+
+
+if __name__ == "__main__":
+    main()

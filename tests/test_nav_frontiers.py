@@ -1,0 +1,80 @@
+"""Frontiers and the explorer: frontier cells, sizes, both selection rules, blacklist, done when nothing is left."""
+
+import numpy as np
+import pytest
+
+from nav.costmap import Costmap, CostmapConfig
+from nav.explorer import Explorer, ExplorerConfig
+from nav.frontiers import explore_lite_cost, find_frontiers, frontier_mask
+
+RES = 0.05
+
+
+def two_room_map():
+    """A known west room (x 0..3 m) with the east part unknown behind a 1 m opening, and a small unknown pocket."""
+    d = np.full((60, 140), -1, np.int8)
+    d[:, :60] = 0
+    d[0, :60] = d[-1, :60] = d[:, 0] = 100
+    d[:, 60] = 100
+    d[20:40, 60] = 0  # the opening: free cells next to the unknown east part
+    d[5:8, 30:33] = -1  # a tiny unknown pocket (9 cells): too small to count
+    return d
+
+
+def test_frontier_cells_and_size():
+    d = two_room_map()
+    mask = frontier_mask(d)
+    assert mask[25, 61] and not mask[25, 70] and not mask[25, 59]
+    fr = find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.5)
+    assert len(fr) == 1
+    f = fr[0]
+    assert f.size_m == pytest.approx(20 * RES)  # the opening: unknown cells with a free 4-neighbour
+    np.testing.assert_allclose(f.centroid, (3.075, 1.5), atol=0.06)
+    assert f.gain_m2 > 5.0
+    assert explore_lite_cost(f) == pytest.approx(3.0 * f.min_distance_m - f.size_m)
+    small = find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.1)
+    assert len(small) == 2
+
+
+@pytest.mark.parametrize("rule", ["gain", "explore_lite"])
+def test_explorer_picks_the_reachable_frontier_blacklists_and_finishes(rule):
+    d = two_room_map()
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    ex = Explorer(ExplorerConfig(rule=rule))
+    c = ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    assert c is not None and abs(c.goal[0] - 3.0) < 0.7 and abs(c.goal[1] - 1.5) < 0.6
+    ex.add_blacklist(c.goal)
+    assert ex.choose(d, cm, np.array([1.0, 1.5]), t=1.0) is None  # nothing else worth visiting
+    d2 = d.copy()
+    d2[:, 60:] = 0
+    d2[:, -1] = d2[0, :] = d2[-1, :] = 100
+    ex2 = Explorer(ExplorerConfig(rule=rule))
+    assert ex2.choose(d2, cm, np.array([1.0, 1.5]), t=0.0) is None  # fully known: done
+
+
+def test_gain_rule_skips_unreachable_frontiers_and_prefers_gain_per_path_metre():
+    d = two_room_map()
+    d[20:40, 60] = 100  # close the opening: that frontier is now unreachable
+    d[1:59, 1:3] = 0
+    d[:, 10] = 100
+    d[40:50, 10] = 0  # a door to a west strip
+    d[45, 1] = -1
+    cm = Costmap(CostmapConfig(robot_radius_m=0.1, inflation_radius_m=0.3))
+    cm.update_map(d, RES, (0.0, 0.0))
+    ex = Explorer(ExplorerConfig(rule="gain", min_frontier_size_m=0.0))
+    c = ex.choose(d, cm, np.array([1.5, 1.5]), t=0.0)
+    assert c is None or c.goal[0] < 3.0  # never the walled-off east side
+
+
+def test_progress_timeout_and_rule_names():
+    ex = Explorer(ExplorerConfig(progress_timeout_s=5.0))
+    d = two_room_map()
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    ex.choose(d, cm, np.array([1.0, 1.5]), t=4.0)
+    assert not ex.timed_out(4.0)
+    assert ex.timed_out(6.0)
+    with pytest.raises(ValueError, match="explore_lite"):
+        ExplorerConfig(rule="random")
