@@ -28,6 +28,7 @@ class ObstacleConfig:
     obstacle_range_m: float = 2.5  # scan hits nearer than this mark the obstacle layer (Nav2's obstacle_max_range)
     raytrace_range_m: float = 3.0  # rays clear cells up to this range (Nav2's raytrace_max_range)
     min_range_m: float = 0.15  # returns nearer than this are the robot's own legs or noise
+    clear_gap_m: float = 0.15  # rays stop clearing this short of their return [m]
 
 
 def scan_points(angles: np.ndarray, ranges: np.ndarray, min_range_m: float = 0.15, max_range_m: float = math.inf) -> np.ndarray:
@@ -66,15 +67,20 @@ def stopping_distance(speed_mps: float, cfg: ObstacleConfig) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _raytrace(mark, r0, c0, rows, cols, hit, clear_cells):
-    """Clear the cells along each ray (not its end), then mark the end cells of the rays that hit."""
+def _raytrace(mark, r0, c0, rows, cols, returned, hit, clear_cells, keep_cells):
+    """Clear the cells along each ray, stopping ``keep_cells`` short of a return, then mark the end cells of the hits.
+
+    The gap keeps an obstacle's marks when the next scan sees its face a cell nearer or farther
+    (the body moves during a revolution, the pose has errors): clearing right up to the return
+    would wipe them and the obstacle would flicker in and out of the costmap.
+    """
     h, w = mark.shape
     for k in range(rows.shape[0]):
         dr, dc = rows[k] - r0, cols[k] - c0
         n = max(abs(dr), abs(dc))
         if n == 0:
             continue
-        m = min(n, clear_cells)
+        m = min(n - keep_cells if returned[k] else n, clear_cells)
         for i in range(m):
             r = int(math.floor(r0 + 0.5 + dr * i / n))
             c = int(math.floor(c0 + 0.5 + dc * i / n))
@@ -101,5 +107,6 @@ def raytrace_scan(mark: np.ndarray, pose: np.ndarray, angles: np.ndarray, ranges
     rows = np.floor((ey - origin_xy[1]) / resolution_m).astype(np.int64)
     c0 = int(math.floor((pose[0] - origin_xy[0]) / resolution_m))
     r0 = int(math.floor((pose[1] - origin_xy[1]) / resolution_m))
-    _raytrace(out, r0, c0, rows, cols, hit, int(cfg.raytrace_range_m / resolution_m))
+    returned = ok & (ranges <= cfg.raytrace_range_m)
+    _raytrace(out, r0, c0, rows, cols, returned, hit, int(cfg.raytrace_range_m / resolution_m), int(round(cfg.clear_gap_m / resolution_m)))
     return out

@@ -23,6 +23,10 @@ import numpy as np
 from nav.costmap import INSCRIBED, LETHAL, MAX_INFLATED, UNKNOWN, Costmap
 
 SQRT2 = math.sqrt(2.0)
+# Tie-breaking: among cells of equal f, expand the one nearer the goal first. Without it A* expands
+# every cell of equal f in open space (most of an office: cost 0 away from the walls). The path's
+# cost stays within a factor (1 + TIE_BREAK) of the optimum.
+TIE_BREAK = 1e-6
 DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
 DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
 
@@ -152,7 +156,8 @@ def _search(mult, sr, sc, gr, gc, use_heuristic):
                 if goal >= 0 and use_heuristic:
                     dr_ = abs(rr - gr)
                     dc_ = abs(cc - gc)
-                    fv += (dr_ + dc_) + (SQRT2 - 2.0) * min(dr_, dc_)
+                    hv = (dr_ + dc_) + (SQRT2 - 2.0) * min(dr_, dc_)
+                    fv += hv * (1.0 + TIE_BREAK)  # equal f: the cell nearer the goal first
                 if size >= cap:
                     cap *= 2
                     nf = np.empty(cap)

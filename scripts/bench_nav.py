@@ -23,11 +23,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -36,127 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-
-def world_by_name(name: str):
-    from spider_sim.floorplan import generated_world
-    from spider_sim.world import load_world
-
-    if name.startswith("gen"):
-        seed = int(name[3:] or 0)
-        return generated_world(name, width_m=18.0, height_m=11.0, rooms_x=4, seed=seed)
-    return load_world(name)
-
-
-def true_costmap(world, cfg):
-    from nav.costmap import Costmap
-
-    cm = Costmap(cfg)
-    g = world.grid
-    cm.update_map(g.data, g.resolution, g.origin)
-    return cm
-
-
-def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.0) -> list[tuple[float, float]]:
-    """``n`` goals on free cells reachable in sequence from ``start_xy``, each >= min_dist_m of path from the last."""
-    from nav.planner import PlannerConfig, distance_field
-
-    cm = true_costmap(world, cfg)
-    rng = np.random.default_rng(seed)
-    goals, here = [], np.asarray(start_xy, float)
-    field = distance_field(cm, here, PlannerConfig(cost_weight=0.0))
-    ok = np.isfinite(field) & (cm.cost < 128)  # well clear of walls
-    cells = np.argwhere(ok)
-    for _ in range(n):
-        for _try in range(200):
-            rc = cells[rng.integers(len(cells))]
-            xy = cm.cell_to_world(rc)
-            if np.hypot(*(xy - here)) >= min_dist_m:
-                break
-        goals.append((float(xy[0]), float(xy[1])))
-        here = xy
-    return goals
-
-
-def run_world(name: str, n_goals: int, seed: int) -> list[dict]:
-    """One sim session in world ``name`` walking ``n_goals`` random goals in a row."""
-    from gait.commands import Goal
-    from nav.planner import PlannerConfig, plan
-    from spider.nav_harness import NavHarness
-
-    world = world_by_name(name)
-    h = NavHarness(world, seed=seed, static_map=True)
-    cfg = h.nav.cfg.costmap
-    top = h.nav.controller.max_speed
-    cm = true_costmap(world, cfg)
-    goals = random_goals(world, n_goals, seed, cfg, world.spawn[:2])
-    h.run(0.5)
-    out = []
-    for gx, gy in goals:
-        start = np.asarray(h.robot.true_pose())[:2]
-        best = plan(cm, start, (gx, gy), PlannerConfig(cost_weight=0.0))
-        n0, c0, t0 = len(h.record.truth), h.record.collisions, h.record.t[-1]
-        h.nav.handle(Goal(gx, gy))
-        h.run(max(120.0, 6.0 * best.length_m / top), until=lambda hh: not hh.nav.active)
-        if h.nav.active:  # over time: cancel and count as failed
-            from gait.commands import CancelGoal
-
-            h.nav.handle(CancelGoal())
-            h.run(1.0)
-        rec = h.nav.goals[-1]
-        tr = np.asarray(h.record.truth[n0 - 1:])
-        walked = float(np.hypot(*np.diff(tr[:, :2], axis=0).T).sum())
-        end_err = float(np.hypot(tr[-1, 0] - gx, tr[-1, 1] - gy))
-        out.append({
-            "world": name, "goal": [gx, gy], "start": start.tolist(), "status": rec["status"], "reason": rec["reason"],
-            "success": rec["status"] == "succeeded" and end_err < 0.25, "end_error_m": end_err,
-            "time_s": h.record.t[-1] - t0, "walked_m": walked, "shortest_m": best.length_m if best.ok else None,
-            "path_ratio": walked / best.length_m if best.ok and best.length_m > 0 else None,
-            "time_ratio": (h.record.t[-1] - t0) / (best.length_m / top) if best.ok and best.length_m > 0 else None,
-            "collisions": h.record.collisions - c0,
-        })
-        print(f"[goals] {name} -> ({gx:.1f}, {gy:.1f}) {rec['status']} {rec['reason']} walked {walked:.1f} m "
-              f"best {best.length_m:.1f} m in {h.record.t[-1] - t0:.0f} s", file=sys.stderr)
-        if out[-1]["collisions"]:
-            print(f"[goals] collisions: {sorted(h.record.collision_pairs)}", file=sys.stderr)
-    out_min = h.record.min_clearance_m
-    h.close()
-    for o in out:
-        o["world_min_clearance_m"] = out_min
-    return out
-
-
-def run_exploration(rule: str, limit_s: float, world_name: str = "office", seed: int = 0) -> dict:
-    from gait.commands import Explore
-    from spider.nav_harness import NavHarness
-
-    world = world_by_name(world_name)
-    h = NavHarness(world, seed=seed, static_map=False, rule=rule, map_period_s=2.0)
-    h.at(0.5, lambda hh: hh.nav.handle(Explore()))
-    t_95 = [None, None]
-    last = [0.0]
-
-    def until(hh):
-        cov = hh.record.coverage
-        if cov and t_95[0] is None and cov[-1][1] >= 0.95:
-            t_95[0], t_95[1] = cov[-1][0], hh.walked_m()
-        if hh.record.t[-1] - last[0] > 30:
-            last[0] = hh.record.t[-1]
-            print(f"[explore {rule}] t={hh.record.t[-1]:.0f} s coverage {cov[-1][1] if cov else 0:.3f} {hh.nav.status}", file=sys.stderr)
-        return hh.record.t[-1] > 1.0 and not hh.nav.active
-
-    h.run(limit_s, until=until)
-    h.slam.request_map(0.05)
-    h._map = h.slam.latest_map
-    m = h.metrics()
-    ended = not h.nav.active
-    h.close()
-    return {
-        "rule": rule, "world": world_name, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
-        "coverage_end": h.coverage(), "ended_by_itself": ended, "sim_s": m["sim_s"], "walked_m": m["walked_m"],
-        "collisions": m["collisions"], "explore_goals": m["nav"]["counters"]["explore_goals"],
-        "blacklisted": m["nav"]["counters"]["blacklisted"], "returned_home": bool(m["goals"] and m["goals"][-1]["status"] == "succeeded"),
-        "wall_s": m["wall_s"], "coverage_vs_time": m.get("coverage_vs_time", [])[::5],
-    }
+from spider.nav_scenarios import explore_scenario, goto_scenario  # noqa: E402
 
 
 def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
@@ -217,11 +96,11 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         if "exploration" not in skip:
             for rule in ("gain", "explore_lite"):
-                jobs.append(("explore", pool.submit(run_exploration, rule, args.explore_limit)))
+                jobs.append(("explore", pool.submit(explore_scenario, rule, args.explore_limit)))
         if "goals" not in skip:
             for i, (w, n) in enumerate(zip(worlds, per)):
                 if n:
-                    jobs.append(("goals", pool.submit(run_world, w, n, args.seed + i)))
+                    jobs.append(("goals", pool.submit(goto_scenario, w, n, args.seed + i)))
         goals, explore = [], []
         for kind, fut in [(k, f) for k, f in jobs]:
             res = fut.result()

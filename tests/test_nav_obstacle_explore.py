@@ -7,8 +7,7 @@ import numpy as np
 from gait.commands import Explore, Goal
 from spider.nav_harness import NavHarness
 from spider_sim.floorplan import generated_world
-from spider_sim.world import MovableBox, load_world
-from spider_sim.floorplan import world_with_boxes
+from spider_sim.world import MovableBox, World, load_world
 
 BOX = MovableBox(0.2, 0.2, 0.5)
 
@@ -20,8 +19,10 @@ def box_distance(feet_xy, box_xy, half=0.2):
 
 
 def test_a_box_appearing_in_the_path_stops_the_robot_before_contact_then_it_goes_round():
-    h = NavHarness(world_with_boxes(load_world("room"), (BOX,)), seed=0, static_map=True)
-    goal = (6.5, 2.0)
+    room = load_world("room")
+    world = World(name="room_box", yaml_path=room.yaml_path, grid=room.grid, spawn=(1.0, 4.0, 0.0), movable=(BOX,))
+    h = NavHarness(world, seed=0, static_map=True)
+    goal = (4.4, 4.0)  # east through the open middle of the room (table north, plant pot south)
     placed = {}
 
     def drop_box(hh):
@@ -51,7 +52,7 @@ def test_a_box_appearing_in_the_path_stops_the_robot_before_contact_then_it_goes
     assert c["stops_for_obstacles"] >= 1 and c["replans"] >= 1
     truth = np.asarray(h.record.truth)
     after = np.asarray(h.record.t) > placed["t"]
-    assert np.abs(truth[after, 1] - 2.0).max() > 0.4  # went round it
+    assert np.abs(truth[after, 1] - 4.0).max() > 0.4  # went round it
     assert math.hypot(*(truth[-1, :2] - goal)) < 0.2
 
 

@@ -56,7 +56,7 @@ def test_astar_cost_equals_dijkstra_on_small_grids(seed):
         g, parent, found, _ = _search(mult, int(a[0]), int(a[1]), int(b[0]), int(b[1]), True)
         assert found == np.isfinite(ref)
         if found:
-            assert g[b[0] * w + b[1]] == pytest.approx(ref, rel=1e-9)
+            assert g[b[0] * w + b[1]] == pytest.approx(ref, rel=2e-6)  # A* tie-breaking: within (1 + 1e-6)
         # Dijkstra mode of the same kernel agrees everywhere
         gd, _, _, _ = _search(mult, int(a[0]), int(a[1]), -1, -1, False)
         full = dijkstra(graph, indices=a[0] * w + a[1])
