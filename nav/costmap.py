@@ -88,6 +88,8 @@ class Costmap:
         self.cost = np.zeros((0, 0), np.uint8)
         self.dist_m = np.zeros((0, 0), np.float32)
         self.updates = {"full": 0, "incremental": 0, "unchanged": 0, "cells": 0}
+        self.version = 0  # bumped whenever ``cost`` changes (planners cache what they derive from it)
+        self._mult_cache = None  # nav.planner's step multipliers of this version
 
     # ---- geometry ---------------------------------------------------------------------------
     @property
@@ -148,6 +150,7 @@ class Costmap:
         old_unknown = self._embed(self.unknown, lethal.shape, dr, dc, True)
         self.obstacle = self._embed(self.obstacle, lethal.shape, dr, dc, False)
         self.cost = self._embed(self.cost, lethal.shape, dr, dc, UNKNOWN)
+        self.version += 1
         self.dist_m = self._embed(self.dist_m, lethal.shape, dr, dc, np.float32(self.cfg.inflation_radius_m + 2 * resolution_m))
         self.origin = origin
         changed = (old_lethal != lethal) | (old_unknown != unknown)
@@ -190,6 +193,7 @@ class Costmap:
 
     def _rebuild(self) -> None:
         self.cost, self.dist_m = inflate(self.lethal, self.unknown, self.resolution, self.cfg)
+        self.version += 1
         self.updates["full"] += 1
         self.updates["cells"] += self.cost.size
 
@@ -214,5 +218,6 @@ class Costmap:
         new_cost[r0:r1, c0:c1] = cost[r0 - R0:r1 - R0, c0 - C0:c1 - C0]
         new_dist[r0:r1, c0:c1] = dist[r0 - R0:r1 - R0, c0 - C0:c1 - C0]
         self.cost, self.dist_m = new_cost, new_dist
+        self.version += 1
         self.updates["incremental"] += 1
         self.updates["cells"] += (r1 - r0) * (c1 - c0)

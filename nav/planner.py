@@ -65,6 +65,16 @@ def step_multipliers(cost: np.ndarray, allow_unknown: bool, cost_weight: float, 
     return m
 
 
+def _multipliers_of(costmap: Costmap, cfg: "PlannerConfig") -> np.ndarray:
+    """``step_multipliers`` of the costmap's current costs, cached per costmap version and planner settings."""
+    key = (costmap.version, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier)
+    cache = getattr(costmap, "_mult_cache", None)
+    if cache is None or cache[0] != key:
+        cache = (key, step_multipliers(costmap.cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier))
+        costmap._mult_cache = cache
+    return cache[1]
+
+
 def _with_escape(mult: np.ndarray, cost: np.ndarray, sr: int, sc: int, escape_cells: int, cost_weight: float) -> np.ndarray:
     """The inscribed cells within ``escape_cells`` of the start become passable (the robot may start near a wall)."""
     r0, r1 = max(sr - escape_cells, 0), sr + escape_cells + 1
@@ -200,9 +210,10 @@ def _line_ok(cost, r0, c0, r1, c1, limit, allow_unknown):
 
 
 @numba.njit(cache=True, nogil=True)
-def _shortcut(cost, rows, cols, allow_unknown, slack):
+def _shortcut(cost, rows, cols, allow_unknown, slack, max_jump):
     """Greedy string pulling: from each kept cell, jump to the farthest later cell in line of sight whose
-    line never crosses a cell costlier than the costliest cell of the path it replaces (+ slack)."""
+    line never crosses a cell costlier than the costliest cell of the path it replaces (+ slack).
+    A segment spans at most ``max_jump`` path cells (bounds the work on long straight stretches)."""
     n = rows.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     keep[0] = True
@@ -211,7 +222,7 @@ def _shortcut(cost, rows, cols, allow_unknown, slack):
     while i < n - 1:
         best = i + 1
         worst = 0
-        for j in range(i + 1, n):
+        for j in range(i + 1, min(n, i + 1 + max_jump)):
             v = cost[rows[j], cols[j]]
             if v != UNKNOWN and v > worst:
                 worst = v
@@ -259,7 +270,7 @@ def distance_field(costmap: Costmap, start_xy, cfg: PlannerConfig | None = None)
     rc = costmap.world_to_cell(np.asarray(start_xy, dtype=float)[:2])
     if not costmap.inside(rc):
         return np.full(costmap.shape, np.inf)
-    mult = _with_escape(step_multipliers(costmap.cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier), costmap.cost,
+    mult = _with_escape(_multipliers_of(costmap, cfg), costmap.cost,
                         int(rc[0]), int(rc[1]), int(round(cfg.escape_m / costmap.resolution)), cfg.cost_weight)
     g, _, _, _ = _search(mult, int(rc[0]), int(rc[1]), -1, -1, False)
     return g.reshape(costmap.shape) * costmap.resolution
@@ -279,7 +290,7 @@ def plan(costmap: Costmap, start_xy, goal_xy, cfg: PlannerConfig | None = None) 
     if cost[s[0], s[1]] == LETHAL:
         return Plan(False, empty, "start_in_obstacle")
     escape = int(round(cfg.escape_m / costmap.resolution))
-    mult = _with_escape(step_multipliers(cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier), cost, int(s[0]), int(s[1]),
+    mult = _with_escape(_multipliers_of(costmap, cfg), cost, int(s[0]), int(s[1]),
                         escape, cfg.cost_weight)
     goal_inside = bool(costmap.inside(gcell))
     goal_ok = goal_inside and mult[gcell[0], gcell[1]] >= 0
@@ -309,7 +320,7 @@ def plan(costmap: Costmap, start_xy, goal_xy, cfg: PlannerConfig | None = None) 
 def _finish(costmap: Costmap, cfg: PlannerConfig, parent, goal_idx: int, g_goal: float, expanded: int, start_xy, goal_xy) -> Plan:
     cells = _cells_of(parent, goal_idx, costmap.shape[1])
     if cfg.smooth and len(cells) > 2:
-        keep = _shortcut(costmap.cost, cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10)
+        keep = _shortcut(costmap.cost, cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10, 120)
         cells = cells[keep]
     pts = costmap.cell_to_world(cells)
     pts[0] = start_xy

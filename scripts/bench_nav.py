@@ -10,7 +10,8 @@ Prints ONE JSON object (progress on stderr):
   shortest path on the true map (robot centre, footprint radius kept), time against that shortest
   path at the gait's top speed. Goals: success >= 95 %, collisions 0, mean path ratio <= 1.2.
 - ``planning``: A* + smoothing on a generated 40 x 40 m office at 5 cm (640 000 cells), random
-  far-apart pairs: median and max [ms]. Goal <= 100 ms.
+  pairs >= 20 m apart: median, p90 and max wall time [ms], and CPU time of this process (the
+  machine is shared: CPU time is what the plan itself costs). Goal <= 100 ms.
 - ``exploration``: the office world, unknown at the start (SLAM map only), both rules
   (``gain``: ours, ``explore_lite``: the baseline) in the same harness: sim time and distance
   walked until 95 % of the reachable free area is mapped, coverage at the end, whether it ended by
@@ -54,14 +55,15 @@ def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     free = np.argwhere(cm.cost < 100)
     plan(cm, spawn[:2], cm.cell_to_world(free[0]))  # compile
-    times, lengths, fails = [], [], 0
+    times, cpu, lengths, fails = [], [], [], 0
     while len(times) < pairs:
         a, b = cm.cell_to_world(free[rng.integers(len(free))]), cm.cell_to_world(free[rng.integers(len(free))])
         if np.hypot(*(a - b)) < 20.0:
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         p = plan(cm, a, b, cfg.planner)
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         lengths.append(p.length_m)
         fails += not p.ok
     d2 = grid.data.copy()
@@ -71,7 +73,8 @@ def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
     inc_ms = (time.perf_counter() - t0) * 1e3
     return {"map_m": [grid.shape[1] * grid.resolution, grid.shape[0] * grid.resolution], "cells": int(grid.data.size),
             "pairs": pairs, "plan_ms_median": float(np.median(times)), "plan_ms_p90": float(np.percentile(times, 90)),
-            "plan_ms_max": float(np.max(times)), "path_m_mean": float(np.mean(lengths)), "failed": fails,
+            "plan_ms_max": float(np.max(times)), "plan_cpu_ms_median": float(np.median(cpu)), "plan_cpu_ms_max": float(np.max(cpu)),
+            "path_m_mean": float(np.mean(lengths)), "failed": fails,
             "costmap_full_ms": full_ms, "costmap_incremental_ms": inc_ms, "incremental_kind": kind}
 
 

@@ -130,7 +130,8 @@ class Navigator:
         self._start_pose: np.ndarray | None = None
         self.goals: list[dict] = []  # one record per goal: metrics
         self.counters = {"plans": 0, "plan_failures": 0, "replans": 0, "stops_for_obstacles": 0, "recoveries": 0, "plan_ms_max": 0.0,
-                         "plan_ms_total": 0.0, "costmap_updates": 0, "blacklisted": 0, "explore_goals": 0}
+                         "plan_ms_total": 0.0, "costmap_updates": 0, "blacklisted": 0, "explore_goals": 0, "plans_in_loop_thread": 0}
+        self._loop_thread: int | None = None
         # worker-side state
         self._map_seq = -1
         self._last_map: np.ndarray | None = None
@@ -198,6 +199,7 @@ class Navigator:
     def command(self, t: float) -> GaitCommand | None:
         """The walk command of this tick while active (the controller on the latest plan)."""
         self.t = t
+        self._loop_thread = threading.get_ident()
         self._raise_worker_error()
         if not self.active:
             return None
@@ -417,6 +419,7 @@ class Navigator:
         res = plan(self.costmap, pose[:2], (goal.x, goal.y), cfg)
         ms = (time.perf_counter() - t0) * 1e3
         self.counters["plans"] += 1
+        self.counters["plans_in_loop_thread"] += threading.get_ident() == self._loop_thread
         self.counters["plan_ms_total"] += ms
         self.counters["plan_ms_max"] = max(self.counters["plan_ms_max"], ms)
         self._last_plan_t = t

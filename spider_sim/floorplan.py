@@ -55,8 +55,8 @@ def office_grid(width_m: float = 16.0, height_m: float = 10.0, rooms_x: int = 4,
             y = ys if south else yn
             box(x0, y - t, x0 + w, y + t, False)
             doors.append((x0 + w / 2, y))
-        if i < rooms_x - 1 and rng.random() < 0.5:  # a door to the next room north
-            w = float(rng.uniform(*door_m))
+        w = float(rng.uniform(*door_m))
+        if i < rooms_x - 1 and rng.random() < 0.5 and height_m - yn - 1.0 > w:  # a door to the next room north
             y0 = float(rng.uniform(yn + 0.5, height_m - 0.5 - w))
             box(xs[i + 1] - t, y0, xs[i + 1] + t, y0 + w, False)
             doors.append((xs[i + 1], y0 + w / 2))

@@ -57,7 +57,7 @@ def test_a_box_appearing_in_the_path_stops_the_robot_before_contact_then_it_goes
 
 
 def test_explores_a_small_unknown_world_to_95_percent_ends_by_itself_and_returns():
-    world = generated_world("small_office", width_m=7.0, height_m=5.0, rooms_x=2, seed=3, furniture=0)
+    world = generated_world("small_office", width_m=8.0, height_m=6.0, rooms_x=2, seed=3, furniture=0)
     h = NavHarness(world, seed=0, static_map=False)
     h.at(0.5, lambda hh: hh.nav.handle(Explore()))
     h.run(400.0, until=lambda hh: hh.record.t[-1] > 1.0 and not hh.nav.active)
