@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gait.angles import wrap_angle as _wrap1, wrap_angles as _wrap
+from se2 import wrap as _wrap, wrap1 as _wrap1
 
 
 class LegGeometry(NamedTuple):

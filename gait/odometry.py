@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from gait.angles import wrap_angle
+from se2 import wrap1
 
 
 @dataclass
@@ -36,7 +36,7 @@ class GaitOdometry:
         x, y, th = self.pose.tolist()
         mid = th + 0.5 * dth  # midpoint heading
         c, s = math.cos(mid), math.sin(mid)
-        self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, wrap_angle(th + dth)])
+        self.pose = np.array([x + c * dx - s * dy, y + s * dx + c * dy, wrap1(th + dth)])
         ds, da = math.hypot(dx, dy), abs(dth)
         if ds == 0.0 and da == 0.0:
             return

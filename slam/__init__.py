@@ -5,7 +5,6 @@ local_slam.py (correlative_matcher.py branch-and-bound + refine.py ICP against s
 -> global_slam.py (loop_closure.py, pose_graph.py) -> occupancy_map.py.
 """
 
-from slam import se2
 from slam.config import FrontEndConfig, LoopClosureConfig, PreprocessConfig, SlamConfig, SubmapConfig
 from slam.correlative_matcher import MatchResult
 from slam.engine import ScanResult, SlamEngine
@@ -17,5 +16,5 @@ from slam.pose_graph import PoseGraph
 __all__ = [
     "FrontEndConfig", "GridMap", "LocalResult", "LoopClosureConfig", "MatchResult", "PoseGraph",
     "PreprocessConfig", "ScanResult", "SlamConfig", "SlamEngine", "SubmapConfig", "occupancy_map",
-    "read_map", "se2", "write_map",
+    "read_map", "write_map",
 ]

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from slam import fast_se2, se2
+import se2
 from slam.config import SlamConfig
 from slam.correlative_matcher import discretize_scans, score_window
 from slam.global_slam import GlobalSlam
@@ -89,9 +89,9 @@ class SlamEngine:
             k = len(self.glob.node_graph) - 1
         self._stamps.append(float(scan.stamp))
         self._anchor.append(k)
-        rel = fast_se2.relative(self.glob.node_local[k], res.local_pose)
+        rel = se2.relative(self.glob.node_local[k], res.local_pose)
         self._rel.append(rel)
-        pose = fast_se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
+        pose = se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
         return ScanResult(float(scan.stamp), pose, float(res.score), bool(res.is_keyframe))
 
     def _deskew_velocity(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
@@ -105,7 +105,7 @@ class SlamEngine:
         if odom_pose is not None:
             odom_pose = np.asarray(odom_pose, dtype=float)
             if self._prev_odom is not None and stamp - self._prev_odom[0] > 1e-3:
-                vel = fast_se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
+                vel = se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
             self._prev_odom = (float(stamp), odom_pose)
         return vel
 
@@ -134,7 +134,7 @@ class SlamEngine:
         sm = lm["submap"]
         res = sm.grid.resolution
         sm_global = self.glob._pose(self.glob.submap_node[sm.index])  # noqa: SLF001
-        origin = fast_se2.transform_points(sm_global, sm.grid.origin[None, :])[0]
+        origin = se2.transform_points(sm_global, sm.grid.origin[None, :])[0]
         win = int(np.ceil(lm["window_m"] / res))
         rows, cols = discretize_scans(lm["points"], lm["pose"], np.array([lm["pose"][2]]), lm["crop_origin"], res)
         return {

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slam import se2
+import se2
 from slam.text_table import read_rows
 
 

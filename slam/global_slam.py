@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from slam import fast_se2 as se2
+import se2
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.pose_graph import PoseGraph

@@ -19,9 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from slam import fast_se2 as se2
+import se2
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
-from slam.preprocess import se2_exp, se2_log
 from slam.refine import refine_pose
 from slam.submap import Submap
 
@@ -87,10 +86,10 @@ class LocalSlam:
     def predict_velocity(self, stamp: float) -> np.ndarray:
         """Constant-velocity prior at ``stamp`` (the last pose if time did not advance; per scan in step mode)."""
         if self.velocity_window_scans > 0:
-            return se2.compose(self.pose, se2_exp(self.step_twist))
+            return se2.compose(self.pose, se2.exp(self.step_twist))
         if self._stamp is None or stamp <= self._stamp:
             return self.pose.copy()
-        return se2.compose(self.pose, se2_exp(self.velocity * (stamp - self._stamp)))
+        return se2.compose(self.pose, se2.exp(self.velocity * (stamp - self._stamp)))
 
     def add(self, stamp: float, match_points: np.ndarray, insert_points: np.ndarray,
             odom_pose: np.ndarray | None = None, window_scale: float = 1.0) -> LocalResult:
@@ -146,7 +145,7 @@ class LocalSlam:
             if len(self._steps) > self.velocity_window_scans + 1:
                 self._steps.popleft()
             n = len(self._steps) - 1
-            self.step_twist = se2_log(se2.relative(self._steps[0], pose)) / n if n else np.zeros(3)
+            self.step_twist = se2.log(se2.relative(self._steps[0], pose)) / n if n else np.zeros(3)
         if self._history and stamp <= self._history[-1][0]:
             self._history.clear()  # time went backwards (CARMEN logs): restart the estimate
         self._history.append((stamp, pose.copy()))
@@ -154,7 +153,7 @@ class LocalSlam:
             self._history.popleft()
         t0, p0 = self._history[0]
         if stamp - t0 > 1e-3:
-            self.velocity = se2_log(se2.relative(p0, pose)) / (stamp - t0)
+            self.velocity = se2.log(se2.relative(p0, pose)) / (stamp - t0)
 
     def _motion_filter(self, stamp: float) -> bool:
         if self._kf_pose is None:

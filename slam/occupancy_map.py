@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from slam import se2
+import se2
 from slam.map_io import GridMap
 from slam.raycast import ray_cells
 

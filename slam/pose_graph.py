@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from slam.se2 import wrap_angle
+from se2 import wrap
 
 KERNELS = ("huber", "cauchy")
 
@@ -56,7 +56,7 @@ def edge_errors(poses: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray) 
     cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
     dx, dy = pj[:, 0] - pi[:, 0], pj[:, 1] - pi[:, 1]
     lx, ly = ci * dx + si * dy - z[:, 0], -si * dx + ci * dy - z[:, 1]  # R_i^T (t_j - t_i) - t_z
-    return np.stack([cz * lx + sz * ly, -sz * lx + cz * ly, wrap_angle(pj[:, 2] - pi[:, 2] - z[:, 2])], axis=1)
+    return np.stack([cz * lx + sz * ly, -sz * lx + cz * ly, wrap(pj[:, 2] - pi[:, 2] - z[:, 2])], axis=1)
 
 
 def edge_jacobians(poses: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -192,7 +192,7 @@ class PoseGraph:
                 dx = system.solve(h, g, lam)
                 trial = poses.copy()
                 trial[free] += dx
-                trial[:, 2] = wrap_angle(trial[:, 2])
+                trial[:, 2] = wrap(trial[:, 2])
                 new_cost, new_err, new_w = self._cost(trial)
                 if new_cost <= cost:
                     improved = True

@@ -13,26 +13,7 @@ import math
 import numba
 import numpy as np
 
-
-def se2_exp(twist: np.ndarray) -> np.ndarray:
-    """Pose(s) (..., 3) reached by moving with body twist (..., 3) [vx*t, vy*t, w*t] for unit time."""
-    twist = np.asarray(twist, dtype=float)
-    vx, vy, w = twist[..., 0], twist[..., 1], twist[..., 2]
-    small = np.abs(w) < 1e-9
-    ws = np.where(small, 1.0, w)
-    a = np.where(small, 1.0 - w * w / 6.0, np.sin(ws) / ws)  # sin(w)/w
-    b = np.where(small, w / 2.0, (1.0 - np.cos(ws)) / ws)  # (1 - cos w)/w
-    return np.stack([a * vx - b * vy, b * vx + a * vy, w], axis=-1)
-
-
-def se2_log(pose: np.ndarray) -> np.ndarray:
-    """Body twist (3,) for unit time that se2_exp maps to ``pose`` (3,) (constant-curvature motion)."""
-    x, y, w = float(pose[0]), float(pose[1]), float(pose[2])
-    if abs(w) < 1e-9:
-        return np.array([x, y, w])
-    a, b = np.sin(w) / w, (1.0 - np.cos(w)) / w
-    det = a * a + b * b
-    return np.array([(a * x + b * y) / det, (-b * x + a * y) / det, w])
+import se2
 
 
 def scan_to_points(
@@ -53,7 +34,7 @@ def scan_to_points(
     dt = np.asarray(offsets, dtype=float)[keep]
     if not np.any(dt):
         return pts
-    poses = se2_exp(np.asarray(velocity, dtype=float)[None, :] * dt[:, None])  # (K, 3)
+    poses = se2.exp(np.asarray(velocity, dtype=float)[None, :] * dt[:, None])  # (K, 3)
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     return np.stack([poses[:, 0] + c * pts[:, 0] - s * pts[:, 1], poses[:, 1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
 

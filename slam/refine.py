@@ -17,6 +17,8 @@ import math
 import numba
 import numpy as np
 
+import se2
+
 
 @numba.njit(cache=True)
 def _cell_mean(sums, counts, r, c):  # noqa: ANN001
@@ -115,4 +117,4 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
                        float(prior[0]), float(prior[1]), float(prior[2]),
                        translation_weight**2, rotation_weight**2, iterations, search_cells,
                        occupied_probability, huber_m)
-    return np.array([x, y, math.atan2(math.sin(th), math.cos(th))])
+    return np.array([x, y, se2.wrap1(th)])

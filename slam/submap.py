@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slam import fast_se2 as se2
+import se2
 from slam.probability_grid import ProbabilityGrid
 
 

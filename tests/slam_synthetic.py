@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+import se2
+
 RES = 0.05  # [m / cell] of the ground-truth raster
 
 
@@ -97,7 +99,7 @@ def loop_path(t: np.ndarray, speed_mps: float = 0.4, ramp_s: float = 2.0) -> np.
         else:  # quarter circle (centre sx, sy), turning left
             a = sa + d / rad
             out[i] = (sx + rad * math.cos(a), sy + rad * math.sin(a), a + 0.5 * math.pi)
-    out[:, 2] = np.arctan2(np.sin(out[:, 2]), np.cos(out[:, 2]))
+    out[:, 2] = se2.wrap(out[:, 2])
     return out
 
 

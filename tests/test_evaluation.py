@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slam import se2
+import se2
 from slam.evaluation import RelationsFormatError, absolute_trajectory_error, poses_at, read_relations, relations_error
 
 

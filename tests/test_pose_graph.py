@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from slam import se2
+import se2
 from slam.pose_graph import PoseGraph, edge_errors, edge_jacobians
 
 SIGMA = np.array([0.02, 0.02, 0.01])  # [m, m, rad]
@@ -17,7 +17,7 @@ INFO = np.diag(1.0 / SIGMA**2)
 def loop_path(n: int, radius_m: float = 5.0) -> np.ndarray:
     """Poses (n, 3) around a circle, heading along the tangent."""
     phi = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    return np.stack([radius_m * np.cos(phi), radius_m * np.sin(phi), se2.wrap_angle(phi + np.pi / 2)], axis=1)
+    return np.stack([radius_m * np.cos(phi), radius_m * np.sin(phi), se2.wrap(phi + np.pi / 2)], axis=1)
 
 
 def noisy_loop_graph(truth: np.ndarray, rng: np.random.Generator, drift: float = 0.003) -> PoseGraph:

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from slam import SlamConfig, SlamEngine, se2
+import se2
+from slam import SlamConfig, SlamEngine
 from slam_synthetic import loop_path, make_world, simulate
 
 
@@ -38,7 +39,7 @@ def test_without_odometry_the_trajectory_error_is_below_two_centimetres(one_lap)
     np.testing.assert_allclose(stamps, [s.stamp for s in scans])
     ate = np.sqrt(np.mean(np.sum((poses[:, :2] - truth[:, :2]) ** 2, axis=1)))
     assert ate <= 0.02, f"ATE {ate:.4f} m"
-    heading = np.abs(se2.wrap_angle(poses[:, 2] - truth[:, 2]))
+    heading = np.abs(se2.wrap(poses[:, 2] - truth[:, 2]))
     assert np.degrees(np.mean(heading)) < 0.5
 
 
@@ -88,7 +89,7 @@ def test_loop_path_is_continuous():
     p = loop_path(t)
     step = np.hypot(*np.diff(p[:, :2], axis=0).T)
     assert step.max() < 0.01
-    assert np.abs(se2.wrap_angle(np.diff(p[:, 2]))).max() < 0.01
+    assert np.abs(se2.wrap(np.diff(p[:, 2]))).max() < 0.01
 
 
 def test_empty_scans_and_a_robot_standing_still_keep_finite_poses():

@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 
 from gait import commands as cmd
-from gait.angles import wrap_angles as wrap  # noqa: F401 (re-exported for the walking tests and bench_gait)
+from se2 import wrap  # noqa: F401 (re-exported for the walking tests and bench_gait)
 from gait.engine import GaitEngine
 from gait.params import gait_params_from
 
