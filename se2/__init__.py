@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 __all__ = ["wrap", "wrap1", "compose", "inverse", "relative", "exp", "log", "interpolate", "transform_points",
-           "rotate_cov", "compose3", "inverse3", "relative3"]
+           "rotate_cov", "increment_cov", "compose3", "inverse3", "relative3"]
 
 _PI = math.pi
 _TAU = 2.0 * math.pi
@@ -165,3 +165,18 @@ def rotate_cov(cov: np.ndarray, yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return r @ np.asarray(cov, dtype=float) @ r.T
+
+
+def increment_cov(pose_a: np.ndarray, cov_a: np.ndarray, pose_b: np.ndarray, cov_b: np.ndarray) -> np.ndarray:
+    """Covariance (3, 3) of the motion from a to b, from a dead-reckoning filter's cumulative (pose, cov) at both.
+
+    The filter propagates P_b = J P_a J^T + Q with J = d(b)/d(a) = [[1, 0, -(yb - ya)], [0, 1, xb - xa],
+    [0, 0, 1]] for any number of steps in between, so the increment's covariance is Q = P_b - J P_a J^T
+    (same frame as the inputs; clipped to positive semi-definite against rounding). Pose and covariance
+    must be read at the same instant: J's lever arm times a large P_a amplifies any mismatch.
+    """
+    a, b = np.asarray(pose_a, dtype=float), np.asarray(pose_b, dtype=float)
+    j = np.array([[1.0, 0.0, -(b[1] - a[1])], [0.0, 1.0, b[0] - a[0]], [0.0, 0.0, 1.0]])
+    q = np.asarray(cov_b, dtype=float) - j @ np.asarray(cov_a, dtype=float) @ j.T
+    w, v = np.linalg.eigh(0.5 * (q + q.T))
+    return (v * np.maximum(w, 0.0)) @ v.T

@@ -39,6 +39,11 @@ class FrontEndConfig:
     keyframe_distance_m: float = 0.15  # motion filter
     keyframe_angle_rad: float = np.deg2rad(3.0)
     keyframe_time_s: float = 5.0
+    # with an odometry covariance of the motion since the previous scan, each window is scaled to
+    # window_sigmas standard deviations of that increment, clipped to [min, max] times its size above
+    window_sigmas: float = 3.0
+    min_window_scale: float = 0.5
+    max_window_scale: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,13 @@ trajectory() gives each scan a pose in the optimised map frame. Runs in step: de
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 import se2
-from slam.config import SlamConfig
+from slam.config import FrontEndConfig, SlamConfig
 from slam.correlative_matcher import discretize_scans, score_window
 from slam.global_slam import GlobalSlam
 from slam.local_slam import LocalSlam
@@ -29,6 +30,22 @@ class ScanResult(NamedTuple):
     pose: np.ndarray  # (3,) [m, m, rad]
     score: float  # correlative match score 0..1
     is_keyframe: bool
+
+
+def window_scales(fe: FrontEndConfig, increment_cov: np.ndarray | None) -> tuple[float, float]:
+    """(linear, angular) factors on the search window: window_sigmas std of the odometry increment.
+
+    Like Cartographer's and kiss-icp's motion models, the window follows the uncertainty of the motion
+    since the previous scan, so it stays the same size over a long walk at constant speed. 1 without a
+    covariance. Translation uses the largest eigenvalue of the (x, y) block (frame-free, conservative).
+    """
+    if increment_cov is None:
+        return 1.0, 1.0
+    cov = np.asarray(increment_cov, dtype=float)
+    sig_m = math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
+    sig_rad = math.sqrt(max(float(cov[2, 2]), 0.0))
+    lo, hi, k = fe.min_window_scale, fe.max_window_scale, fe.window_sigmas
+    return (min(max(k * sig_m / fe.linear_window_m, lo), hi), min(max(k * sig_rad / fe.angular_window_rad, lo), hi))
 
 
 class SlamEngine:
@@ -58,6 +75,7 @@ class SlamEngine:
         self._last_global: np.ndarray | None = None
         self._finished = False
         self._prev_odom: tuple[float, np.ndarray] | None = None  # (stamp, odometry pose) of the last scan
+        self.window_scale = (1.0, 1.0)  # (linear, angular) factor on the front end's search window, last scan
 
     @property
     def loop_closures(self) -> int:
@@ -65,7 +83,13 @@ class SlamEngine:
         return self.glob.loop_closures
 
     def add_scan(self, scan, odom_pose: np.ndarray | None = None, odom_cov: np.ndarray | None = None) -> ScanResult:  # noqa: ANN001
-        """Process one scan (.stamp, .angles, .ranges, .offsets); odometry pose (3,) at scan.stamp if any."""
+        """Process one scan (.stamp, .angles, .ranges, .offsets); odometry pose (3,) at scan.stamp if any.
+
+        odom_cov (3, 3): covariance of the odometry motion since the previous scan (the increment,
+        not the covariance accumulated since the start; any frame: only its eigenvalues are used).
+        It sizes the correlative search window (window_scales). A caller holding the cumulative
+        covariance of a dead-reckoning filter gets the increment from se2.increment_cov.
+        """
         cfg = self.config
         pre = cfg.preprocess
         if not cfg.use_odometry:
@@ -75,12 +99,9 @@ class SlamEngine:
         pts = scan_to_points(scan.angles, scan.ranges, offsets, pre.min_range_m, pre.max_range_m, self._deskew_velocity(scan.stamp, odom_pose))
         match_pts = voxel_filter(pts, pre.match_voxel_m)
         insert_pts = voxel_filter(pts, pre.insert_voxel_m)
-        scale = 1.0
-        if odom_cov is not None and odom_pose is not None:
-            sig = float(np.sqrt(max(odom_cov[0, 0], odom_cov[1, 1])))
-            scale = float(np.clip(3.0 * sig / cfg.front_end.linear_window_m, 0.5, 3.0))
+        self.window_scale = window_scales(cfg.front_end, odom_cov if odom_pose is not None else None)
         # local SLAM: scan-to-submap match, motion filter, submap insertion
-        res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, scale)
+        res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, self.window_scale)
         # global SLAM: keyframes become graph nodes, with loop closure search and periodic optimisation
         if res.is_keyframe:
             k = self.glob.add(res, match_pts)

@@ -92,8 +92,11 @@ class LocalSlam:
         return se2.compose(self.pose, se2.exp(self.velocity * (stamp - self._stamp)))
 
     def add(self, stamp: float, match_points: np.ndarray, insert_points: np.ndarray,
-            odom_pose: np.ndarray | None = None, window_scale: float = 1.0) -> LocalResult:
-        """Localise one preprocessed scan (sensor-frame points) and maybe insert it."""
+            odom_pose: np.ndarray | None = None, window_scale: tuple[float, float] = (1.0, 1.0)) -> LocalResult:
+        """Localise one preprocessed scan (sensor-frame points) and maybe insert it.
+
+        window_scale: (linear, angular) factors on the correlative search window (engine.window_scales).
+        """
         prior = self.predict(stamp, odom_pose)
         score = 1.0
         if self.active and len(match_points) >= 3:
@@ -197,11 +200,11 @@ class LocalSlam:
         self.fast_matches += 1
         return se2.compose(submap.local_pose, refined), score
 
-    def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: float):
+    def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: tuple[float, float]):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""
         grid = submap.grid
         prior = se2.relative(submap.local_pose, prior_local)
-        lin, ang = self.linear_window_m * window_scale, self.angular_window_rad * window_scale
+        lin, ang = self.linear_window_m * window_scale[0], self.angular_window_rad * window_scale[1]
         res = grid.resolution
         margin = int(math.ceil(lin / res)) + (1 << self.search_depth) + 2
         levels, crop_origin = self._levels(submap, se2.transform_points(prior, points), margin)
