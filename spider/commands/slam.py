@@ -5,13 +5,13 @@ LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM) or a spid
 relations file) is parsed before anything runs, and the outputs are written to a temporary folder
 and moved into DIR at the end, so bad input leaves DIR untouched. Outputs: trajectory.tum (a pose
 for every scan, stamp = the scan's stamp), map.yaml/map.pgm/map.png (Nav2 conventions),
-metrics.json and config.json (the effective SlamConfig).
+metrics.json and config.json (the effective SlamConfig), written by spider.outputs.write_json
+(strict JSON: a number that is not there, e.g. relations that match nothing, is null, never NaN).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -97,6 +97,7 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
 def run(args: argparse.Namespace) -> int:
     from slam import evaluation, tum
     from slam.map_io import write_map
+    from spider.outputs import write_json
 
     kind, scans, start = load_scans(args.log, args.max_scans)
     relations = None
@@ -118,15 +119,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         tum.write_tum(tmp / "trajectory.tum", stamps, poses)
         write_map(tmp / "map.yaml", engine.occupancy_map(args.resolution))
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        (tmp / "config.json").write_text(json.dumps(engine.config.to_dict(), indent=2, default=float) + "\n")
+        write_json(tmp / "metrics.json", metrics)
+        write_json(tmp / "config.json", engine.config.to_dict())
         args.out.mkdir(parents=True, exist_ok=True)
         for f in tmp.iterdir():
             os.replace(f, args.out / f.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     summary = f"{metrics['scans']} scans in {metrics['wall_s']:.1f} s ({metrics['realtime_factor']:.1f}x real time), {metrics['loop_closures']} loop closures"
-    if relations is not None:
+    if relations is not None and metrics["relations_count"] == 0:
+        summary += f"; relations: none of {metrics['relations_missing']} matched a scan stamp (statistics null)"
+    elif relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
     print(f"spider slam: {summary} -> {args.out}", file=sys.stderr)
     return 0
