@@ -1,7 +1,9 @@
 """`spider slam LOG --out DIR`: run the SLAM engine over a recorded log as fast as it can.
 
-LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM) or a spider msgpack log
-(`spider run --record FILE`); the kind is detected from the content. The whole log (and the
+LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM), an MCAP recording
+(`spider run --record run.mcap`, replayed exactly from its /spider/scan_event channel; or any ROS 2
+bag with a sensor_msgs/LaserScan and nav_msgs/Odometry, see slam/mcap_log.py) or an older spider
+msgpack log (`spider run --record run.msgpack`); the kind is detected from the content. The whole log (and the
 relations file) is parsed before anything runs, and the outputs are written to a temporary folder
 and moved into DIR at the end, so bad input leaves DIR untouched. Outputs: trajectory.tum (a pose
 for every scan, stamp = the scan's stamp), map.yaml/map.pgm/map.png (Nav2 conventions),
@@ -22,17 +24,18 @@ from typing import Any
 
 from spider.errors import ConfigError
 
-HELP = "run SLAM over a CARMEN or spider log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
+HELP = "run SLAM over a CARMEN log, an MCAP recording or a spider msgpack log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
 EXAMPLES = """examples:
   spider slam ../shared/datasets/mit-csail.clf.gz --out runs/mit --relations ../shared/datasets/mit-csail.relations
   spider slam ../shared/datasets/intel.log.gz --out runs/intel --no-odometry     # scan matching only
-  spider slam runs/walk/log.msgpack --out runs/walk-slam                          # a `spider run --record` log
+  spider slam runs/walk/run.mcap --out runs/walk-slam                            # a `spider run --record` recording
+  spider slam runs/walk/log.msgpack --out runs/walk-slam                          # an older msgpack log
   spider slam ../shared/datasets/intel.log.gz --out runs/intel-500 --max-scans 500
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz) or spider msgpack log")
+    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
     p.add_argument("--out", type=Path, required=True, help="output directory (created; files in it are replaced)")
     p.add_argument("--no-odometry", action="store_true", help="ignore the log's odometry (scan matching only)")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
@@ -43,21 +46,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def load_scans(path: Path, max_scans: int | None = None) -> tuple[str, list[Any], Any]:
-    """Parse a whole log -> (kind 'carmen' | 'spider', scans in file order, initial pose (3,))."""
+    """Parse a whole log -> (kind 'carmen' | 'mcap' | 'spider', scans in file order, initial pose (3,))."""
     import numpy as np
 
-    from slam import carmen, spider_log
+    from slam import carmen, mcap_log, spider_log
 
     try:
         if not path.is_file():
             raise ConfigError(f"log not found: {path}")
-        if spider_log.is_spider_log(path):
+        if mcap_log.is_mcap(path):
+            header, scans = mcap_log.load_log(path)
+            kind, start = "mcap", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
+            if header.get("truncated"):
+                print(f"spider slam: warning: {path} was cut short (the recorder was not closed); "
+                      f"replaying the {len(scans)} scans before the cut", file=sys.stderr)
+        elif spider_log.is_spider_log(path):
             header, scans = spider_log.load_log(path)
             kind, start = "spider", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
         else:
             scans, _odom = carmen.load_log(path)
             kind, start = "carmen", np.zeros(3)
-    except (carmen.CarmenFormatError, spider_log.SpiderLogError) as exc:
+    except (carmen.CarmenFormatError, spider_log.SpiderLogError, mcap_log.McapLogError) as exc:
         raise ConfigError(str(exc)) from exc
     if max_scans is not None:
         if max_scans < 1:
