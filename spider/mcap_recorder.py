@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from slam import se2
+from slam import fast_se2  # scalar SE(2) on single poses: ~10 us where slam.se2's vectorised form takes ~100
 from spider import ros2_schemas
 from spider.errors import ConfigError
 
@@ -67,6 +67,8 @@ def _typestore() -> Any:
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     store.register(get_types_from_msg(ros2_schemas.own_definition("spider_msgs/ScanEvent"), "spider_msgs/msg/ScanEvent"))
+    for name in ros2_schemas.TYPES:  # generate every serialiser now, not in the first tick that needs it
+        store.get_msgdef(ros2_schemas.schema_name(name))
     return store
 
 
@@ -81,10 +83,10 @@ def linear_layout(angles: np.ndarray, offsets: np.ndarray) -> tuple[float, float
         a0 = float(angles[0]) if n else 0.0
         o0 = float(offsets[0]) if n else 0.0
         return a0, 0.0, o0, 0.0
-    i = np.arange(n, dtype=float)
-    inc, a0 = np.polyfit(i, angles, 1)
-    t_inc, o0 = np.polyfit(i, offsets, 1)
-    return float(a0), float(inc), float(o0), float(t_inc)
+    i = np.arange(n, dtype=float) - (n - 1) / 2.0  # centred sample index
+    ii = float(i @ i)
+    inc, t_inc = float(i @ angles) / ii, float(i @ offsets) / ii
+    return float(angles.mean()) - inc * (n - 1) / 2.0, inc, float(offsets.mean()) - t_inc * (n - 1) / 2.0, t_inc
 
 
 def _plain(value: Any) -> Any:
@@ -229,7 +231,7 @@ class McapRecorder:
         odom = np.asarray(snap.odom, dtype=float)
         twist = np.zeros(3)
         if self._last_odom is not None and snap.t > self._last_odom[0]:
-            twist = se2.relative(self._last_odom[1], odom) / (snap.t - self._last_odom[0])  # body frame [m/s, m/s, rad/s]
+            twist = fast_se2.relative(self._last_odom[1], odom) / (snap.t - self._last_odom[0])  # body frame [m/s, m/s, rad/s]
         self._last_odom = (float(snap.t), odom)
         self._write("/odom", "nav_msgs/Odometry", m.Odometry(
             header=m.header(ns, "odom"), child_frame_id="base_link",
@@ -277,7 +279,7 @@ class McapRecorder:
         odom = self._odom_at.get(stamp)
         if odom is None:
             odom = np.asarray(snap.odom, dtype=float)
-        map_odom = se2.compose(pose, se2.inverse(odom))  # map -> odom so that map -> base_link is the SLAM pose
+        map_odom = fast_se2.compose(pose, fast_se2.inverse(odom))  # map -> odom so that map -> base_link is the SLAM pose
         self._write("/tf", "tf2_msgs/TFMessage", m.TFMessage(transforms=[
             m.tf(_ns(stamp), "map", "odom", (map_odom[0], map_odom[1], 0.0), m.yaw(float(map_odom[2])))]), ns)
 

@@ -20,7 +20,7 @@ from slam.tum import read_tum
 from spider.cli import main
 from spider.description import load_description
 from spider.errors import ConfigError
-from spider.mcap_recorder import McapRecorder, linear_layout, open_recorder
+from spider.mcap_recorder import McapRecorder, open_recorder
 from spider.stream import ScanEvent, Snapshot, Truth
 from tests.walk_helpers import DT, make_engine
 
@@ -95,7 +95,7 @@ def _read(path: Path) -> tuple[dict, dict[str, list]]:
     """Every message of the file with the mcap library's own reader: {topic: [(schema, log_time, decoded)]}."""
     out: dict[str, list] = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert reader.get_header().profile == "ros2"
         for item in reader.iter_decoded_messages():
@@ -192,12 +192,15 @@ def test_the_laser_scan_is_the_linear_layout_and_the_scan_event_is_exact(recorde
         assert log_ns == round(tick * 1e9)  # received in that tick
         assert ls.header.frame_id == ev.header.frame_id == "laser"
         n = len(scan.angles)
-        a0, inc, o0, t_inc = linear_layout(scan.angles, scan.offsets)
-        assert ls.angle_min == pytest.approx(a0, abs=1e-6) and ls.angle_increment == pytest.approx(inc, rel=1e-6)
+        i = np.arange(n)
         assert ls.angle_increment == pytest.approx(2 * math.pi / n, rel=1e-3)
-        # the linear layout is within the RPLidar angle quantum (1/64 deg) of every sample
-        assert np.max(np.abs(ls.angle_min + np.arange(n) * ls.angle_increment - scan.angles)) < np.deg2rad(1 / 64)
-        assert _stamp(ls.header) == pytest.approx(scan.stamp + o0, abs=2e-9) and ls.time_increment < 0  # clockwise head
+        assert ls.angle_max == pytest.approx(ls.angle_min + (n - 1) * ls.angle_increment, abs=1e-6)
+        # a least-squares line through the per-sample angles and times: residuals sum to zero, orthogonal to i
+        resid = scan.angles - (ls.angle_min + i * ls.angle_increment)
+        assert abs(resid.mean()) < 1e-6 and abs(np.mean(resid * (i - i.mean()))) < 1e-4
+        assert np.max(np.abs(resid)) < np.deg2rad(1 / 64)  # within the RPLidar angle quantum of every sample
+        ray_t = _stamp(ls.header) + i * ls.time_increment
+        assert abs(np.mean(ray_t - (scan.stamp + scan.offsets))) < 1e-6 and ls.time_increment < 0  # clockwise head
         np.testing.assert_allclose(ls.ranges, scan.ranges, rtol=1e-6)  # float32, NaN where no return
         np.testing.assert_array_equal(ls.intensities, scan.quality.astype(float))
         # exact channel: the float64 arrays and the odometry the loop gave SLAM
