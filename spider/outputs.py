@@ -30,8 +30,11 @@ def _json_default(value: Any) -> Any:
     return str(value)
 
 
-def write_json(path: Path, data: dict) -> None:
-    """JSON with NaN/inf written as null (strict JSON readers reject NaN)."""
+def json_text(data: Any, indent: int | None = 2) -> str:
+    """Strict JSON text: NaN/inf as null (strict readers reject NaN), numpy values as plain numbers.
+
+    The one JSON writer of the project's outputs (files here, one-object benchmark prints in scripts/).
+    """
     def clean(v: Any) -> Any:
         if isinstance(v, dict):
             return {k: clean(x) for k, x in v.items()}
@@ -41,7 +44,12 @@ def write_json(path: Path, data: dict) -> None:
             return None
         return v
 
-    path.write_text(json.dumps(clean(json.loads(json.dumps(data, default=_json_default))), indent=2) + "\n")
+    return json.dumps(clean(json.loads(json.dumps(data, default=_json_default))), indent=indent, allow_nan=False)
+
+
+def write_json(path: Path, data: dict) -> None:
+    """``json_text(data)`` to ``path`` with a final newline."""
+    path.write_text(json_text(data) + "\n")
 
 
 def write_outputs(out_dir: Path, *, slam_stamps: np.ndarray, slam_poses: np.ndarray, slam_map: GridMap | None,
