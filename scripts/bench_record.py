@@ -12,7 +12,6 @@ stderr. Wall-clock numbers on a shared machine are noisy: ``cpu_us_per_tick`` is
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -20,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
+
+from spider.outputs import json_text
 
 MAP_EVERY_SCANS = 8
 
@@ -92,7 +93,7 @@ def main() -> int:
         for suffix in ("mcap", "msgpack"):
             print(f"bench_record: {suffix} ...", file=sys.stderr)
             result[suffix] = time_recorder(Path(tmp) / f"run.{suffix}", snaps, robot, spawn)
-    print(json.dumps(result))
+    print(json_text(result, indent=None))
     return 0
 
 
