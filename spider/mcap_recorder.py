@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from slam import fast_se2  # scalar SE(2) on single poses: ~10 us where slam.se2's vectorised form takes ~100
+import se2  # compose/relative/inverse take the scalar fast path on single poses
 from spider import ros2_schemas
 from spider.errors import ConfigError
 
@@ -231,7 +231,7 @@ class McapRecorder:
         odom = np.asarray(snap.odom, dtype=float)
         twist = np.zeros(3)
         if self._last_odom is not None and snap.t > self._last_odom[0]:
-            twist = fast_se2.relative(self._last_odom[1], odom) / (snap.t - self._last_odom[0])  # body frame [m/s, m/s, rad/s]
+            twist = se2.relative(self._last_odom[1], odom) / (snap.t - self._last_odom[0])  # body frame [m/s, m/s, rad/s]
         self._last_odom = (float(snap.t), odom)
         self._write("/odom", "nav_msgs/Odometry", m.Odometry(
             header=m.header(ns, "odom"), child_frame_id="base_link",
@@ -279,7 +279,7 @@ class McapRecorder:
         odom = self._odom_at.get(stamp)
         if odom is None:
             odom = np.asarray(snap.odom, dtype=float)
-        map_odom = fast_se2.compose(pose, fast_se2.inverse(odom))  # map -> odom so that map -> base_link is the SLAM pose
+        map_odom = se2.compose(pose, se2.inverse(odom))  # map -> odom so that map -> base_link is the SLAM pose
         self._write("/tf", "tf2_msgs/TFMessage", m.TFMessage(transforms=[
             m.tf(_ns(stamp), "map", "odom", (map_odom[0], map_odom[1], 0.0), m.yaw(float(map_odom[2])))]), ns)
 
