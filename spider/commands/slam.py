@@ -1,17 +1,19 @@
 """`spider slam LOG --out DIR`: run the SLAM engine over a recorded log as fast as it can.
 
-LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM) or a spider msgpack log
-(`spider run --record FILE`); the kind is detected from the content. The whole log (and the
+LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM), an MCAP recording
+(`spider run --record run.mcap`, replayed exactly from its /spider/scan_event channel; or any ROS 2
+bag with a sensor_msgs/LaserScan and nav_msgs/Odometry, see slam/mcap_log.py) or an older spider
+msgpack log (`spider run --record run.msgpack`); the kind is detected from the content. The whole log (and the
 relations file) is parsed before anything runs, and the outputs are written to a temporary folder
 and moved into DIR at the end, so bad input leaves DIR untouched. Outputs: trajectory.tum (a pose
 for every scan, stamp = the scan's stamp), map.yaml/map.pgm/map.png (Nav2 conventions),
-metrics.json and config.json (the effective SlamConfig).
+metrics.json and config.json (the effective SlamConfig), written by spider.outputs.write_json
+(strict JSON: a number that is not there, e.g. relations that match nothing, is null, never NaN).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -22,17 +24,18 @@ from typing import Any
 
 from spider.errors import ConfigError
 
-HELP = "run SLAM over a CARMEN or spider log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
+HELP = "run SLAM over a CARMEN log, an MCAP recording or a spider msgpack log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
 EXAMPLES = """examples:
   spider slam ../shared/datasets/mit-csail.clf.gz --out runs/mit --relations ../shared/datasets/mit-csail.relations
   spider slam ../shared/datasets/intel.log.gz --out runs/intel --no-odometry     # scan matching only
-  spider slam runs/walk/log.msgpack --out runs/walk-slam                          # a `spider run --record` log
+  spider slam runs/walk/run.mcap --out runs/walk-slam                            # a `spider run --record` recording
+  spider slam runs/walk/log.msgpack --out runs/walk-slam                          # an older msgpack log
   spider slam ../shared/datasets/intel.log.gz --out runs/intel-500 --max-scans 500
 """
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz) or spider msgpack log")
+    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
     p.add_argument("--out", type=Path, required=True, help="output directory (created; files in it are replaced)")
     p.add_argument("--no-odometry", action="store_true", help="ignore the log's odometry (scan matching only)")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
@@ -43,21 +46,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def load_scans(path: Path, max_scans: int | None = None) -> tuple[str, list[Any], Any]:
-    """Parse a whole log -> (kind 'carmen' | 'spider', scans in file order, initial pose (3,))."""
+    """Parse a whole log -> (kind 'carmen' | 'mcap' | 'spider', scans in file order, initial pose (3,))."""
     import numpy as np
 
-    from slam import carmen, spider_log
+    from slam import carmen, mcap_log, spider_log
 
     try:
         if not path.is_file():
             raise ConfigError(f"log not found: {path}")
-        if spider_log.is_spider_log(path):
+        if mcap_log.is_mcap(path):
+            header, scans = mcap_log.load_log(path)
+            kind, start = "mcap", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
+            if header.get("truncated"):
+                print(f"spider slam: warning: {path} was cut short (the recorder was not closed); "
+                      f"replaying the {len(scans)} scans before the cut", file=sys.stderr)
+        elif spider_log.is_spider_log(path):
             header, scans = spider_log.load_log(path)
             kind, start = "spider", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
         else:
             scans, _odom = carmen.load_log(path)
             kind, start = "carmen", np.zeros(3)
-    except (carmen.CarmenFormatError, spider_log.SpiderLogError) as exc:
+    except (carmen.CarmenFormatError, spider_log.SpiderLogError, mcap_log.McapLogError) as exc:
         raise ConfigError(str(exc)) from exc
     if max_scans is not None:
         if max_scans < 1:
@@ -97,6 +106,7 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
 def run(args: argparse.Namespace) -> int:
     from slam import evaluation, tum
     from slam.map_io import write_map
+    from spider.outputs import write_json
 
     kind, scans, start = load_scans(args.log, args.max_scans)
     relations = None
@@ -118,15 +128,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         tum.write_tum(tmp / "trajectory.tum", stamps, poses)
         write_map(tmp / "map.yaml", engine.occupancy_map(args.resolution))
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        (tmp / "config.json").write_text(json.dumps(engine.config.to_dict(), indent=2, default=float) + "\n")
+        write_json(tmp / "metrics.json", metrics)
+        write_json(tmp / "config.json", engine.config.to_dict())
         args.out.mkdir(parents=True, exist_ok=True)
         for f in tmp.iterdir():
             os.replace(f, args.out / f.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     summary = f"{metrics['scans']} scans in {metrics['wall_s']:.1f} s ({metrics['realtime_factor']:.1f}x real time), {metrics['loop_closures']} loop closures"
-    if relations is not None:
+    if relations is not None and metrics["relations_count"] == 0:
+        summary += f"; relations: none of {metrics['relations_missing']} matched a scan stamp (statistics null)"
+    elif relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
     print(f"spider slam: {summary} -> {args.out}", file=sys.stderr)
     return 0
