@@ -19,9 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from se2 import wrap1 as wrap
 
 
 @dataclass(frozen=True)

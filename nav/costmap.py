@@ -34,7 +34,8 @@ class CostmapConfig:
     inflation_radius_m: float = 0.65  # cost is 0 beyond this distance from a lethal cell [m]
     cost_scaling_factor: float = 8.0  # [1/m] how fast the inflated cost falls off
     occupied_thresh: int = 65  # occupancy percent at or above which a map cell is lethal
-    free_thresh: int = 25  # occupancy percent below which a map cell is free (between: unknown)
+    free_thresh: int = 50  # occupancy percent below which a map cell is free (between: unknown): a live SLAM
+    # map says 40 after one miss (slam occupancy_map, p_free 0.4), so 50 = "more likely free than not"
 
     def __post_init__(self) -> None:
         if not (self.robot_radius_m > 0 and self.inflation_radius_m >= self.robot_radius_m):

@@ -12,8 +12,9 @@ Two selection rules, chosen by name so the benchmark runs both in the same harne
   as far as the way round it, and one that cannot be reached is skipped without a wasted attempt)
   and the gain is the unknown area within the lidar's useful reach of the frontier; the current
   target is kept until it is reached or gone unless another scores ``hysteresis`` times better
-  (no dithering between two frontiers). The goal is the reachable cell of the frontier nearest the
-  robot along the path, so the robot stops as soon as it can see past the frontier.
+  (no dithering between two frontiers). The goal is the reachable cell within ``reach_m`` of the
+  frontier as near to it as the robot can stand, so it sees past it; a frontier still there once its
+goal is reached is blacklisted (nothing more to see from where the robot can go).
 
 Both stop when no frontier at least ``min_frontier_size_m`` long is left that is not blacklisted.
 """
@@ -42,6 +43,7 @@ class ExplorerConfig:
     gain_radius_m: float = 2.5  # unknown area counted around a frontier [m]
     reach_m: float = 0.6  # how far from the frontier a goal cell may be (it only has to see past it) [m]
     blacklist_radius_m: float = 0.5
+    goal_cost_max: int = 128  # goal cells cheaper than this (Nav2 cost: >= 253 touches; 128 is ~0.1 m further out)
     hysteresis: float = 1.5
     progress_timeout_s: float = 30.0  # explore_lite's progress_timeout
     progress_min_m: float = 0.1  # less than this much closer to the goal in the timeout: no progress
@@ -81,7 +83,7 @@ class Explorer:
         """The frontier to go to now (None: nothing worth visiting is left) on the latest map."""
         cfg = self.cfg
         res, origin = costmap.resolution, costmap.origin
-        fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m)
+        fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m, costmap.cfg.free_thresh)
         field_m = distance_field(costmap, robot_xy, PlannerConfig(allow_unknown=False))
         k = max(int(round(cfg.reach_m / res)), 1)
         live = []
@@ -119,18 +121,18 @@ class Explorer:
         r1, c1 = np.minimum(f.cells.max(axis=0) + k + 1, (h, w))
         win = np.zeros((r1 - r0, c1 - c0), dtype=bool)
         win[f.cells[:, 0] - r0, f.cells[:, 1] - c0] = True
-        near = ndimage.binary_dilation(win, structure=np.ones((3, 3), bool), iterations=k)
-        d = np.where(near, field_m[r0:r1, c0:c1], np.inf)
+        to_front = ndimage.distance_transform_edt(~win) * costmap.resolution  # [m] to the nearest frontier cell
+        clear = costmap.cost[r0:r1, c0:c1] < self.cfg.goal_cost_max  # a goal the robot can stand on with room to spare
+        d = np.where((to_front <= k * costmap.resolution) & clear, field_m[r0:r1, c0:c1], np.inf)
         if not np.isfinite(d).any():
             return None, math.inf
+        rr, cc = np.nonzero(np.isfinite(d))
         if self.cfg.rule == "explore_lite":
-            rr, cc = np.nonzero(np.isfinite(d))
             xy = costmap.cell_to_world(np.stack([rr + r0, cc + c0], axis=1))
             i = int(np.argmin(np.hypot(*(xy - f.centroid).T)))
-            return xy[i], float(d[rr[i], cc[i]])
-        i = int(np.argmin(d))
-        rr, cc = divmod(i, d.shape[1])
-        return costmap.cell_to_world(np.array([rr + r0, cc + c0])), float(d[rr, cc])
+        else:  # as near the frontier as the robot can stand (so it sees past it), then the shortest way there
+            i = int(np.argmin(to_front[rr, cc] + 0.05 * d[rr, cc]))
+        return costmap.cell_to_world(np.array([rr[i] + r0, cc[i] + c0])), float(d[rr[i], cc[i]])
 
     def _track(self, best: Choice, robot_xy: np.ndarray, t: float) -> None:
         """Progress bookkeeping for the progress timeout (explore_lite's)."""

@@ -27,7 +27,7 @@ class Frontier:
     travel_m: float = np.inf  # path cost from the robot to ``goal`` [m], filled by the explorer
 
 
-def frontier_mask(data: np.ndarray, free_thresh: int = 25) -> np.ndarray:
+def frontier_mask(data: np.ndarray, free_thresh: int = 50) -> np.ndarray:
     """Unknown cells (H, W) bool with at least one free 4-neighbour."""
     free = (data >= 0) & (data < free_thresh)
     unknown = data < 0
@@ -36,7 +36,7 @@ def frontier_mask(data: np.ndarray, free_thresh: int = 25) -> np.ndarray:
 
 
 def find_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, min_size_m: float = 0.5,
-                   gain_radius_m: float = 2.0, free_thresh: int = 25) -> list[Frontier]:
+                   gain_radius_m: float = 2.0, free_thresh: int = 50) -> list[Frontier]:
     """Frontiers of an occupancy grid (int8, -1 unknown, row 0 = lowest y) at least ``min_size_m`` long."""
     mask = frontier_mask(data, free_thresh)
     labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))

@@ -26,7 +26,8 @@ from gait.commands import ServoPower
 from gait.engine import GaitEngine
 from gait.params import gait_params_from
 from nav.coverage import mapped_free_share
-from slam import SlamConfig, SlamEngine, fast_se2 as se2  # scalar SE(2) on single poses (the hot path)
+import se2
+from slam import SlamConfig, SlamEngine
 from spider.command_source import CommandStack
 from spider.navigation import NavConfig, Navigator
 from spider.slam_runner import InStepSlam

@@ -31,7 +31,7 @@ from nav.explorer import Explorer, ExplorerConfig
 from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
 from nav.planner import Plan, PlannerConfig, plan
 from nav.recovery import Behaviour, Recovery, RecoveryConfig
-from slam import fast_se2 as se2  # scalar SE(2) on single poses (every tick)
+import se2
 from spider.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
 
 FINAL_REASONS = ("outside_map", "goal_in_obstacle", "start_outside_map", "start_in_obstacle", "no_map")
@@ -63,6 +63,8 @@ class NavConfig:
     stuck_timeout_s: float = 20.0  # no progress along the plan this long: a recovery behaviour [s]
     explore_goal_tolerance_m: float = 0.35  # exploration goals need only be approached
     explore_time_limit_s: float = math.inf
+    min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked
+    explore_min_s: float = 5.0  # "nothing left to explore" is believed only after this long (the first maps are thin)
 
     @classmethod
     def for_robot(cls, desc: Any, margin_m: float = 0.03, **kw: Any) -> "NavConfig":
@@ -134,6 +136,12 @@ class Navigator:
         self._loop_thread: int | None = None
         # worker-side state
         self._map_seq = -1
+        self._explore_map_seq = -1
+        self._no_frontier = 0
+        self._no_frontier_seq = -1
+        self._reached: np.ndarray | None = None  # the last exploration goal reached
+        self._explore_last_t = -math.inf
+        self._explore_t0 = 0.0
         self._last_map: np.ndarray | None = None
         self._scan_seq = -1
         self._last_plan_t = -math.inf
@@ -164,6 +172,8 @@ class Navigator:
             with self._lock:
                 self.exploring, self.returning, self._explore_done = True, False, False
                 self.explorer.current = None
+                self._no_frontier = 0
+                self._explore_map_seq = -1
                 self._start_pose = None if self.pose is None else self.pose.copy()
                 self._explore_t0 = self.t
                 self._new_goal(None)
@@ -219,13 +229,17 @@ class Navigator:
         if p is None or self.goal is None:
             if self.state == "blocked":  # the way was lost (an obstacle closed it): wait for a replan, then recover
                 return self._blocked(t, self._last_twist)
-            return Stop()
+            return Walk(0.0, 0.0, 0.0) if self.exploring else Stop()  # between exploration goals: keep stepping
         if p.seq != self._plan_used:
             self._plan_used = p.seq
             hold = float(self.pose[2])
             self.controller.set_path(p.path, p.clearance, hold_yaw=hold)
             self.state = "following"
         goal_yaw = p.goal_yaw
+        if self.exploring and not self.returning:  # an exploration goal need only be approached
+            if math.hypot(p.goal_xy[0] - self.pose[0], p.goal_xy[1] - self.pose[1]) <= self.cfg.explore_goal_tolerance_m:
+                self._goal_reached()
+                return Walk(0.0, 0.0, 0.0)
         if self.checker.check(self.pose, p.goal_xy, goal_yaw):
             self._goal_reached()
             return Stop()
@@ -239,6 +253,8 @@ class Navigator:
             # not faster than what stops within the free distance
             v, cap = math.hypot(twist[0], twist[1]), math.sqrt(2.0 * self.cfg.obstacles.max_decel_mps2 * max(free - self.cfg.obstacles.stop_margin_m, 0.0))
             if v > cap:
+                if cap < self.cfg.min_creep_mps:  # would only creep: as good as blocked (recovers after a while)
+                    return self._blocked(t, twist)
                 twist = np.array([twist[0] * cap / v, twist[1] * cap / v, twist[2]])
         self._blocked_since = None
         self._check_progress(t)
@@ -298,6 +314,7 @@ class Navigator:
     def _goal_reached(self) -> None:
         if self.exploring and not self.returning:
             with self._lock:  # the explorer's goal is reached: the worker picks the next
+                self._reached = None if self._plan is None else self._plan.goal_xy.copy()
                 self._record_goal("succeeded", "")
                 self._plan, self.goal, self._replan = None, None, True
                 self.state = "planning"
@@ -383,9 +400,12 @@ class Navigator:
             goal, seq, replan, exploring = self.goal, self._goal_seq, self._replan, self.exploring
         t = float(snap.t)
         pose = np.asarray(snap.pose, dtype=float)
-        if exploring and goal is None:
-            self._explore_step(pose, t, seq)
-            return
+        new_map = self._map_seq != self._explore_map_seq
+        if exploring and not self.returning and (new_map or (goal is None and t - self._explore_last_t >= 0.5)):
+            self._explore_map_seq, self._explore_last_t = self._map_seq, t  # re-choose on every new map (explore_lite's planner_frequency)
+            self._explore_step(pose, t, seq, goal)
+            with self._lock:
+                goal, seq, replan = self.goal, self._goal_seq, self._replan
         if goal is None:
             return
         due = replan or seq != self._worker_goal_seq or t - self._last_plan_t >= self.cfg.replan_period_s
@@ -455,8 +475,9 @@ class Navigator:
                         self.state = "blocked"
         return res
 
-    def _explore_step(self, pose: np.ndarray, t: float, seq: int) -> None:
-        """Pick the next frontier (or the way home once none is left)."""
+    def _explore_step(self, pose: np.ndarray, t: float, seq: int, goal: Goal | None) -> None:
+        """Pick the frontier to go to on the latest map (switching goals when the explorer's choice moves),
+        or start the way home once no frontier worth visiting is left on two maps in a row."""
         data = self._explore_grid()
         if data is None:
             return
@@ -464,17 +485,32 @@ class Navigator:
             self.explorer.add_blacklist(self.explorer.current.goal)
             self.counters["blacklisted"] += 1
         choice = self.explorer.choose(data, self.costmap, pose[:2], t)
-        over_time = t - getattr(self, "_explore_t0", t) > self.cfg.explore_time_limit_s
+        for _ in range(3):  # a frontier still there once its goal was reached: nothing more to see from there
+            if choice is None or self._reached is None or math.hypot(*(choice.goal - self._reached)) > 0.3:
+                break
+            self.explorer.add_blacklist(choice.goal)
+            self.counters["blacklisted"] += 1
+            choice = self.explorer.choose(data, self.costmap, pose[:2], t)
+        over_time = t - self._explore_t0 > self.cfg.explore_time_limit_s
         with self._lock:
             if seq != self._goal_seq or not self.exploring:
                 return
             if choice is None or over_time:
-                self._explore_done = True
-                self.returning = True
-                start = self._start_pose if self._start_pose is not None else pose
-                self._new_goal(Goal(float(start[0]), float(start[1]), float(start[2])))
-                self.goals[-1]["kind"] = "return"
+                if self._map_seq != self._no_frontier_seq:  # count maps, not attempts
+                    self._no_frontier, self._no_frontier_seq = self._no_frontier + 1, self._map_seq
+                if (self._no_frontier >= 2 and t - self._explore_t0 >= self.cfg.explore_min_s) or over_time:
+                    self._explore_done = True
+                    self.returning = True
+                    if goal is not None:
+                        self._record_goal("superseded", "exploration done")
+                    start = self._start_pose if self._start_pose is not None else pose
+                    self._new_goal(Goal(float(start[0]), float(start[1]), float(start[2])))
                 return
+            self._no_frontier = 0
+            if goal is not None and math.hypot(choice.goal[0] - goal.x, choice.goal[1] - goal.y) < 0.3:
+                return  # the same target
+            if goal is not None:
+                self._record_goal("superseded", "a better frontier")
             self.counters["explore_goals"] += 1
             self._explore_target = choice.goal
             self._new_goal(Goal(float(choice.goal[0]), float(choice.goal[1]), None))
