@@ -134,6 +134,8 @@ class Navigator:
         self.counters = {"plans": 0, "plan_failures": 0, "replans": 0, "stops_for_obstacles": 0, "recoveries": 0, "plan_ms_max": 0.0,
                          "plan_ms_total": 0.0, "costmap_updates": 0, "blacklisted": 0, "explore_goals": 0, "plans_in_loop_thread": 0}
         self._loop_thread: int | None = None
+        self._status_key: tuple | None = None
+        self._status: dict = {}
         # worker-side state
         self._map_seq = -1
         self._explore_map_seq = -1
@@ -521,8 +523,20 @@ class Navigator:
 
     # ---- status -------------------------------------------------------------------------------
     def status_dict(self) -> dict:
-        """For Snapshot.nav and metrics.json: goal, state, plan, reasons, counters, per-goal records."""
+        """For Snapshot.nav and metrics.json: goal, state, plan, reasons, counters, per-goal records.
+
+        The loop calls it every tick: the dict is rebuilt only when something in it changed.
+        """
         p = self._plan
+        key = (self.state, self.reason, id(p), id(self.goal), len(self.goals), self.goals[-1]["status"] if self.goals else None,
+               self.counters["plans"], self.counters["replans"], id(self.explorer.frontiers))
+        if key == self._status_key:
+            return self._status
+        self._status_key = key
+        self._status = self._build_status(p)
+        return self._status
+
+    def _build_status(self, p: PlanOut | None) -> dict:
         g = self.goal
         return {
             "state": self.state,
@@ -531,7 +545,6 @@ class Navigator:
             "exploring": self.exploring,
             "returning": self.returning,
             "plan": None if p is None else p.path[:: max(1, len(p.path) // 200)].copy(),
-            "carrot": self.controller.last.get("carrot"),
             "counters": dict(self.counters),
             "goals": [dict(x) for x in self.goals],
             "frontiers": [f.goal.tolist() for f in self.explorer.frontiers if f.goal is not None],

@@ -34,7 +34,7 @@ def test_inflation_follows_nav2_formula_and_marks_lethal_and_inscribed():
 def test_unknown_is_kept_as_unknown_and_thresholds_classify():
     d = room()
     d[10:20, 10:20] = -1
-    d[30, 30] = 40  # between free and occupied: unknown
+    d[30, 30] = 55  # between free (< 50) and occupied (>= 65): unknown
     lethal, unknown = classify(d, CostmapConfig())
     assert unknown[15, 15] and unknown[30, 30] and not lethal[30, 30]
     cm = Costmap()
