@@ -91,6 +91,7 @@ class Costmap:
         self.updates = {"full": 0, "incremental": 0, "unchanged": 0, "cells": 0}
         self.version = 0  # bumped whenever ``cost`` changes (planners cache what they derive from it)
         self._mult_cache = None  # nav.planner's step multipliers of this version
+        self._coarse_cache = None  # nav.planner's max-pooled copy of this version
 
     # ---- geometry ---------------------------------------------------------------------------
     @property

@@ -39,6 +39,8 @@ class PlannerConfig:
     tolerance_m: float = 0.0  # NavFn's tolerance: plan to the nearest reachable cell within this of the goal
     escape_m: float = 0.35  # the start may lie in the inscribed zone: cells within this of it are passable
     smooth: bool = True
+    downsampling_factor: int = 0  # Nav2 Smac's: search on the costmap max-pooled by this (0: automatic, 1: never)
+    downsample_above_cells: int = 250_000  # automatic: 2x on maps larger than this (a 25 x 25 m map at 5 cm)
     spacing_m: float = 0.05  # waypoint spacing of the returned path
 
 
@@ -276,8 +278,31 @@ def distance_field(costmap: Costmap, start_xy, cfg: PlannerConfig | None = None)
     return g.reshape(costmap.shape) * costmap.resolution
 
 
+def coarse_costmap(costmap: Costmap, factor: int) -> Costmap:
+    """The costmap max-pooled by ``factor`` (Nav2 Smac's downsample_costmap): a coarse cell is as costly as
+    its costliest fine cell, so a coarse path only crosses fine cells that are passable. Cached per version."""
+    cache = getattr(costmap, "_coarse_cache", None)
+    if cache is not None and cache[0] == (costmap.version, factor):
+        return cache[1]
+    h, w = costmap.shape
+    H, W = -(-h // factor), -(-w // factor)
+    pad = np.full((H * factor, W * factor), UNKNOWN, dtype=np.uint8)
+    pad[:h, :w] = costmap.cost
+    coarse = Costmap(costmap.cfg)
+    coarse.resolution, coarse.origin = costmap.resolution * factor, costmap.origin.copy()
+    coarse.cost = pad.reshape(H, factor, W, factor).max(axis=(1, 3))
+    coarse.version = costmap.version
+    costmap._coarse_cache = ((costmap.version, factor), coarse)
+    return coarse
+
+
 def plan(costmap: Costmap, start_xy, goal_xy, cfg: PlannerConfig | None = None) -> Plan:
-    """A path from ``start_xy`` to ``goal_xy`` (world [m]) on the costmap, or a reason and the nearest reachable point."""
+    """A path from ``start_xy`` to ``goal_xy`` (world [m]) on the costmap, or a reason and the nearest reachable point.
+
+    Maps larger than ``cfg.downsample_above_cells`` are searched on the costmap max-pooled 2x (10 cm
+    cells for a 5 cm map: a quarter of the cells) and the path is smoothed on the full costmap; a goal or
+    start that only the full resolution can reach falls back to it.
+    """
     cfg = cfg or PlannerConfig()
     start_xy, goal_xy = np.asarray(start_xy, dtype=float)[:2], np.asarray(goal_xy, dtype=float)[:2]
     empty = np.zeros((0, 2))
@@ -289,36 +314,57 @@ def plan(costmap: Costmap, start_xy, goal_xy, cfg: PlannerConfig | None = None) 
     cost = costmap.cost
     if cost[s[0], s[1]] == LETHAL:
         return Plan(False, empty, "start_in_obstacle")
-    escape = int(round(cfg.escape_m / costmap.resolution))
-    mult = _with_escape(_multipliers_of(costmap, cfg), cost, int(s[0]), int(s[1]),
-                        escape, cfg.cost_weight)
-    goal_inside = bool(costmap.inside(gcell))
+    factor = cfg.downsampling_factor if cfg.downsampling_factor else (2 if cost.size > cfg.downsample_above_cells else 1)
+    if factor > 1:
+        res = _plan_on(coarse_costmap(costmap, factor), costmap, factor, start_xy, goal_xy, cfg)
+        if res.ok or res.reason not in ("unreachable", "goal_in_obstacle", "goal_in_unknown"):
+            return res
+    return _plan_on(costmap, costmap, 1, start_xy, goal_xy, cfg)
+
+
+def _plan_on(search: Costmap, fine: Costmap, factor: int, start_xy: np.ndarray, goal_xy: np.ndarray, cfg: PlannerConfig) -> Plan:
+    """A* on ``search`` (the costmap or its coarse copy), the path finished on ``fine``."""
+    empty = np.zeros((0, 2))
+    s, gcell = search.world_to_cell(start_xy), search.world_to_cell(goal_xy)
+    cost = search.cost
+    escape = int(round(cfg.escape_m / search.resolution))
+    mult = _with_escape(_multipliers_of(search, cfg), cost, int(s[0]), int(s[1]), escape, cfg.cost_weight)
+    goal_inside = bool(search.inside(gcell))
     goal_ok = goal_inside and mult[gcell[0], gcell[1]] >= 0
+    w = search.shape[1]
     if goal_ok:
         g, parent, found, expanded = _search(mult, int(s[0]), int(s[1]), int(gcell[0]), int(gcell[1]), True)
         if found:
-            return _finish(costmap, cfg, parent, int(gcell[0]) * costmap.shape[1] + int(gcell[1]), float(g[gcell[0] * costmap.shape[1] + gcell[1]]),
-                           expanded, start_xy, goal_xy)
+            gi = int(gcell[0]) * w + int(gcell[1])
+            return _finish(fine, cfg, _fine_cells(parent, gi, w, factor, fine.shape), float(g[gi]) * factor, expanded, start_xy, goal_xy)
         reason = "unreachable"
     else:
-        reason = "outside_map" if not goal_inside else ("goal_in_obstacle" if cost[gcell[0], gcell[1]] != UNKNOWN else "goal_in_unknown")
+        fc = fine.world_to_cell(goal_xy)
+        reason = "outside_map" if not fine.inside(fc) else ("goal_in_obstacle" if fine.cost[fc[0], fc[1]] != UNKNOWN else "goal_in_unknown")
         g, parent, _, expanded = _search(mult, int(s[0]), int(s[1]), -1, -1, False)
     # nearest reachable cell to the goal (NavFn's tolerance)
     reach = np.flatnonzero(np.isfinite(g))
-    w = costmap.shape[1]
-    centres = costmap.cell_to_world(np.stack([reach // w, reach % w], axis=1))
+    centres = search.cell_to_world(np.stack([reach // w, reach % w], axis=1))
     d = np.hypot(*(centres - goal_xy).T)
     k = int(np.argmin(d))
     nearest = centres[k]
     if cfg.tolerance_m > 0 and d[k] <= cfg.tolerance_m:
-        res = _finish(costmap, cfg, parent, int(reach[k]), float(g[reach[k]]), expanded, start_xy, nearest)
+        res = _finish(fine, cfg, _fine_cells(parent, int(reach[k]), w, factor, fine.shape), float(g[reach[k]]) * factor, expanded,
+                      start_xy, nearest)
         res.nearest = nearest
         return res
     return Plan(False, empty, reason, nearest=nearest, expanded=expanded)
 
 
-def _finish(costmap: Costmap, cfg: PlannerConfig, parent, goal_idx: int, g_goal: float, expanded: int, start_xy, goal_xy) -> Plan:
-    cells = _cells_of(parent, goal_idx, costmap.shape[1])
+def _fine_cells(parent: np.ndarray, goal_idx: int, w: int, factor: int, fine_shape: tuple[int, int]) -> np.ndarray:
+    """The cell path on the fine grid: each coarse cell's centre cell (passable: max pooling)."""
+    cells = _cells_of(parent, goal_idx, w)
+    if factor == 1:
+        return cells
+    return np.minimum(cells * factor + factor // 2, np.array(fine_shape) - 1)
+
+
+def _finish(costmap: Costmap, cfg: PlannerConfig, cells: np.ndarray, g_goal: float, expanded: int, start_xy, goal_xy) -> Plan:
     if cfg.smooth and len(cells) > 2:
         keep = _shortcut(costmap.cost, cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10, 120)
         cells = cells[keep]

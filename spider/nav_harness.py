@@ -14,21 +14,19 @@ the path walked, the share of the world's free area the SLAM map covers (explora
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
 import numpy as np
-from scipy import ndimage
 
 from gait.commands import ServoPower
 from gait.engine import GaitEngine
 from gait.params import gait_params_from
-from nav.coverage import mapped_free_share
 import se2
 from slam import SlamConfig, SlamEngine
 from spider.command_source import CommandStack
+from spider.nav_evaluation import NavEvaluation, NavTruth
 from spider.navigation import NavConfig, Navigator
 from spider.slam_runner import InStepSlam
 from spider.stream import ScanEvent, Snapshot, StateStream, Truth
@@ -37,14 +35,12 @@ DT = 0.02
 
 
 @dataclass
-class NavRecord:
+class NavRecord(NavTruth):
+    """Every tick's truth and estimate, plus NavEvaluation's measures (collisions, clearance, coverage)."""
+
     t: list = field(default_factory=list)
     truth: list = field(default_factory=list)  # (3,) every tick
     estimate: list = field(default_factory=list)
-    coverage: list = field(default_factory=list)  # (t, share) at every map refresh
-    collisions: int = 0  # contact episodes (a new robot-world contact pair)
-    collision_pairs: set = field(default_factory=set)
-    min_clearance_m: float = math.inf
     sources: list = field(default_factory=list)
     wall_s: float = 0.0
 
@@ -74,13 +70,11 @@ class NavHarness:
         self.stream = StateStream()
         self.nav.attach(self.stream)
         self.stack = CommandStack(sources, persons, self.nav)
-        self.map_period_s = map_period_s
         self.record = NavRecord()
+        self.evaluation = NavEvaluation(self.robot, self.world, self.record)
+        self.stream.attach(self.evaluation)
+        self.map_period_s = map_period_s
         self.events: list[tuple[float, Callable[["NavHarness"], None]]] = []
-        g = self.world.grid
-        self._wall_dist = ndimage.distance_transform_edt(~g.occupied()) * g.resolution - 0.5 * g.resolution  # [m] to a wall's edge
-        self._foot_r = float(desc.foot_radius_m)
-        self._body_half = np.asarray(desc.body_size_m[:2], dtype=float) / 2
         self.t0 = 0.0
         self._tick = 0
         self._scan_seq = self._map_seq = self._slam_seq = 0
@@ -89,7 +83,6 @@ class NavHarness:
         self._next_map = 0.0
         self._odom_prev = self.spawn.copy()
         self._slam_anchor: tuple[np.ndarray, np.ndarray] | None = None  # (slam pose, odom) at the last scan
-        self._contacts: set = set()
         self.stopped_t: float | None = None
 
     # ---- one run ---------------------------------------------------------------------------
@@ -155,10 +148,8 @@ class NavHarness:
             self.slam.request_map(0.05)
             self._map, self._map_seq = self.slam.latest_map, self._map_seq + 1
             self._next_map = now - self.t0 + self.map_period_s
-            self.record.coverage.append((now - self.t0, self.coverage()))
         pose = odom if self._slam_anchor is None else se2.compose(self._slam_anchor[0], se2.relative(self._slam_anchor[1], odom))
         truth = np.asarray(robot.true_pose())
-        self._evaluate(truth)
         rec = self.record
         rec.t.append(now - self.t0)
         rec.truth.append(truth)
@@ -169,41 +160,16 @@ class NavHarness:
             powered=robot.servo_power, pose=pose, odom=odom, scans=tuple(events), latest_scan=self._latest_scan,
             scan_seq=self._scan_seq, slam_pose=None if self.slam.latest is None else self._slam_anchor[0],
             slam_stamp=None if self.slam.latest is None else float(self.slam.latest.stamp), slam_seq=self._slam_seq,
-            map=self._map, map_seq=self._map_seq, nav=None, status={},
+            map=self._map, map_seq=self._map_seq, nav=self.nav.status_dict(), status={},
             truth=Truth(pose=truth, position=np.zeros(3), quat_wxyz=np.array([1.0, 0, 0, 0]), collisions=rec.collisions),
+            # (position/quat: the harness has no viewer that needs them)
         )
         self.stream.publish(snap)
-
-    def _evaluate(self, truth: np.ndarray) -> None:
-        """Collisions (new robot-world contact pairs) every tick, clearance of feet and body corners every 5th."""
-        pairs = set(self.robot.collisions())
-        new = pairs - self._contacts
-        if new:
-            self.record.collisions += len(new)
-            self.record.collision_pairs |= new
-        self._contacts = pairs
-        if self._tick % 5:
-            return
-        feet = self.robot.foot_sites()[:, :2]
-        hx, hy = self._body_half
-        corners = se2.transform_points(truth, np.array([[hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]]))
-        pts = np.vstack([feet, corners])
-        g = self.world.grid
-        rc = g.world_to_cell(pts)
-        h, w = g.shape
-        ok = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
-        d = self._wall_dist[rc[ok, 0], rc[ok, 1]]
-        d[: min(8, len(d))] -= self._foot_r
-        if len(d):
-            self.record.min_clearance_m = min(self.record.min_clearance_m, float(d.min()))
 
     # ---- measures --------------------------------------------------------------------------
     def coverage(self) -> float:
         """Share of the world's free area the latest SLAM map knows as free."""
-        m, g = self._map, self.world.grid
-        if m is None:
-            return 0.0
-        return mapped_free_share(g.data, g.resolution, g.origin, m.data, m.resolution, m.origin)
+        return self.evaluation.coverage(self._map)
 
     def walked_m(self) -> float:
         tr = np.asarray(self.record.truth)
@@ -213,20 +179,14 @@ class NavHarness:
         """What metrics.json gets for navigation (goals, collisions, clearance, exploration coverage)."""
         st = self.nav.status_dict()
         goals = st["goals"]
-        cov = self.record.coverage
         out = {
             "goals_reached": sum(1 for g in goals if g["status"] == "succeeded" and g.get("kind") != "explore"),
             "goals_failed": sum(1 for g in goals if g["status"] == "failed" and g.get("kind") != "explore"),
             "goals": [g for g in goals if g.get("kind") != "explore"],
-            "collisions": self.record.collisions,
-            "collision_pairs": sorted(self.record.collision_pairs),
-            "min_clearance_m": self.record.min_clearance_m,
+            **self.evaluation.metrics(),
             "walked_m": self.walked_m(),
             "sim_s": self.record.t[-1] if self.record.t else 0.0,
             "wall_s": self.record.wall_s,
             "nav": {k: v for k, v in st.items() if k not in ("plan", "goals", "frontiers", "carrot")},
         }
-        if cov:
-            out["coverage_final"] = cov[-1][1]
-            out["coverage_vs_time"] = [[round(a, 2), round(b, 4)] for a, b in cov]
         return out

@@ -133,4 +133,9 @@ def test_plans_on_a_40_m_map_at_5_cm_within_generous_time():
     dt = time.perf_counter() - t0
     assert p.ok and p.length_m > 37 * np.sqrt(2)
     assert dt < 1.0  # the benchmark's goal is 0.1 s on an idle machine (scripts/bench_nav.py)
+    # the big map was searched 2x coarser (max pooled): the path is still clear on the full costmap and as short
+    assert np.all(cm.cost_at(p.path) < 253)
+    full = plan(cm, (1.0, 1.0), (38.7, 38.2), PlannerConfig(downsampling_factor=1))
+    assert full.ok and p.expanded < 0.5 * full.expanded
+    assert p.length_m < 1.03 * full.length_m
     _ = rng

@@ -1,0 +1,71 @@
+"""What navigation leaves behind: the plan and path in the Rerun recording, Snapshot.nav, `spider eval`'s table and plot."""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from gait.commands import Goal
+from spider.errors import ConfigError
+from spider.nav_harness import NavHarness
+from spider_sim.world import World, load_world
+
+
+def test_plan_and_path_reach_the_rerun_recording_and_the_snapshot(tmp_path):
+    rr = pytest.importorskip("rerun")
+    from spider.nav_viz import NavRerun
+
+    rr.init("nav_test", spawn=False)
+    rr.save(str(tmp_path / "nav.rrd"))
+    room = load_world("room")
+    h = NavHarness(World("room_mid", room.yaml_path, room.grid, (1.0, 4.0, 0.0)), seed=0, static_map=True)
+    h.stream.attach(NavRerun(rr))
+    seen = []
+    h.stream.attach(type("Spy", (), {"publish": lambda self, s: seen.append(s.nav), "close": lambda self: None})())
+    h.at(0.5, lambda hh: hh.nav.handle(Goal(2.5, 4.0)))
+    h.run(20.0, until=lambda hh: hh.record.t[-1] > 1.0 and not hh.nav.active)
+    h.close()
+    rr.disconnect()
+    data = (tmp_path / "nav.rrd").read_bytes()
+    for entity in (b"world/nav/plan", b"world/nav/path", b"world/nav/goal"):
+        assert entity in data
+    plans = [s["plan"] for s in seen if s and s.get("plan") is not None]
+    assert plans and np.allclose(plans[0][-1], (2.5, 4.0), atol=0.06)
+    assert seen[-1]["state"] == "succeeded" and seen[-1]["goals"][-1]["status"] == "succeeded"
+
+
+def eval_args(tmp_path, **kw):
+    from spider.commands import eval as ev
+
+    p = argparse.ArgumentParser()
+    ev.add_arguments(p)
+    argv = ["--out", str(tmp_path)]
+    for k, v in kw.items():
+        argv += [f"--{k.replace('_', '-')}"] + ([] if v is True else [str(x) for x in (v if isinstance(v, list) else [v])])
+    return p.parse_args(argv)
+
+
+def test_eval_rejects_unknown_worlds_and_rules_before_starting(tmp_path):
+    from spider.commands import eval as ev
+
+    with pytest.raises(ConfigError, match="unknown world 'mars'.*room"):
+        ev.validate(eval_args(tmp_path, worlds=["mars"]))
+    with pytest.raises(ConfigError, match="explore_lite"):
+        ev.validate(eval_args(tmp_path, rules=["random"]))
+
+
+def test_eval_runs_a_scenario_on_ray_and_writes_the_table_and_plot(tmp_path):
+    pytest.importorskip("ray")
+    from spider.commands import eval as ev
+
+    args = eval_args(tmp_path, worlds=["room"], goals=1, no_explore=True, num_cpus=1)
+    assert ev.run(args) == 0
+    rows = list(csv.DictReader((tmp_path / "goals.csv").open()))
+    assert len(rows) == 1 and rows[0]["world"] == "room"
+    assert rows[0]["success"] == "True" and int(rows[0]["collisions"]) == 0
+    assert float(rows[0]["path_ratio"]) < 1.3
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["goals"] == 1 and s["success_rate"] == 1.0
+    assert (tmp_path / "eval.png").stat().st_size > 10_000
