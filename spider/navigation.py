@@ -549,3 +549,53 @@ class Navigator:
             "goals": [dict(x) for x in self.goals],
             "frontiers": [f.goal.tolist() for f in self.explorer.frontiers if f.goal is not None],
         }
+
+
+def parse_goal_arg(text: str) -> Goal:
+    """``--goal X,Y[,YAW]`` (metres, metres, radians; world frame) -> Goal; ConfigError says what is wrong."""
+    from spider.errors import ConfigError
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--goal must be X,Y or X,Y,YAW (metres, metres, radians; world frame), got {text!r}")
+    return Goal(values[0], values[1], values[2] if len(values) == 3 else None)
+
+
+class NavTask:
+    """A command source for `spider run --goal/--explore`: hands its goal to the navigator on the first
+    tick (an event through the command stack) and asks the run to end once the navigator is done."""
+
+    def __init__(self, navigator: Navigator, task: Goal | Explore) -> None:
+        self.navigator, self.task = navigator, task
+        self.name = "goal" if isinstance(task, Goal) else "explore"
+        self._given = False
+
+    def command(self, t: float) -> None:
+        return None
+
+    def events(self) -> list:
+        if self._given:
+            return []
+        self._given = True
+        return [self.task]
+
+    @property
+    def done(self) -> bool:
+        return self._given and not self.navigator.active
+
+
+def navigator_metrics(navigator: Navigator) -> dict:
+    """The navigation part of metrics.json: goals reached / failed with reasons, time and path length per goal."""
+    goals = [g for g in navigator.goals if g.get("kind") != "explore"]
+    keys = ("goal", "kind", "status", "reason", "time_s", "path_m", "plan_m", "start", "end")
+    return {
+        "goals_reached": sum(1 for g in goals if g["status"] == "succeeded"),
+        "goals_failed": sum(1 for g in goals if g["status"] == "failed"),
+        "goals": [{k: g.get(k) for k in keys} for g in goals],
+        "explore_goals": sum(1 for g in navigator.goals if g.get("kind") == "explore"),
+        "nav_counters": dict(navigator.counters),
+    }

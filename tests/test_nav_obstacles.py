@@ -72,3 +72,24 @@ def test_footprint_radius_from_the_description_and_config():
     cfg = NavConfig.for_robot(desc, margin_m=0.03)
     assert cfg.costmap.robot_radius_m == pytest.approx(r + 0.03) == cfg.obstacles.robot_radius_m
     assert cfg.costmap.inflation_radius_m >= cfg.costmap.robot_radius_m + 0.3
+
+
+def test_goal_argument_and_the_task_source():
+    from gait.commands import Explore, Goal
+    from spider.errors import ConfigError
+    from spider.navigation import Navigator, NavTask, parse_goal_arg
+
+    assert parse_goal_arg("1.5,-2") == Goal(1.5, -2.0, None)
+    assert parse_goal_arg(" 1, 2, 1.57 ") == Goal(1.0, 2.0, 1.57)
+    for bad in ("1", "a,b", "1,2,3,4", "1,nan"):
+        with pytest.raises(ConfigError, match="--goal must be X,Y"):
+            parse_goal_arg(bad)
+    nav = Navigator()
+    task = NavTask(nav, Explore())
+    assert not task.done and task.events() == [Explore()] and task.events() == []
+    nav.handle(Explore())
+    assert nav.active and not task.done
+    from gait.commands import CancelGoal
+
+    nav.handle(CancelGoal())
+    assert task.done
