@@ -1,39 +1,106 @@
-"""The control loop of DESIGN.md: commands -> gait -> robot, every scan -> SLAM, then viz and logging.
+"""The control loop of DESIGN.md: command stack -> gait -> robot, every scan -> pose estimator, one snapshot out.
 
 One loop for every backend. 50 Hz ticks on the robot's clock; in the sim ``sleep_until`` steps
 physics, so a headless run goes as fast as it can (``pace="sim"``), or is held to the wall clock
 (``pace="realtime"``); on the real robot and over the link the robot's clock is the wall clock
 (``pace="wall"``). Paced runs count tick overruns (a tick's work ran past the next tick's time).
 
+Each tick: ``stack.command(t)`` (person > navigator > script, spider/command_source.py), the loop
+commands of ``stack.pop_events()`` (mapping on/off, lidar mode, set pose), ``gait.step``, the
+joint targets to the robot, the robot's clock to the next tick, new scans to the pose estimator,
+then one ``spider.stream.Snapshot`` on the stream. The loop knows no viewer, recorder or progress
+bar: they are observers of the stream.
+
 Gait odometry runs in its own start frame; the loop puts it in the world frame at the spawn pose
-(SLAM starts there too) and samples it, with the sim's ground truth, at every scan's stamp
-(linear interpolation between ticks), so SLAM gets its motion prior at the scan's time.
+(SLAM starts there too) and samples it, with the sim's ground truth when a truth provider is
+given, at every scan's stamp (linear interpolation between ticks), so the estimator gets its
+motion prior at the scan's time. The published pose is the estimator's latest pose composed with
+the odometry since that scan.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 import time
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
 from slam import se2
-from spider.vocabulary import Command, ServoPower
-
-FALL_HEIGHT_M = 0.06  # body origin below this (powered, standing height reached): a fall
-FALL_TILT_RAD = np.deg2rad(30.0)
+from spider.stream import ScanEvent, Snapshot, StateStream, Truth
+from spider.vocabulary import Command, GlobalLocalize, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose
 
 
+# ---- the loop's collaborators -------------------------------------------------------------------
+class GaitLike(Protocol):
+    """What the loop needs of a gait (gait.engine.GaitEngine is one)."""
+
+    height_m: float  # coxa-axis height now [m] (slews up when the servos come on)
+    phases: np.ndarray  # (8,) leg phases [0, 1)
+    params: Any  # has body_height_m: the standing height [m]
+
+    def step(self, command: Command | None, dt: float) -> np.ndarray:
+        """Advance ``dt`` [s] under ``command`` -> joint targets (8, 3) [rad] (a fresh array)."""
+        ...
+
+    def odometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded body motion integrated: pose (3,) [m, m, rad] in the gait's start frame, covariance (3, 3)."""
+        ...
+
+
+class EstimatedPose(Protocol):
+    stamp: float  # robot time of the scan it belongs to [s]
+    pose: np.ndarray  # (3,) [m, m, rad], world frame
+
+
+class PoseEstimator(Protocol):
+    """The SLAM runner slot (spider/slam_runner.py), or a localisation runner on a saved map."""
+
+    latest: EstimatedPose | None  # pose of the newest processed scan
+    latest_map: Any  # slam.GridMap last made by request_map, or None
+    loop_closures: int
+    dropped: int  # scans dropped by a full queue
+
+    def submit(self, event: ScanEvent) -> None:
+        """One scan with its odometry prior; must not block the tick for long when paced."""
+        ...
+
+    def request_map(self, resolution_m: float) -> None:
+        """Ask for a fresh ``latest_map`` at ``resolution_m`` [m/cell] (at once or soon)."""
+        ...
+
+    def debug(self) -> dict:
+        """Matcher debug grids (correlation_grid, score_grid), possibly empty."""
+        ...
+
+    def finish(self) -> None:
+        """Process what is queued and finish (final optimisation)."""
+        ...
+
+
+class TruthProvider(Protocol):
+    """Sim-only ground truth, built by the session from the sim backend (spider/truth.py)."""
+
+    def sample(self) -> Truth:
+        """Ground truth now."""
+        ...
+
+
+# ---- configuration and results ------------------------------------------------------------------
 @dataclass
 class LoopConfig:
     """Timing of the loop; units in the names."""
 
     rate_hz: float = 50.0
-    duration_s: float = 60.0  # robot time from the start [s]; inf: until the source is done
+    duration_s: float = 60.0  # robot time from the start [s]; inf: until a source is done
     pace: str = "sim"  # sim (as fast as it can), realtime (sim held to the wall clock), wall (real robot)
     power_on_at_start: bool = True
+    map_period_s: float = 3.0  # robot time between estimator.request_map calls [s]; inf: never
+    map_resolution_m: float = 0.05
+    debug_period_s: float = 1.0  # robot time between reads of the matcher's debug grids [s]; inf: never
+    status_period_s: float = 1.0  # robot time between reads of the backend's status() [s]
 
 
 @dataclass
@@ -44,10 +111,27 @@ class StageTimes:
     gait: float = 0.0
     robot_io: float = 0.0  # command_joints, scans(), ground-truth reads
     physics: float = 0.0  # sleep_until: physics + lidar in the sim, waiting on the robot
-    slam: float = 0.0
-    viz: float = 0.0
-    log: float = 0.0  # recorder
+    slam: float = 0.0  # estimator.submit, request_map, debug
+    viz: float = 0.0  # observers of the stream other than the recorder (viewer, progress, ...)
+    log: float = 0.0  # the recorder observer
     pacing: float = 0.0  # sleeping to hold real time
+    publish: float = 0.0  # building the snapshot
+
+
+class StageClock:
+    """Lap timer over StageTimes: ``lap(name)`` adds the wall time since the previous lap to ``name``."""
+
+    def __init__(self, stages: StageTimes) -> None:
+        self.stages = stages
+        self._t = time.perf_counter()
+
+    def start(self) -> None:
+        self._t = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        setattr(self.stages, stage, getattr(self.stages, stage) + now - self._t)
+        self._t = now
 
 
 @dataclass
@@ -61,11 +145,12 @@ class RunRecord:
     overruns: int = 0
     interrupted: bool = False  # Ctrl-C ended the run (the outputs are still written)
     t_end: float = 0.0  # robot time at the end [s]
-    falls: int | None = None
+    falls: int | None = None  # None without a truth provider
     sim_s: float = 0.0
     wall_s: float = 0.0
     cpu_s: float = 0.0  # CPU time of this process during the loop (all its threads) [s]
     stages: StageTimes = field(default_factory=StageTimes)
+    ignored: list[LoopCommand] = field(default_factory=list)  # loop commands nothing here could act on
 
 
 class PoseHistory:
@@ -99,37 +184,70 @@ def world_cov(spawn_yaw: float, cov: np.ndarray) -> np.ndarray:
     return r @ cov @ r.T
 
 
+# ---- the loop -----------------------------------------------------------------------------------
 class ControlLoop:
-    """Runs one robot with one gait engine, command source, SLAM runner, viewer and recorder."""
+    """Runs one robot with one gait, command stack and pose estimator; publishes a Snapshot per tick.
 
-    def __init__(self, robot: Any, gait: Any, source: Any, slam: Any, viewer: Any, recorder: Any, progress: Any,
-                 spawn_pose: np.ndarray, config: LoopConfig | None = None) -> None:
-        self.robot, self.gait, self.source, self.slam = robot, gait, source, slam
-        self.viewer, self.recorder, self.progress = viewer, recorder, progress
+    Args:
+        robot: a ``spider.hal.Robot``; ``set_lidar_mode(rate_hz, sector)`` and ``status() -> dict`` are
+            used when the backend has them.
+        gait: the gait engine.
+        stack: a ``spider.command_source.CommandStack`` (anything with ``command(t)``, ``done``,
+            ``pop_events()``, ``source_name``, ``status``, ``navigator``).
+        estimator: the pose estimator (SLAM runner or localisation runner).
+        stream: the state stream the snapshots go out on.
+        spawn_pose: (3,) the world pose the estimator and the odometry start at.
+        truth: sim ground truth, or None off the sim (then falls are not counted).
+    """
+
+    def __init__(self, robot: Any, gait: GaitLike, stack: Any, estimator: PoseEstimator, stream: StateStream,
+                 spawn_pose: np.ndarray, config: LoopConfig | None = None, truth: TruthProvider | None = None) -> None:
+        self.robot, self.gait, self.stack, self.estimator, self.stream = robot, gait, stack, estimator, stream
         self.spawn = np.asarray(spawn_pose, dtype=float)
         self.config = config or LoopConfig()
-        self.truth = getattr(robot, "true_pose", None)  # sim-only ground truth (evaluation only)
-        self.record = RunRecord(falls=0 if hasattr(robot, "body_height") else None)
+        self.truth = truth
+        self.record = RunRecord(falls=0 if truth is not None else None)
+        self.clock = StageClock(self.record.stages)
         self.odom = PoseHistory()
         self.truth_history = PoseHistory()
         self.powered = False
-        self._fallen = False
+        self.mapping = True  # scans go to the estimator only while mapping (SetMapping)
         self.distance_m = 0.0
+        self._fallen = False
         self._last_xy: np.ndarray | None = None
+        self._truth_now: Truth | None = None
+        # optional backend features, looked up once
+        self._set_lidar_mode: Callable[..., Any] | None = getattr(robot, "set_lidar_mode", None)
+        self._robot_status: Callable[[], dict] | None = getattr(robot, "status", None)
+        self._handle: Callable[[Any], Any] | None = getattr(estimator, "handle", None)
+        self._extra: Callable[[], Any] | None = getattr(estimator, "extra", None)
+        nav = getattr(stack, "navigator", None)
+        self._nav_status: Callable[[], Any] | None = getattr(nav, "status_dict", None) if nav is not None else None
+        # what the snapshots carry along
+        self._latest_scan: ScanEvent | None = None
+        self._scan_seq = 0
+        self._slam_latest: Any = None
+        self._slam_seq = 0
+        self._odom_at_slam: np.ndarray | None = None
+        self._map: Any = None
+        self._map_seq = 0
+        self._debug: dict | None = None
+        self._debug_seq = 0
+        self._backend_status: dict = {}
+        self._next_map = self._next_debug = self._next_status = -math.inf
 
     # ---- one run ------------------------------------------------------------------------------
     def run(self) -> RunRecord:
-        """Tick until the duration is over, the source is done or Ctrl-C; returns what was collected."""
+        """Tick until the duration is over, a source is done or Ctrl-C; returns what was collected."""
         robot, rec = self.robot, self.record
         dt = 1.0 / self.config.rate_hz
-        t_start = robot.now()
+        self.t_start = t_start = robot.now()
         wall_start, cpu_start = time.perf_counter(), time.process_time()
         self._sample(t_start)
         try:
             self._ticks(t_start, wall_start, dt)
         except KeyboardInterrupt:
             rec.interrupted = True
-        self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m, force=True)
         rec.t_end = robot.now()
         rec.sim_s = rec.t_end - t_start
         rec.wall_s = time.perf_counter() - wall_start
@@ -137,97 +255,99 @@ class ControlLoop:
         return rec
 
     def _ticks(self, t_start: float, wall_start: float, dt: float) -> None:
-        """The 50 Hz ticks until the duration is over or the source is done."""
-        cfg, robot, rec, st = self.config, self.robot, self.record, self.record.stages
+        """The 50 Hz ticks until the duration is over or a source is done."""
+        cfg, robot, rec, clock = self.config, self.robot, self.record, self.clock
         k = 0
-        last_command: Command | None = None
-        while not self.source.done and robot.now() - t_start < cfg.duration_s - 1e-9:
+        while not self.stack.done and robot.now() - t_start < cfg.duration_s - 1e-9:
             t = robot.now()
-            # command for this tick
-            t0 = time.perf_counter()
-            command = self.source.command(t - t_start)
+            clock.start()
+            command = self.stack.command(t - t_start)
             if k == 0 and cfg.power_on_at_start and not isinstance(command, ServoPower):
                 command = ServoPower(True)  # the first tick switches the servos on
-            t1 = time.perf_counter()
-            st.command += t1 - t0
-            if command != last_command:
-                self.recorder.command(t, command)
-                last_command = command
+            self._dispatch(self.stack.pop_events())
+            clock.lap("command")
             # gait -> joint targets (a power switch: the gait's sit/limp pose first, then the servos)
             q = self.gait.step(command, dt)
-            t2 = time.perf_counter()
-            st.gait += t2 - t1
+            clock.lap("gait")
             robot.command_joints(q)
             if isinstance(command, ServoPower) and command.on != self.powered:
                 robot.set_servo_power(command.on)
                 self.powered = command.on
-            st.robot_io += time.perf_counter() - t2
+            clock.lap("robot_io")
             # step / wait to the next tick
             k += 1
             tick_t = t_start + k * dt
-            t3 = time.perf_counter()
             if cfg.pace == "wall" and robot.now() > tick_t:
                 rec.overruns += 1
                 k = int(np.ceil((robot.now() - t_start) / dt))
                 tick_t = t_start + k * dt
             robot.sleep_until(tick_t)
-            t4 = time.perf_counter()
-            st.physics += t4 - t3
+            clock.lap("physics")
             if cfg.pace == "realtime":
                 lag = wall_start + (tick_t - t_start) - time.perf_counter()
                 if lag > 0:
                     time.sleep(lag)
                 elif lag < -dt:
                     rec.overruns += 1
-                st.pacing += time.perf_counter() - t4
-            self._sample(robot.now())
-            self._handle_scans()
-            t5 = time.perf_counter()
-            if k % 5 == 0:  # 10 Hz is plenty to see a fall
-                self._watch_falls()
-            st.robot_io += time.perf_counter() - t5
-            t6 = time.perf_counter()
-            self.viewer.tick(robot.now(), q, self.gait.phases, self._body_pose, robot)
-            st.viz += time.perf_counter() - t6
+                clock.lap("pacing")
+            now = robot.now()
+            self._sample(now)
+            events = self._handle_scans()
+            self._watch_falls()
+            clock.lap("robot_io")
+            self._refresh(now)
+            clock.lap("slam")
             rec.ticks += 1
-            self.progress.update(robot.now() - t_start, len(rec.scan_stamps), self.slam.loop_closures, self.distance_m,
-                                 getattr(self.source, "status", ""))
+            snap = self._snapshot(now, command, q, events)
+            clock.lap("publish")
+            self.stream.publish(snap)
+            clock.lap("viz")
 
     # ---- stages -------------------------------------------------------------------------------
+    def _dispatch(self, events: list[LoopCommand]) -> None:
+        """Loop commands from the stack: mapping flag, lidar mode, pose for the estimator."""
+        for e in events:
+            if isinstance(e, SetMapping):
+                self.mapping = bool(e.on)
+            elif isinstance(e, LidarMode) and self._set_lidar_mode is not None:
+                self._set_lidar_mode(e.rate_hz, e.sector)
+            elif isinstance(e, (SetPose, GlobalLocalize)) and self._handle is not None:
+                self._handle(e)
+            else:
+                self.record.ignored.append(e)
+
     def _sample(self, t: float) -> None:
         """Gait odometry (its start frame) and ground truth at robot time ``t`` (cheap: every tick)."""
         self.odom.add(t, self.gait.odometry()[0])
         if self.truth is not None:
-            self.truth_history.add(t, self.truth())
+            self._truth_now = self.truth.sample()
+            self.truth_history.add(t, self._truth_now.pose)
 
-    def _handle_scans(self) -> None:
-        st = self.record.stages
-        t0 = time.perf_counter()
+    def _handle_scans(self) -> tuple[ScanEvent, ...]:
         scans = self.robot.scans()
-        st.robot_io += time.perf_counter() - t0
         if not scans:
-            return
+            return ()
         _, cov = self.gait.odometry()
         cov_w = world_cov(float(self.spawn[2]), cov)
+        events = []
         for scan in scans:
             odom = se2.compose(self.spawn, self.odom.at(scan.stamp))
             truth = self.truth_history.at(scan.stamp) if self.truth is not None else None
+            event = ScanEvent(scan=scan, odom=odom, odom_cov=cov_w, truth=truth)
+            events.append(event)
             self.record.scan_stamps.append(float(scan.stamp))
             self.record.odom_at_scan.append(odom)
             if truth is not None:
                 self.record.truth_at_scan.append(truth)
-            t1 = time.perf_counter()
-            if self.source.mapping:
-                self.slam.submit(scan, odom, cov_w)
-            t2 = time.perf_counter()
-            st.slam += t2 - t1
-            self.recorder.scan(scan, odom, cov_w, truth)
-            t3 = time.perf_counter()
-            st.log += t3 - t2
-            self._walked(truth if truth is not None else (self.slam.latest.pose if self.slam.latest is not None else odom))
-            self.viewer.scan(scan.stamp, _scan_points(scan))
-            self.viewer.slam(scan.stamp, self.slam, self.truth_history.pose if self.truth is not None else None)
-            st.viz += time.perf_counter() - t3
+            self.clock.lap("robot_io")
+            if self.mapping:
+                self.estimator.submit(event)
+            self.clock.lap("slam")
+            latest = self.estimator.latest
+            self._walked(truth if truth is not None else (latest.pose if latest is not None else odom))
+        self._latest_scan = events[-1]
+        self._scan_seq += len(events)
+        return tuple(events)
 
     def _walked(self, pose: np.ndarray) -> None:
         xy = np.asarray(pose[:2], dtype=float)
@@ -236,28 +356,78 @@ class ControlLoop:
         self._last_xy = xy
 
     def _watch_falls(self) -> None:
-        """Count falls in the sim: powered, standing height reached, then the body is down or tipped."""
-        if self.record.falls is None or not self.powered:
+        """Count falls in the sim: powered, standing height reached, then the body is down or tipped (spider/fall.py)."""
+        tr = self._truth_now
+        if tr is None or not self.powered:
             return
-        up = getattr(self.gait, "height_m", 1.0) >= 0.9 * getattr(self.gait.params, "body_height_m", 0.0)
-        rpy = self.robot.body_rpy()
-        fallen = up and (self.robot.body_height() < FALL_HEIGHT_M or max(abs(rpy[0]), abs(rpy[1])) > FALL_TILT_RAD)
-        if fallen and not self._fallen:
+        up = self.gait.height_m >= 0.9 * self.gait.params.body_height_m
+        down = up and tr.fallen
+        if down and not self._fallen:
             self.record.falls += 1
-        self._fallen = fallen
+        self._fallen = down
 
-    def _body_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Body position (3,) and quaternion wxyz (4,): sim ground truth, else the latest SLAM pose."""
-        if hasattr(self.robot, "true_pose_3d"):
-            return self.robot.true_pose_3d()
-        latest = self.slam.latest
-        x, y, yaw = latest.pose if latest is not None else se2.compose(self.spawn, np.asarray(self.odom.pose[-1]))
-        h = getattr(self.gait, "height_m", 0.1)
-        return np.array([x, y, h]), np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    def _refresh(self, t: float) -> None:
+        """The slower parts of the snapshot: the estimator's map and debug grids, the backend's status."""
+        cfg, est = self.config, self.estimator
+        latest = est.latest
+        if latest is not self._slam_latest:
+            self._slam_latest = latest
+            self._slam_seq += 1
+            self._odom_at_slam = self.odom.at(latest.stamp) if latest is not None else None
+        if latest is not None and t + 1e-9 >= self._next_map:
+            self._next_map = t + cfg.map_period_s
+            est.request_map(cfg.map_resolution_m)
+        grid = est.latest_map
+        if grid is not None and grid is not self._map:
+            self._map = grid
+            self._map_seq += 1
+        if latest is not None and t + 1e-9 >= self._next_debug:
+            self._next_debug = t + cfg.debug_period_s
+            debug = est.debug() or None
+            if debug and any(v is not None for v in debug.values()) and debug is not self._debug:
+                self._debug = debug
+                self._debug_seq += 1
+        if self._robot_status is not None and t + 1e-9 >= self._next_status:
+            self._next_status = t + cfg.status_period_s
+            self._backend_status = self._robot_status()
+
+    def _snapshot(self, t: float, command: Command, q: np.ndarray, scans: tuple[ScanEvent, ...]) -> Snapshot:
+        odom_gait = self.odom.pose[-1]
+        odom = se2.compose(self.spawn, odom_gait)
+        latest = self._slam_latest
+        if latest is not None:
+            pose = se2.compose(latest.pose, se2.relative(self._odom_at_slam, odom_gait))
+        else:
+            pose = odom
+        rec, est = self.record, self.estimator
+        status = {
+            "elapsed_s": t - self.t_start, "ticks": rec.ticks, "overruns": rec.overruns, "dropped_scans": est.dropped,
+            "loop_closures": est.loop_closures, "falls": rec.falls, "distance_m": self.distance_m,
+            "note": getattr(self.stack, "status", ""),
+        }
+        if self._backend_status:
+            status["backend"] = self._backend_status
+        return Snapshot(
+            t=t, tick=rec.ticks, command=command, source=getattr(self.stack, "source_name", ""), q=q,
+            phases=np.array(self.gait.phases, dtype=float), powered=self.powered, pose=pose, odom=odom, scans=scans,
+            latest_scan=self._latest_scan, scan_seq=self._scan_seq,
+            slam_pose=None if latest is None else np.asarray(latest.pose, dtype=float),
+            slam_stamp=None if latest is None else float(latest.stamp), slam_seq=self._slam_seq,
+            map=self._map, map_seq=self._map_seq, debug=self._debug, debug_seq=self._debug_seq, mapping=self.mapping,
+            nav=self._nav_status() if self._nav_status is not None else None,
+            localization=self._extra() if self._extra is not None else None,
+            status=status, truth=self._truth_now,
+        )
 
 
-def _scan_points(scan: Any) -> np.ndarray:
+def stage_dict(stages: StageTimes) -> dict[str, float]:
+    """Stage times as a plain dict [s] (metrics.json's stage_wall_s)."""
+    return {f.name: getattr(stages, f.name) for f in fields(stages)}
+
+
+def scan_points(scan: Any) -> np.ndarray:
     """Valid returns of a scan as points (N, 2) [m] in the sensor frame."""
     ok = np.isfinite(scan.ranges)
     r, a = scan.ranges[ok], scan.angles[ok]
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+

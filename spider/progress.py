@@ -10,7 +10,13 @@ from tqdm import tqdm
 
 
 class Progress:
-    """A progress bar over robot time; ``update`` is cheap, the bar redraws at most ``refresh_hz``."""
+    """A progress bar over robot time; ``update`` is cheap, the bar redraws at most ``refresh_hz``.
+
+    An observer of the loop's state stream: ``publish(snap)`` reads the elapsed time, scans, loop
+    closures, distance and the command source's note from the snapshot.
+    """
+
+    name = "progress"
 
     def __init__(self, duration_s: float | None, enabled: bool = True, stream: TextIO | None = None, refresh_hz: float = 4.0) -> None:
         self._bar = tqdm(
@@ -27,6 +33,12 @@ class Progress:
         self._last = 0.0
         self._t0 = None  # robot time at the first update [s]
         self._wall0 = time.perf_counter()
+        self._last_snap = None
+
+    def publish(self, snap) -> None:
+        self._last_snap = snap
+        st = snap.status
+        self.update(st["elapsed_s"], snap.scan_seq, st["loop_closures"], st["distance_m"], st.get("note", ""))
 
     def update(self, sim_s: float, scans: int, loop_closures: int, distance_m: float, note: str = "", force: bool = False) -> None:
         """Report the state at robot time ``sim_s`` (elapsed since the start) [s]; redraws at most ``refresh_hz``."""
@@ -42,6 +54,12 @@ class Progress:
             self._bar.refresh()
 
     def close(self) -> None:
+        """Draw the final state (the last snapshot's) and close the bar."""
+        snap = self._last_snap
+        if snap is not None:
+            st = snap.status
+            self.update(st["elapsed_s"], snap.scan_seq, st["loop_closures"], st["distance_m"], force=True)
+            self._last_snap = None
         self._bar.close()
 
 

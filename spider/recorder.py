@@ -11,7 +11,9 @@ a stream of msgpack maps (``msgpack.Unpacker(f)`` yields them in order), each wi
              = no return), quality (uint8 bytes), odom [x, y, yaw] (gait odometry, world frame, at
              the stamp), odom_cov (9 floats, row major), truth [x, y, yaw] at the stamp or None
 
-Scans are flushed as they come, so a run cut short still leaves a readable log.
+Scans are flushed as they come, so a run cut short still leaves a readable log. The recorder is an
+observer of the loop's state stream (spider/stream.py): ``publish(snap)`` writes the command when
+it changes (at the snapshot's time) and every new scan of the snapshot.
 """
 
 from __future__ import annotations
@@ -28,6 +30,11 @@ from slam.spider_log import FORMAT, VERSION  # one format definition for writer 
 
 class NullRecorder:
     """Stands in when nothing is recorded."""
+
+    name = "recorder"
+
+    def publish(self, snap: Any) -> None:
+        pass
 
     def command(self, t: float, command: Any) -> None:
         pass
@@ -54,6 +61,8 @@ def _plain(value: Any) -> Any:
 class MsgpackRecorder:
     """Writes the log described above to ``path`` (created with its folder)."""
 
+    name = "recorder"  # its time is the "log" stage of metrics.json
+
     def __init__(self, path: str | Path, description: Any, world: str | None, spawn: np.ndarray, seed: int,
                  rate_hz: float = 50.0) -> None:
         self.path = Path(path)
@@ -64,6 +73,15 @@ class MsgpackRecorder:
         self._write({"kind": "header", "format": FORMAT, "version": VERSION, "robot": description.name, "lidar": lidar,
                      "world": world, "spawn": _plain(np.asarray(spawn, float)), "seed": int(seed), "rate_hz": float(rate_hz)})
         self.scans = 0
+        self._last_command: Any = None
+
+    def publish(self, snap: Any) -> None:
+        """One snapshot of the stream: the command when it changed, then the scans that came in."""
+        if snap.command != self._last_command:
+            self.command(snap.t, snap.command)
+            self._last_command = snap.command
+        for event in snap.scans:
+            self.scan(event.scan, event.odom, event.odom_cov, event.truth)
 
     def _write(self, message: dict) -> None:
         self._file.write(self._packer.pack(message))

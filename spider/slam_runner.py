@@ -3,8 +3,9 @@
 The 50 Hz gait loop must never wait on SLAM (DESIGN.md). ``InStepSlam`` processes each scan at
 once, so a headless sim run is deterministic for a seed. ``ThreadedSlam`` feeds a worker thread
 through a bounded queue; when the queue is full the oldest scan is dropped and counted. The loop
-reads the latest pose either way. Both share one small interface: submit, latest, request_map,
-latest_map, finish.
+reads the latest pose either way. Both fill the loop's pose-estimator slot (spider/loop.py
+``PoseEstimator``): submit(ScanEvent), latest, request_map, latest_map, debug, loop_closures,
+dropped, finish.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from spider.hal import LidarScan
+from spider.stream import ScanEvent
 
 
 def count_loop_closures(engine: Any) -> int:
@@ -38,9 +39,10 @@ class InStepSlam:
         self.dropped = 0
         self.busy_s = 0.0  # wall time spent in the engine [s]
 
-    def submit(self, scan: LidarScan, odom_pose: np.ndarray, odom_cov: np.ndarray) -> None:
+    def submit(self, event: ScanEvent) -> None:
+        """The scan with its odometry prior (world frame) and covariance."""
         t0 = time.perf_counter()
-        self.latest = self.engine.add_scan(scan, odom_pose=odom_pose, odom_cov=odom_cov)
+        self.latest = self.engine.add_scan(event.scan, odom_pose=event.odom, odom_cov=event.odom_cov)
         self.results.append(self.latest)
         self.busy_s += time.perf_counter() - t0
 
@@ -61,6 +63,14 @@ class InStepSlam:
         self.engine.finish()
         self.busy_s += time.perf_counter() - t0
 
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """After finish: stamps (N,) [s] and poses (N, 3) of every mapped scan."""
+        return self.engine.trajectory()
+
+    def final_map(self, resolution_m: float) -> Any:
+        """After finish: the occupancy map (slam.GridMap) at ``resolution_m`` [m/cell]."""
+        return self.engine.occupancy_map(resolution_m)
+
 
 class ThreadedSlam(InStepSlam):
     """Runs the engine in a worker thread fed by a bounded queue (drop oldest when full)."""
@@ -80,13 +90,14 @@ class ThreadedSlam(InStepSlam):
         self._thread = threading.Thread(target=self._work, name="slam", daemon=True)
         self._thread.start()
 
-    def submit(self, scan: LidarScan, odom_pose: np.ndarray, odom_cov: np.ndarray) -> None:
+    def submit(self, event: ScanEvent) -> None:
+        """Queue the scan for the worker (never blocks; a full queue drops its oldest scan)."""
         self._raise_worker_error()
         with self._cv:
             if len(self._queue) >= self._queue_size:
                 self._queue.popleft()
                 self.dropped += 1
-            self._queue.append((scan, np.array(odom_pose, float), np.array(odom_cov, float)))
+            self._queue.append((event.scan, np.array(event.odom, float), np.array(event.odom_cov, float)))
             self._cv.notify()
 
     def request_map(self, resolution_m: float) -> None:

@@ -19,6 +19,7 @@ Snapshots are immutable by convention: the loop never mutates an array it has pu
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -35,7 +36,7 @@ class ScanEvent:
 
     scan: LidarScan
     odom: np.ndarray  # (3,) gait odometry at scan.stamp, world frame [m, m, rad]
-    odom_cov: np.ndarray  # (3, 3) odometry covariance of the motion since the previous scan, world frame
+    odom_cov: np.ndarray  # (3, 3) gait odometry covariance, world frame, as the gait integrates it (since the start)
     truth: np.ndarray | None = None  # (3,) sim ground truth at scan.stamp (evaluation only)
 
 
@@ -143,10 +144,16 @@ class StateStream:
         self._lock = threading.Lock()
         self.latest: Snapshot | None = None
         self.published = 0
+        self.busy_s: dict[str, float] = {}  # wall time spent in each inline observer [s], by its name
+
+    @staticmethod
+    def _name(observer: Observer) -> str:
+        return getattr(observer, "name", type(observer).__name__)
 
     def attach(self, observer: Observer) -> Observer:
         """Run ``observer.publish`` inside every tick (cheap observers only); returns it."""
         self._observers.append(observer)
+        self.busy_s.setdefault(self._name(observer), 0.0)
         return observer
 
     def subscribe(self, maxlen: int = 1) -> Subscription:
@@ -167,7 +174,10 @@ class StateStream:
         self.latest = snap
         self.published += 1
         for obs in self._observers:
+            t0 = time.perf_counter()
             obs.publish(snap)
+            name = self._name(obs)
+            self.busy_s[name] += time.perf_counter() - t0
         with self._lock:
             subs = list(self._subs)
         for sub in subs:

@@ -8,8 +8,9 @@ Entity tree (one timeline, ``robot_time``; REP 103 frames, z up, logged once as 
     world/spider/body            body box (and the sim's other body geoms)
     world/spider/legs            leg segments: the sim's capsule geoms, or the kinematic model
     world/spider/lidar           points of the last scan (sensor frame)
-    world/trajectory/slam        estimated trajectory (line strip)
-    world/trajectory/truth       true trajectory (sim)
+    world/trajectory/slam        live SLAM estimate: one segment per new SLAM pose (accumulated by the blueprint)
+    world/trajectory/slam_final  the optimised trajectory after the final optimisation (once)
+    world/trajectory/truth       true trajectory (sim): one segment per scan
     plots/gait_phase             eight leg phases [0, 1)
     plots/servo_targets          the 24 joint targets [rad]
     slam/correlation_grid        correlation grid of the last match (image)
@@ -19,24 +20,21 @@ Entity tree (one timeline, ``robot_time``; REP 103 frames, z up, logged once as 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spider.description import JOINT_NAMES, LEG_NAMES, RobotDescription
+from spider.loop import scan_points
 
 
 class NullViewer:
-    """Stands in when no viewer is wanted: every call does nothing."""
+    """Stands in when no viewer is wanted: an observer that does nothing, and a no-op ``final``."""
 
-    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: Callable[[], tuple[np.ndarray, np.ndarray]], robot: Any) -> None:
-        pass
+    name = "viewer"
 
-    def scan(self, t: float, points_xy: np.ndarray) -> None:
-        pass
-
-    def slam(self, t: float, runner: Any, truth_poses: list | None) -> None:
+    def publish(self, snap: Any) -> None:
         pass
 
     def final(self, t: float, grid: Any, slam_poses: np.ndarray, truth_poses: np.ndarray | None) -> None:
@@ -60,26 +58,37 @@ def _leg_chain(desc: RobotDescription, q: np.ndarray) -> np.ndarray:
 
 
 class RerunViewer:
-    """Logs the run to Rerun: ``rrd_path`` records to a file, ``spawn`` opens the viewer."""
+    """Logs the run to Rerun: ``rrd_path`` records to a file, ``spawn`` opens the viewer.
+
+    An observer of the loop's state stream (``publish(snap)`` per tick): it logs what is new in each
+    snapshot (plots and body at ``body_hz``, the new scans, the new SLAM pose and true pose as one
+    more trajectory segment, the map when ``map_seq`` changes, the debug grids when ``debug_seq``
+    changes) and never asks the pose estimator for anything. ``robot``: the sim backend, to draw
+    its leg capsules; otherwise the legs are the kinematic model at the joint targets.
+    """
+
+    name = "viewer"
 
     def __init__(self, description: RobotDescription, rrd_path: str | Path | None = None, spawn: bool = False,
                  app_id: str = "spider", body_hz: float = 10.0, flush_s: float = 1.0, truth_grid: Any = None,
-                 slam_period_s: float = 1.0, map_period_s: float = 3.0, map_resolution_m: float = 0.05) -> None:
+                 robot: Any = None) -> None:
         import rerun as rr
 
         self.rr = rr
         self.desc = description
+        self.robot = robot
+        self._closed = False
         rr.init(app_id, spawn=False)
         if rrd_path is not None:
             rr.save(str(rrd_path))
         elif spawn:
             _spawn_viewer(rr)
         self._body_period = 1.0 / body_hz
-        self._next_body = 0.0
+        self._next_body = -np.inf
         self._flush_s = flush_s
-        self._slam_period, self._map_period, self._map_resolution = slam_period_s, map_period_s, map_resolution_m
-        self._next_slam = self._next_map = 0.0
-        self._last_grid = None
+        self._map_seq = self._debug_seq = self._slam_seq = 0
+        self._last_slam: np.ndarray | None = None
+        self._last_truth: np.ndarray | None = None
         self._plot_t: list[float] = []
         self._plot_phase: list[np.ndarray] = []
         self._plot_q: list[np.ndarray] = []
@@ -89,6 +98,8 @@ class RerunViewer:
         self._legs: list[dict] = []
         self._scan_t: list[float] = []
         self._scan_pts: list[np.ndarray] = []
+        self._segments: dict[str, tuple[list[float], list[np.ndarray]]] = {"slam": ([], []), "truth": ([], [])}
+        rr.send_blueprint(_blueprint())
         rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rr.log("plots/gait_phase", rr.SeriesLines(names=list(LEG_NAMES)), static=True)
         rr.log("plots/servo_targets", rr.SeriesLines(names=[f"{leg}/{j}" for leg in LEG_NAMES for j in JOINT_NAMES]), static=True)
@@ -104,29 +115,68 @@ class RerunViewer:
         rr.log("world/spider/legs", rr.Capsules3D.from_fields(colors=[leg]), static=True)
         rr.log("world/spider/legs", rr.LineStrips3D.from_fields(colors=[leg], radii=[0.008]), static=True)
         rr.log("world/spider/lidar", rr.Points3D.from_fields(colors=[(230, 40, 40)], radii=[0.01]), static=True)
+        rr.log("world/trajectory/slam", rr.LineStrips3D.from_fields(colors=[(40, 120, 230)], radii=[0.01]), static=True)
+        rr.log("world/trajectory/truth", rr.LineStrips3D.from_fields(colors=[(40, 180, 60)], radii=[0.01]), static=True)
 
-    # per tick (buffered: one send_columns per entity and second of robot time) ------------------
-    def tick(self, t: float, q: np.ndarray, phases: np.ndarray, body_pose: Callable[[], tuple[np.ndarray, np.ndarray]], robot: Any) -> None:
-        """Joint targets (8, 3), leg phases (8,), ``body_pose()`` -> (position (3,), quaternion wxyz (4,))."""
+    # per snapshot (buffered: one send_columns per entity and second of robot time) -------------
+    def publish(self, snap: Any) -> None:
+        """One snapshot of the stream (spider.stream.Snapshot)."""
+        t = snap.t
         self._plot_t.append(t)
-        self._plot_phase.append(np.asarray(phases, float).copy())
-        self._plot_q.append(np.asarray(q, float).reshape(24).copy())
+        self._plot_phase.append(snap.phases)
+        self._plot_q.append(np.asarray(snap.q, float).reshape(24))
         if t + 1e-9 >= self._next_body:
             self._next_body = t + self._body_period
-            pos, quat = body_pose()
-            self._body_t.append(t)
-            self._body_pos.append(np.asarray(pos, float).copy())
-            self._body_quat.append(np.array([quat[1], quat[2], quat[3], quat[0]], float))  # xyzw
-            geoms = self._sim_leg_capsules(robot)
-            if geoms is None:
-                measured = getattr(robot, "joint_positions", None)
-                geoms = {"strips": _leg_chain(self.desc, measured() if callable(measured) else np.asarray(q))}
-            self._legs.append(geoms)
+            self._body(snap)
+        for event in snap.scans:
+            pts = scan_points(event.scan)
+            z = np.full((len(pts), 1), float(self.desc.lidar.mount_m[2]))
+            self._scan_t.append(float(event.scan.stamp))
+            self._scan_pts.append(np.hstack([pts, z]))
+            if event.truth is not None:
+                self._last_truth = self._segment("truth", float(event.scan.stamp), self._last_truth, event.truth)
+        if snap.slam_seq != self._slam_seq and snap.slam_pose is not None:
+            self._slam_seq = snap.slam_seq
+            self._last_slam = self._segment("slam", snap.slam_stamp, self._last_slam, snap.slam_pose)
+        if snap.map_seq != self._map_seq and snap.map is not None:
+            self._map_seq = snap.map_seq
+            self.rr.set_time("robot_time", duration=t)
+            self._log_grid("world/map", snap.map)
+        if snap.debug_seq != self._debug_seq and snap.debug:
+            self._debug_seq = snap.debug_seq
+            self.rr.set_time("robot_time", duration=t)
+            for key in ("correlation_grid", "score_grid"):
+                image = snap.debug.get(key)
+                if image is not None and np.size(image) > 0:
+                    self.rr.log(f"slam/{key}", self.rr.Image(_to_u8(image)))
         if self._plot_t[-1] - self._plot_t[0] >= self._flush_s:
             self._flush()
 
+    def _body(self, snap: Any) -> None:
+        """Body pose (sim ground truth, else the pose estimate at standing height) and the legs."""
+        if snap.truth is not None:
+            pos, quat = snap.truth.position, snap.truth.quat_wxyz
+        else:
+            x, y, yaw = snap.pose
+            pos = np.array([x, y, self.desc.stance_body_height_m])
+            quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        self._body_t.append(snap.t)
+        self._body_pos.append(np.asarray(pos, float))
+        self._body_quat.append(np.array([quat[1], quat[2], quat[3], quat[0]], float))  # xyzw
+        geoms = self._sim_leg_capsules(self.robot) if self.robot is not None else None
+        self._legs.append(geoms if geoms is not None else {"strips": _leg_chain(self.desc, np.asarray(snap.q))})
+
+    def _segment(self, which: str, t: float, last: np.ndarray | None, pose: np.ndarray) -> np.ndarray:
+        """Append one trajectory segment (last -> pose) at time ``t``; the viewer shows all of them (blueprint)."""
+        pose = np.asarray(pose, float)
+        if last is not None:
+            times, strips = self._segments[which]
+            times.append(t)
+            strips.append(_lift(np.array([last[:2], pose[:2]])))
+        return pose
+
     def _flush(self) -> None:
-        """Send the buffered plots, body poses, legs and scans as columns (far cheaper than rr.log each)."""
+        """Send the buffered plots, body poses, legs, scans and segments as columns (far cheaper than rr.log each)."""
         rr = self.rr
         if self._plot_t:
             times = rr.TimeColumn("robot_time", duration=np.asarray(self._plot_t))
@@ -148,54 +198,29 @@ class RerunViewer:
             times = rr.TimeColumn("robot_time", duration=np.asarray(self._scan_t))
             sizes = [len(p) for p in self._scan_pts]
             rr.send_columns("world/spider/lidar", indexes=[times], columns=rr.Points3D.columns(positions=np.concatenate(self._scan_pts)).partition(sizes))
+        for which, (seg_t, strips) in self._segments.items():
+            if seg_t:
+                times = rr.TimeColumn("robot_time", duration=np.asarray(seg_t))
+                rr.send_columns(f"world/trajectory/{which}", indexes=[times],
+                                columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)))
         self._plot_t, self._plot_phase, self._plot_q = [], [], []
         self._body_t, self._body_pos, self._body_quat, self._legs = [], [], [], []
         self._scan_t, self._scan_pts = [], []
-
-    # per scan and per SLAM update -------------------------------------------------------------
-    def scan(self, t: float, points_xy: np.ndarray) -> None:
-        """The last scan's points (N, 2) [m] in the body frame (valid returns only); buffered."""
-        z = np.full((len(points_xy), 1), float(self.desc.lidar.mount_m[2]))
-        self._scan_t.append(t)
-        self._scan_pts.append(np.hstack([points_xy, z]))
-
-    def slam(self, t: float, runner: Any, truth_poses: list | None) -> None:
-        """After a scan: trajectories, debug images (every ``slam_period_s``) and the map (every ``map_period_s``)."""
-        if t + 1e-9 < self._next_slam:
-            return
-        self._next_slam = t + self._slam_period
-        if t + 1e-9 >= self._next_map:
-            self._next_map = t + self._map_period
-            runner.request_map(self._map_resolution)
-        rr = self.rr
-        rr.set_time("robot_time", duration=t)
-        grid = runner.latest_map
-        if grid is not None and grid is not self._last_grid:
-            self._last_grid = grid
-            self._log_grid("world/map", grid)
-        results = list(runner.results)
-        if len(results) > 1:
-            slam_xy = np.array([r.pose[:2] for r in results])
-            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_xy)], radii=0.01, colors=[(40, 120, 230)]))
-        if truth_poses is not None and len(truth_poses) > 1:
-            truth_xy = np.array(truth_poses[::5])[:, :2]
-            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_xy)], radii=0.01, colors=[(40, 180, 60)]))
-        debug = runner.debug() or {}
-        for key in ("correlation_grid", "score_grid"):
-            image = debug.get(key)
-            if image is not None and np.size(image) > 0:
-                rr.log(f"slam/{key}", rr.Image(_to_u8(image)))
+        self._segments = {"slam": ([], []), "truth": ([], [])}
 
     def final(self, t: float, grid: Any, slam_poses: np.ndarray, truth_poses: np.ndarray | None) -> None:
-        """After the final optimisation: the map and the optimised trajectory."""
+        """After the final optimisation: the map and the optimised trajectory, once; then disconnect."""
+        if self._closed:
+            return
+        self._flush()
         rr = self.rr
         rr.set_time("robot_time", duration=t)
         if grid is not None:
             self._log_grid("world/map", grid)
         if len(slam_poses) > 1:
-            rr.log("world/trajectory/slam", rr.LineStrips3D([_lift(slam_poses[:, :2])], radii=0.01, colors=[(40, 120, 230)]))
-        if truth_poses is not None and len(truth_poses) > 1:
-            rr.log("world/trajectory/truth", rr.LineStrips3D([_lift(truth_poses[:, :2])], radii=0.01, colors=[(40, 180, 60)]))
+            rr.log("world/trajectory/slam_final", rr.LineStrips3D([_lift(slam_poses[:, :2])], radii=0.012, colors=[(230, 120, 40)]))
+        self._closed = True
+        rr.disconnect()
 
     def _log_grid(self, path: str, grid: Any, static: bool = False, opacity: float = 1.0) -> None:
         rr = self.rr
@@ -232,8 +257,24 @@ class RerunViewer:
         return {"lengths": 2 * half, "radii": model.geom_size[g, 0], "translations": centre - rot[:, :, 2] * half[:, None], "quaternions": quat}
 
     def close(self) -> None:
-        self._flush()
-        self.rr.disconnect()
+        """End of the stream: send what is buffered (``final`` then adds the result and disconnects)."""
+        if not self._closed:
+            self._flush()
+
+
+def _blueprint() -> Any:
+    """The layout: the world in 3-D with the trajectories accumulated over all time, plots and debug grids beside it."""
+    import rerun.blueprint as rrb
+
+    all_time = rrb.VisibleTimeRanges([rrb.VisibleTimeRange("robot_time", start=rrb.TimeRangeBoundary.infinite(),
+                                                           end=rrb.TimeRangeBoundary.cursor_relative())])
+    world = rrb.Spatial3DView(origin="world", name="world",
+                              overrides={"world/trajectory/slam": all_time, "world/trajectory/truth": all_time})
+    return rrb.Blueprint(rrb.Horizontal(
+        world,
+        rrb.Vertical(rrb.TimeSeriesView(origin="plots/gait_phase"), rrb.TimeSeriesView(origin="plots/servo_targets"),
+                     rrb.Horizontal(rrb.Spatial2DView(origin="slam/correlation_grid"), rrb.Spatial2DView(origin="slam/score_grid"))),
+        column_shares=[2, 1]))
 
 
 def _spawn_viewer(rr: Any) -> None:

@@ -10,16 +10,13 @@ import numpy as np
 import pytest
 
 from gait.engine import GaitEngine
-from gait.params import gait_params_from
 from slam import SlamConfig, SlamEngine
 from spider.command_file import parse_commands
-from spider.command_source import ScriptSource
+from spider.command_source import CommandStack, ScriptSource
 from spider.description import load_description
 from spider.loop import ControlLoop, LoopConfig, PoseHistory
-from spider.progress import Progress
-from spider.recorder import NullRecorder
 from spider.slam_runner import ThreadedSlam
-from spider.viz import NullViewer
+from spider.stream import StateStream
 from spider_real.robot import RealRobot
 from tests.fakes.pca9685_bus import FakeI2CBus
 from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
@@ -53,20 +50,27 @@ def real_robot():
 def test_the_wall_clock_loop_ticks_at_50_hz_feeds_slam_and_counts_an_overrun(real_robot):
     robot, bus = real_robot
     d = robot.description
-    gait = GaitEngine(d.geometry(), gait_params_from(d.gait_defaults, d.stance_foot_radius_m, d.stance_body_height_m, d.foot_radius_m))
+    gait = GaitEngine(d.geometry(), d.gait_params())
     source = SlowOnce(parse_commands("0 power_on\n0.3 forward 0.1\n2.5 stop\n"), slow_at=1.0)
     slam = ThreadedSlam(SlamEngine(SlamConfig.for_lidar_360()))
-    loop = ControlLoop(robot, gait, source, slam, NullViewer(), NullRecorder(), Progress(None, enabled=False),
-                       np.zeros(3), LoopConfig(duration_s=2.5, pace="wall"))
+    stream = StateStream()
+    sub = stream.subscribe(maxlen=1000)
+    loop = ControlLoop(robot, gait, CommandStack([source]), slam, stream, np.zeros(3), LoopConfig(duration_s=2.5, pace="wall"))
     writes_before = sum(1 for tr in bus.log if tr.kind == "write")
     record = loop.run()
     slam.finish()
+    snaps = sub.drain()
     assert 2.49 < record.sim_s < 2.6 and 2.4 < record.wall_s < 2.8  # paced by the wall clock
     assert record.overruns >= 1  # the slow tick was counted ...
     assert 100 <= record.ticks < 125  # ... and the schedule skipped ahead instead of bunching ticks
     assert len(record.scan_stamps) >= 15 and len(slam.results) + slam.dropped == len(record.scan_stamps)
     assert record.falls is None  # no ground truth on the robot
     assert sum(1 for tr in bus.log if tr.kind == "write") - writes_before > 100  # joint targets went to the boards
+    # one snapshot per tick, in order, with the backend's status and no ground truth
+    assert len(snaps) == record.ticks and [s.tick for s in snaps] == list(range(1, record.ticks + 1))
+    assert sum(len(s.scans) for s in snaps) == len(record.scan_stamps) == snaps[-1].scan_seq
+    assert snaps[-1].status["overruns"] == record.overruns and snaps[-1].status["backend"]["power"]
+    assert all(s.truth is None for s in snaps) and snaps[-1].slam_pose is not None
 
 
 def test_pose_history_interpolates_between_ticks_the_short_way_round():

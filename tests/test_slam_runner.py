@@ -7,6 +7,7 @@ import numpy as np
 from slam import SlamConfig, SlamEngine
 from spider.hal import LidarScan
 from spider.slam_runner import InStepSlam, ThreadedSlam
+from spider.stream import ScanEvent
 
 
 def _box_scan(stamp: float, x: float, half_m: float = 2.0, n: int = 360) -> LidarScan:
@@ -26,7 +27,7 @@ def _scans(k: int) -> list[tuple[LidarScan, np.ndarray]]:
 def test_in_step_runner_processes_every_scan_in_order():
     runner = InStepSlam(SlamEngine(SlamConfig.for_lidar_360()))
     for scan, odom in _scans(12):
-        runner.submit(scan, odom, np.eye(3) * 1e-4)
+        runner.submit(ScanEvent(scan, odom, np.eye(3) * 1e-4))
     runner.finish()
     stamps, poses = runner.engine.trajectory()
     assert len(runner.results) == 12 and runner.dropped == 0
@@ -38,7 +39,7 @@ def test_threaded_runner_drops_the_oldest_scan_when_its_queue_is_full_and_counts
     runner = ThreadedSlam(SlamEngine(SlamConfig.for_lidar_360()), queue_size=2)
     scans = _scans(30)
     for scan, odom in scans:  # far faster than the engine: the queue overflows
-        runner.submit(scan, odom, np.eye(3) * 1e-4)
+        runner.submit(ScanEvent(scan, odom, np.eye(3) * 1e-4))
     runner.finish()  # drains what is queued
     assert runner.dropped > 0
     assert len(runner.results) + runner.dropped == len(scans)
