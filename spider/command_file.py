@@ -7,10 +7,14 @@ Format (one command per line, ``#`` starts a comment, blank lines are ignored)::
     1        forward 0.15      # t WORD [SPEED]: SPEED in m/s (rad/s for rotate_*)
     20       0.0 0.0 0.5       # t vx vy wz: body velocity [m/s, m/s, rad/s]
     26.3     stop
+    30       goto 1.5 -0.5 1.57  # t goto X Y [YAW]: walk to (X, Y) [m], world frame, ending at YAW [rad]
+    60       explore             # t explore: frontier exploration until the map is complete
 
 Times are seconds from the start of the run, non-decreasing; each command is held until the
 next line's time. WORD is one of forward, backward, rotate_left, rotate_right, stop, power_on,
-power_off (spider/vocabulary.py). A malformed line raises ConfigError naming the file and line.
+power_off (spider/vocabulary.py). ``goto`` and ``explore`` are loop commands (Goal, Explore): the
+command stack hands them to the navigator once, when their line starts, and the navigator walks
+while it has a goal. A malformed line raises ConfigError naming the file and line.
 """
 
 from __future__ import annotations
@@ -20,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from spider.errors import ConfigError
-from spider.vocabulary import WORDS, Command, Walk, parse_word
+from spider.vocabulary import WORDS, Command, Explore, Goal, Walk, parse_word
 
-FORMS = f"'t vx vy wz' or 't WORD [SPEED]' with WORD one of {', '.join(WORDS)}"
+FORMS = f"'t vx vy wz', 't WORD [SPEED]' with WORD one of {', '.join(WORDS)}, 't goto X Y [YAW]' or 't explore'"
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,16 @@ def parse_line(text: str) -> tuple[float, Command] | None:
     rest = fields[1:]
     if not rest:
         raise ValueError("a time without a command")
+    word = rest[0].lower()
+    if word == "goto":
+        values = [_number(f) for f in rest[1:]]
+        if len(values) not in (2, 3) or any(v is None for v in values):
+            raise ValueError("goto takes X Y [m] and an optional YAW [rad], all finite numbers")
+        return t, Goal(values[0], values[1], values[2] if len(values) == 3 else None)
+    if word == "explore":
+        if len(rest) != 1:
+            raise ValueError("explore takes no value")
+        return t, Explore()
     if len(rest) == 3 and all(_number(f) is not None for f in rest):
         vx, vy, wz = (float(f) for f in rest)
         return t, Walk(vx=vx, vy=vy, wz=wz)

@@ -83,10 +83,6 @@ class CommandStack:
     def done(self) -> bool:
         return any(s.done for s in self.persons + self.sources)
 
-    @property
-    def mapping(self) -> bool:  # kept for sources that still carry the flag (teleop state)
-        return all(getattr(s, "mapping", True) for s in self.persons + self.sources)
-
     def add_person(self, source: CommandSource) -> None:
         self.persons.insert(0, source)
 
@@ -160,7 +156,6 @@ class ScriptSource:
         self.commands = commands
         self.name = name
         self._times = [c.t_s for c in commands]
-        self.mapping = True
         self.done = False
 
     @classmethod
@@ -182,28 +177,45 @@ class ScriptSource:
 
 
 class KeyboardSource:
-    """Commands from keys (teleop_twist_keyboard layout, spider/teleop_keys.py)."""
+    """A person at the keys (teleop_twist_keyboard layout, spider/teleop_keys.py): a person source of the stack.
+
+    No opinion (None) until the first key; from then on it holds what the keys set (a walk, or
+    Stop after the stop key), so a person who took over keeps it. The power keys give ServoPower
+    (held while limp); the mapping keys become SetMapping events (``events()``) for the loop.
+    """
+
+    name = "keys"
 
     def __init__(self, keys: "KeyReader", state: TeleopState | None = None, echo=None) -> None:
         self.keys = keys
         self.state = state or TeleopState()
         self.echo = echo  # callable(str) for what a key did, or None
         self._power = self.state.power
+        self._mapping = self.state.mapping
+        self._pressed = False
+        self._events: list[LoopCommand] = []
         self.status = "keys: i , j l k  q z  p P  r R  Ctrl-C"  # what the last key did
-
-    @property
-    def mapping(self) -> bool:
-        return self.state.mapping
 
     @property
     def done(self) -> bool:
         return self.state.quit
 
-    def command(self, t: float) -> Command:
+    def events(self) -> list[LoopCommand]:
+        """SetMapping for each mapping key since the last call."""
+        out, self._events = self._events, []
+        return out
+
+    def command(self, t: float) -> Command | None:
         for key in self.keys.poll(t):
+            self._pressed = True
             self.status = self.state.press(key)
+            if self.state.mapping != self._mapping:
+                self._mapping = self.state.mapping
+                self._events.append(SetMapping(self._mapping))
             if self.echo is not None:
                 self.echo(self.status)
+        if not self._pressed:
+            return None
         if self.state.power != self._power or not self.state.power:  # a power switch, or limp
             self._power = self.state.power
             return ServoPower(self.state.power)
@@ -250,5 +262,13 @@ class TerminalKeys:
             keys.extend(data.decode("utf-8", "replace"))
         return keys
 
+    def status_line(self, text: str) -> None:
+        """Show what the last key did on one line that rewrites itself (raw mode: "\r", never a bare "\n")."""
+        os.write(self.fd if os.isatty(self.fd) else sys.stderr.fileno(), f"\r{text}\x1b[K".encode())
+        self._status_shown = True
+
     def close(self) -> None:
+        """Leave the status line and restore the terminal's mode."""
+        if getattr(self, "_status_shown", False):
+            os.write(self.fd, b"\r\n")
         termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)

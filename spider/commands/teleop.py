@@ -27,19 +27,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from spider.command_source import KeyboardSource, TerminalKeys
     from spider.commands.run import RunOptions, execute
+    from spider.progress import summary_lines
 
     opts = RunOptions(
         backend=args.backend, world=args.world, duration_s=args.duration if args.duration else float("inf"), seed=args.seed,
-        out=args.out, rrd=args.rrd, viz=args.viz, realtime=True, record=args.record, key=args.key,
+        out=args.out, rrd=args.rrd, viz=args.viz, realtime=True, record=args.record, key=args.key, progress=False,
     )
-    from spider.progress import summary_lines
-
-    print(f"spider teleop: keys\n{KEYS_HELP}", flush=True)
+    print(help_text(), end="", flush=True)  # before raw mode: the terminal still turns "\n" into "\r\n"
     keys = TerminalKeys()  # raw mode until the run ends
     try:
-        out_dir, metrics = execute(opts, source=KeyboardSource(keys), echo=None)
+        out_dir, metrics = execute(opts, persons=[KeyboardSource(keys, echo=keys.status_line)], echo=None, scripted=False)
     finally:
         keys.close()
     for line in summary_lines(metrics, str(out_dir)):
         print(line)
     return 0
+
+
+def help_text() -> str:
+    """What `spider teleop` prints before it reads keys, one line per row of the key table."""
+    return "spider teleop: keys\n" + KEYS_HELP + "\n"
