@@ -14,6 +14,7 @@ import numpy as np
 import yaml
 
 from gait.kinematics import LegGeometry, leg_ik, neutral_feet
+from gait.params import GaitParams, gait_params_from
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
 
@@ -108,6 +109,10 @@ class RobotDescription:
             lower=self.joint_lower_rad[0].copy(),
             upper=self.joint_upper_rad[0].copy(),
         )
+
+    def gait_params(self) -> GaitParams:
+        """The gait engine's parameters: the ``gait:`` section on top of the stance values (validated at load)."""
+        return gait_params_from(self.gait_defaults, self.stance_foot_radius_m, self.stance_body_height_m, self.foot_radius_m)
 
     @property
     def total_mass_kg(self) -> float:

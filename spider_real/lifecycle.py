@@ -1,4 +1,4 @@
-"""Power off on every way out: normal exit, SIGINT, SIGTERM, unhandled errors (spider serve, calibrate)."""
+"""Power off on every way out: normal exit, SIGINT, SIGTERM, SIGHUP, unhandled errors (spider serve, run, teleop, calibrate)."""
 
 from __future__ import annotations
 
@@ -19,13 +19,15 @@ def _terminate(signum: int, _frame: object) -> None:
 def powered_down_on_exit(robot: Robot) -> Iterator[Robot]:
     """Run the body with ``robot``; close it (servo power off) however the body ends.
 
-    SIGTERM becomes SystemExit and SIGINT stays KeyboardInterrupt, so both unwind through here;
-    ``atexit`` covers an interpreter exit that bypasses the body. Handlers are only installed from
-    the main thread (Python's rule) and restored afterwards.
+    SIGTERM and SIGHUP (``kill``, a closed SSH session) become SystemExit(128 + signal) and SIGINT
+    stays KeyboardInterrupt, so all of them unwind through here; ``atexit`` covers an interpreter
+    exit that bypasses the body. Handlers are only installed from the main thread (Python's rule)
+    and restored afterwards.
     """
-    previous = None
+    previous: dict[int, object] = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate)
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            previous[sig] = signal.signal(sig, _terminate)
     atexit.register(robot.close)
     try:
         yield robot
@@ -34,5 +36,5 @@ def powered_down_on_exit(robot: Robot) -> Iterator[Robot]:
             robot.close()
         finally:
             atexit.unregister(robot.close)
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)

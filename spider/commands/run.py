@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -111,124 +110,17 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     return open_robot(opts.backend), np.zeros(3)
 
 
-def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dict]:
-    """Build the stack, run the loop, write the outputs; returns (out dir, metrics).
+def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool = True) -> tuple[Path, dict]:
+    """build -> run -> write (spider/session.py); returns (out dir, metrics).
 
-    ``source``: a command source (teleop passes the keyboard); by default the command file or route.
+    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: the command
+    file or route drives the run as well.
     """
-    import time
+    from spider.session import build, write
 
-    import numpy as np
-
-    from gait.engine import GaitEngine
-    from gait.params import gait_params_from
-    from slam import SlamConfig, SlamEngine
-    from spider.command_source import ScriptSource
-    from spider.errors import ConfigError
-    from spider.loop import ControlLoop, LoopConfig
-    from spider.outputs import MAP_RESOLUTION_M, write_outputs
-    from spider.progress import Progress, summary_lines
-    from spider.recorder import make_recorder
-    from spider.slam_runner import make_slam_runner
-    from spider.viz import NullViewer, RerunViewer
-
-    sim = opts.backend == "sim"
-    if not sim and opts.world is not None:
-        raise ConfigError("--world applies to the sim backend only")
-    world_name = opts.world or DEFAULT_WORLD
-    # everything that can be wrong is checked before the robot starts
-    if sim:
-        from spider_sim.world import load_world
-
-        world = load_world(world_name)
-    if source is None and opts.commands:
-        source = ScriptSource.from_file(opts.commands)
-    elif source is None:
-        if opts.route is None and not sim:
-            raise ConfigError("on the robot, give --commands FILE or --route NAME (the built-in routes are written for the sim worlds)")
-        source = ScriptSource.from_route(opts.route or default_route(world_name))
-    duration_s = opts.duration_s if opts.duration_s is not None else getattr(source, "end_s", float("inf"))
-    if not duration_s > 0:
-        raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
-    out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
-    robot, spawn = open_backend(opts, world if sim else None)
-    threaded = opts.realtime or not sim
-    desc = robot.description
-    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
-    gait = GaitEngine(desc.geometry(), params)
-    slam_config = SlamConfig.for_lidar_360()
-    runner = make_slam_runner(SlamEngine(slam_config, initial_pose=spawn), threaded=threaded)
-    truth_grid = world.grid if sim else None
-    viewer = RerunViewer(desc, rrd_path=opts.rrd, spawn=opts.viz, truth_grid=truth_grid) if (opts.rrd or opts.viz) else NullViewer()
-    progress = Progress(duration_s, enabled=opts.progress)
-    pace = "wall" if not sim else ("realtime" if opts.realtime else "sim")
-    loop_cfg = LoopConfig(duration_s=duration_s, pace=pace)
-    recorder = make_recorder(opts.record, description=desc, world=world_name if sim else None, spawn=spawn, seed=opts.seed,
-                             rate_hz=loop_cfg.rate_hz)
-    loop = ControlLoop(robot, gait, source, runner, viewer, recorder, progress, spawn, loop_cfg)
-    try:
-        record = loop.run()
-    finally:
-        progress.close()
-        robot.close()
-        recorder.close()
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    runner.finish()
-    stamps, poses = runner.engine.trajectory()
-    slam_map = runner.engine.occupancy_map(MAP_RESOLUTION_M) if len(stamps) else None
-    finish_s, finish_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
-    truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
-    viewer.final(record.t_end, slam_map, poses, truth)
-    viewer.close()
-    wall_s = record.wall_s + finish_s
-    st = record.stages
-    run_metrics = {
-        "sim_s": round(record.sim_s, 6),
-        "wall_s": round(wall_s, 3),
-        "rtf": record.sim_s / wall_s if wall_s > 0 else None,
-        "cpu_s": round(record.cpu_s + finish_cpu_s, 3),
-        "scans": len(record.scan_stamps),
-        "scans_mapped": len(stamps),
-        "dropped_scans": runner.dropped,
-        "loop_closures": runner.loop_closures,
-        "distance_m": round(loop.distance_m, 4),
-        "falls": record.falls,
-        "ticks": record.ticks,
-        "tick_overruns": record.overruns if pace != "sim" else None,
-        "ik_clamped_ticks": int(getattr(gait, "ik_clamped_ticks", 0)),
-        "interrupted": record.interrupted,
-        "stage_wall_s": {**{k: round(v, 4) for k, v in asdict(st).items()}, "slam_engine": round(runner.busy_s, 4), "slam_finish": round(finish_s, 4)},
-    }
-    config = {
-        "backend": opts.backend,
-        "world": world_name if sim else None,
-        "world_yaml": str(world.yaml_path) if sim else None,
-        "spawn": spawn.tolist(),
-        "seed": opts.seed,
-        "source": getattr(source, "name", type(source).__name__),
-        "commands": [f"{c.t_s:g} {c.command}" for c in getattr(source, "commands", [])],
-        "duration_s": duration_s,
-        "rate_hz": loop_cfg.rate_hz,
-        "pace": pace,
-        "slam_runner": "threaded" if threaded else "in-step",
-        "slam": slam_config.to_dict(),
-        "gait": asdict(params),
-        "description": str(desc.source) if desc.source else None,
-        "out": str(out_dir),
-        "rrd": str(opts.rrd) if opts.rrd else None,
-        "viz": opts.viz,
-        "record": str(opts.record) if opts.record else None,
-        "command_line": sys.argv,
-    }
-    metrics = write_outputs(
-        out_dir, slam_stamps=stamps, slam_poses=poses, slam_map=slam_map,
-        scan_stamps=np.asarray(record.scan_stamps), odom_poses=np.asarray(record.odom_at_scan).reshape(-1, 3),
-        truth_poses=truth, truth_map=truth_grid, run_metrics=run_metrics, config=config,
-    )
-    if echo is not None:
-        for line in summary_lines(metrics, str(out_dir)):
-            echo(line)
-    return out_dir, metrics
+    session = build(opts, persons=persons, scripted=scripted)
+    record = session.run()
+    return session.out_dir, write(session, record, echo=echo)
 
 
 def run(args: argparse.Namespace) -> int:
