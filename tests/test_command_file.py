@@ -93,3 +93,17 @@ def test_every_built_in_route_parses_and_starts_with_power_on():
         cmds = load_command_file(route_path(name))
         assert cmds[0].command == ServoPower(True)
         assert cmds[-1].command == Stop()
+
+
+def test_goto_and_explore_lines_parse_into_loop_commands():
+    from spider.vocabulary import Explore, Goal
+
+    cmds = parse_commands("0 power_on\n2 goto 1.5 -0.5\n9 goto 0 0 1.57  # home\n20 explore\n")
+    assert [c.command for c in cmds[1:]] == [Goal(1.5, -0.5, None), Goal(0.0, 0.0, 1.57), Explore()]
+
+
+@pytest.mark.parametrize("line, why", [("2 goto 1", "goto takes X Y"), ("2 goto 1 x", "goto takes X Y"),
+                                       ("2 goto 1 2 3 4", "goto takes X Y"), ("2 explore 3", "explore takes no value")])
+def test_a_malformed_goto_or_explore_names_the_line(line, why):
+    with pytest.raises(ConfigError, match=f"line 1: {why}"):
+        parse_commands(line + "\n")
