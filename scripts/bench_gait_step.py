@@ -18,7 +18,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gait import commands as cmd  # noqa: E402
 from gait.engine import GaitEngine  # noqa: E402
-from gait.params import gait_params_from  # noqa: E402
 from spider.description import load_description  # noqa: E402
 
 DT = 0.02  # control tick [s]
@@ -36,7 +35,7 @@ SCENARIOS: dict[str, list[cmd.Command]] = {  # commands sent before the warm-up
 def time_scenario(commands: list[cmd.Command], ticks: int) -> np.ndarray:
     """Per-tick wall time [us] of ``ticks`` steps after the commands and a warm-up -> (ticks,)."""
     d = load_description()
-    params = gait_params_from(d.gait_defaults, d.stance_foot_radius_m, d.stance_body_height_m, d.foot_radius_m)
+    params = d.gait_params()
     engine = GaitEngine(d.geometry(), params)
     for c in commands:
         engine.step(c, DT)

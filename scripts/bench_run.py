@@ -27,25 +27,16 @@ import numpy as np
 def physics_only_s(world: str, route: str, duration_s: float, seed: int) -> float:
     """Wall time of the same loop's physics without the lidar (gait and commands as in the run)."""
     from gait.engine import GaitEngine
-    from gait.params import gait_params_from
     from spider.command_source import ScriptSource
+    from spider.drive import drive, power_on
     from spider_sim.robot import SimRobot
-    from spider.vocabulary import ServoPower
 
     robot = SimRobot(world=world, seed=seed, lidar=False)
     d = robot.description
-    gait = GaitEngine(d.geometry(), gait_params_from(d.gait_defaults, d.stance_foot_radius_m, d.stance_body_height_m, d.foot_radius_m))
+    gait = GaitEngine(d.geometry(), d.gait_params())
     source = ScriptSource.from_route(route)
-    robot.command_joints(gait.step(ServoPower(True), 0.02))
-    robot.set_servo_power(True)
-    dt, spent, k = 0.02, 0.0, 0
-    while robot.now() < duration_s - 1e-9:
-        robot.command_joints(gait.step(source.command(robot.now()), dt))
-        k += 1
-        t0 = time.perf_counter()
-        robot.sleep_until(k * dt)
-        spent += time.perf_counter() - t0
-    return spent
+    power_on(robot, gait)
+    return drive(robot, gait, source.command, duration_s - robot.now()).sleep_s
 
 
 def main() -> int:

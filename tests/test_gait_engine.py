@@ -12,7 +12,6 @@ from gait.body import rotation_rpy
 from gait.engine import GaitEngine
 from gait.foot_trajectory import foot_velocity
 from gait.kinematics import foot_positions
-from gait.params import gait_params_from
 from spider.description import load_description, neutral_joints
 
 DESC = load_description()
@@ -21,7 +20,7 @@ MIN_SUPPORT = {"tetrapod": 4, "ripple": 6, "wave": 7}
 
 
 def _engine(**overrides) -> GaitEngine:
-    p = gait_params_from(DESC.gait_defaults, DESC.stance_foot_radius_m, DESC.stance_body_height_m, DESC.foot_radius_m)
+    p = DESC.gait_params()
     return GaitEngine(DESC.geometry(), replace(p, **overrides))
 
 
@@ -172,7 +171,7 @@ def test_power_off_goes_limp_and_power_on_stands_up_from_lying() -> None:
 
 
 def test_an_engine_started_limp_stands_up_from_lying_at_the_first_power_on() -> None:
-    p = gait_params_from(DESC.gait_defaults, DESC.stance_foot_radius_m, DESC.stance_body_height_m, DESC.foot_radius_m)
+    p = DESC.gait_params()
     e = GaitEngine(DESC.geometry(), p, start_limp=True)
     assert e.mode == "limp"
     e.step(cmd.Walk(0.1, 0.0, 0.0), DT)  # held while limp: no motion without power

@@ -10,10 +10,10 @@ import time
 import numpy as np
 
 from gait.engine import GaitEngine
-from gait.params import gait_params_from
 from spider.backends import open_robot
 from spider.link.keys import load_key
-from spider.vocabulary import forward, power_on
+from spider.drive import drive, power_on
+from spider.vocabulary import forward
 
 WORLD, SEED, WALK_S, DT = "room", 3, 10.0, 0.02
 
@@ -21,18 +21,11 @@ WORLD, SEED, WALK_S, DT = "room", 3, 10.0, 0.02
 def walk_forward(robot, truth):
     """The station's loop: gait engine at 50 Hz on the robot's clock; returns (distance [m], scans)."""
     desc = robot.description
-    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
-    gait = GaitEngine(desc.geometry(), params)
-    robot.command_joints(gait.step(power_on(), DT))
-    robot.set_servo_power(True)
-    t0 = robot.now()
+    gait = GaitEngine(desc.geometry(), desc.gait_params())
+    power_on(robot, gait, DT)
     start = np.asarray(truth(), dtype=float)
-    scans, k = [], 0
-    while robot.now() - t0 < WALK_S - 1e-9:
-        robot.command_joints(gait.step(forward(), DT))
-        k += 1
-        robot.sleep_until(t0 + k * DT)
-        scans += robot.scans()
+    scans = []
+    drive(robot, gait, lambda t: forward(), WALK_S, DT, on_tick=lambda k: scans.extend(robot.scans()))
     end = np.asarray(truth(), dtype=float)
     return float(np.hypot(*(end[:2] - start[:2]))), scans
 

@@ -1,94 +1,12 @@
-"""Shared test helper: the gait engine driving the MuJoCo twin at 50 Hz, with a ground-truth trace."""
+"""Shared test helper: the gait engine driving the MuJoCo twin at 50 Hz, with a ground-truth trace.
+
+The code lives in spider_sim/trace.py (so benchmarks use it without importing tests/); the fall
+thresholds in spider/fall.py.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable
-
-import numpy as np
-
-from gait import commands as cmd
-from gait.angles import wrap_angles as wrap  # noqa: F401 (re-exported for the walking tests and bench_gait)
-from gait.engine import GaitEngine
-from gait.params import gait_params_from
-
-DT = 0.02  # control tick [s] (50 Hz, the PCA9685 frame)
-FALL_HEIGHT_M = 0.06  # body origin below this: the robot is down
-FALL_TILT_RAD = np.deg2rad(20.0)
-
-
-@dataclass
-class Trace:
-    """Ground truth sampled every tick while the engine walked."""
-
-    t: list = field(default_factory=list)
-    pose: list = field(default_factory=list)  # (x, y, yaw)
-    height: list = field(default_factory=list)
-    rpy: list = field(default_factory=list)
-    power_w: list = field(default_factory=list)  # sum |tau * omega|
-    torque: list = field(default_factory=list)  # max |tau| over the servos
-    odom: list = field(default_factory=list)  # engine odometry pose
-    contacts: list = field(default_factory=list)  # (8,) bool, sim foot contacts
-    mid_swing: list = field(default_factory=list)  # (8,) bool, engine has the leg in the middle half of its swing
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v) for k, v in self.__dict__.items()}
-
-    def fell(self) -> bool:
-        """Body height under the threshold or |roll|, |pitch| over 20 deg at any tick."""
-        h, rpy = np.asarray(self.height), np.asarray(self.rpy)
-        return bool(np.any(h < FALL_HEIGHT_M) or np.any(np.abs(rpy[:, :2]) > FALL_TILT_RAD))
-
-
-def make_engine(robot) -> GaitEngine:
-    """The engine for the robot's description (defaults from its gait: section)."""
-    d = robot.description
-    params = gait_params_from(d.gait_defaults, d.stance_foot_radius_m, d.stance_body_height_m, d.foot_radius_m)
-    return GaitEngine(d.geometry(), params)
-
-
-def make_sim(world: str = "room", seed: int = 0):
-    """A powered SimRobot standing at neutral (lidar off for speed) and its gait engine."""
-    from spider_sim.robot import SimRobot
-
-    robot = SimRobot(world=world, seed=seed, lidar=False)
-    engine = make_engine(robot)
-    robot.command_joints(engine.q)
-    robot.set_servo_power(True)
-    run(robot, engine, None, 0.5)
-    return robot, engine
-
-
-def run(robot, engine: GaitEngine, command: cmd.Command | Callable[[float], cmd.Command | None] | None,
-        duration_s: float, trace: Trace | None = None, until: Callable[[], bool] | None = None) -> Trace:
-    """Tick engine -> robot for ``duration_s`` [s] (or until ``until()``); ``command`` sent first, or a function of time."""
-    trace = trace if trace is not None else Trace()
-    t0 = robot.now()
-    n = int(round(duration_s / DT))
-    for k in range(n):
-        t = robot.now()
-        c = command(t - t0) if callable(command) else (command if k == 0 else None)
-        robot.command_joints(engine.step(c, DT))
-        robot.sleep_until(t0 + (k + 1) * DT)
-        tau, w = robot.actuator_torques(), robot.joint_velocities()
-        trace.t.append(robot.now())
-        trace.pose.append(robot.true_pose())
-        trace.height.append(robot.body_height())
-        trace.rpy.append(robot.body_rpy())
-        trace.power_w.append(float(np.sum(np.abs(tau * w))))
-        trace.torque.append(float(np.max(np.abs(tau))))
-        trace.odom.append(engine.odometry()[0])
-        trace.contacts.append(robot.foot_contacts())
-        swing_s = (engine.phases - engine.duty) / (1.0 - engine.duty)
-        trace.mid_swing.append(~engine.in_stance & (swing_s > 0.25) & (swing_s < 0.75))
-        if until is not None and until():
-            break
-    return trace
-
-
-def stand_up(robot, engine: GaitEngine, timeout_s: float = 4.0) -> Trace:
-    """Servo power on from lying: the engine's sit pose first, then its height slews up to neutral."""
-    q = engine.step(cmd.ServoPower(True), DT)
-    robot.command_joints(q)
-    robot.set_servo_power(True)
-    return run(robot, engine, None, timeout_s, until=lambda: engine.standing_still)
+from gait.angles import wrap_angles as wrap  # noqa: F401 (re-exported for the walking tests)
+from spider.drive import DT  # noqa: F401
+from spider.fall import FALL_HEIGHT_M, FALL_TILT_RAD  # noqa: F401
+from spider_sim.trace import Trace, make_engine, make_sim, run, stand_up  # noqa: F401

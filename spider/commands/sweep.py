@@ -52,10 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def base_timing(desc) -> dict[str, list[float]]:
     """Each pattern's (cycle_time_s, duty_factor) in the description: what the sweep's ranges are relative to."""
-    from gait.params import gait_params_from
     from gait.phase import PATTERNS
 
-    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
+    params = desc.gait_params()
     return {name: list(params.cycle(name)) for name in PATTERNS}
 
 
