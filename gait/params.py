@@ -5,6 +5,8 @@ The gait layer never sees the description object: the factory takes plain values
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -48,8 +50,28 @@ class GaitParams:
         return self.timing[name]
 
 
-_SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m"}
-_KEYS = sorted(_SCALARS | {"cycle_time_s", "duty_factor", "patterns"})
+_SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern"}
+_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns"})
+_NONNEGATIVE = {"odom_sigma_xy_per_sqrt_m", "odom_sigma_yaw_per_sqrt_m", "odom_sigma_yaw_per_sqrt_rad", "swing_end_velocity_frac",
+                "step_height_m"}  # may be 0; every other number must be > 0
+
+
+def _number(key: str, value: Any, lo_open: bool = True) -> float:
+    """A finite number for setting ``key`` (> 0, or >= 0 when not ``lo_open``); ValueError naming the key."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"gait setting '{key}' must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (v <= 0 if lo_open else v < 0):
+        raise ValueError(f"gait setting '{key}' must be a finite number {'>' if lo_open else '>='} 0, got {value!r}")
+    return v
+
+
+def _timing(key: str, cycle_s: Any, duty: Any) -> tuple[float, float]:
+    c = _number(f"{key}cycle_time_s", cycle_s)
+    d = _number(f"{key}duty_factor", duty)
+    if not d < 1:
+        raise ValueError(f"gait setting '{key}duty_factor' must be in (0, 1), got {duty!r}")
+    return c, d
 
 
 def gait_params_from(
@@ -58,8 +80,12 @@ def gait_params_from(
     """GaitParams from the description's ``gait:`` mapping plus the stance values.
 
     ``cycle_time_s`` and ``duty_factor`` apply to the default ``pattern``; a ``patterns:`` mapping
-    (name -> {cycle_time_s, duty_factor}) sets any pattern's timing.
+    (name -> {cycle_time_s, duty_factor}) sets any pattern's timing. Every setting is checked:
+    an unknown key, a value of the wrong type or out of range raises ValueError naming the key
+    (the description loader turns it into a ConfigError naming the file).
     """
+    if not isinstance(desc_gait_defaults or {}, dict):
+        raise ValueError(f"the gait section must be a mapping of settings, got {desc_gait_defaults!r}")
     raw = dict(desc_gait_defaults or {})
     unknown = sorted(set(raw) - set(_KEYS))
     if unknown:
@@ -67,18 +93,28 @@ def gait_params_from(
     params = GaitParams(
         stance_foot_radius_m=float(stance_foot_radius_m), body_height_m=float(body_height_m), foot_ball_m=float(foot_ball_m)
     )
-    for key in _SCALARS & set(raw):
-        setattr(params, key, str(raw[key]) if key == "pattern" else float(raw[key]))
-    pattern(params.pattern)
+    for key in sorted(_SCALARS & set(raw)):
+        setattr(params, key, _number(key, raw[key], lo_open=key not in _NONNEGATIVE))
+    if "pattern" in raw:
+        if not isinstance(raw["pattern"], str):
+            raise ValueError(f"gait setting 'pattern' must be a pattern name ({', '.join(PATTERNS)}), got {raw['pattern']!r}")
+        params.pattern = raw["pattern"]
+    try:
+        pattern(params.pattern)
+    except ValueError as exc:
+        raise ValueError(f"gait setting 'pattern': {exc}") from None
     timing = dict(params.timing)
-    for name, entry in dict(raw.get("patterns", {}) or {}).items():
-        pattern(name)
+    entries = raw.get("patterns", {}) or {}
+    if not isinstance(entries, dict):
+        raise ValueError(f"gait setting 'patterns' must map pattern names to {{cycle_time_s, duty_factor}}, got {entries!r}")
+    for name, entry in entries.items():
+        if name not in PATTERNS:
+            raise ValueError(f"gait setting 'patterns.{name}': unknown gait pattern '{name}'; choose one of: {', '.join(PATTERNS)}")
+        if not isinstance(entry, dict) or set(entry) - {"cycle_time_s", "duty_factor"}:
+            raise ValueError(f"gait setting 'patterns.{name}' must be a mapping with cycle_time_s and/or duty_factor, got {entry!r}")
         old = timing[name]
-        timing[name] = (float(entry.get("cycle_time_s", old[0])), float(entry.get("duty_factor", old[1])))
+        timing[name] = _timing(f"patterns.{name}.", entry.get("cycle_time_s", old[0]), entry.get("duty_factor", old[1]))
     old = timing[params.pattern]
-    timing[params.pattern] = (float(raw.get("cycle_time_s", old[0])), float(raw.get("duty_factor", old[1])))
-    for name, (cycle_s, duty) in timing.items():
-        if not (cycle_s > 0 and 0 < duty < 1):
-            raise ValueError(f"gait timing of '{name}': need cycle_time_s > 0 and 0 < duty_factor < 1, got {cycle_s}, {duty}")
+    timing[params.pattern] = _timing("", raw.get("cycle_time_s", old[0]), raw.get("duty_factor", old[1]))
     params.timing = timing
     return params

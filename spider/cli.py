@@ -2,12 +2,18 @@
 
 Each command module defines ``HELP`` (one line), ``EXAMPLES`` (worked examples for --help),
 ``add_arguments(parser)`` and ``run(args) -> int``; heavy imports happen inside ``run``.
+
+An error of ours (a ``SpiderError``, or a ``ValueError`` raised by the project's own code: gait
+and slam are libraries and raise ValueError) ends the command with one ``spider CMD: error: ...``
+line on stderr and exit code 2, no traceback; ``SPIDER_TRACEBACK=1`` shows it anyway. Anything
+else (a bug) keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from spider.errors import SpiderError
@@ -44,6 +50,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OUR_PACKAGES = ("spider", "gait", "slam", "nav", "se2", "spider_sim", "spider_real")
+
+
+def is_our_error(exc: BaseException) -> bool:
+    """A SpiderError, or a ValueError raised (innermost frame) in one of the project's packages."""
+    if isinstance(exc, SpiderError):
+        return True
+    if not isinstance(exc, ValueError):
+        return False
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    module = str(tb.tb_frame.f_globals.get("__name__", ""))
+    return module.split(".")[0] in OUR_PACKAGES
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -52,8 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args._module.run(args) or 0)
-    except SpiderError as exc:
-        print(f"spider {args.command}: error: {exc}", file=sys.stderr)
+    except (SpiderError, ValueError) as exc:
+        if not is_our_error(exc) or os.environ.get("SPIDER_TRACEBACK"):
+            raise
+        print(f"spider {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"spider {args.command}: interrupted", file=sys.stderr)

@@ -178,7 +178,10 @@ def parse_description(raw: dict, source: Path | None = None) -> RobotDescription
     ones = np.ones((8, 3))
     mid = _get(defaults, "joint_at_mid_deg", "servo_defaults")
     trim = _array(_get(_get(raw, "calibration", "top level"), "trim_deg", "calibration"), (8, 3), "calibration.trim_deg")
-    return RobotDescription(
+    gait = raw.get("gait") or {}
+    if not isinstance(gait, dict):
+        raise ConfigError(f"robot description: 'gait' must be a mapping of gait settings, got {gait!r}")
+    desc = RobotDescription(
         name=str(raw.get("name", "spider")),
         body_size_m=_array(_get(raw["body"], "size_m", "body"), (3,), "body.size_m"),
         body_mass_kg=float(_get(raw["body"], "mass_kg", "body")),
@@ -230,9 +233,14 @@ def parse_description(raw: dict, source: Path | None = None) -> RobotDescription
         actuation_range_deg=ones * float(defaults["actuation_range_deg"]),
         joint_at_mid_rad=np.tile(np.deg2rad([float(mid[j]) for j in JOINT_NAMES]), (8, 1)),
         trim_deg=trim,
-        gait_defaults=dict(raw.get("gait", {})),
+        gait_defaults=dict(gait),
         source=source,
     )
+    try:
+        desc.gait_params()  # the gait: section is checked here, at load time, not deep inside a run
+    except ValueError as exc:
+        raise ConfigError(f"robot description{' ' + str(source) if source else ''}: gait: {exc}") from None
+    return desc
 
 
 def load_description(path: str | Path | None = None) -> RobotDescription:

@@ -4,6 +4,7 @@ import shutil
 
 import numpy as np
 import pytest
+import yaml
 
 from gait.kinematics import foot_positions
 from spider.description import load_description, neutral_joints, write_calibration
@@ -47,3 +48,29 @@ def test_calibration_trims_are_written_back_and_reload(tmp_path):
     write_calibration(p, trim)
     np.testing.assert_allclose(load_description(p).trim_deg, trim)
     assert "servo_map:" in p.read_text()  # the rest of the file is kept
+
+
+@pytest.mark.parametrize("change, why", [
+    ({"step_hight_m": 0.03}, r"unknown gait setting\(s\) step_hight_m; valid: .*step_height_m"),
+    ({"step_height_m": "high"}, r"'step_height_m' must be a number, got 'high'"),
+    ({"max_speed_mps": -0.3}, r"'max_speed_mps' must be a finite number > 0, got -0.3"),
+    ({"max_speed_mps": True}, r"'max_speed_mps' must be a number, got True"),
+    ({"duty_factor": 1.2}, r"'duty_factor' must be in \(0, 1\), got 1.2"),
+    ({"pattern": "trot"}, r"'pattern': unknown gait pattern 'trot'; choose one of: tetrapod, ripple, wave"),
+    ({"patterns": {"ripple": {"cycle_time_s": 0}}}, r"'patterns.ripple.cycle_time_s' must be a finite number > 0"),
+    ({"patterns": {"ripple": {"cycle_s": 1.0}}}, r"'patterns.ripple' must be a mapping with cycle_time_s"),
+    ({"patterns": ["ripple"]}, r"'patterns' must map pattern names"),
+])
+def test_a_bad_gait_section_is_a_config_error_naming_the_file_and_key_at_load(tmp_path, change, why):
+    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
+    raw["gait"].update(change)
+    p = tmp_path / "spider.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match=f"robot description {p}: gait: .*{why}"):
+        load_description(p)
+
+
+def test_the_default_gait_section_loads_into_the_gait_parameters():
+    p = DESC.gait_params()
+    assert p.pattern == DESC.gait_defaults["pattern"] and p.step_height_m == DESC.gait_defaults["step_height_m"]
+    assert p.body_height_m == DESC.stance_body_height_m

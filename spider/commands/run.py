@@ -57,6 +57,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
     parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
 
 
 @dataclass
@@ -76,13 +77,14 @@ class RunOptions:
     record: Path | None = None
     progress: bool = True
     key: str | None = None  # link key file (udp backend)
+    description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
     return RunOptions(
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
-        progress=not args.quiet, key=args.key,
+        progress=not args.quiet, key=args.key, description=args.description,
     )
 
 
@@ -102,12 +104,17 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     import numpy as np
 
     from spider.backends import open_robot
+    from spider.description import load_description
+    from spider.errors import ConfigError
 
+    options = {"description": load_description(opts.description)} if opts.description is not None else {}
     if opts.backend == "sim":
-        return open_robot("sim", world=world, seed=opts.seed), np.asarray(world.spawn, dtype=float)
+        return open_robot("sim", world=world, seed=opts.seed, **options), np.asarray(world.spawn, dtype=float)
     if opts.backend.startswith("udp://"):
+        if options:
+            raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
         return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
-    return open_robot(opts.backend), np.zeros(3)
+    return open_robot(opts.backend, **options), np.zeros(3)
 
 
 def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool = True) -> tuple[Path, dict]:
