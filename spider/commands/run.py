@@ -58,6 +58,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
+    parser.add_argument("--lidar-port", default=None, help="RPLidar serial port (real only; default /dev/ttyUSB0)")
+    parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
 
 
 @dataclass
@@ -78,13 +80,16 @@ class RunOptions:
     progress: bool = True
     key: str | None = None  # link key file (udp backend)
     description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
+    lidar_port: str | None = None  # real only; None: the backend's default (/dev/ttyUSB0)
+    no_lidar: bool = False  # real only: run without the lidar
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
     return RunOptions(
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
-        progress=not args.quiet, key=args.key, description=args.description,
+        progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
+        no_lidar=args.no_lidar,
     )
 
 
@@ -108,12 +113,18 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     from spider.errors import ConfigError
 
     options = {"description": load_description(opts.description)} if opts.description is not None else {}
+    if opts.backend != "real" and (opts.lidar_port is not None or opts.no_lidar):
+        raise ConfigError("--lidar-port and --no-lidar apply to --backend real only")
     if opts.backend == "sim":
         return open_robot("sim", world=world, seed=opts.seed, **options), np.asarray(world.spawn, dtype=float)
     if opts.backend.startswith("udp://"):
         if options:
             raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
         return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
+    if opts.no_lidar:
+        options["lidar_port"] = None
+    elif opts.lidar_port is not None:
+        options["lidar_port"] = opts.lidar_port
     return open_robot(opts.backend, **options), np.zeros(3)
 
 
