@@ -28,7 +28,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from slam import se2
+from slam import fast_se2, se2
 from spider.stream import ScanEvent, Snapshot, StateStream, Truth
 from spider.vocabulary import Command, GlobalLocalize, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose
 
@@ -393,10 +393,10 @@ class ControlLoop:
 
     def _snapshot(self, t: float, command: Command, q: np.ndarray, scans: tuple[ScanEvent, ...]) -> Snapshot:
         odom_gait = self.odom.pose[-1]
-        odom = se2.compose(self.spawn, odom_gait)
+        odom = fast_se2.compose(self.spawn, odom_gait)  # scalar SE(2): a tick has no time for numpy's overhead
         latest = self._slam_latest
         if latest is not None:
-            pose = se2.compose(latest.pose, se2.relative(self._odom_at_slam, odom_gait))
+            pose = fast_se2.compose(latest.pose, fast_se2.relative(self._odom_at_slam, odom_gait))
         else:
             pose = odom
         rec, est = self.record, self.estimator

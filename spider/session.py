@@ -28,14 +28,14 @@ from spider.loop import ControlLoop, LoopConfig, PoseEstimator, RunRecord, stage
 from spider.stream import StateStream
 
 if TYPE_CHECKING:
-    from spider.commands.run import RunOptions  # noqa: F401  (spider.commands.run imports this module lazily)
+    from spider.commands.run import RunOptions  # spider.commands.run imports this module lazily
 
 
 @dataclass
 class Session:
     """Everything one run is made of; built by ``build``."""
 
-    opts: Any  # spider.commands.run.RunOptions
+    opts: RunOptions
     robot: Any
     gait: Any
     stack: CommandStack
@@ -74,7 +74,7 @@ class Session:
         return self.record
 
 
-def build(opts: Any, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
+def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
           estimator: PoseEstimator | None = None, scripted: bool = True) -> Session:
     """Validate ``opts`` (spider.commands.run.RunOptions), open the backend, put the stack together.
 

@@ -16,9 +16,12 @@ EXAMPLES = """examples:
   spider run --commands my_route.txt --viz --realtime
   spider run --backend real --commands walk.txt   # the robot: paced by the wall clock
   spider run --record run.msgpack && spider slam run.msgpack --out replay
+  spider run --backend real --lidar-port /dev/ttyAMA0 --commands walk.txt --description my_spider.yaml
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
-stop power_on power_off), '#' comments; each command is held until the next line.
+stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
+each command is held until the next line. On the real backend the servos are powered down however
+the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 """
 
 DEFAULT_WORLD = "room"
