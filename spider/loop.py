@@ -97,9 +97,11 @@ class LoopConfig:
     duration_s: float = 60.0  # robot time from the start [s]; inf: until a source is done
     pace: str = "sim"  # sim (as fast as it can), realtime (sim held to the wall clock), wall (real robot)
     power_on_at_start: bool = True
-    map_period_s: float = 3.0  # robot time between estimator.request_map calls [s]; inf: never
+    # Maps and debug grids cost estimator time (in step: tick time), so they are made only for an
+    # observer that shows them: the session sets these when one is attached (Session.want_maps).
+    map_period_s: float = math.inf  # robot time between estimator.request_map calls [s]; inf: never
     map_resolution_m: float = 0.05
-    debug_period_s: float = 1.0  # robot time between reads of the matcher's debug grids [s]; inf: never
+    debug_period_s: float = math.inf  # robot time between reads of the matcher's debug grids [s]; inf: never
     status_period_s: float = 1.0  # robot time between reads of the backend's status() [s]
 
 
@@ -374,14 +376,14 @@ class ControlLoop:
             self._slam_latest = latest
             self._slam_seq += 1
             self._odom_at_slam = self.odom.at(latest.stamp) if latest is not None else None
-        if latest is not None and t + 1e-9 >= self._next_map:
+        if latest is not None and cfg.map_period_s < math.inf and t + 1e-9 >= self._next_map:
             self._next_map = t + cfg.map_period_s
             est.request_map(cfg.map_resolution_m)
         grid = est.latest_map
         if grid is not None and grid is not self._map:
             self._map = grid
             self._map_seq += 1
-        if latest is not None and t + 1e-9 >= self._next_debug:
+        if latest is not None and cfg.debug_period_s < math.inf and t + 1e-9 >= self._next_debug:
             self._next_debug = t + cfg.debug_period_s
             debug = est.debug() or None
             if debug and any(v is not None for v in debug.values()) and debug is not self._debug:

@@ -9,7 +9,9 @@ error, Ctrl-C, SIGTERM, SIGHUP: spider_real.lifecycle). ``collect`` finishes the
 optimisation) and gathers metrics and configuration; ``write`` writes the outputs of DESIGN.md.
 
 `spider run` and `spider teleop` are build + run + write; `spider station` and `spider run
---goal/--explore/--map` add persons, a navigator or a localising estimator to ``build``.
+--goal/--explore/--map` add persons, a navigator or a localising estimator to ``build``, attach
+their observers to ``session.stream`` (or subscribe) and call ``session.want_maps()`` when they
+show the map (maps are not made for nobody: in step they cost tick time).
 """
 
 from __future__ import annotations
@@ -58,6 +60,12 @@ class Session:
     finish_s: float = 0.0
     finish_cpu_s: float = 0.0
     extra_config: dict = field(default_factory=dict)  # what a caller wants in config.json (station, nav, ...)
+
+    def want_maps(self, map_period_s: float = 3.0, debug_period_s: float = 1.0) -> None:
+        """An observer shows the map and the matcher's grids: the loop asks the estimator for them at these periods [s]."""
+        cfg = self.loop.config
+        cfg.map_period_s = min(cfg.map_period_s, float(map_period_s))
+        cfg.debug_period_s = min(cfg.debug_period_s, float(debug_period_s))
 
     def run(self) -> RunRecord:
         """Run the loop; the robot is closed (servos off) and the observers closed however it ends."""
@@ -153,9 +161,12 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
 
         truth = SimTruth(robot)
     loop = ControlLoop(robot, gait, stack, estimator, stream, spawn, loop_cfg, truth=truth)
-    return Session(opts=opts, robot=robot, gait=gait, stack=stack, estimator=estimator, stream=stream, loop=loop,
-                   spawn=np.asarray(spawn, dtype=float), out_dir=out_dir, world=world, world_name=world_name, script=script,
-                   duration_s=duration_s, pace=pace, threaded=threaded, viewer=viewer, slam_config=slam_config)
+    session = Session(opts=opts, robot=robot, gait=gait, stack=stack, estimator=estimator, stream=stream, loop=loop,
+                      spawn=np.asarray(spawn, dtype=float), out_dir=out_dir, world=world, world_name=world_name, script=script,
+                      duration_s=duration_s, pace=pace, threaded=threaded, viewer=viewer, slam_config=slam_config)
+    if opts.rrd or opts.viz:
+        session.want_maps()  # the viewer shows them (as it asked for them before: map every 3 s, grids every 1 s)
+    return session
 
 
 def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, dict]:

@@ -7,6 +7,7 @@ evaluation and display only: nothing in the stack steers by it.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -22,8 +23,10 @@ class SimTruth:
         self.robot = robot
 
     def sample(self) -> Truth:
-        r = self.robot
-        position, quat = r.true_pose_3d()
-        rpy = r.body_rpy()
-        return Truth(pose=np.asarray(r.true_pose(), dtype=float), position=position, quat_wxyz=quat,
-                     fallen=fallen(float(position[2]), float(rpy[0]), float(rpy[1])))
+        """Every tick: one read of the body's position and quaternion (SimRobot.true_pose_3d), the rest from them."""
+        position, quat = self.robot.true_pose_3d()
+        w, x, y, z = (float(v) for v in quat)
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))  # as SimRobot.body_rpy (ZYX Euler)
+        pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
+        pose = np.array(self.robot.true_pose(), dtype=float)  # the SE(2) pose exactly as the sim defines it
+        return Truth(pose=pose, position=position, quat_wxyz=quat, fallen=fallen(float(position[2]), roll, pitch))
