@@ -83,17 +83,21 @@ class Session:
 
 
 def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
-          estimator: PoseEstimator | None = None, scripted: bool = True) -> Session:
+          estimator: PoseEstimator | None = None, scripted: bool | None = None) -> Session:
     """Validate ``opts`` (spider.commands.run.RunOptions), open the backend, put the stack together.
 
     ``persons``: person sources of the stack (keyboard, station), first wins. ``navigator``: turns
     Goal/Explore into walking. ``estimator``: replaces the SLAM runner (a localisation runner).
-    ``scripted``: the command file or route drives the run (False: persons and navigator only,
-    as `spider teleop`). Raises ConfigError before the robot starts when something is wrong.
+    ``scripted``: the command file or route drives the run too. Default (None): when ``opts``
+    names one (--commands, --route), or when there is neither a person nor a navigator (plain
+    `spider run`: the world's built-in route); a station or teleop without --commands/--route
+    runs without a script. Raises ConfigError before the robot starts when something is wrong.
     """
     from spider.commands.run import DEFAULT_WORLD, default_out_dir, default_route, open_backend
 
     persons = list(persons)
+    if scripted is None:
+        scripted = bool(opts.commands or opts.route) or (not persons and navigator is None)
     sim = opts.backend == "sim"
     if not sim and opts.world is not None:
         raise ConfigError("--world applies to the sim backend only")

@@ -131,11 +131,11 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     return open_robot(opts.backend, **options), np.zeros(3)
 
 
-def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool = True) -> tuple[Path, dict]:
+def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | None = None) -> tuple[Path, dict]:
     """build -> run -> write (spider/session.py); returns (out dir, metrics).
 
-    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: the command
-    file or route drives the run as well.
+    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: whether the
+    command file or route drives the run as well (default: see ``spider.session.build``).
     """
     from spider.session import build, write
 
