@@ -4,7 +4,7 @@
 
 Prints ONE JSON object: ``rtf`` (sim seconds per wall second, the whole `spider run` code path
 including the final optimisation and map), ``stage_share`` (fraction of wall time per stage:
-physics, lidar, gait, slam, viz, io, other) and the raw seconds. The lidar's share is measured
+physics, lidar, gait, slam, viz (the state stream: snapshots and their observers), io, other) and the raw seconds. The lidar's share is measured
 by replaying the same run's ticks without the lidar (physics only) and subtracting. ``rtf_cpu``
 (sim seconds per CPU second of this process) is what an idle core would give: on a shared
 machine the wall-clock ``rtf`` also counts the time other processes held the CPU. Both count the
@@ -66,7 +66,7 @@ def main() -> int:
         "lidar": st["physics"] - physics,
         "gait": st["gait"],
         "slam": st["slam"] + st["slam_finish"],
-        "viz": st["viz"],
+        "viz": st["viz"] + st.get("publish", 0.0),  # observers of the stream and building its snapshots
         "io": st["robot_io"] + st["command"] + st["log"],
     }
     stages["other"] = max(wall - sum(stages.values()), 0.0)
