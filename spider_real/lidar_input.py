@@ -8,7 +8,12 @@ Known failure modes are recovered from without restarting the process (stop, wai
 input, start again; each counted by reason): a stale stream at start ("Incorrect descriptor
 starting bytes"), a silent or stalled sensor ("Descriptor length mismatch", "Wrong body size"),
 garbage on the line (flag / check-bit errors), and a consumer too slow (input buffer overflow;
-the library's own silent node dropping is turned off). A half revolution is never published.
+the library's own silent node dropping is turned off). A half revolution is never published:
+noise can pass the library's checks (a 5-byte garbage node with the start flag set keeps the
+framing aligned and raises nothing), so every revolution cut at a start flag is checked before it
+goes out (:class:`RevolutionCheck`): its clockwise sweep must be whole and in order, its sample
+count and its period must agree with the recent whole revolutions; else it is dropped and
+counted by reason in ``rejected`` (both halves of a revolution split by a false start flag fail).
 """
 
 from __future__ import annotations
@@ -50,6 +55,64 @@ def revolution_to_scan(t0: float, period_s: float, cw_deg: np.ndarray, dist_mm: 
     )
 
 
+class RevolutionCheck:
+    """Is a revolution cut at two start flags a whole turn? Judged against the recent whole turns.
+
+    Checks, in order (the first that fails names the reason): ``order``: no step between two
+    consecutive samples longer than ``max_step_factor`` nominal steps (360 / N deg; a garbage node
+    lands at a random angle); ``coverage``: the sweep from the first to the last sample plus one
+    step spans 360 deg within ``coverage_steps`` steps; ``samples``: N within ``samples_tol`` of the
+    median of the last ``history`` whole turns; ``period``: within ``period_tol`` of their median
+    period, and always within ``period_range_s`` (a 1-2 ms "revolution" is never a whole turn). A
+    sweep that is whole, in order and of a plausible period updates the history even when its count
+    or period is rejected, so a real change of motor speed is followed after a few turns.
+    """
+
+    def __init__(self, *, history: int = 5, max_step_factor: float = 4.0, coverage_steps: float = 3.0,
+                 samples_tol: float = 0.15, period_tol: float = 0.4, period_range_s: tuple[float, float] = (0.03, 1.0)):
+        self.max_step_factor, self.coverage_steps = max_step_factor, coverage_steps
+        self.samples_tol, self.period_tol, self.period_range_s = samples_tol, period_tol, period_range_s
+        self._counts: deque[int] = deque(maxlen=history)
+        self._periods: deque[float] = deque(maxlen=history)
+
+    def reset(self) -> None:
+        """Forget the history (the motor speed was changed on purpose)."""
+        self._counts.clear()
+        self._periods.clear()
+
+    @property
+    def period_s(self) -> float | None:
+        """Median period of the recent whole turns [s], None before the first."""
+        return float(np.median(self._periods)) if self._periods else None
+
+    @property
+    def samples_per_rev(self) -> int | None:
+        return int(np.median(self._counts)) if self._counts else None
+
+    def __call__(self, cw_deg: np.ndarray, period_s: float) -> str | None:
+        """None if whole, else the reason it is not. ``cw_deg``: (N,) in acquisition order."""
+        n = len(cw_deg)
+        if n < 2:
+            return "coverage"
+        step = 360.0 / n
+        d = np.mod(np.diff(cw_deg), 360.0)  # clockwise travel between consecutive samples [deg]
+        if d.max() > self.max_step_factor * step:
+            return "order"
+        if not 360.0 - self.coverage_steps * step <= d.sum() + step < 360.0 + self.coverage_steps * step:
+            return "coverage"
+        lo, hi = self.period_range_s
+        if not lo <= period_s <= hi:
+            return "period"
+        n_med, p_med = self.samples_per_rev, self.period_s
+        self._counts.append(n)
+        self._periods.append(period_s)
+        if n_med is not None and abs(n - n_med) > self.samples_tol * n_med:
+            return "samples"
+        if p_med is not None and abs(period_s - p_med) > self.period_tol * p_med:
+            return "period"
+        return None
+
+
 class _Overflow(Exception):
     pass
 
@@ -68,7 +131,9 @@ class LidarInput:
         self.clock = clock
         self.recoveries: Counter[str] = Counter()  # reason -> count
         self.scans_published = 0
-        self.scans_dropped = 0  # revolutions too short, or the queue was full (oldest dropped)
+        self.scans_dropped = 0  # revolutions not whole (see ``rejected``), or the queue was full (oldest dropped)
+        self.rejected: Counter[str] = Counter()  # revolutions that were not whole turns, by reason (RevolutionCheck)
+        self.check = RevolutionCheck()
         self.info: dict | None = None
         self._queue: deque[LidarScan] = deque(maxlen=queue_size)
         self._lock = threading.Lock()
@@ -162,10 +227,12 @@ class LidarInput:
                 rev.append((angle, dist, quality))
 
     def _publish(self, t0: float, period_s: float, rev: list[tuple[float, float, int]]) -> None:
-        if len(rev) < self.min_samples:
+        a = np.array(rev, dtype=float).reshape(-1, 3)  # (N, 3)
+        reason = "samples" if len(rev) < self.min_samples else self.check(a[:, 0], period_s)
+        if reason is not None:
+            self.rejected[reason] += 1
             self.scans_dropped += 1
             return
-        a = np.array(rev, dtype=float)  # (N, 3)
         scan = revolution_to_scan(t0, period_s, a[:, 0], a[:, 1], a[:, 2].astype(np.int64))
         with self._lock:
             if len(self._queue) == self._queue.maxlen:

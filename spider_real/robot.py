@@ -195,6 +195,7 @@ class RealRobot:
             "clamp_events": self.layer.clamp_events,
             "lidar_recoveries": dict(self.lidar.recoveries) if self.lidar else {},
             "scans_dropped": self.lidar.scans_dropped if self.lidar else 0,
+            "lidar_rejected": dict(self.lidar.rejected) if self.lidar else {},
         }
 
     def __enter__(self) -> "RealRobot":

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spider.description import load_description
-from spider_real.lidar_input import LidarInput
+from spider_real.lidar_input import LidarInput, RevolutionCheck
 from spider_real.robot import RealRobot
 from tests.fakes.pca9685_bus import FakeI2CBus
 from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
@@ -99,6 +99,24 @@ def test_garbage_on_the_line_causes_a_resync_not_a_crash(emulator):
         assert_scan_matches_room(scan, emulator)
 
 
+def test_a_valid_looking_start_node_in_mid_revolution_drops_that_revolution_never_publishes_halves(emulator):
+    lidar = open_input(emulator)
+    collect(lidar, 0.35)
+    published, injected = [], 0
+    for _ in range(4):  # noise that passes the library's checks, start flag set, framing intact
+        emulator.inject_start_node()
+        injected += 1
+        published += collect(lidar, 0.3)
+    published += collect(lidar, 0.3)
+    lidar.stop()
+    assert len(published) >= 6
+    for scan in published:
+        assert_scan_matches_room(scan, emulator)  # whole turns only, offsets spanning one 10 Hz turn
+    assert lidar.recovery_count == 0  # nothing the library could see: no exception, no resync
+    assert lidar.rejected["coverage"] >= injected  # the half before the noise: 180 of 360 deg
+    assert sum(lidar.rejected.values()) >= 2 * injected  # and the half after it: the whole turn is dropped, counted
+
+
 def test_a_full_input_buffer_is_cleared_and_the_scan_restarted(emulator):
     recoveries, scans = recoveries_then_scans(open_input(emulator, max_buffer_nodes=100), lambda: emulator.flood(600))
     assert recoveries["buffer_overflow"] >= 1
@@ -115,3 +133,17 @@ def test_the_real_robot_serves_scans_from_its_serial_port(emulator):
     assert len(scans) >= 3
     assert_scan_matches_room(scans[-1], emulator)
     assert robot.status()["lidar_recoveries"] == {}
+
+
+def test_a_whole_sweep_read_in_a_burst_of_2_ms_is_not_a_revolution_and_a_real_speed_change_is_followed():
+    check = RevolutionCheck()
+    turn = (np.arange(360) + 0.3) % 360.0  # clockwise degrees, in acquisition order
+    assert check(turn, 0.0015) == "period"  # no history: a 1.5 ms period is never one turn
+    for _ in range(3):
+        assert check(turn, 0.1) is None
+    assert check(turn, 0.002) == "period" and check(turn, 0.16) == "period"
+    assert check(turn[:180], 0.05) == "coverage"
+    assert check(np.r_[turn[:100], 231.0, turn[100:]], 0.1) == "order"  # one node off its place
+    slower = (np.arange(720) * 0.5) % 360.0  # motor slowed to half: twice the samples, twice the period
+    verdicts = [check(slower, 0.2) for _ in range(6)]
+    assert verdicts[0] == "samples" and verdicts[-1] is None  # the history follows within a few turns

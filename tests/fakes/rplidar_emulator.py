@@ -78,6 +78,7 @@ class RPLidarEmulator:
         self.revolutions = 0
         self._stall_until = 0.0
         self._pending_garbage = b""
+        self._garbage_mid_rev = False  # hold the garbage until the revolution is half done
         self._flood = 0
         self._inbuf = bytearray()
         self._node = 0
@@ -93,6 +94,14 @@ class RPLidarEmulator:
     def inject_garbage(self, nbytes: int = 7) -> None:
         """Put random bytes on the line between two nodes (misaligns the 5-byte framing)."""
         self._pending_garbage = self.rng.integers(0, 256, nbytes, dtype=np.uint8).tobytes()
+
+    def inject_start_node(self) -> None:
+        """Put one garbage node on the line that passes the library's checks with its start flag set
+        (5 bytes: the framing stays aligned), at a random angle, sent half-way round the revolution:
+        line noise that happens to look like the start of a new revolution."""
+        cw = float(self.rng.uniform(0.0, 360.0))
+        self._pending_garbage = encode_node(True, int(self.rng.integers(1, 64)), cw, float(self.rng.uniform(100.0, 5000.0)))
+        self._garbage_mid_rev = True
 
     def flood(self, n_nodes: int) -> None:
         """Send ``n_nodes`` nodes at once, as a consumer that fell behind finds them waiting."""
@@ -201,6 +210,11 @@ class RPLidarEmulator:
                 t_last += due * period
                 data = self._nodes(due)
                 if self._pending_garbage:
-                    data = data[:5] + self._pending_garbage + data[5:]
-                    self._pending_garbage = b""
+                    at = 1  # after the batch's first node, or after the node half-way round for a start node
+                    if self._garbage_mid_rev:
+                        first = self._node - due
+                        at = next((i + 1 for i in range(due) if (first + i) % self.n == self.n // 2), None)
+                    if at is not None:
+                        data = data[: 5 * at] + self._pending_garbage + data[5 * at :]
+                        self._pending_garbage, self._garbage_mid_rev = b"", False
                 self._send(data)
