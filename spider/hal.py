@@ -30,6 +30,22 @@ class LidarScan:
             raise ValueError("LidarScan arrays must all be 1-D and of the same length")
 
 
+@dataclass(frozen=True)
+class LidarModeInfo:
+    """The lidar mode in force, as a backend reports it (the panel shows it)."""
+
+    rate_hz: float  # revolutions per second [Hz] (measured on the real sensor once it has turned)
+    sector: tuple[float, float] | None  # [start, end] [rad] CCW in the sensor frame; None = 360 deg
+    samples_per_rev: int  # samples per whole revolution, before the sector cut
+    adjustable: bool  # can the rate be set on this backend/model
+    note: str = ""  # why not, or what limits it, for a person
+
+    def as_dict(self) -> dict:
+        """Plain types for status messages and JSON."""
+        return {"rate_hz": float(self.rate_hz), "sector": None if self.sector is None else [float(v) for v in self.sector],
+                "samples_per_rev": int(self.samples_per_rev), "adjustable": bool(self.adjustable), "note": self.note}
+
+
 @runtime_checkable
 class Robot(Protocol):
     """A spider the stack can drive: the sim, the real robot, or the real robot over the link."""
@@ -58,4 +74,30 @@ class Robot(Protocol):
 
     def close(self) -> None:
         """Power the servos down and release the backend."""
+        ...
+
+    # Optional capability (not part of the runtime check; see LidarModeControl): the lidar's mode.
+    # def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo
+    # def lidar_mode(self) -> LidarModeInfo
+
+
+@runtime_checkable
+class LidarModeControl(Protocol):
+    """Optional on a Robot: scan rate and sector at run time (the loop calls it on a LidarMode command).
+
+    Backends: SimRobot, RealRobot (rate on RPLidar A2/A3 only), StationRobot (over the link).
+    ``isinstance(robot, LidarModeControl)`` tells whether a backend has it.
+    """
+
+    def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
+        """Motor rate [Hz] (None: leave as is) and the sector kept, [start, end] [rad] CCW in the
+        sensor frame, running CCW from start to end, may wrap through +-pi (None: full 360 deg).
+        Raises ConfigError (nothing changes) for a rate outside the motor's range, a non-finite or
+        too narrow sector, or a rate on a sensor whose rate is fixed (RPLidar A1). Returns the
+        mode now in force; the next scans() come in it (a revolution under way when the rate
+        changes is dropped)."""
+        ...
+
+    def lidar_mode(self) -> LidarModeInfo:
+        """The mode in force (rate, sector, samples per revolution, adjustable, note)."""
         ...

@@ -21,6 +21,8 @@ Gaussian range noise, random drop-outs, no return beyond ``grazing_dropout_deg``
 ranges to 0.25 mm as the RPLidar protocol does; quality 1..63 = round(63 cos(incidence)
 min(1, 3 m / range)), a signal-strength proxy. A gap longer than one revolution between two calls
 (or time running backwards, e.g. after a reset) drops the partial revolution and restarts the sweep.
+:meth:`SweepingLidar.set_rate` changes the motor speed (and with it the samples per revolution:
+the RPLidar's sample rate is fixed); the sector cut is the robot's (spider.lidar_mode.cut_sector).
 """
 
 from __future__ import annotations
@@ -53,16 +55,26 @@ class SweepingLidar:
         if not 0 <= site_id < model.nsite:
             raise ConfigError(f"lidar: site id {site_id} out of range 0..{model.nsite - 1}")
         self.model, self.spec, self.site_id, self.rng = model, spec, site_id, rng
-        self.n = n = int(spec.samples_per_rev)
-        phase = rng.uniform(0.0, 2 * np.pi / n)
+        self._groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # floor and walls only
+        self._cos_grazing = np.cos(np.deg2rad(spec.grazing_dropout_deg))
+        self._data: mujoco.MjData | None = None
+        self._scans: deque[LidarScan] = deque(maxlen=MAX_QUEUED_SCANS)
+        self.dropped = 0  # scans lost because nobody popped them
+        self._c_available = mujoco_functions()
+        self._sweep(int(spec.samples_per_rev), float(spec.rate_hz))
+        self.reset(data)
+        self._bind(data)
+
+    def _sweep(self, n: int, rate_hz: float) -> None:
+        """Beam angles and buffers for ``n`` samples per revolution at ``rate_hz`` revolutions/s."""
+        self.n, self.rate_hz = n, rate_hz
+        phase = self.rng.uniform(0.0, 2 * np.pi / n)
         true_angle = np.mod(phase - 2 * np.pi * np.arange(n) / n, 2 * np.pi)  # (N,) CCW, in firing order
         q6 = np.round(np.rad2deg(true_angle) / ANGLE_STEP_DEG).astype(np.int64) % round(360 / ANGLE_STEP_DEG)
         self._angle = np.deg2rad(q6 * ANGLE_STEP_DEG)  # (N,) reported, quantised
         self._order = np.argsort(self._angle, kind="stable")  # (N,) firing index -> ascending angle
         dirs = np.stack([np.cos(true_angle), np.sin(true_angle), np.zeros(n)], axis=1)  # (N, 3) site frame
         self._dirs = np.ascontiguousarray(np.concatenate([dirs, dirs]))  # (2N, 3): due rays are one slice
-        self._groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # floor and walls only
-        self._cos_grazing = np.cos(np.deg2rad(spec.grazing_dropout_deg))
         # Sample k of the sweep lives in row k - k_rev (k_rev: first sample of this revolution):
         # rows 0..N-1 are the revolution being cast, rows N.. the samples past its end (at most
         # one step's worth) that move to the front once the revolution is finished.
@@ -72,14 +84,22 @@ class SweepingLidar:
         self._normal = np.zeros((2 * n, 3))
         self._time = np.zeros(2 * n)  # cast time of each sample [s]
         self._rows = [(self._vec[i], self._geom[i:i + 1], self._normal[i]) for i in range(2 * n)]  # per-ray views
-        self._rate = spec.rate_hz * n  # samples per second
-        self._data: mujoco.MjData | None = None
-        self._scans: deque[LidarScan] = deque(maxlen=MAX_QUEUED_SCANS)
-        self.dropped = 0  # scans lost because nobody popped them
+        self._rate = rate_hz * n  # samples per second
         # C-speed stepping (spider_sim/lidar_kernel.py) if libmujoco is reachable and a step is short
-        self._c_functions = mujoco_functions() if self._rate * float(model.opt.timestep) < n / 4 else None
-        self.reset(data)
-        self._bind(data)
+        short = self._rate * float(self.model.opt.timestep) < n / 4
+        self._c_functions = self._c_available if short else None
+        self._kernel = None
+
+    def set_rate(self, rate_hz: float, samples_per_rev: int) -> None:
+        """A new motor speed: ``samples_per_rev`` samples per revolution at ``rate_hz`` [Hz].
+
+        The sweep restarts at the bound MjData's time (the partial revolution is dropped, as a
+        motor settling on a new speed gives no clean turn); queued scans are kept.
+        """
+        if not (rate_hz > 0 and samples_per_rev >= 1):
+            raise ConfigError(f"lidar: need rate_hz > 0 and samples_per_rev >= 1, got {rate_hz}, {samples_per_rev}")
+        self._sweep(int(samples_per_rev), float(rate_hz))
+        self._restart(float(self._data.time))
 
     def reset(self, data: mujoco.MjData) -> None:
         """Restart the sweep at ``data.time``; the partial revolution is dropped."""

@@ -27,12 +27,15 @@ import mujoco
 import numpy as np
 
 from spider.description import RobotDescription, load_description, neutral_joints
-from spider.hal import LidarScan
+from spider.errors import ConfigError
+from spider.hal import LidarModeInfo, LidarScan
+from spider.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector, samples_per_rev
 from spider.servo import ServoLayer, pca9685_frequency
 from spider_sim.scene import build_scene
 from spider_sim.spider_model import ACTUATOR_GROUP
 
 mj_step = mujoco.mj_step
+SIM_RATE_RANGE_HZ = RATE_RANGE_HZ[1]  # the twin's lidar is an RPLidar A1: its motor turns at 2-10 Hz
 
 
 class SimRobot:
@@ -100,8 +103,36 @@ class SimRobot:
         self._pending = self.servo.ticks_to_joints(ticks)
 
     def scans(self) -> list[LidarScan]:
-        """Complete lidar revolutions since the last call, oldest first (empty without a lidar)."""
-        return [] if self._lidar is None else self._lidar.pop_scans()
+        """Complete lidar revolutions since the last call, oldest first (empty without a lidar),
+        cut to the sector of the lidar mode."""
+        if self._lidar is None:
+            return []
+        scans = self._lidar.pop_scans()
+        return scans if self._sector is None else [cut_sector(s, self._sector) for s in scans]
+
+    def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
+        """Motor rate [Hz] within 2-10 Hz (None: leave) and sector (None: 360 deg); see spider.hal.LidarModeControl.
+
+        The lidar samples at the description's fixed rate (rate_hz x samples_per_rev, 1980/s by
+        default), so a faster motor gives fewer samples per revolution. A new rate restarts the
+        sweep (the partial revolution is dropped); scans already queued are cut to the new sector.
+        """
+        if self._lidar is None:
+            raise ConfigError("lidar mode: this SimRobot runs without a lidar (lidar=False)")
+        rate = None if rate_hz is None else check_rate(rate_hz, SIM_RATE_RANGE_HZ)
+        self._sector = check_sector(sector)  # both checked before anything changes
+        if rate is not None and rate != self._lidar.rate_hz:
+            spec = self.description.lidar
+            self._lidar.set_rate(rate, samples_per_rev(spec.rate_hz * spec.samples_per_rev, rate))
+        return self.lidar_mode()
+
+    def lidar_mode(self) -> LidarModeInfo:
+        """The lidar mode in force (rate, sector, samples per revolution before the cut)."""
+        lo, hi = SIM_RATE_RANGE_HZ
+        if self._lidar is None:
+            return LidarModeInfo(0.0, None, 0, False, "no lidar in this sim (lidar=False)")
+        return LidarModeInfo(self._lidar.rate_hz, self._sector, self._lidar.n, True,
+                             f"sim {self.description.lidar.model}: motor {lo:g}-{hi:g} Hz; sector cut in software")
 
     def close(self) -> None:
         """Power the servos down."""
@@ -109,7 +140,8 @@ class SimRobot:
 
     # sim-only -------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
-        """Back to the spawn pose, neutral joints, servo power off, time 0; reseeds the lidar."""
+        """Back to the spawn pose, neutral joints, servo power off, time 0; reseeds the lidar (and
+        puts it back in the description's mode: its rate, 360 deg)."""
         if seed is not None:
             self.seed = int(seed)
         m, d, ids = self.model, self.data, self.ids
@@ -126,6 +158,7 @@ class SimRobot:
         self._step = 0
         mujoco.mj_forward(m, d)
         self._lidar = None
+        self._sector: tuple[float, float] | None = None  # lidar mode: back to the description's on reset
         if self._use_lidar:
             from spider_sim.lidar import SweepingLidar
 
