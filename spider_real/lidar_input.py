@@ -3,7 +3,8 @@
 The reader thread runs ``iter_measurements`` (never express mode: broken in this library) and cuts
 revolutions at the sensor's start flag. Conversion to the contract: clockwise degrees -> CCW
 radians in [0, 2 pi) sorted ascending, mm -> m, distance 0 or quality 0 -> NaN, per-sample time
-offsets from the angle swept since the first sample times the measured revolution period.
+offsets from the angle swept since the first sample times the revolution period (the median of
+the recent measured ones).
 Known failure modes are recovered from without restarting the process (stop, wait, clear the
 input, start again; each counted by reason): a stale stream at start ("Incorrect descriptor
 starting bytes"), a silent or stalled sensor ("Descriptor length mismatch", "Wrong body size"),
@@ -11,9 +12,10 @@ garbage on the line (flag / check-bit errors), and a consumer too slow (input bu
 the library's own silent node dropping is turned off). A half revolution is never published:
 noise can pass the library's checks (a 5-byte garbage node with the start flag set keeps the
 framing aligned and raises nothing), so every revolution cut at a start flag is checked before it
-goes out (:class:`RevolutionCheck`): its clockwise sweep must be whole and in order, its sample
-count and its period must agree with the recent whole revolutions; else it is dropped and
-counted by reason in ``rejected`` (both halves of a revolution split by a false start flag fail).
+goes out (:class:`RevolutionCheck`): its clockwise sweep must be whole and in order and its sample
+count agree with the recent whole revolutions; else it is dropped and counted by reason in
+``rejected`` (both halves of a revolution split by a false start flag fail). Its per-sample
+offsets are spread over the median period of the recent whole turns.
 """
 
 from __future__ import annotations
@@ -26,8 +28,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spider.errors import BackendError
-from spider.hal import LidarScan
+from spider.errors import BackendError, ConfigError
+from spider.hal import LidarModeInfo, LidarScan
+from spider.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector
+
+PWM_PER_HZ = 66.0  # A2/A3 motor PWM per revolution/s: the library's default PWM 660 turns an A2 at about 10 Hz
+PWM_MODELS = (2, 3)  # model major (GET_INFO model byte >> 4) whose motor takes SET_MOTOR_PWM: A2, A3
 
 REASONS = {
     "Incorrect descriptor starting bytes": "stale_stream",
@@ -62,16 +68,19 @@ class RevolutionCheck:
     consecutive samples longer than ``max_step_factor`` nominal steps (360 / N deg; a garbage node
     lands at a random angle); ``coverage``: the sweep from the first to the last sample plus one
     step spans 360 deg within ``coverage_steps`` steps; ``samples``: N within ``samples_tol`` of the
-    median of the last ``history`` whole turns; ``period``: within ``period_tol`` of their median
-    period, and always within ``period_range_s`` (a 1-2 ms "revolution" is never a whole turn). A
-    sweep that is whole, in order and of a plausible period updates the history even when its count
-    or period is rejected, so a real change of motor speed is followed after a few turns.
+    median of the last ``history`` whole turns; ``period``: the turn's period, as the reader thread
+    timed it between the two start flags, outside ``period_range_s`` while there is no history yet
+    (a 1-2 ms "revolution" is never a whole turn). The period a published turn's offsets are spread
+    over is the median of the recent plausible periods: the reader times start flags when it gets
+    to them, so one turn read late from the buffer (in a burst of a few ms) still gets the motor's
+    period. A sweep that is whole and in order updates the history even when its count is rejected,
+    so a real change of motor speed is followed after a few turns.
     """
 
     def __init__(self, *, history: int = 5, max_step_factor: float = 4.0, coverage_steps: float = 3.0,
-                 samples_tol: float = 0.15, period_tol: float = 0.4, period_range_s: tuple[float, float] = (0.03, 1.0)):
+                 samples_tol: float = 0.15, period_range_s: tuple[float, float] = (0.03, 1.0)):
         self.max_step_factor, self.coverage_steps = max_step_factor, coverage_steps
-        self.samples_tol, self.period_tol, self.period_range_s = samples_tol, period_tol, period_range_s
+        self.samples_tol, self.period_range_s = samples_tol, period_range_s
         self._counts: deque[int] = deque(maxlen=history)
         self._periods: deque[float] = deque(maxlen=history)
 
@@ -89,28 +98,27 @@ class RevolutionCheck:
     def samples_per_rev(self) -> int | None:
         return int(np.median(self._counts)) if self._counts else None
 
-    def __call__(self, cw_deg: np.ndarray, period_s: float) -> str | None:
-        """None if whole, else the reason it is not. ``cw_deg``: (N,) in acquisition order."""
+    def __call__(self, cw_deg: np.ndarray, period_s: float) -> tuple[str | None, float]:
+        """(None, period to use [s]) if whole, else (the reason it is not, nan). ``cw_deg``: (N,) in
+        acquisition order; ``period_s``: time between its start flag and the next, as read."""
         n = len(cw_deg)
         if n < 2:
-            return "coverage"
+            return "coverage", math.nan
         step = 360.0 / n
         d = np.mod(np.diff(cw_deg), 360.0)  # clockwise travel between consecutive samples [deg]
         if d.max() > self.max_step_factor * step:
-            return "order"
+            return "order", math.nan
         if not 360.0 - self.coverage_steps * step <= d.sum() + step < 360.0 + self.coverage_steps * step:
-            return "coverage"
-        lo, hi = self.period_range_s
-        if not lo <= period_s <= hi:
-            return "period"
-        n_med, p_med = self.samples_per_rev, self.period_s
+            return "coverage", math.nan
+        n_med = self.samples_per_rev
         self._counts.append(n)
-        self._periods.append(period_s)
+        lo, hi = self.period_range_s
+        if lo <= period_s <= hi:
+            self._periods.append(period_s)
         if n_med is not None and abs(n - n_med) > self.samples_tol * n_med:
-            return "samples"
-        if p_med is not None and abs(period_s - p_med) > self.period_tol * p_med:
-            return "period"
-        return None
+            return "samples", math.nan
+        period = self.period_s
+        return ("period", math.nan) if period is None else (None, period)
 
 
 class _Overflow(Exception):
@@ -123,7 +131,8 @@ class LidarInput:
     def __init__(self, port: str = "/dev/ttyUSB0", *, serial_factory: Callable[..., Any] | None = None,
                  baudrate: int = 115200, timeout_s: float = 1.0, max_buffer_nodes: int = 500,
                  min_samples: int = 20, settle_s: float = 0.05, max_backoff_s: float = 2.0,
-                 clock: Callable[[], float] = time.monotonic, queue_size: int = 16):
+                 clock: Callable[[], float] = time.monotonic, queue_size: int = 16,
+                 nominal_rate_hz: float = 5.5, nominal_samples_per_rev: int = 360):
         self.port, self.baudrate, self.timeout_s = port, baudrate, timeout_s
         self.serial_factory = serial_factory
         self.max_buffer_bytes = max_buffer_nodes * 5
@@ -134,7 +143,13 @@ class LidarInput:
         self.scans_dropped = 0  # revolutions not whole (see ``rejected``), or the queue was full (oldest dropped)
         self.rejected: Counter[str] = Counter()  # revolutions that were not whole turns, by reason (RevolutionCheck)
         self.check = RevolutionCheck()
-        self.info: dict | None = None
+        self.info: dict | None = None  # GET_INFO (model, firmware, hardware, serial), read by the reader thread
+        self._info_ready = threading.Event()
+        self.nominal_rate_hz, self.nominal_samples_per_rev = nominal_rate_hz, nominal_samples_per_rev
+        self._pwm = 660  # motor PWM sent whenever the motor is started (adafruit_rplidar.DEFAULT_MOTOR_PWM)
+        self._pwm_pending: int | None = None  # a new PWM for the reader thread to send (all serial I/O is its)
+        self._requested_rate_hz: float | None = None
+        self._sector: tuple[float, float] | None = None
         self._queue: deque[LidarScan] = deque(maxlen=queue_size)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -149,13 +164,18 @@ class LidarInput:
         except ImportError as exc:
             raise BackendError(f"the lidar needs adafruit-circuitpython-rplidar and pyserial ({exc}): pip install -e .[real]") from exc
 
-        factory = self.serial_factory
+        factory, owner = self.serial_factory, self
 
         class _Lidar(RPLidar):
             def connect(self) -> None:  # open through the injected factory (a pty in tests)
                 if factory is None:
                     return super().connect()
                 self._serial_port = factory(self.port, self.baudrate, timeout=self.timeout)
+
+            def start_motor(self) -> None:  # the library restarts the motor at its default PWM: keep ours
+                self._control_motor(True)  # A1: the DTR (MOTOCTL) line
+                self.set_pwm(owner._pwm)  # A2/A3
+                self.motor_running = True
 
         try:
             self._lidar = _Lidar(None, self.port, baudrate=self.baudrate, timeout=self.timeout_s)
@@ -179,11 +199,67 @@ class LidarInput:
             self._lidar = None
 
     def scans(self) -> list[LidarScan]:
-        """Complete revolutions since the last call, oldest first."""
+        """Complete revolutions since the last call, oldest first, cut to the mode's sector."""
         with self._lock:
             out = list(self._queue)
             self._queue.clear()
-        return out
+        sector = self._sector
+        return out if sector is None else [cut_sector(s, sector) for s in out]
+
+    # lidar mode ----------------------------------------------------------------------------
+    @property
+    def model_major(self) -> int | None:
+        """1 = A1, 2 = A2, 3 = A3, 6 = S1 ... (GET_INFO model byte >> 4); None until it answered."""
+        return None if self.info is None else int(self.info["model"]) >> 4
+
+    def set_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
+        """Motor rate [Hz] (A2/A3 only; None: leave) and sector (None: 360 deg); see spider.hal.LidarModeControl.
+
+        The rate becomes a motor PWM (open loop, PWM_PER_HZ per Hz), sent by the reader thread; the
+        rate reported afterwards is the one measured from the revolutions. ConfigError, nothing
+        changed, on an A1 (its motor rate is fixed), outside the model's range, or before the
+        sensor has told its model (GET_INFO).
+        """
+        sector = check_sector(sector)
+        pwm = rate = None
+        if rate_hz is not None:
+            if not self._info_ready.wait(3 * self.timeout_s):
+                raise ConfigError("lidar rate: the sensor has not told its model yet (no GET_INFO answer); only the sector can be set now")
+            major = self.model_major
+            if major not in PWM_MODELS:
+                raise ConfigError(f"lidar rate: the motor rate of this {self._model_name()} is fixed (its motor does not take "
+                                  "SET_MOTOR_PWM; only A2/A3 do); only the sector can be set")
+            rate = check_rate(rate_hz, RATE_RANGE_HZ[major], where=f"lidar rate_hz ({self._model_name()})")
+            pwm = min(1023, max(1, round(PWM_PER_HZ * rate)))
+        self._sector = sector
+        if pwm is not None:
+            with self._lock:
+                self._pwm, self._requested_rate_hz, self._pwm_pending = pwm, rate, pwm
+        return self.mode()
+
+    def mode(self) -> LidarModeInfo:
+        """The mode in force: rate and samples per revolution as measured once the sensor turns."""
+        period, n = self.check.period_s, self.check.samples_per_rev
+        if period is not None and self._pwm_pending is None:
+            rate = 1.0 / period
+        else:
+            rate = self._requested_rate_hz if self._requested_rate_hz is not None else self.nominal_rate_hz
+        major = self.model_major
+        adjustable = major in PWM_MODELS
+        if major is None:
+            note = "sensor model not known yet (waiting for GET_INFO); sector cut in software"
+        elif adjustable:
+            lo, hi = RATE_RANGE_HZ[major]
+            note = f"{self._model_name()}: motor {lo:g}-{hi:g} Hz by PWM (rate shown as measured); sector cut in software"
+        else:
+            note = f"{self._model_name()}: scan rate fixed (motor not PWM-controlled); sector cut in software"
+        return LidarModeInfo(float(rate), self._sector, int(n if n is not None else self.nominal_samples_per_rev), adjustable, note)
+
+    def _model_name(self) -> str:
+        major = self.model_major
+        if major is None:
+            return "RPLidar (model unknown)"
+        return f"RPLidar A{major}" if major in (1, 2, 3) else f"RPLidar model 0x{int(self.info['model']):02x}"
 
     @property
     def recovery_count(self) -> int:
@@ -211,6 +287,9 @@ class LidarInput:
 
     def _read_until_error(self) -> None:
         lidar = self._lidar
+        if self.info is None:  # before the first scan (a stale stream makes it fail: recovered as any other)
+            self.info = lidar.info
+            self._info_ready.set()
         rev: list[tuple[float, float, int]] | None = None  # (cw deg, mm, quality) since the last start flag
         t_start = 0.0
         for new_scan, quality, angle, dist in lidar.iter_measurements(max_buf_meas=0):
@@ -218,6 +297,13 @@ class LidarInput:
                 return
             if lidar._serial_port.in_waiting > self.max_buffer_bytes:
                 raise _Overflow
+            if self._pwm_pending is not None:  # a new motor speed: the turn under way is dropped, the history restarts
+                with self._lock:
+                    pwm, self._pwm_pending = self._pwm_pending, None
+                lidar.set_pwm(pwm)
+                self.check.reset()
+                rev = None
+                continue
             if new_scan:
                 t = self.clock()
                 if rev is not None:
@@ -228,7 +314,7 @@ class LidarInput:
 
     def _publish(self, t0: float, period_s: float, rev: list[tuple[float, float, int]]) -> None:
         a = np.array(rev, dtype=float).reshape(-1, 3)  # (N, 3)
-        reason = "samples" if len(rev) < self.min_samples else self.check(a[:, 0], period_s)
+        reason, period_s = ("samples", math.nan) if len(rev) < self.min_samples else self.check(a[:, 0], period_s)
         if reason is not None:
             self.rejected[reason] += 1
             self.scans_dropped += 1

@@ -18,8 +18,8 @@ from typing import Any, Callable
 import numpy as np
 
 from spider.description import RobotDescription, load_description, neutral_joints
-from spider.errors import BackendError
-from spider.hal import LidarScan
+from spider.errors import BackendError, ConfigError
+from spider.hal import LidarModeInfo, LidarScan
 from spider.servo import ServoLayer
 from spider_real.i2c_bus import open_i2c_bus
 from spider_real.lidar_input import LidarInput
@@ -69,7 +69,9 @@ class RealRobot:
         self.output = ServoOutput(self.description, self._i2c)
         self.output.configure()
         if self.lidar_port is not None:
-            self.lidar = LidarInput(self.lidar_port, serial_factory=self.serial_factory, timeout_s=self.lidar_timeout_s)
+            spec = self.description.lidar
+            self.lidar = LidarInput(self.lidar_port, serial_factory=self.serial_factory, timeout_s=self.lidar_timeout_s,
+                                    nominal_rate_hz=spec.rate_hz, nominal_samples_per_rev=spec.samples_per_rev)
             try:
                 self.lidar.start()
             except BackendError:
@@ -176,6 +178,20 @@ class RealRobot:
         self._advance_ramp()
         return self.lidar.scans() if self.lidar is not None else []
 
+    def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
+        """Lidar rate (motor PWM: RPLidar A2/A3 only; ConfigError on an A1) and sector (cut in software).
+
+        See spider.hal.LidarModeControl and spider_real.lidar_input.LidarInput.set_mode.
+        """
+        if self.lidar is None:
+            raise ConfigError("lidar mode: the real robot was opened without a lidar (--no-lidar / lidar_port=None)")
+        return self.lidar.set_mode(rate_hz, sector)
+
+    def lidar_mode(self) -> LidarModeInfo:
+        if self.lidar is None:
+            return LidarModeInfo(0.0, None, 0, False, "no lidar (opened with --no-lidar)")
+        return self.lidar.mode()
+
     def close(self) -> None:
         """Power off, stop the lidar, release the bus. Safe to call twice."""
         if self.state == "finalized":
@@ -196,6 +212,7 @@ class RealRobot:
             "lidar_recoveries": dict(self.lidar.recoveries) if self.lidar else {},
             "scans_dropped": self.lidar.scans_dropped if self.lidar else 0,
             "lidar_rejected": dict(self.lidar.rejected) if self.lidar else {},
+            "lidar_mode": self.lidar_mode().as_dict(),
         }
 
     def __enter__(self) -> "RealRobot":

@@ -4,6 +4,11 @@ The emulator holds the pty's master end; the library opens the slave by path. It
 (``A5 cmd`` plus ``size payload checksum`` for commands with bit 7 set, e.g. SET_MOTOR_PWM 0xF0),
 answers GET_INFO (20 bytes) and GET_HEALTH (3 bytes) with their descriptors, and after SCAN streams
 5-byte nodes at ``rate_hz`` revolutions per second for a rectangular room until STOP or RESET.
+It samples at a fixed rate (``rate_hz * samples_per_rev`` samples/s, as an RPLidar does), so a
+motor speed change changes the samples per revolution (from the next revolution on). ``model`` is
+the GET_INFO model byte (major model in the high nibble: 0x18 A1, 0x28 A2, 0x38 A3): an A1's
+motor ignores SET_MOTOR_PWM (it turns at ``rate_hz`` from the MOTOCTL line); on an A2/A3 the
+rate follows the PWM, ``rate_hz`` at the library's default PWM 660, and PWM 0 stops the motor.
 Like a UART (and unlike a pty) it never blocks: bytes that do not fit are dropped and counted.
 Fault injection: a stream already running at start (an unclean exit), a stall, garbage bytes.
 Angles on the wire are clockwise seen from above, as on the real sensor.
@@ -57,22 +62,27 @@ def encode_node(start: bool, quality: int, cw_deg: float, dist_mm: float) -> byt
 
 
 class RPLidarEmulator:
-    """Emulated RPLidar A1 on a pseudo-terminal; ``port`` is the path to give the library."""
+    """Emulated RPLidar (A1 by default) on a pseudo-terminal; ``port`` is the path to give the library."""
 
     def __init__(self, *, room_m: tuple[float, float] = (4.0, 3.0), pose: tuple[float, float, float] = (0.5, -0.25, 0.3),
                  rate_hz: float = 5.5, samples_per_rev: int = 360, range_max_m: float = 6.0,
-                 stale_stream: bool = False, seed: int = 0):
+                 stale_stream: bool = False, seed: int = 0, model: int = 0x18):
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self.master, False)
         self.port = os.ttyname(self._slave)
         self.half_x, self.half_y = room_m[0] / 2, room_m[1] / 2
         self.pose = pose
-        self.rate_hz, self.n = rate_hz, samples_per_rev
+        self.rate_hz, self.n = rate_hz, samples_per_rev  # in force now; n changes at a revolution's start
+        self.model, self.pwm_adjustable = model, model >> 4 >= 2
+        self.sample_rate_hz = rate_hz * samples_per_rev
+        self._rate_at_default_pwm = rate_hz
+        self._k = 0  # index of the next node in its revolution
         self.range_max_mm = range_max_m * 1000.0
         self.rng = np.random.default_rng(seed)
         self.scanning = stale_stream  # an unclean exit left the sensor streaming
         self.motor_pwm = 0
+        self.pwm_history: list[int] = []  # every SET_MOTOR_PWM received
         self.commands: list[int] = []
         self.dropped_bytes = 0
         self.revolutions = 0
@@ -160,35 +170,44 @@ class RPLidarEmulator:
     def _execute(self, cmd: int, payload: bytes) -> None:
         if cmd == 0x25 or cmd == 0x40:  # STOP, RESET
             self.scanning = False
-        elif cmd == 0x50:  # GET_INFO: model 0x18 (A1), firmware 1.29, hardware 7, serial
-            self._send(INFO_DESCRIPTOR + bytes([0x18, 29, 1, 7]) + bytes(range(16)))
+        elif cmd == 0x50:  # GET_INFO: model (0x18: A1), firmware 1.29, hardware 7, serial
+            self._send(INFO_DESCRIPTOR + bytes([self.model, 29, 1, 7]) + bytes(range(16)))
         elif cmd == 0x52:  # GET_HEALTH: good
             self._send(HEALTH_DESCRIPTOR + bytes([0, 0, 0]))
         elif cmd == 0x20 or cmd == 0x21:  # SCAN, FORCE_SCAN
             self._send(SCAN_DESCRIPTOR)
             self.scanning = True
-            self._node = 0
+            self._node = self._k = 0
         elif cmd == 0xF0 and len(payload) == 2:
             self.motor_pwm = struct.unpack("<H", payload)[0]
+            self.pwm_history.append(self.motor_pwm)
+            if self.pwm_adjustable:
+                self.rate_hz = self._rate_at_default_pwm * self.motor_pwm / 660.0
 
     def _nodes(self, count: int) -> bytes:
         out = bytearray()
         x, y, h = self.pose
-        for _ in range(count):
-            k = self._node % self.n
-            if k == 0:
+        self._half_at = None  # position in this batch after the node half-way round a revolution
+        for i in range(count):
+            k = self._k
+            if k == 0:  # a new revolution: the motor speed in force sets its sample count
                 self.revolutions += 1
+                if self.rate_hz > 0:
+                    self.n = max(2, round(self.sample_rate_hz / self.rate_hz))
                 self._phase = float(self.rng.uniform(0.0, 360.0 / self.n))
+            if k == self.n // 2:
+                self._half_at = i + 1
             cw = (k * 360.0 / self.n + self._phase) % 360.0
             cw_q = round(cw * 64) / 64
             d = float(room_range_mm(x, y, h, self.half_x, self.half_y, np.array([cw_q]))[0])
             quality = 0 if d > self.range_max_mm else 47
             out += encode_node(k == 0, quality, cw_q, 0.0 if quality == 0 else d)
             self._node += 1
+            self._k = (k + 1) % self.n
         return bytes(out)
 
     def _run(self) -> None:
-        period = 1.0 / (self.rate_hz * self.n)
+        period = 1.0 / self.sample_rate_hz
         t_last = time.monotonic()
         self._phase = 0.0
         while self._running:
@@ -200,7 +219,7 @@ class RPLidarEmulator:
                     pass
                 self._handle_requests()
             now = time.monotonic()
-            if not self.scanning or now < self._stall_until:
+            if not self.scanning or now < self._stall_until or self.rate_hz <= 0:  # idle, hung or motor stopped
                 t_last = now
                 continue
             due = int((now - t_last) / period)
@@ -212,8 +231,7 @@ class RPLidarEmulator:
                 if self._pending_garbage:
                     at = 1  # after the batch's first node, or after the node half-way round for a start node
                     if self._garbage_mid_rev:
-                        first = self._node - due
-                        at = next((i + 1 for i in range(due) if (first + i) % self.n == self.n // 2), None)
+                        at = self._half_at
                     if at is not None:
                         data = data[: 5 * at] + self._pending_garbage + data[5 * at :]
                         self._pending_garbage, self._garbage_mid_rev = b"", False
