@@ -14,13 +14,14 @@ restart), then only strictly newer ones (one window per link id and message type
 setpoint is not shadowed by a newer heartbeat). Duplicated, reordered and replayed datagrams are thus
 dropped alike: "duplicate" when the sequence number was seen recently, else "stale".
 Drop reasons: oversized, malformed, wrong_version, unsigned, bad_signature, clock_skew, stale,
-duplicate, bad_type (and the body checks of the server/station: bad_body, nan, out_of_range).
+duplicate, bad_type (and the body checks of the server/station: bad_body, nan, out_of_range, unsupported).
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import math
 import os
 import struct
 import threading
@@ -46,6 +47,7 @@ class MsgType(IntEnum):
     SETPOINT = 2  # station -> robot: {"p": servo power, "q": 24 float64 [rad] or None}, absolute
     STATUS = 3  # robot -> station: robot time, power, watchdog, counters (also the robot's heartbeat)
     SCAN = 4  # robot -> station: one chunk of a lidar revolution (scan_chunks.py)
+    LIDAR_MODE = 5  # station -> robot: {"n": request number, "rate": Hz or None, "sector": [start, end] rad or None}
 
 
 @dataclass(frozen=True)
@@ -147,6 +149,34 @@ class Verifier:
         except ValueError:
             return "bad_type", None
         return None, Message(kind, link_id, seq, stamp, sign_us, body)
+
+
+def lidar_mode_body(n: int, rate_hz: float | None, sector: tuple[float, float] | None) -> dict:
+    """The LIDAR_MODE body: request number ``n`` (increasing per station; resent until the robot's
+    status reports it handled), motor rate [Hz] or None (leave), sector [start, end] [rad, CCW in the
+    sensor frame] or None (360 deg)."""
+    return {"n": int(n), "rate": None if rate_hz is None else float(rate_hz),
+            "sector": None if sector is None else [float(sector[0]), float(sector[1])]}
+
+
+def parse_lidar_mode(body: dict) -> tuple[str | None, tuple[int, float | None, tuple[float, float] | None] | None]:
+    """(drop reason, None) or (None, (n, rate_hz, sector)) for a LIDAR_MODE body: types checked
+    ("bad_body") and every number finite ("nan"); ranges are the backend's to check."""
+    n, rate, sector = body.get("n"), body.get("rate"), body.get("sector")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        return "bad_body", None
+    numbers = []
+    if rate is not None:
+        if not isinstance(rate, (int, float)) or isinstance(rate, bool):
+            return "bad_body", None
+        numbers.append(float(rate))
+    if sector is not None:
+        if not isinstance(sector, list) or len(sector) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in sector):
+            return "bad_body", None
+        numbers += [float(v) for v in sector]
+    if not all(math.isfinite(v) for v in numbers):
+        return "nan", None
+    return None, (n, None if rate is None else float(rate), None if sector is None else (float(sector[0]), float(sector[1])))
 
 
 def description_fingerprint(desc: Any) -> str:

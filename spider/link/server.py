@@ -7,6 +7,11 @@ sim steps physics to it: sim time paced by the wall clock; the real robot return
 watchdog, scans out in chunks, status out. Only the paired station moves the robot: every datagram
 is checked (protocol.Verifier); a setpoint whose joints are NaN or beyond the joint limits by more
 than ``range_margin_rad`` is dropped too (within the margin the servo layer clamps, as in-process).
+A LIDAR_MODE request (rate, sector) goes to the backend's ``set_lidar_mode`` at once: a malformed
+or non-finite one is dropped (bad_body / nan), one the backend refuses (out of the motor's range,
+a fixed-rate A1) is dropped as out_of_range, and a backend without the capability counts
+unsupported; the status reports the mode in force, the last request number handled and, if it
+was refused, why. Requests are numbered, so the station's resends are applied once.
 The peer is whoever sent the last authentic datagram.
 """
 
@@ -23,7 +28,8 @@ from typing import Any, Callable
 import numpy as np
 
 from spider.hal import Robot
-from spider.link.protocol import MsgType, Signer, Verifier, description_fingerprint
+from spider.errors import ConfigError
+from spider.link.protocol import MsgType, Signer, Verifier, description_fingerprint, parse_lidar_mode
 from spider.link.scan_chunks import scan_to_chunks
 from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
 
@@ -66,6 +72,9 @@ class LinkServer:
         self.applied: deque[tuple[int, float, float]] = deque(maxlen=100_000)  # (seq, sender stamp, applied at)
         self.commands_applied = self.ignored_latched = self.scans_sent = self.overruns = self.send_errors = 0
         self.last_heartbeat: float | None = None
+        self.lidar_mode_n = -1  # last LIDAR_MODE request number handled (applied or refused)
+        self.lidar_mode_error = ""  # why the last one was refused, "" if it was applied
+        self._lidar_mode_seen: dict[int, int] = {}  # link id -> last request number handled
         self._scan_id = 0
         self.scan_poll_s = 0.005  # how often scans are looked for between ticks
         self._stop = threading.Event()
@@ -129,6 +138,9 @@ class LinkServer:
         if msg.type == MsgType.HEARTBEAT:
             self.last_heartbeat = time.monotonic()
             return None
+        if msg.type == MsgType.LIDAR_MODE:
+            self._lidar_mode(msg.link_id, msg.body)
+            return None
         if msg.type != MsgType.SETPOINT:
             self.verifier.drop("bad_type")
             return None
@@ -148,6 +160,28 @@ class LinkServer:
             self.latched = False
             self.watchdog.rearm(time.monotonic())
         return msg.seq, msg.stamp, p, q
+
+    def _lidar_mode(self, link_id: int, body: dict) -> None:
+        reason, request = parse_lidar_mode(body)
+        if request is None:
+            self.verifier.drop(reason)
+            return
+        n, rate_hz, sector = request
+        if n <= self._lidar_mode_seen.get(link_id, -1):  # a resend of a request already handled
+            return
+        self._lidar_mode_seen[link_id] = self.lidar_mode_n = n
+        setter = getattr(self.robot, "set_lidar_mode", None)
+        if setter is None:
+            self.verifier.drop("unsupported")
+            self.lidar_mode_error = f"the {self.backend_name or 'robot'} backend has no lidar mode"
+            return
+        try:
+            setter(rate_hz, sector)
+        except ConfigError as exc:
+            self.verifier.drop("out_of_range")
+            self.lidar_mode_error = str(exc)[:160]  # the status must fit one datagram
+            return
+        self.lidar_mode_error = ""
 
     def _apply(self, seq: int, stamp: float, power: bool, q: np.ndarray | None) -> None:
         if self.latched:  # after a watchdog power-down: only "power off" re-arms (see _handle)
@@ -211,7 +245,12 @@ class LinkServer:
         if callable(extra):
             s = extra()
             body["lidar_recoveries"] = s.get("lidar_recoveries", {})
+            body["lidar_rejected"] = s.get("lidar_rejected", {})
             body["clamp_events"] = s.get("clamp_events", 0)
+        mode = getattr(self.robot, "lidar_mode", None)
+        if callable(mode):
+            body["lidar_mode"] = mode().as_dict()
+        body["lidar_mode_n"], body["lidar_mode_error"] = self.lidar_mode_n, self.lidar_mode_error
         if self.truth is not None:
             body["truth"] = [float(v) for v in self.truth()]  # sim only: for evaluation, never for control
         return body

@@ -10,6 +10,12 @@ Link loss: ``link_ok`` is False once no valid datagram arrived for ``link_timeou
 after 2 s on its own); ``command_joints`` and ``set_servo_power`` keep sending, so the link can
 come back and ``close()`` can always send power off. ``status()`` returns the robot's last status
 with the local link counters.
+
+Lidar mode: ``set_lidar_mode`` checks what it can here (finite numbers, the sector's width, a rate
+on a robot that reports a fixed rate: ConfigError, nothing sent), then sends a numbered LIDAR_MODE
+request and returns at once (the control loop never waits on the link); the heartbeat thread
+resends it until the robot's status reports it handled. ``lidar_mode()`` is what the robot
+reports; a request the robot refused is in ``status()["lidar_mode_error"]``.
 """
 
 from __future__ import annotations
@@ -24,9 +30,10 @@ import numpy as np
 
 from spider.description import RobotDescription, load_description
 from spider.errors import BackendError, ConfigError
-from spider.hal import LidarScan
+from spider.hal import LidarModeInfo, LidarScan
+from spider.lidar_mode import check_sector
 from spider.link.keys import fingerprint, load_key
-from spider.link.protocol import Message, MsgType, Signer, Verifier, description_fingerprint
+from spider.link.protocol import Message, MsgType, Signer, Verifier, description_fingerprint, lidar_mode_body
 from spider.link.scan_chunks import ScanAssembler
 from spider.servo import validate_joint_targets
 
@@ -76,6 +83,8 @@ class StationRobot:
         self._last_rx: float | None = None
         self._last_now = -np.inf
         self.send_errors = 0
+        self._mode_n = int(time.time() * 1e3)  # number of the last LIDAR_MODE request (ms: a restarted station counts on)
+        self._mode_pending: dict | None = None  # its body, resent until the robot's status reports it handled
         self._closed = threading.Event()
         self._rx = threading.Thread(target=self._receive, name="station-rx", daemon=True)
         self._hb = threading.Thread(target=self._heartbeat, args=(1.0 / heartbeat_hz,), name="station-hb", daemon=True)
@@ -151,6 +160,41 @@ class StationRobot:
             self._scans.clear()
         return out
 
+    def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
+        """Ask the robot for a lidar mode (see spider.hal.LidarModeControl); returns the mode asked
+        for at once, the robot confirms it in its status (``lidar_mode()``)."""
+        sector = check_sector(sector)
+        current = self.lidar_mode()
+        if rate_hz is not None:
+            rate = float(rate_hz) if isinstance(rate_hz, (int, float)) else float("nan")
+            if not np.isfinite(rate) or rate <= 0:
+                raise ConfigError(f"lidar rate_hz: need a finite positive number of revolutions per second, got {rate_hz!r}")
+            if self._status.get("lidar_mode") is not None and not current.adjustable:
+                raise ConfigError(f"lidar rate: the robot's lidar rate is fixed ({current.note}); only the sector can be set")
+        with self._lock:
+            self._mode_n += 1
+            self._mode_pending = lidar_mode_body(self._mode_n, rate_hz, sector)
+            body = self._mode_pending
+        self._send(MsgType.LIDAR_MODE, body)
+        rate_now = current.rate_hz if rate_hz is None else float(rate_hz)
+        return LidarModeInfo(rate_now, sector, current.samples_per_rev, current.adjustable,
+                             f"requested over the link (request {body['n']}); the robot's status confirms it")
+
+    def lidar_mode(self) -> LidarModeInfo:
+        """The mode the robot reported in its last status."""
+        with self._lock:
+            m = self._status.get("lidar_mode")
+        if not isinstance(m, dict):
+            return LidarModeInfo(0.0, None, 0, False, "the robot reports no lidar mode")
+        sector = m.get("sector")
+        return LidarModeInfo(float(m.get("rate_hz", 0.0)), None if sector is None else (float(sector[0]), float(sector[1])),
+                             int(m.get("samples_per_rev", 0)), bool(m.get("adjustable", False)), str(m.get("note", "")))
+
+    @property
+    def lidar_mode_pending(self) -> bool:
+        """A LIDAR_MODE request the robot has not reported handled yet."""
+        return self._mode_pending is not None
+
     def close(self, send_power_off: bool = True) -> None:
         """Power off (three fresh setpoints, for a lossy link), then stop the threads."""
         if self._closed.is_set():
@@ -179,6 +223,9 @@ class StationRobot:
     def _heartbeat(self, period_s: float) -> None:
         while not self._closed.wait(period_s if self._last_rx is not None else 0.1):
             self._send(MsgType.HEARTBEAT, {})
+            pending = self._mode_pending
+            if pending is not None:  # lost on the way, or not reported yet: the robot applies a number once
+                self._send(MsgType.LIDAR_MODE, pending)
 
     def _receive(self) -> None:
         while not self._closed.is_set():
@@ -203,6 +250,9 @@ class StationRobot:
                 return
             with self._lock:
                 self._status = msg.body
+                n = msg.body.get("lidar_mode_n")
+                if self._mode_pending is not None and isinstance(n, int) and n >= self._mode_pending["n"]:
+                    self._mode_pending = None
                 self._offsets.append((received, t - received))
                 while self._offsets[0][0] < received - 1.0:  # keep the last second
                     self._offsets.popleft()
