@@ -12,8 +12,8 @@ garbage on the line (flag / check-bit errors), and a consumer too slow (input bu
 the library's own silent node dropping is turned off). A half revolution is never published:
 noise can pass the library's checks (a 5-byte garbage node with the start flag set keeps the
 framing aligned and raises nothing), so every revolution cut at a start flag is checked before it
-goes out (:class:`RevolutionCheck`): its clockwise sweep must be whole and in order and its sample
-count agree with the recent whole revolutions; else it is dropped and counted by reason in
+goes out (:class:`RevolutionCheck`): its clockwise sweep must span the whole 360 deg and its
+sample count agree with the recent whole revolutions; else it is dropped and counted by reason in
 ``rejected`` (both halves of a revolution split by a false start flag fail). Its per-sample
 offsets are spread over the median period of the recent whole turns.
 """
@@ -61,25 +61,32 @@ def revolution_to_scan(t0: float, period_s: float, cw_deg: np.ndarray, dist_mm: 
     )
 
 
+def _end_angle(cw_deg: np.ndarray) -> float:
+    """Median of a few clockwise angles [deg] that lie close together, robust to one stray node and to 0/360."""
+    rel = np.mod(cw_deg - cw_deg[0] + 180.0, 360.0) - 180.0
+    return float(cw_deg[0] + np.median(rel))
+
+
 class RevolutionCheck:
     """Is a revolution cut at two start flags a whole turn? Judged against the recent whole turns.
 
-    Checks, in order (the first that fails names the reason): ``order``: no step between two
-    consecutive samples longer than ``max_step_factor`` nominal steps (360 / N deg; a garbage node
-    lands at a random angle); ``coverage``: the sweep from the first to the last sample plus one
-    step spans 360 deg within ``coverage_steps`` steps; ``samples``: N within ``samples_tol`` of the
-    median of the last ``history`` whole turns; ``period``: the turn's period, as the reader thread
-    timed it between the two start flags, outside ``period_range_s`` while there is no history yet
-    (a 1-2 ms "revolution" is never a whole turn). The period a published turn's offsets are spread
-    over is the median of the recent plausible periods: the reader times start flags when it gets
-    to them, so one turn read late from the buffer (in a burst of a few ms) still gets the motor's
-    period. A sweep that is whole and in order updates the history even when its count is rejected,
-    so a real change of motor speed is followed after a few turns.
+    Checks, in order (the first that fails names the reason): ``coverage``: the clockwise span
+    from its first to its last samples (the median of ``end_samples`` at each end, so one stray node
+    there, such as the false start node itself, does not count) plus one step (360 / N deg) is
+    360 deg within ``coverage_steps`` steps; ``samples``: N within ``samples_tol`` of the median of
+    the last ``history`` whole turns; ``period``: with no history yet, the turn's period as the
+    reader timed it between the two start flags outside ``period_range_s`` (a 1-2 ms "revolution"
+    is never a whole turn). The angles of single nodes inside the turn are not judged: Slamtec's own
+    SDK does not trust the angles of no-return nodes either (it re-interpolates them). The period a
+    published turn's offsets are spread over is the median of the recent plausible periods: the
+    reader times start flags when it gets to them, so one turn read late from the buffer (in a
+    burst of a few ms) still gets the motor's period. A whole turn updates the history even when
+    its count is rejected, so a real change of motor speed is followed after a few turns.
     """
 
-    def __init__(self, *, history: int = 5, max_step_factor: float = 4.0, coverage_steps: float = 3.0,
+    def __init__(self, *, history: int = 5, end_samples: int = 3, coverage_steps: float = 3.0,
                  samples_tol: float = 0.15, period_range_s: tuple[float, float] = (0.03, 1.0)):
-        self.max_step_factor, self.coverage_steps = max_step_factor, coverage_steps
+        self.end_samples, self.coverage_steps = end_samples, coverage_steps
         self.samples_tol, self.period_range_s = samples_tol, period_range_s
         self._counts: deque[int] = deque(maxlen=history)
         self._periods: deque[float] = deque(maxlen=history)
@@ -92,23 +99,24 @@ class RevolutionCheck:
     @property
     def period_s(self) -> float | None:
         """Median period of the recent whole turns [s], None before the first."""
-        return float(np.median(self._periods)) if self._periods else None
+        periods = list(self._periods)  # a copy: the reader thread appends meanwhile
+        return float(np.median(periods)) if periods else None
 
     @property
     def samples_per_rev(self) -> int | None:
-        return int(np.median(self._counts)) if self._counts else None
+        counts = list(self._counts)
+        return int(np.median(counts)) if counts else None
 
     def __call__(self, cw_deg: np.ndarray, period_s: float) -> tuple[str | None, float]:
         """(None, period to use [s]) if whole, else (the reason it is not, nan). ``cw_deg``: (N,) in
         acquisition order; ``period_s``: time between its start flag and the next, as read."""
         n = len(cw_deg)
-        if n < 2:
+        k = min(self.end_samples, n // 2)
+        if k < 1:
             return "coverage", math.nan
         step = 360.0 / n
-        d = np.mod(np.diff(cw_deg), 360.0)  # clockwise travel between consecutive samples [deg]
-        if d.max() > self.max_step_factor * step:
-            return "order", math.nan
-        if not 360.0 - self.coverage_steps * step <= d.sum() + step < 360.0 + self.coverage_steps * step:
+        span = np.mod(_end_angle(cw_deg[-k:]) - _end_angle(cw_deg[:k]), 360.0) + step  # clockwise [deg]
+        if not 360.0 - self.coverage_steps * step <= span < 360.0 + self.coverage_steps * step:
             return "coverage", math.nan
         n_med = self.samples_per_rev
         self._counts.append(n)

@@ -146,7 +146,8 @@ def test_a_whole_sweep_read_in_a_burst_of_2_ms_gets_the_motor_period_and_a_real_
     np.testing.assert_allclose([v[1] for v in verdicts], [0.1, 0.105, 0.1])  # the median of the periods so far
     assert check(turn, 0.002) == (None, 0.1)  # read late, in one burst: the offsets still span 0.1 s
     assert check(turn[:180], 0.05)[0] == "coverage"
-    assert check(np.r_[turn[:100], 231.0, turn[100:]], 0.1)[0] == "order"  # one node off its place
+    assert check(np.r_[211.0, turn[180:]], 0.05)[0] == "coverage"  # the half after a false start node
+    assert check(np.r_[turn[:100], 231.0, turn[100:]], 0.1)[0] is None  # one stray node inside a whole turn
     slower = (np.arange(720) * 0.5) % 360.0  # motor slowed to half: twice the samples, twice the period
     verdicts = [check(slower, 0.2)[0] for _ in range(6)]
     assert verdicts[0] == "samples" and verdicts[-1] is None and check.period_s == 0.2  # followed within a few turns
