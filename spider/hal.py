@@ -95,7 +95,8 @@ class LidarModeControl(Protocol):
         Raises ConfigError (nothing changes) for a rate outside the motor's range, a non-finite or
         too narrow sector, or a rate on a sensor whose rate is fixed (RPLidar A1). Returns the
         mode now in force; the next scans() come in it (a revolution under way when the rate
-        changes is dropped)."""
+        changes is dropped). Over the link (StationRobot) it returns the mode asked for at once and
+        the robot's status confirms it (``lidar_mode()``): the loop never waits on the network."""
         ...
 
     def lidar_mode(self) -> LidarModeInfo:
