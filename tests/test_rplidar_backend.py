@@ -17,7 +17,8 @@ from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
 
 @pytest.fixture
 def emulator(request):
-    emu = RPLidarEmulator(rate_hz=10.0, range_max_m=2.6, **getattr(request, "param", {}))
+    # 10 turns/s of 200 samples: 2000 samples/s, 10 kB/s, as an A1 sends (a 115200 baud line carries 11.5 kB/s)
+    emu = RPLidarEmulator(**{"rate_hz": 10.0, "samples_per_rev": 200, "range_max_m": 2.6, **getattr(request, "param", {})})
     yield emu
     emu.close()
 
@@ -33,7 +34,7 @@ def collect(lidar, seconds):
     return lidar.scans()
 
 
-def assert_scan_matches_room(scan, emu, samples=360, period_s=0.1):
+def assert_scan_matches_room(scan, emu, samples=200, period_s=0.1):
     assert samples - 5 <= len(scan.angles) <= samples
     assert np.all(np.diff(scan.angles) > 0) and 0 <= scan.angles[0] and scan.angles[-1] < 2 * np.pi
     truth = emu.expected_range_m(scan.angles)
@@ -156,7 +157,7 @@ def test_a_whole_sweep_read_in_a_burst_of_2_ms_gets_the_motor_period_and_a_real_
 A2 = 0x28  # GET_INFO model byte of an RPLidar A2 (major model 2 in the high nibble)
 
 
-@pytest.mark.parametrize("emulator", [{"model": A2, "samples_per_rev": 200}], indirect=True)  # 2000 samples/s
+@pytest.mark.parametrize("emulator", [{"model": A2}], indirect=True)
 def test_on_an_a2_the_rate_is_set_by_motor_pwm_and_the_revolutions_follow(emulator):
     lidar = open_input(emulator)
     before = collect(lidar, 0.6)
@@ -198,7 +199,7 @@ def test_on_an_a1_the_rate_is_fixed_and_said_so_while_the_sector_is_cut_in_softw
     assert 0x20 in emulator.commands and set(emulator_pwms(emulator)) <= {0, 660}  # no other PWM was sent
     assert len(scans) >= 3
     for scan in scans:
-        assert 175 <= len(scan.angles) <= 181 and np.all(in_sector(scan.angles, (-math.pi / 2, math.pi / 2)))
+        assert 97 <= len(scan.angles) <= 101 and np.all(in_sector(scan.angles, (-math.pi / 2, math.pi / 2)))
         assert np.all(np.diff(scan.angles) > 0)
         truth = emulator.expected_range_m(scan.angles)
         hit = truth <= 2.6 - 0.01
@@ -206,7 +207,7 @@ def test_on_an_a1_the_rate_is_fixed_and_said_so_while_the_sector_is_cut_in_softw
         assert scan.offsets.min() == 0.0
 
 
-@pytest.mark.parametrize("emulator", [{"model": A2, "samples_per_rev": 200}], indirect=True)  # 2000 samples/s
+@pytest.mark.parametrize("emulator", [{"model": A2}], indirect=True)
 def test_the_real_robot_carries_the_lidar_mode_and_reports_it_in_its_status(emulator):
     robot = RealRobot(load_description(), i2c=FakeI2CBus(), lidar_port=emulator.port, serial_factory=PtySerial,
                       lidar_timeout_s=0.25, ramp_stagger_s=0.0)
