@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gait import commands as cmd  # noqa: E402
-from gait.angles import wrap_angles as wrap  # noqa: E402
+from se2 import wrap  # noqa: E402
 from spider.drive import DT  # noqa: E402
 from spider_sim.trace import make_sim, run  # noqa: E402
 

@@ -6,7 +6,7 @@ thresholds in spider/fall.py.
 
 from __future__ import annotations
 
-from gait.angles import wrap_angles as wrap  # noqa: F401 (re-exported for the walking tests)
+from se2 import wrap  # noqa: F401 (re-exported for the walking tests)
 from spider.drive import DT  # noqa: F401
 from spider.fall import FALL_HEIGHT_M, FALL_TILT_RAD  # noqa: F401
 from spider_sim.trace import Trace, make_engine, make_sim, run, stand_up  # noqa: F401
