@@ -53,6 +53,7 @@ class Session:
     pace: str
     threaded: bool  # the estimator runs beside the loop
     viewer: Any  # the Rerun viewer observer (spider.viz.NullViewer when none)
+    recorder: Any = None  # the --record observer (spider.mcap_recorder.open_recorder), or None
     slam_config: Any = None  # slam.SlamConfig of the SLAM runner build made (None for a given estimator)
     record: RunRecord | None = None
     trajectory: tuple[np.ndarray, np.ndarray] | None = None  # (stamps (N,), poses (N, 3)) after collect
@@ -77,7 +78,8 @@ class Session:
         finally:
             self.stream.close()
         st = self.record.stages
-        st.log = self.stream.busy_s.get("recorder", 0.0)
+        rec = self.recorder
+        st.log = self.stream.busy_s.get(getattr(rec, "name", type(rec).__name__), 0.0) if rec is not None else 0.0
         st.viz = max(st.viz - st.log, 0.0)
         return self.record
 
@@ -117,6 +119,12 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     duration_s = opts.duration_s if opts.duration_s is not None else (script.end_s if script is not None else float("inf"))
     if not duration_s > 0:
         raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
+    if opts.record is not None:
+        from spider.mcap_recorder import SUFFIXES
+
+        if Path(opts.record).suffix.lower() not in SUFFIXES:
+            raise ConfigError(f"--record {opts.record}: unknown recording format {Path(opts.record).suffix or '(no suffix)'!r}; "
+                              f"valid: {', '.join(SUFFIXES)} (MCAP for Foxglove / ROS 2, msgpack: the older spider log)")
     out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
     robot, spawn = open_backend(opts, world)
     try:
@@ -132,8 +140,8 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
               out_dir: Path) -> Session:
     """The parts around an open robot."""
     from gait.engine import GaitEngine
+    from spider.mcap_recorder import McapRecorder, open_recorder
     from spider.progress import Progress
-    from spider.recorder import MsgpackRecorder
     from spider.viz import NullViewer, RerunViewer
 
     sim = world is not None
@@ -152,9 +160,10 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
     loop_cfg = LoopConfig(duration_s=duration_s, pace=pace)
     stream = StateStream()
     stream.attach(Progress(duration_s, enabled=opts.progress))
-    if opts.record is not None:
-        stream.attach(MsgpackRecorder(opts.record, description=desc, world=world_name, spawn=spawn, seed=opts.seed,
-                                      rate_hz=loop_cfg.rate_hz))
+    recorder = open_recorder(opts.record, description=desc, world=world_name, spawn=spawn, seed=opts.seed,
+                             rate_hz=loop_cfg.rate_hz)  # .mcap (ROS 2 messages) or .msgpack (spider log), by suffix
+    if recorder is not None:
+        stream.attach(recorder)
     viewer: Any = NullViewer()
     if opts.rrd or opts.viz:
         viewer = stream.attach(RerunViewer(desc, rrd_path=opts.rrd, spawn=opts.viz, truth_grid=world.grid if sim else None,
@@ -167,8 +176,10 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
     loop = ControlLoop(robot, gait, stack, estimator, stream, spawn, loop_cfg, truth=truth)
     session = Session(opts=opts, robot=robot, gait=gait, stack=stack, estimator=estimator, stream=stream, loop=loop,
                       spawn=np.asarray(spawn, dtype=float), out_dir=out_dir, world=world, world_name=world_name, script=script,
-                      duration_s=duration_s, pace=pace, threaded=threaded, viewer=viewer, slam_config=slam_config)
-    if opts.rrd or opts.viz:
+                      duration_s=duration_s, pace=pace, threaded=threaded, viewer=viewer, slam_config=slam_config,
+                      recorder=recorder)
+    if isinstance(recorder, McapRecorder):
+        session.want_maps(map_period_s=5.0, debug_period_s=float("inf"))  # it records /map (at most every 5 s)
         session.want_maps()  # the viewer shows them (as it asked for them before: map every 3 s, grids every 1 s)
     return session
 
