@@ -29,6 +29,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from slam import se2
+from spider.errors import SpiderError
 from spider.stream import ScanEvent, Snapshot, StateStream, Truth
 from spider.vocabulary import Command, GlobalLocalize, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose
 
@@ -236,6 +237,8 @@ class ControlLoop:
         self._debug: dict | None = None
         self._debug_seq = 0
         self._backend_status: dict = {}
+        self._lidar_mode: Any = None  # what the backend's set_lidar_mode last returned
+        self._refusal: str | None = None  # why the last loop command was refused
         self._next_map = self._next_debug = self._next_status = -math.inf
 
     # ---- one run ------------------------------------------------------------------------------
@@ -312,7 +315,11 @@ class ControlLoop:
             if isinstance(e, SetMapping):
                 self.mapping = bool(e.on)
             elif isinstance(e, LidarMode) and self._set_lidar_mode is not None:
-                self._set_lidar_mode(e.rate_hz, e.sector)
+                try:
+                    self._lidar_mode = self._set_lidar_mode(e.rate_hz, e.sector)
+                except SpiderError as exc:  # a mode the backend cannot do: refused, counted, the run goes on
+                    self.record.ignored.append(e)
+                    self._refusal = f"{e}: {exc}"
             elif isinstance(e, (SetPose, GlobalLocalize)) and self._handle is not None:
                 self._handle(e)
             else:
@@ -409,6 +416,10 @@ class ControlLoop:
         }
         if self._backend_status:
             status["backend"] = self._backend_status
+        if self._lidar_mode is not None:
+            status["lidar_mode"] = self._lidar_mode
+        if self._refusal is not None:
+            status["refused"] = self._refusal
         return Snapshot(
             t=t, tick=rec.ticks, command=command, source=getattr(self.stack, "source_name", ""), q=q,
             phases=np.array(self.gait.phases, dtype=float), powered=self.powered, pose=pose, odom=odom, scans=scans,

@@ -9,6 +9,7 @@ import numpy as np
 from spider.command_file import parse_commands
 from spider.command_source import CommandStack, KeyboardSource, ScriptedKeys, ScriptSource
 from spider.description import load_description
+from spider.errors import ConfigError
 from spider.hal import LidarScan
 from spider.loop import ControlLoop, LoopConfig
 from spider.stream import StateStream
@@ -121,8 +122,11 @@ class PaperRobot:
             self.next_scan += 0.2
         return out
 
-    def set_lidar_mode(self, rate_hz, sector) -> None:
+    def set_lidar_mode(self, rate_hz, sector):
+        if rate_hz is not None and not 2.0 <= rate_hz <= 10.0:
+            raise ConfigError(f"lidar rate {rate_hz} Hz outside 2-10 Hz")
         self.lidar_modes.append((rate_hz, sector))
+        return (rate_hz, sector)
 
     def close(self) -> None:
         pass
@@ -181,10 +185,12 @@ def test_the_loop_routes_mapping_lidar_mode_and_set_pose():
 
     robot, est = PaperRobot(), Localiser()
     panel = Events([(1.0, SetMapping(False)), (1.0, LidarMode(7.0, (-1.0, 1.0))), (2.0, SetMapping(True)),
-                    (2.5, SetPose(1.0, 2.0, 0.5))])
+                    (2.5, SetPose(1.0, 2.0, 0.5)), (2.6, LidarMode(50.0, None))])
     stack = CommandStack(persons=[panel])
     desc = robot.description
-    loop = ControlLoop(robot, GaitEngine(desc.geometry(), desc.gait_params()), stack, est, StateStream(), np.zeros(3),
+    stream = StateStream()
+    last = stream.subscribe(maxlen=1)
+    loop = ControlLoop(robot, GaitEngine(desc.geometry(), desc.gait_params()), stack, est, stream, np.zeros(3),
                        LoopConfig(duration_s=3.0))
     rec = loop.run()
     assert robot.power == [True]  # the first tick powers the servos
@@ -193,4 +199,6 @@ def test_the_loop_routes_mapping_lidar_mode_and_set_pose():
     stamps = np.asarray(est.submitted)
     assert len(rec.scan_stamps) == 15  # the loop saw every scan ...
     assert len(stamps) == 10 and not np.any((stamps > 1.0) & (stamps < 2.0))  # ... the estimator none while not mapping
-    assert rec.ignored == []
+    assert rec.ignored == [LidarMode(50.0, None)]  # a mode the backend refuses: counted, the run went on
+    status = last.drain()[-1].status
+    assert status["lidar_mode"] == (7.0, (-1.0, 1.0)) and "outside 2-10 Hz" in status["refused"]
