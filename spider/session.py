@@ -180,6 +180,7 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
                       recorder=recorder)
     if isinstance(recorder, McapRecorder):
         session.want_maps(map_period_s=5.0, debug_period_s=float("inf"))  # it records /map (at most every 5 s)
+    if opts.rrd or opts.viz:
         session.want_maps()  # the viewer shows them (as it asked for them before: map every 3 s, grids every 1 s)
     return session
 

@@ -78,3 +78,15 @@ def test_an_mcap_recording_of_a_run_replays_to_the_live_trajectory(tmp_path):
 def test_a_bad_record_suffix_is_refused_before_the_robot_starts(tmp_path):
     with pytest.raises(ConfigError, match=r"--record .*run.bag: unknown recording format '.bag'"):
         build(RunOptions(world="room", duration_s=1.0, out=tmp_path / "o", record=tmp_path / "run.bag", progress=False))
+
+
+def test_maps_and_debug_grids_are_made_only_for_an_observer_that_shows_them(tmp_path):
+    plain = build(RunOptions(world="room", duration_s=1.0, out=tmp_path / "a", progress=False))
+    viewed = build(RunOptions(world="room", duration_s=1.0, out=tmp_path / "b", rrd=tmp_path / "b.rrd", progress=False))
+    try:
+        assert plain.loop.config.map_period_s == float("inf") and plain.loop.config.debug_period_s == float("inf")
+        assert viewed.loop.config.map_period_s == 3.0 and viewed.loop.config.debug_period_s == 1.0
+    finally:
+        plain.robot.close()
+        viewed.robot.close()
+        viewed.viewer.final(0.0, None, np.zeros((0, 3)), None)
