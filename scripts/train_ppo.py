@@ -61,20 +61,15 @@ def train(
     return path
 
 
-def evaluate(model_path: Path, env_id: str = "spider/Walk-v0", episodes: int = 2, seed: int = 100, max_steps: int = 1000,
-             env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
-    """Deterministic replay: mean return, length, distance along the heading and speed per episode."""
-    from stable_baselines3 import PPO
-
-    model = PPO.load(model_path, device="cpu")
+def _rollouts(act, env_id: str, episodes: int, seed: int, max_steps: int, env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """Run ``act(obs, env) -> action`` for ``episodes`` episodes (seeds seed, seed + 1, ...)."""
     env = make_env(env_id, seed, **(env_kwargs or {}))
     returns, lengths, distances = [], [], []
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         x0, total, n = info["x_position"], 0.0, 0
         for n in range(1, max_steps + 1):
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(act(obs, env))
             total += float(reward)
             if terminated or truncated:
                 break
@@ -88,13 +83,36 @@ def evaluate(model_path: Path, env_id: str = "spider/Walk-v0", episodes: int = 2
         "mean_length": float(np.mean(lengths)),
         "mean_distance_m": float(np.mean(distances)),
         "mean_speed_mps": float(np.mean(np.array(distances) / (np.array(lengths) * dt))),
+        "returns": [round(r, 1) for r in returns],
+        "distances_m": [round(d, 3) for d in distances],
     }
+
+
+def evaluate(model_path: Path, env_id: str = "spider/Walk-v0", episodes: int = 2, seed: int = 100, max_steps: int = 1000,
+             env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Deterministic replay: mean return, length, distance along the heading and speed, and per episode."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(model_path, device="cpu")
+    return _rollouts(lambda obs, env: model.predict(obs, deterministic=True)[0], env_id, episodes, seed, max_steps, env_kwargs)
+
+
+def evaluate_baseline(env_id: str = "spider/Walk-v0", episodes: int = 2, seed: int = 100, max_steps: int = 1000,
+                      env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The same episodes (same seeds) without a policy: GaitTune-v0's zero action is the gait alone;
+    Walk-v0's neutral action holds the stance (it stands)."""
+
+    def act(obs, env):
+        neutral = getattr(env.unwrapped, "neutral_action", None)  # Walk-v0 has one; GaitTune-v0's is zero
+        return np.zeros(env.action_space.shape, np.float32) if neutral is None else np.asarray(neutral, np.float32)
+
+    return _rollouts(act, env_id, episodes, seed, max_steps, env_kwargs)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="spider/Walk-v0", help="spider/Walk-v0 or spider/GaitTune-v0")
-    parser.add_argument("--timesteps", type=int, default=100_000)
+    parser.add_argument("--timesteps", "--steps", type=int, default=100_000, help="training steps (all envs together)")
     parser.add_argument("--n-envs", type=int, default=2, help="parallel envs (subprocesses)")
     parser.add_argument("--n-steps", type=int, default=1024, help="PPO rollout length per env")
     parser.add_argument("--batch-size", type=int, default=256)
@@ -110,7 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - start
     summary = {"model": str(path), "env": args.env, "env_kwargs": args.env_kwargs, "timesteps": args.timesteps,
                "train_s": round(seconds, 1), "train_steps_per_s": round(args.timesteps / seconds, 1),
-               **evaluate(path, args.env, args.eval_episodes, env_kwargs=args.env_kwargs)}
+               "policy": evaluate(path, args.env, args.eval_episodes, env_kwargs=args.env_kwargs),
+               "baseline": evaluate_baseline(args.env, args.eval_episodes, env_kwargs=args.env_kwargs)}
+    print(f"policy   return {summary['policy']['mean_return']:.1f}, {summary['policy']['mean_distance_m']:.3f} m/episode; "
+          f"baseline ({'zero action: the gait alone' if 'GaitTune' in args.env else 'neutral action: standing'}) "
+          f"return {summary['baseline']['mean_return']:.1f}, {summary['baseline']['mean_distance_m']:.3f} m/episode",
+          file=sys.stderr)
     print(json.dumps(summary))
     return 0
 

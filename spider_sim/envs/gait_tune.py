@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -157,7 +158,7 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         v[1] = float(np.clip(v[1], 0.3, 0.95))
         v[2] = max(v[2], 0.0)
         v[3] = max(v[3], 0.03)
-        e = self.engine
+        e = self.engine  # e.params is the engine's own copy: base_params stays the base of every residual
         e.cycle_time_s, e.duty, e.params.step_height_m = float(v[0]), float(v[1]), float(v[2])
         changed = bool(np.any(np.abs(v[3:] - self._effective[3:]) > 1e-9))
         self._effective = v
@@ -174,7 +175,7 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
 
     def _task_reset(self) -> np.ndarray:
         self.base_params = self._base_params()
-        self.engine = GaitEngine(self.desc.geometry(), self.base_params)
+        self.engine = GaitEngine(self.desc.geometry(), copy.deepcopy(self.base_params))  # its own, see _apply_params
         self.engine.step(self.command, 0.0)
         self._effective = self._nominal()
         self._gait_q = self.engine.q.copy()
