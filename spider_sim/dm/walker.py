@@ -1,0 +1,128 @@
+"""The spider as a dm_control walker: spider_sim/spider_model.py's MJCF, actions through the servo layer.
+
+The MJCF is the one the gym envs and SimRobot use (built from the robot description with MjSpec,
+written out and read back by ``dm_control.mjcf``), minus its free joint: as in dm_control's
+locomotion walkers, the task adds the free joint to the attachment frame. An action is the 24
+joint targets [rad] (L1 coxa, femur, tibia ... R4), bounded by the joint limits (the actuators'
+ctrlrange). ``apply_action`` sends them through ``spider.servo.ServoLayer`` as the robot does:
+validated (NaN or a wrong shape raises, nothing changes), clamped to the limits (counted in
+``clamp_events``), quantised to PCA9685 ticks; the ``pid`` servos then limit speed and torque.
+With the suite's 20 ms control step (one 50 Hz PWM period) a target takes effect at the start of
+the period, as on the robot and in SimRobot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_control import composer, mjcf
+from dm_control.composer.observation import observable
+from dm_control.locomotion.walkers import base
+
+from spider.description import RobotDescription, load_description, neutral_joints
+from spider.servo import ServoLayer
+from spider_sim.spider_model import build_spider_spec, joint_names
+
+
+class SpiderWalker(base.Walker):
+    """The 8-legged, 24-servo spider (joint-target actions in radians)."""
+
+    def _build(self, description: RobotDescription | None = None, name: str = "spider", joint_noise_rad: float = 0.01):
+        self.desc = description if isinstance(description, RobotDescription) else load_description(description)
+        root = mjcf.from_xml_string(build_spider_spec(self.desc).to_xml())
+        root.model = name
+        root.find("joint", "root").remove()  # the task's attachment frame gets the free joint
+        imu = root.find("site", "imu")
+        root.sensor.add("gyro", name="gyro", site=imu)
+        root.sensor.add("accelerometer", name="accelerometer", site=imu)
+        root.sensor.add("framequat", name="framequat", objtype="site", objname=imu)
+        self._mjcf_root = root
+        names = joint_names(self.desc)
+        self._joints = [root.find("joint", n) for n in names]
+        self._actuators = [root.find("actuator", n) for n in names]
+        lo, hi = self.desc.joint_lower_rad.ravel(), self.desc.joint_upper_rad.ravel()
+        for joint, actuator, a, b in zip(self._joints, self._actuators, lo, hi):  # full precision (to_xml writes 6 digits)
+            joint.range = actuator.ctrlrange = [float(a), float(b)]
+        self._feet = [root.find("geom", f"foot_{leg}") for leg in self.desc.leg_names]
+        self._body = root.find("body", "body")
+        self.spawn_height_m = float(self._body.pos[2])  # the body's centre at the stance height [m]
+        self._body.pos = [0.0, 0.0, 0.0]  # the free joint's position is the body's, as in SimRobot
+        self.q_neutral = neutral_joints(self.desc)  # (8, 3) [rad]
+        self.joint_noise_rad = float(joint_noise_rad)
+        self.servo = ServoLayer(self.desc)
+
+    def _build_observables(self) -> "SpiderObservables":
+        return SpiderObservables(self)
+
+    @property
+    def mjcf_model(self):
+        return self._mjcf_root
+
+    @property
+    def actuators(self):
+        return tuple(self._actuators)
+
+    @property
+    def root_body(self):
+        return self._body
+
+    @property
+    def observable_joints(self):
+        return tuple(self._joints)
+
+    @property
+    def ground_contact_geoms(self):
+        return tuple(self._feet)
+
+    @property
+    def clamp_events(self) -> int:
+        """Joint targets clamped to their limits since the episode began."""
+        return self.servo.clamp_events
+
+    def apply_action(self, physics, action, random_state):
+        """Joint targets (24,) [rad] -> servo layer (validate, clamp, quantise) -> the servos' setpoints."""
+        del random_state
+        ticks = self.servo.joints_to_ticks(np.asarray(action, dtype=float).reshape(8, 3))
+        physics.bind(self._actuators).ctrl = self.servo.ticks_to_joints(ticks).ravel()
+
+    def initialize_episode(self, physics, random_state):
+        """Neutral stance (plus uniform joint noise of ``joint_noise_rad``), servos holding it, a fresh servo layer."""
+        self.servo = ServoLayer(self.desc)
+        s = self.joint_noise_rad
+        q = self.q_neutral.ravel() + random_state.uniform(-s, s, size=24)
+        physics.bind(self._joints).qpos = q
+        physics.bind(self._joints).qvel = 0.0
+        target = self.servo.ticks_to_joints(self.servo.joints_to_ticks(self.q_neutral)).ravel()
+        physics.bind(self._actuators).ctrl = target
+        physics.bind(self._actuators).act = q  # the pid servos' slewed setpoint starts at the horn angle
+
+    def foot_contacts(self, physics) -> np.ndarray:
+        """(8,) 1.0 where a foot touches anything."""
+        ids = physics.bind(self._feet).element_id
+        c = physics.data.contact
+        touching = np.isin(ids, c.geom1) | np.isin(ids, c.geom2)
+        return touching.astype(np.float64)
+
+
+class SpiderObservables(base.WalkerObservables):
+    """Proprioception (joint angles, velocities, servo targets, foot contacts) and the IMU site's sensors."""
+
+    @composer.observable
+    def joints_vel(self):
+        return observable.MJCFFeature("qvel", self._entity.observable_joints)
+
+    @composer.observable
+    def servo_targets(self):
+        return observable.MJCFFeature("ctrl", self._entity.actuators)
+
+    @composer.observable
+    def foot_contacts(self):
+        return observable.Generic(self._entity.foot_contacts)
+
+    @composer.observable
+    def body_height(self):
+        return observable.Generic(lambda physics: np.array([physics.bind(self._entity.root_body).xpos[2]]))
+
+    @property
+    def proprioception(self):
+        return [self.joints_pos, self.joints_vel, self.servo_targets, self.foot_contacts] + \
+            self._collect_from_attachments("proprioception")
