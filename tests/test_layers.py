@@ -30,3 +30,43 @@ def test_core_libraries_import_no_simulator_hardware_or_backend(package):
 def test_gait_does_not_depend_on_the_spider_package():
     for path in (ROOT / "gait").rglob("*.py"):
         assert "spider" not in imported_modules(path), f"{path.relative_to(ROOT)} imports spider"
+
+
+BACKENDS = ("spider_sim", "spider_real", "mujoco", "dm_control", "board", "busio", "serial", "adafruit_")
+_PROBE = r"""
+import importlib, json, sys
+from pathlib import Path
+
+backends = tuple(sys.argv[1].split(","))
+def loaded():
+    return {n.split(".")[0] for n in sys.modules if n.split(".")[0] in backends or n.startswith("adafruit_")}
+found = {}
+names = sorted(".".join(p.with_suffix("").parts).removesuffix(".__init__") for p in Path("spider").rglob("*.py"))
+for name in names:
+    before = loaded()
+    importlib.import_module(name)
+    new = loaded() - before
+    if new:
+        found[name] = sorted(new)
+import spider.cli
+spider.cli.build_parser()  # imports every command module, as `spider --help` does
+if loaded() - {m for ms in found.values() for m in ms}:
+    found["spider.cli.build_parser()"] = sorted(loaded())
+print(json.dumps({"modules": names, "backends": found}))
+"""
+
+
+def test_the_spider_core_imports_backends_only_lazily():
+    """Importing any spider module (cli, loop, hal, link, ...) in a fresh interpreter loads no backend:
+    `spider --help`, the station and the tests stay fast and work without MuJoCo or the Pi's libraries."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", _PROBE, ",".join(BACKENDS)], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=300, check=True).stdout
+    result = json.loads(out)
+    assert {"spider.cli", "spider.loop", "spider.hal", "spider.link.station", "spider.commands.run"} <= set(result["modules"])
+    assert result["backends"] == {}, f"backends loaded at import (module that first pulled each in): {result['backends']}"

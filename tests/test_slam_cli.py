@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from slam.carmen import load_log
+from slam.evaluation import read_relations
 from slam.map_io import read_map
 from slam.tum import read_tum
 from spider.cli import main
@@ -30,10 +31,13 @@ def test_a_short_mit_prefix_writes_trajectory_map_and_metrics_that_parse(tmp_pat
     grid = read_map(out / "map.yaml")
     assert grid.occupied().sum() > 100 and (grid.data == 0).sum() > 1000
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["scans"] == 150
-    assert metrics["realtime_factor"] == pytest.approx(metrics["data_s"] / metrics["wall_s"])
-    assert metrics["scans_per_s"] > 10 and metrics["loop_closures"] >= 0
-    assert 0 < metrics["relations_count"] < 1172 and metrics["trans_mean"] < 0.1
+    assert metrics["scans"] == len(stamps) == 150
+    assert metrics["data_s"] == pytest.approx(stamps[-1] - stamps[0])  # the span of the log that was run
+    # Speed (scans_per_s, realtime_factor) is scripts/bench_slam.py's: on a loaded machine it measures the load.
+    t1, t2, _ = read_relations(DATASETS / "mit-csail.relations")
+    inside = (_near(t1, stamps) & _near(t2, stamps)).sum()  # relations with both ends in the prefix
+    assert metrics["relations_count"] == inside > 0 and metrics["relations_missing"] == len(t1) - inside
+    assert metrics["trans_mean"] < 0.1
     assert json.loads((out / "config.json").read_text())["use_odometry"] is True
 
 
@@ -78,6 +82,12 @@ def test_a_spider_msgpack_log_runs_with_its_spawn_pose(tmp_path: Path) -> None:
     assert len(stamps) == 40
     np.testing.assert_allclose(poses[0], [1.0, 2.0, 0.5], atol=1e-6)
     assert json.loads((out / "metrics.json").read_text())["kind"] == "spider"
+
+
+def _near(t: np.ndarray, stamps: np.ndarray, tol_s: float = 1e-3) -> np.ndarray:
+    """True where a time has a trajectory stamp within ``tol_s``."""
+    i = np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1)
+    return np.minimum(np.abs(stamps[i] - t), np.abs(stamps[i - 1] - t)) <= tol_s
 
 
 def _mit_lines(n: int) -> list[str]:

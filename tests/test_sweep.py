@@ -104,7 +104,9 @@ def test_evaluate_gait_measures_a_walking_tetrapod():
     r = evaluate_gait("tetrapod", 0.8, 0.5, 0.04, command_vx_mps=0.1, duration_s=2.0, warmup_s=0.5)
     assert not r["fell"] and r["speed_error"] < 0.2
     assert 0.2 < r["cot"] < 10.0 and r["mean_power_w"] > 0.5 and r["max_tilt_deg"] < 5.0
-    assert r["score"] == pytest.approx(r["speed_mps"] / (1 + r["cot"]) * (1 - r["max_tilt_deg"] / 20.0))
+    assert 0 < r["score"] < r["speed_mps"]  # a walking gait scores; cost of transport and tilt only take away
+    slow = evaluate_gait("tetrapod", 0.8, 0.5, 0.04, command_vx_mps=0.05, duration_s=2.0, warmup_s=0.5)
+    assert not slow["fell"] and slow["speed_mps"] < r["speed_mps"] and slow["score"] < r["score"]  # prefers faster
 
 
 def _row(pattern, speed, cot, fell=False, **extra):

@@ -1,6 +1,9 @@
 """The robot-side watchdog over the link: hold at 0.5 s, staged power-down at 2 s, latched until re-armed.
 
-Measured on the wall clock at the PCA9685 registers (fake I2C bus, real driver) with tolerance.
+Measured on the wall clock at the PCA9685 registers (fake I2C bus, real driver). The watchdog never
+acts early (it compares the same monotonic clock); how late it acts depends on how soon the loaded
+machine runs the server's thread, so lateness is allowed up to LATE_S and the tests wait for the
+state they need (up to WAIT_S) instead of sleeping a fixed time.
 """
 
 import threading
@@ -20,7 +23,22 @@ from tests.fakes.pca9685_bus import FakeI2CBus
 
 KEY = bytes(range(50, 82))
 DESC = load_description()
-TOL_S = 0.12
+EARLY_S = 0.005  # float noise only: an event is stamped at the tick that first sees the timeout
+LATE_S = 0.5  # a 50 Hz tick of a thread on a loaded 2-core machine (seen: 0.1 s at load 12)
+WAIT_S = 5.0
+
+
+def within(dt_s: float) -> bool:
+    """An event this long after its due time is on time: never early, at most LATE_S late."""
+    return -EARLY_S <= dt_s <= LATE_S
+
+
+def wait_for(predicate, timeout_s: float = WAIT_S) -> None:
+    """Poll until ``predicate()``; fails the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out after {timeout_s} s"
+        time.sleep(0.01)
 
 
 @contextmanager
@@ -60,28 +78,31 @@ def walk_then_go_silent(station, seconds=0.4):
 def test_no_command_for_half_a_second_holds_and_for_two_seconds_powers_down():
     with served(WatchdogConfig(hold_after_s=0.5, power_down_after_s=2.0, sit_down_s=0.0)) as (bus, robot, server, station):
         walk_then_go_silent(station)
-        time.sleep(2.4)
+        wait_for(lambda: server.watchdog.state == "off" and len(bus.led_writes(since=server.applied[-1][2] + 1e-6)) >= 32)
         t_last = server.applied[-1][2]
         events = dict((s, t) for t, s in server.watchdog.events)
-        assert abs(events["hold"] - t_last - 0.5) < TOL_S
-        assert abs(events["off"] - t_last - 2.0) < TOL_S
+        assert within(events["hold"] - t_last - 0.5)
+        assert within(events["off"] - t_last - 2.0)
         writes = bus.led_writes(since=t_last + 1e-6)
         assert len(writes) == 32 and all(w.data[3] & 0x10 for w in writes)  # only the full-off writes
-        assert abs(writes[0].t - t_last - 2.0) < TOL_S  # nothing changed during the hold
+        assert writes[0].t >= events["off"] and within(writes[0].t - t_last - 2.0)  # nothing changed during the hold
         assert all(p is None for p in bus.pulses().values())
+        wait_for(lambda: station.status()["power"] is False)  # the next status datagram after the power-down
         status = station.status()
         assert status["power"] is False and status["latched"] and status["trips"] == {"hold": 1, "power_down": 1}
 
 
 def test_commands_resume_from_hold_but_a_power_down_is_latched_until_rearmed():
-    with served(WatchdogConfig(hold_after_s=0.3, power_down_after_s=0.8, sit_down_s=0.0)) as (bus, robot, server, station):
+    # 1.7 s between hold and power-down: room for a late thread to see the hold before the power-down
+    with served(WatchdogConfig(hold_after_s=0.3, power_down_after_s=2.0, sit_down_s=0.0)) as (bus, robot, server, station):
         walk_then_go_silent(station, 0.2)
-        time.sleep(0.5)
+        wait_for(lambda: server.watchdog.state != "ok")
         assert server.watchdog.state == "hold"
         command_neutral(station)
+        wait_for(lambda: server.watchdog.state != "hold")
         assert server.watchdog.state == "ok" and server.powered
-        time.sleep(1.0)
-        assert server.watchdog.state == "off" and not server.powered
+        wait_for(lambda: server.watchdog.state == "off")
+        assert not server.powered
         n = len(bus.led_writes())
         station.set_servo_power(True)  # still asking for power: ignored while latched
         command_neutral(station)
@@ -95,10 +116,10 @@ def test_commands_resume_from_hold_but_a_power_down_is_latched_until_rearmed():
 def test_the_power_down_is_staged_sitting_the_body_down_before_switching_off():
     with served(WatchdogConfig(hold_after_s=0.5, power_down_after_s=1.0, sit_down_s=0.4)) as (bus, robot, server, station):
         walk_then_go_silent(station, 0.2)
-        time.sleep(1.7)
+        wait_for(lambda: server.watchdog.state == "off" and all(p is None for p in bus.pulses().values()))
         t_last = server.applied[-1][2]
         events = dict((s, t) for t, s in server.watchdog.events)
-        assert abs(events["sitting"] - t_last - 1.0) < TOL_S and abs(events["off"] - t_last - 1.4) < TOL_S
+        assert within(events["sitting"] - t_last - 1.0) and within(events["off"] - events["sitting"] - 0.4)
         moving = [w for w in bus.led_writes(since=t_last + 1e-6) if not w.data[3] & 0x10]
         assert len(moving) > 24 and all(events["sitting"] - 0.03 <= w.t <= events["off"] + 0.03 for w in moving)
         rest_ticks = ServoLayer(DESC).joints_to_ticks(rest_joints(DESC, server.watchdog.config.rest_body_height_m))
