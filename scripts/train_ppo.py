@@ -4,13 +4,18 @@
     .venv/bin/python scripts/train_ppo.py --env spider/GaitTune-v0 --timesteps 50000   # from the gait
 
 Needs the [rl] extra (stable-baselines3, torch==2.13.0 CPU). The saved ``model.zip`` loads with
-``PPO.load``; ``evaluate`` replays it deterministically. Walk-v0 from scratch needs millions of
-steps to walk; GaitTune-v0 starts from a walking gait and improves on it far sooner.
+``PPO.load``; ``evaluate`` replays it deterministically, and ``evaluate_baseline`` runs the same
+episodes (same seeds) without the policy, printed beside it: GaitTune-v0's zero action (the gait
+alone), Walk-v0's neutral action (standing). Walk-v0 from scratch needs millions of steps to walk.
+GaitTune-v0 starts from a walking gait; 50 000 steps with PPO's default exploration noise made it
+worse (return 944 against the gait alone's 1179, 0.93 vs 0.98 m per 10 s episode), with
+``--policy-kwargs '{"log_std_init": -2}'`` slightly better (1207, 1.03 m). docs/envs.md has the table.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -43,6 +48,7 @@ def train(
     subprocess: bool = True,
     env_kwargs: dict[str, Any] | None = None,
     verbose: int = 0,
+    policy_kwargs: dict[str, Any] | None = None,
 ) -> Path:
     """Train PPO and save it to ``out/model.zip``; returns the path."""
     import torch
@@ -52,7 +58,8 @@ def train(
     torch.set_num_threads(1)  # a small MLP: threads only fight the sims for the cores
     fns = [lambda i=i: make_env(env_id, seed + i, **(env_kwargs or {})) for i in range(n_envs)]
     venv = SubprocVecEnv(fns) if subprocess and n_envs > 1 else DummyVecEnv(fns)
-    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=batch_size, seed=seed, device="cpu", verbose=verbose)
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=batch_size, seed=seed, device="cpu", verbose=verbose,
+                policy_kwargs=policy_kwargs)
     model.learn(total_timesteps=total_timesteps)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "model.zip"
@@ -121,12 +128,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=2)
     parser.add_argument("--env-kwargs", type=json.loads, default={}, metavar="JSON",
                         help='keyword arguments of the env, e.g. \'{"frame_skip": 10, "observation_parts": "robot"}\'')
+    parser.add_argument("--policy-kwargs", type=json.loads, default=None, metavar="JSON",
+                        help='PPO MlpPolicy keyword arguments, e.g. \'{"log_std_init": -2}\' (less exploration noise)')
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed,
-                 env_kwargs=args.env_kwargs, verbose=1)
+    with contextlib.redirect_stdout(sys.stderr):  # SB3's progress tables: stdout keeps only the JSON summary
+        path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed,
+                     env_kwargs=args.env_kwargs, verbose=1, policy_kwargs=args.policy_kwargs)
     seconds = time.perf_counter() - start
-    summary = {"model": str(path), "env": args.env, "env_kwargs": args.env_kwargs, "timesteps": args.timesteps,
+    summary = {"model": str(path), "env": args.env, "env_kwargs": args.env_kwargs, "policy_kwargs": args.policy_kwargs,
+               "timesteps": args.timesteps,
                "train_s": round(seconds, 1), "train_steps_per_s": round(args.timesteps / seconds, 1),
                "policy": evaluate(path, args.env, args.eval_episodes, env_kwargs=args.env_kwargs),
                "baseline": evaluate_baseline(args.env, args.eval_episodes, env_kwargs=args.env_kwargs)}
