@@ -99,3 +99,5 @@ def test_a_world_arena_has_the_worlds_walls_and_spawn_and_unknown_tasks_are_refu
     assert ts.observation["spider/foot_contacts"].shape == (8,)
     with pytest.raises(ConfigError, match="walk"):
         load("run")
+    with pytest.raises(ConfigError, match="target_speed_mps"):
+        load("walk", target_speed_mps=0.0)

@@ -13,6 +13,7 @@ import numpy as np
 from dm_control import composer, mjcf
 from dm_control.utils import rewards
 
+from spider.errors import ConfigError
 from spider_sim.dm.arena import SpiderArena
 from spider_sim.dm.walker import SpiderWalker
 from spider_sim.envs.reward import healthy
@@ -28,7 +29,7 @@ class Walk(composer.Task):
                  healthy_z_range: tuple[float, float] = (0.05, 0.30), max_tilt_rad: float = 1.0,
                  control_timestep_s: float = CONTROL_TIMESTEP_S):
         if target_speed_mps <= 0:
-            raise ValueError(f"target_speed_mps must be > 0, got {target_speed_mps}")
+            raise ConfigError(f"walk task: target_speed_mps must be > 0 [m/s], got {target_speed_mps}")
         self._walker, self._arena = walker, arena
         walker.create_root_joints(arena.attach(walker))
         for obs in walker.observables.proprioception + walker.observables.kinematic_sensors:
