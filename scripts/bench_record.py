@@ -29,14 +29,13 @@ def snapshots(world: str, duration_s: float, seed: int) -> tuple[list, object, n
     """Snapshots of a walk in the sim, as the loop publishes them (SLAM pose = odometry: the recorder does not care)."""
     from gait.commands import Walk
     from gait.engine import GaitEngine
-    from gait.params import gait_params_from
-    from slam import se2
+    import se2
     from spider.stream import ScanEvent, Snapshot, Truth
     from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=world, seed=seed)
     d = robot.description
-    gait = GaitEngine(d.geometry(), gait_params_from(d.gait_defaults, d.stance_foot_radius_m, d.stance_body_height_m, d.foot_radius_m))
+    gait = GaitEngine(d.geometry(), d.gait_params())
     spawn = np.asarray(robot.world.spawn, dtype=float)
     robot.command_joints(gait.q)
     robot.set_servo_power(True)

@@ -25,6 +25,7 @@ COMMANDS = {
     "serve": "spider.commands.serve",
     "calibrate": "spider.commands.calibrate",
     "sweep": "spider.commands.sweep",
+    "pair": "spider.commands.pair",
 }
 
 
