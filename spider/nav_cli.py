@@ -53,12 +53,7 @@ def make_navigation(args: argparse.Namespace, description: Any, threaded: bool, 
         return None, None
     cfg = NavConfig.for_robot(description)
     cfg.explorer = replace(cfg.explorer, rule=rule)
-    params = description.gait_params() if hasattr(description, "gait_params") else None
-    if params is None:
-        from gait.params import gait_params_from
-
-        params = gait_params_from(description.gait_defaults, description.stance_foot_radius_m, description.stance_body_height_m,
-                                  description.foot_radius_m)
+    params = description.gait_params()
     nav = Navigator(cfg, params.max_speed_mps, params.max_yaw_rate_rad_s, static_map=static, threaded=threaded)
     task = None if goal is None and not explore else NavTask(nav, goal if goal is not None else Explore())
     return nav, task

@@ -22,10 +22,10 @@ import numpy as np
 
 from gait.commands import ServoPower
 from gait.engine import GaitEngine
-from gait.params import gait_params_from
 import se2
 from slam import SlamConfig, SlamEngine
 from spider.command_source import CommandStack
+from spider.loop import world_cov
 from spider.nav_evaluation import NavEvaluation, NavTruth
 from spider.navigation import NavConfig, Navigator
 from spider.slam_runner import InStepSlam
@@ -56,7 +56,7 @@ class NavHarness:
         self.robot = SimRobot(world=world, seed=seed, lidar=True)
         self.world = self.robot.world
         desc = self.robot.description
-        params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
+        params = desc.gait_params()
         self.gait = GaitEngine(desc.geometry(), params)
         self.spawn = np.asarray(self.world.spawn, dtype=float)
         self.slam = InStepSlam(SlamEngine(SlamConfig.for_lidar_360(), initial_pose=self.spawn))
@@ -136,11 +136,11 @@ class NavHarness:
             s = (scan.stamp - (now - DT)) / DT
             o = se2.compose(self._odom_prev, se2.relative(self._odom_prev, odom) * float(np.clip(s, 0.0, 1.0)))
             truth = np.asarray(robot.true_pose())
-            self.slam.submit(scan, o, cov)
+            ev = ScanEvent(scan=scan, odom=o, odom_cov=world_cov(float(self.spawn[2]), cov), truth=truth)
+            self.slam.submit(ev)
             self._scan_seq += 1
             self._slam_seq += 1
             self._slam_anchor = (np.asarray(self.slam.latest.pose, dtype=float), o)
-            ev = ScanEvent(scan=scan, odom=o, odom_cov=cov, truth=truth)
             events.append(ev)
             self._latest_scan = ev
         self._odom_prev = odom
