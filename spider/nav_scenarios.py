@@ -32,7 +32,7 @@ def true_costmap(world, cfg):
 
 
 def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.0) -> list[tuple[float, float]]:
-    """``n`` goals on free cells reachable in sequence from ``start_xy``, each >= min_dist_m of path from the last."""
+    """``n`` goals on free cells reachable in sequence from ``start_xy``, each >= min_dist_m (straight line) from the last."""
     from nav.planner import PlannerConfig, distance_field
 
     cm = true_costmap(world, cfg)
@@ -52,7 +52,7 @@ def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.
     return goals
 
 
-def goto_scenario(name: str, n_goals: int, seed: int) -> list[dict]:
+def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -> list[dict]:
     """One sim session in world ``name`` walking ``n_goals`` random goals in a row."""
     from gait.commands import Goal
     from nav.planner import PlannerConfig, plan
@@ -63,7 +63,7 @@ def goto_scenario(name: str, n_goals: int, seed: int) -> list[dict]:
     cfg = h.nav.cfg.costmap
     top = h.nav.controller.max_speed
     cm = true_costmap(world, cfg)
-    goals = random_goals(world, n_goals, seed, cfg, world.spawn[:2])
+    goals = random_goals(world, n_goals, seed, cfg, world.spawn[:2], min_dist_m)
     h.run(0.5)
     out = []
     for gx, gy in goals:

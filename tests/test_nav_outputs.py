@@ -60,12 +60,12 @@ def test_eval_runs_a_scenario_on_ray_and_writes_the_table_and_plot(tmp_path):
     pytest.importorskip("ray")
     from spider.commands import eval as ev
 
-    args = eval_args(tmp_path, worlds=["room"], goals=1, no_explore=True, num_cpus=1)
+    args = eval_args(tmp_path, worlds=["room"], goals=1, min_goal_distance_m=1.0, no_explore=True, num_cpus=1)
     assert ev.run(args) == 0
     rows = list(csv.DictReader((tmp_path / "goals.csv").open()))
     assert len(rows) == 1 and rows[0]["world"] == "room"
     assert rows[0]["success"] == "True" and int(rows[0]["collisions"]) == 0
-    assert float(rows[0]["path_ratio"]) < 1.3
+    assert float(rows[0]["path_ratio"]) < 1.3 and float(rows[0]["shortest_m"]) >= 1.0
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["goals"] == 1 and s["success_rate"] == 1.0
     assert (tmp_path / "eval.png").stat().st_size > 10_000

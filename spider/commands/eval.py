@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="built-in worlds or genN (a generated office, seed N) (default: room office loop gen0)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="sim seeds (each world x seed is one scenario)")
     p.add_argument("--goals", type=int, default=5, help="random goals per goto scenario (default 5)")
+    p.add_argument("--min-goal-distance-m", type=float, default=3.0, help="each goal at least this far from the last (default 3 m)")
     p.add_argument("--no-explore", action="store_true", help="skip the exploration scenarios")
     p.add_argument("--explore-worlds", nargs="+", default=["office"], help="worlds to explore (default office)")
     p.add_argument("--rules", nargs="+", default=["gain", "explore_lite"], help="exploration rules (default: both)")
@@ -46,10 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
 
 
-def _goto_task(world: str, n: int, seed: int) -> list[dict]:
+def _goto_task(world: str, n: int, seed: int, min_dist_m: float) -> list[dict]:
     from spider.nav_scenarios import goto_scenario
 
-    return [dict(r, seed=seed) for r in goto_scenario(world, n, seed)]
+    return [dict(r, seed=seed) for r in goto_scenario(world, n, seed, min_dist_m)]
 
 
 def _explore_task(world: str, rule: str, limit_s: float, seed: int) -> dict:
@@ -90,7 +91,7 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
         if args.goals:
             for w in args.worlds:
                 for s in args.seeds:
-                    refs[goto.remote(w, args.goals, s)] = "goto"
+                    refs[goto.remote(w, args.goals, s, args.min_goal_distance_m)] = "goto"
         if not args.no_explore:
             for w in args.explore_worlds:
                 for s in args.seeds:
@@ -178,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"spider eval needs the [scale] extra (ray, matplotlib): pip install 'spider-twin[scale]' ({exc.name} missing)") from exc
     validate(args)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")  # a busy machine starts the raylet slowly
     args.out.mkdir(parents=True, exist_ok=True)
     goals, runs = run_suite(args)
     write_csv(goals, GOAL_COLUMNS, args.out / "goals.csv")
