@@ -19,6 +19,7 @@ COMMANDS = {
     "serve": "spider.commands.serve",
     "calibrate": "spider.commands.calibrate",
     "sweep": "spider.commands.sweep",
+    "station": "spider.commands.station",
 }
 
 

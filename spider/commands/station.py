@@ -1,0 +1,96 @@
+"""`spider station`: the control panel in the browser, served beside the loop (paced by the wall clock)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+HELP = "the control panel in a browser: drive, servo power, legs, lidar, map, SLAM views (serves a web page)"
+EXAMPLES = """examples:
+  spider station                                   # the twin in the default world; open the printed URL
+  spider station --world office --bind 127.0.0.1:8080
+  spider station --backend udp://ROBOT:7770        # the robot over the link (spider serve on the Pi)
+  spider station --bind 0.0.0.0:8080               # reachable from other machines (prints a warning)
+
+The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
+every page and socket is refused. One browser drives at a time; others watch until they press
+"take control". Ctrl-C ends the run and writes the usual outputs (map, trajectories, metrics).
+"""
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got '{text}'")
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
+    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
+    parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
+    parser.add_argument("--bind", type=_host_port, default=("127.0.0.1", 8080), help="HOST:PORT of the web page (default 127.0.0.1:8080; port 0: any free)")
+    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
+
+
+def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None) -> Any:
+    """The session (robot, stack, stream, loop) with the panel as its person source, and the Station server side."""
+    import numpy as np
+
+    from gait.params import gait_params_from
+    from spider.backends import open_robot
+    from spider.commands.run import DEFAULT_WORLD, default_out_dir
+    from spider.errors import ConfigError
+    from spider.station.panel_source import PanelSource
+    from spider.station.server import Station, limits_for
+    from spider.station.standin import StandinSession
+
+    sim = backend == "sim"
+    if not sim and world is not None:
+        raise ConfigError("--world applies to the sim backend only")
+    w = None
+    if sim:
+        from spider_sim.world import load_world
+
+        w = load_world(world or DEFAULT_WORLD)
+        robot, spawn = open_robot("sim", world=w, seed=seed), np.asarray(w.spawn, dtype=float)
+    elif backend.startswith("udp://"):
+        robot, spawn = open_robot(backend, key_file=key), np.zeros(3)
+    else:
+        robot, spawn = open_robot(backend), np.zeros(3)
+    desc = robot.description
+    panel = PanelSource(desc.geometry())
+    session = StandinSession(robot, spawn, persons=[panel], out_dir=Path(out) if out else default_out_dir(), world=w)
+    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
+    station = Station(session, panel, limits_for(desc, params))
+    return session, station
+
+
+def run(args: argparse.Namespace) -> int:
+    import threading
+
+    from spider.station.server import ServerThread
+
+    session, station = build(args.backend, args.world, args.seed, args.key, args.out)
+    host, port = args.bind
+    server = ServerThread(station.app, host, port).start()
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"spider station: WARNING: serving on {host}, reachable from other machines; anyone with the URL can drive the robot",
+              file=sys.stderr, flush=True)
+    print(f"spider station: open {server.url(station.token)}", flush=True)
+    if args.duration is not None:
+        threading.Timer(args.duration, session.stop_requested.set).start()
+    try:
+        session.run()
+    finally:
+        server.stop()
+        session.stream.close()
+        session.robot.close()
+        metrics = session.write()
+        print(f"spider station: stopped; outputs in {session.out_dir} (ticks {metrics.get('ticks')}, overruns {metrics.get('tick_overruns')})",
+              file=sys.stderr, flush=True)
+    return 0

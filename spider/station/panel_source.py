@@ -1,0 +1,150 @@
+"""The person at the station as a command source (spider/command_source.py protocol).
+
+The web server (its own thread) calls ``submit`` with checked messages; the loop calls
+``command(t)`` and ``events()`` every tick. Latest wins: the loop never waits on the browser and
+the browser never queues motion. What the panel holds:
+
+- a held command: Walk (button held or latched, joystick), a single leg (LegFoot / LegJoints:
+  the original's single-leg mode, the leg stays where the person put it), or ServoPower(False)
+  while the person keeps the servos off (as the keyboard source does);
+- one-shot gait commands (ServoPower(True), SetPattern, Posture): given on one tick, then the
+  held command again;
+- loop events (SetMapping, LidarMode, Goal, SetPose, GlobalLocalize) from ``events()``.
+
+Stop gives Stop for ``STOP_HOLD_S`` (long enough for the stack to cancel a navigator goal), then
+the panel is idle (``None``: the navigator or a script may drive). The watchdog: a controlling page
+that has sent nothing (its heartbeat is 10 Hz) for ``WATCHDOG_S`` or that disconnected holds Stop,
+the link watchdog's rule.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+from gait.kinematics import LegGeometry, foot_positions, leg_ik
+from spider.vocabulary import (
+    Command, GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern,
+    SetPose, Stop, Walk,
+)
+
+WATCHDOG_S = 0.5
+STOP_HOLD_S = 0.5
+
+
+class PanelSource:
+    """Latest-wins commands from the controlling browser; None while the panel is idle."""
+
+    def __init__(self, geom: LegGeometry, clock: Callable[[], float] = time.monotonic) -> None:
+        self.name = "station"
+        self.done = False
+        self.status = ""
+        self.geom = geom
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._held: Command | None = None
+        self._held_until = float("inf")  # wall time the held command expires (Stop)
+        self._oneshot: list[Command] = []
+        self._events: list[LoopCommand] = []
+        self._last_heard: float | None = None  # wall time of the controller's last message; None: no controller
+        self.watchdog_trips = 0
+        self.watchdog_tripped = False
+        self.commands_taken = 0
+
+    # ---- server side (web thread) ------------------------------------------------------------
+    def heard(self) -> None:
+        """The controlling page sent something (a heartbeat counts)."""
+        with self._lock:
+            self._last_heard = self._clock()
+            self.watchdog_tripped = False
+
+    def controller_gone(self) -> None:
+        """The controlling page closed or control moved to another page: stop now."""
+        with self._lock:
+            self._last_heard = None
+            if self._moving():
+                self._hold(Stop(), STOP_HOLD_S)
+                self.watchdog_trips += 1
+                self.watchdog_tripped = True
+
+    def submit(self, kind: str, p: dict) -> dict | None:
+        """A checked message from the controlling page; returns a reply for the page or None."""
+        reply = None
+        with self._lock:
+            self._last_heard = self._clock()
+            self.watchdog_tripped = False
+            self.commands_taken += 1
+            if kind == "walk":
+                v = (p["vx"], p["vy"], p["wz"])
+                self._hold(Walk(*v) if any(v) else Stop(), float("inf") if any(v) else STOP_HOLD_S)
+            elif kind == "stop":
+                self._hold(Stop(), STOP_HOLD_S)
+            elif kind == "power":
+                if p["on"]:
+                    self._oneshot.append(ServoPower(True))
+                    if isinstance(self._held, ServoPower):
+                        self._held = None
+                else:
+                    self._hold(ServoPower(False), float("inf"))
+            elif kind == "pattern":
+                self._oneshot.append(SetPattern(p["name"]))
+            elif kind == "posture":
+                self._oneshot.append(Posture(p["height_m"], p["roll"], p["pitch"]))
+            elif kind == "leg_foot":
+                target = np.asarray(p["xyz"], dtype=float)
+                reached, ok = self.reachable_foot(p["leg"], target)
+                self._hold(LegFoot(p["leg"], tuple(float(v) for v in reached)), float("inf"))
+                reply = {"leg": p["leg"], "target": target.tolist(), "reached": reached.tolist(), "clamped": not ok}
+            elif kind == "leg_joints":
+                self._hold(LegJoints(p["leg"], tuple(float(v) for v in p["q"])), float("inf"))
+            elif kind == "mapping":
+                self._events.append(SetMapping(p["on"]))
+            elif kind == "lidar_mode":
+                self._events.append(LidarMode(p["rate_hz"], p["sector"]))
+            elif kind == "goal":
+                self._events.append(Goal(p["x"], p["y"], p["yaw"]))
+            elif kind == "set_pose":
+                self._events.append(SetPose(p["x"], p["y"], p["yaw"]))
+            elif kind == "global_localize":
+                self._events.append(GlobalLocalize())
+        return reply
+
+    def reachable_foot(self, leg: int, target: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The foot point the leg will really go to (the target, or the nearest reachable point) and whether it is the target."""
+        feet = foot_positions(self.geom, np.zeros((8, 3)))
+        feet[leg] = target
+        q, ok = leg_ik(self.geom, feet)
+        return foot_positions(self.geom, q)[leg], bool(ok[leg])
+
+    # ---- loop side (loop thread) -------------------------------------------------------------
+    def command(self, t: float) -> Command | None:
+        now = self._clock()
+        with self._lock:
+            if self._last_heard is not None and now - self._last_heard > WATCHDOG_S and self._moving():
+                self._hold(Stop(), STOP_HOLD_S)  # the page went quiet: the link watchdog's rule
+                self.watchdog_trips += 1
+                self.watchdog_tripped = True
+            if self._oneshot:
+                c = self._oneshot.pop(0)
+            else:
+                if self._held is not None and now > self._held_until:
+                    self._held = None
+                c = self._held
+            self.status = "" if c is None else f"station: {type(c).__name__}"
+            return c
+
+    def events(self) -> list[LoopCommand]:
+        with self._lock:
+            out, self._events = self._events, []
+            return out
+
+    # ---- helpers (hold the lock) -------------------------------------------------------------
+    def _hold(self, c: Command, for_s: float) -> None:
+        self._held = c
+        self._held_until = self._clock() + for_s
+
+    def _moving(self) -> bool:
+        return isinstance(self._held, (Walk, LegFoot, LegJoints))
