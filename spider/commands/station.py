@@ -47,7 +47,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     from spider.errors import ConfigError
     from spider.station.panel_source import PanelSource
     from spider.station.server import Station, limits_for
-    from spider.station.standin import StandinSession
+    from spider.station.standin import StandinSession, warm_up_slam
 
     sim = backend == "sim"
     if not sim and world is not None:
@@ -62,6 +62,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
         robot, spawn = open_robot(backend, key_file=key), np.zeros(3)
     else:
         robot, spawn = open_robot(backend), np.zeros(3)
+    warm_up_slam()
     desc = robot.description
     panel = PanelSource(desc.geometry())
     session = StandinSession(robot, spawn, persons=[panel], out_dir=Path(out) if out else default_out_dir(), world=w)
