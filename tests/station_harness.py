@@ -41,7 +41,12 @@ class Probe:
         r = self.robot
         with self.lock:
             self.t.append(snap.t)
-            if hasattr(r, "true_pose"):
+            if not hasattr(r, "true_pose"):  # over the link: the served sim's truth rides in its status
+                truth = r.status().get("truth")
+                if truth is not None:
+                    self.pose.append(np.asarray(truth[:3], dtype=float))
+                    self.z.append(float("nan"))
+            else:
                 self.pose.append(np.asarray(r.true_pose()))
                 pos, quat = r.true_pose_3d()
                 self.z.append(float(pos[2]))

@@ -281,7 +281,7 @@ class ServerThread:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((host, port))
         self.host, self.port = host, self.sock.getsockname()[1]
-        config = uvicorn.Config(app, log_level="warning", ws="websockets", ws_max_size=protocol.TRANSPORT_MAX_BYTES,
+        config = uvicorn.Config(app, log_level="warning", ws="websockets-sansio", ws_max_size=protocol.TRANSPORT_MAX_BYTES,
                                 ws_ping_interval=None, lifespan="off")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, name="station-http", daemon=True)

@@ -58,6 +58,11 @@
     else if (k === "r") station.send("mapping", { on: true });
     else if (k === "R") station.send("mapping", { on: false });
   });
+  station.on("rejected", (r) => {  // a watching page did not drive: show no latched button
+    if (r.kind !== "not_in_control") return;
+    drive.latched = drive.held = null;
+    document.querySelectorAll("[data-drive]").forEach((b) => b.classList.remove("latched", "held"));
+  });
   el("pattern").onchange = () => station.send("pattern", { name: el("pattern").value });
   function posture() {
     station.send("posture", { height_m: parseFloat(el("height").value), roll: parseFloat(el("roll").value), pitch: parseFloat(el("pitch").value) });

@@ -26,7 +26,7 @@
   });
   function draw() {
     const s = station.last.state;
-    g.fillStyle = "#0d0f11"; g.fillRect(0, 0, cv.width, cv.height);
+    g.fillStyle = "#203040"; g.fillRect(0, 0, cv.width, cv.height);  // no map: blue-grey, so walls (black) stand out
     if (view.img) {
       const m = view.map, [px, py] = view.worldToCanvas(m.origin[0], m.origin[1] + m.height * m.resolution);
       g.imageSmoothingEnabled = false;
@@ -42,7 +42,7 @@
       for (const p of s.localization.particles) { const q = view.worldToCanvas(p[0], p[1]); g.fillRect(q[0] - 1, q[1] - 1, 2, 2); }
     }
     const scan = station.last.scan, pose = s.pose;
-    if (scan) {
+    if (scan && el("map-scan").checked) {
       g.fillStyle = "#4f8"; const c = Math.cos(pose[2]), sn = Math.sin(pose[2]);
       for (let i = 0; i < scan.angles.length; i++) {
         const r = scan.ranges[i]; if (r === null) continue;
@@ -98,6 +98,7 @@
     }
     draw();
   });
+  el("map-scan").onchange = draw;
   el("mapping").onclick = () => station.send("mapping", { on: !(station.last.state && station.last.state.mapping) });
   el("global-loc").onclick = () => station.send("global_localize", {});
   el("save-map").onclick = () => station.send("save_map", {});
