@@ -39,6 +39,16 @@ def ensure_venv() -> None:
     stamp.write_text(want)
 
 
+def ensure_chromium() -> None:
+    """The station's browser tests drive Debian's Chromium (a test tool's own browser download fails offline)."""
+    if Path("/usr/bin/chromium").exists() or not hasattr(os, "geteuid") or os.geteuid() != 0 or not Path("/usr/bin/apt-get").exists():
+        return
+    print("dev.py: installing chromium for the station's browser tests (apt-get)", flush=True)
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    subprocess.check_call(["apt-get", "update", "-qq"], env=env)
+    subprocess.check_call(["apt-get", "install", "-y", "-qq", "chromium", "chromium-driver"], env=env)
+
+
 def main() -> int:
     if len(sys.argv) < 2 or sys.argv[1] not in ("run", "test", "spider"):
         print(__doc__)
@@ -48,6 +58,7 @@ def main() -> int:
     what, rest = sys.argv[1], sys.argv[2:]
     cwd = os.getcwd()
     if what == "test":
+        ensure_chromium()
         cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes from the root
     elif what == "run":
         cmd = [str(PY), "-m", "spider.cli", "run", *rest]

@@ -169,7 +169,6 @@ def test_dragging_a_foot_moves_it_in_the_sim_within_1_cm_and_an_unreachable_targ
     err = float(np.linalg.norm(probe.feet_body[leg] - target))
     assert err < 0.01, (probe.feet_body[leg], target)
     assert "reachable" in page.locator("#leg-msg").inner_text()
-    page.screenshot(path=str(DOCS / "station.png"), full_page=False)
     # far out of reach: clamped, the page says so, and the sim foot goes to the clamped point
     far = page.evaluate(f"station.legs.topToClient({foot[0] + 0.15}, {foot[1] + 0.25})")
     now = page.evaluate(f"station.legs.topToClient(...station.last.state.feet[{leg}].slice(0, 2))")
@@ -215,7 +214,8 @@ def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw(rig):
         distinct = page.evaluate(f"""(() => {{ const d = document.getElementById('{cid}').getContext('2d').getImageData(0, 0, 200, 200).data;
             const s = new Set(); for (let i = 0; i < d.length; i += 4) s.add(d[i]); return s.size; }})()""")
         assert distinct > 8, (cid, distinct)
-    page.screenshot(path=str(DOCS / "station_full.png"), full_page=True)
+    page.check("#map-scan")
+    page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
 
 
 def test_malformed_socket_messages_are_rejected_counted_and_shown_and_no_joint_goes_beyond_its_limits(rig):

@@ -1,0 +1,148 @@
+"""The station's message checks and the panel command source, without a browser (fast)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gait.kinematics import foot_positions
+from gait.params import gait_params_from
+from spider.command_source import CommandStack
+from spider.description import load_description, neutral_joints
+from spider.station import protocol
+from spider.station.panel_source import STOP_HOLD_S, WATCHDOG_S, PanelSource
+from spider.station.server import limits_for
+from spider.vocabulary import GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, Posture, ServoPower, SetMapping, SetPattern, Stop, Walk
+
+DESC = load_description()
+PARAMS = gait_params_from(DESC.gait_defaults, DESC.stance_foot_radius_m, DESC.stance_body_height_m, DESC.foot_radius_m)
+LIMITS = limits_for(DESC, PARAMS)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def panel():
+    clock = Clock()
+    return PanelSource(DESC.geometry(), clock=clock), clock
+
+
+@pytest.mark.parametrize("raw, kind", [
+    (b"\x00\xff", "binary"), ("{", "not_json"), ('{"walk": 1}', "wrong_shape"), ('["walk", [1, 2]]', "wrong_shape"),
+    ('["teleport", {}]', "unknown_type"), ('["walk", {"vx": 0.1, "vy": 0}]', "missing_field"),
+    ('["walk", {"vx": 0.1, "vy": 0, "wz": 0, "x": 1}]', "unknown_field"), ('["walk", {"vx": "1", "vy": 0, "wz": 0}]', "wrong_type"),
+    ('["walk", {"vx": true, "vy": 0, "wz": 0}]', "wrong_type"), ('["walk", {"vx": NaN, "vy": 0, "wz": 0}]', "not_finite"),
+    ('["walk", {"vx": -Infinity, "vy": 0, "wz": 0}]', "not_finite"), ('["walk", {"vx": 0.31, "vy": 0, "wz": 0}]', "out_of_range"),
+    ('["walk", {"vx": 0.25, "vy": 0.25, "wz": 0}]', "out_of_range"), ('["walk", {"vx": 0, "vy": 0, "wz": 1.5}]', "out_of_range"),
+    ('["leg_joints", {"leg": 0, "q": [0, 0, 4]}]', "out_of_range"), ('["leg_joints", {"leg": 8, "q": [0, 0, 0]}]', "out_of_range"),
+    ('["leg_joints", {"leg": 0, "q": [0, 0]}]', "wrong_type"), ('["leg_foot", {"leg": 1.5, "xyz": [0, 0, 0]}]', "wrong_type"),
+    ('["leg_foot", {"leg": 0, "xyz": [2, 0, 0]}]', "out_of_range"), ('["pattern", {"name": "gallop"}]', "out_of_range"),
+    ('["power", {"on": 1}]', "wrong_type"), ('["posture", {"height_m": 0.5, "roll": 0, "pitch": 0}]', "out_of_range"),
+    ('["lidar_mode", {"rate_hz": 100, "sector": null}]', "out_of_range"), ('["lidar_mode", {"rate_hz": null, "sector": [1, 0]}]', "out_of_range"),
+    ('["goal", {"x": 1e9, "y": 0}]', "out_of_range"), ('["set_pose", {"x": 0, "y": 0, "yaw": null}]', "missing_field"),
+    ('["stop", {"pad": "' + "x" * 5000 + '"}]', "oversized"),
+])
+def test_bad_messages_are_rejected_with_their_reason(raw, kind):
+    with pytest.raises(protocol.Rejected) as exc:
+        protocol.decode(raw, LIMITS)
+    assert exc.value.kind == kind
+
+
+def test_good_messages_decode_to_plain_checked_values():
+    assert protocol.decode('["walk", {"vx": 0.1, "vy": -0.05, "wz": 0.3}]', LIMITS) == ("walk", {"vx": 0.1, "vy": -0.05, "wz": 0.3})
+    assert protocol.decode('["goal", {"x": 1, "y": 2}]', LIMITS) == ("goal", {"x": 1.0, "y": 2.0, "yaw": None})
+    k, p = protocol.decode('["lidar_mode", {"rate_hz": 7, "sector": [-1.5708, 1.5708]}]', LIMITS)
+    assert p["rate_hz"] == 7.0 and p["sector"] == (-1.5708, 1.5708)
+    assert json.loads(protocol.encode("x", {"a": 1})) == ["x", {"a": 1}]
+    with pytest.raises(ValueError):
+        protocol.encode("x", {"a": math.nan})  # NaN never goes out
+
+
+def test_panel_holds_walk_latest_wins_one_shots_pass_once_and_events_go_to_the_loop():
+    src, clock = panel()
+    assert src.command(0.0) is None  # idle: another source may drive
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    src.submit("walk", {"vx": 0.2, "vy": 0.0, "wz": 0.1})
+    assert src.command(0.0) == Walk(0.2, 0.0, 0.1)
+    src.submit("pattern", {"name": "wave"})
+    src.submit("posture", {"height_m": 0.1, "roll": 0.0, "pitch": 0.05})
+    assert [src.command(0.0) for _ in range(3)] == [SetPattern("wave"), Posture(0.1, 0.0, 0.05), Walk(0.2, 0.0, 0.1)]
+    src.submit("mapping", {"on": False})
+    src.submit("lidar_mode", {"rate_hz": 7.0, "sector": None})
+    src.submit("goal", {"x": 1.0, "y": 2.0, "yaw": None})
+    src.submit("global_localize", {})
+    assert src.events() == [SetMapping(False), LidarMode(7.0, None), Goal(1.0, 2.0, None), GlobalLocalize()]
+    assert src.events() == []
+    src.submit("stop", {})
+    assert src.command(0.0) == Stop()
+    clock.t += STOP_HOLD_S + 0.01
+    assert src.command(0.0) is None
+
+
+def test_servo_power_off_is_held_and_on_is_given_once():
+    src, _ = panel()
+    src.submit("power", {"on": False})
+    assert src.command(0.0) == ServoPower(False) and src.command(0.0) == ServoPower(False)
+    src.submit("power", {"on": True})
+    assert src.command(0.0) == ServoPower(True)
+    assert src.command(0.0) is None
+
+
+def test_the_watchdog_stops_a_quiet_or_gone_page():
+    src, clock = panel()
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    clock.t += WATCHDOG_S - 0.05
+    assert src.command(0.0) == Walk(0.1)
+    src.heard()  # heartbeat
+    clock.t += WATCHDOG_S - 0.05
+    assert src.command(0.0) == Walk(0.1)
+    clock.t += 0.1
+    assert src.command(0.0) == Stop() and src.watchdog_trips == 1
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    src.controller_gone()
+    assert src.command(0.0) == Stop() and src.watchdog_trips == 2
+
+
+def test_a_foot_target_out_of_reach_is_clamped_to_a_reachable_point_and_reported():
+    src, _ = panel()
+    geom = DESC.geometry()
+    neutral = foot_positions(geom, neutral_joints(DESC))
+    near = neutral[2] + [0.01, 0.0, 0.02]
+    reply = src.submit("leg_foot", {"leg": 2, "xyz": tuple(near)})
+    assert not reply["clamped"] and np.allclose(reply["reached"], near, atol=1e-6)
+    far = neutral[2] + [0.0, 0.3, 0.0]
+    reply = src.submit("leg_foot", {"leg": 2, "xyz": tuple(far)})
+    held = src.command(0.0)
+    assert reply["clamped"] and isinstance(held, LegFoot) and held.leg == 2
+    assert np.linalg.norm(np.asarray(reply["reached"]) - far) > 0.05 and np.allclose(held.xyz_body, reply["reached"])
+    src.submit("leg_joints", {"leg": 3, "q": (0.1, 0.2, -1.0)})
+    assert src.command(0.0) == LegJoints(3, (0.1, 0.2, -1.0))
+
+
+def test_in_the_stack_the_panel_is_a_person_its_stop_cancels_navigation():
+    class Nav:
+        active, handled = True, []
+
+        def handle(self, c):
+            self.handled.append(c)
+            self.active = False
+
+        def command(self, t):
+            return Walk(0.05)
+
+    src, _ = panel()
+    nav = Nav()
+    stack = CommandStack(persons=[src], navigator=nav)
+    assert stack.command(0.0) == Walk(0.05)  # idle panel: the navigator drives
+    src.submit("goal", {"x": 1.0, "y": 1.0, "yaw": None})
+    src.submit("stop", {})
+    assert stack.command(0.02) == Stop()
+    assert Goal(1.0, 1.0, None) in nav.handled and not nav.active
