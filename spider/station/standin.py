@@ -19,8 +19,9 @@ import numpy as np
 from gait.engine import GaitEngine
 from gait.params import gait_params_from
 from slam import SlamConfig, SlamEngine
-from slam import se2
+import se2
 from spider.command_source import CommandStack
+from spider.errors import ConfigError
 from spider.loop import PoseHistory, world_cov
 from spider.outputs import MAP_RESOLUTION_M, write_outputs
 from spider.slam_runner import ThreadedSlam
@@ -56,6 +57,7 @@ class StandinSession:
         self.stream = StateStream()
         self.rate_hz, self.map_period_s = rate_hz, map_period_s
         self.mapping = True
+        self.lidar_mode_error = ""
         self.stop_requested = threading.Event()
         self.ticks = self.overruns = self.scan_seq = 0
         self.falls = 0 if hasattr(robot, "body_height") else None
@@ -156,8 +158,15 @@ class StandinSession:
     def _event(self, e: Any) -> None:
         if isinstance(e, SetMapping):
             self.mapping = bool(e.on)
-        elif isinstance(e, LidarMode) and hasattr(self.robot, "set_lidar_mode"):
-            self.robot.set_lidar_mode(e.rate_hz, e.sector)
+        elif isinstance(e, LidarMode):
+            if not hasattr(self.robot, "set_lidar_mode"):
+                self.lidar_mode_error = "this backend has no lidar mode control"
+                return
+            try:
+                self.robot.set_lidar_mode(e.rate_hz, e.sector)
+                self.lidar_mode_error = ""
+            except ConfigError as exc:  # refused by the backend (rate out of range, fixed on an A1): shown, loop goes on
+                self.lidar_mode_error = str(exc)
 
     def _watch_fall(self, powered: bool) -> None:
         up = self.gait.height_m >= 0.9 * self.gait.params.body_height_m
@@ -176,6 +185,8 @@ class StandinSession:
              "loop_closures": self.estimator.loop_closures, "falls": self.falls, "pace": "wall"}
         if hasattr(self.robot, "lidar_mode"):
             s["lidar_mode"] = self.robot.lidar_mode()
+        if self.lidar_mode_error:
+            s["lidar_mode_error"] = self.lidar_mode_error
         if hasattr(self.robot, "status"):
             s["link"] = self.robot.status()
         return s

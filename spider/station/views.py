@@ -7,6 +7,7 @@ and the matcher's grids go as PNG images (base64), which is where the bytes are.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import io
 import math
 from typing import Any
@@ -144,6 +145,10 @@ def _fmt(v: Any) -> str:
 
 def _plain(v: Any) -> Any:
     """JSON-safe copy: numpy -> lists/floats, NaN/inf -> None, unknown objects -> str."""
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return _plain(dataclasses.asdict(v))
+    if hasattr(v, "_asdict"):  # NamedTuple
+        return _plain(v._asdict())
     if isinstance(v, dict):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
