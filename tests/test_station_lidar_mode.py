@@ -5,6 +5,7 @@ in that sector, and SLAM keeps tracking on the sector scans."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -18,6 +19,7 @@ def latest_scans(session, n):
         if snap.latest_scan is not None and snap.latest_scan is not seen:
             seen = snap.latest_scan
             out.append(seen.scan)
+        time.sleep(0.01)
     return out
 
 
