@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 
+import se2
+
 from tests.station_harness import browser, open_panel, running_station
 
 
@@ -41,7 +43,7 @@ def test_scan_rate_and_sector_from_the_panel_reach_the_sim_lidar_and_slam_tracks
         page.wait_for_function("document.getElementById('lidar-mode').textContent.includes('-90..90')", timeout=10000)
         probe.wait_sim(1.0)
         for s in latest_scans(session, 5):
-            assert np.all(np.abs(s.angles) <= math.pi / 2 + 1e-6), s.angles.min()
+            assert np.all(np.abs(se2.wrap(s.angles)) <= math.pi / 2 + 1e-6)  # sensor angles run 0..2 pi
         # SLAM on the sector scans while walking forward
         results0 = len(session.estimator.results)
         page.click("[data-drive=forward]")
