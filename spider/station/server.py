@@ -41,7 +41,7 @@ from spider.station.panel_source import PanelSource
 
 STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "spider_station_token"
-STATE_HZ = 25.0
+STATE_HZ = 30.0  # aim above the 20 Hz promised: a loaded machine loses a few
 MAP_HZ = 2.0
 SAVED_FILES = ("station_map.yaml", "station_map.pgm", "station_map.png")
 

@@ -47,7 +47,7 @@ class StandinSession:
     """Robot + gait + stack + threaded SLAM + stream, ticking at ``rate_hz`` on the wall clock."""
 
     def __init__(self, robot: Any, spawn: np.ndarray, *, persons=(), out_dir: Path | None = None, world: Any = None,
-                 rate_hz: float = 50.0, map_period_s: float = 1.0) -> None:
+                 rate_hz: float = 50.0, map_period_s: float = 0.5) -> None:
         self.robot, self.spawn, self.out_dir, self.world = robot, np.asarray(spawn, float), out_dir, world
         desc = robot.description
         params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)

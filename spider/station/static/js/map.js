@@ -65,7 +65,8 @@
     view.lc = lc;
     el("mapping").textContent = s.mapping ? "stop mapping" : "start mapping";
     if (!view.fitted && !view.img) { view.cx = p[0]; view.cy = p[1]; }
-    draw();
+    const now = performance.now();
+    if (!(now - (view.drawnAt || 0) < 100)) { view.drawnAt = now; draw(); }  // the map at <= 10 Hz: it is the big canvas
   });
   cv.addEventListener("wheel", (ev) => {
     ev.preventDefault();
