@@ -58,7 +58,8 @@ def wait_standing(probe, session, timeout_s=30.0):
     while time.monotonic() < end:
         if session.gait.mode == "stand" and moved_during(probe, 0.3) < 0.003:
             return
-    raise TimeoutError("the robot did not come to a stand")
+    raise TimeoutError(f"the robot did not come to a stand: mode {session.gait.mode}, command {session.stream.latest.command}, "
+                       f"moved {moved_during(probe, 0.3):.4f} m in 0.3 s")
 
 
 def test_without_the_token_page_files_and_socket_are_refused_with_it_the_panel_loads(rig):
@@ -162,9 +163,10 @@ def test_dragging_a_foot_moves_it_in_the_sim_within_1_cm_and_an_unreachable_targ
     a = page.evaluate(f"station.legs.topToClient({foot[0]}, {foot[1]})")
     b = page.evaluate(f"station.legs.topToClient({foot[0] + 0.02}, {foot[1] + 0.02})")
     _drag(page, a, b)
-    page.wait_for_function("station.last.leg && !station.last.leg.clamped")
-    target = np.array(page.evaluate("station.last.leg.target"))
-    assert np.linalg.norm(target - (foot + [0.02, 0.02, 0])) < 0.005  # the page sent where the mouse went
+    want = foot + [0.02, 0.02, 0]
+    page.wait_for_function("""(w) => { const l = station.last.leg; return l && !l.clamped &&
+        Math.hypot(l.target[0] - w[0], l.target[1] - w[1], l.target[2] - w[2]) < 0.005; }""", arg=want.tolist(), timeout=10000)
+    target = np.array(page.evaluate("station.last.leg.target"))  # the page sent where the mouse went
     probe.wait_sim(1.5)
     err = float(np.linalg.norm(probe.feet_body[leg] - target))
     assert err < 0.01, (probe.feet_body[leg], target)
@@ -191,6 +193,10 @@ def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw(rig):
     probe.wait_sim(20.0)
     page.keyboard.press(" ")
     page.wait_for_function("station.map.img && station.slamDebug.drawn >= 2 && station.lidar.drawn > 100", timeout=20000)
+    page.click("#mapping")  # stop mapping: the map holds still while its pixels are compared
+    page.wait_for_function("!station.last.state.mapping", timeout=10000)
+    assert not session.stream.latest.mapping
+    time.sleep(1.5)
     # the map the page has drawn (its last map frame: the SLAM map's Nav2 pixels) and where its walls are
     m = page.evaluate("(() => { station.map.fitted = false; const m = station.map.map; return [m.png, m.origin, m.resolution, m.seq]; })()")
     px = np.asarray(Image.open(io.BytesIO(base64.b64decode(m[0]))))
@@ -215,6 +221,18 @@ def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw(rig):
             const s = new Set(); for (let i = 0; i < d.length; i += 4) s.add(d[i]); return s.size; }})()""")
         assert distinct > 8, (cid, distinct)
     page.check("#map-scan")
+    page.click("#mapping")
+    page.wait_for_function("station.last.state.mapping", timeout=10000)
+    # save the map: ROS map_server files into the run folder, and a download
+    page.click("#save-map")
+    page.wait_for_selector("#saved a", timeout=10000)
+    yaml_text = page.request.get(rig["base"] + "/download/station_map.yaml").text()
+    assert "resolution" in yaml_text and (Path(session.out_dir) / "station_map.pgm").is_file()
+    assert httpx.get(rig["base"] + "/download/station_map.yaml").status_code == 403  # not without the cookie
+    # a click on the map is a goal (at the pointer's world coordinates)
+    box = page.locator("#map").bounding_box()
+    page.mouse.click(box["x"] + 320, box["y"] + 240)
+    assert page.locator("#map-xy").inner_text().startswith("goal x")
     page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
 
 
