@@ -86,6 +86,11 @@ def click_latencies(page, times: CommandTimes, clicks: int) -> list[float]:
     return out
 
 
+def overruns(session) -> int:
+    """Tick overruns of the loop so far (its snapshot status)."""
+    return int(session.stream.latest.status["overruns"])
+
+
 def stats(ms: list[float]) -> dict:
     a = np.asarray(ms)
     return {"n": int(a.size), "p50": round(float(np.percentile(a, 50)), 2), "p99": round(float(np.percentile(a, 99)), 2),
@@ -104,16 +109,16 @@ def bench_sim(args, tmp: Path) -> dict:
         loop_tid = next(t.native_id for t in threading.enumerate() if t.name == "loop")
         exclude = {threading.main_thread().native_id, loop_tid, session.estimator._thread.native_id}
         print("bench_station: server CPU, one browser", file=sys.stderr, flush=True)
-        c0, w0, ov0 = thread_cpu_s(exclude), time.perf_counter(), session.overruns
+        c0, w0, ov0 = thread_cpu_s(exclude), time.perf_counter(), overruns(session)
         time.sleep(args.cpu_seconds)
         out["server_cpu_pct_one_browser"] = round(100 * (thread_cpu_s(exclude) - c0) / (time.perf_counter() - w0), 2)
-        out["overruns_one_browser"] = session.overruns - ov0
+        out["overruns_one_browser"] = overruns(session) - ov0
         # three browsers
         pages = [page] + [open_panel(b, base, station.token) for _ in range(2)]
         time.sleep(2.0)
         print(f"bench_station: three browsers for {args.seconds} s", file=sys.stderr, flush=True)
         before = [p.evaluate("JSON.stringify(station.counts)") for p in pages]
-        ov0, ticks0, w0 = session.overruns, session.ticks, time.perf_counter()
+        ov0, ticks0, w0 = overruns(session), session.stream.latest.tick, time.perf_counter()
         time.sleep(args.seconds)
         wall = time.perf_counter() - w0
         after = [p.evaluate("JSON.stringify(station.counts)") for p in pages]
@@ -121,8 +126,8 @@ def bench_sim(args, tmp: Path) -> dict:
         for a, z in zip(before, after):
             a, z = json.loads(a), json.loads(z)
             rates.append({k: round((z.get(k, 0) - a.get(k, 0)) / wall, 2) for k in ("state", "map", "scan", "debug")})
-        out["three_browsers"] = {"wall_s": round(wall, 1), "tick_overruns": session.overruns - ov0,
-                                 "loop_hz": round((session.ticks - ticks0) / wall, 2), "per_browser_hz": rates,
+        out["three_browsers"] = {"wall_s": round(wall, 1), "tick_overruns": overruns(session) - ov0,
+                                 "loop_hz": round((session.stream.latest.tick - ticks0) / wall, 2), "per_browser_hz": rates,
                                  "min_state_hz": min(r["state"] for r in rates), "min_map_hz": min(r["map"] for r in rates),
                                  "dropped_snapshots": {cid: c["dropped"] for cid, c in station.status()["clients"].items()}}
     return out

@@ -76,7 +76,7 @@ class Probe:
 @contextlib.contextmanager
 def running_station(tmp_path, **build_options):
     """(station, session, probe, base_url_with_token) with the loop and server running; all stopped after."""
-    from spider.commands.station import build
+    from spider.commands.station import build, finish
     from spider.station.server import ServerThread
 
     session, station = build(out=tmp_path / "run", **build_options)
@@ -88,11 +88,10 @@ def running_station(tmp_path, **build_options):
         probe_wait(probe)
         yield station, session, probe, f"http://127.0.0.1:{server.port}"
     finally:
-        session.stop_requested.set()
-        loop.join(timeout=10)
+        station.panel.done = True  # the loop ends as `spider station --duration` ends it
+        loop.join(timeout=20)
         server.stop()
-        session.stream.close()
-        session.robot.close()
+        finish(session, write_outputs=False)
 
 
 def probe_wait(probe, timeout_s: float = 60.0) -> None:

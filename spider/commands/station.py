@@ -38,16 +38,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None) -> Any:
-    """The session (robot, stack, stream, loop) with the panel as its person source, and the Station server side."""
+    """(session, station): the run (robot, stack with the panel as its person, state stream, loop) and the web side.
+
+    On ``spider.session.build`` (issue 10) when it is there; until then on the stand-in loop
+    (spider/station/standin.py), the same contract in miniature. Either way the loop runs paced by
+    the wall clock with SLAM beside it, and ends when ``station.panel.done`` is set or on Ctrl-C.
+    """
+    from spider.station.panel_source import PanelSource
+    from spider.station.server import Station, limits_for
+    from spider.station.standin import warm_up_slam
+
+    warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
+    panel = PanelSource(None)
+    try:
+        from spider import session as sessions
+    except ImportError:
+        sessions = None
+    if sessions is not None:
+        from spider.commands.run import RunOptions
+
+        opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False)
+        session = sessions.build(opts, persons=[panel])
+        session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
+        session.extra_config["station"] = True
+    else:
+        session = _standin(backend, world, seed, key, out, panel)
+    desc = session.robot.description
+    panel.geom = desc.geometry()
+    params = gait_params(desc)
+    return session, Station(session, panel, limits_for(desc, params))
+
+
+def gait_params(desc: Any) -> Any:
+    from gait.params import gait_params_from
+
+    return gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
+
+
+def _standin(backend: str, world: str | None, seed: int, key: str | None, out: Path | None, panel: Any) -> Any:
     import numpy as np
 
-    from gait.params import gait_params_from
     from spider.backends import open_robot
     from spider.commands.run import DEFAULT_WORLD, default_out_dir
     from spider.errors import ConfigError
-    from spider.station.panel_source import PanelSource
-    from spider.station.server import Station, limits_for
-    from spider.station.standin import StandinSession, warm_up_slam
+    from spider.station.standin import StandinSession
 
     sim = backend == "sim"
     if not sim and world is not None:
@@ -62,13 +96,22 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
         robot, spawn = open_robot(backend, key_file=key), np.zeros(3)
     else:
         robot, spawn = open_robot(backend), np.zeros(3)
-    warm_up_slam()
-    desc = robot.description
-    panel = PanelSource(desc.geometry())
-    session = StandinSession(robot, spawn, persons=[panel], out_dir=Path(out) if out else default_out_dir(), world=w)
-    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
-    station = Station(session, panel, limits_for(desc, params))
-    return session, station
+    return StandinSession(robot, spawn, persons=[panel], out_dir=Path(out) if out else default_out_dir(), world=w)
+
+
+def finish(session: Any, write_outputs: bool = True) -> dict | None:
+    """After ``session.run()``: the robot and stream closed, the run's outputs written (metrics returned)."""
+    from spider.station.standin import StandinSession
+
+    if isinstance(session, StandinSession):
+        session.stream.close()
+        session.robot.close()
+        return session.write() if write_outputs else None
+    if not write_outputs:
+        return None
+    from spider.session import write
+
+    return write(session, echo=None)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,14 +127,14 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
     print(f"spider station: open {server.url(station.token)}", flush=True)
     if args.duration is not None:
-        threading.Timer(args.duration, session.stop_requested.set).start()
+        timer = threading.Timer(args.duration, lambda: setattr(station.panel, "done", True))
+        timer.daemon = True
+        timer.start()
     try:
         session.run()
     finally:
         server.stop()
-        session.stream.close()
-        session.robot.close()
-        metrics = session.write()
+        metrics = finish(session) or {}
         print(f"spider station: stopped; outputs in {session.out_dir} (ticks {metrics.get('ticks')}, overruns {metrics.get('tick_overruns')})",
               file=sys.stderr, flush=True)
     return 0

@@ -38,11 +38,11 @@ STOP_HOLD_S = 0.5
 class PanelSource:
     """Latest-wins commands from the controlling browser; None while the panel is idle."""
 
-    def __init__(self, geom: LegGeometry, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, geom: LegGeometry | None, clock: Callable[[], float] = time.monotonic) -> None:
         self.name = "station"
         self.done = False
         self.status = ""
-        self.geom = geom
+        self.geom = geom  # the robot's leg geometry (set once the robot is open) for clamping foot targets
         self._clock = clock
         self._lock = threading.Lock()
         self._held: Command | None = None

@@ -77,7 +77,7 @@ class StandinSession:
         last_slam = last_map_obj = last_debug_obj = None
         sim = hasattr(robot, "true_pose")
         try:
-            while not self.stop_requested.is_set():
+            while not self.stop_requested.is_set() and not self.stack.done:
                 t = robot.now()
                 command = self.stack.command(t - t0)
                 if k == 0:
@@ -186,9 +186,9 @@ class StandinSession:
         if hasattr(self.robot, "lidar_mode"):
             s["lidar_mode"] = self.robot.lidar_mode()
         if self.lidar_mode_error:
-            s["lidar_mode_error"] = self.lidar_mode_error
+            s["refused"] = self.lidar_mode_error
         if hasattr(self.robot, "status"):
-            s["link"] = self.robot.status()
+            s["backend"] = self.robot.status()
         return s
 
     def write(self) -> dict:

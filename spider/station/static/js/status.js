@@ -15,13 +15,13 @@
     el("power").className = "power " + (s.powered ? "on" : "off");
     if (rate.t !== null && s.t > rate.t + 1) { rate.hz = (s.tick - rate.tick) / (s.t - rate.t); rate.t = s.t; rate.tick = s.tick; }
     if (rate.t === null) { rate.t = s.t; rate.tick = s.tick; }
-    const st = s.status || {}, link = st.link;
+    const st = s.status || {}, link = st.backend || st.link;
     const lines = [
       `robot time   ${s.t.toFixed(2)} s   tick ${s.tick}   loop ${rate.hz.toFixed(1)} Hz`,
       `overruns     ${st.overruns ?? "-"}`,
       `command      ${s.command}  [${s.source}]`,
       `pose         ${s.pose.map((v) => v.toFixed(3)).join(" ")}`,
-      `SLAM         scans ${st.scans ?? "-"}  dropped ${st.dropped_scans ?? "-"}  loop closures ${st.loop_closures ?? "-"}  mapping ${s.mapping ? "on" : "off"}`,
+      `SLAM         scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}  loop closures ${st.loop_closures ?? "-"}  mapping ${s.mapping ? "on" : "off"}`,
     ];
     if (s.truth) lines.push(`sim truth    ${s.truth.pose.map((v) => v.toFixed(3)).join(" ")}  z ${s.truth.z.toFixed(3)}  falls ${st.falls ?? 0}`);
     if (link) {
