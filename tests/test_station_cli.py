@@ -30,6 +30,8 @@ def test_spider_station_prints_a_token_url_serves_the_panel_drives_and_writes_th
         with connect(base.replace("http", "ws") + f"/ws?token={token}") as ws:
             hello = json.loads(ws.recv())
             assert hello[0] == "hello" and hello[1]["sim"]
+            while json.loads(ws.recv())[0] != "state":  # the loop is running
+                pass
             t_end = time.monotonic() + 4.0
             ws.send(json.dumps(["walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0}]))
             state = None
