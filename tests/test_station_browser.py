@@ -198,7 +198,7 @@ def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw(rig):
     assert not session.stream.latest.mapping
     time.sleep(1.5)
     # the map the page has drawn (its last map frame: the SLAM map's Nav2 pixels) and where its walls are
-    m = page.evaluate("(() => { station.map.fitted = false; const m = station.map.map; return [m.png, m.origin, m.resolution, m.seq]; })()")
+    m = page.evaluate("(() => { const m = station.map.map; return [m.png, m.origin, m.resolution, m.seq]; })()")
     px = np.asarray(Image.open(io.BytesIO(base64.b64decode(m[0]))))
     assert m[3] >= 1 and px.ndim == 2
     rows, cols = np.nonzero(px == 0)  # wall pixels, top row first
