@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +16,12 @@ EXAMPLES = """examples:
   spider run --commands my_route.txt --viz --realtime
   spider run --backend real --commands walk.txt   # the robot: paced by the wall clock
   spider run --record run.msgpack && spider slam run.msgpack --out replay
+  spider run --backend real --lidar-port /dev/ttyAMA0 --commands walk.txt --description my_spider.yaml
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
-stop power_on power_off), '#' comments; each command is held until the next line.
+stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
+each command is held until the next line. On the real backend the servos are powered down however
+the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 """
 
 DEFAULT_WORLD = "room"
@@ -58,6 +60,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
     parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
+    parser.add_argument("--lidar-port", default=None, help="RPLidar serial port (real only; default /dev/ttyUSB0)")
+    parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
 
 
 @dataclass
@@ -77,13 +82,17 @@ class RunOptions:
     record: Path | None = None
     progress: bool = True
     key: str | None = None  # link key file (udp backend)
+    description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
+    lidar_port: str | None = None  # real only; None: the backend's default (/dev/ttyUSB0)
+    no_lidar: bool = False  # real only: run without the lidar
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
     return RunOptions(
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
-        progress=not args.quiet, key=args.key,
+        progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
+        no_lidar=args.no_lidar,
     )
 
 
@@ -103,132 +112,36 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     import numpy as np
 
     from spider.backends import open_robot
-
-    if opts.backend == "sim":
-        return open_robot("sim", world=world, seed=opts.seed), np.asarray(world.spawn, dtype=float)
-    if opts.backend.startswith("udp://"):
-        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
-    return open_robot(opts.backend), np.zeros(3)
-
-
-def execute(opts: RunOptions, source: Any = None, echo=print) -> tuple[Path, dict]:
-    """Build the stack, run the loop, write the outputs; returns (out dir, metrics).
-
-    ``source``: a command source (teleop passes the keyboard); by default the command file or route.
-    """
-    import time
-
-    import numpy as np
-
-    from gait.engine import GaitEngine
-    from gait.params import gait_params_from
-    from slam import SlamConfig, SlamEngine
-    from spider.command_source import ScriptSource
+    from spider.description import load_description
     from spider.errors import ConfigError
-    from spider.loop import ControlLoop, LoopConfig
-    from spider.outputs import MAP_RESOLUTION_M, write_outputs
-    from spider.progress import Progress, summary_lines
-    from spider.recorder import make_recorder
-    from spider.slam_runner import make_slam_runner
-    from spider.viz import NullViewer, RerunViewer
 
-    sim = opts.backend == "sim"
-    if not sim and opts.world is not None:
-        raise ConfigError("--world applies to the sim backend only")
-    world_name = opts.world or DEFAULT_WORLD
-    # everything that can be wrong is checked before the robot starts
-    if sim:
-        from spider_sim.world import load_world
+    options = {"description": load_description(opts.description)} if opts.description is not None else {}
+    if opts.backend != "real" and (opts.lidar_port is not None or opts.no_lidar):
+        raise ConfigError("--lidar-port and --no-lidar apply to --backend real only")
+    if opts.backend == "sim":
+        return open_robot("sim", world=world, seed=opts.seed, **options), np.asarray(world.spawn, dtype=float)
+    if opts.backend.startswith("udp://"):
+        if options:
+            raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
+        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
+    if opts.no_lidar:
+        options["lidar_port"] = None
+    elif opts.lidar_port is not None:
+        options["lidar_port"] = opts.lidar_port
+    return open_robot(opts.backend, **options), np.zeros(3)
 
-        world = load_world(world_name)
-    if source is None and opts.commands:
-        source = ScriptSource.from_file(opts.commands)
-    elif source is None:
-        if opts.route is None and not sim:
-            raise ConfigError("on the robot, give --commands FILE or --route NAME (the built-in routes are written for the sim worlds)")
-        source = ScriptSource.from_route(opts.route or default_route(world_name))
-    duration_s = opts.duration_s if opts.duration_s is not None else getattr(source, "end_s", float("inf"))
-    if not duration_s > 0:
-        raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
-    out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
-    robot, spawn = open_backend(opts, world if sim else None)
-    threaded = opts.realtime or not sim
-    desc = robot.description
-    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
-    gait = GaitEngine(desc.geometry(), params)
-    slam_config = SlamConfig.for_lidar_360()
-    runner = make_slam_runner(SlamEngine(slam_config, initial_pose=spawn), threaded=threaded)
-    truth_grid = world.grid if sim else None
-    viewer = RerunViewer(desc, rrd_path=opts.rrd, spawn=opts.viz, truth_grid=truth_grid) if (opts.rrd or opts.viz) else NullViewer()
-    progress = Progress(duration_s, enabled=opts.progress)
-    pace = "wall" if not sim else ("realtime" if opts.realtime else "sim")
-    loop_cfg = LoopConfig(duration_s=duration_s, pace=pace)
-    recorder = make_recorder(opts.record, description=desc, world=world_name if sim else None, spawn=spawn, seed=opts.seed,
-                             rate_hz=loop_cfg.rate_hz)
-    loop = ControlLoop(robot, gait, source, runner, viewer, recorder, progress, spawn, loop_cfg)
-    try:
-        record = loop.run()
-    finally:
-        progress.close()
-        robot.close()
-        recorder.close()
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    runner.finish()
-    stamps, poses = runner.engine.trajectory()
-    slam_map = runner.engine.occupancy_map(MAP_RESOLUTION_M) if len(stamps) else None
-    finish_s, finish_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
-    truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if sim else None
-    viewer.final(record.t_end, slam_map, poses, truth)
-    viewer.close()
-    wall_s = record.wall_s + finish_s
-    st = record.stages
-    run_metrics = {
-        "sim_s": round(record.sim_s, 6),
-        "wall_s": round(wall_s, 3),
-        "rtf": record.sim_s / wall_s if wall_s > 0 else None,
-        "cpu_s": round(record.cpu_s + finish_cpu_s, 3),
-        "scans": len(record.scan_stamps),
-        "scans_mapped": len(stamps),
-        "dropped_scans": runner.dropped,
-        "loop_closures": runner.loop_closures,
-        "distance_m": round(loop.distance_m, 4),
-        "falls": record.falls,
-        "ticks": record.ticks,
-        "tick_overruns": record.overruns if pace != "sim" else None,
-        "ik_clamped_ticks": int(getattr(gait, "ik_clamped_ticks", 0)),
-        "interrupted": record.interrupted,
-        "stage_wall_s": {**{k: round(v, 4) for k, v in asdict(st).items()}, "slam_engine": round(runner.busy_s, 4), "slam_finish": round(finish_s, 4)},
-    }
-    config = {
-        "backend": opts.backend,
-        "world": world_name if sim else None,
-        "world_yaml": str(world.yaml_path) if sim else None,
-        "spawn": spawn.tolist(),
-        "seed": opts.seed,
-        "source": getattr(source, "name", type(source).__name__),
-        "commands": [f"{c.t_s:g} {c.command}" for c in getattr(source, "commands", [])],
-        "duration_s": duration_s,
-        "rate_hz": loop_cfg.rate_hz,
-        "pace": pace,
-        "slam_runner": "threaded" if threaded else "in-step",
-        "slam": slam_config.to_dict(),
-        "gait": asdict(params),
-        "description": str(desc.source) if desc.source else None,
-        "out": str(out_dir),
-        "rrd": str(opts.rrd) if opts.rrd else None,
-        "viz": opts.viz,
-        "record": str(opts.record) if opts.record else None,
-        "command_line": sys.argv,
-    }
-    metrics = write_outputs(
-        out_dir, slam_stamps=stamps, slam_poses=poses, slam_map=slam_map,
-        scan_stamps=np.asarray(record.scan_stamps), odom_poses=np.asarray(record.odom_at_scan).reshape(-1, 3),
-        truth_poses=truth, truth_map=truth_grid, run_metrics=run_metrics, config=config,
-    )
-    if echo is not None:
-        for line in summary_lines(metrics, str(out_dir)):
-            echo(line)
-    return out_dir, metrics
+
+def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | None = None) -> tuple[Path, dict]:
+    """build -> run -> write (spider/session.py); returns (out dir, metrics).
+
+    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: whether the
+    command file or route drives the run as well (default: see ``spider.session.build``).
+    """
+    from spider.session import build, write
+
+    session = build(opts, persons=persons, scripted=scripted)
+    record = session.run()
+    return session.out_dir, write(session, record, echo=echo)
 
 
 def run(args: argparse.Namespace) -> int:
