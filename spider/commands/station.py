@@ -38,80 +38,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None) -> Any:
-    """(session, station): the run (robot, stack with the panel as its person, state stream, loop) and the web side.
-
-    On ``spider.session.build`` (issue 10) when it is there; until then on the stand-in loop
-    (spider/station/standin.py), the same contract in miniature. Either way the loop runs paced by
-    the wall clock with SLAM beside it, and ends when ``station.panel.done`` is set or on Ctrl-C.
-    """
+    """(session, station): the run (spider.session: robot, stack with the panel as its person, state
+    stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
+    The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
+    from spider import session as sessions
+    from spider.commands.run import RunOptions
     from spider.station.panel_source import PanelSource
     from spider.station.server import Station, limits_for
-    from spider.station.standin import warm_up_slam
+    from spider.station.warmup import warm_up_slam
 
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
-    try:
-        from spider import session as sessions
-    except ImportError:
-        sessions = None
-    if sessions is not None:
-        from spider.commands.run import RunOptions
-
-        opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False)
-        session = sessions.build(opts, persons=[panel])
-        session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
-        session.extra_config["station"] = True
-    else:
-        session = _standin(backend, world, seed, key, out, panel)
+    opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False)
+    session = sessions.build(opts, persons=[panel])
+    session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
+    session.extra_config["station"] = True
     desc = session.robot.description
     panel.geom = desc.geometry()
-    params = gait_params(desc)
-    return session, Station(session, panel, limits_for(desc, params))
-
-
-def gait_params(desc: Any) -> Any:
-    from gait.params import gait_params_from
-
-    return gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
-
-
-def _standin(backend: str, world: str | None, seed: int, key: str | None, out: Path | None, panel: Any) -> Any:
-    import numpy as np
-
-    from spider.backends import open_robot
-    from spider.commands.run import DEFAULT_WORLD, default_out_dir
-    from spider.errors import ConfigError
-    from spider.station.standin import StandinSession
-
-    sim = backend == "sim"
-    if not sim and world is not None:
-        raise ConfigError("--world applies to the sim backend only")
-    w = None
-    if sim:
-        from spider_sim.world import load_world
-
-        w = load_world(world or DEFAULT_WORLD)
-        robot, spawn = open_robot("sim", world=w, seed=seed), np.asarray(w.spawn, dtype=float)
-    elif backend.startswith("udp://"):
-        robot, spawn = open_robot(backend, key_file=key), np.zeros(3)
-    else:
-        robot, spawn = open_robot(backend), np.zeros(3)
-    return StandinSession(robot, spawn, persons=[panel], out_dir=Path(out) if out else default_out_dir(), world=w)
+    return session, Station(session, panel, limits_for(desc, desc.gait_params()))
 
 
 def finish(session: Any, write_outputs: bool = True) -> dict | None:
-    """After ``session.run()``: the robot and stream closed, the run's outputs written (metrics returned)."""
-    from spider.station.standin import StandinSession
-
-    if isinstance(session, StandinSession):
-        session.stream.close()
-        session.robot.close()
-        return session.write() if write_outputs else None
-    if not write_outputs:
-        return None
+    """After ``session.run()`` (which closed the robot and the stream): the run's outputs, metrics returned."""
     from spider.session import write
 
-    return write(session, echo=None)
+    return write(session, echo=None) if write_outputs else None
 
 
 def run(args: argparse.Namespace) -> int:
