@@ -50,6 +50,13 @@
         const q = view.worldToCanvas(pose[0] + c * lx - sn * ly, pose[1] + sn * lx + c * ly); g.fillRect(q[0] - 1, q[1] - 1, 2, 2);
       }
     }
+    const nav = s.nav;  // the navigator's status (spider/navigation.py status_dict) when one runs
+    if (nav && nav.plan && nav.plan.length) {
+      g.strokeStyle = "#fc6"; g.lineWidth = 2; g.setLineDash([6, 4]); g.beginPath();
+      nav.plan.forEach((p, i) => (i ? g.lineTo : g.moveTo).call(g, ...view.worldToCanvas(p[0], p[1]))); g.stroke(); g.setLineDash([]);
+    }
+    if (nav && nav.frontiers) { g.fillStyle = "#0cf"; for (const f of nav.frontiers) { const q = view.worldToCanvas(f[0], f[1]); g.fillRect(q[0] - 3, q[1] - 3, 6, 6); } }
+    if (nav && nav.goal) view.goal = [nav.goal[0], nav.goal[1]];
     if (view.goal) { const q = view.worldToCanvas(...view.goal); g.strokeStyle = "#fc6"; g.beginPath(); g.arc(q[0], q[1], 7, 0, 2 * Math.PI); g.stroke(); }
     const [rx, ry] = view.worldToCanvas(pose[0], pose[1]), a = -pose[2], L = Math.max(8, 0.2 * view.scale);
     g.fillStyle = "#fc6"; g.beginPath();

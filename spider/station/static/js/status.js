@@ -24,6 +24,8 @@
       `SLAM         scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}  loop closures ${st.loop_closures ?? "-"}  mapping ${s.mapping ? "on" : "off"}`,
     ];
     if (s.truth) lines.push(`sim truth    ${s.truth.pose.map((v) => v.toFixed(3)).join(" ")}  z ${s.truth.z.toFixed(3)}  falls ${st.falls ?? 0}`);
+    if (s.nav) lines.push(`navigation   ${s.nav.state ?? ""} ${s.nav.reason ?? ""}${s.nav.goal ? "  goal " + s.nav.goal.slice(0, 2).map((v) => v.toFixed(2)).join(", ") : ""}`);
+    if (s.localization && s.localization.pose) lines.push(`localisation ${s.localization.pose.map((v) => v.toFixed(3)).join(" ")}`);
     if (link) {
       const rx = link.rx || {}, srx = link.station_rx || {};
       lines.push(`link         ${link.link_ok ? "ok" : "LOST"}  robot rx ${JSON.stringify(rx)}`);
