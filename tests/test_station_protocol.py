@@ -146,3 +146,40 @@ def test_in_the_stack_the_panel_is_a_person_its_stop_cancels_navigation():
     src.submit("stop", {})
     assert stack.command(0.02) == Stop()
     assert Goal(1.0, 1.0, None) in nav.handled and not nav.active
+
+
+def test_views_turn_a_snapshot_into_json_frames_with_no_nan_and_the_servo_clamp_shown():
+    from dataclasses import dataclass
+
+    from slam.map_io import GridMap
+    from spider.hal import LidarScan
+    from spider.servo import ServoLayer
+    from spider.station import views
+    from spider.stream import ScanEvent, Snapshot
+
+    @dataclass
+    class Loc:  # the shape of the localisation runner's view
+        particles: np.ndarray
+        pose: np.ndarray
+
+    q = neutral_joints(DESC).copy()
+    q[0, 2] = DESC.joint_upper_rad[0, 2] + 0.3  # beyond its limit: the servo layer clamps it
+    a = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    r = np.full(8, 2.0)
+    r[3] = np.nan
+    scan = LidarScan(1.0, a, r, np.zeros(8), np.zeros(8, np.uint8))
+    grid = GridMap(np.full((20, 30), -1, np.int8), 0.05, (-0.5, -0.5, 0.0))
+    grid.data[5, :] = 100
+    snap = Snapshot(t=1.0, tick=50, command=Walk(0.1), source="station", q=q, phases=np.zeros(8), powered=True, pose=np.zeros(3),
+                    odom=np.zeros(3), latest_scan=ScanEvent(scan, np.zeros(3), np.eye(3)), scan_seq=1, map=grid, map_seq=1,
+                    nav={"plan": np.zeros((3, 2)), "state": "idle", "cost": float("nan")},
+                    localization=Loc(np.zeros((1000, 3)), np.ones(3)), status={"overruns": 0, "x": np.float64(np.inf)})
+    frames = {k: protocol.encode(k, v) for k, v in {
+        "state": views.state(snap, DESC.geometry(), ServoLayer(DESC)), "scan": views.scan(snap), "map": views.grid_map(snap)}.items()}
+    state = json.loads(frames["state"])[1]
+    assert state["clamped"][0][2] and sum(map(sum, state["clamped"])) == 1
+    assert state["command"] == "Walk(vx=0.1, vy=0, wz=0)" and state["nav"]["cost"] is None and state["status"]["x"] is None
+    assert len(state["localization"]["particles"]) == 500 and state["localization"]["pose"] == [1.0, 1.0, 1.0]
+    assert json.loads(frames["scan"])[1]["ranges"][3] is None
+    m = json.loads(frames["map"])[1]
+    assert (m["width"], m["height"], m["walls"]) == (30, 20, 30)
