@@ -138,7 +138,10 @@ class Station:
             if self.controller is None:
                 self.controller = cid
                 self.panel.heard()
-        await ws.send_text(protocol.encode("hello", views.hello(self.desc, self.geom, self.limits, cid, self.sim)))
+        hello = views.hello(self.desc, self.geom, self.limits, cid, self.sim)
+        mode = getattr(self.session.robot, "lidar_mode", None)  # the mode at start (the loop's status has it once changed)
+        hello["lidar_mode"] = views.plain(mode()) if mode is not None else None
+        await ws.send_text(protocol.encode("hello", hello))
         sender = asyncio.create_task(self._send_loop(client))
         try:
             await self._receive_loop(client)

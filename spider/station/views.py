@@ -70,14 +70,14 @@ def state(snap: Any, geom: LegGeometry, servo: ServoLayer) -> dict:
         "ticks": ticks.tolist(), "clamped": (clamped != q).tolist(), "pose": _r(snap.pose), "odom": _r(snap.odom),
         "slam_pose": None if snap.slam_pose is None else _r(snap.slam_pose), "mapping": bool(snap.mapping),
         "scan_seq": int(snap.scan_seq), "map_seq": int(snap.map_seq), "debug_seq": int(snap.debug_seq),
-        "status": _plain(st),
+        "status": plain(st),
     }
     if snap.truth is not None:
         out["truth"] = {"pose": _r(snap.truth.pose), "z": round(float(snap.truth.position[2]), 4), "fallen": bool(snap.truth.fallen)}
     if snap.localization is not None:
         out["localization"] = _localization(snap.localization)
     if snap.nav is not None:
-        out["nav"] = _plain(snap.nav if isinstance(snap.nav, dict) else getattr(snap.nav, "__dict__", str(snap.nav)))
+        out["nav"] = plain(snap.nav if isinstance(snap.nav, dict) else getattr(snap.nav, "__dict__", str(snap.nav)))
     return out
 
 
@@ -143,18 +143,18 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _plain(v: Any) -> Any:
+def plain(v: Any) -> Any:
     """JSON-safe copy: numpy -> lists/floats, NaN/inf -> None, unknown objects -> str."""
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return _plain(dataclasses.asdict(v))
+        return plain(dataclasses.asdict(v))
     if hasattr(v, "_asdict"):  # NamedTuple
-        return _plain(v._asdict())
+        return plain(v._asdict())
     if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
+        return {str(k): plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
+        return [plain(x) for x in v]
     if isinstance(v, np.ndarray):
-        return _plain(v.tolist())
+        return plain(v.tolist())
     if isinstance(v, (np.integer,)):
         return int(v)
     if isinstance(v, (float, np.floating)):

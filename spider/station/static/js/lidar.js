@@ -30,7 +30,7 @@
   };
   station.on("hello", (h) => { view.range_m = Math.min(6, h.lidar.max_range_m); });
   station.on("state", (s) => {
-    const m = s.status && s.status.lidar_mode, err = s.status && s.status.refused;
+    const m = (s.status && s.status.lidar_mode) || (station.hello && station.hello.lidar_mode), err = s.status && s.status.refused;
     el("lidar-mode").className = "hint" + (err ? " warn" : "");
     const refused = err ? ` — last request refused: ${err}` : "";
     if (!m) { el("lidar-mode").textContent = "mode: not reported yet (or no lidar mode on this backend)" + refused; return; }
