@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from slam import se2
+import se2
 from slam.spider_log import LogScan
 
 MAGIC = b"\x89MCAP0\r\n"

@@ -28,7 +28,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from slam import se2
+import se2
 from spider.errors import SpiderError
 from spider.stream import ScanEvent, Snapshot, StateStream, Truth
 from spider.vocabulary import Command, GlobalLocalize, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose
@@ -219,6 +219,7 @@ class ControlLoop:
         self._fallen = False
         self._last_xy: np.ndarray | None = None
         self._truth_now: Truth | None = None
+        self._odom_at_last_scan: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros((3, 3)))  # gait (pose, cov), start frame
         # optional backend features, looked up once
         self._set_lidar_mode: Callable[..., Any] | None = getattr(robot, "set_lidar_mode", None)
         self._robot_status: Callable[[], dict] | None = getattr(robot, "status", None)
@@ -336,8 +337,13 @@ class ControlLoop:
         scans = self.robot.scans()
         if not scans:
             return ()
-        _, cov = self.gait.odometry()
-        cov_w = world_cov(float(self.spawn[2]), cov)
+        # the motion prior's uncertainty is that of the motion since the previous scan (DESIGN.md; the
+        # cumulative dead-reckoning covariance would widen every search after a long walk): read the
+        # gait's (pose, cov) at this tick and take the increment since the tick of the last scans
+        pose_now, cov_now = self.gait.odometry()
+        prev_pose, prev_cov = self._odom_at_last_scan
+        self._odom_at_last_scan = (np.array(pose_now, dtype=float), np.array(cov_now, dtype=float))
+        cov_w = world_cov(float(self.spawn[2]), se2.increment_cov(prev_pose, prev_cov, pose_now, cov_now))
         events = []
         for scan in scans:
             odom = se2.compose(self.spawn, self.odom.at(scan.stamp))

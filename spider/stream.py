@@ -36,7 +36,7 @@ class ScanEvent:
 
     scan: LidarScan
     odom: np.ndarray  # (3,) gait odometry at scan.stamp, world frame [m, m, rad]
-    odom_cov: np.ndarray  # (3, 3) gait odometry covariance, world frame, as the gait integrates it (since the start)
+    odom_cov: np.ndarray  # (3, 3) covariance of the odometry motion since the previous scan (the increment), world frame
     truth: np.ndarray | None = None  # (3,) sim ground truth at scan.stamp (evaluation only)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gait import commands as cmd
-from slam import se2
+import se2
 from spider.description import neutral_joints
 from spider.errors import ConfigError
 from spider.hal import LidarModeControl, LidarScan

@@ -13,7 +13,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from gait import commands as cmd
-from slam import SlamConfig, SlamEngine, se2
+import se2
+from slam import SlamConfig, SlamEngine
 from slam.mcap_log import McapLogError, is_mcap, load_log
 from slam.spider_log import load_log as load_msgpack_log
 from slam.tum import read_tum
@@ -152,7 +153,7 @@ def test_a_sim_run_writes_ros2_topics_with_standard_schemas_counts_and_robot_tim
     od = topics["/odom"][-1][2]
     assert (od.header.frame_id, od.child_frame_id) == ("odom", "base_link")
     np.testing.assert_allclose([od.pose.pose.position.x, od.pose.pose.position.y], snaps[-1].odom[:2])
-    assert se2.wrap_angle(math.atan2(2 * od.pose.pose.orientation.z * od.pose.pose.orientation.w,
+    assert se2.wrap(math.atan2(2 * od.pose.pose.orientation.z * od.pose.pose.orientation.w,
                                      1 - 2 * od.pose.pose.orientation.z ** 2) - snaps[-1].odom[2]) == pytest.approx(0.0, abs=1e-12)
     walking = [m[2] for m, s in zip(topics["/odom"], snaps) if isinstance(s.command, cmd.Walk)]
     assert np.mean([o.twist.twist.linear.x for o in walking[-50:]]) > 0.01  # body twist forward while walking

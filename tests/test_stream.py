@@ -9,7 +9,8 @@ import time
 import numpy as np
 
 from gait.engine import GaitEngine
-from slam import SlamConfig, SlamEngine, se2
+import se2
+from slam import SlamConfig, SlamEngine
 from spider.command_file import parse_commands
 from spider.command_source import CommandStack, ScriptSource
 from spider.loop import ControlLoop, LoopConfig
@@ -94,3 +95,23 @@ def test_latest_wins_and_inline_observers_see_every_tick_of_a_loop():
     assert np.allclose(s.pose, expect) and s.slam_seq == len(runner.results)
     assert s.status["loop_closures"] == 0 and s.status["dropped_scans"] == 0 and s.truth is None
     assert s.source == "<commands>" and s.powered and s.mapping
+
+
+def test_scan_events_carry_the_covariance_of_the_motion_since_the_previous_scan():
+    """Walking on, the gait's dead-reckoning covariance grows without bound; the prior each scan
+    gets (and so the matcher's search window) must follow the increment, which stays level."""
+    robot = PaperRobot()
+    desc = robot.description
+    stream = StateStream()
+    ticks = stream.attach(Ticks())
+    gait = GaitEngine(desc.geometry(), desc.gait_params())
+    stack = CommandStack([ScriptSource(parse_commands("0 power_on\n0.5 forward 0.1\n"))])
+    loop = ControlLoop(robot, gait, stack, InStepSlam(SlamEngine(SlamConfig.for_lidar_360())), stream, np.zeros(3),
+                       LoopConfig(duration_s=30.0))
+    loop.run()
+    events = [e for s in ticks.seen for e in s.scans if e.scan.stamp > 5.0]  # walking at speed
+    traces = np.array([np.trace(e.odom_cov[:2, :2]) for e in events])
+    cumulative = np.trace(gait.odometry()[1][:2, :2])
+    assert len(events) > 100 and np.all(traces > 0)
+    assert traces[-10:].mean() < 1.5 * traces[:10].mean()  # level, not growing with the distance walked
+    assert cumulative > 20 * traces.max()  # what the loop passed before: the whole walk's uncertainty
