@@ -48,7 +48,7 @@ def main() -> int:
     what, rest = sys.argv[1], sys.argv[2:]
     cwd = os.getcwd()
     if what == "test":
-        cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes from the root
+        cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes (test-only fakes) from the root
     elif what == "run":
         cmd = [str(PY), "-m", "spider.cli", "run", *rest]
     else:

@@ -26,18 +26,16 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # tests.fakes
 
-from spider.description import load_description, neutral_joints  # noqa: E402
-from spider.link.protocol import MsgType, Signer, Verifier  # noqa: E402
-from spider.link.scan_chunks import scan_to_chunks  # noqa: E402
-from spider.link.server import LinkServer  # noqa: E402
-from spider.link.station import StationRobot  # noqa: E402
-from spider.hal import LidarScan  # noqa: E402
-from spider_real.robot import RealRobot  # noqa: E402
-from tests.fakes.pca9685_bus import FakeI2CBus  # noqa: E402
-from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator  # noqa: E402
+from spider.description import load_description, neutral_joints
+from spider.link.protocol import MsgType, Signer, Verifier
+from spider.link.scan_chunks import scan_to_chunks
+from spider.link.server import LinkServer
+from spider.link.station import StationRobot
+from spider.hal import LidarScan
+from spider_real.robot import RealRobot
+from spider_real.emulators.pca9685_bus import FakeI2CBus
+from spider_real.emulators.rplidar_emulator import PtySerial, RPLidarEmulator
 
 KEY = bytes(range(7, 39))
 

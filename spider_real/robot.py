@@ -33,7 +33,7 @@ class RealRobot:
 
     Args:
         description: robot description (default models/spider.yaml).
-        i2c: an open I2C bus (tests inject tests/fakes.FakeI2CBus); default: Blinka's, lazily.
+        i2c: an open I2C bus (tests inject spider_real.emulators.FakeI2CBus); default: Blinka's, lazily.
         i2c_frequency_hz: bus clock when this class opens the bus.
         lidar_port: serial port of the RPLidar, or None to run without a lidar.
         serial_factory: ``factory(port, baudrate, timeout=)`` -> serial port (tests: a pty).

@@ -12,7 +12,7 @@ from spider.paths import DEFAULT_DESCRIPTION
 from spider.servo import ServoLayer
 from spider_real.calibration import Calibrator
 from spider_real.robot import RealRobot
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 PERIOD_US = 1e6 / (25e6 / 4096 / 122)  # 50.03 Hz at prescale 121
 

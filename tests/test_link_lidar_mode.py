@@ -19,7 +19,7 @@ from spider.link.watchdog import WatchdogConfig
 from spider_real.robot import RealRobot
 from spider_sim.robot import SimRobot
 from tests.fakes.lossy_udp import LossyProxy
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 KEY = bytes(range(7, 39))
 PATIENT = WatchdogConfig(hold_after_s=5.0, power_down_after_s=10.0)

@@ -22,7 +22,7 @@ from spider.link.watchdog import WatchdogConfig
 from spider.servo import ServoLayer
 from spider_real.robot import RealRobot
 from tests.fakes.lossy_udp import LossyProxy
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 KEY = bytes(range(100, 132))
 DESC = load_description()

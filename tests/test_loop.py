@@ -18,8 +18,8 @@ from spider.loop import ControlLoop, LoopConfig, PoseHistory
 from spider.slam_runner import ThreadedSlam
 from spider.stream import StateStream
 from spider_real.robot import RealRobot
-from tests.fakes.pca9685_bus import FakeI2CBus
-from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
+from spider_real.emulators.pca9685_bus import FakeI2CBus
+from spider_real.emulators.rplidar_emulator import PtySerial, RPLidarEmulator
 
 
 class SlowOnce(ScriptSource):

@@ -15,7 +15,7 @@ from spider.backends import open_robot
 from spider_real.i2c_bus import open_i2c_bus
 from spider_real.lifecycle import powered_down_on_exit
 from spider_real.robot import LEG_ORDER, RealRobot
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 DESC = load_description()
 

@@ -11,8 +11,8 @@ from spider.errors import ConfigError
 from spider.lidar_mode import in_sector
 from spider_real.lidar_input import LidarInput, RevolutionCheck
 from spider_real.robot import RealRobot
-from tests.fakes.pca9685_bus import FakeI2CBus
-from tests.fakes.rplidar_emulator import PtySerial, RPLidarEmulator
+from spider_real.emulators.pca9685_bus import FakeI2CBus
+from spider_real.emulators.rplidar_emulator import PtySerial, RPLidarEmulator
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ from spider.link.station import StationRobot
 from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
 from spider.servo import ServoLayer
 from spider_real.robot import RealRobot
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 KEY = bytes(range(50, 82))
 DESC = load_description()

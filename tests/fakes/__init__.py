@@ -1,1 +1,1 @@
-"""Faithful fakes of the robot's hardware (register-level PCA9685 bus, RPLidar serial emulator, lossy UDP)."""
+"""Test-only fakes (lossy UDP, the CLI on the fake bus); the hardware emulators live in spider_real.emulators."""

@@ -1,7 +1,7 @@
 """``python -m tests.fakes.real_backend_cli STATE.json ARGS...``: the ``spider`` CLI with the real backend on the fake PCA9685 bus.
 
 For tests that signal a real-backend command in its own process. Blinka's ``board`` and ``busio``
-modules are replaced by stand-ins whose ``busio.I2C`` is a ``tests.fakes.pca9685_bus.FakeI2CBus``
+modules are replaced by stand-ins whose ``busio.I2C`` is a ``spider_real.emulators.pca9685_bus.FakeI2CBus``
 (spider_real/i2c_bus.py runs as on the Pi). Whenever a bus write changes what the 32 channels
 output, their state goes to STATE.json ({"ADDR:CH": high ticks, or null for no pulses}), written
 atomically, so the test reads what the chips last showed even after the process was killed.
@@ -14,7 +14,7 @@ import os
 import sys
 import types
 
-from tests.fakes.pca9685_bus import FakeI2CBus
+from spider_real.emulators.pca9685_bus import FakeI2CBus
 
 
 class MirroredBus(FakeI2CBus):
