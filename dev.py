@@ -59,7 +59,7 @@ def main() -> int:
     cwd = os.getcwd()
     if what == "test":
         ensure_chromium()
-        cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes from the root
+        cmd, cwd = [str(PY), "-m", "pytest", *rest], str(ROOT)  # tests import tests.fakes (test-only fakes) from the root
     elif what == "run":
         cmd = [str(PY), "-m", "spider.cli", "run", *rest]
     else:
