@@ -26,6 +26,7 @@ COMMANDS = {
     "calibrate": "spider.commands.calibrate",
     "sweep": "spider.commands.sweep",
     "pair": "spider.commands.pair",
+    "station": "spider.commands.station",
     "eval": "spider.commands.eval",
 }
 
