@@ -37,3 +37,23 @@ def test_a_goal_run_through_the_session_reaches_the_goal_ends_and_reports_it(tmp
     assert metrics["min_clearance_m"] > 0
     assert any(s.nav and s.nav.get("plan") is not None for s in snaps)  # the plan rides in Snapshot.nav
     assert b"world/nav/plan" in (tmp_path / "run.rrd").read_bytes()
+
+
+def test_spider_run_walks_the_goto_line_of_a_command_file_and_ends_when_the_navigator_is_done(tmp_path):
+    from spider.cli import main
+
+    commands = tmp_path / "goto.txt"
+    commands.write_text("0 power_on\n0.5 goto 3.6 2.0\n")
+    assert main(["run", "--commands", str(commands), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    saved = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert saved["goals_reached"] == 1 and saved["goals_failed"] == 0 and saved["collisions"] == 0
+    assert 5.0 < saved["sim_s"] < 40.0  # ended by itself once the goal was reached (no --duration given)
+    end = saved["goals"][0]["end"]
+    assert math.hypot(end[0] - 3.6, end[1] - 2.0) < 0.2
+
+
+def test_spider_run_goal_flag_rejects_a_malformed_goal_before_the_robot_starts(tmp_path, capsys):
+    from spider.cli import main
+
+    assert main(["run", "--goal", "3.6", "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "--goal must be X,Y" in capsys.readouterr().err and not (tmp_path / "run").exists()

@@ -17,6 +17,8 @@ EXAMPLES = """examples:
   spider run --backend real --commands walk.txt   # the robot: paced by the wall clock
   spider run --record run.msgpack && spider slam run.msgpack --out replay
   spider run --backend real --lidar-port /dev/ttyAMA0 --commands walk.txt --description my_spider.yaml
+  spider run --world office --goal 14.5,7.5        # walk there on the live SLAM map, then end
+  spider run --world office --explore --duration 600   # map the unknown world, return to the start
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
@@ -47,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="robot seconds to run (default: until the last command line)")
     parser.add_argument("--realtime", action="store_true", help="hold the sim to the wall clock (SLAM then runs beside the loop)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    from spider import nav_cli
+
+    nav_cli.add_arguments(parser)
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -145,5 +150,66 @@ def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | No
 
 
 def run(args: argparse.Namespace) -> int:
-    execute(options_from_args(args))
+    """`spider run`: a plain run, or with a navigator when --goal/--explore or goto/explore lines ask for one."""
+    from spider import nav_cli
+    from spider.description import load_description
+    from spider.session import build, collect, write
+
+    opts = options_from_args(args)
+    script_nav = _script_uses_navigation(opts)
+    nav, task = nav_cli.make_navigation(args, load_description(opts.description), threaded=opts.realtime or opts.backend != "sim",
+                                        commands_use_nav=script_nav)
+    if nav is None:
+        execute(opts)
+        return 0
+    persons: list = [task] if task is not None else []
+    if task is None and opts.duration_s is None:
+        persons.append(_ScriptThenNavigation(nav, _script_end_s(opts)))
+        opts.duration_s = float("inf")  # until the last line is done and the navigator has finished
+    session = build(opts, persons=persons, navigator=nav)
+    ev = nav_cli.attach_navigation(session, nav)
+    record = session.run()
+    run_metrics, config = collect(session, record)
+    run_metrics.update(nav_cli.navigation_metrics(nav, ev))
+    write(session, record, run_metrics, config)
     return 0
+
+
+def _script_commands(opts: RunOptions) -> list:
+    from spider.command_file import load_command_file
+    from spider.command_source import route_path
+
+    if opts.commands is not None:
+        return load_command_file(opts.commands)
+    if opts.route is not None:
+        return load_command_file(route_path(opts.route))
+    return []
+
+
+def _script_uses_navigation(opts: RunOptions) -> bool:
+    """The command file or route has `goto` / `explore` lines."""
+    from spider.vocabulary import Explore, Goal
+
+    return any(isinstance(c.command, (Goal, Explore)) for c in _script_commands(opts))
+
+
+def _script_end_s(opts: RunOptions) -> float:
+    commands = _script_commands(opts)
+    return commands[-1].t_s if commands else 0.0
+
+
+class _ScriptThenNavigation:
+    """Ends a command-file run with goto/explore lines once its last line has come and the navigator is idle."""
+
+    name = "script-end"
+
+    def __init__(self, navigator: Any, end_s: float) -> None:
+        self.navigator, self.end_s, self._t = navigator, float(end_s), 0.0
+
+    def command(self, t: float) -> None:
+        self._t = t
+        return None
+
+    @property
+    def done(self) -> bool:
+        return self._t > self.end_s + 0.5 and not self.navigator.active
