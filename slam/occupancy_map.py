@@ -1,5 +1,8 @@
 """The final occupancy map: log-odds over all keyframe scans at their optimised poses, with exact
 ray traversal (raycast.py) for free space, rendered as a slam.map_io.GridMap (nav_msgs conventions).
+The log-odds live in tiles that exist only where a ray reached (slam/chunked_grid.py), so memory
+follows the area seen (the hospital log's 335 x 395 m box held 30+ bytes per cell before); only the
+int8 GridMap spans the bounding box.
 
 Thrun, Burgard, Fox, "Probabilistic Robotics", ch. 9 (inverse sensor model, log-odds). Per scan a
 cell is updated at most once, hits win over passes; cells never observed stay unknown (-1).
@@ -13,29 +16,41 @@ import numba
 import numpy as np
 
 import se2
+from slam.chunked_grid import TILE, TILE_MASK, TILE_SHIFT, ChunkedGrid, tile_slot
 from slam.map_io import GridMap
 from slam.raycast import ray_cells
 
 
 @numba.njit(cache=True)
-def _accumulate(logodds, seen, marks, mark, u0, v0, us, vs, l_hit, l_free, l_min, l_max):  # noqa: ANN001
-    h, w = logodds.shape
+def _accumulate(directory, keys, count, tile, logodds, seen, marks, mark, u0, v0, us, vs, h, w, l_hit, l_free,  # noqa: ANN001
+                l_min, l_max):
+    # cells here are inside [0, w) x [0, h): non-negative, so shifts and masks give tile and cell in it
     for k in range(len(us)):
         c, r = int(math.floor(us[k])), int(math.floor(vs[k]))
-        if 0 <= r < h and 0 <= c < w and marks[r, c] != mark:
-            marks[r, c] = mark
-            logodds[r, c] = min(logodds[r, c] + l_hit, l_max)
-            seen[r, c] = True
+        if 0 <= r < h and 0 <= c < w:
+            s = tile_slot(directory, 0, 0, keys, count, TILE, c, r)
+            i, j = r & TILE_MASK, c & TILE_MASK
+            if marks[s, i, j] != mark:
+                marks[s, i, j] = mark
+                logodds[s, i, j] = min(logodds[s, i, j] + l_hit, l_max)
+                seen[s, i, j] = True
     bc = np.empty(2 * (h + w) + 4, dtype=np.int64)
     br = np.empty(2 * (h + w) + 4, dtype=np.int64)
+    last_tc, last_tr, s = -1, -1, -1
     for k in range(len(us)):
         n = ray_cells(u0, v0, us[k], vs[k], bc, br)
         for m in range(n - 1):
             c, r = bc[m], br[m]
-            if 0 <= r < h and 0 <= c < w and marks[r, c] != mark:
-                marks[r, c] = mark
-                logodds[r, c] = max(logodds[r, c] + l_free, l_min)
-                seen[r, c] = True
+            if 0 <= r < h and 0 <= c < w:
+                tc, tr = c >> TILE_SHIFT, r >> TILE_SHIFT
+                if tc != last_tc or tr != last_tr:  # consecutive cells of a ray share a tile mostly
+                    s = tile_slot(directory, 0, 0, keys, count, TILE, c, r)
+                    last_tc, last_tr = tc, tr
+                i, j = r & TILE_MASK, c & TILE_MASK
+                if marks[s, i, j] != mark:
+                    marks[s, i, j] = mark
+                    logodds[s, i, j] = max(logodds[s, i, j] + l_free, l_min)
+                    seen[s, i, j] = True
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
@@ -50,9 +65,27 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
     lo, hi = every.min(axis=0) - margin_m, every.max(axis=0) + margin_m
     origin = np.floor(lo / resolution_m) * resolution_m
     w, h = (np.ceil((hi - origin) / resolution_m)).astype(int) + 1
-    logodds = np.zeros((h, w), dtype=np.float32)
-    seen = np.zeros((h, w), dtype=np.bool_)
-    marks = np.zeros((h, w), dtype=np.int32)
+    tiles = accumulate_tiles(poses, scans, world, origin, resolution_m, w, h, p_hit, p_free)
+    keys = tiles.tile_keys()
+    n, t, batch = tiles.tile_count, TILE, 256  # tiles per batch: bounds the float64 temporaries
+    vals = np.empty((n, t, t), dtype=np.int8)
+    for a in range(0, n, batch):
+        b = min(a + batch, n)
+        p = 1.0 / (1.0 + np.exp(-tiles.pools["logodds"][a:b].astype(np.float64)))
+        vals[a:b] = np.where(tiles.pools["seen"][a:b], np.round(100 * p), -1)
+    del tiles
+    th, tw = (h + t - 1) // t, (w + t - 1) // t
+    blocks = np.full((th, tw, t, t), -1, dtype=np.int8)
+    blocks[keys[:, 1], keys[:, 0]] = vals
+    data = np.ascontiguousarray(blocks.transpose(0, 2, 1, 3).reshape(th * t, tw * t)[:h, :w])
+    return GridMap(data=data, resolution=float(resolution_m), origin=(float(origin[0]), float(origin[1]), 0.0))
+
+
+def accumulate_tiles(poses: np.ndarray, scans: list[np.ndarray], world: list[np.ndarray], origin: np.ndarray,
+                     resolution_m: float, w: int, h: int, p_hit: float = 0.8, p_free: float = 0.35) -> ChunkedGrid:
+    """Log-odds (``logodds`` float32, ``seen`` bool) tiles of the scans, cells counted from ``origin``, inside (w, h)."""
+    tiles = ChunkedGrid({"logodds": (np.float32, ()), "seen": (np.bool_, ()), "marks": (np.int32, ())}, tile=TILE)
+    tiles.cover_tiles(0, 0, (w - 1) // TILE, (h - 1) // TILE)
     l_hit, l_free = math.log(p_hit / (1 - p_hit)), math.log(p_free / (1 - p_free))
     k = 0
     for pose, pts in zip(poses, scans):
@@ -61,8 +94,14 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
         uv = (world[k] - origin) / resolution_m
         k += 1
         u0, v0 = (pose[:2] - origin) / resolution_m
-        _accumulate(logodds, seen, marks, np.int32(k), float(u0), float(v0), np.ascontiguousarray(uv[:, 0]),
-                    np.ascontiguousarray(uv[:, 1]), l_hit, l_free, -8.0, 8.0)
-    p = 1.0 / (1.0 + np.exp(-logodds.astype(np.float64)))
-    data = np.where(seen, np.round(100 * p), -1).astype(np.int8)
-    return GridMap(data=data, resolution=float(resolution_m), origin=(float(origin[0]), float(origin[1]), 0.0))
+        lo = np.floor(np.minimum(uv.min(axis=0), (u0, v0))).astype(int)
+        hi = np.floor(np.maximum(uv.max(axis=0), (u0, v0))).astype(int)
+        lo, hi = np.maximum(lo, 0), np.minimum(hi, (w - 1, h - 1))
+        if np.any(hi < lo):
+            continue  # nothing of this scan inside the map (cannot happen with the map's own box)
+        tiles.prepare_box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+        pl = tiles.pools
+        _accumulate(tiles.directory, tiles.keys, tiles.count, TILE, pl["logodds"], pl["seen"], pl["marks"], np.int32(k),
+                    float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), h, w, l_hit,
+                    l_free, -8.0, 8.0)
+    return tiles

@@ -3,7 +3,9 @@
 Each inserted scan multiplies the odds p / (1 - p) of its end-point cells by odds(p_hit) and of the
 cells its rays cross by odds(p_miss); a cell is updated at most once per scan and hits win over
 misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grows as scans arrive
-(in blocks, so growth is rare). Per cell it also keeps the mean sub-cell position of the end points
+(in blocks, so growth is rare); once finished (release_marks) it keeps only the tiles its scans
+reached (slam/chunked_grid.py) and rebuilds the dense arrays on demand, the same values (a small LRU
+keeps the last few rebuilt). Per cell it also keeps the mean sub-cell position of the end points
 that fell into it, so refinement (refine.py) can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res (GridMap layout).
 """
 
@@ -11,12 +13,17 @@ from __future__ import annotations
 
 import math
 
+from collections import OrderedDict
+
 import numba
 import numpy as np
 
+from slam.chunked_grid import ChunkedGrid
 from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
+DENSE_CACHE = 6  # finished grids whose dense arrays are kept rebuilt (loop closure revisits a few at a time)
+_dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
 
 @numba.njit(cache=True)
@@ -65,6 +72,7 @@ class ProbabilityGrid:
         self.resolution = float(resolution_m)
         self.p_hit, self.p_miss, self.p_min, self.p_max = p_hit, p_miss, p_min, p_max
         self.origin = np.zeros(2)  # (x, y) of the lower-left corner of cell (0, 0) [m]
+        self.chunks: ChunkedGrid | None = None  # a finished grid's tiles (then the dense arrays below are None)
         self.prob = np.zeros((0, 0), dtype=np.float32)  # (H, W)
         self._marks = np.zeros((0, 0), dtype=np.int32)
         self.sums = np.zeros((0, 0, 2), dtype=np.float32)  # (H, W, 2) summed (col, row) offsets in the cell [cells]
@@ -124,6 +132,48 @@ class ProbabilityGrid:
         self.sums = self.sums[r0:r1, c0:c1].copy()
         self.counts = self.counts[r0:r1, c0:c1].copy()
         self.origin = self.origin + np.array([c0, r0]) * self.resolution
+        self.chunks = ChunkedGrid.from_dense({"prob": self.prob, "sums": self.sums, "counts": self.counts}, 0, 0,
+                                             seen[r0:r1, c0:c1])
+        self._shape = self._prob.shape
+        self._prob = self._sums = self._counts = None
+
+    def _dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(prob, sums, counts) of a finished grid, rebuilt from its tiles (LRU-cached)."""
+        hit = _dense_cache.get(self)
+        if hit is None:
+            h, w = self._shape
+            hit = tuple(self.chunks.to_dense(name, 0, 0, w, h) for name in ("prob", "sums", "counts"))
+            _dense_cache[self] = hit
+            while len(_dense_cache) > DENSE_CACHE:
+                _dense_cache.popitem(last=False)
+        else:
+            _dense_cache.move_to_end(self)
+        return hit
+
+    # dense views: arrays while the grid grows, rebuilt from the tiles once it is finished
+    @property
+    def prob(self) -> np.ndarray:
+        return self._dense()[0] if self._prob is None else self._prob
+
+    @prob.setter
+    def prob(self, value: np.ndarray) -> None:
+        self._prob = value
+
+    @property
+    def sums(self) -> np.ndarray:
+        return self._dense()[1] if self._sums is None else self._sums
+
+    @sums.setter
+    def sums(self, value: np.ndarray) -> None:
+        self._sums = value
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self._dense()[2] if self._counts is None else self._counts
+
+    @counts.setter
+    def counts(self, value: np.ndarray) -> None:
+        self._counts = value
 
     @property
     def num_insertions(self) -> int:

@@ -1,0 +1,278 @@
+"""Generated buildings for the SLAM stress suite: floor plans + spawn + a route, a pure function of a seed.
+
+``generate(seed)`` draws one building of four kinds (``KINDS[seed % 4]``, sizes from the seed):
+
+* ``ring``: a corridor ring around one block 20..60 m a side, with identical door niches repeated
+  at an even spacing along both walls (look-alike places: the loop closer must not be fooled);
+* ``blocks``: two blocks side by side (20..35 m each) with a shared middle corridor (a figure
+  eight: two loops that share a corridor), the same repeated doors;
+* ``corridor``: a long featureless corridor (40..60 m, 2 m wide) between two rooms, walked there
+  and back (scan matching is degenerate along its axis; the rooms at the ends close the loop);
+* ``hall``: a large hall (20..40 m) with a regular grid of square pillars, walked around inside.
+
+Every route closes at least one loop (it comes back past its start). The plan is a GridMap in the
+project's world format (walls 100, free space reachable from the spawn 0, the rest unknown -1;
+0.05 m cells, origin at the lower-left corner of a 0.5 m margin), so ``write_world`` gives a map
+YAML + PGM with ``spawn`` that spider_sim.world.load_world reads, and the raster is the ground
+truth the SLAM map is scored against (spider.metrics.map_scores). Walls are axis-aligned boxes
+(few MuJoCo geoms: pillars are square for that reason).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import ndimage
+
+from slam.map_io import GridMap, write_map
+
+RES_M = 0.05
+MARGIN_M = 0.5
+WALL_M = 0.2
+KINDS = ("ring", "blocks", "corridor", "hall")
+
+
+@dataclass
+class Building:
+    """One generated building: its floor plan, start pose and the route that walks it."""
+
+    name: str
+    kind: str
+    seed: int
+    grid: GridMap  # ground truth raster (walls 100, reachable free 0, else -1)
+    spawn: tuple[float, float, float]  # x [m], y [m], yaw [rad]
+    route: np.ndarray  # (K, 2) waypoints [m], the first is the spawn position
+    params: dict = field(default_factory=dict)  # the drawn sizes [m]
+
+    @property
+    def route_length_m(self) -> float:
+        return float(np.sum(np.hypot(*np.diff(self.route, axis=0).T)))
+
+
+class _Raster:
+    """W x H m plan: True = wall; (x, y) [m] with (0, 0) at the building's lower-left corner."""
+
+    def __init__(self, width_m: float, height_m: float) -> None:
+        cols = math.ceil((width_m + 2 * MARGIN_M) / RES_M)
+        rows = math.ceil((height_m + 2 * MARGIN_M) / RES_M)
+        self.wall = np.zeros((rows, cols), dtype=bool)  # row 0 = lowest y
+
+    @staticmethod
+    def _cell(v: float) -> int:
+        return math.floor((v + MARGIN_M) / RES_M + 0.5 + 1e-6)
+
+    def box(self, x0: float, y0: float, x1: float, y1: float, value: bool = True) -> None:
+        c = self._cell
+        self.wall[c(min(y0, y1)):c(max(y0, y1)), c(min(x0, x1)):c(max(x0, x1))] = value
+
+    def frame(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        """The four walls (thickness WALL_M) of the rectangle [x0, x1] x [y0, y1], inside it."""
+        t = WALL_M
+        self.box(x0, y0, x1, y0 + t), self.box(x0, y1 - t, x1, y1), self.box(x0, y0, x0 + t, y1), self.box(x1 - t, y0, x1, y1)
+
+    def doors(self, x0: float, y0: float, x1: float, y1: float, spacing_m: float, width_m: float, depth_m: float,
+              outer: bool) -> None:
+        """Identical door niches (width_m wide, depth_m deep) every spacing_m along the four sides of a rectangle.
+
+        outer: the rectangle is a frame() of walls; each niche is cut through the wall and walled in
+        outside it (in the margin). Else the rectangle is a solid block and the niche is a recess in it.
+        """
+        t, w2 = WALL_M, width_m / 2
+        for lo, hi, horizontal in ((x0, x1, True), (y0, y1, False)):
+            n = int((hi - lo - 2.0) // spacing_m)
+            if n < 1:
+                continue
+            first = lo + (hi - lo - (n - 1) * spacing_m) / 2
+            for k in range(n):
+                c = first + k * spacing_m
+                for edge, sign in (((y0, -1.0), (y1, 1.0)) if horizontal else ((x0, -1.0), (x1, 1.0))):
+                    # along-wall span [c - w2, c + w2]; across: from the face outwards (outer) or inwards (block)
+                    if outer:
+                        cut = (edge, edge - sign * t)
+                        back = (edge + sign * depth_m, edge + sign * (depth_m + t))
+                        self._span(horizontal, c - w2, c + w2, *cut, False)
+                        self._span(horizontal, c - w2 - t, c - w2, edge, edge + sign * (depth_m + t))
+                        self._span(horizontal, c + w2, c + w2 + t, edge, edge + sign * (depth_m + t))
+                        self._span(horizontal, c - w2 - t, c + w2 + t, *back)
+                    else:
+                        self._span(horizontal, c - w2, c + w2, edge, edge - sign * depth_m, False)
+
+    def _span(self, horizontal: bool, a0: float, a1: float, b0: float, b1: float, value: bool = True) -> None:
+        """box() with the along-wall coordinate a and the across coordinate b."""
+        if horizontal:
+            self.box(a0, b0, a1, b1, value)
+        else:
+            self.box(b0, a0, b1, a1, value)
+
+    def grid(self, spawn_xy: tuple[float, float]) -> GridMap:
+        labels, _ = ndimage.label(~self.wall)
+        r, c = self._cell(spawn_xy[1] - RES_M / 2), self._cell(spawn_xy[0] - RES_M / 2)
+        if self.wall[r, c]:
+            raise ValueError(f"spawn {spawn_xy} is inside a wall")
+        data = np.full(self.wall.shape, -1, dtype=np.int8)
+        data[labels == labels[r, c]] = 0
+        data[self.wall] = 100
+        return GridMap(data=data, resolution=RES_M, origin=(-MARGIN_M, -MARGIN_M, 0.0))
+
+
+def _lap(x0: float, y0: float, x1: float, y1: float, start_frac: float, laps: float) -> np.ndarray:
+    """Waypoints of ``laps`` counter-clockwise laps of the rectangle, starting at start_frac of the west side."""
+    west = np.array([x0, y0 + start_frac * (y1 - y0)])
+    corners = [np.array(p) for p in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))]  # CCW from the SW corner
+    pts = [west]
+    # CCW from the west side: down to SW, east to SE, up to NE, west to NW, down to the start again
+    perimeter = 2 * ((x1 - x0) + (y1 - y0))
+    todo = laps * perimeter
+    cur = west
+    i = 0
+    while todo > 1e-9:
+        nxt = corners[i % 4]
+        d = float(np.hypot(*(nxt - cur)))
+        if d >= todo:
+            pts.append(cur + (nxt - cur) * (todo / d))
+            break
+        pts.append(nxt)
+        todo -= d
+        cur, i = nxt, i + 1
+    return np.asarray(pts)
+
+
+def _ring(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
+    bw, bh = rng.uniform(20.0, 60.0, 2)
+    cw = rng.uniform(1.6, 2.4)  # corridor width
+    spacing, door_w = rng.uniform(4.0, 8.0), 0.9
+    W, H = bw + 2 * (cw + WALL_M) + 0.8, bh + 2 * (cw + WALL_M) + 0.8  # 0.4 m of outer niche depth on each side
+    p = _Raster(W, H)
+    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4  # outer wall frame
+    ix0, iy0, ix1, iy1 = ox0 + WALL_M + cw, oy0 + WALL_M + cw, ox1 - WALL_M - cw, oy1 - WALL_M - cw  # block frame
+    p.frame(ox0, oy0, ox1, oy1)
+    p.box(ix0, iy0, ix1, iy1)  # the block (solid)
+    p.doors(ox0, oy0, ox1, oy1, spacing, door_w, 0.3, outer=True)
+    p.doors(ix0, iy0, ix1, iy1, spacing, door_w, 0.3, outer=False)
+    mid = WALL_M + cw / 2
+    route = _lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, 0.5, 1.15)
+    return p, route, {"block_m": [round(bw, 3), round(bh, 3)], "corridor_m": round(cw, 3), "door_spacing_m": round(spacing, 3)}
+
+
+def _blocks(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
+    bw1, bw2, bh = rng.uniform(20.0, 35.0, 3)
+    cw = rng.uniform(1.6, 2.4)
+    spacing, door_w = rng.uniform(4.0, 8.0), 0.9
+    W, H = bw1 + bw2 + 3 * cw + 4 * WALL_M + 0.8, bh + 2 * cw + 2 * WALL_M + 0.8
+    p = _Raster(W, H)
+    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4
+    p.frame(ox0, oy0, ox1, oy1)
+    p.doors(ox0, oy0, ox1, oy1, spacing, door_w, 0.3, outer=True)
+    y0, y1 = oy0 + WALL_M + cw, oy1 - WALL_M - cw
+    a0 = ox0 + WALL_M + cw
+    a1 = a0 + bw1
+    b0 = a1 + cw
+    b1 = b0 + bw2
+    for x0, x1 in ((a0, a1), (b0, b1)):
+        p.box(x0, y0, x1, y1)
+        p.doors(x0, y0, x1, y1, spacing, door_w, 0.3, outer=False)
+    mid = WALL_M + cw / 2
+    xm = a1 + cw / 2  # middle corridor
+    lx0, ly0, lx1, ly1 = ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid
+    # around block A (west), through the middle corridor, around block B, back west along the south
+    route = np.array([[lx0, (ly0 + ly1) / 2], [lx0, ly0], [xm, ly0], [xm, ly1], [lx0, ly1], [lx0, ly0], [lx1, ly0],
+                      [lx1, ly1], [xm, ly1], [xm, ly0], [lx0, ly0], [lx0, (ly0 + ly1) / 2 + 4.0]])
+    return p, route, {"blocks_m": [round(bw1, 3), round(bw2, 3), round(bh, 3)], "corridor_m": round(cw, 3),
+                      "door_spacing_m": round(spacing, 3)}
+
+
+def _corridor(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
+    length = rng.uniform(40.0, 60.0)
+    cw, room = 2.0, rng.uniform(4.0, 6.0)
+    W, H = length + 2 * room, room
+    p = _Raster(W, H)
+    p.frame(0, 0, W, H)
+    yc0, yc1 = (H - cw) / 2 - WALL_M, (H + cw) / 2 + WALL_M  # corridor walls, outside faces
+    p.box(room, 0, W - room, yc0 + WALL_M)  # solid below the corridor
+    p.box(room, yc1 - WALL_M, W - room, H)  # solid above
+    # a few objects in the end rooms (so the rooms are not symmetric)
+    p.box(1.0, 1.0, 1.8, 1.6), p.box(W - 2.2, H - 1.8, W - 1.2, H - 1.0), p.box(W - room + 1.0, 0.8, W - room + 1.5, 1.5)
+    yc = H / 2
+    route = np.array([[room / 2, yc], [W - room / 2, yc], [W - room / 2, H - 1.2], [W - room + 1.0, H - 1.2],
+                      [W - room + 1.0, yc], [room / 2, yc], [room / 2, 1.3], [room - 0.8, 1.3], [room - 0.8, yc]])
+    return p, route, {"corridor_length_m": round(length, 3), "room_m": round(room, 3)}
+
+
+def _hall(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
+    hw, hh = rng.uniform(20.0, 40.0, 2)
+    pitch = rng.uniform(4.0, 6.0)
+    side = 0.4
+    p = _Raster(hw, hh)
+    p.frame(0, 0, hw, hh)
+    xs = np.arange(pitch, hw - pitch / 2, pitch)
+    ys = np.arange(pitch, hh - pitch / 2, pitch)
+    for x in xs:
+        for y in ys:
+            p.box(x - side / 2, y - side / 2, x + side / 2, y + side / 2)
+    # a loop between the first and second rows of pillars, then a pass down the middle between two rows
+    gx0, gx1 = xs[0] + pitch / 2 if len(xs) > 1 else 1.5, xs[-1] - pitch / 2 if len(xs) > 1 else hw - 1.5
+    gy0, gy1 = pitch / 2, hh - pitch / 2
+    route = _lap(pitch / 2, gy0, hw - pitch / 2, gy1, 0.5, 1.0)
+    ym = ys[len(ys) // 2] - pitch / 2 if len(ys) > 1 else hh / 2
+    route = np.concatenate([route, [[pitch / 2, ym], [gx1 + pitch / 2 - pitch / 2, ym], [gx1, gy0], [pitch / 2, gy0],
+                                    [pitch / 2, (gy0 + gy1) / 2]]])
+    del gx0
+    return p, route, {"hall_m": [round(hw, 3), round(hh, 3)], "pillar_pitch_m": round(pitch, 3)}
+
+
+_MAKERS = {"ring": _ring, "blocks": _blocks, "corridor": _corridor, "hall": _hall}
+
+
+def generate(seed: int, kind: str | None = None) -> Building:
+    """The building of ``seed`` (kind KINDS[seed % 4] unless given): same seed, same building."""
+    kind = kind or KINDS[seed % len(KINDS)]
+    if kind not in _MAKERS:
+        raise ValueError(f"unknown building kind '{kind}'; choose one of: {', '.join(KINDS)}")
+    rng = np.random.default_rng([seed, KINDS.index(kind)])
+    raster, route, params = _MAKERS[kind](rng)
+    route = _dedupe(route)
+    d = route[1] - route[0]
+    spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
+    return Building(name=f"{kind}-{seed:03d}", kind=kind, seed=seed, grid=raster.grid(spawn[:2]), spawn=spawn,
+                    route=route, params=params)
+
+
+def small_ring(seed: int = 0) -> Building:
+    """A small ring (a 6 x 4 m block, 1.6 m corridor, doors every 3 m): the CI building (~25 m of route)."""
+    rng = np.random.default_rng([seed, 99])
+    bw, bh, cw, spacing = 6.0, 4.0, 1.6, 3.0
+    W, H = bw + 2 * (cw + WALL_M) + 0.8, bh + 2 * (cw + WALL_M) + 0.8
+    p = _Raster(W, H)
+    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4
+    ix0, iy0, ix1, iy1 = ox0 + WALL_M + cw, oy0 + WALL_M + cw, ox1 - WALL_M - cw, oy1 - WALL_M - cw
+    p.frame(ox0, oy0, ox1, oy1)
+    p.box(ix0, iy0, ix1, iy1)
+    p.doors(ox0, oy0, ox1, oy1, spacing, 0.9, 0.3, outer=True)
+    mid = WALL_M + cw / 2
+    route = _dedupe(_lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, float(rng.uniform(0.4, 0.6)), 1.1))
+    d = route[1] - route[0]
+    spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
+    return Building(name=f"small-ring-{seed:03d}", kind="ring", seed=seed, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
+                    params={"block_m": [bw, bh], "corridor_m": cw, "door_spacing_m": spacing})
+
+
+def _dedupe(route: np.ndarray) -> np.ndarray:
+    """Drop consecutive waypoints closer than 1 cm."""
+    keep = np.concatenate([[True], np.hypot(*np.diff(route, axis=0).T) > 0.01])
+    return np.asarray(route, dtype=float)[keep]
+
+
+def write_world(building: Building, folder: str | Path) -> Path:
+    """Write ``folder/NAME.yaml`` + ``.pgm`` (+ ``.png``) with ``spawn`` and ``route``; returns the YAML path."""
+    yaml_path = write_map(Path(folder) / f"{building.name}.yaml", building.grid)
+    meta = yaml.safe_load(yaml_path.read_text())
+    meta["spawn"] = [round(v, 6) for v in building.spawn]
+    meta["route"] = [[round(float(x), 4), round(float(y), 4)] for x, y in building.route]
+    header = (f"# Generated building '{building.name}' (spider_sim.buildings.generate({building.seed}), kind {building.kind});"
+              " spawn = [x m, y m, yaw rad], route = waypoints [m].\n")
+    yaml_path.write_text(header + yaml.safe_dump(meta, sort_keys=False, default_flow_style=None))
+    return yaml_path
