@@ -1,0 +1,307 @@
+"""SLAM stress walks through generated buildings (spider_sim.buildings): ATE and map scores per walk.
+
+Two ways to walk a building's route, both with the sim's lidar (spider_sim.lidar.SweepingLidar:
+the same sweeping, noisy, quantised RPLidar casting into the same MuJoCo scene) and the real SLAM
+engine (slam.SlamEngine, SlamConfig.for_lidar_360()); SLAM sees scans, odometry and its increment
+covariance only, never the truth:
+
+* ``gait_walk``: the real thing. The gait engine walks the MuJoCo spider along the route (a
+  harness follower steers it from the true pose, as a person with a remote would); the odometry is
+  the gait's own (gait.engine.GaitEngine.odometry, commanded motion after its limits). Slow: the
+  physics runs at about 10x real time on a quiet core and the walker makes 0.15 m/s.
+* ``kinematic_walk``: the body is moved along the route (turn in place, then straight at
+  ``speed``), no physics: the lidar casts from the moving body in the same scene. The odometry is
+  the true motion corrupted by a gait-like drift model (``GaitDrift``: per-walk scale and heading
+  biases plus random walk), with parameters measured from gait walks (see ``GaitDrift``). Fast
+  enough for 50 buildings of 100..300 m of route each.
+
+``drift_scale`` k multiplies the odometry's error: in the gait walk, the error of each
+inter-scan odometry increment relative to the true increment (its SE(2) log) is multiplied by k
+(k = 1 is the gait's own odometry, unchanged); in the kinematic walk, every bias and noise of the
+drift model is multiplied by k. The covariance handed to SLAM grows by k^2 in both.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+import se2
+from spider.metrics import ate_rmse_m, map_scores
+from spider_sim.buildings import Building
+
+
+@dataclass(frozen=True)
+class GaitDrift:
+    """Odometry error model of the walking gait, per walk (biases) and per metre (random walk).
+
+    Defaults: measured with ``scripts/bench_slam_stress.py --calibrate`` (gait walks of the CI
+    building, odometry increments against the truth): the tripod-ish gait under-reports forward
+    motion by a few percent and its heading drifts by a few degrees per ten metres.
+    """
+
+    scale_sigma: float = 0.03  # per-walk forward scale error std (1 + s)
+    lateral_sigma: float = 0.02  # per-walk sideways slip per metre forward std [m/m]
+    yaw_per_m_sigma: float = 0.005  # per-walk heading bias per metre walked std [rad/m]
+    turn_scale_sigma: float = 0.03  # per-walk turn scale error std
+    noise_xy_per_sqrt_m: float = 0.01  # white noise on each increment [m / sqrt(m)]
+    noise_yaw_per_sqrt_m: float = 0.005  # [rad / sqrt(m)]
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def route_motion(route: np.ndarray, start_yaw: float, speed_mps: float, turn_rate_rps: float,
+                 dt_s: float) -> np.ndarray:
+    """Body poses (T, 3) every dt_s along the route: turn in place to each leg's heading, then walk it."""
+    poses = []
+    x, y = float(route[0, 0]), float(route[0, 1])
+    yaw = float(start_yaw)
+    for a, b in zip(route[:-1], route[1:]):
+        target = math.atan2(b[1] - a[1], b[0] - a[0])
+        turn = se2.wrap(target - yaw)
+        n = int(math.ceil(abs(turn) / (turn_rate_rps * dt_s)))
+        for i in range(1, n + 1):
+            poses.append((x, y, se2.wrap(yaw + turn * i / n)))
+        yaw = target
+        d = math.hypot(b[0] - a[0], b[1] - a[1])
+        n = int(math.ceil(d / (speed_mps * dt_s)))
+        for i in range(1, n + 1):
+            poses.append((a[0] + (b[0] - a[0]) * i / n, a[1] + (b[1] - a[1]) * i / n, yaw))
+        x, y = float(b[0]), float(b[1])
+    return np.asarray(poses)
+
+
+def _world(building: Building):  # noqa: ANN202
+    from pathlib import Path
+
+    from spider_sim.world import World
+
+    return World(name=building.name, yaml_path=Path(f"{building.name}.yaml"), grid=building.grid, spawn=building.spawn)
+
+
+def _slam_engine(spawn: np.ndarray):  # noqa: ANN202
+    from slam import SlamConfig, SlamEngine
+
+    return SlamEngine(SlamConfig.for_lidar_360(), initial_pose=spawn)
+
+
+def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wall_s: float, sim_s: float,
+           mode: str, drift_scale: float) -> dict:  # noqa: ANN001
+    engine.finish()
+    stamps, poses = engine.trajectory()
+    slam_map = engine.occupancy_map(0.05)
+    scores = map_scores(slam_map, building.grid)
+    ts, tp = np.asarray(truth_stamps), np.asarray(truth_poses)
+    return {
+        "building": building.name, "kind": building.kind, "seed": building.seed, "mode": mode, "drift_scale": drift_scale,
+        "route_m": round(building.route_length_m, 2), "scans": int(len(stamps)),
+        "ate_m": ate_rmse_m(stamps, poses, ts, tp),
+        "odometry_ate_m": ate_rmse_m(ts, np.asarray(odom_poses), ts, tp),
+        "final_error_m": float(np.hypot(*(poses[-1, :2] - tp[-1, :2]))) if len(poses) else float("nan"),
+        **scores, "loop_closures": int(engine.loop_closures), "sim_s": round(sim_s, 2), "wall_s": round(wall_s, 2),
+        "_map": slam_map, "_poses": poses, "_truth": tp,
+    }
+
+
+def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.25,
+                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.004,
+                   max_route_m: float | None = None) -> dict:
+    """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores."""
+    from spider.description import load_description
+    from spider_sim.lidar import SweepingLidar
+    from spider_sim.robot import SimRobot
+
+    t_wall = time.perf_counter()
+    drift = drift or GaitDrift()
+    robot = SimRobot(world=_world(building), seed=seed, lidar=False)
+    m, d, ids = robot.model, robot.data, robot.ids
+    desc = load_description()
+    rng = np.random.default_rng([seed, 7])
+    lidar = SweepingLidar(m, d, desc.lidar, ids.lidar_site, rng)
+    route = building.route
+    if max_route_m is not None:
+        route = _clip_route(route, max_route_m)
+    path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s)
+    k = float(drift_scale)
+    bias = dict(scale=rng.normal(0, drift.scale_sigma) * k, lateral=rng.normal(0, drift.lateral_sigma) * k,
+                yaw=rng.normal(0, drift.yaw_per_m_sigma) * k, turn=rng.normal(0, drift.turn_scale_sigma) * k)
+    z = float(desc.stance_body_height_m)
+    spawn = np.asarray(building.spawn, dtype=float)
+    engine = _slam_engine(spawn)
+    # truth at each step, to interpolate at scan stamps
+    prev_truth = spawn.copy()
+    odom = spawn.copy()
+    truth_stamps, truth_poses, odom_poses = [], [], []
+    stamps_all = np.arange(1, len(path) + 1) * dt_s
+    for i, pose in enumerate(path):
+        t = float(stamps_all[i])
+        d.qpos[ids.root_qpos:ids.root_qpos + 3] = (pose[0], pose[1], z)
+        d.qpos[ids.root_qpos + 3:ids.root_qpos + 7] = _yaw_quat(pose[2])
+        mujoco.mj_kinematics(m, d)
+        lidar.cast(t)
+        for scan in lidar.pop_scans():
+            truth = _pose_at(path, stamps_all, scan.stamp, spawn, dt_s)
+            inc = se2.relative(prev_truth, truth)
+            dist = math.hypot(inc[0], inc[1])
+            noisy = np.array([
+                inc[0] * (1 + bias["scale"]) + rng.normal(0, drift.noise_xy_per_sqrt_m * k * math.sqrt(dist)),
+                inc[1] + bias["lateral"] * abs(inc[0]) + rng.normal(0, drift.noise_xy_per_sqrt_m * k * math.sqrt(dist)),
+                inc[2] * (1 + bias["turn"]) + bias["yaw"] * dist
+                + rng.normal(0, drift.noise_yaw_per_sqrt_m * k * math.sqrt(dist)),
+            ])
+            odom = se2.compose(odom, noisy)
+            var_xy = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4)  # the gait odometry's own model, times k^2
+            var_yaw = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4) + (0.1 * max(k, 1.0)) ** 2 * abs(inc[2])
+            engine.add_scan(scan, odom_pose=odom, odom_cov=np.diag([var_xy, var_xy, var_yaw]))
+            prev_truth = truth
+            truth_stamps.append(float(scan.stamp))
+            truth_poses.append(truth)
+            odom_poses.append(odom)
+    robot.close()
+    return _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall,
+                  float(stamps_all[-1]), "kinematic", k)
+
+
+def _pose_at(path: np.ndarray, stamps: np.ndarray, t: float, spawn: np.ndarray, dt_s: float) -> np.ndarray:
+    """Body pose at time t on the sampled path (pose i at stamps[i]; the spawn at 0)."""
+    i = int(math.floor(t / dt_s)) - 1  # path[i] is at (i + 1) dt
+    a = spawn if i < 0 else path[min(i, len(path) - 1)]
+    b = path[min(i + 1, len(path) - 1)]
+    s = min(max(t / dt_s - (i + 1), 0.0), 1.0)
+    return se2.interpolate(np.asarray(a, dtype=float), np.asarray(b, dtype=float), s)
+
+
+def _clip_route(route: np.ndarray, max_m: float) -> np.ndarray:
+    out, left = [route[0]], max_m
+    for a, b in zip(route[:-1], route[1:]):
+        d = float(np.hypot(*(b - a)))
+        if d >= left:
+            out.append(a + (b - a) * left / d)
+            break
+        out.append(b)
+        left -= d
+    return np.asarray(out)
+
+
+class RouteFollower:
+    """Harness steering for the omnidirectional walker: turn towards the next waypoint, walk, correct sideways."""
+
+    def __init__(self, route: np.ndarray, speed_mps: float = 0.15, turn_rate_rps: float = 0.5, reach_m: float = 0.15) -> None:
+        self.route, self.speed, self.turn_rate, self.reach = np.asarray(route, dtype=float), speed_mps, turn_rate_rps, reach_m
+        self.i = 1
+        self.done = False
+
+    def command(self, pose: np.ndarray):  # noqa: ANN201
+        from gait.commands import Stop, Walk
+
+        while self.i < len(self.route) and math.hypot(*(self.route[self.i] - pose[:2])) < self.reach:
+            self.i += 1
+        if self.i >= len(self.route):
+            self.done = True
+            return Stop()
+        a, b = self.route[self.i - 1], self.route[self.i]
+        heading = math.atan2(b[1] - a[1], b[0] - a[0])
+        err = se2.wrap(heading - pose[2])
+        if abs(err) > 0.15:
+            return Walk(0.0, 0.0, math.copysign(self.turn_rate, err) if abs(err) > 0.3 else 2.0 * err * self.turn_rate)
+        # cross-track error (left of the leg positive) -> sideways correction
+        u = (b - a) / max(np.hypot(*(b - a)), 1e-9)
+        cross = float(u[0] * (pose[1] - a[1]) - u[1] * (pose[0] - a[0]))
+        return Walk(self.speed, float(np.clip(-1.0 * cross, -0.05, 0.05)), float(np.clip(1.5 * err, -0.3, 0.3)))
+
+
+def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
+              max_sim_s: float | None = None, progress: bool = False) -> dict:
+    """Walk the route with the real gait in MuJoCo; SLAM on the gait's odometry (error x drift_scale) -> scores."""
+    from gait.commands import ServoPower
+    from gait.engine import GaitEngine
+    from gait.params import gait_params_from
+    from spider_sim.robot import SimRobot
+
+    t_wall = time.perf_counter()
+    robot = SimRobot(world=_world(building), seed=seed)
+    desc = robot.description
+    params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
+    gait = GaitEngine(desc.geometry(), params)
+    spawn = np.asarray(building.spawn, dtype=float)
+    engine = _slam_engine(spawn)
+    follower = RouteFollower(building.route, speed_mps)
+    k = float(drift_scale)
+    dt = 0.02
+    max_sim_s = max_sim_s or 4.0 * building.route_length_m / speed_mps + 60.0
+    ticks: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []  # (t, odom (start frame), cov, truth)
+
+    def sample() -> None:
+        o, c = gait.odometry()
+        ticks.append((robot.now(), np.asarray(o, dtype=float).copy(), np.asarray(c, dtype=float).copy(), np.asarray(robot.true_pose())))
+
+    sample()
+    prev = None  # (gait odom, cov, truth, injected odom) at the previous scan
+    truth_stamps, truth_poses, odom_poses = [], [], []
+    n = 0
+    settle_s = 3.0  # stand up before walking
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(building.route_length_m, 1), desc=building.name, unit="m", leave=False)
+    walked = 0.0
+    while robot.now() < max_sim_s and not follower.done:
+        t = robot.now()
+        truth_now = ticks[-1][3]
+        cmd = ServoPower(True) if n == 0 else (follower.command(truth_now) if t > settle_s else None)
+        q = gait.step(cmd, dt)
+        robot.command_joints(q)
+        if n == 0:
+            robot.set_servo_power(True)
+        n += 1
+        robot.sleep_until(n * dt)
+        sample()
+        for scan in robot.scans():
+            o, c, tr = _interp_tick(ticks, scan.stamp)
+            if prev is None:
+                inj = spawn.copy()
+                engine.add_scan(scan, odom_pose=inj)
+                truth_stamps.append(float(scan.stamp))
+                truth_poses.append(tr)
+                odom_poses.append(inj)
+            else:
+                o0, c0, tr0, inj0 = prev
+                inc_odom, inc_true = se2.relative(o0, o), se2.relative(tr0, tr)
+                err = se2.log(se2.relative(inc_true, inc_odom))
+                inj = se2.compose(inj0, se2.compose(inc_true, se2.exp(k * err)))
+                cov = se2.increment_cov(o0, c0, o, c) * k * k
+                engine.add_scan(scan, odom_pose=inj, odom_cov=cov)
+                truth_stamps.append(float(scan.stamp))
+                truth_poses.append(tr)
+                odom_poses.append(inj)
+                walked += float(np.hypot(*inc_true[:2]))
+            prev = (o, c, tr, inj)
+        if bar is not None and n % 25 == 0:
+            bar.n = round(walked, 1)
+            bar.refresh()
+    if bar is not None:
+        bar.close()
+    robot.close()
+    row = _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall, robot.now(), "gait", k)
+    row["route_done"] = bool(follower.done)
+    row["walked_m"] = round(walked, 2)
+    return row
+
+
+def _interp_tick(ticks: list, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gait odometry, its covariance and the truth at time t, linear between the two ticks around t."""
+    for j in range(len(ticks) - 1, 0, -1):
+        if ticks[j - 1][0] <= t:
+            break
+    else:
+        j = 1
+    (ta, oa, ca, ra), (tb, ob, cb, rb) = ticks[j - 1], ticks[min(j, len(ticks) - 1)]
+    s = 0.0 if tb <= ta else min(max((t - ta) / (tb - ta), 0.0), 1.0)
+    return se2.interpolate(oa, ob, s), ca + s * (cb - ca), se2.interpolate(ra, rb, s)
