@@ -3,9 +3,10 @@
 Each inserted scan multiplies the odds p / (1 - p) of its end-point cells by odds(p_hit) and of the
 cells its rays cross by odds(p_miss); a cell is updated at most once per scan and hits win over
 misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grows as scans arrive
-(in blocks, so growth is rare); once finished (release_marks) it keeps only the tiles its scans
-reached (slam/chunked_grid.py) and rebuilds the dense arrays on demand, the same values (a small LRU
-keeps the last few rebuilt). Per cell it also keeps the mean sub-cell position of the end points
+(in blocks, so growth is rare); once finished (release_marks) it keeps only the 16 x 16 tiles its
+scans reached (slam/chunked_grid.py) and the point statistics of its hit cells (about 2 % of the
+cells seen), and rebuilds the dense arrays on demand, the same values (a small LRU keeps the last
+few rebuilt): on the hospital log 14 bytes per cell of bounding box become about 2. Per cell it also keeps the mean sub-cell position of the end points
 that fell into it, so refinement (refine.py) can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res (GridMap layout).
 """
 
@@ -22,6 +23,7 @@ from slam.chunked_grid import ChunkedGrid
 from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
+FINISHED_TILE = 16  # [cells] tiles of a finished grid (16: 10.5 M cells stored for 7.1 M seen on the hospital log; 32: 12.5 M)
 DENSE_CACHE = 6  # finished grids whose dense arrays are kept rebuilt (loop closure revisits a few at a time)
 _dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
@@ -132,8 +134,9 @@ class ProbabilityGrid:
         self.sums = self.sums[r0:r1, c0:c1].copy()
         self.counts = self.counts[r0:r1, c0:c1].copy()
         self.origin = self.origin + np.array([c0, r0]) * self.resolution
-        self.chunks = ChunkedGrid.from_dense({"prob": self.prob, "sums": self.sums, "counts": self.counts}, 0, 0,
-                                             seen[r0:r1, c0:c1])
+        self.chunks = ChunkedGrid.from_dense({"prob": self.prob}, 0, 0, seen[r0:r1, c0:c1], tile=FINISHED_TILE)
+        hit = np.flatnonzero(self.counts)  # end-point statistics exist only in hit cells
+        self._hits = (hit.astype(np.int64), self.sums.reshape(-1, 2)[hit].copy(), self.counts.ravel()[hit].copy())
         self._shape = self._prob.shape
         self._prob = self._sums = self._counts = None
 
@@ -142,7 +145,12 @@ class ProbabilityGrid:
         hit = _dense_cache.get(self)
         if hit is None:
             h, w = self._shape
-            hit = tuple(self.chunks.to_dense(name, 0, 0, w, h) for name in ("prob", "sums", "counts"))
+            idx, sums_hit, counts_hit = self._hits
+            sums = np.zeros((h, w, 2), dtype=np.float32)
+            counts = np.zeros((h, w), dtype=np.uint16)
+            sums.reshape(-1, 2)[idx] = sums_hit
+            counts.ravel()[idx] = counts_hit
+            hit = (self.chunks.to_dense("prob", 0, 0, w, h), sums, counts)
             _dense_cache[self] = hit
             while len(_dense_cache) > DENSE_CACHE:
                 _dense_cache.popitem(last=False)
@@ -174,6 +182,13 @@ class ProbabilityGrid:
     @counts.setter
     def counts(self, value: np.ndarray) -> None:
         self._counts = value
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of grid storage held (the dense arrays while growing, the tiles and hit cells once finished)."""
+        if self.chunks is not None:
+            return self.chunks.nbytes + sum(a.nbytes for a in self._hits)
+        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes
 
     @property
     def num_insertions(self) -> int:
