@@ -194,11 +194,11 @@ def _corridor(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
     yc0, yc1 = (H - cw) / 2 - WALL_M, (H + cw) / 2 + WALL_M  # corridor walls, outside faces
     p.box(room, 0, W - room, yc0 + WALL_M)  # solid below the corridor
     p.box(room, yc1 - WALL_M, W - room, H)  # solid above
-    # a few objects in the end rooms (so the rooms are not symmetric)
-    p.box(1.0, 1.0, 1.8, 1.6), p.box(W - 2.2, H - 1.8, W - 1.2, H - 1.0), p.box(W - room + 1.0, 0.8, W - room + 1.5, 1.5)
-    yc = H / 2
-    route = np.array([[room / 2, yc], [W - room / 2, yc], [W - room / 2, H - 1.2], [W - room + 1.0, H - 1.2],
-                      [W - room + 1.0, yc], [room / 2, yc], [room / 2, 1.3], [room - 0.8, 1.3], [room - 0.8, yc]])
+    # a few objects in the end rooms' corners (so the rooms are not symmetric)
+    p.box(0.3, 0.3, 0.9, 0.9), p.box(W - 0.9, H - 0.9, W - 0.3, H - 0.3), p.box(W - room + 0.3, 0.3, W - room + 0.9, 0.8)
+    yc, e = H / 2, 1.3  # the rooms are walked round 1.3 m from their walls
+    route = np.array([[room / 2, yc], [W - e, yc], [W - e, H - e], [W - room + e, H - e], [W - room + e, e], [W - e, e],
+                      [W - e, yc], [e, yc], [e, e], [room - e, e], [room - e, H - e], [e, H - e], [e, yc], [room / 2, yc]])
     return p, route, {"corridor_length_m": round(length, 3), "room_m": round(room, 3)}
 
 
@@ -258,6 +258,19 @@ def small_ring(seed: int = 0) -> Building:
     spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
     return Building(name=f"small-ring-{seed:03d}", kind="ring", seed=seed, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
                     params={"block_m": [bw, bh], "corridor_m": cw, "door_spacing_m": spacing})
+
+
+def clip_route(route: np.ndarray, max_m: float) -> np.ndarray:
+    """The first max_m metres of a route (waypoints (K, 2) [m])."""
+    out, left = [route[0]], max_m
+    for a, b in zip(route[:-1], route[1:]):
+        d = float(np.hypot(*(b - a)))
+        if d >= left:
+            out.append(a + (b - a) * left / d)
+            break
+        out.append(b)
+        left -= d
+    return np.asarray(out)
 
 
 def _dedupe(route: np.ndarray) -> np.ndarray:

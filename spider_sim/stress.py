@@ -32,7 +32,7 @@ import numpy as np
 
 import se2
 from spider.metrics import ate_rmse_m, map_scores
-from spider_sim.buildings import Building
+from spider_sim.buildings import Building, clip_route
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wa
         "odometry_ate_m": ate_rmse_m(ts, np.asarray(odom_poses), ts, tp),
         "final_error_m": float(np.hypot(*(poses[-1, :2] - tp[-1, :2]))) if len(poses) else float("nan"),
         **scores, "loop_closures": int(engine.loop_closures), "sim_s": round(sim_s, 2), "wall_s": round(wall_s, 2),
-        "_map": slam_map, "_poses": poses, "_truth": tp,
+        "_map": slam_map, "_poses": poses, "_truth": tp, "_odom": np.asarray(odom_poses),
     }
 
 
@@ -126,7 +126,7 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
     lidar = SweepingLidar(m, d, desc.lidar, ids.lidar_site, rng)
     route = building.route
     if max_route_m is not None:
-        route = _clip_route(route, max_route_m)
+        route = clip_route(route, max_route_m)
     path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s)
     k = float(drift_scale)
     bias = dict(scale=rng.normal(0, drift.scale_sigma) * k, lateral=rng.normal(0, drift.lateral_sigma) * k,
@@ -175,18 +175,6 @@ def _pose_at(path: np.ndarray, stamps: np.ndarray, t: float, spawn: np.ndarray, 
     b = path[min(i + 1, len(path) - 1)]
     s = min(max(t / dt_s - (i + 1), 0.0), 1.0)
     return se2.interpolate(np.asarray(a, dtype=float), np.asarray(b, dtype=float), s)
-
-
-def _clip_route(route: np.ndarray, max_m: float) -> np.ndarray:
-    out, left = [route[0]], max_m
-    for a, b in zip(route[:-1], route[1:]):
-        d = float(np.hypot(*(b - a)))
-        if d >= left:
-            out.append(a + (b - a) * left / d)
-            break
-        out.append(b)
-        left -= d
-    return np.asarray(out)
 
 
 class RouteFollower:

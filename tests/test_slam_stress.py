@@ -1,0 +1,85 @@
+"""SLAM stress suite, the CI part: generated buildings are sound worlds, and SLAM holds in a small one.
+
+The whole suite (50 buildings, drift x1 and x3, on Ray) is scripts/bench_slam_stress.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from spider_sim.buildings import KINDS, clip_route, generate, small_ring, write_world
+from spider_sim.stress import gait_walk, kinematic_walk
+from spider_sim.world import load_world
+
+
+def _clearance_m(b) -> np.ndarray:  # noqa: ANN001
+    free = b.grid.data == 0
+    return ndimage.distance_transform_edt(free) * b.grid.resolution
+
+
+def _at(b, xy: np.ndarray, img: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    rc = b.grid.world_to_cell(xy)
+    return img[rc[:, 0], rc[:, 1]]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_generated_buildings_are_walkable_worlds_with_loops(seed, tmp_path):
+    b = generate(seed)
+    assert b.kind == KINDS[seed % 4]
+    again = generate(seed)
+    assert np.array_equal(b.grid.data, again.grid.data) and np.array_equal(b.route, again.route)
+    assert not np.array_equal(b.grid.data.shape, generate(seed + 4).grid.data.shape) or not np.array_equal(
+        b.grid.data, generate(seed + 4).grid.data)
+    # the route runs through free space, clear of the walls by more than the robot's half width
+    pts = np.concatenate([a + (c - a) * np.linspace(0, 1, 200)[:, None] for a, c in zip(b.route[:-1], b.route[1:])])
+    assert _at(b, pts, _clearance_m(b)).min() > 0.35
+    assert np.allclose(b.route[0], b.spawn[:2])
+    # it comes back: some later point of the route is within 1 m of an earlier one, 20 m of route apart
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    far = np.abs(s[:, None] - s[None, ::10]) > 20.0
+    near = np.hypot(pts[:, None, 0] - pts[None, ::10, 0], pts[:, None, 1] - pts[None, ::10, 1]) < 1.0
+    assert (far & near).any()
+    if b.kind == "ring":
+        assert all(20.0 <= v <= 60.0 for v in b.params["block_m"])
+    # as a world file: load_world reads it back, spawn and raster unchanged
+    world = load_world(write_world(b, tmp_path))
+    assert np.allclose(world.spawn, b.spawn, atol=1e-6)
+    assert np.array_equal(world.grid.data, b.grid.data)
+
+
+def test_repeated_doors_look_alike():
+    """The ring's door niches are identical: the walls around two doors are the same raster."""
+    b = generate(0)
+    occ = b.grid.data == 100
+    south = occ[: int(1.5 / b.grid.resolution)]  # the southern outer wall band with its niches
+    cols = np.flatnonzero(~south[: int(0.45 / b.grid.resolution)].any(axis=0) & south.any(axis=0))  # niche columns
+    runs = np.split(cols, np.flatnonzero(np.diff(cols) > 1) + 1)
+    assert len(runs) >= 4
+    w = min(len(r) for r in runs)
+    patches = [south[:, r[0]:r[0] + w] for r in runs[1:-1]]
+    assert all(np.array_equal(patches[0], p) for p in patches[1:])
+
+
+def test_kinematic_walk_closes_the_small_ring_with_three_times_the_drift():
+    row = kinematic_walk(small_ring(0), seed=0, drift_scale=3.0)
+    assert row["odometry_ate_m"] > 0.2  # the drift is real
+    assert row["ate_m"] <= 0.05
+    assert row["ate_m"] < 0.25 * row["odometry_ate_m"]
+    assert row["map_precision"] >= 0.95 and row["map_recall"] >= 0.8
+    assert row["loop_closures"] >= 1
+
+
+def test_gait_walk_maps_the_small_ring():
+    """The real gait in MuJoCo along 16 m of the small ring's route (two corners), SLAM on its odometry."""
+    b = small_ring(0)
+    b.route = clip_route(b.route, 16.0)
+    row = gait_walk(b, seed=0)
+    assert row["route_done"] and row["walked_m"] > 14.0
+    assert row["ate_m"] <= 0.05
+    assert row["ate_m"] < row["odometry_ate_m"]
+    assert row["map_precision"] >= 0.95
+    assert math.isfinite(row["map_recall"]) and row["map_recall"] > 0.5
