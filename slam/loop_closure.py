@@ -1,7 +1,9 @@
 """Loop closure: match a keyframe against a finished submap with branch-and-bound, then refine.
 
 Hess et al. 2016 (Cartographer), sec. V: finished submaps get precomputed max-grids (here uint8,
-``depth + 1`` levels, kept in an LRU cache so memory stays bounded on long runs); a node is searched
+``depth + 1`` levels, kept in an LRU cache bounded in count and in bytes (``cache_mb``: on the
+hospital log 128 submaps' levels held 400 MB; the bytes bound keeps memory following the area
+seen, slam/chunked_grid.py), so memory stays bounded on long runs); a node is searched
 in a window around its current global estimate and accepted if the exact best score reaches
 ``min_score``; the lattice optimum is refined by point-to-line ICP on the submap (refine.py).
 """
@@ -20,9 +22,12 @@ from slam.submap import Submap
 class LoopClosureSearch:
     """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids."""
 
-    def __init__(self, search_depth: int = 6, min_score: float = 0.6, cache_submaps: int = 48) -> None:
+    def __init__(self, search_depth: int = 6, min_score: float = 0.6, cache_submaps: int = 48,
+                 cache_mb: float = 128.0) -> None:
         self.search_depth, self.min_score, self.cache_size = search_depth, min_score, cache_submaps
+        self.cache_bytes = int(cache_mb * 1e6)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._cached_bytes = 0
         self.searches = 0
 
     def levels(self, submap: Submap) -> np.ndarray:
@@ -31,8 +36,9 @@ class LoopClosureSearch:
         if lv is None:
             lv = max_grid_levels(to_uint8(submap.grid.prob), self.search_depth)
             self._cache[submap.index] = lv
-            while len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
+            self._cached_bytes += lv.nbytes
+            while len(self._cache) > self.cache_size or (self._cached_bytes > self.cache_bytes and len(self._cache) > 1):
+                self._cached_bytes -= self._cache.popitem(last=False)[1].nbytes
         else:
             self._cache.move_to_end(submap.index)
         return lv
