@@ -177,6 +177,7 @@ def main() -> int:
     p.add_argument("--figure", type=Path, default=ROOT / "docs" / "slam_stress.png", help="PNG of a few maps")
     p.add_argument("--figure-walks", type=int, default=4, help="walks shown in the figure (the first buildings, drift x1)")
     p.add_argument("--worlds", type=Path, default=None, help="also write the buildings as world YAML + PGM here")
+    p.add_argument("--rows", type=Path, default=None, help="also append each finished walk's row to this JSON-lines file")
     p.add_argument("--calibrate", action="store_true", help="measure the gait's odometry drift on the CI building and exit")
     args = p.parse_args()
     if args.buildings < 1:
@@ -219,6 +220,11 @@ def main() -> int:
                 done, pending = ray.wait(pending, num_returns=1)
                 row = ray.get(done[0])
                 rows.append(row)
+                if args.rows is not None:
+                    from spider.outputs import json_text
+
+                    with open(args.rows, "a") as f:
+                        f.write(json_text({k: v for k, v in row.items() if k != "_figure"}, indent=None) + "\n")
                 bar.set_postfix_str(f"{row['building']} {row['mode']} x{row['drift_scale']:g} "
                                     + (f"ATE {100 * row['ate_m']:.1f} cm" if "ate_m" in row else "failed"))
                 bar.update(1)

@@ -67,17 +67,15 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
     w, h = (np.ceil((hi - origin) / resolution_m)).astype(int) + 1
     tiles = accumulate_tiles(poses, scans, world, origin, resolution_m, w, h, p_hit, p_free)
     keys = tiles.tile_keys()
+    data = np.full((h, w), -1, dtype=np.int8)  # the only array over the whole bounding box (1 byte a cell)
     n, t, batch = tiles.tile_count, TILE, 256  # tiles per batch: bounds the float64 temporaries
-    vals = np.empty((n, t, t), dtype=np.int8)
     for a in range(0, n, batch):
         b = min(a + batch, n)
         p = 1.0 / (1.0 + np.exp(-tiles.pools["logodds"][a:b].astype(np.float64)))
-        vals[a:b] = np.where(tiles.pools["seen"][a:b], np.round(100 * p), -1)
-    del tiles
-    th, tw = (h + t - 1) // t, (w + t - 1) // t
-    blocks = np.full((th, tw, t, t), -1, dtype=np.int8)
-    blocks[keys[:, 1], keys[:, 0]] = vals
-    data = np.ascontiguousarray(blocks.transpose(0, 2, 1, 3).reshape(th * t, tw * t)[:h, :w])
+        vals = np.where(tiles.pools["seen"][a:b], np.round(100 * p), -1).astype(np.int8)
+        for (tc, tr), v in zip(keys[a:b], vals):
+            rows, cols = min(t, h - tr * t), min(t, w - tc * t)
+            data[tr * t:tr * t + rows, tc * t:tc * t + cols] = v[:rows, :cols]
     return GridMap(data=data, resolution=float(resolution_m), origin=(float(origin[0]), float(origin[1]), 0.0))
 
 

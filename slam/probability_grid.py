@@ -24,7 +24,7 @@ from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
 FINISHED_TILE = 16  # [cells] tiles of a finished grid (16: 10.5 M cells stored for 7.1 M seen on the hospital log; 32: 12.5 M)
-DENSE_CACHE = 6  # finished grids whose dense arrays are kept rebuilt (loop closure revisits a few at a time)
+DENSE_CACHE = 3  # finished grids whose dense arrays are kept rebuilt (a loop-closure search tries up to 3 submaps)
 _dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
 

@@ -37,19 +37,21 @@ from spider_sim.buildings import Building, clip_route
 
 @dataclass(frozen=True)
 class GaitDrift:
-    """Odometry error model of the walking gait, per walk (biases) and per metre (random walk).
+    """Odometry error model of the walking gait: per-walk biases (around the measured ones) and white noise.
 
-    Defaults: measured with ``scripts/bench_slam_stress.py --calibrate`` (gait walks of the CI
-    building, odometry increments against the truth): the tripod-ish gait under-reports forward
-    motion by a few percent and its heading drifts by a few degrees per ten metres.
+    Means measured with ``scripts/bench_slam_stress.py --calibrate`` (a real gait walk of the CI
+    building, 28.4 m, its odometry increments fitted against the truth; odometry alone 1.08 m ATE):
+    the gait over-reports nothing sideways, under-reports forward motion and turns by 3-4 %, and
+    its heading drifts by 1 deg per metre walked. Each walk draws its biases as mean x (1 + spread N(0, 1)).
     """
 
-    scale_sigma: float = 0.03  # per-walk forward scale error std (1 + s)
-    lateral_sigma: float = 0.02  # per-walk sideways slip per metre forward std [m/m]
-    yaw_per_m_sigma: float = 0.005  # per-walk heading bias per metre walked std [rad/m]
-    turn_scale_sigma: float = 0.03  # per-walk turn scale error std
-    noise_xy_per_sqrt_m: float = 0.01  # white noise on each increment [m / sqrt(m)]
-    noise_yaw_per_sqrt_m: float = 0.005  # [rad / sqrt(m)]
+    scale: float = -0.033  # forward scale error (odometry / truth - 1)
+    lateral_per_m: float = 0.0004  # sideways slip per metre forward [m/m]
+    turn_scale: float = -0.039  # turn scale error
+    yaw_per_m: float = -0.018  # heading bias per metre walked [rad/m]
+    spread: float = 0.33  # relative std of the per-walk biases
+    noise_xy_per_sqrt_m: float = 0.0043  # white noise on each increment [m / sqrt(m)]
+    noise_yaw_per_sqrt_m: float = 0.003  # [rad / sqrt(m)]
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -109,8 +111,8 @@ def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wa
     }
 
 
-def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.25,
-                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.004,
+def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
+                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.02,
                    max_route_m: float | None = None) -> dict:
     """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores."""
     from spider.description import load_description
@@ -129,8 +131,9 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
         route = clip_route(route, max_route_m)
     path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s)
     k = float(drift_scale)
-    bias = dict(scale=rng.normal(0, drift.scale_sigma) * k, lateral=rng.normal(0, drift.lateral_sigma) * k,
-                yaw=rng.normal(0, drift.yaw_per_m_sigma) * k, turn=rng.normal(0, drift.turn_scale_sigma) * k)
+    spread = 1.0 + drift.spread * rng.normal(0, 1, 4)
+    bias = dict(scale=drift.scale * spread[0] * k, lateral=drift.lateral_per_m * spread[1] * k,
+                turn=drift.turn_scale * spread[2] * k, yaw=drift.yaw_per_m * spread[3] * k)
     z = float(desc.stance_body_height_m)
     spawn = np.asarray(building.spawn, dtype=float)
     engine = _slam_engine(spawn)
