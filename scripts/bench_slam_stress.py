@@ -220,6 +220,8 @@ def main() -> int:
                 done, pending = ray.wait(pending, num_returns=1)
                 row = ray.get(done[0])
                 rows.append(row)
+                if "_figure" in row:  # re-drawn as maps arrive: a cut run still leaves its figure
+                    write_figure(sorted(rows, key=lambda r: (r["seed"], r["mode"], r["drift_scale"])), args.figure)
                 if args.rows is not None:
                     from spider.outputs import json_text
 
