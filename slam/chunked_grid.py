@@ -8,7 +8,7 @@ uint16). Tiles are TILE x TILE cells; tile (tc, tr) covers cells col in [tc T, (
 numbers, -1 = no tile) over the tiles' bounding box: a lookup is two integer divisions and one
 read, and numba kernels take the pool and the directory as plain arrays (a Python dict of tiles
 could not be read from numba). The directory costs 4 bytes per tile of bounding box, 1/4096 of a
-dense float32 grid at T = 32. ``keys`` lists the (tc, tr) of every tile in allocation order.
+dense float32 grid at T = 16. ``keys`` lists the (tc, tr) of every tile in allocation order.
 
 Used by slam/occupancy_map.py (the final map: log-odds tiles filled by a numba ray kernel that
 allocates tiles as rays reach them) and slam/probability_grid.py (a finished submap keeps only
@@ -21,8 +21,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-TILE_SHIFT = 5
-TILE = 1 << TILE_SHIFT  # [cells] per tile side: 32, 1.6 m at 0.05 m, about a corridor's width
+TILE_SHIFT = 4
+TILE = 1 << TILE_SHIFT  # [cells] per tile side: 16, 0.8 m at 0.05 m (hospital final map: 13.3 M cells in tiles for 10.8 M seen)
 TILE_MASK = TILE - 1  # kernels on non-negative cells: tile = cell >> TILE_SHIFT, cell in tile = cell & TILE_MASK
 
 
@@ -78,11 +78,11 @@ class ChunkedGrid:
         self.directory, self.dir_origin = new, np.array([nc0, nr0], dtype=np.int64)
 
     def reserve(self, extra: int) -> None:
-        """Make room for ``extra`` more tiles (pools grow by half at least, so growth is rare)."""
+        """Make room for ``extra`` more tiles (pools grow by a quarter at least, so growth is rare)."""
         need = self.tile_count + int(extra)
         if need <= self.capacity:
             return
-        cap = max(need, self.capacity + self.capacity // 2 + 1)
+        cap = max(need, self.capacity + self.capacity // 4 + 1)
         for name, pool in self.pools.items():
             grown = np.zeros((cap,) + pool.shape[1:], dtype=pool.dtype)
             grown[: self.tile_count] = pool[: self.tile_count]

@@ -24,11 +24,15 @@ from slam.raycast import ray_cells
 @numba.njit(cache=True)
 def _accumulate(directory, keys, count, tile, logodds, seen, marks, mark, u0, v0, us, vs, h, w, l_hit, l_free,  # noqa: ANN001
                 l_min, l_max):
+    lost = 0
     # cells here are inside [0, w) x [0, h): non-negative, so shifts and masks give tile and cell in it
     for k in range(len(us)):
         c, r = int(math.floor(us[k])), int(math.floor(vs[k]))
         if 0 <= r < h and 0 <= c < w:
             s = tile_slot(directory, 0, 0, keys, count, TILE, c, r)
+            if s < 0:
+                lost += 1
+                continue
             i, j = r & TILE_MASK, c & TILE_MASK
             if marks[s, i, j] != mark:
                 marks[s, i, j] = mark
@@ -46,11 +50,33 @@ def _accumulate(directory, keys, count, tile, logodds, seen, marks, mark, u0, v0
                 if tc != last_tc or tr != last_tr:  # consecutive cells of a ray share a tile mostly
                     s = tile_slot(directory, 0, 0, keys, count, TILE, c, r)
                     last_tc, last_tr = tc, tr
+                if s < 0:
+                    lost += 1
+                    last_tc = -1
+                    continue
                 i, j = r & TILE_MASK, c & TILE_MASK
                 if marks[s, i, j] != mark:
                     marks[s, i, j] = mark
                     logodds[s, i, j] = max(logodds[s, i, j] + l_free, l_min)
                     seen[s, i, j] = True
+    return lost
+
+
+@numba.njit(cache=True)
+def _mark_tiles(mask, u0, v0, us, vs):  # noqa: ANN001
+    """Tiles the rays cross (a tile-level traversal of the same segments) into mask; returns how many were new."""
+    th, tw = mask.shape
+    bc = np.empty(2 * (th + tw) + 4, dtype=np.int64)
+    br = np.empty(2 * (th + tw) + 4, dtype=np.int64)
+    new = 0
+    for k in range(len(us)):
+        n = ray_cells(u0 / TILE, v0 / TILE, us[k] / TILE, vs[k] / TILE, bc, br)
+        for m in range(n):
+            c, r = bc[m], br[m]
+            if 0 <= r < th and 0 <= c < tw and not mask[r, c]:
+                mask[r, c] = True
+                new += 1
+    return new
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
@@ -82,24 +108,36 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
 def accumulate_tiles(poses: np.ndarray, scans: list[np.ndarray], world: list[np.ndarray], origin: np.ndarray,
                      resolution_m: float, w: int, h: int, p_hit: float = 0.8, p_free: float = 0.35) -> ChunkedGrid:
     """Log-odds (``logodds`` float32, ``seen`` bool) tiles of the scans, cells counted from ``origin``, inside (w, h)."""
-    tiles = ChunkedGrid({"logodds": (np.float32, ()), "seen": (np.bool_, ()), "marks": (np.int32, ())}, tile=TILE)
+    tiles = ChunkedGrid({"logodds": (np.float32, ()), "seen": (np.bool_, ()), "marks": (np.uint16, ())}, tile=TILE)
     tiles.cover_tiles(0, 0, (w - 1) // TILE, (h - 1) // TILE)
     l_hit, l_free = math.log(p_hit / (1 - p_hit)), math.log(p_free / (1 - p_free))
+    # size the pools once from a tile-level traversal of every ray (cheap: 1/32 of the cells), so they
+    # do not grow (a growth holds the old and the new pools at once) and carry no spare half
+    mask = np.zeros(tiles.directory.shape, dtype=np.bool_)
+    estimate, k = 0, 0
+    for pose, pts in zip(poses, scans):
+        if len(pts):
+            uv = (world[k] - origin) / resolution_m
+            u0, v0 = (pose[:2] - origin) / resolution_m
+            estimate += _mark_tiles(mask, float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]))
+            k += 1
+    tiles.reserve(int(estimate * 1.01) + 64)
+    tiles.lost = 0  # cells skipped for want of a reserved tile (never seen; a test checks it stays 0)
     k = 0
     for pose, pts in zip(poses, scans):
         if not len(pts):
             continue
         uv = (world[k] - origin) / resolution_m
         k += 1
+        mark = (k - 1) % 65535 + 1  # per-scan marks in uint16: start over (all zero) after 65535 scans
+        if mark == 1 and k > 1:
+            tiles.pools["marks"][:] = 0
         u0, v0 = (pose[:2] - origin) / resolution_m
-        lo = np.floor(np.minimum(uv.min(axis=0), (u0, v0))).astype(int)
-        hi = np.floor(np.maximum(uv.max(axis=0), (u0, v0))).astype(int)
-        lo, hi = np.maximum(lo, 0), np.minimum(hi, (w - 1, h - 1))
-        if np.any(hi < lo):
-            continue  # nothing of this scan inside the map (cannot happen with the map's own box)
-        tiles.prepare_box(int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+        scan_tiles = np.zeros(tiles.directory.shape, dtype=np.bool_)  # this scan's tiles, tile-level traversal
+        _mark_tiles(scan_tiles, float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]))
+        tiles.reserve(int(np.count_nonzero(scan_tiles & (tiles.directory < 0))) + 16)  # + corners the traversal rounds past
         pl = tiles.pools
-        _accumulate(tiles.directory, tiles.keys, tiles.count, TILE, pl["logodds"], pl["seen"], pl["marks"], np.int32(k),
+        tiles.lost += _accumulate(tiles.directory, tiles.keys, tiles.count, TILE, pl["logodds"], pl["seen"], pl["marks"], np.uint16(mark),
                     float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), h, w, l_hit,
                     l_free, -8.0, 8.0)
     return tiles

@@ -63,8 +63,9 @@ def test_occupancy_tiles_follow_an_l_shaped_walk():
     world = [np.stack([p[0] + np.cos(p[2]) * s[:, 0] - np.sin(p[2]) * s[:, 1],
                        p[1] + np.sin(p[2]) * s[:, 0] + np.cos(p[2]) * s[:, 1]], axis=1) for p, s in zip(poses, scans)]
     tiles = accumulate_tiles(poses, scans, world, np.array(grid.origin[:2]), res, w, h)
+    assert tiles.lost == 0  # every cell a ray crossed had its tile
     box_tiles = math.ceil(w / TILE) * math.ceil(h / TILE)
-    # the walk's 4 m wide strip along 80 m: a 44 x 44 m box of 812 tiles (1.6 m), the strip about 160
+    # the walk's 4 m wide strip along 80 m covers a small part of its 44 x 44 m box (about 1/6 with 1.6 m tiles)
     assert tiles.tile_count < 0.25 * box_tiles
     seen_cells = int(np.count_nonzero(grid.data >= 0))
     assert tiles.tile_count * TILE * TILE < 3 * seen_cells
