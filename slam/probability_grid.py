@@ -6,14 +6,15 @@ misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grow
 (in blocks, so growth is rare); once finished (release_marks) it keeps only the 16 x 16 tiles its
 scans reached (slam/chunked_grid.py) and the point statistics of its hit cells (about 2 % of the
 cells seen), and rebuilds the dense arrays on demand, the same values (a small LRU keeps the last
-few rebuilt): on the hospital log 14 bytes per cell of bounding box become about 2. Per cell it also keeps the mean sub-cell position of the end points
-that fell into it, so refinement (refine.py) can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res (GridMap layout).
+few rebuilt): on the hospital log 14 bytes per cell of bounding box become about 2. Per cell it
+also keeps the mean sub-cell position of the end points that fell into it, so refinement (refine.py)
+can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res
+(GridMap layout).
 """
 
 from __future__ import annotations
 
 import math
-
 from collections import OrderedDict
 
 import numba
