@@ -3,20 +3,30 @@
 Each inserted scan multiplies the odds p / (1 - p) of its end-point cells by odds(p_hit) and of the
 cells its rays cross by odds(p_miss); a cell is updated at most once per scan and hits win over
 misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grows as scans arrive
-(in blocks, so growth is rare). Per cell it also keeps the mean sub-cell position of the end points
-that fell into it, so refinement (refine.py) can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res (GridMap layout).
+(in blocks, so growth is rare); once finished (release_marks) it keeps only the 16 x 16 tiles its
+scans reached (slam/chunked_grid.py) and the point statistics of its hit cells (about 2 % of the
+cells seen), and rebuilds the dense arrays on demand, the same values (a small LRU keeps the last
+few rebuilt): on the hospital log 14 bytes per cell of bounding box become about 2. Per cell it
+also keeps the mean sub-cell position of the end points that fell into it, so refinement (refine.py)
+can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res
+(GridMap layout).
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numba
 import numpy as np
 
+from slam.chunked_grid import ChunkedGrid
 from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
+FINISHED_TILE = 16  # [cells] tiles of a finished grid (16: 10.5 M cells stored for 7.1 M seen on the hospital log; 32: 12.5 M)
+DENSE_CACHE = 3  # finished grids whose dense arrays are kept rebuilt (a loop-closure search tries up to 3 submaps)
+_dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
 
 @numba.njit(cache=True)
@@ -65,6 +75,7 @@ class ProbabilityGrid:
         self.resolution = float(resolution_m)
         self.p_hit, self.p_miss, self.p_min, self.p_max = p_hit, p_miss, p_min, p_max
         self.origin = np.zeros(2)  # (x, y) of the lower-left corner of cell (0, 0) [m]
+        self.chunks: ChunkedGrid | None = None  # a finished grid's tiles (then the dense arrays below are None)
         self.prob = np.zeros((0, 0), dtype=np.float32)  # (H, W)
         self._marks = np.zeros((0, 0), dtype=np.int32)
         self.sums = np.zeros((0, 0, 2), dtype=np.float32)  # (H, W, 2) summed (col, row) offsets in the cell [cells]
@@ -124,6 +135,61 @@ class ProbabilityGrid:
         self.sums = self.sums[r0:r1, c0:c1].copy()
         self.counts = self.counts[r0:r1, c0:c1].copy()
         self.origin = self.origin + np.array([c0, r0]) * self.resolution
+        self.chunks = ChunkedGrid.from_dense({"prob": self.prob}, 0, 0, seen[r0:r1, c0:c1], tile=FINISHED_TILE)
+        hit = np.flatnonzero(self.counts)  # end-point statistics exist only in hit cells
+        self._hits = (hit.astype(np.int64), self.sums.reshape(-1, 2)[hit].copy(), self.counts.ravel()[hit].copy())
+        self._shape = self._prob.shape
+        self._prob = self._sums = self._counts = None
+
+    def _dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(prob, sums, counts) of a finished grid, rebuilt from its tiles (LRU-cached)."""
+        hit = _dense_cache.get(self)
+        if hit is None:
+            h, w = self._shape
+            idx, sums_hit, counts_hit = self._hits
+            sums = np.zeros((h, w, 2), dtype=np.float32)
+            counts = np.zeros((h, w), dtype=np.uint16)
+            sums.reshape(-1, 2)[idx] = sums_hit
+            counts.ravel()[idx] = counts_hit
+            hit = (self.chunks.to_dense("prob", 0, 0, w, h), sums, counts)
+            _dense_cache[self] = hit
+            while len(_dense_cache) > DENSE_CACHE:
+                _dense_cache.popitem(last=False)
+        else:
+            _dense_cache.move_to_end(self)
+        return hit
+
+    # dense views: arrays while the grid grows, rebuilt from the tiles once it is finished
+    @property
+    def prob(self) -> np.ndarray:
+        return self._dense()[0] if self._prob is None else self._prob
+
+    @prob.setter
+    def prob(self, value: np.ndarray) -> None:
+        self._prob = value
+
+    @property
+    def sums(self) -> np.ndarray:
+        return self._dense()[1] if self._sums is None else self._sums
+
+    @sums.setter
+    def sums(self, value: np.ndarray) -> None:
+        self._sums = value
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self._dense()[2] if self._counts is None else self._counts
+
+    @counts.setter
+    def counts(self, value: np.ndarray) -> None:
+        self._counts = value
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of grid storage held (the dense arrays while growing, the tiles and hit cells once finished)."""
+        if self.chunks is not None:
+            return self.chunks.nbytes + sum(a.nbytes for a in self._hits)
+        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes
 
     @property
     def num_insertions(self) -> int:
