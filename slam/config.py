@@ -1,6 +1,7 @@
 """SLAM configuration: one frozen dataclass per subsystem, units in the field names, two presets.
 
-Parts are built from plain values (engine.py unpacks these); the core never sees SlamConfig.
+Each part takes its own section (LocalSlam: front_end and submap; GlobalSlam: loop_closure; the final
+map: map), so every default lives here once; only the engine sees the whole SlamConfig.
 """
 
 from __future__ import annotations
@@ -44,6 +45,12 @@ class FrontEndConfig:
     window_sigmas: float = 3.0
     min_window_scale: float = 0.5
     max_window_scale: float = 3.0
+    # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
+    # prediction is farther than this fraction of the window from the odometry one, search there too
+    second_prior_window_fraction: float = 0.5
+    score_smoothing: float = 0.1  # weight of the newest match in the running score the fast path compares with
+    crop_margin_m: float = 1.0  # extra around the scan in the max-grid crop of the submap, reused while the scan stays inside
+    min_velocity_dt_s: float = 1e-3  # shorter baselines give no velocity (de-skew, constant-velocity prediction)
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,9 @@ class LoopClosureConfig:
     max_angular_window_rad: float = np.deg2rad(30.0)
     search_depth: int = 6
     search_voxel_m: float = 0.1  # scan downsampling for the branch-and-bound stage (refinement uses all points)
+    refine_translation_weight: float = 0.05  # pull of the loop match's ICP refinement towards the lattice optimum
+    refine_rotation_weight: float = 0.05
+    refine_iterations: int = 10
     cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU)
     optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
@@ -90,6 +100,17 @@ class LoopClosureConfig:
 
 
 @dataclass(frozen=True)
+class MapConfig:
+    """The final occupancy map (occupancy_map.py): inverse sensor model over all keyframe scans."""
+
+    resolution_m: float = 0.05
+    hit_probability: float = 0.8
+    free_probability: float = 0.35
+    margin_m: float = 0.5  # around the outermost end point
+    max_logodds: float = 8.0  # clamp (|log odds| <= 8: p in [0.0003, 0.9997])
+
+
+@dataclass(frozen=True)
 class SlamConfig:
     """Everything the engine needs; presets for our robot and for the CARMEN datasets."""
 
@@ -97,6 +118,7 @@ class SlamConfig:
     front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
     submap: SubmapConfig = field(default_factory=SubmapConfig)
     loop_closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
+    map: MapConfig = field(default_factory=MapConfig)
     use_odometry: bool = True  # ignore odom_pose when False (the --no-odometry flag)
 
     def to_dict(self) -> dict:

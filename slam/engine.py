@@ -53,20 +53,8 @@ class SlamEngine:
 
     def __init__(self, config: SlamConfig | None = None, initial_pose: np.ndarray | None = None) -> None:
         self.config = cfg = config or SlamConfig()
-        fe, sm = cfg.front_end, cfg.submap
-        self.local = LocalSlam(
-            np.zeros(3) if initial_pose is None else np.asarray(initial_pose, dtype=float),
-            resolution_m=fe.resolution_m, linear_window_m=fe.linear_window_m,
-            angular_window_rad=fe.angular_window_rad, search_depth=fe.search_depth,
-            refine_iterations=fe.refine_iterations, translation_weight=fe.translation_weight,
-            rotation_weight=fe.rotation_weight, keyframe_distance_m=fe.keyframe_distance_m,
-            keyframe_angle_rad=fe.keyframe_angle_rad, keyframe_time_s=fe.keyframe_time_s,
-            scans_per_submap=sm.scans_per_submap, prior_sigma_m=fe.prior_sigma_m, prior_sigma_rad=fe.prior_sigma_rad,
-            fast_path_ratio=fe.fast_path_ratio, velocity_window_s=fe.velocity_window_s,
-            velocity_window_scans=fe.velocity_window_scans,
-            grid_kwargs=dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
-                             p_min=sm.min_probability, p_max=sm.max_probability),
-        )
+        self.local = LocalSlam(np.zeros(3) if initial_pose is None else np.asarray(initial_pose, dtype=float),
+                               cfg.front_end, cfg.submap)
         self.glob = GlobalSlam(cfg.loop_closure)
         self._stamps: list[float] = []
         self._anchor: list[int] = []  # keyframe index each scan hangs off
@@ -107,12 +95,12 @@ class SlamEngine:
             k = self.glob.add(res, match_pts)
             self._map_points.append(insert_pts.astype(np.float32))
         else:
-            k = len(self.glob.node_graph) - 1
+            k = self.glob.num_keyframes - 1
         self._stamps.append(float(scan.stamp))
         self._anchor.append(k)
-        rel = se2.relative(self.glob.node_local[k], res.local_pose)
+        rel = se2.relative(self.glob.keyframe_local_pose(k), res.local_pose)
         self._rel.append(rel)
-        pose = se2.compose(self.glob._pose(self.glob.node_graph[k]), rel)  # noqa: SLF001
+        pose = se2.compose(self.glob.keyframe_pose(k), rel)
         return ScanResult(float(scan.stamp), pose, float(res.score), bool(res.is_keyframe))
 
     def _deskew_velocity(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
@@ -125,7 +113,7 @@ class SlamEngine:
         vel = self.local.velocity
         if odom_pose is not None:
             odom_pose = np.asarray(odom_pose, dtype=float)
-            if self._prev_odom is not None and stamp - self._prev_odom[0] > 1e-3:
+            if self._prev_odom is not None and stamp - self._prev_odom[0] > self.config.front_end.min_velocity_dt_s:
                 vel = se2.relative(self._prev_odom[1], odom_pose) / (stamp - self._prev_odom[0])
             self._prev_odom = (float(stamp), odom_pose)
         return vel
@@ -139,13 +127,15 @@ class SlamEngine:
 
     def finish(self) -> None:
         """Final pose-graph optimisation (call once after the last scan)."""
-        if not self._finished and self.glob.node_graph:
+        if not self._finished and self.glob.num_keyframes:
             self.glob.optimize(self.config.loop_closure.final_iterations)
         self._finished = True
 
-    def occupancy_map(self, resolution: float = 0.05) -> GridMap:
-        """Occupancy map of all keyframe scans at their optimised poses."""
-        return occupancy_map(self.glob.keyframe_poses(), self._map_points, resolution)
+    def occupancy_map(self, resolution_m: float | None = None) -> GridMap:
+        """Occupancy map of all keyframe scans at their optimised poses (resolution: the map section's default)."""
+        m = self.config.map
+        return occupancy_map(self.glob.keyframe_poses(), self._map_points, m.resolution_m if resolution_m is None else resolution_m,
+                             m.hit_probability, m.free_probability, m.margin_m, m.max_logodds)
 
     def debug(self) -> dict:
         """Visualiser data: the grid the last scan was matched against and the search scores at its best theta."""
@@ -154,7 +144,7 @@ class SlamEngine:
             return {"correlation_grid": None, "correlation_grid_origin": None, "resolution": None, "score_grid": None}
         sm = lm["submap"]
         res = sm.grid.resolution
-        sm_global = self.glob._pose(self.glob.submap_node[sm.index])  # noqa: SLF001
+        sm_global = self.glob.submap_pose(sm.index)
         origin = se2.transform_points(sm_global, sm.grid.origin[None, :])[0]
         win = int(np.ceil(lm["window_m"] / res))
         rows, cols = discretize_scans(lm["points"], lm["pose"], np.array([lm["pose"][2]]), lm["crop_origin"], res)

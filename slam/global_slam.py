@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 import se2
+from slam.config import LoopClosureConfig
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.pose_graph import PoseGraph
@@ -34,13 +35,14 @@ def _information(sigma_m: float, sigma_rad: float) -> np.ndarray:
 class GlobalSlam:
     """Pose graph over keyframes and submaps; see the module docstring."""
 
-    def __init__(self, cfg) -> None:  # noqa: ANN001  (LoopClosureConfig)
-        self.cfg = cfg
+    def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
+        self.cfg = cfg = cfg or LoopClosureConfig()
         self.graph = PoseGraph(cfg.robust_kernel, cfg.robust_delta)
-        self.search = LoopClosureSearch(cfg.search_depth, cfg.min_score, cfg.cache_submaps)
+        self.search = LoopClosureSearch(cfg)
         self.submaps: dict[int, Submap] = {}
         self.submap_node: dict[int, int] = {}  # submap index -> graph node
         self.submap_travel: dict[int, float] = {}  # travelled distance at the submap's last insertion [m]
+        self.submap_last_keyframe: dict[int, int] = {}  # keyframe index of the submap's last insertion
         self.node_graph: list[int] = []  # keyframe index -> graph node
         self.node_local: list[np.ndarray] = []  # keyframe local poses (3,)
         self.node_points: list[np.ndarray] = []  # keyframe match points (K, 2) sensor frame
@@ -64,10 +66,23 @@ class GlobalSlam:
         if not self.submap_node:
             return np.zeros(3)
         s = max(self.submap_node)
-        return se2.compose(self._pose(self.submap_node[s]), se2.inverse(self.submaps[s].local_pose))
+        return se2.compose(self.submap_pose(s), se2.inverse(self.submaps[s].local_pose))
 
-    def _pose(self, node: int) -> np.ndarray:
-        return self.graph._poses.data[node]  # noqa: SLF001  (read without copying the whole array)
+    @property
+    def num_keyframes(self) -> int:
+        return len(self.node_graph)
+
+    def keyframe_pose(self, k: int) -> np.ndarray:
+        """Current global pose (3,) of keyframe ``k`` (a copy)."""
+        return self.graph.pose(self.node_graph[k])
+
+    def keyframe_local_pose(self, k: int) -> np.ndarray:
+        """Pose (3,) of keyframe ``k`` in the local SLAM frame, as local SLAM reported it (a copy)."""
+        return self.node_local[k].copy()
+
+    def submap_pose(self, s: int) -> np.ndarray:
+        """Current global pose (3,) of submap ``s`` (a copy)."""
+        return self.graph.pose(self.submap_node[s])
 
     def add(self, result: LocalResult, match_points: np.ndarray) -> int:
         """Add a keyframe from local SLAM; returns its keyframe index."""
@@ -88,7 +103,7 @@ class GlobalSlam:
         self.node_travel.append(travel)
         for s in result.inserted_into:
             sm = self.submaps[s]
-            sm.node_ids.append(k)
+            self.submap_last_keyframe[s] = k
             self.submap_travel[s] = travel
             self.graph.add_edge(self.submap_node[s], node, se2.relative(sm.local_pose, result.local_pose),
                                 self.info_intra, robust=False)
@@ -119,12 +134,12 @@ class GlobalSlam:
     def _search_constraints(self, k: int) -> None:
         cfg = self.cfg
         node = self.node_graph[k]
-        pose = self._pose(node).copy()
+        pose = self.graph.pose(node)
         m = len(self._fin_ids)
         if m == 0:
             return
         fin = self._fin_ids
-        sp = self.graph._poses.data[self._fin_nodes[:m]]  # noqa: SLF001  (M, 3) current submap poses
+        sp = self.graph.poses_of(self._fin_nodes[:m])  # (M, 3) current submap poses
         local = self._fin_centres[:m]  # (M, 2) centres in each submap's frame
         c, si = np.cos(sp[:, 2]), np.sin(sp[:, 2])
         cx = sp[:, 0] + c * local[:, 0] - si * local[:, 1]
@@ -132,7 +147,7 @@ class GlobalSlam:
         dist = np.hypot(cx - pose[0], cy - pose[1])
         near = np.flatnonzero(dist <= cfg.max_distance_m)
         cands = [(self._last_try.get(fin[i], -1), float(dist[i]), fin[i]) for i in near
-                 if self.submaps[fin[i]].node_ids[-1] != k]  # not the submap this node just finished
+                 if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
         cands.sort()
         coarse = None
         for _, _, s in cands[: cfg.max_submaps_per_node]:
@@ -141,7 +156,7 @@ class GlobalSlam:
             travel = max(self.node_travel[k] - self.submap_travel[s], 0.0)
             lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * travel, cfg.max_angular_window_rad)
-            initial = se2.relative(self._pose(self.submap_node[s]), pose)
+            initial = se2.relative(self.submap_pose(s), pose)
             far = travel >= self.loop_min_travel_m
             if coarse is None:
                 coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)

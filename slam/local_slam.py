@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 import se2
+from slam.config import FrontEndConfig, SubmapConfig
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
 from slam.refine import refine_pose
 from slam.submap import Submap
@@ -40,31 +41,29 @@ class LocalResult(NamedTuple):
 class LocalSlam:
     """Front end over one trajectory; see the module docstring."""
 
-    def __init__(self, initial_pose: np.ndarray, resolution_m: float = 0.05, linear_window_m: float = 0.2,
-                 angular_window_rad: float = 0.17, search_depth: int = 3, refine_iterations: int = 8,
-                 translation_weight: float = 1.0, rotation_weight: float = 2.0,
-                 keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
-                 keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
-                 grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35,
-                 velocity_window_s: float = 0.5, fast_path_ratio: float = 0.0, velocity_window_scans: int = 0) -> None:
+    def __init__(self, initial_pose: np.ndarray, front_end: FrontEndConfig | None = None,
+                 submap: SubmapConfig | None = None) -> None:
+        self.cfg = fe = front_end or FrontEndConfig()
+        sm = submap or SubmapConfig()
         self.pose = np.asarray(initial_pose, dtype=float).copy()
-        self.resolution = resolution_m
-        self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
-        self.search_depth, self.refine_iterations = search_depth, refine_iterations
-        self.translation_weight, self.rotation_weight = translation_weight, rotation_weight
-        self.kf_dist, self.kf_angle, self.kf_time = keyframe_distance_m, keyframe_angle_rad, keyframe_time_s
-        self.half = max(scans_per_submap // 2, 1)
-        self.grid_kwargs = grid_kwargs or {}
-        self.prior_sigma_m, self.prior_sigma_rad = prior_sigma_m, prior_sigma_rad
-        self.velocity_window_s = velocity_window_s
-        self.velocity_window_scans = velocity_window_scans
+        self.resolution = fe.resolution_m
+        self.linear_window_m, self.angular_window_rad = fe.linear_window_m, fe.angular_window_rad
+        self.search_depth, self.refine_iterations = fe.search_depth, fe.refine_iterations
+        self.translation_weight, self.rotation_weight = fe.translation_weight, fe.rotation_weight
+        self.kf_dist, self.kf_angle, self.kf_time = fe.keyframe_distance_m, fe.keyframe_angle_rad, fe.keyframe_time_s
+        self.half = max(sm.scans_per_submap // 2, 1)
+        self.grid_kwargs = dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
+                                p_min=sm.min_probability, p_max=sm.max_probability)
+        self.prior_sigma_m, self.prior_sigma_rad = fe.prior_sigma_m, fe.prior_sigma_rad
+        self.velocity_window_s = fe.velocity_window_s
+        self.velocity_window_scans = fe.velocity_window_scans
         self.step_twist = np.zeros(3)  # mean motion per scan over the last velocity_window_scans [m, m, rad]
         self._steps: deque = deque()  # recent matched poses (step mode)
         self._history: deque = deque()
         self._levels_key: tuple[int, int] | None = None
         self._levels_cache = np.zeros((1, 0, 0), dtype=np.uint8)
         self._levels_box = (0, 0, 0, 0)
-        self.fast_path_ratio = fast_path_ratio
+        self.fast_path_ratio = fe.fast_path_ratio
         self._score_ref: float | None = None
         self.fast_matches = 0
         self._kf_empty = False
@@ -105,16 +104,18 @@ class LocalSlam:
             if pose is None:
                 pose, score = self._match(self.active[0], prior, match_points, window_scale)
             # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
-            # prior disagrees with it by more than half the window, search there too and keep the better
+            # prior disagrees with it by more than a fraction of the window, search there too and keep the better
             alt = self.predict_velocity(stamp) if odom_pose is not None else None
             if alt is not None:
                 d = se2.relative(prior, alt)
-                if math.hypot(d[0], d[1]) > 0.5 * self.linear_window_m or abs(d[2]) > 0.5 * self.angular_window_rad:
+                f = self.cfg.second_prior_window_fraction
+                if math.hypot(d[0], d[1]) > f * self.linear_window_m or abs(d[2]) > f * self.angular_window_rad:
                     pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
                     if score2 > score:
                         pose, score = pose2, score2
             prior = pose
-            self._score_ref = score if self._score_ref is None else 0.9 * self._score_ref + 0.1 * score
+            a = self.cfg.score_smoothing
+            self._score_ref = score if self._score_ref is None else (1.0 - a) * self._score_ref + a * score
         self._update_velocity(stamp, prior)
         self.pose, self._stamp = prior, stamp
         if odom_pose is not None:
@@ -155,7 +156,7 @@ class LocalSlam:
         while len(self._history) > 2 and stamp - self._history[1][0] >= self.velocity_window_s:
             self._history.popleft()
         t0, p0 = self._history[0]
-        if stamp - t0 > 1e-3:
+        if stamp - t0 > self.cfg.min_velocity_dt_s:
             self.velocity = se2.log(se2.relative(p0, pose)) / (stamp - t0)
 
     def _motion_filter(self, stamp: float) -> bool:
@@ -168,7 +169,7 @@ class LocalSlam:
     def _levels(self, submap: Submap, pts_grid: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
         """Max-grid levels of a crop of the submap around ``pts_grid`` (K, 2) and the crop's origin.
 
-        The crop (with an extra metre) is reused until the submap changes or the scan leaves it.
+        The crop (with crop_margin_m extra) is reused until the submap changes or the scan leaves it.
         """
         grid, res = submap.grid, submap.grid.resolution
         h, w = grid.prob.shape
@@ -177,7 +178,7 @@ class LocalSlam:
         key = (submap.index, submap.num_scans)
         box = self._levels_box
         if not (self._levels_key == key and lo[0] >= box[0] and lo[1] >= box[1] and hi[0] <= box[2] and hi[1] <= box[3]):
-            extra = int(1.0 / res)
+            extra = int(self.cfg.crop_margin_m / res)
             c0, r0 = max(lo[0] - extra, 0), max(lo[1] - extra, 0)
             c1, r1 = min(hi[0] + extra, w), min(hi[1] + extra, h)
             self._levels_key, self._levels_box = key, (c0, r0, c1, r1)

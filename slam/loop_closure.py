@@ -12,6 +12,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from slam.config import LoopClosureConfig
 from slam.correlative_matcher import MatchResult, match, max_grid_levels, to_uint8
 from slam.refine import refine_pose
 from slam.submap import Submap
@@ -20,8 +21,9 @@ from slam.submap import Submap
 class LoopClosureSearch:
     """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids."""
 
-    def __init__(self, search_depth: int = 6, min_score: float = 0.6, cache_submaps: int = 48) -> None:
-        self.search_depth, self.min_score, self.cache_size = search_depth, min_score, cache_submaps
+    def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
+        self.cfg = cfg = cfg or LoopClosureConfig()
+        self.search_depth, self.min_score, self.cache_size = cfg.search_depth, cfg.min_score, cfg.cache_submaps
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self.searches = 0
 
@@ -52,5 +54,7 @@ class LoopClosureSearch:
                        linear_window_m, angular_window_rad, self.min_score if min_score is None else min_score)
         if not result.found:
             return result
-        refined = refine_pose(grid, points, result.pose, None, 0.05, 0.05, 10)
+        cfg = self.cfg
+        refined = refine_pose(grid, points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
+                              cfg.refine_iterations)
         return MatchResult(refined, result.score, True)

@@ -39,7 +39,7 @@ def _accumulate(logodds, seen, marks, mark, u0, v0, us, vs, l_hit, l_free, l_min
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
-                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5) -> GridMap:
+                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5, max_logodds: float = 8.0) -> GridMap:
     """GridMap from scans (list of (K, 2) end points, sensor frame) taken at ``poses`` (N, 3) [m, rad].
 
     Cell values: -1 unknown, else round(100 * p) of the posterior occupancy probability.
@@ -62,7 +62,7 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
         k += 1
         u0, v0 = (pose[:2] - origin) / resolution_m
         _accumulate(logodds, seen, marks, np.int32(k), float(u0), float(v0), np.ascontiguousarray(uv[:, 0]),
-                    np.ascontiguousarray(uv[:, 1]), l_hit, l_free, -8.0, 8.0)
+                    np.ascontiguousarray(uv[:, 1]), l_hit, l_free, -max_logodds, max_logodds)
     p = 1.0 / (1.0 + np.exp(-logodds.astype(np.float64)))
     data = np.where(seen, np.round(100 * p), -1).astype(np.int8)
     return GridMap(data=data, resolution=float(resolution_m), origin=(float(origin[0]), float(origin[1]), 0.0))

@@ -120,6 +120,14 @@ class PoseGraph:
         """Current node poses (N, 3) [m, m, rad] (a copy)."""
         return self._poses.view.copy()
 
+    def pose(self, i: int) -> np.ndarray:
+        """Current pose (3,) of node ``i`` (a copy; cheap, unlike ``poses`` which copies all)."""
+        return self._poses.data[i].copy()
+
+    def poses_of(self, nodes: np.ndarray) -> np.ndarray:
+        """Current poses (M, 3) of the nodes ``nodes`` (M,) (a copy)."""
+        return self._poses.data[np.asarray(nodes, dtype=np.int64)]
+
     def add_node(self, pose: np.ndarray, fixed: bool = False) -> int:
         """Add a node at ``pose`` (3,); the first node is always held fixed. Returns its index."""
         pose = np.asarray(pose, dtype=float).reshape(3)

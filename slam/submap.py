@@ -23,7 +23,6 @@ class Submap:
         self.local_pose = np.array([local_pose[0], local_pose[1], 0.0])  # (3,) in the local frame
         self.grid = ProbabilityGrid(resolution_m, p_hit, p_miss, p_min, p_max)
         self.finished = False
-        self.node_ids: list[int] = []  # keyframe nodes inserted (global SLAM indices)
         self._position_sum = np.zeros(2)
 
     def insert(self, scan_pose_local: np.ndarray, points: np.ndarray) -> None:
