@@ -2,7 +2,7 @@
 
 Each dataset (a .log/.clf[.gz] with a NAME.relations beside it) runs in its own child process, so
 peak_rss_mb (resource.getrusage ru_maxrss) is that dataset's own peak. Progress goes to stderr.
-  .venv/bin/python scripts/bench_slam.py                       # all datasets in ../shared/datasets
+  .venv/bin/python scripts/bench_slam.py                       # all datasets in data/datasets
   .venv/bin/python scripts/bench_slam.py --only mit-csail --no-odometry
 """
 
@@ -67,7 +67,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--datasets", type=Path, default=REPO.parent / "shared" / "datasets", help="folder of logs + .relations")
+    p.add_argument("--datasets", type=Path, default=REPO / "data" / "datasets", help="folder of logs + .relations")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="dataset names (default: all found)")
     p.add_argument("--no-odometry", action="store_true", help="scan matching only")
     p.add_argument("--max-scans", type=int, default=None, help="first N scans of each log")

@@ -16,7 +16,7 @@ ROBOTLASER = ("ROBOTLASER1 0 -1.5707963 3.1415927 0.7853982 8.0 0.01 0 5 1.0 9.0
               "0.1 0.0 0.0 1.0 2.0 0.3 0.0 0.0 0.5 0.5 0.2 101.5 host 1.0")
 
 
-DATASETS = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"  # ../shared/datasets of the repo
+DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 
 
 def write(tmp_path: Path, lines: list[str], name: str = "x.log") -> Path:

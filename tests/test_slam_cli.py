@@ -14,7 +14,7 @@ from slam.map_io import read_map
 from slam.tum import read_tum
 from spider.cli import main
 
-DATASETS = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"  # ../shared/datasets of the repo
+DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 MIT = DATASETS / "mit-csail.clf.gz"
 
 

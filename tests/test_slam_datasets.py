@@ -1,4 +1,4 @@
-"""The SLAM engine on a real dataset: MIT CSAIL (Kuemmerle et al. 2009 relations) from ../shared/datasets."""
+"""The SLAM engine on a real dataset: MIT CSAIL (Kuemmerle et al. 2009 relations) from data/datasets."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from slam import SlamConfig, SlamEngine
 from slam.carmen import load_log
 from slam.evaluation import evaluate_relations_file
 
-DATASETS = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"  # ../shared/datasets of the repo
+DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 
 
 def test_mit_csail_full_log_meets_the_relations_accuracy_in_under_two_minutes() -> None:

@@ -10,7 +10,7 @@ from slam import SlamConfig, SlamEngine
 from slam.carmen import load_log
 from slam.evaluation import evaluate_relations_file
 
-DATASETS = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"  # ../shared/datasets of the repo
+DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 
 
 def run_without_odometry(log: str, max_scans: int | None = None) -> tuple[SlamEngine, np.ndarray, np.ndarray]:

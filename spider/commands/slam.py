@@ -24,10 +24,10 @@ from spider.errors import ConfigError
 
 HELP = "run SLAM over a CARMEN or spider log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
 EXAMPLES = """examples:
-  spider slam ../shared/datasets/mit-csail.clf.gz --out runs/mit --relations ../shared/datasets/mit-csail.relations
-  spider slam ../shared/datasets/intel.log.gz --out runs/intel --no-odometry     # scan matching only
+  spider slam data/datasets/mit-csail.clf.gz --out runs/mit --relations data/datasets/mit-csail.relations
+  spider slam data/datasets/intel.log.gz --out runs/intel --no-odometry     # scan matching only
   spider slam runs/walk/log.msgpack --out runs/walk-slam                          # a `spider run --record` log
-  spider slam ../shared/datasets/intel.log.gz --out runs/intel-500 --max-scans 500
+  spider slam data/datasets/intel.log.gz --out runs/intel-500 --max-scans 500
 """
 
 
