@@ -7,7 +7,11 @@ Lines used (other message types and '#' comments are skipped):
               tv rv forward_safety side_safety turn_axis ipc_timestamp ipc_hostname logger_timestamp
   ODOM x y theta tv rv accel ipc_timestamp ipc_hostname logger_timestamp
 FLASER beams run evenly from -90 to +90 deg (CCW, x forward). No return (a range >= the dataset's
-no-return value, 80 m: MIT writes 81.91, Intel 81.83; or > ROBOTLASER1's max_range) becomes NaN.
+no-return value, 80 m: MIT writes 81.91, Intel 81.83; or >= ROBOTLASER1's max_range) becomes NaN.
+ROBOTLASER1 gives the beam geometry (start angle, resolution, checked against the field of view),
+the sensor's maximum range, and the laser's and the robot's odometry poses: the scan carries the laser
+pose in the robot frame (``sensor_pose``, 0.22 m ahead on the Freiburg hospital log) and the robot pose
+as its odometry, so SLAM reports robot poses (what the relations score).
 Stamps are ipc_timestamp. Scans come in file order (Intel's stamps go backwards 631 times: keep
 file order, look poses up by stamp).
 """
@@ -20,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+import se2
 
 NO_RETURN_M = 80.0  # ranges at or beyond this are "no return" in FLASER logs (81.91 MIT, 81.83 Intel)
 
@@ -35,9 +41,11 @@ class CarmenScan:
     stamp: float  # ipc_timestamp [s]
     angles: np.ndarray  # (N,) [rad], CCW, ascending
     ranges: np.ndarray  # (N,) [m], NaN = no return
-    odom_pose: np.ndarray  # (3,) odometry [m, m, rad] at the scan time
+    odom_pose: np.ndarray  # (3,) odometry of the robot (base) [m, m, rad] at the scan time
     offsets: np.ndarray = field(default=None)  # type: ignore[assignment]  # (N,) [s], zeros (no per-beam time)
     quality: np.ndarray = field(default=None)  # type: ignore[assignment]  # (N,) uint8, 0 where no return
+    sensor_pose: np.ndarray | None = None  # (3,) laser pose in the robot frame (ROBOTLASER1); None: at the robot origin
+    max_range_m: float = NO_RETURN_M  # the sensor's maximum range: readings at or beyond it are no return
 
     def __post_init__(self) -> None:
         n = len(self.ranges)
@@ -114,10 +122,15 @@ def parse_line(line: str, where: str) -> CarmenScan | CarmenOdom | None:
         ranges = _floats(tokens[9 : 9 + n], where)
         tail = _floats(tokens[10 + n + m : expected - 2], where)  # laser pose(3) robot pose(3) tv rv fs ss ta ipc_ts
         _floats([tokens[-1]], where)
-        start, resolution, max_range = head[1], head[3], head[4]  # fov = head[2] (CARMEN: start + i * resolution)
+        start, fov, resolution, max_range = head[1], head[2], head[3], head[4]  # beam i at start + i * resolution
+        if n and not (resolution > 0 and (n - 1) * resolution <= fov + 0.5 * resolution):
+            raise CarmenFormatError(f"{where}: ROBOTLASER1 with {n} beams {resolution} rad apart exceeds its fov {fov} rad")
+        max_range = max_range if max_range > 0 else NO_RETURN_M
         ranges[~(ranges < min(max_range, NO_RETURN_M)) | (ranges <= 0.0)] = np.nan
         angles = start + resolution * np.arange(n)
-        return CarmenScan(stamp=float(tail[11]), angles=angles, ranges=ranges, odom_pose=tail[3:6].copy())
+        laser, robot = tail[0:3], tail[3:6]
+        return CarmenScan(stamp=float(tail[11]), angles=angles, ranges=ranges, odom_pose=robot.copy(),
+                          sensor_pose=se2.relative(robot, laser), max_range_m=float(max_range))
     if kind == "ODOM":
         if len(tokens) != 10:
             raise CarmenFormatError(f"{where}: ODOM needs 10 fields, got {len(tokens)}")

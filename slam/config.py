@@ -51,6 +51,17 @@ class FrontEndConfig:
     score_smoothing: float = 0.1  # weight of the newest match in the running score the fast path compares with
     crop_margin_m: float = 1.0  # extra around the scan in the max-grid crop of the submap, reused while the scan stays inside
     min_velocity_dt_s: float = 1e-3  # shorter baselines give no velocity (de-skew, constant-velocity prediction)
+    # refinement (ICP) from the search's optimum may move at most this many search windows; farther, it slid
+    # along a degenerate direction (corridor) and the optimum is kept (the hospital log: 1.65 m in one scan)
+    max_refine_shift: float = 1.0
+    # a match farther than this from the odometry prediction is rejected and the odometry prediction kept.
+    # Loose on purpose: MIT CSAIL's odometry is stale for scans at a time, and its correct matches differ
+    # from it by up to 0.71 m and 70 deg per scan; a wrong match (a corridor, a runaway velocity) by metres
+    odometry_gate_m: float = 1.0
+    odometry_gate_rad: float = np.deg2rad(90.0)
+    # a translation direction constrained by fewer scan points than this (eigenvalue of the sum of surface
+    # normals n n^T at the match) is degenerate: the odometry's component along it is kept
+    degenerate_min_points: float = 5.0
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,8 @@ class SlamEngine:
         self._stamps: list[float] = []
         self._anchor: list[int] = []  # keyframe index each scan hangs off
         self._rel: list[np.ndarray] = []  # scan pose in the anchor keyframe's local frame
-        self._map_points: list[np.ndarray] = []  # keyframe end points for the final map (sensor frame)
+        self._map_points: list[np.ndarray] = []  # keyframe end points for the final map (body frame)
+        self._map_sensors: list[np.ndarray] = []  # keyframe ray origins (2,) in the body frame
         self._last_global: np.ndarray | None = None
         self._finished = False
         self._prev_odom: tuple[float, np.ndarray] | None = None  # (stamp, odometry pose) of the last scan
@@ -84,16 +85,21 @@ class SlamEngine:
             odom_pose = None
         # deskew with the current velocity estimate, then downsample for matching and insertion
         offsets = getattr(scan, "offsets", None)
-        pts = scan_to_points(scan.angles, scan.ranges, offsets, pre.min_range_m, pre.max_range_m, self._deskew_velocity(scan.stamp, odom_pose))
+        sensor = getattr(scan, "sensor_pose", None)  # the laser in the body frame (CARMEN ROBOTLASER1); None: at the origin
+        sensor = None if sensor is None or not np.any(sensor) else np.asarray(sensor, dtype=float)
+        pts = scan_to_points(scan.angles, scan.ranges, offsets, pre.min_range_m, pre.max_range_m,
+                             self._deskew_velocity(scan.stamp, odom_pose), sensor)
+        sensor_xy = None if sensor is None else sensor[:2]
         match_pts = voxel_filter(pts, pre.match_voxel_m)
         insert_pts = voxel_filter(pts, pre.insert_voxel_m)
         self.window_scale = window_scales(cfg.front_end, odom_cov if odom_pose is not None else None)
         # local SLAM: scan-to-submap match, motion filter, submap insertion
-        res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, self.window_scale)
+        res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, self.window_scale, sensor_xy)
         # global SLAM: keyframes become graph nodes, with loop closure search and periodic optimisation
         if res.is_keyframe:
             k = self.glob.add(res, match_pts)
             self._map_points.append(insert_pts.astype(np.float32))
+            self._map_sensors.append(np.zeros(2) if sensor_xy is None else sensor_xy)
         else:
             k = self.glob.num_keyframes - 1
         self._stamps.append(float(scan.stamp))
@@ -135,7 +141,7 @@ class SlamEngine:
         """Occupancy map of all keyframe scans at their optimised poses (resolution: the map section's default)."""
         m = self.config.map
         return occupancy_map(self.glob.keyframe_poses(), self._map_points, m.resolution_m if resolution_m is None else resolution_m,
-                             m.hit_probability, m.free_probability, m.margin_m, m.max_logodds)
+                             m.hit_probability, m.free_probability, m.margin_m, m.max_logodds, self._map_sensors)
 
     def debug(self) -> dict:
         """Visualiser data: the grid the last scan was matched against and the search scores at its best theta."""

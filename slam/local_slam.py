@@ -22,7 +22,7 @@ import numpy as np
 import se2
 from slam.config import FrontEndConfig, SubmapConfig
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
-from slam.refine import refine_pose
+from slam.refine import normal_information, refine_pose
 from slam.submap import Submap
 
 
@@ -66,6 +66,10 @@ class LocalSlam:
         self.fast_path_ratio = fe.fast_path_ratio
         self._score_ref: float | None = None
         self.fast_matches = 0
+        self.refine_rejected = 0  # refinements that walked off (see _walked_off)
+        self.degenerate = 0  # matches where a direction was taken from the odometry (see _odometry_along_degenerate)
+        self.last_information = np.zeros(2)  # eigenvalues of the last match's normal information [points]
+        self.odometry_fallbacks = 0  # matches that disagreed with the odometry beyond the gate (see add)
         self._kf_empty = False
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
@@ -91,10 +95,12 @@ class LocalSlam:
         return se2.compose(self.pose, se2.exp(self.velocity * (stamp - self._stamp)))
 
     def add(self, stamp: float, match_points: np.ndarray, insert_points: np.ndarray,
-            odom_pose: np.ndarray | None = None, window_scale: tuple[float, float] = (1.0, 1.0)) -> LocalResult:
+            odom_pose: np.ndarray | None = None, window_scale: tuple[float, float] = (1.0, 1.0),
+            sensor_xy: np.ndarray | None = None) -> LocalResult:
         """Localise one preprocessed scan (sensor-frame points) and maybe insert it.
 
         window_scale: (linear, angular) factors on the correlative search window (engine.window_scales).
+        sensor_xy: the rays' origin in the body frame (default: the body origin).
         """
         prior = self.predict(stamp, odom_pose)
         score = 1.0
@@ -113,6 +119,11 @@ class LocalSlam:
                     pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
                     if score2 > score:
                         pose, score = pose2, score2
+            if odom_pose is not None and self._beyond_gate(prior, pose):
+                pose = prior  # the odometry prediction: the match disagrees with it far beyond its uncertainty
+                self.odometry_fallbacks += 1
+            elif odom_pose is not None:
+                pose = self._odometry_along_degenerate(self.active[0], match_points, prior, pose)
             prior = pose
             a = self.cfg.score_smoothing
             self._score_ref = score if self._score_ref is None else (1.0 - a) * self._score_ref + a * score
@@ -131,7 +142,7 @@ class LocalSlam:
                 self.num_submaps += 1
                 self.active.append(new)
             for sm in self.active:
-                sm.insert(self.pose, insert_points)
+                sm.insert(self.pose, insert_points, sensor_xy)
             inserted = tuple(sm.index for sm in self.active)
             if self.active[0].num_scans >= 2 * self.half:
                 finished = self.active.pop(0)
@@ -158,6 +169,29 @@ class LocalSlam:
         t0, p0 = self._history[0]
         if stamp - t0 > self.cfg.min_velocity_dt_s:
             self.velocity = se2.log(se2.relative(p0, pose)) / (stamp - t0)
+
+    def _odometry_along_degenerate(self, submap: Submap, points: np.ndarray, odom_prior: np.ndarray,
+                                   pose: np.ndarray) -> np.ndarray:
+        """The match's position with its component along poorly constrained directions taken from the odometry.
+
+        Zhang et al. 2016 (degeneracy in optimisation-based state estimation): along a direction that fewer
+        than ``degenerate_min_points`` scan points constrain (a featureless corridor's axis) the match only
+        repeats the prior's guess or sticks to the last scan; the odometry knows better.
+        """
+        info, _ = normal_information(submap.grid, points, se2.relative(submap.local_pose, pose))  # submap axes = local axes
+        w, v = np.linalg.eigh(info)
+        self.last_information = w
+        out = pose.copy()
+        for i in range(2):
+            if w[i] < self.cfg.degenerate_min_points:
+                d = v[:, i]
+                out[:2] += d * float(d @ (odom_prior[:2] - pose[:2]))
+                self.degenerate += 1
+        return out
+
+    def _beyond_gate(self, odom_prior: np.ndarray, pose: np.ndarray) -> bool:
+        d = se2.relative(odom_prior, pose)
+        return bool(math.hypot(d[0], d[1]) > self.cfg.odometry_gate_m or abs(d[2]) > self.cfg.odometry_gate_rad)
 
     def _motion_filter(self, stamp: float) -> bool:
         if self._kf_pose is None:
@@ -195,11 +229,22 @@ class LocalSlam:
         prior = se2.relative(submap.local_pose, prior_local)
         refined = refine_pose(grid, points, prior, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
+        if self._walked_off(prior, refined, self.linear_window_m, self.angular_window_rad):
+            return None, 0.0
         score = score_pose(grid.prob, grid.origin, grid.resolution, points, refined)
         if score < self.fast_path_ratio * self._score_ref:
             return None, 0.0
         self.fast_matches += 1
         return se2.compose(submap.local_pose, refined), score
+
+    def _walked_off(self, start: np.ndarray, refined: np.ndarray, lin: float, ang: float) -> bool:
+        """Refinement is a local correction: one that moved farther than max_refine_shift (in search windows)
+        slid along a degenerate direction (a corridor, glass) and is not kept (counted)."""
+        d = se2.relative(start, refined)
+        k = self.cfg.max_refine_shift
+        off = math.hypot(d[0], d[1]) > k * lin or abs(d[2]) > k * ang
+        self.refine_rejected += off
+        return off
 
     def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: tuple[float, float]):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""
@@ -213,6 +258,8 @@ class LocalSlam:
         start = result.pose if result.found else prior
         refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
+        if self._walked_off(start, refined, lin, ang):
+            refined = start  # the lattice optimum: the search found it inside the window
         self.last_match = {"submap": submap, "levels0": levels[0], "crop_origin": crop_origin,
                            "points": points, "pose": result.pose, "window_m": lin}
         return se2.compose(submap.local_pose, refined), result.score

@@ -39,8 +39,11 @@ def _accumulate(logodds, seen, marks, mark, u0, v0, us, vs, l_hit, l_free, l_min
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
-                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5, max_logodds: float = 8.0) -> GridMap:
-    """GridMap from scans (list of (K, 2) end points, sensor frame) taken at ``poses`` (N, 3) [m, rad].
+                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5, max_logodds: float = 8.0,
+                  sensor_xy: list[np.ndarray] | None = None) -> GridMap:
+    """GridMap from scans (list of (K, 2) end points, body frame) taken at ``poses`` (N, 3) [m, rad].
+
+    sensor_xy: per scan, where its rays start in the body frame (default: the body origin).
 
     Cell values: -1 unknown, else round(100 * p) of the posterior occupancy probability.
     """
@@ -55,12 +58,13 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
     marks = np.zeros((h, w), dtype=np.int32)
     l_hit, l_free = math.log(p_hit / (1 - p_hit)), math.log(p_free / (1 - p_free))
     k = 0
-    for pose, pts in zip(poses, scans):
+    for i, (pose, pts) in enumerate(zip(poses, scans)):
         if not len(pts):
             continue
         uv = (world[k] - origin) / resolution_m
         k += 1
-        u0, v0 = (pose[:2] - origin) / resolution_m
+        start = pose[:2] if sensor_xy is None else se2.transform_points(pose, np.asarray(sensor_xy[i], dtype=float)[None])[0]
+        u0, v0 = (start - origin) / resolution_m
         _accumulate(logodds, seen, marks, np.int32(k), float(u0), float(v0), np.ascontiguousarray(uv[:, 0]),
                     np.ascontiguousarray(uv[:, 1]), l_hit, l_free, -max_logodds, max_logodds)
     p = 1.0 / (1.0 + np.exp(-logodds.astype(np.float64)))

@@ -23,12 +23,19 @@ def scan_to_points(
     min_range_m: float = 0.15,
     max_range_m: float = 12.0,
     velocity: np.ndarray | None = None,  # (3,) body twist [m/s, m/s, rad/s]
+    sensor_pose: np.ndarray | None = None,  # (3,) sensor in the body frame; None: the body origin
 ) -> np.ndarray:
-    """Valid returns as points (K, 2) [m] in the sensor frame at the scan stamp (de-skewed)."""
+    """Valid returns as points (K, 2) [m] in the body frame at the scan stamp (de-skewed).
+
+    Without ``sensor_pose`` the sensor frame is the body frame. De-skewing moves the body, so it comes
+    after the sensor -> body transform.
+    """
     angles, ranges = np.asarray(angles, dtype=float), np.asarray(ranges, dtype=float)
     keep = np.isfinite(ranges) & (ranges >= min_range_m) & (ranges <= max_range_m)
     a, r = angles[keep], ranges[keep]
     pts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)  # (K, 2)
+    if sensor_pose is not None:
+        pts = se2.transform_points(sensor_pose, pts)
     if velocity is None or offsets is None or not np.any(velocity):
         return pts
     dt = np.asarray(offsets, dtype=float)[keep]

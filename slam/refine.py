@@ -118,3 +118,68 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
                        translation_weight**2, rotation_weight**2, iterations, search_cells,
                        occupied_probability, huber_m)
     return np.array([x, y, se2.wrap1(th)])
+
+
+@numba.njit(cache=True)
+def _normal_information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
+    """Sum of n n^T (2, 2) over the points matched to a line at pose (x, y, th), and their count."""
+    h, w = prob.shape
+    c, s = math.cos(th), math.sin(th)
+    info = np.zeros((2, 2))
+    used = 0
+    for k in range(len(px)):
+        qx = (x + c * px[k] - s * py[k] - ox) / res
+        qy = (y + s * px[k] + c * py[k] - oy) / res
+        ci, ri = int(math.floor(qx)), int(math.floor(qy))
+        best, bc, br = 1e18, -1, -1
+        for rr in range(max(ri - search_cells, 0), min(ri + search_cells + 1, h)):
+            for cc in range(max(ci - search_cells, 0), min(ci + search_cells + 1, w)):
+                if counts[rr, cc] == 0 or prob[rr, cc] < occ:
+                    continue
+                ax, ay = _cell_mean(sums, counts, rr, cc)
+                d = (ax - qx) ** 2 + (ay - qy) ** 2
+                if d < best:
+                    best, bc, br = d, cc, rr
+        if bc < 0:
+            continue
+        sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
+        for rr in range(max(br - 2, 0), min(br + 3, h)):
+            for cc in range(max(bc - 2, 0), min(bc + 3, w)):
+                if counts[rr, cc] == 0 or prob[rr, cc] < occ:
+                    continue
+                ax, ay = _cell_mean(sums, counts, rr, cc)
+                sx += ax
+                sy += ay
+                sxx += ax * ax
+                sxy += ax * ay
+                syy += ay * ay
+                m += 1
+        if m < 3:
+            continue
+        cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
+        ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)
+        nx, ny = -math.sin(ang), math.cos(ang)
+        info[0, 0] += nx * nx
+        info[0, 1] += nx * ny
+        info[1, 1] += ny * ny
+        used += 1
+    info[1, 0] = info[0, 1]
+    return info, used
+
+
+def normal_information(grid, points: np.ndarray, pose: np.ndarray, search_cells: int = 2,  # noqa: ANN001
+                       occupied_probability: float = 0.5) -> tuple[np.ndarray, int]:
+    """How well the scan pins down each translation direction at ``pose`` (grid frame).
+
+    Returns (sum over matched points of n n^T (2, 2), number of matched points), n the unit normal of
+    the surface the point lies on (the refinement's lines). Its eigenvalue along a direction counts
+    the points that constrain it: about 0 along a featureless corridor's axis (Censi 2007's Fisher
+    information of point-to-line matching, without the noise scale).
+    """
+    if len(points) == 0 or grid.prob.size == 0:
+        return np.zeros((2, 2)), 0
+    pts = np.asarray(points, dtype=np.float64)
+    info, used = _normal_information(grid.prob, grid.sums, grid.counts, float(grid.origin[0]), float(grid.origin[1]),
+                                     float(grid.resolution), np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                                     float(pose[0]), float(pose[1]), float(pose[2]), search_cells, occupied_probability)
+    return info, int(used)

@@ -25,10 +25,14 @@ class Submap:
         self.finished = False
         self._position_sum = np.zeros(2)
 
-    def insert(self, scan_pose_local: np.ndarray, points: np.ndarray) -> None:
-        """Insert scan end points (K, 2) in the sensor frame taken at ``scan_pose_local`` (3,)."""
+    def insert(self, scan_pose_local: np.ndarray, points: np.ndarray, sensor_xy: np.ndarray | None = None) -> None:
+        """Insert scan end points (K, 2) in the body frame taken at ``scan_pose_local`` (3,).
+
+        sensor_xy (2,): where the rays start, in the body frame (default: the body origin).
+        """
         pose = se2.relative(self.local_pose, scan_pose_local)
-        self.grid.insert(pose[:2], se2.transform_points(pose, points))
+        origin = pose[:2] if sensor_xy is None else se2.transform_points(pose, np.asarray(sensor_xy, dtype=float)[None])[0]
+        self.grid.insert(origin, se2.transform_points(pose, points))
         self._position_sum += pose[:2]
 
     def finish(self) -> None:

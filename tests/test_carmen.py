@@ -103,3 +103,21 @@ def test_mit_csail_log_has_1988_scans_of_361_beams_with_no_returns_as_nan() -> N
     ranges = np.concatenate([s.ranges for s in scans])
     assert np.isnan(ranges).any() and np.nanmax(ranges) < 80.0
     assert scans[0].stamp == pytest.approx(1134864629.895182)
+
+
+def test_robotlaser_lines_give_the_laser_pose_in_the_robot_frame_and_the_max_range(tmp_path: Path) -> None:
+    first = next(r for r in iter_log(DATASETS / "fr-clinic.log.gz") if isinstance(r, CarmenScan))
+    np.testing.assert_allclose(first.sensor_pose, [0.22, 0.0, 0.0], atol=1e-6)  # the hospital laser is 0.22 m ahead
+    assert abs(first.max_range_m - 81.9) < 1e-3 and len(first.ranges) in (180, 181)
+    assert np.isnan(first.ranges).any() and np.nanmax(first.ranges) < first.max_range_m  # 81.91 = no return
+    # robot pose (1, 2, 0.3) with the laser 0.5 m ahead of it along its heading
+    laser = (1.0 + 0.5 * np.cos(0.3), 2.0 + 0.5 * np.sin(0.3), 0.3)
+    line = ("ROBOTLASER1 0 -1.5707963 3.1415927 0.7853982 8.0 0.01 0 5 1.0 9.0 2.0 3.0 4.0 0 "
+            f"{laser[0]} {laser[1]} {laser[2]} 1.0 2.0 0.3 0.0 0.0 0.5 0.5 0.2 101.5 host 1.0")
+    scans, _ = load_log(write(tmp_path, [line]))
+    np.testing.assert_allclose(scans[0].sensor_pose, [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(scans[0].odom_pose, [1.0, 2.0, 0.3])
+    np.testing.assert_array_equal(scans[0].ranges, [1.0, np.nan, 2.0, 3.0, 4.0])  # 9.0 >= max_range 8.0
+    wide = line.replace("0.7853982 8.0", "0.9 8.0")  # 5 beams 0.9 rad apart do not fit in a pi field of view
+    with pytest.raises(CarmenFormatError, match="fov"):
+        load_log(write(tmp_path, [wide], "wide.log"))

@@ -1,0 +1,77 @@
+"""Never much worse than odometry (issue 14, item 1): in a corridor with nothing along its axis, scan
+matching cannot tell how far the robot went; the estimate keeps the odometry's component along the
+axis and takes the across-axis position and heading from the walls. A match far from the odometry
+prediction is rejected and counted.
+"""
+
+import math
+
+import numpy as np
+
+from slam import SlamConfig, SlamEngine
+from slam_synthetic import RES, Scan, raycast
+
+RATE_HZ = 5.5
+SPEED_MPS = 0.4
+
+
+def corridor() -> tuple[np.ndarray, np.ndarray]:
+    """A 100 m long, 2 m wide corridor of two plain walls (occupied (H, W), origin): no feature along x."""
+    occ = np.zeros((int(2.4 / RES), int(100 / RES)), dtype=bool)
+    occ[: int(0.2 / RES)] = True
+    occ[-int(0.2 / RES):] = True
+    return occ, np.zeros(2)
+
+
+def walk(seconds: float, rng: np.random.Generator, along_gain: float, lateral_drift: float):
+    """Scans walking along the corridor's axis from x = 30 m (its closed ends stay beyond the 12 m range),
+    the true poses and an odometry that over-reports the distance (along_gain) and drifts sideways."""
+    occ, origin = corridor()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    scans, truth, odom = [], [], []
+    for i in range(int(seconds * RATE_HZ)):
+        t = i / RATE_HZ
+        d = SPEED_MPS * t
+        pose = np.array([30.0 + d, 1.2, 0.0])
+        ranges = raycast(occ, origin, pose, angles, 12.0) + rng.normal(0.0, 0.01, len(angles))
+        ranges[rng.random(len(angles)) < 0.03] = np.nan
+        scans.append(Scan(t, angles, ranges, np.zeros(len(angles))))
+        truth.append(pose)
+        odom.append(np.array([30.0 + along_gain * d, 1.2 + lateral_drift * d, 0.0]))
+    return scans, np.array(truth), np.array(odom)
+
+
+def run(scans, odom, config):  # noqa: ANN001, ANN201
+    engine = SlamEngine(config, initial_pose=odom[0])
+    for scan, o in zip(scans, odom):
+        engine.add_scan(scan, o)
+    engine.finish()
+    return engine
+
+
+def test_along_a_featureless_corridor_the_estimate_keeps_the_odometry_along_the_axis():
+    scans, truth, odom = walk(40.0, np.random.default_rng(3), along_gain=1.1, lateral_drift=0.01)
+    engine = run(scans, odom, SlamConfig.for_lidar_360())
+    _, poses = engine.trajectory()
+    walked = odom[-1, 0] - odom[0, 0]
+    assert walked > 17.0
+    # along the axis: the odometry's 1.6 m of over-reporting is kept (the walls cannot contradict it)
+    assert np.abs(poses[:, 0] - odom[:, 0]).max() < 0.05 * walked
+    assert abs((poses[-1, 0] - poses[0, 0]) / walked - 1.0) < 0.05
+    # across the axis and in heading the walls win over the odometry's 0.16 m of sideways drift
+    assert np.abs(poses[:, 1] - truth[:, 1]).max() < 0.05 < abs(odom[-1, 1] - truth[-1, 1])
+    assert np.abs(poses[:, 2]).max() < np.deg2rad(2.0)
+    assert engine.local.degenerate > 0.5 * len(scans)
+
+
+def test_a_match_far_from_the_odometry_is_rejected_and_the_odometry_kept():
+    # the odometry jumps by 3 m in one scan (a kidnapped robot, a wrong log line): the matcher would
+    # snap back to the walls it knows; the prediction from the odometry is far beyond the gate, so the
+    # estimate follows the odometry there instead of inventing a position
+    scans, truth, odom = walk(10.0, np.random.default_rng(4), along_gain=1.0, lateral_drift=0.0)
+    cfg = SlamConfig.for_lidar_360()
+    odom[30:, 2] += 2.0  # a 115 deg heading jump from scan 30 on: no match can be that far and right
+    engine = run(scans, odom, cfg)
+    _, poses = engine.trajectory()
+    assert engine.local.odometry_fallbacks >= 1
+    assert abs(poses[30, 2] - odom[30, 2]) < 0.1
