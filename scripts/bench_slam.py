@@ -22,6 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 PUBLISHED = {  # relations translational error [m], mean (datasets README): Cartographer, graph mapping, GMapping
     "intel": {"cartographer": 0.0229, "graph_mapping": 0.031, "gmapping": 0.070},
     "mit-csail": {"cartographer": 0.0319, "graph_mapping": 0.004, "gmapping": 0.049},
+    "fr-clinic": {"open_karto_measured_here": 3.14},  # data/datasets/README.md; no published Cartographer number
 }
 
 
@@ -47,6 +48,8 @@ def machine() -> dict:
 def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None) -> dict:
     """Run the engine over one log in this process -> metrics dict."""
     sys.path.insert(0, str(REPO))
+    import numpy as np
+
     from slam.evaluation import evaluate_relations_file
     from spider.commands.slam import load_scans, run_engine
 
@@ -56,12 +59,17 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True)
     stamps, poses = engine.trajectory()
     r = evaluate_relations_file(stamps, poses, relations)
+    odom = evaluate_relations_file(np.array([s.stamp for s in scans]), np.array([s.odom_pose for s in scans]), relations)
+    local = engine.local
     return {
         "trans_mean": r["trans_mean"], "trans_std": r["trans_std"], "rot_mean_deg": r["rot_mean_deg"], "rot_std_deg": r["rot_std_deg"],
         "relations_scored": r["count"], "relations_missing": r["missing"],
         "realtime_factor": metrics["realtime_factor"], "scans_per_s": metrics["scans_per_s"], "wall_s": metrics["wall_s"],
         "data_s": metrics["data_s"], "load_s": load_s, "scans": metrics["scans"], "loop_closures": metrics["loop_closures"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "odometry": use_odometry,
+        "odometry_alone_trans_mean": odom["trans_mean"], "odometry_alone_rot_mean_deg": odom["rot_mean_deg"],
+        "odometry_fallbacks": local.odometry_fallbacks, "degenerate_directions": local.degenerate,
+        "refinements_rejected": local.refine_rejected,
     }
 
 
