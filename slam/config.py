@@ -48,6 +48,8 @@ class FrontEndConfig:
     # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
     # prediction is farther than this fraction of the window from the odometry one, search there too
     second_prior_window_fraction: float = 0.5
+    second_prior_min_gain: float = 0.0  # ... and keep its match only if it scores this much more
+    max_velocity_age_s: float = 1e9  # no constant-velocity search after a gap longer than this since the last scan
     score_smoothing: float = 0.1  # weight of the newest match in the running score the fast path compares with
     crop_margin_m: float = 1.0  # extra around the scan in the max-grid crop of the submap, reused while the scan stays inside
     min_velocity_dt_s: float = 1e-3  # shorter baselines give no velocity (de-skew, constant-velocity prediction)
@@ -98,7 +100,8 @@ class LoopClosureConfig:
     refine_translation_weight: float = 0.05  # pull of the loop match's ICP refinement towards the lattice optimum
     refine_rotation_weight: float = 0.05
     refine_iterations: int = 10
-    cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU)
+    cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU) ...
+    cache_mb: float = 256.0  # ... and at most this much of them (a big building's submaps are large)
     optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
     final_iterations: int = 30

@@ -64,6 +64,7 @@ class SlamEngine:
         self._last_global: np.ndarray | None = None
         self._finished = False
         self._prev_odom: tuple[float, np.ndarray] | None = None  # (stamp, odometry pose) of the last scan
+        self.empty_scans = 0  # scans with fewer than 3 usable returns
         self.window_scale = (1.0, 1.0)  # (linear, angular) factor on the front end's search window, last scan
 
     @property
@@ -90,6 +91,7 @@ class SlamEngine:
         pts = scan_to_points(scan.angles, scan.ranges, offsets, pre.min_range_m, pre.max_range_m,
                              self._deskew_velocity(scan.stamp, odom_pose), sensor)
         sensor_xy = None if sensor is None else sensor[:2]
+        self.empty_scans += len(pts) < 3  # nothing to match (all at max range, empty, NaN): the prediction is kept
         match_pts = voxel_filter(pts, pre.match_voxel_m)
         insert_pts = voxel_filter(pts, pre.insert_voxel_m)
         self.window_scale = window_scales(cfg.front_end, odom_cov if odom_pose is not None else None)

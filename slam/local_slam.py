@@ -111,13 +111,14 @@ class LocalSlam:
                 pose, score = self._match(self.active[0], prior, match_points, window_scale)
             # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
             # prior disagrees with it by more than a fraction of the window, search there too and keep the better
-            alt = self.predict_velocity(stamp) if odom_pose is not None else None
+            fresh = self._stamp is not None and stamp - self._stamp <= self.cfg.max_velocity_age_s
+            alt = self.predict_velocity(stamp) if odom_pose is not None and fresh else None
             if alt is not None:
                 d = se2.relative(prior, alt)
                 f = self.cfg.second_prior_window_fraction
                 if math.hypot(d[0], d[1]) > f * self.linear_window_m or abs(d[2]) > f * self.angular_window_rad:
                     pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
-                    if score2 > score:
+                    if score2 > score + self.cfg.second_prior_min_gain:
                         pose, score = pose2, score2
             if odom_pose is not None and self._beyond_gate(prior, pose):
                 pose = prior  # the odometry prediction: the match disagrees with it far beyond its uncertainty

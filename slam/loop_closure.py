@@ -24,7 +24,9 @@ class LoopClosureSearch:
     def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
         self.cfg = cfg = cfg or LoopClosureConfig()
         self.search_depth, self.min_score, self.cache_size = cfg.search_depth, cfg.min_score, cfg.cache_submaps
+        self.cache_bytes = int(cfg.cache_mb * 2**20)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._cached_bytes = 0
         self.searches = 0
 
     def levels(self, submap: Submap) -> np.ndarray:
@@ -33,8 +35,9 @@ class LoopClosureSearch:
         if lv is None:
             lv = max_grid_levels(to_uint8(submap.grid.prob), self.search_depth)
             self._cache[submap.index] = lv
-            while len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
+            self._cached_bytes += lv.nbytes
+            while len(self._cache) > 1 and (len(self._cache) > self.cache_size or self._cached_bytes > self.cache_bytes):
+                self._cached_bytes -= self._cache.popitem(last=False)[1].nbytes
         else:
             self._cache.move_to_end(submap.index)
         return lv

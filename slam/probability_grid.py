@@ -121,9 +121,15 @@ class ProbabilityGrid:
         rows, cols = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
         r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         self.prob = self.prob[r0:r1, c0:c1].copy()
-        self.sums = self.sums[r0:r1, c0:c1].copy()
-        self.counts = self.counts[r0:r1, c0:c1].copy()
         self.origin = self.origin + np.array([c0, r0]) * self.resolution
+        # compact for the long read-only life of a finished submap (7 instead of 14 bytes a cell): the mean
+        # end point offset in its cell quantised to 1/255 cell (0.2 mm at 5 cm), stored as sums / counts
+        # with counts = 255, so the refinement reads it unchanged
+        counts = self.counts[r0:r1, c0:c1]
+        mean = self.sums[r0:r1, c0:c1] / np.maximum(counts, 1)[..., None]
+        hit = counts > 0
+        self.sums = np.where(hit[..., None], np.clip(np.round(mean * 255.0), 0, 255), 0).astype(np.uint8)
+        self.counts = np.where(hit, 255, 0).astype(np.uint8)
 
     @property
     def num_insertions(self) -> int:

@@ -75,3 +75,17 @@ def test_a_match_far_from_the_odometry_is_rejected_and_the_odometry_kept():
     _, poses = engine.trajectory()
     assert engine.local.odometry_fallbacks >= 1
     assert abs(poses[30, 2] - odom[30, 2]) < 0.1
+
+
+def test_scans_with_no_usable_return_are_counted_and_keep_the_odometry():
+    scans, truth, odom = walk(3.0, np.random.default_rng(5), along_gain=1.0, lateral_drift=0.0)
+    n = len(scans[0].angles)
+    odd = [Scan(scans[5].stamp, scans[5].angles, np.full(n, 12.0 + 1.0), scans[5].offsets),  # all beyond max range
+           Scan(scans[6].stamp, np.zeros(0), np.zeros(0), np.zeros(0)),  # empty
+           Scan(scans[7].stamp, scans[7].angles, np.full(n, np.nan), scans[7].offsets)]  # all NaN
+    scans[5:8] = odd
+    engine = run(scans, odom, SlamConfig.for_lidar_360())
+    _, poses = engine.trajectory()
+    assert engine.empty_scans == 3 and np.all(np.isfinite(poses))
+    np.testing.assert_allclose(poses[5:8, :2], odom[5:8, :2], atol=0.03)  # the odometry carried the gap
+    assert np.abs(poses[:, :2] - truth[:, :2]).max() < 0.03

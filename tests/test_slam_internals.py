@@ -36,14 +36,14 @@ def test_the_parts_take_their_config_section_and_nothing_else():
 
 def test_every_config_value_is_a_named_field_with_its_unit():
     cfg = SlamConfig().to_dict()
-    units = ("_m", "_rad", "_s", "_mps", "_hz")
+    units = ("_m", "_rad", "_s", "_mps", "_hz", "_mb")
     unitless = {"search_depth", "refine_iterations", "fast_path_ratio", "velocity_window_scans", "window_sigmas",
                 "min_window_scale", "max_window_scale", "second_prior_window_fraction", "score_smoothing",
                 "scans_per_submap", "hit_probability", "miss_probability", "min_probability", "max_probability",
                 "free_probability", "max_logodds", "every_n_nodes", "max_submaps_per_node", "min_score",
                 "global_min_score", "robust_kernel", "robust_delta", "cache_submaps", "optimize_every_n_nodes",
                 "optimize_iterations", "final_iterations", "refine_translation_weight", "refine_rotation_weight",
-                "translation_weight", "rotation_weight"}
+                "translation_weight", "rotation_weight", "max_refine_shift", "degenerate_min_points"}
     for section, fields in cfg.items():
         if not isinstance(fields, dict):
             continue
