@@ -43,7 +43,8 @@ def test_every_config_value_is_a_named_field_with_its_unit():
                 "free_probability", "max_logodds", "every_n_nodes", "max_submaps_per_node", "min_score",
                 "global_min_score", "robust_kernel", "robust_delta", "cache_submaps", "optimize_every_n_nodes",
                 "optimize_iterations", "final_iterations", "refine_translation_weight", "refine_rotation_weight",
-                "translation_weight", "rotation_weight", "max_refine_shift", "degenerate_min_points"}
+                "translation_weight", "rotation_weight", "max_refine_shift", "degenerate_min_points",
+                "second_prior_min_gain"}
     for section, fields in cfg.items():
         if not isinstance(fields, dict):
             continue
