@@ -68,8 +68,8 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "data_s": metrics["data_s"], "load_s": load_s, "scans": metrics["scans"], "loop_closures": metrics["loop_closures"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "odometry": use_odometry,
         "odometry_alone_trans_mean": odom["trans_mean"], "odometry_alone_rot_mean_deg": odom["rot_mean_deg"],
-        "odometry_fallbacks": local.odometry_fallbacks, "degenerate_directions": local.degenerate,
-        "refinements_rejected": local.refine_rejected,
+        "odometry_fallbacks": int(local.odometry_fallbacks), "degenerate_directions": int(local.degenerate),
+        "refinements_rejected": int(local.refine_rejected), "empty_scans": int(engine.empty_scans),
     }
 
 

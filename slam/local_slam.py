@@ -243,7 +243,7 @@ class LocalSlam:
         slid along a degenerate direction (a corridor, glass) and is not kept (counted)."""
         d = se2.relative(start, refined)
         k = self.cfg.max_refine_shift
-        off = math.hypot(d[0], d[1]) > k * lin or abs(d[2]) > k * ang
+        off = bool(math.hypot(d[0], d[1]) > k * lin or abs(d[2]) > k * ang)
         self.refine_rejected += off
         return off
 
