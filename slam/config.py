@@ -49,7 +49,9 @@ class FrontEndConfig:
     # prediction is farther than this fraction of the window from the odometry one, search there too
     second_prior_window_fraction: float = 0.5
     second_prior_min_gain: float = 0.0  # ... and keep its match only if it scores this much more
-    max_velocity_age_s: float = 1e9  # no constant-velocity search after a gap longer than this since the last scan
+    # no constant-velocity search after a gap longer than this since the last scan (a velocity from poses
+    # seconds apart is no prediction: the hospital log starts with a 163 s gap); MIT and Intel unchanged
+    max_velocity_age_s: float = 2.0
     score_smoothing: float = 0.1  # weight of the newest match in the running score the fast path compares with
     crop_margin_m: float = 1.0  # extra around the scan in the max-grid crop of the submap, reused while the scan stays inside
     min_velocity_dt_s: float = 1e-3  # shorter baselines give no velocity (de-skew, constant-velocity prediction)
