@@ -1,6 +1,7 @@
 """SLAM configuration: one frozen dataclass per subsystem, units in the field names, two presets.
 
-Parts are built from plain values (engine.py unpacks these); the core never sees SlamConfig.
+Each part takes its own section (LocalSlam: front_end and submap; GlobalSlam: loop_closure; the final
+map: map), so every default lives here once; only the engine sees the whole SlamConfig.
 """
 
 from __future__ import annotations
@@ -44,6 +45,27 @@ class FrontEndConfig:
     window_sigmas: float = 3.0
     min_window_scale: float = 0.5
     max_window_scale: float = 3.0
+    # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
+    # prediction is farther than this fraction of the window from the odometry one, search there too
+    second_prior_window_fraction: float = 0.5
+    second_prior_min_gain: float = 0.0  # ... and keep its match only if it scores this much more
+    # no constant-velocity search after a gap longer than this since the last scan (a velocity from poses
+    # seconds apart is no prediction: the hospital log starts with a 163 s gap); MIT and Intel unchanged
+    max_velocity_age_s: float = 2.0
+    score_smoothing: float = 0.1  # weight of the newest match in the running score the fast path compares with
+    crop_margin_m: float = 1.0  # extra around the scan in the max-grid crop of the submap, reused while the scan stays inside
+    min_velocity_dt_s: float = 1e-3  # shorter baselines give no velocity (de-skew, constant-velocity prediction)
+    # refinement (ICP) from the search's optimum may move at most this many search windows; farther, it slid
+    # along a degenerate direction (corridor) and the optimum is kept (the hospital log: 1.65 m in one scan)
+    max_refine_shift: float = 1.0
+    # a match farther than this from the odometry prediction is rejected and the odometry prediction kept.
+    # Loose on purpose: MIT CSAIL's odometry is stale for scans at a time, and its correct matches differ
+    # from it by up to 0.71 m and 70 deg per scan; a wrong match (a corridor, a runaway velocity) by metres
+    odometry_gate_m: float = 1.0
+    odometry_gate_rad: float = np.deg2rad(90.0)
+    # a translation direction constrained by fewer scan points than this (eigenvalue of the sum of surface
+    # normals n n^T at the match) is degenerate: the odometry's component along it is kept
+    degenerate_min_points: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -77,7 +99,11 @@ class LoopClosureConfig:
     max_angular_window_rad: float = np.deg2rad(30.0)
     search_depth: int = 6
     search_voxel_m: float = 0.1  # scan downsampling for the branch-and-bound stage (refinement uses all points)
-    cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU)
+    refine_translation_weight: float = 0.05  # pull of the loop match's ICP refinement towards the lattice optimum
+    refine_rotation_weight: float = 0.05
+    refine_iterations: int = 10
+    cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU) ...
+    cache_mb: float = 256.0  # ... and at most this much of them (a big building's submaps are large)
     optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
     final_iterations: int = 30
@@ -90,6 +116,17 @@ class LoopClosureConfig:
 
 
 @dataclass(frozen=True)
+class MapConfig:
+    """The final occupancy map (occupancy_map.py): inverse sensor model over all keyframe scans."""
+
+    resolution_m: float = 0.05
+    hit_probability: float = 0.8
+    free_probability: float = 0.35
+    margin_m: float = 0.5  # around the outermost end point
+    max_logodds: float = 8.0  # clamp (|log odds| <= 8: p in [0.0003, 0.9997])
+
+
+@dataclass(frozen=True)
 class SlamConfig:
     """Everything the engine needs; presets for our robot and for the CARMEN datasets."""
 
@@ -97,6 +134,7 @@ class SlamConfig:
     front_end: FrontEndConfig = field(default_factory=FrontEndConfig)
     submap: SubmapConfig = field(default_factory=SubmapConfig)
     loop_closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
+    map: MapConfig = field(default_factory=MapConfig)
     use_odometry: bool = True  # ignore odom_pose when False (the --no-odometry flag)
 
     def to_dict(self) -> dict:

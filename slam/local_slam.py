@@ -20,8 +20,9 @@ from typing import NamedTuple
 import numpy as np
 
 import se2
+from slam.config import FrontEndConfig, SubmapConfig
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
-from slam.refine import refine_pose
+from slam.refine import normal_information, refine_pose
 from slam.submap import Submap
 
 
@@ -40,33 +41,35 @@ class LocalResult(NamedTuple):
 class LocalSlam:
     """Front end over one trajectory; see the module docstring."""
 
-    def __init__(self, initial_pose: np.ndarray, resolution_m: float = 0.05, linear_window_m: float = 0.2,
-                 angular_window_rad: float = 0.17, search_depth: int = 3, refine_iterations: int = 8,
-                 translation_weight: float = 1.0, rotation_weight: float = 2.0,
-                 keyframe_distance_m: float = 0.15, keyframe_angle_rad: float = 0.05,
-                 keyframe_time_s: float = 5.0, scans_per_submap: int = 30,
-                 grid_kwargs: dict | None = None, prior_sigma_m: float = 0.5, prior_sigma_rad: float = 0.35,
-                 velocity_window_s: float = 0.5, fast_path_ratio: float = 0.0, velocity_window_scans: int = 0) -> None:
+    def __init__(self, initial_pose: np.ndarray, front_end: FrontEndConfig | None = None,
+                 submap: SubmapConfig | None = None) -> None:
+        self.cfg = fe = front_end or FrontEndConfig()
+        sm = submap or SubmapConfig()
         self.pose = np.asarray(initial_pose, dtype=float).copy()
-        self.resolution = resolution_m
-        self.linear_window_m, self.angular_window_rad = linear_window_m, angular_window_rad
-        self.search_depth, self.refine_iterations = search_depth, refine_iterations
-        self.translation_weight, self.rotation_weight = translation_weight, rotation_weight
-        self.kf_dist, self.kf_angle, self.kf_time = keyframe_distance_m, keyframe_angle_rad, keyframe_time_s
-        self.half = max(scans_per_submap // 2, 1)
-        self.grid_kwargs = grid_kwargs or {}
-        self.prior_sigma_m, self.prior_sigma_rad = prior_sigma_m, prior_sigma_rad
-        self.velocity_window_s = velocity_window_s
-        self.velocity_window_scans = velocity_window_scans
+        self.resolution = fe.resolution_m
+        self.linear_window_m, self.angular_window_rad = fe.linear_window_m, fe.angular_window_rad
+        self.search_depth, self.refine_iterations = fe.search_depth, fe.refine_iterations
+        self.translation_weight, self.rotation_weight = fe.translation_weight, fe.rotation_weight
+        self.kf_dist, self.kf_angle, self.kf_time = fe.keyframe_distance_m, fe.keyframe_angle_rad, fe.keyframe_time_s
+        self.half = max(sm.scans_per_submap // 2, 1)
+        self.grid_kwargs = dict(p_hit=sm.hit_probability, p_miss=sm.miss_probability,
+                                p_min=sm.min_probability, p_max=sm.max_probability)
+        self.prior_sigma_m, self.prior_sigma_rad = fe.prior_sigma_m, fe.prior_sigma_rad
+        self.velocity_window_s = fe.velocity_window_s
+        self.velocity_window_scans = fe.velocity_window_scans
         self.step_twist = np.zeros(3)  # mean motion per scan over the last velocity_window_scans [m, m, rad]
         self._steps: deque = deque()  # recent matched poses (step mode)
         self._history: deque = deque()
         self._levels_key: tuple[int, int] | None = None
         self._levels_cache = np.zeros((1, 0, 0), dtype=np.uint8)
         self._levels_box = (0, 0, 0, 0)
-        self.fast_path_ratio = fast_path_ratio
+        self.fast_path_ratio = fe.fast_path_ratio
         self._score_ref: float | None = None
         self.fast_matches = 0
+        self.refine_rejected = 0  # refinements that walked off (see _walked_off)
+        self.degenerate = 0  # matches where a direction was taken from the odometry (see _odometry_along_degenerate)
+        self.last_information = np.zeros(2)  # eigenvalues of the last match's normal information [points]
+        self.odometry_fallbacks = 0  # matches that disagreed with the odometry beyond the gate (see add)
         self._kf_empty = False
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
         self.active: list[Submap] = []
@@ -92,10 +95,12 @@ class LocalSlam:
         return se2.compose(self.pose, se2.exp(self.velocity * (stamp - self._stamp)))
 
     def add(self, stamp: float, match_points: np.ndarray, insert_points: np.ndarray,
-            odom_pose: np.ndarray | None = None, window_scale: tuple[float, float] = (1.0, 1.0)) -> LocalResult:
+            odom_pose: np.ndarray | None = None, window_scale: tuple[float, float] = (1.0, 1.0),
+            sensor_xy: np.ndarray | None = None) -> LocalResult:
         """Localise one preprocessed scan (sensor-frame points) and maybe insert it.
 
         window_scale: (linear, angular) factors on the correlative search window (engine.window_scales).
+        sensor_xy: the rays' origin in the body frame (default: the body origin).
         """
         prior = self.predict(stamp, odom_pose)
         score = 1.0
@@ -105,16 +110,24 @@ class LocalSlam:
             if pose is None:
                 pose, score = self._match(self.active[0], prior, match_points, window_scale)
             # odometry can lag or slip (MIT CSAIL's under-reports fast turns): when the constant-velocity
-            # prior disagrees with it by more than half the window, search there too and keep the better
-            alt = self.predict_velocity(stamp) if odom_pose is not None else None
+            # prior disagrees with it by more than a fraction of the window, search there too and keep the better
+            fresh = self._stamp is not None and stamp - self._stamp <= self.cfg.max_velocity_age_s
+            alt = self.predict_velocity(stamp) if odom_pose is not None and fresh else None
             if alt is not None:
                 d = se2.relative(prior, alt)
-                if math.hypot(d[0], d[1]) > 0.5 * self.linear_window_m or abs(d[2]) > 0.5 * self.angular_window_rad:
+                f = self.cfg.second_prior_window_fraction
+                if math.hypot(d[0], d[1]) > f * self.linear_window_m or abs(d[2]) > f * self.angular_window_rad:
                     pose2, score2 = self._match(self.active[0], alt, match_points, window_scale)
-                    if score2 > score:
+                    if score2 > score + self.cfg.second_prior_min_gain:
                         pose, score = pose2, score2
+            if odom_pose is not None and self._beyond_gate(prior, pose):
+                pose = prior  # the odometry prediction: the match disagrees with it far beyond its uncertainty
+                self.odometry_fallbacks += 1
+            elif odom_pose is not None:
+                pose = self._odometry_along_degenerate(self.active[0], match_points, prior, pose)
             prior = pose
-            self._score_ref = score if self._score_ref is None else 0.9 * self._score_ref + 0.1 * score
+            a = self.cfg.score_smoothing
+            self._score_ref = score if self._score_ref is None else (1.0 - a) * self._score_ref + a * score
         self._update_velocity(stamp, prior)
         self.pose, self._stamp = prior, stamp
         if odom_pose is not None:
@@ -130,7 +143,7 @@ class LocalSlam:
                 self.num_submaps += 1
                 self.active.append(new)
             for sm in self.active:
-                sm.insert(self.pose, insert_points)
+                sm.insert(self.pose, insert_points, sensor_xy)
             inserted = tuple(sm.index for sm in self.active)
             if self.active[0].num_scans >= 2 * self.half:
                 finished = self.active.pop(0)
@@ -155,8 +168,31 @@ class LocalSlam:
         while len(self._history) > 2 and stamp - self._history[1][0] >= self.velocity_window_s:
             self._history.popleft()
         t0, p0 = self._history[0]
-        if stamp - t0 > 1e-3:
+        if stamp - t0 > self.cfg.min_velocity_dt_s:
             self.velocity = se2.log(se2.relative(p0, pose)) / (stamp - t0)
+
+    def _odometry_along_degenerate(self, submap: Submap, points: np.ndarray, odom_prior: np.ndarray,
+                                   pose: np.ndarray) -> np.ndarray:
+        """The match's position with its component along poorly constrained directions taken from the odometry.
+
+        Zhang et al. 2016 (degeneracy in optimisation-based state estimation): along a direction that fewer
+        than ``degenerate_min_points`` scan points constrain (a featureless corridor's axis) the match only
+        repeats the prior's guess or sticks to the last scan; the odometry knows better.
+        """
+        info, _ = normal_information(submap.grid, points, se2.relative(submap.local_pose, pose))  # submap axes = local axes
+        w, v = np.linalg.eigh(info)
+        self.last_information = w
+        out = pose.copy()
+        for i in range(2):
+            if w[i] < self.cfg.degenerate_min_points:
+                d = v[:, i]
+                out[:2] += d * float(d @ (odom_prior[:2] - pose[:2]))
+                self.degenerate += 1
+        return out
+
+    def _beyond_gate(self, odom_prior: np.ndarray, pose: np.ndarray) -> bool:
+        d = se2.relative(odom_prior, pose)
+        return bool(math.hypot(d[0], d[1]) > self.cfg.odometry_gate_m or abs(d[2]) > self.cfg.odometry_gate_rad)
 
     def _motion_filter(self, stamp: float) -> bool:
         if self._kf_pose is None:
@@ -168,7 +204,7 @@ class LocalSlam:
     def _levels(self, submap: Submap, pts_grid: np.ndarray, margin: int) -> tuple[np.ndarray, np.ndarray]:
         """Max-grid levels of a crop of the submap around ``pts_grid`` (K, 2) and the crop's origin.
 
-        The crop (with an extra metre) is reused until the submap changes or the scan leaves it.
+        The crop (with crop_margin_m extra) is reused until the submap changes or the scan leaves it.
         """
         grid, res = submap.grid, submap.grid.resolution
         h, w = grid.prob.shape
@@ -177,7 +213,7 @@ class LocalSlam:
         key = (submap.index, submap.num_scans)
         box = self._levels_box
         if not (self._levels_key == key and lo[0] >= box[0] and lo[1] >= box[1] and hi[0] <= box[2] and hi[1] <= box[3]):
-            extra = int(1.0 / res)
+            extra = int(self.cfg.crop_margin_m / res)
             c0, r0 = max(lo[0] - extra, 0), max(lo[1] - extra, 0)
             c1, r1 = min(hi[0] + extra, w), min(hi[1] + extra, h)
             self._levels_key, self._levels_box = key, (c0, r0, c1, r1)
@@ -194,11 +230,22 @@ class LocalSlam:
         prior = se2.relative(submap.local_pose, prior_local)
         refined = refine_pose(grid, points, prior, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
+        if self._walked_off(prior, refined, self.linear_window_m, self.angular_window_rad):
+            return None, 0.0
         score = score_pose(grid.prob, grid.origin, grid.resolution, points, refined)
         if score < self.fast_path_ratio * self._score_ref:
             return None, 0.0
         self.fast_matches += 1
         return se2.compose(submap.local_pose, refined), score
+
+    def _walked_off(self, start: np.ndarray, refined: np.ndarray, lin: float, ang: float) -> bool:
+        """Refinement is a local correction: one that moved farther than max_refine_shift (in search windows)
+        slid along a degenerate direction (a corridor, glass) and is not kept (counted)."""
+        d = se2.relative(start, refined)
+        k = self.cfg.max_refine_shift
+        off = bool(math.hypot(d[0], d[1]) > k * lin or abs(d[2]) > k * ang)
+        self.refine_rejected += off
+        return off
 
     def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: tuple[float, float]):
         """Correlative search + refinement against ``submap``; returns (local pose, score)."""
@@ -212,6 +259,8 @@ class LocalSlam:
         start = result.pose if result.found else prior
         refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
+        if self._walked_off(start, refined, lin, ang):
+            refined = start  # the lattice optimum: the search found it inside the window
         self.last_match = {"submap": submap, "levels0": levels[0], "crop_origin": crop_origin,
                            "points": points, "pose": result.pose, "window_m": lin}
         return se2.compose(submap.local_pose, refined), result.score

@@ -14,6 +14,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from slam.config import LoopClosureConfig
 from slam.correlative_matcher import MatchResult, match, max_grid_levels, to_uint8
 from slam.refine import refine_pose
 from slam.submap import Submap
@@ -22,10 +23,10 @@ from slam.submap import Submap
 class LoopClosureSearch:
     """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids."""
 
-    def __init__(self, search_depth: int = 6, min_score: float = 0.6, cache_submaps: int = 48,
-                 cache_mb: float = 128.0) -> None:
-        self.search_depth, self.min_score, self.cache_size = search_depth, min_score, cache_submaps
-        self.cache_bytes = int(cache_mb * 1e6)
+    def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
+        self.cfg = cfg = cfg or LoopClosureConfig()
+        self.search_depth, self.min_score, self.cache_size = cfg.search_depth, cfg.min_score, cfg.cache_submaps
+        self.cache_bytes = int(cfg.cache_mb * 2**20)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self._cached_bytes = 0
         self.searches = 0
@@ -37,7 +38,7 @@ class LoopClosureSearch:
             lv = max_grid_levels(to_uint8(submap.grid.prob), self.search_depth)
             self._cache[submap.index] = lv
             self._cached_bytes += lv.nbytes
-            while len(self._cache) > self.cache_size or (self._cached_bytes > self.cache_bytes and len(self._cache) > 1):
+            while len(self._cache) > 1 and (len(self._cache) > self.cache_size or self._cached_bytes > self.cache_bytes):
                 self._cached_bytes -= self._cache.popitem(last=False)[1].nbytes
         else:
             self._cache.move_to_end(submap.index)
@@ -58,5 +59,7 @@ class LoopClosureSearch:
                        linear_window_m, angular_window_rad, self.min_score if min_score is None else min_score)
         if not result.found:
             return result
-        refined = refine_pose(grid, points, result.pose, None, 0.05, 0.05, 10)
+        cfg = self.cfg
+        refined = refine_pose(grid, points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
+                              cfg.refine_iterations)
         return MatchResult(refined, result.score, True)

@@ -80,9 +80,11 @@ def _mark_tiles(mask, u0, v0, us, vs):  # noqa: ANN001
 
 
 def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: float = 0.05,
-                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5) -> GridMap:
-    """GridMap from scans (list of (K, 2) end points, sensor frame) taken at ``poses`` (N, 3) [m, rad].
+                  p_hit: float = 0.8, p_free: float = 0.35, margin_m: float = 0.5, max_logodds: float = 8.0,
+                  sensor_xy: list[np.ndarray] | None = None) -> GridMap:
+    """GridMap from scans (list of (K, 2) end points, body frame) taken at ``poses`` (N, 3) [m, rad].
 
+    sensor_xy: per scan, where its rays start in the body frame (default: the body origin).
     Cell values: -1 unknown, else round(100 * p) of the posterior occupancy probability.
     """
     poses = np.asarray(poses, dtype=float)
@@ -91,7 +93,9 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
     lo, hi = every.min(axis=0) - margin_m, every.max(axis=0) + margin_m
     origin = np.floor(lo / resolution_m) * resolution_m
     w, h = (np.ceil((hi - origin) / resolution_m)).astype(int) + 1
-    tiles = accumulate_tiles(poses, scans, world, origin, resolution_m, w, h, p_hit, p_free)
+    starts = [pose[:2] if sensor_xy is None else se2.transform_points(pose, np.asarray(sensor_xy[i], dtype=float)[None])[0]
+              for i, pose in enumerate(poses)]
+    tiles = accumulate_tiles(poses, scans, world, origin, resolution_m, w, h, p_hit, p_free, max_logodds, starts)
     keys = tiles.tile_keys()
     data = np.full((h, w), -1, dtype=np.int8)  # the only array over the whole bounding box (1 byte a cell)
     n, t, batch = tiles.tile_count, TILE, 256  # tiles per batch: bounds the float64 temporaries
@@ -106,8 +110,13 @@ def occupancy_map(poses: np.ndarray, scans: list[np.ndarray], resolution_m: floa
 
 
 def accumulate_tiles(poses: np.ndarray, scans: list[np.ndarray], world: list[np.ndarray], origin: np.ndarray,
-                     resolution_m: float, w: int, h: int, p_hit: float = 0.8, p_free: float = 0.35) -> ChunkedGrid:
-    """Log-odds (``logodds`` float32, ``seen`` bool) tiles of the scans, cells counted from ``origin``, inside (w, h)."""
+                     resolution_m: float, w: int, h: int, p_hit: float = 0.8, p_free: float = 0.35,
+                     max_logodds: float = 8.0, starts: list[np.ndarray] | None = None) -> ChunkedGrid:
+    """Log-odds (``logodds`` float32, ``seen`` bool) tiles of the scans, cells counted from ``origin``, inside (w, h).
+
+    starts: per scan, the world point its rays start from (default: the pose's position)."""
+    if starts is None:
+        starts = [pose[:2] for pose in poses]
     tiles = ChunkedGrid({"logodds": (np.float32, ()), "seen": (np.bool_, ()), "marks": (np.uint16, ())}, tile=TILE)
     tiles.cover_tiles(0, 0, (w - 1) // TILE, (h - 1) // TILE)
     l_hit, l_free = math.log(p_hit / (1 - p_hit)), math.log(p_free / (1 - p_free))
@@ -115,16 +124,16 @@ def accumulate_tiles(poses: np.ndarray, scans: list[np.ndarray], world: list[np.
     # do not grow (a growth holds the old and the new pools at once) and carry no spare half
     mask = np.zeros(tiles.directory.shape, dtype=np.bool_)
     estimate, k = 0, 0
-    for pose, pts in zip(poses, scans):
+    for start, pts in zip(starts, scans):
         if len(pts):
             uv = (world[k] - origin) / resolution_m
-            u0, v0 = (pose[:2] - origin) / resolution_m
+            u0, v0 = (start - origin) / resolution_m
             estimate += _mark_tiles(mask, float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]))
             k += 1
     tiles.reserve(int(estimate * 1.01) + 64)
     tiles.lost = 0  # cells skipped for want of a reserved tile (never seen; a test checks it stays 0)
     k = 0
-    for pose, pts in zip(poses, scans):
+    for start, pts in zip(starts, scans):
         if not len(pts):
             continue
         uv = (world[k] - origin) / resolution_m
@@ -132,12 +141,12 @@ def accumulate_tiles(poses: np.ndarray, scans: list[np.ndarray], world: list[np.
         mark = (k - 1) % 65535 + 1  # per-scan marks in uint16: start over (all zero) after 65535 scans
         if mark == 1 and k > 1:
             tiles.pools["marks"][:] = 0
-        u0, v0 = (pose[:2] - origin) / resolution_m
+        u0, v0 = (start - origin) / resolution_m
         scan_tiles = np.zeros(tiles.directory.shape, dtype=np.bool_)  # this scan's tiles, tile-level traversal
         _mark_tiles(scan_tiles, float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]))
         tiles.reserve(int(np.count_nonzero(scan_tiles & (tiles.directory < 0))) + 16)  # + corners the traversal rounds past
         pl = tiles.pools
         tiles.lost += _accumulate(tiles.directory, tiles.keys, tiles.count, TILE, pl["logodds"], pl["seen"], pl["marks"], np.uint16(mark),
                     float(u0), float(v0), np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]), h, w, l_hit,
-                    l_free, -8.0, 8.0)
+                    l_free, -max_logodds, max_logodds)
     return tiles
