@@ -233,6 +233,16 @@ def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw(rig):
     box = page.locator("#map").bounding_box()
     page.mouse.click(box["x"] + 320, box["y"] + 240)
     assert page.locator("#map-xy").inner_text().startswith("goal x")
+    nav = session.stack.navigator  # the goal reached the navigator through the command stack
+    end = time.monotonic() + 10.0
+    while nav.goal is None and not nav.goals and time.monotonic() < end:
+        time.sleep(0.05)
+    assert nav.goal is not None or nav.goals, "the map click did not reach the navigator"
+    page.keyboard.press("Space")  # a person's Stop cancels the goal
+    end = time.monotonic() + 10.0
+    while nav.active and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not nav.active
     page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
 
 

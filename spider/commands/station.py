@@ -47,10 +47,19 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     from spider.station.server import Station, limits_for
     from spider.station.warmup import warm_up_slam
 
+    from spider import nav_cli
+    from spider.description import load_description
+    from spider.navigation import NavConfig, Navigator
+
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
     opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False)
-    session = sessions.build(opts, persons=[panel])
+    desc0 = load_description()
+    params = desc0.gait_params()
+    # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
+    nav = Navigator(NavConfig.for_robot(desc0), params.max_speed_mps, params.max_yaw_rate_rad_s, threaded=True)
+    session = sessions.build(opts, persons=[panel], navigator=nav)
+    session.nav_evaluation = nav_cli.attach_navigation(session, nav)  # sim: collisions, clearance (evaluation only)
     session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
     session.extra_config["station"] = True
     desc = session.robot.description
@@ -60,9 +69,17 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
 
 def finish(session: Any, write_outputs: bool = True) -> dict | None:
     """After ``session.run()`` (which closed the robot and the stream): the run's outputs, metrics returned."""
-    from spider.session import write
+    from spider import nav_cli
+    from spider.session import collect, write
 
-    return write(session, echo=None) if write_outputs else None
+    if not write_outputs:
+        return None
+    evaluation = getattr(session, "nav_evaluation", None)
+    run_metrics, config = collect(session)
+    navigator = session.stack.navigator
+    if navigator is not None:
+        run_metrics.update(nav_cli.navigation_metrics(navigator, evaluation))
+    return write(session, run_metrics=run_metrics, config=config, echo=None)
 
 
 def run(args: argparse.Namespace) -> int:
