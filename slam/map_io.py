@@ -6,7 +6,9 @@ y = origin_y + (row + 0.5) * res). Image files run top row first, so rows flip o
 Writer as Nav2's map_saver (trinary): occupied 0, free 254, unknown 205, thresholds 0.65 / 0.196 (ROS map_saver; with
 Nav2's 0.25 the unknown shade 205 would read back as free).
 Reader as map_server: p = (255 - pixel) / 255 (negate 0), p > occupied_thresh -> 100,
-p < free_thresh -> 0, else unknown.
+p < free_thresh -> 0, else unknown (mode trinary, the default); mode scale keeps the shades in
+between as 1..99 (99 (p - free_thresh) / (occupied_thresh - free_thresh)); mode raw takes the pixel
+value as the cell value (0..100, else unknown). Any image Pillow reads (PGM, PNG, ...) works.
 """
 
 from __future__ import annotations
@@ -118,11 +120,21 @@ def read_map(yaml_path: str | Path) -> GridMap:
         raise MapFormatError(f"{yaml_path}: image '{meta['image']}' not found at {image_path}")
     try:
         pixels = np.asarray(Image.open(image_path).convert("L"), dtype=float)
-    except OSError as exc:
+    except (OSError, SyntaxError, ValueError) as exc:  # Pillow: UnidentifiedImageError (OSError), bad headers
         raise MapFormatError(f"{image_path}: cannot read image: {exc}") from exc
+    mode = str(meta.get("mode", "trinary"))
+    if mode not in ("trinary", "scale", "raw"):
+        raise MapFormatError(f"{yaml_path}: mode '{mode}' unknown; map_server modes: trinary, scale, raw")
+    data = np.full(pixels.shape, -1, dtype=np.int8)
+    if mode == "raw":
+        ok = pixels <= 100
+        data[ok] = pixels[ok].astype(np.int8)
+        return GridMap(data=data[::-1].copy(), resolution=meta["resolution"], origin=tuple(meta["origin"]))
     p = pixels / 255.0 if int(meta.get("negate", 0)) else (255.0 - pixels) / 255.0
     occ_t, free_t = float(meta.get("occupied_thresh", 0.65)), float(meta.get("free_thresh", 0.196))
-    data = np.full(p.shape, -1, dtype=np.int8)
+    if mode == "scale":
+        mid = (p >= free_t) & (p <= occ_t)
+        data[mid] = np.clip(np.round(99.0 * (p[mid] - free_t) / (occ_t - free_t)), 1, 99).astype(np.int8)
     data[p > occ_t] = 100
     data[p < free_t] = 0
     return GridMap(data=data[::-1].copy(), resolution=meta["resolution"], origin=tuple(meta["origin"]))

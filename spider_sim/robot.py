@@ -15,7 +15,8 @@ casting between ``mj_step1`` and ``mj_step2``. It runs a PWM period per call at 
 
 Sim-only extras (ground truth for evaluation code, never on the contract): ``true_pose``,
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
-``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``.
+``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``;
+``teleport`` (the kidnapped-robot test: carry the robot elsewhere).
 """
 
 from __future__ import annotations
@@ -178,6 +179,18 @@ class SimRobot:
         touching = np.zeros(9, dtype=bool)
         touching[self._foot_of_geom[self.data.contact.geom[: self.data.ncon].ravel()]] = True
         return touching[:8]  # index 8 collects the non-foot geoms
+
+    def teleport(self, x: float, y: float, yaw: float) -> None:
+        """Sim only: carry the robot, legs and all, to body pose (x [m], y [m], yaw [rad]); height, tilt, joints kept."""
+        m, d, adr = self.model, self.data, self.ids.root_qpos
+        _, _, yaw0 = self.true_pose()
+        dq = np.array([math.cos((yaw - yaw0) / 2), 0.0, 0.0, math.sin((yaw - yaw0) / 2)])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, dq, d.qpos[adr + 3:adr + 7].copy())
+        d.qpos[adr:adr + 2] = (x, y)
+        d.qpos[adr + 3:adr + 7] = quat
+        d.qvel[self.ids.root_dof:self.ids.root_dof + 6] = 0.0
+        mujoco.mj_forward(m, d)
 
     def foot_sites(self) -> np.ndarray:
         """Foot centres in the world frame (8, 3) [m]."""

@@ -1,0 +1,144 @@
+"""Monte Carlo localisation on a saved map (AMCL's split): motion model -> sensor model -> filter -> refine.
+
+Per scan (robot-frame end points with the odometry pose at the scan's stamp):
+  1. accumulate the odometry since the last filter update; below update_min_d / update_min_a the
+     filter does not run and the estimate follows the odometry (as AMCL's odom -> map transform);
+  2. otherwise move the particles (motion_model.py), weigh them with max_beams end points
+     (likelihood_field.py), resample when N_eff drops or particles are to be injected
+     (particle_filter.py, KLD-sized), and cluster the cloud (clustering.py): the estimate is the
+     heaviest cluster's mean, with its covariance;
+  3. refine: ICP of the whole scan against the map (scan_refine.py) from the tracked pose
+     (the last refined pose moved by the odometry), gated by the filter's estimate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from localization.clustering import Cluster
+from localization.config import AmclConfig
+from localization.free_space import FreeSpace
+from localization.likelihood_field import LikelihoodField, subsample_beams
+from localization.motion_model import OmniMotionModel
+from localization.particle_filter import ParticleFilter
+from localization.scan_refine import MapRefiner
+from slam import fast_se2
+from slam.map_io import GridMap
+
+
+class Estimate(NamedTuple):
+    """The localiser's answer for one scan."""
+
+    stamp: float
+    pose: np.ndarray  # (3,) best estimate (refined when the refinement is trusted) [m, m, rad]
+    filter_pose: np.ndarray  # (3,) heaviest cluster's mean
+    cov: np.ndarray  # (3, 3) of the heaviest cluster
+    n_particles: int
+    n_clusters: int
+    updated: bool  # the filter ran on this scan
+    refined: bool  # the pose is the scan-to-map refinement
+    fit: float  # scan fit of the cloud (0..1)
+    update_s: float  # wall time of the sensor update (0 when it did not run) [s]
+
+
+class Amcl:
+    """Localiser over one map. ``set_pose`` or ``global_localization`` first, then ``add_scan`` per scan."""
+
+    def __init__(self, grid: GridMap, config: AmclConfig | None = None, seed: int = 0) -> None:
+        self.config = cfg = config or AmclConfig()
+        self.grid = grid
+        self.rng = np.random.default_rng(seed)
+        self.field = LikelihoodField(grid, cfg.z_hit, cfg.z_rand, cfg.sigma_hit, cfg.laser_likelihood_max_dist,
+                                     cfg.laser_max_range)
+        self.free = FreeSpace(grid)
+        self.motion = OmniMotionModel(cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4, cfg.alpha5)
+        self.pf = ParticleFilter(self.free, self.rng, cfg.min_particles, cfg.max_particles, cfg.pf_err, cfg.pf_z,
+                                 cfg.kld_cell_m, cfg.kld_cell_rad, cfg.resample_ess_ratio, cfg.recovery_alpha_slow,
+                                 cfg.recovery_alpha_fast)
+        self.refiner = MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset) if cfg.refine else None
+        self._odom_filter: np.ndarray | None = None  # odometry at the last filter update
+        self._odom_last: np.ndarray | None = None  # odometry at the last scan
+        self._force = True  # run the filter on the next scan regardless of motion
+        self._filter_pose = np.zeros(3)
+        self._tracked: np.ndarray | None = None  # last trusted refined pose
+        self._best: Cluster | None = None
+        self._n_clusters = 0
+        self.updates = 0
+        self.latest: Estimate | None = None
+
+    # ---- (re)initialisation ----------------------------------------------------------------
+    def set_pose(self, pose: np.ndarray, cov: np.ndarray | None = None) -> None:
+        """Start around a known pose (Nav2's initial_pose / RViz's 2D pose estimate); default 0.25 m, 0.25 rad."""
+        pose = np.asarray(pose, dtype=float)
+        if not self.free.contains(pose[:2]):
+            raise ValueError(f"initial pose ({pose[0]:.3f}, {pose[1]:.3f}) is not on a free cell of the map "
+                             f"(map x {self.grid.origin[0]:.2f}..{self.grid.origin[0] + self.grid.shape[1] * self.grid.resolution:.2f}, "
+                             f"y {self.grid.origin[1]:.2f}..{self.grid.origin[1] + self.grid.shape[0] * self.grid.resolution:.2f} m)")
+        cov = np.diag([0.25**2, 0.25**2, 0.25**2]) if cov is None else np.asarray(cov, dtype=float)
+        self.pf.init_gaussian(pose, cov)
+        self._filter_pose, self._tracked = pose.copy(), pose.copy()
+        self._force = True
+
+    def global_localization(self) -> None:
+        """Forget the pose: particles uniform over the free space (Nav2's reinitialize_global_localization)."""
+        self.pf.init_uniform(self.config.global_particles)
+        self._tracked = None
+        self._force = True
+
+    # ---- one scan ---------------------------------------------------------------------------
+    def add_scan(self, stamp: float, points: np.ndarray, odom: np.ndarray) -> Estimate:
+        """Process one scan: end points (K, 2) in the robot frame, odometry pose (3,) at its stamp."""
+        cfg = self.config
+        odom = np.asarray(odom, dtype=float)
+        if len(self.pf.particles) == 0:
+            raise RuntimeError("call set_pose or global_localization before add_scan")
+        if self._odom_filter is None:
+            self._odom_filter = self._odom_last = odom
+        step = fast_se2.relative(self._odom_last, odom)  # odometry since the last scan (robot frame)
+        self._odom_last = odom
+        since = fast_se2.relative(self._odom_filter, odom)
+        moved = math.hypot(since[0], since[1]) >= cfg.update_min_d or abs(since[2]) >= cfg.update_min_a
+        ranges = np.hypot(points[:, 0], points[:, 1]) if len(points) else np.zeros(0)
+        pts = points[(ranges >= cfg.laser_min_range) & (ranges <= cfg.laser_max_range)]
+        updated, update_s = False, 0.0
+        if moved or self._force:
+            t0 = time.perf_counter()
+            # predict with the odometry since the last update, weigh, resample when needed, cluster
+            self.pf.particles = self.motion.move(self.pf.particles, self._odom_filter, odom, self.rng)
+            self._odom_filter = odom
+            beams = subsample_beams(pts, cfg.max_beams)
+            if len(beams):
+                self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
+            cl = self.pf.clusters()
+            self._best, self._n_clusters = cl[0], len(cl)
+            self._filter_pose = cl[0].mean
+            self.pf.maybe_resample()
+            update_s = time.perf_counter() - t0
+            updated, self._force = True, False
+            self.updates += 1
+        else:
+            self._filter_pose = fast_se2.compose(self._filter_pose, step)
+        pose, refined = self._filter_pose, False
+        if self.refiner is not None and len(pts) >= 10:
+            start = fast_se2.compose(self._tracked, step) if self._tracked is not None else self._filter_pose
+            if not self._near(start, self._filter_pose):
+                start = self._filter_pose
+            out, inliers = self.refiner.refine(pts, start)
+            if inliers >= cfg.refine_min_inliers and self._near(out, self._filter_pose):
+                pose, refined = out, True
+                self._tracked = out
+            else:
+                self._tracked = None
+        best = self._best
+        cov = best.cov if best is not None else np.zeros((3, 3))
+        self.latest = Estimate(float(stamp), np.asarray(pose, dtype=float), np.asarray(self._filter_pose, dtype=float),
+                               cov, len(self.pf.particles), self._n_clusters, updated, refined, self.pf.fit, update_s)
+        return self.latest
+
+    def _near(self, a: np.ndarray, b: np.ndarray) -> bool:
+        d = fast_se2.relative(b, a)
+        return math.hypot(d[0], d[1]) <= self.config.refine_gate_m and abs(d[2]) <= self.config.refine_gate_rad

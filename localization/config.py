@@ -1,0 +1,62 @@
+"""AMCL parameters with Nav2's names (nav2_amcl), so a ROS user can carry a tuning over.
+
+``AmclConfig()`` is this project's tuning for the spider (a slow omnidirectional walker with a
+5.5 Hz, 12 m lidar); ``AmclConfig.nav2_defaults()`` is Nav2's shipped parameter file
+(nav2_bringup/params/nav2_params.yaml, amcl section) for comparison. Units: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+
+@dataclass(frozen=True)
+class AmclConfig:
+    """Every threshold of the filter, Nav2 names where they mean the same thing."""
+
+    # particle filter (pf): KLD-sampling bounds and error (Fox 2003)
+    min_particles: int = 500  # Nav2 500
+    max_particles: int = 5000  # Nav2 2000; global localisation over a whole office needs more
+    pf_err: float = 0.05  # KLD bound epsilon (Nav2 0.05)
+    pf_z: float = 0.99  # upper standard-normal quantile of the KLD bound (Nav2 0.99)
+    global_particles: int = 50000  # uniform spread of global localisation; KLD shrinks it at the first resample
+    kld_cell_m: float = 0.5  # histogram bin for KLD and clustering (AMCL's pf_kdtree: 0.5 m)
+    kld_cell_rad: float = 0.17453292519943295  # 10 deg (AMCL's pf_kdtree)
+    resample_ess_ratio: float = 0.5  # resample when N_eff < ratio * N (Nav2 resamples every resample_interval)
+    recovery_alpha_slow: float = 0.001  # long-term fit average rate (Nav2 0.0 = no injection)
+    recovery_alpha_fast: float = 0.1  # short-term fit average rate (Nav2 0.0); injection p = 1 - w_fast / w_slow
+    # motion model (Nav2 omni model, "nav2_amcl::OmniMotionModel"): variances per unit of motion
+    alpha1: float = 0.2  # rotation noise from rotation
+    alpha2: float = 0.2  # rotation noise from translation
+    alpha3: float = 0.2  # translation noise from translation
+    alpha4: float = 0.2  # translation noise from rotation
+    alpha5: float = 0.2  # strafe noise from translation
+    # sensor model (likelihood field, Thrun et al. ch. 6.4)
+    z_hit: float = 0.5  # Nav2 0.5
+    z_rand: float = 0.5  # Nav2 0.5
+    sigma_hit: float = 0.2  # [m] (Nav2 0.2)
+    laser_likelihood_max_dist: float = 2.0  # [m] distance-transform clip (Nav2 2.0)
+    max_beams: int = 60  # beams used per scan, evenly spread (Nav2 60)
+    laser_min_range: float = 0.15  # [m] (Nav2 -1: the sensor's)
+    laser_max_range: float = 12.0  # [m] (Nav2 100; the RPLidar A1's 12 m)
+    # update thresholds: the filter runs after this much motion (Nav2 0.25 m / 0.2 rad)
+    update_min_d: float = 0.05  # [m]
+    update_min_a: float = 0.05  # [rad]
+    # scan-to-map refinement of the estimate (not in AMCL): point-to-line ICP on the map
+    refine: bool = False  # measured: the filter alone tracks better on saved maps (README)
+    refine_gate_m: float = 0.3  # a refined pose farther than this from the filter's is not trusted [m]
+    refine_gate_rad: float = 0.2  # [rad]
+    refine_min_inliers: float = 0.5  # fraction of points within 2 cells of a wall after refinement
+    refine_surface_offset: float = 0.0  # wall surface inside an occupied cell: 0 centre, 0.5 the edge facing free space
+
+    @classmethod
+    def nav2_defaults(cls) -> "AmclConfig":
+        """Nav2's shipped AMCL parameters (omni model, likelihood field), no refinement."""
+        return cls(max_particles=2000, global_particles=2000, update_min_d=0.25, update_min_a=0.2, recovery_alpha_slow=0.0,
+                   recovery_alpha_fast=0.0, laser_max_range=100.0, refine=False)
+
+    def with_(self, **changes: object) -> "AmclConfig":
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,89 @@
+"""Likelihood-field sensor model: how well each particle's scan end points fall on the map's walls.
+
+Thrun, Burgard, Fox, "Probabilistic Robotics", sec. 6.4 (likelihood field for range finders), as
+nav2_amcl's ``LikelihoodFieldModel``: per end point at distance d from the nearest occupied cell
+(a Euclidean distance transform of the map, clipped at ``laser_likelihood_max_dist``; end points
+off the map count as that distance), p = z_hit exp(-d^2 / (2 sigma_hit^2)) + z_rand / max_range.
+Beams with no return, or outside [min_range, max_range], are skipped; ``max_beams`` evenly spaced
+beams are used per scan. The log of p is precomputed per cell, so a particle's log-likelihood is a
+sum of table look-ups (numba, one pass over particles x beams). Unlike Nav2's ad-hoc sum of p^3,
+the log-likelihood is the proper product over beams; the filter tempers it (particle_filter.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy import ndimage
+
+from slam.map_io import GridMap
+
+
+@numba.njit(cache=True, fastmath=True)
+def _log_likelihoods(particles, px, py, table, ox, oy, inv_res, outside):  # noqa: ANN001
+    n, k = particles.shape[0], px.shape[0]
+    h, w = table.shape
+    out = np.empty(n)
+    for i in range(n):
+        x, y, th = particles[i, 0], particles[i, 1], particles[i, 2]
+        c, s = math.cos(th), math.sin(th)
+        acc = 0.0
+        for j in range(k):
+            col = int(math.floor((x + c * px[j] - s * py[j] - ox) * inv_res))
+            row = int(math.floor((y + s * px[j] + c * py[j] - oy) * inv_res))
+            if 0 <= row < h and 0 <= col < w:
+                acc += table[row, col]
+            else:
+                acc += outside
+        out[i] = acc
+    return out
+
+
+def subsample_beams(points: np.ndarray, max_beams: int) -> np.ndarray:
+    """``max_beams`` points evenly spaced in scan order (all when fewer). (K, 2) -> (M, 2)."""
+    if max_beams <= 0 or len(points) <= max_beams:
+        return points
+    idx = np.round(np.linspace(0, len(points) - 1, max_beams)).astype(int)
+    return points[idx]
+
+
+class LikelihoodField:
+    """The precomputed field of a map and the per-particle scan log-likelihood."""
+
+    def __init__(self, grid: GridMap, z_hit: float = 0.5, z_rand: float = 0.5, sigma_hit: float = 0.2,
+                 laser_likelihood_max_dist: float = 2.0, laser_max_range: float = 12.0) -> None:
+        if not sigma_hit > 0 or not laser_max_range > 0:
+            raise ValueError(f"sigma_hit and laser_max_range must be > 0, got {sigma_hit}, {laser_max_range}")
+        self.grid = grid
+        occupied = grid.occupied()
+        if not occupied.any():
+            raise ValueError("the map has no occupied cell: nothing to localise against")
+        # distance [m] from every cell centre to the nearest occupied cell centre
+        self.distance_m = np.minimum(ndimage.distance_transform_edt(~occupied) * grid.resolution,
+                                     laser_likelihood_max_dist).astype(np.float32)  # (H, W)
+        z_rand_mult = z_rand / laser_max_range
+        d2 = self.distance_m.astype(np.float64) ** 2
+        self.table = np.log(z_hit * np.exp(-d2 / (2 * sigma_hit**2)) + z_rand_mult)  # (H, W) log p per end point
+        self.outside = float(math.log(z_hit * math.exp(-laser_likelihood_max_dist**2 / (2 * sigma_hit**2)) + z_rand_mult))
+        self.best = float(math.log(z_hit + z_rand_mult))  # log p of an end point on a wall
+
+    def log_likelihood(self, particles: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Sum over ``points`` (K, 2, robot frame) of log p, for each particle (N, 3) -> (N,)."""
+        pts = np.asarray(points, dtype=np.float64)
+        if len(pts) == 0:
+            return np.zeros(len(particles))
+        g = self.grid
+        return _log_likelihoods(np.ascontiguousarray(particles, dtype=np.float64), np.ascontiguousarray(pts[:, 0]),
+                                np.ascontiguousarray(pts[:, 1]), self.table, float(g.origin[0]), float(g.origin[1]),
+                                1.0 / g.resolution, self.outside)
+
+    def distance_at(self, xy: np.ndarray) -> np.ndarray:
+        """Distance to the nearest wall [m] at world points (K, 2) (the clip value off the map)."""
+        rc = self.grid.world_to_cell(xy)
+        h, w = self.distance_m.shape
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+        out = np.full(len(rc), float(self.distance_m.max()))
+        out[inside] = self.distance_m[rc[inside, 0], rc[inside, 1]]
+        return out

@@ -1,0 +1,193 @@
+"""Localisation on a saved map in the loop's estimator slot: in step (deterministic sim) or beside the loop.
+
+The same small interface as spider/slam_runner.py's runners (submit(ScanEvent), latest with
+.stamp/.pose, request_map/latest_map, debug, loop_closures, dropped, finish), plus ``handle`` for
+SetPose / GlobalLocalize and ``extra()`` (the particle cloud, estimate and covariance, published as
+``Snapshot.localization``). ``latest_map`` is the map being localised on. When paced by the wall
+clock the filter runs in a worker thread fed through a bounded queue (full: the oldest scan is
+dropped and counted); commands go through the same queue, so they apply in order with the scans.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gait.commands import GlobalLocalize, SetPose
+from localization import Amcl, AmclConfig, Estimate
+from slam import fast_se2
+from slam.map_io import GridMap
+from slam.preprocess import scan_to_points
+
+
+@dataclass(frozen=True)
+class LocalizationView:
+    """What observers see of the filter (Snapshot.localization): copies, never the filter's own arrays."""
+
+    stamp: float
+    particles: np.ndarray  # (N, 3) [m, m, rad]
+    weights: np.ndarray  # (N,)
+    pose: np.ndarray  # (3,) estimate
+    cov: np.ndarray  # (3, 3) heaviest cluster's covariance
+    n_clusters: int
+    fit: float  # scan fit 0..1
+    injection_probability: float
+
+
+class InStepLocalization:
+    """Runs the localiser inside the loop's tick: deterministic for a seed."""
+
+    threaded = False
+    loop_closures = 0  # a localiser closes no loops
+
+    def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
+                 initial_cov: np.ndarray | None = None, seed: int = 0) -> None:
+        """``initial_pose`` None: global localisation from a uniform spread over the free space."""
+        self.amcl = Amcl(grid, config, seed)
+        if initial_pose is None:
+            self.amcl.global_localization()
+        else:
+            self.amcl.set_pose(np.asarray(initial_pose, dtype=float), initial_cov)
+        self.latest: Estimate | None = None
+        self.latest_map: GridMap | None = None
+        self.results: list[Estimate] = []
+        self.dropped = 0
+        self.busy_s = 0.0
+        self._prev_odom: tuple[float, np.ndarray] | None = None
+        self._view: LocalizationView | None = None
+
+    # ---- the estimator slot -----------------------------------------------------------------
+    def submit(self, event: Any) -> None:
+        """One ScanEvent (scan, odom (3,) world frame, odom_cov, truth)."""
+        t0 = time.perf_counter()
+        self._process(event)
+        self.busy_s += time.perf_counter() - t0
+
+    def request_map(self, resolution_m: float | None = None) -> None:
+        """The map does not change: latest_map is the loaded map (at its own resolution)."""
+        self.latest_map = self.amcl.grid
+
+    def debug(self) -> dict:
+        return {}
+
+    def handle(self, cmd: Any) -> bool:
+        """SetPose -> restart around that pose; GlobalLocalize -> uniform spread. True if handled."""
+        if isinstance(cmd, (SetPose, GlobalLocalize)):
+            self._apply(cmd)
+            return True
+        return False
+
+    def extra(self) -> LocalizationView | None:
+        return self._view
+
+    def finish(self) -> None:
+        pass
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps (N,), poses (N, 3)) of every scan processed."""
+        if not self.results:
+            return np.zeros(0), np.zeros((0, 3))
+        return np.array([r.stamp for r in self.results]), np.array([r.pose for r in self.results])
+
+    # ---- work -------------------------------------------------------------------------------
+    def _apply(self, cmd: Any) -> None:
+        if isinstance(cmd, SetPose):
+            self.amcl.set_pose(np.array([cmd.x, cmd.y, cmd.yaw], dtype=float))
+        else:
+            self.amcl.global_localization()
+
+    def _process(self, event: Any) -> None:
+        scan, odom = event.scan, np.asarray(event.odom, dtype=float)
+        cfg = self.amcl.config
+        velocity = None  # de-skew with the odometry twist (as the SLAM engine does)
+        if self._prev_odom is not None and scan.stamp - self._prev_odom[0] > 1e-3:
+            velocity = fast_se2.relative(self._prev_odom[1], odom) / (scan.stamp - self._prev_odom[0])
+        self._prev_odom = (float(scan.stamp), odom)
+        pts = scan_to_points(scan.angles, scan.ranges, getattr(scan, "offsets", None), max(cfg.laser_min_range, 0.0),
+                             cfg.laser_max_range, velocity)
+        est = self.amcl.add_scan(float(scan.stamp), pts, odom)
+        self.results.append(est)
+        self.latest = est
+        if est.updated:
+            pf = self.amcl.pf
+            self._view = LocalizationView(est.stamp, pf.particles.copy(), pf.weights.copy(), est.pose.copy(),
+                                          est.cov.copy(), est.n_clusters, est.fit, pf.injection_probability)
+
+
+class ThreadedLocalization(InStepLocalization):
+    """The localiser in a worker thread, fed by a bounded queue (drop the oldest scan when full)."""
+
+    threaded = True
+
+    def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
+                 initial_cov: np.ndarray | None = None, seed: int = 0, queue_size: int = 4) -> None:
+        super().__init__(grid, config, initial_pose, initial_cov, seed)
+        self._queue: deque = deque()
+        self._queue_size = int(queue_size)
+        self._cv = threading.Condition()
+        self._stop = False
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="localization", daemon=True)
+        self._thread.start()
+
+    def submit(self, event: Any) -> None:
+        self._raise_worker_error()
+        with self._cv:
+            scans = [i for i, item in enumerate(self._queue) if not isinstance(item, (SetPose, GlobalLocalize))]
+            if len(scans) >= self._queue_size:
+                del self._queue[scans[0]]  # the oldest scan; commands stay
+                self.dropped += 1
+            self._queue.append(event)
+            self._cv.notify()
+
+    def handle(self, cmd: Any) -> bool:
+        if isinstance(cmd, (SetPose, GlobalLocalize)):
+            with self._cv:
+                self._queue.append(cmd)
+                self._cv.notify()
+            return True
+        return False
+
+    def _work(self) -> None:
+        try:
+            while True:
+                with self._cv:
+                    while not self._queue and not self._stop:
+                        self._cv.wait()
+                    if not self._queue:
+                        return
+                    item = self._queue.popleft()
+                t0 = time.perf_counter()
+                if isinstance(item, (SetPose, GlobalLocalize)):
+                    self._apply(item)
+                else:
+                    self._process(item)
+                self.busy_s += time.perf_counter() - t0
+        except BaseException as exc:  # surfaced in the loop's thread by submit/finish
+            self._error = exc
+
+    def _raise_worker_error(self) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"localisation worker failed: {self._error!r}") from self._error
+
+    def finish(self) -> None:
+        """Process what is queued, then stop the worker."""
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join()
+        self._raise_worker_error()
+
+
+def make_localization_runner(grid: GridMap, threaded: bool, config: AmclConfig | None = None,
+                             initial_pose: np.ndarray | None = None, seed: int = 0,
+                             queue_size: int = 4) -> InStepLocalization:
+    """In step for deterministic headless sim runs, threaded when paced by the wall clock."""
+    if threaded:
+        return ThreadedLocalization(grid, config, initial_pose, seed=seed, queue_size=queue_size)
+    return InStepLocalization(grid, config, initial_pose, seed=seed)
