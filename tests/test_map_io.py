@@ -54,3 +54,46 @@ def test_missing_keys_and_images_are_named(tmp_path: Path) -> None:
     (tmp_path / "c.yaml").write_text("image: c.pgm\nresolution: -1\norigin: [0, 0, 0]\n")
     with pytest.raises(MapFormatError, match="resolution must be > 0"):
         read_map(tmp_path / "c.yaml")
+
+
+def _ros_map(tmp_path: Path, pixels: np.ndarray, image: str = "ros.pgm", **meta) -> Path:
+    """A map_server map as another tool would write it: image + YAML (defaults as ROS map_saver)."""
+    Image.fromarray(pixels.astype(np.uint8), mode="L").save(tmp_path / image)
+    full = {"image": image, "resolution": 0.1, "origin": [1.0, 2.0, 0.0], "negate": 0,
+            "occupied_thresh": 0.65, "free_thresh": 0.196, **meta}
+    (tmp_path / "ros.yaml").write_text(yaml.safe_dump(full))
+    return tmp_path / "ros.yaml"
+
+
+def test_a_ros_map_in_scale_mode_keeps_the_shades_between_the_thresholds(tmp_path: Path) -> None:
+    pixels = np.array([[0, 50, 128, 230, 254, 255]])  # p = 1.0, 0.80, 0.50, 0.10, 0.004, 0.0
+    grid = read_map(_ros_map(tmp_path, pixels, mode="scale"))
+    p = (255 - pixels[0]) / 255
+    mid = int(np.round(99 * (p[2] - 0.196) / (0.65 - 0.196)))
+    np.testing.assert_array_equal(grid.data[0], [100, 100, mid, 0, 0, 0])
+    trinary = read_map(_ros_map(tmp_path, pixels, mode="trinary"))
+    np.testing.assert_array_equal(trinary.data[0], [100, 100, -1, 0, 0, 0])
+    assert grid.resolution == 0.1 and grid.origin == (1.0, 2.0, 0.0)
+
+
+def test_negate_swaps_black_and_white_and_a_png_image_loads_like_a_pgm(tmp_path: Path) -> None:
+    pixels = np.array([[0, 254], [205, 255]])
+    plain = read_map(_ros_map(tmp_path, pixels))
+    np.testing.assert_array_equal(plain.data, [[-1, 0], [100, 0]])  # row 0 = the image's bottom row
+    negated = read_map(_ros_map(tmp_path, pixels, negate=1))
+    np.testing.assert_array_equal(negated.data, [[100, 100], [0, 100]])  # p = pixel / 255: 205 -> 0.80, occupied
+    png = read_map(_ros_map(tmp_path, pixels, image="ros.png"))
+    np.testing.assert_array_equal(png.data, plain.data)
+
+
+def test_a_corrupt_pgm_or_an_unknown_mode_is_an_error_naming_the_file(tmp_path: Path) -> None:
+    path = _ros_map(tmp_path, np.zeros((4, 4)))
+    (tmp_path / "ros.pgm").write_bytes(b"P5\n400 400\n255\n" + b"\x00" * 37)  # header promises more than is there
+    with pytest.raises(MapFormatError, match=r"ros\.pgm: cannot read image"):
+        read_map(path)
+    (tmp_path / "ros.pgm").write_bytes(b"this is not an image")
+    with pytest.raises(MapFormatError, match=r"ros\.pgm: cannot read image"):
+        read_map(path)
+    path = _ros_map(tmp_path, np.zeros((4, 4)), mode="fancy")
+    with pytest.raises(MapFormatError, match=r"ros\.yaml: mode 'fancy' unknown; map_server modes: trinary, scale, raw"):
+        read_map(path)
