@@ -71,8 +71,11 @@ class Amcl:
         self.latest: Estimate | None = None
 
     # ---- (re)initialisation ----------------------------------------------------------------
-    def set_pose(self, pose: np.ndarray, cov: np.ndarray | None = None) -> None:
-        """Start around a known pose (Nav2's initial_pose / RViz's 2D pose estimate); default 0.25 m, 0.25 rad."""
+    def set_pose(self, pose: np.ndarray, cov: np.ndarray | None = None, odom: np.ndarray | None = None) -> None:
+        """Start around a known pose (Nav2's initial_pose / RViz's 2D pose estimate); default 0.25 m, 0.25 rad.
+
+        ``odom``: the odometry pose (3,) when the robot was there (default: at the last scan).
+        """
         pose = np.asarray(pose, dtype=float)
         if not self.free.contains(pose[:2]):
             raise ValueError(f"initial pose ({pose[0]:.3f}, {pose[1]:.3f}) is not on a free cell of the map "
@@ -81,12 +84,21 @@ class Amcl:
         cov = np.diag([0.25**2, 0.25**2, 0.25**2]) if cov is None else np.asarray(cov, dtype=float)
         self.pf.init_gaussian(pose, cov)
         self._filter_pose, self._tracked = pose.copy(), pose.copy()
+        self._reference(odom)
         self._force = True
 
-    def global_localization(self) -> None:
+    def _reference(self, odom: np.ndarray | None) -> None:
+        """The odometry at which the new particles hold: only motion after it moves them."""
+        if odom is not None:
+            self._odom_filter = self._odom_last = np.asarray(odom, dtype=float)
+        else:
+            self._odom_filter = self._odom_last
+
+    def global_localization(self, odom: np.ndarray | None = None) -> None:
         """Forget the pose: particles uniform over the free space (Nav2's reinitialize_global_localization)."""
         self.pf.init_uniform(self.config.global_particles)
         self._tracked = None
+        self._reference(odom)
         self._force = True
 
     # ---- one scan ---------------------------------------------------------------------------

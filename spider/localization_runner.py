@@ -39,6 +39,14 @@ class LocalizationView:
     injection_probability: float
 
 
+@dataclass(frozen=True)
+class _Command:
+    """A SetPose / GlobalLocalize queued for the worker, with the odometry it refers to."""
+
+    cmd: Any
+    odom: np.ndarray | None
+
+
 class InStepLocalization:
     """Runs the localiser inside the loop's tick: deterministic for a seed."""
 
@@ -59,12 +67,14 @@ class InStepLocalization:
         self.dropped = 0
         self.busy_s = 0.0
         self._prev_odom: tuple[float, np.ndarray] | None = None
+        self._submitted_odom: np.ndarray | None = None  # odometry of the last scan the loop submitted
         self._view: LocalizationView | None = None
 
     # ---- the estimator slot -----------------------------------------------------------------
     def submit(self, event: Any) -> None:
         """One ScanEvent (scan, odom (3,) world frame, odom_cov, truth)."""
         t0 = time.perf_counter()
+        self._submitted_odom = np.asarray(event.odom, dtype=float)
         self._process(event)
         self.busy_s += time.perf_counter() - t0
 
@@ -78,7 +88,7 @@ class InStepLocalization:
     def handle(self, cmd: Any) -> bool:
         """SetPose -> restart around that pose; GlobalLocalize -> uniform spread. True if handled."""
         if isinstance(cmd, (SetPose, GlobalLocalize)):
-            self._apply(cmd)
+            self._apply(cmd, self._submitted_odom)
             return True
         return False
 
@@ -95,11 +105,12 @@ class InStepLocalization:
         return np.array([r.stamp for r in self.results]), np.array([r.pose for r in self.results])
 
     # ---- work -------------------------------------------------------------------------------
-    def _apply(self, cmd: Any) -> None:
+    def _apply(self, cmd: Any, odom: np.ndarray | None) -> None:
+        """The pose (or the spread) holds at ``odom``, the odometry of the last scan submitted before the command."""
         if isinstance(cmd, SetPose):
-            self.amcl.set_pose(np.array([cmd.x, cmd.y, cmd.yaw], dtype=float))
+            self.amcl.set_pose(np.array([cmd.x, cmd.y, cmd.yaw], dtype=float), odom=odom)
         else:
-            self.amcl.global_localization()
+            self.amcl.global_localization(odom=odom)
 
     def _process(self, event: Any) -> None:
         scan, odom = event.scan, np.asarray(event.odom, dtype=float)
@@ -138,17 +149,18 @@ class ThreadedLocalization(InStepLocalization):
     def submit(self, event: Any) -> None:
         self._raise_worker_error()
         with self._cv:
-            scans = [i for i, item in enumerate(self._queue) if not isinstance(item, (SetPose, GlobalLocalize))]
+            scans = [i for i, item in enumerate(self._queue) if not isinstance(item, _Command)]
             if len(scans) >= self._queue_size:
                 del self._queue[scans[0]]  # the oldest scan; commands stay
                 self.dropped += 1
             self._queue.append(event)
+            self._submitted_odom = np.asarray(event.odom, dtype=float)
             self._cv.notify()
 
     def handle(self, cmd: Any) -> bool:
         if isinstance(cmd, (SetPose, GlobalLocalize)):
             with self._cv:
-                self._queue.append(cmd)
+                self._queue.append(_Command(cmd, self._submitted_odom))
                 self._cv.notify()
             return True
         return False
@@ -163,8 +175,8 @@ class ThreadedLocalization(InStepLocalization):
                         return
                     item = self._queue.popleft()
                 t0 = time.perf_counter()
-                if isinstance(item, (SetPose, GlobalLocalize)):
-                    self._apply(item)
+                if isinstance(item, _Command):
+                    self._apply(item.cmd, item.odom)
                 else:
                     self._process(item)
                 self.busy_s += time.perf_counter() - t0

@@ -20,7 +20,7 @@ def imported_modules(path: Path) -> set[str]:
     return names
 
 
-@pytest.mark.parametrize("package", ["gait", "slam", "nav"])
+@pytest.mark.parametrize("package", ["gait", "slam", "nav", "localization"])
 def test_core_libraries_import_no_simulator_hardware_or_backend(package):
     for path in (ROOT / package).rglob("*.py"):
         bad = {m for m in imported_modules(path) if m in FORBIDDEN or m.startswith("adafruit")}
