@@ -16,6 +16,7 @@ COMMANDS = {
     "run": "spider.commands.run",
     "teleop": "spider.commands.teleop",
     "slam": "spider.commands.slam",
+    "localize": "spider.commands.localize",
     "serve": "spider.commands.serve",
     "calibrate": "spider.commands.calibrate",
     "sweep": "spider.commands.sweep",
