@@ -58,7 +58,7 @@ class Amcl:
         self.motion = OmniMotionModel(cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4, cfg.alpha5)
         self.pf = ParticleFilter(self.free, self.rng, cfg.min_particles, cfg.max_particles, cfg.pf_err, cfg.pf_z,
                                  cfg.kld_cell_m, cfg.kld_cell_rad, cfg.resample_ess_ratio, cfg.recovery_alpha_slow,
-                                 cfg.recovery_alpha_fast)
+                                 cfg.recovery_alpha_fast, cfg.recovery_ratio)
         self.refiner = MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset) if cfg.refine else None
         self._odom_filter: np.ndarray | None = None  # odometry at the last filter update
         self._odom_last: np.ndarray | None = None  # odometry at the last scan

@@ -4,8 +4,9 @@ Per sensor update (Thrun et al., "Probabilistic Robotics", table 8.2, Augmented_
 KLD_Sampling_MCL): w_i *= p(z | x_i); the fit of the scan to the cloud (expected per-beam likelihood,
 relative to an end point exactly on a wall) feeds a slow and a fast running average; when the fast
 one falls below the slow one (the scan fits worse than it used to, for a while: a kidnapped robot,
-a wrong convergence), a fraction max(0, 1 - w_fast / w_slow) of the resampled particles is drawn
-uniformly over the free space. Resampling (low variance) happens only when the effective sample
+a wrong convergence), a fraction max(0, 1 - w_fast / w_slow) of the resampled particles is drawn uniformly over the
+free space, once w_fast / w_slow is below recovery_ratio (AMCL: 1; below 1 a dead band keeps a
+cluttered scene's ordinary dips in the fit from injecting particles that can win by chance). Resampling (low variance) happens only when the effective sample
 size drops below a ratio of N, or when particles are to be injected; its size follows KLD-sampling.
 """
 
@@ -25,7 +26,7 @@ class ParticleFilter:
     def __init__(self, free: FreeSpace, rng: np.random.Generator, min_particles: int = 500,
                  max_particles: int = 5000, pf_err: float = 0.05, pf_z: float = 0.99, kld_cell_m: float = 0.5,
                  kld_cell_rad: float = np.deg2rad(10.0), resample_ess_ratio: float = 0.5,
-                 recovery_alpha_slow: float = 0.001, recovery_alpha_fast: float = 0.1) -> None:
+                 recovery_alpha_slow: float = 0.001, recovery_alpha_fast: float = 0.1, recovery_ratio: float = 1.0) -> None:
         if not 1 <= min_particles <= max_particles:
             raise ValueError(f"need 1 <= min_particles <= max_particles, got {min_particles}, {max_particles}")
         self.free, self.rng = free, rng
@@ -34,6 +35,7 @@ class ParticleFilter:
         self.cell_m, self.cell_rad = kld_cell_m, kld_cell_rad
         self.resample_ess_ratio = resample_ess_ratio
         self.alpha_slow, self.alpha_fast = recovery_alpha_slow, recovery_alpha_fast
+        self.recovery_ratio = recovery_ratio  # a dead band: scans that fit a little worse than usual inject nothing
         self.particles = np.zeros((0, 3))
         self.weights = np.zeros(0)
         self.w_slow = self.w_fast = 0.0
@@ -65,12 +67,14 @@ class ParticleFilter:
         """Multiply the weights by exp(log_lik) (N,); track the fit for injection."""
         per_beam = np.exp(log_lik / max(n_beams, 1) - best_log_p)  # (N,) geometric-mean beam likelihood / best
         self.fit = float(self.weights @ per_beam)
-        # bias-corrected running averages: the plain mean of the fits while fewer than 1 / alpha updates
-        # have been seen since (re)initialisation. AMCL starts both at the first fit, which, taken
-        # before the cloud converged, keeps w_slow far too low for a thousand updates (no injection).
+        # warm-up: over the first 1 / alpha_fast updates since (re)initialisation both averages are the
+        # plain mean of the fits, then they run at their rates. AMCL starts both at the first fit,
+        # which, taken before the cloud converged, keeps w_slow far too low for a thousand updates
+        # (and so never injects).
         self._n_fits += 1
-        self.w_slow += max(self.alpha_slow, 1.0 / self._n_fits) * (self.fit - self.w_slow)
-        self.w_fast += max(self.alpha_fast, 1.0 / self._n_fits) * (self.fit - self.w_fast)
+        warm = 1.0 / self._n_fits if self._n_fits <= 1.0 / max(self.alpha_fast, 1e-9) else 0.0
+        self.w_slow += max(self.alpha_slow, warm) * (self.fit - self.w_slow)
+        self.w_fast += max(self.alpha_fast, warm) * (self.fit - self.w_fast)
         logw = np.log(np.maximum(self.weights, 1e-300)) + log_lik
         w = np.exp(logw - logw.max())
         self.weights = w / w.sum()
@@ -79,7 +83,8 @@ class ParticleFilter:
     def injection_probability(self) -> float:
         if self.alpha_slow <= 0 or self.alpha_fast <= 0 or self.w_slow <= 0:
             return 0.0
-        return max(0.0, 1.0 - self.w_fast / self.w_slow)
+        ratio = self.w_fast / self.w_slow
+        return max(0.0, 1.0 - ratio) if ratio < self.recovery_ratio else 0.0
 
     @property
     def ess(self) -> float:
