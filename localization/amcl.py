@@ -26,7 +26,7 @@ from localization.likelihood_field import LikelihoodField, subsample_beams
 from localization.motion_model import OmniMotionModel
 from localization.particle_filter import ParticleFilter
 from localization.scan_refine import MapRefiner
-from slam import fast_se2
+import se2
 from slam.map_io import GridMap
 
 
@@ -110,9 +110,9 @@ class Amcl:
             raise RuntimeError("call set_pose or global_localization before add_scan")
         if self._odom_filter is None:
             self._odom_filter = self._odom_last = odom
-        step = fast_se2.relative(self._odom_last, odom)  # odometry since the last scan (robot frame)
+        step = se2.relative(self._odom_last, odom)  # odometry since the last scan (robot frame)
         self._odom_last = odom
-        since = fast_se2.relative(self._odom_filter, odom)
+        since = se2.relative(self._odom_filter, odom)
         moved = math.hypot(since[0], since[1]) >= cfg.update_min_d or abs(since[2]) >= cfg.update_min_a
         ranges = np.hypot(points[:, 0], points[:, 1]) if len(points) else np.zeros(0)
         pts = points[(ranges >= cfg.laser_min_range) & (ranges <= cfg.laser_max_range)]
@@ -133,10 +133,10 @@ class Amcl:
             updated, self._force = True, False
             self.updates += 1
         else:
-            self._filter_pose = fast_se2.compose(self._filter_pose, step)
+            self._filter_pose = se2.compose(self._filter_pose, step)
         pose, refined = self._filter_pose, False
         if self.refiner is not None and len(pts) >= 10:
-            start = fast_se2.compose(self._tracked, step) if self._tracked is not None else self._filter_pose
+            start = se2.compose(self._tracked, step) if self._tracked is not None else self._filter_pose
             if not self._near(start, self._filter_pose):
                 start = self._filter_pose
             out, inliers = self.refiner.refine(pts, start)
@@ -152,5 +152,5 @@ class Amcl:
         return self.latest
 
     def _near(self, a: np.ndarray, b: np.ndarray) -> bool:
-        d = fast_se2.relative(b, a)
+        d = se2.relative(b, a)
         return math.hypot(d[0], d[1]) <= self.config.refine_gate_m and abs(d[2]) <= self.config.refine_gate_rad

@@ -55,7 +55,7 @@ class Tee:
 
 
 def _errors(runner, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: ANN001
-    from slam import se2
+    import se2
 
     stamps, poses = runner.trajectory()
     d = se2.relative(truth, poses)

@@ -20,7 +20,7 @@ import numpy as np
 
 from gait.commands import GlobalLocalize, SetPose
 from localization import Amcl, AmclConfig, Estimate
-from slam import fast_se2
+import se2
 from slam.map_io import GridMap
 from slam.preprocess import scan_to_points
 
@@ -117,7 +117,7 @@ class InStepLocalization:
         cfg = self.amcl.config
         velocity = None  # de-skew with the odometry twist (as the SLAM engine does)
         if self._prev_odom is not None and scan.stamp - self._prev_odom[0] > 1e-3:
-            velocity = fast_se2.relative(self._prev_odom[1], odom) / (scan.stamp - self._prev_odom[0])
+            velocity = se2.relative(self._prev_odom[1], odom) / (scan.stamp - self._prev_odom[0])
         self._prev_odom = (float(scan.stamp), odom)
         pts = scan_to_points(scan.angles, scan.ranges, getattr(scan, "offsets", None), max(cfg.laser_min_range, 0.0),
                              cfg.laser_max_range, velocity)

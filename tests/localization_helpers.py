@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from gait import commands as cmd
-from slam import se2
+import se2
 from spider.loop import PoseHistory, world_cov
 from spider.stream import ScanEvent
 

@@ -9,7 +9,7 @@ import pytest
 
 from localization import (Amcl, AmclConfig, FreeSpace, LikelihoodField, OmniMotionModel, ParticleFilter, clusters,
                           effective_sample_size, kld_bound, kld_count, low_variance_indices, subsample_beams)
-from slam import se2
+import se2
 from slam.map_io import GridMap
 from slam.preprocess import scan_to_points
 from slam_synthetic import RES, make_world, simulate
@@ -81,12 +81,12 @@ def test_low_variance_resampling_draws_in_proportion_and_keeps_equal_weights_int
 def test_clusters_separate_hypotheses_heaviest_first_and_join_across_the_yaw_seam():
     rng = np.random.default_rng(3)
     a = np.column_stack([rng.normal(1, 0.05, 300), rng.normal(1, 0.05, 300), rng.normal(np.pi - 0.01, 0.02, 300)])
-    a[:, 2] = se2.wrap_angle(a[:, 2])  # straddles +-pi
+    a[:, 2] = se2.wrap(a[:, 2])  # straddles +-pi
     b = np.column_stack([rng.normal(6, 0.05, 100), rng.normal(3, 0.05, 100), rng.normal(0.5, 0.02, 100)])
     cl = clusters(np.vstack([a, b]), np.full(400, 1 / 400))
     assert len(cl) == 2 and cl[0].count == 300 and cl[0].weight == pytest.approx(0.75)
     np.testing.assert_allclose(cl[0].mean[:2], [1, 1], atol=0.02)
-    assert abs(se2.wrap_angle(cl[0].mean[2] - (np.pi - 0.01))) < 0.01
+    assert abs(se2.wrap(cl[0].mean[2] - (np.pi - 0.01))) < 0.01
     assert cl[0].cov[2, 2] == pytest.approx(0.02**2, rel=0.3)  # circular: no 2 pi jump inside
     np.testing.assert_allclose(cl[1].mean, [6, 3, 0.5], atol=0.02)
 

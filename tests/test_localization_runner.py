@@ -7,7 +7,7 @@ import pytest
 
 from gait.commands import GlobalLocalize, SetPose, Walk
 from localization import AmclConfig
-from slam import se2
+import se2
 from slam.map_io import GridMap
 from slam_synthetic import RES, make_world, simulate
 from spider.localization_runner import InStepLocalization, ThreadedLocalization, make_localization_runner

@@ -64,7 +64,7 @@ def convergence_s(stamps: Any, poses: Any, truth: Any, tol_m: float = 0.2, tol_r
     """Seconds from the first scan until the estimate is within tol of the truth and stays there; None if never."""
     import numpy as np
 
-    from slam import se2
+    import se2
 
     d = se2.relative(truth, poses)
     ok = (np.hypot(d[:, 0], d[:, 1]) <= tol_m) & (np.abs(d[:, 2]) <= tol_rad)
@@ -112,7 +112,7 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
         from spider import metrics as M
 
         metrics["ate_rmse_m"] = M.ate_rmse_m(stamps, poses, stamps, truth)
-        from slam import se2
+        import se2
 
         d = se2.relative(truth, poses)
         metrics["yaw_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2))))
