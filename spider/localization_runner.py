@@ -203,3 +203,26 @@ def make_localization_runner(grid: GridMap, threaded: bool, config: AmclConfig |
     if threaded:
         return ThreadedLocalization(grid, config, initial_pose, seed=seed, queue_size=queue_size)
     return InStepLocalization(grid, config, initial_pose, seed=seed)
+
+
+def localizer_from_options(map_yaml: Any, initial_pose: np.ndarray | None, global_localization: bool, threaded: bool,
+                           seed: int = 0, config: AmclConfig | None = None) -> InStepLocalization:
+    """The estimator `spider run --map MAP [--initial-pose X,Y,YAW | --global]` puts in the loop's slot.
+
+    ``initial_pose``: where the robot starts (the spawn in the sim, the origin on the robot, or
+    --initial-pose); ignored with ``global_localization``. Bad maps and poses off the map raise
+    ConfigError naming the file, before anything runs.
+    """
+    from localization import load_map
+    from slam.map_io import MapFormatError
+    from spider.errors import ConfigError
+
+    try:
+        grid = load_map(map_yaml)
+    except MapFormatError as exc:
+        raise ConfigError(str(exc)) from exc
+    start = None if global_localization else np.asarray(initial_pose if initial_pose is not None else np.zeros(3), dtype=float)
+    try:
+        return make_localization_runner(grid, threaded, config, start, seed)
+    except ValueError as exc:
+        raise ConfigError(f"{map_yaml}: {exc}") from exc

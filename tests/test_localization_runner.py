@@ -76,3 +76,22 @@ def test_a_failing_worker_surfaces_in_the_loop_thread(world):
     runner.submit(ScanEvent(scan=None, odom=truth[0], odom_cov=np.eye(3)))  # no scan in it: the worker fails
     with pytest.raises(RuntimeError, match="localisation worker failed"):
         runner.finish()
+
+
+def test_the_run_options_localizer_checks_map_and_pose_before_anything_runs(tmp_path):
+    from slam.map_io import write_map
+    from spider.errors import ConfigError
+    from spider.localization_runner import localizer_from_options
+
+    data = np.zeros((40, 40), dtype=np.int8)
+    data[[0, -1], :] = data[:, [0, -1]] = 100
+    path = write_map(tmp_path / "m.yaml", GridMap(data, 0.05, (0.0, 0.0, 0.0)))
+    runner = localizer_from_options(path, np.array([1.0, 1.0, 0.0]), False, threaded=False)
+    assert isinstance(runner, InStepLocalization)
+    runner = localizer_from_options(path, None, True, threaded=True)
+    assert isinstance(runner, ThreadedLocalization) and len(runner.amcl.pf.particles) == AmclConfig().global_particles
+    runner.finish()
+    with pytest.raises(ConfigError, match=r"m\.yaml: initial pose \(5\.000, 1\.000\) is not on a free cell"):
+        localizer_from_options(path, np.array([5.0, 1.0, 0.0]), False, threaded=False)
+    with pytest.raises(ConfigError, match=r"nope\.yaml"):
+        localizer_from_options(tmp_path / "nope.yaml", None, True, threaded=False)

@@ -47,6 +47,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def add_map_arguments(parser: argparse.ArgumentParser) -> None:
+    """`spider run`'s localisation flags (for the lead to add to run.py): --map, --initial-pose, --global."""
+    parser.add_argument("--map", type=Path, default=None, help="localise on this saved map (YAML) instead of mapping")
+    start = parser.add_mutually_exclusive_group()
+    start.add_argument("--initial-pose", default=None, metavar="X,Y,YAW", help="with --map: start pose [m, m, rad] (default: the spawn in the sim, the origin on the robot)")
+    start.add_argument("--global", dest="global_", action="store_true", help="with --map: global localisation from a uniform spread")
+
+
 def parse_pose(text: str) -> Any:
     """'X,Y,YAW' -> (3,) array; ConfigError naming the flag otherwise."""
     import numpy as np
