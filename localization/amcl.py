@@ -128,7 +128,8 @@ class Amcl:
             cl = self.pf.clusters()
             self._best, self._n_clusters = cl[0], len(cl)
             self._filter_pose = cl[0].mean
-            self.pf.maybe_resample()
+            score = (lambda poses: self.field.log_likelihood(poses, beams)) if len(beams) else None
+            self.pf.maybe_resample(score, cfg.recovery_candidates, len(beams))
             update_s = time.perf_counter() - t0
             updated, self._force = True, False
             self.updates += 1

@@ -25,6 +25,7 @@ class AmclConfig:
     resample_ess_ratio: float = 0.5  # resample when N_eff < ratio * N (Nav2 resamples every resample_interval)
     recovery_alpha_slow: float = 0.001  # long-term fit average rate (Nav2 0.0 = no injection)
     recovery_alpha_fast: float = 0.1  # short-term fit average rate (Nav2 0.0); injection p = 1 - w_fast / w_slow
+    recovery_candidates: int = 20000  # injected particles drawn from this many uniform poses by the scan's fit (0: uniform, AMCL)
     recovery_ratio: float = 0.8  # inject only once w_fast / w_slow < this (AMCL: 1.0); then p = 1 - w_fast / w_slow
     # motion model (Nav2 omni model, "nav2_amcl::OmniMotionModel"): variances per unit of motion
     alpha1: float = 0.2  # rotation noise from rotation
@@ -54,7 +55,7 @@ class AmclConfig:
     def nav2_defaults(cls) -> "AmclConfig":
         """Nav2's shipped AMCL parameters (omni model, likelihood field), no refinement."""
         return cls(max_particles=2000, global_particles=2000, update_min_d=0.25, update_min_a=0.2, recovery_alpha_slow=0.0,
-                   recovery_alpha_fast=0.0, recovery_ratio=1.0, laser_max_range=100.0, refine=False)
+                   recovery_alpha_fast=0.0, recovery_ratio=1.0, recovery_candidates=0, laser_max_range=100.0, refine=False)
 
     def with_(self, **changes: object) -> "AmclConfig":
         return replace(self, **changes)

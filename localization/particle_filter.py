@@ -90,8 +90,14 @@ class ParticleFilter:
     def ess(self) -> float:
         return effective_sample_size(self.weights)
 
-    def maybe_resample(self) -> bool:
-        """Resample (KLD-sized, low variance, with injection) if N_eff dropped or injection is due."""
+    def maybe_resample(self, score=None, candidates: int = 0, n_beams: int = 60) -> bool:  # noqa: ANN001
+        """Resample (KLD-sized, low variance, with injection) if N_eff dropped or injection is due.
+
+        ``score(poses (M, 3)) -> log-likelihoods (M,)`` of the current scan and ``candidates`` > 0: the
+        injected particles are drawn from ``candidates`` uniform poses in proportion to how well the
+        scan fits there (tempered), not uniformly: sensor-resetting localisation (Lenser and Veloso 2000),
+        so a kidnapped robot is found as a global start is, in one or two updates.
+        """
         p_inject = self.injection_probability
         if self.ess >= self.resample_ess_ratio * len(self.weights) and p_inject <= 0.0:
             return False
@@ -99,7 +105,7 @@ class ParticleFilter:
         cand = self.particles[self.rng.permutation(idx)]
         if p_inject > 0.0:
             inject = self.rng.random(len(cand)) < p_inject
-            cand[inject] = self.free.sample(int(inject.sum()), self.rng)
+            cand[inject] = self._random_poses(int(inject.sum()), score, candidates, n_beams)
         n = kld_count(cand, self.cell_m, self.cell_rad, self.pf_err, self.pf_z, self.min_particles, self.max_particles)
         if p_inject > 0.0:
             # AMCL resets w_slow = w_fast = 0 here, which stops injecting after one batch; we keep the
@@ -109,6 +115,14 @@ class ParticleFilter:
         self._set_keep_averages(cand[:n])
         self.resamples += 1
         return True
+
+    def _random_poses(self, n: int, score, candidates: int, n_beams: int) -> np.ndarray:  # noqa: ANN001
+        if score is None or candidates <= 0 or n == 0:
+            return self.free.sample(n, self.rng)
+        pool = self.free.sample(max(candidates, n), self.rng)
+        ll = score(pool)
+        w = np.exp((ll - ll.max()) * 10.0 / max(n_beams, 1))  # tempered: a tenth of a beam's log-likelihood each
+        return pool[low_variance_indices(w / w.sum(), n, self.rng)]
 
     def _set_keep_averages(self, particles: np.ndarray) -> None:
         self.particles = particles
