@@ -140,3 +140,23 @@ def test_an_initial_pose_off_the_map_or_in_a_wall_is_a_clear_error():
         amcl.set_pose(np.array([-0.02, 1.0, 0.0]))  # on the west wall
     with pytest.raises(RuntimeError, match="set_pose or global_localization"):
         Amcl(_box_map()).add_scan(0.0, np.zeros((5, 2)), np.zeros(3))
+
+
+def test_sensor_resetting_draws_the_injected_particles_where_the_scan_fits():
+    grid = _box_map()
+    pf = ParticleFilter(FreeSpace(grid), np.random.default_rng(6), 100, 1000, recovery_ratio=0.8)
+    pf.init_gaussian(np.array([1.0, 1.0, 0.0]), np.diag([1e-4, 1e-4, 1e-4]), 1000)
+    for _ in range(12):
+        pf.weigh(np.full(len(pf.particles), -0.6 * 60), 60, -0.6)
+    for _ in range(10):
+        pf.weigh(np.full(len(pf.particles), -2.0 * 60), 60, -0.6)
+    assert pf.injection_probability > 0.3
+    truth = np.array([3.0, 2.0, 1.0])
+
+    def score(poses: np.ndarray) -> np.ndarray:  # a scan that fits only near the truth
+        d = se2.relative(np.broadcast_to(truth, poses.shape), poses)
+        return -60.0 * (np.hypot(d[:, 0], d[:, 1]) / 0.1 + np.abs(d[:, 2]) / 0.05)
+
+    pf.maybe_resample(score, candidates=20000, n_beams=60)
+    near = np.hypot(pf.particles[:, 0] - 3.0, pf.particles[:, 1] - 2.0) < 0.5
+    assert pf.injected > 0.15 * len(pf.particles) and near.sum() >= 0.9 * pf.injected  # not spread: where the scan fits
