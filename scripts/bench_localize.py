@@ -97,23 +97,32 @@ def mapping_run(world: str) -> str:
     return str(write_map(out, m.engine.occupancy_map(0.05)))
 
 
-def kidnap_target(grid, pose: np.ndarray, rng: np.random.Generator, jump_m: float = 5.0) -> np.ndarray:  # noqa: ANN001
-    """A free pose jump_m from ``pose`` with 0.45 m clearance from walls (random direction and heading)."""
+def kidnap_target(grid, pose: np.ndarray, rng: np.random.Generator, jump_m: float = 5.0, ahead_m: float = 3.0) -> np.ndarray:  # noqa: ANN001
+    """A free pose jump_m from ``pose``, random direction and heading, with 0.45 m clearance from walls
+    there and along ``ahead_m`` of its heading (the route walks on: a twin pushing against a wall
+    while its gait odometry says it walks is another experiment than the kidnapping)."""
     from scipy import ndimage
 
     clearance = ndimage.distance_transform_edt(grid.data == 0) * grid.resolution
-    for _ in range(2000):
-        a = rng.uniform(-np.pi, np.pi)
-        xy = pose[:2] + jump_m * np.array([np.cos(a), np.sin(a)])
+    h, w = grid.shape
+
+    def free(xy: np.ndarray) -> bool:
         r, c = grid.world_to_cell(xy[None])[0]
-        if 0 <= r < grid.shape[0] and 0 <= c < grid.shape[1] and clearance[r, c] >= 0.45:
-            return np.array([xy[0], xy[1], rng.uniform(-np.pi, np.pi)])
+        return bool(0 <= r < h and 0 <= c < w and clearance[r, c] >= 0.45)
+
+    for _ in range(5000):
+        a, yaw = rng.uniform(-np.pi, np.pi, 2)
+        xy = pose[:2] + jump_m * np.array([np.cos(a), np.sin(a)])
+        if all(free(xy + s * np.array([np.cos(yaw), np.sin(yaw)])) for s in np.arange(0.0, ahead_m + 1e-9, 0.1)):
+            return np.array([xy[0], xy[1], yaw])
     raise RuntimeError(f"no free pose {jump_m} m away from {pose}")
 
 
 def seed_task(args: tuple[int, str, str]) -> dict:
-    """Tracking, global localisation and kidnapping for one seed in one world."""
+    """Tracking, global localisation and kidnapping for one seed in one world (map_yaml None: kidnapping only)."""
     seed, world, map_yaml = args
+    if map_yaml is None:
+        return kidnap_only(seed, world)
     from localization import AmclConfig, load_map
     from localization_helpers import drive, make_twin, route_command
     from spider.localization_runner import InStepLocalization
@@ -145,7 +154,20 @@ def seed_task(args: tuple[int, str, str]) -> dict:
         stamps, pos, yaw = _errors(r, truth)
         t = _converged_after(stamps, pos, yaw, stamps[0])
         out["global"][name] = {"converged_s": t, "success": t is not None and t <= 30.0}
-    # kidnapped
+    out["kidnapped"] = kidnap_only(seed, world)["kidnapped"]
+    return out
+
+
+def kidnap_only(seed: int, world: str) -> dict:
+    """Tracking from the spawn, a 5 m teleport at KIDNAP_AT_S, recovery (ours and Nav2's defaults)."""
+    from localization import AmclConfig, load_map
+    from localization_helpers import drive, make_twin, route_command
+    from spider.localization_runner import InStepLocalization
+    from spider.paths import WORLDS_DIR
+
+    ours, nav2 = AmclConfig(), AmclConfig.nav2_defaults()
+    out: dict = {"seed": seed, "world": world}
+    grid = load_map(WORLDS_DIR / f"{world}.yaml")
     robot, engine, spawn = make_twin(world, seed=seed)
     rng = np.random.default_rng(seed)
     runs = {"ours": InStepLocalization(grid, ours, spawn, seed=seed), "nav2": InStepLocalization(grid, nav2, spawn, seed=seed)}
@@ -234,9 +256,21 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--workers", type=int, default=2, help="worker processes (the machine has 2 shared cores)")
     p.add_argument("--no-intel", action="store_true")
+    p.add_argument("--kidnapped-only", action="store_true", help="only the kidnapped-robot runs")
     args = p.parse_args()
     t_start = time.perf_counter()
     ctx = mp.get_context("spawn")
+    if args.kidnapped_only:
+        with ctx.Pool(args.workers) as pool:
+            tasks = [(s, WORLDS[s % len(WORLDS)], None) for s in range(args.seeds)]
+            seeds = sorted(tqdm(pool.imap_unordered(seed_task, tasks), total=len(tasks), desc="seeds", file=sys.stderr), key=lambda r: r["seed"])
+        result = {"seeds": args.seeds, "kidnapped": {name: {
+            "success_rate": float(np.mean([r["kidnapped"][name]["success"] for r in seeds])),
+            "recovered_s": _summary([r["kidnapped"][name]["recovered_s"] for r in seeds])} for name in ("ours", "nav2")},
+            "kidnapped_goal": 0.9, "per_seed": seeds, "wall_s": time.perf_counter() - t_start}
+        json.dump(result, sys.stdout, indent=1, default=float)
+        print()
+        return 0
     with ctx.Pool(args.workers) as pool:
         intel = None if args.no_intel else pool.apply_async(intel_task)
         maps = dict(zip(WORLDS, tqdm(pool.imap(mapping_run, WORLDS), total=len(WORLDS), desc="mapping runs", file=sys.stderr)))
