@@ -102,30 +102,38 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
         runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
     wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
     stamps, poses = runner.trajectory()
+    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
+    metrics = {"scans": len(runner.results), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+               "realtime_factor": data_s / max(wall, 1e-9), **filter_metrics(runner, stamps, poses, truth)}
+    return runner, metrics
+
+
+def filter_metrics(runner: Any, stamps: Any, poses: Any, truth: Any = None) -> dict:
+    """metrics.json's localisation part: filter updates, particle counts, update cost, injections and,
+    with ground truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
+    import numpy as np
+
     res = runner.results
     upd = [r for r in res if r.updated]
     counts = np.array([r.n_particles for r in res])
     cost = np.array([r.update_s for r in upd]) * 1e3
-    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
     metrics = {
-        "scans": len(res), "filter_updates": len(upd), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
-        "realtime_factor": data_s / max(wall, 1e-9),
+        "filter_updates": len(upd),
         "particles": {"min": int(counts.min()), "median": float(np.median(counts)), "max": int(counts.max()),
                       "final": int(counts[-1])} if len(counts) else None,
         "update_ms": {"median": float(np.median(cost)), "p95": float(np.percentile(cost, 95)), "max": float(cost.max())} if len(cost) else None,
         "injected_particles": int(runner.amcl.pf.injected),
         "refined_fraction": float(np.mean([r.refined for r in res])) if res else 0.0,
     }
-    if truth is not None:
+    if truth is not None and len(stamps):
+        import se2
         from spider import metrics as M
 
         metrics["ate_rmse_m"] = M.ate_rmse_m(stamps, poses, stamps, truth)
-        import se2
-
         d = se2.relative(truth, poses)
         metrics["yaw_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2))))
         metrics["converged_s"] = convergence_s(stamps, poses, truth)
-    return runner, metrics
+    return metrics
 
 
 def run(args: argparse.Namespace) -> int:

@@ -19,6 +19,8 @@ EXAMPLES = """examples:
   spider run --backend real --lidar-port /dev/ttyAMA0 --commands walk.txt --description my_spider.yaml
   spider run --world office --goal 14.5,7.5        # walk there on the live SLAM map, then end
   spider run --world office --explore --duration 600   # map the unknown world, return to the start
+  spider run --world office --map runs/office/map.yaml  # localise on a saved map instead of mapping
+  spider run --world office --map runs/office/map.yaml --global   # ... not knowing where it starts
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
@@ -50,8 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true", help="hold the sim to the wall clock (SLAM then runs beside the loop)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     from spider import nav_cli
+    from spider.commands.localize import add_map_arguments
 
     nav_cli.add_arguments(parser)
+    add_map_arguments(parser)
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -150,29 +154,79 @@ def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | No
 
 
 def run(args: argparse.Namespace) -> int:
-    """`spider run`: a plain run, or with a navigator when --goal/--explore or goto/explore lines ask for one."""
+    """`spider run`: maps (SLAM) or, with --map, localises; with a navigator when --goal/--explore or
+    goto/explore lines ask for one."""
+    import numpy as np
+
     from spider import nav_cli
     from spider.description import load_description
     from spider.session import build, collect, write
 
     opts = options_from_args(args)
-    script_nav = _script_uses_navigation(opts)
-    nav, task = nav_cli.make_navigation(args, load_description(opts.description), threaded=opts.realtime or opts.backend != "sim",
-                                        commands_use_nav=script_nav)
-    if nav is None:
-        execute(opts)
-        return 0
-    persons: list = [task] if task is not None else []
-    if task is None and opts.duration_s is None:
-        persons.append(_ScriptThenNavigation(nav, _script_end_s(opts)))
-        opts.duration_s = float("inf")  # until the last line is done and the navigator has finished
-    session = build(opts, persons=persons, navigator=nav)
-    ev = nav_cli.attach_navigation(session, nav)
+    threaded = opts.realtime or opts.backend != "sim"
+    estimator = _localizer(args, opts, threaded)  # checked before the robot starts
+    nav, task = nav_cli.make_navigation(args, load_description(opts.description), threaded=threaded,
+                                        commands_use_nav=_script_uses_navigation(opts))
+    persons: list = []
+    if nav is not None:
+        persons = [task] if task is not None else []
+        if task is None and opts.duration_s is None:
+            persons.append(_ScriptThenNavigation(nav, _script_end_s(opts)))
+            opts.duration_s = float("inf")  # until the last line is done and the navigator has finished
+    session = build(opts, persons=persons, navigator=nav, estimator=estimator)
+    ev = nav_cli.attach_navigation(session, nav) if nav is not None else None
+    if estimator is not None and (opts.rrd or opts.viz):
+        from spider.localization_viz import LocalizationViz
+
+        session.stream.attach(LocalizationViz(estimator.latest_map))  # logs into the run's recording
     record = session.run()
     run_metrics, config = collect(session, record)
-    run_metrics.update(nav_cli.navigation_metrics(nav, ev))
+    if nav is not None:
+        run_metrics.update(nav_cli.navigation_metrics(nav, ev))
+    if estimator is not None:
+        from spider.commands.localize import filter_metrics
+
+        stamps, poses = session.trajectory
+        truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if session.world is not None else None
+        run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
+        config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
     return 0
+
+
+def _truth_at(record: Any, stamps: Any, truth: Any) -> Any:
+    """Ground truth (N, 3) at the estimator's stamps (the loop records it at every scan), or None."""
+    import numpy as np
+
+    if truth is None or not len(truth) or not len(stamps):
+        return None
+    scan_t = np.asarray(record.scan_stamps)
+    idx = np.clip(np.searchsorted(scan_t, stamps), 0, len(scan_t) - 1)
+    return truth[idx] if np.allclose(scan_t[idx], stamps) else None
+
+
+def _localizer(args: argparse.Namespace, opts: RunOptions, threaded: bool) -> Any:
+    """The localisation runner for --map (None without it); ConfigError for a bad map, pose or flag mix."""
+    import numpy as np
+
+    from spider.errors import ConfigError
+
+    if getattr(args, "map", None) is None:
+        if getattr(args, "initial_pose", None) or getattr(args, "global_", False):
+            raise ConfigError("--initial-pose and --global need --map MAP.yaml")
+        return None
+    from spider.commands.localize import parse_pose
+    from spider.localization_runner import localizer_from_options
+
+    if args.initial_pose:
+        start = parse_pose(args.initial_pose)
+    elif opts.backend == "sim":
+        from spider_sim.world import load_world
+
+        start = np.asarray(load_world(opts.world or DEFAULT_WORLD).spawn, dtype=float)
+    else:
+        start = np.zeros(3)
+    return localizer_from_options(args.map, start, args.global_, threaded, opts.seed)
 
 
 def _script_commands(opts: RunOptions) -> list:
