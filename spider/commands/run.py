@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
 
     opts = options_from_args(args)
     threaded = opts.realtime or opts.backend != "sim"
-    estimator = _localizer(args, opts, threaded)  # checked before the robot starts
+    estimator = localizer_for(args, opts, threaded)  # checked before the robot starts
     nav, task = nav_cli.make_navigation(args, load_description(opts.description), threaded=threaded,
                                         commands_use_nav=_script_uses_navigation(opts))
     persons: list = []
@@ -205,7 +205,7 @@ def _truth_at(record: Any, stamps: Any, truth: Any) -> Any:
     return truth[idx] if np.allclose(scan_t[idx], stamps) else None
 
 
-def _localizer(args: argparse.Namespace, opts: RunOptions, threaded: bool) -> Any:
+def localizer_for(args: argparse.Namespace, opts: RunOptions, threaded: bool) -> Any:
     """The localisation runner for --map (None without it); ConfigError for a bad map, pose or flag mix."""
     import numpy as np
 

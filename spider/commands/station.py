@@ -35,9 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
+    from spider.commands.localize import add_map_arguments
+
+    add_map_arguments(parser)  # --map MAP.yaml [--initial-pose X,Y,YAW | --global]: localise instead of mapping
 
 
-def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None) -> Any:
+def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None,
+          map_args: argparse.Namespace | None = None) -> Any:
     """(session, station): the run (spider.session: robot, stack with the panel as its person, state
     stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
     The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
@@ -58,7 +62,12 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     params = desc0.gait_params()
     # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
     nav = Navigator(NavConfig.for_robot(desc0), params.max_speed_mps, params.max_yaw_rate_rad_s, threaded=True)
-    session = sessions.build(opts, persons=[panel], navigator=nav)
+    estimator = None
+    if map_args is not None:  # the panel's "set pose" drag and "global localisation" button drive it
+        from spider.commands.run import localizer_for
+
+        estimator = localizer_for(map_args, opts, threaded=True)
+    session = sessions.build(opts, persons=[panel], navigator=nav, estimator=estimator)
     session.nav_evaluation = nav_cli.attach_navigation(session, nav)  # sim: collisions, clearance (evaluation only)
     session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
     session.extra_config["station"] = True
@@ -87,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
 
     from spider.station.server import ServerThread
 
-    session, station = build(args.backend, args.world, args.seed, args.key, args.out)
+    session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args)
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()
     if host not in ("127.0.0.1", "localhost", "::1"):
