@@ -52,10 +52,11 @@ def test_first_contact_with_an_old_timestamp_is_refused_as_a_replay():
     assert verifier.accept(old) is None and verifier.counters["clock_skew"] == 1
 
 
-def craft(key, body=b"\x80", *, version=1, flags=1, kind=1, link_id=5, seq=1, sign_us=None, signature=None):
-    import time
+CRAFT_WALL_S = 1.7e9  # crafted datagrams are signed at this wall time (built at collection, checked minutes later)
 
-    head = HEADER.pack(MAGIC, version, flags, kind, link_id, seq, 0.0, sign_us or int(time.time() * 1e6))
+
+def craft(key, body=b"\x80", *, version=1, flags=1, kind=1, link_id=5, seq=1, sign_us=None, signature=None):
+    head = HEADER.pack(MAGIC, version, flags, kind, link_id, seq, 0.0, sign_us or int(CRAFT_WALL_S * 1e6))
     data = head + body
     return data + (signature if signature is not None else (sign(key, data) if key else b""))
 
@@ -75,7 +76,7 @@ def craft(key, body=b"\x80", *, version=1, flags=1, kind=1, link_id=5, seq=1, si
     ],
 )
 def test_bad_datagrams_are_dropped_and_counted_by_reason(datagram, reason):
-    verifier = Verifier(KEY)
+    verifier = Verifier(KEY, wall_clock=lambda: CRAFT_WALL_S + 1.0)
     assert verifier.accept(datagram) is None
     assert verifier.counters == {reason: 1}
 

@@ -31,7 +31,7 @@ def _start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
     return proc, state
 
 
-def _wait_powered(proc: subprocess.Popen, state: Path, timeout_s: float = 60.0) -> None:
+def _wait_powered(proc: subprocess.Popen, state: Path, timeout_s: float = 180.0) -> None:
     """Until all 24 servo channels pulse (the leg-by-leg power-on has finished)."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
@@ -54,7 +54,7 @@ def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(
     _wait_powered(proc, state)
     time.sleep(0.5)  # walking
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=240)  # generous: a loaded 2-core machine
     channels = _state(state)
     assert len(channels) == 32 and all(v is None for v in channels.values()), (channels, err)  # all 32 full-off
     assert proc.returncode == code, err
@@ -68,6 +68,6 @@ def test_spider_run_on_the_real_backend_powers_off_at_its_normal_end(tmp_path):
     proc, state = _start(tmp_path, "run", "--backend", "real", "--no-lidar", "--commands", str(commands),
                          "--out", str(tmp_path / "out"), "--quiet")
     _wait_powered(proc, state)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=240)  # generous: a loaded 2-core machine
     assert proc.returncode == 0, err
     assert all(v is None for v in _state(state).values())
