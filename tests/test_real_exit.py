@@ -44,6 +44,15 @@ def _wait_powered(proc: subprocess.Popen, state: Path, timeout_s: float = 180.0)
     raise AssertionError("the servos never all came on")
 
 
+def _finish(proc: subprocess.Popen, timeout_s: float = 240.0) -> str:
+    """The process's stderr once it has exited (generous timeout: a loaded 2-core machine); never leaves it running."""
+    try:
+        return proc.communicate(timeout=timeout_s)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise AssertionError(f"still running {timeout_s} s after the signal: {proc.communicate()[1][-2000:]}") from None
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGHUP, 128 + signal.SIGHUP),
                                        (signal.SIGINT, 0)])
 def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(tmp_path, sig, code):
@@ -54,7 +63,7 @@ def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(
     _wait_powered(proc, state)
     time.sleep(0.5)  # walking
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=240)  # generous: a loaded 2-core machine
+    err = _finish(proc)
     channels = _state(state)
     assert len(channels) == 32 and all(v is None for v in channels.values()), (channels, err)  # all 32 full-off
     assert proc.returncode == code, err
@@ -68,6 +77,6 @@ def test_spider_run_on_the_real_backend_powers_off_at_its_normal_end(tmp_path):
     proc, state = _start(tmp_path, "run", "--backend", "real", "--no-lidar", "--commands", str(commands),
                          "--out", str(tmp_path / "out"), "--quiet")
     _wait_powered(proc, state)
-    _, err = proc.communicate(timeout=240)  # generous: a loaded 2-core machine
+    err = _finish(proc)
     assert proc.returncode == 0, err
     assert all(v is None for v in _state(state).values())
