@@ -1,7 +1,7 @@
 """Benchmark localisation on saved maps (issue 13): one JSON object on stdout, progress on stderr.
 
 Per seed (20 by default) in the built-in worlds (office, room, loop in turn), each on the twin
-(SimRobot + gait engine, the world's built-in route; tests/localization_helpers.py):
+(SimRobot + gait engine, the world's built-in route; spider/loc_harness.py):
   tracking   from the true pose, on the map a mapping run saved (one mapping run per world,
              seed 1000): ATE [m], yaw RMS [deg]; ours, ours + scan-to-map ICP refinement, Nav2 AMCL
              defaults, all three on the same scans
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(REPO), str(REPO / "tests")]
+sys.path.insert(0, str(REPO))
 DATASETS = Path(os.environ.get("SPIDER_DATASETS", REPO / "data" / "datasets"))  # the lead switches this when the copy lands
 WORLDS = ("office", "room", "loop")
 ROUTES = {"office": "office_loop", "room": "room_loop", "loop": "loop_corridor"}
@@ -75,7 +75,7 @@ def _converged_after(stamps: np.ndarray, pos: np.ndarray, yaw: np.ndarray, t0: f
 
 def mapping_run(world: str) -> str:
     """The map a short mapping run saves (SLAM on the twin over the route's first TRACK_S s) -> YAML path."""
-    from localization_helpers import drive, make_twin, route_command
+    from spider.loc_harness import drive, make_twin, route_command
     from slam import SlamConfig, SlamEngine
     from slam.map_io import write_map
 
@@ -124,7 +124,7 @@ def seed_task(args: tuple[int, str, str]) -> dict:
     if map_yaml is None:
         return kidnap_only(seed, world)
     from localization import AmclConfig, load_map
-    from localization_helpers import drive, make_twin, route_command
+    from spider.loc_harness import drive, make_twin, route_command
     from spider.localization_runner import InStepLocalization
     from spider.paths import WORLDS_DIR
 
@@ -161,7 +161,7 @@ def seed_task(args: tuple[int, str, str]) -> dict:
 def kidnap_only(seed: int, world: str) -> dict:
     """Tracking from the spawn, a 5 m teleport at KIDNAP_AT_S, recovery (ours and Nav2's defaults)."""
     from localization import AmclConfig, load_map
-    from localization_helpers import drive, make_twin, route_command
+    from spider.loc_harness import drive, make_twin, route_command
     from spider.localization_runner import InStepLocalization
     from spider.paths import WORLDS_DIR
 

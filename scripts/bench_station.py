@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.station_harness import browser, open_panel, running_station  # noqa: E402
+from spider.station.harness import browser, open_panel, running_station  # noqa: E402
 
 
 class CommandTimes:

@@ -1,6 +1,6 @@
 """Localisation in the twin (issue 13): tracking on the map a mapping run saved, global localisation, kidnapping.
 
-The twin walks the office world's built-in route (tests/localization_helpers.py drives SimRobot +
+The twin walks the office world's built-in route (spider/loc_harness.py drives SimRobot +
 gait engine and feeds the runner ScanEvents as the loop does). Errors are against the sim's ground
 truth at each scan's stamp.
 """
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from localization import AmclConfig, load_map
-from localization_helpers import drive, make_twin, route_command
+from spider.loc_harness import drive, make_twin, route_command
 from slam import SlamConfig, SlamEngine
 from slam.map_io import read_map, to_pixels, write_map
 from spider.localization_runner import InStepLocalization

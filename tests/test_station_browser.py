@@ -2,7 +2,7 @@
 
 One station (loop + web server in-process on a free port) and one browser for the module; the
 tests run in file order on the same robot. Distances and feet come from the sim's ground truth,
-read inside the loop's tick (tests/station_harness.Probe), never from what the page shows.
+read inside the loop's tick (spider/station/harness.Probe), never from what the page shows.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from PIL import Image
 from websockets.sync.client import connect
 
 from gait.params import gait_params_from
-from tests.station_harness import browser, open_panel, running_station
+from spider.station.harness import browser, open_panel, running_station
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

@@ -11,7 +11,7 @@ import numpy as np
 
 import se2
 
-from tests.station_harness import browser, open_panel, running_station
+from spider.station.harness import browser, open_panel, running_station
 
 
 def latest_scans(session, n):

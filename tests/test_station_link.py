@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from spider.link.keys import load_key
-from tests.station_harness import browser, open_panel, running_station
+from spider.station.harness import browser, open_panel, running_station
 
 
 def test_holding_forward_in_the_page_walks_the_served_twin_over_the_link(tmp_path):

@@ -1,4 +1,4 @@
-"""Shared by the station tests: the station in-process on a free port, and a headless Debian Chromium.
+"""The station in-process on a free port, and a headless Debian Chromium (station tests and scripts/bench_station.py).
 
 The station runs as `spider station` builds it (spider.commands.station.build): the loop in a
 thread, the web server in another. A ``Probe`` attached to the state stream runs inside the loop's

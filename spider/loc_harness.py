@@ -1,8 +1,8 @@
-"""Shared by the localisation tests and scripts/bench_localize.py: drive the twin, feed an estimator.
+"""Drive the twin and feed an estimator (the localisation tests and scripts/bench_localize.py).
 
 The MuJoCo twin with its lidar, the gait engine at 50 Hz, the gait odometry put in the world
 frame at the spawn pose and sampled (with the ground truth) at each scan's stamp, as spider/loop.py
-does; each scan goes to ``estimator.submit(ScanEvent)``. Not a test module (no test_ prefix).
+does; each scan goes to ``estimator.submit(ScanEvent)``.
 """
 
 from __future__ import annotations
