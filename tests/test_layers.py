@@ -70,3 +70,16 @@ def test_the_spider_core_imports_backends_only_lazily():
     result = json.loads(out)
     assert {"spider.cli", "spider.loop", "spider.hal", "spider.link.station", "spider.commands.run"} <= set(result["modules"])
     assert result["backends"] == {}, f"backends loaded at import (module that first pulled each in): {result['backends']}"
+
+
+def test_scripts_do_not_import_from_tests():
+    """Benchmarks and tools use the package (its harnesses and emulators), never the test suite."""
+    root = Path(__file__).resolve().parents[1]
+    offenders = []
+    for path in sorted((root / "scripts").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            offenders += [f"{path.name}: {n}" for n in names if n == "tests" or n.startswith("tests.")]
+        if '"tests"' in path.read_text() or "/ \"tests\"" in path.read_text():
+            offenders.append(f"{path.name}: puts tests/ on sys.path")
+    assert not offenders, offenders
