@@ -91,6 +91,9 @@ class LoopClosureConfig:
     loop_min_travel_m: float = 6.0
     robust_kernel: str = "cauchy"  # on loop-closure edges: 'huber' or 'cauchy' (redescends: false matches fade)
     robust_delta: float = 3.0  # [sigmas]
+    # after each optimisation, loop edges still this many sigmas off are switched off, the graph is solved
+    # again without them, and each one switched off is checked again: back on if it now agrees
+    outlier_sigmas: float = 6.0
     base_linear_window_m: float = 0.3  # window grows with the distance travelled since the submap
     linear_window_per_m: float = 0.05
     max_linear_window_m: float = 5.0

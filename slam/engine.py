@@ -165,4 +165,5 @@ class SlamEngine:
             "submap_index": sm.index,
             "loop_closures": self.glob.loop_closures,
             "constraints": self.glob.constraints,
+            "rejected_closures": self.glob.rejected_closures,
         }

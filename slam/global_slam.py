@@ -48,7 +48,7 @@ class GlobalSlam:
         self.node_points: list[np.ndarray] = []  # keyframe match points (K, 2) sensor frame
         self.node_travel: list[float] = []
         self.loop_min_travel_m = cfg.loop_min_travel_m
-        self.loop_closures = 0  # accepted constraints to submaps at least loop_min_travel_m back
+        self._far_found = 0  # accepted constraints to submaps at least loop_min_travel_m back
         self.constraints = 0  # all accepted node-to-finished-submap constraints
         self._last_try: dict[int, int] = {}
         self._fin_ids: list[int] = []  # finished submaps, in finishing order
@@ -60,6 +60,35 @@ class GlobalSlam:
         self.info_odom = _information(cfg.odom_sigma_m, cfg.odom_sigma_rad)
         self.info_loop = _information(cfg.loop_sigma_m, cfg.loop_sigma_rad)
         self.optimizations = 0
+        self._loop_edges: list[int] = []  # graph edge ids of all node-to-finished-submap constraints
+        self._loop_far: list[bool] = []  # ... and whether each is a loop closure (far back in travel)
+        self.removed = 0  # times an edge was switched off as inconsistent with the graph
+        self.restored = 0  # times the second check switched one back on
+
+    @property
+    def loop_closures(self) -> int:
+        """Loop-closure edges (submaps at least loop_min_travel_m back) that are on after the last check."""
+        if not self._loop_edges:
+            return 0
+        far = np.asarray(self._loop_far)
+        return int(np.count_nonzero(self.graph.active[np.asarray(self._loop_edges)] & far))
+
+    @property
+    def rejected_closures(self) -> int:
+        """Loop-closure edges switched off (inconsistent with the rest of the graph)."""
+        return int(np.count_nonzero(np.asarray(self._loop_far, dtype=bool))) - self.loop_closures
+
+    def add_constraint(self, s: int, k: int, pose_in_submap: np.ndarray, loop: bool = True) -> int:
+        """A node-to-finished-submap constraint: keyframe ``k`` at ``pose_in_submap`` (3,) in submap ``s``.
+
+        Robust and checked against the graph after each optimisation (see ``optimize``). Returns the edge id.
+        """
+        e = self.graph.add_edge(self.submap_node[s], self.node_graph[k], pose_in_submap, self.info_loop, robust=True)
+        self._loop_edges.append(e)
+        self._loop_far.append(bool(loop))
+        self.constraints += 1
+        self._far_found += int(loop)
+        return e
 
     def correction(self) -> np.ndarray:
         """Local -> global transform (3,) of the newest submap."""
@@ -117,7 +146,7 @@ class GlobalSlam:
         self._since_opt += 1
         n_opt = self.cfg.optimize_every_n_nodes
         # optimise every n nodes when a loop was closed since the last time (else the chain is already consistent)
-        if self._since_opt >= n_opt and (self.loop_closures > self._loops_at_opt or self._since_opt >= 4 * n_opt):
+        if self._since_opt >= n_opt and (self._far_found > self._loops_at_opt or self._since_opt >= 4 * n_opt):
             self.optimize(self.cfg.optimize_iterations)
         return k
 
@@ -145,7 +174,11 @@ class GlobalSlam:
         cx = sp[:, 0] + c * local[:, 0] - si * local[:, 1]
         cy = sp[:, 1] + si * local[:, 0] + c * local[:, 1]
         dist = np.hypot(cx - pose[0], cy - pose[1])
-        near = np.flatnonzero(dist <= cfg.max_distance_m)
+        # the search region follows the pose uncertainty: a bound on drift growing with the travel since the
+        # submap (the chain between them), so a submap that drift put far from the node is still a candidate
+        travel = np.maximum(self.node_travel[k] - np.array([self.submap_travel[f] for f in fin]), 0.0)
+        drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
+        near = np.flatnonzero(dist <= cfg.max_distance_m + drift)
         cands = [(self._last_try.get(fin[i], -1), float(dist[i]), fin[i]) for i in near
                  if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
         cands.sort()
@@ -163,17 +196,36 @@ class GlobalSlam:
             res = self.search.search(sm, self.node_points[k], initial, lin, ang,
                                      cfg.global_min_score if far else cfg.min_score, coarse)
             if res.found:
-                self.graph.add_edge(self.submap_node[s], node, res.pose, self.info_loop, robust=True)
-                self.constraints += 1
-                if far:
-                    self.loop_closures += 1
+                self.add_constraint(s, k, res.pose, far)
 
     def optimize(self, iterations: int) -> dict:
         """Optimise the pose graph now."""
         self._since_opt = 0
-        self._loops_at_opt = self.loop_closures
+        self._loops_at_opt = self._far_found
         self.optimizations += 1
-        return self.graph.optimize(max_iterations=iterations)
+        result = self.graph.optimize(max_iterations=iterations)
+        if not self._loop_edges:
+            return result
+        edges = np.asarray(self._loop_edges)
+        limit = self.cfg.outlier_sigmas**2
+        # 1. outlier removal: the robust kernel has already down-weighted them; switch off what is still far off
+        bad = edges[self.graph.active[edges] & (self.graph.edge_chi2(edges) > limit)]
+        for e in bad:
+            self.graph.set_active(int(e), False)
+        self.removed += len(bad)
+        if len(bad):
+            result = self.graph.optimize(max_iterations=iterations)
+        # 2. second check of what was removed (now or before): an edge that agrees with the graph solved
+        # without it was pulled off by another one (or by a solve not yet converged): back on
+        off = edges[~self.graph.active[edges]]
+        back = off[self.graph.edge_chi2(off) <= limit] if len(off) else off
+        for e in back:
+            self.graph.set_active(int(e), True)
+        self.restored += len(back)
+        if len(back):
+            result = self.graph.optimize(max_iterations=iterations)
+        result["removed"], result["restored"] = int(len(bad)), int(len(back))
+        return result
 
     def keyframe_poses(self) -> np.ndarray:
         """Global poses (K, 3) of all keyframes."""

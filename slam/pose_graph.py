@@ -105,6 +105,7 @@ class PoseGraph:
         self.robust_kernel, self.robust_delta = robust_kernel, float(robust_delta)
         self._poses, self._fixed = _Buffer((3,)), _Buffer((), bool)
         self._ij, self._z, self._info, self._robust = _Buffer((2,), np.int64), _Buffer((3,)), _Buffer((3, 3)), _Buffer((), bool)
+        self._active = _Buffer((), bool)  # edges switched off (outliers removed after optimisation) count for nothing
         self.edge_weights = np.ones(0)  # (E,) IRLS weights of the last optimize() (1 = full weight)
 
     @property
@@ -155,10 +156,29 @@ class PoseGraph:
         if not np.isfinite(z.sum() + info.sum()):
             raise ValueError("edge measurement and information must be finite")
         k = self._robust.append(bool(robust))
+        self._active.append(True)
         self._ij.append((i, j)), self._z.append(z), self._info.append(info)
         self._info.data[k] += info.T
         self._info.data[k] *= 0.5  # symmetric part
         return k
+
+    def set_active(self, k: int, active: bool) -> None:
+        """Switch edge ``k`` on or off (an inactive edge has no weight in ``optimize``)."""
+        if not 0 <= k < self._ij.n:
+            raise IndexError(f"edge {k} does not exist; the graph has {self._ij.n} edges")
+        self._active.data[k] = bool(active)
+
+    @property
+    def active(self) -> np.ndarray:
+        """(E,) bool: which edges take part in ``optimize`` (a copy)."""
+        return self._active.view.copy()
+
+    def edge_chi2(self, edges: np.ndarray | None = None) -> np.ndarray:
+        """Squared Mahalanobis errors of ``edges`` (default all) at the current poses (whether active or not)."""
+        sel = slice(None) if edges is None else np.asarray(edges, dtype=np.int64)
+        ij, z, info = self._ij.view[sel], self._z.view[sel], self._info.view[sel]
+        err = edge_errors(self._poses.view, ij[:, 0], ij[:, 1], z)
+        return np.einsum("ea,eab,eb->e", err, info, err)
 
     def _check_node(self, i: int) -> None:
         if not 0 <= i < self._poses.n:
@@ -172,6 +192,8 @@ class PoseGraph:
         w, rho = robust_weights(chi2, self.robust_kernel, self.robust_delta)
         robust = self._robust.view
         w, rho = np.where(robust, w, 1.0), np.where(robust, rho, chi2)
+        active = self._active.view
+        w, rho = np.where(active, w, 0.0), np.where(active, rho, 0.0)
         return 0.5 * float(rho.sum()), err, w
 
     def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9) -> dict:

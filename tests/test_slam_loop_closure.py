@@ -1,0 +1,133 @@
+"""Global SLAM's loop closures on real submaps of the synthetic world (tests/slam_synthetic.py).
+
+Local SLAM is replaced by a drifting chain of keyframe poses (as a front end that drifts along its
+way would report them): submaps are built from exact ray-cast scans inserted at those drifted poses,
+so every submap is locally right and the loop is a metre or more off when the robot comes back.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import se2
+from slam import SlamConfig
+from slam.global_slam import GlobalSlam
+from slam.local_slam import LocalResult
+from slam.preprocess import voxel_filter
+from slam.submap import Submap
+from slam_synthetic import loop_path, make_world, raycast
+
+SPACING_M = 0.25  # keyframe spacing along the path
+PER_SUBMAP, OVERLAP = 20, 5  # keyframes per submap; consecutive submaps share OVERLAP keyframes
+
+
+def drifting_run(laps: float, scale: float, yaw_per_m: float, turn_scale: float = 1.0, seed: int = 0):
+    """Keyframes along loop_path for ``laps`` laps; local poses from increments scaled by ``scale``, turns
+    by ``turn_scale`` (a gyro's scale error), with a yaw drift of ``yaw_per_m``.
+
+    Returns (truth (N, 3), local poses (N, 3), body-frame points per keyframe).
+    """
+    rng = np.random.default_rng(seed)
+    occ, origin = make_world()
+    speed = 0.4
+    t = 1.0 + np.arange(int(laps * 31.0 / SPACING_M)) * SPACING_M / speed  # past the 2 s ramp's slow start
+    truth = loop_path(t, speed)
+    local = [truth[0].copy()]
+    for a, b in zip(truth[:-1], truth[1:]):
+        d = se2.relative(a, b)
+        dist = math.hypot(d[0], d[1])
+        local.append(se2.compose(local[-1], np.array([scale * d[0], scale * d[1], turn_scale * d[2] + yaw_per_m * dist])))
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    points = []
+    for pose in truth:
+        r = raycast(occ, origin, pose, angles, 12.0) + rng.normal(0.0, 0.01, len(angles))
+        ok = np.isfinite(r)
+        points.append(np.column_stack([r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])]))
+    return truth, np.array(local), points
+
+
+def run_global(local: np.ndarray, points: list[np.ndarray], inject=None) -> GlobalSlam:  # noqa: ANN001
+    """Feed GlobalSlam as local SLAM would; ``inject(glob, k)`` is called after keyframe k is added."""
+    cfg = SlamConfig.for_lidar_360()
+    glob = GlobalSlam(cfg.loop_closure)
+    active: list[Submap] = []
+    count = 0
+    for k, pose in enumerate(local):
+        new = None
+        if k % (PER_SUBMAP - OVERLAP) == 0:
+            new = Submap(count, pose, cfg.front_end.resolution_m, cfg.submap.hit_probability, cfg.submap.miss_probability,
+                         cfg.submap.min_probability, cfg.submap.max_probability)
+            count += 1
+            active.append(new)
+        for sm in active:
+            sm.insert(pose, points[k])
+        finished = None
+        if active[0].num_scans >= PER_SUBMAP:
+            finished = active.pop(0)
+            finished.finish()
+        glob.add(LocalResult(float(k), pose.copy(), 1.0, True, tuple(sm.index for sm in active) +
+                             ((finished.index,) if finished is not None else ()), new, finished),
+                 voxel_filter(points[k], 0.05))
+        if inject is not None:
+            inject(glob, k)
+    glob.optimize(cfg.loop_closure.final_iterations)
+    return glob
+
+
+def ate(glob: GlobalSlam, truth: np.ndarray) -> float:
+    poses = glob.keyframe_poses()
+    return float(np.sqrt(np.mean(np.sum((poses[:, :2] - truth[:, :2]) ** 2, axis=1))))
+
+
+@pytest.fixture(scope="module")
+def big_drift():
+    """1.3 laps (40 m), turns 3 % too large and 0.05 deg/m yaw drift: 1.2 m and 10 deg off when the start comes back."""
+    return drifting_run(1.3, 1.0, np.deg2rad(0.05), 1.03)
+
+
+def test_a_loop_with_over_a_metre_of_drift_is_found_and_closed(big_drift):
+    truth, local, points = big_drift
+    lap = int(31.0 / SPACING_M)
+    drift = np.hypot(*(local[lap, :2] - truth[lap, :2]))
+    assert drift >= 1.0, f"the chain is only {drift:.2f} m off after a lap"
+    chain_ate = float(np.sqrt(np.mean(np.sum((local[:, :2] - truth[:, :2]) ** 2, axis=1))))
+    glob = run_global(local, points)
+    assert glob.loop_closures >= 3
+    err = ate(glob, truth)
+    assert err <= 0.08 and err < 0.2 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
+
+
+def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_not_bend_the_map(big_drift):
+    truth, local, points = big_drift
+    lap = int(31.0 / SPACING_M)
+    # the second pass along the bottom corridor (heading 0) is told it is 1.2 m further along it (a repeated
+    # door), and a keyframe in the top corridor is told it is in the bottom one: both against first-lap submaps
+    k_shift = lap + 8
+    k_swap = next(k for k in range(lap) if truth[k, 1] > 9.3 and abs(truth[k, 0] - 8.0) < 0.2)
+    wrong = {}
+
+    def inject(glob: GlobalSlam, k: int) -> None:
+        if k == k_shift:
+            s = 1  # a first-lap submap of the bottom corridor
+            fake = se2.compose(truth[k], np.array([1.2, 0.0, 0.0]))
+            wrong["shift"] = glob.add_constraint(s, k, se2.relative(true_submap_pose(s), fake))
+        if k == max(k_shift, k_swap) + 2:
+            fake = np.array([truth[k_swap, 0], 2.5, truth[k_swap, 2]])  # same place along, other corridor
+            wrong["swap"] = glob.add_constraint(2, k_swap, se2.relative(true_submap_pose(2), fake))
+
+    def true_submap_pose(s: int) -> np.ndarray:
+        k0 = s * (PER_SUBMAP - OVERLAP)  # the keyframe that started it (submap frames: start's x, y, yaw 0)
+        start = se2.compose(truth[k0], se2.relative(local[k0], np.array([local[k0, 0], local[k0, 1], 0.0])))
+        return start
+
+    glob = run_global(local, points, inject)
+    assert set(wrong) == {"shift", "swap"}
+    active = glob.graph.active
+    assert not active[wrong["shift"]] and not active[wrong["swap"]], "a wrong closure is still on"
+    assert glob.rejected_closures >= 2
+    assert glob.loop_closures >= 3  # the right closures stay
+    err = ate(glob, truth)
+    assert err <= 0.08, f"ATE {err:.3f} m with the wrong closures"
