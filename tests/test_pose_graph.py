@@ -154,3 +154,17 @@ def test_fourteen_thousand_nodes_optimise_in_well_under_a_second_per_iteration()
     # (1.6 s per iteration seen at load 13 for ~0.2 s of CPU). Generous: 2x the old wall-clock goal.
     assert per_iteration < 1.0, f"{per_iteration:.3f} s CPU ({wall_s / result['iterations']:.3f} s wall) per iteration"
     assert np.abs(graph.poses[first:, :2] - truth[:, :2]).max() < 0.1
+
+
+def test_a_switched_off_edge_has_no_pull_and_its_error_is_still_measured() -> None:
+    truth = loop_path(120)
+    graph = noisy_loop_graph(truth, np.random.default_rng(4))
+    bad = graph.add_edge(10, 70, np.array([3.0, -2.0, 1.0]), INFO, robust=False)  # a false closure, not robust
+    graph.set_active(bad, False)
+    graph.optimize(max_iterations=50)
+    assert not graph.active[bad] and graph.active[:bad].all()
+    assert graph.edge_weights[bad] == 0.0
+    assert np.linalg.norm(graph.poses[:, :2] - truth[:, :2], axis=1).mean() < 0.15  # as if it were not there
+    assert graph.edge_chi2([bad])[0] > 1e3  # ... and it is measured as far off
+    with pytest.raises(IndexError, match="edge"):
+        graph.set_active(graph.num_edges, True)
