@@ -71,7 +71,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "odometry_fallbacks": int(local.odometry_fallbacks), "degenerate_directions": int(local.degenerate),
         "refinements_rejected": int(local.refine_rejected), "empty_scans": int(engine.empty_scans),
         "rejected_closures": int(engine.glob.rejected_closures), "edges_removed": int(engine.glob.removed),
-        "edges_restored": int(engine.glob.restored),
+        "edges_restored": int(engine.glob.restored), "overlap_accepted": int(engine.glob.search.overlap_accepted),
     }
 
 

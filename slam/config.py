@@ -89,11 +89,18 @@ class LoopClosureConfig:
     min_score: float = 0.5  # branch-and-bound acceptance (mean uint8 probability / 255)
     global_min_score: float = 0.55  # acceptance for submaps more than loop_min_travel_m of travel back
     loop_min_travel_m: float = 6.0
+    # overlap-aware acceptance of loop closures: a scan that reaches past the submap's known cells (long
+    # range in a big building) scores low on all its points; such a candidate is searched down to
+    # overlap_search_min_score and accepted if the points on known cells (at least min_overlap of them)
+    # score overlap_min_score on average. 0 = off.
+    overlap_search_min_score: float = 0.0
+    overlap_min_score: float = 0.65
+    min_overlap: float = 0.5
     robust_kernel: str = "cauchy"  # on loop-closure edges: 'huber' or 'cauchy' (redescends: false matches fade)
     robust_delta: float = 3.0  # [sigmas]
     # after each optimisation, loop edges still this many sigmas off are switched off, the graph is solved
     # again without them, and each one switched off is checked again: back on if it now agrees
-    outlier_sigmas: float = 6.0
+    outlier_sigmas: float = 10.0
     base_linear_window_m: float = 0.3  # window grows with the distance travelled since the submap
     linear_window_per_m: float = 0.05
     max_linear_window_m: float = 5.0
@@ -162,6 +169,8 @@ class SlamConfig:
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
             front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
+            # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
+            loop_closure=LoopClosureConfig(overlap_search_min_score=0.35),
         )
 
     @classmethod

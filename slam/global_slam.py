@@ -8,9 +8,12 @@ graph is optimised in step every ``optimize_every_n_nodes`` keyframes, so runs a
 New nodes enter the global frame through the latest submap's local -> global correction.
 Solver: slam/pose_graph.py (SPA, Levenberg-Marquardt with IRLS, scipy SuperLU): no extra compiled
 dependency, and at these sizes (6k keyframes, 19k edges on Intel) an optimisation takes ~0.1 s;
-loop edges use the Cauchy kernel so a false match fades instead of bending the map.
+loop edges use the Cauchy kernel so a false match fades instead of bending the map, and after each
+optimisation the loop edges still far off (``outlier_sigmas``) are switched off, the graph is solved
+again, and each switched-off edge gets a second check against that solution (back on if it agrees).
 Submaps are searched for a keyframe in order of least-recently-tried, nearest first, with a window
-that grows with the distance travelled since the submap (drift grows with it).
+that grows with the distance travelled since the submap (drift grows with it); the same drift bound
+widens the radius within which submaps are candidates, so a loop with metres of drift is found.
 """
 
 from __future__ import annotations
@@ -194,7 +197,7 @@ class GlobalSlam:
             if coarse is None:
                 coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
             res = self.search.search(sm, self.node_points[k], initial, lin, ang,
-                                     cfg.global_min_score if far else cfg.min_score, coarse)
+                                     cfg.global_min_score if far else cfg.min_score, coarse, overlap=far)
             if res.found:
                 self.add_constraint(s, k, res.pose, far)
 

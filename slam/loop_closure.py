@@ -30,6 +30,7 @@ class LoopClosureSearch:
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
         self._cached_bytes = 0
         self.searches = 0
+        self.overlap_accepted = 0  # matches accepted by their score on the submap's known cells
 
     def levels(self, submap: Submap) -> np.ndarray:
         """Precomputed max-grids (depth + 1, H, W) uint8 of a finished submap (cached)."""
@@ -46,20 +47,46 @@ class LoopClosureSearch:
 
     def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                angular_window_rad: float, min_score: float | None = None,
-               search_points: np.ndarray | None = None) -> MatchResult:
+               search_points: np.ndarray | None = None, overlap: bool = False) -> MatchResult:
         """Pose (3,) of ``points`` (K, 2, sensor frame) in the submap frame, if one scores >= min_score.
 
         search_points: a sparser set for the branch-and-bound stage (default ``points``); the
-        refinement always uses ``points``.
+        refinement always uses ``points``. overlap: also accept a lower score if the points on the submap's
+        known cells score high (``overlap_score``; config overlap_*).
         """
         self.searches += 1
+        cfg = self.cfg
         grid = submap.grid
         coarse = points if search_points is None else search_points
+        need = self.min_score if min_score is None else min_score
+        low = min(need, cfg.overlap_search_min_score) if overlap and cfg.overlap_search_min_score > 0 else need
         result = match(self.levels(submap), grid.origin, grid.resolution, coarse, initial_pose,
-                       linear_window_m, angular_window_rad, self.min_score if min_score is None else min_score)
+                       linear_window_m, angular_window_rad, low)
         if not result.found:
             return result
-        cfg = self.cfg
         refined = refine_pose(grid, points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
                               cfg.refine_iterations)
+        if result.score < need:
+            known, mean = overlap_score(grid.prob, grid.origin, grid.resolution, points, refined)
+            if known < cfg.min_overlap or mean < cfg.overlap_min_score:
+                return MatchResult(refined, result.score, False)
+            self.overlap_accepted += 1
         return MatchResult(refined, result.score, True)
+
+
+def overlap_score(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,
+                  pose: np.ndarray) -> tuple[float, float]:
+    """(fraction of ``points`` (K, 2) on known cells (probability > 0), their mean probability) at ``pose`` (3,)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    x = pose[0] + c * points[:, 0] - s * points[:, 1]
+    y = pose[1] + s * points[:, 0] + c * points[:, 1]
+    col = np.floor((x - origin[0]) / resolution_m).astype(np.int64)
+    row = np.floor((y - origin[1]) / resolution_m).astype(np.int64)
+    h, w = prob.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    p = np.zeros(len(points))
+    p[inside] = prob[row[inside], col[inside]]
+    known = p > 0
+    if not known.any():
+        return 0.0, 0.0
+    return float(known.mean()), float(p[known].mean())

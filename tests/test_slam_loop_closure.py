@@ -131,3 +131,35 @@ def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_n
     assert glob.loop_closures >= 3  # the right closures stay
     err = ate(glob, truth)
     assert err <= 0.08, f"ATE {err:.3f} m with the wrong closures"
+
+
+def test_a_long_range_scan_reaching_past_the_submap_is_accepted_by_its_overlap_and_a_wrong_place_is_not():
+    import dataclasses
+
+    from slam.loop_closure import LoopClosureSearch
+
+    occ, origin = make_world()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    cfg = SlamConfig.for_lidar_360()
+
+    def body_points(pose: np.ndarray, max_range: float) -> np.ndarray:
+        r = raycast(occ, origin, pose, angles, max_range)
+        ok = np.isfinite(r)
+        return np.column_stack([r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])])
+
+    here = np.array([3.0, 2.5, 0.0])
+    sm = Submap(0, here, cfg.front_end.resolution_m, cfg.submap.hit_probability, cfg.submap.miss_probability,
+                cfg.submap.min_probability, cfg.submap.max_probability)
+    for dx in np.linspace(-0.5, 0.5, 15):  # a short-range submap: only walls within 4 m are known
+        sm.insert(here + [dx, 0.0, 0.0], body_points(here + [dx, 0.0, 0.0], 4.0))
+    sm.finish()
+    scan = body_points(here, 12.0)  # the same place seen with long range: most points beyond the submap
+    guess = se2.relative(sm.local_pose, here) + np.array([0.3, -0.2, np.deg2rad(3.0)])
+    plain = LoopClosureSearch(cfg.loop_closure)
+    assert not plain.search(sm, scan, guess, 0.6, np.deg2rad(8.0), 0.55).found  # its raw score is low
+    lc = dataclasses.replace(cfg.loop_closure, overlap_search_min_score=0.2)
+    res = LoopClosureSearch(lc).search(sm, scan, guess, 0.6, np.deg2rad(8.0), 0.55, overlap=True)
+    assert res.found
+    np.testing.assert_allclose(res.pose[:2], se2.relative(sm.local_pose, here)[:2], atol=0.05)
+    elsewhere = body_points(np.array([13.0, 9.0, 2.0]), 12.0)  # another place: no overlap that scores
+    assert not LoopClosureSearch(lc).search(sm, elsewhere, guess, 0.6, np.deg2rad(8.0), 0.55, overlap=True).found
