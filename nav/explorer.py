@@ -28,7 +28,7 @@ import numpy as np
 from scipy import ndimage
 
 from nav.costmap import Costmap
-from nav.frontiers import Frontier, explore_lite_cost, find_frontiers, gain_score
+from nav.frontiers import Frontier, explore_lite_cost, fill_beam_gaps, find_frontiers, gain_score
 from nav.planner import PlannerConfig, distance_field
 
 RULES = ("gain", "explore_lite")
@@ -45,8 +45,15 @@ class ExplorerConfig:
     blacklist_radius_m: float = 0.5
     goal_cost_max: int = 128  # goal cells cheaper than this (Nav2 cost: >= 253 touches; 128 is ~0.1 m further out)
     hysteresis: float = 1.5
-    progress_timeout_s: float = 30.0  # explore_lite's progress_timeout
+    progress_timeout_s: float | None = None  # None: 30 s for explore_lite (its progress_timeout), 15 s for gain
     progress_min_m: float = 0.1  # less than this much closer to the goal in the timeout: no progress
+    goal_time_base_s: float = 10.0  # gain rule: a goal not reached within base + per_m * path length is given up
+    goal_time_per_m_s: float | None = 8.0  # (about twice the path at the gait's 0.27 m/s top speed) [s], [s/m]
+    beam_gap_cells: int = 2  # gain rule: unknown slivers between far lidar beams up to ~2x this wide are no frontier
+    blind_margin_m: float = 0.15  # the lidar's blind disk is this much wider than the footprint [m]
+    trail_step_m: float = 0.1  # the robot's trail is kept at this spacing (footprint clearing) [m]
+    known_free_thresh: int | None = 25  # gain rule: cells between this and the costmap's free_thresh are still
+    # unseen (frontier material): the exploration score, like map.pgm, only counts cells below 25 % as mapped
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -68,8 +75,10 @@ class Explorer:
     blacklist: list = field(default_factory=list)  # (2,) world points
     current: Choice | None = None
     frontiers: list = field(default_factory=list)  # of the last update
+    trail: list = field(default_factory=list)  # (2,) world points where the robot has stood
     _best_dist: float = math.inf
     _progress_t: float = 0.0
+    _deadline: float = math.inf
 
     def blacklisted(self, xy: np.ndarray) -> bool:
         r = self.cfg.blacklist_radius_m
@@ -79,11 +88,43 @@ class Explorer:
         self.blacklist.append(np.asarray(xy, dtype=float).copy())
         self.current = None
 
+    def note_pose(self, xy: np.ndarray) -> None:
+        """Where the robot has stood (kept every ``trail_step_m``): free space, whatever the lidar saw of it."""
+        xy = np.asarray(xy, dtype=float)[:2]
+        if not self.trail or math.hypot(*(xy - self.trail[-1])) >= self.cfg.trail_step_m:
+            self.trail.append(xy.copy())
+
+    def footprint_cleared(self, data: np.ndarray, costmap: Costmap, robot_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """``data`` with the cells under the robot's footprint along its trail marked free (Nav2's footprint
+        clearing): the lidar does not see the floor under the robot, and that blind disk would otherwise be a
+        frontier that moves with it (goals next to the robot, reached at once, then blacklisted)."""
+        pts = np.vstack([np.asarray(self.trail).reshape(-1, 2), np.asarray(robot_xy, dtype=float)[:2][None]])
+        res, origin = costmap.resolution, np.asarray(costmap.origin, dtype=float)[:2]
+        rc = np.floor((pts - origin) / res).astype(int)[:, ::-1]
+        h, w = data.shape
+        rc = rc[(rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)]
+        if not len(rc):
+            return data, None
+        k = max(int(math.ceil((costmap.cfg.robot_radius_m + self.cfg.blind_margin_m) / res)), 1)
+        yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+        disk = yy ** 2 + xx ** 2 <= k * k
+        mark = np.zeros(data.shape, dtype=bool)
+        mark[rc[:, 0], rc[:, 1]] = True
+        mark = ndimage.binary_dilation(mark, structure=disk)
+        out = data.copy()
+        out[mark & (data < 0)] = costmap.cfg.free_thresh - 1  # unknown under the robot: free (walls stay) ...
+        return out, mark  # ... and no frontier cell lies where the robot has stood
+
     def choose(self, data: np.ndarray, costmap: Costmap, robot_xy: np.ndarray, t: float) -> Choice | None:
         """The frontier to go to now (None: nothing worth visiting is left) on the latest map."""
         cfg = self.cfg
         res, origin = costmap.resolution, costmap.origin
-        fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m, costmap.cfg.free_thresh)
+        if cfg.rule == "gain":  # explore_lite's frontier search takes the map as it is
+            data = fill_beam_gaps(data, cfg.beam_gap_cells)
+        data, stood = self.footprint_cleared(data, costmap, robot_xy)
+        known = cfg.known_free_thresh if cfg.rule == "gain" else None  # explore_lite: the costmap's free/unknown
+        fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m, costmap.cfg.free_thresh, known,
+                                exclude=stood)
         field_m = distance_field(costmap, robot_xy, PlannerConfig(allow_unknown=False))
         k = max(int(round(cfg.reach_m / res)), 1)
         live = []
@@ -141,9 +182,20 @@ class Explorer:
         d = math.hypot(*(best.goal - np.asarray(robot_xy)[:2]))
         if new:
             self._best_dist, self._progress_t = d, t
+            if self.cfg.rule == "gain" and self.cfg.goal_time_per_m_s is not None:  # a time budget from the real path's length
+                self._deadline = t + self.cfg.goal_time_base_s + self.cfg.goal_time_per_m_s * min(best.frontier.travel_m, 1e3)
+            else:
+                self._deadline = math.inf
         elif d < self._best_dist - self.cfg.progress_min_m:
             self._best_dist, self._progress_t = d, t
 
+    @property
+    def timeout_s(self) -> float:
+        """The progress timeout [s]: ours is shorter (a frontier has many goals; a stuck one costs more than a new one)."""
+        if self.cfg.progress_timeout_s is not None:
+            return self.cfg.progress_timeout_s
+        return 30.0 if self.cfg.rule == "explore_lite" else 15.0
+
     def timed_out(self, t: float) -> bool:
-        """No progress towards the current goal for ``progress_timeout_s``: the caller blacklists it."""
-        return self.current is not None and t - self._progress_t > self.cfg.progress_timeout_s
+        """No progress towards the current goal for ``timeout_s`` or over its time budget: the caller blacklists it."""
+        return self.current is not None and (t - self._progress_t > self.timeout_s or t > self._deadline)

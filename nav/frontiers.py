@@ -27,24 +27,63 @@ class Frontier:
     travel_m: float = np.inf  # path cost from the robot to ``goal`` [m], filled by the explorer
 
 
-def frontier_mask(data: np.ndarray, free_thresh: int = 50) -> np.ndarray:
-    """Unknown cells (H, W) bool with at least one free 4-neighbour."""
-    free = (data >= 0) & (data < free_thresh)
+def unseen_mask(data: np.ndarray, free_thresh: int = 50, known_free_thresh: int | None = None) -> np.ndarray:
+    """Cells not yet known (H, W) bool: unknown, and with ``known_free_thresh`` < ``free_thresh`` also the
+    cells only seen once or twice (known_free_thresh <= value < free_thresh: free enough to drive on,
+    not yet free enough to be on the map as free, e.g. map.pgm's 25 %)."""
     unknown = data < 0
-    near_free = ndimage.binary_dilation(free, structure=ndimage.generate_binary_structure(2, 1))
-    return unknown & near_free
+    if known_free_thresh is not None and known_free_thresh < free_thresh:
+        unknown |= (data >= known_free_thresh) & (data < free_thresh)
+    return unknown
+
+
+def fill_beam_gaps(data: np.ndarray, cells: int = 2) -> np.ndarray:
+    """``data`` with unknown gaps of up to ~2 * ``cells`` cells inside seen space given the nearest seen cell's value.
+
+    Far from the lidar its beams are further apart than a cell: the map there has unknown slivers
+    between seen cells. They are no frontier (nothing unknown lies behind them), but a long sliver
+    reaches right up to the robot and would be its nearest goal, reached at once and seen no better.
+    A morphological closing of the seen cells finds them (scipy.ndimage)."""
+    if cells <= 0:
+        return data
+    seen = data >= 0
+    closed = ndimage.binary_closing(seen, structure=np.ones((3, 3), dtype=bool), iterations=cells, border_value=0)
+    gaps = closed & ~seen
+    if not gaps.any():
+        return data
+    _, (ir, ic) = ndimage.distance_transform_edt(~seen, return_indices=True)
+    out = data.copy()
+    out[gaps] = data[ir[gaps], ic[gaps]]
+    return out
+
+
+def frontier_mask(data: np.ndarray, free_thresh: int = 50, known_free_thresh: int | None = None) -> np.ndarray:
+    """Unknown cells (H, W) bool with at least one free 4-neighbour; with ``known_free_thresh``, also the
+    seldom-seen cells (see ``unseen_mask``) with a well-known free 4-neighbour (value < known_free_thresh)."""
+    cross = ndimage.generate_binary_structure(2, 1)
+    free = (data >= 0) & (data < free_thresh)
+    out = (data < 0) & ndimage.binary_dilation(free, structure=cross)
+    if known_free_thresh is not None and known_free_thresh < free_thresh:
+        well = (data >= 0) & (data < known_free_thresh)
+        seldom = (data >= known_free_thresh) & (data < free_thresh)
+        out |= seldom & ndimage.binary_dilation(well, structure=cross)
+    return out
 
 
 def find_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, min_size_m: float = 0.5,
-                   gain_radius_m: float = 2.0, free_thresh: int = 50) -> list[Frontier]:
-    """Frontiers of an occupancy grid (int8, -1 unknown, row 0 = lowest y) at least ``min_size_m`` long."""
-    mask = frontier_mask(data, free_thresh)
+                   gain_radius_m: float = 2.0, free_thresh: int = 50, known_free_thresh: int | None = None,
+                   exclude: np.ndarray | None = None) -> list[Frontier]:
+    """Frontiers of an occupancy grid (int8, -1 unknown, row 0 = lowest y) at least ``min_size_m`` long
+    (``exclude``: (H, W) bool cells that are no frontier, e.g. where the robot has stood)."""
+    mask = frontier_mask(data, free_thresh, known_free_thresh)
+    if exclude is not None:
+        mask &= ~exclude
     labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
         return []
     origin = np.asarray(origin_xy, dtype=float)[:2]
     robot = np.asarray(robot_xy, dtype=float)[:2]
-    unknown = (data < 0).astype(np.float32)
+    unknown = unseen_mask(data, free_thresh, known_free_thresh).astype(np.float32)
     k = max(int(round(gain_radius_m / resolution_m)), 1)
     gain_map = ndimage.uniform_filter(unknown, size=2 * k + 1, mode="constant") * (2 * k + 1) ** 2 * resolution_m ** 2
     rows, cols = np.nonzero(labels)

@@ -123,6 +123,10 @@ def main() -> None:
                           for w in worlds},
         }
     if explore:
+        for e in explore:  # the coverage-vs-time table of the README
+            cvt = e.get("coverage_vs_time") or []
+            e["coverage_at_s"] = {str(int(T)): next((c for t, c in reversed(cvt) if t <= T), 0.0)
+                                  for T in (60, 100, 200, 300, 400, 500, 600) if T <= args.explore_limit}
         out["exploration"] = {e["rule"]: e for e in explore}
     out["wall_s"] = time.perf_counter() - t_start
     print(json.dumps(out, default=lambda v: v.tolist() if isinstance(v, np.ndarray) else str(v)))

@@ -62,6 +62,7 @@ class NavConfig:
     blocked_timeout_s: float = 3.0  # blocked this long after a replan: a recovery behaviour [s]
     stuck_timeout_s: float = 20.0  # no progress along the plan this long: a recovery behaviour [s]
     explore_goal_tolerance_m: float = 0.35  # exploration goals need only be approached
+    explore_blocked_reach_m: float = 0.8  # stopped by an obstacle this near an exploration goal: reached (it sees from there)
     explore_time_limit_s: float = math.inf
     min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked
     explore_min_s: float = 5.0  # "nothing left to explore" is believed only after this long (the first maps are thin)
@@ -142,6 +143,7 @@ class Navigator:
         self._no_frontier = 0
         self._no_frontier_seq = -1
         self._reached: np.ndarray | None = None  # the last exploration goal reached
+        self._reached_map_seq = -1  # the map sequence number when it was reached
         self._explore_last_t = -math.inf
         self._explore_t0 = 0.0
         self._last_map: np.ndarray | None = None
@@ -273,6 +275,11 @@ class Navigator:
         return se2.transform_points(rel, self._scan_pts)
 
     def _blocked(self, t: float, twist: np.ndarray) -> GaitCommand:
+        p = self._plan
+        if (self.exploring and not self.returning and p is not None and self.pose is not None
+                and math.hypot(p.goal_xy[0] - self.pose[0], p.goal_xy[1] - self.pose[1]) <= self.cfg.explore_blocked_reach_m):
+            self._goal_reached()  # an exploration goal only has to be looked from: close enough, on to the next
+            return Walk(0.0, 0.0, 0.0)
         if self._blocked_since is None:
             self._blocked_since = t
             self.counters["stops_for_obstacles"] += 1
@@ -317,6 +324,7 @@ class Navigator:
         if self.exploring and not self.returning:
             with self._lock:  # the explorer's goal is reached: the worker picks the next
                 self._reached = None if self._plan is None else self._plan.goal_xy.copy()
+                self._reached_map_seq = self._map_seq
                 self._record_goal("succeeded", "")
                 self._plan, self.goal, self._replan = None, None, True
                 self.state = "planning"
@@ -360,6 +368,8 @@ class Navigator:
             self.goals[-1]["path_m"] += float(math.hypot(*(pose[:2] - self.pose[:2])))
         self.pose = pose
         self.t = float(snap.t)
+        if self.exploring:
+            self.explorer.note_pose(pose)
         ev = snap.latest_scan
         if ev is not None and snap.scan_seq != getattr(self, "_inline_scan_seq", -1):
             self._inline_scan_seq = snap.scan_seq
@@ -484,12 +494,17 @@ class Navigator:
         if data is None:
             return
         if self.explorer.timed_out(t):
+            with self._lock:
+                if seq == self._goal_seq:
+                    self._record_goal("failed", f"no progress for {self.explorer.timeout_s:g} s or over its time budget (blacklisted)")
             self.explorer.add_blacklist(self.explorer.current.goal)
             self.counters["blacklisted"] += 1
         choice = self.explorer.choose(data, self.costmap, pose[:2], t)
         for _ in range(3):  # a frontier still there once its goal was reached: nothing more to see from there
             if choice is None or self._reached is None or math.hypot(*(choice.goal - self._reached)) > 0.3:
                 break
+            if self.static_map is None and self._map_seq < self._reached_map_seq + 2:  # no map yet that holds what the robot saw from there:
+                return  # wait for one (the robot keeps stepping in place) rather than blacklist a frontier it did not look at
             self.explorer.add_blacklist(choice.goal)
             self.counters["blacklisted"] += 1
             choice = self.explorer.choose(data, self.costmap, pose[:2], t)

@@ -78,3 +78,44 @@ def test_progress_timeout_and_rule_names():
     assert ex.timed_out(6.0)
     with pytest.raises(ValueError, match="explore_lite"):
         ExplorerConfig(rule="random")
+
+
+def test_the_blind_disk_under_the_robot_is_no_frontier():
+    """The lidar does not see the floor under the robot: that unknown disk moves with it and must not be a goal."""
+    d = np.zeros((60, 60), np.int8)
+    d[0, :] = d[-1, :] = d[:, 0] = d[:, -1] = 100
+    yy, xx = np.mgrid[:60, :60]
+    d[(yy - 30) ** 2 + (xx - 30) ** 2 <= 36] = -1  # 0.3 m blind disk around the robot at (1.525, 1.525)
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    assert len(find_frontiers(d, RES, (0.0, 0.0), (1.5, 1.5), min_size_m=0.5)) == 1  # the raw map has it
+    ex = Explorer(ExplorerConfig(rule="gain"))
+    for x in np.linspace(1.2, 1.5, 4):  # the robot walked up to where it stands
+        ex.note_pose(np.array([x, 1.5]))
+    assert ex.choose(d, cm, np.array([1.5, 1.5]), t=0.0) is None  # footprint cleared: nothing to explore
+
+
+def test_gain_rule_counts_seldom_seen_cells_as_unexplored():
+    """Cells between 25 and 50 % (free enough to drive on, not yet on the map as free) are frontier material
+    for our rule, not for explore_lite (which sees the costmap's free/unknown only)."""
+    d = two_room_map()
+    d[20:40, 60] = 100  # closed: no unknown frontier left
+    d[10:50, 35:59] = 40  # a patch seen only once
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    c = Explorer(ExplorerConfig(rule="gain")).choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    assert c is not None and 1.4 < c.goal[0] < 1.9  # the patch's near edge (x = 1.75 m)
+    assert Explorer(ExplorerConfig(rule="explore_lite")).choose(d, cm, np.array([1.0, 1.5]), t=0.0) is None
+
+
+def test_unknown_slivers_between_far_beams_are_no_frontier_but_the_opening_stays():
+    from nav.frontiers import fill_beam_gaps
+
+    d = two_room_map()
+    d[30, 5:55] = -1  # a 1-cell unknown sliver across the known room (beams further apart than a cell)
+    d[10:12, 20:50] = -1  # and a 2-cell one
+    assert len(find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.5)) == 3
+    f = fill_beam_gaps(d, 2)
+    assert (f[30, 5:55] == 0).all() and (f[10:12, 20:50] == 0).all()
+    fr = find_frontiers(f, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.5)
+    assert len(fr) == 1 and fr[0].size_m == pytest.approx(20 * RES)  # the opening to the east is still there
