@@ -47,8 +47,9 @@ class ExplorerConfig:
     hysteresis: float = 1.5
     progress_timeout_s: float | None = None  # None: 30 s for explore_lite (its progress_timeout), 15 s for gain
     progress_min_m: float = 0.1  # less than this much closer to the goal in the timeout: no progress
-    goal_time_base_s: float = 10.0  # gain rule: a goal not reached within base + per_m * path length is given up
-    goal_time_per_m_s: float | None = 8.0  # (about twice the path at the gait's 0.27 m/s top speed) [s], [s/m]
+    goal_time_base_s: float = 5.0  # gain rule: a goal not reached within base + per_m * path length is given up
+    goal_time_per_m_s: float | None = 5.0  # (about 1.4 times the path at the gait's 0.27 m/s top speed) [s], [s/m]
+    blacklist_overlap: float = 0.5  # gain rule: a frontier this much on a blacklisted one's cells is that one
     beam_gap_cells: int = 2  # gain rule: unknown slivers between far lidar beams up to ~2x this wide are no frontier
     blind_margin_m: float = 0.15  # the lidar's blind disk is this much wider than the footprint [m]
     trail_step_m: float = 0.1  # the robot's trail is kept at this spacing (footprint clearing) [m]
@@ -76,6 +77,8 @@ class Explorer:
     current: Choice | None = None
     frontiers: list = field(default_factory=list)  # of the last update
     trail: list = field(default_factory=list)  # (2,) world points where the robot has stood
+    blacklist_cells: set = field(default_factory=set)  # world cell keys of blacklisted frontiers (gain rule)
+    _res: float = 0.0
     _best_dist: float = math.inf
     _progress_t: float = 0.0
     _deadline: float = math.inf
@@ -85,8 +88,24 @@ class Explorer:
         return any(math.hypot(xy[0] - b[0], xy[1] - b[1]) <= r for b in self.blacklist)
 
     def add_blacklist(self, xy: np.ndarray) -> None:
-        self.blacklist.append(np.asarray(xy, dtype=float).copy())
+        """Blacklist a goal; the gain rule also blacklists its frontier's cells (grown by two cells), so the
+        same frontier is not tried again from another goal a metre on (a shadow behind furniture has many)."""
+        xy = np.asarray(xy, dtype=float)
+        self.blacklist.append(xy.copy())
+        cur = self.current
+        if self.cfg.rule == "gain" and cur is not None and math.hypot(*(cur.goal - xy)) <= 0.3 and self._res:
+            keys = np.floor(cur.frontier.cells_xy / self._res).astype(np.int64)
+            for dr in range(-2, 3):
+                for dc in range(-2, 3):
+                    self.blacklist_cells.update(((keys[:, 0] + dr) * 1_000_003 + keys[:, 1] + dc).tolist())
         self.current = None
+
+    def _frontier_blacklisted(self, f: Frontier) -> bool:
+        if not self.blacklist_cells:
+            return False
+        keys = np.floor(f.cells_xy / self._res).astype(np.int64)
+        hit = np.fromiter((k in self.blacklist_cells for k in (keys[:, 0] * 1_000_003 + keys[:, 1]).tolist()), bool, len(keys))
+        return hit.mean() >= self.cfg.blacklist_overlap
 
     def note_pose(self, xy: np.ndarray) -> None:
         """Where the robot has stood (kept every ``trail_step_m``): free space, whatever the lidar saw of it."""
@@ -122,6 +141,7 @@ class Explorer:
         if cfg.rule == "gain":  # explore_lite's frontier search takes the map as it is
             data = fill_beam_gaps(data, cfg.beam_gap_cells)
         data, stood = self.footprint_cleared(data, costmap, robot_xy)
+        self._res = res
         known = cfg.known_free_thresh if cfg.rule == "gain" else None  # explore_lite: the costmap's free/unknown
         fronts = find_frontiers(data, res, origin, robot_xy, cfg.min_frontier_size_m, cfg.gain_radius_m, costmap.cfg.free_thresh, known,
                                 exclude=stood)
@@ -130,7 +150,7 @@ class Explorer:
         live = []
         for f in fronts:
             goal, travel = self._goal_of(f, field_m, costmap, k)
-            if goal is None or self.blacklisted(goal) or self.blacklisted(f.centroid):
+            if goal is None or self.blacklisted(goal) or self.blacklisted(f.centroid) or self._frontier_blacklisted(f):
                 continue
             f.goal, f.travel_m = goal, travel
             live.append(f)

@@ -25,6 +25,7 @@ class Frontier:
     gain_m2: float = 0.0  # unknown area within gain_radius of the centroid [m^2]
     goal: np.ndarray | None = None  # (2,) reachable free cell to drive to [m], filled by the explorer
     travel_m: float = np.inf  # path cost from the robot to ``goal`` [m], filled by the explorer
+    cells_xy: np.ndarray | None = None  # (K, 2) world [m] of ``cells`` (their centres)
 
 
 def unseen_mask(data: np.ndarray, free_thresh: int = 50, known_free_thresh: int | None = None) -> np.ndarray:
@@ -104,7 +105,7 @@ def find_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, m
         centroid = xy.mean(axis=0)
         cr, cc = np.clip(((centroid - origin) / resolution_m).astype(int)[::-1], 0, np.array(data.shape) - 1)
         out.append(Frontier(cells=rc, size_m=float(size_m), centroid=centroid, nearest=xy[i], min_distance_m=float(d[i]),
-                            gain_m2=float(gain_map[cr, cc])))
+                            gain_m2=float(gain_map[cr, cc]), cells_xy=xy))
     return out
 
 

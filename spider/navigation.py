@@ -61,7 +61,7 @@ class NavConfig:
     replan_period_s: float = 2.0  # replan on the latest costmap this often while following [s]
     blocked_timeout_s: float = 3.0  # blocked this long after a replan: a recovery behaviour [s]
     stuck_timeout_s: float = 20.0  # no progress along the plan this long: a recovery behaviour [s]
-    explore_goal_tolerance_m: float = 0.35  # exploration goals need only be approached
+    explore_goal_tolerance_m: float = 0.6  # exploration goals need only be approached (it sees from there)
     explore_blocked_reach_m: float = 0.8  # stopped by an obstacle this near an exploration goal: reached (it sees from there)
     explore_time_limit_s: float = math.inf
     min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked

@@ -119,3 +119,21 @@ def test_unknown_slivers_between_far_beams_are_no_frontier_but_the_opening_stays
     assert (f[30, 5:55] == 0).all() and (f[10:12, 20:50] == 0).all()
     fr = find_frontiers(f, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.5)
     assert len(fr) == 1 and fr[0].size_m == pytest.approx(20 * RES)  # the opening to the east is still there
+
+
+def test_gain_rule_blacklists_the_whole_frontier_not_only_its_goal():
+    """A long frontier has goals a metre apart: once given up, none of them is tried again (explore_lite's
+    blacklist is the goal point only)."""
+    d = two_room_map()
+    d[5:55, 60] = 0  # a 2.5 m wide opening: one long frontier
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    ex = Explorer(ExplorerConfig(rule="gain", blacklist_radius_m=0.3))
+    c = ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    ex.add_blacklist(c.goal)
+    assert ex.choose(d, cm, np.array([1.0, 0.5]), t=1.0) is None
+    lite = Explorer(ExplorerConfig(rule="explore_lite", blacklist_radius_m=0.3))
+    c = lite.choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    lite.add_blacklist(c.goal)
+    c2 = lite.choose(d, cm, np.array([1.0, 0.5]), t=1.0)
+    assert c2 is None or np.hypot(*(c2.goal - c.goal)) > 0.3
