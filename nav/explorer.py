@@ -49,6 +49,7 @@ class ExplorerConfig:
     progress_min_m: float = 0.1  # less than this much closer to the goal in the timeout: no progress
     goal_time_base_s: float = 5.0  # gain rule: a goal not reached within base + per_m * path length is given up
     goal_time_per_m_s: float | None = 5.0  # (about 1.4 times the path at the gait's 0.27 m/s top speed) [s], [s/m]
+    same_goal_m: float = 1.0  # gain rule: a goal this near the last one is the same goal (progress clock kept) [m]
     blacklist_overlap: float = 0.5  # gain rule: a frontier this much on a blacklisted one's cells is that one
     beam_gap_cells: int = 2  # gain rule: unknown slivers between far lidar beams up to ~2x this wide are no frontier
     blind_margin_m: float = 0.15  # the lidar's blind disk is this much wider than the footprint [m]
@@ -197,7 +198,10 @@ class Explorer:
 
     def _track(self, best: Choice, robot_xy: np.ndarray, t: float) -> None:
         """Progress bookkeeping for the progress timeout (explore_lite's)."""
-        new = self.current is None or math.hypot(*(best.goal - self.current.goal)) > 1e-6
+        # explore_lite: any other goal point is a new goal; ours: the goal of a frontier moves a cell or two with
+        # each map, which must not restart its progress clock and time budget (it would never time out)
+        same_m = 1e-6 if self.cfg.rule == "explore_lite" else self.cfg.same_goal_m
+        new = self.current is None or math.hypot(*(best.goal - self.current.goal)) > same_m
         self.current = best
         d = math.hypot(*(best.goal - np.asarray(robot_xy)[:2]))
         if new:

@@ -137,3 +137,4 @@ def test_gain_rule_blacklists_the_whole_frontier_not_only_its_goal():
     lite.add_blacklist(c.goal)
     c2 = lite.choose(d, cm, np.array([1.0, 0.5]), t=1.0)
     assert c2 is None or np.hypot(*(c2.goal - c.goal)) > 0.3
+
