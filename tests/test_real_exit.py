@@ -58,7 +58,7 @@ def _finish(proc: subprocess.Popen, timeout_s: float = 240.0) -> str:
 def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(tmp_path, sig, code):
     commands = tmp_path / "walk.txt"
     commands.write_text("0 power_on\n1 forward 0.1\n")
-    proc, state = _start(tmp_path, "run", "--backend", "real", "--no-lidar", "--commands", str(commands), "--duration", "120",
+    proc, state = _start(tmp_path, "run", "--backend", "real", "--no-lidar", "--commands", str(commands), "--duration", "600",
                          "--out", str(tmp_path / "out"), "--quiet")
     _wait_powered(proc, state)
     time.sleep(0.5)  # walking
