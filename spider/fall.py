@@ -4,6 +4,10 @@ A spider has fallen when its body origin (the coxa axes' plane) is nearer the fl
 ``FALL_HEIGHT_M`` or the body is rolled or pitched by more than ``FALL_TILT_RAD``. The loop only
 counts a fall while the servos are powered and the gait has reached its standing height (lying
 down on purpose is not a fall); that condition is the caller's, this is the geometry.
+
+The Gymnasium envs' episode end is not this: like Ant-v5 they end an episode on configurable
+``healthy_z_range`` / ``max_tilt_rad`` keyword arguments (spider_sim/envs/reward.py ``healthy``),
+a training setting a researcher tunes, so it stays there; their defaults are looser than a fall.
 """
 
 from __future__ import annotations
