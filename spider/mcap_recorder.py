@@ -54,6 +54,7 @@ import numpy as np
 import se2  # compose/relative/inverse take the scalar fast path on single poses
 from spider import ros2_schemas
 from spider.errors import ConfigError
+from spider.recorder import plain
 
 FORMAT, VERSION = "spider-mcap", 1
 SCAN_EVENT_TOPIC = "/spider/scan_event"
@@ -87,14 +88,6 @@ def linear_layout(angles: np.ndarray, offsets: np.ndarray) -> tuple[float, float
     ii = float(i @ i)
     inc, t_inc = float(i @ angles) / ii, float(i @ offsets) / ii
     return float(angles.mean()) - inc * (n - 1) / 2.0, inc, float(offsets.mean()) - t_inc * (n - 1) / 2.0, t_inc
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, (np.ndarray, tuple, list)):
-        return [_plain(v) for v in value]
-    return value
 
 
 class _Messages:
@@ -158,8 +151,8 @@ class McapRecorder:
         self._map_period_s = float(map_period_s)
         self._w.add_metadata("spider", {
             "format": FORMAT, "version": str(VERSION), "robot": str(description.name), "world": world or "",
-            "spawn": json.dumps(_plain(np.asarray(spawn, float))), "seed": str(int(seed)), "rate_hz": repr(float(rate_hz)),
-            "lidar": json.dumps({k: _plain(v) for k, v in dataclasses.asdict(lidar).items()}),
+            "spawn": json.dumps(plain(np.asarray(spawn, float))), "seed": str(int(seed)), "rate_hz": repr(float(rate_hz)),
+            "lidar": json.dumps({k: plain(v) for k, v in dataclasses.asdict(lidar).items()}),
         })
         self._started = False
         self._last_command: Any = None
@@ -217,7 +210,7 @@ class McapRecorder:
     def _command(self, ns: int, command: Any) -> None:
         m = self.m
         name = type(command).__name__
-        fields = {k: _plain(v) for k, v in dataclasses.asdict(command).items()} if dataclasses.is_dataclass(command) else {}
+        fields = {k: plain(v) for k, v in dataclasses.asdict(command).items()} if dataclasses.is_dataclass(command) else {}
         self._write("/spider/command", "std_msgs/String", m.String(data=json.dumps({"command": name, "fields": fields})), ns)
         if name in ("Walk", "Stop"):
             v = (fields.get("vx", 0.0), fields.get("vy", 0.0), fields.get("wz", 0.0))

@@ -50,11 +50,12 @@ def _f8(a: np.ndarray) -> bytes:
     return np.ascontiguousarray(a, dtype="<f8").tobytes()
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
+    """numpy scalars and arrays (nested in tuples and lists) as plain Python values, for msgpack and JSON."""
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     if isinstance(value, (np.ndarray, tuple, list)):
-        return [_plain(v) for v in value]
+        return [plain(v) for v in value]
     return value
 
 
@@ -69,9 +70,9 @@ class MsgpackRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
         self._packer = msgpack.Packer(use_bin_type=True)
-        lidar = {k: _plain(v) for k, v in dataclasses.asdict(description.lidar).items()}
+        lidar = {k: plain(v) for k, v in dataclasses.asdict(description.lidar).items()}
         self._write({"kind": "header", "format": FORMAT, "version": VERSION, "robot": description.name, "lidar": lidar,
-                     "world": world, "spawn": _plain(np.asarray(spawn, float)), "seed": int(seed), "rate_hz": float(rate_hz)})
+                     "world": world, "spawn": plain(np.asarray(spawn, float)), "seed": int(seed), "rate_hz": float(rate_hz)})
         self.scans = 0
         self._last_command: Any = None
 
@@ -87,15 +88,15 @@ class MsgpackRecorder:
         self._file.write(self._packer.pack(message))
 
     def command(self, t: float, command: Any) -> None:
-        fields = {k: _plain(v) for k, v in dataclasses.asdict(command).items()} if dataclasses.is_dataclass(command) else {}
+        fields = {k: plain(v) for k, v in dataclasses.asdict(command).items()} if dataclasses.is_dataclass(command) else {}
         self._write({"kind": "command", "t": float(t), "command": type(command).__name__, "fields": fields})
 
     def scan(self, scan: Any, odom_pose: Any, odom_cov: Any, truth_pose: Any) -> None:
         self._write({
             "kind": "scan", "stamp": float(scan.stamp), "angles": _f8(scan.angles), "ranges": _f8(scan.ranges),
             "offsets": _f8(scan.offsets), "quality": np.ascontiguousarray(scan.quality, dtype=np.uint8).tobytes(),
-            "odom": _plain(np.asarray(odom_pose, float)), "odom_cov": _plain(np.asarray(odom_cov, float).reshape(9)),
-            "truth": None if truth_pose is None else _plain(np.asarray(truth_pose, float)),
+            "odom": plain(np.asarray(odom_pose, float)), "odom_cov": plain(np.asarray(odom_cov, float).reshape(9)),
+            "truth": None if truth_pose is None else plain(np.asarray(truth_pose, float)),
         })
         self.scans += 1
         self._file.flush()

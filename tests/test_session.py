@@ -59,7 +59,7 @@ def test_a_goto_line_reaches_the_navigator_which_walks_until_the_goal_and_the_ou
     walked = [s.source for s in snaps]
     assert "navigator" in walked and walked[-1] == "none"  # it drove, then stopped at the goal
     truth = np.array([s.truth.pose for s in snaps])
-    assert 1.95 < truth[-1, 0] < 2.15  # the goal's x (0.5 m ahead), within the stopping distance
+    assert abs(truth[-1, 0] - 2.05) < 0.10  # the goal's x (0.5 m ahead), within the stopping distance
     assert any(s.nav == {"goal": [2.0, 2.0], "active": True} for s in snaps)
     assert config["navigator"] == "StraightLine" and metrics["scans"] == len(record.scan_stamps) > 40
     assert (tmp_path / "run" / "map.yaml").is_file() and metrics["falls"] == 0
