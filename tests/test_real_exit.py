@@ -26,8 +26,11 @@ def _state(path: Path) -> dict:
 def _start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
     state = tmp_path / "bus.json"
     env = dict(os.environ, PYTHONPATH=str(ROOT), BLINKA_SKIP_DEPENDENCY_CHECK="1")
+    # SIGINT back to its default in the child: a suite started in the background by a non-interactive
+    # shell inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler (Ctrl-C would do nothing)
     proc = subprocess.Popen([sys.executable, "-m", "tests.fakes.real_backend_cli", str(state), *args], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     return proc, state
 
 
