@@ -78,12 +78,9 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
     import ray
     from tqdm import tqdm
 
-    started = not ray.is_initialized()
-    if started:
-        if args.address:
-            ray.init(address=args.address, log_to_driver=False)
-        else:
-            ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+    from spider.commands.sweep import init_ray
+
+    started = init_ray(args.address, args.num_cpus)
     try:
         goto = ray.remote(num_cpus=1)(_goto_task)
         explore = ray.remote(num_cpus=1)(_explore_task)

@@ -154,12 +154,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(exc)) from exc
     if kind == "spider" and any(s.odom_pose is None for s in scans):
         raise ConfigError(f"{args.log}: the log has scans without odometry (localisation needs the gait odometry)")
-    relations = None
-    if args.relations is not None:
-        try:
-            relations = evaluation.read_relations(args.relations)
-        except evaluation.RelationsFormatError as exc:
-            raise ConfigError(str(exc)) from exc
+    from spider.commands.slam import read_relations_arg
+
+    relations = read_relations_arg(args.relations)
     initial = None if args.global_ else (parse_pose(args.initial_pose) if args.initial_pose else start)
     config = AmclConfig.nav2_defaults() if args.nav2 else AmclConfig()
     if kind == "carmen":

@@ -109,12 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from spider.outputs import write_json
 
     kind, scans, start = load_scans(args.log, args.max_scans)
-    relations = None
-    if args.relations is not None:
-        try:
-            relations = evaluation.read_relations(args.relations)
-        except evaluation.RelationsFormatError as exc:
-            raise ConfigError(str(exc)) from exc
+    relations = read_relations_arg(args.relations)
     if not args.resolution > 0:
         raise ConfigError(f"--resolution must be > 0, got {args.resolution}")
     engine, metrics = run_engine(kind, scans, start, use_odometry=not args.no_odometry, progress=not args.quiet)
@@ -142,3 +137,15 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
     print(f"spider slam: {summary} -> {args.out}", file=sys.stderr)
     return 0
+
+
+def read_relations_arg(path: Any) -> Any:
+    """The --relations file (None when not given); a malformed one is a ConfigError naming the file and line."""
+    from slam import evaluation
+
+    if path is None:
+        return None
+    try:
+        return evaluation.read_relations(path)
+    except evaluation.RelationsFormatError as exc:
+        raise ConfigError(str(exc)) from exc

@@ -96,12 +96,7 @@ def run_sweep(args: argparse.Namespace) -> list[dict[str, Any]]:
         "description": str(args.description.resolve()) if args.description else None,
         "base_timing": base_timing(load_description(args.description)),
     }
-    started = not ray.is_initialized()
-    if started:
-        if args.address:
-            ray.init(address=args.address, log_to_driver=False)
-        else:
-            ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+    started = init_ray(args.address, args.num_cpus)
     try:
         tuner = tune.Tuner(
             tune.with_resources(gait_trial, {"cpu": args.cpus_per_trial}),
@@ -164,3 +159,18 @@ def run(args: argparse.Namespace) -> int:
     falls = sum(bool(r["fell"]) for r in rows)
     print(f"{len(rows)} trials ({falls} fell) -> {args.out}/results.csv, speed_vs_cot.png" + (", best_gait.yaml" if best else ""))
     return 0
+
+
+def init_ray(address: str | None, num_cpus: int | None) -> bool:
+    """Join the Ray cluster at ``address`` or start a local one (no dashboard); True if this call started it.
+
+    Shared by `spider sweep` and `spider eval`; a caller that started Ray shuts it down again."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    return True
