@@ -238,13 +238,13 @@ class LocalSlam:
         self.fast_matches += 1
         return se2.compose(submap.local_pose, refined), score
 
-    def _walked_off(self, start: np.ndarray, refined: np.ndarray, lin: float, ang: float) -> bool:
+    def _walked_off(self, start: np.ndarray, refined: np.ndarray, lin: float, ang: float, count: bool = True) -> bool:
         """Refinement is a local correction: one that moved farther than max_refine_shift (in search windows)
         slid along a degenerate direction (a corridor, glass) and is not kept (counted)."""
         d = se2.relative(start, refined)
         k = self.cfg.max_refine_shift
         off = bool(math.hypot(d[0], d[1]) > k * lin or abs(d[2]) > k * ang)
-        self.refine_rejected += off
+        self.refine_rejected += off and count
         return off
 
     def _match(self, submap: Submap, prior_local: np.ndarray, points: np.ndarray, window_scale: tuple[float, float]):
@@ -259,7 +259,10 @@ class LocalSlam:
         start = result.pose if result.found else prior
         refined = refine_pose(grid, points, start, prior, self.translation_weight, self.rotation_weight,
                               self.refine_iterations)
-        if self._walked_off(start, refined, lin, ang):
+        # a refinement far from the lattice optimum slid, unless it came back to the prediction: the
+        # search's coarse lattice can lean along a weakly constrained direction (a half-circle sector
+        # looking down a corridor-like room lands 0.1-0.15 m behind), refinement pulled to the prior corrects it
+        if self._walked_off(start, refined, lin, ang, count=False) and self._walked_off(prior, refined, lin, ang):
             refined = start  # the lattice optimum: the search found it inside the window
         self.last_match = {"submap": submap, "levels0": levels[0], "crop_origin": crop_origin,
                            "points": points, "pose": result.pose, "window_m": lin}

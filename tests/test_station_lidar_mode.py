@@ -57,7 +57,47 @@ def test_scan_rate_and_sector_from_the_panel_reach_the_sim_lidar_and_slam_tracks
         snap = session.stream.latest
         assert len(session.estimator.results) - results0 > 20
         err = float(np.hypot(*(snap.slam_pose[:2] - probe.latest()[1][:2])))
-        # SLAM keeps tracking on the sector scans; bound loose: in the threaded station run it drifted 0.16-0.45 m
-        # over this 0.6 m walk in CI runs (in step, tests/test_lidar_mode.py holds a 180 deg sector to ATE <= 5 cm):
-        # open in issue 11
-        assert err < 0.5, err
+        # SLAM keeps tracking on the sector scans, to the few cm it holds in step (tests/test_lidar_mode.py; the
+        # straight-walk test below says why this walk once drifted 0.16-0.45 m)
+        assert err < 0.05, err
+
+
+
+class TruthAndScans:
+    """Inline observer: the sim's true pose every tick and the size of every scan."""
+
+    def __init__(self) -> None:
+        self.t, self.pose, self.scan_sizes = [], [], []
+
+    def publish(self, snap) -> None:
+        self.t.append(snap.t)
+        self.pose.append(np.array(snap.truth.pose, dtype=float))
+        self.scan_sizes += [len(e.scan.angles) for e in snap.scans]
+
+    def close(self) -> None:
+        pass
+
+
+def test_slam_holds_a_straight_walk_down_the_room_on_a_front_half_sector_with_the_loops_odometry_covariance(tmp_path):
+    """The browser test's walk without the browser: in step (sim pace, deterministic), through the loop,
+    which gives SLAM the covariance of the odometry increment (here: a search window half the default).
+    Looking down the room through the front half, the correlative lattice's best cell lies 0.10-0.15 m
+    behind the truth (the side walls ahead are seen at grazing angles); the refinement, pulled to the
+    odometry prediction, came back to the truth but was thrown away as a 'slide' for moving more than
+    one (halved) window from that cell: SLAM lagged 0.35-0.45 m over this 0.6 m walk."""
+    from spider import session as sessions
+    from spider.commands.run import RunOptions
+
+    commands = tmp_path / "walk.txt"
+    commands.write_text("0 power_on\n2 forward 0.1\n8 stop\n9 stop\n")
+    session = sessions.build(RunOptions(world="room", commands=commands, out=tmp_path / "run", progress=False))
+    session.robot.set_lidar_mode(None, (-math.pi / 2, math.pi / 2))
+    seen = session.stream.attach(TruthAndScans())
+    session.run()
+    stamps, poses = session.estimator.trajectory()
+    assert len(stamps) > 40 and max(seen.scan_sizes) <= 181  # only the front half reached SLAM
+    t, truth = np.array(seen.t), np.array(seen.pose)
+    assert np.hypot(*(truth[-1, :2] - truth[0, :2])) > 0.5  # about 0.6 m straight ahead
+    at = truth[np.clip(np.searchsorted(t, stamps), 0, len(t) - 1)]  # truth at the tick a scan ended in
+    err = np.hypot(*(poses[:, :2] - at[:, :2]).T)
+    assert err.max() <= 0.05, err.max()
