@@ -10,7 +10,9 @@
   station's loop hands the targets to the link (the datagram's own loopback time, ~0.1 ms, is
   in bench_link.py).
 - three_browsers: three pages connected for --seconds of wall time: tick overruns of the 50 Hz
-  loop, state and map frames per second received by each page.
+  loop (a tick that reaches its wait after the next tick is due, as ROS's Rate.sleep() reports a
+  missed cycle: spider/loop.py), the distribution of the ticks' work [ms] (wake-up to the next
+  wait), the longest garbage-collector pause, state and map frames per second received by each page.
 - server_cpu_pct_one_browser: CPU time of the web server's threads (uvicorn's event loop and its
   worker threads: every thread but the loop, SLAM and this script's) per wall second, one browser.
 """
@@ -86,6 +88,23 @@ def click_latencies(page, times: CommandTimes, clicks: int) -> list[float]:
     return out
 
 
+class GcPauses:
+    """Wall time of every garbage collection (gc.callbacks), any thread: a collection holds the GIL."""
+
+    def __init__(self) -> None:
+        import gc
+
+        self.pauses: list[tuple[int, float]] = []  # (generation, seconds)
+        self._t0: dict[int, float] = {}
+        gc.callbacks.append(self._callback)
+
+    def _callback(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0[threading.get_ident()] = time.perf_counter()
+        elif (t0 := self._t0.pop(threading.get_ident(), None)) is not None:
+            self.pauses.append((int(info["generation"]), time.perf_counter() - t0))
+
+
 def overruns(session) -> int:
     """Tick overruns of the loop so far (its snapshot status)."""
     return int(session.stream.latest.status["overruns"])
@@ -99,6 +118,7 @@ def stats(ms: list[float]) -> dict:
 
 def bench_sim(args, tmp: Path) -> dict:
     out: dict = {}
+    gc_pauses = GcPauses()
     with running_station(tmp / "sim") as (station, session, probe, base), browser() as b:
         times = CommandTimes(session.robot, session.gait)
         page = open_panel(b, base, station.token)
@@ -118,9 +138,13 @@ def bench_sim(args, tmp: Path) -> dict:
         time.sleep(2.0)
         print(f"bench_station: three browsers for {args.seconds} s", file=sys.stderr, flush=True)
         before = [p.evaluate("JSON.stringify(station.counts)") for p in pages]
-        ov0, ticks0, w0 = overruns(session), session.stream.latest.tick, time.perf_counter()
+        work = session.loop.record.tick_work_s
+        ov0, ticks0, w0, n0, g0 = overruns(session), session.stream.latest.tick, time.perf_counter(), len(work), len(gc_pauses.pauses)
+        load0 = os.getloadavg()[0]
         time.sleep(args.seconds)
         wall = time.perf_counter() - w0
+        work_ms = 1000.0 * np.asarray(work[n0:])
+        gcs = gc_pauses.pauses[g0:]
         after = [p.evaluate("JSON.stringify(station.counts)") for p in pages]
         rates = []
         for a, z in zip(before, after):
@@ -129,7 +153,11 @@ def bench_sim(args, tmp: Path) -> dict:
         out["three_browsers"] = {"wall_s": round(wall, 1), "tick_overruns": overruns(session) - ov0,
                                  "loop_hz": round((session.stream.latest.tick - ticks0) / wall, 2), "per_browser_hz": rates,
                                  "min_state_hz": min(r["state"] for r in rates), "min_map_hz": min(r["map"] for r in rates),
-                                 "dropped_snapshots": {cid: c["dropped"] for cid, c in station.status()["clients"].items()}}
+                                 "dropped_snapshots": {cid: c["dropped"] for cid, c in station.status()["clients"].items()},
+                                 "tick_work_ms": {**stats(list(work_ms)), "p999": round(float(np.percentile(work_ms, 99.9)), 2)},
+                                 "gc_collections": len(gcs), "gc_full_collections": sum(1 for g, _ in gcs if g == 2),
+                                 "gc_max_pause_ms": round(1000 * max((d for _, d in gcs), default=0.0), 2),
+                                 "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
     return out
 
 

@@ -174,7 +174,7 @@ class ChunkedGrid:
         return int(k[:, 0].min() * t), int(k[:, 1].min() * t), int((k[:, 0].max() + 1) * t), int((k[:, 1].max() + 1) * t)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def tile_slot(directory, dir_c0, dir_r0, keys, count, tile, c, r):  # noqa: ANN001
     """Slot of the tile holding cell (c, r), allocating it (the caller reserved room); -1 outside the directory."""
     tc, tr = c // tile, r // tile

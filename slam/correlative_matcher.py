@@ -59,7 +59,7 @@ def angular_step(points: np.ndarray, resolution_m: float, max_range_m: float = 1
     return math.acos(1.0 - resolution_m**2 / (2.0 * r_max**2))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _discretize(px, py, x, y, thetas, ox, oy, res):  # noqa: ANN001
     rows = np.empty((len(thetas), len(px)), np.int32)
     cols = np.empty((len(thetas), len(px)), np.int32)
@@ -80,7 +80,7 @@ def discretize_scans(points: np.ndarray, pose: np.ndarray, thetas: np.ndarray, o
                        float(resolution_m))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _score(level, width, rows, cols, dr, dc):  # noqa: ANN001
     h, w = level.shape
     s = 0
@@ -92,7 +92,7 @@ def _score(level, width, rows, cols, dr, dc):  # noqa: ANN001
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _prior_factor(dr, dc, width, inv2s2):  # noqa: ANN001
     """Largest motion-prior factor exp(-d^2 / 2 sigma^2) over translations [dr, dr + width) x [dc, dc + width)."""
     if inv2s2 == 0.0:
@@ -102,7 +102,7 @@ def _prior_factor(dr, dc, width, inv2s2):  # noqa: ANN001
     return math.exp(-inv2s2 * (r * r + c * c))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  # noqa: ANN001
     depth = levels.shape[0] - 1
     n_theta = rows.shape[0]
@@ -159,7 +159,7 @@ def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  
     return best_t, best_r, best_c, best_s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _mean_probability(prob, px, py, x, y, th, ox, oy, res):  # noqa: ANN001
     h, w = prob.shape
     c, s = math.cos(th), math.sin(th)
@@ -180,7 +180,7 @@ def score_pose(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points
                                    float(origin[1]), float(resolution_m)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def score_window(level0, rows, cols, win):  # noqa: ANN001
     """Brute-force scores (2 win + 1, 2 win + 1) over translations at one rotation (for debugging/tests)."""
     out = np.zeros((2 * win + 1, 2 * win + 1))

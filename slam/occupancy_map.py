@@ -21,7 +21,7 @@ from slam.map_io import GridMap
 from slam.raycast import ray_cells
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _accumulate(directory, keys, count, tile, logodds, seen, marks, mark, u0, v0, us, vs, h, w, l_hit, l_free,  # noqa: ANN001
                 l_min, l_max):
     lost = 0
@@ -62,7 +62,7 @@ def _accumulate(directory, keys, count, tile, logodds, seen, marks, mark, u0, v0
     return lost
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _mark_tiles(mask, u0, v0, us, vs):  # noqa: ANN001
     """Tiles the rays cross (a tile-level traversal of the same segments) into mask; returns how many were new."""
     th, tw = mask.shape

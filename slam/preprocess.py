@@ -46,7 +46,7 @@ def scan_to_points(
     return np.stack([poses[:, 0] + c * pts[:, 0] - s * pts[:, 1], poses[:, 1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _voxel_means(px, py, voxel):  # noqa: ANN001
     n = len(px)
     keys = np.empty(n, np.int64)

@@ -29,7 +29,7 @@ DENSE_CACHE = 3  # finished grids whose dense arrays are kept rebuilt (a loop-cl
 _dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _odds_update(p: float, factor: float, first: float, p_min: float, p_max: float) -> float:
     if p == 0.0:
         return first
@@ -38,7 +38,7 @@ def _odds_update(p: float, factor: float, first: float, p_min: float, p_max: flo
     return min(max(q, p_min), p_max)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert(prob, marks, sums, counts, mark, u0, v0, us, vs, p_hit, p_miss, p_min, p_max, insert_free):  # noqa: ANN001
     h, w = prob.shape
     hit_f = p_hit / (1.0 - p_hit)

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def ray_cells(u0: float, v0: float, u1: float, v1: float, out_col: np.ndarray, out_row: np.ndarray) -> int:
     """Cells from (u0, v0) to (u1, v1) into out_col/out_row (start and end included); returns the count."""
     c, r = int(math.floor(u0)), int(math.floor(v0))

@@ -20,13 +20,13 @@ import numpy as np
 import se2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cell_mean(sums, counts, r, c):  # noqa: ANN001
     n = counts[r, c]
     return c + sums[r, c, 0] / n, r + sums[r, c, 1] / n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr2, iterations,
          search_cells, occ, huber_m):  # noqa: ANN001
     h, w = prob.shape
@@ -120,7 +120,7 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
     return np.array([x, y, se2.wrap1(th)])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _normal_information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
     """Sum of n n^T (2, 2) over the points matched to a line at pose (x, y, th), and their count."""
     h, w = prob.shape

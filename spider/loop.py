@@ -3,7 +3,15 @@
 One loop for every backend. 50 Hz ticks on the robot's clock; in the sim ``sleep_until`` steps
 physics, so a headless run goes as fast as it can (``pace="sim"``), or is held to the wall clock
 (``pace="realtime"``); on the real robot and over the link the robot's clock is the wall clock
-(``pace="wall"``). Paced runs count tick overruns (a tick's work ran past the next tick's time).
+(``pace="wall"``). Paced runs count tick overruns and keep each tick's work time.
+
+A tick *overruns* when the loop reaches its wait for the next tick after that tick is due: the
+work since the last wake-up (a late wake-up included) took longer than what was left of the
+period. This is what ROS's ``Rate.sleep()`` reports as a missed cycle (it returns false). As in
+ROS the schedule is absolute (a wake-up a few ms late takes time from the next tick, not a new
+start), and a loop more than one period behind starts its schedule again from now, so one stall
+is one overrun (not one per tick run back to back to catch up). ``RunRecord.tick_work_s`` holds
+each tick's work [s] (wake-up to the next wait), so a long tick can be told from a late wake-up.
 
 Each tick: ``stack.command(t)`` (person > navigator > script, spider/command_source.py), the loop
 commands of ``stack.pop_events()`` (mapping on/off, lidar mode, set pose), ``gait.step``, the
@@ -20,6 +28,7 @@ the odometry since that scan.
 
 from __future__ import annotations
 
+import array
 import bisect
 import math
 import time
@@ -145,7 +154,8 @@ class RunRecord:
     odom_at_scan: list[np.ndarray] = field(default_factory=list)  # (3,) world frame
     truth_at_scan: list[np.ndarray] = field(default_factory=list)  # (3,) sim only
     ticks: int = 0
-    overruns: int = 0
+    overruns: int = 0  # paced runs: ticks that reached their wait after the next tick was due (module docstring)
+    tick_work_s: array.array = field(default_factory=lambda: array.array("d"))  # paced runs: work per tick [s] (a flat array: nothing for the GC to walk)
     interrupted: bool = False  # Ctrl-C ended the run (the outputs are still written)
     t_end: float = 0.0  # robot time at the end [s]
     falls: int | None = None  # None without a truth provider
@@ -264,6 +274,7 @@ class ControlLoop:
         """The 50 Hz ticks until the duration is over or a source is done."""
         cfg, robot, rec, clock = self.config, self.robot, self.record, self.clock
         k = 0
+        woke = time.perf_counter()  # end of the last wait (paced runs: a tick's work runs from here to the next wait)
         while not self.stack.done and robot.now() - t_start < cfg.duration_s - 1e-9:
             t = robot.now()
             clock.start()
@@ -283,18 +294,27 @@ class ControlLoop:
             # step / wait to the next tick
             k += 1
             tick_t = t_start + k * dt
-            if cfg.pace == "wall" and robot.now() > tick_t:
-                rec.overruns += 1
-                k = int(np.ceil((robot.now() - t_start) / dt))
-                tick_t = t_start + k * dt
+            if cfg.pace == "wall":  # the robot's clock is the wall clock: sleep_until is the wait
+                rec.tick_work_s.append(time.perf_counter() - woke)
+                if robot.now() > tick_t:  # due already: an overrun; skip to the next tick ahead
+                    rec.overruns += 1
+                    k = int(np.ceil((robot.now() - t_start) / dt))
+                    tick_t = t_start + k * dt
             robot.sleep_until(tick_t)
             clock.lap("physics")
-            if cfg.pace == "realtime":
-                lag = wall_start + (tick_t - t_start) - time.perf_counter()
-                if lag > 0:
-                    time.sleep(lag)
-                elif lag < -dt:
+            if cfg.pace == "wall":
+                woke = time.perf_counter()
+            elif cfg.pace == "realtime":  # sleep_until stepped the physics (work); the wait is the sleep here
+                now_w = time.perf_counter()
+                due = wall_start + (tick_t - t_start)
+                rec.tick_work_s.append(now_w - woke)
+                if now_w <= due:
+                    time.sleep(due - now_w)
+                else:
                     rec.overruns += 1
+                    if now_w > due + dt:  # more than a period behind: the schedule starts again from now (as ROS's Rate)
+                        wall_start += now_w - due
+                woke = time.perf_counter()
                 clock.lap("pacing")
             now = robot.now()
             self._sample(now)

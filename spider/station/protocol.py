@@ -177,3 +177,8 @@ def _check(kind: str, p: dict, lim: Limits) -> dict:
 def encode(kind: str, payload: Any) -> str:
     """A server -> browser frame (NaN never goes out: JSON has none; callers send None)."""
     return json.dumps([kind, payload], separators=(",", ":"), allow_nan=False)
+
+
+def encode_value(value: Any) -> str:
+    """One JSON value as ``encode`` writes it (a part spliced into a cached frame)."""
+    return json.dumps(value, separators=(",", ":"), allow_nan=False)

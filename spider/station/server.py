@@ -207,19 +207,25 @@ class Station:
             pass
 
     async def _send_loop(self, c: Client) -> None:
-        """State at <= STATE_HZ from the latest snapshot; scan, map and grids when new. Never waits on the loop."""
+        """State at <= STATE_HZ from the latest snapshot; scan, map and grids when new. Never waits on the loop.
+
+        The client's bounded subscription is read without waiting, on the event loop, every
+        1/STATE_HZ: no worker-thread hop per frame (each hop is a GIL hand-over the loop thread
+        may queue behind)."""
         period, map_period = 1.0 / STATE_HZ, 1.0 / MAP_HZ
         seen = {"scan": 0, "map": 0, "debug": 0}
         last = {"scan": 0.0, "map": 0.0, "debug": 0.0}
         try:
             while True:
                 t0 = time.monotonic()
-                snap = await anyio.to_thread.run_sync(c.sub.get, 0.5)
-                if snap is None:
+                queued = c.sub.drain()
+                if not queued:
                     if c.sub.closed:
                         return
+                    await asyncio.sleep(period / 4)
                     continue
-                await c.ws.send_text(self._frame("state", snap.tick, lambda: views.state(snap, self.geom, self.servo), snap, c))
+                snap = queued[-1]
+                await c.ws.send_text(self._frame("state", snap.tick, lambda: views.state(snap, self.geom, self.servo), c))
                 c.sent["state"] += 1
                 for kind, seq, make in (("scan", snap.scan_seq, views.scan), ("map", snap.map_seq, views.grid_map),
                                         ("debug", snap.debug_seq, views.debug)):
@@ -244,15 +250,14 @@ class Station:
         self._cache[kind] = (seq, frame)
         return frame
 
-    def _frame(self, kind: str, seq: int, make: Any, snap: Any, c: Client) -> str:
-        """The state frame: shared part cached per tick, plus this client's own panel block."""
+    def _frame(self, kind: str, seq: int, make: Any, c: Client) -> str:
+        """The state frame: the shared part encoded once per tick (cached), this client's panel block spliced in."""
         hit = self._cache.get(kind)
         if hit is None or hit[0] != seq:
-            hit = (seq, make())
-            self._cache[kind] = hit  # type: ignore[assignment]
-        payload = dict(hit[1])  # type: ignore[arg-type]
-        payload["panel"] = self.panel_status(c)
-        return protocol.encode(kind, payload)
+            shared = protocol.encode(kind, make())  # '["state",{...}]' (never an empty object)
+            hit = (seq, shared[:-2] + ',"panel":')
+            self._cache[kind] = hit
+        return f"{hit[1]}{protocol.encode_value(self.panel_status(c))}}}]"
 
     def panel_status(self, c: Client) -> dict:
         p = self.panel

@@ -1,0 +1,48 @@
+"""What keeps the station's 50 Hz loop thread from waiting on the other threads of the process (the
+web server, SLAM beside the loop): the SLAM kernels release the GIL, and the start-up heap is out
+of the garbage collector's reach (a full collection holds the GIL for all of it)."""
+
+from __future__ import annotations
+
+import gc
+import importlib
+import pkgutil
+
+import numba.core.registry
+
+import slam
+
+
+def slam_kernels():
+    for info in pkgutil.iter_modules(slam.__path__):
+        module = importlib.import_module(f"slam.{info.name}")
+        for name, obj in vars(module).items():
+            if isinstance(obj, numba.core.registry.CPUDispatcher) and obj.__module__ == module.__name__:
+                yield f"slam.{info.name}.{name}", obj
+
+
+def test_every_numba_kernel_of_the_slam_engine_releases_the_gil():
+    """Without nogil a kernel holds the GIL for its whole call (occupancy_map's ray kernel 20-60 ms, a
+    match 5-20 ms): the loop thread, back from its own GIL-free physics step, waits that long."""
+    kernels = dict(slam_kernels())
+    assert len(kernels) >= 10, sorted(kernels)  # the matcher, grids, ray casting, refinement, map
+    holding = [name for name, k in kernels.items() if not k.targetoptions.get("nogil")]
+    assert not holding, holding
+
+
+def test_the_station_build_freezes_the_start_up_heap(tmp_path):
+    """After build() the collector tracks only what was made since: a full collection over the ~180 000
+    start-up objects (numpy, scipy, MuJoCo, Starlette, ...) took ~0.1 s holding the GIL, five ticks."""
+    from spider.commands.station import build, finish
+
+    gc.unfreeze()
+    try:
+        session, station = build(out=tmp_path / "run")
+        try:
+            frozen, tracked = gc.get_freeze_count(), len(gc.get_objects())
+            assert frozen > 50_000 and tracked < frozen / 5, (frozen, tracked)
+        finally:
+            session.robot.close()
+            session.stream.close()
+    finally:
+        gc.unfreeze()
