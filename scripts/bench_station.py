@@ -127,7 +127,7 @@ def bench_sim(args, tmp: Path) -> dict:
         out["click_to_joints_ms_sim"] = stats(click_latencies(page, times, args.clicks))
         # CPU of the server with one browser (the robot standing; state, scans and map flowing)
         loop_tid = next(t.native_id for t in threading.enumerate() if t.name == "loop")
-        exclude = {threading.main_thread().native_id, loop_tid, session.estimator._thread.native_id}
+        exclude = {threading.main_thread().native_id, loop_tid, session.estimator.worker.thread.native_id}
         print("bench_station: server CPU, one browser", file=sys.stderr, flush=True)
         c0, w0, ov0 = thread_cpu_s(exclude), time.perf_counter(), overruns(session)
         time.sleep(args.cpu_seconds)

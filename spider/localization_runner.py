@@ -4,15 +4,14 @@ The same small interface as spider/slam_runner.py's runners (submit(ScanEvent), 
 .stamp/.pose, request_map/latest_map, debug, loop_closures, dropped, finish), plus ``handle`` for
 SetPose / GlobalLocalize and ``extra()`` (the particle cloud, estimate and covariance, published as
 ``Snapshot.localization``). ``latest_map`` is the map being localised on. When paced by the wall
-clock the filter runs in a worker thread fed through a bounded queue (full: the oldest scan is
-dropped and counted); commands go through the same queue, so they apply in order with the scans.
+clock the filter runs in a worker thread fed through a bounded queue (spider/estimator_worker.py,
+shared with the SLAM runner; full: the oldest scan is dropped and counted); commands go through
+the same queue, so they apply in order with the scans.
 """
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +22,7 @@ from localization import Amcl, AmclConfig, Estimate
 import se2
 from slam.map_io import GridMap
 from slam.preprocess import scan_to_points
+from spider.estimator_worker import EstimatorWorker
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ class InStepLocalization:
 
     threaded = False
     loop_closures = 0  # a localiser closes no loops
+    dropped = 0  # in step nothing is dropped
 
     def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
                  initial_cov: np.ndarray | None = None, seed: int = 0) -> None:
@@ -64,8 +65,7 @@ class InStepLocalization:
         self.latest: Estimate | None = None
         self.latest_map: GridMap | None = None
         self.results: list[Estimate] = []
-        self.dropped = 0
-        self.busy_s = 0.0
+        self.busy_s = 0.0  # wall time spent in the filter [s]
         self._prev_odom: tuple[float, np.ndarray] | None = None
         self._submitted_odom: np.ndarray | None = None  # odometry of the last scan the loop submitted
         self._view: LocalizationView | None = None
@@ -73,10 +73,8 @@ class InStepLocalization:
     # ---- the estimator slot -----------------------------------------------------------------
     def submit(self, event: Any) -> None:
         """One ScanEvent (scan, odom (3,) world frame, odom_cov, truth)."""
-        t0 = time.perf_counter()
         self._submitted_odom = np.asarray(event.odom, dtype=float)
         self._process(event)
-        self.busy_s += time.perf_counter() - t0
 
     def request_map(self, resolution_m: float | None = None) -> None:
         """The map does not change: latest_map is the loaded map (at its own resolution)."""
@@ -113,6 +111,11 @@ class InStepLocalization:
             self.amcl.global_localization(odom=odom)
 
     def _process(self, event: Any) -> None:
+        t0 = time.perf_counter()
+        self._update(event)
+        self.busy_s += time.perf_counter() - t0
+
+    def _update(self, event: Any) -> None:
         scan, odom = event.scan, np.asarray(event.odom, dtype=float)
         cfg = self.amcl.config
         velocity = None  # de-skew with the odometry twist (as the SLAM engine does)
@@ -131,69 +134,41 @@ class InStepLocalization:
 
 
 class ThreadedLocalization(InStepLocalization):
-    """The localiser in a worker thread, fed by a bounded queue (drop the oldest scan when full)."""
+    """The localiser in a worker thread, fed by a bounded queue (spider/estimator_worker.py: the oldest scan
+    is dropped when full; SetPose / GlobalLocalize are never dropped and apply in order with the scans)."""
 
     threaded = True
 
     def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
                  initial_cov: np.ndarray | None = None, seed: int = 0, queue_size: int = 4) -> None:
         super().__init__(grid, config, initial_pose, initial_cov, seed)
-        self._queue: deque = deque()
-        self._queue_size = int(queue_size)
-        self._cv = threading.Condition()
-        self._stop = False
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="localization", daemon=True)
-        self._thread.start()
+        self.worker = EstimatorWorker("localization", self._work_item, queue_size=queue_size, label="localisation")
+
+    @property
+    def dropped(self) -> int:  # type: ignore[override]
+        return self.worker.dropped
 
     def submit(self, event: Any) -> None:
-        self._raise_worker_error()
-        with self._cv:
-            scans = [i for i, item in enumerate(self._queue) if not isinstance(item, _Command)]
-            if len(scans) >= self._queue_size:
-                del self._queue[scans[0]]  # the oldest scan; commands stay
-                self.dropped += 1
-            self._queue.append(event)
-            self._submitted_odom = np.asarray(event.odom, dtype=float)
-            self._cv.notify()
+        self.worker.submit(event)
+        self._submitted_odom = np.asarray(event.odom, dtype=float)
 
     def handle(self, cmd: Any) -> bool:
         if isinstance(cmd, (SetPose, GlobalLocalize)):
-            with self._cv:
-                self._queue.append(_Command(cmd, self._submitted_odom))
-                self._cv.notify()
+            self.worker.submit(_Command(cmd, self._submitted_odom), droppable=False)
             return True
         return False
 
-    def _work(self) -> None:
-        try:
-            while True:
-                with self._cv:
-                    while not self._queue and not self._stop:
-                        self._cv.wait()
-                    if not self._queue:
-                        return
-                    item = self._queue.popleft()
-                t0 = time.perf_counter()
-                if isinstance(item, _Command):
-                    self._apply(item.cmd, item.odom)
-                else:
-                    self._process(item)
-                self.busy_s += time.perf_counter() - t0
-        except BaseException as exc:  # surfaced in the loop's thread by submit/finish
-            self._error = exc
-
-    def _raise_worker_error(self) -> None:
-        if self._error is not None:
-            raise RuntimeError(f"localisation worker failed: {self._error!r}") from self._error
+    def _work_item(self, item: Any) -> None:
+        if isinstance(item, _Command):
+            t0 = time.perf_counter()
+            self._apply(item.cmd, item.odom)
+            self.busy_s += time.perf_counter() - t0
+        else:
+            self._process(item)
 
     def finish(self) -> None:
         """Process what is queued, then stop the worker."""
-        with self._cv:
-            self._stop = True
-            self._cv.notify()
-        self._thread.join()
-        self._raise_worker_error()
+        self.worker.finish()
 
 
 def make_localization_runner(grid: GridMap, threaded: bool, config: AmclConfig | None = None,

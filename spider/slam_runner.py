@@ -2,7 +2,8 @@
 
 The 50 Hz gait loop must never wait on SLAM (DESIGN.md). ``InStepSlam`` processes each scan at
 once, so a headless sim run is deterministic for a seed. ``ThreadedSlam`` feeds a worker thread
-through a bounded queue; when the queue is full the oldest scan is dropped and counted. The loop
+through a bounded queue (spider/estimator_worker.py, shared with the localisation runner); when
+the queue is full the oldest scan is dropped and counted. The loop
 reads the latest pose either way. Both fill the loop's pose-estimator slot (spider/loop.py
 ``PoseEstimator``): submit(ScanEvent), latest, request_map, latest_map, debug, loop_closures,
 dropped, finish.
@@ -10,13 +11,12 @@ dropped, finish.
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import deque
 from typing import Any
 
 import numpy as np
 
+from spider.estimator_worker import EstimatorWorker
 from spider.stream import ScanEvent
 
 
@@ -30,23 +30,29 @@ class InStepSlam:
     """Runs ``engine.add_scan`` inside the loop's tick: deterministic, may stall the tick."""
 
     threaded = False
+    dropped = 0  # in step nothing is dropped
 
     def __init__(self, engine: Any) -> None:
         self.engine = engine
         self.latest: Any = None  # last ScanResult
         self.latest_map: Any = None  # last GridMap asked for with request_map
         self.results: list[Any] = []
-        self.dropped = 0
         self.busy_s = 0.0  # wall time spent in the engine [s]
 
     def submit(self, event: ScanEvent) -> None:
         """The scan with its odometry prior (world frame) and covariance."""
+        self._add(event.scan, event.odom, event.odom_cov)
+
+    def request_map(self, resolution_m: float) -> None:
+        self._make_map(resolution_m)
+
+    def _add(self, scan: Any, odom: np.ndarray, odom_cov: np.ndarray) -> None:
         t0 = time.perf_counter()
-        self.latest = self.engine.add_scan(event.scan, odom_pose=event.odom, odom_cov=event.odom_cov)
+        self.latest = self.engine.add_scan(scan, odom_pose=odom, odom_cov=odom_cov)
         self.results.append(self.latest)
         self.busy_s += time.perf_counter() - t0
 
-    def request_map(self, resolution_m: float) -> None:
+    def _make_map(self, resolution_m: float) -> None:
         t0 = time.perf_counter()
         self.latest_map = self.engine.occupancy_map(resolution_m)
         self.busy_s += time.perf_counter() - t0
@@ -73,78 +79,43 @@ class InStepSlam:
 
 
 class ThreadedSlam(InStepSlam):
-    """Runs the engine in a worker thread fed by a bounded queue (drop oldest when full)."""
+    """Runs the engine in a worker thread fed by a bounded queue (spider/estimator_worker.py: drop oldest when full)."""
 
     threaded = True
 
     def __init__(self, engine: Any, queue_size: int = 4) -> None:
         super().__init__(engine)
-        self._queue: deque = deque()
-        self._queue_size = int(queue_size)
-        self._cv = threading.Condition()
-        self._map_resolution: float | None = None
         self._debug: dict = {}
         self._debug_wanted = False  # set by the first debug() call: headless runs never pay for it
-        self._stop = False
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="slam", daemon=True)
-        self._thread.start()
+        self.worker = EstimatorWorker("slam", self._process, self._serve, queue_size, label="SLAM")
+
+    @property
+    def dropped(self) -> int:  # type: ignore[override]
+        return self.worker.dropped
 
     def submit(self, event: ScanEvent) -> None:
         """Queue the scan for the worker (never blocks; a full queue drops its oldest scan)."""
-        self._raise_worker_error()
-        with self._cv:
-            if len(self._queue) >= self._queue_size:
-                self._queue.popleft()
-                self.dropped += 1
-            self._queue.append((event.scan, np.array(event.odom, float), np.array(event.odom_cov, float)))
-            self._cv.notify()
+        self.worker.submit((event.scan, np.array(event.odom, float), np.array(event.odom_cov, float)))
 
     def request_map(self, resolution_m: float) -> None:
-        with self._cv:
-            self._map_resolution = float(resolution_m)
-            self._cv.notify()
+        self.worker.request("map", float(resolution_m))
 
     def debug(self) -> dict:
         """The engine's debug data as of the last scan the worker processed after the first call."""
         self._debug_wanted = True
         return self._debug
 
-    def _work(self) -> None:
-        try:
-            while True:
-                with self._cv:
-                    while not self._queue and self._map_resolution is None and not self._stop:
-                        self._cv.wait()
-                    if self._stop and not self._queue:
-                        return
-                    item = self._queue.popleft() if self._queue else None
-                    res, self._map_resolution = self._map_resolution, None
-                t0 = time.perf_counter()
-                if item is not None:
-                    scan, pose, cov = item
-                    result = self.engine.add_scan(scan, odom_pose=pose, odom_cov=cov)
-                    self.results.append(result)
-                    self.latest = result
-                    if self._debug_wanted:
-                        self._debug = self.engine.debug()
-                if res is not None:
-                    self.latest_map = self.engine.occupancy_map(res)
-                self.busy_s += time.perf_counter() - t0
-        except BaseException as exc:  # surfaced in the loop's thread by submit/finish
-            self._error = exc
+    def _process(self, item: tuple) -> None:
+        self._add(*item)
+        if self._debug_wanted:
+            self._debug = self.engine.debug()
 
-    def _raise_worker_error(self) -> None:
-        if self._error is not None:
-            raise RuntimeError(f"SLAM worker failed: {self._error!r}") from self._error
+    def _serve(self, requests: dict) -> None:
+        self._make_map(requests["map"])
 
     def finish(self) -> None:
         """Process what is queued, stop the worker, then finish the engine."""
-        with self._cv:
-            self._stop = True
-            self._cv.notify()
-        self._thread.join()
-        self._raise_worker_error()
+        self.worker.finish()
         super().finish()
 
 
