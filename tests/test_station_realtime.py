@@ -1,12 +1,14 @@
 """What keeps the station's 50 Hz loop thread from waiting on the other threads of the process (the
-web server, SLAM beside the loop): the SLAM kernels release the GIL, and the start-up heap is out
-of the garbage collector's reach (a full collection holds the GIL for all of it)."""
+web server, SLAM beside the loop): the SLAM kernels release the GIL, the start-up heap is out of
+the garbage collector's reach (a full collection holds the GIL for all of it), and the GIL comes
+back to the loop thread within 1 ms."""
 
 from __future__ import annotations
 
 import gc
 import importlib
 import pkgutil
+import sys
 
 import numba.core.registry
 
@@ -30,19 +32,23 @@ def test_every_numba_kernel_of_the_slam_engine_releases_the_gil():
     assert not holding, holding
 
 
-def test_the_station_build_freezes_the_start_up_heap(tmp_path):
+def test_the_station_build_freezes_the_start_up_heap_and_shortens_the_gil_switch_interval(tmp_path):
     """After build() the collector tracks only what was made since: a full collection over the ~180 000
-    start-up objects (numpy, scipy, MuJoCo, Starlette, ...) took ~0.1 s holding the GIL, five ticks."""
-    from spider.commands.station import build, finish
+    start-up objects (numpy, scipy, MuJoCo, Starlette, ...) took ~0.1 s holding the GIL, five ticks.
+    And a thread running Python hands the GIL back to the loop thread after 1 ms, not CPython's 5."""
+    from spider.commands.station import build
 
     gc.unfreeze()
+    interval = sys.getswitchinterval()
     try:
         session, station = build(out=tmp_path / "run")
         try:
             frozen, tracked = gc.get_freeze_count(), len(gc.get_objects())
             assert frozen > 50_000 and tracked < frozen / 5, (frozen, tracked)
+            assert sys.getswitchinterval() <= 0.001
         finally:
             session.robot.close()
             session.stream.close()
     finally:
         gc.unfreeze()
+        sys.setswitchinterval(interval)

@@ -1,8 +1,10 @@
-"""Before a wall-clock loop starts: compile (or load) the scan matcher, and take the start-up heap out of the GC's view."""
+"""Before a wall-clock loop starts: compile (or load) the scan matcher, take the start-up heap out of the GC's view,
+and hand the GIL over sooner."""
 
 from __future__ import annotations
 
 import gc
+import sys
 
 import numpy as np
 
@@ -36,3 +38,20 @@ def freeze_start_up_heap() -> int:
     gc.collect()
     gc.freeze()
     return gc.get_freeze_count()
+
+
+GIL_SWITCH_INTERVAL_S = 0.001  # CPython's default is 0.005
+
+
+def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> float:
+    """Ask a thread running Python to hand the GIL over after ``interval_s`` instead of 5 ms; returns the old value.
+
+    Why: the loop thread gives the GIL up several times a tick (the physics step and the pacing
+    sleep release it) and must get it back from whichever thread runs Python meanwhile (the web
+    server encoding frames, SLAM's Python between its kernels). Each time it waits up to the switch
+    interval: at 5 ms, two or three waits in one tick are half of the 20 ms period. Threads that
+    compute for long switch a little more often, at a few microseconds a switch.
+    """
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(interval_s)
+    return old
