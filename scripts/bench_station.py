@@ -13,6 +13,7 @@
   loop (a tick that reaches its wait after the next tick is due, as ROS's Rate.sleep() reports a
   missed cycle: spider/loop.py), the distribution of the ticks' work [ms] (wake-up to the next
   wait), the longest garbage-collector pause, state and map frames per second received by each page.
+- loop_thread: the scheduling the loop's thread got (SCHED_FIFO 10 when permitted, as `spider station`).
 - server_cpu_pct_one_browser: CPU time of the web server's threads (uvicorn's event loop and its
   worker threads: every thread but the loop, SLAM and this script's) per wall second, one browser.
 """
@@ -123,6 +124,7 @@ def bench_sim(args, tmp: Path) -> dict:
         times = CommandTimes(session.robot, session.gait)
         page = open_panel(b, base, station.token)
         time.sleep(3.0)
+        out["loop_thread"] = session.extra_config.get("loop_thread")  # SCHED_FIFO when allowed (spider/station/warmup.py)
         print("bench_station: clicks (sim)", file=sys.stderr, flush=True)
         out["click_to_joints_ms_sim"] = stats(click_latencies(page, times, args.clicks))
         # CPU of the server with one browser (the robot standing; state, scans and map flowing)

@@ -52,3 +52,29 @@ def test_the_station_build_freezes_the_start_up_heap_and_shortens_the_gil_switch
     finally:
         gc.unfreeze()
         sys.setswitchinterval(interval)
+
+
+def test_the_loop_thread_runs_at_real_time_priority_inside_the_block_and_as_before_after_it():
+    """On a loaded machine the loop waits behind every runnable thread unless it asks for SCHED_FIFO
+    (at load 15 on 2 cores: tick work p99 61 ms with three browsers; 2.6 ms under SCHED_FIFO)."""
+    import os
+    import threading
+
+    from spider.station.warmup import realtime_priority
+
+    seen: dict = {}
+
+    def loop_thread() -> None:
+        seen["before"] = os.sched_getscheduler(0)
+        with realtime_priority() as got:
+            seen["inside"], seen["got"] = os.sched_getscheduler(0), got
+        seen["after"] = os.sched_getscheduler(0)
+
+    t = threading.Thread(target=loop_thread)
+    t.start()
+    t.join()
+    if seen["got"].startswith("SCHED_FIFO"):  # root, CAP_SYS_NICE or an rtprio limit (CI runs as root)
+        assert seen["inside"] == os.SCHED_FIFO and seen["after"] == seen["before"] == os.SCHED_OTHER
+    else:  # not permitted: the thread stays as it was and says why
+        assert seen["inside"] == seen["before"] and seen["got"].startswith("normal (")
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # only that thread: this one never changed

@@ -110,8 +110,12 @@ def run(args: argparse.Namespace) -> int:
         timer = threading.Timer(args.duration, lambda: setattr(station.panel, "done", True))
         timer.daemon = True
         timer.start()
+    from spider.station.warmup import realtime_priority
+
     try:
-        session.run()
+        with realtime_priority() as got:  # this thread runs the loop
+            session.extra_config["loop_thread"] = got
+            session.run()
     finally:
         server.stop()
         metrics = finish(session) or {}

@@ -82,7 +82,7 @@ def running_station(tmp_path, **build_options):
     session, station = build(out=tmp_path / "run", **build_options)
     probe = session.stream.attach(Probe(session.robot))
     server = ServerThread(station.app).start()
-    loop = threading.Thread(target=session.run, name="loop", daemon=True)
+    loop = threading.Thread(target=run_loop, args=(session,), name="loop", daemon=True)
     loop.start()
     try:
         probe_wait(probe)
@@ -92,6 +92,15 @@ def running_station(tmp_path, **build_options):
         loop.join(timeout=20)
         server.stop()
         finish(session, write_outputs=False)
+
+
+def run_loop(session) -> None:
+    """The loop's thread, as `spider station` runs it: at real-time priority when allowed."""
+    from spider.station.warmup import realtime_priority
+
+    with realtime_priority() as got:
+        session.extra_config["loop_thread"] = got
+        session.run()
 
 
 def probe_wait(probe, timeout_s: float = 60.0) -> None:

@@ -1,10 +1,13 @@
 """Before a wall-clock loop starts: compile (or load) the scan matcher, take the start-up heap out of the GC's view,
-and hand the GIL over sooner."""
+hand the GIL over sooner, and run the loop's thread at real-time priority."""
 
 from __future__ import annotations
 
+import contextlib
 import gc
+import os
 import sys
+from typing import Iterator
 
 import numpy as np
 
@@ -55,3 +58,31 @@ def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> fl
     old = sys.getswitchinterval()
     sys.setswitchinterval(interval_s)
     return old
+
+
+LOOP_PRIORITY = 10  # SCHED_FIFO priority of the loop's thread, 1-99 (ros2_control's controller manager asks for 50)
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int = LOOP_PRIORITY) -> Iterator[str]:
+    """The calling thread (the one that runs the loop) under SCHED_FIFO at ``priority`` inside the block.
+
+    Why: on a loaded machine the 50 Hz loop otherwise waits its turn behind every other runnable
+    thread of every process (on a 2-core machine at load 15, ~60 ms per tick at p99); a real-time
+    control loop asks for a real-time policy, as ros2_control's does. Only this thread: the web
+    server, SLAM and navigator threads were started before and keep the normal policy, and the loop
+    sleeps most of each tick (Linux's RT throttling, sched_rt_runtime_us, caps a runaway one).
+    Needs CAP_SYS_NICE or an rtprio limit (root has it; a user: `ulimit -r` / limits.conf); without
+    it the thread stays as it was. Yields what the thread got, for the run's config; the old policy
+    comes back after the block (writing the outputs runs at normal priority).
+    """
+    try:
+        old = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:  # not permitted, or no SCHED_FIFO on this system
+        yield f"normal ({getattr(exc, 'strerror', None) or exc})"
+        return
+    try:
+        yield f"SCHED_FIFO {priority}"
+    finally:
+        os.sched_setscheduler(0, *old)
