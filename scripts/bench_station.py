@@ -11,8 +11,9 @@
   in bench_link.py).
 - three_browsers: three pages connected for --seconds of wall time: tick overruns of the 50 Hz
   loop (a tick that reaches its wait after the next tick is due, as ROS's Rate.sleep() reports a
-  missed cycle: spider/loop.py), the distribution of the ticks' work [ms] (wake-up to the next
-  wait), the longest garbage-collector pause, state and map frames per second received by each page.
+  missed cycle: spider/loop.py), how many of them worked longer than the period themselves (the
+  others woke up late), the distribution of the ticks' work [ms] (wake-up to the next wait), the
+  garbage-collector pauses, state and map frames per second received by each page.
 - loop_thread: the scheduling the loop's thread got (SCHED_FIFO 10 when permitted, as `spider station`).
 - server_cpu_pct_one_browser: CPU time of the web server's threads (uvicorn's event loop and its
   worker threads: every thread but the loop, SLAM and this script's) per wall second, one browser.
@@ -144,16 +145,18 @@ def bench_sim(args, tmp: Path) -> dict:
         ov0, ticks0, w0, n0, g0 = overruns(session), session.stream.latest.tick, time.perf_counter(), len(work), len(gc_pauses.pauses)
         load0 = os.getloadavg()[0]
         time.sleep(args.seconds)
-        wall = time.perf_counter() - w0
-        work_ms = 1000.0 * np.asarray(work[n0:])
+        wall, ticks, ov = time.perf_counter() - w0, session.stream.latest.tick - ticks0, overruns(session) - ov0
+        work_ms = 1000.0 * np.asarray(work[n0:n0 + ticks])
         gcs = gc_pauses.pauses[g0:]
         after = [p.evaluate("JSON.stringify(station.counts)") for p in pages]
         rates = []
         for a, z in zip(before, after):
             a, z = json.loads(a), json.loads(z)
             rates.append({k: round((z.get(k, 0) - a.get(k, 0)) / wall, 2) for k in ("state", "map", "scan", "debug")})
-        out["three_browsers"] = {"wall_s": round(wall, 1), "tick_overruns": overruns(session) - ov0,
-                                 "loop_hz": round((session.stream.latest.tick - ticks0) / wall, 2), "per_browser_hz": rates,
+        period_ms = 1000.0 / session.loop.config.rate_hz
+        out["three_browsers"] = {"wall_s": round(wall, 1), "ticks": ticks, "tick_overruns": ov,
+                                 "ticks_working_longer_than_the_period": int(np.sum(work_ms > period_ms)),
+                                 "loop_hz": round(ticks / wall, 2), "per_browser_hz": rates,
                                  "min_state_hz": min(r["state"] for r in rates), "min_map_hz": min(r["map"] for r in rates),
                                  "dropped_snapshots": {cid: c["dropped"] for cid, c in station.status()["clients"].items()},
                                  "tick_work_ms": {**stats(list(work_ms)), "p999": round(float(np.percentile(work_ms, 99.9)), 2)},
