@@ -54,27 +54,60 @@ def test_the_station_build_freezes_the_start_up_heap_and_shortens_the_gil_switch
         sys.setswitchinterval(interval)
 
 
-def test_the_loop_thread_runs_at_real_time_priority_inside_the_block_and_as_before_after_it():
+def test_the_loop_thread_runs_above_the_others_and_the_process_above_normal_threads_inside_the_block():
     """On a loaded machine the loop waits behind every runnable thread unless it asks for SCHED_FIFO
-    (at load 15 on 2 cores: tick work p99 61 ms with three browsers; 2.6 ms under SCHED_FIFO)."""
+    (at load 15 on 2 cores: tick work p99 61 ms with three browsers; 2.6 ms under SCHED_FIFO), and the
+    threads it shares the GIL with must not wait behind other processes while they hold it."""
     import os
+    import subprocess
     import threading
+    import time
 
     from spider.station.warmup import realtime_priority
 
     seen: dict = {}
+    other_started, other_stop = threading.Event(), threading.Event()
+
+    spawn = threading.Event()
+
+    def other() -> None:  # a thread of the process started before (the web server, SLAM, a test's browser driver)
+        seen["other_tid"] = threading.get_native_id()
+        other_started.set()
+        spawn.wait(10)  # inside the block: a child process started from a raised thread
+        seen["grandchild"] = int(subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+                                                capture_output=True, text=True, check=True).stdout)
+        other_stop.wait(10)
 
     def loop_thread() -> None:
         seen["before"] = os.sched_getscheduler(0)
         with realtime_priority() as got:
-            seen["inside"], seen["got"] = os.sched_getscheduler(0), got
+            seen["got"] = got
+            seen["inside"] = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+            tid = seen["other_tid"]
+            seen["other_inside"] = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+            child = threading.Thread(target=lambda: seen.setdefault("child", os.sched_getscheduler(0)))
+            child.start()
+            child.join()
+            spawn.set()
+            while "grandchild" not in seen:
+                time.sleep(0.01)
         seen["after"] = os.sched_getscheduler(0)
+        seen["other_after"] = os.sched_getscheduler(seen["other_tid"])
 
+    t_other = threading.Thread(target=other)
+    t_other.start()
+    other_started.wait(5)
     t = threading.Thread(target=loop_thread)
     t.start()
     t.join()
+    other_stop.set()
+    t_other.join()
     if seen["got"].startswith("SCHED_FIFO"):  # root, CAP_SYS_NICE or an rtprio limit (CI runs as root)
-        assert seen["inside"] == os.SCHED_FIFO and seen["after"] == seen["before"] == os.SCHED_OTHER
-    else:  # not permitted: the thread stays as it was and says why
-        assert seen["inside"] == seen["before"] and seen["got"].startswith("normal (")
-    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # only that thread: this one never changed
+        fifo = os.SCHED_FIFO
+        assert seen["inside"][0] & ~os.SCHED_RESET_ON_FORK == seen["other_inside"][0] & ~os.SCHED_RESET_ON_FORK == fifo
+        assert seen["inside"][1] > seen["other_inside"][1] >= 1  # the loop above the threads it shares the GIL with
+        assert seen["child"] == os.SCHED_OTHER  # what the loop thread starts does not inherit its priority
+        assert seen["grandchild"] == os.SCHED_OTHER  # nor a process started from another raised thread (a browser)
+        assert seen["after"] == seen["before"] == seen["other_after"] == os.SCHED_OTHER
+    else:  # not permitted: nothing changes and it says why
+        assert seen["inside"][0] == seen["before"] and seen["got"].startswith("normal (")

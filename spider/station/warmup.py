@@ -7,6 +7,7 @@ import contextlib
 import gc
 import os
 import sys
+import threading
 from typing import Iterator
 
 import numpy as np
@@ -61,28 +62,54 @@ def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> fl
 
 
 LOOP_PRIORITY = 10  # SCHED_FIFO priority of the loop's thread, 1-99 (ros2_control's controller manager asks for 50)
+SHARER_PRIORITY = 1  # SCHED_FIFO priority of the process's other threads: above every normal thread, below the loop
+
+
+def _threads() -> list[int]:
+    """Native ids of this process's threads (Linux)."""
+    return [int(t) for t in os.listdir("/proc/self/task")]
 
 
 @contextlib.contextmanager
-def realtime_priority(priority: int = LOOP_PRIORITY) -> Iterator[str]:
-    """The calling thread (the one that runs the loop) under SCHED_FIFO at ``priority`` inside the block.
+def realtime_priority(loop_priority: int = LOOP_PRIORITY, sharer_priority: int = SHARER_PRIORITY) -> Iterator[str]:
+    """Inside the block: the calling thread (the loop's) under SCHED_FIFO at ``loop_priority``, the
+    process's other threads under SCHED_FIFO at ``sharer_priority``; as they were after it.
 
-    Why: on a loaded machine the 50 Hz loop otherwise waits its turn behind every other runnable
-    thread of every process (on a 2-core machine at load 15, ~60 ms per tick at p99); a real-time
-    control loop asks for a real-time policy, as ros2_control's does. Only this thread: the web
-    server, SLAM and navigator threads were started before and keep the normal policy, and the loop
-    sleeps most of each tick (Linux's RT throttling, sched_rt_runtime_us, caps a runaway one).
-    Needs CAP_SYS_NICE or an rtprio limit (root has it; a user: `ulimit -r` / limits.conf); without
-    it the thread stays as it was. Yields what the thread got, for the run's config; the old policy
-    comes back after the block (writing the outputs runs at normal priority).
+    Why: on a loaded machine the 50 Hz loop otherwise waits its turn behind every runnable thread of
+    every process (2 cores at load 15: tick work p99 61 ms with three browsers); a real-time control
+    loop asks for a real-time policy, as ros2_control's does. The other threads too, one step below:
+    they share the GIL with the loop, and one preempted by an unrelated process while it holds the
+    GIL stalls the loop however high the loop's own priority (with only the loop raised, at load 18:
+    late wake-ups of 40-150 ms; with the whole process raised: none in 30 s). Nothing started from
+    a raised thread inherits the policy (SCHED_RESET_ON_FORK): not a thread started later, and above
+    all not a child process (a browser started from the raised main thread of a test once ran its
+    renderers at real-time priority and starved the machine). The loop sleeps most of each tick and
+    SLAM / the web server use a fraction of a core; Linux's RT throttling (sched_rt_runtime_us)
+    caps a runaway. Needs CAP_SYS_NICE or an rtprio limit (root
+    has it; a user: `ulimit -r` / limits.conf); without it nothing changes. Yields what the loop's
+    thread got, for the run's config; writing the outputs after the block runs at normal priority.
     """
+    me = threading.get_native_id()
+    changed: dict[int, tuple[int, os.sched_param]] = {}
     try:
-        old = os.sched_getscheduler(0), os.sched_getparam(0)
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        changed[me] = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(loop_priority))
     except (OSError, AttributeError) as exc:  # not permitted, or no SCHED_FIFO on this system
         yield f"normal ({getattr(exc, 'strerror', None) or exc})"
         return
+    for tid in _threads():
+        if tid != me:
+            try:
+                old = os.sched_getscheduler(tid), os.sched_getparam(tid)
+                os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(sharer_priority))
+                changed[tid] = old
+            except OSError:  # the thread ended meanwhile
+                pass
     try:
-        yield f"SCHED_FIFO {priority}"
+        yield f"SCHED_FIFO {loop_priority} (other threads {sharer_priority})"
     finally:
-        os.sched_setscheduler(0, *old)
+        for tid, (policy, param) in changed.items():
+            try:
+                os.sched_setscheduler(0 if tid == me else tid, policy, param)
+            except OSError:
+                pass
