@@ -9,8 +9,10 @@ each: ``explore_lite_cost`` (the baseline) and ``gain_score`` (ours; see nav/exp
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -26,6 +28,7 @@ class Frontier:
     goal: np.ndarray | None = None  # (2,) reachable free cell to drive to [m], filled by the explorer
     travel_m: float = np.inf  # path cost from the robot to ``goal`` [m], filled by the explorer
     cells_xy: np.ndarray | None = None  # (K, 2) world [m] of ``cells`` (their centres)
+    visible_m2: float = 0.0  # unknown area the lidar would see from ``goal`` (ray cast, walls block) [m^2], filled by the explorer
 
 
 def unseen_mask(data: np.ndarray, free_thresh: int = 50, known_free_thresh: int | None = None) -> np.ndarray:
@@ -109,9 +112,71 @@ def find_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, m
     return out
 
 
-def explore_lite_cost(f: Frontier, potential_scale: float = 3.0, gain_scale: float = 1.0) -> float:
-    """explore_lite's frontier cost (lower is better): potential_scale * min_distance - gain_scale * size [m]."""
-    return potential_scale * f.min_distance_m - gain_scale * f.size_m
+def explore_lite_frontiers(data: np.ndarray, resolution_m: float, origin_xy, robot_xy, min_size_m: float = 0.5,
+                           free_thresh: int = 50, exclude: np.ndarray | None = None) -> list[Frontier]:
+    """explore_lite's frontier search (frontier_search.cpp ``searchFrom``): only frontiers that touch the free
+    space connected (4-neighbours, through free cells) to the free cell nearest the robot; the rest as
+    ``find_frontiers`` (unknown cells with a free 4-neighbour, 8-connected groups, size = cells * resolution)."""
+    cross = ndimage.generate_binary_structure(2, 1)
+    free = (data >= 0) & (data < free_thresh)
+    if not free.any():
+        return []
+    origin = np.asarray(origin_xy, dtype=float)[:2]
+    rc = np.floor((np.asarray(robot_xy, dtype=float)[:2] - origin) / resolution_m).astype(int)[::-1]
+    labels, _ = ndimage.label(free, structure=cross)
+    h, w = data.shape
+    r, c = int(np.clip(rc[0], 0, h - 1)), int(np.clip(rc[1], 0, w - 1))
+    if labels[r, c] == 0:  # nearestCell(FREE_SPACE): the free cell nearest the robot
+        _, (ir, ic) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        r, c = int(ir[r, c]), int(ic[r, c])
+    reach = labels == labels[r, c]
+    mask = (data < 0) & ndimage.binary_dilation(reach, structure=cross)
+    if exclude is not None:
+        mask &= ~exclude
+    keep = data.copy()
+    keep[(data < 0) & ~mask] = 100  # unknown cells off the robot's free space are no frontier material here
+    keep[free & ~reach] = 100
+    return find_frontiers(keep, resolution_m, origin, robot_xy, min_size_m, 0.0, free_thresh)
+
+
+def explore_lite_cost(f: Frontier, potential_scale: float = 3.0, gain_scale: float = 1.0, resolution_m: float | None = None) -> float:
+    """explore_lite's frontier cost (lower is better): potential_scale * min_distance - gain_scale * size.
+
+    With ``resolution_m``, as m-explore's frontier_search.cpp computes it: ``potential_scale *
+    min_distance * resolution - gain_scale * size * resolution`` with min_distance in metres and size in
+    cells, i.e. the distance term scaled down by the resolution (0.05 at 5 cm: size dominates)."""
+    if resolution_m is None:
+        return potential_scale * f.min_distance_m - gain_scale * f.size_m
+    return potential_scale * f.min_distance_m * resolution_m - gain_scale * f.size_m
+
+
+@numba.njit(cache=True)
+def _cast_unknown(unknown, wall, r0, c0, range_cells, n_rays):
+    """Unknown cells (count) hit by ``n_rays`` rays from (r0, c0) before a wall or ``range_cells``; each cell once."""
+    h, w = unknown.shape
+    seen = np.zeros((2 * range_cells + 1, 2 * range_cells + 1), dtype=np.bool_)
+    count = 0
+    for k in range(n_rays):
+        a = 2.0 * math.pi * k / n_rays
+        dr, dc = math.sin(a), math.cos(a)
+        for s in range(1, range_cells + 1):
+            r = int(math.floor(r0 + 0.5 + dr * s))
+            c = int(math.floor(c0 + 0.5 + dc * s))
+            if r < 0 or r >= h or c < 0 or c >= w or wall[r, c]:
+                break
+            if unknown[r, c]:
+                i, j = r - r0 + range_cells, c - c0 + range_cells
+                if not seen[i, j]:
+                    seen[i, j] = True
+                    count += 1
+    return count
+
+
+def visible_unknown_m2(unknown: np.ndarray, wall: np.ndarray, rc, resolution_m: float, range_m: float, n_rays: int = 720) -> float:
+    """Unknown area [m^2] a 360-degree lidar at cell ``rc`` would see within ``range_m``: rays through free and
+    unknown cells, stopped by walls (unknown space is seen through, as it is likely open beyond a frontier)."""
+    k = max(int(round(range_m / resolution_m)), 1)
+    return _cast_unknown(unknown, wall, int(rc[0]), int(rc[1]), k, int(n_rays)) * resolution_m ** 2
 
 
 def gain_score(f: Frontier, travel_offset_m: float = 1.0) -> float:

@@ -15,9 +15,12 @@ Prints ONE JSON object (progress on stderr):
 - ``exploration``: the office world, unknown at the start (SLAM map only), both rules
   (``gain``: ours, ``explore_lite``: the baseline) in the same harness: sim time and distance
   walked until 95 % of the reachable free area is mapped, coverage at the end, whether it ended by
-  itself within the limit. Goal >= 95 % within 10 min of sim time.
+  itself (the explorer found no frontier worth visiting: ``exploration_done_s``) and walked back to
+  its start (``returned_home``, a reached goal); a run still going at the limit gets ``--finish-s``
+  more to end and walk home (coverage is scored at the limit). Goal >= 95 % within 10 min of sim time.
 
-Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--quick]
+Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--skip goals,planning]
+       [--rules gain,explore_lite] [--figure exploration.png]
 """
 
 from __future__ import annotations
@@ -86,6 +89,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip", default="", help="comma list of parts to skip: goals, planning, exploration")
+    ap.add_argument("--rules", default="gain,explore_lite", help="exploration rules to run (comma list)")
+    ap.add_argument("--explore-world", default="office", help="world to explore (built-in name or genN)")
+    ap.add_argument("--finish-s", type=float, default=300.0,
+                    help="sim seconds after the limit for a run still going to end by itself and walk home (coverage is scored at the limit)")
+    ap.add_argument("--figure", default="", help="write the exploration figure (final maps, paths, coverage vs time) to this PNG")
     args = ap.parse_args()
     skip = set(filter(None, args.skip.split(",")))
     t_start = time.perf_counter()
@@ -98,8 +106,13 @@ def main() -> None:
     jobs = []
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         if "exploration" not in skip:
-            for rule in ("gain", "explore_lite"):
-                jobs.append(("explore", pool.submit(explore_scenario, rule, args.explore_limit)))
+            import tempfile
+
+            tmp = Path(tempfile.mkdtemp(prefix="bench_nav_"))
+            for rule in args.rules.split(","):
+                save = str(tmp / f"{rule}.npz") if args.figure else None
+                jobs.append(("explore", pool.submit(explore_scenario, rule, args.explore_limit, args.explore_world, args.seed, save,
+                                                    args.finish_s)))
         if "goals" not in skip:
             for i, (w, n) in enumerate(zip(worlds, per)):
                 if n:
@@ -128,6 +141,10 @@ def main() -> None:
             e["coverage_at_s"] = {str(int(T)): next((c for t, c in reversed(cvt) if t <= T), 0.0)
                                   for T in (60, 100, 200, 300, 400, 500, 600) if T <= args.explore_limit}
         out["exploration"] = {e["rule"]: e for e in explore}
+        if args.figure:
+            from spider.nav_figure import exploration_figure
+
+            out["figure"] = str(exploration_figure([(str(tmp / f"{e['rule']}.npz"), e) for e in explore], args.figure))
     out["wall_s"] = time.perf_counter() - t_start
     print(json.dumps(out, default=lambda v: v.tolist() if isinstance(v, np.ndarray) else str(v)))
 

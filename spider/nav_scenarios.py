@@ -100,8 +100,12 @@ def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -
     return out
 
 
-def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed: int = 0) -> dict:
-    """Explore ``world_name`` from scratch with ``rule`` for up to ``limit_s`` of sim time."""
+def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed: int = 0, save: str | None = None,
+                     finish_s: float = 0.0) -> dict:
+    """Explore ``world_name`` from scratch with ``rule`` for up to ``limit_s`` of sim time (coverage is scored
+    there), then up to ``finish_s`` more for a run still going to end by itself and walk home.
+
+    ``save``: an .npz path for the figure (final SLAM map, true trajectory, the world's raster, the goals)."""
     from gait.commands import Explore
     from spider.nav_harness import NavHarness
 
@@ -123,13 +127,39 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
     h.run(limit_s, until=until)
     h.slam.request_map(0.05)
     h._map = h.slam.latest_map
+    cov_limit = h.coverage()  # what the map knows at the limit (or when the run ended before it)
+    walked_limit = h.walked_m()
+    if finish_s > 0 and h.nav.active:
+        h.run(finish_s, until=until)
+        h.slam.request_map(0.05)
+        h._map = h.slam.latest_map
     m = h.metrics()
     ended = not h.nav.active
+    goals = h.nav.goals
+    ret = [g for g in goals if g.get("kind") == "return"]
+    done_t = next((g["t_start"] for g in ret), None)  # when the explorer said "nothing left": the way home starts
+    home = ret[-1] if ret else None
+    truth = np.asarray(h.record.truth)
+    home_err = float(np.hypot(*(truth[-1, :2] - np.asarray(world.spawn[:2])))) if len(truth) else None
+    if save:
+        g = world.grid
+        np.savez_compressed(save, map=h._map.data, map_res=h._map.resolution, map_origin=np.asarray(h._map.origin)[:2],
+                            truth_map=g.data, truth_res=g.resolution, truth_origin=np.asarray(g.origin)[:2],
+                            path=truth[::10, :2], goals=np.array([gg["goal"][:2] for gg in goals], dtype=float).reshape(-1, 2),
+                            goal_status=np.array([gg["status"] for gg in goals]), rule=rule)
     h.close()
     return {
-        "rule": rule, "world": world_name, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
-        "coverage_end": h.coverage(), "ended_by_itself": ended, "sim_s": m["sim_s"], "walked_m": m["walked_m"],
+        "rule": rule, "world": world_name, "limit_s": limit_s, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
+        "coverage_at_limit": cov_limit, "walked_at_limit_m": walked_limit, "coverage_end": h.coverage(),
+        "ended_by_itself": ended and done_t is not None, "exploration_done_s": done_t,
+        "returned_home": bool(home is not None and home["status"] == "succeeded"),
+        "home_s": None if home is None or home["status"] != "succeeded" else home.get("t_end"), "home_error_m": home_err,
+        "sim_s": m["sim_s"], "walked_m": m["walked_m"],
         "collisions": m["collisions"], "explore_goals": m["nav"]["counters"]["explore_goals"],
-        "blacklisted": m["nav"]["counters"]["blacklisted"], "returned_home": bool(m["goals"] and m["goals"][-1]["status"] == "succeeded"),
-        "wall_s": m["wall_s"], "coverage_vs_time": m.get("coverage_vs_time", [])[::5],
+        "blacklisted": m["nav"]["counters"]["blacklisted"], "wall_s": m["wall_s"],
+        "exploration": m["nav"].get("exploration"),
+        "goals": [{"kind": gg.get("kind"), "goal": [round(float(v), 2) for v in gg["goal"][:2]], "status": gg["status"],
+                   "reason": gg["reason"], "t_start": round(gg["t_start"], 1), "time_s": round(gg.get("time_s") or 0.0, 1),
+                   "path_m": round(gg["path_m"], 2)} for gg in goals],
+        "coverage_vs_time": m.get("coverage_vs_time", [])[::5],
     }

@@ -62,6 +62,7 @@ class NavConfig:
     blocked_timeout_s: float = 3.0  # blocked this long after a replan: a recovery behaviour [s]
     stuck_timeout_s: float = 20.0  # no progress along the plan this long: a recovery behaviour [s]
     explore_goal_tolerance_m: float = 0.6  # exploration goals need only be approached (it sees from there)
+    explore_allow_unknown: bool = True  # exploration goals may be planned through unknown space (NavFn's allow_unknown)
     explore_blocked_reach_m: float = 0.8  # stopped by an obstacle this near an exploration goal: reached (it sees from there)
     explore_time_limit_s: float = math.inf
     min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked
@@ -119,6 +120,7 @@ class Navigator:
         self._fail: str | None = None
         self._explore_target: np.ndarray | None = None
         self._explore_done = False
+        self.exploration: dict | None = None  # why and when the exploration ended (metrics.json); None: none started
         # loop-side state
         self.pose: np.ndarray | None = None
         self.t = 0.0
@@ -142,8 +144,6 @@ class Navigator:
         self._explore_map_seq = -1
         self._no_frontier = 0
         self._no_frontier_seq = -1
-        self._reached: np.ndarray | None = None  # the last exploration goal reached
-        self._reached_map_seq = -1  # the map sequence number when it was reached
         self._explore_last_t = -math.inf
         self._explore_t0 = 0.0
         self._last_map: np.ndarray | None = None
@@ -175,7 +175,10 @@ class Navigator:
         if isinstance(command, Explore):
             with self._lock:
                 self.exploring, self.returning, self._explore_done = True, False, False
+                self.exploration = {"rule": self.explorer.cfg.rule, "state": "exploring", "t_start": self.t, "ended": None, "t_done": None,
+                                    "reason": ""}
                 self.explorer.current = None
+                self._explore_target = None
                 self._no_frontier = 0
                 self._explore_map_seq = -1
                 self._start_pose = None if self.pose is None else self.pose.copy()
@@ -220,6 +223,17 @@ class Navigator:
         with self._lock:
             fail, p = self._fail, self._plan
         if fail is not None:
+            if self.exploring and not self.returning:  # an exploration goal given up (stuck): blacklisted, the explorer goes on
+                with self._lock:
+                    if self.goal is not None:
+                        self.explorer.goal_failed(np.array([self.goal.x, self.goal.y]))
+                        self.counters["blacklisted"] += 1
+                    self._record_goal("failed", fail)
+                    self._fail, self._plan, self.goal, self._replan = None, None, None, True
+                    self.state = "planning"
+                self._behaviour, self._blocked_since = None, None
+                self._wake.set()
+                return Walk(0.0, 0.0, 0.0)
             self._finish_goal("failed", fail)
             return Stop()
         if self.pose is None:
@@ -323,8 +337,8 @@ class Navigator:
     def _goal_reached(self) -> None:
         if self.exploring and not self.returning:
             with self._lock:  # the explorer's goal is reached: the worker picks the next
-                self._reached = None if self._plan is None else self._plan.goal_xy.copy()
-                self._reached_map_seq = self._map_seq
+                if self.goal is not None:
+                    self.explorer.goal_reached((self.goal.x, self.goal.y), self._map_seq)
                 self._record_goal("succeeded", "")
                 self._plan, self.goal, self._replan = None, None, True
                 self.state = "planning"
@@ -340,6 +354,13 @@ class Navigator:
 
     def _finish_goal(self, status: str, reason: str) -> None:
         with self._lock:
+            ex = self.exploration
+            if ex is not None and ex["state"] in ("exploring", "returning") and (self.exploring or self.returning):
+                if self.returning:  # the way home ended: the exploration is over
+                    ex.update(state="home" if status == "succeeded" else f"return_{status}", t_end=self.t,
+                              **({} if status == "succeeded" else {"return_reason": reason}))
+                else:  # canceled (a person, a new goal) or failed before the explorer said it was done
+                    ex.update(state=status, ended=status, t_end=self.t, reason=reason)
             self._record_goal(status, reason)
             self.exploring = self.returning = False
             self._plan, self._fail = None, None
@@ -413,8 +434,9 @@ class Navigator:
         t = float(snap.t)
         pose = np.asarray(snap.pose, dtype=float)
         new_map = self._map_seq != self._explore_map_seq
-        if exploring and not self.returning and (new_map or (goal is None and t - self._explore_last_t >= 0.5)):
-            self._explore_map_seq, self._explore_last_t = self._map_seq, t  # re-choose on every new map (explore_lite's planner_frequency)
+        idle = goal is None and t - self._explore_last_t >= 0.5  # between goals: look again soon (explore_lite: at once)
+        if exploring and not self.returning and (self.explorer.due(t, new_map) or idle):
+            self._explore_map_seq, self._explore_last_t = self._map_seq, t  # ours: every new map; explore_lite: its planner_frequency
             self._explore_step(pose, t, seq, goal)
             with self._lock:
                 goal, seq, replan = self.goal, self._goal_seq, self._replan
@@ -446,7 +468,7 @@ class Navigator:
         if self.exploring and not self.returning:
             from dataclasses import replace
 
-            cfg = replace(cfg, tolerance_m=self.cfg.explore_goal_tolerance_m)
+            cfg = replace(cfg, tolerance_m=self.cfg.explore_goal_tolerance_m, allow_unknown=self.cfg.explore_allow_unknown)
         t0 = time.perf_counter()
         res = plan(self.costmap, pose[:2], (goal.x, goal.y), cfg)
         ms = (time.perf_counter() - t0) * 1e3
@@ -471,8 +493,8 @@ class Navigator:
                 self.counters["plan_failures"] += 1
                 near = None if res.nearest is None else [round(float(v), 3) for v in res.nearest]
                 msg = res.reason + (f" (nearest reachable point: {near})" if near is not None else "")
-                if self.exploring and not self.returning:
-                    self.explorer.add_blacklist(np.array([goal.x, goal.y]))
+                if self.exploring and not self.returning:  # move_base ABORTED: explore_lite blacklists the goal
+                    self.explorer.goal_failed(np.array([goal.x, goal.y]))
                     self.counters["blacklisted"] += 1
                     self._record_goal("failed", msg)
                     self.goal, self._plan, self._replan = None, None, True
@@ -488,28 +510,22 @@ class Navigator:
         return res
 
     def _explore_step(self, pose: np.ndarray, t: float, seq: int, goal: Goal | None) -> None:
-        """Pick the frontier to go to on the latest map (switching goals when the explorer's choice moves),
-        or start the way home once no frontier worth visiting is left on two maps in a row."""
+        """Ask the explorer for the frontier to go to on the latest map and send its goal when it is a new one
+        (pre-empting the current goal, as explore_lite pre-empts move_base), or start the way home once no
+        frontier worth visiting is left on two maps in a row."""
         data = self._explore_grid()
         if data is None:
             return
-        if self.explorer.timed_out(t):
-            with self._lock:
-                if seq == self._goal_seq:
-                    self._record_goal("failed", f"no progress for {self.explorer.timeout_s:g} s or over its time budget (blacklisted)")
-            self.explorer.add_blacklist(self.explorer.current.goal)
-            self.counters["blacklisted"] += 1
-        choice = self.explorer.choose(data, self.costmap, pose[:2], t)
-        for _ in range(3):  # a frontier still there once its goal was reached: nothing more to see from there
-            if choice is None or self._reached is None or math.hypot(*(choice.goal - self._reached)) > 0.3:
-                break
-            if self.static_map is None and self._map_seq < self._reached_map_seq + 2:  # no map yet that holds what the robot saw from there:
-                return  # wait for one (the robot keeps stepping in place) rather than blacklist a frontier it did not look at
-            self.explorer.add_blacklist(choice.goal)
-            self.counters["blacklisted"] += 1
-            choice = self.explorer.choose(data, self.costmap, pose[:2], t)
+        choice = self.explorer.choose(data, self.costmap, pose[:2], t, self._map_seq)
         over_time = t - self._explore_t0 > self.cfg.explore_time_limit_s
         with self._lock:
+            for gxy, why in self.explorer.given_up:  # progress timeouts: the goal being followed is given up
+                self.counters["blacklisted"] += 1
+                if goal is not None and seq == self._goal_seq and self.explorer.same_goal(gxy, (goal.x, goal.y)):
+                    self._record_goal("failed", why)
+                    self.goal, self._plan = None, None
+                    goal = None
+            self.explorer.given_up.clear()
             if seq != self._goal_seq or not self.exploring:
                 return
             if choice is None or over_time:
@@ -517,6 +533,9 @@ class Navigator:
                     self._no_frontier, self._no_frontier_seq = self._no_frontier + 1, self._map_seq
                 if (self._no_frontier >= 2 and t - self._explore_t0 >= self.cfg.explore_min_s) or over_time:
                     self._explore_done = True
+                    self.exploration.update(state="returning", ended="time_limit" if over_time else "no_frontier", t_done=t,
+                                            reason=self.explorer.done_reason if not over_time else
+                                            f"explore time limit {self.cfg.explore_time_limit_s:g} s", **self.explorer.summary())
                     self.returning = True
                     if goal is not None:
                         self._record_goal("superseded", "exploration done")
@@ -524,12 +543,15 @@ class Navigator:
                     self._new_goal(Goal(float(start[0]), float(start[1]), float(start[2])))
                 return
             self._no_frontier = 0
-            if goal is not None and math.hypot(choice.goal[0] - goal.x, choice.goal[1] - goal.y) < 0.3:
-                return  # the same target
+            if choice.wait:
+                return  # the explorer waits for a map that shows the view from the goal just reached
+            if self.explorer.same_goal(choice.goal, self._explore_target):
+                if goal is not None or self.explorer.cfg.rule == "explore_lite":
+                    return  # the same target (explore_lite: also once reached; the progress timeout moves it on)
             if goal is not None:
-                self._record_goal("superseded", "a better frontier")
+                self._record_goal("superseded", "a better frontier" if self.explorer.cfg.rule == "gain" else "a new frontier centroid")
             self.counters["explore_goals"] += 1
-            self._explore_target = choice.goal
+            self._explore_target = choice.goal.copy()
             self._new_goal(Goal(float(choice.goal[0]), float(choice.goal[1]), None))
 
     def _explore_grid(self) -> np.ndarray | None:
@@ -544,7 +566,8 @@ class Navigator:
         """
         p = self._plan
         key = (self.state, self.reason, id(p), id(self.goal), len(self.goals), self.goals[-1]["status"] if self.goals else None,
-               self.counters["plans"], self.counters["replans"], id(self.explorer.frontiers))
+               self.counters["plans"], self.counters["replans"], id(self.explorer.frontiers),
+               None if self.exploration is None else self.exploration["state"])
         if key == self._status_key:
             return self._status
         self._status_key = key
@@ -563,6 +586,7 @@ class Navigator:
             "counters": dict(self.counters),
             "goals": [dict(x) for x in self.goals],
             "frontiers": [f.goal.tolist() for f in self.explorer.frontiers if f.goal is not None],
+            "exploration": None if self.exploration is None else dict(self.exploration),
         }
 
 
@@ -612,5 +636,6 @@ def navigator_metrics(navigator: Navigator) -> dict:
         "goals_failed": sum(1 for g in goals if g["status"] == "failed"),
         "goals": [{k: g.get(k) for k in keys} for g in goals],
         "explore_goals": sum(1 for g in navigator.goals if g.get("kind") == "explore"),
+        "exploration": None if navigator.exploration is None else dict(navigator.exploration),
         "nav_counters": dict(navigator.counters),
     }

@@ -138,3 +138,63 @@ def test_gain_rule_blacklists_the_whole_frontier_not_only_its_goal():
     c2 = lite.choose(d, cm, np.array([1.0, 0.5]), t=1.0)
     assert c2 is None or np.hypot(*(c2.goal - c.goal)) > 0.3
 
+
+
+def test_explore_lite_cost_is_m_explores_frontier_cost_resolution_factor_included():
+    """m-explore's frontierCost: potential_scale * min_distance[m] * resolution - gain_scale * size[cells] * resolution."""
+    d = two_room_map()
+    f = find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.5)[0]
+    cells = f.size_m / RES
+    assert explore_lite_cost(f, 3.0, 1.0, RES) == pytest.approx(3.0 * f.min_distance_m * RES - 1.0 * cells * RES)
+
+
+def test_explore_lite_finds_only_frontiers_on_the_robots_free_space():
+    """frontier_search.cpp's searchFrom: a breadth-first search over free cells from the robot."""
+    from nav.frontiers import explore_lite_frontiers
+
+    d = two_room_map()
+    assert len(explore_lite_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5))) == 1
+    d[:, 30] = 100  # a wall between the robot and the opening
+    assert explore_lite_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5)) == []
+    assert len(find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5))) == 1  # the map still has it
+
+
+def test_visible_unknown_area_is_blocked_by_walls():
+    from nav.frontiers import visible_unknown_m2
+
+    d = two_room_map()
+    unknown, wall = d < 0, d >= 65
+    at_door = visible_unknown_m2(unknown, wall, (30, 58), RES, 4.0)
+    assert at_door > 8.0  # the east part through the 1 m opening
+    far = visible_unknown_m2(unknown, wall, (30, 20), RES, 4.0)
+    assert far < at_door / 2
+    d2 = d.copy()
+    d2[20:40, 60] = 100  # close the opening: nothing unknown in sight but the pocket
+    assert visible_unknown_m2(d2 < 0, d2 >= 65, (30, 58), RES, 4.0) < 0.05
+
+
+def test_explore_lite_sends_the_centroid_and_blacklists_it_after_the_progress_timeout():
+    d = two_room_map()
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    ex = Explorer(ExplorerConfig(rule="explore_lite", progress_timeout_s=30.0))
+    c = ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0)
+    np.testing.assert_allclose(c.goal, c.frontier.centroid)  # the centroid itself, as explore_lite sends it
+    assert ex.due(1.0, new_map=False) and not ex.due(0.5, new_map=True)  # planner_frequency 1 Hz, maps or not
+    assert ex.choose(d, cm, np.array([1.0, 1.5]), t=20.0) is not None  # no progress yet, within the timeout
+    assert ex.choose(d, cm, np.array([1.0, 1.5]), t=31.0) is None  # no progress for 30 s: blacklisted, none left
+    assert ex.given_up and "no progress" in ex.given_up[0][1]
+
+
+def test_gain_rule_stops_when_what_is_left_would_show_too_little():
+    """The coverage-aware stop rule: a frontier long enough for explore_lite, behind which almost nothing is unknown."""
+    d = np.zeros((60, 100), np.int8)
+    d[0, :] = d[-1, :] = d[:, 0] = d[:, -1] = 100
+    d[20:22, 60:80] = -1  # a 1 m sliver of unknown (a table's shadow, 2 cells deep) with walls on both sides
+    d[19, 60:80] = d[22, 60:80] = 100
+    cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
+    cm.update_map(d, RES, (0.0, 0.0))
+    assert find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.05, known_free_thresh=25)  # it is a frontier
+    ex = Explorer(ExplorerConfig(rule="gain", min_frontier_size_m=0.05, min_gain_m2=0.6, beam_gap_cells=0))
+    assert ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0) is None
+    assert "would show" in ex.done_reason and ex.counts["small_gain"] >= 1
