@@ -25,7 +25,10 @@ from localization.free_space import FreeSpace
 from localization.likelihood_field import LikelihoodField, subsample_beams
 from localization.motion_model import OmniMotionModel
 from localization.particle_filter import ParticleFilter
-from localization.scan_refine import MapRefiner
+from localization.scan_refine import FieldRefiner, MapRefiner
+from slam.correlative_matcher import match, max_grid_levels, to_uint8
+
+REFINE_METHODS = ("field", "icp")
 import se2
 from slam.map_io import GridMap
 
@@ -43,6 +46,8 @@ class Estimate(NamedTuple):
     refined: bool  # the pose is the scan-to-map refinement
     fit: float  # scan fit of the cloud (0..1)
     update_s: float  # wall time of the sensor update (0 when it did not run) [s]
+    hits: float = 0.0  # fraction of the scan's end points on a wall at the filter's estimate (the lost detector's input)
+    relocalized: bool = False  # the lost detector re-initialised the filter on this scan
 
 
 class Amcl:
@@ -59,7 +64,16 @@ class Amcl:
         self.pf = ParticleFilter(self.free, self.rng, cfg.min_particles, cfg.max_particles, cfg.pf_err, cfg.pf_z,
                                  cfg.kld_cell_m, cfg.kld_cell_rad, cfg.resample_ess_ratio, cfg.recovery_alpha_slow,
                                  cfg.recovery_alpha_fast, cfg.recovery_ratio)
-        self.refiner = MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset) if cfg.refine else None
+        if cfg.refine_method not in REFINE_METHODS:
+            raise ValueError(f"refine_method must be one of {', '.join(REFINE_METHODS)}, got {cfg.refine_method!r}")
+        self.refiner = None
+        if cfg.refine:
+            self.refiner = (FieldRefiner(grid, self.field.distance_m) if cfg.refine_method == "field"
+                            else MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset))
+        self._levels = None
+        if cfg.refine and cfg.refine_search_m > 0:  # max-grids of the map blurred by a cell, for the correlative search
+            prob = np.exp(-0.5 * (self.field.distance_m.astype(np.float64) / grid.resolution) ** 2)
+            self._levels = max_grid_levels(to_uint8(prob), 3)
         self._odom_filter: np.ndarray | None = None  # odometry at the last filter update
         self._odom_last: np.ndarray | None = None  # odometry at the last scan
         self._force = True  # run the filter on the next scan regardless of motion
@@ -68,6 +82,10 @@ class Amcl:
         self._best: Cluster | None = None
         self._n_clusters = 0
         self.updates = 0
+        self.relocalizations = 0  # global re-initialisations by the lost detector
+        self._low_since: float | None = None  # stamp since which the scan fits the estimate badly
+        self._hits = 0.0
+        self._hits_ref: float | None = None  # running hit fraction while the fit is good
         self.latest: Estimate | None = None
 
     # ---- (re)initialisation ----------------------------------------------------------------
@@ -84,6 +102,7 @@ class Amcl:
         cov = np.diag([0.25**2, 0.25**2, 0.25**2]) if cov is None else np.asarray(cov, dtype=float)
         self.pf.init_gaussian(pose, cov)
         self._filter_pose, self._tracked = pose.copy(), pose.copy()
+        self._low_since = self._hits_ref = None
         self._reference(odom)
         self._force = True
 
@@ -98,6 +117,7 @@ class Amcl:
         """Forget the pose: particles uniform over the free space (Nav2's reinitialize_global_localization)."""
         self.pf.init_uniform(self.config.global_particles)
         self._tracked = None
+        self._low_since = self._hits_ref = None
         self._reference(odom)
         self._force = True
 
@@ -116,7 +136,7 @@ class Amcl:
         moved = math.hypot(since[0], since[1]) >= cfg.update_min_d or abs(since[2]) >= cfg.update_min_a
         ranges = np.hypot(points[:, 0], points[:, 1]) if len(points) else np.zeros(0)
         pts = points[(ranges >= cfg.laser_min_range) & (ranges <= cfg.laser_max_range)]
-        updated, update_s = False, 0.0
+        updated, update_s, relocalized = False, 0.0, False
         if moved or self._force:
             t0 = time.perf_counter()
             # predict with the odometry since the last update, weigh, resample when needed, cluster
@@ -125,9 +145,16 @@ class Amcl:
             beams = subsample_beams(pts, cfg.max_beams)
             if len(beams):
                 self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
-            cl = self.pf.clusters()
-            self._best, self._n_clusters = cl[0], len(cl)
-            self._filter_pose = cl[0].mean
+            self._best, self._n_clusters = self.pf.best_cluster()
+            if self._lost(float(stamp), pts):
+                # lost: spread particles over the whole map beside the cloud and weigh them on this scan
+                self.pf.add_uniform(cfg.global_particles)
+                if len(beams):
+                    self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
+                self._best, self._n_clusters = self.pf.best_cluster()
+                self._tracked, relocalized = None, True
+                self.relocalizations += 1
+            self._filter_pose = self._best.mean
             score = (lambda poses: self.field.log_likelihood(poses, beams)) if len(beams) else None
             self.pf.maybe_resample(score, cfg.recovery_candidates, len(beams))
             update_s = time.perf_counter() - t0
@@ -140,6 +167,11 @@ class Amcl:
             start = se2.compose(self._tracked, step) if self._tracked is not None else self._filter_pose
             if not self._near(start, self._filter_pose):
                 start = self._filter_pose
+            if self._levels is not None:
+                found = match(self._levels, np.asarray(self.grid.origin[:2], dtype=float), self.grid.resolution,
+                              subsample_beams(pts, 180), start, cfg.refine_search_m, cfg.refine_search_rad)
+                if found.found:
+                    start = found.pose
             out, inliers = self.refiner.refine(pts, start)
             if inliers >= cfg.refine_min_inliers and self._near(out, self._filter_pose):
                 pose, refined = out, True
@@ -149,8 +181,26 @@ class Amcl:
         best = self._best
         cov = best.cov if best is not None else np.zeros((3, 3))
         self.latest = Estimate(float(stamp), np.asarray(pose, dtype=float), np.asarray(self._filter_pose, dtype=float),
-                               cov, len(self.pf.particles), self._n_clusters, updated, refined, self.pf.fit, update_s)
+                               cov, len(self.pf.particles), self._n_clusters, updated, refined, self.pf.fit, update_s,
+                               self._hits, relocalized)
         return self.latest
+
+    def _lost(self, stamp: float, pts: np.ndarray) -> bool:
+        """True when the scan has fitted the estimate badly for lost_after_s (then the clock restarts)."""
+        cfg = self.config
+        self._hits = hits = self.field.hit_fraction(self._best.mean, subsample_beams(pts, 180), cfg.lost_hit_m)
+        ref = self._hits_ref
+        low = hits < cfg.lost_hit_fraction or (ref is not None and hits < cfg.lost_hit_ratio * ref)
+        if cfg.lost_after_s <= 0 or not low:
+            self._hits_ref = hits if ref is None else ref + cfg.lost_hit_rate * (hits - ref)
+            self._low_since = None
+            return False
+        if self._low_since is None:
+            self._low_since = stamp
+        if stamp - self._low_since < cfg.lost_after_s:
+            return False
+        self._low_since = stamp
+        return True
 
     def _near(self, a: np.ndarray, b: np.ndarray) -> bool:
         d = se2.relative(b, a)

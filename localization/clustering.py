@@ -3,18 +3,19 @@
 As AMCL's ``pf_cluster_stats``: particles are binned in (x, y, yaw) cells (the KLD histogram:
 0.5 m, 0.5 m, 10 deg), neighbouring occupied cells (26-connectivity, yaw wrapping round) form a
 cluster, and each cluster gets its total weight, weighted mean (circular mean for yaw) and
-covariance. The estimate is the heaviest cluster's mean. Vectorised (ndimage.label, bincount):
-a few hundred clusters of a spread cloud cost no more than one.
+covariance. The estimate is the heaviest cluster's mean. One numba pass bins the particles, one
+flood fill labels the occupied bins, one pass sums the statistics: a spread cloud of a few hundred
+clusters costs about what one does (scipy's ndimage.label plus a seam graph took 5 ms of an 8 ms
+update at 5000 particles).
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 
 class Cluster(NamedTuple):
@@ -32,42 +33,138 @@ def weighted_stats(poses: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, 
     return c[0].mean, c[0].cov
 
 
-def _labels(ix: np.ndarray, iy: np.ndarray, it: np.ndarray, n_yaw: int) -> np.ndarray:
-    """Connected-component label per particle of its occupied bin (yaw wraps)."""
-    grid = np.zeros((ix.max() + 1, iy.max() + 1, n_yaw + 1), dtype=bool)
-    grid[ix, iy, it] = True
-    grid[:, :, n_yaw] = grid[:, :, 0]  # the first yaw slice again after the last: the seam's neighbours
-    labels, n = ndimage.label(grid, structure=np.ones((3, 3, 3), dtype=bool))
-    a, b = labels[:, :, 0].ravel(), labels[:, :, n_yaw].ravel()
-    seam = a > 0
-    graph = coo_matrix((np.ones(int(seam.sum())), (a[seam], b[seam])), shape=(n + 1, n + 1))
-    _, comp = connected_components(graph, directed=False)
-    return comp[labels[ix, iy, it]]
+@numba.njit(cache=True)
+def _labels(poses, cell_m, cell_rad, n_yaw):  # noqa: ANN001
+    """Cluster label (N,) per particle and the number of clusters: flood fill over occupied bins."""
+    n = poses.shape[0]
+    ix = np.empty(n, np.int64)
+    iy = np.empty(n, np.int64)
+    it = np.empty(n, np.int64)
+    for i in range(n):
+        ix[i] = int(math.floor(poses[i, 0] / cell_m))
+        iy[i] = int(math.floor(poses[i, 1] / cell_m))
+        t = int(math.floor((poses[i, 2] + math.pi) / cell_rad))
+        it[i] = min(max(t, 0), n_yaw - 1)
+    x0, y0 = ix.min(), iy.min()
+    nx, ny = ix.max() - x0 + 1, iy.max() - y0 + 1
+    cell = np.full((nx, ny, n_yaw), -1, np.int32)  # bin -> cluster label (-2: occupied, not yet labelled)
+    for i in range(n):
+        cell[ix[i] - x0, iy[i] - y0, it[i]] = -2
+    stack = np.empty((n, 3), np.int64)  # at most one entry per occupied bin
+    k = 0
+    for i in range(n):
+        a, b, c = ix[i] - x0, iy[i] - y0, it[i]
+        if cell[a, b, c] != -2:
+            continue
+        cell[a, b, c] = k
+        stack[0, 0], stack[0, 1], stack[0, 2] = a, b, c
+        top = 1
+        while top > 0:
+            top -= 1
+            a, b, c = stack[top, 0], stack[top, 1], stack[top, 2]
+            for da in range(-1, 2):
+                aa = a + da
+                if aa < 0 or aa >= nx:
+                    continue
+                for db in range(-1, 2):
+                    bb = b + db
+                    if bb < 0 or bb >= ny:
+                        continue
+                    for dc in range(-1, 2):
+                        cc = c + dc
+                        if cc < 0:  # yaw wraps round
+                            cc += n_yaw
+                        elif cc >= n_yaw:
+                            cc -= n_yaw
+                        if cell[aa, bb, cc] == -2:
+                            cell[aa, bb, cc] = k
+                            stack[top, 0], stack[top, 1], stack[top, 2] = aa, bb, cc
+                            top += 1
+        k += 1
+    out = np.empty(n, np.int64)
+    for i in range(n):
+        out[i] = cell[ix[i] - x0, iy[i] - y0, it[i]]
+    return out, k
 
 
-def clusters(poses: np.ndarray, weights: np.ndarray, cell_m: float = 0.5, cell_rad: float = np.deg2rad(10.0)) -> list[Cluster]:
-    """Clusters of the particle cloud, heaviest first (cell_m inf: one cluster of everything)."""
+@numba.njit(cache=True)
+def _sums(weights, labels, k):  # noqa: ANN001
+    """Weight sum and particle count per cluster."""
+    wsum = np.zeros(k)
+    count = np.zeros(k, np.int64)
+    for i in range(labels.shape[0]):
+        wsum[labels[i]] += weights[i]
+        count[labels[i]] += 1
+    return wsum, count
+
+
+@numba.njit(cache=True)
+def _moments(poses, weights, labels, slot, wsum):  # noqa: ANN001
+    """Weighted mean (circular yaw) and covariance of the clusters with slot[label] >= 0, in slot order."""
+    m = 0
+    for j in range(slot.shape[0]):
+        m = max(m, slot[j] + 1)
+    sx = np.zeros(m)
+    sy = np.zeros(m)
+    ss = np.zeros(m)
+    sc = np.zeros(m)
+    ws = np.zeros(m)
+    for i in range(poses.shape[0]):
+        j = slot[labels[i]]
+        if j < 0:
+            continue
+        w = weights[i]
+        sx[j] += w * poses[i, 0]
+        sy[j] += w * poses[i, 1]
+        ss[j] += w * math.sin(poses[i, 2])
+        sc[j] += w * math.cos(poses[i, 2])
+    for lab in range(slot.shape[0]):
+        if slot[lab] >= 0:
+            ws[slot[lab]] = max(wsum[lab], 1e-300)
+    mean = np.empty((m, 3))
+    for j in range(m):
+        mean[j, 0], mean[j, 1], mean[j, 2] = sx[j] / ws[j], sy[j] / ws[j], math.atan2(ss[j], sc[j])
+    cov = np.zeros((m, 3, 3))
+    d = np.empty(3)
+    for i in range(poses.shape[0]):
+        j = slot[labels[i]]
+        if j < 0:
+            continue
+        w = weights[i]
+        d[0], d[1] = poses[i, 0] - mean[j, 0], poses[i, 1] - mean[j, 1]
+        e = poses[i, 2] - mean[j, 2]
+        d[2] = e - 2 * math.pi * math.floor((e + math.pi) / (2 * math.pi))
+        for p in range(3):
+            for q in range(p, 3):
+                cov[j, p, q] += w * d[p] * d[q]
+    for j in range(m):
+        for p in range(3):
+            for q in range(p, 3):
+                cov[j, p, q] /= ws[j]
+                cov[j, q, p] = cov[j, p, q]
+    return mean, cov
+
+
+def cluster_arrays(poses: np.ndarray, weights: np.ndarray, cell_m: float = 0.5, cell_rad: float = np.deg2rad(10.0),
+                   limit: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """(weight (L,), mean (L, 3), cov (L, 3, 3), count (L,), K) of the L = min(limit, K) heaviest of the K
+    clusters, heaviest first (cell_m inf: one cluster of everything)."""
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
     if np.isinf(cell_m):
-        inv, k = np.zeros(len(poses), dtype=np.int64), 1
+        labels, k = np.zeros(len(poses), dtype=np.int64), 1
     else:
-        ix = np.floor(poses[:, 0] / cell_m).astype(np.int64)
-        iy = np.floor(poses[:, 1] / cell_m).astype(np.int64)
-        n_yaw = int(np.ceil(2 * np.pi / cell_rad))
-        it = np.clip(np.floor((poses[:, 2] + np.pi) / cell_rad).astype(np.int64), 0, n_yaw - 1)
-        lab = _labels(ix - ix.min(), iy - iy.min(), it, n_yaw)
-        _, inv = np.unique(lab, return_inverse=True)
-        k = int(inv.max()) + 1
-    w = np.asarray(weights, dtype=float)
-    wsum = np.bincount(inv, w, k)
-    safe = np.maximum(wsum, 1e-300)
-    mx, my = np.bincount(inv, w * poses[:, 0], k) / safe, np.bincount(inv, w * poses[:, 1], k) / safe
-    myaw = np.arctan2(np.bincount(inv, w * np.sin(poses[:, 2]), k), np.bincount(inv, w * np.cos(poses[:, 2]), k))
-    d = poses - np.stack([mx, my, myaw], axis=1)[inv]
-    d[:, 2] = np.mod(d[:, 2] + np.pi, 2 * np.pi) - np.pi
-    cov = np.empty((k, 3, 3))
-    for p in range(3):
-        for q in range(p, 3):
-            cov[:, p, q] = cov[:, q, p] = np.bincount(inv, w * d[:, p] * d[:, q], k) / safe
-    counts = np.bincount(inv, minlength=k)
-    order = np.argsort(-wsum, kind="stable")
-    return [Cluster(float(wsum[j]), np.array([mx[j], my[j], myaw[j]]), cov[j], int(counts[j])) for j in order]
+        labels, k = _labels(poses, float(cell_m), float(cell_rad), int(np.ceil(2 * np.pi / cell_rad)))
+    wsum, count = _sums(w, labels, int(k))
+    order = np.argsort(-wsum, kind="stable")[: (k if limit is None else max(1, min(limit, k)))]
+    slot = np.full(k, -1, dtype=np.int64)
+    slot[order] = np.arange(len(order))
+    mean, cov = _moments(poses, w, labels, slot, wsum)
+    return wsum[order], mean, cov, count[order], int(k)
+
+
+def clusters(poses: np.ndarray, weights: np.ndarray, cell_m: float = 0.5, cell_rad: float = np.deg2rad(10.0),
+             limit: int | None = None) -> list[Cluster]:
+    """Clusters of the particle cloud, heaviest first (cell_m inf: one cluster of everything; limit: the first few)."""
+    wsum, mean, cov, count, _ = cluster_arrays(poses, weights, cell_m, cell_rad, limit)
+    return [Cluster(float(wsum[j]), mean[j], cov[j], int(count[j])) for j in range(len(wsum))]

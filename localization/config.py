@@ -23,10 +23,20 @@ class AmclConfig:
     kld_cell_m: float = 0.5  # histogram bin for KLD and clustering (AMCL's pf_kdtree: 0.5 m)
     kld_cell_rad: float = 0.17453292519943295  # 10 deg (AMCL's pf_kdtree)
     resample_ess_ratio: float = 0.5  # resample when N_eff < ratio * N (Nav2 resamples every resample_interval)
-    recovery_alpha_slow: float = 0.001  # long-term fit average rate (Nav2 0.0 = no injection)
-    recovery_alpha_fast: float = 0.1  # short-term fit average rate (Nav2 0.0); injection p = 1 - w_fast / w_slow
+    recovery_alpha_slow: float = 0.0  # AMCL's long-term fit average rate (Nav2 0.0 = no injection); ours: the lost detector below
+    recovery_alpha_fast: float = 0.0  # AMCL's short-term fit average rate (Nav2 0.0); injection p = 1 - w_fast / w_slow
     recovery_candidates: int = 20000  # injected particles drawn from this many uniform poses by the scan's fit (0: uniform, AMCL)
     recovery_ratio: float = 0.8  # inject only once w_fast / w_slow < this (AMCL: 1.0); then p = 1 - w_fast / w_slow
+    # lost detector (not in AMCL): the fraction of the scan's end points within lost_hit_m of a wall at the
+    # estimate; below lost_hit_fraction for lost_after_s of updates, the filter re-initialises globally:
+    # global_particles uniform over the free space joined to the current cloud (which keeps its chance if
+    # the drop was clutter), weighed on that same scan. A momentary drop (people, a door) injects nothing.
+    lost_hit_m: float = 0.1  # [m] an end point this close to an occupied cell is a hit (two 5 cm cells)
+    lost_hit_fraction: float = 0.3  # low in any case below this (tracking in the twin: 0.95-1.0; a 5 m kidnap: 0.1-0.2)
+    lost_hit_ratio: float = 0.85  # low also below this ratio of the running fraction while tracking (the loop
+    #                               world's corridors fit a wrong pose 90 deg off with 0.7-0.85 of the beams)
+    lost_hit_rate: float = 0.02  # rate of that running average per update (about 9 s at 5.5 updates/s); frozen while low
+    lost_after_s: float = 1.5  # [s] of scans below the fraction before re-initialising; again after as long (0: off)
     # motion model (Nav2 omni model, "nav2_amcl::OmniMotionModel"): variances per unit of motion
     alpha1: float = 0.2  # rotation noise from rotation
     alpha2: float = 0.2  # rotation noise from translation
@@ -42,10 +52,14 @@ class AmclConfig:
     laser_min_range: float = 0.15  # [m] (Nav2 -1: the sensor's)
     laser_max_range: float = 12.0  # [m] (Nav2 100; the RPLidar A1's 12 m)
     # update thresholds: the filter runs after this much motion (Nav2 0.25 m / 0.2 rad)
-    update_min_d: float = 0.05  # [m]
-    update_min_a: float = 0.05  # [rad]
-    # scan-to-map refinement of the estimate (not in AMCL): point-to-line ICP on the map
-    refine: bool = False  # measured: the filter alone tracks better on saved maps (README)
+    update_min_d: float = 0.02  # [m] (the walker: 2.7 cm per scan at 0.15 m/s; every scan, so a bump shows at once)
+    update_min_a: float = 0.02  # [rad]
+    # scan-to-map refinement of the estimate (not in AMCL): an optional correlative search around the
+    # tracked pose, then a continuous refinement, gated by the filter's estimate
+    refine: bool = False  # off by default: see the README's measurement of what it buys
+    refine_method: str = "field"  # "field": Gauss-Newton on the distance field (sub-cell); "icp": slam/refine.py's point-to-line ICP
+    refine_search_m: float = 0.0  # correlative matcher (branch and bound) window before refining [m]; 0: no search
+    refine_search_rad: float = 0.05  # its angular window [rad]
     refine_gate_m: float = 0.3  # a refined pose farther than this from the filter's is not trusted [m]
     refine_gate_rad: float = 0.2  # [rad]
     refine_min_inliers: float = 0.5  # fraction of points within 2 cells of a wall after refinement
@@ -55,7 +69,14 @@ class AmclConfig:
     def nav2_defaults(cls) -> "AmclConfig":
         """Nav2's shipped AMCL parameters (omni model, likelihood field), no refinement."""
         return cls(max_particles=2000, global_particles=2000, update_min_d=0.25, update_min_a=0.2, recovery_alpha_slow=0.0,
-                   recovery_alpha_fast=0.0, recovery_ratio=1.0, recovery_candidates=0, laser_max_range=100.0, refine=False)
+                   recovery_alpha_fast=0.0, recovery_ratio=1.0, recovery_candidates=0, laser_max_range=100.0, refine=False,
+                   lost_after_s=0.0)
+
+    @classmethod
+    def for_carmen(cls) -> "AmclConfig":
+        """CARMEN logs (Intel, MIT, Freiburg: SICK lasers to 25 m at 1 deg, wheel odometry): ours with the
+        scan-to-map refinement on, the log's range limits."""
+        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True)
 
     def with_(self, **changes: object) -> "AmclConfig":
         return replace(self, **changes)

@@ -79,6 +79,14 @@ class LikelihoodField:
                                 np.ascontiguousarray(pts[:, 1]), self.table, float(g.origin[0]), float(g.origin[1]),
                                 1.0 / g.resolution, self.outside)
 
+    def hit_fraction(self, pose: np.ndarray, points: np.ndarray, hit_m: float) -> float:
+        """Fraction of ``points`` (K, 2, robot frame) within ``hit_m`` of an occupied cell at ``pose`` (3,)."""
+        if len(points) == 0:
+            return 0.0
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        xy = np.stack([pose[0] + c * points[:, 0] - s * points[:, 1], pose[1] + s * points[:, 0] + c * points[:, 1]], axis=1)
+        return float(np.mean(self.distance_at(xy) <= hit_m))
+
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """Distance to the nearest wall [m] at world points (K, 2) (the clip value off the map)."""
         rc = self.grid.world_to_cell(xy)

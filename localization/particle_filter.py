@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from localization.clustering import Cluster, clusters
+from localization.clustering import Cluster, cluster_arrays, clusters
 from localization.free_space import FreeSpace
 from localization.kld import kld_count
 from localization.resampling import effective_sample_size, low_variance_indices
@@ -55,6 +55,13 @@ class ParticleFilter:
     def init_uniform(self, n: int | None = None) -> None:
         """Global localisation: particles spread uniformly over the free space."""
         self._set(self.free.sample(n or self.max_particles, self.rng))
+
+    def add_uniform(self, n: int) -> None:
+        """Re-initialise globally but keep the current hypotheses: the cloud (resampled to equal weights)
+        joined by ``n`` particles uniform over the free space, all weighing the same (the lost detector's reset)."""
+        kept = self.particles[low_variance_indices(self.weights, len(self.particles), self.rng)]
+        self.injected += int(n)
+        self._set_keep_averages(np.vstack([kept, self.free.sample(int(n), self.rng)]))
 
     def _set(self, particles: np.ndarray) -> None:
         self.particles = particles
@@ -132,3 +139,8 @@ class ParticleFilter:
     def clusters(self) -> list[Cluster]:
         """Hypotheses, heaviest first (the estimate is the first one's mean)."""
         return clusters(self.particles, self.weights, self.cell_m, self.cell_rad)
+
+    def best_cluster(self) -> tuple[Cluster, int]:
+        """(the heaviest cluster, the number of clusters): the estimate's statistics only (cheaper)."""
+        wsum, mean, cov, count, k = cluster_arrays(self.particles, self.weights, self.cell_m, self.cell_rad, limit=1)
+        return Cluster(float(wsum[0]), mean[0], cov[0], int(count[0])), k

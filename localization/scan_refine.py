@@ -12,8 +12,10 @@ rasterised world, the sim, does). The result is trusted only when enough points 
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 
 from slam.map_io import GridMap
@@ -60,3 +62,92 @@ class MapRefiner:
         d = np.full(len(points), np.inf)
         d[ok] = self.distance_m[rc[ok, 0], rc[ok, 1]]
         return float(np.mean(d <= self.inlier_m))
+
+
+@numba.njit(cache=True)
+def _normal_equations(dist, gx, gy, px, py, x, y, th, ox, oy, inv_res, max_d):  # noqa: ANN001
+    """Gauss-Newton terms of sum d(T p)^2 over points whose bilinear distance is below max_d.
+
+    dist, gx, gy: (H, W) distance field [m] and its gradient [m per m] at cell centres.
+    Returns (H (3, 3), g (3,), cost, inliers)."""
+    h, w = dist.shape
+    c, s = math.cos(th), math.sin(th)
+    hm = np.zeros((3, 3))
+    g = np.zeros(3)
+    cost = 0.0
+    n_in = 0
+    for k in range(px.shape[0]):
+        wx = x + c * px[k] - s * py[k]
+        wy = y + s * px[k] + c * py[k]
+        fc = (wx - ox) * inv_res - 0.5  # cell-centre coordinates
+        fr = (wy - oy) * inv_res - 0.5
+        c0, r0 = int(math.floor(fc)), int(math.floor(fr))
+        if c0 < 0 or r0 < 0 or c0 + 1 >= w or r0 + 1 >= h:
+            continue
+        a, b = fc - c0, fr - r0
+        w00, w01, w10, w11 = (1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b
+        d = w00 * dist[r0, c0] + w01 * dist[r0, c0 + 1] + w10 * dist[r0 + 1, c0] + w11 * dist[r0 + 1, c0 + 1]
+        if d > max_d:
+            continue
+        dx = w00 * gx[r0, c0] + w01 * gx[r0, c0 + 1] + w10 * gx[r0 + 1, c0] + w11 * gx[r0 + 1, c0 + 1]
+        dy = w00 * gy[r0, c0] + w01 * gy[r0, c0 + 1] + w10 * gy[r0 + 1, c0] + w11 * gy[r0 + 1, c0 + 1]
+        jt = dx * (-s * px[k] - c * py[k]) + dy * (c * px[k] - s * py[k])
+        j0, j1 = dx, dy
+        hm[0, 0] += j0 * j0
+        hm[0, 1] += j0 * j1
+        hm[0, 2] += j0 * jt
+        hm[1, 1] += j1 * j1
+        hm[1, 2] += j1 * jt
+        hm[2, 2] += jt * jt
+        g[0] += j0 * d
+        g[1] += j1 * d
+        g[2] += jt * d
+        cost += d * d
+        n_in += 1
+    hm[1, 0], hm[2, 0], hm[2, 1] = hm[0, 1], hm[0, 2], hm[1, 2]
+    return hm, g, cost, n_in
+
+
+class FieldRefiner:
+    """Scan-to-map refinement by Gauss-Newton on the map's distance field (bilinear, sub-cell).
+
+    The cost is the sum of squared distances from the end points to the nearest occupied cell
+    centre (Cartographer's Ceres matcher does the same on a smoothed probability grid); points
+    farther than ``max_d_m`` (people, furniture moved since the map) do not count. A weak prior
+    (``prior_weight``, per point, in m^2 per m^2 / rad^2) keeps a degenerate direction (a corridor's
+    length) where the start put it.
+    """
+
+    def __init__(self, grid: GridMap, distance_m: np.ndarray, iterations: int = 10, max_d_m: float = 0.15,
+                 prior_weight: float = 1e-3) -> None:
+        self.map = grid
+        self.dist = np.ascontiguousarray(distance_m, dtype=np.float64)
+        gy, gx = np.gradient(self.dist, grid.resolution)
+        self.gx, self.gy = np.ascontiguousarray(gx), np.ascontiguousarray(gy)
+        self.iterations, self.max_d_m, self.prior_weight = iterations, max_d_m, prior_weight
+        self.inlier_m = 0.1
+
+    def refine(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, float]:
+        """(refined pose (3,), fraction of points within max_d_m at it) of ``points`` (K, 2) from ``pose`` (3,)."""
+        start = np.asarray(pose, dtype=float)
+        if len(points) < 10:
+            return start.copy(), 0.0
+        px, py = np.ascontiguousarray(points[:, 0], dtype=np.float64), np.ascontiguousarray(points[:, 1], dtype=np.float64)
+        g = self.map
+        ox, oy, inv = float(g.origin[0]), float(g.origin[1]), 1.0 / g.resolution
+        x = start.copy()
+        n_in = 0
+        for _ in range(self.iterations):
+            hm, grad, _, n_in = _normal_equations(self.dist, self.gx, self.gy, px, py, x[0], x[1], x[2], ox, oy, inv, self.max_d_m)
+            if n_in < 10:
+                return start.copy(), 0.0
+            lam = self.prior_weight * n_in
+            hm = hm + lam * np.eye(3)
+            grad = grad + lam * (x - start) * np.array([1.0, 1.0, 1.0])
+            step = np.linalg.solve(hm, -grad)
+            x = x + step
+            if abs(step[0]) < 1e-4 and abs(step[1]) < 1e-4 and abs(step[2]) < 1e-5:
+                break
+        _, _, _, n_in = _normal_equations(self.dist, self.gx, self.gy, px, py, x[0], x[1], x[2], ox, oy, inv, self.max_d_m)
+        x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
+        return x, n_in / len(points)

@@ -97,25 +97,62 @@ def mapping_run(world: str) -> str:
     return str(write_map(out, m.engine.occupancy_map(0.05)))
 
 
-def kidnap_target(grid, pose: np.ndarray, rng: np.random.Generator, jump_m: float = 5.0, ahead_m: float = 3.0) -> np.ndarray:  # noqa: ANN001
-    """A free pose jump_m from ``pose``, random direction and heading, with 0.45 m clearance from walls
-    there and along ``ahead_m`` of its heading (the route walks on: a twin pushing against a wall
-    while its gait odometry says it walks is another experiment than the kidnapping)."""
+def route_ahead(engine, command, t_from: float, t_to: float, every_s: float = 0.1) -> np.ndarray:  # noqa: ANN001
+    """Where the rest of the route walks, relative to the pose at ``t_from``: a copy of the gait engine
+    stepped through the route's commands (its odometry, no physics), every ``every_s`` (M, 3)."""
+    import copy
+
+    import se2
+    from spider.loc_harness import DT
+
+    ghost = copy.deepcopy(engine)
+    start = ghost.odometry()[0].copy()
+    out, n, every = [], int(round((t_to - t_from) / DT)), max(1, int(round(every_s / DT)))
+    for k in range(n):
+        ghost.step(command(t_from + k * DT), DT)
+        if k % every == 0:
+            out.append(se2.relative(start, ghost.odometry()[0]))
+    return np.asarray(out).reshape(-1, 3)
+
+
+def kidnap_target(grid, pose: np.ndarray, rng: np.random.Generator, ahead: np.ndarray, jump_m: float = 5.0,
+                  clearance_m: float = 0.45) -> np.ndarray:  # noqa: ANN001
+    """A pose jump_m from ``pose`` (random direction and heading) from which the rest of the route
+    (``ahead``: (M, 3) relative poses, route_ahead) keeps ``clearance_m`` from the walls. A twin that
+    walks into a wall after the kidnapping, its gait odometry saying it walks on, is another experiment
+    than the kidnapping (measured: most failures of the first version, which only looked 3 m ahead)."""
     from scipy import ndimage
+
+    import se2
 
     clearance = ndimage.distance_transform_edt(grid.data == 0) * grid.resolution
     h, w = grid.shape
-
-    def free(xy: np.ndarray) -> bool:
-        r, c = grid.world_to_cell(xy[None])[0]
-        return bool(0 <= r < h and 0 <= c < w and clearance[r, c] >= 0.45)
-
-    for _ in range(5000):
+    path = ahead[:, :2]
+    best, best_clear = None, -1.0
+    for _ in range(3000):
         a, yaw = rng.uniform(-np.pi, np.pi, 2)
-        xy = pose[:2] + jump_m * np.array([np.cos(a), np.sin(a)])
-        if all(free(xy + s * np.array([np.cos(yaw), np.sin(yaw)])) for s in np.arange(0.0, ahead_m + 1e-9, 0.1)):
-            return np.array([xy[0], xy[1], yaw])
-    raise RuntimeError(f"no free pose {jump_m} m away from {pose}")
+        target = np.array([pose[0] + jump_m * np.cos(a), pose[1] + jump_m * np.sin(a), yaw])
+        xy = se2.compose(target, np.column_stack([path, np.zeros(len(path))]))[:, :2] if len(path) else target[None, :2]
+        rc = grid.world_to_cell(np.vstack([target[None, :2], xy]))
+        ok = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+        if not ok.all():
+            continue
+        c = float(clearance[rc[:, 0], rc[:, 1]].min())
+        if c >= clearance_m:
+            return target
+        if c > best_clear:
+            best, best_clear = target, c
+    return None
+
+
+def kidnap_pose(grid, pose: np.ndarray, rng: np.random.Generator, ahead: np.ndarray, every_s: float = 0.1) -> tuple[np.ndarray, float]:  # noqa: ANN001
+    """kidnap_target with the whole rest of the route clear or, where it fits nowhere (the loop world's
+    corridors), the longest of 20 / 10 / 5 / 0 s of it: (pose, seconds of route that are clear)."""
+    for horizon_s in (len(ahead) * every_s, 20.0, 10.0, 5.0, 0.0):
+        target = kidnap_target(grid, pose, rng, ahead[: int(horizon_s / every_s) + 1])
+        if target is not None:
+            return target, horizon_s
+    raise RuntimeError(f"no free pose 5 m away from {pose}")
 
 
 def seed_task(args: tuple[int, str, str]) -> dict:
@@ -172,13 +209,25 @@ def kidnap_only(seed: int, world: str) -> dict:
     rng = np.random.default_rng(seed)
     runs = {"ours": InStepLocalization(grid, ours, spawn, seed=seed), "nav2": InStepLocalization(grid, nav2, spawn, seed=seed)}
 
-    def carry_away() -> None:
-        robot.teleport(*kidnap_target(grid, np.array(robot.true_pose()), rng))
+    from gait.commands import Stop
 
-    d = drive(robot, engine, spawn, Tee(*runs.values()), route_command(ROUTES[world]), KIDNAP_AT_S + RECOVER_S,
-              events={KIDNAP_AT_S: carry_away})
+    route = route_command(ROUTES[world])
+    clear: dict = {}
+
+    def command(t: float):  # noqa: ANN202
+        """The route, and Stop once the rest of it would walk into a wall (the twin stands there)."""
+        return Stop() if t >= clear.get("stop_at", np.inf) else route(t)
+
+    def carry_away() -> None:
+        ahead = route_ahead(engine, route, KIDNAP_AT_S, KIDNAP_AT_S + RECOVER_S)
+        target, clear["route_clear_s"] = kidnap_pose(grid, np.array(robot.true_pose()), rng, ahead)
+        if clear["route_clear_s"] < RECOVER_S - 0.5:
+            clear["stop_at"] = KIDNAP_AT_S + clear["route_clear_s"]
+        robot.teleport(*target)
+
+    d = drive(robot, engine, spawn, Tee(*runs.values()), command, KIDNAP_AT_S + RECOVER_S, events={KIDNAP_AT_S: carry_away})
     truth = np.asarray(d.truth)
-    out["kidnapped"] = {}
+    out["kidnapped"] = {"route_clear_s": clear.get("route_clear_s")}
     for name, r in runs.items():
         stamps, pos, yaw = _errors(r, truth)
         t = _converged_after(stamps, pos, yaw, KIDNAP_AT_S + 0.2)
@@ -189,7 +238,6 @@ def kidnap_only(seed: int, world: str) -> dict:
 def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
     """One full filter update (motion, likelihood of max_beams, cluster, KLD resample) at max_particles."""
     from localization import Amcl, load_map
-    from slam_synthetic import raycast  # noqa: F401  (only to make sure tests/ is importable)
     from spider.paths import WORLDS_DIR
 
     grid = load_map(WORLDS_DIR / "office.yaml")

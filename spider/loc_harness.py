@@ -1,8 +1,10 @@
 """Drive the twin and feed an estimator (the localisation tests and scripts/bench_localize.py).
 
-The MuJoCo twin with its lidar, the gait engine at 50 Hz, the gait odometry put in the world
-frame at the spawn pose and sampled (with the ground truth) at each scan's stamp, as spider/loop.py
-does; each scan goes to ``estimator.submit(ScanEvent)``.
+The MuJoCo twin with its lidar and its gait engine, ticked by spider/drive.py (the one bare
+control loop); after each tick the gait odometry and the ground truth are sampled, and each new
+scan becomes a ScanEvent as spider/loop.py makes it (odometry in the world frame at the spawn pose,
+at the scan's stamp; the covariance of the odometry increment since the previous scans), handed to
+``estimator.submit``.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ import numpy as np
 
 from gait import commands as cmd
 import se2
+from spider import drive as bare
 from spider.loop import PoseHistory, world_cov
 from spider.stream import ScanEvent
 
-DT = 0.02
+DT = bare.DT
 
 
 @dataclass
@@ -49,7 +52,7 @@ def route_command(route: str) -> Callable[[float], cmd.Command | None]:
 def make_twin(world: str = "office", seed: int = 0):
     """SimRobot with its lidar, standing and powered, and its gait engine; returns (robot, engine, spawn)."""
     from spider_sim.robot import SimRobot
-    from walk_helpers import make_engine
+    from spider_sim.trace import make_engine
 
     robot = SimRobot(world=world, seed=seed, lidar=True)
     engine = make_engine(robot)
@@ -58,39 +61,58 @@ def make_twin(world: str = "office", seed: int = 0):
     return robot, engine, np.asarray(robot.world.spawn, dtype=float)
 
 
+class _ScanFeed:
+    """The loop's sampling after each tick: odometry and truth histories, scans -> ScanEvents."""
+
+    def __init__(self, robot, engine, spawn: np.ndarray, estimator, out: Drive) -> None:  # noqa: ANN001
+        self.robot, self.engine, self.spawn, self.estimator, self.out = robot, engine, spawn, estimator, out
+        self.odom, self.truth = PoseHistory(), PoseHistory()
+        pose, cov = engine.odometry()
+        self.odom.add(robot.now(), pose)
+        self.truth.add(robot.now(), np.array(robot.true_pose()))
+        self._at_last_scan = (np.array(pose, dtype=float), np.array(cov, dtype=float))
+
+    def tick(self) -> None:
+        now = self.robot.now()
+        pose_now, cov_now = self.engine.odometry()
+        self.odom.add(now, pose_now)
+        self.truth.add(now, np.array(self.robot.true_pose()))
+        scans = self.robot.scans()
+        if not scans:
+            return
+        prev_pose, prev_cov = self._at_last_scan
+        self._at_last_scan = (np.array(pose_now, dtype=float), np.array(cov_now, dtype=float))
+        cov = world_cov(float(self.spawn[2]), se2.increment_cov(prev_pose, prev_cov, pose_now, cov_now))
+        for scan in scans:
+            odom = se2.compose(self.spawn, self.odom.at(scan.stamp))
+            truth = self.truth.at(scan.stamp)
+            self.estimator.submit(ScanEvent(scan, odom, cov, truth))
+            self.out.stamps.append(float(scan.stamp))
+            self.out.estimates.append(np.array(self.estimator.latest.pose, dtype=float))
+            self.out.truth.append(truth)
+            self.out.odom.append(odom)
+
+
 def drive(robot, engine, spawn: np.ndarray, estimator, command: Callable[[float], cmd.Command | None],
           duration_s: float, events: dict[float, Callable[[], None]] | None = None, out: Drive | None = None) -> Drive:
-    """Tick for ``duration_s`` [s]: command(t) -> gait -> twin; every scan -> estimator.submit(ScanEvent).
+    """Tick for ``duration_s`` [s] (spider.drive.drive): command(t) -> gait -> twin; every scan -> estimator.submit.
 
-    ``events``: {time [s]: callable} run once when the time is reached (teleport the twin, SetPose ...).
+    ``events``: {time [s] since the start: callable} run once between the ticks when the time is
+    reached (teleport the twin, SetPose ...).
     """
     out = out if out is not None else Drive()
-    odom_h, truth_h = PoseHistory(), PoseHistory()
+    feed = _ScanFeed(robot, engine, spawn, estimator, out)
     t0 = robot.now()
-    odom0 = engine.odometry()[0].copy()
-    odom_h.add(t0, np.zeros(3))
-    truth_h.add(t0, np.array(robot.true_pose()))
-    pending = sorted((events or {}).items())
-    n = int(round(duration_s / DT))
-    for k in range(n):
-        t = robot.now()
-        while pending and pending[0][0] <= t - t0 + 1e-9:
+    pending = sorted((events or {}).items(), key=lambda e: e[0])
+
+    def run_due() -> None:
+        while pending and pending[0][0] <= robot.now() - t0 + 1e-9:
             pending.pop(0)[1]()
-        robot.command_joints(engine.step(command(t - t0), DT))
-        robot.sleep_until(t0 + (k + 1) * DT)
-        now = robot.now()
-        odom_h.add(now, se2.relative(odom0, engine.odometry()[0]))
-        truth_h.add(now, np.array(robot.true_pose()))
-        scans = robot.scans()
-        if not scans:
-            continue
-        cov = world_cov(float(spawn[2]), engine.odometry()[1])
-        for scan in scans:
-            odom = se2.compose(spawn, odom_h.at(scan.stamp))
-            truth = truth_h.at(scan.stamp)
-            estimator.submit(ScanEvent(scan, odom, cov, truth))
-            out.stamps.append(float(scan.stamp))
-            out.estimates.append(np.array(estimator.latest.pose, dtype=float))
-            out.truth.append(truth)
-            out.odom.append(odom)
+
+    def on_tick(_k: int) -> None:
+        feed.tick()
+        run_due()  # before the next tick, as at the top of the loop's tick
+
+    run_due()
+    bare.drive(robot, engine, command, duration_s, DT, on_tick=on_tick)
     return out

@@ -160,3 +160,79 @@ def test_sensor_resetting_draws_the_injected_particles_where_the_scan_fits():
     pf.maybe_resample(score, candidates=20000, n_beams=60)
     near = np.hypot(pf.particles[:, 0] - 3.0, pf.particles[:, 1] - 2.0) < 0.5
     assert pf.injected > 0.15 * len(pf.particles) and near.sum() >= 0.9 * pf.injected  # not spread: where the scan fits
+
+
+def _replay(amcl: Amcl, scans, odom, swap=None):  # noqa: ANN001
+    """Estimates over the scans; ``swap(k, scan) -> points`` replaces scan k's end points (None: keep)."""
+    out = []
+    for k, (s, o) in enumerate(zip(scans, odom)):
+        pts = scan_to_points(s.angles, s.ranges)
+        if swap is not None:
+            pts = swap(k, s, pts)
+        out.append(amcl.add_scan(s.stamp, pts, o))
+    return out
+
+
+def test_a_momentary_misfit_relocalises_nothing_and_a_lasting_one_re_initialises_once():
+    from slam_synthetic import raycast
+
+    grid, scans, truth, odom = _synthetic(20.0, 7)
+    occ, origin = make_world()
+    elsewhere = np.array([13.0, 9.0, 2.0])  # another place of the floor: scans that fit nowhere near the estimate
+
+    def foreign(k, s, pts):  # noqa: ANN001, ANN202
+        return scan_to_points(s.angles, raycast(occ, origin, elsewhere, s.angles, 12.0)) if 30 <= k < 34 else pts
+
+    amcl = Amcl(grid, AmclConfig(), seed=7)
+    amcl.set_pose(truth[0])
+    est = _replay(amcl, scans, odom, foreign)  # 4 scans (0.7 s < lost_after_s 1.5 s) from elsewhere: people, a door
+    assert min(e.hits for e in est[30:34]) < 0.3 < min(e.hits for e in est[:30])  # the detector saw the misfit
+    assert amcl.relocalizations == 0 and amcl.pf.injected == 0  # and injected nothing
+    d = se2.relative(truth, np.array([e.pose for e in est]))
+    err = np.hypot(d[:, 0], d[:, 1])
+    assert err.max() < 0.2 and err[45:].max() < 0.05  # the foreign scans pulled it a little; no jump
+
+    # kidnapped at scan 30: carried to the other side of the central block (half a turn about the floor's
+    # centre: free there too), the odometry knowing nothing of it
+    carry = np.array([16.0, 12.0, np.pi])
+    moved = [truth[k] if k < 30 else se2.compose(carry, truth[k]) for k in range(len(truth))]
+    rng = np.random.default_rng(9)
+
+    def carried(k, s, pts):  # noqa: ANN001, ANN202
+        if k < 30:
+            return pts
+        r = raycast(occ, origin, moved[k], s.angles, 12.0) + rng.normal(0.0, 0.01, len(s.angles))
+        return scan_to_points(s.angles, r)
+
+    amcl = Amcl(grid, AmclConfig(), seed=7)
+    amcl.set_pose(truth[0])
+    est = _replay(amcl, scans, odom, carried)
+    stamps = np.array([e.stamp for e in est])
+    reloc = [e.stamp for e in est if e.relocalized]
+    assert len(reloc) >= 1 and 1.5 <= reloc[0] - stamps[30] <= 2.5  # noticed after lost_after_s of misfit
+    d = se2.relative(np.array(moved), np.array([e.pose for e in est]))
+    err = np.hypot(d[:, 0], d[:, 1])
+    assert err[31] > 2.0 and np.all(err[stamps > reloc[0] + 3.0] < 0.05)  # then back on the truth
+    assert amcl.pf.injected >= AmclConfig().global_particles
+
+
+def test_field_refinement_recovers_a_pose_offset_to_sub_cell_accuracy():
+    from localization.scan_refine import FieldRefiner
+
+    grid, scans, truth, _ = _synthetic(5.0, 8)
+    field = LikelihoodField(grid)
+    refiner = FieldRefiner(grid, field.distance_m)
+    errs = []
+    for k in range(0, len(scans), 3):
+        pts = scan_to_points(scans[k].angles, scans[k].ranges)
+        out, inliers = refiner.refine(pts, se2.compose(truth[k], np.array([0.06, -0.04, 0.03])))
+        d = se2.relative(truth[k], out)
+        errs.append((math.hypot(d[0], d[1]), abs(d[2])))
+        assert inliers > 0.8
+    errs = np.array(errs)
+    assert errs[:, 0].max() < 0.025 and errs[:, 1].max() < 0.01  # from 7 cm / 1.7 deg off to under half a cell
+
+
+def test_a_refine_method_that_does_not_exist_is_a_clear_error():
+    with pytest.raises(ValueError, match="refine_method must be one of field, icp, got 'ndt'"):
+        Amcl(_box_map(), AmclConfig(refine=True, refine_method="ndt"))
