@@ -75,8 +75,9 @@ class AmclConfig:
     @classmethod
     def for_carmen(cls) -> "AmclConfig":
         """CARMEN logs (Intel, MIT, Freiburg: SICK lasers to 25 m at 1 deg, wheel odometry): ours with the
-        scan-to-map refinement on, the log's range limits."""
-        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True)
+        scan-to-map ICP refinement on (Intel relations on the map spider slam built: 0.027 m with ICP,
+        0.031 with the distance-field refinement, 0.032 with none; README), the log's range limits."""
+        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True, refine_method="icp")
 
     def with_(self, **changes: object) -> "AmclConfig":
         return replace(self, **changes)

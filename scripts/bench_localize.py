@@ -3,17 +3,20 @@
 Per seed (20 by default) in the built-in worlds (office, room, loop in turn), each on the twin
 (SimRobot + gait engine, the world's built-in route; spider/loc_harness.py):
   tracking   from the true pose, on the map a mapping run saved (one mapping run per world,
-             seed 1000): ATE [m], yaw RMS [deg]; ours, ours + scan-to-map ICP refinement, Nav2 AMCL
-             defaults, all three on the same scans
+             seed 1000): ATE [m], yaw RMS [deg]; ours, ours + scan-to-map refinement (distance-field
+             Gauss-Newton), Nav2 AMCL defaults, all three on the same scans
   global     from a uniform spread over the world's map: success = within 0.2 m / 5 deg and staying
              there within 30 s; time to converge
-  kidnapped  tracking, then at 12 s the twin is teleported 5 m (to a free pose with clearance); success
-             = back within 0.2 m / 5 deg, staying, within 30 s
+  kidnapped  tracking, then at 12 s the twin is teleported 5 m to a pose from which the rest of the
+             route keeps 0.45 m from the walls (where no such pose exists, the loop world's corridors: the
+             longest 20 / 10 / 5 s of it, and the twin stands once that part is walked); success = back
+             within 0.2 m / 5 deg, staying so to the end, within 30 s
 Then the cost of one filter update at the maximum particle count (wall and thread CPU time,
 median of 50 on a spread cloud), and the Intel log: localise (from the origin) against the map
 that the SLAM engine builds from the same log, relations error beside SLAM's own.
   .venv/bin/python scripts/bench_localize.py                    # 20 seeds, 2 worker processes
   .venv/bin/python scripts/bench_localize.py --seeds 3 --no-intel
+  BENCH_KIDNAP_RULE=ahead3m .venv/bin/python scripts/bench_localize.py --kidnapped-only   # the first version's kidnap rule
 Datasets: SPIDER_DATASETS (default data/datasets/ in the repository) holds intel.log.gz + intel.relations.
 """
 
@@ -219,6 +222,11 @@ def kidnap_only(seed: int, world: str) -> dict:
         return Stop() if t >= clear.get("stop_at", np.inf) else route(t)
 
     def carry_away() -> None:
+        if os.environ.get("BENCH_KIDNAP_RULE") == "ahead3m":  # the first version's rule: 3 m straight ahead clear
+            ahead = np.column_stack([np.arange(0.0, 3.01, 0.1), np.zeros(31), np.zeros(31)])
+            target, clear["route_clear_s"] = kidnap_target(grid, np.array(robot.true_pose()), rng, ahead), 0.0
+            robot.teleport(*target)
+            return
         ahead = route_ahead(engine, route, KIDNAP_AT_S, KIDNAP_AT_S + RECOVER_S)
         target, clear["route_clear_s"] = kidnap_pose(grid, np.array(robot.true_pose()), rng, ahead)
         if clear["route_clear_s"] < RECOVER_S - 0.5:
@@ -236,12 +244,15 @@ def kidnap_only(seed: int, world: str) -> dict:
 
 
 def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
-    """One full filter update (motion, likelihood of max_beams, cluster, KLD resample) at max_particles."""
+    """One full filter update (motion, likelihood of max_beams, cluster, lost check, KLD resample) at
+    max_particles on a spread cloud (KLD keeps them all), and apart from it the rare relocalisation
+    (the lost detector's uniform spread of global_particles, weighed, clustered, resampled)."""
     from localization import Amcl, load_map
+    from localization.likelihood_field import subsample_beams
     from spider.paths import WORLDS_DIR
 
     grid = load_map(WORLDS_DIR / "office.yaml")
-    amcl = Amcl(grid, config.with_(update_min_d=0.0, update_min_a=0.0, resample_ess_ratio=1.01), seed=0)
+    amcl = Amcl(grid, config.with_(update_min_d=0.0, update_min_a=0.0, resample_ess_ratio=1.01, lost_after_s=0.0), seed=0)
     angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
     pts = np.stack([np.cos(angles), np.sin(angles)], axis=1) * np.linspace(1.0, 6.0, 360)[:, None]
     wall, cpu, counts = [], [], []
@@ -256,9 +267,21 @@ def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
             wall.append(w)
             cpu.append(c)
             counts.append(len(amcl.pf.particles))
+    reloc = []
+    beams = subsample_beams(pts, config.max_beams)
+    for k in range(6):
+        amcl.set_pose(np.array([8.0, 5.0, 0.0]))
+        c0 = time.thread_time()
+        amcl.pf.add_uniform(config.global_particles)
+        amcl.pf.weigh(amcl.field.log_likelihood(amcl.pf.particles, beams), len(beams), amcl.field.best)
+        amcl.pf.best_cluster()
+        amcl.pf.maybe_resample()
+        if k >= 1:
+            reloc.append(time.thread_time() - c0)
     return {"particles": int(config.max_particles), "beams": int(config.max_beams), "wall_ms_median": 1e3 * float(np.median(wall)),
             "wall_ms_p95": 1e3 * float(np.percentile(wall, 95)), "cpu_ms_median": 1e3 * float(np.median(cpu)),
-            "particles_after_resample": int(np.median(counts))}
+            "particles_after_resample": int(np.median(counts)),
+            "relocalization_cpu_ms": 1e3 * float(np.median(reloc)), "relocalization_particles": int(config.global_particles)}
 
 
 def intel_task(_: object = None) -> dict:
@@ -277,8 +300,9 @@ def intel_task(_: object = None) -> dict:
     s_stamps, s_poses = engine.trajectory()
     grid = engine.occupancy_map(0.05)
     out = {"scans": len(scans), "slam": evaluation.relations_error(s_stamps, s_poses, *relations), "slam_wall_s": timing["wall_s"]}
-    for name, cfg in (("ours", AmclConfig()), ("nav2", AmclConfig.nav2_defaults())):
-        cfg = cfg.with_(laser_min_range=0.1, laser_max_range=CARMEN_MAX_RANGE_M)
+    carmen = {"laser_min_range": 0.1, "laser_max_range": CARMEN_MAX_RANGE_M}
+    for name, cfg in (("ours", AmclConfig.for_carmen()), ("ours_no_refinement", AmclConfig(**carmen)),
+                      ("nav2", AmclConfig.nav2_defaults().with_(**carmen))):
         runner, m = localize_scans(scans, grid, cfg, start, seed=0)
         stamps, poses = runner.trajectory()
         out[name] = {**evaluation.relations_error(stamps, poses, *relations), "wall_s": m["wall_s"],

@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--relations", type=Path, default=None, metavar="FILE", help="Kuemmerle .relations file: relations error in metrics.json")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
     p.add_argument("--nav2", action="store_true", help="Nav2 AMCL's default parameters instead of ours")
+    p.add_argument("--refine", choices=("auto", "off", "field", "icp"), default="auto",
+                   help="scan-to-map refinement of the estimate (auto: ICP on CARMEN logs, off on spider logs)")
     p.add_argument("--seed", type=int, default=0, help="seed of the filter's random numbers (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -158,9 +160,14 @@ def run(args: argparse.Namespace) -> int:
 
     relations = read_relations_arg(args.relations)
     initial = None if args.global_ else (parse_pose(args.initial_pose) if args.initial_pose else start)
-    config = AmclConfig.nav2_defaults() if args.nav2 else AmclConfig()
-    if kind == "carmen":
-        config = config.with_(laser_min_range=0.1, laser_max_range=CARMEN_MAX_RANGE_M)
+    if args.nav2:
+        config = AmclConfig.nav2_defaults()
+        if kind == "carmen":
+            config = config.with_(laser_min_range=0.1, laser_max_range=CARMEN_MAX_RANGE_M)
+    else:
+        config = AmclConfig.for_carmen() if kind == "carmen" else AmclConfig()
+    if args.refine != "auto":
+        config = config.with_(refine=args.refine != "off", **({"refine_method": args.refine} if args.refine != "off" else {}))
     truth = None
     if kind == "spider" and all(s.truth_pose is not None for s in scans):
         truth = np.array([s.truth_pose for s in scans])
