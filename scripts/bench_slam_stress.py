@@ -61,32 +61,57 @@ def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m:
     return {k: v for k, v in row.items() if not k.startswith("_") or k == "_figure"}
 
 
+def _stats(sel: list[dict]) -> dict:
+    """Scores of the valid walks of one group (neither failed nor collided)."""
+    ate = [r["ate_m"] for r in sel]
+    prec = [r["map_precision"] for r in sel]
+    return {
+        "walks": len(sel),
+        "share_ate_le_5cm": sum(a <= ATE_GOAL_M for a in ate) / len(sel) if sel else None,
+        "share_precision_ge_095": sum(p >= PRECISION_GOAL for p in prec) / len(sel) if sel else None,
+        "ate_median_m": _median(ate) if sel else None, "ate_p90_m": _quantile(ate, 0.9) if sel else None,
+        "ate_max_m": max(ate) if sel else None,
+        "precision_min": min(prec) if sel else None, "precision_median": _median(prec) if sel else None,
+        "recall_min": min(r["map_recall"] for r in sel) if sel else None,
+        "recall_median": _median([r["map_recall"] for r in sel]) if sel else None,
+        "odometry_ate_median_m": _median([r["odometry_ate_m"] for r in sel]) if sel else None,
+        "over_5cm": [f"{r['building']} {100 * r['ate_m']:.1f} cm" for r in sel if r["ate_m"] > ATE_GOAL_M],
+        "precision_below_095": [f"{r['building']} {r['map_precision']:.3f}" for r in sel if r["map_precision"] < PRECISION_GOAL],
+    }
+
+
 def summary(rows: list[dict]) -> dict:
+    """Per mode and drift scale: the valid walks' scores, overall and per building kind.
+
+    A walk that raised (``failed``) or touched a wall (``collided``: the route was infeasible, no test
+    of SLAM) is counted apart and left out of the shares.
+    """
     out = {}
     for mode in sorted({r["mode"] for r in rows}):
         for k in sorted({r["drift_scale"] for r in rows if r["mode"] == mode}):
             sel = [r for r in rows if r["mode"] == mode and r["drift_scale"] == k]
-            ok = [r for r in sel if "error" not in r]
-            ate = [r["ate_m"] for r in ok]
-            prec = [r["map_precision"] for r in ok]
+            failed = [r for r in sel if "error" in r]
+            collided = [r for r in sel if "error" not in r and r.get("collided")]
+            ok = [r for r in sel if "error" not in r and not r.get("collided")]
             out[f"{mode}_x{k:g}"] = {
-                "walks": len(sel), "failed": len(sel) - len(ok),
-                "share_ate_le_5cm": sum(a <= ATE_GOAL_M for a in ate) / len(sel) if sel else None,
-                "share_precision_ge_095": sum(p >= PRECISION_GOAL for p in prec) / len(sel) if sel else None,
-                "ate_median_m": float(_median(ate)) if ate else None, "ate_max_m": max(ate) if ate else None,
-                "precision_min": min(prec) if prec else None,
-                "recall_median": float(_median([r["map_recall"] for r in ok])) if ok else None,
-                "odometry_ate_median_m": float(_median([r["odometry_ate_m"] for r in ok])) if ok else None,
-                "by_kind": {kind: {"walks": len(ks), "share_ate_le_5cm": sum(r["ate_m"] <= ATE_GOAL_M for r in ks) / len(ks),
-                                   "ate_median_m": float(_median([r["ate_m"] for r in ks]))}
-                            for kind in sorted({r["kind"] for r in ok}) for ks in [[r for r in ok if r["kind"] == kind]]},
+                **_stats(ok), "failed": [f"{r['building']}: {r['error']}" for r in failed],
+                "collided": [f"{r['building']} clearance {r['clearance_m']:.2f} m, {r['wall_contacts']} contact ticks"
+                             for r in collided],
+                "by_kind": {kind: _stats([r for r in ok if r["kind"] == kind]) for kind in sorted({r["kind"] for r in ok})},
             }
     real = out.get("kinematic_x1") or out.get("gait_x1")
     if real:
         out["goals"] = {"share_ate_le_5cm_at_real_drift": real["share_ate_le_5cm"], "share_goal": SHARE_GOAL,
                         "met_ate": bool(real["share_ate_le_5cm"] is not None and real["share_ate_le_5cm"] >= SHARE_GOAL),
-                        "met_precision_every_building": bool(real["share_precision_ge_095"] == 1.0)}
+                        "met_precision_every_building": bool(real["share_precision_ge_095"] == 1.0),
+                        "invalid_walks": len(real["failed"]) + len(real["collided"])}
     return out
+
+
+def _quantile(v: list[float], q: float) -> float:
+    import numpy as np
+
+    return float(np.quantile(v, q))
 
 
 def _median(v: list[float]) -> float:

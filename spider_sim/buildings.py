@@ -213,14 +213,14 @@ def _hall(rng: np.random.Generator) -> tuple[_Raster, np.ndarray, dict]:
     for x in xs:
         for y in ys:
             p.box(x - side / 2, y - side / 2, x + side / 2, y + side / 2)
-    # a loop between the first and second rows of pillars, then a pass down the middle between two rows
-    gx0, gx1 = xs[0] + pitch / 2 if len(xs) > 1 else 1.5, xs[-1] - pitch / 2 if len(xs) > 1 else hw - 1.5
-    gy0, gy1 = pitch / 2, hh - pitch / 2
-    route = _lap(pitch / 2, gy0, hw - pitch / 2, gy1, 0.5, 1.0)
-    ym = ys[len(ys) // 2] - pitch / 2 if len(ys) > 1 else hh / 2
-    route = np.concatenate([route, [[pitch / 2, ym], [gx1 + pitch / 2 - pitch / 2, ym], [gx1, gy0], [pitch / 2, gy0],
-                                    [pitch / 2, (gy0 + gy1) / 2]]])
-    del gx0
+    # a lap round the outer lanes (each midway between a wall's face and the nearest row of pillars: the last
+    # row can stand as close as half a pitch to the far wall), then a pass down the middle between two rows
+    wx, ex = (WALL_M + xs[0] - side / 2) / 2, (xs[-1] + side / 2 + hw - WALL_M) / 2
+    sy, ny = (WALL_M + ys[0] - side / 2) / 2, (ys[-1] + side / 2 + hh - WALL_M) / 2
+    route = _lap(wx, sy, ex, ny, 0.5, 1.0)
+    ym = (ys[len(ys) // 2 - 1] + ys[len(ys) // 2]) / 2 if len(ys) > 1 else (sy + ny) / 2
+    gx1 = (xs[-2] + xs[-1]) / 2 if len(xs) > 1 else ex
+    route = np.concatenate([route, [[wx, ym], [gx1, ym], [gx1, sy], [wx, sy], [wx, (sy + ny) / 2]]])
     return p, route, {"hall_m": [round(hw, 3), round(hh, 3)], "pillar_pitch_m": round(pitch, 3)}
 
 
@@ -258,6 +258,25 @@ def small_ring(seed: int = 0) -> Building:
     spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
     return Building(name=f"small-ring-{seed:03d}", kind="ring", seed=seed, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
                     params={"block_m": [bw, bh], "corridor_m": cw, "door_spacing_m": spacing})
+
+
+def small_corridor(length_m: float = 30.0, room_m: float = 4.0) -> Building:
+    """A plain 2 m corridor between two rooms, walked once from one room's centre to the other's (the CI corridor).
+
+    The corridor kind's shape (``_corridor``) without its return: in its middle stretch neither end
+    is within the lidar's 12 m, so scan matching says nothing along the axis.
+    """
+    cw = 2.0
+    W, H = length_m + 2 * room_m, room_m
+    p = _Raster(W, H)
+    p.frame(0, 0, W, H)
+    p.box(room_m, 0, W - room_m, (H - cw) / 2)
+    p.box(room_m, (H + cw) / 2, W - room_m, H)
+    p.box(0.3, 0.3, 0.9, 0.9), p.box(W - 0.9, H - 0.9, W - 0.3, H - 0.3)
+    route = np.array([[room_m / 2, H / 2], [W - room_m / 2, H / 2]])
+    spawn = (float(route[0, 0]), float(route[0, 1]), 0.0)
+    return Building(name="small-corridor", kind="corridor", seed=0, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
+                    params={"corridor_length_m": length_m, "room_m": room_m})
 
 
 def clip_route(route: np.ndarray, max_m: float) -> np.ndarray:

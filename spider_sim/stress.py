@@ -19,6 +19,11 @@ covariance only, never the truth:
 inter-scan odometry increment relative to the true increment (its SE(2) log) is multiplied by k
 (k = 1 is the gait's own odometry, unchanged); in the kinematic walk, every bias and noise of the
 drift model is multiplied by k. The covariance handed to SLAM grows by k^2 in both.
+
+Every walk is checked for feasibility: the true trajectory's clearance from the floor plan's walls
+must exceed the spider's footprint radius (its neutral feet, spider.navigation.footprint_radius_m),
+and in the gait walk MuJoCo must report no contact of the robot with a wall. A walk that touched a
+wall is ``collided``: it is no test of SLAM and the benchmark counts it apart.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy import ndimage
 
 import se2
 from spider.metrics import ate_rmse_m, map_scores
@@ -59,11 +65,14 @@ def _yaw_quat(yaw: float) -> np.ndarray:
 
 
 def route_motion(route: np.ndarray, start_yaw: float, speed_mps: float, turn_rate_rps: float,
-                 dt_s: float) -> np.ndarray:
-    """Body poses (T, 3) every dt_s along the route: turn in place to each leg's heading, then walk it."""
-    poses = []
+                 dt_s: float, still_s: float = 0.0) -> np.ndarray:
+    """Body poses (T, 3) every dt_s along the route: turn in place to each leg's heading, then walk it.
+
+    still_s: stand at the start this long first (a robot starts from rest: its first scans are not smeared).
+    """
     x, y = float(route[0, 0]), float(route[0, 1])
     yaw = float(start_yaw)
+    poses = [(x, y, yaw)] * int(round(still_s / dt_s))
     for a, b in zip(route[:-1], route[1:]):
         target = math.atan2(b[1] - a[1], b[0] - a[0])
         turn = se2.wrap(target - yaw)
@@ -93,13 +102,30 @@ def _slam_engine(spawn: np.ndarray):  # noqa: ANN202
     return SlamEngine(SlamConfig.for_lidar_360(), initial_pose=spawn)
 
 
+def clearance_m(building: Building, xy: np.ndarray) -> np.ndarray:
+    """Distance [m] from each point (N, 2) to the nearest wall of the floor plan (0 outside the free space)."""
+    g = building.grid
+    dist = ndimage.distance_transform_edt(g.data == 0) * g.resolution
+    rc = np.clip(g.world_to_cell(np.asarray(xy, dtype=float)), 0, np.array(dist.shape) - 1)
+    return dist[rc[:, 0], rc[:, 1]]
+
+
+def _footprint_m() -> float:
+    from spider.description import load_description
+    from spider.navigation import footprint_radius_m
+
+    return footprint_radius_m(load_description())
+
+
 def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wall_s: float, sim_s: float,
-           mode: str, drift_scale: float) -> dict:  # noqa: ANN001
+           mode: str, drift_scale: float, wall_contacts: int = 0) -> dict:  # noqa: ANN001
     engine.finish()
     stamps, poses = engine.trajectory()
     slam_map = engine.occupancy_map(0.05)
     scores = map_scores(slam_map, building.grid)
     ts, tp = np.asarray(truth_stamps), np.asarray(truth_poses)
+    clear = float(clearance_m(building, tp[:, :2]).min()) if len(tp) else float("nan")
+    footprint = _footprint_m()
     return {
         "building": building.name, "kind": building.kind, "seed": building.seed, "mode": mode, "drift_scale": drift_scale,
         "route_m": round(building.route_length_m, 2), "scans": int(len(stamps)),
@@ -107,14 +133,22 @@ def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wa
         "odometry_ate_m": ate_rmse_m(ts, np.asarray(odom_poses), ts, tp),
         "final_error_m": float(np.hypot(*(poses[-1, :2] - tp[-1, :2]))) if len(poses) else float("nan"),
         **scores, "loop_closures": int(engine.loop_closures), "sim_s": round(sim_s, 2), "wall_s": round(wall_s, 2),
+        "clearance_m": round(clear, 3), "footprint_m": round(footprint, 3), "wall_contacts": int(wall_contacts),
+        "collided": bool(clear < footprint or wall_contacts > 0),
+        "degenerate_directions": int(engine.local.degenerate), "odometry_fallbacks": int(engine.local.odometry_fallbacks),
+        "odometry_scale": [round(float(v), 4) for v in (engine.local.odometry_scale.factors
+                                                        if engine.local.odometry_scale is not None else np.ones(3))],
         "_map": slam_map, "_poses": poses, "_truth": tp, "_odom": np.asarray(odom_poses),
     }
 
 
 def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
                    turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.02,
-                   max_route_m: float | None = None) -> dict:
-    """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores."""
+                   max_route_m: float | None = None, still_s: float = 1.0) -> dict:
+    """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores.
+
+    still_s: the body stands this long at the spawn before it walks (as the gait walk stands up first).
+    """
     from spider.description import load_description
     from spider_sim.lidar import SweepingLidar
     from spider_sim.robot import SimRobot
@@ -129,14 +163,14 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
     route = building.route
     if max_route_m is not None:
         route = clip_route(route, max_route_m)
-    path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s)
+    path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s, still_s)
     k = float(drift_scale)
     spread = 1.0 + drift.spread * rng.normal(0, 1, 4)
     bias = dict(scale=drift.scale * spread[0] * k, lateral=drift.lateral_per_m * spread[1] * k,
                 turn=drift.turn_scale * spread[2] * k, yaw=drift.yaw_per_m * spread[3] * k)
     z = float(desc.stance_body_height_m)
     spawn = np.asarray(building.spawn, dtype=float)
-    engine = _slam_engine(spawn)
+    engine = None  # started at the first scan: at the spawn moved by the odometry until then
     # truth at each step, to interpolate at scan stamps
     prev_truth = spawn.copy()
     odom = spawn.copy()
@@ -159,6 +193,8 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
                 + rng.normal(0, drift.noise_yaw_per_sqrt_m * k * math.sqrt(dist)),
             ])
             odom = se2.compose(odom, noisy)
+            if engine is None:
+                engine = _slam_engine(odom)
             var_xy = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4)  # the gait odometry's own model, times k^2
             var_yaw = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4) + (0.1 * max(k, 1.0)) ** 2 * abs(inc[2])
             engine.add_scan(scan, odom_pose=odom, odom_cov=np.diag([var_xy, var_xy, var_yaw]))
@@ -243,6 +279,7 @@ def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed
 
         bar = tqdm(total=round(building.route_length_m, 1), desc=building.name, unit="m", leave=False)
     walked = 0.0
+    contacts = 0  # control ticks (every 5th) with the robot touching a wall
     while robot.now() < max_sim_s and not follower.done:
         t = robot.now()
         truth_now = ticks[-1][3]
@@ -253,11 +290,13 @@ def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed
             robot.set_servo_power(True)
         n += 1
         robot.sleep_until(n * dt)
+        if n % 5 == 0 and robot.collisions():
+            contacts += 1
         sample()
         for scan in robot.scans():
             o, c, tr = _interp_tick(ticks, scan.stamp)
             if prev is None:
-                inj = spawn.copy()
+                inj = se2.compose(spawn, o)  # the gait's odometry starts at the spawn (zero unless it moved)
                 engine.add_scan(scan, odom_pose=inj)
                 truth_stamps.append(float(scan.stamp))
                 truth_poses.append(tr)
@@ -280,7 +319,8 @@ def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed
     if bar is not None:
         bar.close()
     robot.close()
-    row = _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall, robot.now(), "gait", k)
+    row = _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall, robot.now(), "gait", k,
+                 contacts)
     row["route_done"] = bool(follower.done)
     row["walked_m"] = round(walked, 2)
     return row
