@@ -66,6 +66,16 @@ class FrontEndConfig:
     # a translation direction constrained by fewer scan points than this (eigenvalue of the sum of surface
     # normals n n^T at the match) is degenerate: the odometry's component along it is kept
     degenerate_min_points: float = 5.0
+    # online odometry scale calibration (slam/odometry_scale.py): the odometry increment is scaled per axis
+    # (body x, y, heading) by a least-squares fit over well-constrained matches (at least
+    # odometry_scale_min_points along the axis), evidence fading over odometry_scale_decay_m of travel
+    # (0 = off), applied once odometry_scale_min_support_m (rad for heading) of evidence is in, by at most
+    # odometry_scale_max_correction. Degenerate stretches (corridors) then carry the calibrated odometry
+    odometry_scale_decay_m: float = 0.0
+    odometry_scale_min_points: float = 20.0
+    odometry_scale_min_support_m: float = 2.0
+    odometry_scale_min_support_rad: float = 1.0
+    odometry_scale_max_correction: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -123,6 +133,10 @@ class LoopClosureConfig:
     odom_sigma_rad: float = np.deg2rad(0.8)
     loop_sigma_m: float = 0.05
     loop_sigma_rad: float = np.deg2rad(1.4)
+    # a node-to-submap constraint constrains a translation direction fully only if at least this many of the
+    # node's points lie on lines across it (slam/degeneracy.constraint_information); fewer scale its
+    # information down: a match along a featureless corridor does not pin the axis. 0 = off
+    full_information_points: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -156,7 +170,8 @@ class SlamConfig:
         """Our robot: RPLidar A1-like, 360 deg, 5.5 Hz, 0.15-12 m, no wheel odometry, slow walking."""
         return cls(
             preprocess=PreprocessConfig(min_range_m=0.15, max_range_m=12.0),
-            front_end=FrontEndConfig(linear_window_m=0.25, angular_window_rad=np.deg2rad(15.0)),
+            # the gait's odometry is commanded motion (slip: -3 % forward, -4 % turns): calibrated online
+            front_end=FrontEndConfig(linear_window_m=0.25, angular_window_rad=np.deg2rad(15.0), odometry_scale_decay_m=30.0),
         )
 
     @classmethod

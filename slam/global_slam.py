@@ -24,10 +24,12 @@ import numpy as np
 
 import se2
 from slam.config import LoopClosureConfig
+from slam.degeneracy import constraint_information
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.pose_graph import PoseGraph
 from slam.preprocess import voxel_filter
+from slam.refine import normal_information
 from slam.submap import Submap
 
 
@@ -81,12 +83,15 @@ class GlobalSlam:
         """Loop-closure edges switched off (inconsistent with the rest of the graph)."""
         return int(np.count_nonzero(np.asarray(self._loop_far, dtype=bool))) - self.loop_closures
 
-    def add_constraint(self, s: int, k: int, pose_in_submap: np.ndarray, loop: bool = True) -> int:
+    def add_constraint(self, s: int, k: int, pose_in_submap: np.ndarray, loop: bool = True,
+                       information: np.ndarray | None = None) -> int:
         """A node-to-finished-submap constraint: keyframe ``k`` at ``pose_in_submap`` (3,) in submap ``s``.
 
-        Robust and checked against the graph after each optimisation (see ``optimize``). Returns the edge id.
+        Robust and checked against the graph after each optimisation (see ``optimize``). information:
+        (3, 3), default the loop sigmas'. Returns the edge id.
         """
-        e = self.graph.add_edge(self.submap_node[s], self.node_graph[k], pose_in_submap, self.info_loop, robust=True)
+        info = self.info_loop if information is None else information
+        e = self.graph.add_edge(self.submap_node[s], self.node_graph[k], pose_in_submap, info, robust=True)
         self._loop_edges.append(e)
         self._loop_far.append(bool(loop))
         self.constraints += 1
@@ -199,7 +204,14 @@ class GlobalSlam:
             res = self.search.search(sm, self.node_points[k], initial, lin, ang,
                                      cfg.global_min_score if far else cfg.min_score, coarse, overlap=far)
             if res.found:
-                self.add_constraint(s, k, res.pose, far)
+                self.add_constraint(s, k, res.pose, far, self._match_information(sm, k, res.pose))
+
+    def _match_information(self, sm: Submap, k: int, pose_in_submap: np.ndarray) -> np.ndarray:
+        """The loop information with the directions the match does not pin down weakened (slam/degeneracy.py)."""
+        if self.cfg.full_information_points <= 0:
+            return self.info_loop
+        info, _ = normal_information(sm.grid, self.node_points[k], pose_in_submap)
+        return constraint_information(info, float(pose_in_submap[2]), self.info_loop, self.cfg.full_information_points)
 
     def optimize(self, iterations: int) -> dict:
         """Optimise the pose graph now."""

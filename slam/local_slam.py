@@ -22,6 +22,8 @@ import numpy as np
 import se2
 from slam.config import FrontEndConfig, SubmapConfig
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
+from slam.degeneracy import constrained_axes, remap_degenerate
+from slam.odometry_scale import OdometryScale
 from slam.refine import normal_information, refine_pose
 from slam.submap import Submap
 
@@ -69,6 +71,10 @@ class LocalSlam:
         self.refine_rejected = 0  # refinements that walked off (see _walked_off)
         self.degenerate = 0  # matches where a direction was taken from the odometry (see _odometry_along_degenerate)
         self.last_information = np.zeros(2)  # eigenvalues of the last match's normal information [points]
+        self._last_info = np.zeros((2, 2))  # ... the matrix (local frame)
+        self.odometry_scale = (OdometryScale(fe.odometry_scale_decay_m, fe.odometry_scale_min_support_m,
+                                             fe.odometry_scale_min_support_rad, fe.odometry_scale_max_correction)
+                               if fe.odometry_scale_decay_m > 0 else None)
         self.odometry_fallbacks = 0  # matches that disagreed with the odometry beyond the gate (see add)
         self._kf_empty = False
         self.velocity = np.zeros(3)  # body twist [m/s, m/s, rad/s]
@@ -83,7 +89,8 @@ class LocalSlam:
     def predict(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
         """Prior pose at ``stamp``: last pose moved by the odometry increment or the velocity."""
         if odom_pose is not None and self._odom is not None:
-            return se2.compose(self.pose, se2.relative(self._odom, odom_pose))
+            inc = se2.relative(self._odom, odom_pose)
+            return se2.compose(self.pose, inc if self.odometry_scale is None else self.odometry_scale.apply(inc))
         return self.predict_velocity(stamp)
 
     def predict_velocity(self, stamp: float) -> np.ndarray:
@@ -123,8 +130,10 @@ class LocalSlam:
             if odom_pose is not None and self._beyond_gate(prior, pose):
                 pose = prior  # the odometry prediction: the match disagrees with it far beyond its uncertainty
                 self.odometry_fallbacks += 1
+                self._calibrate(odom_pose, pose, None)
             elif odom_pose is not None:
                 pose = self._odometry_along_degenerate(self.active[0], match_points, prior, pose)
+                self._calibrate(odom_pose, pose, self._last_info)
             prior = pose
             a = self.cfg.score_smoothing
             self._score_ref = score if self._score_ref is None else (1.0 - a) * self._score_ref + a * score
@@ -180,15 +189,22 @@ class LocalSlam:
         repeats the prior's guess or sticks to the last scan; the odometry knows better.
         """
         info, _ = normal_information(submap.grid, points, se2.relative(submap.local_pose, pose))  # submap axes = local axes
-        w, v = np.linalg.eigh(info)
-        self.last_information = w
-        out = pose.copy()
-        for i in range(2):
-            if w[i] < self.cfg.degenerate_min_points:
-                d = v[:, i]
-                out[:2] += d * float(d @ (odom_prior[:2] - pose[:2]))
-                self.degenerate += 1
+        self._last_info = info
+        self.last_information = np.linalg.eigvalsh(info)
+        out, n = remap_degenerate(pose, odom_prior, info, self.cfg.degenerate_min_points)
+        self.degenerate += n
         return out
+
+    def _calibrate(self, odom_pose: np.ndarray, pose: np.ndarray, info: np.ndarray | None) -> None:
+        """Feed the odometry scale calibration one scan: raw odometry increment vs matched increment.
+
+        info None: the match was not kept (gate): no axis counts (and the next scan's neither).
+        """
+        if self.odometry_scale is None or self._odom is None:
+            return
+        constrained = (np.zeros(3, dtype=bool) if info is None
+                       else constrained_axes(info, float(self.pose[2]), self.cfg.odometry_scale_min_points))
+        self.odometry_scale.update(se2.relative(self._odom, odom_pose), se2.relative(self.pose, pose), constrained)
 
     def _beyond_gate(self, odom_prior: np.ndarray, pose: np.ndarray) -> bool:
         d = se2.relative(odom_prior, pose)

@@ -5,6 +5,7 @@ prediction is rejected and counted.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -89,3 +90,46 @@ def test_scans_with_no_usable_return_are_counted_and_keep_the_odometry():
     assert engine.empty_scans == 3 and np.all(np.isfinite(poses))
     np.testing.assert_allclose(poses[5:8, :2], odom[5:8, :2], atol=0.03)  # the odometry carried the gap
     assert np.abs(poses[:, :2] - truth[:, :2]).max() < 0.03
+
+
+def corridor_with_doors(door_until_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The corridor with door niches (0.9 m wide, 0.3 m deep, every 2 m) in both walls up to x = door_until_m."""
+    occ, origin = corridor()
+    occ = np.concatenate([np.ones((int(0.3 / RES), occ.shape[1]), bool), occ, np.ones((int(0.3 / RES), occ.shape[1]), bool)])
+    for x in np.arange(1.0, door_until_m, 2.0):
+        c0, c1 = int(x / RES), int((x + 0.9) / RES)
+        occ[int(0.3 / RES):int(0.5 / RES), c0:c1] = False  # recess into the lower wall
+        occ[-int(0.5 / RES):-int(0.3 / RES), c0:c1] = False
+    return occ, origin - np.array([0.0, 0.3])
+
+
+def test_the_odometry_scale_is_learned_where_matching_holds_and_carries_the_featureless_stretch():
+    """Doors for the first 20 m, then 40 m of plain corridor: the gait-like odometry under-reports by 4 %.
+
+    Along the plain stretch the estimate can only follow the odometry; the scale learned by the matches
+    among the doors keeps it within centimetres, where the raw odometry would end 1.4 m short.
+    """
+    occ, origin = corridor_with_doors(20.0)
+    rng = np.random.default_rng(11)
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    scans, truth, odom = [], [], []
+    for i in range(int(150.0 * RATE_HZ)):  # 60 m at 0.4 m/s, from x = 5 m
+        t = i / RATE_HZ
+        pose = np.array([5.0 + SPEED_MPS * t, 1.2, 0.0])
+        ranges = raycast(occ, origin, pose, angles, 12.0) + rng.normal(0.0, 0.01, len(angles))
+        scans.append(Scan(t, angles, ranges, np.zeros(len(angles))))
+        truth.append(pose)
+        odom.append(np.array([5.0 + 0.96 * SPEED_MPS * t + rng.normal(0, 0.002), 1.2, 0.0]))
+    truth, odom = np.array(truth), np.array(odom)
+    cfg = SlamConfig.for_lidar_360()
+    engine = run(scans, odom, cfg)
+    _, poses = engine.trajectory()
+    plain = truth[:, 0] > 35.0  # no door within the lidar's 12 m: matching is degenerate along x
+    assert plain.sum() > 300 and engine.local.degenerate > 0.3 * plain.sum()
+    assert abs(odom[-1, 0] - truth[-1, 0]) > 2.0  # the raw odometry is 2.4 m short at the end
+    assert np.abs(poses[:, 0] - truth[:, 0]).max() < 0.1
+    assert abs(engine.local.odometry_scale.factors[0] - 1 / 0.96) < 0.01
+    # without the calibration the same walk follows the raw odometry's scale along the plain stretch
+    off = cfg.with_changes(front_end=replace(cfg.front_end, odometry_scale_decay_m=0.0))
+    _, raw = run(scans, odom, off).trajectory()
+    assert np.abs(raw[plain, 0] - truth[plain, 0]).max() > 0.5

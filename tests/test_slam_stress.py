@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from spider_sim.buildings import KINDS, clip_route, generate, small_ring, write_world
-from spider_sim.stress import gait_walk, kinematic_walk
+from spider.description import load_description
+from spider.navigation import footprint_radius_m
+from spider_sim.buildings import KINDS, Building, clip_route, generate, small_corridor, small_ring, write_world
+from spider_sim.stress import clearance_m, gait_walk, kinematic_walk
 from spider_sim.world import load_world
 
 
@@ -49,6 +51,44 @@ def test_generated_buildings_are_walkable_worlds_with_loops(seed, tmp_path):
     world = load_world(write_world(b, tmp_path))
     assert np.allclose(world.spawn, b.spawn, atol=1e-6)
     assert np.array_equal(world.grid.data, b.grid.data)
+
+
+@pytest.mark.parametrize("seed", range(50))
+def test_every_suite_route_clears_the_walls_by_more_than_the_footprint(seed):
+    """The benchmark's 50 buildings: the spider's neutral feet stay clear of every wall along the whole route
+    (the hall's lap once ran 0.4 m from a pillar row that stood half a pitch from the far wall)."""
+    b = generate(seed)
+    pts = np.concatenate([a + (c - a) * np.linspace(0, 1, 400)[:, None] for a, c in zip(b.route[:-1], b.route[1:])])
+    assert clearance_m(b, pts).min() > footprint_radius_m(load_description()) + 0.2  # room for the follower to wander
+
+
+def test_a_walk_through_a_wall_is_flagged_collided_not_scored_as_slam():
+    b = small_ring(0)
+    wall_y = float(b.grid.cell_centers(b.grid.data == 100)[:, 1].min()) + 0.3  # inside the southern outer wall band
+    bad = Building(name="through-wall", kind="ring", seed=0, grid=b.grid, spawn=b.spawn,
+                   route=np.array([b.route[0], [b.route[0, 0], wall_y + 0.1]]))
+    row = kinematic_walk(bad, seed=0)
+    assert row["collided"] and row["clearance_m"] < row["footprint_m"]
+    ok = kinematic_walk(b, seed=0, max_route_m=3.0)
+    assert not ok["collided"] and ok["clearance_m"] > ok["footprint_m"]
+
+
+def test_a_featureless_corridor_is_carried_by_the_learned_odometry_scale():
+    """Real drift (the gait under-reports forward motion by about 4 %), a 30 m plain corridor between two rooms
+    walked once: in its middle no end is within the lidar's range, so only the odometry knows the distance.
+    The scale learned where matching holds (the start room, the first metres) carries it: centimetres at the
+    far room, where the raw scale would put it a metre short. Across the axis the walls hold it: the walk
+    stands still for its first second, as a robot starts from rest (a first scan smeared by walking at once,
+    with no velocity yet to de-skew it, tilted the map by 0.2 deg: 10 cm off sideways at the far end)."""
+    row = kinematic_walk(small_corridor(), seed=0, speed_mps=0.3)
+    truth, odom = row["_truth"], row["_odom"]
+    ratio = np.hypot(*np.diff(truth[:, :2], axis=0).T).sum() / np.hypot(*np.diff(odom[:, :2], axis=0).T).sum()
+    assert ratio - 1.0 > 0.02  # the odometry really under-reports
+    assert row["degenerate_directions"] > 100  # matching was degenerate along the axis on many scans
+    assert abs(row["odometry_scale"][0] - ratio) < 0.005
+    assert row["ate_m"] <= 0.05 and row["final_error_m"] <= 0.06
+    assert np.abs(row["_poses"][:, 1] - truth[:, 1]).max() < 0.03
+    assert row["map_precision"] >= 0.95
 
 
 def test_repeated_doors_look_alike():
