@@ -194,6 +194,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--buildings", type=int, default=50, help="generated buildings, seeds seed0 .. seed0 + N - 1 (default 50)")
     p.add_argument("--seed0", type=int, default=0)
+    p.add_argument("--kind", default=None, help="only the buildings of this kind among the seeds (ring, blocks, corridor, hall)")
     p.add_argument("--drift", type=float, nargs="+", default=[1.0, 3.0], help="drift scales to walk with (default 1 3)")
     p.add_argument("--gait", type=int, default=0, help="also walk the first N buildings with the real gait (slow)")
     p.add_argument("--gait-route-m", type=float, default=40.0, help="route metres of each real-gait walk (default 40)")
@@ -207,6 +208,10 @@ def main() -> int:
     args = p.parse_args()
     if args.buildings < 1:
         p.error("--buildings must be >= 1")
+    from spider_sim.buildings import KINDS
+
+    if args.kind is not None and args.kind not in KINDS:
+        p.error(f"--kind must be one of {', '.join(KINDS)}")
     if args.calibrate:
         print(json.dumps(calibrate(args.seed0, None), indent=2))
         return 0
@@ -217,13 +222,13 @@ def main() -> int:
 
         for s in range(args.seed0, args.seed0 + args.buildings):
             write_world(generate(s), args.worlds)
-    jobs = []
-    for i, s in enumerate(range(args.seed0, args.seed0 + args.buildings)):
-        for k in args.drift:
-            jobs.append((s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None))
-        if i < args.gait:
-            for k in args.drift:
-                jobs.append((s, "gait", k, False, args.gait_route_m))
+    from spider_sim.buildings import KINDS
+
+    seeds = [s for s in range(args.seed0, args.seed0 + args.buildings) if args.kind is None or KINDS[s % len(KINDS)] == args.kind]
+    # the first drift scale (the real drift: the bar) of every building first, so a cut run still has it
+    jobs = [(s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None)
+            for k in args.drift for i, s in enumerate(seeds)]
+    jobs += [(s, "gait", k, False, args.gait_route_m) for k in args.drift for s in seeds[: args.gait]]
     import ray
 
     if args.address is None or args.address.startswith(("127.", "localhost")):
@@ -267,7 +272,7 @@ def main() -> int:
     result = {
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0],
                     "python": platform.python_version(), "numpy": np.__version__},
-        "args": {"buildings": args.buildings, "seed0": args.seed0, "drift": args.drift, "gait": args.gait,
+        "args": {"buildings": args.buildings, "seed0": args.seed0, "kind": args.kind, "drift": args.drift, "gait": args.gait,
                  "gait_route_m": args.gait_route_m, "address": args.address},
         "wall_s": round(time.perf_counter() - t0, 1),
         "summary": summary(rows),

@@ -69,7 +69,7 @@ class FrontEndConfig:
     # online odometry scale calibration (slam/odometry_scale.py): the odometry increment is scaled per axis
     # (body x, y, heading) by a least-squares fit over well-constrained matches (at least
     # odometry_scale_min_points along the axis), evidence fading over odometry_scale_decay_m of travel
-    # (0 = off), applied once odometry_scale_min_support_m (rad for heading) of evidence is in, by at most
+    # (radians turned for heading; 0 = off), applied once odometry_scale_min_support_m (rad for heading) of evidence is in, by at most
     # odometry_scale_max_correction. Degenerate stretches (corridors) then carry the calibrated odometry
     odometry_scale_decay_m: float = 0.0
     odometry_scale_min_points: float = 20.0

@@ -7,12 +7,13 @@ matching is well constrained the matches measure that error. This keeps a per-ax
 heading) of the odometry increment, fitted by least squares over recent well-constrained increments
 (the scale part of simultaneous calibration, localisation and mapping; Kümmerle et al. 2012, Censi
 et al. 2013), and the prediction uses the calibrated increment. Old evidence of an axis fades as new
-evidence of that axis comes in (per metre walked: a change of floor is followed). Only increments
+evidence of that axis comes in (per metre walked, per radian turned: a change of floor is followed). Only increments
 between two consecutive scans that both constrain the axis count (the first match after a degenerate
 stretch corrects the stretch's error, which is no evidence of one increment's scale); they are summed
 into segments of half a metre (0.3 rad) so neither one match's noise nor the odometry's biases the
-fit; each match's residual is clipped (one bad match cannot drag the scale); nothing is corrected
-before ``min_support_m`` of evidence, and never by more than ``max_correction``.
+fit; heading counts only on scans that turn (a heading drift per metre walked is no scale error,
+and matching takes it out); each match's residual is clipped (one bad match cannot drag the
+scale); nothing is corrected before ``min_support_m`` of evidence, never by more than ``max_correction``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ class OdometryScale:
 
     def __init__(self, decay_m: float, min_support_m: float, min_support_rad: float, max_correction: float,
                  residual_clip_m: float = 0.02, residual_clip_rad: float = 0.02, segment_m: float = 0.5,
-                 segment_rad: float = 0.3) -> None:
+                 segment_rad: float = 0.3, min_turn_rad: float = 0.02) -> None:
         self.decay_m = decay_m
         self.min_support = np.array([min_support_m, min_support_m, min_support_rad])
         self.max_correction = max_correction
@@ -36,6 +37,7 @@ class OdometryScale:
         self.sxm = np.zeros(3)  # sum of w o m
         self.support = np.zeros(3)  # sum of w |o|: the evidence [m, m, rad]
         self.segment = np.array([segment_m, segment_m, segment_rad])
+        self.min_turn_rad = min_turn_rad  # per scan: slower turns count nothing for the heading scale
         self._prev_ok = np.zeros(3, dtype=bool)
         self._seg_o, self._seg_m, self._seg_travel = np.zeros(3), np.zeros(3), np.zeros(3)
         self.updates = 0  # segments fitted
@@ -67,9 +69,15 @@ class OdometryScale:
         self._prev_ok = ok.copy()
         predicted = o * self.factors
         m = predicted + np.clip(m - predicted, -self.clip, self.clip)
-        self._seg_o = np.where(use, self._seg_o + o, 0.0)
-        self._seg_m = np.where(use, self._seg_m + m, 0.0)
-        self._seg_travel = np.where(use, self._seg_travel + math.hypot(o[0], o[1]), 0.0)
+        # heading: only scans that turn (walking straight, the odometry's heading drift per metre is no
+        # scale error; matching takes it out), the others neither extend nor break the segment
+        add = use.copy()
+        add[2] &= abs(o[2]) >= self.min_turn_rad
+        self._seg_o = np.where(use, self._seg_o + np.where(add, o, 0.0), 0.0)
+        self._seg_m = np.where(use, self._seg_m + np.where(add, m, 0.0), 0.0)
+        # the evidence ages per metre walked (x, y) and per radian turned (heading)
+        travel = np.where(add, [math.hypot(o[0], o[1]), math.hypot(o[0], o[1]), abs(o[2])], 0.0)
+        self._seg_travel = np.where(use, self._seg_travel + travel, 0.0)
         done = use & (np.abs(self._seg_o) >= self.segment)
         if not done.any():
             return

@@ -133,3 +133,30 @@ def test_the_odometry_scale_is_learned_where_matching_holds_and_carries_the_feat
     off = cfg.with_changes(front_end=replace(cfg.front_end, odometry_scale_decay_m=0.0))
     _, raw = run(scans, odom, off).trajectory()
     assert np.abs(raw[plain, 0] - truth[plain, 0]).max() > 0.5
+
+
+def test_odometry_scale_fits_what_the_matches_measure_and_ignores_what_is_no_scale():
+    from slam.odometry_scale import OdometryScale
+
+    rng = np.random.default_rng(2)
+    cal = OdometryScale(decay_m=30.0, min_support_m=2.0, min_support_rad=1.0, max_correction=0.3)
+    both = np.array([True, True, True])
+    err = np.zeros(3)  # the matched pose's error (5 mm noise), so matched increments are its differences
+    for i in range(400):  # 10 m straight: odometry 4 % short, heading drifting 1 deg/m, one wild match
+        true = np.array([0.025, 0.0, 0.0])
+        odom = np.array([0.024, 0.0, -0.0175 * 0.025])
+        new_err = rng.normal(0, 0.005, 3) * [1, 1, 0.1] + ([0.5, 0.0, 0.0] if i == 200 else 0.0)  # one match 0.5 m off
+        match, err = true + new_err - err, new_err
+        if i < 40:
+            assert np.all(cal.factors == 1.0)  # below 2 m of evidence nothing is corrected
+        cal.update(odom, match, both)
+    assert abs(cal.factors[0] - 0.025 / 0.024) < 0.003
+    assert cal.factors[2] == 1.0  # heading drift while walking straight is no scale error
+    for _ in range(100):  # turning in place, the odometry over-reports turns by 5 %
+        cal.update(np.array([0.0, 0.0, 0.105]), np.array([0.0, 0.0, 0.1]), both)
+    assert abs(cal.factors[2] - 0.1 / 0.105) < 0.005
+    x_scale = cal.factors[0]
+    for _ in range(2000):  # 50 m where the axis is degenerate (the match is the odometry): nothing learned
+        cal.update(np.array([0.024, 0.0, 0.0]), np.array([0.024, 0.0, 0.0]), np.array([False, True, True]))
+    assert cal.factors[0] == x_scale
+    np.testing.assert_allclose(cal.apply(np.array([0.024, 0.01, 0.105])), [0.024 * x_scale, 0.01, 0.105 * cal.factors[2]])
