@@ -27,9 +27,48 @@ def _cell_mean(sums, counts, r, c):  # noqa: ANN001
 
 
 @numba.njit(cache=True)
+def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN001
+    """The surface near (qx, qy) [cells]: (found, mean x, mean y, normal x, normal y) [cells].
+
+    Nearest occupied cell mean within ``search_cells``, the line normal from the PCA of the occupied
+    cell means in the 5 x 5 cells around it (too sparse, fewer than 3: not found; a point-to-point
+    pull would drag along the surface). Shared by the refinement and the information below.
+    """
+    h, w = prob.shape
+    ci, ri = int(math.floor(qx)), int(math.floor(qy))
+    best, bc, br, mx, my = 1e18, -1, -1, 0.0, 0.0
+    for rr in range(max(ri - search_cells, 0), min(ri + search_cells + 1, h)):
+        for cc in range(max(ci - search_cells, 0), min(ci + search_cells + 1, w)):
+            if counts[rr, cc] == 0 or prob[rr, cc] < occ:
+                continue
+            ax, ay = _cell_mean(sums, counts, rr, cc)
+            d = (ax - qx) ** 2 + (ay - qy) ** 2
+            if d < best:
+                best, bc, br, mx, my = d, cc, rr, ax, ay
+    if bc < 0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    for rr in range(max(br - 2, 0), min(br + 3, h)):
+        for cc in range(max(bc - 2, 0), min(bc + 3, w)):
+            if counts[rr, cc] == 0 or prob[rr, cc] < occ:
+                continue
+            ax, ay = _cell_mean(sums, counts, rr, cc)
+            sx += ax
+            sy += ay
+            sxx += ax * ax
+            sxy += ax * ay
+            syy += ay * ay
+            m += 1
+    if m < 3:
+        return False, 0.0, 0.0, 0.0, 0.0
+    cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
+    ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)  # principal (line) direction
+    return True, mx, my, -math.sin(ang), math.cos(ang)
+
+
+@numba.njit(cache=True)
 def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr2, iterations,
          search_cells, occ, huber_m):  # noqa: ANN001
-    h, w = prob.shape
     hub = huber_m / res
     n_used = 0
     for _it in range(iterations):
@@ -40,36 +79,9 @@ def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr
         for k in range(len(px)):
             qx = (x + c * px[k] - s * py[k] - ox) / res  # in cells
             qy = (y + s * px[k] + c * py[k] - oy) / res
-            ci, ri = int(math.floor(qx)), int(math.floor(qy))
-            best, bc, br, mx, my = 1e18, -1, -1, 0.0, 0.0
-            for rr in range(max(ri - search_cells, 0), min(ri + search_cells + 1, h)):
-                for cc in range(max(ci - search_cells, 0), min(ci + search_cells + 1, w)):
-                    if counts[rr, cc] == 0 or prob[rr, cc] < occ:
-                        continue
-                    ax, ay = _cell_mean(sums, counts, rr, cc)
-                    d = (ax - qx) ** 2 + (ay - qy) ** 2
-                    if d < best:
-                        best, bc, br, mx, my = d, cc, rr, ax, ay
-            if bc < 0:
+            ok, mx, my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ)
+            if not ok:
                 continue
-            # line normal from the cell means around the match (PCA of up to 5 x 5 means)
-            sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
-            for rr in range(max(br - 2, 0), min(br + 3, h)):
-                for cc in range(max(bc - 2, 0), min(bc + 3, w)):
-                    if counts[rr, cc] == 0 or prob[rr, cc] < occ:
-                        continue
-                    ax, ay = _cell_mean(sums, counts, rr, cc)
-                    sx += ax
-                    sy += ay
-                    sxx += ax * ax
-                    sxy += ax * ay
-                    syy += ay * ay
-                    m += 1
-            if m < 3:  # too sparse for a line: a point-to-point pull would drag along the surface
-                continue
-            cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
-            ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)  # principal (line) direction
-            nx, ny = -math.sin(ang), math.cos(ang)
             r = nx * (qx - mx) + ny * (qy - my)  # [cells]
             wgt = 1.0 if abs(r) <= hub else hub / abs(r)
             dqx, dqy = (-s * px[k] - c * py[k]) / res, (c * px[k] - s * py[k]) / res
@@ -121,65 +133,47 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
 
 
 @numba.njit(cache=True)
-def _normal_information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
-    """Sum of n n^T (2, 2) over the points matched to a line at pose (x, y, th), and their count."""
-    h, w = prob.shape
+def _information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
+    """Sum of J^T J (3, 3) over the points matched to a line at pose (x, y, th), J = d(n . q)/d(x, y, theta)
+    [m, m, rad], and their count."""
     c, s = math.cos(th), math.sin(th)
-    info = np.zeros((2, 2))
+    info = np.zeros((3, 3))
     used = 0
     for k in range(len(px)):
         qx = (x + c * px[k] - s * py[k] - ox) / res
         qy = (y + s * px[k] + c * py[k] - oy) / res
-        ci, ri = int(math.floor(qx)), int(math.floor(qy))
-        best, bc, br = 1e18, -1, -1
-        for rr in range(max(ri - search_cells, 0), min(ri + search_cells + 1, h)):
-            for cc in range(max(ci - search_cells, 0), min(ci + search_cells + 1, w)):
-                if counts[rr, cc] == 0 or prob[rr, cc] < occ:
-                    continue
-                ax, ay = _cell_mean(sums, counts, rr, cc)
-                d = (ax - qx) ** 2 + (ay - qy) ** 2
-                if d < best:
-                    best, bc, br = d, cc, rr
-        if bc < 0:
+        ok, _mx, _my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ)
+        if not ok:
             continue
-        sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
-        for rr in range(max(br - 2, 0), min(br + 3, h)):
-            for cc in range(max(bc - 2, 0), min(bc + 3, w)):
-                if counts[rr, cc] == 0 or prob[rr, cc] < occ:
-                    continue
-                ax, ay = _cell_mean(sums, counts, rr, cc)
-                sx += ax
-                sy += ay
-                sxx += ax * ax
-                sxy += ax * ay
-                syy += ay * ay
-                m += 1
-        if m < 3:
-            continue
-        cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
-        ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)
-        nx, ny = -math.sin(ang), math.cos(ang)
-        info[0, 0] += nx * nx
-        info[0, 1] += nx * ny
-        info[1, 1] += ny * ny
+        jac = (nx, ny, nx * (-s * px[k] - c * py[k]) + ny * (c * px[k] - s * py[k]))
+        for p in range(3):
+            for q in range(3):
+                info[p, q] += jac[p] * jac[q]
         used += 1
-    info[1, 0] = info[0, 1]
     return info, used
+
+
+def match_information(grid, points: np.ndarray, pose: np.ndarray, search_cells: int = 2,  # noqa: ANN001
+                      occupied_probability: float = 0.5) -> tuple[np.ndarray, int]:
+    """How well the scan pins down the pose at ``pose`` (grid frame): sum of J^T J (3, 3) and the point count.
+
+    J (1, 3) is the derivative of a point's point-to-line residual by (x [m], y [m], theta [rad]) with
+    n the unit normal of the surface it lies on (the refinement's lines); divided by a point noise
+    variance it is the match's information (Censi 2007, the Fisher information of point-to-line
+    matching). Its (x, y) block counts the points that constrain each direction: about 0 along a
+    featureless corridor's axis.
+    """
+    if len(points) == 0 or grid.prob.size == 0:
+        return np.zeros((3, 3)), 0
+    pts = np.asarray(points, dtype=np.float64)
+    info, used = _information(grid.prob, grid.sums, grid.counts, float(grid.origin[0]), float(grid.origin[1]),
+                              float(grid.resolution), np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                              float(pose[0]), float(pose[1]), float(pose[2]), search_cells, occupied_probability)
+    return info, int(used)
 
 
 def normal_information(grid, points: np.ndarray, pose: np.ndarray, search_cells: int = 2,  # noqa: ANN001
                        occupied_probability: float = 0.5) -> tuple[np.ndarray, int]:
-    """How well the scan pins down each translation direction at ``pose`` (grid frame).
-
-    Returns (sum over matched points of n n^T (2, 2), number of matched points), n the unit normal of
-    the surface the point lies on (the refinement's lines). Its eigenvalue along a direction counts
-    the points that constrain it: about 0 along a featureless corridor's axis (Censi 2007's Fisher
-    information of point-to-line matching, without the noise scale).
-    """
-    if len(points) == 0 or grid.prob.size == 0:
-        return np.zeros((2, 2)), 0
-    pts = np.asarray(points, dtype=np.float64)
-    info, used = _normal_information(grid.prob, grid.sums, grid.counts, float(grid.origin[0]), float(grid.origin[1]),
-                                     float(grid.resolution), np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
-                                     float(pose[0]), float(pose[1]), float(pose[2]), search_cells, occupied_probability)
-    return info, int(used)
+    """The translation block (2, 2) of match_information: sum of n n^T over the matched points, and their count."""
+    info, used = match_information(grid, points, pose, search_cells, occupied_probability)
+    return info[:2, :2].copy(), used
