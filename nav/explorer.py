@@ -75,6 +75,9 @@ class ExplorerConfig:
     known_free_thresh: int | None = 25  # gain rule: cells between this and the costmap's free_thresh are still
     # unseen (frontier material): the exploration score, like map.pgm, only counts cells below 25 % as mapped
     reached_maps: int = 2  # gain: maps to wait after reaching a goal before its frontier, still there, is blacklisted
+    view_m: float = 0.0  # gain: a goal may stand up to this far from its frontier, chosen for the most unknown area in view per
+    # path metre (next-best-view); a frontier still there once seen from there is then approached (reach_m) before it is given up
+    view_candidates: int = 12  # gain: viewpoints tried per frontier (spread over their path distance)
 
     def __post_init__(self) -> None:
         if self.rule not in RULES:
@@ -99,6 +102,7 @@ class Explorer:
     frontiers: list = field(default_factory=list)  # of the last update
     trail: list = field(default_factory=list)  # (2,) world points where the robot has stood
     blacklist_cells: set = field(default_factory=set)  # world cell keys of blacklisted frontiers (gain rule)
+    approach_cells: set = field(default_factory=set)  # gain with view_m: frontiers seen from a viewpoint and still there
     done_reason: str = ""
     given_up: list = field(default_factory=list)  # (goal, reason) timed out since the navigator last looked (it records them)
     counts: dict = field(default_factory=lambda: {"chosen": 0, "timeouts": 0, "failed": 0, "reached": 0, "reached_still_there": 0,
@@ -156,17 +160,28 @@ class Explorer:
         self.current = None
 
     def _blacklist_frontier(self, f: Frontier) -> None:
+        self._mark(self.blacklist_cells, f)
+
+    def _mark(self, cells: set, f: Frontier) -> None:
+        """Add a frontier's world cells (grown by two cells) to ``cells``."""
         keys = np.floor(f.cells_xy / self._res).astype(np.int64)
         for dr in range(-2, 3):
             for dc in range(-2, 3):
-                self.blacklist_cells.update(((keys[:, 0] + dr) * 1_000_003 + keys[:, 1] + dc).tolist())
+                cells.update(((keys[:, 0] + dr) * 1_000_003 + keys[:, 1] + dc).tolist())
 
-    def _frontier_blacklisted(self, f: Frontier) -> bool:
-        if not self.blacklist_cells:
+    def _on(self, cells: set, f: Frontier) -> bool:
+        """Whether ``blacklist_overlap`` of a frontier's cells are in ``cells``."""
+        if not cells:
             return False
         keys = np.floor(f.cells_xy / self._res).astype(np.int64)
-        hit = np.fromiter((k in self.blacklist_cells for k in (keys[:, 0] * 1_000_003 + keys[:, 1]).tolist()), bool, len(keys))
+        hit = np.fromiter((k in cells for k in (keys[:, 0] * 1_000_003 + keys[:, 1]).tolist()), bool, len(keys))
         return hit.mean() >= self.cfg.blacklist_overlap
+
+    def _frontier_blacklisted(self, f: Frontier) -> bool:
+        return self._on(self.blacklist_cells, f)
+
+    def _approach_only(self, f: Frontier) -> bool:
+        return self._on(self.approach_cells, f)
 
     # ---- the map ---------------------------------------------------------------------------------
     def note_pose(self, xy: np.ndarray) -> None:
@@ -262,6 +277,8 @@ class Explorer:
                 continue
             f.goal, f.travel_m = goal, travel
             f.visible_m2 = visible_unknown_m2(unknown, wall, costmap.world_to_cell(goal), res, cfg.sensor_range_m)
+            if cfg.view_m > cfg.reach_m and not self._approach_only(f):
+                self._best_view(f, field_m, costmap, unknown, wall)
             if f.visible_m2 < cfg.min_gain_m2:  # coverage-aware stop rule: too little left to see from there
                 small += 1
                 continue
@@ -289,8 +306,11 @@ class Explorer:
             if map_seq < self._reached_seq + cfg.reached_maps:
                 return Choice(best.goal, best.frontier, best.score, len(live), wait=True)
             self.counts["reached_still_there"] += 1
-            self._blacklist_frontier(best.frontier)
-            self.blacklist.append(best.goal.copy())
+            if cfg.view_m > cfg.reach_m and not self._approach_only(best.frontier):
+                self._mark(self.approach_cells, best.frontier)  # seen from afar and still there: walk up to it next
+            else:
+                self._blacklist_frontier(best.frontier)
+                self.blacklist.append(best.goal.copy())
             self._reached = None
             self.current = None
             return self._choose_gain(data, costmap, robot_xy, t, map_seq)  # (each pass blacklists one: bounded)
@@ -314,6 +334,34 @@ class Explorer:
         rr, cc = np.nonzero(np.isfinite(d))
         i = int(np.argmin(to_front[rr, cc] + 0.05 * d[rr, cc]))
         return costmap.cell_to_world(np.array([rr[i] + r0, cc[i] + c0])), float(d[rr[i], cc[i]])
+
+    def _best_view(self, f: Frontier, field_m: np.ndarray, costmap: Costmap, unknown: np.ndarray, wall: np.ndarray) -> None:
+        """Next-best view: among reachable cells within ``view_m`` of the frontier (a few, spread over their path
+        distance), the one with the most unknown area in view per path metre; ``f.goal`` etc. move there if it beats
+        the stand-next-to-it goal."""
+        cfg, res = self.cfg, costmap.resolution
+        k = int(round(cfg.view_m / res))
+        h, w = field_m.shape
+        r0, c0 = np.maximum(f.cells.min(axis=0) - k, 0)
+        r1, c1 = np.minimum(f.cells.max(axis=0) + k + 1, (h, w))
+        win = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        win[f.cells[:, 0] - r0, f.cells[:, 1] - c0] = True
+        to_front = ndimage.distance_transform_edt(~win) * res
+        d = np.where((to_front <= cfg.view_m) & (costmap.cost[r0:r1, c0:c1] < cfg.goal_cost_max), field_m[r0:r1, c0:c1], np.inf)
+        rr, cc = np.nonzero(np.isfinite(d))
+        if not len(rr):
+            return
+        order = np.argsort(d[rr, cc], kind="stable")
+        pick = order[np.unique(np.linspace(0, len(order) - 1, min(cfg.view_candidates, len(order))).astype(int))]
+        best = (f.visible_m2 / (f.travel_m + 1.0), None, 0.0, 0.0)
+        for i in pick:
+            rc = (rr[i] + r0, cc[i] + c0)
+            vis = visible_unknown_m2(unknown, wall, rc, res, cfg.sensor_range_m, n_rays=360)
+            travel = float(d[rr[i], cc[i]])
+            if vis >= cfg.min_gain_m2 and vis / (travel + 1.0) > best[0]:
+                best = (vis / (travel + 1.0), rc, vis, travel)
+        if best[1] is not None:
+            f.goal, f.visible_m2, f.travel_m = costmap.cell_to_world(np.array(best[1])), best[2], best[3]
 
     def _track(self, best: Choice, robot_xy: np.ndarray, t: float) -> None:
         """Progress bookkeeping (gain): the goal of a frontier moves a cell or two with each map, which must not

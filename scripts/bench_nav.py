@@ -20,7 +20,7 @@ Prints ONE JSON object (progress on stderr):
   more to end and walk home (coverage is scored at the limit). Goal >= 95 % within 10 min of sim time.
 
 Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--skip goals,planning]
-       [--rules gain,explore_lite] [--figure exploration.png]
+       [--rules gain explore_lite] [--figure exploration.png]
 """
 
 from __future__ import annotations
@@ -89,7 +89,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip", default="", help="comma list of parts to skip: goals, planning, exploration")
-    ap.add_argument("--rules", default="gain,explore_lite", help="exploration rules to run (comma list)")
+    ap.add_argument("--rules", nargs="+", default=["gain", "explore_lite"],
+                    help="exploration rules to run: gain, explore_lite, or RULE:KEY=VALUE,... (ExplorerConfig overrides)")
     ap.add_argument("--explore-world", default="office", help="world to explore (built-in name or genN)")
     ap.add_argument("--finish-s", type=float, default=300.0,
                     help="sim seconds after the limit for a run still going to end by itself and walk home (coverage is scored at the limit)")
@@ -109,8 +110,8 @@ def main() -> None:
             import tempfile
 
             tmp = Path(tempfile.mkdtemp(prefix="bench_nav_"))
-            for rule in args.rules.split(","):
-                save = str(tmp / f"{rule}.npz") if args.figure else None
+            for rule in args.rules:
+                save = str(tmp / f"{len(jobs)}.npz") if args.figure else None
                 jobs.append(("explore", pool.submit(explore_scenario, rule, args.explore_limit, args.explore_world, args.seed, save,
                                                     args.finish_s)))
         if "goals" not in skip:
@@ -144,7 +145,7 @@ def main() -> None:
         if args.figure:
             from spider.nav_figure import exploration_figure
 
-            out["figure"] = str(exploration_figure([(str(tmp / f"{e['rule']}.npz"), e) for e in explore], args.figure))
+            out["figure"] = str(exploration_figure([(str(tmp / f"{i}.npz"), e) for i, e in enumerate(explore)], args.figure))
     out["wall_s"] = time.perf_counter() - t_start
     print(json.dumps(out, default=lambda v: v.tolist() if isinstance(v, np.ndarray) else str(v)))
 

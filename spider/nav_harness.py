@@ -50,7 +50,7 @@ class NavHarness:
 
     def __init__(self, world: Any = "office", seed: int = 0, static_map: bool = True, threaded: bool = False,
                  nav_cfg: NavConfig | None = None, persons: Iterable[Any] = (), sources: Iterable[Any] = (),
-                 map_period_s: float = 2.0, rule: str | None = None) -> None:
+                 map_period_s: float = 2.0, rule: str | None = None, explorer: dict | None = None) -> None:
         from spider_sim.robot import SimRobot
 
         self.robot = SimRobot(world=world, seed=seed, lidar=True)
@@ -64,7 +64,7 @@ class NavHarness:
         if rule is not None:
             from dataclasses import replace
 
-            cfg.explorer = replace(cfg.explorer, rule=rule)
+            cfg.explorer = replace(cfg.explorer, rule=rule, **(explorer or {}))
         self.nav = Navigator(cfg, params.max_speed_mps, params.max_yaw_rate_rad_s,
                              static_map=self.world.grid if static_map else None, threaded=threaded)
         self.stream = StateStream()

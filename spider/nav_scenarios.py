@@ -100,6 +100,25 @@ def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -
     return out
 
 
+def parse_rule(spec: str) -> tuple[str, dict]:
+    """``RULE[:KEY=VALUE,...]`` -> (rule, ExplorerConfig overrides), e.g. ``gain:sensor_range_m=5,hysteresis=2``."""
+    from dataclasses import fields
+
+    from nav.explorer import ExplorerConfig
+
+    rule, _, rest = spec.partition(":")
+    types = {f.name: f.type for f in fields(ExplorerConfig)}
+    out: dict = {}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        if key not in types:
+            raise ValueError(f"unknown explorer setting '{key}' in '{spec}'; choose from {', '.join(sorted(types))}")
+        t = str(types[key])
+        out[key] = (value.lower() in ("1", "true", "yes")) if t.startswith("bool") else (None if value == "None" else
+                                                                                          (int(value) if t.startswith("int") else float(value)))
+    return rule, out
+
+
 def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed: int = 0, save: str | None = None,
                      finish_s: float = 0.0) -> dict:
     """Explore ``world_name`` from scratch with ``rule`` for up to ``limit_s`` of sim time (coverage is scored
@@ -110,7 +129,8 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
     from spider.nav_harness import NavHarness
 
     world = world_by_name(world_name)
-    h = NavHarness(world, seed=seed, static_map=False, rule=rule, map_period_s=2.0)
+    name, rule, overrides = rule, *parse_rule(rule)
+    h = NavHarness(world, seed=seed, static_map=False, rule=rule, map_period_s=2.0, explorer=overrides)
     h.at(0.5, lambda hh: hh.nav.handle(Explore()))
     t_95 = [None, None]
     last = [0.0]
@@ -149,7 +169,7 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
                             goal_status=np.array([gg["status"] for gg in goals]), rule=rule)
     h.close()
     return {
-        "rule": rule, "world": world_name, "limit_s": limit_s, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
+        "rule": name, "world": world_name, "limit_s": limit_s, "time_to_95_s": t_95[0], "distance_to_95_m": t_95[1],
         "coverage_at_limit": cov_limit, "walked_at_limit_m": walked_limit, "coverage_end": h.coverage(),
         "ended_by_itself": ended and done_t is not None, "exploration_done_s": done_t,
         "returned_home": bool(home is not None and home["status"] == "succeeded"),
