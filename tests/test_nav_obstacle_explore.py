@@ -71,3 +71,6 @@ def test_explores_a_small_unknown_world_to_95_percent_ends_by_itself_and_returns
     ret = m["goals"][-1]
     assert ret["kind"] == "return" and ret["status"] == "succeeded"
     assert math.hypot(*(np.asarray(h.record.truth)[-1, :2] - np.asarray(world.spawn[:2]))) < 0.25
+    ex = m["nav"]["exploration"]  # metrics.json says why it ended: the explorer found nothing worth visiting, then it walked home
+    assert ex["ended"] == "no_frontier" and ex["state"] == "home", ex
+    assert "no frontier worth visiting" in ex["reason"] and ex["t_done"] <= ret["t_start"] + 1e-6
