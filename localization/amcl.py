@@ -146,7 +146,7 @@ class Amcl:
             if len(beams):
                 self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
             self._best, self._n_clusters = self.pf.best_cluster()
-            if self._lost(float(stamp), pts):
+            if self._lost(float(stamp), beams):
                 # lost: spread particles over the whole map beside the cloud and weigh them on this scan
                 self.pf.add_uniform(cfg.global_particles)
                 if len(beams):
@@ -173,6 +173,9 @@ class Amcl:
                 if found.found:
                     start = found.pose
             out, inliers = self.refiner.refine(pts, start)
+            if self._tracked is not None and cfg.refine_gain < 1.0:  # blend with the odometry prediction
+                pred = se2.compose(self._tracked, step)
+                out = se2.compose(pred, cfg.refine_gain * se2.relative(pred, out))
             if inliers >= cfg.refine_min_inliers and self._near(out, self._filter_pose):
                 pose, refined = out, True
                 self._tracked = out
@@ -185,10 +188,10 @@ class Amcl:
                                self._hits, relocalized)
         return self.latest
 
-    def _lost(self, stamp: float, pts: np.ndarray) -> bool:
-        """True when the scan has fitted the estimate badly for lost_after_s (then the clock restarts)."""
+    def _lost(self, stamp: float, beams: np.ndarray) -> bool:
+        """True when the scan (the filter's beams) has fitted the estimate badly for lost_after_s (then the clock restarts)."""
         cfg = self.config
-        self._hits = hits = self.field.hit_fraction(self._best.mean, subsample_beams(pts, 180), cfg.lost_hit_m)
+        self._hits = hits = self.field.hit_fraction(self._best.mean, beams, cfg.lost_hit_m)
         ref = self._hits_ref
         low = hits < cfg.lost_hit_fraction or (ref is not None and hits < cfg.lost_hit_ratio * ref)
         if cfg.lost_after_s <= 0 or not low:

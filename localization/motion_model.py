@@ -19,7 +19,26 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
+
+
+@numba.njit(cache=True, fastmath=True)
+def _move(particles, noise, bearing, d_trans, d_rot, sd_trans, sd_rot, sd_strafe):  # noqa: ANN001
+    """One pass: each particle moves along its own bearing with its noise draws (3, N)."""
+    n = particles.shape[0]
+    out = np.empty_like(particles)
+    two_pi = 2.0 * math.pi
+    for i in range(n):
+        b = bearing + particles[i, 2]
+        cb, sb = math.cos(b), math.sin(b)
+        trans = d_trans + noise[0, i] * sd_trans
+        strafe = noise[2, i] * sd_strafe
+        out[i, 0] = particles[i, 0] + trans * cb + strafe * sb
+        out[i, 1] = particles[i, 1] + trans * sb - strafe * cb
+        yaw = particles[i, 2] + d_rot + noise[1, i] * sd_rot + math.pi
+        out[i, 2] = yaw - two_pi * math.floor(yaw / two_pi) - math.pi
+    return out
 
 
 class OmniMotionModel:
@@ -36,18 +55,12 @@ class OmniMotionModel:
         d_rot = math.atan2(math.sin(odom_new[2] - odom_old[2]), math.cos(odom_new[2] - odom_old[2]))
         d_trans = math.hypot(dx, dy)
         n = len(particles)
+        if n == 0:
+            return particles.copy()
         sd_trans = math.sqrt(self.alpha3 * d_trans**2 + self.alpha1 * d_rot**2)
         sd_rot = math.sqrt(self.alpha4 * d_rot**2 + self.alpha2 * d_trans**2)
         sd_strafe = math.sqrt(self.alpha1 * d_rot**2 + self.alpha5 * d_trans**2)
         # bearing of the increment in the robot's old frame, applied in each particle's frame
         bearing = math.atan2(dy, dx) - float(odom_old[2]) if d_trans > 1e-12 else 0.0
-        b = bearing + particles[:, 2]
-        cb, sb = np.cos(b), np.sin(b)
-        trans = d_trans + rng.normal(0.0, 1.0, n) * sd_trans
-        rot = d_rot + rng.normal(0.0, 1.0, n) * sd_rot
-        strafe = rng.normal(0.0, 1.0, n) * sd_strafe
-        out = np.empty_like(particles)
-        out[:, 0] = particles[:, 0] + trans * cb + strafe * sb
-        out[:, 1] = particles[:, 1] + trans * sb - strafe * cb
-        out[:, 2] = np.mod(particles[:, 2] + rot + np.pi, 2 * np.pi) - np.pi
-        return out
+        noise = rng.standard_normal((3, n))  # the same draws as three rng.normal(0, 1, n): trans, rot, strafe
+        return _move(np.ascontiguousarray(particles, dtype=np.float64), noise, bearing, d_trans, d_rot, sd_trans, sd_rot, sd_strafe)

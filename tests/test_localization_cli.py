@@ -52,3 +52,13 @@ def test_a_corrupt_map_is_a_clear_error_naming_it(recorded: Path, tmp_path: Path
     (tmp_path / "m.pgm").write_bytes(b"P5\n10 10\n255\n")
     assert main(["localize", str(recorded / "log.msgpack"), "--map", str(tmp_path / "m.yaml"), "--out", str(tmp_path / "o")]) == 2
     assert "m.pgm: cannot read image" in capsys.readouterr().err
+
+
+def test_localize_with_the_icp_refinement_reports_refined_poses(recorded: Path, tmp_path: Path):
+    out = tmp_path / "icp"
+    assert main(["localize", str(recorded / "log.msgpack"), "--map", str(recorded / "map.yaml"), "--refine", "icp",
+                 "--out", str(out), "--quiet"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    amcl = json.loads((out / "config.json").read_text())["amcl"]
+    assert amcl["refine"] is True and amcl["refine_method"] == "icp"
+    assert metrics["refined_fraction"] > 0.8 and metrics["ate_rmse_m"] < 0.05  # the map's walls fit: refined, on track
