@@ -1,6 +1,13 @@
-"""Compile (or load from numba's cache) the scan matcher before a wall-clock loop starts."""
+"""Before a wall-clock loop starts: compile (or load) the scan matcher, take the start-up heap out of the GC's view,
+hand the GIL over sooner, and run the loop's thread at real-time priority."""
 
 from __future__ import annotations
+
+import contextlib
+import gc
+import os
+import sys
+from typing import Iterator
 
 import numpy as np
 
@@ -20,3 +27,62 @@ def warm_up_slam() -> None:
         engine.add_scan(LidarScan(0.2 * k, a, r, np.zeros(360), np.full(360, 40, np.uint8)), odom_pose=np.zeros(3), odom_cov=np.eye(3) * 1e-4)
     engine.occupancy_map(MAP_RESOLUTION_M)
     engine.debug()
+
+
+def freeze_start_up_heap() -> int:
+    """Collect once, then move every object alive now to the GC's permanent generation (``gc.freeze``).
+
+    Why: after start-up the process holds ~180 000 container objects (numpy, scipy, MuJoCo,
+    numba, Starlette, ...) that live as long as the process. A full (generation 2) collection
+    walks all of them holding the GIL, ~0.1 s on this machine: whatever thread triggers it, the
+    loop thread waits five ticks. Frozen, they are never walked again; later full collections see
+    only what the run itself made. Returns the number of objects frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+
+
+GIL_SWITCH_INTERVAL_S = 0.001  # CPython's default is 0.005
+
+
+def shorten_gil_switch_interval(interval_s: float = GIL_SWITCH_INTERVAL_S) -> float:
+    """Ask a thread running Python to hand the GIL over after ``interval_s`` instead of 5 ms; returns the old value.
+
+    Why: the loop thread gives the GIL up several times a tick (the physics step and the pacing
+    sleep release it) and must get it back from whichever thread runs Python meanwhile (the web
+    server encoding frames, SLAM's Python between its kernels). Each time it waits up to the switch
+    interval: at 5 ms, two or three waits in one tick are half of the 20 ms period. Threads that
+    compute for long switch a little more often, at a few microseconds a switch.
+    """
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(interval_s)
+    return old
+
+
+LOOP_PRIORITY = 10  # SCHED_FIFO priority of the loop's thread, 1-99 (ros2_control's controller manager asks for 50)
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int = LOOP_PRIORITY) -> Iterator[str]:
+    """The calling thread (the one that runs the loop) under SCHED_FIFO at ``priority`` inside the block.
+
+    Why: on a loaded machine the 50 Hz loop otherwise waits its turn behind every other runnable
+    thread of every process (on a 2-core machine at load 15, ~60 ms per tick at p99); a real-time
+    control loop asks for a real-time policy, as ros2_control's does. Only this thread: the web
+    server, SLAM and navigator threads were started before and keep the normal policy, and the loop
+    sleeps most of each tick (Linux's RT throttling, sched_rt_runtime_us, caps a runaway one).
+    Needs CAP_SYS_NICE or an rtprio limit (root has it; a user: `ulimit -r` / limits.conf); without
+    it the thread stays as it was. Yields what the thread got, for the run's config; the old policy
+    comes back after the block (writing the outputs runs at normal priority).
+    """
+    try:
+        old = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:  # not permitted, or no SCHED_FIFO on this system
+        yield f"normal ({getattr(exc, 'strerror', None) or exc})"
+        return
+    try:
+        yield f"SCHED_FIFO {priority}"
+    finally:
+        os.sched_setscheduler(0, *old)
