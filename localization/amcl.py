@@ -4,11 +4,17 @@ Per scan (robot-frame end points with the odometry pose at the scan's stamp):
   1. accumulate the odometry since the last filter update; below update_min_d / update_min_a the
      filter does not run and the estimate follows the odometry (as AMCL's odom -> map transform);
   2. otherwise move the particles (motion_model.py), weigh them with max_beams end points
-     (likelihood_field.py), resample when N_eff drops or particles are to be injected
-     (particle_filter.py, KLD-sized), and cluster the cloud (clustering.py): the estimate is the
-     heaviest cluster's mean, with its covariance;
-  3. refine: ICP of the whole scan against the map (scan_refine.py) from the tracked pose
-     (the last refined pose moved by the odometry), gated by the filter's estimate.
+     (likelihood_field.py), cluster the cloud (clustering.py: the estimate is the heaviest
+     cluster's mean, with its covariance), check for being lost, and resample when N_eff drops
+     (particle_filter.py, KLD-sized);
+  3. lost: the fraction of the beams within lost_hit_m of a wall at the estimate, below
+     lost_hit_fraction or below lost_hit_ratio of its running value for lost_after_s, re-initialises
+     globally on that scan (uniform particles beside the cloud). Unlike AMCL's w_slow / w_fast
+     injection, which reacts to a dip of the mean likelihood, a momentary misfit (people, clutter)
+     injects nothing: on the Intel log the AMCL rule made false jumps (0.265 m relations error);
+  4. refine (optional): a correlative search (slam/correlative_matcher.py, optional) and a continuous
+     refinement of the whole scan against the map (scan_refine.py: distance-field Gauss-Newton or
+     ICP) from the tracked pose (the last refined pose moved by the odometry), gated by the filter.
 """
 
 from __future__ import annotations

@@ -8,6 +8,8 @@ a wrong convergence), a fraction max(0, 1 - w_fast / w_slow) of the resampled pa
 free space, once w_fast / w_slow is below recovery_ratio (AMCL: 1; below 1 a dead band keeps a
 cluttered scene's ordinary dips in the fit from injecting particles that can win by chance). Resampling (low variance) happens only when the effective sample
 size drops below a ratio of N, or when particles are to be injected; its size follows KLD-sampling.
+AmclConfig() turns the AMCL injection off (alphas 0) and recovers with amcl.py's lost detector
+(``add_uniform``); the mechanism stays for Nav2 tunings that set recovery_alpha_slow / _fast.
 """
 
 from __future__ import annotations
