@@ -75,7 +75,7 @@ class Amcl:
         self.refiner = None
         if cfg.refine:
             self.refiner = (FieldRefiner(grid, self.field.distance_m) if cfg.refine_method == "field"
-                            else MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset))
+                            else MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset, prior_weight=cfg.refine_prior_m))
         self._levels = None
         if cfg.refine and cfg.refine_search_m > 0:  # max-grids of the map blurred by a cell, for the correlative search
             prob = np.exp(-0.5 * (self.field.distance_m.astype(np.float64) / grid.resolution) ** 2)
@@ -179,9 +179,6 @@ class Amcl:
                 if found.found:
                     start = found.pose
             out, inliers = self.refiner.refine(pts, start)
-            if self._tracked is not None and cfg.refine_gain < 1.0:  # blend with the odometry prediction
-                pred = se2.compose(self._tracked, step)
-                out = se2.compose(pred, cfg.refine_gain * se2.relative(pred, out))
             if inliers >= cfg.refine_min_inliers and self._near(out, self._filter_pose):
                 pose, refined = out, True
                 self._tracked = out

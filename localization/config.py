@@ -58,8 +58,7 @@ class AmclConfig:
     # tracked pose, then a continuous refinement, gated by the filter's estimate
     refine: bool = False  # off by default: see the README's measurement of what it buys
     refine_method: str = "field"  # "field": Gauss-Newton on the distance field (sub-cell); "icp": slam/refine.py's point-to-line ICP
-    refine_gain: float = 1.0  # weight of the refined pose against the tracked pose moved by the odometry (1: the
-    #                          refined pose alone; below 1 a fixed-gain filter that averages the matcher's jitter)
+    refine_prior_m: float = 0.1  # ICP's pull toward its start, m of residual per m (rad) of deviation (slam/refine.py)
     refine_search_m: float = 0.0  # correlative matcher (branch and bound) window before refining [m]; 0: no search
     refine_search_rad: float = 0.05  # its angular window [rad]
     refine_gate_m: float = 0.3  # a refined pose farther than this from the filter's is not trusted [m]

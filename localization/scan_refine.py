@@ -26,7 +26,7 @@ class MapRefiner:
     """ICP of a scan (robot-frame points) against the occupied cells of ``grid``."""
 
     def __init__(self, grid: GridMap, distance_m: np.ndarray, iterations: int = 15, search_cells: int = 3,
-                 huber_m: float = 0.05, inlier_m: float = 0.1, surface_offset: float = 0.0) -> None:
+                 huber_m: float = 0.05, inlier_m: float = 0.1, surface_offset: float = 0.0, prior_weight: float = 0.1) -> None:
         occ = grid.occupied()
         counts = occ.astype(np.int32)
         sums = np.full(occ.shape + (2,), 0.5)  # cell-centre means (in cells, relative to the cell corner)
@@ -41,12 +41,13 @@ class MapRefiner:
         self.map = grid
         self.distance_m = distance_m  # (H, W) distance field of the same map [m]
         self.iterations, self.search_cells, self.huber_m, self.inlier_m = iterations, search_cells, huber_m, inlier_m
+        self.prior_weight = prior_weight
 
     def refine(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, float]:
         """(refined pose (3,), inlier fraction 0..1) of ``points`` (K, 2) starting at ``pose`` (3,)."""
         if len(points) < 10:
             return np.asarray(pose, dtype=float).copy(), 0.0
-        out = refine_pose(self._grid, points, pose, translation_weight=0.1, rotation_weight=0.1,
+        out = refine_pose(self._grid, points, pose, translation_weight=self.prior_weight, rotation_weight=self.prior_weight,
                           iterations=self.iterations, search_cells=self.search_cells, occupied_probability=0.5,
                           huber_m=self.huber_m)
         return out, self.inliers(points, out)
