@@ -15,7 +15,7 @@ from collections import OrderedDict
 import numpy as np
 
 from slam.config import LoopClosureConfig
-from slam.correlative_matcher import MatchResult, match, max_grid_levels, to_uint8
+from slam.correlative_matcher import MatchResult, match, max_grid_levels
 from slam.refine import refine_pose
 from slam.submap import Submap
 
@@ -36,7 +36,7 @@ class LoopClosureSearch:
         """Precomputed max-grids (depth + 1, H, W) uint8 of a finished submap (cached)."""
         lv = self._cache.get(submap.index)
         if lv is None:
-            lv = max_grid_levels(to_uint8(submap.grid.prob), self.search_depth)
+            lv = max_grid_levels(submap.grid.prob_uint8(), self.search_depth)
             self._cache[submap.index] = lv
             self._cached_bytes += lv.nbytes
             while len(self._cache) > 1 and (len(self._cache) > self.cache_size or self._cached_bytes > self.cache_bytes):

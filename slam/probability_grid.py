@@ -4,9 +4,10 @@ Each inserted scan multiplies the odds p / (1 - p) of its end-point cells by odd
 cells its rays cross by odds(p_miss); a cell is updated at most once per scan and hits win over
 misses (Hess et al. 2016, sec. IV). 0 marks a cell never observed. The grid grows as scans arrive
 (in blocks, so growth is rare); once finished (release_marks) it keeps only the 16 x 16 tiles its
-scans reached (slam/chunked_grid.py) and the point statistics of its hit cells (about 2 % of the
-cells seen), and rebuilds the dense arrays on demand, the same values (a small LRU keeps the last
-few rebuilt): on the hospital log 14 bytes per cell of bounding box become about 2. Per cell it
+scans reached (slam/chunked_grid.py), its probabilities as uint8 (p * 255, what the loop-closure
+search matches against), and the point statistics of its hit cells (about 2 % of the cells seen),
+and rebuilds the dense arrays on demand (a small LRU keeps the last few rebuilt): the same
+statistics, the probabilities to 1/255. Per cell it
 also keeps the mean sub-cell position of the end points that fell into it, so refinement (refine.py)
 can match against points, not cell centres. data[row, col] covers x = origin_x + (col + 0.5) * res
 (GridMap layout).
@@ -21,6 +22,7 @@ import numba
 import numpy as np
 
 from slam.chunked_grid import ChunkedGrid
+from slam.correlative_matcher import to_uint8
 from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
@@ -135,7 +137,9 @@ class ProbabilityGrid:
         self.sums = self.sums[r0:r1, c0:c1].copy()
         self.counts = self.counts[r0:r1, c0:c1].copy()
         self.origin = self.origin + np.array([c0, r0]) * self.resolution
-        self.chunks = ChunkedGrid.from_dense({"prob": self.prob}, 0, 0, seen[r0:r1, c0:c1], tile=FINISHED_TILE)
+        # probabilities as uint8 (p * 255, as the loop-closure search uses them; 0 stays unknown since
+        # p >= p_min > 0.5 / 255): a quarter of float32, and what the search needs
+        self.chunks = ChunkedGrid.from_dense({"prob": to_uint8(self.prob)}, 0, 0, seen[r0:r1, c0:c1], tile=FINISHED_TILE)
         hit = np.flatnonzero(self.counts)  # end-point statistics exist only in hit cells
         self._hits = (hit.astype(np.int64), self.sums.reshape(-1, 2)[hit].copy(), self.counts.ravel()[hit].copy())
         self._shape = self._prob.shape
@@ -151,13 +155,20 @@ class ProbabilityGrid:
             counts = np.zeros((h, w), dtype=np.uint16)
             sums.reshape(-1, 2)[idx] = sums_hit
             counts.ravel()[idx] = counts_hit
-            hit = (self.chunks.to_dense("prob", 0, 0, w, h), sums, counts)
+            hit = (self.chunks.to_dense("prob", 0, 0, w, h).astype(np.float32) * np.float32(1.0 / 255.0), sums, counts)
             _dense_cache[self] = hit
             while len(_dense_cache) > DENSE_CACHE:
                 _dense_cache.popitem(last=False)
         else:
             _dense_cache.move_to_end(self)
         return hit
+
+    def prob_uint8(self) -> np.ndarray:
+        """Probabilities (H, W) as uint8 (p * 255, 0 = unknown): a finished grid's tiles as stored, no float copy."""
+        if self.chunks is None:
+            return to_uint8(self.prob)
+        h, w = self._shape
+        return self.chunks.to_dense("prob", 0, 0, w, h)
 
     # dense views: arrays while the grid grows, rebuilt from the tiles once it is finished
     @property

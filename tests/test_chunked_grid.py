@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from slam.chunked_grid import TILE, ChunkedGrid
+from slam.correlative_matcher import to_uint8
 from slam.occupancy_map import accumulate_tiles, occupancy_map
 from slam.probability_grid import ProbabilityGrid
 from slam.raycast import ray_cells
@@ -104,7 +105,9 @@ def test_finished_probability_grid_keeps_tiles_and_gives_the_same_values():
     seen = prob > 0
     rows, cols = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
     crop = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-    assert np.array_equal(g.prob, prob[crop])
+    # probabilities kept as uint8 (p * 255, what the loop-closure search uses): to 1/255, unknown stays 0
+    assert np.array_equal(g.prob_uint8(), to_uint8(prob[crop]))
+    assert np.abs(g.prob - prob[crop]).max() <= 0.5 / 255 + 1e-6 and np.array_equal(g.prob > 0, prob[crop] > 0)
     assert np.array_equal(g.sums, sums[crop])
     assert np.array_equal(g.counts, counts[crop])
     assert g.chunks is not None and g.nbytes < 0.3 * dense_bytes
