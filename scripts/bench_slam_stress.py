@@ -61,32 +61,57 @@ def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m:
     return {k: v for k, v in row.items() if not k.startswith("_") or k == "_figure"}
 
 
+def _stats(sel: list[dict]) -> dict:
+    """Scores of the valid walks of one group (neither failed nor collided)."""
+    ate = [r["ate_m"] for r in sel]
+    prec = [r["map_precision"] for r in sel]
+    return {
+        "walks": len(sel),
+        "share_ate_le_5cm": sum(a <= ATE_GOAL_M for a in ate) / len(sel) if sel else None,
+        "share_precision_ge_095": sum(p >= PRECISION_GOAL for p in prec) / len(sel) if sel else None,
+        "ate_median_m": _median(ate) if sel else None, "ate_p90_m": _quantile(ate, 0.9) if sel else None,
+        "ate_max_m": max(ate) if sel else None,
+        "precision_min": min(prec) if sel else None, "precision_median": _median(prec) if sel else None,
+        "recall_min": min(r["map_recall"] for r in sel) if sel else None,
+        "recall_median": _median([r["map_recall"] for r in sel]) if sel else None,
+        "odometry_ate_median_m": _median([r["odometry_ate_m"] for r in sel]) if sel else None,
+        "over_5cm": [f"{r['building']} {100 * r['ate_m']:.1f} cm" for r in sel if r["ate_m"] > ATE_GOAL_M],
+        "precision_below_095": [f"{r['building']} {r['map_precision']:.3f}" for r in sel if r["map_precision"] < PRECISION_GOAL],
+    }
+
+
 def summary(rows: list[dict]) -> dict:
+    """Per mode and drift scale: the valid walks' scores, overall and per building kind.
+
+    A walk that raised (``failed``) or touched a wall (``collided``: the route was infeasible, no test
+    of SLAM) is counted apart and left out of the shares.
+    """
     out = {}
     for mode in sorted({r["mode"] for r in rows}):
         for k in sorted({r["drift_scale"] for r in rows if r["mode"] == mode}):
             sel = [r for r in rows if r["mode"] == mode and r["drift_scale"] == k]
-            ok = [r for r in sel if "error" not in r]
-            ate = [r["ate_m"] for r in ok]
-            prec = [r["map_precision"] for r in ok]
+            failed = [r for r in sel if "error" in r]
+            collided = [r for r in sel if "error" not in r and r.get("collided")]
+            ok = [r for r in sel if "error" not in r and not r.get("collided")]
             out[f"{mode}_x{k:g}"] = {
-                "walks": len(sel), "failed": len(sel) - len(ok),
-                "share_ate_le_5cm": sum(a <= ATE_GOAL_M for a in ate) / len(sel) if sel else None,
-                "share_precision_ge_095": sum(p >= PRECISION_GOAL for p in prec) / len(sel) if sel else None,
-                "ate_median_m": float(_median(ate)) if ate else None, "ate_max_m": max(ate) if ate else None,
-                "precision_min": min(prec) if prec else None,
-                "recall_median": float(_median([r["map_recall"] for r in ok])) if ok else None,
-                "odometry_ate_median_m": float(_median([r["odometry_ate_m"] for r in ok])) if ok else None,
-                "by_kind": {kind: {"walks": len(ks), "share_ate_le_5cm": sum(r["ate_m"] <= ATE_GOAL_M for r in ks) / len(ks),
-                                   "ate_median_m": float(_median([r["ate_m"] for r in ks]))}
-                            for kind in sorted({r["kind"] for r in ok}) for ks in [[r for r in ok if r["kind"] == kind]]},
+                **_stats(ok), "failed": [f"{r['building']}: {r['error']}" for r in failed],
+                "collided": [f"{r['building']} clearance {r['clearance_m']:.2f} m, {r['wall_contacts']} contact ticks"
+                             for r in collided],
+                "by_kind": {kind: _stats([r for r in ok if r["kind"] == kind]) for kind in sorted({r["kind"] for r in ok})},
             }
     real = out.get("kinematic_x1") or out.get("gait_x1")
     if real:
         out["goals"] = {"share_ate_le_5cm_at_real_drift": real["share_ate_le_5cm"], "share_goal": SHARE_GOAL,
                         "met_ate": bool(real["share_ate_le_5cm"] is not None and real["share_ate_le_5cm"] >= SHARE_GOAL),
-                        "met_precision_every_building": bool(real["share_precision_ge_095"] == 1.0)}
+                        "met_precision_every_building": bool(real["share_precision_ge_095"] == 1.0),
+                        "invalid_walks": len(real["failed"]) + len(real["collided"])}
     return out
+
+
+def _quantile(v: list[float], q: float) -> float:
+    import numpy as np
+
+    return float(np.quantile(v, q))
 
 
 def _median(v: list[float]) -> float:
@@ -169,6 +194,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--buildings", type=int, default=50, help="generated buildings, seeds seed0 .. seed0 + N - 1 (default 50)")
     p.add_argument("--seed0", type=int, default=0)
+    p.add_argument("--kind", default=None, help="only the buildings of this kind among the seeds (ring, blocks, corridor, hall)")
     p.add_argument("--drift", type=float, nargs="+", default=[1.0, 3.0], help="drift scales to walk with (default 1 3)")
     p.add_argument("--gait", type=int, default=0, help="also walk the first N buildings with the real gait (slow)")
     p.add_argument("--gait-route-m", type=float, default=40.0, help="route metres of each real-gait walk (default 40)")
@@ -182,6 +208,10 @@ def main() -> int:
     args = p.parse_args()
     if args.buildings < 1:
         p.error("--buildings must be >= 1")
+    from spider_sim.buildings import KINDS
+
+    if args.kind is not None and args.kind not in KINDS:
+        p.error(f"--kind must be one of {', '.join(KINDS)}")
     if args.calibrate:
         print(json.dumps(calibrate(args.seed0, None), indent=2))
         return 0
@@ -192,13 +222,13 @@ def main() -> int:
 
         for s in range(args.seed0, args.seed0 + args.buildings):
             write_world(generate(s), args.worlds)
-    jobs = []
-    for i, s in enumerate(range(args.seed0, args.seed0 + args.buildings)):
-        for k in args.drift:
-            jobs.append((s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None))
-        if i < args.gait:
-            for k in args.drift:
-                jobs.append((s, "gait", k, False, args.gait_route_m))
+    from spider_sim.buildings import KINDS
+
+    seeds = [s for s in range(args.seed0, args.seed0 + args.buildings) if args.kind is None or KINDS[s % len(KINDS)] == args.kind]
+    # the first drift scale (the real drift: the bar) of every building first, so a cut run still has it
+    jobs = [(s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None)
+            for k in args.drift for i, s in enumerate(seeds)]
+    jobs += [(s, "gait", k, False, args.gait_route_m) for k in args.drift for s in seeds[: args.gait]]
     import ray
 
     if args.address is None or args.address.startswith(("127.", "localhost")):
@@ -242,7 +272,7 @@ def main() -> int:
     result = {
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0],
                     "python": platform.python_version(), "numpy": np.__version__},
-        "args": {"buildings": args.buildings, "seed0": args.seed0, "drift": args.drift, "gait": args.gait,
+        "args": {"buildings": args.buildings, "seed0": args.seed0, "kind": args.kind, "drift": args.drift, "gait": args.gait,
                  "gait_route_m": args.gait_route_m, "address": args.address},
         "wall_s": round(time.perf_counter() - t0, 1),
         "summary": summary(rows),

@@ -20,13 +20,13 @@ import numpy as np
 import se2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cell_mean(sums, counts, r, c):  # noqa: ANN001
     n = counts[r, c]
     return c + sums[r, c, 0] / n, r + sums[r, c, 1] / n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN001
     """The surface near (qx, qy) [cells]: (found, mean x, mean y, normal x, normal y) [cells].
 
@@ -66,7 +66,7 @@ def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN00
     return True, mx, my, -math.sin(ang), math.cos(ang)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr2, iterations,
          search_cells, occ, huber_m):  # noqa: ANN001
     hub = huber_m / res
@@ -132,7 +132,7 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
     return np.array([x, y, se2.wrap1(th)])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
     """Sum of J^T J (3, 3) over the points matched to a line at pose (x, y, th), J = d(n . q)/d(x, y, theta)
     [m, m, rad], and their count."""
