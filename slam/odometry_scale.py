@@ -10,9 +10,10 @@ et al. 2013), and the prediction uses the calibrated increment. Old evidence of 
 evidence of that axis comes in (per metre walked, per radian turned: a change of floor is followed). Only increments
 between two consecutive scans that both constrain the axis count (the first match after a degenerate
 stretch corrects the stretch's error, which is no evidence of one increment's scale); they are summed
-into segments of half a metre (0.3 rad) so neither one match's noise nor the odometry's biases the
-fit; heading counts only on scans that turn (a heading drift per metre walked is no scale error,
-and matching takes it out); each match's residual is clipped (one bad match cannot drag the
+into segments of half a metre (heading: over each turn of at least 0.3 rad, with the scans on either
+side, whose sweeps are smeared by the turn starting or stopping) so neither one match's noise nor the
+odometry's biases the fit; walking straight nothing is learned for heading (a heading drift per metre
+is no scale error, and matching takes it out); each match's residual is clipped (one bad match cannot drag the
 scale); nothing is corrected before ``min_support_m`` of evidence, never by more than ``max_correction``.
 """
 
@@ -27,7 +28,7 @@ class OdometryScale:
     """Per-axis scale of the odometry increment (body x [m], y [m], heading [rad]) from matched increments."""
 
     def __init__(self, decay_m: float, min_support_m: float, min_support_rad: float, max_correction: float,
-                 residual_clip_m: float = 0.02, residual_clip_rad: float = 0.02, segment_m: float = 0.5,
+                 residual_clip_m: float = 0.02, residual_clip_rad: float = 0.05, segment_m: float = 0.5,
                  segment_rad: float = 0.3, min_turn_rad: float = 0.02) -> None:
         self.decay_m = decay_m
         self.min_support = np.array([min_support_m, min_support_m, min_support_rad])
@@ -39,7 +40,9 @@ class OdometryScale:
         self.segment = np.array([segment_m, segment_m, segment_rad])
         self.min_turn_rad = min_turn_rad  # per scan: slower turns count nothing for the heading scale
         self._prev_ok = np.zeros(3, dtype=bool)
-        self._seg_o, self._seg_m, self._seg_travel = np.zeros(3), np.zeros(3), np.zeros(3)
+        self._seg = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # x, y: (odometry sum, matched sum, metres) of the open segment
+        self._turn = [0.0, 0.0, 0.0, 0]  # heading: (odometry sum, matched sum, radians turned, scans since) of the turn
+        self._back: list[tuple[float, float]] = []  # the last two heading increments before a turn
         self.updates = 0  # segments fitted
 
     @property
@@ -58,9 +61,11 @@ class OdometryScale:
         """Add one scan's raw odometry increment and matched increment (3,), body frame of the previous pose.
 
         constrained (3,) bool: this scan's match pins down body x, y, heading (degeneracy.constrained_axes).
-        An axis counts only if the previous scan constrained it too. Per axis, consecutive increments are
-        summed into segments of at least ``segment`` (the model m = s o holds for sums too): the fit sees
-        long baselines, so neither one match's noise nor the odometry's own noise biases it.
+        An axis counts only if the previous scan constrained it too. Consecutive increments are summed
+        (the model m = s o holds for sums too), so the fit sees long baselines and neither one match's
+        noise nor the odometry's biases it: along x and y into segments of at least ``segment_m``; in
+        heading over each turn, from the two scans before it to the two after it (a scan whose sweep
+        sees a turn start or stop is smeared by it and matched a degree or two off, until the next).
         """
         o = np.asarray(odom_increment, dtype=float)
         m = np.asarray(match_increment, dtype=float)
@@ -69,24 +74,57 @@ class OdometryScale:
         self._prev_ok = ok.copy()
         predicted = o * self.factors
         m = predicted + np.clip(m - predicted, -self.clip, self.clip)
-        # heading: only scans that turn (walking straight, the odometry's heading drift per metre is no
-        # scale error; matching takes it out), the others neither extend nor break the segment
-        add = use.copy()
-        add[2] &= abs(o[2]) >= self.min_turn_rad
-        self._seg_o = np.where(use, self._seg_o + np.where(add, o, 0.0), 0.0)
-        self._seg_m = np.where(use, self._seg_m + np.where(add, m, 0.0), 0.0)
-        # the evidence ages per metre walked (x, y) and per radian turned (heading)
-        travel = np.where(add, [math.hypot(o[0], o[1]), math.hypot(o[0], o[1]), abs(o[2])], 0.0)
-        self._seg_travel = np.where(use, self._seg_travel + travel, 0.0)
-        done = use & (np.abs(self._seg_o) >= self.segment)
-        if not done.any():
+        # x, y: segments of consecutive constrained increments
+        step = math.hypot(o[0], o[1])
+        for a in (0, 1):
+            if not use[a]:
+                self._seg[a] = [0.0, 0.0, 0.0]
+                continue
+            seg = self._seg[a]
+            seg[0] += o[a]
+            seg[1] += m[a]
+            seg[2] += step
+            if abs(seg[0]) >= self.segment[a]:
+                self._fit(a, seg[0], seg[1], seg[2])
+                self._seg[a] = [0.0, 0.0, 0.0]
+        self._heading(o[2], m[2], bool(use[2]))
+
+    def _heading(self, o: float, m: float, use: bool) -> None:
+        """Heading evidence per turn (walking straight, the odometry's heading drift per metre is no scale
+        error and matching takes it out): turns smaller than ``segment_rad`` are dropped."""
+        if not use:
+            self._turn, self._back = [0.0, 0.0, 0.0, 0], []
             return
-        # old evidence of an axis fades as new evidence of that axis comes in (per metre walked): an axis
-        # without new evidence (a corridor's axis) keeps its scale however far the stretch goes
-        forget = np.exp(-self._seg_travel[done] / self.decay_m) if self.decay_m > 0 else 1.0
-        so, sm = self._seg_o[done], self._seg_m[done]
-        self.sxx[done] = forget * self.sxx[done] + so**2
-        self.sxm[done] = forget * self.sxm[done] + so * sm
-        self.support[done] = forget * self.support[done] + np.abs(so)
-        self._seg_o[done] = self._seg_m[done] = self._seg_travel[done] = 0.0
+        turning = abs(o) >= self.min_turn_rad
+        t = self._turn
+        if t[2] == 0.0 and not turning:  # not in a turn: keep the last two increments
+            self._back = (self._back + [(o, m)])[-2:]
+            return
+        if t[2] == 0.0:  # a turn starts: with the two scans before it
+            for bo, bm in self._back:
+                t[0] += bo
+                t[1] += bm
+            self._back = []
+        t[0] += o
+        t[1] += m
+        if turning:
+            t[2] += abs(o)
+            t[3] = 0
+        else:
+            t[3] += 1
+        if t[3] >= 2:  # two scans after the turn: its smear is matched out
+            if abs(t[0]) >= self.segment[2]:
+                self._fit(2, t[0], t[1], t[2])
+            self._turn = [0.0, 0.0, 0.0, 0]
+
+    def _fit(self, axis: int, so: float, sm: float, travel: float) -> None:
+        """One segment of evidence (odometry sum so, matched sum sm) into the axis's least squares.
+
+        Old evidence of an axis fades as new evidence of that axis comes in (per metre walked, per
+        radian turned): an axis without new evidence (a corridor's axis) keeps its scale however far.
+        """
+        forget = math.exp(-travel / self.decay_m) if self.decay_m > 0 else 1.0
+        self.sxx[axis] = forget * self.sxx[axis] + so * so
+        self.sxm[axis] = forget * self.sxm[axis] + so * sm
+        self.support[axis] = forget * self.support[axis] + abs(so)
         self.updates += 1

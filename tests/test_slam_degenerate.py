@@ -152,8 +152,13 @@ def test_odometry_scale_fits_what_the_matches_measure_and_ignores_what_is_no_sca
         cal.update(odom, match, both)
     assert abs(cal.factors[0] - 0.025 / 0.024) < 0.003
     assert cal.factors[2] == 1.0  # heading drift while walking straight is no scale error
-    for _ in range(100):  # turning in place, the odometry over-reports turns by 5 %
-        cal.update(np.array([0.0, 0.0, 0.105]), np.array([0.0, 0.0, 0.1]), both)
+    for _ in range(6):  # six quarter turns in place, the odometry over-reports turns by 5 %
+        # the front end's match lags a turn: the scan whose sweep sees it start is matched 1.5 deg ahead
+        # of the truth, the one that sees it stop 1.5 deg behind; over the whole turn that cancels
+        lag = np.deg2rad(1.5)
+        turn = [(0.0, lag)] + [(0.105, 0.1)] * 15 + [(0.105, 0.1 - 2 * lag), (0.0, lag)] + [(0.0, 0.0)] * 3
+        for o, m in turn:
+            cal.update(np.array([0.0, 0.0, o]), np.array([0.0, 0.0, m]), both)
     assert abs(cal.factors[2] - 0.1 / 0.105) < 0.005
     x_scale = cal.factors[0]
     for _ in range(2000):  # 50 m where the axis is degenerate (the match is the odometry): nothing learned
