@@ -236,11 +236,19 @@ def main() -> int:
     t0 = time.perf_counter()
     started = not ray.is_initialized()
     if started:
-        if args.address:
-            ray.init(address=args.address, log_to_driver=False, runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}})
-        else:
-            ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False,
-                     runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}})
+        for attempt in range(3):  # a loaded machine can miss Ray's fixed 30 s start-up wait: try again
+            try:
+                if args.address:
+                    ray.init(address=args.address, log_to_driver=False, runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}})
+                else:
+                    ray.init(address="local", num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False,
+                             runtime_env={"env_vars": {"PYTHONPATH": str(ROOT)}})
+                break
+            except Exception as exc:  # noqa: BLE001  (Ray raises a bare Exception on a start-up timeout)
+                print(f"ray.init failed ({exc}); attempt {attempt + 1} of 3", file=sys.stderr)
+                ray.shutdown()
+                if attempt == 2:
+                    raise
     rows = []
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(walk)

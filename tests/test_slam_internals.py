@@ -44,7 +44,8 @@ def test_every_config_value_is_a_named_field_with_its_unit():
                 "global_min_score", "robust_kernel", "robust_delta", "cache_submaps", "optimize_every_n_nodes",
                 "optimize_iterations", "final_iterations", "refine_translation_weight", "refine_rotation_weight",
                 "translation_weight", "rotation_weight", "max_refine_shift", "degenerate_min_points",
-                "second_prior_min_gain", "outlier_sigmas", "overlap_search_min_score", "overlap_min_score", "min_overlap"}
+                "second_prior_min_gain", "outlier_sigmas", "overlap_search_min_score", "overlap_min_score", "min_overlap",
+                "odometry_scale_min_points", "odometry_scale_max_correction", "full_information_points"}
     for section, fields in cfg.items():
         if not isinstance(fields, dict):
             continue
