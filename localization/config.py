@@ -76,9 +76,10 @@ class AmclConfig:
     @classmethod
     def for_carmen(cls) -> "AmclConfig":
         """CARMEN logs (Intel, MIT, Freiburg: SICK lasers to 25 m at 1 deg, wheel odometry): ours with the
-        scan-to-map ICP refinement on (Intel relations on the map spider slam built: 0.027 m with ICP,
-        0.031 with the distance-field refinement, 0.032 with none; README), the log's range limits."""
-        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True, refine_method="icp")
+        scan-to-map refinement on: a correlative search of +-0.1 m / +-0.05 rad, then ICP (Intel relations
+        on the map spider slam built, whole log: ICP 0.027 m, distance-field 0.031, none 0.032; first
+        4000 scans: search + ICP 0.0237, ICP 0.0245; README), the log's range limits."""
+        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True, refine_method="icp", refine_search_m=0.1)
 
     def with_(self, **changes: object) -> "AmclConfig":
         return replace(self, **changes)
