@@ -23,7 +23,9 @@ navigator, costmap, planner and controller; only the choice of the next goal dif
   whole (its cells), not as a point; a frontier still there once its goal was reached and a map shows
   the view from there is blacklisted (nothing more to see from where the robot can go). Stop rule:
   nothing left that would show at least ``min_gain_m2`` of unknown area (coverage-aware: a sliver
-  behind a table is not worth the walk), besides explore_lite's minimum frontier size.
+  behind a table is not worth the walk), besides explore_lite's minimum frontier size. Option
+  ``view_m`` (off by default, not yet measured to help): next-best-view goals up to that far from the
+  frontier, then an approach if the frontier is still there.
 
 Both are done when no frontier worth visiting is left; ``done_reason`` says why.
 """
