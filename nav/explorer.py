@@ -61,7 +61,7 @@ class ExplorerConfig:
     # ours
     sensor_range_m: float = 4.0  # gain: unknown area counted within this of the goal, rays stopped by walls [m]
     gain_radius_m: float = 2.5  # (the frontier's box-filter gain, kept as the frontier's ``gain_m2``) [m]
-    min_gain_m2: float = 0.6  # gain: a frontier that would show less unknown area than this is not worth the walk [m^2]
+    min_gain_m2: float = 0.2  # gain: a frontier that would show less unknown area than this is not worth the walk [m^2]
     reach_m: float = 0.6  # how far from the frontier a goal cell may be (it only has to see past it) [m]
     blacklist_radius_m: float = 0.5
     goal_cost_max: int = 128  # goal cells cheaper than this (Nav2 cost: >= 253 touches; 128 is ~0.1 m further out)
@@ -76,7 +76,7 @@ class ExplorerConfig:
     trail_step_m: float = 0.1  # the robot's trail is kept at this spacing (footprint clearing) [m]
     known_free_thresh: int | None = 25  # gain rule: cells between this and the costmap's free_thresh are still
     # unseen (frontier material): the exploration score, like map.pgm, only counts cells below 25 % as mapped
-    reached_maps: int = 2  # gain: maps to wait after reaching a goal before its frontier, still there, is blacklisted
+    reached_maps: int = 3  # gain: maps to wait after reaching a goal before its frontier, still there, is blacklisted
     view_m: float = 0.0  # gain: a goal may stand up to this far from its frontier, chosen for the most unknown area in view per
     # path metre (next-best-view); a frontier still there once seen from there is then approached (reach_m) before it is given up
     view_candidates: int = 12  # gain: viewpoints tried per frontier (spread over their path distance)

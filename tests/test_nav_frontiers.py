@@ -195,6 +195,6 @@ def test_gain_rule_stops_when_what_is_left_would_show_too_little():
     cm = Costmap(CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.4))
     cm.update_map(d, RES, (0.0, 0.0))
     assert find_frontiers(d, RES, (0.0, 0.0), (1.0, 1.5), min_size_m=0.05, known_free_thresh=25)  # it is a frontier
-    ex = Explorer(ExplorerConfig(rule="gain", min_frontier_size_m=0.05, min_gain_m2=0.6, beam_gap_cells=0))
+    ex = Explorer(ExplorerConfig(rule="gain", min_frontier_size_m=0.05, min_gain_m2=0.2, beam_gap_cells=0))
     assert ex.choose(d, cm, np.array([1.0, 1.5]), t=0.0) is None
     assert "would show" in ex.done_reason and ex.counts["small_gain"] >= 1
