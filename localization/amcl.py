@@ -4,11 +4,17 @@ Per scan (robot-frame end points with the odometry pose at the scan's stamp):
   1. accumulate the odometry since the last filter update; below update_min_d / update_min_a the
      filter does not run and the estimate follows the odometry (as AMCL's odom -> map transform);
   2. otherwise move the particles (motion_model.py), weigh them with max_beams end points
-     (likelihood_field.py), resample when N_eff drops or particles are to be injected
-     (particle_filter.py, KLD-sized), and cluster the cloud (clustering.py): the estimate is the
-     heaviest cluster's mean, with its covariance;
-  3. refine: ICP of the whole scan against the map (scan_refine.py) from the tracked pose
-     (the last refined pose moved by the odometry), gated by the filter's estimate.
+     (likelihood_field.py), cluster the cloud (clustering.py: the estimate is the heaviest
+     cluster's mean, with its covariance), check for being lost, and resample when N_eff drops
+     (particle_filter.py, KLD-sized);
+  3. lost: the fraction of the beams within lost_hit_m of a wall at the estimate, below
+     lost_hit_fraction or below lost_hit_ratio of its running value for lost_after_s, re-initialises
+     globally on that scan (uniform particles beside the cloud). Unlike AMCL's w_slow / w_fast
+     injection, which reacts to a dip of the mean likelihood, a momentary misfit (people, clutter)
+     injects nothing: on the Intel log the AMCL rule made false jumps (0.265 m relations error);
+  4. refine (optional): a correlative search (slam/correlative_matcher.py, optional) and a continuous
+     refinement of the whole scan against the map (scan_refine.py: distance-field Gauss-Newton or
+     ICP) from the tracked pose (the last refined pose moved by the odometry), gated by the filter.
 """
 
 from __future__ import annotations
@@ -69,7 +75,7 @@ class Amcl:
         self.refiner = None
         if cfg.refine:
             self.refiner = (FieldRefiner(grid, self.field.distance_m) if cfg.refine_method == "field"
-                            else MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset))
+                            else MapRefiner(grid, self.field.distance_m, surface_offset=cfg.refine_surface_offset, prior_weight=cfg.refine_prior_m))
         self._levels = None
         if cfg.refine and cfg.refine_search_m > 0:  # max-grids of the map blurred by a cell, for the correlative search
             prob = np.exp(-0.5 * (self.field.distance_m.astype(np.float64) / grid.resolution) ** 2)
@@ -146,7 +152,7 @@ class Amcl:
             if len(beams):
                 self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
             self._best, self._n_clusters = self.pf.best_cluster()
-            if self._lost(float(stamp), pts):
+            if self._lost(float(stamp), beams):
                 # lost: spread particles over the whole map beside the cloud and weigh them on this scan
                 self.pf.add_uniform(cfg.global_particles)
                 if len(beams):
@@ -185,10 +191,10 @@ class Amcl:
                                self._hits, relocalized)
         return self.latest
 
-    def _lost(self, stamp: float, pts: np.ndarray) -> bool:
-        """True when the scan has fitted the estimate badly for lost_after_s (then the clock restarts)."""
+    def _lost(self, stamp: float, beams: np.ndarray) -> bool:
+        """True when the scan (the filter's beams) has fitted the estimate badly for lost_after_s (then the clock restarts)."""
         cfg = self.config
-        self._hits = hits = self.field.hit_fraction(self._best.mean, subsample_beams(pts, 180), cfg.lost_hit_m)
+        self._hits = hits = self.field.hit_fraction(self._best.mean, beams, cfg.lost_hit_m)
         ref = self._hits_ref
         low = hits < cfg.lost_hit_fraction or (ref is not None and hits < cfg.lost_hit_ratio * ref)
         if cfg.lost_after_s <= 0 or not low:
