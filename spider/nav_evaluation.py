@@ -18,7 +18,8 @@ import numpy as np
 from scipy import ndimage
 
 import se2
-from nav.coverage import mapped_free_share
+from nav.coverage import mapped_free_share, observable_free
+from spider.navigation import footprint_radius_m  # the costmap's radius, without its safety margin
 
 
 @dataclass
@@ -45,6 +46,7 @@ class NavEvaluation:
         self._n = 0
         self._map_seq = -1
         self.map = None
+        self._region: np.ndarray | None = None  # the reachable free area (nav.coverage.observable_free), made on first use
 
     def publish(self, snap: Any) -> None:
         self._n += 1
@@ -74,11 +76,20 @@ class NavEvaluation:
             self.record.min_clearance_m = min(self.record.min_clearance_m, float(d.min()))
 
     def coverage(self, grid: Any = None) -> float:
-        """Share of the world's free area that ``grid`` (default: the latest map) knows as free."""
+        """Share of the world's reachable free area that ``grid`` (default: the latest map) knows (nav.coverage)."""
         m, g = grid if grid is not None else self.map, self.world.grid
         if m is None:
             return 0.0
-        return mapped_free_share(g.data, g.resolution, g.origin, m.data, m.resolution, m.origin)
+        return mapped_free_share(g.data, g.resolution, g.origin, m.data, m.resolution, m.origin,
+                                 region=self.reachable_free(), wall_tolerance_cells=1)
+
+    def reachable_free(self) -> np.ndarray:
+        """(H, W) bool of the world's raster: free cells the lidar sees from somewhere the body fits."""
+        if self._region is None:
+            g, desc = self.world.grid, self.robot.description
+            start = g.world_to_cell(np.asarray(self.world.spawn, dtype=float)[None, :2])[0]
+            self._region = observable_free(g.data, g.resolution, start, footprint_radius_m(desc), float(desc.lidar.range_max_m))
+        return self._region
 
     def metrics(self) -> dict:
         r = self.record
