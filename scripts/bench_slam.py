@@ -45,8 +45,25 @@ def machine() -> dict:
             "numpy": numpy.__version__, "scipy": scipy.__version__, "platform": platform.platform()}
 
 
+def fixed_mmap_threshold(threshold_bytes: int = 128 * 1024) -> bool:
+    """Fix glibc's mmap threshold (mallopt M_MMAP_THRESHOLD) so freed large buffers go back to the OS.
+
+    glibc raises the threshold to the size of every mmapped block freed (up to 32 MB), after which the
+    loop-closure search's precomputed grids and rebuilt submaps (5-30 MB each, allocated and freed all
+    run long) come from the heap and stay there, fragmented: about 80 MB more peak on the hospital log.
+    A long-running SLAM process should do the same. False where there is no glibc.
+    """
+    import ctypes
+
+    try:
+        return bool(ctypes.CDLL(None).mallopt(-3, int(threshold_bytes)))  # M_MMAP_THRESHOLD = -3
+    except (OSError, AttributeError):
+        return False
+
+
 def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None) -> dict:
     """Run the engine over one log in this process -> metrics dict."""
+    mmap_fixed = fixed_mmap_threshold()
     sys.path.insert(0, str(REPO))
     import numpy as np
 
@@ -72,6 +89,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "refinements_rejected": int(local.refine_rejected), "empty_scans": int(engine.empty_scans),
         "rejected_closures": int(engine.glob.rejected_closures), "edges_removed": int(engine.glob.removed),
         "edges_restored": int(engine.glob.restored), "overlap_accepted": int(engine.glob.search.overlap_accepted),
+        "mmap_threshold_fixed": mmap_fixed,
     }
 
 

@@ -136,6 +136,7 @@ class SlamEngine:
     def finish(self) -> None:
         """Final pose-graph optimisation (call once after the last scan)."""
         if not self._finished and self.glob.num_keyframes:
+            self.glob.release_search_memory()
             self.glob.optimize(self.config.loop_closure.final_iterations)
         self._finished = True
 

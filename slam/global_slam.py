@@ -29,6 +29,7 @@ from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.pose_graph import PoseGraph
 from slam.preprocess import voxel_filter
+from slam.probability_grid import release_dense_cache
 from slam.refine import normal_information
 from slam.submap import Submap
 
@@ -212,6 +213,12 @@ class GlobalSlam:
             return self.info_loop
         info, _ = normal_information(sm.grid, self.node_points[k], pose_in_submap)
         return constraint_information(info, float(pose_in_submap[2]), self.info_loop, self.cfg.full_information_points)
+
+    def release_search_memory(self) -> None:
+        """After the last keyframe: drop the loop-closure search's caches (precomputed grids, rebuilt dense
+        submaps; up to ~300 MB on the hospital log) before the final optimisation and map need memory."""
+        self.search.clear_cache()
+        release_dense_cache()
 
     def optimize(self, iterations: int) -> dict:
         """Optimise the pose graph now."""

@@ -45,6 +45,11 @@ class LoopClosureSearch:
             self._cache.move_to_end(submap.index)
         return lv
 
+    def clear_cache(self) -> None:
+        """Drop every precomputed grid (no more searches: the final optimisation and map need the memory)."""
+        self._cache.clear()
+        self._cached_bytes = 0
+
     def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                angular_window_rad: float, min_score: float | None = None,
                search_points: np.ndarray | None = None, overlap: bool = False) -> MatchResult:

@@ -31,6 +31,11 @@ DENSE_CACHE = 3  # finished grids whose dense arrays are kept rebuilt (a loop-cl
 _dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
 
 
+def release_dense_cache() -> None:
+    """Drop the rebuilt dense arrays of finished grids (they are rebuilt on demand)."""
+    _dense_cache.clear()
+
+
 @numba.njit(cache=True, nogil=True)
 def _odds_update(p: float, factor: float, first: float, p_min: float, p_max: float) -> float:
     if p == 0.0:

@@ -1,4 +1,8 @@
-"""The SLAM engine on a real dataset: MIT CSAIL (Kuemmerle et al. 2009 relations) from data/datasets."""
+"""The SLAM engine on real datasets: MIT CSAIL and Intel (Kuemmerle et al. 2009 relations) from data/datasets.
+
+Bounds are issue 14's CI bars (the benchmark, scripts/bench_slam.py, holds the stricter goals):
+MIT CSAIL <= 0.035 m, Intel <= 0.025 m; Cartographer published 0.0319 m and 0.0229 m.
+"""
 
 from __future__ import annotations
 
@@ -25,6 +29,22 @@ def test_mit_csail_full_log_meets_the_relations_accuracy() -> None:
     np.testing.assert_array_equal(stamps, [s.stamp for s in scans])  # a pose for every scan, in order
     r = evaluate_relations_file(stamps, poses, DATASETS / "mit-csail.relations")
     assert r["count"] == 1172 and r["interpolated"] == 0
-    assert r["trans_mean"] <= 0.05, r
-    assert r["rot_mean_deg"] <= 1.0, r
+    assert r["trans_mean"] <= 0.035, r
+    assert r["rot_mean_deg"] <= 0.6, r
     assert engine.loop_closures > 0
+
+
+def test_intel_full_log_with_odometry_meets_the_relations_accuracy() -> None:
+    """13631 scans (2691 s of data; about 1.5 min on an idle core): the stamps jump backwards 631 times, the
+    rooms are cluttered, the loops many; the loop closures hold the map to Cartographer's class."""
+    scans, _ = load_log(DATASETS / "intel.log.gz")
+    engine = SlamEngine(SlamConfig.for_carmen(), initial_pose=np.zeros(3))
+    for scan in scans:
+        engine.add_scan(scan, odom_pose=scan.odom_pose)
+    engine.finish()
+    stamps, poses = engine.trajectory()
+    r = evaluate_relations_file(stamps, poses, DATASETS / "intel.relations")
+    assert r["count"] == 2984, r
+    assert r["trans_mean"] <= 0.025, r
+    assert r["rot_mean_deg"] <= 0.5, r
+    assert engine.loop_closures > 100
