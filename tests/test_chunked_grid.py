@@ -110,7 +110,8 @@ def test_finished_probability_grid_keeps_tiles_and_gives_the_same_values():
     assert np.abs(g.prob - prob[crop]).max() <= 0.5 / 255 + 1e-6 and np.array_equal(g.prob > 0, prob[crop] > 0)
     assert np.array_equal(g.sums, sums[crop])
     assert np.array_equal(g.counts, counts[crop])
-    assert g.chunks is not None and g.nbytes < 0.3 * dense_bytes
+    # uint8 tiles + hit-cell statistics: 6 % of the dense float32 layers here (float32 tiles made it 10 %)
+    assert g.chunks is not None and g.chunks.pools["prob"].dtype == np.uint8 and g.nbytes < 0.08 * dense_bytes
 
 
 def test_chunked_grid_round_trip_and_growth():
