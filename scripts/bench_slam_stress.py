@@ -160,15 +160,15 @@ def write_figure(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def calibrate(seed: int, route_m: float | None) -> dict:
+def calibrate(seed: int, route_m: float | None, building: str = "small-ring") -> dict:
     """Gait walk(s) of the CI building: the odometry's per-walk biases and noise (GaitDrift's fields)."""
     import numpy as np
 
     import se2
-    from spider_sim.buildings import clip_route, small_ring
+    from spider_sim.buildings import clip_route, small_corridor, small_ring
     from spider_sim.stress import gait_walk
 
-    b = small_ring(seed)
+    b = small_ring(seed) if building == "small-ring" else small_corridor()
     if route_m:
         b.route = clip_route(b.route, route_m)
     row = gait_walk(b, seed=seed, progress=True)
@@ -183,11 +183,21 @@ def calibrate(seed: int, route_m: float | None) -> dict:
     turn_scale = float(np.sum(inc_o[turning, 2] * inc_t[turning, 2]) / max(np.sum(inc_t[turning, 2] ** 2), 1e-12) - 1)
     straight = walking & ~turning
     yaw_per_m = float(np.sum(inc_o[straight, 2] - inc_t[straight, 2]) / max(np.sum(dist[straight]), 1e-9))
-    res_xy = (inc_o[walking, 0] - inc_t[walking, 0] * (1 + scale)) / np.sqrt(dist[walking])
-    res_yaw = (inc_o[straight, 2] - inc_t[straight, 2] - yaw_per_m * dist[straight]) / np.sqrt(dist[straight])
+    res_xy = inc_o[walking, 0] - inc_t[walking, 0] * (1 + scale)
+    res_yaw = inc_o[straight, 2] - inc_t[straight, 2] - yaw_per_m * dist[straight]
+
+    def per_sqrt_m(res: np.ndarray, d: np.ndarray, window_m: float = 1.0) -> float:
+        """Std of the residual summed over window_m of walking, per sqrt(m): what accumulates (the body's
+        sway within a gait cycle makes per-scan residuals large, and averages out over a cycle)."""
+        cs, cd = np.cumsum(res), np.cumsum(d)
+        idx = np.searchsorted(cd, np.arange(0.0, cd[-1], window_m))
+        return float(np.std(np.diff(cs[idx])) / np.sqrt(window_m)) if len(idx) > 2 else float("nan")
+
     return {"building": b.name, "walked_m": row["walked_m"], "odometry_ate_m": row["odometry_ate_m"], "slam_ate_m": row["ate_m"],
             "scale": scale, "lateral_per_m": lateral, "turn_scale": turn_scale, "yaw_per_m_rad": yaw_per_m,
-            "noise_xy_per_sqrt_m": float(np.std(res_xy)), "noise_yaw_per_sqrt_m": float(np.std(res_yaw))}
+            "noise_xy_per_sqrt_m": per_sqrt_m(res_xy, dist[walking]),
+            "noise_yaw_per_sqrt_m": per_sqrt_m(res_yaw, dist[straight]),
+            "noise_xy_per_scan_per_sqrt_m": float(np.std(res_xy / np.sqrt(dist[walking])))}
 
 
 def main() -> int:
@@ -205,6 +215,8 @@ def main() -> int:
     p.add_argument("--worlds", type=Path, default=None, help="also write the buildings as world YAML + PGM here")
     p.add_argument("--rows", type=Path, default=None, help="also append each finished walk's row to this JSON-lines file")
     p.add_argument("--calibrate", action="store_true", help="measure the gait's odometry drift on the CI building and exit")
+    p.add_argument("--calibrate-building", default="small-ring", choices=("small-ring", "small-corridor"),
+                   help="the building --calibrate walks (default small-ring)")
     args = p.parse_args()
     if args.buildings < 1:
         p.error("--buildings must be >= 1")
@@ -213,7 +225,7 @@ def main() -> int:
     if args.kind is not None and args.kind not in KINDS:
         p.error(f"--kind must be one of {', '.join(KINDS)}")
     if args.calibrate:
-        print(json.dumps(calibrate(args.seed0, None), indent=2))
+        print(json.dumps(calibrate(args.seed0, None, args.calibrate_building), indent=2))
         return 0
     from tqdm import tqdm
 

@@ -49,6 +49,11 @@ class GaitDrift:
     building, 28.4 m, its odometry increments fitted against the truth; odometry alone 1.08 m ATE):
     the gait over-reports nothing sideways, under-reports forward motion and turns by 3-4 %, and
     its heading drifts by 1 deg per metre walked. Each walk draws its biases as mean x (1 + spread N(0, 1)).
+    The white noise is what accumulates: the residual of the odometry over 1 m windows (not per scan: the
+    body sways within each gait cycle and the per-scan residual, 0.002 m / sqrt(m) forward, averages out
+    over a cycle; modelled per scan it made a random walk ten times the gait's). Measured on a real gait
+    walk of a 30 m plain corridor (spider_sim.buildings.small_corridor): 0.0003 m / sqrt(m) forward and
+    sideways, 0.001 rad / sqrt(m) in heading over 1-8 m windows; taken here with a margin.
     """
 
     scale: float = -0.033  # forward scale error (odometry / truth - 1)
@@ -56,8 +61,8 @@ class GaitDrift:
     turn_scale: float = -0.039  # turn scale error
     yaw_per_m: float = -0.018  # heading bias per metre walked [rad/m]
     spread: float = 0.33  # relative std of the per-walk biases
-    noise_xy_per_sqrt_m: float = 0.0043  # white noise on each increment [m / sqrt(m)]
-    noise_yaw_per_sqrt_m: float = 0.003  # [rad / sqrt(m)]
+    noise_xy_per_sqrt_m: float = 0.0005  # white noise on each increment [m / sqrt(m)] (gait: 0.0003 over 1-8 m)
+    noise_yaw_per_sqrt_m: float = 0.0015  # [rad / sqrt(m)] (gait: 0.001 over 1-8 m)
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
