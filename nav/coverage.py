@@ -28,26 +28,31 @@ def sample_grid(data: np.ndarray, resolution_m: float, origin_xy, xy: np.ndarray
     return out
 
 
-def mapped_free_share(truth_data: np.ndarray, truth_res: float, truth_origin, map_data: np.ndarray, map_res: float, map_origin,
+def mapped_free_cells(truth_data: np.ndarray, truth_res: float, truth_origin, map_data: np.ndarray, map_res: float, map_origin,
                       free_thresh: int = 25, region: np.ndarray | None = None, wall_tolerance_cells: int = 0,
-                      occupied_thresh: int = 65) -> float:
-    """Share of the world's free cells (truth == 0, within ``region`` when given: see ``observable_free``)
-    that the map knows as free (0 <= value < free_thresh) at the same place; with ``wall_tolerance_cells``
-    a cell within that many truth cells of a true wall also counts when the map knows it as occupied."""
+                      occupied_thresh: int = 65) -> tuple[np.ndarray, np.ndarray]:
+    """World centres (K, 2) of the world's free cells (truth == 0, within ``region`` when given: see
+    ``observable_free``) and (K,) bool: does the map know it as free (0 <= value < free_thresh) at the
+    same place; with ``wall_tolerance_cells`` a cell within that many truth cells of a true wall also
+    counts when the map knows it as occupied (a wall drawn one cell thicker)."""
     free = truth_data == 0
     if region is not None:
         free = free & region
     rows, cols = np.nonzero(free)
-    if rows.size == 0:
-        return float("nan")
     xy = np.stack([truth_origin[0] + (cols + 0.5) * truth_res, truth_origin[1] + (rows + 0.5) * truth_res], axis=1)
     v = sample_grid(map_data, map_res, map_origin, xy)
     known = (v >= 0) & (v < free_thresh)
-    if wall_tolerance_cells > 0:
+    if wall_tolerance_cells > 0 and rows.size:
         near = ndimage.distance_transform_edt(truth_data < occupied_thresh)  # [truth cells] to a true wall cell
         beside = near[rows, cols] <= wall_tolerance_cells + 1e-9
         known |= beside & (v >= occupied_thresh)
-    return float(np.mean(known))
+    return xy, known
+
+
+def mapped_free_share(*args, **kw) -> float:
+    """Share of the cells of ``mapped_free_cells`` (same arguments) that the map knows; nan if none."""
+    _, known = mapped_free_cells(*args, **kw)
+    return float(np.mean(known)) if known.size else float("nan")
 
 
 @numba.njit(cache=True)

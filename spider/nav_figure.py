@@ -10,17 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from nav.coverage import sample_grid
+from nav.coverage import mapped_free_cells
 
 
 def missed_cells(z) -> np.ndarray:
-    """World points (K, 2) of the world's free cells the final map does not know as free (< 25 %)."""
-    t = z["truth_map"]
-    rows, cols = np.nonzero(t == 0)
-    res, org = float(z["truth_res"]), z["truth_origin"]
-    xy = np.stack([org[0] + (cols + 0.5) * res, org[1] + (rows + 0.5) * res], axis=1)
-    v = sample_grid(z["map"], float(z["map_res"]), z["map_origin"], xy)
-    return xy[~((v >= 0) & (v < 25))]
+    """World points (K, 2) of the world's free cells the final map does not know (the score's rule,
+    nav.coverage: free, or a wall drawn one cell thicker)."""
+    xy, known = mapped_free_cells(z["truth_map"], float(z["truth_res"]), z["truth_origin"], z["map"], float(z["map_res"]),
+                                  z["map_origin"], wall_tolerance_cells=1)
+    return xy[~known]
 
 
 def exploration_figure(runs: list[tuple[str, dict]], out: str | Path) -> Path:
