@@ -17,6 +17,7 @@ buildings as world YAML + PGM.
   .venv/bin/python scripts/bench_slam_stress.py --buildings 8 --gait 2 --num-cpus 2
   .venv/bin/python scripts/bench_slam_stress.py --address ray://head:10001
   .venv/bin/python scripts/bench_slam_stress.py --calibrate              # measure the gait's drift (real walk)
+  .venv/bin/python scripts/bench_slam_stress.py --kind corridor --drift 1  # iterate: only SLAM re-runs on cached walks
 """
 
 from __future__ import annotations
@@ -37,12 +38,18 @@ PRECISION_GOAL = 0.95
 SHARE_GOAL = 0.95
 
 
-def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m: float | None) -> dict:
-    """One walk of building ``seed`` -> its row (the map and trajectories only when keep_map)."""
+def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m: float | None,
+         cache_dir: str | None = None) -> dict:
+    """One walk of building ``seed`` -> its row (the map and trajectories only when keep_map).
+
+    Kinematic walks: the sim part (scans, truth, drift draws) comes from cache_dir when it holds this
+    walk's record for the same inputs (spider_sim/walk_cache.py), else it is walked and stored; None: no cache.
+    """
     sys.path.insert(0, str(ROOT))
     os.environ.setdefault("MUJOCO_GL", "egl")
     from spider_sim.buildings import clip_route, generate
-    from spider_sim.stress import gait_walk, kinematic_walk
+    from spider_sim.stress import gait_walk, replay_kinematic
+    from spider_sim.walk_cache import cached_record
 
     b = generate(seed)
     try:
@@ -51,7 +58,10 @@ def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m:
                 b.route = clip_route(b.route, gait_route_m)
             row = gait_walk(b, seed=seed, drift_scale=drift_scale)
         else:
-            row = kinematic_walk(b, seed=seed, drift_scale=drift_scale)
+            rec, hit = cached_record(b, seed, None if cache_dir is None else Path(cache_dir), speed_mps=0.15,
+                                     turn_rate_rps=0.5, dt_s=0.02, max_route_m=None, still_s=1.0)
+            row = replay_kinematic(b, rec, drift_scale)
+            row["record_cached"] = hit
     except Exception as exc:  # noqa: BLE001  (a failed walk is a row, not a lost suite)
         return {"building": b.name, "kind": b.kind, "seed": seed, "mode": mode, "drift_scale": drift_scale, "error": repr(exc)}
     if keep_map:
@@ -214,6 +224,10 @@ def main() -> int:
     p.add_argument("--figure-walks", type=int, default=4, help="walks shown in the figure (the first buildings, drift x1)")
     p.add_argument("--worlds", type=Path, default=None, help="also write the buildings as world YAML + PGM here")
     p.add_argument("--rows", type=Path, default=None, help="also append each finished walk's row to this JSON-lines file")
+    p.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "slam_stress",
+                   help="kinematic walks' sim part (scans, truth, drift draws) cached here, keyed by every input that "
+                        "makes it (spider_sim/walk_cache.py); SLAM always re-runs (default .cache/slam_stress)")
+    p.add_argument("--no-cache", action="store_true", help="walk every building again and store nothing")
     p.add_argument("--calibrate", action="store_true", help="measure the gait's odometry drift on the CI building and exit")
     p.add_argument("--calibrate-building", default="small-ring", choices=("small-ring", "small-corridor"),
                    help="the building --calibrate walks (default small-ring)")
@@ -238,9 +252,10 @@ def main() -> int:
 
     seeds = [s for s in range(args.seed0, args.seed0 + args.buildings) if args.kind is None or KINDS[s % len(KINDS)] == args.kind]
     # the first drift scale (the real drift: the bar) of every building first, so a cut run still has it
-    jobs = [(s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None)
+    cache = None if args.no_cache else str(args.cache_dir)
+    jobs = [(s, "kinematic", k, i < args.figure_walks and k == args.drift[0], None, cache)
             for k in args.drift for i, s in enumerate(seeds)]
-    jobs += [(s, "gait", k, False, args.gait_route_m) for k in args.drift for s in seeds[: args.gait]]
+    jobs += [(s, "gait", k, False, args.gait_route_m, None) for k in args.drift for s in seeds[: args.gait]]
     import ray
 
     if args.address is None or args.address.startswith(("127.", "localhost")):
@@ -293,7 +308,8 @@ def main() -> int:
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0],
                     "python": platform.python_version(), "numpy": np.__version__},
         "args": {"buildings": args.buildings, "seed0": args.seed0, "kind": args.kind, "drift": args.drift, "gait": args.gait,
-                 "gait_route_m": args.gait_route_m, "address": args.address},
+                 "gait_route_m": args.gait_route_m, "address": args.address,
+                 "cache_dir": cache},
         "wall_s": round(time.perf_counter() - t0, 1),
         "summary": summary(rows),
         "walks": rows,

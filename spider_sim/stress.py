@@ -101,10 +101,10 @@ def _world(building: Building):  # noqa: ANN202
     return World(name=building.name, yaml_path=Path(f"{building.name}.yaml"), grid=building.grid, spawn=building.spawn)
 
 
-def _slam_engine(spawn: np.ndarray):  # noqa: ANN202
+def _slam_engine(spawn: np.ndarray, config=None):  # noqa: ANN001, ANN202
     from slam import SlamConfig, SlamEngine
 
-    return SlamEngine(SlamConfig.for_lidar_360(), initial_pose=spawn)
+    return SlamEngine(config or SlamConfig.for_lidar_360(), initial_pose=spawn)
 
 
 def clearance_m(building: Building, xy: np.ndarray) -> np.ndarray:
@@ -147,19 +147,43 @@ def _score(engine, building: Building, truth_stamps, truth_poses, odom_poses, wa
     }
 
 
-def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
-                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.02,
-                   max_route_m: float | None = None, still_s: float = 1.0) -> dict:
-    """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores.
+@dataclass
+class KinematicRecord:
+    """What a kinematic walk's sim part produced: every scan, the truth at its stamp, the drift draws.
 
-    still_s: the body stands this long at the spawn before it walks (as the gait walk stands up first).
+    The scans and the truth do not depend on the drift scale, and the drift model's random draws are
+    standard normals (``spread_z`` per walk, ``noise_z`` per scan) taken from the same stream as the
+    lidar's noise, so ``replay_kinematic`` gives the odometry of any drift scale from one record,
+    exactly as the walk would have (spider_sim/walk_cache.py stores records keyed by their inputs).
     """
+
+    stamps: np.ndarray  # (S,) scan stamps [s]
+    angles: np.ndarray  # (S, N) [rad]
+    ranges: np.ndarray  # (S, N) [m], NaN = no return
+    offsets: np.ndarray  # (S, N) [s] since the stamp
+    quality: np.ndarray  # (S, N) uint8
+    truth: np.ndarray  # (S, 3) body pose at each stamp
+    spread_z: np.ndarray  # (4,) standard normals of the per-walk bias spread
+    noise_z: np.ndarray  # (S, 3) standard normals of each increment's white noise
+    sim_s: float  # time walked [s]
+    wall_s: float  # wall time the recording took [s]
+
+    def scans(self):  # noqa: ANN201
+        from spider.hal import LidarScan
+
+        for i in range(len(self.stamps)):
+            yield LidarScan(stamp=float(self.stamps[i]), angles=self.angles[i], ranges=self.ranges[i],
+                            offsets=self.offsets[i], quality=self.quality[i])
+
+
+def record_kinematic(building: Building, seed: int = 0, speed_mps: float = 0.15, turn_rate_rps: float = 0.5,
+                     dt_s: float = 0.02, max_route_m: float | None = None, still_s: float = 1.0) -> KinematicRecord:
+    """The sim part of a kinematic walk: move the body along the route, cast the lidar, draw the drift noise."""
     from spider.description import load_description
     from spider_sim.lidar import SweepingLidar
     from spider_sim.robot import SimRobot
 
     t_wall = time.perf_counter()
-    drift = drift or GaitDrift()
     robot = SimRobot(world=_world(building), seed=seed, lidar=False)
     m, d, ids = robot.model, robot.data, robot.ids
     desc = load_description()
@@ -169,17 +193,10 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
     if max_route_m is not None:
         route = clip_route(route, max_route_m)
     path = route_motion(route, building.spawn[2], speed_mps, turn_rate_rps, dt_s, still_s)
-    k = float(drift_scale)
-    spread = 1.0 + drift.spread * rng.normal(0, 1, 4)
-    bias = dict(scale=drift.scale * spread[0] * k, lateral=drift.lateral_per_m * spread[1] * k,
-                turn=drift.turn_scale * spread[2] * k, yaw=drift.yaw_per_m * spread[3] * k)
+    spread_z = rng.standard_normal(4)  # same stream position as the walk always drew them
     z = float(desc.stance_body_height_m)
     spawn = np.asarray(building.spawn, dtype=float)
-    engine = None  # started at the first scan: at the spawn moved by the odometry until then
-    # truth at each step, to interpolate at scan stamps
-    prev_truth = spawn.copy()
-    odom = spawn.copy()
-    truth_stamps, truth_poses, odom_poses = [], [], []
+    scans, truth_poses, noise_z = [], [], []
     stamps_all = np.arange(1, len(path) + 1) * dt_s
     for i, pose in enumerate(path):
         t = float(stamps_all[i])
@@ -188,28 +205,75 @@ def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, 
         mujoco.mj_kinematics(m, d)
         lidar.cast(t)
         for scan in lidar.pop_scans():
-            truth = _pose_at(path, stamps_all, scan.stamp, spawn, dt_s)
-            inc = se2.relative(prev_truth, truth)
-            dist = math.hypot(inc[0], inc[1])
-            noisy = np.array([
-                inc[0] * (1 + bias["scale"]) + rng.normal(0, drift.noise_xy_per_sqrt_m * k * math.sqrt(dist)),
-                inc[1] + bias["lateral"] * abs(inc[0]) + rng.normal(0, drift.noise_xy_per_sqrt_m * k * math.sqrt(dist)),
-                inc[2] * (1 + bias["turn"]) + bias["yaw"] * dist
-                + rng.normal(0, drift.noise_yaw_per_sqrt_m * k * math.sqrt(dist)),
-            ])
-            odom = se2.compose(odom, noisy)
-            if engine is None:
-                engine = _slam_engine(odom)
-            var_xy = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4)  # the gait odometry's own model, times k^2
-            var_yaw = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4) + (0.1 * max(k, 1.0)) ** 2 * abs(inc[2])
-            engine.add_scan(scan, odom_pose=odom, odom_cov=np.diag([var_xy, var_xy, var_yaw]))
-            prev_truth = truth
-            truth_stamps.append(float(scan.stamp))
-            truth_poses.append(truth)
-            odom_poses.append(odom)
+            scans.append(scan)
+            truth_poses.append(_pose_at(path, stamps_all, scan.stamp, spawn, dt_s))
+            noise_z.append(rng.standard_normal(3))
     robot.close()
-    return _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall,
-                  float(stamps_all[-1]), "kinematic", k)
+    return KinematicRecord(
+        stamps=np.array([s.stamp for s in scans], dtype=float), angles=np.array([s.angles for s in scans]),
+        ranges=np.array([s.ranges for s in scans]), offsets=np.array([s.offsets for s in scans]),
+        quality=np.array([s.quality for s in scans], dtype=np.uint8), truth=np.asarray(truth_poses, dtype=float).reshape(-1, 3),
+        spread_z=spread_z, noise_z=np.asarray(noise_z, dtype=float).reshape(-1, 3), sim_s=float(stamps_all[-1]),
+        wall_s=time.perf_counter() - t_wall)
+
+
+def drift_odometry(record: KinematicRecord, spawn: np.ndarray, drift_scale: float = 1.0,
+                   drift: GaitDrift | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The drifting odometry (S, 3) at each scan and each increment's covariance (S, 3, 3), for drift x drift_scale.
+
+    GaitDrift's per-walk biases (mean x (1 + spread z)) and white noise (per sqrt(m) walked), all x k.
+    """
+    drift = drift or GaitDrift()
+    k = float(drift_scale)
+    spread = 1.0 + drift.spread * record.spread_z
+    bias = dict(scale=drift.scale * spread[0] * k, lateral=drift.lateral_per_m * spread[1] * k,
+                turn=drift.turn_scale * spread[2] * k, yaw=drift.yaw_per_m * spread[3] * k)
+    prev_truth = np.asarray(spawn, dtype=float).copy()
+    odom = prev_truth.copy()
+    poses, covs = [], []
+    for truth, zn in zip(record.truth, record.noise_z):
+        inc = se2.relative(prev_truth, truth)
+        dist = math.hypot(inc[0], inc[1])
+        noisy = np.array([
+            inc[0] * (1 + bias["scale"]) + drift.noise_xy_per_sqrt_m * k * math.sqrt(dist) * zn[0],
+            inc[1] + bias["lateral"] * abs(inc[0]) + drift.noise_xy_per_sqrt_m * k * math.sqrt(dist) * zn[1],
+            inc[2] * (1 + bias["turn"]) + bias["yaw"] * dist + drift.noise_yaw_per_sqrt_m * k * math.sqrt(dist) * zn[2],
+        ])
+        odom = se2.compose(odom, noisy)
+        var_xy = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4)  # the gait odometry's own model, times k^2
+        var_yaw = (0.05 * max(k, 1.0)) ** 2 * max(dist, 1e-4) + (0.1 * max(k, 1.0)) ** 2 * abs(inc[2])
+        poses.append(odom)
+        covs.append(np.diag([var_xy, var_xy, var_yaw]))
+        prev_truth = truth
+    return np.asarray(poses).reshape(-1, 3), np.asarray(covs).reshape(-1, 3, 3)
+
+
+def replay_kinematic(building: Building, record: KinematicRecord, drift_scale: float = 1.0,
+                     drift: GaitDrift | None = None, config=None) -> dict:  # noqa: ANN001
+    """SLAM over a recorded kinematic walk with drift x drift_scale -> scores (config: a SlamConfig, default the spider's)."""
+    t_wall = time.perf_counter()
+    odom, covs = drift_odometry(record, np.asarray(building.spawn, dtype=float), drift_scale, drift)
+    engine = None  # started at the first scan: at the spawn moved by the odometry until then
+    for scan, o, c in zip(record.scans(), odom, covs):
+        if engine is None:
+            engine = _slam_engine(o, config)
+        engine.add_scan(scan, odom_pose=o, odom_cov=c)
+    row = _score(engine, building, record.stamps, record.truth, odom, time.perf_counter() - t_wall + record.wall_s,
+                 record.sim_s, "kinematic", float(drift_scale))
+    row["slam_wall_s"] = round(time.perf_counter() - t_wall, 2)
+    return row
+
+
+def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
+                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.02,
+                   max_route_m: float | None = None, still_s: float = 1.0) -> dict:
+    """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores.
+
+    still_s: the body stands this long at the spawn before it walks (as the gait walk stands up first).
+    record_kinematic + replay_kinematic: the same numbers as walking it in one go.
+    """
+    rec = record_kinematic(building, seed, speed_mps, turn_rate_rps, dt_s, max_route_m, still_s)
+    return replay_kinematic(building, rec, drift_scale, drift)
 
 
 def _pose_at(path: np.ndarray, stamps: np.ndarray, t: float, spawn: np.ndarray, dt_s: float) -> np.ndarray:
