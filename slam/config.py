@@ -19,6 +19,9 @@ class PreprocessConfig:
     max_range_m: float = 12.0
     match_voxel_m: float = 0.05  # downsampling for scan matching
     insert_voxel_m: float = 0.025  # downsampling for submap insertion / the final map
+    # > 0: each scan's voxels are turned by a quasi-random angle in [0, this) (slam/dither.py), so a straight
+    # wall does not sit at the same phase to the voxels scan after scan (a bias, not noise); 0 = body-frame voxels
+    voxel_dither_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,11 @@ class FrontEndConfig:
     odometry_scale_min_support_m: float = 2.0
     odometry_scale_min_support_rad: float = 1.0
     odometry_scale_max_correction: float = 0.3
+    # > 0: each new submap's grid is turned by a quasi-random angle in [-this/2, this/2) and shifted by a
+    # quasi-random fraction of a cell (slam/dither.py): an axis-aligned grid along a straight corridor put
+    # its walls at one phase to the cells in every submap and turned each match's heading the same way
+    # (the spider's plain corridors: ~0.2 deg per 60 m); 0 = submaps axis-aligned in the local frame
+    submap_grid_dither_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -169,9 +177,11 @@ class SlamConfig:
     def for_lidar_360(cls) -> "SlamConfig":
         """Our robot: RPLidar A1-like, 360 deg, 5.5 Hz, 0.15-12 m, no wheel odometry, slow walking."""
         return cls(
-            preprocess=PreprocessConfig(min_range_m=0.15, max_range_m=12.0),
+            # voxels and submap grids dithered: the twin's buildings are axis-aligned and walked along their walls
+            preprocess=PreprocessConfig(min_range_m=0.15, max_range_m=12.0, voxel_dither_rad=np.pi / 2),
             # the gait's odometry is commanded motion (slip: -3 % forward, -4 % turns): calibrated online
-            front_end=FrontEndConfig(linear_window_m=0.25, angular_window_rad=np.deg2rad(15.0), odometry_scale_decay_m=30.0),
+            front_end=FrontEndConfig(linear_window_m=0.25, angular_window_rad=np.deg2rad(15.0), odometry_scale_decay_m=30.0,
+                                     submap_grid_dither_rad=np.pi / 2),
         )
 
     @classmethod

@@ -16,11 +16,12 @@ import numpy as np
 import se2
 from slam.config import FrontEndConfig, SlamConfig
 from slam.correlative_matcher import discretize_scans, score_window
+from slam.dither import turned_voxel_filter
 from slam.global_slam import GlobalSlam
 from slam.local_slam import LocalSlam
 from slam.map_io import GridMap
 from slam.occupancy_map import occupancy_map
-from slam.preprocess import scan_to_points, voxel_filter
+from slam.preprocess import scan_to_points
 
 
 class ScanResult(NamedTuple):
@@ -92,8 +93,9 @@ class SlamEngine:
                              self._deskew_velocity(scan.stamp, odom_pose), sensor)
         sensor_xy = None if sensor is None else sensor[:2]
         self.empty_scans += len(pts) < 3  # nothing to match (all at max range, empty, NaN): the prediction is kept
-        match_pts = voxel_filter(pts, pre.match_voxel_m)
-        insert_pts = voxel_filter(pts, pre.insert_voxel_m)
+        n = len(self._stamps)  # voxels turned per scan when dithered (slam/dither.py)
+        match_pts = turned_voxel_filter(pts, pre.match_voxel_m, n, pre.voxel_dither_rad)
+        insert_pts = turned_voxel_filter(pts, pre.insert_voxel_m, n, pre.voxel_dither_rad)
         self.window_scale = window_scales(cfg.front_end, odom_cov if odom_pose is not None else None)
         # local SLAM: scan-to-submap match, motion filter, submap insertion
         res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, self.window_scale, sensor_xy)

@@ -23,6 +23,7 @@ import se2
 from slam.config import FrontEndConfig, SubmapConfig
 from slam.correlative_matcher import match, max_grid_levels, score_pose, to_uint8
 from slam.degeneracy import constrained_axes, remap_degenerate
+from slam.dither import rotate_information, submap_frame
 from slam.odometry_scale import OdometryScale
 from slam.refine import normal_information, refine_pose
 from slam.submap import Submap
@@ -148,7 +149,8 @@ class LocalSlam:
             self._kf_pose, self._kf_stamp = self.pose.copy(), stamp
             self._kf_empty = len(insert_points) < 3
             if not self.active or self.active[-1].num_scans >= self.half:
-                new = Submap(self.num_submaps, self.pose, self.resolution, **self.grid_kwargs)
+                frame = submap_frame(self.pose, self.num_submaps, self.cfg.submap_grid_dither_rad, self.resolution)
+                new = Submap(self.num_submaps, frame, self.resolution, **self.grid_kwargs, keep_heading=True)
                 self.num_submaps += 1
                 self.active.append(new)
             for sm in self.active:
@@ -188,7 +190,8 @@ class LocalSlam:
         than ``degenerate_min_points`` scan points constrain (a featureless corridor's axis) the match only
         repeats the prior's guess or sticks to the last scan; the odometry knows better.
         """
-        info, _ = normal_information(submap.grid, points, se2.relative(submap.local_pose, pose))  # submap axes = local axes
+        info, _ = normal_information(submap.grid, points, se2.relative(submap.local_pose, pose))  # submap axes
+        info = rotate_information(info, float(submap.local_pose[2]))  # -> local axes (the submap's grid may be turned)
         self._last_info = info
         self.last_information = np.linalg.eigvalsh(info)
         out, n = remap_degenerate(pose, odom_prior, info, self.cfg.degenerate_min_points)

@@ -1,7 +1,8 @@
 """Submaps: probability grids built from consecutive keyframes, in their own frame (Cartographer).
 
 A submap's pose in the local SLAM frame is (x, y, 0) at the keyframe that started it, so its grid
-is axis-aligned in the local frame. Two submaps are active at a time: each keyframe goes into
+is axis-aligned in the local frame (unless the front end gives it another frame: grid dithering,
+slam/dither.py). Two submaps are active at a time: each keyframe goes into
 both, the older one (more complete) is matched against, and it is finished once it holds
 ``scans_per_submap`` keyframes; a new one starts every ``scans_per_submap / 2`` keyframes.
 """
@@ -18,9 +19,10 @@ class Submap:
     """One submap: its local pose, grid and the keyframes inserted into it."""
 
     def __init__(self, index: int, local_pose: np.ndarray, resolution_m: float, p_hit: float = 0.55,
-                 p_miss: float = 0.49, p_min: float = 0.12, p_max: float = 0.95) -> None:
+                 p_miss: float = 0.49, p_min: float = 0.12, p_max: float = 0.95, keep_heading: bool = False) -> None:
         self.index = index
-        self.local_pose = np.array([local_pose[0], local_pose[1], 0.0])  # (3,) in the local frame
+        # (3,) in the local frame; heading 0 unless given (slam/dither.py turns the grid of each submap)
+        self.local_pose = np.array([local_pose[0], local_pose[1], local_pose[2] if len(local_pose) > 2 and keep_heading else 0.0])
         self.grid = ProbabilityGrid(resolution_m, p_hit, p_miss, p_min, p_max)
         self.finished = False
         self._position_sum = np.zeros(2)
