@@ -14,7 +14,8 @@ from scipy import ndimage
 from spider.description import load_description
 from spider.navigation import footprint_radius_m
 from spider_sim.buildings import KINDS, Building, clip_route, generate, small_corridor, small_ring, write_world
-from spider_sim.stress import clearance_m, gait_walk, kinematic_walk
+from spider_sim.stress import clearance_m, gait_walk, kinematic_walk, record_kinematic, replay_kinematic
+from spider_sim.walk_cache import cached_record
 from spider_sim.world import load_world
 
 
@@ -89,6 +90,38 @@ def test_a_featureless_corridor_is_carried_by_the_learned_odometry_scale():
     assert row["ate_m"] <= 0.05 and row["final_error_m"] <= 0.06
     assert np.abs(row["_poses"][:, 1] - truth[:, 1]).max() < 0.03
     assert row["map_precision"] >= 0.95
+
+
+@pytest.mark.parametrize("room_m", [5.606, 5.686])
+def test_a_plain_corridor_does_not_turn_the_map_whatever_the_walls_phase_to_the_grid(room_m):
+    """30 m of plain corridor walked once with the real drift, at two offsets of the walls to the 5 cm cells
+    (5.686: the suite's corridor-002, walls 7 mm off a cell boundary; 5.606: 7 mm the other way). With
+    axis-aligned submaps and body-frame voxels the walls sat at one phase to the cells in every scan and
+    submap and every match turned the heading the same way (0.19 deg along the corridor, the far room 3.7 /
+    6.1 cm aside, 3.1 / 5.0 cm sideways); dithered grids (slam/dither.py) leave millimetres."""
+    b = small_corridor(30.0, room_m)
+    row = kinematic_walk(b, seed=0, speed_mps=0.3)
+    truth, poses = row["_truth"], row["_poses"]
+    corridor = (truth[:, 0] > room_m) & (truth[:, 0] < room_m + 30.0)
+    assert corridor.sum() > 300
+    assert np.abs(poses[corridor, 1] - truth[corridor, 1]).max() < 0.01
+    assert row["final_error_m"] < 0.015
+
+
+def test_a_cached_walk_replays_as_the_walk_and_is_keyed_by_its_inputs(tmp_path):
+    """The stress bench's cache (spider_sim/walk_cache.py): the stored record gives the same SLAM run as a
+    fresh walk, at any drift scale; other inputs (here the seed) are another entry, never this one."""
+    b = small_ring(0)
+    first, hit1 = cached_record(b, 0, tmp_path, max_route_m=2.0)
+    again, hit2 = cached_record(b, 0, tmp_path, max_route_m=2.0)
+    other, hit3 = cached_record(b, 1, tmp_path, max_route_m=2.0)
+    assert (hit1, hit2, hit3) == (False, True, False) and len(list(tmp_path.glob("*.npz"))) == 2
+    assert not np.array_equal(other.noise_z, first.noise_z)
+    fresh = record_kinematic(b, 0, max_route_m=2.0)
+    for k in (1.0, 3.0):
+        a, c = replay_kinematic(b, again, k), replay_kinematic(b, fresh, k)
+        assert np.array_equal(a["_poses"], c["_poses"]) and np.array_equal(a["_odom"], c["_odom"])
+    assert not np.array_equal(replay_kinematic(b, again, 1.0)["_odom"], replay_kinematic(b, again, 3.0)["_odom"])
 
 
 def test_repeated_doors_look_alike():
