@@ -8,7 +8,9 @@ along the route, the sim lidar casting in the same MuJoCo scene, odometry from t
 model; spider_sim/stress.py); ``--gait N`` also walks the first N buildings with the real gait
 (MuJoCo physics, the gait's own odometry), on the first ``--gait-route-m`` metres of their route.
 Walks run in parallel on Ray (a local Ray, or ``--address`` for a cluster, as spider sweep does),
-with a progress bar on stderr. Prints one JSON object: per-walk rows and the summary (share of
+with a progress bar on stderr. The sim part of each kinematic walk is cached under ``--cache-dir``
+(keyed by every input that makes it, spider_sim/walk_cache.py; x3 reuses x1's) and only SLAM re-runs;
+``--no-cache`` walks again. Prints one JSON object: per-walk rows and the summary (share of
 buildings with ATE <= 5 cm at the real drift, goal >= 95 %; map precision >= 0.95 on every one).
 Writes a PNG of a few maps with their trajectories (``--figure``) and, with ``--worlds DIR``, the
 buildings as world YAML + PGM.

@@ -14,6 +14,9 @@ covariance only, never the truth:
   the true motion corrupted by a gait-like drift model (``GaitDrift``: per-walk scale and heading
   biases plus random walk), with parameters measured from gait walks (see ``GaitDrift``). Fast
   enough for 50 buildings of 100..300 m of route each.
+  It is two steps: ``record_kinematic`` (the sim part: scans, truth, the drift model's random
+  draws) and ``replay_kinematic`` (odometry at any drift scale, SLAM, scores), so a record can be
+  cached (spider_sim/walk_cache.py) and SLAM re-run alone; the two give the same rows as one walk.
 
 ``drift_scale`` k multiplies the odometry's error: in the gait walk, the error of each
 inter-scan odometry increment relative to the true increment (its SE(2) log) is multiplied by k
