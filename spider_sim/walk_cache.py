@@ -2,18 +2,19 @@
 
 A record is a pure function of the building, the walk's parameters, the seed and the code and robot
 description that cast the lidar and move the body; the key hashes all of these (the building's raster,
-route and spawn, the parameters, the source of the modules that produce a record, the robot
-description files, the MuJoCo and NumPy versions), so a change to any of them makes a new entry and an
-old one is never read for new inputs. The SLAM side is not in the key: it is what gets re-run.
+route and spawn, the parameters, the source of the modules that produce a record and the code of the
+recording functions, the robot description files, the MuJoCo, NumPy and Python versions), so a change
+to any of them makes a new entry and an old one is never read for new inputs. The SLAM side is not in the key: it is what gets re-run.
 One compressed npz per record; written to a temporary name and renamed (two workers may race).
 """
 
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
+import marshal
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +35,15 @@ def _code_digest() -> str:
     for rel in _SOURCES:
         h.update(rel.encode())
         h.update((ROOT / rel).read_bytes())
+    # the code objects as loaded (not their text: a long-lived worker reading a file edited since its import
+    # would hash lines that are not its code); line numbers are in them, so an edit above them is a miss, never a hit
     for fn in (stress.record_kinematic, stress.route_motion, stress._pose_at, stress._yaw_quat, stress._world):
-        h.update(inspect.getsource(fn).encode())
+        h.update(marshal.dumps(fn.__code__))
     for f in sorted((ROOT / "models").rglob("*")):
         if f.is_file():
             h.update(str(f.relative_to(ROOT)).encode())
             h.update(f.read_bytes())
-    h.update(f"mujoco {mujoco.__version__} numpy {np.__version__}".encode())
+    h.update(f"mujoco {mujoco.__version__} numpy {np.__version__} python {sys.version}".encode())
     return h.hexdigest()
 
 
