@@ -10,11 +10,11 @@ is the map's discretisation (a lidar endpoint lands on either side of a cell edg
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 from scipy import ndimage
+
+from nav.visibility import visible_window
 
 
 def sample_grid(data: np.ndarray, resolution_m: float, origin_xy, xy: np.ndarray, outside: int = -1) -> np.ndarray:
@@ -55,19 +55,18 @@ def mapped_free_share(*args, **kw) -> float:
     return float(np.mean(known)) if known.size else float("nan")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _mark_visible(wall, seen, r0, c0, range_cells, n_rays):
     """Mark in ``seen`` the cells ``n_rays`` rays from (r0, c0) cross before a wall or ``range_cells``."""
-    h, w = wall.shape
-    for k in range(n_rays):
-        a = 2.0 * math.pi * k / n_rays
-        dr, dc = math.sin(a), math.cos(a)
-        for s in range(1, range_cells + 1):
-            r = int(math.floor(r0 + 0.5 + dr * s))
-            c = int(math.floor(c0 + 0.5 + dc * s))
-            if r < 0 or r >= h or c < 0 or c >= w or wall[r, c]:
-                break
-            seen[r, c] = True
+    win = visible_window(wall, r0, c0, range_cells, n_rays)
+    h, w = seen.shape
+    for i in range(win.shape[0]):
+        r = r0 - range_cells + i
+        if 0 <= r < h:
+            for j in range(win.shape[1]):
+                c = c0 - range_cells + j
+                if win[i, j] and 0 <= c < w:
+                    seen[r, c] = True
 
 
 def observable_free(truth_data: np.ndarray, resolution_m: float, start_rc, robot_radius_m: float, range_m: float,

@@ -9,12 +9,13 @@ each: ``explore_lite_cost`` (the baseline) and ``gain_score`` (ours; see nav/exp
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 from scipy import ndimage
+
+from nav.visibility import visible_window
 
 
 @dataclass
@@ -150,24 +151,18 @@ def explore_lite_cost(f: Frontier, potential_scale: float = 3.0, gain_scale: flo
     return potential_scale * f.min_distance_m * resolution_m - gain_scale * f.size_m
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cast_unknown(unknown, wall, r0, c0, range_cells, n_rays):
     """Unknown cells (count) hit by ``n_rays`` rays from (r0, c0) before a wall or ``range_cells``; each cell once."""
+    win = visible_window(wall, r0, c0, range_cells, n_rays)
     h, w = unknown.shape
-    seen = np.zeros((2 * range_cells + 1, 2 * range_cells + 1), dtype=np.bool_)
     count = 0
-    for k in range(n_rays):
-        a = 2.0 * math.pi * k / n_rays
-        dr, dc = math.sin(a), math.cos(a)
-        for s in range(1, range_cells + 1):
-            r = int(math.floor(r0 + 0.5 + dr * s))
-            c = int(math.floor(c0 + 0.5 + dc * s))
-            if r < 0 or r >= h or c < 0 or c >= w or wall[r, c]:
-                break
-            if unknown[r, c]:
-                i, j = r - r0 + range_cells, c - c0 + range_cells
-                if not seen[i, j]:
-                    seen[i, j] = True
+    for i in range(win.shape[0]):
+        r = r0 - range_cells + i
+        if 0 <= r < h:
+            for j in range(win.shape[1]):
+                c = c0 - range_cells + j
+                if win[i, j] and 0 <= c < w and unknown[r, c]:
                     count += 1
     return count
 
