@@ -125,7 +125,7 @@ def bench_sim(args, tmp: Path) -> dict:
         times = CommandTimes(session.robot, session.gait)
         page = open_panel(b, base, station.token)
         time.sleep(3.0)
-        out["loop_thread"] = session.extra_config.get("loop_thread")  # SCHED_FIFO when allowed (spider/station/warmup.py)
+        out["loop_thread"] = session.extra_config.get("loop_thread")  # SCHED_FIFO when allowed (spider/realtime.py)
         print("bench_station: clicks (sim)", file=sys.stderr, flush=True)
         out["click_to_joints_ms_sim"] = stats(click_latencies(page, times, args.clicks))
         # CPU of the server with one browser (the robot standing; state, scans and map flowing)

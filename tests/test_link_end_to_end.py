@@ -54,6 +54,7 @@ def test_served_sim_walks_over_udp_as_far_as_in_process_and_sends_scans(tmp_path
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
     assert proc.returncode == 143 and "stopped" in err  # SIGTERM unwinds through the power-off
+    assert "loop thread SCHED_FIFO" in err or "loop thread normal (" in err, err  # the station's real-time measures
     assert status["link_ok"] and status["backend"] == "sim" and status["trips"] == {}
     assert len(scans) >= 0.8 * WALK_S * 5.5 and status["scans_incomplete"] == 0
     assert all(250 < len(s.angles) < 400 and np.isfinite(s.ranges).mean() > 0.5 for s in scans)

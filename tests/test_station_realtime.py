@@ -63,7 +63,7 @@ def test_the_loop_thread_runs_above_the_others_and_the_process_above_normal_thre
     import threading
     import time
 
-    from spider.station.warmup import realtime_priority
+    from spider.realtime import realtime_priority
 
     seen: dict = {}
     other_started, other_stop = threading.Event(), threading.Event()
@@ -111,3 +111,29 @@ def test_the_loop_thread_runs_above_the_others_and_the_process_above_normal_thre
         assert seen["after"] == seen["before"] == seen["other_after"] == os.SCHED_OTHER
     else:  # not permitted: nothing changes and it says why
         assert seen["inside"][0] == seen["before"] and seen["got"].startswith("normal (")
+
+
+def test_spider_run_realtime_takes_the_same_measures_and_gives_the_priority_back(tmp_path):
+    """`spider run --realtime` paces the twin by the wall clock as the station does: its loop thread gets
+    the same real-time priority (recorded in config.json) and, once the run ends, normal priority again;
+    the process's heap is frozen and the GIL switch interval is 1 ms while it runs."""
+    import json
+    import os
+
+    from spider.cli import main
+
+    gc.unfreeze()
+    interval = sys.getswitchinterval()
+    try:
+        out = tmp_path / "rt"
+        assert main(["run", "--realtime", "--duration", "3", "--out", str(out), "--quiet"]) == 0
+        config = json.loads((out / "config.json").read_text())
+        got = config["loop_thread"]
+        assert got.startswith("SCHED_FIFO") or got.startswith("normal ("), got
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER  # given back after the loop
+        assert gc.get_freeze_count() > 50_000 and sys.getswitchinterval() <= 0.001
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["ticks"] >= 100, metrics["ticks"]  # 3 s at 50 Hz, in real time
+    finally:
+        gc.unfreeze()
+        sys.setswitchinterval(interval)

@@ -179,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
         from spider.localization_viz import LocalizationViz
 
         session.stream.attach(LocalizationViz(estimator.latest_map))  # logs into the run's recording
-    record = session.run()
+    record = _run_loop(session, wall_clock=threaded, mapping=estimator is None)
     run_metrics, config = collect(session, record)
     if nav is not None:
         run_metrics.update(nav_cli.navigation_metrics(nav, ev))
@@ -192,6 +192,22 @@ def run(args: argparse.Namespace) -> int:
         config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
     return 0
+
+
+def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:
+    """``session.run()``; a loop that follows the wall clock first gets the station's real-time measures
+    (spider/realtime.py: matcher compiled before the first scan, heap frozen, 1 ms GIL switches, the
+    loop's thread at real-time priority when allowed). A sim run in step needs none of them."""
+    if not wall_clock:
+        return session.run()
+    from spider.realtime import prepare_wall_clock_process, realtime_priority, warm_up_slam
+
+    if mapping:
+        warm_up_slam()
+    prepare_wall_clock_process()
+    with realtime_priority() as got:
+        session.extra_config["loop_thread"] = got
+        return session.run()
 
 
 def _truth_at(record: Any, stamps: Any, truth: Any) -> Any:

@@ -73,8 +73,13 @@ def run(args: argparse.Namespace) -> int:
                             max_clock_skew_s=args.max_clock_skew, backend_name=args.backend)
         host, port = server.address
         print(f"spider serve: {args.backend} robot on udp://{host}:{port} (key {fingerprint(key)})", flush=True)
+        from spider.realtime import prepare_wall_clock_process, realtime_priority
+
+        prepare_wall_clock_process()  # the link's tick follows the wall clock as the station's loop does
         try:
-            server.serve(args.duration)
+            with realtime_priority() as got:
+                print(f"spider serve: loop thread {got}", file=sys.stderr, flush=True)
+                server.serve(args.duration)
         finally:
             server.close()
             status = server.status()

@@ -96,7 +96,7 @@ def running_station(tmp_path, **build_options):
 
 def run_loop(session) -> None:
     """The loop's thread, as `spider station` runs it: at real-time priority when allowed."""
-    from spider.station.warmup import realtime_priority
+    from spider.realtime import realtime_priority
 
     with realtime_priority() as got:
         session.extra_config["loop_thread"] = got

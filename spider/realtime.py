@@ -1,5 +1,9 @@
 """Before a wall-clock loop starts: compile (or load) the scan matcher, take the start-up heap out of the GC's view,
-hand the GIL over sooner, and run the loop's thread at real-time priority."""
+hand the GIL over sooner, and run the loop's thread at real-time priority.
+
+Every command whose loop follows the wall clock uses these: `spider station`, `spider run --realtime`
+(and any run on a real or linked robot) and `spider serve` on the robot's computer.
+"""
 
 from __future__ import annotations
 
@@ -113,3 +117,10 @@ def realtime_priority(loop_priority: int = LOOP_PRIORITY, sharer_priority: int =
                 os.sched_setscheduler(0 if tid == me else tid, policy, param)
             except OSError:
                 pass
+
+
+def prepare_wall_clock_process() -> None:
+    """The two process-wide measures, called once after start-up and before the loop: freeze the heap
+    built so far, shorten the GIL switch interval (each function says why)."""
+    freeze_start_up_heap()
+    shorten_gil_switch_interval()
