@@ -69,3 +69,23 @@ def test_eval_runs_a_scenario_on_ray_and_writes_the_table_and_plot(tmp_path):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["goals"] == 1 and s["success_rate"] == 1.0
     assert (tmp_path / "eval.png").stat().st_size > 10_000
+
+
+def test_eval_explore_table_says_how_each_exploration_ended(tmp_path):
+    """explore.csv carries the exploration's end (by the explorer or the limit, why, when) and the walk
+    home beside the coverage: a researcher compares rules from the table, not from metrics.json files."""
+    pytest.importorskip("ray")
+    from spider.commands import eval as ev
+
+    args = eval_args(tmp_path, goals=0, explore_worlds=["room"], rules=["gain"], explore_limit_s=20, num_cpus=1)
+    assert ev.run(args) == 0
+    rows = list(csv.DictReader((tmp_path / "explore.csv").open()))
+    assert len(rows) == 1 and rows[0]["rule"] == "gain" and rows[0]["limit_s"] == "20.0"
+    row = rows[0]
+    assert 0.2 < float(row["coverage_at_limit"]) <= 1.0 and float(row["walked_at_limit_m"]) > 0.3
+    if row["ended"] == "running":  # 20 s is too short to map the room: the run stopped it
+        assert "still exploring" in row["end_reason"] and row["exploration_done_s"] == "" and row["returned_home"] == "False"
+    else:
+        assert row["ended"] == "no_frontier" and float(row["exploration_done_s"]) <= 21.0, row
+    with pytest.raises(ConfigError, match="--finish-s"):
+        ev.validate(eval_args(tmp_path, finish_s=-1))

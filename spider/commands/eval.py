@@ -28,8 +28,9 @@ EXAMPLES = """examples:
 
 GOAL_COLUMNS = ["world", "seed", "goal", "start", "status", "reason", "success", "end_error_m", "time_s", "walked_m", "shortest_m",
                 "path_ratio", "time_ratio", "collisions"]
-EXPLORE_COLUMNS = ["world", "seed", "rule", "time_to_95_s", "distance_to_95_m", "coverage_end", "ended_by_itself", "returned_home",
-                   "sim_s", "walked_m", "collisions", "explore_goals", "blacklisted"]
+EXPLORE_COLUMNS = ["world", "seed", "rule", "limit_s", "coverage_at_limit", "walked_at_limit_m", "time_to_95_s", "distance_to_95_m",
+                   "coverage_end", "ended_by_itself", "ended", "end_reason", "exploration_done_s", "returned_home", "home_s",
+                   "home_error_m", "sim_s", "walked_m", "collisions", "explore_goals", "blacklisted"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--explore-worlds", nargs="+", default=["office"], help="worlds to explore (default office)")
     p.add_argument("--rules", nargs="+", default=["gain", "explore_lite"], help="exploration rules (default: both)")
     p.add_argument("--explore-limit-s", type=float, default=600.0, help="sim seconds per exploration run (default 600)")
+    p.add_argument("--finish-s", type=float, default=0.0,
+                   help="sim seconds more for a run still exploring at the limit to end by itself and walk home (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/eval"), help="output directory")
     p.add_argument("--address", default=None, help="Ray cluster to join (e.g. auto, ray://HOST:10001); default: start a local Ray")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
@@ -53,10 +56,14 @@ def _goto_task(world: str, n: int, seed: int, min_dist_m: float) -> list[dict]:
     return [dict(r, seed=seed) for r in goto_scenario(world, n, seed, min_dist_m)]
 
 
-def _explore_task(world: str, rule: str, limit_s: float, seed: int) -> dict:
+def _explore_task(world: str, rule: str, limit_s: float, seed: int, finish_s: float = 0.0) -> dict:
     from spider.nav_scenarios import explore_scenario
 
-    return dict(explore_scenario(rule, limit_s, world, seed), seed=seed)
+    row = explore_scenario(rule, limit_s, world, seed, finish_s=finish_s)
+    end = row.get("exploration") or {}  # the navigator's account of how the exploration ended (spider/navigation.py)
+    if end.get("ended") is None:  # the harness stopped the run first (after limit_s + finish_s)
+        end = {"ended": "running", "reason": f"still exploring when the run stopped at {row['sim_s']:.0f} s"}
+    return dict(row, seed=seed, ended=end["ended"], end_reason=end["reason"])
 
 
 def validate(args: argparse.Namespace) -> None:
@@ -70,8 +77,8 @@ def validate(args: argparse.Namespace) -> None:
     bad = sorted(set(args.rules) - set(RULES))
     if bad:
         raise ConfigError(f"unknown exploration rule(s) {', '.join(bad)}; choose from: {', '.join(RULES)}")
-    if args.goals < 0 or args.explore_limit_s <= 0:
-        raise ConfigError("--goals must be >= 0 and --explore-limit-s > 0")
+    if args.goals < 0 or args.explore_limit_s <= 0 or args.finish_s < 0:
+        raise ConfigError("--goals must be >= 0, --explore-limit-s > 0 and --finish-s >= 0")
 
 
 def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
@@ -93,7 +100,7 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
             for w in args.explore_worlds:
                 for s in args.seeds:
                     for rule in args.rules:
-                        refs[explore.remote(w, rule, args.explore_limit_s, s)] = "explore"
+                        refs[explore.remote(w, rule, args.explore_limit_s, s, args.finish_s)] = "explore"
         goals, runs = [], []
         pending = list(refs)
         with tqdm(total=len(pending), desc="scenarios", file=__import__("sys").stderr) as bar:
