@@ -137,6 +137,32 @@ class LoopClosureConfig:
     # node's points lie on lines across it (slam/degeneracy.constraint_information); fewer scale its
     # information down: a match along a featureless corridor does not pin the axis. 0 = off
     full_information_points: float = 20.0
+    # wide loop search (slam/loop_cluster.py): the drift bound since the last accepted loop closure (travel
+    # back along the chain to it, across it, and along the chain to the submap, at linear_window_per_m)
+    # may grow past max_linear_window_m; such submaps are also searched in a region of up to this size
+    # (clipped to the submap's grid), wide_searches_per_node of them per searched keyframe. 0 = off
+    wide_max_linear_window_m: float = 0.0
+    wide_searches_per_node: int = 1
+    wide_min_window_m: float = 5.0  # the wide tier searches submaps whose drift-bound window is at least this
+    # a wide match enters the cluster pool at this score (lower than global_min_score: the vote verifies it;
+    # on the hospital's returns right matches score 0.43-0.49, the best wrong ones 0.37-0.41)
+    wide_min_score: float = 0.42
+    # a wide match is trusted only in a cluster of wide_min_cluster pairwise consistent ones (the same map
+    # correction within wide_consistency_m / _rad plus wide_consistency_per_m of the chain between them) on
+    # two submaps, spread over wide_min_spread_m of travel; candidates leave the pool after wide_pool_travel_m
+    wide_min_cluster: int = 3
+    # ... and, together, they must pin both translation directions with at least this many loop
+    # constraints' worth of information (a cluster along one corridor may all have slid to a look-alike)
+    wide_min_information: float = 1.0
+    wide_min_spread_m: float = 1.0
+    wide_consistency_m: float = 0.3
+    wide_consistency_rad: float = np.deg2rad(2.0)
+    wide_consistency_per_m: float = 0.01
+    wide_pool_travel_m: float = 30.0
+    # a trusted cluster enters the graph with plain (not robust) edges for one solve of this many iterations:
+    # the robust kernel would weigh a correct 40 m correction as an outlier against a graph that thinks it
+    # drifted little; once solved, the edges are robust like every other closure
+    wide_solve_iterations: int = 20
 
 
 @dataclass(frozen=True)
@@ -185,7 +211,8 @@ class SlamConfig:
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
             front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
-            loop_closure=LoopClosureConfig(overlap_search_min_score=0.35),
+            # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
+            loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0),
         )
 
     @classmethod

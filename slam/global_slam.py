@@ -27,6 +27,7 @@ from slam.config import LoopClosureConfig
 from slam.degeneracy import constraint_information
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
+from slam.loop_cluster import WideCandidate, accepted, implied_correction, largest_consistent_set
 from slam.pose_graph import PoseGraph
 from slam.preprocess import voxel_filter
 from slam.probability_grid import release_dense_cache
@@ -70,6 +71,14 @@ class GlobalSlam:
         self._loop_far: list[bool] = []  # ... and whether each is a loop closure (far back in travel)
         self.removed = 0  # times an edge was switched off as inconsistent with the graph
         self.restored = 0  # times the second check switched one back on
+        self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
+        self._last_wide_try: dict[int, int] = {}
+        self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
+        self.wide_searches = 0
+        self.log: list = []  # trusted clusters: (keyframe, travel, members, correction, pool size)
+        self.wide_candidates = 0  # wide matches that reached the pool
+        self.wide_clusters = 0  # clusters trusted (their closures entered the graph)
+        self.wide_closures = 0  # closures that entered the graph from trusted clusters
 
     @property
     def loop_closures(self) -> int:
@@ -97,6 +106,8 @@ class GlobalSlam:
         self._loop_far.append(bool(loop))
         self.constraints += 1
         self._far_found += int(loop)
+        if loop:
+            self._last_closure = (self.node_travel[k], self.submap_travel[s])
         return e
 
     def correction(self) -> np.ndarray:
@@ -185,8 +196,8 @@ class GlobalSlam:
         dist = np.hypot(cx - pose[0], cy - pose[1])
         # the search region follows the pose uncertainty: a bound on drift growing with the travel since the
         # submap (the chain between them), so a submap that drift put far from the node is still a candidate
-        travel = np.maximum(self.node_travel[k] - np.array([self.submap_travel[f] for f in fin]), 0.0)
-        drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
+        chain = np.maximum(self.node_travel[k] - np.array([self.submap_travel[f] for f in fin]), 0.0)
+        drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * chain, cfg.max_linear_window_m)
         near = np.flatnonzero(dist <= cfg.max_distance_m + drift)
         cands = [(self._last_try.get(fin[i], -1), float(dist[i]), fin[i]) for i in near
                  if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
@@ -206,6 +217,83 @@ class GlobalSlam:
                                      cfg.global_min_score if far else cfg.min_score, coarse, overlap=far)
             if res.found:
                 self.add_constraint(s, k, res.pose, far, self._match_information(sm, k, res.pose))
+        if cfg.wide_max_linear_window_m > 0:
+            self._search_wide(k, pose, fin, chain, cx, cy, dist, coarse)
+
+    def drift_travel(self, k: int, submap_travel: np.ndarray) -> np.ndarray:
+        """Travel (M,) [m] over which keyframe ``k`` and submaps (their travel ``submap_travel``) drifted apart.
+
+        The chain between them, or, shorter, the chain back to the last accepted loop closure, across
+        it, and along the chain from its submap to each submap: a conservative bound of the graph's
+        relative uncertainty that falls back after every closure (not the marginal covariance, which
+        costs a factorisation per query).
+        """
+        chain = np.maximum(self.node_travel[k] - submap_travel, 0.0)
+        if self._last_closure is None:
+            return chain
+        kt, st = self._last_closure
+        return np.minimum(chain, max(self.node_travel[k] - kt, 0.0) + np.abs(st - submap_travel))
+
+    def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
+                     cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
+        """Wide search of the submaps the drift bound since the last closure puts beyond the normal window."""
+        cfg = self.cfg
+        sub_travel = self.node_travel[k] - chain
+        u = self.drift_travel(k, sub_travel)
+        wide = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
+        pick = np.flatnonzero((wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
+                              & (dist <= cfg.max_distance_m + wide))
+        if len(pick) == 0:
+            return
+        cands = sorted((self._last_wide_try.get(fin[i], -1), float(dist[i]), int(i)) for i in pick
+                       if self.submap_last_keyframe[fin[i]] != k)
+        for _, _, i in cands[: cfg.wide_searches_per_node]:
+            s = fin[i]
+            self._last_wide_try[s] = k
+            self.wide_searches += 1
+            sm = self.submaps[s]
+            ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
+            if coarse is None:
+                coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
+            sp = self.submap_pose(s)
+            res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, pose), float(wide[i]), ang,
+                                          cfg.wide_min_score, coarse)
+            if res.found:
+                self.wide_candidates += 1
+                self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
+                                                implied_correction(sp, res.pose, pose), self.node_travel[k],
+                                                float(sub_travel[i]), float(res.score)))
+        self._vote(k)
+
+    def _vote(self, k: int) -> None:
+        """Drop stale pool members; trust the largest consistent cluster once it is big and spread enough."""
+        cfg = self.cfg
+        now = self.node_travel[k]
+        self._pool = [c for c in self._pool if now - c.travel_m <= cfg.wide_pool_travel_m]
+        if len(self._pool) < cfg.wide_min_cluster:
+            return
+        # corrections against the graph as it is now (an optimisation since may have moved both ends)
+        pool = [c._replace(correction=implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)))
+                for c in self._pool]
+        xy = np.array([self.keyframe_pose(c.k)[:2] for c in pool])
+        members = largest_consistent_set(pool, xy, cfg.wide_consistency_m, cfg.wide_consistency_rad,
+                                         cfg.wide_consistency_per_m)
+        headings = np.array([self.keyframe_pose(c.k)[2] for c in pool])
+        if not accepted(pool, members, cfg.wide_min_cluster, cfg.wide_min_spread_m, headings,
+                        cfg.wide_min_information * self.info_loop[0, 0]):
+            return
+        edges = [self.add_constraint(pool[i].s, pool[i].k, pool[i].pose_in_submap, True, pool[i].information)
+                 for i in members]
+        for e in edges:
+            self.graph.set_robust(e, False)
+        self.optimize(cfg.wide_solve_iterations)
+        for e in edges:
+            self.graph.set_robust(e, True)
+        self.log.append((k, self.node_travel[k], [(pool[i].k, pool[i].s, round(pool[i].score, 3)) for i in members],
+                         np.round(pool[members[0]].correction, 3).tolist(), len(pool)))
+        self.wide_clusters += 1
+        self.wide_closures += len(edges)
+        self._pool = []
 
     def _match_information(self, sm: Submap, k: int, pose_in_submap: np.ndarray) -> np.ndarray:
         """The loop information with the directions the match does not pin down weakened (slam/degeneracy.py)."""

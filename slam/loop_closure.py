@@ -78,6 +78,27 @@ class LoopClosureSearch:
             self.overlap_accepted += 1
         return MatchResult(refined, result.score, True)
 
+    def search_wide(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
+                    angular_window_rad: float, min_score: float | None = None,
+                    search_points: np.ndarray | None = None, overlap: bool = False) -> MatchResult:
+        """``search`` over a window of up to tens of metres, clipped to the submap's grid.
+
+        A robot pose off the submap's grid cannot be a revisit of it, so the square window around
+        ``initial_pose`` is cut to the grid's extent and re-centred on what is left: the search is
+        exact over the same poses at a fraction of the cost (Cartographer's global localisation
+        searches the whole submap the same way). Without prior, re-centring changes no score.
+        """
+        shape = self.levels(submap).shape[1:]
+        lo = submap.grid.origin
+        hi = lo + np.array([shape[1], shape[0]]) * submap.grid.resolution
+        a = np.maximum(initial_pose[:2] - linear_window_m, lo)
+        b = np.minimum(initial_pose[:2] + linear_window_m, hi)
+        if np.any(b <= a):
+            return MatchResult(np.asarray(initial_pose, dtype=float).copy(), 0.0, False)
+        centre = np.array([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), float(initial_pose[2])])
+        half = float(0.5 * np.max(b - a))
+        return self.search(submap, points, centre, half, angular_window_rad, min_score, search_points, overlap)
+
 
 def overlap_score(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,
                   pose: np.ndarray) -> tuple[float, float]:

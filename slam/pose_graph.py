@@ -168,6 +168,12 @@ class PoseGraph:
             raise IndexError(f"edge {k} does not exist; the graph has {self._ij.n} edges")
         self._active.data[k] = bool(active)
 
+    def set_robust(self, k: int, robust: bool) -> None:
+        """Give edge ``k`` the robust kernel (True) or plain least squares (False)."""
+        if not 0 <= k < self._ij.n:
+            raise IndexError(f"edge {k} does not exist; the graph has {self._ij.n} edges")
+        self._robust.data[k] = bool(robust)
+
     @property
     def active(self) -> np.ndarray:
         """(E,) bool: which edges take part in ``optimize`` (a copy)."""

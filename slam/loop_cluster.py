@@ -1,0 +1,113 @@
+"""Wide loop closures are voted on before they are trusted: single-cluster pairwise consistency.
+
+A match found in a wide search region (tens of metres: the graph's drift since its last closure is
+large) can be a look-alike place, and one such closure, trusted, bends the whole map. So wide
+candidates wait in a pool until several of them agree (Olson 2009's single-cluster graph
+partitioning, Latif et al. 2013's RRR, Mangelson et al. 2018's pairwise consistency: right
+closures agree with each other through the locally good odometry chain, wrong ones do not).
+
+Each candidate implies a *correction*: the rigid motion of the map frame that would put its keyframe
+where the match says, ``(submap pose * match) * keyframe pose^-1``. Two right candidates whose
+keyframes (and submaps) are close along the chain imply the same correction up to the chain's local
+drift between them; a wrong one (a look-alike corridor further on, another room) implies another.
+The pool's largest set of pairwise consistent candidates is accepted once it holds ``min_size``
+candidates on at least two submaps, spread over ``min_spread_m`` of travel.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+import se2
+
+
+class WideCandidate(NamedTuple):
+    """A wide-region match of keyframe ``k`` in submap ``s`` (found at keyframe travel ``travel_m``)."""
+
+    k: int
+    s: int
+    pose_in_submap: np.ndarray  # (3,)
+    information: np.ndarray  # (3, 3)
+    correction: np.ndarray  # (3,) rigid motion of the map frame it implies (see module docstring)
+    travel_m: float  # the keyframe's travel
+    submap_travel_m: float  # the submap's travel
+    score: float
+
+
+def implied_correction(submap_pose: np.ndarray, pose_in_submap: np.ndarray, keyframe_pose: np.ndarray) -> np.ndarray:
+    """Map-frame motion (3,) that moves ``keyframe_pose`` (3,) to ``submap_pose * pose_in_submap``."""
+    return se2.compose(se2.compose(submap_pose, pose_in_submap), se2.inverse(keyframe_pose))
+
+
+def consistent(a: WideCandidate, b: WideCandidate, at: np.ndarray, tol_m: float, tol_rad: float,
+               per_m: float) -> bool:
+    """Do ``a`` and ``b`` imply the same correction, within tolerances that grow with the chain between them?
+
+    ``at`` (2,): where the two corrections are compared (a lever arm: a heading difference moves far
+    points more); tolerance tol_m / tol_rad plus ``per_m`` of the travel between the keyframes and
+    between the submaps (the local chain's drift).
+    """
+    gap = abs(a.travel_m - b.travel_m) + abs(a.submap_travel_m - b.submap_travel_m)
+    pa = se2.compose(a.correction, np.array([at[0], at[1], 0.0]))
+    pb = se2.compose(b.correction, np.array([at[0], at[1], 0.0]))
+    dth = abs(float(se2.wrap(a.correction[2] - b.correction[2])))
+    return math.hypot(pa[0] - pb[0], pa[1] - pb[1]) <= tol_m + per_m * gap and dth <= tol_rad + per_m * gap / 10.0
+
+
+def largest_consistent_set(pool: list[WideCandidate], keyframe_xy: np.ndarray, tol_m: float, tol_rad: float,
+                           per_m: float) -> list[int]:
+    """Indices of the largest set of pool members consistent with each other (greedy from each member).
+
+    keyframe_xy (N, 2): each member's keyframe position (where the corrections are compared).
+    Pools are small (tens), so the O(n^2) consistency matrix and a greedy clique per seed are cheap.
+    """
+    n = len(pool)
+    if n == 0:
+        return []
+    ok = np.eye(n, dtype=bool)
+    for i in range(n):
+        for j in range(i + 1, n):
+            mid = 0.5 * (keyframe_xy[i] + keyframe_xy[j])
+            ok[i, j] = ok[j, i] = consistent(pool[i], pool[j], mid, tol_m, tol_rad, per_m)
+    best: list[int] = []
+    order = np.argsort(-ok.sum(axis=1), kind="stable")  # the most agreed-with first
+    for seed in order:
+        members = [int(seed)]
+        for j in order:
+            if j != seed and ok[j, members].all():
+                members.append(int(j))
+        if len(members) > len(best):
+            best = members
+    return sorted(best)
+
+
+def cluster_information(pool: list[WideCandidate], members: list[int], headings_rad: np.ndarray) -> np.ndarray:
+    """Translation information (2, 2) of the members together, in the map frame.
+
+    Each member's information is in its keyframe's frame (pose_graph.edge_errors); ``headings_rad``
+    (len(pool),) are the keyframes' map headings. A cluster all along one featureless corridor has
+    one small eigenvalue: its members may all have slid to the same look-alike place.
+    """
+    total = np.zeros((2, 2))
+    for i in members:
+        c, s = math.cos(headings_rad[i]), math.sin(headings_rad[i])
+        rot = np.array([[c, -s], [s, c]])
+        total += rot @ pool[i].information[:2, :2] @ rot.T
+    return total
+
+
+def accepted(pool: list[WideCandidate], members: list[int], min_size: int, min_spread_m: float,
+             headings_rad: np.ndarray | None = None, min_information: float = 0.0) -> bool:
+    """A cluster is trusted if it has ``min_size`` members on at least two submaps over ``min_spread_m`` of
+    travel and, together, at least ``min_information`` translation information in every direction."""
+    if len(members) < min_size:
+        return False
+    travel = [pool[i].travel_m for i in members]
+    if len({pool[i].s for i in members}) < 2 or max(travel) - min(travel) < min_spread_m:
+        return False
+    if min_information > 0 and headings_rad is not None:
+        return float(np.linalg.eigvalsh(cluster_information(pool, members, headings_rad))[0]) >= min_information
+    return True
