@@ -143,7 +143,13 @@ class LoopClosureConfig:
     # (clipped to the submap's grid), wide_searches_per_node of them per searched keyframe. 0 = off
     wide_max_linear_window_m: float = 0.0
     wide_searches_per_node: int = 1
-    wide_min_window_m: float = 5.0  # the wide tier searches submaps whose drift-bound window is at least this
+    wide_min_window_m: float = 0.0  # the wide tier searches submaps whose drift-bound window is at least this
+    # hypothesis-guided verification: the submaps nearest where the newest pool member puts the keyframe are
+    # searched in a small window, wide_guided_per_node of them per searched keyframe
+    wide_guided_per_node: int = 2
+    wide_guided_hypotheses: int = 1  # ... for each of the newest this many pool members
+    wide_guided_window_m: float = 1.0
+    wide_guided_window_rad: float = np.deg2rad(5.0)
     # a wide match enters the cluster pool at this score (lower than global_min_score: the vote verifies it;
     # on the hospital's returns right matches score 0.43-0.49, the best wrong ones 0.37-0.41)
     wide_min_score: float = 0.42

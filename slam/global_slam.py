@@ -241,29 +241,53 @@ class GlobalSlam:
         sub_travel = self.node_travel[k] - chain
         u = self.drift_travel(k, sub_travel)
         wide = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
-        pick = np.flatnonzero((wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
-                              & (dist <= cfg.max_distance_m + wide))
+        eligible = (wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
+        pick = np.flatnonzero(eligible & (dist <= cfg.max_distance_m + wide))
         if len(pick) == 0:
             return
+        if coarse is None:
+            coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
         cands = sorted((self._last_wide_try.get(fin[i], -1), float(dist[i]), int(i)) for i in pick
                        if self.submap_last_keyframe[fin[i]] != k)
         for _, _, i in cands[: cfg.wide_searches_per_node]:
-            s = fin[i]
-            self._last_wide_try[s] = k
-            self.wide_searches += 1
-            sm = self.submaps[s]
+            self._last_wide_try[fin[i]] = k
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
-            if coarse is None:
-                coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
-            sp = self.submap_pose(s)
-            res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, pose), float(wide[i]), ang,
-                                          cfg.wide_min_score, coarse)
-            if res.found:
-                self.wide_candidates += 1
-                self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
-                                                implied_correction(sp, res.pose, pose), self.node_travel[k],
-                                                float(sub_travel[i]), float(res.score)))
+            self._try_wide(k, pose, fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), coarse, float(wide[i]), ang)
+        # hypothesis-guided verification (RRR-style): where the newest pool member says the keyframe really is,
+        # search the submaps nearest that place in a small window; a right hypothesis gathers support fast
+        for member in self._pool[-cfg.wide_guided_hypotheses:] if cfg.wide_guided_per_node > 0 else []:
+            hyp = se2.compose(member.correction, pose)
+            near = np.hypot(cx - hyp[0], cy - hyp[1])
+            tried = {(c.k, c.s) for c in self._pool}
+            order = [int(i) for i in np.argsort(near) if eligible[i] and near[i] <= cfg.max_distance_m
+                     and (k, fin[i]) not in tried and self.submap_last_keyframe[fin[i]] != k]
+            for i in order[: cfg.wide_guided_per_node]:
+                ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
+                self._try_wide(k, pose, fin[i], hyp, cfg.wide_guided_window_m, cfg.wide_guided_window_rad,
+                               float(sub_travel[i]), coarse, float(wide[i]), ang)
         self._vote(k)
+
+    def _try_wide(self, k: int, pose: np.ndarray, s: int, guess: np.ndarray, lin: float, ang: float,
+                  submap_travel: float, coarse: np.ndarray, bound_m: float, bound_rad: float) -> None:
+        """One wide-tier search of keyframe ``k`` (graph pose ``pose``) in submap ``s`` around ``guess``.
+
+        A match joins the pool if it moves the keyframe no farther than the drift bound to that submap
+        (``bound_m``, ``bound_rad``): a guided search (around another member's hypothesis) must not
+        bring in a correction the graph's uncertainty rules out.
+        """
+        self.wide_searches += 1
+        sm = self.submaps[s]
+        sp = self.submap_pose(s)
+        res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, guess), lin, ang,
+                                      self.cfg.wide_min_score, coarse)
+        if res.found:
+            moved = se2.relative(pose, se2.compose(sp, res.pose))
+            if math.hypot(moved[0], moved[1]) > bound_m or abs(float(moved[2])) > bound_rad:
+                return
+            self.wide_candidates += 1
+            self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
+                                            implied_correction(sp, res.pose, pose), self.node_travel[k],
+                                            submap_travel, float(res.score)))
 
     def _vote(self, k: int) -> None:
         """Drop stale pool members; trust the largest consistent cluster once it is big and spread enough."""
