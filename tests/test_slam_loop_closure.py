@@ -49,9 +49,13 @@ def drifting_run(laps: float, scale: float, yaw_per_m: float, turn_scale: float 
     return truth, np.array(local), points
 
 
-def run_global(local: np.ndarray, points: list[np.ndarray], inject=None) -> GlobalSlam:  # noqa: ANN001
-    """Feed GlobalSlam as local SLAM would; ``inject(glob, k)`` is called after keyframe k is added."""
+def run_global(local: np.ndarray, points: list[np.ndarray], inject=None, loop_closure=None) -> GlobalSlam:  # noqa: ANN001
+    """Feed GlobalSlam as local SLAM would; ``inject(glob, k)`` is called after keyframe k is added.
+
+    loop_closure: a LoopClosureConfig (default the spider preset's)."""
     cfg = SlamConfig.for_lidar_360()
+    if loop_closure is not None:
+        cfg = cfg.with_changes(loop_closure=loop_closure)
     glob = GlobalSlam(cfg.loop_closure)
     active: list[Submap] = []
     count = 0
@@ -163,3 +167,109 @@ def test_a_long_range_scan_reaching_past_the_submap_is_accepted_by_its_overlap_a
     np.testing.assert_allclose(res.pose[:2], se2.relative(sm.local_pose, here)[:2], atol=0.05)
     elsewhere = body_points(np.array([13.0, 9.0, 2.0]), 12.0)  # another place: no overlap that scores
     assert not LoopClosureSearch(lc).search(sm, elsewhere, guess, 0.6, np.deg2rad(8.0), 0.55, overlap=True).found
+
+
+# --- the wide tier (slam/loop_cluster.py): a search region following the drift since the last closure, voted on
+
+
+def _wide_config(**changes):  # noqa: ANN003, ANN202
+    """The spider preset's loop closure with the wide tier on and the normal window capped at 0.5 m, so
+    a loop 1.5 m off (a stand-in, at this world's scale, for the hospital's 7-48 m against the 5 m cap) is
+    beyond the normal search (it closes it in part: ATE 0.27 m against the chain's 0.72 m)."""
+    import dataclasses
+
+    base = SlamConfig.for_lidar_360().loop_closure
+    return dataclasses.replace(base, **{"max_linear_window_m": 0.5, "wide_max_linear_window_m": 60.0, **changes})
+
+
+def test_the_wide_tier_closes_a_loop_beyond_the_normal_window_and_the_normal_tier_alone_does_not(big_drift):
+    truth, local, points = big_drift
+    lap = int(31.0 / SPACING_M)
+    assert np.hypot(*(local[lap, :2] - truth[lap, :2])) >= 1.0
+    chain_ate = float(np.sqrt(np.mean(np.sum((local[:, :2] - truth[:, :2]) ** 2, axis=1))))
+    without = run_global(local, points, loop_closure=_wide_config(wide_max_linear_window_m=0.0))
+    assert ate(without, truth) > 0.2, "the normal window alone should not close this loop"
+    glob = run_global(local, points, loop_closure=_wide_config(max_submaps_per_node=0))  # the wide tier alone
+    assert glob.wide_clusters >= 1 and glob.wide_closures >= 3
+    err = ate(glob, truth)
+    assert err <= 0.08 and err < 0.2 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
+
+
+def test_a_look_alike_wide_candidate_is_voted_out_and_never_enters_the_graph(big_drift):
+    """A wrong wide match (the second pass told it is 1.5 m further along the bottom corridor, a repeated
+    door) is put in the pool at several keyframes: it agrees with no right match, so it is never trusted."""
+    from slam.loop_cluster import WideCandidate, implied_correction
+
+    truth, local, points = big_drift
+    lap = int(31.0 / SPACING_M)
+    injected = []
+
+    def inject(glob: GlobalSlam, k: int) -> None:
+        if lap + 2 <= k <= lap + 10 and k % 4 == 0 and 1 in glob.submaps and glob.submaps[1].finished:
+            k0 = 1 * (PER_SUBMAP - OVERLAP)
+            sm_true = se2.compose(truth[k0], se2.relative(local[k0], np.array([local[k0, 0], local[k0, 1], 0.0])))
+            fake = se2.relative(sm_true, se2.compose(truth[k], np.array([1.5, 0.0, 0.0])))
+            pose = glob.keyframe_pose(k)
+            glob._pool.append(WideCandidate(k, 1, fake, glob.info_loop, implied_correction(glob.submap_pose(1), fake, pose),
+                                            glob.node_travel[k], glob.submap_travel[1], 0.9))
+            injected.append(k)
+
+    glob = run_global(local, points, inject, _wide_config(max_submaps_per_node=0))
+    assert len(injected) >= 2
+    trusted = {(m[0], m[1]) for entry in glob.log for m in entry[2]}
+    assert not any((k, 1) in trusted for k in injected), "a look-alike candidate was trusted"
+    assert glob.wide_clusters >= 1
+    assert ate(glob, truth) <= 0.08
+
+
+def test_the_vote_needs_agreeing_members_on_two_submaps_and_information_across_both_axes():
+    from slam.loop_cluster import WideCandidate, accepted, largest_consistent_set
+
+    info_x = np.diag([400.0, 0.0, 1000.0])  # pins body x only (a corridor along body y)
+    info = np.diag([400.0, 400.0, 1000.0])
+    right = np.array([2.0, -3.0, np.deg2rad(10.0)])
+    pool = [WideCandidate(k, s, np.zeros(3), info, right + np.array([0.02 * k, -0.01 * k, 0.0]), float(k), 0.0, 0.5)
+            for k, s in [(0, 3), (1, 4), (2, 4)]]
+    pool.append(WideCandidate(3, 4, np.zeros(3), info, right + np.array([1.5, 0.0, 0.0]), 3.0, 0.0, 0.6))  # look-alike
+    xy = np.array([[float(k), 0.0] for k in range(4)])
+    members = largest_consistent_set(pool, xy, 0.3, np.deg2rad(2.0), 0.01)
+    assert members == [0, 1, 2]
+    headings = np.zeros(4)
+    assert accepted(pool, members, 3, 1.0, headings, 400.0)
+    assert not accepted(pool, members[:2], 3, 1.0, headings, 400.0)  # too few
+    same_submap = [p._replace(s=4) for p in pool]
+    assert not accepted(same_submap, members, 3, 1.0, headings, 400.0)  # one submap only
+    corridor = [p._replace(information=info_x) for p in pool]
+    assert not accepted(corridor, members, 3, 1.0, headings, 400.0)  # all could slide along the corridor
+
+
+def test_the_wide_search_finds_a_pose_metres_off_and_skips_a_window_off_the_grid():
+    from slam.loop_closure import LoopClosureSearch
+
+    occ, origin = make_world()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    cfg = SlamConfig.for_lidar_360()
+    here = np.array([3.0, 2.5, 0.0])
+
+    def body_points(pose: np.ndarray) -> np.ndarray:
+        r = raycast(occ, origin, pose, angles, 12.0)
+        ok = np.isfinite(r)
+        return np.column_stack([r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])])
+
+    sm = Submap(0, here, cfg.front_end.resolution_m, cfg.submap.hit_probability, cfg.submap.miss_probability,
+                cfg.submap.min_probability, cfg.submap.max_probability)
+    for dx in np.linspace(-0.5, 0.5, 15):
+        sm.insert(here + [dx, 0.0, 0.0], body_points(here + [dx, 0.0, 0.0]))
+    sm.finish()
+    true = np.array([2.5, 8.5, 0.4])  # the left corridor, 6 m from where the submap was built
+    scan = body_points(true)
+    truth_in_submap = se2.relative(sm.local_pose, true)
+    guess = truth_in_submap + np.array([4.0, -3.5, np.deg2rad(-12.0)])  # 5.3 m and 12 deg off
+    search = LoopClosureSearch(cfg.loop_closure)
+    assert not search.search(sm, scan, guess, 1.5, np.deg2rad(15.0), 0.3, voxel_filter(scan, 0.1)).found  # a normal window
+    res = search.search_wide(sm, scan, guess, 8.0, np.deg2rad(15.0), 0.3, voxel_filter(scan, 0.1))
+    assert res.found
+    np.testing.assert_allclose(res.pose[:2], truth_in_submap[:2], atol=0.05)
+    assert abs(se2.wrap(res.pose[2] - truth_in_submap[2])) < np.deg2rad(0.5)
+    far_off = truth_in_submap + np.array([60.0, 0.0, 0.0])  # the whole window beyond the grid
+    assert not search.search_wide(sm, scan, far_off, 20.0, np.deg2rad(15.0), 0.0).found
