@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+import se2
 from slam import SlamConfig, SlamEngine
 from slam.carmen import load_log
 from slam.evaluation import evaluate_relations_file
@@ -48,3 +49,30 @@ def test_intel_full_log_with_odometry_meets_the_relations_accuracy() -> None:
     assert r["trans_mean"] <= 0.025, r
     assert r["rot_mean_deg"] <= 0.5, r
     assert engine.loop_closures > 100
+
+
+def test_fr_clinic_full_log_closes_its_first_return_with_the_wide_loop_tier() -> None:
+    """The Freiburg hospital (6917 scans, 4820 s, 1.4 km walked; several minutes on this shared 2-core box):
+    the robot comes back after 420 m 7 m and 5 deg off (front end alone), beyond the normal 5 m loop window.
+    The wide tier (slam/loop_cluster.py) finds it and the vote trusts it: the first return's relations go
+    from 7 m to decimetres. Issue 14's bar (whole log <= 0.5 m, below the odometry's 0.61 m) is not met
+    yet: the later returns (21-48 m off) are not closed, so the whole-log bound here is the measured state."""
+    scans, _ = load_log(DATASETS / "fr-clinic.log.gz")
+    engine = SlamEngine(SlamConfig.for_carmen(), initial_pose=np.zeros(3))
+    for scan in scans:
+        engine.add_scan(scan, odom_pose=scan.odom_pose)
+    engine.finish()
+    stamps, poses = engine.trajectory()
+    rel = np.loadtxt(DATASETS / "fr-clinic.relations")
+    r = evaluate_relations_file(stamps, poses, DATASETS / "fr-clinic.relations")
+    assert r["count"] == len(rel), r
+    first_return = (np.abs(rel[:, 1] - rel[:, 0]) > 1000.0) & (rel[:, 1] - rel[0, 0] < 2000.0)
+    errors = []
+    for t1, t2, x, y, _, _, _, yaw in rel[first_return]:
+        i, j = int(np.argmin(np.abs(stamps - t1))), int(np.argmin(np.abs(stamps - t2)))
+        e = se2.relative(np.array([x, y, yaw]), se2.relative(poses[i], poses[j]))
+        errors.append(np.hypot(e[0], e[1]))
+    assert len(errors) >= 50
+    assert np.mean(errors) <= 0.5, f"first return {np.mean(errors):.2f} m (front end alone 7 m)"
+    assert engine.glob.wide_clusters >= 1
+    assert r["trans_mean"] <= 1.2, r  # was 1.36 m before the wide tier (odometry alone 0.61 m)
