@@ -297,8 +297,9 @@ class GlobalSlam:
         if len(self._pool) < cfg.wide_min_cluster:
             return
         # corrections against the graph as it is now (an optimisation since may have moved both ends)
-        pool = [c._replace(correction=implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)))
-                for c in self._pool]
+        pool = [WideCandidate(c.k, c.s, c.pose_in_submap, c.information,
+                              implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)),
+                              c.travel_m, c.submap_travel_m, c.score) for c in self._pool]
         xy = np.array([self.keyframe_pose(c.k)[:2] for c in pool])
         members = largest_consistent_set(pool, xy, cfg.wide_consistency_m, cfg.wide_consistency_rad,
                                          cfg.wide_consistency_per_m)

@@ -45,7 +45,9 @@ def test_every_config_value_is_a_named_field_with_its_unit():
                 "optimize_iterations", "final_iterations", "refine_translation_weight", "refine_rotation_weight",
                 "translation_weight", "rotation_weight", "max_refine_shift", "degenerate_min_points",
                 "second_prior_min_gain", "outlier_sigmas", "overlap_search_min_score", "overlap_min_score", "min_overlap",
-                "odometry_scale_min_points", "odometry_scale_max_correction", "full_information_points"}
+                "odometry_scale_min_points", "odometry_scale_max_correction", "full_information_points",
+                "wide_min_score", "wide_min_cluster", "wide_min_information", "wide_guided_hypotheses",
+                "wide_solve_iterations"}
     for section, fields in cfg.items():
         if not isinstance(fields, dict):
             continue
