@@ -13,7 +13,7 @@ import numpy as np
 import se2
 from slam import SlamConfig, SlamEngine
 from slam.carmen import load_log
-from slam.evaluation import evaluate_relations_file
+from slam.evaluation import evaluate_relations_file, relations_error
 
 DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 
@@ -51,28 +51,34 @@ def test_intel_full_log_with_odometry_meets_the_relations_accuracy() -> None:
     assert engine.loop_closures > 100
 
 
-def test_fr_clinic_full_log_closes_its_first_return_with_the_wide_loop_tier() -> None:
-    """The Freiburg hospital (6917 scans, 4820 s, 1.4 km walked; several minutes on this shared 2-core box):
-    the robot comes back after 420 m 7 m and 5 deg off (front end alone), beyond the normal 5 m loop window.
-    The wide tier (slam/loop_cluster.py) finds it and the vote trusts it: the first return's relations go
-    from 7 m to decimetres. Issue 14's bar (whole log <= 0.5 m, below the odometry's 0.61 m) is not met
-    yet: the later returns (21-48 m off) are not closed, so the whole-log bound here is the measured state."""
+def test_fr_clinic_first_return_is_closed_by_the_wide_loop_tier_and_beats_odometry() -> None:
+    """The Freiburg hospital's first 1800 s of relations (2642 of 6917 scans; the whole log takes 6-10 min on
+    this shared box, too long for CI; scripts/bench_slam.py runs it): the robot comes back after 420 m of
+    travel 7 m and 5 deg off (front end alone), beyond the normal 5 m loop window. The wide tier
+    (slam/loop_cluster.py) finds it and the vote trusts it: the return's relations go from 7 m to
+    decimetres and the part beats the odometry (measured 0.084 m against 0.190 m). The whole log is
+    still 1.05 m (later returns 21-48 m off are not closed): docs/slam.md."""
     scans, _ = load_log(DATASETS / "fr-clinic.log.gz")
+    rel = np.loadtxt(DATASETS / "fr-clinic.relations")
+    end = rel[0, 0] + 1800.0
+    part = [s for s in scans if s.stamp <= end]
+    assert len(part) == 2642
     engine = SlamEngine(SlamConfig.for_carmen(), initial_pose=np.zeros(3))
-    for scan in scans:
+    for scan in part:
         engine.add_scan(scan, odom_pose=scan.odom_pose)
     engine.finish()
     stamps, poses = engine.trajectory()
-    rel = np.loadtxt(DATASETS / "fr-clinic.relations")
-    r = evaluate_relations_file(stamps, poses, DATASETS / "fr-clinic.relations")
-    assert r["count"] == len(rel), r
-    first_return = (np.abs(rel[:, 1] - rel[:, 0]) > 1000.0) & (rel[:, 1] - rel[0, 0] < 2000.0)
+    sel = rel[rel[:, 1] <= end]
+    r = relations_error(stamps, poses, sel[:, 0], sel[:, 1], sel[:, [2, 3, 7]])
+    odom = relations_error(stamps, np.array([s.odom_pose for s in part]), sel[:, 0], sel[:, 1], sel[:, [2, 3, 7]])
+    assert r["count"] == len(sel) == 1071, r
+    assert r["trans_mean"] <= 0.15 and r["trans_mean"] < odom["trans_mean"], (r, odom["trans_mean"])
+    first_return = np.abs(sel[:, 1] - sel[:, 0]) > 1000.0
     errors = []
-    for t1, t2, x, y, _, _, _, yaw in rel[first_return]:
+    for t1, t2, x, y, _, _, _, yaw in sel[first_return]:
         i, j = int(np.argmin(np.abs(stamps - t1))), int(np.argmin(np.abs(stamps - t2)))
         e = se2.relative(np.array([x, y, yaw]), se2.relative(poses[i], poses[j]))
         errors.append(np.hypot(e[0], e[1]))
     assert len(errors) >= 50
     assert np.mean(errors) <= 0.5, f"first return {np.mean(errors):.2f} m (front end alone 7 m)"
     assert engine.glob.wide_clusters >= 1
-    assert r["trans_mean"] <= 1.2, r  # was 1.36 m before the wide tier (odometry alone 0.61 m)
