@@ -57,6 +57,30 @@ def consistent(a: WideCandidate, b: WideCandidate, at: np.ndarray, tol_m: float,
     return math.hypot(pa[0] - pb[0], pa[1] - pb[1]) <= tol_m + per_m * gap and dth <= tol_rad + per_m * gap / 10.0
 
 
+def consistency_matrix(pool: list[WideCandidate], keyframe_xy: np.ndarray, tol_m: float, tol_rad: float,
+                       per_m: float) -> np.ndarray:
+    """(N, N) bool: ``consistent`` for every pair, compared at the midpoint of their keyframes (vectorised)."""
+    corr = np.array([c.correction for c in pool], dtype=float).reshape(-1, 3)
+    travel = np.array([c.travel_m for c in pool], dtype=float)
+    sub = np.array([c.submap_travel_m for c in pool], dtype=float)
+    xy = np.asarray(keyframe_xy, dtype=float).reshape(-1, 2)
+    gap = np.abs(travel[:, None] - travel[None, :]) + np.abs(sub[:, None] - sub[None, :])
+    mid = 0.5 * (xy[:, None, :] + xy[None, :, :])  # (N, N, 2)
+    cos, sin = np.cos(corr[:, 2]), np.sin(corr[:, 2])
+
+    def moved(a: np.ndarray, b: np.ndarray, axis: int) -> np.ndarray:  # correction of the row (axis 0) or column member
+        c = cos[:, None] if axis == 0 else cos[None, :]
+        s = sin[:, None] if axis == 0 else sin[None, :]
+        t = corr[:, None, :] if axis == 0 else corr[None, :, :]
+        return np.stack([t[..., 0] + c * a - s * b, t[..., 1] + s * a + c * b], axis=-1)
+
+    d = moved(mid[..., 0], mid[..., 1], 0) - moved(mid[..., 0], mid[..., 1], 1)
+    dth = np.abs(se2.wrap(corr[:, None, 2] - corr[None, :, 2]))
+    ok = (np.hypot(d[..., 0], d[..., 1]) <= tol_m + per_m * gap) & (dth <= tol_rad + per_m * gap / 10.0)
+    np.fill_diagonal(ok, True)
+    return ok
+
+
 def largest_consistent_set(pool: list[WideCandidate], keyframe_xy: np.ndarray, tol_m: float, tol_rad: float,
                            per_m: float) -> list[int]:
     """Indices of the largest set of pool members consistent with each other (greedy from each member).
@@ -67,11 +91,7 @@ def largest_consistent_set(pool: list[WideCandidate], keyframe_xy: np.ndarray, t
     n = len(pool)
     if n == 0:
         return []
-    ok = np.eye(n, dtype=bool)
-    for i in range(n):
-        for j in range(i + 1, n):
-            mid = 0.5 * (keyframe_xy[i] + keyframe_xy[j])
-            ok[i, j] = ok[j, i] = consistent(pool[i], pool[j], mid, tol_m, tol_rad, per_m)
+    ok = consistency_matrix(pool, keyframe_xy, tol_m, tol_rad, per_m)
     best: list[int] = []
     order = np.argsort(-ok.sum(axis=1), kind="stable")  # the most agreed-with first
     for seed in order:
