@@ -127,30 +127,32 @@ class ChunkedGrid:
                    tile: int = TILE) -> "ChunkedGrid":
         """Tiles of dense layers whose cell [0, 0] is (col0, row0), for every tile where ``keep`` (H, W) has a True.
 
-        Cells of a kept tile outside ``arrays`` are zero; nothing outside kept tiles is stored.
+        Cells of a kept tile outside ``arrays`` are zero; nothing outside kept tiles is stored. Tiles are
+        allocated in row-major tile order (a numba copy; a finished submap's 100-1000 tiles one by one in
+        Python took 6 ms).
         """
         h, w = keep.shape
         specs = {name: (a.dtype, a.shape[2:]) for name, a in arrays.items()}
         t = int(tile)
-        # tile index of each dense row/col
+        # tile index of each dense row/col (non-decreasing, so each tile's rows/cols are one run)
         tr = (np.arange(h) + row0) // t
         tc = (np.arange(w) + col0) // t
-        tr_u, r_inv = np.unique(tr, return_inverse=True)
-        tc_u, c_inv = np.unique(tc, return_inverse=True)
-        any_rows = np.zeros((len(tr_u), w), dtype=bool)
-        np.logical_or.at(any_rows, r_inv, keep)
+        tr_u, r_start = np.unique(tr, return_index=True)
+        tc_u, c_start = np.unique(tc, return_index=True)
         used = np.zeros((len(tr_u), len(tc_u)), dtype=bool)
-        np.logical_or.at(used.T, c_inv, any_rows.T)
-        grid = cls(specs, tile=t, capacity=int(used.sum()) or 1)
-        if used.any():
+        if h and w:
+            used = np.logical_or.reduceat(np.logical_or.reduceat(keep, r_start, axis=0), c_start, axis=1)
+        n = int(used.sum())
+        grid = cls(specs, tile=t, capacity=n or 1)
+        if n:
             grid.cover_tiles(int(tc_u[0]), int(tr_u[0]), int(tc_u[-1]), int(tr_u[-1]))
-        for i, j in zip(*np.nonzero(used)):
-            s = grid.slot(int(tc_u[j]), int(tr_u[i]), create=True)
-            ra, rb = max(int(tr_u[i]) * t - row0, 0), min((int(tr_u[i]) + 1) * t - row0, h)
-            ca, cb = max(int(tc_u[j]) * t - col0, 0), min((int(tc_u[j]) + 1) * t - col0, w)
-            lr, lc = ra + row0 - int(tr_u[i]) * t, ca + col0 - int(tc_u[j]) * t
+            ii, jj = np.nonzero(used)
+            grid.directory[tr_u[ii] - grid.dir_origin[1], tc_u[jj] - grid.dir_origin[0]] = np.arange(n, dtype=np.int32)
+            grid.keys[:n, 0], grid.keys[:n, 1] = tc_u[jj], tr_u[ii]
+            grid.count[0] = n
             for name, a in arrays.items():
-                grid.pools[name][s, lr:lr + rb - ra, lc:lc + cb - ca] = a[ra:rb, ca:cb]
+                _tiles_from_dense(a.reshape(h, w, -1), col0, row0, grid.keys, n, t,
+                                  grid.pools[name].reshape(grid.capacity, t, t, -1))
         return grid
 
     def to_dense(self, name: str, col0: int, row0: int, width: int, height: int, fill=0) -> np.ndarray:
@@ -158,12 +160,9 @@ class ChunkedGrid:
         dt, extra = self.specs[name]
         out = np.full((height, width) + extra, fill, dtype=dt)
         t, pool = self.tile, self.pools[name]
-        for s in range(self.tile_count):
-            tc, tr = self.keys[s]
-            ca, cb = max(tc * t, col0), min((tc + 1) * t, col0 + width)
-            ra, rb = max(tr * t, row0), min((tr + 1) * t, row0 + height)
-            if ca < cb and ra < rb:
-                out[ra - row0:rb - row0, ca - col0:cb - col0] = pool[s, ra - tr * t:rb - tr * t, ca - tc * t:cb - tc * t]
+        if out.size and self.tile_count:
+            _tiles_to_dense(pool.reshape(len(pool), t, t, -1), self.keys, self.tile_count, t, col0, row0,
+                            out.reshape(height, width, -1))
         return out
 
     def cell_bounds(self) -> tuple[int, int, int, int] | None:
@@ -190,3 +189,31 @@ def tile_slot(directory, dir_c0, dir_r0, keys, count, tile, c, r):  # noqa: ANN0
         keys[s, 0], keys[s, 1] = tc, tr
         count[0] = s + 1
     return s
+
+
+@numba.njit(cache=True, nogil=True)
+def _tiles_to_dense(pool, keys, count, tile, col0, row0, out):  # noqa: ANN001
+    """Copy tiles (cap, T, T, E) into out (H, W, E) whose cell [0, 0] is (col0, row0); parts outside are skipped."""
+    height, width, extra = out.shape
+    for s in range(count):
+        tc, tr = keys[s, 0], keys[s, 1]
+        ca, cb = max(tc * tile, col0), min((tc + 1) * tile, col0 + width)
+        ra, rb = max(tr * tile, row0), min((tr + 1) * tile, row0 + height)
+        for r in range(ra, rb):
+            for c in range(ca, cb):
+                for e in range(extra):
+                    out[r - row0, c - col0, e] = pool[s, r - tr * tile, c - tc * tile, e]
+
+
+@numba.njit(cache=True, nogil=True)
+def _tiles_from_dense(dense, col0, row0, keys, count, tile, pool):  # noqa: ANN001
+    """Copy the part of dense (H, W, E) (cell [0, 0] = (col0, row0)) each tile covers into the pool (cap, T, T, E)."""
+    h, w, extra = dense.shape
+    for s in range(count):
+        tc, tr = keys[s, 0], keys[s, 1]
+        ra, rb = max(tr * tile - row0, 0), min((tr + 1) * tile - row0, h)
+        ca, cb = max(tc * tile - col0, 0), min((tc + 1) * tile - col0, w)
+        for r in range(ra, rb):
+            for c in range(ca, cb):
+                for e in range(extra):
+                    pool[s, r + row0 - tr * tile, c + col0 - tc * tile, e] = dense[r, c, e]

@@ -32,20 +32,38 @@ def to_uint8(prob: np.ndarray) -> np.ndarray:
 
 
 def max_grid_levels(base: np.ndarray, depth: int) -> np.ndarray:
-    """Precomputation grids (depth + 1, H, W) uint8: level d = max over the 2^d block at each cell."""
+    """Precomputation grids (depth + 1, H, W) uint8: level d = max over the 2^d block at each cell.
+
+    The block is clipped at the grid's top/right edge. Level d is the max of four cells of level d - 1
+    (2^(d-1) apart), in one numba pass per level without the temporaries of a numpy version.
+    """
     h, w = base.shape
-    levels = np.zeros((depth + 1, h, w), dtype=np.uint8)
+    levels = np.empty((depth + 1, h, w), dtype=np.uint8)
     levels[0] = base
-    for d in range(1, depth + 1):
-        s = 1 << (d - 1)
-        rows = levels[d - 1].copy()
-        if s < h:
-            np.maximum(rows[:-s], levels[d - 1][s:], out=rows[:-s])
-        cur = rows.copy()
-        if s < w:
-            np.maximum(cur[:, :-s], rows[:, s:], out=cur[:, :-s])
-        levels[d] = cur
+    _max_levels(levels)
     return levels
+
+
+@numba.njit(cache=True, nogil=True)
+def _max_levels(levels):  # noqa: ANN001
+    _, h, w = levels.shape
+    row = np.empty(w, np.uint8)
+    for d in range(1, levels.shape[0]):
+        s = 1 << (d - 1)
+        prev, cur = levels[d - 1], levels[d]
+        for r in range(h):
+            a = prev[r]
+            if r + s < h:  # max with the row s above, then with the cell s to the right (clipped at the edges)
+                b = prev[r + s]
+                for c in range(w):
+                    row[c] = max(a[c], b[c])
+            else:
+                row[:] = a
+            out = cur[r]
+            for c in range(w - s):
+                out[c] = max(row[c], row[c + s])
+            for c in range(max(w - s, 0), w):
+                out[c] = row[c]
 
 
 def angular_step(points: np.ndarray, resolution_m: float, max_range_m: float = 10.0) -> float:
@@ -103,6 +121,58 @@ def _prior_factor(dr, dc, width, inv2s2):  # noqa: ANN001
 
 
 @numba.njit(cache=True, nogil=True)
+def _score_top(level, width, rows, cols, win, side, out):  # noqa: ANN001
+    """_score of all side x side top translations (-win + i width, -win + j width) in one pass over the points.
+
+    Each point's row and its bounds test are shared by the whole row of translations; sums are integers,
+    so the result is the same as side^2 calls of _score.
+    """
+    h, w = level.shape
+    for i in range(side * side):
+        out[i] = 0
+    for k in range(len(rows)):
+        for i in range(side):
+            r = rows[k] - win + i * width
+            if r >= h or r + width <= 0:
+                continue
+            rr = max(r, 0)
+            for j in range(side):
+                c = cols[k] - win + j * width
+                if c >= w or c + width <= 0:
+                    continue
+                out[i * side + j] += level[rr, max(c, 0)]
+
+
+@numba.njit(cache=True, nogil=True)
+def _score_children(level, half, rows, cols, dr, dc, out):  # noqa: ANN001
+    """_score of the four children (dr + a half, dc + b half), a, b in {0, 1}, in one pass: out[2 a + b].
+
+    One pass over the points with four independent reads each instead of four passes (the branch-and-bound
+    spends most of its time here); integer sums, so the same values as four _score calls.
+    """
+    h, w = level.shape
+    s00, s01, s10, s11 = 0, 0, 0, 0
+    for k in range(len(rows)):
+        r0, c0 = rows[k] + dr, cols[k] + dc
+        r1, c1 = r0 + half, c0 + half
+        in_c0 = c0 < w and c0 + half > 0
+        in_c1 = c1 < w and c1 + half > 0
+        if r0 < h and r0 + half > 0:
+            rr = max(r0, 0)
+            if in_c0:
+                s00 += level[rr, max(c0, 0)]
+            if in_c1:
+                s01 += level[rr, max(c1, 0)]
+        if r1 < h and r1 + half > 0:
+            rr = max(r1, 0)
+            if in_c0:
+                s10 += level[rr, max(c0, 0)]
+            if in_c1:
+                s11 += level[rr, max(c1, 0)]
+    out[0], out[1], out[2], out[3] = s00, s01, s10, s11
+
+
+@numba.njit(cache=True, nogil=True)
 def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  # noqa: ANN001
     depth = levels.shape[0] - 1
     n_theta = rows.shape[0]
@@ -115,11 +185,13 @@ def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  
     st_d = np.empty(cap, np.int64)
     st_s = np.empty(cap, np.float64)
     n = 0
+    tops = np.empty(side * side, np.int64)
     for t in range(n_theta):
+        _score_top(levels[depth], top, rows[t], cols[t], win, side, tops)
         for i in range(side):
             for j in range(side):
                 dr, dc = -win + i * top, -win + j * top
-                s = _score(levels[depth], top, rows[t], cols[t], dr, dc) * theta_factor[t] * _prior_factor(dr, dc, top, inv2s2)
+                s = tops[i * side + j] * theta_factor[t] * _prior_factor(dr, dc, top, inv2s2)
                 if s > min_sum:
                     st_t[n], st_r[n], st_c[n], st_d[n], st_s[n] = t, dr, dc, depth, s
                     n += 1
@@ -130,6 +202,7 @@ def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  
     cr = np.empty(4, np.int64)
     cc = np.empty(4, np.int64)
     cs = np.empty(4, np.float64)
+    sums = np.empty(4, np.int64)
     while n > 0:
         n -= 1
         t, dr, dc, d, s = st_t[n], st_r[n], st_c[n], st_d[n], st_s[n]
@@ -139,13 +212,14 @@ def _branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  
             best_s, best_t, best_r, best_c = s, t, dr, dc
             continue
         half = 1 << (d - 1)
+        _score_children(levels[d - 1], half, rows[t], cols[t], dr, dc, sums)
         m = 0
         for a in range(2):
             for b in range(2):
                 r2, c2 = dr + a * half, dc + b * half
                 if r2 > win or c2 > win:
                     continue
-                s2 = _score(levels[d - 1], half, rows[t], cols[t], r2, c2) * theta_factor[t] * _prior_factor(r2, c2, half, inv2s2)
+                s2 = sums[2 * a + b] * theta_factor[t] * _prior_factor(r2, c2, half, inv2s2)
                 if s2 > best_s:
                     k = m  # insertion sort, ascending, so the best child is popped first
                     while k > 0 and cs[k - 1] > s2:

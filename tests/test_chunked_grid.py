@@ -128,3 +128,59 @@ def test_chunked_grid_round_trip_and_growth():
     assert np.array_equal(g.to_dense("a", -37, 11, 90, 70), a)
     assert g.to_dense("a", 1600, -800, 1, 1)[0, 0] == 7.0
     assert g.slot(5, 5) == -1
+
+
+def _old_from_dense(arrays, col0, row0, keep, tile):  # noqa: ANN001, ANN202
+    """ChunkedGrid.from_dense as it was: tiles found with ufunc.at, allocated and filled one by one in Python."""
+    h, w = keep.shape
+    specs = {name: (a.dtype, a.shape[2:]) for name, a in arrays.items()}
+    tr, tc = (np.arange(h) + row0) // tile, (np.arange(w) + col0) // tile
+    tr_u, r_inv = np.unique(tr, return_inverse=True)
+    tc_u, c_inv = np.unique(tc, return_inverse=True)
+    any_rows = np.zeros((len(tr_u), w), dtype=bool)
+    np.logical_or.at(any_rows, r_inv, keep)
+    used = np.zeros((len(tr_u), len(tc_u)), dtype=bool)
+    np.logical_or.at(used.T, c_inv, any_rows.T)
+    grid = ChunkedGrid(specs, tile=tile, capacity=int(used.sum()) or 1)
+    if used.any():
+        grid.cover_tiles(int(tc_u[0]), int(tr_u[0]), int(tc_u[-1]), int(tr_u[-1]))
+    for i, j in zip(*np.nonzero(used)):
+        s = grid.slot(int(tc_u[j]), int(tr_u[i]), create=True)
+        ra, rb = max(int(tr_u[i]) * tile - row0, 0), min((int(tr_u[i]) + 1) * tile - row0, h)
+        ca, cb = max(int(tc_u[j]) * tile - col0, 0), min((int(tc_u[j]) + 1) * tile - col0, w)
+        lr, lc = ra + row0 - int(tr_u[i]) * tile, ca + col0 - int(tc_u[j]) * tile
+        for name, a in arrays.items():
+            grid.pools[name][s, lr:lr + rb - ra, lc:lc + cb - ca] = a[ra:rb, ca:cb]
+    return grid
+
+
+def _old_to_dense(grid, name, col0, row0, width, height, fill=0):  # noqa: ANN001, ANN202
+    dt, extra = grid.specs[name]
+    out = np.full((height, width) + extra, fill, dtype=dt)
+    t, pool = grid.tile, grid.pools[name]
+    for s in range(grid.tile_count):
+        tc, tr = grid.keys[s]
+        ca, cb = max(tc * t, col0), min((tc + 1) * t, col0 + width)
+        ra, rb = max(tr * t, row0), min((tr + 1) * t, row0 + height)
+        if ca < cb and ra < rb:
+            out[ra - row0:rb - row0, ca - col0:cb - col0] = pool[s, ra - tr * t:rb - tr * t, ca - tc * t:cb - tc * t]
+    return out
+
+
+def test_dense_copies_in_and_out_of_tiles_are_what_the_python_loops_made():
+    """The numba tile copies are a refactor: same slots, keys, directory and pools; same dense crops
+    (negative origins, a layer with a trailing axis, crops that cut tiles and reach past every tile)."""
+    rng = np.random.default_rng(5)
+    for case in range(25):
+        h, w, tile = int(rng.integers(1, 80)), int(rng.integers(1, 80)), int(rng.choice([1, 4, 16]))
+        col0, row0 = int(rng.integers(-50, 50)), int(rng.integers(-50, 50))
+        keep = rng.random((h, w)) < rng.choice([0.0, 0.02, 0.3])
+        arrays = {"prob": rng.integers(0, 256, (h, w)).astype(np.uint8), "sums": rng.random((h, w, 2)).astype(np.float32)}
+        new, old = ChunkedGrid.from_dense(arrays, col0, row0, keep, tile), _old_from_dense(arrays, col0, row0, keep, tile)
+        assert new.tile_count == old.tile_count and np.array_equal(new.directory, old.directory), case
+        assert np.array_equal(new.dir_origin, old.dir_origin) and np.array_equal(new.tile_keys(), old.tile_keys())
+        for name in arrays:
+            assert np.array_equal(new.pools[name][: new.tile_count], old.pools[name][: old.tile_count])
+            for _ in range(3):
+                box = (col0 + int(rng.integers(-20, w)), row0 + int(rng.integers(-20, h)), int(rng.integers(0, 90)), int(rng.integers(0, 90)))
+                assert np.array_equal(new.to_dense(name, *box, fill=3), _old_to_dense(old, name, *box, fill=3)), (case, name, box)

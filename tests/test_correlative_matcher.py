@@ -1,9 +1,10 @@
 """Branch-and-bound correlative matcher (slam/correlative_matcher.py) and refinement (slam/refine.py)."""
 
+import numba
 import numpy as np
 
-from slam.correlative_matcher import (angular_step, discretize_scans, match, max_grid_levels, score_window,
-                                      to_uint8)
+from slam.correlative_matcher import (_branch_and_bound, _prior_factor, angular_step, discretize_scans, match,
+                                      max_grid_levels, score_window, to_uint8)
 from slam.preprocess import scan_to_points, voxel_filter
 from slam.probability_grid import ProbabilityGrid
 from slam.refine import refine_pose
@@ -86,3 +87,108 @@ def test_refinement_reaches_the_continuous_optimum_off_the_lattice():
     start = true + np.array([0.021, -0.017, 0.004])  # within a cell of the truth, as the lattice leaves it
     refined = refine_pose(grid, pts, start, start)
     assert np.hypot(*(refined[:2] - true[:2])) < 0.003 and abs(refined[2] - true[2]) < 0.001
+
+
+def _old_max_grid_levels(base, depth):  # noqa: ANN001, ANN202
+    """The numpy precomputation the numba kernel replaced (row max, then column max, per level)."""
+    h, w = base.shape
+    levels = np.zeros((depth + 1, h, w), dtype=np.uint8)
+    levels[0] = base
+    for d in range(1, depth + 1):
+        s = 1 << (d - 1)
+        rows = levels[d - 1].copy()
+        if s < h:
+            np.maximum(rows[:-s], levels[d - 1][s:], out=rows[:-s])
+        cur = rows.copy()
+        if s < w:
+            np.maximum(cur[:, :-s], rows[:, s:], out=cur[:, :-s])
+        levels[d] = cur
+    return levels
+
+
+@numba.njit(cache=True)
+def _old_score(level, width, rows, cols, dr, dc):  # noqa: ANN001, ANN202
+    h, w = level.shape
+    s = 0
+    for k in range(len(rows)):
+        r, c = rows[k] + dr, cols[k] + dc
+        if r >= h or c >= w or r + width <= 0 or c + width <= 0:
+            continue
+        s += level[max(r, 0), max(c, 0)]
+    return s
+
+
+@numba.njit(cache=True)
+def _old_branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  # noqa: ANN001, ANN202
+    """The branch-and-bound as it was before its nodes were scored four children (and a top row) per pass."""
+    depth = levels.shape[0] - 1
+    n_theta = rows.shape[0]
+    top = 1 << depth
+    side = (2 * win) // top + 1
+    cap = n_theta * side * side + 8 * (depth + 2)
+    st = np.empty((cap, 4), np.int64)
+    st_s = np.empty(cap, np.float64)
+    n = 0
+    for t in range(n_theta):
+        for i in range(side):
+            for j in range(side):
+                dr, dc = -win + i * top, -win + j * top
+                s = (_old_score(levels[depth], top, rows[t], cols[t], dr, dc) * theta_factor[t]
+                     * _prior_factor(dr, dc, top, inv2s2))
+                if s > min_sum:
+                    st[n, 0], st[n, 1], st[n, 2], st[n, 3], st_s[n] = t, dr, dc, depth, s
+                    n += 1
+    order = np.argsort(st_s[:n], kind="mergesort")
+    st[:n], st_s[:n] = st[:n][order], st_s[:n][order]
+    best_s, best_t, best_r, best_c = min_sum, -1, 0, 0
+    ch = np.empty((4, 4), np.int64)
+    cs = np.empty(4, np.float64)
+    while n > 0:
+        n -= 1
+        t, dr, dc, d, s = st[n, 0], st[n, 1], st[n, 2], st[n, 3], st_s[n]
+        if s <= best_s:
+            continue
+        if d == 0:
+            best_s, best_t, best_r, best_c = s, t, dr, dc
+            continue
+        half = 1 << (d - 1)
+        m = 0
+        for a in range(2):
+            for b in range(2):
+                r2, c2 = dr + a * half, dc + b * half
+                if r2 > win or c2 > win:
+                    continue
+                s2 = (_old_score(levels[d - 1], half, rows[t], cols[t], r2, c2) * theta_factor[t]
+                      * _prior_factor(r2, c2, half, inv2s2))
+                if s2 > best_s:
+                    k = m
+                    while k > 0 and cs[k - 1] > s2:
+                        ch[k], cs[k] = ch[k - 1], cs[k - 1]
+                        k -= 1
+                    ch[k, 0], ch[k, 1], ch[k, 2], ch[k, 3], cs[k] = t, r2, c2, d - 1, s2
+                    m += 1
+        for k in range(m):
+            st[n], st_s[n] = ch[k], cs[k]
+            n += 1
+    return best_t, best_r, best_c, best_s
+
+
+def test_the_precomputation_and_the_search_give_what_the_simpler_kernels_gave_bit_for_bit():
+    """The faster kernels (one numba pass per level; four children per pass over the points) are a refactor:
+    same grids, same optimum, same tie-break, on grids with few distinct values (many ties), points off
+    every edge of the grid, with and without the motion prior."""
+    rng = np.random.default_rng(7)
+    for case in range(60):
+        h, w, depth = int(rng.integers(1, 90)), int(rng.integers(1, 90)), int(rng.integers(0, 7))
+        base = (rng.integers(0, 4, (h, w)) * 60).astype(np.uint8)  # 4 values: ties everywhere
+        levels = max_grid_levels(base, depth)
+        assert np.array_equal(levels, _old_max_grid_levels(base, depth))
+        n_theta, k, win = int(rng.integers(1, 9)), int(rng.integers(1, 60)), int(rng.integers(0, 40))
+        rows = rng.integers(-30, h + 30, (n_theta, k)).astype(np.int32)
+        cols = rng.integers(-30, w + 30, (n_theta, k)).astype(np.int32)
+        prior = case % 2 == 1
+        theta_factor = np.exp(-rng.random(n_theta)) if prior else np.ones(n_theta)
+        inv2s2 = 0.01 if prior else 0.0
+        min_sum = float(rng.integers(0, 3) * 255 * k // 8)
+        args = (levels, rows, cols, win, min_sum, theta_factor, inv2s2)
+        assert _branch_and_bound(*args) == _old_branch_and_bound(*args), case
