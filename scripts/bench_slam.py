@@ -2,6 +2,10 @@
 
 Each dataset (a .log/.clf[.gz] with a NAME.relations beside it) runs in its own child process, so
 peak_rss_mb (resource.getrusage ru_maxrss) is that dataset's own peak. Progress goes to stderr.
+realtime_factor is log duration / wall seconds of the SLAM run (every scan, then finish); on a shared
+machine it follows the load, so cpu_realtime_factor divides by the process's CPU seconds instead
+(user + system, time.process_time). The child runs SLAM in one thread: BLAS/OpenMP/numba thread pools are
+pinned to 1 (THREAD_ENV), and main_thread_cpu_s beside cpu_s shows no other thread did the work.
   .venv/bin/python scripts/bench_slam.py                       # all datasets in data/datasets
   .venv/bin/python scripts/bench_slam.py --only mit-csail --no-odometry
 """
@@ -24,6 +28,9 @@ PUBLISHED = {  # relations translational error [m], mean (datasets README): Cart
     "mit-csail": {"cartographer": 0.0319, "graph_mapping": 0.004, "gmapping": 0.049},
     "fr-clinic": {"open_karto_measured_here": 3.14},  # data/datasets/README.md; no published Cartographer number
 }
+
+
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
 
 def find_datasets(folder: Path) -> dict[str, tuple[Path, Path]]:
@@ -73,7 +80,9 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     t0 = time.perf_counter()
     kind, scans, start = load_scans(log, max_scans)
     load_s = time.perf_counter() - t0
+    cpu0, thread0 = time.process_time(), time.thread_time()
     engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True)
+    cpu_s, thread_s = time.process_time() - cpu0, time.thread_time() - thread0
     stamps, poses = engine.trajectory()
     r = evaluate_relations_file(stamps, poses, relations)
     odom = evaluate_relations_file(np.array([s.stamp for s in scans]), np.array([s.odom_pose for s in scans]), relations)
@@ -82,6 +91,8 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "trans_mean": r["trans_mean"], "trans_std": r["trans_std"], "rot_mean_deg": r["rot_mean_deg"], "rot_std_deg": r["rot_std_deg"],
         "relations_scored": r["count"], "relations_missing": r["missing"],
         "realtime_factor": metrics["realtime_factor"], "scans_per_s": metrics["scans_per_s"], "wall_s": metrics["wall_s"],
+        "cpu_realtime_factor": metrics["data_s"] / max(cpu_s, 1e-9), "cpu_s": cpu_s, "main_thread_cpu_s": thread_s,
+        "load_avg_1min_end": os.getloadavg()[0],
         "data_s": metrics["data_s"], "load_s": load_s, "scans": metrics["scans"], "loop_closures": metrics["loop_closures"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "odometry": use_odometry,
         "odometry_alone_trans_mean": odom["trans_mean"], "odometry_alone_rot_mean_deg": odom["rot_mean_deg"],
@@ -116,7 +127,7 @@ def main() -> int:
         cmd = [sys.executable, __file__, "--child", str(log), str(relations)]
         cmd += ["--no-odometry"] if args.no_odometry else []
         cmd += ["--max-scans", str(args.max_scans)] if args.max_scans else []
-        child = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=False)
+        child = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=False, env={**os.environ, **THREAD_ENV})
         if child.returncode != 0:
             result["datasets"][name] = {"error": f"exit code {child.returncode}"}
             continue

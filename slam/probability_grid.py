@@ -74,6 +74,18 @@ def _insert(prob, marks, sums, counts, mark, u0, v0, us, vs, p_hit, p_miss, p_mi
                 prob[r, c] = _odds_update(prob[r, c], miss_f, p_miss, p_min, p_max)
 
 
+def _padded(a: np.ndarray, below: int, above: int, left: int, right: int) -> np.ndarray:
+    """``a`` (H, W, ...) with zero rows below/above and zero columns left/right (np.pad's zeros).
+
+    np.zeros comes from calloc (pages the kernel zeroes when first touched), so only the copied part is
+    written now: np.pad wrote every cell of the grown grid on each growth.
+    """
+    h, w = a.shape[:2]
+    out = np.zeros((h + below + above, w + left + right) + a.shape[2:], dtype=a.dtype)
+    out[below:below + h, left:left + w] = a
+    return out
+
+
 class ProbabilityGrid:
     """A growable float32 probability grid (0 = unknown) in its own (submap) frame."""
 
@@ -109,11 +121,11 @@ class ProbabilityGrid:
         pad_hi = np.where(hi_c >= (w, h), ((hi_c - (w, h)) // GROW_BLOCK + 1) * GROW_BLOCK, 0)
         if not (pad_lo.any() or pad_hi.any()):
             return
-        pad = ((pad_lo[1], pad_hi[1]), (pad_lo[0], pad_hi[0]))
-        self.prob = np.pad(self.prob, pad)
-        self._marks = np.pad(self._marks, pad)
-        self.sums = np.pad(self.sums, pad + ((0, 0),))
-        self.counts = np.pad(self.counts, pad)
+        (c0, r0), (c1, r1) = pad_lo, pad_hi
+        self.prob = _padded(self.prob, r0, r1, c0, c1)
+        self._marks = _padded(self._marks, r0, r1, c0, c1)
+        self.sums = _padded(self.sums, r0, r1, c0, c1)
+        self.counts = _padded(self.counts, r0, r1, c0, c1)
         self.origin = self.origin - pad_lo * res
 
     def insert(self, sensor_xy: np.ndarray, points: np.ndarray, insert_free: bool = True) -> None:
