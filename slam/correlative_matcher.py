@@ -27,8 +27,26 @@ class MatchResult(NamedTuple):
 
 
 def to_uint8(prob: np.ndarray) -> np.ndarray:
-    """Probability grid (H, W) float in [0, 1] -> uint8 (H, W)."""
-    return np.round(np.clip(prob, 0.0, 1.0) * 255.0).astype(np.uint8)
+    """Probability grid (H, W) float in [0, 1] -> uint8 (H, W): round(p * 255), ties to even.
+
+    float32 grids go through a numba pass in float32 (what numpy's clip, * 255.0 and round do to a float32
+    array, without their three temporaries); other dtypes through numpy.
+    """
+    prob = np.asarray(prob)
+    if prob.dtype != np.float32 or prob.ndim != 2:
+        return np.round(np.clip(prob, 0.0, 1.0) * 255.0).astype(np.uint8)
+    out = np.empty(prob.shape, dtype=np.uint8)
+    _to_uint8(prob, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _to_uint8(prob, out):  # noqa: ANN001
+    h, w = prob.shape
+    lo, hi, scale = np.float32(0.0), np.float32(1.0), np.float32(255.0)
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = np.uint8(np.rint(min(max(prob[r, c], lo), hi) * scale))
 
 
 def max_grid_levels(base: np.ndarray, depth: int) -> np.ndarray:

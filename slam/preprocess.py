@@ -31,11 +31,9 @@ def scan_to_points(
     after the sensor -> body transform.
     """
     angles, ranges = np.asarray(angles, dtype=float), np.asarray(ranges, dtype=float)
-    keep = np.isfinite(ranges) & (ranges >= min_range_m) & (ranges <= max_range_m)
-    a, r = angles[keep], ranges[keep]
-    pts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)  # (K, 2)
-    if sensor_pose is not None:
-        pts = se2.transform_points(sensor_pose, pts)
+    sensor = (0.0, 0.0, 0.0, False) if sensor_pose is None else (*(float(v) for v in sensor_pose), True)
+    pts, keep = _gate_points(np.ascontiguousarray(angles), np.ascontiguousarray(ranges), float(min_range_m),
+                             float(max_range_m), *sensor)
     if velocity is None or offsets is None or not np.any(velocity):
         return pts
     dt = np.asarray(offsets, dtype=float)[keep]
@@ -44,6 +42,34 @@ def scan_to_points(
     poses = se2.exp(np.asarray(velocity, dtype=float)[None, :] * dt[:, None])  # (K, 3)
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     return np.stack([poses[:, 0] + c * pts[:, 0] - s * pts[:, 1], poses[:, 1] + s * pts[:, 0] + c * pts[:, 1]], axis=1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _gate_points(angles, ranges, min_r, max_r, sx, sy, sth, transform):  # noqa: ANN001
+    """Valid returns (finite, in [min_r, max_r]) as points (K, 2) and the mask (N,); with ``transform`` moved
+    from the sensor frame by (sx, sy, sth).
+
+    One pass instead of ten numpy calls on 180-360 beams (their overhead was most of the cost); the same
+    operations in the same order as r cos(a), r sin(a) and se2.transform_points, so the same floats.
+    """
+    n = len(ranges)
+    keep = np.empty(n, np.bool_)
+    k = 0
+    for i in range(n):
+        r = ranges[i]
+        keep[i] = math.isfinite(r) and r >= min_r and r <= max_r
+        k += keep[i]
+    pts = np.empty((k, 2))
+    c, s = math.cos(sth), math.sin(sth)
+    j = 0
+    for i in range(n):
+        if keep[i]:
+            x, y = ranges[i] * math.cos(angles[i]), ranges[i] * math.sin(angles[i])
+            if transform:
+                x, y = sx + c * x - s * y, sy + s * x + c * y
+            pts[j, 0], pts[j, 1] = x, y
+            j += 1
+    return pts, keep
 
 
 @numba.njit(cache=True, nogil=True)

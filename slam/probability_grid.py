@@ -100,6 +100,7 @@ class ProbabilityGrid:
         self.sums = np.zeros((0, 0, 2), dtype=np.float32)  # (H, W, 2) summed (col, row) offsets in the cell [cells]
         self.counts = np.zeros((0, 0), dtype=np.uint16)  # (H, W) end points per cell
         self._inserted = 0
+        self._lines: tuple | None = None  # refine.py's per-cell line normals (line_cache)
 
     def ensure_covers(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """Grow so that the box [lo, hi] (x, y) [m] lies inside the grid."""
@@ -142,9 +143,26 @@ class ProbabilityGrid:
                 np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]),
                 self.p_hit, self.p_miss, self.p_min, self.p_max, insert_free)
 
+    def line_cache(self, occupied_probability: float) -> tuple | None:
+        """(stamp (H, W) int32, normal x, normal y (H, W) float64, version) for refine.py, while the grid grows.
+
+        The refinement's line normal of a cell (a PCA of the occupied cell means in the 5 x 5 cells around
+        it) is the same for every point, ICP iteration and scan until the next insertion: version =
+        insertions so far, so an insertion (and a growth, which comes with one) invalidates every entry
+        without a clear. Normals depend on the occupancy threshold: another one starts over. None once
+        finished (the loop-closure search's rebuilt grids compute them each time).
+        """
+        if self.chunks is not None or self._inserted == 0:
+            return None
+        if self._lines is None or self._lines[0].shape != self._prob.shape or self._lines[3] != occupied_probability:
+            h, w = self._prob.shape
+            self._lines = (np.zeros((h, w), np.int32), np.empty((h, w)), np.empty((h, w)), occupied_probability)
+        return (*self._lines[:3], self._inserted)
+
     def release_marks(self) -> None:
         """Drop the per-scan update marks and crop to the observed cells (once no more scans will be inserted)."""
         self._marks = np.zeros((0, 0), dtype=np.int32)
+        self._lines = None
         seen = self.prob > 0
         if not seen.any():
             return
@@ -217,7 +235,8 @@ class ProbabilityGrid:
         """Bytes of grid storage held (the dense arrays while growing, the tiles and hit cells once finished)."""
         if self.chunks is not None:
             return self.chunks.nbytes + sum(a.nbytes for a in self._hits)
-        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes
+        lines = 0 if self._lines is None else sum(a.nbytes for a in self._lines[:3])
+        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes + lines
 
     @property
     def num_insertions(self) -> int:

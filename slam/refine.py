@@ -27,12 +27,15 @@ def _cell_mean(sums, counts, r, c):  # noqa: ANN001
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN001
+def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ, stamp, line_nx, line_ny, version):  # noqa: ANN001
     """The surface near (qx, qy) [cells]: (found, mean x, mean y, normal x, normal y) [cells].
 
     Nearest occupied cell mean within ``search_cells``, the line normal from the PCA of the occupied
     cell means in the 5 x 5 cells around it (too sparse, fewer than 3: not found; a point-to-point
     pull would drag along the surface). Shared by the refinement and the information below.
+    version > 0: the normal depends only on the cell and the grid, so it is kept per cell in
+    (stamp, line_nx, line_ny) (the grid's line_cache; valid while stamp == version, NaN = too sparse)
+    and computed once per grid version, not once per point and ICP iteration: the same values.
     """
     h, w = prob.shape
     ci, ri = int(math.floor(qx)), int(math.floor(qy))
@@ -47,6 +50,11 @@ def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN00
                 best, bc, br, mx, my = d, cc, rr, ax, ay
     if bc < 0:
         return False, 0.0, 0.0, 0.0, 0.0
+    if version > 0 and stamp[br, bc] == version:
+        nx = line_nx[br, bc]
+        if nx != nx:
+            return False, 0.0, 0.0, 0.0, 0.0
+        return True, mx, my, nx, line_ny[br, bc]
     sx, sy, sxx, sxy, syy, m = 0.0, 0.0, 0.0, 0.0, 0.0, 0
     for rr in range(max(br - 2, 0), min(br + 3, h)):
         for cc in range(max(bc - 2, 0), min(bc + 3, w)):
@@ -60,15 +68,31 @@ def _nearest_line(prob, sums, counts, qx, qy, search_cells, occ):  # noqa: ANN00
             syy += ay * ay
             m += 1
     if m < 3:
+        if version > 0:
+            stamp[br, bc], line_nx[br, bc] = version, np.nan
         return False, 0.0, 0.0, 0.0, 0.0
     cxx, cxy, cyy = sxx / m - (sx / m) ** 2, sxy / m - (sx / m) * (sy / m), syy / m - (sy / m) ** 2
     ang = 0.5 * math.atan2(2 * cxy, cxx - cyy)  # principal (line) direction
-    return True, mx, my, -math.sin(ang), math.cos(ang)
+    nx, ny = -math.sin(ang), math.cos(ang)
+    if version > 0:
+        stamp[br, bc], line_nx[br, bc], line_ny[br, bc] = version, nx, ny
+    return True, mx, my, nx, ny
+
+
+_NO_CACHE = (np.zeros((1, 1), np.int32), np.zeros((1, 1)), np.zeros((1, 1)), 0)
+
+
+def _line_cache(grid, occupied_probability: float) -> tuple:  # noqa: ANN001
+    """(stamp, line_nx, line_ny, version) of a grid that keeps per-cell line normals (ProbabilityGrid.line_cache
+    while it grows), else a stand-in with version 0 (computed every time)."""
+    get = getattr(grid, "line_cache", None)
+    cache = get(occupied_probability) if get is not None else None
+    return _NO_CACHE if cache is None else cache
 
 
 @numba.njit(cache=True, nogil=True)
 def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr2, iterations,
-         search_cells, occ, huber_m):  # noqa: ANN001
+         search_cells, occ, huber_m, stamp, line_nx, line_ny, version):  # noqa: ANN001
     hub = huber_m / res
     n_used = 0
     for _it in range(iterations):
@@ -79,7 +103,8 @@ def _icp(prob, sums, counts, ox, oy, res, px, py, x, y, th, tx, ty, tth, wt2, wr
         for k in range(len(px)):
             qx = (x + c * px[k] - s * py[k] - ox) / res  # in cells
             qy = (y + s * px[k] + c * py[k] - oy) / res
-            ok, mx, my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ)
+            ok, mx, my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ, stamp, line_nx, line_ny,
+                                               version)
             if not ok:
                 continue
             r = nx * (qx - mx) + ny * (qy - my)  # [cells]
@@ -128,12 +153,13 @@ def refine_pose(grid, points: np.ndarray, initial_pose: np.ndarray, prior_pose: 
                        float(initial_pose[0]), float(initial_pose[1]), float(initial_pose[2]),
                        float(prior[0]), float(prior[1]), float(prior[2]),
                        translation_weight**2, rotation_weight**2, iterations, search_cells,
-                       occupied_probability, huber_m)
+                       occupied_probability, huber_m, *_line_cache(grid, occupied_probability))
     return np.array([x, y, se2.wrap1(th)])
 
 
 @numba.njit(cache=True, nogil=True)
-def _information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ):  # noqa: ANN001
+def _information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells, occ, stamp, line_nx,  # noqa: ANN001
+                 line_ny, version):
     """Sum of J^T J (3, 3) over the points matched to a line at pose (x, y, th), J = d(n . q)/d(x, y, theta)
     [m, m, rad], and their count."""
     c, s = math.cos(th), math.sin(th)
@@ -142,7 +168,8 @@ def _information(prob, sums, counts, ox, oy, res, px, py, x, y, th, search_cells
     for k in range(len(px)):
         qx = (x + c * px[k] - s * py[k] - ox) / res
         qy = (y + s * px[k] + c * py[k] - oy) / res
-        ok, _mx, _my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ)
+        ok, _mx, _my, nx, ny = _nearest_line(prob, sums, counts, qx, qy, search_cells, occ, stamp, line_nx, line_ny,
+                                             version)
         if not ok:
             continue
         jac = (nx, ny, nx * (-s * px[k] - c * py[k]) + ny * (c * px[k] - s * py[k]))
@@ -168,7 +195,8 @@ def match_information(grid, points: np.ndarray, pose: np.ndarray, search_cells: 
     pts = np.asarray(points, dtype=np.float64)
     info, used = _information(grid.prob, grid.sums, grid.counts, float(grid.origin[0]), float(grid.origin[1]),
                               float(grid.resolution), np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
-                              float(pose[0]), float(pose[1]), float(pose[2]), search_cells, occupied_probability)
+                              float(pose[0]), float(pose[1]), float(pose[2]), search_cells, occupied_probability,
+                              *_line_cache(grid, occupied_probability))
     return info, int(used)
 
 
