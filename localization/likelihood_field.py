@@ -12,6 +12,7 @@ the log-likelihood is the proper product over beams; the filter tempers it (part
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -50,8 +51,15 @@ def subsample_beams(points: np.ndarray, max_beams: int) -> np.ndarray:
     """``max_beams`` points evenly spaced in scan order (all when fewer). (K, 2) -> (M, 2)."""
     if max_beams <= 0 or len(points) <= max_beams:
         return points
-    idx = np.round(np.linspace(0, len(points) - 1, max_beams)).astype(int)
-    return points[idx]
+    return points[_beam_indices(len(points), max_beams)]
+
+
+@functools.lru_cache(maxsize=64)
+def _beam_indices(n: int, max_beams: int) -> np.ndarray:
+    """The indices subsample_beams keeps (a scan's count repeats: cached, read-only)."""
+    idx = np.round(np.linspace(0, n - 1, max_beams)).astype(int)
+    idx.setflags(write=False)
+    return idx
 
 
 class LikelihoodField:
@@ -82,6 +90,7 @@ class LikelihoodField:
         self.flat = padded.ravel()  # ((H + 2) * (W + 2),)
         self._width = w + 2
         self._u_max, self._v_max = w + 1.5, h + 1.5  # clamp bounds in padded cells (inside the ring's last cell)
+        self._hit_tables: dict[float, np.ndarray] = {}  # hit_m -> padded 0 / 1 table of distance <= hit_m
 
     def log_likelihood(self, particles: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Sum over ``points`` (K, 2, robot frame) of log p, for each particle (N, 3) -> (N,)."""
@@ -97,9 +106,18 @@ class LikelihoodField:
         """Fraction of ``points`` (K, 2, robot frame) within ``hit_m`` of an occupied cell at ``pose`` (3,)."""
         if len(points) == 0:
             return 0.0
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        xy = np.stack([pose[0] + c * points[:, 0] - s * points[:, 1], pose[1] + s * points[:, 0] + c * points[:, 1]], axis=1)
-        return float(np.mean(self.distance_at(xy) <= hit_m))
+        hits = self._hit_tables.get(hit_m)
+        if hits is None:  # the same kernel on a 0 / 1 table: one call instead of a dozen numpy ones
+            h, w = self.distance_m.shape
+            padded = np.full((h + 2, w + 2), float(self.distance_m.max() <= hit_m))  # off the map: distance_at's clip
+            padded[1:-1, 1:-1] = self.distance_m.astype(np.float64) <= hit_m  # as distance_at: float32 values, float64 compare
+            hits = self._hit_tables[hit_m] = padded.ravel()
+        pts = np.asarray(points, dtype=np.float64)
+        g = self.grid
+        n = _log_likelihoods(np.asarray(pose, dtype=np.float64).reshape(1, 3), np.ascontiguousarray(pts[:, 0]),
+                             np.ascontiguousarray(pts[:, 1]), hits, self._width, float(g.origin[0]), float(g.origin[1]),
+                             1.0 / g.resolution, self._u_max, self._v_max)[0]
+        return float(n / len(pts))
 
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """Distance to the nearest wall [m] at world points (K, 2) (the clip value off the map)."""

@@ -8,6 +8,7 @@ resampling step destroys when the weights carry little information.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 
@@ -20,5 +21,19 @@ def low_variance_indices(weights: np.ndarray, n: int, rng: np.random.Generator) 
     """``n`` indices drawn with probability ``weights`` (N,, normalised), systematic pointers."""
     cdf = np.cumsum(weights)
     cdf[-1] = 1.0
-    pointers = (rng.random() + np.arange(n)) / n
-    return np.minimum(np.searchsorted(cdf, pointers, side="right"), len(weights) - 1)
+    return _systematic(cdf, rng.random(), int(n))
+
+
+@numba.njit(cache=True, nogil=True)
+def _systematic(cdf, offset, n):  # noqa: ANN001
+    """searchsorted(cdf, (offset + arange(n)) / n, side="right"), clipped to the last index, as one
+    merge of the sorted pointers into the cdf: O(N + n) instead of n binary searches."""
+    out = np.empty(n, np.int64)
+    last = cdf.shape[0] - 1
+    j = 0
+    for i in range(n):
+        p = (offset + i) / n
+        while j <= last and cdf[j] <= p:
+            j += 1
+        out[i] = min(j, last)
+    return out
