@@ -145,6 +145,28 @@ def _moments(poses, weights, labels, slot, wsum):  # noqa: ANN001
     return mean, cov
 
 
+@numba.njit(cache=True, nogil=True)
+def _best(poses, weights, cell_m, cell_rad, n_yaw):  # noqa: ANN001
+    """The heaviest cluster's (weight, mean, cov, count) and the number of clusters, in one call."""
+    labels, k = _labels(poses, cell_m, cell_rad, n_yaw)
+    wsum, count = _sums(weights, labels, k)
+    b = np.argmax(wsum)  # the first of equals, as cluster_arrays' stable sort
+    slot = np.full(k, -1, np.int64)
+    slot[b] = 0
+    mean, cov = _moments(poses, weights, labels, slot, wsum)
+    return wsum[b], mean[0], cov[0], count[b], k
+
+
+def best_cluster(poses: np.ndarray, weights: np.ndarray, cell_m: float = 0.5,
+                 cell_rad: float = np.deg2rad(10.0)) -> tuple[Cluster, int]:
+    """(the heaviest cluster, the number of clusters): cluster_arrays(limit=1) in one compiled call
+    (the filter's estimate on every update; the numpy glue between the kernels was a fifth of it)."""
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    wsum, mean, cov, count, k = _best(poses, w, float(cell_m), float(cell_rad), int(np.ceil(2 * np.pi / cell_rad)))
+    return Cluster(float(wsum), mean, cov, int(count)), int(k)
+
+
 def cluster_arrays(poses: np.ndarray, weights: np.ndarray, cell_m: float = 0.5, cell_rad: float = np.deg2rad(10.0),
                    limit: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """(weight (L,), mean (L, 3), cov (L, 3, 3), count (L,), K) of the L = min(limit, K) heaviest of the K

@@ -14,12 +14,37 @@ AmclConfig() turns the AMCL injection off (alphas 0) and recovers with amcl.py's
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
-from localization.clustering import Cluster, cluster_arrays, clusters
+from localization.clustering import Cluster, best_cluster, clusters
 from localization.free_space import FreeSpace
 from localization.kld import kld_count
 from localization.resampling import effective_sample_size, low_variance_indices
+
+
+@numba.njit(cache=True, nogil=True)
+def _reweigh(weights, log_lik, n_beams, best_log_p):  # noqa: ANN001
+    """(fit, new normalised weights): the fit is sum w_i exp(log_lik_i / n_beams - best_log_p) (the
+    geometric-mean beam likelihood relative to a beam on a wall), the weights w_i exp(log_lik_i),
+    normalised in the log domain (one pass each instead of eight numpy temporaries)."""
+    n = weights.shape[0]
+    fit = 0.0
+    logw = np.empty(n)
+    top = -np.inf
+    for i in range(n):
+        fit += weights[i] * math.exp(log_lik[i] / n_beams - best_log_p)
+        logw[i] = math.log(max(weights[i], 1e-300)) + log_lik[i]
+        top = max(top, logw[i])
+    total = 0.0
+    for i in range(n):
+        logw[i] = math.exp(logw[i] - top)
+        total += logw[i]
+    for i in range(n):
+        logw[i] /= total
+    return fit, logw
 
 
 class ParticleFilter:
@@ -74,8 +99,8 @@ class ParticleFilter:
     # ---- updates ----------------------------------------------------------------------------
     def weigh(self, log_lik: np.ndarray, n_beams: int, best_log_p: float) -> None:
         """Multiply the weights by exp(log_lik) (N,); track the fit for injection."""
-        per_beam = np.exp(log_lik / max(n_beams, 1) - best_log_p)  # (N,) geometric-mean beam likelihood / best
-        self.fit = float(self.weights @ per_beam)
+        self.fit, self.weights = _reweigh(self.weights, np.ascontiguousarray(log_lik, dtype=np.float64),
+                                          float(max(n_beams, 1)), float(best_log_p))
         # warm-up: over the first 1 / alpha_fast updates since (re)initialisation both averages are the
         # plain mean of the fits, then they run at their rates. AMCL starts both at the first fit,
         # which, taken before the cloud converged, keeps w_slow far too low for a thousand updates
@@ -84,9 +109,6 @@ class ParticleFilter:
         warm = 1.0 / self._n_fits if self._n_fits <= 1.0 / max(self.alpha_fast, 1e-9) else 0.0
         self.w_slow += max(self.alpha_slow, warm) * (self.fit - self.w_slow)
         self.w_fast += max(self.alpha_fast, warm) * (self.fit - self.w_fast)
-        logw = np.log(np.maximum(self.weights, 1e-300)) + log_lik
-        w = np.exp(logw - logw.max())
-        self.weights = w / w.sum()
 
     @property
     def injection_probability(self) -> float:
@@ -144,5 +166,4 @@ class ParticleFilter:
 
     def best_cluster(self) -> tuple[Cluster, int]:
         """(the heaviest cluster, the number of clusters): the estimate's statistics only (cheaper)."""
-        wsum, mean, cov, count, k = cluster_arrays(self.particles, self.weights, self.cell_m, self.cell_rad, limit=1)
-        return Cluster(float(wsum[0]), mean[0], cov[0], int(count[0])), k
+        return best_cluster(self.particles, self.weights, self.cell_m, self.cell_rad)

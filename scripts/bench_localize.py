@@ -16,6 +16,7 @@ median of 50 on a spread cloud), and the Intel log: localise (from the origin) a
 that the SLAM engine builds from the same log, relations error beside SLAM's own.
   .venv/bin/python scripts/bench_localize.py                    # 20 seeds, 2 worker processes
   .venv/bin/python scripts/bench_localize.py --seeds 3 --no-intel
+  .venv/bin/python scripts/bench_localize.py --only cost        # the update cost alone (or --only intel)
   BENCH_KIDNAP_RULE=ahead3m .venv/bin/python scripts/bench_localize.py --kidnapped-only   # the first version's kidnap rule
 Datasets: SPIDER_DATASETS (default data/datasets/ in the repository) holds intel.log.gz + intel.relations.
 """
@@ -243,10 +244,12 @@ def kidnap_only(seed: int, world: str) -> dict:
     return out
 
 
-def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
-    """One full filter update (motion, likelihood of max_beams, cluster, lost check, KLD resample) at
-    max_particles on a spread cloud (KLD keeps them all), and apart from it the rare relocalisation
-    (the lost detector's uniform spread of global_particles, weighed, clustered, resampled)."""
+def update_cost(config, n_repeats: int = 200) -> dict:  # noqa: ANN001
+    """Thread CPU time of one full filter update (Amcl.add_scan: motion, likelihood of max_beams, cluster,
+    lost check, KLD resample) at max_particles (the KLD maximum) on a spread cloud, median and p95 of
+    n_repeats; apart from it the rare updates with global_particles: the lost detector's relocalisation
+    (uniform spread beside the cloud, weighed, clustered, resampled) and the first update after a
+    global start (global_localization, then add_scan)."""
     from localization import Amcl, load_map
     from localization.likelihood_field import subsample_beams
     from spider.paths import WORLDS_DIR
@@ -267,6 +270,14 @@ def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
             wall.append(w)
             cpu.append(c)
             counts.append(len(amcl.pf.particles))
+    first = []  # the first update after a global start: global_particles uniform, moved, weighed, clustered, resampled
+    for k in range(6):
+        amcl.global_localization(odom)
+        odom = odom + np.array([0.05, 0.0, 0.01])
+        c0 = time.thread_time()
+        amcl.add_scan(float(k), pts, odom)
+        if k >= 1:
+            first.append(time.thread_time() - c0)
     reloc = []
     beams = subsample_beams(pts, config.max_beams)
     for k in range(6):
@@ -280,8 +291,10 @@ def update_cost(config, n_repeats: int = 50) -> dict:  # noqa: ANN001
             reloc.append(time.thread_time() - c0)
     return {"particles": int(config.max_particles), "beams": int(config.max_beams), "wall_ms_median": 1e3 * float(np.median(wall)),
             "wall_ms_p95": 1e3 * float(np.percentile(wall, 95)), "cpu_ms_median": 1e3 * float(np.median(cpu)),
-            "particles_after_resample": int(np.median(counts)),
-            "relocalization_cpu_ms": 1e3 * float(np.median(reloc)), "relocalization_particles": int(config.global_particles)}
+            "cpu_ms_p95": 1e3 * float(np.percentile(cpu, 95)), "particles_after_resample": int(np.median(counts)),
+            "relocalization_cpu_ms": 1e3 * float(np.median(reloc)), "relocalization_cpu_ms_max": 1e3 * float(np.max(reloc)),
+            "relocalization_particles": int(config.global_particles), "global_first_update_cpu_ms": 1e3 * float(np.median(first)),
+            "load_avg": os.getloadavg()}
 
 
 def intel_task(_: object = None) -> dict:
@@ -329,8 +342,21 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2, help="worker processes (the machine has 2 shared cores)")
     p.add_argument("--no-intel", action="store_true")
     p.add_argument("--kidnapped-only", action="store_true", help="only the kidnapped-robot runs")
+    p.add_argument("--only", choices=("cost", "intel"), default=None,
+                   help="only the update cost (seconds) or only the Intel log (about 10 min at load 2)")
     args = p.parse_args()
     t_start = time.perf_counter()
+    if args.only is not None:
+        if args.only == "cost":
+            result = {"update_cost": {"ours": update_cost(AmclConfig()), "nav2": update_cost(AmclConfig.nav2_defaults())},
+                      "update_cost_goal_ms": 5.0}
+        else:
+            result = {"intel": intel_task()}
+        result.update(machine={"cpus": os.cpu_count(), "python": platform.python_version(), "load_avg": os.getloadavg()},
+                      wall_s=time.perf_counter() - t_start)
+        json.dump(result, sys.stdout, indent=1, default=float)
+        print()
+        return 0
     ctx = mp.get_context("spawn")
     if args.kidnapped_only:
         with ctx.Pool(args.workers) as pool:
