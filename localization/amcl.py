@@ -14,7 +14,10 @@ Per scan (robot-frame end points with the odometry pose at the scan's stamp):
      injects nothing: on the Intel log the AMCL rule made false jumps (0.265 m relations error);
   4. refine (optional): a correlative search (slam/correlative_matcher.py, optional) and a continuous
      refinement of the whole scan against the map (scan_refine.py: distance-field Gauss-Newton or
-     ICP) from the tracked pose (the last refined pose moved by the odometry), gated by the filter.
+     ICP) from the tracked pose (the last refined pose moved by the odometry), gated by the filter;
+     optionally (refine_fuse) the tracked pose is predicted by ICP against the last scans
+     (local_window.py) and corrected by the map match in a Kalman step (pose_fusion.py): the map
+     match's half-cell jitter, not the motion, is what the estimate then loses.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ from localization.free_space import FreeSpace
 from localization.likelihood_field import LikelihoodField, subsample_beams
 from localization.motion_model import OmniMotionModel
 from localization.particle_filter import ParticleFilter
+from localization.local_window import LocalWindow
+from localization.pose_fusion import OdometryNoise, correct, predict
 from localization.scan_refine import FieldRefiner, MapRefiner
 from slam.correlative_matcher import match, max_grid_levels, to_uint8
 
@@ -85,6 +90,10 @@ class Amcl:
         self._force = True  # run the filter on the next scan regardless of motion
         self._filter_pose = np.zeros(3)
         self._tracked: np.ndarray | None = None  # last trusted refined pose
+        self._tracked_cov: np.ndarray | None = None  # its covariance (refine_fuse)
+        self._window = LocalWindow(cfg.refine_local_scans) if cfg.refine_fuse and cfg.refine_local_scans > 0 else None
+        self._odom_noise = OdometryNoise(cfg.fuse_trans_per_m, cfg.fuse_rot_per_rad, cfg.fuse_rot_per_m,
+                                         cfg.fuse_trans_floor_m, cfg.fuse_rot_floor_rad)
         self._best: Cluster | None = None
         self._n_clusters = 0
         self.updates = 0
@@ -172,7 +181,14 @@ class Amcl:
         if self.refiner is not None and len(pts) >= 10:
             start = se2.compose(self._tracked, step) if self._tracked is not None else self._filter_pose
             if not self._near(start, self._filter_pose):
-                start = self._filter_pose
+                start, self._tracked = self._filter_pose, None
+            fusing = cfg.refine_fuse and self._tracked is not None and self._tracked_cov is not None
+            if fusing:
+                pred, pred_cov = predict(self._tracked, self._tracked_cov, step, self._odom_noise)
+                local = self._window.match(pts, pred) if self._window is not None else None
+                if local is not None and self._near(local[0], pred):  # the motion from the last scans, not the odometry
+                    pred = local[0]
+                start = pred
             if self._levels is not None:
                 found = match(self._levels, np.asarray(self.grid.origin[:2], dtype=float), self.grid.resolution,
                               subsample_beams(pts, 180), start, cfg.refine_search_m, cfg.refine_search_rad)
@@ -180,10 +196,21 @@ class Amcl:
                     start = found.pose
             out, inliers = self.refiner.refine(pts, start)
             if inliers >= cfg.refine_min_inliers and self._near(out, self._filter_pose):
+                cov = None
+                if cfg.refine_fuse:  # the match's covariance, then (tracking) fused with the odometry's prediction
+                    info = self.refiner.information(pts, out) / cfg.refine_point_sigma_m**2 + np.diag([1e-6, 1e-6, 1e-6])
+                    if fusing:
+                        out, cov = correct(pred, pred_cov, out, info)
+                    else:
+                        cov = np.linalg.inv(info)
                 pose, refined = out, True
-                self._tracked = out
+                self._tracked, self._tracked_cov = out, cov
+                if self._window is not None:
+                    self._window.add(pts, out)
             else:
                 self._tracked = None
+                if self._window is not None:
+                    self._window.clear()
         best = self._best
         cov = best.cov if best is not None else np.zeros((3, 3))
         self.latest = Estimate(float(stamp), np.asarray(pose, dtype=float), np.asarray(self._filter_pose, dtype=float),

@@ -65,6 +65,17 @@ class AmclConfig:
     refine_gate_rad: float = 0.2  # [rad]
     refine_min_inliers: float = 0.5  # fraction of points within 2 cells of a wall after refinement
     refine_surface_offset: float = 0.0  # wall surface inside an occupied cell: 0 centre, 0.5 the edge facing free space
+    # the refined pose fused (pose_fusion.py, a Kalman filter over the matches; off: each scan's map match as is):
+    # predicted by ICP against the last refine_local_scans scans (local_window.py; 0: by the odometry alone),
+    # corrected by the map match with its information over refine_point_sigma_m^2
+    refine_fuse: bool = False
+    refine_local_scans: int = 10  # scans in the local window (Intel, first 3000 scans: 3 / 5 / 10 / 20 -> 1.19 / 1.17 / 1.04 / 1.20x SLAM)
+    refine_point_sigma_m: float = 0.1  # [m] effective point-to-line noise of the map match (correlated points: >> range noise)
+    fuse_trans_per_m: float = 0.01  # the prediction's noise: [m] per m moved
+    fuse_rot_per_rad: float = 0.01  # [rad] per rad turned
+    fuse_rot_per_m: float = 0.002  # [rad] per m moved
+    fuse_trans_floor_m: float = 0.002  # [m] per scan
+    fuse_rot_floor_rad: float = 0.0005  # [rad] per scan
 
     @classmethod
     def nav2_defaults(cls) -> "AmclConfig":
@@ -76,10 +87,12 @@ class AmclConfig:
     @classmethod
     def for_carmen(cls) -> "AmclConfig":
         """CARMEN logs (Intel, MIT, Freiburg: SICK lasers to 25 m at 1 deg, wheel odometry): ours with the
-        scan-to-map refinement on: a correlative search of +-0.1 m / +-0.05 rad, then ICP (Intel relations
-        on the map spider slam built, whole log: ICP 0.027 m, distance-field 0.031, none 0.032; first
-        4000 scans: search + ICP 0.0237, ICP 0.0245; README), the log's range limits."""
-        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True, refine_method="icp", refine_search_m=0.1)
+        scan-to-map refinement on: a correlative search of +-0.1 m / +-0.05 rad, then ICP, fused over scans
+        with ICP against the last 10 scans (Intel relations on the map spider slam built, whole log: fused
+        0.0219 m = 1.30x SLAM's 0.0169; each scan's ICP alone 0.0263, distance-field 0.031, none 0.032;
+        README), the log's range limits."""
+        return cls(laser_min_range=0.1, laser_max_range=25.0, refine=True, refine_method="icp", refine_search_m=0.1,
+                   refine_fuse=True)
 
     def with_(self, **changes: object) -> "AmclConfig":
         return replace(self, **changes)

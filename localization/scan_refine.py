@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from slam.map_io import GridMap
-from slam.refine import refine_pose
+from slam.refine import match_information, refine_pose
 
 
 class MapRefiner:
@@ -51,6 +51,11 @@ class MapRefiner:
                           iterations=self.iterations, search_cells=self.search_cells, occupied_probability=0.5,
                           huber_m=self.huber_m)
         return out, self.inliers(points, out)
+
+    def information(self, points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Sum of J^T J (3, 3) of the point-to-line residuals [m] at ``pose``: the match's information per
+        unit point variance [1 / m^2] (slam/refine.py's match_information)."""
+        return match_information(self._grid, points, pose, self.search_cells - 1, 0.5)[0]
 
     def inliers(self, points: np.ndarray, pose: np.ndarray) -> float:
         """Fraction of ``points`` within ``inlier_m`` of an occupied cell at ``pose``."""
@@ -127,6 +132,13 @@ class FieldRefiner:
         self.gx, self.gy = np.ascontiguousarray(gx), np.ascontiguousarray(gy)
         self.iterations, self.max_d_m, self.prior_weight = iterations, max_d_m, prior_weight
         self.inlier_m = 0.1
+
+    def information(self, points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Sum of J^T J (3, 3) of the distance residuals [m] at ``pose`` (points within max_d_m)."""
+        px, py = np.ascontiguousarray(points[:, 0], dtype=np.float64), np.ascontiguousarray(points[:, 1], dtype=np.float64)
+        g = self.map
+        return _normal_equations(self.dist, self.gx, self.gy, px, py, float(pose[0]), float(pose[1]), float(pose[2]),
+                                 float(g.origin[0]), float(g.origin[1]), 1.0 / g.resolution, self.max_d_m)[0]
 
     def refine(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, float]:
         """(refined pose (3,), fraction of points within max_d_m at it) of ``points`` (K, 2) from ``pose`` (3,)."""
