@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
     p.add_argument("--nav2", action="store_true", help="Nav2 AMCL's default parameters instead of ours")
     p.add_argument("--refine", choices=("auto", "off", "field", "icp"), default="auto",
-                   help="scan-to-map refinement of the estimate (auto: ICP on CARMEN logs, off on spider logs)")
+                   help="scan-to-map refinement of the estimate (auto: ICP fused over scans on CARMEN logs, off on spider logs)")
     p.add_argument("--seed", type=int, default=0, help="seed of the filter's random numbers (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
