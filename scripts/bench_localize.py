@@ -13,7 +13,8 @@ Per seed (20 by default) in the built-in worlds (office, room, loop in turn), ea
              within 0.2 m / 5 deg, staying so to the end, within 30 s
 Then the cost of one filter update at the maximum particle count (wall and thread CPU time,
 median of 50 on a spread cloud), and the Intel log: localise (from the origin) against the map
-that the SLAM engine builds from the same log, relations error beside SLAM's own.
+that the SLAM engine builds from the same log, relations error beside SLAM's own (ours: the CARMEN
+preset, refinement fused over scans; ours_unfused: each scan's map match as is; no refinement; Nav2).
   .venv/bin/python scripts/bench_localize.py                    # 20 seeds, 2 worker processes
   .venv/bin/python scripts/bench_localize.py --seeds 3 --no-intel
   .venv/bin/python scripts/bench_localize.py --only cost        # the update cost alone (or --only intel)
@@ -314,7 +315,8 @@ def intel_task(_: object = None) -> dict:
     grid = engine.occupancy_map(0.05)
     out = {"scans": len(scans), "slam": evaluation.relations_error(s_stamps, s_poses, *relations), "slam_wall_s": timing["wall_s"]}
     carmen = {"laser_min_range": 0.1, "laser_max_range": CARMEN_MAX_RANGE_M}
-    for name, cfg in (("ours", AmclConfig.for_carmen()), ("ours_no_refinement", AmclConfig(**carmen)),
+    for name, cfg in (("ours", AmclConfig.for_carmen()), ("ours_unfused", AmclConfig.for_carmen().with_(refine_fuse=False)),
+                      ("ours_no_refinement", AmclConfig(**carmen)),
                       ("nav2", AmclConfig.nav2_defaults().with_(**carmen))):
         runner, m = localize_scans(scans, grid, cfg, start, seed=0)
         stamps, poses = runner.trajectory()
