@@ -2,8 +2,9 @@
 
 Flat public API. ``Amcl`` (amcl.py) connects: motion_model.py (Nav2's omni model) ->
 likelihood_field.py (distance-transform sensor model) -> particle_filter.py (kld.py, resampling.py,
-free_space.py, clustering.py) -> scan_refine.py (distance-field Gauss-Newton or ICP on the map);
-map_source.py loads and checks maps.
+free_space.py, clustering.py) -> scan_refine.py (distance-field Gauss-Newton or ICP on the map),
+optionally fused over scans (local_window.py: ICP against the last scans; pose_fusion.py: the Kalman
+step); map_source.py loads and checks maps.
 """
 
 from localization.amcl import Amcl, Estimate
