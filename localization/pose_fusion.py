@@ -1,9 +1,10 @@
-"""The refined pose fused with the odometry: a three-state Kalman filter over scan-to-map matches.
+"""The refined pose fused over scans: a three-state Kalman filter over scan-to-map matches.
 
 A scan match against the map is exact on average but jitters from scan to scan (a few map cells
-decide which line a point snaps to); the odometry is smooth over a few scans but drifts. Between
-two scans the refined pose is predicted by the odometry increment (covariance grown by
-``OdometryNoise``), then corrected by the match, whose covariance is the inverse of its Fisher
+decide which line a point snaps to); the motion between scans is known better than that. Between
+two scans the refined pose is predicted (amcl.py: the odometry increment, replaced by the match
+against the last scans, local_window.py, when that succeeds; covariance grown by ``OdometryNoise``,
+the prediction's noise), then corrected by the map match, whose covariance is the inverse of its Fisher
 information (slam/refine.py's match_information: sum of J^T J of the point-to-line residuals) times
 an effective point variance. The effective variance is larger than a lidar's range noise: the
 points' errors are correlated (the map's walls are rasterised), so a few hundred points do not
@@ -23,13 +24,14 @@ import se2
 
 @dataclass(frozen=True)
 class OdometryNoise:
-    """Standard deviation of an odometry increment: per metre / radian moved, and per step."""
+    """Standard deviation of a predicted increment: per metre / radian moved, and per step (defaults:
+    AmclConfig's fuse_* for a prediction by the local window; Intel wheel odometry alone is far worse)."""
 
-    trans_per_m: float = 0.05  # [m / m]
-    rot_per_rad: float = 0.05  # [rad / rad]
-    rot_per_m: float = 0.01  # [rad / m]
+    trans_per_m: float = 0.01  # [m / m]
+    rot_per_rad: float = 0.01  # [rad / rad]
+    rot_per_m: float = 0.002  # [rad / m]
     trans_floor_m: float = 0.002  # [m] per step (a standing robot's match still jitters)
-    rot_floor_rad: float = 0.001  # [rad] per step
+    rot_floor_rad: float = 0.0005  # [rad] per step
 
     def cov(self, step: np.ndarray) -> np.ndarray:
         """Covariance (3, 3) of the increment ``step`` (3,) in the frame it starts from."""
