@@ -27,7 +27,8 @@ def test_the_kalman_step_weighs_prediction_and_match_by_their_information():
     assert abs(se2.wrap1(out[2] - np.pi)) < 1e-9  # across the yaw seam: the short way round
     moved, grown = predict(pred, cov, np.array([0.5, 0.0, 0.2]), OdometryNoise())
     np.testing.assert_allclose(moved, se2.compose(pred, np.array([0.5, 0.0, 0.2])))
-    assert np.all(np.linalg.eigvalsh(grown - cov) > 0)  # moving adds uncertainty in every direction
+    j = np.array([[1.0, 0.0, -(moved[1] - pred[1])], [0.0, 1.0, moved[0] - pred[0]], [0.0, 0.0, 1.0]])
+    assert np.all(np.linalg.eigvalsh(grown - j @ cov @ j.T) > 0)  # beyond the carried-over uncertainty, moving adds some in every direction
 
 
 def test_the_local_window_recovers_the_motion_from_an_offset_guess():
