@@ -74,6 +74,18 @@ def _insert(prob, marks, sums, counts, mark, u0, v0, us, vs, p_hit, p_miss, p_mi
                 prob[r, c] = _odds_update(prob[r, c], miss_f, p_miss, p_min, p_max)
 
 
+def _padded(a: np.ndarray, below: int, above: int, left: int, right: int) -> np.ndarray:
+    """``a`` (H, W, ...) with zero rows below/above and zero columns left/right (np.pad's zeros).
+
+    np.zeros comes from calloc (pages the kernel zeroes when first touched), so only the copied part is
+    written now: np.pad wrote every cell of the grown grid on each growth.
+    """
+    h, w = a.shape[:2]
+    out = np.zeros((h + below + above, w + left + right) + a.shape[2:], dtype=a.dtype)
+    out[below:below + h, left:left + w] = a
+    return out
+
+
 class ProbabilityGrid:
     """A growable float32 probability grid (0 = unknown) in its own (submap) frame."""
 
@@ -88,6 +100,7 @@ class ProbabilityGrid:
         self.sums = np.zeros((0, 0, 2), dtype=np.float32)  # (H, W, 2) summed (col, row) offsets in the cell [cells]
         self.counts = np.zeros((0, 0), dtype=np.uint16)  # (H, W) end points per cell
         self._inserted = 0
+        self._lines: tuple | None = None  # refine.py's per-cell line normals (line_cache)
 
     def ensure_covers(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """Grow so that the box [lo, hi] (x, y) [m] lies inside the grid."""
@@ -109,11 +122,11 @@ class ProbabilityGrid:
         pad_hi = np.where(hi_c >= (w, h), ((hi_c - (w, h)) // GROW_BLOCK + 1) * GROW_BLOCK, 0)
         if not (pad_lo.any() or pad_hi.any()):
             return
-        pad = ((pad_lo[1], pad_hi[1]), (pad_lo[0], pad_hi[0]))
-        self.prob = np.pad(self.prob, pad)
-        self._marks = np.pad(self._marks, pad)
-        self.sums = np.pad(self.sums, pad + ((0, 0),))
-        self.counts = np.pad(self.counts, pad)
+        (c0, r0), (c1, r1) = pad_lo, pad_hi
+        self.prob = _padded(self.prob, r0, r1, c0, c1)
+        self._marks = _padded(self._marks, r0, r1, c0, c1)
+        self.sums = _padded(self.sums, r0, r1, c0, c1)
+        self.counts = _padded(self.counts, r0, r1, c0, c1)
         self.origin = self.origin - pad_lo * res
 
     def insert(self, sensor_xy: np.ndarray, points: np.ndarray, insert_free: bool = True) -> None:
@@ -130,9 +143,26 @@ class ProbabilityGrid:
                 np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1]),
                 self.p_hit, self.p_miss, self.p_min, self.p_max, insert_free)
 
+    def line_cache(self, occupied_probability: float) -> tuple | None:
+        """(stamp (H, W) int32, normal x, normal y (H, W) float64, version) for refine.py, while the grid grows.
+
+        The refinement's line normal of a cell (a PCA of the occupied cell means in the 5 x 5 cells around
+        it) is the same for every point, ICP iteration and scan until the next insertion: version =
+        insertions so far, so an insertion (and a growth, which comes with one) invalidates every entry
+        without a clear. Normals depend on the occupancy threshold: another one starts over. None once
+        finished (the loop-closure search's rebuilt grids compute them each time).
+        """
+        if self.chunks is not None or self._inserted == 0:
+            return None
+        if self._lines is None or self._lines[0].shape != self._prob.shape or self._lines[3] != occupied_probability:
+            h, w = self._prob.shape
+            self._lines = (np.zeros((h, w), np.int32), np.empty((h, w)), np.empty((h, w)), occupied_probability)
+        return (*self._lines[:3], self._inserted)
+
     def release_marks(self) -> None:
         """Drop the per-scan update marks and crop to the observed cells (once no more scans will be inserted)."""
         self._marks = np.zeros((0, 0), dtype=np.int32)
+        self._lines = None
         seen = self.prob > 0
         if not seen.any():
             return
@@ -205,7 +235,8 @@ class ProbabilityGrid:
         """Bytes of grid storage held (the dense arrays while growing, the tiles and hit cells once finished)."""
         if self.chunks is not None:
             return self.chunks.nbytes + sum(a.nbytes for a in self._hits)
-        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes
+        lines = 0 if self._lines is None else sum(a.nbytes for a in self._lines[:3])
+        return self._prob.nbytes + self._sums.nbytes + self._counts.nbytes + self._marks.nbytes + lines
 
     @property
     def num_insertions(self) -> int:
