@@ -3,7 +3,7 @@
 import numba
 import numpy as np
 
-from slam.correlative_matcher import (_branch_and_bound, _prior_factor, angular_step, discretize_scans, match,
+from slam.correlative_matcher import (_branch_and_bound, _prior_factor, _score, angular_step, discretize_scans, match,
                                       max_grid_levels, score_window, to_uint8)
 from slam.preprocess import scan_to_points, voxel_filter
 from slam.probability_grid import ProbabilityGrid
@@ -107,18 +107,6 @@ def _old_max_grid_levels(base, depth):  # noqa: ANN001, ANN202
 
 
 @numba.njit(cache=True)
-def _old_score(level, width, rows, cols, dr, dc):  # noqa: ANN001, ANN202
-    h, w = level.shape
-    s = 0
-    for k in range(len(rows)):
-        r, c = rows[k] + dr, cols[k] + dc
-        if r >= h or c >= w or r + width <= 0 or c + width <= 0:
-            continue
-        s += level[max(r, 0), max(c, 0)]
-    return s
-
-
-@numba.njit(cache=True)
 def _old_branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2):  # noqa: ANN001, ANN202
     """The branch-and-bound as it was before its nodes were scored four children (and a top row) per pass."""
     depth = levels.shape[0] - 1
@@ -133,7 +121,7 @@ def _old_branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2
         for i in range(side):
             for j in range(side):
                 dr, dc = -win + i * top, -win + j * top
-                s = (_old_score(levels[depth], top, rows[t], cols[t], dr, dc) * theta_factor[t]
+                s = (_score(levels[depth], top, rows[t], cols[t], dr, dc) * theta_factor[t]
                      * _prior_factor(dr, dc, top, inv2s2))
                 if s > min_sum:
                     st[n, 0], st[n, 1], st[n, 2], st[n, 3], st_s[n] = t, dr, dc, depth, s
@@ -158,7 +146,7 @@ def _old_branch_and_bound(levels, rows, cols, win, min_sum, theta_factor, inv2s2
                 r2, c2 = dr + a * half, dc + b * half
                 if r2 > win or c2 > win:
                     continue
-                s2 = (_old_score(levels[d - 1], half, rows[t], cols[t], r2, c2) * theta_factor[t]
+                s2 = (_score(levels[d - 1], half, rows[t], cols[t], r2, c2) * theta_factor[t]
                       * _prior_factor(r2, c2, half, inv2s2))
                 if s2 > best_s:
                     k = m
