@@ -49,7 +49,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     from spider.commands.run import RunOptions
     from spider.station.panel_source import PanelSource
     from spider.station.server import Station, limits_for
-    from spider.realtime import freeze_start_up_heap, shorten_gil_switch_interval, warm_up_slam
+    from spider.realtime import prepare_wall_clock_process, warm_up_slam
 
     from spider import nav_cli
     from spider.description import load_description
@@ -74,8 +74,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     desc = session.robot.description
     panel.geom = desc.geometry()
     station = Station(session, panel, limits_for(desc, desc.gait_params()))
-    freeze_start_up_heap()  # a full GC over the start-up heap would hold the GIL ~0.1 s: five ticks of the loop
-    shorten_gil_switch_interval()  # the loop thread gets the GIL back within 1 ms, not 5 (spider/realtime.py says why)
+    prepare_wall_clock_process()  # heap frozen (a full GC would hold the GIL ~0.1 s), 1 ms GIL switches (spider/realtime.py)
     return session, station
 
 
