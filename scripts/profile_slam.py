@@ -31,7 +31,9 @@ CALLS: collections.Counter = collections.Counter()
 
 def timed(owner, name: str, label: str) -> None:  # noqa: ANN001
     """Replace owner.name by a wrapper adding its process CPU time to CPU[label]."""
-    f = getattr(owner, name)
+    f = getattr(owner, name, None)
+    if f is None:  # an older tree without this stage
+        return
 
     @functools.wraps(f)
     def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
@@ -69,6 +71,17 @@ def instrument() -> dict:
     timed(loop_closure, "refine_pose", "global.loop_refine")
     timed(global_slam.GlobalSlam, "_match_information", "global.loop_information")
     timed(global_slam.GlobalSlam, "optimize", "global.optimize")
+    timed(global_slam.GlobalSlam, "_search_wide", "global.wide_total")
+    timed(global_slam.GlobalSlam, "_try_wide", "global.wide_try")
+    timed(global_slam.GlobalSlam, "_vote", "global.wide_vote")
+    import slam.pose_graph as pose_graph
+
+    timed(pose_graph.PoseGraph, "optimize", "graph.optimize")
+    timed(pose_graph.PoseGraph, "_cost", "graph.cost")
+    timed(pose_graph.PoseGraph, "edge_chi2", "graph.edge_chi2")
+    timed(pose_graph._NormalEquations, "__init__", "graph.structure")
+    timed(pose_graph._NormalEquations, "assemble", "graph.assemble")
+    timed(pose_graph._NormalEquations, "solve", "graph.solve")
     counts = {"levels_requests": 0, "levels_misses": 0}
     levels = loop_closure.LoopClosureSearch.levels
 

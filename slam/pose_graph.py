@@ -3,29 +3,34 @@
 Nodes are poses [x, y, theta] in the global frame; an edge (i, j, z, Omega) says "pose j seen from
 pose i is z" with information Omega (3, 3). Error (SPA, eq. 2): e_t = R_z^T (R_i^T (t_j - t_i) - t_z),
 e_theta = wrap(theta_j - theta_i - theta_z). Each Levenberg-Marquardt iteration:
-  1. residuals and analytic Jacobians of every edge at once (numpy, no loop over edges);
+  1. residuals of every edge (one compiled pass, ``_errors_chi2``; ``edge_errors`` is the numpy reference);
   2. IRLS weights from the robust kernel (Huber or Cauchy on sqrt(e^T Omega e)) for robust edges;
-  3. the normal equations H dx = -b assembled as one COO matrix (36 entries per edge), fixed nodes
-     (the first node unless others are marked) removed;
-  4. (H + lambda diag(H)) dx = -b solved by SuperLU (scipy.sparse.linalg.splu, symmetric mode,
-     minimum-degree ordering on A^T + A); the step is kept if the robust cost drops, else lambda grows.
-Solver choice: scipy's SuperLU needs no extra dependency, runs a 14k-node / 30k-edge graph in a
-fraction of a second per iteration on this machine (tests/test_pose_graph.py measures it), and keeps the
-whole optimiser in ~150 lines of numpy that the tests can check against finite differences. gtsam (or
-CHOLMOD via scikit-sparse) would factor faster on huge graphs, but is a heavy compiled dependency whose
-SE(2) factors we would have to wrap anyway; at SLAM sizes here the assembly, not the factorisation,
-dominates and is vectorised.
+  3. the normal equations H dx = -b assembled straight into H's 3x3 blocks (``_assemble``: the analytic
+     Jacobians of ``edge_jacobians`` per edge in registers), fixed nodes (the first node unless others
+     are marked) removed, free nodes in a minimum-degree order of the node graph;
+  4. (H + lambda diag(H)) dx = -b solved by a block LDL^T (slam/block_ldl.py) whose symbolic part is
+     kept while the graph does not grow; the step is kept if the robust cost drops, else lambda grows.
+Solver choice: until session 4 of round two, scipy's SuperLU on the scalar matrix, with the structure
+and ordering rebuilt for every solve; on Intel's graph (6.3k nodes, 19.5k edges) that was ~25 ms per
+factorisation and ~20 ms of numpy Jacobians and assembly per step, a quarter of the whole SLAM time.
+The factor is only ~1.7x as dense as H, so per-entry index work dominated: the same elimination on the
+3x3 blocks takes ~5-10 ms and the compiled assembly ~3 ms (tests/test_pose_graph_solver.py checks the
+step against the old formulation). gtsam or CHOLMOD (scikit-sparse has no wheel; cholespy was slower
+here, it redoes the analysis per call) would add a compiled dependency for no gain at these sizes.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from se2 import wrap
+from slam import block_ldl
 
 KERNELS = ("huber", "cauchy")
 
@@ -107,6 +112,7 @@ class PoseGraph:
         self._ij, self._z, self._info, self._robust = _Buffer((2,), np.int64), _Buffer((3,)), _Buffer((3, 3)), _Buffer((), bool)
         self._active = _Buffer((), bool)  # edges switched off (outliers removed after optimisation) count for nothing
         self.edge_weights = np.ones(0)  # (E,) IRLS weights of the last optimize() (1 = full weight)
+        self._structure: tuple[tuple[int, int], _NormalEquations] | None = None  # ((nodes, edges), its structure)
 
     @property
     def num_nodes(self) -> int:
@@ -186,6 +192,14 @@ class PoseGraph:
         err = edge_errors(self._poses.view, ij[:, 0], ij[:, 1], z)
         return np.einsum("ea,eab,eb->e", err, info, err)
 
+    def _system(self, free: np.ndarray) -> "_NormalEquations":
+        """The normal equations' structure, kept while no node or edge is added (edges switched on or off,
+        robust or not, keep it: they only change weights)."""
+        key = (self._poses.n, self._ij.n)
+        if self._structure is None or self._structure[0] != key:
+            self._structure = (key, _NormalEquations(self._ij.view, free))
+        return self._structure[1]
+
     def _check_node(self, i: int) -> None:
         if not 0 <= i < self._poses.n:
             raise IndexError(f"node {i} does not exist; the graph has {self._poses.n} nodes")
@@ -193,8 +207,8 @@ class PoseGraph:
     def _cost(self, poses: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """Robust cost, errors (E, 3) and IRLS weights (E,) at ``poses``."""
         ij, z, info = self._ij.view, self._z.view, self._info.view
-        err = edge_errors(poses, ij[:, 0], ij[:, 1], z)
-        chi2 = np.einsum("ea,eab,eb->e", err, info, err)
+        err, chi2 = np.empty((len(ij), 3)), np.empty(len(ij))
+        _errors_chi2(poses, ij, z, info, err, chi2)
         w, rho = robust_weights(chi2, self.robust_kernel, self.robust_delta)
         robust = self._robust.view
         w, rho = np.where(robust, w, 1.0), np.where(robust, rho, chi2)
@@ -216,16 +230,18 @@ class PoseGraph:
             self.edge_weights = w
             return result
         ij, z, info = self._ij.view, self._z.view, self._info.view
-        system = _NormalEquations(ij, free)
+        system = self._system(free)
         lam = 1e-4
         for it in range(max_iterations):
-            a, b = edge_jacobians(poses, ij[:, 0], ij[:, 1], z)
-            jac = np.concatenate([a, b], axis=2)  # (E, 3, 6)
-            jtw = np.transpose(jac, (0, 2, 1)) @ (info * w[:, None, None])  # (E, 6, 3)
-            h, g = system.assemble(jtw @ jac, (jtw @ err[:, :, None])[:, :, 0])
+            h, g = system.assemble(poses, ij, z, info, w, err)
             improved = False
             while lam < 1e12:
-                dx = system.solve(h, g, lam)
+                try:
+                    dx = system.solve(h, g, lam)
+                except np.linalg.LinAlgError:  # not positive definite at this damping: damp more
+                    result["rejected"] += 1
+                    lam *= 10.0
+                    continue
                 trial = poses.copy()
                 trial[free] += dx
                 trial[:, 2] = wrap(trial[:, 2])
@@ -250,11 +266,90 @@ class PoseGraph:
         return result
 
 
-class _NormalEquations:
-    """Sparsity structure of H = J^T W J for fixed edges, built once per optimize() call.
+@numba.njit(cache=True, nogil=True)
+def _wrap(a):  # noqa: ANN001
+    """se2.wrap1 in numba: [-pi, pi)."""
+    if -math.pi <= a < math.pi:
+        return a
+    r = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return r - 2.0 * math.pi if r >= math.pi else r
 
-    Free nodes are numbered in a fill-reducing order (minimum degree on the node graph, 9x smaller
-    than H), so SuperLU factors H in that order with no ordering of its own ("NATURAL").
+
+@numba.njit(cache=True, nogil=True)
+def _errors_chi2(poses, ij, z, info, err, chi2):  # noqa: ANN001
+    """edge_errors and their squared Mahalanobis norms, one pass over the edges (err (E, 3), chi2 (E,) out)."""
+    for e in range(len(ij)):
+        i, j = ij[e, 0], ij[e, 1]
+        ci, si = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+        cz, sz = math.cos(z[e, 2]), math.sin(z[e, 2])
+        dx, dy = poses[j, 0] - poses[i, 0], poses[j, 1] - poses[i, 1]
+        lx, ly = ci * dx + si * dy - z[e, 0], -si * dx + ci * dy - z[e, 1]
+        e0, e1, e2 = cz * lx + sz * ly, -sz * lx + cz * ly, _wrap(poses[j, 2] - poses[i, 2] - z[e, 2])
+        err[e, 0], err[e, 1], err[e, 2] = e0, e1, e2
+        m = info[e]
+        chi2[e] = (e0 * (m[0, 0] * e0 + m[0, 1] * e1 + m[0, 2] * e2) + e1 * (m[1, 0] * e0 + m[1, 1] * e1 + m[1, 2] * e2)
+                   + e2 * (m[2, 0] * e0 + m[2, 1] * e1 + m[2, 2] * e2))
+
+
+@numba.njit(cache=True, nogil=True)
+def _assemble(poses, ij, z, info, w, err, slot_ii, slot_jj, slot_off, flip, bi, bj, values, g):  # noqa: ANN001
+    """Blocks of H = sum J^T (w Omega) J (values (U, 3, 3), upper triangle) and b = sum J^T (w Omega) e (g (n, 3)).
+
+    The Jacobians are edge_jacobians' (A for pose i, B for pose j), formed per edge in registers.
+    """
+    values[:] = 0.0
+    g[:] = 0.0
+    a = np.zeros((3, 3))
+    b = np.zeros((3, 3))
+    wa = np.empty((3, 3))
+    wb = np.empty((3, 3))
+    we = np.empty(3)
+    a[2, 2], b[2, 2] = -1.0, 1.0
+    for e in range(len(ij)):
+        if w[e] == 0.0:
+            continue
+        i, j = ij[e, 0], ij[e, 1]
+        ci, si = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+        cz, sz = math.cos(z[e, 2]), math.sin(z[e, 2])
+        dx, dy = poses[j, 0] - poses[i, 0], poses[j, 1] - poses[i, 1]
+        r00, r01 = cz * ci - sz * si, cz * si + sz * ci  # R_z^T R_i^T
+        r10, r11 = -sz * ci - cz * si, -sz * si + cz * ci
+        d0, d1 = -si * dx + ci * dy, -ci * dx - si * dy  # d(R_i^T)/dtheta_i (t_j - t_i)
+        a[0, 0], a[0, 1], a[1, 0], a[1, 1] = -r00, -r01, -r10, -r11
+        a[0, 2], a[1, 2] = cz * d0 + sz * d1, -sz * d0 + cz * d1
+        b[0, 0], b[0, 1], b[1, 0], b[1, 1] = r00, r01, r10, r11
+        m = info[e]
+        for r in range(3):
+            for c in range(3):
+                wa[r, c] = w[e] * (m[r, 0] * a[0, c] + m[r, 1] * a[1, c] + m[r, 2] * a[2, c])
+                wb[r, c] = w[e] * (m[r, 0] * b[0, c] + m[r, 1] * b[1, c] + m[r, 2] * b[2, c])
+            we[r] = w[e] * (m[r, 0] * err[e, 0] + m[r, 1] * err[e, 1] + m[r, 2] * err[e, 2])
+        si_, sj_, so = slot_ii[e], slot_jj[e], slot_off[e]
+        for r in range(3):
+            if si_ >= 0:
+                g[bi[e], r] += a[0, r] * we[0] + a[1, r] * we[1] + a[2, r] * we[2]
+            if sj_ >= 0:
+                g[bj[e], r] += b[0, r] * we[0] + b[1, r] * we[1] + b[2, r] * we[2]
+            for c in range(3):
+                if si_ >= 0:
+                    values[si_, r, c] += a[0, r] * wa[0, c] + a[1, r] * wa[1, c] + a[2, r] * wa[2, c]
+                if sj_ >= 0:
+                    values[sj_, r, c] += b[0, r] * wb[0, c] + b[1, r] * wb[1, c] + b[2, r] * wb[2, c]
+                if so >= 0:  # A^T W B at (block i, block j); stored as (j, i) = its transpose when j is the lower block
+                    h = a[0, r] * wb[0, c] + a[1, r] * wb[1, c] + a[2, r] * wb[2, c]
+                    if flip[e]:
+                        values[so, c, r] += h
+                    else:
+                        values[so, r, c] += h
+
+
+class _NormalEquations:
+    """Block structure of H = J^T W J (3x3 blocks, upper triangle) for fixed edges, and its symbolic factor.
+
+    Built once per graph structure (PoseGraph keeps it while no node or edge is added) and used by
+    every Levenberg-Marquardt step: free nodes are numbered in a fill-reducing order (minimum degree on
+    the node graph, 9x smaller than H), H is assembled straight into its blocks (``_assemble``) and
+    factored by the block LDL^T of slam/block_ldl.py.
     """
 
     def __init__(self, ij: np.ndarray, free: np.ndarray) -> None:
@@ -267,50 +362,36 @@ class _NormalEquations:
         adjacency = sp.coo_matrix((np.ones(len(li)), (li, lj)), shape=(nf, nf))
         adjacency = (adjacency + adjacency.T + sp.eye(nf) * (2.0 * len(li) + 1.0)).tocsc()  # diagonally dominant
         order = spla.splu(adjacency, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}).perm_c
-        var = np.full(n, -1, dtype=np.int64)  # node -> its first row in H, -1 if held fixed
-        var[free_ids] = 3 * order
         self.order = order  # free node k sits at block order[k] of H
-        self.m = 3 * nf
-        idx = (var[ij][:, :, None] + np.arange(3)).reshape(len(ij), 6)  # (E, 6) row of each Jacobian column
-        idx[np.repeat(var[ij] < 0, 3, axis=1)] = -1
-        self.idx, self.g_idx = idx, idx >= 0
-        # H is made of 3x3 blocks: find the distinct (row block, column block) pairs on the node level,
-        # then place each block's 9 entries straight into CSC arrays (columns sorted, rows sorted)
-        blk = np.where(var >= 0, var // 3, -1)
-        bi, bj = blk[ij[:, 0]], blk[ij[:, 1]]
-        rb, cb = np.stack([bi, bi, bj, bj], axis=1), np.stack([bi, bj, bi, bj], axis=1)  # (E, 4): ii, ij, ji, jj
-        self.valid = (rb >= 0) & (cb >= 0)
-        keys = np.concatenate([cb[self.valid] * nf + rb[self.valid], np.arange(nf) * (nf + 1)])  # + every diagonal block
+        self.n = nf
+        blk = np.full(n, -1, dtype=np.int64)
+        blk[free_ids] = order
+        self.bi, self.bj = np.ascontiguousarray(blk[ij[:, 0]]), np.ascontiguousarray(blk[ij[:, 1]])
+        on = (self.bi >= 0) & (self.bj >= 0)
+        lo, hi = np.minimum(self.bi, self.bj), np.maximum(self.bi, self.bj)
+        keys = np.concatenate([hi[on] * nf + lo[on], np.arange(nf) * (nf + 1)])  # + every diagonal block
         blocks, inverse = np.unique(keys, return_inverse=True)
-        bcol, brow = blocks // nf, blocks % nf
-        bptr = np.searchsorted(bcol, np.arange(nf + 1))
-        self.indptr = np.concatenate([[0], np.cumsum(np.repeat(3 * np.diff(bptr), 3))]).astype(np.int32)
-        rank = np.arange(len(blocks)) - bptr[bcol]
-        a3 = np.arange(3)
-        self.pos = self.indptr[3 * bcol[:, None, None] + a3[None, None, :]] + 3 * rank[:, None, None] + a3[None, :, None]  # (U, 3 row, 3 col)
-        self.nnz = int(self.indptr[-1])
-        self.indices = np.empty(self.nnz, dtype=np.int32)
-        self.indices[self.pos] = 3 * brow[:, None, None] + a3[None, :, None]
-        self.diag_slot = self.pos[brow == bcol][:, a3, a3].ravel()
-        # CSC position of every entry of every edge's 6x6 block (E, 6, 6), for one bincount per assembly
-        block = np.full(self.valid.shape, -1)
-        block[self.valid] = inverse[: int(self.valid.sum())]
-        quad = block.reshape(-1, 2, 2)[:, :, None, :, None]  # (E, 2 row half, 1, 2 col half, 1)
-        full = np.broadcast_to(quad, (len(ij), 2, 3, 2, 3)).reshape(len(ij), 6, 6)
-        self.keep = full >= 0
-        a6 = np.arange(6) % 3
-        self.slot = self.pos[full[self.keep], np.broadcast_to(a6[:, None], full.shape)[self.keep], np.broadcast_to(a6[None, :], full.shape)[self.keep]]
+        bcol = blocks // nf
+        self.rows = (blocks % nf).astype(np.int64)
+        self.indptr = np.searchsorted(bcol, np.arange(nf + 1)).astype(np.int64)
+        self.diag = self.indptr[1:] - 1  # the diagonal block is the last (largest row) of its column
+        self.slot_off = np.full(len(ij), -1, dtype=np.int64)
+        self.slot_off[on] = inverse[: int(on.sum())]
+        self.flip = self.bi > self.bj
+        self.slot_ii = np.where(self.bi >= 0, self.diag[np.maximum(self.bi, 0)], -1)
+        self.slot_jj = np.where(self.bj >= 0, self.diag[np.maximum(self.bj, 0)], -1)
+        self.symbolic = block_ldl.symbolic(self.indptr, self.rows)
 
-    def assemble(self, h_e: np.ndarray, g_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Data of H (nnz,) from edge blocks (E, 6, 6), and gradient b (m,) from (E, 6)."""
-        h = np.bincount(self.slot, weights=h_e[self.keep], minlength=self.nnz)
-        g = np.bincount(self.idx[self.g_idx], weights=g_e[self.g_idx], minlength=self.m)
-        return h, g
+    def assemble(self, poses: np.ndarray, ij: np.ndarray, z: np.ndarray, info: np.ndarray, w: np.ndarray,
+                 err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Blocks (U, 3, 3) of H and gradient b (n, 3) at ``poses`` with IRLS weights ``w`` and errors ``err``."""
+        values, g = np.empty((len(self.rows), 3, 3)), np.empty((self.n, 3))
+        _assemble(poses, ij, z, info, w, err, self.slot_ii, self.slot_jj, self.slot_off, self.flip, self.bi, self.bj,
+                  values, g)
+        return values, g
 
     def solve(self, h: np.ndarray, g: np.ndarray, lam: float) -> np.ndarray:
         """Step dx (free nodes, 3), in node order, solving (H + lam diag(H)) dx = -g."""
-        data = h.copy()
-        data[self.diag_slot] += lam * np.maximum(h[self.diag_slot], 1e-9)
-        mat = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.m, self.m))
-        lu = spla.splu(mat, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        return -lu.solve(g).reshape(-1, 3)[self.order]
+        d = h[self.diag][:, [0, 1, 2], [0, 1, 2]]  # (n, 3) diagonal of H
+        f = block_ldl.factor(self.symbolic, self.indptr, self.rows, h, lam * np.maximum(d, 1e-9))
+        return block_ldl.solve(f, -g)[self.order]
