@@ -4,10 +4,13 @@ Each dataset (a .log/.clf[.gz] with a NAME.relations beside it) runs in its own 
 peak_rss_mb (resource.getrusage ru_maxrss) is that dataset's own peak. Progress goes to stderr.
 realtime_factor is log duration / wall seconds of the SLAM run (every scan, then finish); on a shared
 machine it follows the load, so cpu_realtime_factor divides by the process's CPU seconds instead
-(user + system, time.process_time). The child runs SLAM in one thread: BLAS/OpenMP/numba thread pools are
-pinned to 1 (THREAD_ENV), and main_thread_cpu_s beside cpu_s shows no other thread did the work.
+(user + system, time.process_time). BLAS/OpenMP/numba thread pools are pinned to 1 (THREAD_ENV); global
+SLAM runs on one worker thread beside the front end (slam/global_worker.py: the same trajectory as in
+step), so cpu_s counts both threads and main_thread_cpu_s the front end's; --in-step runs everything in
+the one main thread (main_thread_cpu_s = cpu_s), as before session 4.
   .venv/bin/python scripts/bench_slam.py                       # all datasets in data/datasets
   .venv/bin/python scripts/bench_slam.py --only mit-csail --no-odometry
+  .venv/bin/python scripts/bench_slam.py --only intel --in-step   # global SLAM in the main thread
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ def fixed_mmap_threshold(threshold_bytes: int = 128 * 1024) -> bool:
         return False
 
 
-def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None) -> dict:
+def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None, global_thread: bool = True) -> dict:
     """Run the engine over one log in this process -> metrics dict."""
     mmap_fixed = fixed_mmap_threshold()
     sys.path.insert(0, str(REPO))
@@ -81,7 +84,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     kind, scans, start = load_scans(log, max_scans)
     load_s = time.perf_counter() - t0
     cpu0, thread0 = time.process_time(), time.thread_time()
-    engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True)
+    engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True, global_thread=global_thread)
     cpu_s, thread_s = time.process_time() - cpu0, time.thread_time() - thread0
     stamps, poses = engine.trajectory()
     r = evaluate_relations_file(stamps, poses, relations)
@@ -100,7 +103,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "refinements_rejected": int(local.refine_rejected), "empty_scans": int(engine.empty_scans),
         "rejected_closures": int(engine.glob.rejected_closures), "edges_removed": int(engine.glob.removed),
         "edges_restored": int(engine.glob.restored), "overlap_accepted": int(engine.glob.search.overlap_accepted),
-        "mmap_threshold_fixed": mmap_fixed,
+        "mmap_threshold_fixed": mmap_fixed, "global_thread": global_thread,
     }
 
 
@@ -110,10 +113,12 @@ def main() -> int:
     p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="dataset names (default: all found)")
     p.add_argument("--no-odometry", action="store_true", help="scan matching only")
     p.add_argument("--max-scans", type=int, default=None, help="first N scans of each log")
+    p.add_argument("--in-step", action="store_true", help="global SLAM in the main thread (no worker thread)")
     p.add_argument("--child", nargs=2, metavar=("LOG", "RELATIONS"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
-        print(json.dumps(run_one(Path(args.child[0]), Path(args.child[1]), not args.no_odometry, args.max_scans)))
+        print(json.dumps(run_one(Path(args.child[0]), Path(args.child[1]), not args.no_odometry, args.max_scans,
+                                 not args.in_step)))
         return 0
     datasets = find_datasets(args.datasets)
     if args.only:
@@ -126,6 +131,7 @@ def main() -> int:
         print(f"bench_slam: {name} ({log.name})", file=sys.stderr)
         cmd = [sys.executable, __file__, "--child", str(log), str(relations)]
         cmd += ["--no-odometry"] if args.no_odometry else []
+        cmd += ["--in-step"] if args.in_step else []
         cmd += ["--max-scans", str(args.max_scans)] if args.max_scans else []
         child = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=False, env={**os.environ, **THREAD_ENV})
         if child.returncode != 0:

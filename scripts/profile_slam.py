@@ -113,7 +113,7 @@ def main() -> int:
     kind, scans, start = load_scans(args.log, args.max_scans)
     CPU["load_log"] = time.process_time() - t0
     t0, w0 = time.process_time(), time.perf_counter()
-    engine, metrics = run_engine(kind, scans, start, progress=True)
+    engine, metrics = run_engine(kind, scans, start, progress=True, global_thread=False)  # one thread: CPU per stage
     CPU["slam.total"], wall = time.process_time() - t0, time.perf_counter() - w0
     if not args.no_map:
         t0 = time.process_time()

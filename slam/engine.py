@@ -18,6 +18,7 @@ from slam.config import FrontEndConfig, SlamConfig
 from slam.correlative_matcher import discretize_scans, score_window
 from slam.dither import turned_voxel_filter
 from slam.global_slam import GlobalSlam
+from slam.global_worker import GlobalWorker
 from slam.local_slam import LocalSlam
 from slam.map_io import GridMap
 from slam.occupancy_map import occupancy_map
@@ -52,11 +53,16 @@ def window_scales(fe: FrontEndConfig, increment_cov: np.ndarray | None) -> tuple
 class SlamEngine:
     """2D lidar SLAM over one trajectory: add_scan() per revolution, trajectory()/occupancy_map() any time."""
 
-    def __init__(self, config: SlamConfig | None = None, initial_pose: np.ndarray | None = None) -> None:
+    def __init__(self, config: SlamConfig | None = None, initial_pose: np.ndarray | None = None,
+                 global_thread: bool = False) -> None:
+        """global_thread: run global SLAM on a worker thread (slam/global_worker.py): the same trajectory,
+        on two cores; add_scan's pose then uses the latest correction global SLAM has reached."""
         self.config = cfg = config or SlamConfig()
         self.local = LocalSlam(np.zeros(3) if initial_pose is None else np.asarray(initial_pose, dtype=float),
                                cfg.front_end, cfg.submap)
         self.glob = GlobalSlam(cfg.loop_closure)
+        self._worker = GlobalWorker(self.glob) if global_thread else None
+        self._keyframe_local: list[np.ndarray] = []  # local poses of the keyframes (the worker may lag behind)
         self._stamps: list[float] = []
         self._anchor: list[int] = []  # keyframe index each scan hangs off
         self._rel: list[np.ndarray] = []  # scan pose in the anchor keyframe's local frame
@@ -71,6 +77,7 @@ class SlamEngine:
     @property
     def loop_closures(self) -> int:
         """Accepted loop-closure constraints (to submaps at least 6 m of travel back)."""
+        self._sync()
         return self.glob.loop_closures
 
     def add_scan(self, scan, odom_pose: np.ndarray | None = None, odom_cov: np.ndarray | None = None) -> ScanResult:  # noqa: ANN001
@@ -101,17 +108,26 @@ class SlamEngine:
         res = self.local.add(float(scan.stamp), match_pts, insert_pts, odom_pose, self.window_scale, sensor_xy)
         # global SLAM: keyframes become graph nodes, with loop closure search and periodic optimisation
         if res.is_keyframe:
-            k = self.glob.add(res, match_pts)
+            k = self.glob.add(res, match_pts) if self._worker is None else self._worker.add(res, match_pts)
+            self._keyframe_local.append(res.local_pose.copy())
             self._map_points.append(insert_pts.astype(np.float32))
             self._map_sensors.append(np.zeros(2) if sensor_xy is None else sensor_xy)
         else:
-            k = self.glob.num_keyframes - 1
+            k = len(self._keyframe_local) - 1
         self._stamps.append(float(scan.stamp))
         self._anchor.append(k)
-        rel = se2.relative(self.glob.keyframe_local_pose(k), res.local_pose)
+        rel = se2.relative(self._keyframe_local[k], res.local_pose)
         self._rel.append(rel)
-        pose = se2.compose(self.glob.keyframe_pose(k), rel)
+        if self._worker is None:
+            pose = se2.compose(self.glob.keyframe_pose(k), rel)
+        else:  # global SLAM may not have this keyframe yet: its latest local -> global correction
+            pose = se2.compose(self._worker.correction, res.local_pose)
         return ScanResult(float(scan.stamp), pose, float(res.score), bool(res.is_keyframe))
+
+    def _sync(self) -> None:
+        """Wait for the global SLAM worker (if any) to catch up, so ``glob`` may be read."""
+        if self._worker is not None:
+            self._worker.drain()
 
     def _deskew_velocity(self, stamp: float, odom_pose: np.ndarray | None) -> np.ndarray:
         """Body twist for de-skewing: from the odometry increment when there is odometry.
@@ -132,11 +148,14 @@ class SlamEngine:
         """(stamps (N,), poses (N, 3)) of every scan added, in the optimised map frame, in add order."""
         if not self._stamps:
             return np.zeros(0), np.zeros((0, 3))
+        self._sync()
         kf = self.glob.keyframe_poses()
         return np.asarray(self._stamps), se2.compose(kf[np.asarray(self._anchor)], np.asarray(self._rel))
 
     def finish(self) -> None:
         """Final pose-graph optimisation (call once after the last scan)."""
+        if self._worker is not None:
+            self._worker.close()
         if not self._finished and self.glob.num_keyframes:
             self.glob.release_search_memory()
             self.glob.optimize(self.config.loop_closure.final_iterations)
@@ -145,12 +164,14 @@ class SlamEngine:
     def occupancy_map(self, resolution_m: float | None = None) -> GridMap:
         """Occupancy map of all keyframe scans at their optimised poses (resolution: the map section's default)."""
         m = self.config.map
+        self._sync()
         return occupancy_map(self.glob.keyframe_poses(), self._map_points, m.resolution_m if resolution_m is None else resolution_m,
                              m.hit_probability, m.free_probability, m.margin_m, m.max_logodds, self._map_sensors)
 
     def debug(self) -> dict:
         """Visualiser data: the grid the last scan was matched against and the search scores at its best theta."""
         lm = self.local.last_match
+        self._sync()
         if not lm:
             return {"correlation_grid": None, "correlation_grid_origin": None, "resolution": None, "score_grid": None}
         sm = lm["submap"]

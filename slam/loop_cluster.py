@@ -96,9 +96,11 @@ def largest_consistent_set(pool: list[WideCandidate], keyframe_xy: np.ndarray, t
     order = np.argsort(-ok.sum(axis=1), kind="stable")  # the most agreed-with first
     for seed in order:
         members = [int(seed)]
+        agree = ok[:, seed].copy()  # agree[j]: ok[j, m] for every member m so far (one AND per member added)
         for j in order:
-            if j != seed and ok[j, members].all():
+            if j != seed and agree[j]:
                 members.append(int(j))
+                agree &= ok[:, j]
         if len(members) > len(best):
             best = members
     return sorted(best)

@@ -75,8 +75,13 @@ def load_scans(path: Path, max_scans: int | None = None) -> tuple[str, list[Any]
     return kind, scans, start
 
 
-def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = True, progress: bool = True) -> tuple[Any, dict]:
-    """Feed every scan to a SlamEngine, finish it -> (engine, timing dict: scans, wall_s, data_s, ...)."""
+def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = True, progress: bool = True,
+               global_thread: bool = True) -> tuple[Any, dict]:
+    """Feed every scan to a SlamEngine, finish it -> (engine, timing dict: scans, wall_s, data_s, ...).
+
+    global_thread: global SLAM on a worker thread beside the front end (slam/global_worker.py; the same
+    trajectory, on two cores); False runs it in step (one thread, for per-stage CPU profiles).
+    """
     import numpy as np
     from tqdm import tqdm
 
@@ -88,7 +93,7 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
         config = SlamConfig.for_lidar_360()
     if not use_odometry:
         config = config.with_changes(use_odometry=False)
-    engine = SlamEngine(config, initial_pose=start)
+    engine = SlamEngine(config, initial_pose=start, global_thread=global_thread)
     t0 = time.perf_counter()
     for scan in tqdm(scans, desc="slam", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
         odom = scan.odom_pose if use_odometry else None
