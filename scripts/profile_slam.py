@@ -92,6 +92,14 @@ def instrument() -> dict:
         return levels(self, sm)
 
     loop_closure.LoopClosureSearch.levels = counted_levels
+    init = loop_closure.LoopClosureSearch.__init__
+
+    @functools.wraps(init)
+    def one_thread(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        init(self, *args, **kwargs)
+        self.threads = 1  # branch-and-bound in this thread too: process CPU per stage means one thread
+
+    loop_closure.LoopClosureSearch.__init__ = one_thread
     timed(loop_closure.LoopClosureSearch, "levels", "global.loop_levels")
     timed(engine.SlamEngine, "finish", "finish.optimize")
     return counts

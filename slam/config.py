@@ -132,6 +132,9 @@ class LoopClosureConfig:
     refine_iterations: int = 10
     cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU) ...
     cache_mb: float = 256.0  # ... and at most this much of them (a big building's submaps are large)
+    # a keyframe's searches (the normal ones, the guided ones) run their branch-and-bound on up to this many
+    # threads at once (slam/loop_closure.search_many: the same results as one after the other); 1 = in step
+    search_threads: int = 2
     optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
     final_iterations: int = 30

@@ -203,6 +203,7 @@ class GlobalSlam:
                  if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
         cands.sort()
         coarse = None
+        jobs, tried = [], []  # slamspeed: the searches run as one batch (search_many: same results, 2 threads)
         for _, _, s in cands[: cfg.max_submaps_per_node]:
             self._last_try[s] = k
             sm = self.submaps[s]
@@ -213,8 +214,10 @@ class GlobalSlam:
             far = travel >= self.loop_min_travel_m
             if coarse is None:
                 coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
-            res = self.search.search(sm, self.node_points[k], initial, lin, ang,
-                                     cfg.global_min_score if far else cfg.min_score, coarse, overlap=far)
+            jobs.append(("search", (sm, self.node_points[k], initial, lin, ang,
+                                    cfg.global_min_score if far else cfg.min_score, coarse, far)))
+            tried.append((s, sm, far))
+        for (s, sm, far), res in zip(tried, self.search.search_many(jobs)):
             if res.found:
                 self.add_constraint(s, k, res.pose, far, self._match_information(sm, k, res.pose))
         if cfg.wide_max_linear_window_m > 0:
@@ -261,10 +264,12 @@ class GlobalSlam:
             tried = {(c.k, c.s) for c in self._pool}
             order = [int(i) for i in np.argsort(near) if eligible[i] and near[i] <= cfg.max_distance_m
                      and (k, fin[i]) not in tried and self.submap_last_keyframe[fin[i]] != k]
+            guided = []  # slamspeed: one batch (search_many)
             for i in order[: cfg.wide_guided_per_node]:
                 ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
-                self._try_wide(k, pose, fin[i], hyp, cfg.wide_guided_window_m, cfg.wide_guided_window_rad,
-                               float(sub_travel[i]), coarse, float(wide[i]), ang)
+                guided.append((fin[i], hyp, cfg.wide_guided_window_m, cfg.wide_guided_window_rad,
+                               float(sub_travel[i]), float(wide[i]), ang))
+            self._try_wide_many(k, pose, guided, coarse)
         self._vote(k)
 
     def _try_wide(self, k: int, pose: np.ndarray, s: int, guess: np.ndarray, lin: float, ang: float,
@@ -275,15 +280,24 @@ class GlobalSlam:
         (``bound_m``, ``bound_rad``): a guided search (around another member's hypothesis) must not
         bring in a correction the graph's uncertainty rules out.
         """
-        self.wide_searches += 1
-        sm = self.submaps[s]
-        sp = self.submap_pose(s)
-        res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, guess), lin, ang,
-                                      self.cfg.wide_min_score, coarse)
-        if res.found:
+        self._try_wide_many(k, pose, [(s, guess, lin, ang, submap_travel, bound_m, bound_rad)], coarse)
+
+    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray) -> None:
+        """``_try_wide`` for each (s, guess, lin, ang, submap_travel, bound_m, bound_rad), searched as one batch
+        (slamspeed: LoopClosureSearch.search_many, the same results as one after the other)."""
+        jobs = []
+        for s, guess, lin, ang, _, _, _ in tries:
+            self.wide_searches += 1
+            jobs.append(("wide", (self.submaps[s], self.node_points[k], se2.relative(self.submap_pose(s), guess), lin, ang,
+                                  self.cfg.wide_min_score, coarse)))
+        for (s, _, _, _, submap_travel, bound_m, bound_rad), res in zip(tries, self.search.search_many(jobs)):
+            if not res.found:
+                continue
+            sm = self.submaps[s]
+            sp = self.submap_pose(s)
             moved = se2.relative(pose, se2.compose(sp, res.pose))
             if math.hypot(moved[0], moved[1]) > bound_m or abs(float(moved[2])) > bound_rad:
-                return
+                continue
             self.wide_candidates += 1
             self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
                                             implied_correction(sp, res.pose, pose), self.node_travel[k],

@@ -11,6 +11,8 @@ in a window around its current global estimate and accepted if the exact best sc
 from __future__ import annotations
 
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,8 +22,28 @@ from slam.refine import refine_pose
 from slam.submap import Submap
 
 
+class _Prepared(NamedTuple):
+    """One search with its precomputed grids fetched (``LoopClosureSearch._prepare``), ready to match."""
+
+    submap: Submap
+    points: np.ndarray
+    coarse: np.ndarray
+    initial: np.ndarray
+    linear_m: float
+    angular_rad: float
+    need: float  # acceptance score
+    low: float  # branch-and-bound threshold (lower with the overlap check)
+    levels: np.ndarray
+
+
 class LoopClosureSearch:
-    """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids."""
+    """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids.
+
+    ``search_many`` runs several searches' branch-and-bound (numba, GIL released) on ``search_threads``
+    threads at once; everything with state (the grid caches, the refinement, the counters) stays in the
+    caller's thread in the given order, and each branch-and-bound is a pure function of its inputs, so
+    the results are those of the searches run one after the other.
+    """
 
     def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
         self.cfg = cfg = cfg or LoopClosureConfig()
@@ -31,6 +53,8 @@ class LoopClosureSearch:
         self._cached_bytes = 0
         self.searches = 0
         self.overlap_accepted = 0  # matches accepted by their score on the submap's known cells
+        self.threads = max(1, int(getattr(cfg, "search_threads", 1)))
+        self._pool: ThreadPoolExecutor | None = None
 
     def levels(self, submap: Submap) -> np.ndarray:
         """Precomputed max-grids (depth + 1, H, W) uint8 of a finished submap (cached)."""
@@ -59,24 +83,8 @@ class LoopClosureSearch:
         refinement always uses ``points``. overlap: also accept a lower score if the points on the submap's
         known cells score high (``overlap_score``; config overlap_*).
         """
-        self.searches += 1
-        cfg = self.cfg
-        grid = submap.grid
-        coarse = points if search_points is None else search_points
-        need = self.min_score if min_score is None else min_score
-        low = min(need, cfg.overlap_search_min_score) if overlap and cfg.overlap_search_min_score > 0 else need
-        result = match(self.levels(submap), grid.origin, grid.resolution, coarse, initial_pose,
-                       linear_window_m, angular_window_rad, low)
-        if not result.found:
-            return result
-        refined = refine_pose(grid, points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
-                              cfg.refine_iterations)
-        if result.score < need:
-            known, mean = overlap_score(grid.prob, grid.origin, grid.resolution, points, refined)
-            if known < cfg.min_overlap or mean < cfg.overlap_min_score:
-                return MatchResult(refined, result.score, False)
-            self.overlap_accepted += 1
-        return MatchResult(refined, result.score, True)
+        return self.search_many([("search", (submap, points, initial_pose, linear_window_m, angular_window_rad,
+                                              min_score, search_points, overlap))])[0]
 
     def search_wide(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                     angular_window_rad: float, min_score: float | None = None,
@@ -88,6 +96,42 @@ class LoopClosureSearch:
         exact over the same poses at a fraction of the cost (Cartographer's global localisation
         searches the whole submap the same way). Without prior, re-centring changes no score.
         """
+        return self.search_many([("wide", (submap, points, initial_pose, linear_window_m, angular_window_rad,
+                                            min_score, search_points, overlap))])[0]
+
+    def search_many(self, jobs: list[tuple[str, tuple]]) -> list[MatchResult]:
+        """Results of several searches, each ("search" | "wide", the arguments of that method), in order.
+
+        The branch-and-bound stages run on up to ``threads`` threads at once (the caller's one of them);
+        the results equal those of calling the methods one after the other.
+        """
+        prepared = [self._prepare(*args) if kind == "search" else self._prepare_wide(*args) for kind, args in jobs]
+        todo = [i for i, p in enumerate(prepared) if isinstance(p, _Prepared)]
+        matched: dict[int, MatchResult] = {}
+        if self.threads > 1 and len(todo) > 1:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="slam-search")
+            futures = {i: self._pool.submit(self._match, prepared[i]) for i in todo[1:]}
+            matched[todo[0]] = self._match(prepared[todo[0]])
+            matched.update({i: f.result() for i, f in futures.items()})
+        else:
+            matched = {i: self._match(prepared[i]) for i in todo}
+        return [self._finish(p, matched[i]) if i in matched else p for i, p in enumerate(prepared)]
+
+    def _prepare(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
+                 angular_window_rad: float, min_score: float | None = None,
+                 search_points: np.ndarray | None = None, overlap: bool = False) -> _Prepared:
+        self.searches += 1
+        cfg = self.cfg
+        coarse = points if search_points is None else search_points
+        need = self.min_score if min_score is None else min_score
+        low = min(need, cfg.overlap_search_min_score) if overlap and cfg.overlap_search_min_score > 0 else need
+        return _Prepared(submap, points, coarse, initial_pose, linear_window_m, angular_window_rad, need, low,
+                         self.levels(submap))
+
+    def _prepare_wide(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
+                      angular_window_rad: float, min_score: float | None = None,
+                      search_points: np.ndarray | None = None, overlap: bool = False) -> _Prepared | MatchResult:
         shape = self.levels(submap).shape[1:]
         lo = submap.grid.origin
         hi = lo + np.array([shape[1], shape[0]]) * submap.grid.resolution
@@ -97,7 +141,27 @@ class LoopClosureSearch:
             return MatchResult(np.asarray(initial_pose, dtype=float).copy(), 0.0, False)
         centre = np.array([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), float(initial_pose[2])])
         half = float(0.5 * np.max(b - a))
-        return self.search(submap, points, centre, half, angular_window_rad, min_score, search_points, overlap)
+        return self._prepare(submap, points, centre, half, angular_window_rad, min_score, search_points, overlap)
+
+    def _match(self, p: _Prepared) -> MatchResult:
+        """The branch-and-bound stage: no state read or written but its arguments (safe on any thread)."""
+        grid = p.submap.grid
+        return match(p.levels, grid.origin, grid.resolution, p.coarse, p.initial, p.linear_m, p.angular_rad, p.low)
+
+    def _finish(self, p: _Prepared, result: MatchResult) -> MatchResult:
+        """Refinement and the overlap check of a branch-and-bound result (the caller's thread: grid caches)."""
+        if not result.found:
+            return result
+        cfg = self.cfg
+        grid = p.submap.grid
+        refined = refine_pose(grid, p.points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
+                              cfg.refine_iterations)
+        if result.score < p.need:
+            known, mean = overlap_score(grid.prob, grid.origin, grid.resolution, p.points, refined)
+            if known < cfg.min_overlap or mean < cfg.overlap_min_score:
+                return MatchResult(refined, result.score, False)
+            self.overlap_accepted += 1
+        return MatchResult(refined, result.score, True)
 
 
 def overlap_score(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,

@@ -2,24 +2,38 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from slam import SlamConfig, SlamEngine
-from spider.commands.slam import load_scans, run_engine
+from spider.commands.slam import load_scans
 
 INTEL = Path(__file__).resolve().parents[1] / "data" / "datasets" / "intel.log.gz"
 
 
-def test_the_worker_thread_gives_exactly_the_in_step_trajectory_and_loop_closures() -> None:
-    kind, scans, start = load_scans(INTEL, 1500)  # the first ~5 min: the first loops of the building
-    step, _ = run_engine(kind, scans, start, progress=False, global_thread=False)
-    threaded, _ = run_engine(kind, scans, start, progress=False, global_thread=True)
-    assert step.loop_closures >= 5 and step.glob.optimizations >= 2  # a run with loop closures and optimisations, not a chain
+def run(scans: list, start: np.ndarray, global_thread: bool, search_threads: int) -> SlamEngine:
+    cfg = SlamConfig.for_carmen()
+    engine = SlamEngine(cfg.with_changes(loop_closure=replace(cfg.loop_closure, search_threads=search_threads)),
+                        initial_pose=start, global_thread=global_thread)
+    for scan in scans:
+        engine.add_scan(scan, odom_pose=scan.odom_pose)
+    engine.finish()
+    return engine
+
+
+def test_the_worker_thread_and_parallel_searches_give_exactly_the_one_thread_trajectory() -> None:
+    _, scans, start = load_scans(INTEL, 1500)  # the first ~5 min: the first loops of the building
+    step = run(scans, start, global_thread=False, search_threads=1)  # everything in this thread, in step
+    threaded = run(scans, start, global_thread=True, search_threads=2)
+    assert step.loop_closures >= 5 and step.glob.optimizations >= 2  # a run with loop closures and optimisations
+    assert step.glob.wide_searches > 0  # ... and the wide tier's searches
     assert threaded.loop_closures == step.loop_closures
     assert threaded.glob.optimizations == step.glob.optimizations
+    assert threaded.glob.wide_candidates == step.glob.wide_candidates
+    assert threaded.glob.search.searches == step.glob.search.searches
     s_stamps, s_poses = step.trajectory()
     t_stamps, t_poses = threaded.trajectory()
     np.testing.assert_array_equal(t_stamps, s_stamps)
