@@ -72,7 +72,7 @@ def instrument() -> dict:
     timed(global_slam.GlobalSlam, "_match_information", "global.loop_information")
     timed(global_slam.GlobalSlam, "optimize", "global.optimize")
     timed(global_slam.GlobalSlam, "_search_wide", "global.wide_total")
-    timed(global_slam.GlobalSlam, "_try_wide", "global.wide_try")
+    timed(global_slam.GlobalSlam, "_try_wide_many", "global.wide_try")
     timed(global_slam.GlobalSlam, "_vote", "global.wide_vote")
     import slam.pose_graph as pose_graph
 

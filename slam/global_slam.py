@@ -73,6 +73,7 @@ class GlobalSlam:
         self.restored = 0  # times the second check switched one back on
         self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
         self._last_wide_try: dict[int, int] = {}
+        self._planned: dict[tuple, object] = {}  # slamspeed: wide search results batched ahead (_search_constraints)
         self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
         self.wide_searches = 0
         self.log: list = []  # trusted clusters: (keyframe, travel, members, correction, pool size)
@@ -217,11 +218,18 @@ class GlobalSlam:
             jobs.append(("search", (sm, self.node_points[k], initial, lin, ang,
                                     cfg.global_min_score if far else cfg.min_score, coarse, far)))
             tried.append((s, sm, far))
-        for (s, sm, far), res in zip(tried, self.search.search_many(jobs)):
+        # slamspeed: the wide searches this keyframe will run if no closure found now moves the drift bound go
+        # into the same batch; _try_wide_many takes a result from self._planned only for an identical search
+        spec = self._wide_plan(k, pose, fin, chain, dist) if cfg.wide_max_linear_window_m > 0 and jobs else None
+        spec_jobs = [] if spec is None else self._wide_jobs(k, spec[0], coarse)
+        results = self.search.search_many(jobs + spec_jobs) if len(jobs) + len(spec_jobs) else []
+        self._planned = {self._job_key(j): r for j, r in zip(spec_jobs, results[len(jobs):])}
+        for (s, sm, far), res in zip(tried, results):
             if res.found:
                 self.add_constraint(s, k, res.pose, far, self._match_information(sm, k, res.pose))
         if cfg.wide_max_linear_window_m > 0:
             self._search_wide(k, pose, fin, chain, cx, cy, dist, coarse)
+        self._planned = {}
 
     def drift_travel(self, k: int, submap_travel: np.ndarray) -> np.ndarray:
         """Travel (M,) [m] over which keyframe ``k`` and submaps (their travel ``submap_travel``) drifted apart.
@@ -237,9 +245,9 @@ class GlobalSlam:
         kt, st = self._last_closure
         return np.minimum(chain, max(self.node_travel[k] - kt, 0.0) + np.abs(st - submap_travel))
 
-    def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
-                     cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
-        """Wide search of the submaps the drift bound since the last closure puts beyond the normal window."""
+    def _wide_plan(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, dist: np.ndarray) -> tuple | None:
+        """What the wide tier searches now, changing nothing: (tries for _try_wide_many, u, wide, eligible,
+        sub_travel), or None if no submap is eligible."""
         cfg = self.cfg
         sub_travel = self.node_travel[k] - chain
         u = self.drift_travel(k, sub_travel)
@@ -247,15 +255,28 @@ class GlobalSlam:
         eligible = (wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
         pick = np.flatnonzero(eligible & (dist <= cfg.max_distance_m + wide))
         if len(pick) == 0:
-            return
-        if coarse is None:
-            coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
+            return None
         cands = sorted((self._last_wide_try.get(fin[i], -1), float(dist[i]), int(i)) for i in pick
                        if self.submap_last_keyframe[fin[i]] != k)
+        tries = []
         for _, _, i in cands[: cfg.wide_searches_per_node]:
-            self._last_wide_try[fin[i]] = k
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
-            self._try_wide(k, pose, fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), coarse, float(wide[i]), ang)
+            tries.append((fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), float(wide[i]), ang))
+        return tries, u, wide, eligible, sub_travel
+
+    def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
+                     cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
+        """Wide search of the submaps the drift bound since the last closure puts beyond the normal window."""
+        cfg = self.cfg
+        plan = self._wide_plan(k, pose, fin, chain, dist)
+        if plan is None:
+            return
+        tries, u, wide, eligible, sub_travel = plan
+        if coarse is None:
+            coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
+        for t in tries:
+            self._last_wide_try[t[0]] = k
+        self._try_wide_many(k, pose, tries, coarse)
         # hypothesis-guided verification (RRR-style): where the newest pool member says the keyframe really is,
         # search the submaps nearest that place in a small window; a right hypothesis gathers support fast
         for member in self._pool[-cfg.wide_guided_hypotheses:] if cfg.wide_guided_per_node > 0 else []:
@@ -285,12 +306,13 @@ class GlobalSlam:
     def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray) -> None:
         """``_try_wide`` for each (s, guess, lin, ang, submap_travel, bound_m, bound_rad), searched as one batch
         (slamspeed: LoopClosureSearch.search_many, the same results as one after the other)."""
-        jobs = []
-        for s, guess, lin, ang, _, _, _ in tries:
-            self.wide_searches += 1
-            jobs.append(("wide", (self.submaps[s], self.node_points[k], se2.relative(self.submap_pose(s), guess), lin, ang,
-                                  self.cfg.wide_min_score, coarse)))
-        for (s, _, _, _, submap_travel, bound_m, bound_rad), res in zip(tries, self.search.search_many(jobs)):
+        jobs = self._wide_jobs(k, tries, coarse)
+        self.wide_searches += len(jobs)
+        planned, self._planned = self._planned, {}
+        todo = [j for j in jobs if self._job_key(j) not in planned]
+        done = dict(zip(map(self._job_key, todo), self.search.search_many(todo)))
+        results = [planned[key] if key in planned else done[key] for key in map(self._job_key, jobs)]
+        for (s, _, _, _, submap_travel, bound_m, bound_rad), res in zip(tries, results):
             if not res.found:
                 continue
             sm = self.submaps[s]
@@ -302,6 +324,18 @@ class GlobalSlam:
             self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
                                             implied_correction(sp, res.pose, pose), self.node_travel[k],
                                             submap_travel, float(res.score)))
+
+    def _wide_jobs(self, k: int, tries: list[tuple], coarse: np.ndarray) -> list[tuple]:
+        """search_many jobs of wide tries (s, guess, lin, ang, ...) of keyframe ``k`` (slamspeed)."""
+        return [("wide", (self.submaps[s], self.node_points[k], se2.relative(self.submap_pose(s), guess), lin, ang,
+                          self.cfg.wide_min_score, coarse)) for s, guess, lin, ang, *_ in tries]
+
+    @staticmethod
+    def _job_key(job: tuple) -> tuple:
+        """What a wide search's result depends on (submap, pose guess, window, threshold; the keyframe's
+        points are the same object within one keyframe)."""
+        sm, points, initial, lin, ang, min_score, coarse = job[1]
+        return (sm.index, id(points), id(coarse), tuple(np.asarray(initial).tolist()), lin, ang, min_score)
 
     def _vote(self, k: int) -> None:
         """Drop stale pool members; trust the largest consistent cluster once it is big and spread enough."""
