@@ -207,3 +207,34 @@ def test_the_station_clock_follows_the_robot_clock(served):
     time.sleep(0.2)
     assert abs(station.now() - server.robot.now()) < 0.01  # same monotonic clock on loopback
     station.close()
+
+
+class StallOnceRobot(RealRobot):
+    """A real robot whose bus stalls once for ``stall_s`` (I2C clock stretching, a busy Pi)."""
+
+    def __init__(self, *args, stall_s: float, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.stall_at, self.stall_s = self.now() + 0.3, stall_s
+
+    def sleep_until(self, t: float) -> None:
+        super().sleep_until(t)
+        if self.stall_at is not None and self.now() >= self.stall_at:
+            self.stall_at = None
+            time.sleep(self.stall_s)
+
+
+@pytest.mark.parametrize("periods", [1.5, 10.0])
+def test_one_stall_is_one_overrun_as_the_loop_and_ros_rate_count_it(periods):
+    """The server counts overruns as spider/loop.py and ROS's Rate.sleep do: the wait for a tick is
+    reached after the tick is due (a stall of 1.5 periods counts; the old rule, more than 2 periods
+    late, did not), and a long stall restarts the schedule instead of counting every missed tick."""
+    robot = StallOnceRobot(DESC, i2c=FakeI2CBus(), lidar_port=None, ramp_stagger_s=0.0, hold_before_off_s=0.0,
+                           stall_s=periods * 0.02)
+    server = LinkServer(robot, KEY, watchdog=PATIENT)  # 50 Hz
+    try:
+        server.serve(duration_s=1.0)
+    finally:
+        server.close()
+        robot.close()
+    assert robot.stall_at is None  # the stall happened
+    assert 1 <= server.overruns <= 3  # one (a loaded machine may add one or two of its own)

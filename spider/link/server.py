@@ -96,13 +96,17 @@ class LinkServer:
         end = math.inf if duration_s is None else time.monotonic() + duration_s
         wall_next, robot_next, k = time.monotonic() + dt, robot.now() + dt, 0
         while not self._stop.is_set() and time.monotonic() < end:
+            # an overrun as spider/loop.py and ROS's Rate.sleep count one: the wait for the tick is reached
+            # after the tick is due; more than a period behind, the schedule starts again from now, so one
+            # stall is one overrun, not one per tick run back to back to catch up
+            if time.monotonic() > wall_next:
+                self.overruns += 1
+                if time.monotonic() > wall_next + dt:
+                    wall_next, robot_next = time.monotonic(), robot.now()
             self._receive_until(wall_next)
             robot.sleep_until(robot_next)
             k += 1
             now = time.monotonic()
-            if now - wall_next > 2 * dt:  # the tick's work ran long (slow physics, busy CPU)
-                self.overruns += 1
-                wall_next, robot_next = now, robot.now()
             wall_next, robot_next = wall_next + dt, robot_next + dt
             self._watchdog_tick(now)
             self._send_scans()
