@@ -177,6 +177,22 @@ class LoopClosureConfig:
     # the robust kernel would weigh a correct 40 m correction as an outlier against a graph that thinks it
     # drifted little; once solved, the edges are robust like every other closure
     wide_solve_iterations: int = 20
+    # place recognition (slam/place_recognition.py) chooses which submaps the wide tier searches: each keyframe
+    # (every every_n_nodes-th) gets a Scan Context descriptor of the local cloud within place_window_m of travel
+    # on both sides (rings x sectors up to place_max_range_m), once the robot is place_window_m past it; the
+    # place_prefilter nearest old keyframes by ring key get the full distance, and the finished submaps of
+    # the best ones (distance <= place_max_distance, inside the drift bound) are wide-searched,
+    # place_searches_per_node of them. 0 = off
+    place_searches_per_node: int = 0
+    place_window_m: float = 5.0
+    place_rings: int = 20
+    place_sectors: int = 60
+    place_max_range_m: float = 20.0
+    place_prefilter: int = 50
+    place_max_distance: float = 1.0
+    place_seed_window_m: float = 0.0  # > 0: search around the descriptor's pose (old keyframe + its yaw), not the whole bound
+    place_seed_window_rad: float = np.deg2rad(10.0)
+    place_min_score: float = 0.0  # > 0: a place-chosen match joins the pool at this score (else wide_min_score)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ widens the radius within which submaps are candidates, so a loop with metres of 
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -28,6 +29,7 @@ from slam.degeneracy import constraint_information
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.loop_cluster import WideCandidate, accepted, implied_correction, largest_consistent_set
+from slam.place_recognition import PlaceIndex
 from slam.pose_graph import PoseGraph
 from slam.preprocess import voxel_filter
 from slam.probability_grid import release_dense_cache
@@ -79,6 +81,14 @@ class GlobalSlam:
         self.wide_candidates = 0  # wide matches that reached the pool
         self.wide_clusters = 0  # clusters trusted (their closures entered the graph)
         self.wide_closures = 0  # closures that entered the graph from trusted clusters
+        self.node_submaps: list[tuple[int, ...]] = []  # keyframe index -> submaps it went into
+        self._finished: set[int] = set()
+        # place recognition (slam/place_recognition.py): descriptors of keyframes' local clouds rank what to wide-search
+        self.places = (PlaceIndex(cfg.place_rings, cfg.place_sectors, cfg.place_max_range_m)
+                       if cfg.place_searches_per_node > 0 and cfg.wide_max_linear_window_m > 0 else None)
+        self._place_next = 0  # next keyframe to describe (once the robot is place_window_m past it)
+        self.place_searches = 0  # wide searches chosen by place recognition
+        self.place_candidates = 0  # ... whose match reached the pool
 
     @property
     def loop_closures(self) -> int:
@@ -150,6 +160,7 @@ class GlobalSlam:
         self.node_local.append(result.local_pose.copy())
         self.node_points.append(match_points)
         self.node_travel.append(travel)
+        self.node_submaps.append(tuple(result.inserted_into))
         for s in result.inserted_into:
             sm = self.submaps[s]
             self.submap_last_keyframe[s] = k
@@ -163,6 +174,8 @@ class GlobalSlam:
             self._add_finished(result.finished_submap)
         if k % self.cfg.every_n_nodes == 0:
             self._search_constraints(k)
+        if self.places is not None:
+            self._place_step(k)
         self._since_opt += 1
         n_opt = self.cfg.optimize_every_n_nodes
         # optimise every n nodes when a loop was closed since the last time (else the chain is already consistent)
@@ -177,6 +190,7 @@ class GlobalSlam:
             self._fin_nodes = np.concatenate([self._fin_nodes, np.zeros(max(m, 16), dtype=np.int64)])
             self._fin_centres = np.concatenate([self._fin_centres, np.zeros((max(m, 16), 2))])
         self._fin_ids.append(sm.index)
+        self._finished.add(sm.index)
         self._fin_nodes[m] = self.submap_node[sm.index]
         self._fin_centres[m] = sm.centre
 
@@ -268,7 +282,8 @@ class GlobalSlam:
         self._vote(k)
 
     def _try_wide(self, k: int, pose: np.ndarray, s: int, guess: np.ndarray, lin: float, ang: float,
-                  submap_travel: float, coarse: np.ndarray, bound_m: float, bound_rad: float) -> None:
+                  submap_travel: float, coarse: np.ndarray, bound_m: float, bound_rad: float,
+                  min_score: float | None = None) -> None:
         """One wide-tier search of keyframe ``k`` (graph pose ``pose``) in submap ``s`` around ``guess``.
 
         A match joins the pool if it moves the keyframe no farther than the drift bound to that submap
@@ -279,7 +294,7 @@ class GlobalSlam:
         sm = self.submaps[s]
         sp = self.submap_pose(s)
         res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, guess), lin, ang,
-                                      self.cfg.wide_min_score, coarse)
+                                      self.cfg.wide_min_score if min_score is None else min_score, coarse)
         if res.found:
             moved = se2.relative(pose, se2.compose(sp, res.pose))
             if math.hypot(moved[0], moved[1]) > bound_m or abs(float(moved[2])) > bound_rad:
@@ -319,6 +334,75 @@ class GlobalSlam:
         self.wide_clusters += 1
         self.wide_closures += len(edges)
         self._pool = []
+
+    def _place_step(self, k: int) -> None:
+        """Describe the keyframes the robot is now place_window_m past, and wide-search the submaps of the
+        old places that look like them (within the drift bound)."""
+        cfg = self.cfg
+        added = 0
+        while self.node_travel[k] - self.node_travel[self._place_next] >= cfg.place_window_m:
+            j = self._place_next
+            self._place_next += 1
+            if j % cfg.every_n_nodes == 0:
+                added += self._place_query(j)
+        if added:
+            self._vote(k)
+
+    def _local_cloud(self, j: int) -> np.ndarray:
+        """End points (N, 2) of the keyframes within place_window_m of travel of keyframe ``j``, in its frame."""
+        w = self.cfg.place_window_m
+        t = self.node_travel[j]
+        lo = bisect.bisect_left(self.node_travel, t - w)
+        hi = bisect.bisect_right(self.node_travel, t + w)
+        step = max(1, (hi - lo) // 24)  # about 25 scans: the place, not every scan of it
+        base = self.node_local[j]
+        return np.concatenate([se2.transform_points(se2.relative(base, self.node_local[i]), self.node_points[i])
+                               for i in range(lo, hi, step)])
+
+    def _place_query(self, j: int) -> int:
+        """Rank old keyframes by descriptor distance to keyframe ``j``'s place; wide-search the best ones'
+        submaps. Returns how many matches reached the pool."""
+        cfg = self.cfg
+        places = self.places
+        desc = places.describe(self._local_cloud(j))
+        found = 0
+        n = len(places)
+        if n:
+            kf = places.keyframe_array()
+            travel = np.asarray(self.node_travel)[kf]
+            eligible = self.node_travel[j] - travel >= self.loop_min_travel_m + 2 * cfg.place_window_m
+            pose = self.keyframe_pose(j)
+            if eligible.any():
+                old = self.graph.poses_of(np.asarray(self.node_graph)[kf])
+                u = self.drift_travel(j, travel)
+                bound = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
+                eligible &= np.hypot(old[:, 0] - pose[0], old[:, 1] - pose[1]) <= bound + cfg.place_window_m
+            chosen: list[tuple[int, int, float]] = []
+            for i, d, yaw in places.query(desc, eligible, cfg.place_prefilter, 4 * cfg.place_searches_per_node):
+                if d > cfg.place_max_distance or len(chosen) >= cfg.place_searches_per_node:
+                    break
+                for s in self.node_submaps[i]:
+                    if (s in self._finished and s not in {c[1] for c in chosen} and self.submap_last_keyframe[s] != j
+                            and self.node_travel[j] - self.submap_travel[s] >= self.loop_min_travel_m):
+                        chosen.append((i, s, yaw))
+                        break
+            coarse = voxel_filter(self.node_points[j], cfg.search_voxel_m) if chosen else None
+            for i, s, yaw in chosen[: cfg.place_searches_per_node]:
+                u_s = float(self.drift_travel(j, np.array([self.submap_travel[s]]))[0])
+                wide = min(cfg.base_linear_window_m + cfg.linear_window_per_m * u_s, cfg.wide_max_linear_window_m)
+                ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * u_s, cfg.max_angular_window_rad)
+                guess, lin, win = pose, wide, ang
+                if cfg.place_seed_window_m > 0:  # the old keyframe's pose turned by the descriptor's yaw
+                    guess = se2.compose(self.keyframe_pose(i), np.array([0.0, 0.0, yaw]))
+                    lin, win = cfg.place_seed_window_m, cfg.place_seed_window_rad
+                before = self.wide_candidates
+                self.place_searches += 1
+                self._try_wide(j, pose, s, guess, lin, win, self.submap_travel[s], coarse, wide, ang,
+                               cfg.place_min_score if cfg.place_min_score > 0 else None)
+                found += self.wide_candidates - before
+        places.add(j, desc)
+        self.place_candidates += found
+        return found
 
     def _match_information(self, sm: Submap, k: int, pose_in_submap: np.ndarray) -> np.ndarray:
         """The loop information with the directions the match does not pin down weakened (slam/degeneracy.py)."""

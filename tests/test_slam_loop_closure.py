@@ -273,3 +273,57 @@ def test_the_wide_search_finds_a_pose_metres_off_and_skips_a_window_off_the_grid
     assert abs(se2.wrap(res.pose[2] - truth_in_submap[2])) < np.deg2rad(0.5)
     far_off = truth_in_submap + np.array([60.0, 0.0, 0.0])  # the whole window beyond the grid
     assert not search.search_wide(sm, scan, far_off, 20.0, np.deg2rad(15.0), 0.0).found
+
+
+def test_scan_context_recognises_a_place_from_another_heading_and_gives_the_turn():
+    """The descriptor of a place seen 0.3 m away and turned 70 deg ranks that place among the best two of
+    the lap's 62 places (the ring key prefilter keeps it), and the column shift gives the turn to one
+    sector. The other is the opposite corner of this near-symmetric world, a look-alike: a descriptor
+    only ranks what to search; the match and the vote decide."""
+    from slam.place_recognition import PlaceIndex
+
+    occ, origin = make_world()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    truth = loop_path(1.0 + np.arange(124) * SPACING_M / 0.4, 0.4)
+
+    def cloud(pose: np.ndarray) -> np.ndarray:
+        r = raycast(occ, origin, pose, angles, 12.0)
+        ok = np.isfinite(r)
+        return np.column_stack([r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])])
+
+    index = PlaceIndex(20, 60, 12.0)
+    for k in range(0, len(truth), 2):
+        index.add(k, index.describe(cloud(truth[k])))
+    target = 40
+    query_pose = se2.compose(truth[target], np.array([0.2, -0.2, np.deg2rad(70.0)]))
+    best = index.query(index.describe(cloud(query_pose)), np.ones(len(index), bool), 10, 3)
+    right = [b for b in best[:2] if np.hypot(*(truth[b[0], :2] - query_pose[:2])) <= 0.6]
+    assert right, best
+    k, dist, yaw = right[0]
+    assert abs(math.degrees(se2.wrap(yaw - (query_pose[2] - truth[k, 2])))) <= 7.0, best
+    assert dist < best[-1][1]
+    # not eligible: never returned
+    eligible = np.ones(len(index), bool)
+    eligible[index.keyframes.index(k)] = False
+    assert all(b[0] != k for b in index.query(index.describe(cloud(query_pose)), eligible, 10, 3))
+
+
+def _place_config(**changes):  # noqa: ANN003, ANN202
+    """The wide tier alone with the pool short-lived (3 m: a short pass, like the hospital's 30 s one) and no
+    hypothesis-guided searches (which, in a world this small, find the rest of a cluster from one member)."""
+    return _wide_config(max_submaps_per_node=0, wide_pool_travel_m=3.0, wide_guided_per_node=0, place_window_m=2.0,
+                        place_max_range_m=12.0, **changes)
+
+
+def test_place_recognition_closes_a_short_return_the_least_recently_tried_wide_search_misses(big_drift):
+    """With one wide search per keyframe taken round the candidate submaps least recently tried first, the
+    right ones come round too rarely for the short-lived pool to hold three agreeing matches; ranking the
+    candidates by their place descriptor sends the searches to the right submaps and the loop closes."""
+    truth, local, points = big_drift
+    chain_ate = float(np.sqrt(np.mean(np.sum((local[:, :2] - truth[:, :2]) ** 2, axis=1))))
+    without = run_global(local, points, loop_closure=_place_config())
+    assert without.wide_clusters == 0 and ate(without, truth) > 0.2
+    glob = run_global(local, points, loop_closure=_place_config(place_searches_per_node=2))
+    assert glob.place_searches > 0 and glob.place_candidates >= 3 and glob.wide_clusters >= 1
+    err = ate(glob, truth)
+    assert err <= 0.15 and err < 0.2 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
