@@ -244,7 +244,9 @@ class SlamConfig:
             front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
-            loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0),
+            # place recognition picks the submaps the wide tier searches (the hospital's 4409 s pass and final return)
+            loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0,
+                                           place_searches_per_node=2, place_seed_window_m=4.0, place_min_score=0.36),
         )
 
     @classmethod

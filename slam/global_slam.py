@@ -87,6 +87,7 @@ class GlobalSlam:
         self.places = (PlaceIndex(cfg.place_rings, cfg.place_sectors, cfg.place_max_range_m)
                        if cfg.place_searches_per_node > 0 and cfg.wide_max_linear_window_m > 0 else None)
         self._place_next = 0  # next keyframe to describe (once the robot is place_window_m past it)
+        self._kf_arrays = (np.zeros(0), np.zeros(0, dtype=np.int64))  # keyframe travel, graph node (grown by doubling)
         self.place_searches = 0  # wide searches chosen by place recognition
         self.place_candidates = 0  # ... whose match reached the pool
 
@@ -161,6 +162,11 @@ class GlobalSlam:
         self.node_points.append(match_points)
         self.node_travel.append(travel)
         self.node_submaps.append(tuple(result.inserted_into))
+        if self.places is not None:
+            if k >= len(self._kf_arrays[0]):
+                grow = max(k, 256)
+                self._kf_arrays = tuple(np.concatenate([a, np.zeros(grow, dtype=a.dtype)]) for a in self._kf_arrays)
+            self._kf_arrays[0][k], self._kf_arrays[1][k] = travel, node
         for s in result.inserted_into:
             sm = self.submaps[s]
             self.submap_last_keyframe[s] = k
@@ -369,11 +375,11 @@ class GlobalSlam:
         n = len(places)
         if n:
             kf = places.keyframe_array()
-            travel = np.asarray(self.node_travel)[kf]
+            travel = self._kf_arrays[0][kf]
             eligible = self.node_travel[j] - travel >= self.loop_min_travel_m + 2 * cfg.place_window_m
             pose = self.keyframe_pose(j)
             if eligible.any():
-                old = self.graph.poses_of(np.asarray(self.node_graph)[kf])
+                old = self.graph.poses_of(self._kf_arrays[1][kf])
                 u = self.drift_travel(j, travel)
                 bound = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
                 eligible &= np.hypot(old[:, 0] - pose[0], old[:, 1] - pose[1]) <= bound + cfg.place_window_m

@@ -2,8 +2,8 @@
 relations) from data/datasets.
 
 Bounds are issue 14's CI bars (the benchmark, scripts/bench_slam.py, holds the stricter goals):
-MIT CSAIL <= 0.035 m, Intel <= 0.025 m; Cartographer published 0.0319 m and 0.0229 m. The hospital's
-whole-log bar (<= 0.5 m) is not met yet: its test covers the first 1800 s.
+MIT CSAIL <= 0.035 m, Intel <= 0.025 m; Cartographer published 0.0319 m and 0.0229 m; the hospital's whole
+log <= 0.5 m and below its odometry alone.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-import se2
 from slam import SlamConfig, SlamEngine
 from slam.carmen import load_log
 from slam.evaluation import evaluate_relations_file, relations_error
@@ -55,30 +54,27 @@ def test_intel_full_log_with_odometry_meets_the_relations_accuracy() -> None:
     assert engine.loop_closures > 100
 
 
-def test_fr_clinic_first_return_is_closed_by_the_wide_loop_tier_and_beats_odometry() -> None:
-    """The Freiburg hospital's first 1800 s of relations (2642 of 6917 scans; the whole log takes 6-10 min on
-    this shared box, too long for CI; scripts/bench_slam.py runs it): the robot comes back after 420 m of
-    travel 7 m and 5 deg off (front end alone), beyond the normal 5 m loop window. The wide tier
-    (slam/loop_cluster.py) finds it and the vote trusts it: the return's relations go from 7 m to
-    decimetres and the part beats the odometry (measured 0.084 m against 0.190 m). The whole log is
-    still 1.05 m (later returns 21-48 m off are not closed): docs/slam.md."""
+def test_fr_clinic_whole_log_beats_odometry_with_its_three_returns_closed() -> None:
+    """The Freiburg hospital, the whole log (6917 scans, 4806 s, ~1.4 km; about 2 min on an idle core): its
+    three returns come back 7 m / 5 deg (after 420 m), 21 m / 17 deg (the 4409 s pass) and 34-48 m / 18-24
+    deg (the final return) off, front end alone. The wide tier (slam/loop_cluster.py) finds the first;
+    place recognition (slam/place_recognition.py) chooses which submaps to search for the other two, and
+    the vote trusts them. Measured: 0.137 m (odometry alone 0.615 m); the returns 0.14, 0.46, 0.98 m."""
     scans, _ = load_log(DATASETS / "fr-clinic.log.gz")
+    assert len(scans) == 6917
+    engine, stamps, poses = run_carmen(scans)
     rel = np.loadtxt(DATASETS / "fr-clinic.relations")
-    end = rel[0, 0] + 1800.0
-    part = [s for s in scans if s.stamp <= end]
-    assert len(part) == 2642
-    engine, stamps, poses = run_carmen(part)
-    sel = rel[rel[:, 1] <= end]
-    r = relations_error(stamps, poses, sel[:, 0], sel[:, 1], sel[:, [2, 3, 7]])
-    odom = relations_error(stamps, np.array([s.odom_pose for s in part]), sel[:, 0], sel[:, 1], sel[:, [2, 3, 7]])
-    assert r["count"] == len(sel) == 1071, r
-    assert r["trans_mean"] <= 0.15 and r["trans_mean"] < odom["trans_mean"], (r, odom["trans_mean"])
-    first_return = np.abs(sel[:, 1] - sel[:, 0]) > 1000.0
-    errors = []
-    for t1, t2, x, y, _, _, _, yaw in sel[first_return]:
-        i, j = int(np.argmin(np.abs(stamps - t1))), int(np.argmin(np.abs(stamps - t2)))
-        e = se2.relative(np.array([x, y, yaw]), se2.relative(poses[i], poses[j]))
-        errors.append(np.hypot(e[0], e[1]))
-    assert len(errors) >= 50
-    assert np.mean(errors) <= 0.5, f"first return {np.mean(errors):.2f} m (front end alone 7 m)"
-    assert engine.glob.wide_clusters >= 1
+    r = relations_error(stamps, poses, rel[:, 0], rel[:, 1], rel[:, [2, 3, 7]])
+    odom = relations_error(stamps, np.array([s.odom_pose for s in scans]), rel[:, 0], rel[:, 1], rel[:, [2, 3, 7]])
+    assert r["count"] == len(rel) == 2820, r
+    assert r["trans_mean"] <= 0.5 and r["trans_mean"] < odom["trans_mean"], (r, odom["trans_mean"])
+    # the returns: relations more than 1000 s apart, grouped by when the robot came back
+    far = rel[np.abs(rel[:, 1] - rel[:, 0]) > 1000.0]
+    t0 = rel[0, 0]
+    bounds = {"first return": (1500.0, 1750.0, 0.5), "4409 s pass": (4400.0, 4450.0, 1.0), "final return": (4600.0, 4810.0, 2.0)}
+    for name, (lo, hi, limit) in bounds.items():
+        sel = far[(far[:, 1] - t0 >= lo) & (far[:, 1] - t0 <= hi)]
+        e = relations_error(stamps, poses, sel[:, 0], sel[:, 1], sel[:, [2, 3, 7]])
+        assert e["count"] >= 18, (name, e)
+        assert e["trans_mean"] <= limit, f"{name}: {e['trans_mean']:.2f} m (front end alone 7-48 m)"
+    assert engine.glob.wide_clusters >= 3 and engine.glob.place_candidates > 0

@@ -195,9 +195,11 @@ def test_the_wide_tier_closes_a_loop_beyond_the_normal_window_and_the_normal_tie
     assert err <= 0.08 and err < 0.2 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
 
 
-def test_a_look_alike_wide_candidate_is_voted_out_and_never_enters_the_graph(big_drift):
+@pytest.mark.parametrize("place_searches", [0, 2])
+def test_a_look_alike_wide_candidate_is_voted_out_and_never_enters_the_graph(big_drift, place_searches):
     """A wrong wide match (the second pass told it is 1.5 m further along the bottom corridor, a repeated
-    door) is put in the pool at several keyframes: it agrees with no right match, so it is never trusted."""
+    door) is put in the pool at several keyframes: it agrees with no right match, so it is never trusted;
+    also with place recognition adding its low-score (0.36) matches to the pool."""
     from slam.loop_cluster import WideCandidate, implied_correction
 
     truth, local, points = big_drift
@@ -214,8 +216,11 @@ def test_a_look_alike_wide_candidate_is_voted_out_and_never_enters_the_graph(big
                                             glob.node_travel[k], glob.submap_travel[1], 0.9))
             injected.append(k)
 
-    glob = run_global(local, points, inject, _wide_config(max_submaps_per_node=0))
+    glob = run_global(local, points, inject, _wide_config(max_submaps_per_node=0, place_searches_per_node=place_searches,
+                                                          place_window_m=2.0, place_max_range_m=12.0,
+                                                          place_seed_window_m=4.0, place_min_score=0.36))
     assert len(injected) >= 2
+    assert (glob.place_searches > 0) == (place_searches > 0)
     trusted = {(m[0], m[1]) for entry in glob.log for m in entry[2]}
     assert not any((k, 1) in trusted for k in injected), "a look-alike candidate was trusted"
     assert glob.wide_clusters >= 1
