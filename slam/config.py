@@ -193,6 +193,7 @@ class LoopClosureConfig:
     place_seed_window_m: float = 0.0  # > 0: search around the descriptor's pose (old keyframe + its yaw), not the whole bound
     place_seed_window_rad: float = np.deg2rad(10.0)
     place_min_score: float = 0.0  # > 0: a place-chosen match joins the pool at this score (else wide_min_score)
+    place_min_window_m: float = 0.0  # only old places whose drift bound is at least this (the normal tier covers the rest)
 
 
 @dataclass(frozen=True)
@@ -246,7 +247,8 @@ class SlamConfig:
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
             # place recognition picks the submaps the wide tier searches (the hospital's 4409 s pass and final return)
             loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0,
-                                           place_searches_per_node=2, place_seed_window_m=4.0, place_min_score=0.36),
+                                           place_searches_per_node=2, place_seed_window_m=4.0, place_min_score=0.36,
+                                           place_min_window_m=5.0),
         )
 
     @classmethod

@@ -383,6 +383,7 @@ class GlobalSlam:
                 u = self.drift_travel(j, travel)
                 bound = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
                 eligible &= np.hypot(old[:, 0] - pose[0], old[:, 1] - pose[1]) <= bound + cfg.place_window_m
+                eligible &= bound >= cfg.place_min_window_m
             chosen: list[tuple[int, int, float]] = []
             for i, d, yaw in places.query(desc, eligible, cfg.place_prefilter, 4 * cfg.place_searches_per_node):
                 if d > cfg.place_max_distance or len(chosen) >= cfg.place_searches_per_node:

@@ -59,7 +59,7 @@ def test_fr_clinic_whole_log_beats_odometry_with_its_three_returns_closed() -> N
     three returns come back 7 m / 5 deg (after 420 m), 21 m / 17 deg (the 4409 s pass) and 34-48 m / 18-24
     deg (the final return) off, front end alone. The wide tier (slam/loop_cluster.py) finds the first;
     place recognition (slam/place_recognition.py) chooses which submaps to search for the other two, and
-    the vote trusts them. Measured: 0.137 m (odometry alone 0.615 m); the returns 0.14, 0.46, 0.98 m."""
+    the vote trusts them. Measured: 0.134 m (odometry alone 0.615 m); the returns 0.14, 0.48, 0.87 m."""
     scans, _ = load_log(DATASETS / "fr-clinic.log.gz")
     assert len(scans) == 6917
     engine, stamps, poses = run_carmen(scans)
