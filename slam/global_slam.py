@@ -87,6 +87,7 @@ class GlobalSlam:
         self.places = (PlaceIndex(cfg.place_rings, cfg.place_sectors, cfg.place_max_range_m)
                        if cfg.place_searches_per_node > 0 and cfg.wide_max_linear_window_m > 0 else None)
         self._place_next = 0  # next keyframe to describe (once the robot is place_window_m past it)
+        self._place_points: dict[int, np.ndarray] = {}
         self._kf_arrays = (np.zeros(0), np.zeros(0, dtype=np.int64))  # keyframe travel, graph node (grown by doubling)
         self.place_searches = 0  # wide searches chosen by place recognition
         self.place_candidates = 0  # ... whose match reached the pool
@@ -361,9 +362,16 @@ class GlobalSlam:
         lo = bisect.bisect_left(self.node_travel, t - w)
         hi = bisect.bisect_right(self.node_travel, t + w)
         step = max(1, (hi - lo) // 24)  # about 25 scans: the place, not every scan of it
-        base = self.node_local[j]
-        return np.concatenate([se2.transform_points(se2.relative(base, self.node_local[i]), self.node_points[i])
-                               for i in range(lo, hi, step)])
+        cache = self._place_points  # keyframe points in the local frame, each transformed once
+        for i in [i for i in cache if i < lo]:
+            del cache[i]
+        parts = []
+        for i in range(lo, hi, step):
+            pts = cache.get(i)
+            if pts is None:
+                pts = cache[i] = se2.transform_points(self.node_local[i], self.node_points[i])
+            parts.append(pts)
+        return se2.transform_points(se2.inverse(self.node_local[j]), np.concatenate(parts))
 
     def _place_query(self, j: int) -> int:
         """Rank old keyframes by descriptor distance to keyframe ``j``'s place; wide-search the best ones'
