@@ -74,6 +74,12 @@ def instrument() -> dict:
     timed(global_slam.GlobalSlam, "_search_wide", "global.wide_total")
     timed(global_slam.GlobalSlam, "_try_wide_many", "global.wide_try")
     timed(global_slam.GlobalSlam, "_vote", "global.wide_vote")
+    timed(global_slam.GlobalSlam, "_place_step", "global.place_total")
+    timed(global_slam.GlobalSlam, "_local_cloud", "global.place_cloud")
+    import slam.place_recognition as place_recognition
+
+    timed(place_recognition.PlaceIndex, "describe", "global.place_describe")
+    timed(place_recognition.PlaceIndex, "query", "global.place_query")
     import slam.pose_graph as pose_graph
 
     timed(pose_graph.PoseGraph, "optimize", "graph.optimize")

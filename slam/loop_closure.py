@@ -10,6 +10,7 @@ in a window around its current global estimate and accepted if the exact best sc
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -33,16 +34,17 @@ class _Prepared(NamedTuple):
     angular_rad: float
     need: float  # acceptance score
     low: float  # branch-and-bound threshold (lower with the overlap check)
-    levels: np.ndarray
 
 
 class LoopClosureSearch:
     """Branch-and-bound node-to-submap matcher with a bounded cache of precomputed grids.
 
-    ``search_many`` runs several searches' branch-and-bound (numba, GIL released) on ``search_threads``
-    threads at once; everything with state (the grid caches, the refinement, the counters) stays in the
-    caller's thread in the given order, and each branch-and-bound is a pure function of its inputs, so
-    the results are those of the searches run one after the other.
+    ``search_many`` runs several searches (precomputed grids, branch-and-bound, refinement: numba, GIL
+    released) on ``search_threads`` threads at once. Each is a pure function of its inputs; the two caches
+    it reads through (the max-grids here, the finished grids' dense arrays in probability_grid) are
+    locked, and hold the same arrays whichever thread built them, so their order changes only what is
+    rebuilt, not a result; counters are kept in the caller's thread. The results are those of the
+    searches run one after the other.
     """
 
     def __init__(self, cfg: LoopClosureConfig | None = None) -> None:
@@ -50,6 +52,7 @@ class LoopClosureSearch:
         self.search_depth, self.min_score, self.cache_size = cfg.search_depth, cfg.min_score, cfg.cache_submaps
         self.cache_bytes = int(cfg.cache_mb * 2**20)
         self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._lock = threading.Lock()  # the cache is shared by search_many's threads
         self._cached_bytes = 0
         self.searches = 0
         self.overlap_accepted = 0  # matches accepted by their score on the submap's known cells
@@ -58,21 +61,25 @@ class LoopClosureSearch:
 
     def levels(self, submap: Submap) -> np.ndarray:
         """Precomputed max-grids (depth + 1, H, W) uint8 of a finished submap (cached)."""
-        lv = self._cache.get(submap.index)
-        if lv is None:
-            lv = max_grid_levels(submap.grid.prob_uint8(), self.search_depth)
-            self._cache[submap.index] = lv
-            self._cached_bytes += lv.nbytes
+        with self._lock:
+            lv = self._cache.get(submap.index)
+            if lv is not None:
+                self._cache.move_to_end(submap.index)
+                return lv
+        lv = max_grid_levels(submap.grid.prob_uint8(), self.search_depth)
+        with self._lock:
+            if submap.index not in self._cache:  # (another thread may have built the same one meanwhile)
+                self._cache[submap.index] = lv
+                self._cached_bytes += lv.nbytes
             while len(self._cache) > 1 and (len(self._cache) > self.cache_size or self._cached_bytes > self.cache_bytes):
                 self._cached_bytes -= self._cache.popitem(last=False)[1].nbytes
-        else:
-            self._cache.move_to_end(submap.index)
         return lv
 
     def clear_cache(self) -> None:
         """Drop every precomputed grid (no more searches: the final optimisation and map need the memory)."""
-        self._cache.clear()
-        self._cached_bytes = 0
+        with self._lock:
+            self._cache.clear()
+            self._cached_bytes = 0
 
     def search(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                angular_window_rad: float, min_score: float | None = None,
@@ -107,16 +114,21 @@ class LoopClosureSearch:
         """
         prepared = [self._prepare(*args) if kind == "search" else self._prepare_wide(*args) for kind, args in jobs]
         todo = [i for i, p in enumerate(prepared) if isinstance(p, _Prepared)]
-        matched: dict[int, MatchResult] = {}
+        done: dict[int, tuple[MatchResult, bool]] = {}
         if self.threads > 1 and len(todo) > 1:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(self.threads - 1, thread_name_prefix="slam-search")
-            futures = {i: self._pool.submit(self._match, prepared[i]) for i in todo[1:]}
-            matched[todo[0]] = self._match(prepared[todo[0]])
-            matched.update({i: f.result() for i, f in futures.items()})
+            futures = {i: self._pool.submit(self._run, prepared[i]) for i in todo[1:]}
+            done[todo[0]] = self._run(prepared[todo[0]])
+            done.update({i: f.result() for i, f in futures.items()})
         else:
-            matched = {i: self._match(prepared[i]) for i in todo}
-        return [self._finish(p, matched[i]) if i in matched else p for i, p in enumerate(prepared)]
+            done = {i: self._run(prepared[i]) for i in todo}
+        self.overlap_accepted += sum(int(done[i][1]) for i in todo)
+        return [done[i][0] if i in done else p for i, p in enumerate(prepared)]
+
+    def _run(self, p: _Prepared) -> tuple[MatchResult, bool]:
+        """One prepared search: branch-and-bound, then refinement and the overlap check (any thread)."""
+        return self._finish(p, self._match(p))
 
     def _prepare(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                  angular_window_rad: float, min_score: float | None = None,
@@ -126,13 +138,12 @@ class LoopClosureSearch:
         coarse = points if search_points is None else search_points
         need = self.min_score if min_score is None else min_score
         low = min(need, cfg.overlap_search_min_score) if overlap and cfg.overlap_search_min_score > 0 else need
-        return _Prepared(submap, points, coarse, initial_pose, linear_window_m, angular_window_rad, need, low,
-                         self.levels(submap))
+        return _Prepared(submap, points, coarse, initial_pose, linear_window_m, angular_window_rad, need, low)
 
     def _prepare_wide(self, submap: Submap, points: np.ndarray, initial_pose: np.ndarray, linear_window_m: float,
                       angular_window_rad: float, min_score: float | None = None,
                       search_points: np.ndarray | None = None, overlap: bool = False) -> _Prepared | MatchResult:
-        shape = self.levels(submap).shape[1:]
+        shape = submap.grid.shape  # the max-grids' (H, W), without building them
         lo = submap.grid.origin
         hi = lo + np.array([shape[1], shape[0]]) * submap.grid.resolution
         a = np.maximum(initial_pose[:2] - linear_window_m, lo)
@@ -144,14 +155,15 @@ class LoopClosureSearch:
         return self._prepare(submap, points, centre, half, angular_window_rad, min_score, search_points, overlap)
 
     def _match(self, p: _Prepared) -> MatchResult:
-        """The branch-and-bound stage: no state read or written but its arguments (safe on any thread)."""
+        """The branch-and-bound stage (its max-grids through the locked cache)."""
         grid = p.submap.grid
-        return match(p.levels, grid.origin, grid.resolution, p.coarse, p.initial, p.linear_m, p.angular_rad, p.low)
+        return match(self.levels(p.submap), grid.origin, grid.resolution, p.coarse, p.initial, p.linear_m,
+                     p.angular_rad, p.low)
 
-    def _finish(self, p: _Prepared, result: MatchResult) -> MatchResult:
-        """Refinement and the overlap check of a branch-and-bound result (the caller's thread: grid caches)."""
+    def _finish(self, p: _Prepared, result: MatchResult) -> tuple[MatchResult, bool]:
+        """Refinement and the overlap check of a branch-and-bound result -> (result, accepted by overlap)."""
         if not result.found:
-            return result
+            return result, False
         cfg = self.cfg
         grid = p.submap.grid
         refined = refine_pose(grid, p.points, result.pose, None, cfg.refine_translation_weight, cfg.refine_rotation_weight,
@@ -159,9 +171,9 @@ class LoopClosureSearch:
         if result.score < p.need:
             known, mean = overlap_score(grid.prob, grid.origin, grid.resolution, p.points, refined)
             if known < cfg.min_overlap or mean < cfg.overlap_min_score:
-                return MatchResult(refined, result.score, False)
-            self.overlap_accepted += 1
-        return MatchResult(refined, result.score, True)
+                return MatchResult(refined, result.score, False), False
+            return MatchResult(refined, result.score, True), True
+        return MatchResult(refined, result.score, True), False
 
 
 def overlap_score(prob: np.ndarray, origin: np.ndarray, resolution_m: float, points: np.ndarray,

@@ -16,6 +16,7 @@ can match against points, not cell centres. data[row, col] covers x = origin_x +
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 
 import numba
@@ -27,13 +28,15 @@ from slam.raycast import ray_cells
 
 GROW_BLOCK = 64  # [cells]
 FINISHED_TILE = 16  # [cells] tiles of a finished grid (16: 10.5 M cells stored for 7.1 M seen on the hospital log; 32: 12.5 M)
-DENSE_CACHE = 3  # finished grids whose dense arrays are kept rebuilt (a loop-closure search tries up to 3 submaps)
+DENSE_CACHE = 4  # finished grids whose dense arrays are kept rebuilt (a keyframe's batch searches up to 3 + 1 submaps)
 _dense_cache: OrderedDict = OrderedDict()  # ProbabilityGrid -> (prob, sums, counts), most recent last
+_dense_lock = threading.Lock()  # loop-closure searches refine on several threads (LoopClosureSearch.search_many)
 
 
 def release_dense_cache() -> None:
     """Drop the rebuilt dense arrays of finished grids (they are rebuilt on demand)."""
-    _dense_cache.clear()
+    with _dense_lock:
+        _dense_cache.clear()
 
 
 @numba.njit(cache=True, nogil=True)
@@ -182,7 +185,10 @@ class ProbabilityGrid:
 
     def _dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(prob, sums, counts) of a finished grid, rebuilt from its tiles (LRU-cached)."""
-        hit = _dense_cache.get(self)
+        with _dense_lock:  # a pure cache: the arrays are the same whichever thread rebuilds them
+            hit = _dense_cache.get(self)
+            if hit is not None:
+                _dense_cache.move_to_end(self)
         if hit is None:
             h, w = self._shape
             idx, sums_hit, counts_hit = self._hits
@@ -191,12 +197,16 @@ class ProbabilityGrid:
             sums.reshape(-1, 2)[idx] = sums_hit
             counts.ravel()[idx] = counts_hit
             hit = (self.chunks.to_dense("prob", 0, 0, w, h).astype(np.float32) * np.float32(1.0 / 255.0), sums, counts)
-            _dense_cache[self] = hit
-            while len(_dense_cache) > DENSE_CACHE:
-                _dense_cache.popitem(last=False)
-        else:
-            _dense_cache.move_to_end(self)
+            with _dense_lock:
+                _dense_cache[self] = hit
+                while len(_dense_cache) > DENSE_CACHE:
+                    _dense_cache.popitem(last=False)
         return hit
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the grid (of prob_uint8), without rebuilding a finished grid's arrays."""
+        return tuple(self._shape) if self._prob is None else self._prob.shape
 
     def prob_uint8(self) -> np.ndarray:
         """Probabilities (H, W) as uint8 (p * 255, 0 = unknown): a finished grid's tiles as stored, no float copy."""
