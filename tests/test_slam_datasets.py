@@ -21,7 +21,7 @@ DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs
 
 def run_carmen(scans: list) -> tuple[SlamEngine, np.ndarray, np.ndarray]:
     """The one CARMEN preset over ``scans`` with their odometry, as `spider slam` runs a log: (engine, stamps, poses)."""
-    engine = SlamEngine(SlamConfig.for_carmen(), initial_pose=np.zeros(3))
+    engine = SlamEngine(SlamConfig.for_carmen(), initial_pose=np.zeros(3), global_thread=True)  # as run_engine
     for scan in scans:
         engine.add_scan(scan, odom_pose=scan.odom_pose)
     engine.finish()
