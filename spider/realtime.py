@@ -17,6 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from slam import SlamConfig, SlamEngine
+from slam.pose_graph import PoseGraph
 from spider.outputs import MAP_RESOLUTION_M
 
 
@@ -32,6 +33,13 @@ def warm_up_slam() -> None:
         engine.add_scan(LidarScan(0.2 * k, a, r, np.zeros(360), np.full(360, 40, np.uint8)), odom_pose=np.zeros(3), odom_cov=np.eye(3) * 1e-4)
     engine.occupancy_map(MAP_RESOLUTION_M)
     engine.debug()
+    graph = PoseGraph()  # the pose graph's kernels (assembly, block LDL^T): a first optimisation would compile them
+    for x in (0.0, 1.0, 2.0):
+        graph.add_node(np.array([x, 0.0, 0.0]))
+    graph.add_edge(0, 1, np.array([1.0, 0.0, 0.0]), np.eye(3))
+    graph.add_edge(1, 2, np.array([1.0, 0.0, 0.0]), np.eye(3))
+    graph.add_edge(0, 2, np.array([2.1, 0.0, 0.0]), np.eye(3))
+    graph.optimize(2)
 
 
 def freeze_start_up_heap() -> int:
