@@ -194,6 +194,7 @@ class LoopClosureConfig:
     place_seed_window_rad: float = np.deg2rad(10.0)
     place_min_score: float = 0.0  # > 0: a place-chosen match joins the pool at this score (else wide_min_score)
     place_min_window_m: float = 0.0  # only old places whose drift bound is at least this (the normal tier covers the rest)
+    place_min_travel_m: float = 0.0  # ... and only after this much travel since the last accepted loop closure
 
 
 @dataclass(frozen=True)

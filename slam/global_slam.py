@@ -381,7 +381,8 @@ class GlobalSlam:
         desc = places.describe(self._local_cloud(j))
         found = 0
         n = len(places)
-        if n:
+        last = self._last_closure
+        if n and (last is None or self.node_travel[j] - last[0] >= cfg.place_min_travel_m):
             kf = places.keyframe_array()
             travel = self._kf_arrays[0][kf]
             eligible = self.node_travel[j] - travel >= self.loop_min_travel_m + 2 * cfg.place_window_m
