@@ -75,6 +75,7 @@ class GlobalSlam:
         self.restored = 0  # times the second check switched one back on
         self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
         self._last_wide_try: dict[int, int] = {}
+        self._planned: dict[tuple, object] = {}  # slamspeed: wide search results batched ahead (_search_constraints)
         self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
         self.wide_searches = 0
         self.log: list = []  # trusted clusters: (keyframe, travel, members, correction, pool size)
@@ -224,6 +225,7 @@ class GlobalSlam:
                  if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
         cands.sort()
         coarse = None
+        jobs, tried = [], []  # slamspeed: the searches run as one batch (search_many: same results, 2 threads)
         for _, _, s in cands[: cfg.max_submaps_per_node]:
             self._last_try[s] = k
             sm = self.submaps[s]
@@ -234,12 +236,21 @@ class GlobalSlam:
             far = travel >= self.loop_min_travel_m
             if coarse is None:
                 coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
-            res = self.search.search(sm, self.node_points[k], initial, lin, ang,
-                                     cfg.global_min_score if far else cfg.min_score, coarse, overlap=far)
+            jobs.append(("search", (sm, self.node_points[k], initial, lin, ang,
+                                    cfg.global_min_score if far else cfg.min_score, coarse, far)))
+            tried.append((s, sm, far))
+        # slamspeed: the wide searches this keyframe will run if no closure found now moves the drift bound go
+        # into the same batch; _try_wide_many takes a result from self._planned only for an identical search
+        spec = self._wide_plan(k, pose, fin, chain, dist) if cfg.wide_max_linear_window_m > 0 and jobs else None
+        spec_jobs = [] if spec is None else self._wide_jobs(k, spec[0], coarse)
+        results = self.search.search_many(jobs + spec_jobs) if len(jobs) + len(spec_jobs) else []
+        self._planned = {self._job_key(j): r for j, r in zip(spec_jobs, results[len(jobs):])}
+        for (s, sm, far), res in zip(tried, results):
             if res.found:
                 self.add_constraint(s, k, res.pose, far, self._match_information(sm, k, res.pose))
         if cfg.wide_max_linear_window_m > 0:
             self._search_wide(k, pose, fin, chain, cx, cy, dist, coarse)
+        self._planned = {}
 
     def drift_travel(self, k: int, submap_travel: np.ndarray) -> np.ndarray:
         """Travel (M,) [m] over which keyframe ``k`` and submaps (their travel ``submap_travel``) drifted apart.
@@ -255,9 +266,9 @@ class GlobalSlam:
         kt, st = self._last_closure
         return np.minimum(chain, max(self.node_travel[k] - kt, 0.0) + np.abs(st - submap_travel))
 
-    def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
-                     cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
-        """Wide search of the submaps the drift bound since the last closure puts beyond the normal window."""
+    def _wide_plan(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, dist: np.ndarray) -> tuple | None:
+        """What the wide tier searches now, changing nothing: (tries for _try_wide_many, u, wide, eligible,
+        sub_travel), or None if no submap is eligible."""
         cfg = self.cfg
         sub_travel = self.node_travel[k] - chain
         u = self.drift_travel(k, sub_travel)
@@ -265,15 +276,28 @@ class GlobalSlam:
         eligible = (wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
         pick = np.flatnonzero(eligible & (dist <= cfg.max_distance_m + wide))
         if len(pick) == 0:
-            return
-        if coarse is None:
-            coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
+            return None
         cands = sorted((self._last_wide_try.get(fin[i], -1), float(dist[i]), int(i)) for i in pick
                        if self.submap_last_keyframe[fin[i]] != k)
+        tries = []
         for _, _, i in cands[: cfg.wide_searches_per_node]:
-            self._last_wide_try[fin[i]] = k
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
-            self._try_wide(k, pose, fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), coarse, float(wide[i]), ang)
+            tries.append((fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), float(wide[i]), ang))
+        return tries, u, wide, eligible, sub_travel
+
+    def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
+                     cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
+        """Wide search of the submaps the drift bound since the last closure puts beyond the normal window."""
+        cfg = self.cfg
+        plan = self._wide_plan(k, pose, fin, chain, dist)
+        if plan is None:
+            return
+        tries, u, wide, eligible, sub_travel = plan
+        if coarse is None:
+            coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
+        for t in tries:
+            self._last_wide_try[t[0]] = k
+        self._try_wide_many(k, pose, tries, coarse)
         # hypothesis-guided verification (RRR-style): where the newest pool member says the keyframe really is,
         # search the submaps nearest that place in a small window; a right hypothesis gathers support fast
         for member in self._pool[-cfg.wide_guided_hypotheses:] if cfg.wide_guided_per_node > 0 else []:
@@ -282,10 +306,12 @@ class GlobalSlam:
             tried = {(c.k, c.s) for c in self._pool}
             order = [int(i) for i in np.argsort(near) if eligible[i] and near[i] <= cfg.max_distance_m
                      and (k, fin[i]) not in tried and self.submap_last_keyframe[fin[i]] != k]
+            guided = []  # slamspeed: one batch (search_many)
             for i in order[: cfg.wide_guided_per_node]:
                 ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
-                self._try_wide(k, pose, fin[i], hyp, cfg.wide_guided_window_m, cfg.wide_guided_window_rad,
-                               float(sub_travel[i]), coarse, float(wide[i]), ang)
+                guided.append((fin[i], hyp, cfg.wide_guided_window_m, cfg.wide_guided_window_rad,
+                               float(sub_travel[i]), float(wide[i]), ang))
+            self._try_wide_many(k, pose, guided, coarse)
         self._vote(k)
 
     def _try_wide(self, k: int, pose: np.ndarray, s: int, guess: np.ndarray, lin: float, ang: float,
@@ -297,19 +323,42 @@ class GlobalSlam:
         (``bound_m``, ``bound_rad``): a guided search (around another member's hypothesis) must not
         bring in a correction the graph's uncertainty rules out.
         """
-        self.wide_searches += 1
-        sm = self.submaps[s]
-        sp = self.submap_pose(s)
-        res = self.search.search_wide(sm, self.node_points[k], se2.relative(sp, guess), lin, ang,
-                                      self.cfg.wide_min_score if min_score is None else min_score, coarse)
-        if res.found:
+        self._try_wide_many(k, pose, [(s, guess, lin, ang, submap_travel, bound_m, bound_rad, min_score)], coarse)
+
+    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray) -> None:
+        """``_try_wide`` for each (s, guess, lin, ang, submap_travel, bound_m, bound_rad[, min_score]), searched as
+        one batch (slamspeed: LoopClosureSearch.search_many, the same results as one after the other)."""
+        jobs = self._wide_jobs(k, tries, coarse)
+        self.wide_searches += len(jobs)
+        planned, self._planned = self._planned, {}
+        todo = [j for j in jobs if self._job_key(j) not in planned]
+        done = dict(zip(map(self._job_key, todo), self.search.search_many(todo)))
+        results = [planned[key] if key in planned else done[key] for key in map(self._job_key, jobs)]
+        for (s, _, _, _, submap_travel, bound_m, bound_rad, *_), res in zip(tries, results):
+            if not res.found:
+                continue
+            sm = self.submaps[s]
+            sp = self.submap_pose(s)
             moved = se2.relative(pose, se2.compose(sp, res.pose))
             if math.hypot(moved[0], moved[1]) > bound_m or abs(float(moved[2])) > bound_rad:
-                return
+                continue
             self.wide_candidates += 1
             self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
                                             implied_correction(sp, res.pose, pose), self.node_travel[k],
                                             submap_travel, float(res.score)))
+
+    def _wide_jobs(self, k: int, tries: list[tuple], coarse: np.ndarray) -> list[tuple]:
+        """search_many jobs of wide tries (s, guess, lin, ang, ...) of keyframe ``k`` (slamspeed)."""
+        return [("wide", (self.submaps[s], self.node_points[k], se2.relative(self.submap_pose(s), guess), lin, ang,
+                          self.cfg.wide_min_score if len(t) < 8 or t[7] is None else t[7], coarse))
+                for t in tries for s, guess, lin, ang in [t[:4]]]
+
+    @staticmethod
+    def _job_key(job: tuple) -> tuple:
+        """What a wide search's result depends on (submap, pose guess, window, threshold; the keyframe's
+        points are the same object within one keyframe)."""
+        sm, points, initial, lin, ang, min_score, coarse = job[1]
+        return (sm.index, id(points), id(coarse), tuple(np.asarray(initial).tolist()), lin, ang, min_score)
 
     def _vote(self, k: int) -> None:
         """Drop stale pool members; trust the largest consistent cluster once it is big and spread enough."""
@@ -403,6 +452,7 @@ class GlobalSlam:
                         chosen.append((i, s, yaw))
                         break
             coarse = voxel_filter(self.node_points[j], cfg.search_voxel_m) if chosen else None
+            tries = []  # slamspeed: searched as one batch (_try_wide_many: the same results, two threads)
             for i, s, yaw in chosen[: cfg.place_searches_per_node]:
                 u_s = float(self.drift_travel(j, np.array([self.submap_travel[s]]))[0])
                 wide = min(cfg.base_linear_window_m + cfg.linear_window_per_m * u_s, cfg.wide_max_linear_window_m)
@@ -411,11 +461,13 @@ class GlobalSlam:
                 if cfg.place_seed_window_m > 0:  # the old keyframe's pose turned by the descriptor's yaw
                     guess = se2.compose(self.keyframe_pose(i), np.array([0.0, 0.0, yaw]))
                     lin, win = cfg.place_seed_window_m, cfg.place_seed_window_rad
-                before = self.wide_candidates
                 self.place_searches += 1
-                self._try_wide(j, pose, s, guess, lin, win, self.submap_travel[s], coarse, wide, ang,
-                               cfg.place_min_score if cfg.place_min_score > 0 else None)
-                found += self.wide_candidates - before
+                tries.append((s, guess, lin, win, self.submap_travel[s], wide, ang,
+                              cfg.place_min_score if cfg.place_min_score > 0 else None))
+            before = self.wide_candidates
+            if tries:
+                self._try_wide_many(j, pose, tries, coarse)
+            found += self.wide_candidates - before
         places.add(j, desc)
         self.place_candidates += found
         return found
