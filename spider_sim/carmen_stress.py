@@ -258,7 +258,7 @@ def write_log(log: SyntheticLog, path: str | Path) -> Path:
     for t, p, r in zip(log.stamps, log.odom, log.ranges):
         if s.robotlaser:
             laser = se2.compose(p, LASER_OFFSET)
-            events.append((t, 1, f"ROBOTLASER1 0 {-np.pi / 2:.6f} {np.pi:.6f} {res:.8f} {MAX_RANGE_M:.2f} 0.01 0 {len(r)} "
+            events.append((t, 1, f"ROBOTLASER1 0 {-np.pi / 2:.10f} {np.pi:.10f} {res:.12f} {MAX_RANGE_M:.2f} 0.01 0 {len(r)} "
                                  f"{_fmt(r, 3)} 0 {_fmt(laser, 6)} {_fmt(p, 6)} 0.0 0.0 0.55 0.375 1000000.0 {t:.6f} synth {t:.6f}"))
         else:
             events.append((t, 1, f"FLASER {len(r)} {_fmt(r, 3)} {_fmt(p, 6)} {_fmt(p, 6)} {t:.6f} synth {t:.6f}"))

@@ -1,0 +1,105 @@
+"""The CARMEN preset on a building it has never seen, the CI part: the generated log is real CARMEN, and SLAM holds.
+
+The whole suite (rings, ACES-like blocks, Killian-like large rings, long corridors) is
+scripts/bench_slam_carmen_stress.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import se2
+from slam import carmen
+from slam.evaluation import read_relations
+from spider_sim import carmen_stress as cs
+from spider_sim.buildings import _Raster
+from spider_sim.carmen_plans import KINDS, plan, small_ring
+from spider_sim.stress import clearance_m
+
+
+def test_the_ray_caster_gives_the_distance_to_the_wall_face():
+    p = _Raster(10.0, 6.0)
+    p.frame(0.0, 0.0, 10.0, 6.0)  # walls 0.2 m thick inside the rectangle: faces at x = 0.2, 9.8, y = 0.2, 5.8
+    from spider_sim.buildings import Building
+
+    b = Building(name="box", kind="box", seed=0, grid=p.grid((3.0, 2.0)), spawn=(3.0, 2.0, 0.0), route=np.zeros((1, 2)))
+    r = cs.cast_scan(b, np.array([3.0, 2.0, 0.0]), np.array([0.0, math.pi / 2, math.pi, -math.pi / 2, math.atan2(3.8, 6.8)]))
+    assert np.allclose(r[:4], [6.8, 3.8, 2.8, 1.8], atol=1e-6)
+    assert r[4] == pytest.approx(math.hypot(6.8, 3.8), abs=0.08)  # the corner cell
+    assert np.isinf(cs.cast_scan(b, np.array([3.0, 2.0, 0.0]), np.array([0.0]), max_range_m=5.0))[0]
+
+
+@pytest.mark.parametrize("robotlaser", [False, True])
+def test_the_carmen_reader_reads_the_generated_log(tmp_path, robotlaser):
+    b = small_ring()
+    spec = cs.LogSpec(seed=1, speed_mps=1.0, beams=361 if robotlaser else 181, robotlaser=robotlaser,
+                      odometry=cs.OdometryError(distance_scale=0.97), max_route_m=15.0)
+    log = cs.generate(b, spec)
+    path = cs.write_log(log, tmp_path / "x.log")
+    scans, odom = carmen.load_log(path)
+    assert len(scans) == len(log.stamps) and len(odom) == len(log.odom_stamps)
+    assert np.allclose([s.stamp for s in scans], log.stamps, atol=1e-6)
+    assert np.allclose(np.array([s.odom_pose for s in scans]), log.odom, atol=1e-5)
+    assert np.allclose(scans[0].angles, np.linspace(-math.pi / 2, math.pi / 2, spec.beams), atol=1e-6)
+    ranges = np.array([s.ranges for s in scans])
+    gone = log.ranges >= cs.MAX_RANGE_M
+    assert np.array_equal(np.isnan(ranges), gone) and 0.003 < gone.mean() < 0.03  # dropouts read as no return
+    assert np.allclose(ranges[~gone], log.ranges[~gone], atol=1e-3)
+    if robotlaser:
+        assert np.allclose(scans[0].sensor_pose, cs.LASER_OFFSET, atol=1e-5) and scans[0].max_range_m == cs.MAX_RANGE_M
+    else:
+        assert scans[0].sensor_pose is None
+    # the ranges are the plan seen from the laser's true pose, within the noise
+    laser = se2.compose(log.truth[5], cs.LASER_OFFSET if robotlaser else np.zeros(3))
+    true = cs.cast_scan(b, laser, log.angles)
+    ok = ~gone[5]
+    assert np.std(log.ranges[5][ok] - true[ok]) == pytest.approx(0.01, abs=0.004)
+    # the odometry runs 3 % short of the truth
+    walked = np.hypot(*np.diff(log.truth[:, :2], axis=0).T).sum()
+    assert np.hypot(*np.diff(log.odom[:, :2], axis=0).T).sum() == pytest.approx(0.97 * walked, rel=0.01)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_generated_plans_are_drivable_and_come_back(seed):
+    b = plan(seed)
+    assert b.kind == KINDS[seed]
+    again = plan(seed)
+    assert np.array_equal(b.grid.data, again.grid.data) and np.array_equal(b.route, again.route)
+    poses, _ = cs.drive(b.route, b.spawn[2], 1.0)
+    assert clearance_m(b, poses[::10, :2]).min() > 0.4  # the robot never scrapes a wall
+    assert np.hypot(*(poses[-1, :2] - b.route[-1])) < 0.15
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[::50, :2], axis=0).T))])
+    xy = poses[::50, :2]
+    near = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1)) < 1.5
+    assert (near & (np.abs(s[:, None] - s[None]) > 40.0)).any()  # a revisit after 40 m of travel
+
+
+def test_relations_are_the_true_relative_poses(tmp_path):
+    b = small_ring()
+    log = cs.generate(b, cs.LogSpec(seed=2, speed_mps=1.0, beams=181, robotlaser=False, odometry=cs.OdometryError()))
+    local, revisit = cs.relation_pairs(log)
+    assert len(local) > 50 and len(revisit) > 50
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(log.truth[:, :2], axis=0).T))])
+    assert np.all(np.abs(s[revisit[:, 1]] - s[revisit[:, 0]]) > 20.0)
+    t1, t2, rel = read_relations(cs.write_relations(log, tmp_path / "x.relations", revisit))
+    i = np.searchsorted(log.stamps, t1[0] - 1e-7)
+    j = np.searchsorted(log.stamps, t2[0] - 1e-7)
+    assert np.allclose(se2.relative(log.truth[i], log.truth[j]), rel[0], atol=1e-5)
+
+
+def test_the_carmen_preset_closes_a_ring_with_metres_of_odometry_drift(tmp_path):
+    """A 20 x 12 m block, 1.15 laps at 1 m/s: the odometry (4 % short, 2 % over-turning, a heading creep)
+    comes back metres off; SLAM, read from the written CARMEN file as `spider slam` does, closes the loop:
+    centimetres on the revisit relations, no wall drawn twice."""
+    b = small_ring()
+    spec = cs.LogSpec(seed=3, speed_mps=1.0, beams=181, robotlaser=True,
+                      odometry=cs.OdometryError(distance_scale=0.96, turn_scale=1.02, heading_bias_rad_per_m=np.deg2rad(0.1)))
+    made = cs.make_log(3, tmp_path, building=b, log_spec=spec)
+    row = cs.run_slam(made)
+    assert row["odometry_revisit_trans_mean"] > 1.5  # the drift a loop closure has to take out
+    assert row["revisit_trans_mean"] < 0.03 and row["revisit_trans_max"] < 0.10
+    assert row["trans_mean"] < 0.03 and row["ate_m"] < 0.10
+    assert row["map_precision"] > 0.95 and row["ghost_wall_share"] < 0.01
