@@ -7,7 +7,10 @@ beams to 80 m, FLASER or ROBOTLASER1 with a laser offset, wheel odometry with 1-
 a turn scale error and a heading bias). SLAM runs the way ``spider slam LOG`` does (SlamConfig.for_carmen(),
 slam/carmen.py reading the written file). Per log: Freiburg relations error (local + revisit relations;
 revisits alone, mean and max: a corridor drawn twice fails them), ATE, map precision / recall against the
-plan and the share of ghost walls (map cells > 0.3 m from any true wall). Logs run in parallel processes
+plan and the share of ghost walls (map cells > 0.3 m from any true wall), in the frame of the true start
+and after the rigid motion that best fits the trajectory to the truth (``_aligned``: a map turned a
+little as a whole is not a map drawn twice). A log holds if its revisit relations are within 0.1 m and at
+most 2 % of its aligned map stands where no wall is. Logs run in parallel processes
 (one SLAM per process, thread pools pinned to 1), progress on stderr. ``--figure`` draws the worst log's
 map over its plan.
 
@@ -70,18 +73,27 @@ def write_figure(row: dict, path: Path) -> None:
     plan, m = f["plan"], f["map"]
     walls = plan.cell_centers(plan.occupied())
     occ = se2.transform_points(f["start"], m.cell_centers(m.occupied()))
-    fig, ax = plt.subplots(figsize=(12, 12 * plan.data.shape[0] / max(plan.data.shape[1], 1) + 1.5), dpi=110)
-    ax.scatter(walls[:, 0], walls[:, 1], s=0.3, c="0.7", marker="s", linewidths=0, label="plan walls")
-    ax.scatter(occ[:, 0], occ[:, 1], s=0.3, c="red", marker="s", linewidths=0, label="SLAM map (occupied)")
+    # one RGB raster on the plan's grid: walls grey, SLAM occupied cells red (both: dark red)
+    h, w = plan.data.shape
+    pad = 60  # cells of margin for map cells outside the plan
+    img = np.ones((h + 2 * pad, w + 2 * pad, 3))
+    rc = plan.world_to_cell(walls) + pad
+    img[rc[:, 0], rc[:, 1]] = (0.6, 0.6, 0.6)
+    rc = plan.world_to_cell(occ) + pad
+    inside = (rc[:, 0] >= 0) & (rc[:, 1] >= 0) & (rc[:, 0] < h + 2 * pad) & (rc[:, 1] < w + 2 * pad)
+    rc = rc[inside]
+    hit = img[rc[:, 0], rc[:, 1], 1] < 0.9
+    img[rc[:, 0], rc[:, 1]] = np.where(hit[:, None], (0.5, 0.0, 0.0), (1.0, 0.0, 0.0))
+    res, ox, oy = plan.resolution, plan.origin[0] - pad * plan.resolution, plan.origin[1] - pad * plan.resolution
+    fig, ax = plt.subplots(figsize=(12, 12 * h / max(w, 1) + 1.5), dpi=130)
+    ax.imshow(img, origin="lower", extent=(ox, ox + img.shape[1] * res, oy, oy + img.shape[0] * res), interpolation="nearest")
+    ax.plot([], [], c="0.6", lw=4, label="plan walls")
+    ax.plot([], [], c="red", lw=4, label="SLAM map where no wall is (dark red: on a wall)")
     ax.plot(f["odom"][:, 0], f["odom"][:, 1], c="orange", lw=0.6, label="odometry")
     ax.plot(f["truth"][:, 0], f["truth"][:, 1], c="black", lw=0.6, label="truth")
     ax.plot(f["poses"][:, 0], f["poses"][:, 1], c="tab:blue", lw=0.6, ls="--", label="SLAM")
-    lim = np.concatenate([walls, f["truth"][:, :2]])
-    pad = 3.0
-    ax.set_xlim(lim[:, 0].min() - pad, lim[:, 0].max() + pad)
-    ax.set_ylim(lim[:, 1].min() - pad, lim[:, 1].max() + pad)
     ax.set_aspect("equal")
-    ax.legend(loc="upper right", markerscale=20, fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"{row['name']}: relations {row['trans_mean']:.3f} m, revisits {row.get('revisit_trans_mean', float('nan')):.3f} m"
                  f" (max {row.get('revisit_trans_max', float('nan')):.2f}), ATE {row['ate_m']:.3f} m, precision {row['map_precision']:.3f},"
                  f" ghost walls {100 * row['ghost_wall_share']:.1f} %; odometry end {row['odometry_end_error_m']:.1f} m off", fontsize=9)
@@ -121,7 +133,7 @@ def main() -> int:
         for fut in tqdm(as_completed(futures), total=len(futures), desc="carmen logs", unit="log", file=sys.stderr):
             row = fut.result()
             print(f"{row['name']}: relations {row['trans_mean']:.4f} m, revisits {row.get('revisit_trans_mean', float('nan')):.4f} m,"
-                  f" ATE {row['ate_m']:.3f} m, precision {row['map_precision']:.3f}, ghost {row['ghost_wall_share']:.3f}", file=sys.stderr)
+                  f" ATE {row['ate_m']:.3f} m, precision {row['map_precision']:.3f} (aligned {row['map_precision_aligned']:.3f}), ghost {row['ghost_wall_share_aligned']:.3f}", file=sys.stderr)
             rows.append(row)
             if args.jsonl:
                 with open(args.jsonl, "a") as f:
@@ -132,11 +144,11 @@ def main() -> int:
         write_figure(worst, args.figure)
     for r in rows:
         r.pop("_figure", None)
-    ok = [r for r in rows if (r.get("revisit_trans_mean") or 0.0) <= REVISIT_GOAL_M and r["ghost_wall_share"] <= GHOST_GOAL]
+    ok = [r for r in rows if (r.get("revisit_trans_mean") or 0.0) <= REVISIT_GOAL_M and r["ghost_wall_share_aligned"] <= GHOST_GOAL]
     summary = {
         "logs": len(rows), "drift": args.drift,
         "held": len(ok), "held_share": len(ok) / max(len(rows), 1),
-        "goal": f"revisit relations <= {REVISIT_GOAL_M} m and ghost walls <= {GHOST_GOAL:.0%} of the map",
+        "goal": f"revisit relations <= {REVISIT_GOAL_M} m and ghost walls <= {GHOST_GOAL:.0%} of the map (rigidly aligned)",
         "trans_mean_median": sorted(r["trans_mean"] for r in rows)[len(rows) // 2],
         "trans_mean_max": max(r["trans_mean"] for r in rows),
         "worst": worst["name"], "wall_s": round(time.perf_counter() - t0, 1),

@@ -220,12 +220,15 @@ class SlamConfig:
     def for_carmen(cls) -> "SlamConfig":
         """The CARMEN benchmark logs: 180 deg SICK lasers with wheel odometry."""
         return cls(
-            preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0),
+            # voxels and submap grids dithered (slam/dither.py), as for our robot: walls parallel to an axis-aligned
+            # grid turned each match's heading the same way, 1.2 deg over an 80 m generated corridor (0.1 dithered)
+            preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0, voxel_dither_rad=np.pi / 2),
             # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
-            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9,
+                                     submap_grid_dither_rad=np.pi / 2),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
             loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0),

@@ -378,7 +378,16 @@ def run_slam(made: dict, progress: bool = False) -> dict:
     row["ate_m"] = float(np.sqrt(np.mean(np.sum((est[:, :2] - log.truth[:, :2]) ** 2, axis=1))))
     row["odometry_ate_m"] = float(np.sqrt(np.mean(np.sum((odo[:, :2] - log.truth[:, :2]) ** 2, axis=1))))
     row["odometry_end_error_m"] = float(np.hypot(*(odo[-1, :2] - log.truth[-1, :2])))
-    row.update(map_scores_in_plan(engine.occupancy_map(0.05), log.building, log.start))
+    slam_map = engine.occupancy_map(0.05)
+    row.update(map_scores_in_plan(slam_map, log.building, log.start))
+    # the same after the rigid motion that best puts the trajectory on the truth: a map that is only turned
+    # a little as a whole (its first pose moved in the optimisation) scores here; a map drawn twice does not
+    from slam.evaluation import align_se2
+
+    fit = align_se2(est[:, :2], log.truth[:, :2])
+    aligned = map_scores_in_plan(slam_map, log.building, se2.compose(fit, log.start))
+    row.update({"map_precision_aligned": aligned["map_precision"], "ghost_wall_share_aligned": aligned["ghost_wall_share"],
+                "ate_aligned_m": float(np.sqrt(np.mean(np.sum((se2.transform_points(fit, est[:, :2]) - log.truth[:, :2]) ** 2, axis=1))))})
     row.update({"loop_closures": int(engine.loop_closures), "rejected_closures": int(engine.glob.rejected_closures),
                 "degenerate_directions": int(engine.local.degenerate), "odometry_fallbacks": int(engine.local.odometry_fallbacks),
                 "cpu_s": round(cpu_s, 1), "cpu_realtime_factor": round(metrics["data_s"] / max(cpu_s, 1e-9), 1)})
