@@ -79,6 +79,7 @@ class FrontEndConfig:
     odometry_scale_min_support_m: float = 2.0
     odometry_scale_min_support_rad: float = 1.0
     odometry_scale_max_correction: float = 0.3
+    odometry_scale_heading: bool = True  # False: the heading scale is not learned (factor 1)
     # > 0: each new submap's grid is turned by a quasi-random angle in [-this/2, this/2) and shifted by a
     # quasi-random fraction of a cell (slam/dither.py): an axis-aligned grid along a straight corridor put
     # its walls at one phase to the cells in every submap and turned each match's heading the same way
@@ -237,15 +238,17 @@ class SlamConfig:
     def for_carmen(cls) -> "SlamConfig":
         """The CARMEN benchmark logs: 180 deg SICK lasers with wheel odometry."""
         return cls(
-            # voxels and submap grids dithered (slam/dither.py), as for our robot: walls parallel to an axis-aligned
-            # grid turned each match's heading the same way, 1.2 deg over an 80 m generated corridor (0.1 dithered)
-            preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0, voxel_dither_rad=np.pi / 2),
+            preprocess=PreprocessConfig(min_range_m=0.1, max_range_m=25.0),
             # odometry of these logs is stale for several scans at a time (MIT: 0 motion, then a jump),
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
+            # wheel odometry's distance scale is 1-5 % off: calibrated online (slam/odometry_scale.py) so a corridor's
+            # degenerate axis carries calibrated odometry (a generated 60-100 m corridor: 0.12 -> 0.02 m relations);
+            # translation only and at most 10 % (wheel odometry; its turns are what MIT's stale odometry gets wrong)
             front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9,
-                                     submap_grid_dither_rad=np.pi / 2),
+                                     odometry_scale_decay_m=30.0, odometry_scale_heading=False,
+                                     odometry_scale_max_correction=0.1),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
             # place recognition picks the submaps the wide tier searches (the hospital's 4409 s pass and final return)

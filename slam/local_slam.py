@@ -74,7 +74,8 @@ class LocalSlam:
         self.last_information = np.zeros(2)  # eigenvalues of the last match's normal information [points]
         self._last_info = np.zeros((2, 2))  # ... the matrix (local frame)
         self.odometry_scale = (OdometryScale(fe.odometry_scale_decay_m, fe.odometry_scale_min_support_m,
-                                             fe.odometry_scale_min_support_rad, fe.odometry_scale_max_correction)
+                                             fe.odometry_scale_min_support_rad, fe.odometry_scale_max_correction,
+                                             heading=fe.odometry_scale_heading)
                                if fe.odometry_scale_decay_m > 0 else None)
         self.odometry_fallbacks = 0  # matches that disagreed with the odometry beyond the gate (see add)
         self._kf_empty = False

@@ -29,8 +29,9 @@ class OdometryScale:
 
     def __init__(self, decay_m: float, min_support_m: float, min_support_rad: float, max_correction: float,
                  residual_clip_m: float = 0.02, residual_clip_rad: float = 0.05, segment_m: float = 0.5,
-                 segment_rad: float = 0.3, min_turn_rad: float = 0.02) -> None:
+                 segment_rad: float = 0.3, min_turn_rad: float = 0.02, heading: bool = True) -> None:
         self.decay_m = decay_m
+        self.axes = np.array([True, True, heading])  # heading False: its factor stays 1 (wheel odometry's turns)
         self.min_support = np.array([min_support_m, min_support_m, min_support_rad])
         self.max_correction = max_correction
         self.clip = np.array([residual_clip_m, residual_clip_m, residual_clip_rad])
@@ -49,7 +50,7 @@ class OdometryScale:
     def factors(self) -> np.ndarray:
         """(3,) scale applied to the odometry increment per axis (1 where the evidence is too thin)."""
         out = np.ones(3)
-        ok = (self.support >= self.min_support) & (self.sxx > 0)
+        ok = (self.support >= self.min_support) & (self.sxx > 0) & self.axes
         out[ok] = np.clip(self.sxm[ok] / self.sxx[ok], 1.0 - self.max_correction, 1.0 + self.max_correction)
         return out
 

@@ -103,3 +103,81 @@ def test_the_carmen_preset_closes_a_ring_with_metres_of_odometry_drift(tmp_path)
     assert row["revisit_trans_mean"] < 0.03 and row["revisit_trans_max"] < 0.10
     assert row["trans_mean"] < 0.03 and row["ate_m"] < 0.10
     assert row["map_precision"] > 0.95 and row["ghost_wall_share"] < 0.01
+
+
+def _corridor_log(tmp_path, drift_scale: float = 0.96):  # noqa: ANN001, ANN202
+    """A 60..100 m corridor between two rooms (plan seed 3), there and back at 1 m/s, odometry 4 % short."""
+    b = plan(3, "corridor")
+    spec = cs.LogSpec(seed=3, speed_mps=1.0, beams=361, robotlaser=False,
+                      odometry=cs.OdometryError(distance_scale=drift_scale, turn_scale=1.01, heading_bias_rad_per_m=np.deg2rad(0.05)))
+    return cs.make_log(3, tmp_path, building=b, log_spec=spec)
+
+
+def _front_end_heading_error_deg(made: dict, config, up_to_m: float) -> float:  # noqa: ANN001
+    """Worst heading error [deg] of the front end alone (loop closure off) over the first up_to_m of travel."""
+    from dataclasses import replace
+
+    from slam import SlamEngine
+
+    log = made["synthetic"]
+    engine = SlamEngine(config.with_changes(loop_closure=replace(config.loop_closure, every_n_nodes=10**9)))
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(log.truth[:, :2], axis=0).T))])
+    worst = 0.0
+    for i, scan in enumerate(carmen.load_log(made["log"])[0]):
+        if s[i] > up_to_m:
+            break
+        engine.add_scan(scan, odom_pose=scan.odom_pose)
+        truth = se2.relative(log.start, log.truth[i])
+        worst = max(worst, abs(math.degrees(se2.wrap(engine.local.pose[2] - truth[2]))))
+    return worst
+
+
+def test_dithered_grids_hold_the_180_deg_front_ends_heading_down_an_axis_aligned_corridor(tmp_path):
+    """Walls parallel to the submap grid's axes, scan after scan, turn every match the same way: 1.0 deg over
+    the generated corridor's first 90 m with for_carmen()'s axis-aligned grids. Dithered voxels and submap
+    grids (slam/dither.py, the spider preset's) keep it under 0.5 deg for the CARMEN front end too. They are
+    not in for_carmen(): with them the hospital's loop closures went wrong (docs/slam.md)."""
+    from dataclasses import replace
+
+    from slam import SlamConfig
+
+    made = _corridor_log(tmp_path)
+    cfg = SlamConfig.for_carmen()
+    dithered = cfg.with_changes(preprocess=replace(cfg.preprocess, voxel_dither_rad=np.pi / 2),
+                                front_end=replace(cfg.front_end, submap_grid_dither_rad=np.pi / 2))
+    aligned = _front_end_heading_error_deg(made, cfg, 90.0)
+    turned = _front_end_heading_error_deg(made, dithered, 90.0)
+    assert turned < 0.5 and turned < 0.7 * aligned
+
+
+def test_a_corridor_there_and_back_is_carried_by_the_calibrated_odometry(tmp_path):
+    """Along the corridor's axis scan matching knows little (25 m of range in a 60-100 m corridor, a door
+    recess every 6-12 m); with the raw odometry 4 % short the far room came out half a metre short
+    (ATE 0.57 m, relations 0.12 m, its walls drawn where none are); the preset's online odometry scale
+    (slam/odometry_scale.py) learns the 4 % where matching holds and carries it down the corridor."""
+    made = _corridor_log(tmp_path)
+    row = cs.run_slam(made)
+    assert row["odometry_ate_m"] > 1.0
+    assert row["ate_m"] < 0.12 and row["trans_mean"] < 0.04 and row["revisit_trans_mean"] < 0.06
+    assert row["ghost_wall_share_aligned"] < 0.01 and row["map_precision_aligned"] > 0.9
+
+
+def test_the_carmen_odometry_scale_learns_distance_only_and_at_most_ten_percent():
+    """for_carmen() calibrates the wheel odometry's distance (x, y), not its turns, and by at most 10 %."""
+    from slam import SlamConfig
+    from slam.local_slam import LocalSlam
+    from slam.odometry_scale import OdometryScale
+
+    fe = SlamConfig.for_carmen().front_end
+    cal = LocalSlam(np.zeros(3), fe).odometry_scale
+    assert isinstance(cal, OdometryScale)
+    both = np.array([True, True, True])
+    for _ in range(200):  # 5 m straight, odometry 4 % short
+        cal.update(np.array([0.024, 0.0, 0.0]), np.array([0.025, 0.0, 0.0]), both)
+    for _ in range(4):  # quarter turns the odometry over-reports by 5 %
+        for o, m in [(0.0, 0.0)] * 2 + [(0.105, 0.1)] * 15 + [(0.0, 0.0)] * 3:
+            cal.update(np.array([0.0, 0.0, o]), np.array([0.0, 0.0, m]), both)
+    assert cal.factors[0] == pytest.approx(0.025 / 0.024, abs=0.003) and cal.factors[2] == 1.0
+    for _ in range(400):  # 10 m of odometry 20 % short: the correction stops at 10 %
+        cal.update(np.array([0.02, 0.0, 0.0]), np.array([0.025, 0.0, 0.0]), both)
+    assert cal.factors[0] == pytest.approx(1.1)
