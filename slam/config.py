@@ -243,12 +243,9 @@ class SlamConfig:
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
-            # wheel odometry's distance scale is 1-5 % off: calibrated online (slam/odometry_scale.py) so a corridor's
-            # degenerate axis carries calibrated odometry (a generated 60-100 m corridor: 0.12 -> 0.02 m relations);
-            # translation only and at most 10 % (wheel odometry; its turns are what MIT's stale odometry gets wrong)
-            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9,
-                                     odometry_scale_decay_m=30.0, odometry_scale_heading=False,
-                                     odometry_scale_max_correction=0.1),
+            # (no online odometry scale and no dithered grids here: both help generated corridors, both cost the
+            # hospital: 0.134 -> 0.279 m with the distance scale, 1.05 -> 7.9 m with dithering; docs/slam.md)
+            front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
             # place recognition picks the submaps the wide tier searches (the hospital's 4409 s pass and final return)

@@ -339,11 +339,12 @@ def map_scores_in_plan(slam_map, building: Building, start: np.ndarray, ghost_m:
             "ghost_wall_m2": float(np.sum(d_est > ghost_m) * slam_map.resolution ** 2)}
 
 
-def run_slam(made: dict, progress: bool = False) -> dict:
+def run_slam(made: dict, progress: bool = False, config=None) -> dict:  # noqa: ANN001
     """Run the CARMEN preset on a written log the way ``spider slam LOG`` does, score it -> one row.
 
     made: make_log's result. Relations (all, local, revisits), ATE without alignment (the SLAM frame is
     the first pose, placed at the true start), the odometry's own errors, the map against the plan.
+    config: a SlamConfig instead of for_carmen() (to measure a variant); the scans are fed the same way.
     """
     import time
 
@@ -353,7 +354,16 @@ def run_slam(made: dict, progress: bool = False) -> dict:
     log: SyntheticLog = made["synthetic"]
     kind, scans, start = load_scans(Path(made["log"]))
     cpu0 = time.process_time()
-    engine, metrics = run_engine(kind, scans, start, use_odometry=True, progress=progress)
+    if config is None:
+        engine, metrics = run_engine(kind, scans, start, use_odometry=True, progress=progress)
+    else:
+        from slam import SlamEngine
+
+        engine = SlamEngine(config, initial_pose=start)
+        for scan in scans:
+            engine.add_scan(scan, odom_pose=scan.odom_pose)
+        engine.finish()
+        metrics = {"data_s": float(scans[-1].stamp - scans[0].stamp)}
     cpu_s = time.process_time() - cpu0
     stamps, poses = engine.trajectory()
     odom_stamps = np.array([s.stamp for s in scans])

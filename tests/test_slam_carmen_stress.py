@@ -151,24 +151,37 @@ def test_dithered_grids_hold_the_180_deg_front_ends_heading_down_an_axis_aligned
 
 
 def test_a_corridor_there_and_back_is_carried_by_the_calibrated_odometry(tmp_path):
-    """Along the corridor's axis scan matching knows little (25 m of range in a 60-100 m corridor, a door
-    recess every 6-12 m); with the raw odometry 4 % short the far room came out half a metre short
-    (ATE 0.57 m, relations 0.12 m, its walls drawn where none are); the preset's online odometry scale
-    (slam/odometry_scale.py) learns the 4 % where matching holds and carries it down the corridor."""
+    """Along the corridor's axis scan matching knows little (25 m of range in a 65 m corridor, a door recess
+    every 6-12 m): for_carmen() takes the raw odometry there, 4 % short, and the far room comes out 0.4 m
+    off. The online distance scale (slam/odometry_scale.py; translation only, <= 10 %) learns the 4 % where
+    matching holds and carries it down the corridor. Not in for_carmen(): it cost the hospital (docs/slam.md)."""
+    from dataclasses import replace
+
+    from slam import SlamConfig
+
     made = _corridor_log(tmp_path)
-    row = cs.run_slam(made)
+    cfg = SlamConfig.for_carmen()
+    scaled = cfg.with_changes(front_end=replace(cfg.front_end, odometry_scale_decay_m=30.0, odometry_scale_heading=False,
+                                                odometry_scale_max_correction=0.1))
+    raw = cs.run_slam(made)
+    row = cs.run_slam(made, config=scaled)
     assert row["odometry_ate_m"] > 1.0
+    assert raw["ate_m"] > 0.25  # the preset: the far room off by the odometry's 4 %
     assert row["ate_m"] < 0.12 and row["trans_mean"] < 0.04 and row["revisit_trans_mean"] < 0.06
     assert row["ghost_wall_share_aligned"] < 0.01 and row["map_precision_aligned"] > 0.9
 
 
-def test_the_carmen_odometry_scale_learns_distance_only_and_at_most_ten_percent():
-    """for_carmen() calibrates the wheel odometry's distance (x, y), not its turns, and by at most 10 %."""
+def test_the_odometry_scale_can_learn_distance_only_and_at_most_ten_percent():
+    """odometry_scale_heading=False (the field the CARMEN variant uses): distance (x, y) is calibrated, not
+    the turns, and by at most odometry_scale_max_correction."""
+    from dataclasses import replace
+
     from slam import SlamConfig
     from slam.local_slam import LocalSlam
     from slam.odometry_scale import OdometryScale
 
-    fe = SlamConfig.for_carmen().front_end
+    fe = replace(SlamConfig.for_carmen().front_end, odometry_scale_decay_m=30.0, odometry_scale_heading=False,
+                 odometry_scale_max_correction=0.1)
     cal = LocalSlam(np.zeros(3), fe).odometry_scale
     assert isinstance(cal, OdometryScale)
     both = np.array([True, True, True])
