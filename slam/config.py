@@ -133,6 +133,9 @@ class LoopClosureConfig:
     refine_iterations: int = 10
     cache_submaps: int = 128  # precomputed max-grids kept in memory (LRU) ...
     cache_mb: float = 256.0  # ... and at most this much of them (a big building's submaps are large)
+    # a keyframe's searches (the normal ones, the guided ones) run their branch-and-bound on up to this many
+    # threads at once (slam/loop_closure.search_many: the same results as one after the other); 1 = in step
+    search_threads: int = 2
     optimize_every_n_nodes: int = 100
     optimize_iterations: int = 4
     final_iterations: int = 30
@@ -195,6 +198,7 @@ class LoopClosureConfig:
     place_seed_window_rad: float = np.deg2rad(10.0)
     place_min_score: float = 0.0  # > 0: a place-chosen match joins the pool at this score (else wide_min_score)
     place_min_window_m: float = 0.0  # only old places whose drift bound is at least this (the normal tier covers the rest)
+    place_min_travel_m: float = 0.0  # ... and only after this much travel since the last accepted loop closure
 
 
 @dataclass(frozen=True)
