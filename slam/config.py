@@ -79,6 +79,7 @@ class FrontEndConfig:
     odometry_scale_min_support_m: float = 2.0
     odometry_scale_min_support_rad: float = 1.0
     odometry_scale_max_correction: float = 0.3
+    odometry_scale_heading: bool = True  # False: the heading scale is not learned (factor 1)
     # > 0: each new submap's grid is turned by a quasi-random angle in [-this/2, this/2) and shifted by a
     # quasi-random fraction of a cell (slam/dither.py): an axis-aligned grid along a straight corridor put
     # its walls at one phase to the cells in every submap and turned each match's heading the same way
@@ -246,6 +247,8 @@ class SlamConfig:
             # so the search window covers a full inter-scan rotation (up to ~15 deg at 5 Hz)
             # (the full search runs only when refinement from the prediction scores below 0.9 of the running score)
             # (velocity over 0.5 s; MIT without odometry is better with 0.25 s, Intel with odometry worse)
+            # (no online odometry scale and no dithered grids here: both help generated corridors, both cost the
+            # hospital: 0.134 -> 0.279 m with the distance scale, 1.05 -> 7.9 m with dithering; docs/slam.md)
             front_end=FrontEndConfig(linear_window_m=0.3, angular_window_rad=np.deg2rad(23.0), fast_path_ratio=0.9),
             # 25 m beams reach past a submap's known cells in big buildings (the hospital): overlap-aware acceptance
             # wide loop search: a big building's loops come back tens of metres off (the hospital: 7-48 m)
