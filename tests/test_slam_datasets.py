@@ -55,7 +55,7 @@ def test_intel_full_log_with_odometry_meets_the_relations_accuracy() -> None:
 
 
 def test_fr_clinic_whole_log_beats_odometry_with_its_three_returns_closed() -> None:
-    """The Freiburg hospital, the whole log (6917 scans, 4806 s, ~1.4 km; about 2 min on an idle core): its
+    """The Freiburg hospital, the whole log (6917 scans, 4806 s, ~1.4 km; 154 s wall at load 2-5): its
     three returns come back 7 m / 5 deg (after 420 m), 21 m / 17 deg (the 4409 s pass) and 34-48 m / 18-24
     deg (the final return) off, front end alone. The wide tier (slam/loop_cluster.py) finds the first;
     place recognition (slam/place_recognition.py) chooses which submaps to search for the other two, and
