@@ -177,6 +177,9 @@ class LoopClosureConfig:
     wide_consistency_rad: float = np.deg2rad(2.0)
     wide_consistency_per_m: float = 0.01
     wide_pool_travel_m: float = 30.0
+    # the "two submaps" must share no keyframe (two active submaps hold the same scans: one piece of evidence;
+    # slam/loop_cluster.independent_submaps); False = any two submaps (before Dec 17)
+    wide_disjoint_submaps: bool = True
     # a trusted cluster enters the graph with plain (not robust) edges for one solve of this many iterations:
     # the robust kernel would weigh a correct 40 m correction as an outlier against a graph that thinks it
     # drifted little; once solved, the edges are robust like every other closure

@@ -52,6 +52,7 @@ class GlobalSlam:
         self.submap_node: dict[int, int] = {}  # submap index -> graph node
         self.submap_travel: dict[int, float] = {}  # travelled distance at the submap's last insertion [m]
         self.submap_last_keyframe: dict[int, int] = {}  # keyframe index of the submap's last insertion
+        self.submap_first_keyframe: dict[int, int] = {}  # ... and of its first (the vote: submaps sharing scans)
         self.node_graph: list[int] = []  # keyframe index -> graph node
         self.node_local: list[np.ndarray] = []  # keyframe local poses (3,)
         self.node_points: list[np.ndarray] = []  # keyframe match points (K, 2) sensor frame
@@ -172,6 +173,7 @@ class GlobalSlam:
         for s in result.inserted_into:
             sm = self.submaps[s]
             self.submap_last_keyframe[s] = k
+            self.submap_first_keyframe.setdefault(s, k)
             self.submap_travel[s] = travel
             self.graph.add_edge(self.submap_node[s], node, se2.relative(sm.local_pose, result.local_pose),
                                 self.info_intra, robust=False)
@@ -375,8 +377,10 @@ class GlobalSlam:
         members = largest_consistent_set(pool, xy, cfg.wide_consistency_m, cfg.wide_consistency_rad,
                                          cfg.wide_consistency_per_m)
         headings = np.array([self.keyframe_pose(c.k)[2] for c in pool])
+        spans = ({c.s: (self.submap_first_keyframe[c.s], self.submap_last_keyframe[c.s]) for c in pool}
+                 if cfg.wide_disjoint_submaps else None)
         if not accepted(pool, members, cfg.wide_min_cluster, cfg.wide_min_spread_m, headings,
-                        cfg.wide_min_information * self.info_loop[0, 0]):
+                        cfg.wide_min_information * self.info_loop[0, 0], spans):
             return
         edges = [self.add_constraint(pool[i].s, pool[i].k, pool[i].pose_in_submap, True, pool[i].information)
                  for i in members]

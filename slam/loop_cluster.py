@@ -11,7 +11,10 @@ where the match says, ``(submap pose * match) * keyframe pose^-1``. Two right ca
 keyframes (and submaps) are close along the chain imply the same correction up to the chain's local
 drift between them; a wrong one (a look-alike corridor further on, another room) implies another.
 The pool's largest set of pairwise consistent candidates is accepted once it holds ``min_size``
-candidates on at least two submaps, spread over ``min_spread_m`` of travel.
+candidates on at least two *independent* submaps, spread over ``min_spread_m`` of travel. Submaps that
+share scans (local SLAM keeps two active submaps, so each scan goes into two) are one piece of
+evidence: a look-alike that fools one fools the other with the same scans. On the generated log
+carmen-ring-004-x1 ten members on submaps 0 and 1 (the same scans) voted a 9.5 m false correction.
 """
 
 from __future__ import annotations
@@ -121,14 +124,33 @@ def cluster_information(pool: list[WideCandidate], members: list[int], headings_
     return total
 
 
+def independent_submaps(submaps: set[int] | list[int], spans: dict[int, tuple[int, int]] | None) -> int:
+    """How many of ``submaps`` share no scan with each other: the most pairwise disjoint keyframe spans.
+
+    ``spans`` maps a submap to the (first, last) keyframe inserted into it (a submap takes a contiguous
+    run of keyframes); None counts every submap as independent. Greedy by span end (interval scheduling:
+    optimal for the largest set of disjoint intervals).
+    """
+    subs = set(submaps)
+    if spans is None:
+        return len(subs)
+    count, end = 0, -math.inf
+    for first, last in sorted((spans[s] for s in subs), key=lambda fl: fl[1]):
+        if first > end:
+            count, end = count + 1, last
+    return count
+
+
 def accepted(pool: list[WideCandidate], members: list[int], min_size: int, min_spread_m: float,
-             headings_rad: np.ndarray | None = None, min_information: float = 0.0) -> bool:
-    """A cluster is trusted if it has ``min_size`` members on at least two submaps over ``min_spread_m`` of
-    travel and, together, at least ``min_information`` translation information in every direction."""
+             headings_rad: np.ndarray | None = None, min_information: float = 0.0,
+             submap_spans: dict[int, tuple[int, int]] | None = None) -> bool:
+    """A cluster is trusted if it has ``min_size`` members on at least two independent submaps (sharing no
+    keyframe, see ``independent_submaps``; ``submap_spans`` None: any two) over ``min_spread_m`` of travel
+    and, together, at least ``min_information`` translation information in every direction."""
     if len(members) < min_size:
         return False
     travel = [pool[i].travel_m for i in members]
-    if len({pool[i].s for i in members}) < 2 or max(travel) - min(travel) < min_spread_m:
+    if independent_submaps({pool[i].s for i in members}, submap_spans) < 2 or max(travel) - min(travel) < min_spread_m:
         return False
     if min_information > 0 and headings_rad is not None:
         return float(np.linalg.eigvalsh(cluster_information(pool, members, headings_rad))[0]) >= min_information

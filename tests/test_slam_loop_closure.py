@@ -315,9 +315,11 @@ def test_scan_context_recognises_a_place_from_another_heading_and_gives_the_turn
 
 def _place_config(**changes):  # noqa: ANN003, ANN202
     """The wide tier alone with the pool short-lived (3 m: a short pass, like the hospital's 30 s one) and no
-    hypothesis-guided searches (which, in a world this small, find the rest of a cluster from one member)."""
+    hypothesis-guided searches (which, in a world this small, find the rest of a cluster from one member).
+    Any two submaps count as evidence here (wide_disjoint_submaps off): the short return only reaches
+    submaps 0 and 1, which in this harness share 5 of their 20 keyframes (local SLAM's share half)."""
     return _wide_config(max_submaps_per_node=0, wide_pool_travel_m=3.0, wide_guided_per_node=0, place_window_m=2.0,
-                        place_max_range_m=12.0, **changes)
+                        place_max_range_m=12.0, wide_disjoint_submaps=False, **changes)
 
 
 def test_place_recognition_closes_a_short_return_the_least_recently_tried_wide_search_misses(big_drift):
@@ -333,3 +335,28 @@ def test_place_recognition_closes_a_short_return_the_least_recently_tried_wide_s
     err = ate(glob, truth)
     # measured 0.146 m against the chain's 0.724 m (the normal tier is off here: only the clusters' edges correct)
     assert err <= 0.2 and err < 0.25 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
+
+
+def test_the_vote_counts_submaps_that_share_scans_as_one_piece_of_evidence():
+    """Two active submaps hold the same scans (carmen-ring-004-x1: ten members on submaps 0 and 1 voted a
+    9.5 m false correction): a cluster on two submaps that share keyframes is not trusted, one on two
+    submaps with no keyframe in common is; without spans (the old rule) any two submaps count."""
+    from slam.loop_cluster import WideCandidate, accepted, independent_submaps
+
+    info = np.diag([400.0, 400.0, 1000.0])
+    right = np.array([2.0, -3.0, np.deg2rad(10.0)])
+    spans = {0: (0, 39), 1: (20, 59), 2: (40, 79)}  # local SLAM's two active submaps: s and s+1 share 20 keyframes
+    assert independent_submaps({0, 1}, spans) == 1 and independent_submaps({0, 2}, spans) == 2
+    assert independent_submaps({0, 1, 2}, spans) == 2 and independent_submaps({0, 1}, None) == 2
+    assert independent_submaps({1, 2}, {1: (20, 59), 2: (59, 99)}) == 1  # one shared keyframe is shared scans
+
+    def pool_on(submaps: list[int]) -> list[WideCandidate]:
+        return [WideCandidate(500 + k, s, np.zeros(3), info, right, 300.0 + k, 10.0 * s, 0.5)
+                for k, s in enumerate(submaps)]
+
+    headings = np.zeros(4)
+    shared = pool_on([0, 1, 0, 1])
+    assert not accepted(shared, [0, 1, 2, 3], 3, 1.0, headings, 400.0, spans)
+    assert accepted(shared, [0, 1, 2, 3], 3, 1.0, headings, 400.0)  # the old rule trusted it
+    disjoint = pool_on([0, 2, 0, 2])
+    assert accepted(disjoint, [0, 1, 2, 3], 3, 1.0, headings, 400.0, spans)
