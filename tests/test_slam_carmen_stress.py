@@ -197,3 +197,14 @@ def test_the_odometry_scale_can_learn_distance_only_and_at_most_ten_percent():
     for _ in range(400):  # 10 m of odometry 20 % short: the correction stops at 10 %
         cal.update(np.array([0.02, 0.0, 0.0]), np.array([0.025, 0.0, 0.0]), both)
     assert cal.factors[0] == pytest.approx(1.1)
+
+
+def test_a_wide_cluster_on_two_submaps_sharing_scans_does_not_bend_ring_004(tmp_path):
+    """carmen-ring-004-x1 (a 78 x 41 m ring, odometry 4 % short, 1.6 % under-turning): ten wide matches on
+    submaps 0 and 1, which hold the same scans, once voted a 9.5 m false correction along the west corridor
+    (relations 3.17 m, 25 % ghost walls); counted as one piece of evidence they wait, and the lap closes."""
+    made = cs.make_log(4, tmp_path)
+    assert made["name"] == "carmen-ring-004-x1"
+    row = cs.run_slam(made)
+    assert row["revisit_trans_mean"] <= 0.1 and row["trans_mean"] <= 0.05
+    assert row["ghost_wall_share_aligned"] <= 0.02
