@@ -327,7 +327,7 @@ class GlobalSlam:
         """
         self._try_wide_many(k, pose, [(s, guess, lin, ang, submap_travel, bound_m, bound_rad, min_score)], coarse)
 
-    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray) -> None:
+    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray, place: bool = False) -> None:
         """``_try_wide`` for each (s, guess, lin, ang, submap_travel, bound_m, bound_rad[, min_score]), searched as
         one batch (slamspeed: LoopClosureSearch.search_many, the same results as one after the other)."""
         jobs = self._wide_jobs(k, tries, coarse)
@@ -347,7 +347,7 @@ class GlobalSlam:
             self.wide_candidates += 1
             self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
                                             implied_correction(sp, res.pose, pose), self.node_travel[k],
-                                            submap_travel, float(res.score)))
+                                            submap_travel, float(res.score), place))
 
     def _wide_jobs(self, k: int, tries: list[tuple], coarse: np.ndarray) -> list[tuple]:
         """search_many jobs of wide tries (s, guess, lin, ang, ...) of keyframe ``k`` (slamspeed)."""
@@ -372,7 +372,7 @@ class GlobalSlam:
         # corrections against the graph as it is now (an optimisation since may have moved both ends)
         pool = [WideCandidate(c.k, c.s, c.pose_in_submap, c.information,
                               implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)),
-                              c.travel_m, c.submap_travel_m, c.score) for c in self._pool]
+                              c.travel_m, c.submap_travel_m, c.score, c.place) for c in self._pool]
         xy = np.array([self.keyframe_pose(c.k)[:2] for c in pool])
         members = largest_consistent_set(pool, xy, cfg.wide_consistency_m, cfg.wide_consistency_rad,
                                          cfg.wide_consistency_per_m)
@@ -470,7 +470,7 @@ class GlobalSlam:
                               cfg.place_min_score if cfg.place_min_score > 0 else None))
             before = self.wide_candidates
             if tries:
-                self._try_wide_many(j, pose, tries, coarse)
+                self._try_wide_many(j, pose, tries, coarse, place=True)
             found += self.wide_candidates - before
         places.add(j, desc)
         self.place_candidates += found

@@ -38,6 +38,7 @@ class WideCandidate(NamedTuple):
     travel_m: float  # the keyframe's travel
     submap_travel_m: float  # the submap's travel
     score: float
+    place: bool = False  # chosen by place recognition (its descriptor agreed too: evidence beyond the grid)
 
 
 def implied_correction(submap_pose: np.ndarray, pose_in_submap: np.ndarray, keyframe_pose: np.ndarray) -> np.ndarray:
@@ -150,7 +151,9 @@ def accepted(pool: list[WideCandidate], members: list[int], min_size: int, min_s
     if len(members) < min_size:
         return False
     travel = [pool[i].travel_m for i in members]
-    if independent_submaps({pool[i].s for i in members}, submap_spans) < 2 or max(travel) - min(travel) < min_spread_m:
+    subs = {pool[i].s for i in members}
+    place = {pool[i].s for i in members if pool[i].place}  # a place-recognised match carries its own evidence
+    if independent_submaps(subs - place, submap_spans) + len(place) < 2 or max(travel) - min(travel) < min_spread_m:
         return False
     if min_information > 0 and headings_rad is not None:
         return float(np.linalg.eigvalsh(cluster_information(pool, members, headings_rad))[0]) >= min_information

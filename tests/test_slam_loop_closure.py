@@ -315,11 +315,9 @@ def test_scan_context_recognises_a_place_from_another_heading_and_gives_the_turn
 
 def _place_config(**changes):  # noqa: ANN003, ANN202
     """The wide tier alone with the pool short-lived (3 m: a short pass, like the hospital's 30 s one) and no
-    hypothesis-guided searches (which, in a world this small, find the rest of a cluster from one member).
-    Any two submaps count as evidence here (wide_disjoint_submaps off): the short return only reaches
-    submaps 0 and 1, which in this harness share 5 of their 20 keyframes (local SLAM's share half)."""
+    hypothesis-guided searches (which, in a world this small, find the rest of a cluster from one member)."""
     return _wide_config(max_submaps_per_node=0, wide_pool_travel_m=3.0, wide_guided_per_node=0, place_window_m=2.0,
-                        place_max_range_m=12.0, wide_disjoint_submaps=False, **changes)
+                        place_max_range_m=12.0, **changes)
 
 
 def test_place_recognition_closes_a_short_return_the_least_recently_tried_wide_search_misses(big_drift):
@@ -360,3 +358,9 @@ def test_the_vote_counts_submaps_that_share_scans_as_one_piece_of_evidence():
     assert accepted(shared, [0, 1, 2, 3], 3, 1.0, headings, 400.0)  # the old rule trusted it
     disjoint = pool_on([0, 2, 0, 2])
     assert accepted(disjoint, [0, 1, 2, 3], 3, 1.0, headings, 400.0, spans)
+    # a place-recognised match (its descriptor agreed too) is evidence of its own: the hospital's last
+    # return closes on submaps 12 and 13 with such matches only
+    placed = [c._replace(place=True) for c in shared]
+    assert accepted(placed, [0, 1, 2, 3], 3, 1.0, headings, 400.0, spans)
+    assert not accepted([c._replace(place=c.s == 0) for c in pool_on([0, 0, 0, 0])], [0, 1, 2, 3], 3, 1.0, headings,
+                        400.0, spans)  # one submap is one submap
