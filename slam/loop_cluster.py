@@ -15,6 +15,9 @@ candidates on at least two *independent* submaps, spread over ``min_spread_m`` o
 share scans (local SLAM keeps two active submaps, so each scan goes into two) are one piece of
 evidence: a look-alike that fools one fools the other with the same scans. On the generated log
 carmen-ring-004-x1 ten members on submaps 0 and 1 (the same scans) voted a 9.5 m false correction.
+A match chosen by place recognition counts as evidence of its own (its Scan Context descriptor, built
+from the keyframes around it, agreed as well): the hospital's last return closes on two neighbouring
+submaps with such matches only.
 """
 
 from __future__ import annotations
