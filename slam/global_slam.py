@@ -52,6 +52,7 @@ class GlobalSlam:
         self.submap_node: dict[int, int] = {}  # submap index -> graph node
         self.submap_travel: dict[int, float] = {}  # travelled distance at the submap's last insertion [m]
         self.submap_last_keyframe: dict[int, int] = {}  # keyframe index of the submap's last insertion
+        self.submap_first_keyframe: dict[int, int] = {}  # ... and of its first (the vote: submaps sharing scans)
         self.node_graph: list[int] = []  # keyframe index -> graph node
         self.node_local: list[np.ndarray] = []  # keyframe local poses (3,)
         self.node_points: list[np.ndarray] = []  # keyframe match points (K, 2) sensor frame
@@ -185,6 +186,7 @@ class GlobalSlam:
         for s in result.inserted_into:
             sm = self.submaps[s]
             self.submap_last_keyframe[s] = k
+            self.submap_first_keyframe.setdefault(s, k)
             self.submap_travel[s] = travel
             self.graph.add_edge(self.submap_node[s], node, se2.relative(sm.local_pose, result.local_pose),
                                 self.info_intra, robust=False)
@@ -344,7 +346,7 @@ class GlobalSlam:
         """
         self._try_wide_many(k, pose, [(s, guess, lin, ang, submap_travel, bound_m, bound_rad, min_score)], coarse)
 
-    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray) -> None:
+    def _try_wide_many(self, k: int, pose: np.ndarray, tries: list[tuple], coarse: np.ndarray, place: bool = False) -> None:
         """``_try_wide`` for each (s, guess, lin, ang, submap_travel, bound_m, bound_rad[, min_score]), searched as
         one batch (slamspeed: LoopClosureSearch.search_many, the same results as one after the other)."""
         jobs = self._wide_jobs(k, tries, coarse)
@@ -364,7 +366,7 @@ class GlobalSlam:
             self.wide_candidates += 1
             self._pool.append(WideCandidate(k, s, res.pose, self._match_information(sm, k, res.pose),
                                             implied_correction(sp, res.pose, pose), self.node_travel[k],
-                                            submap_travel, float(res.score)))
+                                            submap_travel, float(res.score), place))
 
     def _wide_jobs(self, k: int, tries: list[tuple], coarse: np.ndarray) -> list[tuple]:
         """search_many jobs of wide tries (s, guess, lin, ang, ...) of keyframe ``k`` (slamspeed)."""
@@ -389,13 +391,15 @@ class GlobalSlam:
         # corrections against the graph as it is now (an optimisation since may have moved both ends)
         pool = [WideCandidate(c.k, c.s, c.pose_in_submap, c.information,
                               implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)),
-                              c.travel_m, c.submap_travel_m, c.score) for c in self._pool]
+                              c.travel_m, c.submap_travel_m, c.score, c.place) for c in self._pool]
         xy = np.array([self.keyframe_pose(c.k)[:2] for c in pool])
         members = largest_consistent_set(pool, xy, cfg.wide_consistency_m, cfg.wide_consistency_rad,
                                          cfg.wide_consistency_per_m)
         headings = np.array([self.keyframe_pose(c.k)[2] for c in pool])
+        spans = ({c.s: (self.submap_first_keyframe[c.s], self.submap_last_keyframe[c.s]) for c in pool}
+                 if cfg.wide_disjoint_submaps else None)
         if not accepted(pool, members, cfg.wide_min_cluster, cfg.wide_min_spread_m, headings,
-                        cfg.wide_min_information * self.info_loop[0, 0]):
+                        cfg.wide_min_information * self.info_loop[0, 0], spans):
             return
         edges = [self.add_constraint(pool[i].s, pool[i].k, pool[i].pose_in_submap, True, pool[i].information)
                  for i in members]
@@ -485,7 +489,7 @@ class GlobalSlam:
                               cfg.place_min_score if cfg.place_min_score > 0 else None))
             before = self.wide_candidates
             if tries:
-                self._try_wide_many(j, pose, tries, coarse)
+                self._try_wide_many(j, pose, tries, coarse, place=True)
             found += self.wide_candidates - before
         places.add(j, desc)
         self.place_candidates += found
