@@ -75,9 +75,6 @@ class GlobalSlam:
         self.removed = 0  # times an edge was switched off as inconsistent with the graph
         self.restored = 0  # times the second check switched one back on
         self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
-        # every accepted closure no later one makes redundant for the drift bound: keyframe travel, submap
-        # travel, edge id (drift_travel; a closure (kt, st) is redundant once another has kt' >= kt + |st' - st|)
-        self._closures = np.zeros((0, 3))
         self._last_wide_try: dict[int, int] = {}
         self._planned: dict[tuple, object] = {}  # slamspeed: wide search results batched ahead (_search_constraints)
         self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
@@ -125,17 +122,7 @@ class GlobalSlam:
         self._far_found += int(loop)
         if loop:
             self._last_closure = (self.node_travel[k], self.submap_travel[s])
-            self._add_closure(self.node_travel[k], self.submap_travel[s], e)
         return e
-
-    def _add_closure(self, kt: float, st: float, edge: int) -> None:
-        """Keep closure (kt, st) for drift_travel unless an older one already gives every later keyframe a path
-        at least as short; drop the ones it makes redundant."""
-        c = self._closures
-        if len(c) and np.any(c[:, 0] >= kt + np.abs(c[:, 1] - st)):
-            return
-        keep = ~(kt >= c[:, 0] + np.abs(c[:, 1] - st))
-        self._closures = np.vstack([c[keep], [[kt, st, edge]]])
 
     def correction(self) -> np.ndarray:
         """Local -> global transform (3,) of the newest submap."""
@@ -270,22 +257,16 @@ class GlobalSlam:
     def drift_travel(self, k: int, submap_travel: np.ndarray) -> np.ndarray:
         """Travel (M,) [m] over which keyframe ``k`` and submaps (their travel ``submap_travel``) drifted apart.
 
-        The chain between them, or, shorter, the chain from the keyframe to any accepted loop closure the
-        checks have not switched off, across it, and along the chain from its submap to each submap (the
-        shortest one-closure path): a conservative bound of the graph's relative uncertainty that falls back
-        after every closure (not the marginal covariance, which costs a factorisation per query). Only the
-        last closure once counted: on a second lap of a big ring, whose every place had been closed to the
-        first, a closure to a submap just behind left the first lap's submaps a whole lap of drift away, and
-        a 7.5 m look-alike correction fitted inside that bound (a generated Killian-like log, seed 10).
+        The chain between them, or, shorter, the chain back to the last accepted loop closure, across
+        it, and along the chain from its submap to each submap: a conservative bound of the graph's
+        relative uncertainty that falls back after every closure (not the marginal covariance, which
+        costs a factorisation per query).
         """
         chain = np.maximum(self.node_travel[k] - submap_travel, 0.0)
-        c = self._closures
-        if len(c):  # closures the checks have not switched off (a false one must not vouch for the graph)
-            c = c[self.graph.active[c[:, 2].astype(int)]]
-        if not len(c):
+        if self._last_closure is None:
             return chain
-        via = np.abs(self.node_travel[k] - c[:, 0])[None, :] + np.abs(c[None, :, 1] - np.asarray(submap_travel)[:, None])
-        return np.minimum(chain, via.min(axis=1))
+        kt, st = self._last_closure
+        return np.minimum(chain, max(self.node_travel[k] - kt, 0.0) + np.abs(st - submap_travel))
 
     def _wide_plan(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, dist: np.ndarray) -> tuple | None:
         """What the wide tier searches now, changing nothing: (tries for _try_wide_many, u, wide, eligible,

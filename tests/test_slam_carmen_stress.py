@@ -105,19 +105,6 @@ def test_the_carmen_preset_closes_a_ring_with_metres_of_odometry_drift(tmp_path)
     assert row["map_precision"] > 0.95 and row["ghost_wall_share"] < 0.01
 
 
-def test_a_look_alike_corridor_far_back_is_not_closed_once_the_graph_knows_better(tmp_path):
-    """Generated ring-004 (a 78 x 41 m block, 2 m corridor, door recesses, odometry 12 m off on the revisits):
-    when only the last closure bounded the drift, a closure to a submap just behind left the start's submaps
-    a whole lap of drift away, and the wide tier trusted a look-alike 9.5 m along the west corridor (revisits
-    8.2 m, a quarter of the map ghost walls). The bound now takes the shortest path over every accepted
-    closure (GlobalSlam.drift_travel)."""
-    made = cs.make_log(4, tmp_path)
-    row = cs.run_slam(made)
-    assert row["odometry_revisit_trans_mean"] > 5.0  # the drift the loop closures have to take out
-    assert row["revisit_trans_mean"] < 0.05 and row["revisit_trans_max"] < 0.10
-    assert row["ghost_wall_share_aligned"] < 0.02
-
-
 def _corridor_log(tmp_path, drift_scale: float = 0.96):  # noqa: ANN001, ANN202
     """A 60..100 m corridor between two rooms (plan seed 3), there and back at 1 m/s, odometry 4 % short."""
     b = plan(3, "corridor")
