@@ -228,13 +228,14 @@ def test_one_stall_is_one_overrun_as_the_loop_and_ros_rate_count_it(periods):
     """The server counts overruns as spider/loop.py and ROS's Rate.sleep do: the wait for a tick is
     reached after the tick is due (a stall of 1.5 periods counts; the old rule, more than 2 periods
     late, did not), and a long stall restarts the schedule instead of counting every missed tick."""
+    period = 0.1  # 10 Hz: a loaded machine does not overrun a 100 ms tick by itself, so the count is exact
     robot = StallOnceRobot(DESC, i2c=FakeI2CBus(), lidar_port=None, ramp_stagger_s=0.0, hold_before_off_s=0.0,
-                           stall_s=periods * 0.02)
-    server = LinkServer(robot, KEY, watchdog=PATIENT)  # 50 Hz
+                           stall_s=periods * period)
+    server = LinkServer(robot, KEY, watchdog=PATIENT, rate_hz=1.0 / period)
     try:
-        server.serve(duration_s=1.0)
+        server.serve(duration_s=0.6 + periods * period)
     finally:
         server.close()
         robot.close()
     assert robot.stall_at is None  # the stall happened
-    assert 1 <= server.overruns <= 3  # one (a loaded machine may add one or two of its own)
+    assert server.overruns == 1  # one stall, one overrun: not 0 (the old rule at 1.5 periods), not one per missed tick

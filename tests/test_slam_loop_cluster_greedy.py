@@ -27,7 +27,6 @@ def old_largest_consistent_set(pool: list[WideCandidate], xy: np.ndarray, tol_m:
 
 def test_the_greedy_set_is_the_old_one_on_random_pools_with_two_competing_corrections() -> None:
     rng = np.random.default_rng(0)
-    sizes = []
     for _ in range(60):
         n = int(rng.integers(1, 40))
         pool = [WideCandidate(0, int(rng.integers(3)), np.zeros(3), np.eye(3),
@@ -36,5 +35,7 @@ def test_the_greedy_set_is_the_old_one_on_random_pools_with_two_competing_correc
         xy = rng.normal(0.0, 5.0, (n, 2))
         new = largest_consistent_set(pool, xy, 0.3, np.deg2rad(2.0), 0.01)
         assert new == old_largest_consistent_set(pool, xy, 0.3, np.deg2rad(2.0), 0.01)
-        sizes.append(len(new))
-    assert 1 in sizes and max(sizes) >= 5  # single members and real clusters both occur
+        # the set is a clique of the consistency relation and maximal: no member left out agrees with all of it
+        ok = consistency_matrix(pool, xy, 0.3, np.deg2rad(2.0), 0.01)
+        assert ok[np.ix_(new, new)].all()
+        assert not any(ok[i, new].all() for i in range(n) if i not in new)
