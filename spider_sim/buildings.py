@@ -241,16 +241,24 @@ def generate(seed: int, kind: str | None = None) -> Building:
                     route=route, params=params)
 
 
+def ring_frame(block_w_m: float, block_h_m: float, corridor_m: float) -> tuple[_Raster, tuple, tuple]:
+    """A corridor ring ``corridor_m`` wide round a block: the raster with its outer frame and the block drawn,
+    and the two rectangles (x0, y0, x1, y1) [m] of the corridor's outer and inner wall faces' frames."""
+    W, H = block_w_m + 2 * (corridor_m + WALL_M) + 0.8, block_h_m + 2 * (corridor_m + WALL_M) + 0.8
+    p = _Raster(W, H)
+    outer = (0.4, 0.4, W - 0.4, H - 0.4)
+    inner = (outer[0] + WALL_M + corridor_m, outer[1] + WALL_M + corridor_m,
+             outer[2] - WALL_M - corridor_m, outer[3] - WALL_M - corridor_m)
+    p.frame(*outer)
+    p.box(*inner)
+    return p, outer, inner
+
+
 def small_ring(seed: int = 0) -> Building:
     """A small ring (a 6 x 4 m block, 1.6 m corridor, doors every 3 m): the CI building (~25 m of route)."""
     rng = np.random.default_rng([seed, 99])
     bw, bh, cw, spacing = 6.0, 4.0, 1.6, 3.0
-    W, H = bw + 2 * (cw + WALL_M) + 0.8, bh + 2 * (cw + WALL_M) + 0.8
-    p = _Raster(W, H)
-    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4
-    ix0, iy0, ix1, iy1 = ox0 + WALL_M + cw, oy0 + WALL_M + cw, ox1 - WALL_M - cw, oy1 - WALL_M - cw
-    p.frame(ox0, oy0, ox1, oy1)
-    p.box(ix0, iy0, ix1, iy1)
+    p, (ox0, oy0, ox1, oy1), (ix0, iy0, ix1, iy1) = ring_frame(bw, bh, cw)
     p.doors(ox0, oy0, ox1, oy1, spacing, 0.9, 0.3, outer=True)
     mid = WALL_M + cw / 2
     route = _dedupe(_lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, float(rng.uniform(0.4, 0.6)), 1.1))

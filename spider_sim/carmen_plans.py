@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from spider_sim.buildings import WALL_M, Building, _dedupe, _lap, _Raster
+from spider_sim.buildings import WALL_M, Building, _dedupe, _lap, _Raster, ring_frame
 
 KINDS = ("ring", "aces", "killian", "corridor")
 
@@ -65,12 +65,7 @@ def _ring_plan(rng: np.random.Generator, block_lo: float, block_hi: float, corri
                laps: tuple[float, float]) -> tuple[_Raster, np.ndarray, dict]:
     bw, bh = rng.uniform(block_lo, block_hi, 2)
     cw = rng.uniform(*corridor)
-    W, H = bw + 2 * (cw + WALL_M) + 0.8, bh + 2 * (cw + WALL_M) + 0.8
-    p = _Raster(W, H)
-    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4
-    ix0, iy0, ix1, iy1 = ox0 + WALL_M + cw, oy0 + WALL_M + cw, ox1 - WALL_M - cw, oy1 - WALL_M - cw
-    p.frame(ox0, oy0, ox1, oy1)
-    p.box(ix0, iy0, ix1, iy1)
+    p, (ox0, oy0, ox1, oy1), (ix0, iy0, ix1, iy1) = ring_frame(bw, bh, cw)
     spacing = rng.uniform(4.0, 9.0)
     _doors(p, rng, ox0, oy0, ox1, oy1, spacing, outer=True)
     _doors(p, rng, ix0, iy0, ix1, iy1, spacing, outer=False)
@@ -165,12 +160,7 @@ def small_ring(block_m: tuple[float, float] = (20.0, 12.0), corridor_m: float = 
     rng = np.random.default_rng([seed, 7, 99])
     bw, bh = block_m
     cw = corridor_m
-    W, H = bw + 2 * (cw + WALL_M) + 0.8, bh + 2 * (cw + WALL_M) + 0.8
-    p = _Raster(W, H)
-    ox0, oy0, ox1, oy1 = 0.4, 0.4, W - 0.4, H - 0.4
-    ix0, iy0, ix1, iy1 = ox0 + WALL_M + cw, oy0 + WALL_M + cw, ox1 - WALL_M - cw, oy1 - WALL_M - cw
-    p.frame(ox0, oy0, ox1, oy1)
-    p.box(ix0, iy0, ix1, iy1)
+    p, (ox0, oy0, ox1, oy1), (ix0, iy0, ix1, iy1) = ring_frame(bw, bh, cw)
     _doors(p, rng, ox0, oy0, ox1, oy1, 5.0, outer=True)
     _doors(p, rng, ix0, iy0, ix1, iy1, 5.0, outer=False)
     _cabinets(p, rng, ix0, iy0, ix1, iy1, 3, inward=False)
