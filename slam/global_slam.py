@@ -26,6 +26,7 @@ import numpy as np
 import se2
 from slam.config import LoopClosureConfig
 from slam.degeneracy import constraint_information
+from slam.drift_bound import closure_drift
 from slam.local_slam import LocalResult
 from slam.loop_closure import LoopClosureSearch
 from slam.loop_cluster import WideCandidate, accepted, implied_correction, largest_consistent_set
@@ -60,10 +61,17 @@ class GlobalSlam:
         self.loop_min_travel_m = cfg.loop_min_travel_m
         self._far_found = 0  # accepted constraints to submaps at least loop_min_travel_m back
         self.constraints = 0  # all accepted node-to-finished-submap constraints
-        self._last_try: dict[int, int] = {}
         self._fin_ids: list[int] = []  # finished submaps, in finishing order
         self._fin_nodes = np.zeros(0, dtype=np.int64)  # their graph nodes
         self._fin_centres = np.zeros((0, 2))  # their centres in their own frames
+        self._fin_travel = np.zeros(0)  # their travel at their last insertion [m] (fixed once finished)
+        self._fin_last_kf = np.zeros(0, dtype=np.int64)  # ... their last keyframe
+        self._fin_try = np.zeros(0, dtype=np.int64)  # keyframe of each one's last normal search (-1: never)
+        self._fin_wide_try = np.zeros(0, dtype=np.int64)  # ... and of its last wide search
+        self._fin_closed = np.zeros(0)  # travel of the newest keyframe closed against each (-inf: none; drift_bound.py)
+        self._fin_pos: dict[int, int] = {}  # submap index -> position in the finished list
+        self._loop_pos: list[int] = []  # per loop edge: its submap's position in the finished list
+        self._loop_travel: list[float] = []  # ... and its keyframe's travel
         self._since_opt = 0
         self._loops_at_opt = 0
         self.info_intra = _information(cfg.intra_sigma_m, cfg.intra_sigma_rad)
@@ -75,7 +83,6 @@ class GlobalSlam:
         self.removed = 0  # times an edge was switched off as inconsistent with the graph
         self.restored = 0  # times the second check switched one back on
         self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
-        self._last_wide_try: dict[int, int] = {}
         self._planned: dict[tuple, object] = {}  # slamspeed: wide search results batched ahead (_search_constraints)
         self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
         self.wide_searches = 0
@@ -118,6 +125,9 @@ class GlobalSlam:
         e = self.graph.add_edge(self.submap_node[s], self.node_graph[k], pose_in_submap, info, robust=True)
         self._loop_edges.append(e)
         self._loop_far.append(bool(loop))
+        pos = self._fin_pos[s]
+        self._loop_pos.append(pos)
+        self._loop_travel.append(self.node_travel[k])
         self.constraints += 1
         self._far_found += int(loop)
         if loop:
@@ -197,12 +207,21 @@ class GlobalSlam:
         """Register a finished submap as a loop-closure candidate (arrays for the vectorised distance test)."""
         m = len(self._fin_ids)
         if m == len(self._fin_nodes):
-            self._fin_nodes = np.concatenate([self._fin_nodes, np.zeros(max(m, 16), dtype=np.int64)])
-            self._fin_centres = np.concatenate([self._fin_centres, np.zeros((max(m, 16), 2))])
+            grow = max(m, 16)
+            self._fin_nodes = np.concatenate([self._fin_nodes, np.zeros(grow, dtype=np.int64)])
+            self._fin_centres = np.concatenate([self._fin_centres, np.zeros((grow, 2))])
+            self._fin_travel = np.concatenate([self._fin_travel, np.zeros(grow)])
+            self._fin_closed = np.concatenate([self._fin_closed, np.full(grow, -np.inf)])
+            self._fin_last_kf, self._fin_try, self._fin_wide_try = (
+                np.concatenate([a, np.full(grow, -1, dtype=np.int64)])
+                for a in (self._fin_last_kf, self._fin_try, self._fin_wide_try))
         self._fin_ids.append(sm.index)
         self._finished.add(sm.index)
+        self._fin_pos[sm.index] = m
         self._fin_nodes[m] = self.submap_node[sm.index]
         self._fin_centres[m] = sm.centre
+        self._fin_travel[m] = self.submap_travel[sm.index]
+        self._fin_last_kf[m] = self.submap_last_keyframe[sm.index]
 
     def _search_constraints(self, k: int) -> None:
         cfg = self.cfg
@@ -220,20 +239,22 @@ class GlobalSlam:
         dist = np.hypot(cx - pose[0], cy - pose[1])
         # the search region follows the pose uncertainty: a bound on drift growing with the travel since the
         # submap (the chain between them), so a submap that drift put far from the node is still a candidate
-        chain = np.maximum(self.node_travel[k] - np.array([self.submap_travel[f] for f in fin]), 0.0)
+        chain = np.maximum(self.node_travel[k] - self._fin_travel[:m], 0.0)
         drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * chain, cfg.max_linear_window_m)
-        near = np.flatnonzero(dist <= cfg.max_distance_m + drift)
-        cands = [(self._last_try.get(fin[i], -1), float(dist[i]), fin[i]) for i in near
-                 if self.submap_last_keyframe[fin[i]] != k]  # not the submap this node just finished
-        cands.sort()
+        turn = (closure_drift(self.node_travel[k], self._fin_travel[:m], self._fin_closed[:m])
+                if cfg.angular_window_from_closures else chain)
+        # not the submap this node just finished; least recently tried first, then nearest
+        near = np.flatnonzero((dist <= cfg.max_distance_m + drift) & (self._fin_last_kf[:m] != k))
+        order = near[np.lexsort((near, dist[near], self._fin_try[near]))][: cfg.max_submaps_per_node]
         coarse = None
         jobs, tried = [], []  # slamspeed: the searches run as one batch (search_many: same results, 2 threads)
-        for _, _, s in cands[: cfg.max_submaps_per_node]:
-            self._last_try[s] = k
+        for i in order:
+            s = fin[i]
+            self._fin_try[i] = k
             sm = self.submaps[s]
             travel = max(self.node_travel[k] - self.submap_travel[s], 0.0)
             lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
-            ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * travel, cfg.max_angular_window_rad)
+            ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(turn[i]), cfg.max_angular_window_rad)
             initial = se2.relative(self.submap_pose(s), pose)
             far = travel >= self.loop_min_travel_m
             if coarse is None:
@@ -270,22 +291,22 @@ class GlobalSlam:
 
     def _wide_plan(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, dist: np.ndarray) -> tuple | None:
         """What the wide tier searches now, changing nothing: (tries for _try_wide_many, u, wide, eligible,
-        sub_travel), or None if no submap is eligible."""
+        sub_travel, the tried submaps' positions in the finished list), or None if no submap is eligible."""
         cfg = self.cfg
         sub_travel = self.node_travel[k] - chain
         u = self.drift_travel(k, sub_travel)
         wide = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * u, cfg.wide_max_linear_window_m)
         eligible = (wide >= cfg.wide_min_window_m) & (chain >= self.loop_min_travel_m)
-        pick = np.flatnonzero(eligible & (dist <= cfg.max_distance_m + wide))
+        m = len(fin)
+        pick = np.flatnonzero(eligible & (dist <= cfg.max_distance_m + wide) & (self._fin_last_kf[:m] != k))
         if len(pick) == 0:
             return None
-        cands = sorted((self._last_wide_try.get(fin[i], -1), float(dist[i]), int(i)) for i in pick
-                       if self.submap_last_keyframe[fin[i]] != k)
-        tries = []
-        for _, _, i in cands[: cfg.wide_searches_per_node]:
+        picked = pick[np.lexsort((pick, dist[pick], self._fin_wide_try[pick]))][: cfg.wide_searches_per_node]
+        tries = []  # least recently wide-searched first, then nearest
+        for i in picked.tolist():
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(u[i]), cfg.max_angular_window_rad)
             tries.append((fin[i], pose, float(wide[i]), ang, float(sub_travel[i]), float(wide[i]), ang))
-        return tries, u, wide, eligible, sub_travel
+        return tries, u, wide, eligible, sub_travel, picked
 
     def _search_wide(self, k: int, pose: np.ndarray, fin: list[int], chain: np.ndarray, cx: np.ndarray,
                      cy: np.ndarray, dist: np.ndarray, coarse: np.ndarray | None) -> None:
@@ -294,11 +315,10 @@ class GlobalSlam:
         plan = self._wide_plan(k, pose, fin, chain, dist)
         if plan is None:
             return
-        tries, u, wide, eligible, sub_travel = plan
+        tries, u, wide, eligible, sub_travel, picked = plan
         if coarse is None:
             coarse = voxel_filter(self.node_points[k], cfg.search_voxel_m)
-        for t in tries:
-            self._last_wide_try[t[0]] = k
+        self._fin_wide_try[picked] = k
         self._try_wide_many(k, pose, tries, coarse)
         # hypothesis-guided verification (RRR-style): where the newest pool member says the keyframe really is,
         # search the submaps nearest that place in a small window; a right hypothesis gathers support fast
@@ -516,7 +536,17 @@ class GlobalSlam:
         if len(back):
             result = self.graph.optimize(max_iterations=iterations)
         result["removed"], result["restored"] = int(len(bad)), int(len(back))
+        self._refresh_closed()
         return result
+
+    def _refresh_closed(self) -> None:
+        """Newest closure per finished submap from the loop edges on after an optimisation and its check
+        (drift_bound.py). A closure not yet optimised has not moved the graph: the node it searches from
+        still carries the chain's drift, so it counts only from here on."""
+        on = self.graph.active[np.asarray(self._loop_edges)] & np.asarray(self._loop_far, dtype=bool)
+        closed = np.full(len(self._fin_closed), -np.inf)
+        np.maximum.at(closed, np.asarray(self._loop_pos)[on], np.asarray(self._loop_travel)[on])
+        self._fin_closed = closed
 
     def keyframe_poses(self) -> np.ndarray:
         """Global poses (K, 3) of all keyframes."""

@@ -92,19 +92,28 @@ def big_drift():
     return drifting_run(1.3, 1.0, np.deg2rad(0.05), 1.03)
 
 
-def test_a_loop_with_over_a_metre_of_drift_is_found_and_closed(big_drift):
+def _turn_config(on: bool):  # noqa: ANN202
+    """The spider preset's loop closure, with the angular window from the closures' drift bound on or off."""
+    import dataclasses
+
+    return dataclasses.replace(SlamConfig.for_lidar_360().loop_closure, angular_window_from_closures=on)
+
+
+@pytest.mark.parametrize("from_closures", [False, True])
+def test_a_loop_with_over_a_metre_of_drift_is_found_and_closed(big_drift, from_closures):
     truth, local, points = big_drift
     lap = int(31.0 / SPACING_M)
     drift = np.hypot(*(local[lap, :2] - truth[lap, :2]))
     assert drift >= 1.0, f"the chain is only {drift:.2f} m off after a lap"
     chain_ate = float(np.sqrt(np.mean(np.sum((local[:, :2] - truth[:, :2]) ** 2, axis=1))))
-    glob = run_global(local, points)
+    glob = run_global(local, points, loop_closure=_turn_config(from_closures))
     assert glob.loop_closures >= 3
     err = ate(glob, truth)
     assert err <= 0.08 and err < 0.2 * chain_ate, f"ATE {err:.3f} m (chain alone {chain_ate:.3f} m)"
 
 
-def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_not_bend_the_map(big_drift):
+@pytest.mark.parametrize("from_closures", [False, True])
+def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_not_bend_the_map(big_drift, from_closures):
     truth, local, points = big_drift
     lap = int(31.0 / SPACING_M)
     # the second pass along the bottom corridor (heading 0) is told it is 1.2 m further along it (a repeated
@@ -127,7 +136,7 @@ def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_n
         start = se2.compose(truth[k0], se2.relative(local[k0], np.array([local[k0, 0], local[k0, 1], 0.0])))
         return start
 
-    glob = run_global(local, points, inject)
+    glob = run_global(local, points, inject, loop_closure=_turn_config(from_closures))
     assert set(wrong) == {"shift", "swap"}
     active = glob.graph.active
     assert not active[wrong["shift"]] and not active[wrong["swap"]], "a wrong closure is still on"
@@ -135,6 +144,38 @@ def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_n
     assert glob.loop_closures >= 3  # the right closures stay
     err = ate(glob, truth)
     assert err <= 0.08, f"ATE {err:.3f} m with the wrong closures"
+
+
+def test_the_angular_window_follows_the_closures_not_the_chain_on_laps_walked_again():
+    """3.3 laps of a 31 m ring: with the bound through closures, the submaps searched on the last lap get the
+    heading window of the travel since their last optimised closure, not of the 70-100 m of chain (0.3 deg/m
+    up to the 30 deg cap), and the loop closes as well."""
+    from slam.loop_closure import LoopClosureSearch
+
+    laps = 3.3
+    truth, local, points = drifting_run(laps, 1.0, np.deg2rad(0.05), 1.03, seed=1)
+    windows: dict[bool, list[float]] = {}
+    real = LoopClosureSearch.search_many
+
+    def recording(self, jobs):  # noqa: ANN001, ANN202 - passes through, notes the normal tier's windows
+        windows[current].extend(float(np.degrees(args[4])) for kind, args in jobs if kind == "search")
+        return real(self, jobs)
+
+    errors = {}
+    for current in (False, True):
+        windows[current] = []
+        LoopClosureSearch.search_many = recording
+        try:
+            glob = run_global(local, points, loop_closure=_turn_config(current))
+        finally:
+            LoopClosureSearch.search_many = real
+        errors[current] = ate(glob, truth)
+        assert glob.loop_closures >= 30
+    last = {c: np.array(w[int(len(w) * (1 - 1 / laps)):]) for c, w in windows.items()}  # the last lap's searches
+    assert last[False].max() >= 25.0, "the chain's window should reach the cap on the last lap"
+    assert last[True].mean() < 0.7 * last[False].mean(), {c: round(float(w.mean()), 1) for c, w in last.items()}
+    assert last[True].max() < 0.6 * last[False].max()
+    assert errors[True] <= 0.08 and errors[True] <= errors[False] + 0.01, errors
 
 
 def test_a_long_range_scan_reaching_past_the_submap_is_accepted_by_its_overlap_and_a_wrong_place_is_not():
