@@ -126,12 +126,11 @@ class LoopClosureConfig:
     base_angular_window_rad: float = np.deg2rad(4.0)
     angular_window_per_m: float = np.deg2rad(0.3)
     max_angular_window_rad: float = np.deg2rad(30.0)
-    # the normal tier's angular window grows with the drift since the nearest closure (slam/drift_bound.py: back
-    # along the chain to a keyframe closed against some submap, across, and along the chain to this one), not
-    # with the whole chain: a building walked round and round is closed every few metres, its heading error
-    # stays small. The linear window and the candidate radius keep the chain: a false closure that shrinks
-    # them keeps the right match out (a generated Killian ring, docs/slam.md). False = chain for both
-    angular_window_from_closures: bool = False
+    # the normal tier's windows grow with the drift since the nearest optimised closure (slam/drift_bound.py: back
+    # along the chain to a keyframe closed against some submap, across, along the chain to this one), not with
+    # the whole chain: a building walked round and round is closed every few metres, its drift stays small.
+    # The candidate radius keeps the chain. False = the chain
+    window_from_closures: bool = False
     search_depth: int = 6
     search_voxel_m: float = 0.1  # scan downsampling for the branch-and-bound stage (refinement uses all points)
     refine_translation_weight: float = 0.05  # pull of the loop match's ICP refinement towards the lattice optimum
@@ -264,7 +263,7 @@ class SlamConfig:
             # place recognition picks the submaps the wide tier searches (the hospital's 4409 s pass and final return)
             loop_closure=LoopClosureConfig(overlap_search_min_score=0.35, wide_max_linear_window_m=60.0,
                                            place_searches_per_node=2, place_seed_window_m=4.0, place_min_score=0.36,
-                                           place_min_window_m=5.0, angular_window_from_closures=True),
+                                           place_min_window_m=5.0, window_from_closures=True),
         )
 
     @classmethod

@@ -85,6 +85,7 @@ class GlobalSlam:
         self._last_closure: tuple[float, float] | None = None  # (keyframe travel, submap travel) of the last closure
         self._planned: dict[tuple, object] = {}  # slamspeed: wide search results batched ahead (_search_constraints)
         self._pool: list[WideCandidate] = []  # wide matches waiting for a consistent cluster (loop_cluster.py)
+        self._voted: tuple | None = None  # (candidates so far, pool size, optimisations) at the last vote
         self.wide_searches = 0
         self.log: list = []  # trusted clusters: (keyframe, travel, members, correction, pool size)
         self.wide_candidates = 0  # wide matches that reached the pool
@@ -241,8 +242,9 @@ class GlobalSlam:
         # submap (the chain between them), so a submap that drift put far from the node is still a candidate
         chain = np.maximum(self.node_travel[k] - self._fin_travel[:m], 0.0)
         drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * chain, cfg.max_linear_window_m)
-        turn = (closure_drift(self.node_travel[k], self._fin_travel[:m], self._fin_closed[:m])
-                if cfg.angular_window_from_closures else chain)
+        # the windows: drift since the nearest optimised closure (drift_bound.py), or the whole chain
+        grow = (closure_drift(self.node_travel[k], self._fin_travel[:m], self._fin_closed[:m])
+                if cfg.window_from_closures else chain)
         # not the submap this node just finished; least recently tried first, then nearest
         near = np.flatnonzero((dist <= cfg.max_distance_m + drift) & (self._fin_last_kf[:m] != k))
         order = near[np.lexsort((near, dist[near], self._fin_try[near]))][: cfg.max_submaps_per_node]
@@ -253,8 +255,8 @@ class GlobalSlam:
             self._fin_try[i] = k
             sm = self.submaps[s]
             travel = max(self.node_travel[k] - self.submap_travel[s], 0.0)
-            lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * travel, cfg.max_linear_window_m)
-            ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(turn[i]), cfg.max_angular_window_rad)
+            lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * float(grow[i]), cfg.max_linear_window_m)
+            ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(grow[i]), cfg.max_angular_window_rad)
             initial = se2.relative(self.submap_pose(s), pose)
             far = travel >= self.loop_min_travel_m
             if coarse is None:
@@ -389,6 +391,12 @@ class GlobalSlam:
         self._pool = [c for c in self._pool if now - c.travel_m <= cfg.wide_pool_travel_m]
         if len(self._pool) < cfg.wide_min_cluster:
             return
+        # the vote is a function of the pool and the graph's poses: with no member added or dropped and no
+        # optimisation since the last vote that trusted nothing, it would trust nothing again
+        state = (self.wide_candidates, len(self._pool), self.optimizations)
+        if state == self._voted:
+            return
+        self._voted = state
         # corrections against the graph as it is now (an optimisation since may have moved both ends)
         pool = [WideCandidate(c.k, c.s, c.pose_in_submap, c.information,
                               implied_correction(self.submap_pose(c.s), c.pose_in_submap, self.keyframe_pose(c.k)),

@@ -49,7 +49,7 @@ def test_every_config_value_is_a_named_field_with_its_unit():
                 "wide_min_score", "wide_min_cluster", "wide_min_information", "wide_guided_hypotheses",
                 "wide_solve_iterations", "place_rings", "place_sectors", "place_prefilter", "place_max_distance",
                 "place_min_score", "search_threads", "odometry_scale_heading",
-                "wide_disjoint_submaps", "angular_window_from_closures"}
+                "wide_disjoint_submaps", "window_from_closures"}
     for section, fields in cfg.items():
         if not isinstance(fields, dict):
             continue

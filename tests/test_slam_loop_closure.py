@@ -93,10 +93,10 @@ def big_drift():
 
 
 def _turn_config(on: bool):  # noqa: ANN202
-    """The spider preset's loop closure, with the angular window from the closures' drift bound on or off."""
+    """The spider preset's loop closure, with the search windows from the closures' drift bound on or off."""
     import dataclasses
 
-    return dataclasses.replace(SlamConfig.for_lidar_360().loop_closure, angular_window_from_closures=on)
+    return dataclasses.replace(SlamConfig.for_lidar_360().loop_closure, window_from_closures=on)
 
 
 @pytest.mark.parametrize("from_closures", [False, True])
@@ -146,19 +146,19 @@ def test_an_injected_closure_between_look_alike_corridors_is_rejected_and_does_n
     assert err <= 0.08, f"ATE {err:.3f} m with the wrong closures"
 
 
-def test_the_angular_window_follows_the_closures_not_the_chain_on_laps_walked_again():
+def test_the_search_windows_follow_the_closures_not_the_chain_on_laps_walked_again():
     """3.3 laps of a 31 m ring: with the bound through closures, the submaps searched on the last lap get the
-    heading window of the travel since their last optimised closure, not of the 70-100 m of chain (0.3 deg/m
-    up to the 30 deg cap), and the loop closes as well."""
+    windows of the travel since their last optimised closure, not of the 70-100 m of chain (5 cm/m up to the
+    5 m cap, 0.3 deg/m up to 30 deg), and the loop closes as well."""
     from slam.loop_closure import LoopClosureSearch
 
     laps = 3.3
     truth, local, points = drifting_run(laps, 1.0, np.deg2rad(0.05), 1.03, seed=1)
-    windows: dict[bool, list[float]] = {}
+    windows: dict[bool, list[tuple[float, float]]] = {}
     real = LoopClosureSearch.search_many
 
     def recording(self, jobs):  # noqa: ANN001, ANN202 - passes through, notes the normal tier's windows
-        windows[current].extend(float(np.degrees(args[4])) for kind, args in jobs if kind == "search")
+        windows[current].extend((args[3], float(np.degrees(args[4]))) for kind, args in jobs if kind == "search")
         return real(self, jobs)
 
     errors = {}
@@ -172,9 +172,11 @@ def test_the_angular_window_follows_the_closures_not_the_chain_on_laps_walked_ag
         errors[current] = ate(glob, truth)
         assert glob.loop_closures >= 30
     last = {c: np.array(w[int(len(w) * (1 - 1 / laps)):]) for c, w in windows.items()}  # the last lap's searches
-    assert last[False].max() >= 25.0, "the chain's window should reach the cap on the last lap"
-    assert last[True].mean() < 0.7 * last[False].mean(), {c: round(float(w.mean()), 1) for c, w in last.items()}
-    assert last[True].max() < 0.6 * last[False].max()
+    chain, closures = last[False], last[True]
+    assert chain[:, 1].max() >= 25.0, "the chain's window should reach the heading cap on the last lap"
+    for col in (0, 1):  # metres, degrees
+        assert closures[:, col].mean() < 0.7 * chain[:, col].mean(), (col, closures[:, col].mean(), chain[:, col].mean())
+        assert closures[:, col].max() < 0.6 * chain[:, col].max(), (col, closures[:, col].max(), chain[:, col].max())
     assert errors[True] <= 0.08 and errors[True] <= errors[False] + 0.01, errors
 
 
