@@ -189,6 +189,10 @@ class LoopClosureConfig:
     # the robust kernel would weigh a correct 40 m correction as an outlier against a graph that thinks it
     # drifted little; once solved, the edges are robust like every other closure
     wide_solve_iterations: int = 20
+    # ... only for a correction above this (Intel: 56 of its 74 clusters move the map by centimetres; their
+    # robust edges wait for the next periodic optimisation instead of a 20-iteration solve each)
+    wide_solve_min_m: float = 0.3
+    wide_solve_min_rad: float = np.deg2rad(2.0)
     # place recognition (slam/place_recognition.py) chooses which submaps the wide tier searches: each keyframe
     # (every every_n_nodes-th) gets a Scan Context descriptor of the local cloud within place_window_m of travel
     # on both sides (rings x sectors up to place_max_range_m), once the robot is place_window_m past it; the

@@ -412,11 +412,15 @@ class GlobalSlam:
             return
         edges = [self.add_constraint(pool[i].s, pool[i].k, pool[i].pose_in_submap, True, pool[i].information)
                  for i in members]
-        for e in edges:
-            self.graph.set_robust(e, False)
-        self.optimize(cfg.wide_solve_iterations)
-        for e in edges:
-            self.graph.set_robust(e, True)
+        # a big correction gets one plain least-squares solve (the Cauchy kernel would reject a right 9 m one);
+        # a small one is what the robust edges take anyway: it waits for the next periodic optimisation
+        corr = pool[members[0]].correction
+        if math.hypot(corr[0], corr[1]) > cfg.wide_solve_min_m or abs(float(corr[2])) > cfg.wide_solve_min_rad:
+            for e in edges:
+                self.graph.set_robust(e, False)
+            self.optimize(cfg.wide_solve_iterations)
+            for e in edges:
+                self.graph.set_robust(e, True)
         self.log.append((k, self.node_travel[k], [(pool[i].k, pool[i].s, round(pool[i].score, 3)) for i in members],
                          np.round(pool[members[0]].correction, 3).tolist(), len(pool)))
         self.wide_clusters += 1
