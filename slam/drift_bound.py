@@ -15,18 +15,25 @@ from __future__ import annotations
 import numpy as np
 
 
-def closure_drift(now: float, submap_travel: np.ndarray, closed_travel: np.ndarray) -> np.ndarray:
-    """Drift travel (M,) [m] between the robot at ``now`` and each submap, through at most one closure.
+def closure_drift(now: float, travel: np.ndarray, closed_at: np.ndarray, closed_by: np.ndarray) -> np.ndarray:
+    """Drift travel (Q,) [m] between the robot at ``now`` and points of the chain at ``travel`` (Q,), through
+    at most one closure.
 
-    submap_travel: (M,) travel of each submap, non-decreasing (the order submaps are finished in);
-    closed_travel: (M,) travel of the newest keyframe closed against each submap, -inf if none.
-    Returns min(now - t_s, min_j (now - c_j) + |t_j - t_s|), at least 0.
+    closed_at: (J,) travel of the submaps closed against, non-decreasing; closed_by: (J,) travel of the
+    newest keyframe closed against each. Returns min(now - t, min_j |now - c_j| + |t_j - t|), at least 0.
     """
-    t = np.asarray(submap_travel, dtype=float)
+    t = np.asarray(travel, dtype=float)
     chain = np.maximum(now - t, 0.0)
-    if len(t) == 0:
+    tj = np.asarray(closed_at, dtype=float)
+    if len(tj) == 0 or len(t) == 0:
         return chain
-    a = now - np.asarray(closed_travel, dtype=float)  # +inf where never closed
-    below = np.minimum.accumulate(a - t) + t  # through a closed submap at or before s: a_j + t_s - t_j
-    above = np.minimum.accumulate((a + t)[::-1])[::-1] - t  # ... at or after s: a_j + t_j - t_s
-    return np.maximum(np.minimum(chain, np.minimum(below, above)), 0.0)
+    a = np.abs(now - np.asarray(closed_by, dtype=float))  # (a keyframe in the past reaches later closures forward)
+    below = np.minimum.accumulate(a - tj)  # best a_j - t_j over closed submaps at or before each
+    above = np.minimum.accumulate((a + tj)[::-1])[::-1]  # best a_j + t_j at or after each
+    i = np.searchsorted(tj, t, side="right")  # closed submaps [0, i) are at or before t
+    out = chain.copy()
+    has_below = i > 0
+    out[has_below] = np.minimum(out[has_below], below[i[has_below] - 1] + t[has_below])
+    has_above = i < len(tj)
+    out[has_above] = np.minimum(out[has_above], above[i[has_above]] - t[has_above])
+    return np.maximum(out, 0.0)

@@ -243,8 +243,7 @@ class GlobalSlam:
         chain = np.maximum(self.node_travel[k] - self._fin_travel[:m], 0.0)
         drift = np.minimum(cfg.base_linear_window_m + cfg.linear_window_per_m * chain, cfg.max_linear_window_m)
         # the windows: drift since the nearest optimised closure (drift_bound.py), or the whole chain
-        grow = (closure_drift(self.node_travel[k], self._fin_travel[:m], self._fin_closed[:m])
-                if cfg.window_from_closures else chain)
+        grow = self.closure_drift(k, self._fin_travel[:m]) if cfg.window_from_closures else chain
         # not the submap this node just finished; least recently tried first, then nearest
         near = np.flatnonzero((dist <= cfg.max_distance_m + drift) & (self._fin_last_kf[:m] != k))
         order = near[np.lexsort((near, dist[near], self._fin_try[near]))][: cfg.max_submaps_per_node]
@@ -276,6 +275,13 @@ class GlobalSlam:
         if cfg.wide_max_linear_window_m > 0:
             self._search_wide(k, pose, fin, chain, cx, cy, dist, coarse)
         self._planned = {}
+
+    def closure_drift(self, k: int, travel: np.ndarray) -> np.ndarray:
+        """Travel (Q,) [m] over which keyframe ``k`` and points of the chain at ``travel`` drifted apart, through
+        at most one optimised closure (slam/drift_bound.py)."""
+        m = len(self._fin_ids)
+        on = np.isfinite(self._fin_closed[:m])
+        return closure_drift(self.node_travel[k], travel, self._fin_travel[:m][on], self._fin_closed[:m][on])
 
     def drift_travel(self, k: int, submap_travel: np.ndarray) -> np.ndarray:
         """Travel (M,) [m] over which keyframe ``k`` and submaps (their travel ``submap_travel``) drifted apart.

@@ -7,11 +7,11 @@ import numpy as np
 from slam.drift_bound import closure_drift
 
 
-def brute_force(now: float, t: np.ndarray, closed: np.ndarray) -> np.ndarray:
-    """min over the chain and every closed submap j of (now - c_j) + |t_j - t_s|, pair by pair."""
+def brute_force(now: float, t: np.ndarray, closed_at: np.ndarray, closed_by: np.ndarray) -> np.ndarray:
+    """min over the chain and every closure j of |now - c_j| + |t_j - t|, pair by pair."""
     out = np.maximum(now - t, 0.0)
-    for j in np.flatnonzero(np.isfinite(closed)):
-        out = np.minimum(out, (now - closed[j]) + np.abs(t[j] - t))
+    for tj, cj in zip(closed_at, closed_by):
+        out = np.minimum(out, abs(now - cj) + np.abs(tj - t))
     return np.maximum(out, 0.0)
 
 
@@ -19,15 +19,20 @@ def test_the_sweep_equals_the_pairwise_minimum_on_random_graphs():
     rng = np.random.default_rng(3)
     for _ in range(200):
         m = int(rng.integers(1, 60))
-        t = np.sort(rng.uniform(0.0, 500.0, m))
-        now = float(t[-1] + rng.uniform(0.0, 50.0))
-        closed = np.where(rng.random(m) < 0.3, rng.uniform(t, now), -np.inf)
-        np.testing.assert_allclose(closure_drift(now, t, closed), brute_force(now, t, closed), atol=1e-9)
+        t = np.sort(rng.uniform(0.0, 500.0, m))  # submaps
+        end = float(t[-1] + rng.uniform(0.0, 50.0))
+        on = rng.random(m) < 0.3
+        closed_at, closed_by = t[on], rng.uniform(t[on], end)
+        now = float(rng.uniform(0.5 * end, end))  # a keyframe before some of the closures, too
+        q = rng.uniform(-10.0, end + 10.0, int(rng.integers(1, 80)))  # any points of the chain, unsorted
+        for pts in (t, q):
+            np.testing.assert_allclose(closure_drift(now, pts, closed_at, closed_by),
+                                       brute_force(now, pts, closed_at, closed_by), atol=1e-9)
 
 
 def test_without_closures_the_bound_is_the_chain():
     t = np.array([0.0, 10.0, 40.0, 90.0])
-    np.testing.assert_allclose(closure_drift(100.0, t, np.full(4, -np.inf)), [100.0, 90.0, 60.0, 10.0])
+    np.testing.assert_allclose(closure_drift(100.0, t, np.zeros(0), np.zeros(0)), [100.0, 90.0, 60.0, 10.0])
 
 
 def test_a_ring_closed_each_lap_keeps_the_first_lap_within_a_lap_of_drift_of_the_robot():
@@ -41,7 +46,8 @@ def test_a_ring_closed_each_lap_keeps_the_first_lap_within_a_lap_of_drift_of_the
         passes = [tj + n * lap for n in (1, 2) if tj + n * lap <= now]
         if passes:
             closed[j] = max(passes)
-    bound = closure_drift(now, t, closed)
+    on = np.isfinite(closed)
+    bound = closure_drift(now, t, t[on], closed[on])
     chain = now - t
     first = t < lap
     assert np.all(bound <= chain)
