@@ -52,7 +52,29 @@ def machine() -> dict:
     import scipy
 
     return {"cpu": cpu, "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0], "python": platform.python_version(),
-            "numpy": numpy.__version__, "scipy": scipy.__version__, "platform": platform.platform()}
+            "numpy": numpy.__version__, "scipy": scipy.__version__, "platform": platform.platform(),
+            "reference_cpu_s": reference_cpu_s()}
+
+
+def reference_cpu_s(repeats: int = 5) -> float:
+    """CPU seconds of a fixed single-thread workload (a Python loop and a numpy sort), the fastest of ``repeats``.
+
+    Shared virtual machines change speed by up to 2x from one hour to the next (seen here: the same Intel
+    run took 21 s or 37 s of front-end CPU); this number, taken just before the runs, says which machine the
+    real-time factors were measured on (about 0.037 s on the 2-core EPYC of the README when it is fast); each log's run has one before and after.
+    """
+    import numpy
+
+    data = numpy.random.default_rng(0).random(400_000)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        total = 0
+        for i in range(300_000):
+            total += i * i
+        numpy.sort(data)
+        best = min(best, time.process_time() - t0)
+    return best
 
 
 def fixed_mmap_threshold(threshold_bytes: int = 128 * 1024) -> bool:
@@ -80,6 +102,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     from slam.evaluation import evaluate_relations_file
     from spider.commands.slam import load_scans, run_engine
 
+    reference_before = reference_cpu_s()
     t0 = time.perf_counter()
     kind, scans, start = load_scans(log, max_scans)
     load_s = time.perf_counter() - t0
@@ -104,6 +127,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
         "rejected_closures": int(engine.glob.rejected_closures), "edges_removed": int(engine.glob.removed),
         "edges_restored": int(engine.glob.restored), "overlap_accepted": int(engine.glob.search.overlap_accepted),
         "mmap_threshold_fixed": mmap_fixed, "global_thread": global_thread,
+        "reference_cpu_s": [reference_before, reference_cpu_s()],
     }
 
 
