@@ -12,8 +12,10 @@ loop edges use the Cauchy kernel so a false match fades instead of bending the m
 optimisation the loop edges still far off (``outlier_sigmas``) are switched off, the graph is solved
 again, and each switched-off edge gets a second check against that solution (back on if it agrees).
 Submaps are searched for a keyframe in order of least-recently-tried, nearest first, with a window
-that grows with the distance travelled since the submap (drift grows with it); the same drift bound
-widens the radius within which submaps are candidates, so a loop with metres of drift is found.
+that grows with the distance travelled since the submap (drift grows with it), or, with
+``window_from_closures``, with the travel along the path through the nearest closure already optimised
+(slam/drift_bound.py: a building walked round and round stays a few metres of drift from the robot); the
+chain widens the radius within which submaps are candidates, so a loop with metres of drift is found.
 """
 
 from __future__ import annotations
