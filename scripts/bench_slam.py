@@ -60,8 +60,9 @@ def reference_cpu_s(repeats: int = 5) -> float:
     """CPU seconds of a fixed single-thread workload (a Python loop and a numpy sort), the fastest of ``repeats``.
 
     Shared virtual machines change speed by up to 2x from one hour to the next (seen here: the same Intel
-    run took 21 s or 37 s of front-end CPU); this number, taken just before the runs, says which machine the
-    real-time factors were measured on (about 0.037 s on the 2-core EPYC of the README when it is fast); each log's run has one before and after.
+    run took 21 s or 37 s of front-end CPU); this number says at which speed the real-time factors were
+    measured (0.034-0.037 s on the 2-core EPYC of the README when it is fast). The machine block has one,
+    each log's run one before and one after.
     """
     import numpy
 

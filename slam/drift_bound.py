@@ -7,7 +7,8 @@ against some submap j (``now - c_j``), across that closure, and along the chain 
 (``|t_j - t_s|``). A building walked round and round is closed every few metres, so its submaps stay
 within a few metres of drift of the robot however long ago they were made; the bound through the last
 closure alone (GlobalSlam.drift_travel) cannot see that. One hop is taken, not the shortest path over
-the whole graph: it is a 1-D distance transform over the submaps in travel order, O(M) per query.
+the whole graph: a 1-D distance transform over the closed submaps in travel order (two running minima),
+read at each query point by binary search, O((J + Q) log J).
 """
 
 from __future__ import annotations

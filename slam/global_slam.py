@@ -255,7 +255,7 @@ class GlobalSlam:
             s = fin[i]
             self._fin_try[i] = k
             sm = self.submaps[s]
-            travel = max(self.node_travel[k] - self.submap_travel[s], 0.0)
+            travel = float(chain[i])
             lin = min(cfg.base_linear_window_m + cfg.linear_window_per_m * float(grow[i]), cfg.max_linear_window_m)
             ang = min(cfg.base_angular_window_rad + cfg.angular_window_per_m * float(grow[i]), cfg.max_angular_window_rad)
             initial = se2.relative(self.submap_pose(s), pose)

@@ -234,11 +234,16 @@ def generate(seed: int, kind: str | None = None) -> Building:
         raise ValueError(f"unknown building kind '{kind}'; choose one of: {', '.join(KINDS)}")
     rng = np.random.default_rng([seed, KINDS.index(kind)])
     raster, route, params = _MAKERS[kind](rng)
+    return on_route(f"{kind}-{seed:03d}", kind, seed, raster, route, params)
+
+
+def on_route(name: str, kind: str, seed: int, raster: _Raster, route: np.ndarray, params: dict) -> Building:
+    """The Building of a drawn plan and its route: waypoints 1 cm apart at least, the spawn at the route's
+    start facing its first leg (the one place every plan, ours and carmen_plans', is finished)."""
     route = _dedupe(route)
     d = route[1] - route[0]
     spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
-    return Building(name=f"{kind}-{seed:03d}", kind=kind, seed=seed, grid=raster.grid(spawn[:2]), spawn=spawn,
-                    route=route, params=params)
+    return Building(name=name, kind=kind, seed=seed, grid=raster.grid(spawn[:2]), spawn=spawn, route=route, params=params)
 
 
 def ring_frame(block_w_m: float, block_h_m: float, corridor_m: float) -> tuple[_Raster, tuple, tuple]:
@@ -261,11 +266,9 @@ def small_ring(seed: int = 0) -> Building:
     p, (ox0, oy0, ox1, oy1), (ix0, iy0, ix1, iy1) = ring_frame(bw, bh, cw)
     p.doors(ox0, oy0, ox1, oy1, spacing, 0.9, 0.3, outer=True)
     mid = WALL_M + cw / 2
-    route = _dedupe(_lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, float(rng.uniform(0.4, 0.6)), 1.1))
-    d = route[1] - route[0]
-    spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
-    return Building(name=f"small-ring-{seed:03d}", kind="ring", seed=seed, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
-                    params={"block_m": [bw, bh], "corridor_m": cw, "door_spacing_m": spacing})
+    route = _lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, float(rng.uniform(0.4, 0.6)), 1.1)
+    return on_route(f"small-ring-{seed:03d}", "ring", seed, p, route,
+                    {"block_m": [bw, bh], "corridor_m": cw, "door_spacing_m": spacing})
 
 
 def small_corridor(length_m: float = 30.0, room_m: float = 4.0) -> Building:
@@ -282,9 +285,7 @@ def small_corridor(length_m: float = 30.0, room_m: float = 4.0) -> Building:
     p.box(room_m, (H + cw) / 2, W - room_m, H)
     p.box(0.3, 0.3, 0.9, 0.9), p.box(W - 0.9, H - 0.9, W - 0.3, H - 0.3)
     route = np.array([[room_m / 2, H / 2], [W - room_m / 2, H / 2]])
-    spawn = (float(route[0, 0]), float(route[0, 1]), 0.0)
-    return Building(name="small-corridor", kind="corridor", seed=0, grid=p.grid(spawn[:2]), spawn=spawn, route=route,
-                    params={"corridor_length_m": length_m, "room_m": room_m})
+    return on_route("small-corridor", "corridor", 0, p, route, {"corridor_length_m": length_m, "room_m": room_m})
 
 
 def clip_route(route: np.ndarray, max_m: float) -> np.ndarray:

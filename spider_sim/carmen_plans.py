@@ -19,11 +19,9 @@ scored against; the route is waypoints along corridor centres.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from spider_sim.buildings import WALL_M, Building, _dedupe, _lap, _Raster, ring_frame
+from spider_sim.buildings import WALL_M, Building, _lap, _Raster, on_route, ring_frame
 
 KINDS = ("ring", "aces", "killian", "corridor")
 
@@ -148,11 +146,7 @@ def plan(seed: int, kind: str | None = None) -> Building:
         raise ValueError(f"unknown CARMEN building kind '{kind}'; choose one of: {', '.join(KINDS)}")
     rng = np.random.default_rng([seed, 7, KINDS.index(kind)])
     raster, route, params = _MAKERS[kind](rng)
-    route = _dedupe(route)
-    d = route[1] - route[0]
-    spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
-    return Building(name=f"carmen-{kind}-{seed:03d}", kind=kind, seed=seed, grid=raster.grid(spawn[:2]), spawn=spawn,
-                    route=route, params=params)
+    return on_route(f"carmen-{kind}-{seed:03d}", kind, seed, raster, route, params)
 
 
 def small_ring(block_m: tuple[float, float] = (20.0, 12.0), corridor_m: float = 2.2, seed: int = 0) -> Building:
@@ -165,8 +159,5 @@ def small_ring(block_m: tuple[float, float] = (20.0, 12.0), corridor_m: float = 
     _doors(p, rng, ix0, iy0, ix1, iy1, 5.0, outer=False)
     _cabinets(p, rng, ix0, iy0, ix1, iy1, 3, inward=False)
     mid = WALL_M + cw / 2
-    route = _dedupe(_lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, 0.5, 1.15))
-    d = route[1] - route[0]
-    spawn = (float(route[0, 0]), float(route[0, 1]), float(math.atan2(d[1], d[0])))
-    return Building(name=f"carmen-small-ring-{seed:03d}", kind="ring", seed=seed, grid=p.grid(spawn[:2]), spawn=spawn,
-                    route=route, params={"block_m": [bw, bh], "corridor_m": cw})
+    route = _lap(ox0 + mid, oy0 + mid, ox1 - mid, oy1 - mid, 0.5, 1.15)
+    return on_route(f"carmen-small-ring-{seed:03d}", "ring", seed, p, route, {"block_m": [bw, bh], "corridor_m": cw})
