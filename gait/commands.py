@@ -1,4 +1,4 @@
-"""The one command vocabulary of the robot, as plain frozen dataclasses (re-exported by spider.vocabulary).
+"""The one command vocabulary of the robot, as plain frozen dataclasses (re-exported by spider.runtime.vocabulary).
 
 Every command source (command files, keyboard, link, planner) produces these; the gait engine
 consumes them. They live in the gait layer so that gait never imports spider (DESIGN.md layers).
@@ -66,7 +66,7 @@ class Posture:
 
 
 # ---- commands for the loop, not the gait: one vocabulary for every source (DESIGN.md) ----------
-# The gait engine never sees these; the command stack (spider/command_source.py) hands them to
+# The gait engine never sees these; the command stack (spider/runtime/command_source.py) hands them to
 # the part that acts on them: goals to the navigator, mapping/lidar/pose to the loop's handlers.
 
 

@@ -1,6 +1,6 @@
 # Spider twin robot description: the one source of truth for geometry, mass properties, the servo
-# model and the servo map. Read by spider/description.py; the MJCF (spider_sim), the kinematics
-# (gait), the servo layer (spider/servo.py) and the real backend (spider_real) all derive from it.
+# model and the servo map. Read by spider/robot/description.py; the MJCF (spider_sim), the kinematics
+# (gait), the servo layer (spider/robot/servo.py) and the real backend (spider_real) all derive from it.
 # SI units (m, kg, rad, s) unless a key says otherwise (_deg, _us, _hz).
 # Frames: REP 103, body x forward, y left, z up; origin at the body's geometric centre.
 name: spider

@@ -30,7 +30,7 @@ MAX_INFLATED = 252
 class CostmapConfig:
     """Parameters with Nav2's names where they mean the same."""
 
-    robot_radius_m: float = 0.29  # footprint radius: from the robot description (spider.navigation)
+    robot_radius_m: float = 0.29  # footprint radius: from the robot description (spider.navigation.navigator)
     inflation_radius_m: float = 0.65  # cost is 0 beyond this distance from a lethal cell [m]
     cost_scaling_factor: float = 8.0  # [1/m] how fast the inflated cost falls off
     occupied_thresh: int = 65  # occupancy percent at or above which a map cell is lethal

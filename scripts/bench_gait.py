@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gait import commands as cmd  # noqa: E402
 from se2 import wrap  # noqa: E402
-from spider.drive import DT  # noqa: E402
-from spider_sim.trace import make_sim, run  # noqa: E402
+from spider.runtime.drive import DT  # noqa: E402
+from spider_eval.trace import make_sim, run  # noqa: E402
 
 SPEEDS_MPS = (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
 SETTLE_S = 2.0  # start-up transient left out of the averages [s]

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gait import commands as cmd  # noqa: E402
 from gait.engine import GaitEngine  # noqa: E402
-from spider.description import load_description  # noqa: E402
+from spider.robot.description import load_description  # noqa: E402
 
 DT = 0.02  # control tick [s]
 WARMUP_TICKS = 200  # walking started and steady before the clock runs

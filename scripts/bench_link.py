@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 
 
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider.link.protocol import MsgType, Signer, Verifier
 from spider.link.scan_chunks import scan_to_chunks
 from spider.link.server import LinkServer
 from spider.link.station import StationRobot
-from spider.hal import LidarScan
+from spider.robot.hal import LidarScan
 from spider_real.robot import RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus
 from spider_real.emulators.rplidar_emulator import PtySerial, RPLidarEmulator

@@ -1,7 +1,7 @@
 """Benchmark localisation on saved maps (issue 13): one JSON object on stdout, progress on stderr.
 
 Per seed (20 by default) in the built-in worlds (office, room, loop in turn), each on the twin
-(SimRobot + gait engine, the world's built-in route; spider/loc_harness.py):
+(SimRobot + gait engine, the world's built-in route; spider_eval/loc_harness.py):
   tracking   from the true pose, on the map a mapping run saved (one mapping run per world,
              seed 1000): ATE [m], yaw RMS [deg]; ours, ours + scan-to-map refinement (distance-field
              Gauss-Newton), Nav2 AMCL defaults, all three on the same scans
@@ -80,7 +80,7 @@ def _converged_after(stamps: np.ndarray, pos: np.ndarray, yaw: np.ndarray, t0: f
 
 def mapping_run(world: str) -> str:
     """The map a short mapping run saves (SLAM on the twin over the route's first TRACK_S s) -> YAML path."""
-    from spider.loc_harness import drive, make_twin, route_command
+    from spider_eval.loc_harness import drive, make_twin, route_command
     from slam import SlamConfig, SlamEngine
     from slam.map_io import write_map
 
@@ -108,7 +108,7 @@ def route_ahead(engine, command, t_from: float, t_to: float, every_s: float = 0.
     import copy
 
     import se2
-    from spider.loc_harness import DT
+    from spider_eval.loc_harness import DT
 
     ghost = copy.deepcopy(engine)
     start = ghost.odometry()[0].copy()
@@ -166,8 +166,8 @@ def seed_task(args: tuple[int, str, str]) -> dict:
     if map_yaml is None:
         return kidnap_only(seed, world)
     from localization import AmclConfig, load_map
-    from spider.loc_harness import drive, make_twin, route_command
-    from spider.localization_runner import InStepLocalization
+    from spider_eval.loc_harness import drive, make_twin, route_command
+    from spider.estimators.localization_runner import InStepLocalization
     from spider.paths import WORLDS_DIR
 
     ours, nav2 = AmclConfig(), AmclConfig.nav2_defaults()
@@ -203,8 +203,8 @@ def seed_task(args: tuple[int, str, str]) -> dict:
 def kidnap_only(seed: int, world: str) -> dict:
     """Tracking from the spawn, a 5 m teleport at KIDNAP_AT_S, recovery (ours and Nav2's defaults)."""
     from localization import AmclConfig, load_map
-    from spider.loc_harness import drive, make_twin, route_command
-    from spider.localization_runner import InStepLocalization
+    from spider_eval.loc_harness import drive, make_twin, route_command
+    from spider.estimators.localization_runner import InStepLocalization
     from spider.paths import WORLDS_DIR
 
     ours, nav2 = AmclConfig(), AmclConfig.nav2_defaults()
@@ -302,8 +302,8 @@ def intel_task(_: object = None) -> dict:
     """SLAM's map of the Intel log, then localisation on it (ours and Nav2's defaults): relations errors."""
     from localization import AmclConfig
     from slam import evaluation
-    from spider.commands.localize import CARMEN_MAX_RANGE_M, localize_scans
-    from spider.commands.slam import load_scans, run_engine
+    from spider.cli.localize import CARMEN_MAX_RANGE_M, localize_scans
+    from spider.cli.slam import load_scans, run_engine
 
     log, rel = DATASETS / "intel.log.gz", DATASETS / "intel.relations"
     if not log.is_file():

@@ -3,7 +3,7 @@
 Prints ONE JSON object (progress on stderr):
 
 - ``goals``: random reachable start/goal pairs (>= 3 m apart on the true map) across the built-in
-  worlds (room, office, loop) and generated office-like worlds (spider_sim/floorplan.py: rooms,
+  worlds (room, office, loop) and generated office-like worlds (spider_sim/worlds/floorplan.py: rooms,
   corridor, doors 0.85-1.1 m). Each world runs one sim session (SimRobot + gait + SLAM + navigator
   on the world's floor plan as the saved map); its goals are walked one after the other, each
   starting where the last ended. Per goal: success, collisions, path walked (truth) against the
@@ -39,15 +39,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from spider.nav_scenarios import explore_scenario, goto_scenario  # noqa: E402
+from spider_eval.nav_scenarios import explore_scenario, goto_scenario  # noqa: E402
 
 
 def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
     from nav.costmap import Costmap
     from nav.planner import plan
-    from spider.description import load_description
-    from spider.navigation import NavConfig
-    from spider_sim.floorplan import office_grid
+    from spider.robot.description import load_description
+    from spider.navigation.navigator import NavConfig
+    from spider_sim.worlds.floorplan import office_grid
 
     grid, spawn = office_grid(width_m=39.0, height_m=39.0, rooms_x=8, seed=seed, corridor_m=2.0)
     cfg = NavConfig.for_robot(load_description())
@@ -143,7 +143,7 @@ def main() -> None:
                                   for T in (60, 100, 200, 300, 400, 500, 600) if T <= args.explore_limit}
         out["exploration"] = {e["rule"]: e for e in explore}
         if args.figure:
-            from spider.nav_figure import exploration_figure
+            from spider_eval.nav_figure import exploration_figure
 
             out["figure"] = str(exploration_figure([(str(tmp / f"{i}.npz"), e) for i, e in enumerate(explore)], args.figure))
     out["wall_s"] = time.perf_counter() - t_start

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from spider.outputs import json_text
+from spider.session.outputs import json_text
 
 MAP_EVERY_SCANS = 8
 
@@ -30,7 +30,7 @@ def snapshots(world: str, duration_s: float, seed: int) -> tuple[list, object, n
     from gait.commands import Walk
     from gait.engine import GaitEngine
     import se2
-    from spider.stream import ScanEvent, Snapshot, Truth
+    from spider.runtime.stream import ScanEvent, Snapshot, Truth
     from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=world, seed=seed)
@@ -60,7 +60,7 @@ def snapshots(world: str, duration_s: float, seed: int) -> tuple[list, object, n
 
 
 def time_recorder(path: Path, snaps: list, robot: object, spawn: np.ndarray) -> dict:
-    from spider.mcap_recorder import open_recorder
+    from spider.observers.mcap_recorder import open_recorder
 
     rec = open_recorder(path, description=robot.description, world=robot.world.name, spawn=spawn, seed=0)  # type: ignore[attr-defined]
     rec.publish(snaps[0])  # first-use costs (the MCAP recorder builds its CDR serialisers) are not per tick

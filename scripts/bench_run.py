@@ -27,8 +27,8 @@ import numpy as np
 def physics_only_s(world: str, route: str, duration_s: float, seed: int) -> float:
     """Wall time of the same loop's physics without the lidar (gait and commands as in the run)."""
     from gait.engine import GaitEngine
-    from spider.command_source import ScriptSource
-    from spider.drive import drive, power_on
+    from spider.runtime.command_source import ScriptSource
+    from spider.runtime.drive import drive, power_on
     from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=world, seed=seed, lidar=False)
@@ -48,7 +48,7 @@ def main() -> int:
     parser.add_argument("--rrd", action="store_true", help="also record a Rerun file (measures the viz stage)")
     args = parser.parse_args()
 
-    from spider.commands.run import RunOptions, execute
+    from spider.cli.run import RunOptions, execute
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"

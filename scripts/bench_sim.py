@@ -48,7 +48,7 @@ def pin_to_one_core() -> int | None:
 
 def measure_rtf(world: str, lidar: bool, sim_seconds: float, settle_s: float = 0.5) -> tuple[float, float, float]:
     """Sim seconds per wall second and per CPU second of a standing spider, and the timestep [s]."""
-    from spider.description import neutral_joints
+    from spider.robot.description import neutral_joints
     from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=world, seed=0, lidar=lidar)

@@ -101,7 +101,7 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     import numpy as np
 
     from slam.evaluation import evaluate_relations_file
-    from spider.commands.slam import load_scans, run_engine
+    from spider.cli.slam import load_scans, run_engine
 
     reference_before = reference_cpu_s()
     t0 = time.perf_counter()

@@ -1,8 +1,8 @@
 """The CARMEN preset on buildings it has never seen: generated CARMEN logs, scored; one JSON object on stdout.
 
-Each seed gives a building (spider_sim/carmen_plans.py: a ring round a 20..80 m block, an ACES-like
+Each seed gives a building (spider_sim/worlds/carmen_plans.py: a ring round a 20..80 m block, an ACES-like
 2 x 2 grid of blocks, a Killian-like large ring walked twice, a 60..100 m corridor there and back) and
-a log of it (spider_sim/carmen_stress.py: differential drive at 0.3-1 m/s, 180 deg laser with 181 or 361
+a log of it (spider_eval/carmen_stress.py: differential drive at 0.3-1 m/s, 180 deg laser with 181 or 361
 beams to 80 m, FLASER or ROBOTLASER1 with a laser offset, wheel odometry with 1-5 % distance scale error,
 a turn scale error and a heading bias). SLAM runs the way ``spider slam LOG`` does (SlamConfig.for_carmen(),
 slam/carmen.py reading the written file). Per log: Freiburg relations error (local + revisit relations;
@@ -41,8 +41,8 @@ def one(seed: int, drift: float, kind: str | None, folder: str, max_route_m: flo
     """Generate, write, run and score one log (in a worker process)."""
     os.environ.update(THREAD_ENV)
     sys.path.insert(0, str(ROOT))
-    from spider_sim import carmen_stress as cs
-    from spider_sim.carmen_plans import plan
+    from spider_eval import carmen_stress as cs
+    from spider_sim.worlds.carmen_plans import plan
 
     t0 = time.perf_counter()
     b = plan(seed, kind)
@@ -117,7 +117,7 @@ def main() -> int:
     from tqdm import tqdm
 
     if args.kind is not None:
-        from spider_sim.carmen_plans import KINDS
+        from spider_sim.worlds.carmen_plans import KINDS
 
         if args.kind not in KINDS:
             print(f"bench_slam_carmen_stress: --kind must be one of {', '.join(KINDS)}, got '{args.kind}'", file=sys.stderr)

@@ -1,15 +1,15 @@
 """SLAM stress suite: generated buildings walked in the twin, scored by ATE and map precision/recall; one JSON.
 
-Buildings come from spider_sim.buildings.generate(seed) (rings of corridors around 20..60 m blocks
+Buildings come from spider_sim.worlds.buildings.generate(seed) (rings of corridors around 20..60 m blocks
 with repeated identical doors, two blocks with a shared corridor, a long featureless corridor, a
 large hall with pillars), each with a route that closes loops. Every building is walked with the
 real drift (drift x1) and with three times it (x3), by default in the kinematic mode (body moved
 along the route, the sim lidar casting in the same MuJoCo scene, odometry from the gait drift
-model; spider_sim/stress.py); ``--gait N`` also walks the first N buildings with the real gait
+model; spider_eval/stress.py); ``--gait N`` also walks the first N buildings with the real gait
 (MuJoCo physics, the gait's own odometry), on the first ``--gait-route-m`` metres of their route.
 Walks run in parallel on Ray (a local Ray, or ``--address`` for a cluster, as spider sweep does),
 with a progress bar on stderr. The sim part of each kinematic walk is cached under ``--cache-dir``
-(keyed by every input that makes it, spider_sim/walk_cache.py; x3 reuses x1's) and only SLAM re-runs;
+(keyed by every input that makes it, spider_eval/walk_cache.py; x3 reuses x1's) and only SLAM re-runs;
 ``--no-cache`` walks again. Prints one JSON object: per-walk rows and the summary (share of
 buildings with ATE <= 5 cm at the real drift, goal >= 95 %; map precision >= 0.95 on every one).
 Writes a PNG of a few maps with their trajectories (``--figure``) and, with ``--worlds DIR``, the
@@ -45,13 +45,13 @@ def walk(seed: int, mode: str, drift_scale: float, keep_map: bool, gait_route_m:
     """One walk of building ``seed`` -> its row (the map and trajectories only when keep_map).
 
     Kinematic walks: the sim part (scans, truth, drift draws) comes from cache_dir when it holds this
-    walk's record for the same inputs (spider_sim/walk_cache.py), else it is walked and stored; None: no cache.
+    walk's record for the same inputs (spider_eval/walk_cache.py), else it is walked and stored; None: no cache.
     """
     sys.path.insert(0, str(ROOT))
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from spider_sim.buildings import clip_route, generate
-    from spider_sim.stress import gait_walk, replay_kinematic
-    from spider_sim.walk_cache import cached_record
+    from spider_sim.worlds.buildings import clip_route, generate
+    from spider_eval.stress import gait_walk, replay_kinematic
+    from spider_eval.walk_cache import cached_record
 
     b = generate(seed)
     try:
@@ -177,8 +177,8 @@ def calibrate(seed: int, route_m: float | None, building: str = "small-ring") ->
     import numpy as np
 
     import se2
-    from spider_sim.buildings import clip_route, small_corridor, small_ring
-    from spider_sim.stress import gait_walk
+    from spider_sim.worlds.buildings import clip_route, small_corridor, small_ring
+    from spider_eval.stress import gait_walk
 
     b = small_ring(seed) if building == "small-ring" else small_corridor()
     if route_m:
@@ -228,7 +228,7 @@ def main() -> int:
     p.add_argument("--rows", type=Path, default=None, help="also append each finished walk's row to this JSON-lines file")
     p.add_argument("--cache-dir", type=Path, default=ROOT / ".cache" / "slam_stress",
                    help="kinematic walks' sim part (scans, truth, drift draws) cached here, keyed by every input that "
-                        "makes it (spider_sim/walk_cache.py); SLAM always re-runs (default .cache/slam_stress)")
+                        "makes it (spider_eval/walk_cache.py); SLAM always re-runs (default .cache/slam_stress)")
     p.add_argument("--no-cache", action="store_true", help="walk every building again and store nothing")
     p.add_argument("--calibrate", action="store_true", help="measure the gait's odometry drift on the CI building and exit")
     p.add_argument("--calibrate-building", default="small-ring", choices=("small-ring", "small-corridor"),
@@ -236,7 +236,7 @@ def main() -> int:
     args = p.parse_args()
     if args.buildings < 1:
         p.error("--buildings must be >= 1")
-    from spider_sim.buildings import KINDS
+    from spider_sim.worlds.buildings import KINDS
 
     if args.kind is not None and args.kind not in KINDS:
         p.error(f"--kind must be one of {', '.join(KINDS)}")
@@ -246,11 +246,11 @@ def main() -> int:
     from tqdm import tqdm
 
     if args.worlds is not None:
-        from spider_sim.buildings import generate, write_world
+        from spider_sim.worlds.buildings import generate, write_world
 
         for s in range(args.seed0, args.seed0 + args.buildings):
             write_world(generate(s), args.worlds)
-    from spider_sim.buildings import KINDS
+    from spider_sim.worlds.buildings import KINDS
 
     seeds = [s for s in range(args.seed0, args.seed0 + args.buildings) if args.kind is None or KINDS[s % len(KINDS)] == args.kind]
     # the first drift scale (the real drift: the bar) of every building first, so a cut run still has it
@@ -290,7 +290,7 @@ def main() -> int:
                 if "_figure" in row:  # re-drawn as maps arrive: a cut run still leaves its figure
                     write_figure(sorted(rows, key=lambda r: (r["seed"], r["mode"], r["drift_scale"])), args.figure)
                 if args.rows is not None:
-                    from spider.outputs import json_text
+                    from spider.session.outputs import json_text
 
                     with open(args.rows, "a") as f:
                         f.write(json_text({k: v for k, v in row.items() if k != "_figure"}, indent=None) + "\n")
@@ -317,7 +317,7 @@ def main() -> int:
         "walks": rows,
         "figure": str(args.figure),
     }
-    from spider.outputs import json_text
+    from spider.session.outputs import json_text
 
     print(json_text(result))
     return 0

@@ -11,7 +11,7 @@
   in bench_link.py).
 - three_browsers: three pages connected for --seconds of wall time: tick overruns of the 50 Hz
   loop (a tick that reaches its wait after the next tick is due, as ROS's Rate.sleep() reports a
-  missed cycle: spider/loop.py), how many of them worked longer than the period themselves (the
+  missed cycle: spider/runtime/loop.py), how many of them worked longer than the period themselves (the
   others woke up late), the distribution of the ticks' work [ms] (wake-up to the next wait), the
   garbage-collector pauses, state and map frames per second received by each page.
 - loop_thread: the scheduling the loop's thread got (SCHED_FIFO 10 when permitted, as `spider station`).
@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from spider.station.harness import browser, open_panel, running_station  # noqa: E402
+from spider_eval.station_harness import browser, open_panel, running_station  # noqa: E402
 
 
 class CommandTimes:
@@ -125,7 +125,7 @@ def bench_sim(args, tmp: Path) -> dict:
         times = CommandTimes(session.robot, session.gait)
         page = open_panel(b, base, station.token)
         time.sleep(3.0)
-        out["loop_thread"] = session.extra_config.get("loop_thread")  # SCHED_FIFO when allowed (spider/realtime.py)
+        out["loop_thread"] = session.extra_config.get("loop_thread")  # SCHED_FIFO when allowed (spider/session/realtime.py)
         print("bench_station: clicks (sim)", file=sys.stderr, flush=True)
         out["click_to_joints_ms_sim"] = stats(click_latencies(page, times, args.clicks))
         # CPU of the server with one browser (the robot standing; state, scans and map flowing)
@@ -172,7 +172,7 @@ def bench_link(args, tmp: Path) -> dict:
     key_file = tmp / "link.key"
     load_key(key_file)
     env = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
-    serve = subprocess.Popen([sys.executable, "-m", "spider.cli", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", "room",
+    serve = subprocess.Popen([sys.executable, "-m", "spider.cli.main", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", "room",
                               "--key", str(key_file), "--duration", "600"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         url = next(w for w in serve.stdout.readline().split() if w.startswith("udp://"))

@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from spider.description import load_description
+from spider.robot.description import load_description
 from spider.paths import DEFAULT_DESCRIPTION, MODELS_DIR
 from spider_sim.spider_model import build_spider_spec
 

@@ -74,7 +74,7 @@ def plot_run(run_dir: Path, out: Path, world: str | None = None) -> Path:
     truth = None
     world_yaml = world or config.get("world_yaml")
     if world_yaml:
-        from spider_sim.world import load_world
+        from spider_sim.worlds.world import load_world
 
         truth = load_world(world_yaml).grid
     slam_map = read_map(run_dir / "map.yaml")
@@ -94,7 +94,7 @@ def main() -> int:
     parser.add_argument("--run-default", action="store_true", help="run the built-in default first (spider run, no options)")
     args = parser.parse_args()
     if args.run_default:
-        from spider.commands.run import RunOptions, execute
+        from spider.cli.run import RunOptions, execute
 
         tmp = Path(tempfile.mkdtemp(prefix="spider-default-"))
         run_dir, _ = execute(RunOptions(out=tmp / "run"), echo=lambda s: print(s, file=sys.stderr))

@@ -121,7 +121,7 @@ def main() -> int:
 
     mmap_fixed = fixed_mmap_threshold()
     counts = instrument()
-    from spider.commands.slam import load_scans, run_engine
+    from spider.cli.slam import load_scans, run_engine
 
     t0 = time.process_time()
     kind, scans, start = load_scans(args.log, args.max_scans)

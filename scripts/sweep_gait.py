@@ -5,7 +5,7 @@
 
 import sys
 
-from spider.cli import main
+from spider.cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["sweep", *sys.argv[1:]]))

@@ -36,7 +36,7 @@ class CarmenFormatError(ValueError):
 
 @dataclass(frozen=True)
 class CarmenScan:
-    """One laser scan from a CARMEN log; duck-types spider.hal.LidarScan plus the odometry pose."""
+    """One laser scan from a CARMEN log; duck-types spider.robot.hal.LidarScan plus the odometry pose."""
 
     stamp: float  # ipc_timestamp [s]
     angles: np.ndarray  # (N,) [rad], CCW, ascending

@@ -3,7 +3,7 @@
 Uses the ``mcap`` library's reader and the ``mcap_ros2`` CDR decoder (schemas come from the file;
 no ROS install). Which scans it replays:
 
-- ``/spider/scan_event`` (``spider_msgs/msg/ScanEvent``, written by spider/mcap_recorder.py):
+- ``/spider/scan_event`` (``spider_msgs/msg/ScanEvent``, written by spider/observers/mcap_recorder.py):
   every revolution exactly as the loop gave it to SLAM: float64 per-sample angles, ranges and time
   offsets, the exact stamp, and the odometry pose and covariance at that stamp. A replay feeds the
   engine the very same numbers as the live run, so it gives the same trajectory.

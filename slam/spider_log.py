@@ -1,4 +1,4 @@
-"""Reader of the msgpack run logs that `spider run --record FILE` writes (spider/recorder.py), for `spider slam`.
+"""Reader of the msgpack run logs that `spider run --record FILE` writes (spider/observers/recorder.py), for `spider slam`.
 
 Format (version 1): a stream of msgpack maps (``msgpack.Unpacker(f, raw=False)`` yields them in
 order); each has a ``kind`` (``type`` is accepted as a synonym):
@@ -35,7 +35,7 @@ class SpiderLogError(ValueError):
 
 @dataclass(frozen=True)
 class LogScan:
-    """One recorded revolution; duck-types spider.hal.LidarScan plus odometry and (sim) truth."""
+    """One recorded revolution; duck-types spider.robot.hal.LidarScan plus odometry and (sim) truth."""
 
     stamp: float  # [s]
     angles: np.ndarray  # (N,) [rad]

@@ -19,8 +19,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from spider.description import JOINT_NAMES, RobotDescription, neutral_joints, write_calibration
-from spider.servo import ServoLayer
+from spider.robot.description import JOINT_NAMES, RobotDescription, neutral_joints, write_calibration
+from spider.robot.servo import ServoLayer
 from spider_real.robot import LEG_ORDER
 from spider_real.servo_output import ServoOutput
 

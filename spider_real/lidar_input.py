@@ -29,8 +29,8 @@ from typing import Any, Callable
 import numpy as np
 
 from spider.errors import BackendError, ConfigError
-from spider.hal import LidarModeInfo, LidarScan
-from spider.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector
+from spider.robot.hal import LidarModeInfo, LidarScan
+from spider.robot.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector
 
 PWM_PER_HZ = 66.0  # A2/A3 motor PWM per revolution/s: the library's default PWM 660 turns an A2 at about 10 Hz
 PWM_MODELS = (2, 3)  # model major (GET_INFO model byte >> 4) whose motor takes SET_MOTOR_PWM: A2, A3
@@ -221,7 +221,7 @@ class LidarInput:
         return None if self.info is None else int(self.info["model"]) >> 4
 
     def set_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
-        """Motor rate [Hz] (A2/A3 only; None: leave) and sector (None: 360 deg); see spider.hal.LidarModeControl.
+        """Motor rate [Hz] (A2/A3 only; None: leave) and sector (None: 360 deg); see spider.robot.hal.LidarModeControl.
 
         The rate becomes a motor PWM (open loop, PWM_PER_HZ per Hz), sent by the reader thread; the
         rate reported afterwards is the one measured from the revolutions. ConfigError, nothing

@@ -1,4 +1,4 @@
-"""The real robot: two PCA9685 boards and an RPLidar behind the spider.hal.Robot contract.
+"""The real robot: two PCA9685 boards and an RPLidar behind the spider.robot.hal.Robot contract.
 
 Lifecycle as ros2_control's hardware components: unconfigured -> ``configure()`` (bus up, both
 boards probed, 50 Hz set, every output off, lidar started) -> inactive -> ``activate()`` (servo
@@ -6,7 +6,7 @@ power on, leg by leg to the neutral standing pose: hobby servos have no feedback
 snaps the joint, so the legs come up one at a time from a known pose) -> activating -> active ->
 ``deactivate()`` (hold, then full-off on every channel) -> inactive; ``close()`` finalizes. The
 constructor configures; ``set_servo_power(True/False)`` activates / deactivates. Power goes off
-on ``close()``, at interpreter exit, on SIGINT/SIGTERM (see spider_real.lifecycle) and when a bus
+on ``close()``, at interpreter exit, on SIGINT/SIGTERM (see spider.robot.lifecycle) and when a bus
 write fails. The clock is ``time.monotonic()``.
 """
 
@@ -17,10 +17,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spider.description import RobotDescription, load_description, neutral_joints
+from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import BackendError, ConfigError
-from spider.hal import LidarModeInfo, LidarScan
-from spider.servo import ServoLayer
+from spider.robot.hal import LidarModeInfo, LidarScan
+from spider.robot.servo import ServoLayer
 from spider_real.i2c_bus import open_i2c_bus
 from spider_real.lidar_input import LidarInput
 from spider_real.servo_output import ServoOutput
@@ -181,7 +181,7 @@ class RealRobot:
     def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
         """Lidar rate (motor PWM: RPLidar A2/A3 only; ConfigError on an A1) and sector (cut in software).
 
-        See spider.hal.LidarModeControl and spider_real.lidar_input.LidarInput.set_mode.
+        See spider.robot.hal.LidarModeControl and spider_real.lidar_input.LidarInput.set_mode.
         """
         if self.lidar is None:
             raise ConfigError("lidar mode: the real robot was opened without a lidar (--no-lidar / lidar_port=None)")

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from spider.description import RobotDescription
+from spider.robot.description import RobotDescription
 from spider.errors import BackendError
-from spider.servo import pca9685_prescale
+from spider.robot.servo import pca9685_prescale
 
 CHANNELS_PER_BOARD = 16
 

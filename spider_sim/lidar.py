@@ -13,7 +13,7 @@ time), at C speed through spider_sim/lidar_kernel.py; :meth:`SweepingLidar.step`
 in C): ``mj_multiRay`` would give the same hits but its per-call setup (bounding angles of every
 geom within range, ~0.4 us per wall box) costs ~20 us for the ~4 rays of a step.
 
-A revolution becomes a :class:`spider.hal.LidarScan`: samples sorted by angle (CCW, ascending, in
+A revolution becomes a :class:`spider.robot.hal.LidarScan`: samples sorted by angle (CCW, ascending, in
 [0, 2 pi)), each keeping its own time offset (the cast time minus ``stamp``, the cast time of the
 revolution's first sample; offsets therefore run backwards with angle). Per revolution:
 Gaussian range noise, random drop-outs, no return beyond ``grazing_dropout_deg`` incidence, below
@@ -22,7 +22,7 @@ ranges to 0.25 mm as the RPLidar protocol does; quality 1..63 = round(63 cos(inc
 min(1, 3 m / range)), a signal-strength proxy. A gap longer than one revolution between two calls
 (or time running backwards, e.g. after a reset) drops the partial revolution and restarts the sweep.
 :meth:`SweepingLidar.set_rate` changes the motor speed (and with it the samples per revolution:
-the RPLidar's sample rate is fixed); the sector cut is the robot's (spider.lidar_mode.cut_sector).
+the RPLidar's sample rate is fixed); the sector cut is the robot's (spider.robot.lidar_mode.cut_sector).
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ from collections import deque
 import mujoco
 import numpy as np
 
-from spider.description import LidarSpec
+from spider.robot.description import LidarSpec
 from spider.errors import ConfigError
-from spider.hal import LidarScan
+from spider.robot.hal import LidarScan
 from spider_sim.lidar_kernel import direct_entry, mujoco_functions
 
 mj_ray, mju_mulMatMatT = mujoco.mj_ray, mujoco.mju_mulMatMatT

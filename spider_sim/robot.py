@@ -1,4 +1,4 @@
-"""The MuJoCo backend of the robot contract (spider.hal.Robot): the digital twin the stack drives.
+"""The MuJoCo backend of the robot contract (spider.robot.hal.Robot): the digital twin the stack drives.
 
 Commands take the real robot's path: joint targets -> ServoLayer.joints_to_ticks (validation,
 clamping, 12-bit quantisation) -> ticks_to_joints -> the servos' position setpoints. Like a
@@ -28,11 +28,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from spider.description import RobotDescription, load_description, neutral_joints
+from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
-from spider.hal import LidarModeInfo, LidarScan
-from spider.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector, samples_per_rev
-from spider.servo import ServoLayer, pca9685_frequency
+from spider.robot.hal import LidarModeInfo, LidarScan
+from spider.robot.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector, samples_per_rev
+from spider.robot.servo import ServoLayer, pca9685_frequency
 from spider_sim.scene import build_scene
 from spider_sim.spider_model import ACTUATOR_GROUP
 
@@ -44,7 +44,7 @@ class SimRobot:
     """The spider in MuJoCo. ``world``: built-in name, map YAML path, a World, or None (flat floor).
 
     Args:
-        world: the floor plan to build (see spider_sim.world); None gives an empty flat floor.
+        world: the floor plan to build (see spider_sim.worlds.world); None gives an empty flat floor.
         seed: seeds everything random in the sim (lidar noise and drop-outs).
         description: the robot description (default: models/spider.yaml).
         lidar: sweep the lidar every physics step (False: no scans, fastest physics).
@@ -55,7 +55,7 @@ class SimRobot:
                  lidar: bool = True, wall_height_m: float = 0.5):
         self.description = description if description is not None else load_description()
         if isinstance(world, (str, Path)):
-            from spider_sim.world import load_world
+            from spider_sim.worlds.world import load_world
 
             world = load_world(world)
         self.world = world
@@ -119,7 +119,7 @@ class SimRobot:
         return scans if self._sector is None else [cut_sector(s, self._sector) for s in scans]
 
     def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
-        """Motor rate [Hz] within 2-10 Hz (None: leave) and sector (None: 360 deg); see spider.hal.LidarModeControl.
+        """Motor rate [Hz] within 2-10 Hz (None: leave) and sector (None: 360 deg); see spider.robot.hal.LidarModeControl.
 
         The lidar samples at the description's fixed rate (rate_hz x samples_per_rev, 1980/s by
         default), so a faster motor gives fewer samples per revolution. A new rate restarts the

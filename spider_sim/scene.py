@@ -12,7 +12,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from spider.description import RobotDescription
+from spider.robot.description import RobotDescription
 from spider_sim.spider_model import build_spider_spec, joint_names, yaw_quat
 
 PREFIX = "spider/"
@@ -46,7 +46,7 @@ def add_plain_floor(spec: mujoco.MjSpec, half_size_m: float = 20.0) -> None:
 
 
 def build_scene_spec(desc: RobotDescription, world=None, wall_height_m: float = 0.5) -> tuple[mujoco.MjSpec, tuple[float, float, float]]:
-    """The scene as an MjSpec and the spawn pose; ``world`` is a spider_sim.world.World or None (flat floor)."""
+    """The scene as an MjSpec and the spawn pose; ``world`` is a spider_sim.worlds.world.World or None (flat floor)."""
     spec = mujoco.MjSpec()
     spec.modelname = "spider_scene" if world is None else f"spider_{world.name}"
     spec.compiler.degree = False
@@ -59,7 +59,7 @@ def build_scene_spec(desc: RobotDescription, world=None, wall_height_m: float = 
         add_plain_floor(spec)
         spawn = (0.0, 0.0, 0.0)
     else:
-        from spider_sim.world import add_world_to_spec
+        from spider_sim.worlds.world import add_world_to_spec
 
         add_world_to_spec(spec, world, wall_height_m=wall_height_m)
         spawn = tuple(float(v) for v in world.spawn)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from spider.description import JOINT_NAMES, RobotDescription
+from spider.robot.description import JOINT_NAMES, RobotDescription
 
 TIMESTEP_S = 0.002
 # Constraint solver: CG. It solves the same convex problem as Newton (converging in one warm-started

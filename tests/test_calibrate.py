@@ -5,11 +5,11 @@ import shutil
 import numpy as np
 import pytest
 
-from spider.cli import main
-from spider.commands.calibrate import calibrate_session
-from spider.description import load_description, neutral_joints
+from spider.cli.main import main
+from spider.cli.calibrate import calibrate_session
+from spider.robot.description import load_description, neutral_joints
 from spider.paths import DEFAULT_DESCRIPTION
-from spider.servo import ServoLayer
+from spider.robot.servo import ServoLayer
 from spider_real.calibration import Calibrator
 from spider_real.robot import RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from spider.cli import is_our_error
+from spider.cli.main import is_our_error
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
 
@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _spider(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "spider.cli", *args], capture_output=True, text=True, cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "spider.cli.main", *args], capture_output=True, text=True, cwd=cwd, env=env,
                           timeout=300)
 
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from spider.cli import main
-from spider.command_file import load_command_file, parse_commands
-from spider.command_source import ScriptSource, builtin_routes, route_path
+from spider.cli.main import main
+from spider.runtime.command_file import load_command_file, parse_commands
+from spider.runtime.command_source import ScriptSource, builtin_routes, route_path
 from spider.errors import ConfigError
-from spider.vocabulary import ServoPower, Stop, Walk
+from spider.runtime.vocabulary import ServoPower, Stop, Walk
 
 
 def test_words_velocities_and_comments_parse_into_timed_commands():
@@ -96,7 +96,7 @@ def test_every_built_in_route_parses_and_starts_with_power_on():
 
 
 def test_goto_and_explore_lines_parse_into_loop_commands():
-    from spider.vocabulary import Explore, Goal
+    from spider.runtime.vocabulary import Explore, Goal
 
     cmds = parse_commands("0 power_on\n2 goto 1.5 -0.5\n9 goto 0 0 1.57  # home\n20 explore\n")
     assert [c.command for c in cmds[1:]] == [Goal(1.5, -0.5, None), Goal(0.0, 0.0, 1.57), Explore()]

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from spider.command_file import parse_commands
-from spider.command_source import CommandStack, KeyboardSource, ScriptedKeys, ScriptSource
-from spider.description import load_description
+from spider.runtime.command_file import parse_commands
+from spider.runtime.command_source import CommandStack, KeyboardSource, ScriptedKeys, ScriptSource
+from spider.robot.description import load_description
 from spider.errors import ConfigError
-from spider.hal import LidarScan
-from spider.loop import ControlLoop, LoopConfig
-from spider.stream import StateStream
-from spider.vocabulary import CancelGoal, Explore, Goal, LidarMode, SetMapping, SetPose, Stop, Walk
+from spider.robot.hal import LidarScan
+from spider.runtime.loop import ControlLoop, LoopConfig
+from spider.runtime.stream import StateStream
+from spider.runtime.vocabulary import CancelGoal, Explore, Goal, LidarMode, SetMapping, SetPose, Stop, Walk
 
 
 class Planner:

@@ -1,4 +1,4 @@
-"""Robot description: loading, validation, calibration write-back (spider/description.py)."""
+"""Robot description: loading, validation, calibration write-back (spider/robot/description.py)."""
 
 import shutil
 
@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from gait.kinematics import foot_positions
-from spider.description import load_description, neutral_joints, write_calibration
+from spider.robot.description import load_description, neutral_joints, write_calibration
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
 

@@ -91,7 +91,7 @@ def test_actions_go_through_the_servo_layer_clamped_quantised_and_validated():
 def test_a_world_arena_has_the_worlds_walls_and_spawn_and_unknown_tasks_are_refused():
     env = load("walk", world="room", random_state=0)
     ts = env.reset()
-    from spider_sim.world import load_world
+    from spider_sim.worlds.world import load_world
 
     spawn = load_world("room").spawn
     np.testing.assert_allclose(env.physics.bind(env.task.walker.root_body).xpos[:2], spawn[:2], atol=1e-6)

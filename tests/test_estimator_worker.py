@@ -8,7 +8,7 @@ import threading
 
 import pytest
 
-from spider.estimator_worker import EstimatorWorker
+from spider.estimators.worker import EstimatorWorker
 
 
 class Held:

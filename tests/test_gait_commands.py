@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from gait import commands as gait_commands
-from spider import vocabulary as v
+from spider.runtime import vocabulary as v
 from spider.errors import ConfigError
 
 

@@ -12,7 +12,7 @@ from gait.body import rotation_rpy
 from gait.engine import GaitEngine
 from gait.foot_trajectory import foot_velocity
 from gait.kinematics import foot_positions
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 
 DESC = load_description()
 DT = 0.02

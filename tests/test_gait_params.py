@@ -9,7 +9,7 @@ from gait.kinematics import neutral_feet
 from gait.params import gait_params_from
 from gait.phase import PATTERNS, leg_phases
 from gait.transitions import entry_phase
-from spider.description import load_description
+from spider.robot.description import load_description
 
 DESC = load_description()
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gait.kinematics import foot_positions, leg_ik, leg_plane_fk, neutral_feet
-from spider.description import load_description
+from spider.robot.description import load_description
 
 GEOM = load_description().geometry()
 

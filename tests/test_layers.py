@@ -41,17 +41,17 @@ backends = tuple(sys.argv[1].split(","))
 def loaded():
     return {n.split(".")[0] for n in sys.modules if n.split(".")[0] in backends or n.startswith("adafruit_")}
 found = {}
-names = sorted(".".join(p.with_suffix("").parts).removesuffix(".__init__") for p in Path("spider").rglob("*.py"))
+names = sorted(".".join(p.with_suffix("").parts).removesuffix(".__init__") for p in Path("spider").rglob("*.py") if p.name != "__main__.py")
 for name in names:
     before = loaded()
     importlib.import_module(name)
     new = loaded() - before
     if new:
         found[name] = sorted(new)
-import spider.cli
-spider.cli.build_parser()  # imports every command module, as `spider --help` does
+import spider.cli.main
+spider.cli.main.build_parser()  # imports every command module, as `spider --help` does
 if loaded() - {m for ms in found.values() for m in ms}:
-    found["spider.cli.build_parser()"] = sorted(loaded())
+    found["spider.cli.main.build_parser()"] = sorted(loaded())
 print(json.dumps({"modules": names, "backends": found}))
 """
 
@@ -68,7 +68,7 @@ def test_the_spider_core_imports_backends_only_lazily():
     out = subprocess.run([sys.executable, "-c", _PROBE, ",".join(BACKENDS)], cwd=ROOT, env=env, capture_output=True,
                          text=True, timeout=300, check=True).stdout
     result = json.loads(out)
-    assert {"spider.cli", "spider.loop", "spider.hal", "spider.link.station", "spider.commands.run"} <= set(result["modules"])
+    assert {"spider.cli.main", "spider.runtime.loop", "spider.robot.hal", "spider.link.station", "spider.cli.run"} <= set(result["modules"])
     assert result["backends"] == {}, f"backends loaded at import (module that first pulled each in): {result['backends']}"
 
 

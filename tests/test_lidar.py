@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from slam.map_io import GridMap, write_map
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider_sim.lidar import SweepingLidar
 from spider_sim.robot import SimRobot
-from spider_sim.world import World, add_world_to_spec
+from spider_sim.worlds.world import World, add_world_to_spec
 
 DESC = load_description()
 SPEC = DESC.lidar

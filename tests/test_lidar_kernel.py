@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spider.description import neutral_joints
+from spider.robot.description import neutral_joints
 from spider_sim.lidar_kernel import mujoco_functions
 from spider_sim.robot import SimRobot
 

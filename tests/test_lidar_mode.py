@@ -9,10 +9,10 @@ import pytest
 
 from gait import commands as cmd
 import se2
-from spider.description import neutral_joints
+from spider.robot.description import neutral_joints
 from spider.errors import ConfigError
-from spider.hal import LidarModeControl, LidarScan
-from spider.lidar_mode import check_rate, check_sector, cut_sector, in_sector
+from spider.robot.hal import LidarModeControl, LidarScan
+from spider.robot.lidar_mode import check_rate, check_sector, cut_sector, in_sector
 from spider_sim.robot import SimRobot
 from tests.walk_helpers import DT, make_engine, stand_up
 

@@ -10,10 +10,10 @@ import time
 import numpy as np
 
 from gait.engine import GaitEngine
-from spider.backends import open_robot
+from spider.session.backends import open_robot
 from spider.link.keys import load_key
-from spider.drive import drive, power_on
-from spider.vocabulary import forward
+from spider.runtime.drive import drive, power_on
+from spider.runtime.vocabulary import forward
 
 WORLD, SEED, WALK_S, DT = "room", 3, 10.0, 0.02
 
@@ -35,7 +35,7 @@ def test_served_sim_walks_over_udp_as_far_as_in_process_and_sends_scans(tmp_path
     load_key(key_file)
     env = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "spider.cli", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", WORLD,
+        [sys.executable, "-m", "spider.cli.main", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", WORLD,
          "--seed", str(SEED), "--key", str(key_file), "--duration", "60"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from spider.description import load_description
+from spider.robot.description import load_description
 from spider.errors import ConfigError
-from spider.lidar_mode import in_sector
+from spider.robot.lidar_mode import in_sector
 from spider.link.protocol import MsgType, Signer
 from spider.link.server import LinkServer
 from spider.link.station import StationRobot

@@ -13,13 +13,13 @@ import msgpack
 import numpy as np
 import pytest
 
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider.errors import BackendError, JointTargetError
 from spider.link.protocol import HEADER, MAGIC, MsgType, Signer, header_fields, sign
 from spider.link.server import LinkServer
 from spider.link.station import StationRobot
 from spider.link.watchdog import WatchdogConfig
-from spider.servo import ServoLayer
+from spider.robot.servo import ServoLayer
 from spider_real.robot import RealRobot
 from tests.fakes.lossy_udp import LossyProxy
 from spider_real.emulators.pca9685_bus import FakeI2CBus
@@ -225,7 +225,7 @@ class StallOnceRobot(RealRobot):
 
 @pytest.mark.parametrize("periods", [1.5, 10.0])
 def test_one_stall_is_one_overrun_as_the_loop_and_ros_rate_count_it(periods):
-    """The server counts overruns as spider/loop.py and ROS's Rate.sleep do: the wait for a tick is
+    """The server counts overruns as spider/runtime/loop.py and ROS's Rate.sleep do: the wait for a tick is
     reached after the tick is due (a stall of 1.5 periods counts; the old rule, more than 2 periods
     late, did not), and a long stall restarts the schedule instead of counting every missed tick."""
     period = 0.1  # 10 Hz: a loaded machine does not overrun a 100 ms tick by itself, so the count is exact

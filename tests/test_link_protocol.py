@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from spider.errors import ConfigError
-from spider.hal import LidarScan
+from spider.robot.hal import LidarScan
 from spider.link.keys import default_key_path, fingerprint, load_key
 from spider.link.protocol import HEADER, MAGIC, MAX_DATAGRAM_BYTES, MsgType, Signer, Verifier, sign
 from spider.link.scan_chunks import ScanAssembler, scan_to_chunks

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from spider.cli import main
+from spider.cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The localisation runner in the loop's estimator slot (spider/localization_runner.py), on synthetic scans."""
+"""The localisation runner in the loop's estimator slot (spider/estimators/localization_runner.py), on synthetic scans."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from localization import AmclConfig
 import se2
 from slam.map_io import GridMap
 from slam_synthetic import RES, make_world, simulate
-from spider.localization_runner import InStepLocalization, ThreadedLocalization, make_localization_runner
-from spider.stream import ScanEvent
+from spider.estimators.localization_runner import InStepLocalization, ThreadedLocalization, make_localization_runner
+from spider.runtime.stream import ScanEvent
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def test_a_failing_worker_surfaces_in_the_loop_thread(world):
 def test_the_run_options_localizer_checks_map_and_pose_before_anything_runs(tmp_path):
     from slam.map_io import write_map
     from spider.errors import ConfigError
-    from spider.localization_runner import localizer_from_options
+    from spider.estimators.localization_runner import localizer_from_options
 
     data = np.zeros((40, 40), dtype=np.int8)
     data[[0, -1], :] = data[:, [0, -1]] = 100

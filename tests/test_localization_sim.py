@@ -1,6 +1,6 @@
 """Localisation in the twin (issue 13): tracking on the map a mapping run saved, global localisation, kidnapping.
 
-The twin walks the office world's built-in route (spider/loc_harness.py drives SimRobot +
+The twin walks the office world's built-in route (spider_eval/loc_harness.py drives SimRobot +
 gait engine and feeds the runner ScanEvents as the loop does). Errors are against the sim's ground
 truth at each scan's stamp.
 """
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from localization import AmclConfig, load_map
-from spider.loc_harness import drive, make_twin, route_command
+from spider_eval.loc_harness import drive, make_twin, route_command
 from slam import SlamConfig, SlamEngine
 from slam.map_io import read_map, to_pixels, write_map
-from spider.localization_runner import InStepLocalization
+from spider.estimators.localization_runner import InStepLocalization
 from spider.paths import WORLDS_DIR
 
 MAPPING_S = 40.0  # the mapping run: the office route's first 40 s (corridor east, turning round)

@@ -1,4 +1,4 @@
-"""The Rerun view of localisation (spider/localization_viz.py): what it logs, read back from the .rrd."""
+"""The Rerun view of localisation (spider/observers/localization_viz.py): what it logs, read back from the .rrd."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from slam.map_io import GridMap
-from spider.localization_runner import LocalizationView
-from spider.localization_viz import LocalizationViz, covariance_ellipse
+from spider.estimators.localization_runner import LocalizationView
+from spider.observers.localization_viz import LocalizationViz, covariance_ellipse
 
 
 @dataclass

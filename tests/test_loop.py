@@ -11,12 +11,12 @@ import pytest
 
 from gait.engine import GaitEngine
 from slam import SlamConfig, SlamEngine
-from spider.command_file import parse_commands
-from spider.command_source import CommandStack, ScriptSource
-from spider.description import load_description
-from spider.loop import ControlLoop, LoopConfig, PoseHistory
-from spider.slam_runner import ThreadedSlam
-from spider.stream import StateStream
+from spider.runtime.command_file import parse_commands
+from spider.runtime.command_source import CommandStack, ScriptSource
+from spider.robot.description import load_description
+from spider.runtime.loop import ControlLoop, LoopConfig, PoseHistory
+from spider.estimators.slam_runner import ThreadedSlam
+from spider.runtime.stream import StateStream
 from spider_real.robot import RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus
 from spider_real.emulators.rplidar_emulator import PtySerial, RPLidarEmulator

@@ -18,11 +18,11 @@ from slam import SlamConfig, SlamEngine
 from slam.mcap_log import McapLogError, is_mcap, load_log
 from slam.spider_log import load_log as load_msgpack_log
 from slam.tum import read_tum
-from spider.cli import main
-from spider.description import load_description
+from spider.cli.main import main
+from spider.robot.description import load_description
 from spider.errors import ConfigError
-from spider.mcap_recorder import McapRecorder, open_recorder
-from spider.stream import ScanEvent, Snapshot, Truth
+from spider.observers.mcap_recorder import McapRecorder, open_recorder
+from spider.runtime.stream import ScanEvent, Snapshot, Truth
 from tests.walk_helpers import DT, make_engine
 
 DURATION_S = 4.0
@@ -227,7 +227,7 @@ def test_replaying_the_recording_gives_the_live_slam_trajectory(recorded, tmp_pa
     live_stamps, live_poses = live.trajectory()
     assert len(stamps) == len(live_stamps)
     # TUM text keeps ~1e-9 of a stamp; compare the engine itself to the tolerance asked for
-    from spider.commands.slam import load_scans, run_engine
+    from spider.cli.slam import load_scans, run_engine
 
     kind, log_scans, start = load_scans(path)
     assert kind == "mcap" and np.array_equal(start, spawn)
@@ -245,7 +245,7 @@ def test_a_plain_ros2_bag_replays_from_laser_scan_and_odometry(recorded, tmp_pat
     """A bag without our exact channel (another robot's): /scan + /odom, odometry interpolated at each scan."""
     from mcap_ros2.writer import Writer
 
-    from spider import ros2_schemas as S
+    from spider.observers import ros2_schemas as S
 
     path, snaps, _, live = recorded
     bag = tmp_path / "plain.mcap"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from slam.map_io import GridMap
-from spider.metrics import ate_rmse_m, map_scores, wall_surface
+from spider.session.metrics import ate_rmse_m, map_scores, wall_surface
 
 
 def _box_room(size_cells: int = 60, res: float = 0.05, shift_cells: int = 0) -> GridMap:

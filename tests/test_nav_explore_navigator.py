@@ -9,7 +9,7 @@ import numpy as np
 from gait.commands import Explore
 from slam.map_io import GridMap
 from nav.explorer import ExplorerConfig
-from spider.navigation import NavConfig, Navigator
+from spider.navigation.navigator import NavConfig, Navigator
 
 RES = 0.05
 

@@ -8,8 +8,8 @@ import pytest
 from gait.commands import Goal, Stop
 from nav.costmap import Costmap
 from nav.planner import PlannerConfig, plan
-from spider.nav_harness import NavHarness
-from spider_sim.world import World, load_world
+from spider_eval.harness import NavHarness
+from spider_sim.worlds.world import World, load_world
 
 
 def shortest_m(harness, a, b):

@@ -5,9 +5,9 @@ import math
 import numpy as np
 
 from gait.commands import Explore, Goal
-from spider.nav_harness import NavHarness
-from spider_sim.floorplan import generated_world
-from spider_sim.world import MovableBox, World, load_world
+from spider_eval.harness import NavHarness
+from spider_sim.worlds.floorplan import generated_world
+from spider_sim.worlds.world import MovableBox, World, load_world
 
 BOX = MovableBox(0.2, 0.2, 0.5)
 

@@ -7,8 +7,8 @@ import pytest
 
 from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
 from nav.recovery import Recovery, RecoveryConfig
-from spider.description import load_description
-from spider.navigation import NavConfig, footprint_radius_m
+from spider.robot.description import load_description
+from spider.navigation.navigator import NavConfig, footprint_radius_m
 
 
 def test_free_distance_of_a_circle_moving_towards_points():
@@ -77,7 +77,7 @@ def test_footprint_radius_from_the_description_and_config():
 def test_goal_argument_and_the_task_source():
     from gait.commands import Explore, Goal
     from spider.errors import ConfigError
-    from spider.navigation import Navigator, NavTask, parse_goal_arg
+    from spider.navigation.navigator import Navigator, NavTask, parse_goal_arg
 
     assert parse_goal_arg("1.5,-2") == Goal(1.5, -2.0, None)
     assert parse_goal_arg(" 1, 2, 1.57 ") == Goal(1.0, 2.0, 1.57)

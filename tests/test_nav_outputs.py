@@ -9,13 +9,13 @@ import pytest
 
 from gait.commands import Goal
 from spider.errors import ConfigError
-from spider.nav_harness import NavHarness
-from spider_sim.world import World, load_world
+from spider_eval.harness import NavHarness
+from spider_sim.worlds.world import World, load_world
 
 
 def test_plan_and_path_reach_the_rerun_recording_and_the_snapshot(tmp_path):
     rr = pytest.importorskip("rerun")
-    from spider.nav_viz import NavRerun
+    from spider.observers.nav_viz import NavRerun
 
     rr.init("nav_test", spawn=False)
     rr.save(str(tmp_path / "nav.rrd"))
@@ -37,7 +37,7 @@ def test_plan_and_path_reach_the_rerun_recording_and_the_snapshot(tmp_path):
 
 
 def eval_args(tmp_path, **kw):
-    from spider.commands import eval as ev
+    from spider.cli import eval as ev
 
     p = argparse.ArgumentParser()
     ev.add_arguments(p)
@@ -48,7 +48,7 @@ def eval_args(tmp_path, **kw):
 
 
 def test_eval_rejects_unknown_worlds_and_rules_before_starting(tmp_path):
-    from spider.commands import eval as ev
+    from spider.cli import eval as ev
 
     with pytest.raises(ConfigError, match="unknown world 'mars'.*room"):
         ev.validate(eval_args(tmp_path, worlds=["mars"]))
@@ -58,7 +58,7 @@ def test_eval_rejects_unknown_worlds_and_rules_before_starting(tmp_path):
 
 def test_eval_runs_a_scenario_on_ray_and_writes_the_table_and_plot(tmp_path):
     pytest.importorskip("ray")
-    from spider.commands import eval as ev
+    from spider.cli import eval as ev
 
     args = eval_args(tmp_path, worlds=["room"], goals=1, min_goal_distance_m=1.0, no_explore=True, num_cpus=1)
     assert ev.run(args) == 0
@@ -75,7 +75,7 @@ def test_eval_explore_table_says_how_each_exploration_ended(tmp_path):
     """explore.csv carries the exploration's end (by the explorer or the limit, why, when) and the walk
     home beside the coverage: a researcher compares rules from the table, not from metrics.json files."""
     pytest.importorskip("ray")
-    from spider.commands import eval as ev
+    from spider.cli import eval as ev
 
     args = eval_args(tmp_path, goals=0, explore_worlds=["room"], rules=["gain"], explore_limit_s=20, num_cpus=1)
     assert ev.run(args) == 0

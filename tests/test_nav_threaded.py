@@ -5,8 +5,8 @@ import math
 import numpy as np
 
 from gait.commands import Goal
-from spider.nav_harness import NavHarness
-from spider_sim.world import World, load_world
+from spider_eval.harness import NavHarness
+from spider_sim.worlds.world import World, load_world
 
 
 def test_threaded_navigator_plans_beside_the_loop_and_reaches_the_goal():

@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from spider.cli import main
+from spider.cli.main import main
 from spider.errors import ConfigError
 from spider.link.keys import fingerprint, load_key
 

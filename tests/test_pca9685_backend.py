@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from spider.description import ServoBoard, load_description, neutral_joints
+from spider.robot.description import ServoBoard, load_description, neutral_joints
 from spider.errors import BackendError, JointTargetError
-from spider.servo import ServoLayer
-from spider.backends import open_robot
+from spider.robot.servo import ServoLayer
+from spider.session.backends import open_robot
 from spider_real.i2c_bus import open_i2c_bus
-from spider_real.lifecycle import powered_down_on_exit
+from spider.robot.lifecycle import powered_down_on_exit
 from spider_real.robot import LEG_ORDER, RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus
 

@@ -6,9 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from spider.description import load_description
+from spider.robot.description import load_description
 from spider.errors import ConfigError
-from spider.lidar_mode import in_sector
+from spider.robot.lidar_mode import in_sector
 from spider_real.lidar_input import LidarInput, RevolutionCheck
 from spider_real.robot import RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus

@@ -19,7 +19,7 @@ from PIL import Image
 from slam.map_io import read_map
 from slam.spider_log import load_log
 from slam.tum import read_tum
-from spider.cli import main
+from spider.cli.main import main
 
 ENTITIES = (
     "/world/map", "/world/spider", "/world/spider/body", "/world/spider/legs", "/world/spider/lidar",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from spider.commands.run import RunOptions, execute
+from spider.cli.run import RunOptions, execute
 
 ROUTE = "0 power_on\n0.5 forward 0.15\n3.5 rotate_left 0.5\n6 stop\n"
 

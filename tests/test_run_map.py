@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from spider.cli import main
+from spider.cli.main import main
 from spider.paths import WORLDS_DIR
 
 

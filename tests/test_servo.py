@@ -1,4 +1,4 @@
-"""Servo layer: joint angle <-> servo angle <-> pulse <-> PCA9685 ticks (spider/servo.py)."""
+"""Servo layer: joint angle <-> servo angle <-> pulse <-> PCA9685 ticks (spider/robot/servo.py)."""
 
 import dataclasses
 
@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider.errors import JointTargetError
-from spider.servo import ServoLayer, pca9685_frequency, pca9685_prescale
+from spider.robot.servo import ServoLayer, pca9685_frequency, pca9685_prescale
 
 DESC = load_description()
 

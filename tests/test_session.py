@@ -1,4 +1,4 @@
-"""spider/session.py: build -> run -> collect -> write with the pieces the next commands drop in
+"""spider/session/session.py: build -> run -> collect -> write with the pieces the next commands drop in
 (a navigator fed by a command file's goto, an MCAP recording replayed by `spider slam`)."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from slam.tum import read_tum
-from spider.cli import main
-from spider.commands.run import RunOptions
+from spider.cli.main import main
+from spider.cli.run import RunOptions
 from spider.errors import ConfigError
-from spider.session import build, collect, write
-from spider.vocabulary import CancelGoal, Goal, Walk
+from spider.session.session import build, collect, write
+from spider.runtime.vocabulary import CancelGoal, Goal, Walk
 
 
 class StraightLine:

@@ -5,11 +5,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider.errors import JointTargetError
-from spider.hal import Robot
+from spider.robot.hal import Robot
 from spider_sim.robot import SimRobot
-from spider_sim.world import load_world
+from spider_sim.worlds.world import load_world
 
 DESC = load_description()
 NOMINAL_M = DESC.stance_body_height_m

@@ -14,16 +14,16 @@ import pytest
 import se2
 from slam import carmen
 from slam.evaluation import read_relations
-from spider_sim import carmen_stress as cs
-from spider_sim.buildings import _Raster
-from spider_sim.carmen_plans import KINDS, plan, small_ring
-from spider_sim.stress import clearance_m
+from spider_eval import carmen_stress as cs
+from spider_sim.worlds.buildings import _Raster
+from spider_sim.worlds.carmen_plans import KINDS, plan, small_ring
+from spider_eval.stress import clearance_m
 
 
 def test_the_ray_caster_gives_the_distance_to_the_wall_face():
     p = _Raster(10.0, 6.0)
     p.frame(0.0, 0.0, 10.0, 6.0)  # walls 0.2 m thick inside the rectangle: faces at x = 0.2, 9.8, y = 0.2, 5.8
-    from spider_sim.buildings import Building
+    from spider_sim.worlds.buildings import Building
 
     b = Building(name="box", kind="box", seed=0, grid=p.grid((3.0, 2.0)), spawn=(3.0, 2.0, 0.0), route=np.zeros((1, 2)))
     r = cs.cast_scan(b, np.array([3.0, 2.0, 0.0]), np.array([0.0, math.pi / 2, math.pi, -math.pi / 2, math.atan2(3.8, 6.8)]))

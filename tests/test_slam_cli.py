@@ -13,7 +13,7 @@ from slam.carmen import load_log
 from slam.evaluation import read_relations
 from slam.map_io import read_map
 from slam.tum import read_tum
-from spider.cli import main
+from spider.cli.main import main
 
 DATASETS = Path(__file__).resolve().parents[1] / "data" / "datasets"  # the logs in the repository (data/datasets/README.md)
 MIT = DATASETS / "mit-csail.clf.gz"

@@ -9,7 +9,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from spider.cli import main
+from spider.cli.main import main
 
 
 def _refuse(token: str) -> float:
@@ -48,7 +48,7 @@ def test_relations_that_match_nothing_give_strict_json_with_nulls(tmp_path: Path
 
 
 def test_the_one_json_writer_turns_every_non_finite_number_into_null() -> None:
-    from spider.outputs import json_text
+    from spider.session.outputs import json_text
 
     data = {"a": np.float64("nan"), "b": [np.inf, 1, -np.inf], "c": np.array([1.5, np.nan]), "d": {"e": float("nan")}, "f": np.int64(3)}
     assert json.loads(json_text(data), parse_constant=_refuse) == {"a": None, "b": [None, 1, None], "c": [1.5, None], "d": {"e": None}, "f": 3}

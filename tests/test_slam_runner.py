@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from slam import SlamConfig, SlamEngine
-from spider.hal import LidarScan
-from spider.slam_runner import InStepSlam, ThreadedSlam
-from spider.stream import ScanEvent
+from spider.robot.hal import LidarScan
+from spider.estimators.slam_runner import InStepSlam, ThreadedSlam
+from spider.runtime.stream import ScanEvent
 
 
 def _box_scan(stamp: float, x: float, half_m: float = 2.0, n: int = 360) -> LidarScan:

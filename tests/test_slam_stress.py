@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from spider.description import load_description
-from spider.navigation import footprint_radius_m
-from spider_sim.buildings import KINDS, Building, clip_route, generate, small_corridor, small_ring, write_world
-from spider_sim.stress import clearance_m, gait_walk, kinematic_walk, record_kinematic, replay_kinematic
-from spider_sim.walk_cache import cached_record
-from spider_sim.world import load_world
+from spider.robot.description import load_description
+from spider.navigation.navigator import footprint_radius_m
+from spider_sim.worlds.buildings import KINDS, Building, clip_route, generate, small_corridor, small_ring, write_world
+from spider_eval.stress import clearance_m, gait_walk, kinematic_walk, record_kinematic, replay_kinematic
+from spider_eval.walk_cache import cached_record
+from spider_sim.worlds.world import load_world
 
 
 def _clearance_m(b) -> np.ndarray:  # noqa: ANN001
@@ -109,7 +109,7 @@ def test_a_plain_corridor_does_not_turn_the_map_whatever_the_walls_phase_to_the_
 
 
 def test_a_cached_walk_replays_as_the_walk_and_is_keyed_by_its_inputs(tmp_path):
-    """The stress bench's cache (spider_sim/walk_cache.py): the stored record gives the same SLAM run as a
+    """The stress bench's cache (spider_eval/walk_cache.py): the stored record gives the same SLAM run as a
     fresh walk, at any drift scale; other inputs (here the seed) are another entry, never this one."""
     b = small_ring(0)
     first, hit1 = cached_record(b, 0, tmp_path, max_route_m=2.0)

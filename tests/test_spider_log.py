@@ -1,4 +1,4 @@
-"""Tests of the spider msgpack log reader against the run loop's writer (spider/recorder.py)."""
+"""Tests of the spider msgpack log reader against the run loop's writer (spider/observers/recorder.py)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from slam.spider_log import SpiderLogError, is_spider_log, load_log
-from spider.description import load_description
-from spider.recorder import MsgpackRecorder
+from spider.robot.description import load_description
+from spider.observers.recorder import MsgpackRecorder
 
 
 def scan(stamp: float, n: int = 8) -> SimpleNamespace:

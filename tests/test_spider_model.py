@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gait.kinematics import foot_positions
-from spider.description import load_description
+from spider.robot.description import load_description
 from spider.paths import MODELS_DIR, ROOT
 from spider_sim.scene import build_scene
 from spider_sim.spider_model import ROBOT_GEOM_GROUP, build_spider_spec

@@ -22,7 +22,7 @@ from PIL import Image
 from websockets.sync.client import connect
 
 from gait.params import gait_params_from
-from spider.station.harness import browser, open_panel, running_station
+from spider_eval.station_harness import browser, open_panel, running_station
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

@@ -15,7 +15,7 @@ from websockets.sync.client import connect
 def test_spider_station_prints_a_token_url_serves_the_panel_drives_and_writes_the_outputs(tmp_path):
     env = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "spider.cli", "station", "--bind", "127.0.0.2:0", "--duration", "12", "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "spider.cli.main", "station", "--bind", "127.0.0.2:0", "--duration", "12", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         line = proc.stdout.readline()

@@ -1,4 +1,4 @@
-"""Lidar mode from the panel (needs the backends' set_lidar_mode / lidar_mode, spider.hal.LidarModeControl):
+"""Lidar mode from the panel (needs the backends' set_lidar_mode / lidar_mode, spider.robot.hal.LidarModeControl):
 a faster scan rate gives fewer samples per revolution in the sim, a 180 deg sector gives scans only
 in that sector, and SLAM keeps tracking on the sector scans."""
 
@@ -11,7 +11,7 @@ import numpy as np
 
 import se2
 
-from spider.station.harness import browser, open_panel, running_station
+from spider_eval.station_harness import browser, open_panel, running_station
 
 
 def latest_scans(session, n):
@@ -85,8 +85,8 @@ def test_slam_holds_a_straight_walk_down_the_room_on_a_front_half_sector_with_th
     behind the truth (the side walls ahead are seen at grazing angles); the refinement, pulled to the
     odometry prediction, came back to the truth but was thrown away as a 'slide' for moving more than
     one (halved) window from that cell: SLAM lagged 0.35-0.45 m over this 0.6 m walk."""
-    from spider import session as sessions
-    from spider.commands.run import RunOptions
+    from spider.session import session as sessions
+    from spider.cli.run import RunOptions
 
     commands = tmp_path / "walk.txt"
     commands.write_text("0 power_on\n2 forward 0.1\n8 stop\n9 stop\n")

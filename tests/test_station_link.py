@@ -11,14 +11,14 @@ import time
 import numpy as np
 
 from spider.link.keys import load_key
-from spider.station.harness import browser, open_panel, running_station
+from spider_eval.station_harness import browser, open_panel, running_station
 
 
 def test_holding_forward_in_the_page_walks_the_served_twin_over_the_link(tmp_path):
     key_file = tmp_path / "link.key"
     load_key(key_file)
     env = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
-    serve = subprocess.Popen([sys.executable, "-m", "spider.cli", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", "room",
+    serve = subprocess.Popen([sys.executable, "-m", "spider.cli.main", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", "room",
                               "--key", str(key_file), "--duration", "120"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         line = serve.stdout.readline()

@@ -11,7 +11,7 @@ import numpy as np
 from websockets.sync.client import connect
 
 from spider.paths import WORLDS_DIR
-from spider.station.harness import running_station
+from spider_eval.station_harness import running_station
 
 
 def _pump(ws, seconds: float) -> None:

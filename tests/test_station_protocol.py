@@ -10,12 +10,12 @@ import pytest
 
 from gait.kinematics import foot_positions
 from gait.params import gait_params_from
-from spider.command_source import CommandStack
-from spider.description import load_description, neutral_joints
+from spider.runtime.command_source import CommandStack
+from spider.robot.description import load_description, neutral_joints
 from spider.station import protocol
 from spider.station.panel_source import STOP_HOLD_S, WATCHDOG_S, PanelSource
 from spider.station.server import limits_for
-from spider.vocabulary import GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, Posture, ServoPower, SetMapping, SetPattern, Stop, Walk
+from spider.runtime.vocabulary import GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, Posture, ServoPower, SetMapping, SetPattern, Stop, Walk
 
 DESC = load_description()
 PARAMS = gait_params_from(DESC.gait_defaults, DESC.stance_foot_radius_m, DESC.stance_body_height_m, DESC.foot_radius_m)
@@ -152,10 +152,10 @@ def test_views_turn_a_snapshot_into_json_frames_with_no_nan_and_the_servo_clamp_
     from dataclasses import dataclass
 
     from slam.map_io import GridMap
-    from spider.hal import LidarScan
-    from spider.servo import ServoLayer
+    from spider.robot.hal import LidarScan
+    from spider.robot.servo import ServoLayer
     from spider.station import views
-    from spider.stream import ScanEvent, Snapshot
+    from spider.runtime.stream import ScanEvent, Snapshot
 
     @dataclass
     class Loc:  # the shape of the localisation runner's view

@@ -36,7 +36,7 @@ def test_the_station_build_freezes_the_start_up_heap_and_shortens_the_gil_switch
     """After build() the collector tracks only what was made since: a full collection over the ~180 000
     start-up objects (numpy, scipy, MuJoCo, Starlette, ...) took ~0.1 s holding the GIL, five ticks.
     And a thread running Python hands the GIL back to the loop thread after 1 ms, not CPython's 5."""
-    from spider.commands.station import build
+    from spider.cli.station import build
 
     gc.unfreeze()
     interval = sys.getswitchinterval()
@@ -63,7 +63,7 @@ def test_the_loop_thread_runs_above_the_others_and_the_process_above_normal_thre
     import threading
     import time
 
-    from spider.realtime import realtime_priority
+    from spider.session.realtime import realtime_priority
 
     seen: dict = {}
     other_started, other_stop = threading.Event(), threading.Event()
@@ -120,7 +120,7 @@ def test_spider_run_realtime_takes_the_same_measures_and_gives_the_priority_back
     import json
     import os
 
-    from spider.cli import main
+    from spider.cli.main import main
 
     gc.unfreeze()
     interval = sys.getswitchinterval()

@@ -11,12 +11,12 @@ import numpy as np
 from gait.engine import GaitEngine
 import se2
 from slam import SlamConfig, SlamEngine
-from spider.command_file import parse_commands
-from spider.command_source import CommandStack, ScriptSource
-from spider.loop import ControlLoop, LoopConfig
-from spider.slam_runner import InStepSlam
-from spider.stream import Snapshot, StateStream
-from spider.vocabulary import Stop
+from spider.runtime.command_file import parse_commands
+from spider.runtime.command_source import CommandStack, ScriptSource
+from spider.runtime.loop import ControlLoop, LoopConfig
+from spider.estimators.slam_runner import InStepSlam
+from spider.runtime.stream import Snapshot, StateStream
+from spider.runtime.vocabulary import Stop
 from tests.test_command_stack import PaperRobot
 
 

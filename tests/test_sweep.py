@@ -25,9 +25,9 @@ else:
     pytest.importorskip("matplotlib", reason="the [scale] extra (ray[tune], matplotlib) is not installed")
 
 from gait.params import gait_params_from  # noqa: E402
-from spider.cli import main  # noqa: E402
-from spider.sweep_report import best_gait, best_row, gait_section, replace_gait_section  # noqa: E402
-from spider.description import load_description  # noqa: E402
+from spider.cli.main import main  # noqa: E402
+from spider.session.sweep_report import best_gait, best_row, gait_section, replace_gait_section  # noqa: E402
+from spider.robot.description import load_description  # noqa: E402
 from spider.paths import DEFAULT_DESCRIPTION  # noqa: E402
 from spider_sim.envs.gait_eval import evaluate_gait  # noqa: E402
 
@@ -140,7 +140,7 @@ def test_the_best_gait_replaces_only_the_gait_section_of_a_description(tmp_path)
 
 
 def test_only_local_and_loopback_ray_addresses_are_kept_on_loopback():
-    from spider.commands.sweep import on_loopback
+    from spider.cli.sweep import on_loopback
 
     assert on_loopback(None) and on_loopback("127.0.0.1:6379") and on_loopback("ray://localhost:10001")
     assert not on_loopback("ray://10.0.0.5:10001") and not on_loopback("head.cluster:6379")

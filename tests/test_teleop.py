@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from slam.tum import read_tum
-from spider.command_source import KeyboardSource, ScriptedKeys, TerminalKeys
-from spider.commands.run import RunOptions, execute
-from spider.teleop_keys import HELP as KEYS_HELP
-from spider.teleop_keys import TeleopState
-from spider.vocabulary import ServoPower, SetMapping, Stop, Walk
+from spider.runtime.command_source import KeyboardSource, ScriptedKeys, TerminalKeys
+from spider.cli.run import RunOptions, execute
+from spider.runtime.keyboard import HELP as KEYS_HELP
+from spider.runtime.keyboard import TeleopState
+from spider.runtime.vocabulary import ServoPower, SetMapping, Stop, Walk
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -146,7 +146,7 @@ def test_spider_teleop_in_a_160_column_terminal_prints_every_line_from_column_0(
     pid, master = pty.fork()
     if pid == 0:  # the child: spider teleop on the pty's slave end
         os.environ.update(MUJOCO_GL="egl", PYTHONPATH=str(ROOT))
-        os.execv(sys.executable, [sys.executable, "-m", "spider.cli", "teleop", "--duration", "4", "--out", str(tmp_path / "t")])
+        os.execv(sys.executable, [sys.executable, "-m", "spider.cli.main", "teleop", "--duration", "4", "--out", str(tmp_path / "t")])
     fcntl.ioctl(master, termios.TIOCSWINSZ, struct.pack("HHHH", 50, 160, 0, 0))  # a wide terminal, as in tmux
     out, t0, sent = b"", time.monotonic(), False
     try:

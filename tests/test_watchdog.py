@@ -13,11 +13,11 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from spider.description import load_description, neutral_joints
+from spider.robot.description import load_description, neutral_joints
 from spider.link.server import LinkServer
 from spider.link.station import StationRobot
 from spider.link.watchdog import Watchdog, WatchdogConfig, rest_joints
-from spider.servo import ServoLayer
+from spider.robot.servo import ServoLayer
 from spider_real.robot import RealRobot
 from spider_real.emulators.pca9685_bus import FakeI2CBus
 

@@ -10,7 +10,7 @@ import pytest
 
 from slam.map_io import GridMap, write_map
 from spider.errors import ConfigError
-from spider_sim.world import add_world_to_spec, builtin_worlds, load_world, wall_boxes
+from spider_sim.worlds.world import add_world_to_spec, builtin_worlds, load_world, wall_boxes
 
 RES = 0.05
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spider.hal import LidarScan
+from spider.robot.hal import LidarScan
 
 SAMPLES_PER_CHUNK = 64
 MAX_CHUNKS = 64  # 4096 samples per revolution at most

@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spider.hal import Robot
+from spider.robot.hal import Robot
 from spider.errors import ConfigError
 from spider.link.protocol import MsgType, Signer, Verifier, description_fingerprint, parse_lidar_mode
 from spider.link.scan_chunks import scan_to_chunks
@@ -38,7 +38,7 @@ class LinkServer:
     """Hosts ``robot`` on a UDP socket for one paired station.
 
     Args:
-        robot: any spider.hal.Robot (RealRobot on the Pi, SimRobot for tests and demos).
+        robot: any spider.robot.hal.Robot (RealRobot on the Pi, SimRobot for tests and demos).
         key: the shared link key (spider.link.keys.load_key).
         bind: (host, port) to listen on; port 0 picks a free one (see ``address``).
         watchdog: hold / power-down timing.
@@ -96,7 +96,7 @@ class LinkServer:
         end = math.inf if duration_s is None else time.monotonic() + duration_s
         wall_next, robot_next, k = time.monotonic() + dt, robot.now() + dt, 0
         while not self._stop.is_set() and time.monotonic() < end:
-            # an overrun as spider/loop.py and ROS's Rate.sleep count one: the wait for the tick is reached
+            # an overrun as spider/runtime/loop.py and ROS's Rate.sleep count one: the wait for the tick is reached
             # after the tick is due; more than a period behind, the schedule starts again from now, so one
             # stall is one overrun, not one per tick run back to back to catch up
             if time.monotonic() > wall_next:

@@ -1,4 +1,4 @@
-"""The station side of the link: ``StationRobot``, the ``udp://HOST:PORT`` backend of spider.hal.Robot.
+"""The station side of the link: ``StationRobot``, the ``udp://HOST:PORT`` backend of spider.robot.hal.Robot.
 
 Joint targets and servo power go out as one absolute setpoint per call (latest wins on the robot);
 scans come back in chunks and are reassembled whole; the robot's status (20 Hz) carries its clock.
@@ -28,14 +28,14 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from spider.description import RobotDescription, load_description
+from spider.robot.description import RobotDescription, load_description
 from spider.errors import BackendError, ConfigError
-from spider.hal import LidarModeInfo, LidarScan
-from spider.lidar_mode import check_sector
+from spider.robot.hal import LidarModeInfo, LidarScan
+from spider.robot.lidar_mode import check_sector
 from spider.link.keys import fingerprint, load_key
 from spider.link.protocol import Message, MsgType, Signer, Verifier, description_fingerprint, lidar_mode_body
 from spider.link.scan_chunks import ScanAssembler
-from spider.servo import validate_joint_targets
+from spider.robot.servo import validate_joint_targets
 
 
 def parse_url(url: str) -> tuple[str, int]:
@@ -161,7 +161,7 @@ class StationRobot:
         return out
 
     def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo:
-        """Ask the robot for a lidar mode (see spider.hal.LidarModeControl); returns the mode asked
+        """Ask the robot for a lidar mode (see spider.robot.hal.LidarModeControl); returns the mode asked
         for at once, the robot confirms it in its status (``lidar_mode()``)."""
         sector = check_sector(sector)
         current = self.lidar_mode()

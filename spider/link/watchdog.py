@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spider.description import RobotDescription
+from spider.robot.description import RobotDescription
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The person at the station as a command source (spider/command_source.py protocol).
+"""The person at the station as a command source (spider/runtime/command_source.py protocol).
 
 The web server (its own thread) calls ``submit`` with checked messages; the loop calls
 ``command(t)`` and ``events()`` every tick. Latest wins: the loop never waits on the browser and
@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from gait.kinematics import LegGeometry, foot_positions, leg_ik
-from spider.vocabulary import (
+from spider.runtime.vocabulary import (
     Command, GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern,
     SetPose, Stop, Walk,
 )

@@ -35,7 +35,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from slam.map_io import write_map
-from spider.servo import ServoLayer
+from spider.robot.servo import ServoLayer
 from spider.station import protocol, views
 from spider.station.panel_source import PanelSource
 
@@ -93,7 +93,7 @@ class Client:
 class Station:
     """The panel's server side: clients, control, rejected counters; built on a session-like object.
 
-    ``session`` needs ``.stream`` (spider.stream.StateStream), ``.robot`` (for its description) and
+    ``session`` needs ``.stream`` (spider.runtime.stream.StateStream), ``.robot`` (for its description) and
     optionally ``.out_dir`` (where "save map" writes). ``panel`` is the PanelSource the loop reads.
     """
 

@@ -17,7 +17,7 @@ from PIL import Image
 
 from gait.kinematics import LegGeometry, foot_positions, leg_plane_fk
 from slam.map_io import to_pixels
-from spider.servo import ServoLayer
+from spider.robot.servo import ServoLayer
 
 
 def _r(a: Any, nd: int = 4) -> Any:

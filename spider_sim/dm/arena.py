@@ -1,4 +1,4 @@
-"""The spider's arenas: the plain floor of spider_sim/scene.py, or a world's floor and walls (spider_sim/world.py).
+"""The spider's arenas: the plain floor of spider_sim/scene.py, or a world's floor and walls (spider_sim/worlds/world.py).
 
 Built with the same MjSpec functions as SimRobot's scene, written out and read back by
 ``dm_control.mjcf``; the physics options (2 ms step, implicitfast, CG, islands off) are the spider
@@ -28,7 +28,7 @@ class SpiderArena(composer.Arena):
             add_plain_floor(spec)
             self.spawn = (0.0, 0.0, 0.0)
         else:
-            from spider_sim.world import World, add_world_to_spec, load_world
+            from spider_sim.worlds.world import World, add_world_to_spec, load_world
 
             world = world if isinstance(world, World) else load_world(world)
             add_world_to_spec(spec, world, wall_height_m=wall_height_m)

@@ -4,7 +4,7 @@ The MJCF is the one the gym envs and SimRobot use (built from the robot descript
 written out and read back by ``dm_control.mjcf``), minus its free joint: as in dm_control's
 locomotion walkers, the task adds the free joint to the attachment frame. An action is the 24
 joint targets [rad] (L1 coxa, femur, tibia ... R4), bounded by the joint limits (the actuators'
-ctrlrange). ``apply_action`` sends them through ``spider.servo.ServoLayer`` as the robot does:
+ctrlrange). ``apply_action`` sends them through ``spider.robot.servo.ServoLayer`` as the robot does:
 validated (NaN or a wrong shape raises, nothing changes), clamped to the limits (counted in
 ``clamp_events``), quantised to PCA9685 ticks; the ``pid`` servos then limit speed and torque.
 With the suite's 20 ms control step (one 50 Hz PWM period) a target takes effect at the start of
@@ -18,8 +18,8 @@ from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 from dm_control.locomotion.walkers import base
 
-from spider.description import RobotDescription, load_description, neutral_joints
-from spider.servo import ServoLayer
+from spider.robot.description import RobotDescription, load_description, neutral_joints
+from spider.robot.servo import ServoLayer
 from spider_sim.spider_model import build_spider_spec, joint_names
 
 

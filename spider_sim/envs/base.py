@@ -2,7 +2,7 @@
 
 The task (what an action means) lives in the subclasses (walk.py, gait_tune.py); this class owns
 the twin (dm_control's split: the SimRobot is the robot in its arena, the env is the task). Joint
-targets take the robot's own path, ``SimRobot.command_joints``: ``spider.servo.ServoLayer``
+targets take the robot's own path, ``SimRobot.command_joints``: ``spider.robot.servo.ServoLayer``
 validates, clamps to the joint limits and quantises to PCA9685 ticks, the target latches at the
 start of the next 50 Hz PWM period, and the MJCF's ``pid`` servos limit speed (slewmax) and torque
 (forcerange). So a target sequence means the same here as on the robot.
@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from spider.description import RobotDescription, load_description, neutral_joints
+from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
 from spider_sim.envs.observation import BASE_STRUCTURE, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms

@@ -14,7 +14,7 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
     The spider twin: a 3.47 kg robot with eight legs of three DS3218 servos each (coxa yaw, femur and
     tibia pitch), built from ``models/spider.yaml``. The goal is to walk along a target heading
     (default: the world x axis) by choosing the 24 servo position targets. The targets take the
-    real robot's path (``SimRobot.command_joints``): ``spider.servo.ServoLayer`` clamps them to the
+    real robot's path (``SimRobot.command_joints``): ``spider.robot.servo.ServoLayer`` clamps them to the
     joint limits and quantises them to PCA9685 ticks (0.44 deg of joint angle), the pulse latches at the
     start of the next 50 Hz PWM period (every 20 ms of sim time), and the MuJoCo ``pid`` servos
     are limited to the datasheet's no-load speed (6.5 rad/s) and stall torque (1.86 N m). A policy

@@ -48,7 +48,7 @@ def main() -> int:
     busio.SPI = type("SPI", (), {})  # names adafruit_bus_device's type hints import
     busio.UART = type("UART", (), {})
     sys.modules["board"], sys.modules["busio"] = board, busio
-    from spider.cli import main as spider_main
+    from spider.cli.main import main as spider_main
 
     return spider_main(argv)
 

@@ -5,7 +5,7 @@
   const el = (id) => document.getElementById(id);
   const DIRS = { forward: [1, 0, 0], backward: [-1, 0, 0], strafe_left: [0, 1, 0], strafe_right: [0, -1, 0],
                  rotate_left: [0, 0, 1], rotate_right: [0, 0, -1], stop: [0, 0, 0] };
-  // spider/teleop_keys.py MOVE_BINDINGS (teleop_twist_keyboard): key -> (x, y, turn)
+  // spider/runtime/keyboard.py MOVE_BINDINGS (teleop_twist_keyboard): key -> (x, y, turn)
   const KEYS = { i: [1, 0, 0], o: [1, 0, -1], j: [0, 0, 1], l: [0, 0, -1], u: [1, 0, 1], ",": [-1, 0, 0], ".": [-1, 0, 1], m: [-1, 0, -1],
                  O: [1, -1, 0], I: [1, 0, 0], J: [0, 1, 0], L: [0, -1, 0], U: [1, 1, 0], "<": [-1, 0, 0], ">": [-1, -1, 0], M: [-1, 1, 0] };
   const SPEED_KEYS = { q: [1.1, 1.1], z: [0.9, 0.9], w: [1.1, 1], x: [0.9, 1], e: [1, 1.1], c: [1, 0.9] };

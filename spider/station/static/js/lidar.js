@@ -35,7 +35,7 @@
     const refused = err ? ` — last request refused: ${err}` : "";
     if (!m) { el("lidar-mode").textContent = "mode: not reported yet (or no lidar mode on this backend)" + refused; return; }
     const sec = m.sector ? m.sector.map((a) => (a * 180 / Math.PI).toFixed(0)).join("..") + "°" : "360°";
-    // LidarModeInfo (spider.hal): rate_hz, sector, samples_per_rev, adjustable, note ("rate fixed on A1" ...)
+    // LidarModeInfo (spider.robot.hal): rate_hz, sector, samples_per_rev, adjustable, note ("rate fixed on A1" ...)
     const fixed = m.adjustable === false ? " (scan rate fixed on this lidar)" : "";
     el("lidar-mode").textContent = `mode in force: ${m.rate_hz != null ? Number(m.rate_hz).toFixed(1) + " Hz" : "?"}, sector ${sec}` +
       (m.samples_per_rev ? `, ${m.samples_per_rev} samples/rev` : "") + fixed + (m.note ? ` — ${m.note}` : "") + refused;

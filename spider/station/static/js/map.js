@@ -50,7 +50,7 @@
         const q = view.worldToCanvas(pose[0] + c * lx - sn * ly, pose[1] + sn * lx + c * ly); g.fillRect(q[0] - 1, q[1] - 1, 2, 2);
       }
     }
-    const nav = s.nav;  // the navigator's status (spider/navigation.py status_dict) when one runs
+    const nav = s.nav;  // the navigator's status (spider/navigation/navigator.py status_dict) when one runs
     if (nav && nav.plan && nav.plan.length) {
       g.strokeStyle = "#fc6"; g.lineWidth = 2; g.setLineDash([6, 4]); g.beginPath();
       nav.plan.forEach((p, i) => (i ? g.lineTo : g.moveTo).call(g, ...view.worldToCanvas(p[0], p[1]))); g.stroke(); g.setLineDash([]);

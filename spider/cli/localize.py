@@ -1,0 +1,192 @@
+"""`spider localize LOG --map MAP.yaml --out DIR`: Monte Carlo localisation over a recorded log, offline.
+
+LOG is a CARMEN log (.log/.clf, plain or .gz) or a spider msgpack log (`spider run --record FILE`),
+detected from the content; MAP is any map_server YAML (ours from `spider run` / `spider slam`, or
+one made elsewhere). The filter starts at --initial-pose, or spread over the map with --global;
+by default at the log's start pose (the spawn of a spider log, the origin for CARMEN: where
+`spider slam` starts its map). Everything is checked before anything runs. Outputs, as a mapping
+run's: trajectory.tum (the estimate at every scan), ground_truth.tum (sim logs), metrics.json
+(ATE and convergence time when the log has ground truth, Kuemmerle relations with --relations,
+particle counts, update cost) and config.json (the effective AmclConfig).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from spider.errors import ConfigError
+
+HELP = "localise on a saved map over a CARMEN or spider log; write trajectory.tum, metrics.json"
+EXAMPLES = """examples:
+  spider run --world office --record runs/walk/log.msgpack --out runs/walk     # a log and its map
+  spider localize runs/walk/log.msgpack --map runs/walk/map.yaml --out runs/walk-loc
+  spider localize runs/walk/log.msgpack --map models/worlds/office.yaml --global --out runs/walk-global
+  spider slam data/datasets/intel.log.gz --out runs/intel
+  spider localize data/datasets/intel.log.gz --map runs/intel/map.yaml --out runs/intel-loc \\
+      --relations data/datasets/intel.relations
+"""
+
+CARMEN_MAX_RANGE_M = 25.0  # as SlamConfig.for_carmen
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz) or spider msgpack log")
+    p.add_argument("--map", type=Path, required=True, help="map YAML (map_server / Nav2 format)")
+    p.add_argument("--out", type=Path, required=True, help="output directory (created; files in it are replaced)")
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--initial-pose", default=None, metavar="X,Y,YAW", help="start pose [m, m, rad] in the map frame")
+    start.add_argument("--global", dest="global_", action="store_true", help="global localisation: start spread over the free space")
+    p.add_argument("--relations", type=Path, default=None, metavar="FILE", help="Kuemmerle .relations file: relations error in metrics.json")
+    p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
+    p.add_argument("--nav2", action="store_true", help="Nav2 AMCL's default parameters instead of ours")
+    p.add_argument("--refine", choices=("auto", "off", "field", "icp"), default="auto",
+                   help="scan-to-map refinement of the estimate (auto: ICP fused over scans on CARMEN logs, off on spider logs)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the filter's random numbers (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_map_arguments(parser: argparse.ArgumentParser) -> None:
+    """`spider run`'s localisation flags (for the lead to add to run.py): --map, --initial-pose, --global."""
+    parser.add_argument("--map", type=Path, default=None, help="localise on this saved map (YAML) instead of mapping")
+    start = parser.add_mutually_exclusive_group()
+    start.add_argument("--initial-pose", default=None, metavar="X,Y,YAW", help="with --map: start pose [m, m, rad] (default: the spawn in the sim, the origin on the robot)")
+    start.add_argument("--global", dest="global_", action="store_true", help="with --map: global localisation from a uniform spread")
+
+
+def parse_pose(text: str) -> Any:
+    """'X,Y,YAW' -> (3,) array; ConfigError naming the flag otherwise."""
+    import numpy as np
+
+    try:
+        pose = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        pose = np.zeros(0)
+    if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ConfigError(f"--initial-pose must be X,Y,YAW (metres, metres, radians), got '{text}'")
+    return pose
+
+
+def convergence_s(stamps: Any, poses: Any, truth: Any, tol_m: float = 0.2, tol_rad: float = 0.0872664626) -> float | None:
+    """Seconds from the first scan until the estimate is within tol of the truth and stays there; None if never."""
+    import numpy as np
+
+    import se2
+
+    d = se2.relative(truth, poses)
+    ok = (np.hypot(d[:, 0], d[:, 1]) <= tol_m) & (np.abs(d[:, 2]) <= tol_rad)
+    if not len(ok) or not ok[-1]:
+        return None
+    bad = np.nonzero(~ok)[0]
+    start = bad[-1] + 1 if len(bad) else 0
+    return float(stamps[start] - stamps[0])
+
+
+def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed: int = 0, progress: bool = False,
+                   truth: Any = None) -> tuple[Any, dict]:
+    """Run the in-step runner over scans (with .odom_pose) -> (runner, metrics)."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from spider.estimators.localization_runner import InStepLocalization
+    from spider.runtime.stream import ScanEvent
+
+    try:
+        runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+    cov = np.eye(3) * 1e-4
+    t0, cpu0 = time.perf_counter(), time.thread_time()
+    for scan in tqdm(scans, desc="localize", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
+        runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
+    stamps, poses = runner.trajectory()
+    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
+    metrics = {"scans": len(runner.results), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+               "realtime_factor": data_s / max(wall, 1e-9), **filter_metrics(runner, stamps, poses, truth)}
+    return runner, metrics
+
+
+def filter_metrics(runner: Any, stamps: Any, poses: Any, truth: Any = None) -> dict:
+    """metrics.json's localisation part: filter updates, particle counts, update cost, injections and,
+    with ground truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
+    import numpy as np
+
+    res = runner.results
+    upd = [r for r in res if r.updated]
+    counts = np.array([r.n_particles for r in res])
+    cost = np.array([r.update_s for r in upd]) * 1e3
+    metrics = {
+        "filter_updates": len(upd),
+        "particles": {"min": int(counts.min()), "median": float(np.median(counts)), "max": int(counts.max()),
+                      "final": int(counts[-1])} if len(counts) else None,
+        "update_ms": {"median": float(np.median(cost)), "p95": float(np.percentile(cost, 95)), "max": float(cost.max())} if len(cost) else None,
+        "injected_particles": int(runner.amcl.pf.injected),
+        "refined_fraction": float(np.mean([r.refined for r in res])) if res else 0.0,
+    }
+    if truth is not None and len(stamps):
+        import se2
+        from spider.session import metrics as M
+
+        metrics["ate_rmse_m"] = M.ate_rmse_m(stamps, poses, stamps, truth)
+        d = se2.relative(truth, poses)
+        metrics["yaw_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2))))
+        metrics["converged_s"] = convergence_s(stamps, poses, truth)
+    return metrics
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from localization import AmclConfig, load_map
+    from slam import evaluation
+    from slam.map_io import MapFormatError
+    from slam.tum import write_tum
+    from spider.cli.slam import load_scans
+    from spider.session.outputs import write_json
+
+    # everything that can be wrong is checked first
+    kind, scans, start = load_scans(args.log, args.max_scans)
+    try:
+        grid = load_map(args.map)
+    except MapFormatError as exc:
+        raise ConfigError(str(exc)) from exc
+    if kind == "spider" and any(s.odom_pose is None for s in scans):
+        raise ConfigError(f"{args.log}: the log has scans without odometry (localisation needs the gait odometry)")
+    from spider.cli.slam import read_relations_arg
+
+    relations = read_relations_arg(args.relations)
+    initial = None if args.global_ else (parse_pose(args.initial_pose) if args.initial_pose else start)
+    if args.nav2:
+        config = AmclConfig.nav2_defaults()
+        if kind == "carmen":
+            config = config.with_(laser_min_range=0.1, laser_max_range=CARMEN_MAX_RANGE_M)
+    else:
+        config = AmclConfig.for_carmen() if kind == "carmen" else AmclConfig()
+    if args.refine != "auto":
+        config = config.with_(refine=args.refine != "off", **({"refine_method": args.refine} if args.refine != "off" else {}))
+    truth = None
+    if kind == "spider" and all(s.truth_pose is not None for s in scans):
+        truth = np.array([s.truth_pose for s in scans])
+    runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth)
+    stamps, poses = runner.trajectory()
+    metrics.update({"log": str(args.log), "kind": kind, "map": str(args.map), "start": "global" if initial is None else list(map(float, initial))})
+    if relations is not None:
+        scored = evaluation.relations_error(stamps, poses, *relations)
+        metrics.update({f"relations_{k}" if k in ("count", "missing", "interpolated") else k: v for k, v in scored.items()})
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_tum(args.out / "trajectory.tum", stamps, poses)
+    if truth is not None:
+        write_tum(args.out / "ground_truth.tum", stamps, truth)
+    write_json(args.out / "metrics.json", metrics)
+    write_json(args.out / "config.json", {"amcl": config.to_dict(), "command_line": sys.argv, "seed": args.seed})
+    summary = f"{metrics['scans']} scans, {metrics['filter_updates']} filter updates in {metrics['wall_s']:.1f} s"
+    if "ate_rmse_m" in metrics:
+        summary += f"; ATE {metrics['ate_rmse_m']:.4f} m, converged after {metrics['converged_s']} s"
+    if relations is not None:
+        summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
+    print(f"spider localize: {summary} -> {args.out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,285 @@
+"""`spider run`: the closed loop (commands -> gait -> robot -> lidar -> SLAM) on any backend, with outputs."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+HELP = "run the robot: commands -> gait -> robot -> lidar -> SLAM; writes map, trajectories and metrics"
+EXAMPLES = """examples:
+  spider run                                   # built-in default: sim, room world, route room_loop, 60 s
+  spider run --duration 30 --out runs/short    # shorter, into a folder of your choice
+  spider run --world office --route office_loop --rrd run.rrd
+  spider run --commands my_route.txt --viz --realtime
+  spider run --backend real --commands walk.txt   # the robot: paced by the wall clock
+  spider run --record run.msgpack && spider slam run.msgpack --out replay
+  spider run --backend real --lidar-port /dev/ttyAMA0 --commands walk.txt --description my_spider.yaml
+  spider run --world office --goal 14.5,7.5        # walk there on the live SLAM map, then end
+  spider run --world office --explore --duration 600   # map the unknown world, return to the start
+  spider run --world office --map runs/office/map.yaml  # localise on a saved map instead of mapping
+  spider run --world office --map runs/office/map.yaml --global   # ... not knowing where it starts
+
+command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
+stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
+each command is held until the next line. On the real backend the servos are powered down however
+the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
+"""
+
+DEFAULT_WORLD = "room"
+DEFAULT_ROUTES = {"room": "room_loop", "office": "office_loop", "loop": "loop_corridor"}  # built-in world -> its built-in route
+
+
+def default_route(world: str) -> str:
+    """The built-in route written for a built-in world; ConfigError when there is none."""
+    from spider.runtime.command_source import builtin_routes
+    from spider.errors import ConfigError
+
+    if world in DEFAULT_ROUTES:
+        return DEFAULT_ROUTES[world]
+    raise ConfigError(f"no built-in route for world '{world}': give --commands FILE or --route NAME "
+                      f"(built-in routes: {', '.join(builtin_routes())})")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_run_arguments(parser)
+    src = parser.add_mutually_exclusive_group()
+    src.add_argument("--commands", type=Path, default=None, help="command file to drive the robot")
+    src.add_argument("--route", default=None, help="built-in route (default: the world's own, room_loop in room, office_loop in office)")
+    parser.add_argument("--duration", type=float, default=None, help="robot seconds to run (default: until the last command line)")
+    parser.add_argument("--realtime", action="store_true", help="hold the sim to the wall clock (SLAM then runs beside the loop)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    from spider.session import nav_setup
+    from spider.cli.localize import add_map_arguments
+
+    nav_setup.add_arguments(parser)
+    add_map_arguments(parser)
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags `spider run` and `spider teleop` share: backend, world, seed, outputs, viewer, log, link key."""
+    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
+    parser.add_argument("--world", default=None, help=f"sim world: built-in name or a map YAML (default: {DEFAULT_WORLD})")
+    parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
+    viz = parser.add_mutually_exclusive_group()
+    viz.add_argument("--rrd", type=Path, default=None, help="record a Rerun file (headless)")
+    viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
+    parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
+    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
+    parser.add_argument("--lidar-port", default=None, help="RPLidar serial port (real only; default /dev/ttyUSB0)")
+    parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
+
+
+@dataclass
+class RunOptions:
+    """Everything `spider run` and `spider teleop` take (CLI flags as plain values)."""
+
+    backend: str = "sim"
+    world: str | None = None
+    commands: Path | None = None
+    route: str | None = None
+    duration_s: float | None = None
+    seed: int = 0
+    out: Path | None = None
+    rrd: Path | None = None
+    viz: bool = False
+    realtime: bool = False
+    record: Path | None = None
+    progress: bool = True
+    key: str | None = None  # link key file (udp backend)
+    description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
+    lidar_port: str | None = None  # real only; None: the backend's default (/dev/ttyUSB0)
+    no_lidar: bool = False  # real only: run without the lidar
+
+
+def options_from_args(args: argparse.Namespace) -> RunOptions:
+    return RunOptions(
+        backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
+        seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
+        progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
+        no_lidar=args.no_lidar,
+    )
+
+
+def default_out_dir(base: Path | None = None) -> Path:
+    """./runs/<UTC timestamp>/ under the current folder (unique)."""
+    root = (base or Path.cwd()) / "runs"
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+    out, n = root / stamp, 1
+    while out.exists():
+        n += 1
+        out = root / f"{stamp}-{n}"
+    return out
+
+
+def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
+    """The robot and the SLAM start pose: the world's spawn in the sim, the origin on the robot."""
+    import numpy as np
+
+    from spider.session.backends import open_robot
+    from spider.robot.description import load_description
+    from spider.errors import ConfigError
+
+    options = {"description": load_description(opts.description)} if opts.description is not None else {}
+    if opts.backend != "real" and (opts.lidar_port is not None or opts.no_lidar):
+        raise ConfigError("--lidar-port and --no-lidar apply to --backend real only")
+    if opts.backend == "sim":
+        return open_robot("sim", world=world, seed=opts.seed, **options), np.asarray(world.spawn, dtype=float)
+    if opts.backend.startswith("udp://"):
+        if options:
+            raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
+        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
+    if opts.no_lidar:
+        options["lidar_port"] = None
+    elif opts.lidar_port is not None:
+        options["lidar_port"] = opts.lidar_port
+    return open_robot(opts.backend, **options), np.zeros(3)
+
+
+def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | None = None) -> tuple[Path, dict]:
+    """build -> run -> write (spider/session/session.py); returns (out dir, metrics).
+
+    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: whether the
+    command file or route drives the run as well (default: see ``spider.session.session.build``).
+    """
+    from spider.session.session import build, write
+
+    session = build(opts, persons=persons, scripted=scripted)
+    record = session.run()
+    return session.out_dir, write(session, record, echo=echo)
+
+
+def run(args: argparse.Namespace) -> int:
+    """`spider run`: maps (SLAM) or, with --map, localises; with a navigator when --goal/--explore or
+    goto/explore lines ask for one."""
+    import numpy as np
+
+    from spider.session import nav_setup
+    from spider.robot.description import load_description
+    from spider.session.session import build, collect, write
+
+    opts = options_from_args(args)
+    threaded = opts.realtime or opts.backend != "sim"
+    estimator = localizer_for(args, opts, threaded)  # checked before the robot starts
+    nav, task = nav_setup.make_navigation(args, load_description(opts.description), threaded=threaded,
+                                        commands_use_nav=_script_uses_navigation(opts))
+    persons: list = []
+    if nav is not None:
+        persons = [task] if task is not None else []
+        if task is None and opts.duration_s is None:
+            persons.append(_ScriptThenNavigation(nav, _script_end_s(opts)))
+            opts.duration_s = float("inf")  # until the last line is done and the navigator has finished
+    session = build(opts, persons=persons, navigator=nav, estimator=estimator)
+    ev = nav_setup.attach_navigation(session, nav) if nav is not None else None
+    if estimator is not None and (opts.rrd or opts.viz):
+        from spider.observers.localization_viz import LocalizationViz
+
+        session.stream.attach(LocalizationViz(estimator.latest_map))  # logs into the run's recording
+    record = _run_loop(session, wall_clock=threaded, mapping=estimator is None)
+    run_metrics, config = collect(session, record)
+    if nav is not None:
+        run_metrics.update(nav_setup.navigation_metrics(nav, ev))
+    if estimator is not None:
+        from spider.cli.localize import filter_metrics
+
+        stamps, poses = session.trajectory
+        truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if session.world is not None else None
+        run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
+        config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
+    write(session, record, run_metrics, config)
+    return 0
+
+
+def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:
+    """``session.run()``; a loop that follows the wall clock first gets the station's real-time measures
+    (spider/session/realtime.py: matcher compiled before the first scan, heap frozen, 1 ms GIL switches, the
+    loop's thread at real-time priority when allowed). A sim run in step needs none of them."""
+    if not wall_clock:
+        return session.run()
+    from spider.session.realtime import prepare_wall_clock_process, realtime_priority, warm_up_slam
+
+    if mapping:
+        warm_up_slam()
+    prepare_wall_clock_process()
+    with realtime_priority() as got:
+        session.extra_config["loop_thread"] = got
+        return session.run()
+
+
+def _truth_at(record: Any, stamps: Any, truth: Any) -> Any:
+    """Ground truth (N, 3) at the estimator's stamps (the loop records it at every scan), or None."""
+    import numpy as np
+
+    if truth is None or not len(truth) or not len(stamps):
+        return None
+    scan_t = np.asarray(record.scan_stamps)
+    idx = np.clip(np.searchsorted(scan_t, stamps), 0, len(scan_t) - 1)
+    return truth[idx] if np.allclose(scan_t[idx], stamps) else None
+
+
+def localizer_for(args: argparse.Namespace, opts: RunOptions, threaded: bool) -> Any:
+    """The localisation runner for --map (None without it); ConfigError for a bad map, pose or flag mix."""
+    import numpy as np
+
+    from spider.errors import ConfigError
+
+    if getattr(args, "map", None) is None:
+        if getattr(args, "initial_pose", None) or getattr(args, "global_", False):
+            raise ConfigError("--initial-pose and --global need --map MAP.yaml")
+        return None
+    from spider.cli.localize import parse_pose
+    from spider.estimators.localization_runner import localizer_from_options
+
+    if args.initial_pose:
+        start = parse_pose(args.initial_pose)
+    elif opts.backend == "sim":
+        from spider_sim.worlds.world import load_world
+
+        start = np.asarray(load_world(opts.world or DEFAULT_WORLD).spawn, dtype=float)
+    else:
+        start = np.zeros(3)
+    return localizer_from_options(args.map, start, args.global_, threaded, opts.seed)
+
+
+def _script_commands(opts: RunOptions) -> list:
+    from spider.runtime.command_file import load_command_file
+    from spider.runtime.command_source import route_path
+
+    if opts.commands is not None:
+        return load_command_file(opts.commands)
+    if opts.route is not None:
+        return load_command_file(route_path(opts.route))
+    return []
+
+
+def _script_uses_navigation(opts: RunOptions) -> bool:
+    """The command file or route has `goto` / `explore` lines."""
+    from spider.runtime.vocabulary import Explore, Goal
+
+    return any(isinstance(c.command, (Goal, Explore)) for c in _script_commands(opts))
+
+
+def _script_end_s(opts: RunOptions) -> float:
+    commands = _script_commands(opts)
+    return commands[-1].t_s if commands else 0.0
+
+
+class _ScriptThenNavigation:
+    """Ends a command-file run with goto/explore lines once its last line has come and the navigator is idle."""
+
+    name = "script-end"
+
+    def __init__(self, navigator: Any, end_s: float) -> None:
+        self.navigator, self.end_s, self._t = navigator, float(end_s), 0.0
+
+    def command(self, t: float) -> None:
+        self._t = t
+        return None
+
+    @property
+    def done(self) -> bool:
+        return self._t > self.end_s + 0.5 and not self.navigator.active

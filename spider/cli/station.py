@@ -1,0 +1,123 @@
+"""`spider station`: the control panel in the browser, served beside the loop (paced by the wall clock)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+HELP = "the control panel in a browser: drive, servo power, legs, lidar, map, SLAM views (serves a web page)"
+EXAMPLES = """examples:
+  spider station                                   # the twin in the default world; open the printed URL
+  spider station --world office --bind 127.0.0.1:8080
+  spider station --backend udp://ROBOT:7770        # the robot over the link (spider serve on the Pi)
+  spider station --bind 0.0.0.0:8080               # reachable from other machines (prints a warning)
+
+The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
+every page and socket is refused. One browser drives at a time; others watch until they press
+"take control". Ctrl-C ends the run and writes the usual outputs (map, trajectories, metrics).
+"""
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got '{text}'")
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
+    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
+    parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
+    parser.add_argument("--bind", type=_host_port, default=("127.0.0.1", 8080), help="HOST:PORT of the web page (default 127.0.0.1:8080; port 0: any free)")
+    parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
+    from spider.cli.localize import add_map_arguments
+
+    add_map_arguments(parser)  # --map MAP.yaml [--initial-pose X,Y,YAW | --global]: localise instead of mapping
+
+
+def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None,
+          map_args: argparse.Namespace | None = None) -> Any:
+    """(session, station): the run (spider.session.session: robot, stack with the panel as its person, state
+    stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
+    The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
+    from spider.session import session as sessions
+    from spider.cli.run import RunOptions
+    from spider.station.panel_source import PanelSource
+    from spider.station.server import Station, limits_for
+    from spider.session.realtime import prepare_wall_clock_process, warm_up_slam
+
+    from spider.session import nav_setup
+    from spider.robot.description import load_description
+    from spider.navigation.navigator import NavConfig, Navigator
+
+    warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
+    panel = PanelSource(None)
+    opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False)
+    desc0 = load_description()
+    params = desc0.gait_params()
+    # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
+    nav = Navigator(NavConfig.for_robot(desc0), params.max_speed_mps, params.max_yaw_rate_rad_s, threaded=True)
+    estimator = None
+    if map_args is not None:  # the panel's "set pose" drag and "global localisation" button drive it
+        from spider.cli.run import localizer_for
+
+        estimator = localizer_for(map_args, opts, threaded=True)
+    session = sessions.build(opts, persons=[panel], navigator=nav, estimator=estimator)
+    session.nav_evaluation = nav_setup.attach_navigation(session, nav)  # sim: collisions, clearance (evaluation only)
+    session.want_maps(map_period_s=0.5, debug_period_s=1.0)  # the panel shows them: map >= 1 Hz
+    session.extra_config["station"] = True
+    desc = session.robot.description
+    panel.geom = desc.geometry()
+    station = Station(session, panel, limits_for(desc, desc.gait_params()))
+    prepare_wall_clock_process()  # heap frozen (a full GC would hold the GIL ~0.1 s), 1 ms GIL switches (spider/session/realtime.py)
+    return session, station
+
+
+def finish(session: Any, write_outputs: bool = True) -> dict | None:
+    """After ``session.run()`` (which closed the robot and the stream): the run's outputs, metrics returned."""
+    from spider.session import nav_setup
+    from spider.session.session import collect, write
+
+    if not write_outputs:
+        return None
+    evaluation = getattr(session, "nav_evaluation", None)
+    run_metrics, config = collect(session)
+    navigator = session.stack.navigator
+    if navigator is not None:
+        run_metrics.update(nav_setup.navigation_metrics(navigator, evaluation))
+    return write(session, run_metrics=run_metrics, config=config, echo=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    import threading
+
+    from spider.station.server import ServerThread
+
+    session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args)
+    host, port = args.bind
+    server = ServerThread(station.app, host, port).start()
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"spider station: WARNING: serving on {host}, reachable from other machines; anyone with the URL can drive the robot",
+              file=sys.stderr, flush=True)
+    print(f"spider station: open {server.url(station.token)}", flush=True)
+    if args.duration is not None:
+        timer = threading.Timer(args.duration, lambda: setattr(station.panel, "done", True))
+        timer.daemon = True
+        timer.start()
+    from spider.session.realtime import realtime_priority
+
+    try:
+        with realtime_priority() as got:  # this thread runs the loop
+            session.extra_config["loop_thread"] = got
+            session.run()
+    finally:
+        server.stop()
+        metrics = finish(session) or {}
+        print(f"spider station: stopped; outputs in {session.out_dir} (ticks {metrics.get('ticks')}, overruns {metrics.get('tick_overruns')})",
+              file=sys.stderr, flush=True)
+    return 0

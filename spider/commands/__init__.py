@@ -1,1 +1,0 @@
-"""Subcommands of the `spider` CLI, one module each (see spider/cli.py)."""

@@ -1,0 +1,641 @@
+"""The navigator: nav/ behind the loop's ``Navigator`` protocol (spider/runtime/command_source.py).
+
+It watches the state stream in two ways:
+
+- inline (``publish``, inside the tick, cheap): the latest pose and scan; the scan's points are
+  what the obstacle stop checks every tick in the direction the controller wants to walk;
+- beside the loop (``threaded=True``: its own thread fed by a latest-wins Subscription): costmap
+  updates (static map + obstacle layer from the scans), planning, frontier selection. The
+  controller runs every tick in ``command(t)`` on the latest plan, so the loop never waits on
+  planning. Headless sim runs may run that work in step instead (``threaded=False``): the same
+  code, deterministic for a seed (DESIGN.md).
+
+States: idle -> planning -> following (-> blocked -> recovering) -> succeeded | failed. Exploration
+runs goals chosen by the explorer, then one goal back to the start. ``status_dict()`` is what goes
+into ``Snapshot.nav`` and metrics.json.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from nav.controller import ControllerConfig, GoalChecker, GoalCheckerConfig, PurePursuit
+from nav.costmap import Costmap, CostmapConfig
+from nav.explorer import Explorer, ExplorerConfig
+from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
+from nav.planner import Plan, PlannerConfig, plan
+from nav.recovery import Behaviour, Recovery, RecoveryConfig
+import se2
+from spider.runtime.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
+
+FINAL_REASONS = ("outside_map", "goal_in_obstacle", "start_outside_map", "start_in_obstacle", "no_map")
+
+
+def footprint_radius_m(desc: Any) -> float:
+    """Radius [m] of the circle about the body centre that holds every neutral foot (ball included).
+
+    The spider's footprint is its legs' span: each foot stands ``stance_foot_radius_m`` out from its
+    coxa mount along the leg's yaw. While walking a foot swings +-max_stride/2 along the direction
+    of travel, which is covered by the obstacle stop's margin rather than by the costmap's radius.
+    """
+    mount = np.asarray(desc.mount_m, dtype=float)[:, :2]
+    out = np.stack([np.cos(desc.yaw_rad), np.sin(desc.yaw_rad)], axis=1) * float(desc.stance_foot_radius_m)
+    return float(np.max(np.hypot(*(mount + out).T)) + float(desc.foot_radius_m))
+
+
+@dataclass
+class NavConfig:
+    costmap: CostmapConfig = field(default_factory=CostmapConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    goal_checker: GoalCheckerConfig = field(default_factory=GoalCheckerConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    explorer: ExplorerConfig = field(default_factory=ExplorerConfig)
+    replan_period_s: float = 2.0  # replan on the latest costmap this often while following [s]
+    blocked_timeout_s: float = 3.0  # blocked this long after a replan: a recovery behaviour [s]
+    stuck_timeout_s: float = 20.0  # no progress along the plan this long: a recovery behaviour [s]
+    explore_goal_tolerance_m: float = 0.6  # exploration goals need only be approached (it sees from there)
+    explore_allow_unknown: bool = True  # exploration goals may be planned through unknown space (NavFn's allow_unknown)
+    explore_blocked_reach_m: float = 0.8  # stopped by an obstacle this near an exploration goal: reached (it sees from there)
+    explore_time_limit_s: float = math.inf
+    min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked
+    explore_min_s: float = 5.0  # "nothing left to explore" is believed only after this long (the first maps are thin)
+
+    @classmethod
+    def for_robot(cls, desc: Any, margin_m: float = 0.03, **kw: Any) -> "NavConfig":
+        """Radii from the robot description: footprint radius + a safety margin everywhere."""
+        r = footprint_radius_m(desc) + margin_m
+        cfg = cls(**kw)
+        cfg.costmap = CostmapConfig(**{**cfg.costmap.__dict__, "robot_radius_m": r, "inflation_radius_m": max(cfg.costmap.inflation_radius_m, r + 0.3)})
+        cfg.controller = ControllerConfig(**{**cfg.controller.__dict__, "robot_radius_m": r})
+        cfg.obstacles = ObstacleConfig(**{**cfg.obstacles.__dict__, "robot_radius_m": r})
+        return cfg
+
+
+@dataclass(frozen=True)
+class PlanOut:
+    """What the planning side hands the control side (immutable: swapped whole)."""
+
+    seq: int
+    goal_seq: int
+    path: np.ndarray
+    clearance: np.ndarray
+    goal_xy: np.ndarray
+    goal_yaw: float | None
+    stamp: float
+
+
+class Navigator:
+    """Goal and exploration behaviour as a command source for the loop (see the module docstring)."""
+
+    def __init__(self, cfg: NavConfig | None = None, max_speed_mps: float = 0.27, max_yaw_rate_rad_s: float = 1.0,
+                 static_map: Any = None, threaded: bool = True, name: str = "navigator") -> None:
+        self.cfg = cfg or NavConfig()
+        self.name = name
+        self.threaded = threaded
+        self.static_map = static_map  # a slam.GridMap to plan on (a saved map); None: the loop's SLAM map
+        self.costmap = Costmap(self.cfg.costmap)
+        self.controller = PurePursuit(self.cfg.controller, max_speed_mps, max_yaw_rate_rad_s)
+        self.checker = GoalChecker(self.cfg.goal_checker)
+        self.recovery = Recovery(self.cfg.recovery)
+        self.explorer = Explorer(self.cfg.explorer)
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        # shared state (loop <-> worker), under _lock
+        self.state = "idle"
+        self.reason = ""
+        self.goal: Goal | None = None
+        self.exploring = False
+        self.returning = False
+        self._goal_seq = 0
+        self._plan: PlanOut | None = None
+        self._replan = False
+        self._fail: str | None = None
+        self._explore_target: np.ndarray | None = None
+        self._explore_done = False
+        self.exploration: dict | None = None  # why and when the exploration ended (metrics.json); None: none started
+        # loop-side state
+        self.pose: np.ndarray | None = None
+        self.t = 0.0
+        self._scan_pts = np.zeros((0, 2))
+        self._scan_pose: np.ndarray | None = None
+        self._behaviour: tuple[Behaviour, float] | None = None
+        self._blocked_since: float | None = None
+        self._progress: tuple[float, float] = (math.inf, 0.0)  # (best remaining m, time)
+        self._speed = 0.0
+        self._last_twist = np.zeros(3)
+        self._plan_used = -1
+        self._start_pose: np.ndarray | None = None
+        self.goals: list[dict] = []  # one record per goal: metrics
+        self.counters = {"plans": 0, "plan_failures": 0, "replans": 0, "stops_for_obstacles": 0, "recoveries": 0, "plan_ms_max": 0.0,
+                         "plan_ms_total": 0.0, "costmap_updates": 0, "blacklisted": 0, "explore_goals": 0, "plans_in_loop_thread": 0}
+        self._loop_thread: int | None = None
+        self._status_key: tuple | None = None
+        self._status: dict = {}
+        # worker-side state
+        self._map_seq = -1
+        self._explore_map_seq = -1
+        self._no_frontier = 0
+        self._no_frontier_seq = -1
+        self._explore_last_t = -math.inf
+        self._explore_t0 = 0.0
+        self._last_map: np.ndarray | None = None
+        self._scan_seq = -1
+        self._last_plan_t = -math.inf
+        self._worker_goal_seq = -1
+        self._sub = None
+        self._thread: threading.Thread | None = None
+        self._stop = False
+        self._error: BaseException | None = None
+
+    # ---- the Navigator protocol -------------------------------------------------------------
+    @property
+    def active(self) -> bool:
+        """A goal or an exploration is in progress (a finished one leaves the robot to the other sources: Stop)."""
+        return self.state not in ("idle", "succeeded", "failed", "canceled")
+
+    @property
+    def status(self) -> str:
+        g = self.goal
+        where = f" -> ({g.x:.2f}, {g.y:.2f})" if g is not None else ""
+        return f"nav {self.state}{where}" + (f" ({self.reason})" if self.reason else "")
+
+    def handle(self, command: LoopCommand) -> None:
+        """Goal, Explore or CancelGoal (from the command stack)."""
+        if isinstance(command, CancelGoal):
+            self._end("canceled", "canceled")
+            return
+        if isinstance(command, Explore):
+            with self._lock:
+                self.exploring, self.returning, self._explore_done = True, False, False
+                self.exploration = {"rule": self.explorer.cfg.rule, "state": "exploring", "t_start": self.t, "ended": None, "t_done": None,
+                                    "reason": ""}
+                self.explorer.current = None
+                self._explore_target = None
+                self._no_frontier = 0
+                self._explore_map_seq = -1
+                self._start_pose = None if self.pose is None else self.pose.copy()
+                self._explore_t0 = self.t
+                self._new_goal(None)
+            return
+        if isinstance(command, Goal):
+            if not all(math.isfinite(v) for v in (command.x, command.y)) or (command.yaw is not None and not math.isfinite(command.yaw)):
+                self.state, self.reason = "failed", "goal_not_finite"
+                self.goals.append({"goal": [command.x, command.y, command.yaw], "kind": "goal", "status": "failed", "reason": "goal_not_finite",
+                                   "t_start": self.t, "t_end": self.t, "time_s": 0.0, "path_m": 0.0, "plan_m": None})
+                return
+            with self._lock:
+                self.exploring = self.returning = False
+                self._new_goal(command)
+
+    def _new_goal(self, goal: Goal | None) -> None:
+        """(under _lock) start a goal (None: exploration, the worker picks the goals)."""
+        self.goal = goal
+        self._goal_seq += 1
+        self._plan = None
+        self._replan = True
+        self._fail = None
+        self.state, self.reason = "planning", ""
+        self.checker.reset()
+        self.recovery.reset()
+        self._behaviour, self._blocked_since = None, None
+        self._progress = (math.inf, self.t)
+        if goal is not None:
+            self.goals.append({"goal": [goal.x, goal.y, goal.yaw], "kind": "return" if self.returning else ("explore" if self.exploring else "goal"),
+                               "t_start": self.t, "status": "active", "reason": "", "path_m": 0.0, "plan_m": None,
+                               "start": None if self.pose is None else [float(v) for v in self.pose]})
+        self._wake.set()
+
+    def command(self, t: float) -> GaitCommand | None:
+        """The walk command of this tick while active (the controller on the latest plan)."""
+        self.t = t
+        self._loop_thread = threading.get_ident()
+        self._raise_worker_error()
+        if not self.active:
+            return None
+        with self._lock:
+            fail, p = self._fail, self._plan
+        if fail is not None:
+            if self.exploring and not self.returning:  # an exploration goal given up (stuck): blacklisted, the explorer goes on
+                with self._lock:
+                    if self.goal is not None:
+                        self.explorer.goal_failed(np.array([self.goal.x, self.goal.y]))
+                        self.counters["blacklisted"] += 1
+                    self._record_goal("failed", fail)
+                    self._fail, self._plan, self.goal, self._replan = None, None, None, True
+                    self.state = "planning"
+                self._behaviour, self._blocked_since = None, None
+                self._wake.set()
+                return Walk(0.0, 0.0, 0.0)
+            self._finish_goal("failed", fail)
+            return Stop()
+        if self.pose is None:
+            return Stop()
+        if self._behaviour is not None:  # recovery behaviour in progress
+            b, t_end = self._behaviour
+            if t < t_end:
+                return Walk(*b.twist)
+            self._behaviour = None
+            self._request_replan()
+        if p is None or self.goal is None:
+            if self.state == "blocked":  # the way was lost (an obstacle closed it): wait for a replan, then recover
+                return self._blocked(t, self._last_twist)
+            return Walk(0.0, 0.0, 0.0) if self.exploring else Stop()  # between exploration goals: keep stepping
+        if p.seq != self._plan_used:
+            self._plan_used = p.seq
+            hold = float(self.pose[2])
+            self.controller.set_path(p.path, p.clearance, hold_yaw=hold)
+            self.state = "following"
+        goal_yaw = p.goal_yaw
+        if self.exploring and not self.returning:  # an exploration goal need only be approached
+            if math.hypot(p.goal_xy[0] - self.pose[0], p.goal_xy[1] - self.pose[1]) <= self.cfg.explore_goal_tolerance_m:
+                self._goal_reached()
+                return Walk(0.0, 0.0, 0.0)
+        if self.checker.check(self.pose, p.goal_xy, goal_yaw):
+            self._goal_reached()
+            return Stop()
+        twist = self.controller.compute(self.pose, goal_yaw, self._speed, xy_reached=self.checker.xy_reached)
+        # obstacle stop: the footprint's free distance in the direction of travel, from the latest scan
+        if math.hypot(twist[0], twist[1]) > 1e-4:
+            free = free_distance(self._points_now(), twist[:2], self.cfg.obstacles.robot_radius_m)
+            need = stopping_distance(max(self._speed, math.hypot(twist[0], twist[1])), self.cfg.obstacles)
+            if free < need:
+                return self._blocked(t, twist)
+            # not faster than what stops within the free distance
+            v, cap = math.hypot(twist[0], twist[1]), math.sqrt(2.0 * self.cfg.obstacles.max_decel_mps2 * max(free - self.cfg.obstacles.stop_margin_m, 0.0))
+            if v > cap:
+                if cap < self.cfg.min_creep_mps:  # would only creep: as good as blocked (recovers after a while)
+                    return self._blocked(t, twist)
+                twist = np.array([twist[0] * cap / v, twist[1] * cap / v, twist[2]])
+        self._blocked_since = None
+        self._check_progress(t)
+        self._last_twist = twist
+        self._speed = math.hypot(twist[0], twist[1])
+        return Walk(float(twist[0]), float(twist[1]), float(twist[2]))
+
+    # ---- control-side helpers ---------------------------------------------------------------
+    def _points_now(self) -> np.ndarray:
+        """The latest scan's points in the current body frame (moved by the pose change since the scan)."""
+        if self._scan_pose is None or not len(self._scan_pts):
+            return self._scan_pts
+        rel = se2.relative(self.pose, self._scan_pose)
+        return se2.transform_points(rel, self._scan_pts)
+
+    def _blocked(self, t: float, twist: np.ndarray) -> GaitCommand:
+        p = self._plan
+        if (self.exploring and not self.returning and p is not None and self.pose is not None
+                and math.hypot(p.goal_xy[0] - self.pose[0], p.goal_xy[1] - self.pose[1]) <= self.cfg.explore_blocked_reach_m):
+            self._goal_reached()  # an exploration goal only has to be looked from: close enough, on to the next
+            return Walk(0.0, 0.0, 0.0)
+        if self._blocked_since is None:
+            self._blocked_since = t
+            self.counters["stops_for_obstacles"] += 1
+            self.state = "blocked"
+            self._request_replan()
+        elif t - self._blocked_since > self.cfg.blocked_timeout_s:
+            self._blocked_since = None
+            self._start_recovery(t, "blocked", back=(-twist[0], -twist[1]))
+        self._speed = 0.0
+        return Walk(0.0, 0.0, 0.0)
+
+    def _check_progress(self, t: float) -> None:
+        rem = self.controller.remaining_m
+        best, since = self._progress
+        if rem < best - 0.1:
+            self._progress = (rem, t)
+            self.recovery.reset()
+        elif t - since > self.cfg.stuck_timeout_s:
+            self._progress = (best, t)
+            self._start_recovery(t, "no_progress")
+
+    def _start_recovery(self, t: float, why: str, back: tuple[float, float] = (-1.0, 0.0)) -> None:
+        b = self.recovery.next(back_direction=back)
+        if b is None:
+            with self._lock:
+                self._fail = f"stuck: {why} after {len(self.recovery.history)} recovery behaviours"
+            return
+        self.counters["recoveries"] += 1
+        self.state = f"recovering:{b.name}"
+        if b.name == "replan":
+            self._request_replan()
+        else:
+            self._behaviour = (b, t + b.duration_s)
+
+    def _request_replan(self) -> None:
+        with self._lock:
+            self._replan = True
+        self.counters["replans"] += 1
+        self._wake.set()
+
+    def _goal_reached(self) -> None:
+        if self.exploring and not self.returning:
+            with self._lock:  # the explorer's goal is reached: the worker picks the next
+                if self.goal is not None:
+                    self.explorer.goal_reached((self.goal.x, self.goal.y), self._map_seq)
+                self._record_goal("succeeded", "")
+                self._plan, self.goal, self._replan = None, None, True
+                self.state = "planning"
+            self._wake.set()
+            return
+        self._finish_goal("succeeded", "")
+
+    def _record_goal(self, status: str, reason: str) -> None:
+        if self.goals and self.goals[-1]["status"] == "active":
+            g = self.goals[-1]
+            g.update(status=status, reason=reason, t_end=self.t, time_s=self.t - g["t_start"],
+                     end=None if self.pose is None else [float(v) for v in self.pose])
+
+    def _finish_goal(self, status: str, reason: str) -> None:
+        with self._lock:
+            ex = self.exploration
+            if ex is not None and ex["state"] in ("exploring", "returning") and (self.exploring or self.returning):
+                if self.returning:  # the way home ended: the exploration is over
+                    ex.update(state="home" if status == "succeeded" else f"return_{status}", t_end=self.t,
+                              **({} if status == "succeeded" else {"return_reason": reason}))
+                else:  # canceled (a person, a new goal) or failed before the explorer said it was done
+                    ex.update(state=status, ended=status, t_end=self.t, reason=reason)
+            self._record_goal(status, reason)
+            self.exploring = self.returning = False
+            self._plan, self._fail = None, None
+            self.state, self.reason = status, reason
+        self._speed = 0.0
+
+    def _end(self, status: str, reason: str) -> None:
+        if not self.active:
+            return
+        self._finish_goal(status, reason)
+
+    # ---- the stream ---------------------------------------------------------------------------
+    def attach(self, stream: Any) -> "Navigator":
+        """Watch the loop's state stream: inline for the pose and scans, a subscription for the worker."""
+        stream.attach(self)
+        if self.threaded:
+            self._sub = stream.subscribe(maxlen=1)
+            self._thread = threading.Thread(target=self._work, name="navigator", daemon=True)
+            self._thread.start()
+        return self
+
+    def publish(self, snap: Any) -> None:
+        """Inline observer (inside the tick): pose, the latest scan's points, path length walked."""
+        pose = np.asarray(snap.pose, dtype=float)
+        if self.pose is not None and self.goals and self.goals[-1]["status"] == "active":
+            self.goals[-1]["path_m"] += float(math.hypot(*(pose[:2] - self.pose[:2])))
+        self.pose = pose
+        self.t = float(snap.t)
+        if self.exploring:
+            self.explorer.note_pose(pose)
+        ev = snap.latest_scan
+        if ev is not None and snap.scan_seq != getattr(self, "_inline_scan_seq", -1):
+            self._inline_scan_seq = snap.scan_seq
+            s = ev.scan
+            self._scan_pts = scan_points(s.angles, s.ranges, self.cfg.obstacles.min_range_m, 4.0)
+            self._scan_pose = pose.copy()
+        if not self.threaded and self.active:
+            self.step(snap)
+
+    def close(self) -> None:
+        self._stop = True
+        self._wake.set()
+        if self._sub is not None:
+            self._sub.close()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+    def _work(self) -> None:
+        try:
+            while not self._stop:
+                snap = self._sub.get(timeout=0.2)
+                if snap is None:
+                    continue
+                if self.active:
+                    self.step(snap)
+        except BaseException as exc:  # surfaced in the loop's thread by command()
+            self._error = exc
+
+    def _raise_worker_error(self) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"navigator worker failed: {self._error!r}") from self._error
+
+    # ---- the planning side (worker thread, or in step) ----------------------------------------
+    def step(self, snap: Any) -> None:
+        """Costmap update, then plan / choose frontiers when needed. Runs beside the loop (or in step)."""
+        self._update_costmap(snap)
+        if self.costmap.cost.size == 0:
+            return
+        with self._lock:
+            goal, seq, replan, exploring = self.goal, self._goal_seq, self._replan, self.exploring
+        t = float(snap.t)
+        pose = np.asarray(snap.pose, dtype=float)
+        new_map = self._map_seq != self._explore_map_seq
+        idle = goal is None and t - self._explore_last_t >= 0.5  # between goals: look again soon (explore_lite: at once)
+        if exploring and not self.returning and (self.explorer.due(t, new_map) or idle):
+            self._explore_map_seq, self._explore_last_t = self._map_seq, t  # ours: every new map; explore_lite: its planner_frequency
+            self._explore_step(pose, t, seq, goal)
+            with self._lock:
+                goal, seq, replan = self.goal, self._goal_seq, self._replan
+        if goal is None:
+            return
+        due = replan or seq != self._worker_goal_seq or t - self._last_plan_t >= self.cfg.replan_period_s
+        if not due:
+            return
+        self._plan_to(goal, pose, t, seq)
+
+    def _update_costmap(self, snap: Any) -> None:
+        grid = self.static_map if self.static_map is not None else snap.map
+        seq = 0 if self.static_map is not None else snap.map_seq
+        if grid is not None and seq != self._map_seq:
+            self._map_seq = seq
+            self.costmap.update_map(grid.data, grid.resolution, grid.origin)
+            self._last_map = grid.data
+            self.counters["costmap_updates"] += 1
+        ev = snap.latest_scan
+        if ev is not None and snap.scan_seq != self._scan_seq and self.costmap.cost.size:
+            self._scan_seq = snap.scan_seq
+            pose = snap.slam_pose if (snap.slam_pose is not None and snap.slam_stamp == ev.scan.stamp) else snap.pose
+            mark = raytrace_scan(self.costmap.obstacle, np.asarray(pose, float), ev.scan.angles, ev.scan.ranges, self.costmap.origin,
+                                 self.costmap.resolution, self.cfg.obstacles)
+            self.costmap.set_obstacles(mark)
+
+    def _plan_to(self, goal: Goal, pose: np.ndarray, t: float, seq: int) -> Plan:
+        cfg = self.cfg.planner
+        if self.exploring and not self.returning:
+            from dataclasses import replace
+
+            cfg = replace(cfg, tolerance_m=self.cfg.explore_goal_tolerance_m, allow_unknown=self.cfg.explore_allow_unknown)
+        t0 = time.perf_counter()
+        res = plan(self.costmap, pose[:2], (goal.x, goal.y), cfg)
+        ms = (time.perf_counter() - t0) * 1e3
+        self.counters["plans"] += 1
+        self.counters["plans_in_loop_thread"] += threading.get_ident() == self._loop_thread
+        self.counters["plan_ms_total"] += ms
+        self.counters["plan_ms_max"] = max(self.counters["plan_ms_max"], ms)
+        self._last_plan_t = t
+        first = seq != self._worker_goal_seq
+        self._worker_goal_seq = seq
+        with self._lock:
+            if seq != self._goal_seq:  # the goal changed while planning
+                return res
+            self._replan = False
+            if res.ok:
+                gx, gy = res.goal_used
+                self._plan = PlanOut(self.counters["plans"], seq, res.path, res.clearance_m, np.array([gx, gy]), goal.yaw, t)
+                if self.goals and self.goals[-1]["status"] == "active" and self.goals[-1]["plan_m"] is None:
+                    self.goals[-1]["plan_m"] = res.length_m
+                self.reason = ""
+            else:
+                self.counters["plan_failures"] += 1
+                near = None if res.nearest is None else [round(float(v), 3) for v in res.nearest]
+                msg = res.reason + (f" (nearest reachable point: {near})" if near is not None else "")
+                if self.exploring and not self.returning:  # move_base ABORTED: explore_lite blacklists the goal
+                    self.explorer.goal_failed(np.array([goal.x, goal.y]))
+                    self.counters["blacklisted"] += 1
+                    self._record_goal("failed", msg)
+                    self.goal, self._plan, self._replan = None, None, True
+                elif res.reason in FINAL_REASONS and first:
+                    self._fail = msg  # a goal that can never work: fail at once, the robot stays
+                elif res.reason in FINAL_REASONS or res.reason == "unreachable":
+                    if first:
+                        self._fail = msg
+                    else:
+                        self._plan = None  # lost the way (an obstacle closed it): the control side recovers
+                        self.reason = msg
+                        self.state = "blocked"
+        return res
+
+    def _explore_step(self, pose: np.ndarray, t: float, seq: int, goal: Goal | None) -> None:
+        """Ask the explorer for the frontier to go to on the latest map and send its goal when it is a new one
+        (pre-empting the current goal, as explore_lite pre-empts move_base), or start the way home once no
+        frontier worth visiting is left on two maps in a row."""
+        data = self._explore_grid()
+        if data is None:
+            return
+        choice = self.explorer.choose(data, self.costmap, pose[:2], t, self._map_seq)
+        over_time = t - self._explore_t0 > self.cfg.explore_time_limit_s
+        with self._lock:
+            for gxy, why in self.explorer.given_up:  # progress timeouts: the goal being followed is given up
+                self.counters["blacklisted"] += 1
+                if goal is not None and seq == self._goal_seq and self.explorer.same_goal(gxy, (goal.x, goal.y)):
+                    self._record_goal("failed", why)
+                    self.goal, self._plan = None, None
+                    goal = None
+            self.explorer.given_up.clear()
+            if seq != self._goal_seq or not self.exploring:
+                return
+            if choice is None or over_time:
+                if self._map_seq != self._no_frontier_seq:  # count maps, not attempts
+                    self._no_frontier, self._no_frontier_seq = self._no_frontier + 1, self._map_seq
+                if (self._no_frontier >= 2 and t - self._explore_t0 >= self.cfg.explore_min_s) or over_time:
+                    self._explore_done = True
+                    self.exploration.update(state="returning", ended="time_limit" if over_time else "no_frontier", t_done=t,
+                                            reason=self.explorer.done_reason if not over_time else
+                                            f"explore time limit {self.cfg.explore_time_limit_s:g} s", **self.explorer.summary())
+                    self.returning = True
+                    if goal is not None:
+                        self._record_goal("superseded", "exploration done")
+                    start = self._start_pose if self._start_pose is not None else pose
+                    self._new_goal(Goal(float(start[0]), float(start[1]), float(start[2])))
+                return
+            self._no_frontier = 0
+            if choice.wait:
+                return  # the explorer waits for a map that shows the view from the goal just reached
+            if self.explorer.same_goal(choice.goal, self._explore_target):
+                if goal is not None or self.explorer.cfg.rule == "explore_lite":
+                    return  # the same target (explore_lite: also once reached; the progress timeout moves it on)
+            if goal is not None:
+                self._record_goal("superseded", "a better frontier" if self.explorer.cfg.rule == "gain" else "a new frontier centroid")
+            self.counters["explore_goals"] += 1
+            self._explore_target = choice.goal.copy()
+            self._new_goal(Goal(float(choice.goal[0]), float(choice.goal[1]), None))
+
+    def _explore_grid(self) -> np.ndarray | None:
+        """The occupancy data the frontiers are searched on (the costmap's frame: the latest map)."""
+        return self._last_map
+
+    # ---- status -------------------------------------------------------------------------------
+    def status_dict(self) -> dict:
+        """For Snapshot.nav and metrics.json: goal, state, plan, reasons, counters, per-goal records.
+
+        The loop calls it every tick: the dict is rebuilt only when something in it changed.
+        """
+        p = self._plan
+        key = (self.state, self.reason, id(p), id(self.goal), len(self.goals), self.goals[-1]["status"] if self.goals else None,
+               self.counters["plans"], self.counters["replans"], id(self.explorer.frontiers),
+               None if self.exploration is None else self.exploration["state"])
+        if key == self._status_key:
+            return self._status
+        self._status_key = key
+        self._status = self._build_status(p)
+        return self._status
+
+    def _build_status(self, p: PlanOut | None) -> dict:
+        g = self.goal
+        return {
+            "state": self.state,
+            "reason": self.reason,
+            "goal": None if g is None else [g.x, g.y, g.yaw],
+            "exploring": self.exploring,
+            "returning": self.returning,
+            "plan": None if p is None else p.path[:: max(1, len(p.path) // 200)].copy(),
+            "counters": dict(self.counters),
+            "goals": [dict(x) for x in self.goals],
+            "frontiers": [f.goal.tolist() for f in self.explorer.frontiers if f.goal is not None],
+            "exploration": None if self.exploration is None else dict(self.exploration),
+        }
+
+
+def parse_goal_arg(text: str) -> Goal:
+    """``--goal X,Y[,YAW]`` (metres, metres, radians; world frame) -> Goal; ConfigError says what is wrong."""
+    from spider.errors import ConfigError
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--goal must be X,Y or X,Y,YAW (metres, metres, radians; world frame), got {text!r}")
+    return Goal(values[0], values[1], values[2] if len(values) == 3 else None)
+
+
+class NavTask:
+    """A command source for `spider run --goal/--explore`: hands its goal to the navigator on the first
+    tick (an event through the command stack) and asks the run to end once the navigator is done."""
+
+    def __init__(self, navigator: Navigator, task: Goal | Explore) -> None:
+        self.navigator, self.task = navigator, task
+        self.name = "goal" if isinstance(task, Goal) else "explore"
+        self._given = False
+
+    def command(self, t: float) -> None:
+        return None
+
+    def events(self) -> list:
+        if self._given:
+            return []
+        self._given = True
+        return [self.task]
+
+    @property
+    def done(self) -> bool:
+        return self._given and not self.navigator.active
+
+
+def navigator_metrics(navigator: Navigator) -> dict:
+    """The navigation part of metrics.json: goals reached / failed with reasons, time and path length per goal."""
+    goals = [g for g in navigator.goals if g.get("kind") != "explore"]
+    keys = ("goal", "kind", "status", "reason", "time_s", "path_m", "plan_m", "start", "end")
+    return {
+        "goals_reached": sum(1 for g in goals if g["status"] == "succeeded"),
+        "goals_failed": sum(1 for g in goals if g["status"] == "failed"),
+        "goals": [{k: g.get(k) for k in keys} for g in goals],
+        "explore_goals": sum(1 for g in navigator.goals if g.get("kind") == "explore"),
+        "exploration": None if navigator.exploration is None else dict(navigator.exploration),
+        "nav_counters": dict(navigator.counters),
+    }
