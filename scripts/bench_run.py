@@ -48,7 +48,8 @@ def main() -> int:
     parser.add_argument("--rrd", action="store_true", help="also record a Rerun file (measures the viz stage)")
     args = parser.parse_args()
 
-    from spider.cli.run import RunOptions, execute
+    from spider.session.options import RunOptions
+    from spider.session.session import execute
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"

@@ -94,7 +94,8 @@ def main() -> int:
     parser.add_argument("--run-default", action="store_true", help="run the built-in default first (spider run, no options)")
     args = parser.parse_args()
     if args.run_default:
-        from spider.cli.run import RunOptions, execute
+        from spider.session.options import RunOptions
+        from spider.session.session import execute
 
         tmp = Path(tempfile.mkdtemp(prefix="spider-default-"))
         run_dir, _ = execute(RunOptions(out=tmp / "run"), echo=lambda s: print(s, file=sys.stderr))

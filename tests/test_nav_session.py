@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from spider.session import nav_setup
-from spider.cli.run import RunOptions
+from spider.session.options import RunOptions
 from spider.session.session import build, collect, write
 
 

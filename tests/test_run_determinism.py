@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from spider.cli.run import RunOptions, execute
+from spider.session.options import RunOptions
+from spider.session.session import execute
 
 ROUTE = "0 power_on\n0.5 forward 0.15\n3.5 rotate_left 0.5\n6 stop\n"
 

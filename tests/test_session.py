@@ -10,7 +10,7 @@ import pytest
 
 from slam.tum import read_tum
 from spider.cli.main import main
-from spider.cli.run import RunOptions
+from spider.session.options import RunOptions
 from spider.errors import ConfigError
 from spider.session.session import build, collect, write
 from spider.runtime.vocabulary import CancelGoal, Goal, Walk

@@ -86,7 +86,7 @@ def test_slam_holds_a_straight_walk_down_the_room_on_a_front_half_sector_with_th
     odometry prediction, came back to the truth but was thrown away as a 'slide' for moving more than
     one (halved) window from that cell: SLAM lagged 0.35-0.45 m over this 0.6 m walk."""
     from spider.session import session as sessions
-    from spider.cli.run import RunOptions
+    from spider.session.options import RunOptions
 
     commands = tmp_path / "walk.txt"
     commands.write_text("0 power_on\n2 forward 0.1\n8 stop\n9 stop\n")

@@ -17,7 +17,8 @@ import numpy as np
 
 from slam.tum import read_tum
 from spider.runtime.command_source import KeyboardSource, ScriptedKeys, TerminalKeys
-from spider.cli.run import RunOptions, execute
+from spider.session.options import RunOptions
+from spider.session.session import execute
 from spider.runtime.keyboard import HELP as KEYS_HELP
 from spider.runtime.keyboard import TeleopState
 from spider.runtime.vocabulary import ServoPower, SetMapping, Stop, Walk

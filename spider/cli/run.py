@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from spider.session.options import DEFAULT_WORLD, RunOptions
 
 HELP = "run the robot: commands -> gait -> robot -> lidar -> SLAM; writes map, trajectories and metrics"
 EXAMPLES = """examples:
@@ -27,21 +27,6 @@ stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator)
 each command is held until the next line. On the real backend the servos are powered down however
 the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 """
-
-DEFAULT_WORLD = "room"
-DEFAULT_ROUTES = {"room": "room_loop", "office": "office_loop", "loop": "loop_corridor"}  # built-in world -> its built-in route
-
-
-def default_route(world: str) -> str:
-    """The built-in route written for a built-in world; ConfigError when there is none."""
-    from spider.runtime.command_source import builtin_routes
-    from spider.errors import ConfigError
-
-    if world in DEFAULT_ROUTES:
-        return DEFAULT_ROUTES[world]
-    raise ConfigError(f"no built-in route for world '{world}': give --commands FILE or --route NAME "
-                      f"(built-in routes: {', '.join(builtin_routes())})")
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_run_arguments(parser)
@@ -74,28 +59,6 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
 
 
-@dataclass
-class RunOptions:
-    """Everything `spider run` and `spider teleop` take (CLI flags as plain values)."""
-
-    backend: str = "sim"
-    world: str | None = None
-    commands: Path | None = None
-    route: str | None = None
-    duration_s: float | None = None
-    seed: int = 0
-    out: Path | None = None
-    rrd: Path | None = None
-    viz: bool = False
-    realtime: bool = False
-    record: Path | None = None
-    progress: bool = True
-    key: str | None = None  # link key file (udp backend)
-    description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
-    lidar_port: str | None = None  # real only; None: the backend's default (/dev/ttyUSB0)
-    no_lidar: bool = False  # real only: run without the lidar
-
-
 def options_from_args(args: argparse.Namespace) -> RunOptions:
     return RunOptions(
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
@@ -103,54 +66,6 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
         no_lidar=args.no_lidar,
     )
-
-
-def default_out_dir(base: Path | None = None) -> Path:
-    """./runs/<UTC timestamp>/ under the current folder (unique)."""
-    root = (base or Path.cwd()) / "runs"
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-    out, n = root / stamp, 1
-    while out.exists():
-        n += 1
-        out = root / f"{stamp}-{n}"
-    return out
-
-
-def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
-    """The robot and the SLAM start pose: the world's spawn in the sim, the origin on the robot."""
-    import numpy as np
-
-    from spider.session.backends import open_robot
-    from spider.robot.description import load_description
-    from spider.errors import ConfigError
-
-    options = {"description": load_description(opts.description)} if opts.description is not None else {}
-    if opts.backend != "real" and (opts.lidar_port is not None or opts.no_lidar):
-        raise ConfigError("--lidar-port and --no-lidar apply to --backend real only")
-    if opts.backend == "sim":
-        return open_robot("sim", world=world, seed=opts.seed, **options), np.asarray(world.spawn, dtype=float)
-    if opts.backend.startswith("udp://"):
-        if options:
-            raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
-        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
-    if opts.no_lidar:
-        options["lidar_port"] = None
-    elif opts.lidar_port is not None:
-        options["lidar_port"] = opts.lidar_port
-    return open_robot(opts.backend, **options), np.zeros(3)
-
-
-def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | None = None) -> tuple[Path, dict]:
-    """build -> run -> write (spider/session/session.py); returns (out dir, metrics).
-
-    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: whether the
-    command file or route drives the run as well (default: see ``spider.session.session.build``).
-    """
-    from spider.session.session import build, write
-
-    session = build(opts, persons=persons, scripted=scripted)
-    record = session.run()
-    return session.out_dir, write(session, record, echo=echo)
 
 
 def run(args: argparse.Namespace) -> int:

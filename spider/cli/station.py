@@ -46,7 +46,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
     The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
     from spider.session import session as sessions
-    from spider.cli.run import RunOptions
+    from spider.session.options import RunOptions
     from spider.station.panel_source import PanelSource
     from spider.station.server import Station, limits_for
     from spider.session.realtime import prepare_wall_clock_process, warm_up_slam

@@ -26,7 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from spider.runtime.command_source import KeyboardSource, TerminalKeys
-    from spider.cli.run import RunOptions, execute
+    from spider.session.options import RunOptions
+    from spider.session.session import execute
     from spider.observers.progress import summary_lines
 
     opts = RunOptions(

@@ -20,7 +20,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -28,9 +28,8 @@ from spider.runtime.command_source import CommandSource, CommandStack, Navigator
 from spider.errors import ConfigError
 from spider.runtime.loop import ControlLoop, LoopConfig, PoseEstimator, RunRecord, stage_dict
 from spider.runtime.stream import StateStream
+from spider.session.options import DEFAULT_WORLD, RunOptions, default_out_dir, default_route, open_backend
 
-if TYPE_CHECKING:
-    from spider.cli.run import RunOptions  # spider.cli.run imports this module lazily
 
 
 @dataclass
@@ -86,7 +85,7 @@ class Session:
 
 def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
           estimator: PoseEstimator | None = None, scripted: bool | None = None) -> Session:
-    """Validate ``opts`` (spider.cli.run.RunOptions), open the backend, put the stack together.
+    """Validate ``opts`` (spider.session.options.RunOptions), open the backend, put the stack together.
 
     ``persons``: person sources of the stack (keyboard, station), first wins. ``navigator``: turns
     Goal/Explore into walking. ``estimator``: replaces the SLAM runner (a localisation runner).
@@ -95,8 +94,6 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     `spider run`: the world's built-in route); a station or teleop without --commands/--route
     runs without a script. Raises ConfigError before the robot starts when something is wrong.
     """
-    from spider.cli.run import DEFAULT_WORLD, default_out_dir, default_route, open_backend
-
     persons = list(persons)
     if scripted is None:
         scripted = bool(opts.commands or opts.route) or (not persons and navigator is None)
@@ -273,3 +270,14 @@ def write(session: Session, record: RunRecord | None = None, run_metrics: dict |
         for line in summary_lines(metrics, str(session.out_dir)):
             echo(line)
     return metrics
+
+
+def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | None = None) -> tuple[Path, dict]:
+    """build -> run -> write ; returns (out dir, metrics).
+
+    ``persons``: person command sources (teleop passes the keyboard); ``scripted``: whether the
+    command file or route drives the run as well (default: see ``spider.session.session.build``).
+    """
+    session = build(opts, persons=persons, scripted=scripted)
+    record = session.run()
+    return session.out_dir, write(session, record, echo=echo)
