@@ -1,7 +1,9 @@
-"""The one command vocabulary of the robot, as plain frozen dataclasses (re-exported by spider.runtime.vocabulary).
+"""The gait's commands, as plain frozen dataclasses (walk, stop, servo power, single leg, pattern, posture).
 
-Every command source (command files, keyboard, link, planner) produces these; the gait engine
-consumes them. They live in the gait layer so that gait never imports spider (DESIGN.md layers).
+Every command source (command files, keyboard, link, navigator) produces these and the gait engine
+consumes them. They live in the gait layer so that gait never imports spider (docs/design.md layers);
+the loop's own commands (goals, mapping, lidar mode, pose) are in spider/runtime/vocabulary.py,
+which re-exports these beside them as the robot's one vocabulary.
 """
 
 from __future__ import annotations
@@ -65,69 +67,12 @@ class Posture:
     pitch: float = 0.0
 
 
-# ---- commands for the loop, not the gait: one vocabulary for every source (DESIGN.md) ----------
-# The gait engine never sees these; the command stack (spider/runtime/command_source.py) hands them to
-# the part that acts on them: goals to the navigator, mapping/lidar/pose to the loop's handlers.
-
-
-@dataclass(frozen=True)
-class Goal:
-    """Walk to (x, y) [m] in the world/map frame; ``yaw`` [rad] the heading to end in (None: any)."""
-
-    x: float
-    y: float
-    yaw: float | None = None
-
-
-@dataclass(frozen=True)
-class Explore:
-    """Explore the unknown building until no frontier worth visiting is left, then return to the start."""
-
-
-@dataclass(frozen=True)
-class CancelGoal:
-    """Drop the navigator's goal or exploration (the robot stands)."""
-
-
-@dataclass(frozen=True)
-class SetMapping:
-    """Feed scans to SLAM (on) or not (off): the original's start/stop mapping."""
-
-    on: bool
-
-
-@dataclass(frozen=True)
-class LidarMode:
-    """Lidar motor rate [Hz revolutions] (None: leave) and the sector kept, [start, end] [rad] CCW in the sensor frame
-    (None: full 360 deg). The real device always streams 360 deg; the sector is cut in software."""
-
-    rate_hz: float | None = None
-    sector: tuple[float, float] | None = None
-
-
-@dataclass(frozen=True)
-class SetPose:
-    """Tell localisation where the robot is: (x, y, yaw) [m, m, rad], world frame (RViz's 2D pose estimate)."""
-
-    x: float
-    y: float
-    yaw: float
-
-
-@dataclass(frozen=True)
-class GlobalLocalize:
-    """Forget the pose and localise globally (particles spread over the free space of the map)."""
-
-
 GaitCommand = Union[Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture]
-LoopCommand = Union[Goal, Explore, CancelGoal, SetMapping, LidarMode, SetPose, GlobalLocalize]
-Command = Union[GaitCommand, LoopCommand]
 GAIT_COMMANDS = (Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture)
-LOOP_COMMANDS = (Goal, Explore, CancelGoal, SetMapping, LidarMode, SetPose, GlobalLocalize)
 
 
 def is_gait_command(command: object) -> bool:
-    """True for the commands the gait engine executes (the rest are events for the loop)."""
+    """True for the commands the gait engine executes (the rest are the loop's, spider/runtime/vocabulary.py)."""
     return isinstance(command, GAIT_COMMANDS)
 
 

@@ -73,7 +73,7 @@ class GaitEngine:
         self._solve()
 
     # ---- public API -------------------------------------------------------------------------
-    def step(self, command: cmd.Command | None, dt: float) -> np.ndarray:
+    def step(self, command: cmd.GaitCommand | None, dt: float) -> np.ndarray:
         """Advance one tick of ``dt`` [s] under ``command`` (None: keep the last) -> q (8, 3) [rad]."""
         if command is not None:
             self._apply(command)
@@ -110,7 +110,7 @@ class GaitEngine:
         return self.mode == "stand" and not np.any(np.abs(self._posture_target - [self.height_m, *self.lean]) > 1e-6)
 
     # ---- commands -----------------------------------------------------------------------------
-    def _apply(self, c: cmd.Command) -> None:
+    def _apply(self, c: cmd.GaitCommand) -> None:
         if isinstance(c, cmd.Walk):
             self.target_twist = np.array([c.vx, c.vy, c.wz], dtype=float)
             if not np.all(np.isfinite(self.target_twist)):

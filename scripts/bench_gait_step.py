@@ -22,7 +22,7 @@ from spider.robot.description import load_description  # noqa: E402
 
 DT = 0.02  # control tick [s]
 WARMUP_TICKS = 200  # walking started and steady before the clock runs
-SCENARIOS: dict[str, list[cmd.Command]] = {  # commands sent before the warm-up
+SCENARIOS: dict[str, list[cmd.GaitCommand]] = {  # commands sent before the warm-up
     "walk_tetrapod": [cmd.Walk(0.2, 0.0, 0.0)],
     "turn_tetrapod": [cmd.Walk(0.1, 0.05, 0.5)],
     "walk_ripple": [cmd.SetPattern("ripple"), cmd.Walk(0.15, 0.0, 0.2)],
@@ -32,7 +32,7 @@ SCENARIOS: dict[str, list[cmd.Command]] = {  # commands sent before the warm-up
 }
 
 
-def time_scenario(commands: list[cmd.Command], ticks: int) -> np.ndarray:
+def time_scenario(commands: list[cmd.GaitCommand], ticks: int) -> np.ndarray:
     """Per-tick wall time [us] of ``ticks`` steps after the commands and a warm-up -> (ticks,)."""
     d = load_description()
     params = d.gait_params()

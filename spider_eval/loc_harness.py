@@ -42,7 +42,7 @@ class Drive:
         return np.hypot(d[:, 0], d[:, 1]), np.abs(d[:, 2])
 
 
-def route_command(route: str) -> Callable[[float], cmd.Command | None]:
+def route_command(route: str) -> Callable[[float], cmd.GaitCommand | None]:
     """A built-in route as a function of time (the command whose line was reached last)."""
     from spider.runtime.command_source import ScriptSource
 
@@ -93,7 +93,7 @@ class _ScanFeed:
             self.out.odom.append(odom)
 
 
-def drive(robot, engine, spawn: np.ndarray, estimator, command: Callable[[float], cmd.Command | None],
+def drive(robot, engine, spawn: np.ndarray, estimator, command: Callable[[float], cmd.GaitCommand | None],
           duration_s: float, events: dict[float, Callable[[], None]] | None = None, out: Drive | None = None) -> Drive:
     """Tick for ``duration_s`` [s] (spider.runtime.drive.drive): command(t) -> gait -> twin; every scan -> estimator.submit.
 

@@ -54,7 +54,7 @@ def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.
 
 def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -> list[dict]:
     """One sim session in world ``name`` walking ``n_goals`` random goals in a row."""
-    from gait.commands import Goal
+    from spider.runtime.vocabulary import Goal
     from nav.planner import PlannerConfig, plan
     from spider_eval.harness import NavHarness
 
@@ -73,7 +73,7 @@ def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -
         h.nav.handle(Goal(gx, gy))
         h.run(max(120.0, 6.0 * best.length_m / top), until=lambda hh: not hh.nav.active)
         if h.nav.active:  # over time: cancel and count as failed
-            from gait.commands import CancelGoal
+            from spider.runtime.vocabulary import CancelGoal
 
             h.nav.handle(CancelGoal())
             h.run(1.0)
@@ -125,7 +125,7 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
     there), then up to ``finish_s`` more for a run still going to end by itself and walk home.
 
     ``save``: an .npz path for the figure (final SLAM map, true trajectory, the world's raster, the goals)."""
-    from gait.commands import Explore
+    from spider.runtime.vocabulary import Explore
     from spider_eval.harness import NavHarness
 
     world = world_by_name(world_name)

@@ -56,7 +56,7 @@ def make_sim(world: str = "room", seed: int = 0):
     return robot, engine
 
 
-def run(robot, engine: GaitEngine, command: cmd.Command | Callable[[float], cmd.Command | None] | None,
+def run(robot, engine: GaitEngine, command: cmd.GaitCommand | Callable[[float], cmd.GaitCommand | None] | None,
         duration_s: float, trace: Trace | None = None, until: Callable[[], bool] | None = None) -> Trace:
     """Tick engine -> robot for ``duration_s`` [s] (or until ``until()``); ``command`` sent first, or a function of time."""
     trace = trace if trace is not None else Trace()

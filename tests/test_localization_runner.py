@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gait.commands import GlobalLocalize, SetPose, Walk
+from gait.commands import Walk
+from spider.runtime.vocabulary import GlobalLocalize, SetPose
 from localization import AmclConfig
 import se2
 from slam.map_io import GridMap

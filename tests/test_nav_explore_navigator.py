@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from gait.commands import Explore
+from spider.runtime.vocabulary import Explore
 from slam.map_io import GridMap
 from nav.explorer import ExplorerConfig
 from spider.navigation.navigator import NavConfig, Navigator

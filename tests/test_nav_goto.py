@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from gait.commands import Goal, Stop
+from gait.commands import Stop
+from spider.runtime.vocabulary import Goal
 from nav.costmap import Costmap
 from nav.planner import PlannerConfig, plan
 from spider_eval.harness import NavHarness

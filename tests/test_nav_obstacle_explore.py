@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from gait.commands import Explore, Goal
+from spider.runtime.vocabulary import Explore, Goal
 from spider_eval.harness import NavHarness
 from spider_sim.worlds.floorplan import generated_world
 from spider_sim.worlds.world import MovableBox, World, load_world

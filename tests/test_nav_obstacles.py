@@ -75,7 +75,7 @@ def test_footprint_radius_from_the_description_and_config():
 
 
 def test_goal_argument_and_the_task_source():
-    from gait.commands import Explore, Goal
+    from spider.runtime.vocabulary import Explore, Goal
     from spider.errors import ConfigError
     from spider.navigation.navigator import Navigator, NavTask, parse_goal_arg
 
@@ -89,7 +89,7 @@ def test_goal_argument_and_the_task_source():
     assert not task.done and task.events() == [Explore()] and task.events() == []
     nav.handle(Explore())
     assert nav.active and not task.done
-    from gait.commands import CancelGoal
+    from spider.runtime.vocabulary import CancelGoal
 
     nav.handle(CancelGoal())
     assert task.done

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gait.commands import Goal
+from spider.runtime.vocabulary import Goal
 from spider.errors import ConfigError
 from spider_eval.harness import NavHarness
 from spider_sim.worlds.world import World, load_world

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from gait.commands import Goal
+from spider.runtime.vocabulary import Goal
 from spider_eval.harness import NavHarness
 from spider_sim.worlds.world import World, load_world
 

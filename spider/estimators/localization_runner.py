@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gait.commands import GlobalLocalize, SetPose
+from spider.runtime.vocabulary import GlobalLocalize, SetPose
 from localization import Amcl, AmclConfig, Estimate
 import se2
 from slam.map_io import GridMap

@@ -11,7 +11,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from gait.commands import Command, ServoPower
+from gait.commands import ServoPower
+from spider.runtime.vocabulary import Command
 
 DT = 0.02  # control tick [s] (50 Hz, the PCA9685 frame)
 

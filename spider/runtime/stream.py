@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from gait.commands import Command
+from spider.runtime.vocabulary import Command
 from spider.robot.hal import LidarScan
 
 
