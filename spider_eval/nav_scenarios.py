@@ -145,14 +145,12 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
         return hh.record.t[-1] > 1.0 and not hh.nav.active
 
     h.run(limit_s, until=until)
-    h.slam.request_map(0.05)
-    h._map = h.slam.latest_map
+    h.fresh_map()
     cov_limit = h.coverage()  # what the map knows at the limit (or when the run ended before it)
     walked_limit = h.walked_m()
     if finish_s > 0 and h.nav.active:
         h.run(finish_s, until=until)
-        h.slam.request_map(0.05)
-        h._map = h.slam.latest_map
+        h.fresh_map()
     m = h.metrics()
     ended = not h.nav.active
     goals = h.nav.goals
@@ -163,7 +161,7 @@ def explore_scenario(rule: str, limit_s: float, world_name: str = "office", seed
     home_err = float(np.hypot(*(truth[-1, :2] - np.asarray(world.spawn[:2])))) if len(truth) else None
     if save:
         g = world.grid
-        np.savez_compressed(save, map=h._map.data, map_res=h._map.resolution, map_origin=np.asarray(h._map.origin)[:2],
+        np.savez_compressed(save, map=h.map.data, map_res=h.map.resolution, map_origin=np.asarray(h.map.origin)[:2],
                             truth_map=g.data, truth_res=g.resolution, truth_origin=np.asarray(g.origin)[:2],
                             path=truth[::10, :2], goals=np.array([gg["goal"][:2] for gg in goals], dtype=float).reshape(-1, 2),
                             goal_status=np.array([gg["status"] for gg in goals]), rule=rule)

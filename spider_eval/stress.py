@@ -120,7 +120,7 @@ def clearance_m(building: Building, xy: np.ndarray) -> np.ndarray:
 
 def _footprint_m() -> float:
     from spider.robot.description import load_description
-    from spider.navigation.navigator import footprint_radius_m
+    from spider.robot.footprint import footprint_radius_m
 
     return footprint_radius_m(load_description())
 

@@ -128,6 +128,9 @@ class PaperRobot:
         self.lidar_modes.append((rate_hz, sector))
         return (rate_hz, sector)
 
+    def lidar_mode(self):
+        return self.lidar_modes[-1] if self.lidar_modes else None  # LidarModeControl: both methods
+
     def close(self) -> None:
         pass
 

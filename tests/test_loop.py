@@ -14,7 +14,8 @@ from slam import SlamConfig, SlamEngine
 from spider.runtime.command_file import parse_commands
 from spider.runtime.command_source import CommandStack, ScriptSource
 from spider.robot.description import load_description
-from spider.runtime.loop import ControlLoop, LoopConfig, PoseHistory
+from spider.runtime.loop import ControlLoop, LoopConfig
+from spider.runtime.scan_feed import PoseHistory
 from spider.estimators.slam_runner import ThreadedSlam
 from spider.runtime.stream import StateStream
 from spider_real.robot import RealRobot

@@ -61,8 +61,7 @@ def test_explores_a_small_unknown_world_to_95_percent_ends_by_itself_and_returns
     h = NavHarness(world, seed=0, static_map=False)
     h.at(0.5, lambda hh: hh.nav.handle(Explore()))
     h.run(400.0, until=lambda hh: hh.record.t[-1] > 1.0 and not hh.nav.active)
-    h.slam.request_map(0.05)
-    h._map = h.slam.latest_map
+    h.fresh_map()
     m = h.metrics()
     h.close()
     assert not h.nav.active, "exploration did not end by itself"

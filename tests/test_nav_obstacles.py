@@ -8,7 +8,8 @@ import pytest
 from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
 from nav.recovery import Recovery, RecoveryConfig
 from spider.robot.description import load_description
-from spider.navigation.navigator import NavConfig, footprint_radius_m
+from spider.navigation.navigator import NavConfig
+from spider.robot.footprint import footprint_radius_m
 
 
 def test_free_distance_of_a_circle_moving_towards_points():

@@ -12,7 +12,7 @@ import pytest
 from scipy import ndimage
 
 from spider.robot.description import load_description
-from spider.navigation.navigator import footprint_radius_m
+from spider.robot.footprint import footprint_radius_m
 from spider_sim.worlds.buildings import KINDS, Building, clip_route, generate, small_corridor, small_ring, write_world
 from spider_eval.stress import clearance_m, gait_walk, kinematic_walk, record_kinematic, replay_kinematic
 from spider_eval.walk_cache import cached_record

@@ -33,20 +33,9 @@ from nav.planner import Plan, PlannerConfig, plan
 from nav.recovery import Behaviour, Recovery, RecoveryConfig
 import se2
 from spider.runtime.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
+from spider.robot.footprint import footprint_radius_m
 
 FINAL_REASONS = ("outside_map", "goal_in_obstacle", "start_outside_map", "start_in_obstacle", "no_map")
-
-
-def footprint_radius_m(desc: Any) -> float:
-    """Radius [m] of the circle about the body centre that holds every neutral foot (ball included).
-
-    The spider's footprint is its legs' span: each foot stands ``stance_foot_radius_m`` out from its
-    coxa mount along the leg's yaw. While walking a foot swings +-max_stride/2 along the direction
-    of travel, which is covered by the obstacle stop's margin rather than by the costmap's radius.
-    """
-    mount = np.asarray(desc.mount_m, dtype=float)[:, :2]
-    out = np.stack([np.cos(desc.yaw_rad), np.sin(desc.yaw_rad)], axis=1) * float(desc.stance_foot_radius_m)
-    return float(np.max(np.hypot(*(mount + out).T)) + float(desc.foot_radius_m))
 
 
 @dataclass

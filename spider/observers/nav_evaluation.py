@@ -1,8 +1,8 @@
 """Sim-only measures of a navigation run (evaluation only, never fed back to the stack).
 
-An observer of the state stream that reads the sim's truth: collisions of the robot's body or
-legs with walls and boxes (``SimRobot.collisions``: a new robot-world contact pair is one
-collision), the minimum clearance of the feet and the body's corners to the true walls (the
+An observer of the state stream that reads the sim's truth (spider/runtime/truth.py: the
+snapshot's true pose, ``SimTruth.contact_pairs`` and ``feet_xy``): collisions of the robot's body
+or legs with walls and boxes (a new robot-world contact pair is one collision), the minimum clearance of the feet and the body's corners to the true walls (the
 world's raster), and the share of the world's free area the SLAM map covers, against sim time,
 at every new map. ``metrics()`` is what metrics.json gets; ``spider run --goal/--explore`` and
 the nav harness attach it the same way.
@@ -19,7 +19,9 @@ from scipy import ndimage
 
 import se2
 from nav.coverage import mapped_free_share, observable_free
-from spider.navigation.navigator import footprint_radius_m  # the costmap's radius, without its safety margin
+from spider.robot.description import RobotDescription
+from spider.robot.footprint import footprint_radius_m
+from spider.runtime.truth import SimTruth  # the costmap's radius, without its safety margin
 
 
 @dataclass
@@ -31,14 +33,15 @@ class NavTruth:
 
 
 class NavEvaluation:
-    """See the module docstring. ``robot``: a SimRobot; ``world``: its spider_sim.worlds.world.World."""
+    """See the module docstring. ``truth``: the run's SimTruth; ``world``: its spider_sim.worlds.world.World."""
 
-    def __init__(self, robot: Any, world: Any, record: NavTruth | None = None, clearance_every: int = 5) -> None:
-        self.robot, self.world = robot, world
+    def __init__(self, truth: SimTruth, world: Any, description: RobotDescription, record: NavTruth | None = None,
+                 clearance_every: int = 5) -> None:
+        self.truth, self.world, self.description = truth, world, description
         self.record = record if record is not None else NavTruth()
         g = world.grid
         self._wall_dist = ndimage.distance_transform_edt(~g.occupied()) * g.resolution - 0.5 * g.resolution  # [m] to a wall's edge
-        desc = robot.description
+        desc = description
         self._body_half = np.asarray(desc.body_size_m[:2], dtype=float) / 2
         self._radius = np.concatenate([np.full(8, float(desc.foot_radius_m)), np.zeros(4)])  # feet are balls, corners points
         self._contacts: set = set()
@@ -50,23 +53,22 @@ class NavEvaluation:
 
     def publish(self, snap: Any) -> None:
         self._n += 1
-        pairs = set(self.robot.collisions())
+        pairs = self.truth.contact_pairs()
         new = pairs - self._contacts
         if new:
             self.record.collisions += len(new)
             self.record.collision_pairs |= new
         self._contacts = pairs
-        if self._n % self._every == 0:
-            self._clearance()
+        if self._n % self._every == 0 and snap.truth is not None:
+            self._clearance(snap.truth.pose)
         if snap.map is not None and snap.map_seq != self._map_seq:
             self._map_seq, self.map = snap.map_seq, snap.map
             self.record.coverage.append((float(snap.t), self.coverage(snap.map)))
 
-    def _clearance(self) -> None:
-        truth = np.asarray(self.robot.true_pose(), dtype=float)
+    def _clearance(self, truth: np.ndarray) -> None:
         hx, hy = self._body_half
         corners = se2.transform_points(truth, np.array([[hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]]))
-        pts = np.vstack([self.robot.foot_sites()[:, :2], corners])
+        pts = np.vstack([self.truth.feet_xy(), corners])
         g = self.world.grid
         rc = g.world_to_cell(pts)
         h, w = g.shape
@@ -86,7 +88,7 @@ class NavEvaluation:
     def reachable_free(self) -> np.ndarray:
         """(H, W) bool of the world's raster: free cells the lidar sees from somewhere the body fits."""
         if self._region is None:
-            g, desc = self.world.grid, self.robot.description
+            g, desc = self.world.grid, self.description
             start = g.world_to_cell(np.asarray(self.world.spawn, dtype=float)[None, :2])[0]
             self._region = observable_free(g.data, g.resolution, start, footprint_radius_m(desc), float(desc.lidar.range_max_m))
         return self._region

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from spider.robot.description import JOINT_NAMES, LEG_NAMES, RobotDescription
-from spider.runtime.loop import scan_points
+from slam.preprocess import scan_to_points
 
 
 class NullViewer:
@@ -129,7 +129,7 @@ class RerunViewer:
             self._next_body = t + self._body_period
             self._body(snap)
         for event in snap.scans:
-            pts = scan_points(event.scan)
+            pts = scan_to_points(event.scan.angles, event.scan.ranges, min_range_m=0.0, max_range_m=np.inf)
             z = np.full((len(pts), 1), float(self.desc.lidar.mount_m[2]))
             self._scan_t.append(float(event.scan.stamp))
             self._scan_pts.append(np.hstack([pts, z]))

@@ -13,6 +13,9 @@ import numpy as np
 
 from spider.robot.description import RobotDescription
 
+CONTROL_RATE_HZ = 50.0  # the control tick's rate: one PCA9685 PWM frame at 50 Hz, one joint target per frame
+TICK_S = 1.0 / CONTROL_RATE_HZ  # the 20 ms tick every loop, drive, env and link uses
+
 
 @dataclass(frozen=True)
 class LidarScan:
@@ -76,9 +79,7 @@ class Robot(Protocol):
         """Power the servos down and release the backend."""
         ...
 
-    # Optional capability (not part of the runtime check; see LidarModeControl): the lidar's mode.
-    # def set_lidar_mode(self, rate_hz: float | None, sector: tuple[float, float] | None) -> LidarModeInfo
-    # def lidar_mode(self) -> LidarModeInfo
+    # Optional capabilities (not part of the runtime check): LidarModeControl, BackendStatus below.
 
 
 @runtime_checkable
@@ -101,4 +102,17 @@ class LidarModeControl(Protocol):
 
     def lidar_mode(self) -> LidarModeInfo:
         """The mode in force (rate, sector, samples per revolution, adjustable, note)."""
+        ...
+
+
+@runtime_checkable
+class BackendStatus(Protocol):
+    """Optional on a Robot: counters and health of the backend (the link's drops, the real robot's lidar).
+
+    Backends: RealRobot, StationRobot (over the link). The loop reads it about once a second into
+    ``Snapshot.status["backend"]``.
+    """
+
+    def status(self) -> dict:
+        """Plain types only (they go to JSON and the station)."""
         ...

@@ -30,6 +30,14 @@ from spider.runtime.vocabulary import Command
 from spider.robot.hal import LidarScan
 
 
+class GridLike(Protocol):
+    """An occupancy grid as observers read it (slam.GridMap is one; the runtime never imports slam)."""
+
+    data: np.ndarray  # (H, W) int8: -1 unknown, 0 free .. 100 occupied; row 0 = lowest y
+    resolution: float  # [m / cell]
+    origin: tuple[float, float, float]  # pose of the lower-left corner of cell (0, 0): x [m], y [m], yaw [rad]
+
+
 @dataclass(frozen=True)
 class ScanEvent:
     """One lidar revolution as the loop saw it, with the poses at its stamp."""
@@ -70,13 +78,13 @@ class Snapshot:
     slam_pose: np.ndarray | None = None  # (3,) latest SLAM (or localisation) pose of a scan
     slam_stamp: float | None = None  # robot time of that scan [s]
     slam_seq: int = 0
-    map: Any = None  # latest slam.GridMap (refreshed at a lower rate)
+    map: GridLike | None = None  # latest map of the estimator (a slam.GridMap; refreshed at a lower rate)
     map_seq: int = 0
     debug: dict | None = None  # latest matcher debug grids: correlation_grid, score_grid (lower rate)
     debug_seq: int = 0
     mapping: bool = True
-    nav: Any = None  # navigator status (goal, plan, state) when a navigator runs
-    localization: Any = None  # particle cloud and estimate when localising on a saved map
+    nav: dict | None = None  # navigator status (goal, plan, state: Navigator.status_dict) when a navigator runs
+    localization: Any = None  # what the estimator shows beside its pose (ReportsView.extra: a localiser's particles)
     status: dict = field(default_factory=dict)  # counters: overruns, dropped_scans, loop_closures, falls, link ...
     truth: Truth | None = None  # sim only, explicit
 

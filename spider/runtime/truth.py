@@ -1,8 +1,9 @@
 """Sim ground truth for the loop's snapshots, read off the sim backend in one explicit place.
 
 The session builds a ``SimTruth`` when the backend is the sim and hands it to the control loop
-(``truth=``); the loop never looks for sim-only methods on the robot. Ground truth is for
-evaluation and display only: nothing in the stack steers by it.
+(``truth=``) and to the sim-only observers (spider/observers/nav_evaluation.py); outside
+spider_sim and spider_eval this is the one place that calls the sim's truth methods. Ground truth
+is for evaluation and display only: nothing in the stack steers by it.
 """
 
 from __future__ import annotations
@@ -30,3 +31,11 @@ class SimTruth:
         pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
         pose = np.array(self.robot.true_pose(), dtype=float)  # the SE(2) pose exactly as the sim defines it
         return Truth(pose=pose, position=position, quat_wxyz=quat, fallen=fallen(float(position[2]), roll, pitch))
+
+    def contact_pairs(self) -> set[tuple[str, str]]:
+        """(robot geom, world geom) names of the robot's contacts with walls and boxes now."""
+        return set(self.robot.collisions())
+
+    def feet_xy(self) -> np.ndarray:
+        """(8, 2) foot positions [m], world frame."""
+        return np.asarray(self.robot.foot_sites(), dtype=float)[:, :2]

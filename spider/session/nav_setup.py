@@ -13,9 +13,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from spider.errors import ConfigError
+
+if TYPE_CHECKING:  # heavy at import (numba kernels): the CLI imports this module for its flags only
+    from spider.navigation.navigator import Navigator
+    from spider.observers.nav_evaluation import NavEvaluation
+    from spider.session.session import Session
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,21 +64,21 @@ def make_navigation(args: argparse.Namespace, description: Any, threaded: bool, 
     return nav, task
 
 
-def attach_navigation(session: Any, navigator: Any, map_period_s: float = 2.0) -> Any:
+def attach_navigation(session: Session, navigator: Navigator, map_period_s: float = 2.0) -> NavEvaluation | None:
     """Observers for a session with a navigator; returns the sim evaluation (None on a real robot)."""
     navigator.attach(session.stream)
-    if navigator.static_map is None and hasattr(session, "want_maps"):
+    if navigator.static_map is None:
         session.want_maps(map_period_s=map_period_s)  # the costmap's static layer is the live SLAM map
-    viewer = getattr(session, "viewer", None)
-    if viewer is not None and getattr(viewer, "rr", None) is not None:
+    viewer = session.viewer
+    if getattr(viewer, "rr", None) is not None:
         from spider.observers.nav_viz import NavRerun
 
         session.stream.attach(NavRerun(viewer.rr))
-    robot, world = getattr(session, "robot", None), getattr(session, "world", None)
-    if world is not None and hasattr(robot, "collisions"):
+    truth = session.loop.truth
+    if session.world is not None and truth is not None:
         from spider.observers.nav_evaluation import NavEvaluation
 
-        ev = NavEvaluation(robot, world)
+        ev = NavEvaluation(truth, session.world, session.robot.description)
         session.stream.attach(ev)
         return ev
     return None

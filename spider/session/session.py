@@ -26,7 +26,8 @@ import numpy as np
 
 from spider.runtime.command_source import CommandSource, CommandStack, Navigator, ScriptSource
 from spider.errors import ConfigError
-from spider.runtime.loop import ControlLoop, LoopConfig, PoseEstimator, RunRecord, stage_dict
+from spider.runtime.loop import ControlLoop, LoopConfig, RunRecord, stage_dict
+from spider.runtime.protocols import HasTrajectory, MakesFinalMap, PoseEstimator
 from spider.runtime.stream import StateStream
 from spider.session.options import DEFAULT_WORLD, RunOptions, default_out_dir, default_route, open_backend
 
@@ -84,7 +85,7 @@ class Session:
 
 
 def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
-          estimator: PoseEstimator | None = None, scripted: bool | None = None) -> Session:
+          estimator: PoseEstimator | None = None, scripted: bool | None = None, world: Any = None) -> Session:
     """Validate ``opts`` (spider.session.options.RunOptions), open the backend, put the stack together.
 
     ``persons``: person sources of the stack (keyboard, station), first wins. ``navigator``: turns
@@ -92,7 +93,9 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     ``scripted``: the command file or route drives the run too. Default (None): when ``opts``
     names one (--commands, --route), or when there is neither a person nor a navigator (plain
     `spider run`: the world's built-in route); a station or teleop without --commands/--route
-    runs without a script. Raises ConfigError before the robot starts when something is wrong.
+    runs without a script. ``world``: a loaded ``spider_sim.worlds.world.World`` instead of
+    ``opts.world`` (evaluation's generated worlds). Raises ConfigError before the robot starts when
+    something is wrong.
     """
     persons = list(persons)
     if scripted is None:
@@ -100,12 +103,16 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     sim = opts.backend == "sim"
     if not sim and opts.world is not None:
         raise ConfigError("--world applies to the sim backend only")
-    world_name = opts.world or DEFAULT_WORLD
-    world = None
-    if sim:
-        from spider_sim.worlds.world import load_world
+    if world is not None:
+        if not sim:
+            raise ConfigError("a world applies to the sim backend only")
+        world_name = world.name
+    else:
+        world_name = opts.world or DEFAULT_WORLD
+        if sim:
+            from spider_sim.worlds.world import load_world
 
-        world = load_world(world_name)
+            world = load_world(world_name)
     script = None
     if scripted and opts.commands:
         script = ScriptSource.from_file(opts.commands)
@@ -190,10 +197,8 @@ def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, di
     est, opts = session.estimator, session.opts
     t0, cpu0 = time.perf_counter(), time.process_time()
     est.finish()
-    trajectory = getattr(est, "trajectory", None)
-    stamps, poses = trajectory() if trajectory is not None else (np.zeros(0), np.zeros((0, 3)))
-    final_map = getattr(est, "final_map", None)
-    slam_map = final_map(MAP_RESOLUTION_M) if final_map is not None and len(stamps) else None
+    stamps, poses = est.trajectory() if isinstance(est, HasTrajectory) else (np.zeros(0), np.zeros((0, 3)))
+    slam_map = est.final_map(MAP_RESOLUTION_M) if isinstance(est, MakesFinalMap) and len(stamps) else None
     session.finish_s, session.finish_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
     session.trajectory, session.final_map = (stamps, poses), slam_map
     sim = session.world is not None
