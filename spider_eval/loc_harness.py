@@ -1,26 +1,29 @@
-"""Drive the twin and feed an estimator (the localisation tests and scripts/bench_localize.py).
+"""Drive the twin and feed an estimator on `spider run`'s own loop (the localisation tests and scripts/bench_localize.py).
 
-The MuJoCo twin with its lidar and its gait engine, ticked by spider/runtime/drive.py (the one bare
-control loop); after each tick the gait odometry and the ground truth are sampled, and each new
-scan becomes a ScanEvent as spider/runtime/loop.py makes it (odometry in the world frame at the spawn pose,
-at the scan's stamp; the covariance of the odometry increment since the previous scans), handed to
-``estimator.submit``.
+``drive`` runs spider/runtime/loop.py's ``ControlLoop`` configured for evaluation: the twin (already
+standing and powered, ``make_twin``), its gait engine, the given estimator in step, sim truth,
+a command function as the script, actions at given run times (teleport the twin ...), and a
+``ScanLog`` observer that keeps, per scan, the stamp, the estimate, the truth and the odometry.
+Each scan reaches the estimator exactly as in `spider run`: odometry in the world frame at the
+spawn pose at the scan's stamp, with the covariance of the motion since the previous scans.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
-from gait import commands as cmd
 import se2
-from spider.runtime import drive as bare
-from spider.runtime.loop import PoseHistory, world_cov
-from spider.runtime.stream import ScanEvent
+from spider.robot.hal import TICK_S
+from spider.runtime.command_source import CommandStack
+from spider.runtime.loop import ControlLoop, LoopConfig
+from spider.runtime.stream import ScanEvent, Snapshot, StateStream
+from spider.runtime.truth import SimTruth
+from spider.runtime.vocabulary import Command
 
-DT = bare.DT
+DT = TICK_S
 
 
 @dataclass
@@ -42,17 +45,17 @@ class Drive:
         return np.hypot(d[:, 0], d[:, 1]), np.abs(d[:, 2])
 
 
-def route_command(route: str) -> Callable[[float], cmd.GaitCommand | None]:
+def route_command(route: str) -> Callable[[float], Command | None]:
     """A built-in route as a function of time (the command whose line was reached last)."""
     from spider.runtime.command_source import ScriptSource
 
     return ScriptSource.from_route(route).command
 
 
-def make_twin(world: str = "office", seed: int = 0):
+def make_twin(world: str = "office", seed: int = 0):  # noqa: ANN201
     """SimRobot with its lidar, standing and powered, and its gait engine; returns (robot, engine, spawn)."""
-    from spider_sim.robot import SimRobot
     from spider_eval.trace import make_engine
+    from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=world, seed=seed, lidar=True)
     engine = make_engine(robot)
@@ -61,58 +64,87 @@ def make_twin(world: str = "office", seed: int = 0):
     return robot, engine, np.asarray(robot.world.spawn, dtype=float)
 
 
-class _ScanFeed:
-    """The loop's sampling after each tick: odometry and truth histories, scans -> ScanEvents."""
+class FunctionSource:
+    """A command function of the run time as a script source of the stack."""
 
-    def __init__(self, robot, engine, spawn: np.ndarray, estimator, out: Drive) -> None:  # noqa: ANN001
-        self.robot, self.engine, self.spawn, self.estimator, self.out = robot, engine, spawn, estimator, out
-        self.odom, self.truth = PoseHistory(), PoseHistory()
-        pose, cov = engine.odometry()
-        self.odom.add(robot.now(), pose)
-        self.truth.add(robot.now(), np.array(robot.true_pose()))
-        self._at_last_scan = (np.array(pose, dtype=float), np.array(cov, dtype=float))
+    name = "script"
+    done = False
 
-    def tick(self) -> None:
-        now = self.robot.now()
-        pose_now, cov_now = self.engine.odometry()
-        self.odom.add(now, pose_now)
-        self.truth.add(now, np.array(self.robot.true_pose()))
-        scans = self.robot.scans()
-        if not scans:
+    def __init__(self, command: Callable[[float], Command | None]) -> None:
+        self._command = command
+
+    def command(self, t: float) -> Command | None:
+        return self._command(t)
+
+
+class EstimatorSlot:
+    """Any object with ``submit`` and ``latest`` (a bare engine wrapper, a tee of runners) in the loop's estimator slot."""
+
+    latest_map = None
+    loop_closures = 0
+    dropped = 0
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+
+    @property
+    def latest(self) -> Any:
+        return self.inner.latest
+
+    def submit(self, event: ScanEvent) -> None:
+        self.inner.submit(event)
+
+    def request_map(self, resolution_m: float) -> None:
+        pass
+
+    def debug(self) -> dict:
+        return {}
+
+    def finish(self) -> None:
+        pass
+
+
+class ScanLog:
+    """Observer: per scan of each snapshot, the stamp, the estimate after it, the truth and the odometry at it."""
+
+    name = "scan-log"
+
+    def __init__(self, out: Drive, estimator: Any) -> None:
+        self.out, self.estimator = out, estimator
+
+    def publish(self, snap: Snapshot) -> None:
+        if not snap.scans:
             return
-        prev_pose, prev_cov = self._at_last_scan
-        self._at_last_scan = (np.array(pose_now, dtype=float), np.array(cov_now, dtype=float))
-        cov = world_cov(float(self.spawn[2]), se2.increment_cov(prev_pose, prev_cov, pose_now, cov_now))
-        for scan in scans:
-            odom = se2.compose(self.spawn, self.odom.at(scan.stamp))
-            truth = self.truth.at(scan.stamp)
-            self.estimator.submit(ScanEvent(scan, odom, cov, truth))
-            self.out.stamps.append(float(scan.stamp))
-            self.out.estimates.append(np.array(self.estimator.latest.pose, dtype=float))
-            self.out.truth.append(truth)
-            self.out.odom.append(odom)
+        estimate = np.array(self.estimator.latest.pose, dtype=float)
+        for event in snap.scans:  # in the sim one revolution ends per tick at most: the estimate is that scan's
+            self.out.stamps.append(float(event.scan.stamp))
+            self.out.estimates.append(estimate)
+            self.out.truth.append(event.truth)
+            self.out.odom.append(event.odom)
+
+    def close(self) -> None:
+        pass
 
 
-def drive(robot, engine, spawn: np.ndarray, estimator, command: Callable[[float], cmd.GaitCommand | None],
+def drive(robot: Any, engine: Any, spawn: np.ndarray, estimator: Any, command: Callable[[float], Command | None],
           duration_s: float, events: dict[float, Callable[[], None]] | None = None, out: Drive | None = None) -> Drive:
-    """Tick for ``duration_s`` [s] (spider.runtime.drive.drive): command(t) -> gait -> twin; every scan -> estimator.submit.
+    """Tick for ``duration_s`` [s] on the loop: command(t) -> gait -> twin; every scan -> estimator.submit.
 
-    ``events``: {time [s] since the start: callable} run once between the ticks when the time is
-    reached (teleport the twin, SetPose ...).
+    ``events``: {time [s] since the start: callable} run once at the top of the first tick at or
+    after that time (teleport the twin, SetPose ...).
     """
     out = out if out is not None else Drive()
-    feed = _ScanFeed(robot, engine, spawn, estimator, out)
-    t0 = robot.now()
-    pending = sorted((events or {}).items(), key=lambda e: e[0])
-
-    def run_due() -> None:
-        while pending and pending[0][0] <= robot.now() - t0 + 1e-9:
-            pending.pop(0)[1]()
-
-    def on_tick(_k: int) -> None:
-        feed.tick()
-        run_due()  # before the next tick, as at the top of the loop's tick
-
-    run_due()
-    bare.drive(robot, engine, command, duration_s, DT, on_tick=on_tick)
+    slot = estimator if _fills_slot(estimator) else EstimatorSlot(estimator)
+    stream = StateStream()
+    stream.attach(ScanLog(out, slot))
+    loop = ControlLoop(robot, engine, CommandStack([FunctionSource(command)]), slot, stream, spawn,
+                       LoopConfig(duration_s=duration_s, pace="sim", power_on_at_start=False), truth=SimTruth(robot))
+    for t, action in sorted((events or {}).items(), key=lambda e: e[0]):
+        loop.at(t, lambda _loop, action=action: action())
+    loop.run()
+    stream.close()
     return out
+
+
+def _fills_slot(estimator: Any) -> bool:
+    return all(hasattr(estimator, a) for a in ("latest", "latest_map", "loop_closures", "dropped", "request_map", "debug"))

@@ -5,9 +5,9 @@ the same sweeping, noisy, quantised RPLidar casting into the same MuJoCo scene) 
 engine (slam.SlamEngine, SlamConfig.for_lidar_360()); SLAM sees scans, odometry and its increment
 covariance only, never the truth:
 
-* ``gait_walk``: the real thing. The gait engine walks the MuJoCo spider along the route (a
-  harness follower steers it from the true pose, as a person with a remote would); the odometry is
-  the gait's own (gait.engine.GaitEngine.odometry, commanded motion after its limits). Slow: the
+* ``gait_walk``: the real thing, on `spider run`'s own loop. The gait engine walks the MuJoCo
+  spider along the route (a harness follower steers it from the true pose, as a person with a
+  remote would); the odometry is the gait's own (gait.engine.GaitEngine.odometry, commanded motion after its limits). Slow: the
   physics runs at about 10x real time on a quiet core and the walker makes 0.15 m/s.
 * ``kinematic_walk``: the body is moved along the route (turn in place, then straight at
   ``speed``), no physics: the lidar casts from the moving body in the same scene. The odometry is
@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -315,12 +316,109 @@ class RouteFollower:
         return Walk(self.speed, float(np.clip(-1.0 * cross, -0.05, 0.05)), float(np.clip(1.5 * err, -0.3, 0.3)))
 
 
+class RouteFollowerSource:
+    """The route follower as a person source of the stack: it steers from the true pose, as a person with a remote would."""
+
+    name = "route-follower"
+
+    def __init__(self, robot: Any, follower: RouteFollower, settle_s: float) -> None:
+        self.robot, self.follower, self.settle_s = robot, follower, float(settle_s)
+
+    @property
+    def done(self) -> bool:
+        return self.follower.done
+
+    def command(self, t: float):  # noqa: ANN201
+        return None if t <= self.settle_s else self.follower.command(np.asarray(self.robot.true_pose(), dtype=float))
+
+
+class DriftedOdometry:
+    """The estimator slot of a stress walk: SLAM on the loop's scan events with their odometry error scaled.
+
+    Each scan's odometry increment since the previous scan is compared with the true increment (the
+    event's truth at the same stamps); its error (SE(2) log) is multiplied by ``k`` before the
+    engine sees it, and the increment covariance by k^2 (k = 1: the gait's own odometry, unchanged).
+    """
+
+    latest_map = None
+    dropped = 0
+
+    def __init__(self, engine: Any, k: float) -> None:
+        self.engine, self.k = engine, float(k)
+        self.latest: Any = None
+        self.truth_stamps: list[float] = []
+        self.truth_poses: list[np.ndarray] = []
+        self.odom_poses: list[np.ndarray] = []
+        self.walked_m = 0.0
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (odom, truth, injected) at the last scan
+
+    @property
+    def loop_closures(self) -> int:
+        from spider.estimators.slam_runner import count_loop_closures
+
+        return count_loop_closures(self.engine)
+
+    def submit(self, event: Any) -> None:
+        o, tr = np.asarray(event.odom, dtype=float), np.asarray(event.truth, dtype=float)
+        if self._prev is None:
+            inj = o  # the gait's odometry starts at the spawn (zero motion unless it moved)
+            self.latest = self.engine.add_scan(event.scan, odom_pose=inj)
+        else:
+            o0, tr0, inj0 = self._prev
+            inc_odom, inc_true = se2.relative(o0, o), se2.relative(tr0, tr)
+            err = se2.log(se2.relative(inc_true, inc_odom))
+            inj = se2.compose(inj0, se2.compose(inc_true, se2.exp(self.k * err)))
+            self.latest = self.engine.add_scan(event.scan, odom_pose=inj, odom_cov=np.asarray(event.odom_cov) * self.k ** 2)
+            self.walked_m += float(np.hypot(*inc_true[:2]))
+        self.truth_stamps.append(float(event.scan.stamp))
+        self.truth_poses.append(tr)
+        self.odom_poses.append(inj)
+        self._prev = (o, tr, inj)
+
+    def request_map(self, resolution_m: float) -> None:
+        pass
+
+    def debug(self) -> dict:
+        return {}
+
+    def finish(self) -> None:
+        pass
+
+
+class _WallContacts:
+    """Observer: control ticks (every 5th) with the robot touching a wall; a progress bar over metres walked."""
+
+    name = "wall-contacts"
+
+    def __init__(self, robot: Any, slot: DriftedOdometry, bar: Any = None) -> None:
+        self.robot, self.slot, self.bar = robot, slot, bar
+        self.contacts = 0
+
+    def publish(self, snap: Any) -> None:
+        if snap.tick % 5 == 0:
+            self.contacts += bool(self.robot.collisions())
+            if self.bar is not None and snap.tick % 25 == 0:
+                self.bar.n = round(self.slot.walked_m, 1)
+                self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
               max_sim_s: float | None = None, progress: bool = False) -> dict:
-    """Walk the route with the real gait in MuJoCo; SLAM on the gait's odometry (error x drift_scale) -> scores."""
-    from gait.commands import ServoPower
+    """Walk the route with the real gait in MuJoCo on `spider run`'s loop; SLAM on the gait's odometry (error x drift_scale) -> scores.
+
+    The loop (spider/runtime/loop.py) is configured for evaluation: the sim as fast as it can, sim
+    truth, the route follower as the person at the stack, ``DriftedOdometry`` in the estimator slot.
+    """
     from gait.engine import GaitEngine
     from gait.params import gait_params_from
+    from spider.runtime.command_source import CommandStack
+    from spider.runtime.loop import ControlLoop, LoopConfig
+    from spider.runtime.stream import StateStream
+    from spider.runtime.truth import SimTruth
     from spider_sim.robot import SimRobot
 
     t_wall = time.perf_counter()
@@ -329,82 +427,24 @@ def gait_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed
     params = gait_params_from(desc.gait_defaults, desc.stance_foot_radius_m, desc.stance_body_height_m, desc.foot_radius_m)
     gait = GaitEngine(desc.geometry(), params)
     spawn = np.asarray(building.spawn, dtype=float)
-    engine = _slam_engine(spawn)
+    slot = DriftedOdometry(_slam_engine(spawn), drift_scale)
     follower = RouteFollower(building.route, speed_mps)
-    k = float(drift_scale)
-    dt = 0.02
     max_sim_s = max_sim_s or 4.0 * building.route_length_m / speed_mps + 60.0
-    ticks: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []  # (t, odom (start frame), cov, truth)
-
-    def sample() -> None:
-        o, c = gait.odometry()
-        ticks.append((robot.now(), np.asarray(o, dtype=float).copy(), np.asarray(c, dtype=float).copy(), np.asarray(robot.true_pose())))
-
-    sample()
-    prev = None  # (gait odom, cov, truth, injected odom) at the previous scan
-    truth_stamps, truth_poses, odom_poses = [], [], []
-    n = 0
-    settle_s = 3.0  # stand up before walking
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=round(building.route_length_m, 1), desc=building.name, unit="m", leave=False)
-    walked = 0.0
-    contacts = 0  # control ticks (every 5th) with the robot touching a wall
-    while robot.now() < max_sim_s and not follower.done:
-        t = robot.now()
-        truth_now = ticks[-1][3]
-        cmd = ServoPower(True) if n == 0 else (follower.command(truth_now) if t > settle_s else None)
-        q = gait.step(cmd, dt)
-        robot.command_joints(q)
-        if n == 0:
-            robot.set_servo_power(True)
-        n += 1
-        robot.sleep_until(n * dt)
-        if n % 5 == 0 and robot.collisions():
-            contacts += 1
-        sample()
-        for scan in robot.scans():
-            o, c, tr = _interp_tick(ticks, scan.stamp)
-            if prev is None:
-                inj = se2.compose(spawn, o)  # the gait's odometry starts at the spawn (zero unless it moved)
-                engine.add_scan(scan, odom_pose=inj)
-                truth_stamps.append(float(scan.stamp))
-                truth_poses.append(tr)
-                odom_poses.append(inj)
-            else:
-                o0, c0, tr0, inj0 = prev
-                inc_odom, inc_true = se2.relative(o0, o), se2.relative(tr0, tr)
-                err = se2.log(se2.relative(inc_true, inc_odom))
-                inj = se2.compose(inj0, se2.compose(inc_true, se2.exp(k * err)))
-                cov = se2.increment_cov(o0, c0, o, c) * k * k
-                engine.add_scan(scan, odom_pose=inj, odom_cov=cov)
-                truth_stamps.append(float(scan.stamp))
-                truth_poses.append(tr)
-                odom_poses.append(inj)
-                walked += float(np.hypot(*inc_true[:2]))
-            prev = (o, c, tr, inj)
-        if bar is not None and n % 25 == 0:
-            bar.n = round(walked, 1)
-            bar.refresh()
-    if bar is not None:
-        bar.close()
+    stream = StateStream()
+    contacts = stream.attach(_WallContacts(robot, slot, bar))
+    stack = CommandStack(persons=[RouteFollowerSource(robot, follower, settle_s=3.0)])  # stand up before walking
+    loop = ControlLoop(robot, gait, stack, slot, stream, spawn, LoopConfig(duration_s=max_sim_s, pace="sim"),
+                       truth=SimTruth(robot))
+    loop.run()
+    stream.close()
     robot.close()
-    row = _score(engine, building, truth_stamps, truth_poses, odom_poses, time.perf_counter() - t_wall, robot.now(), "gait", k,
-                 contacts)
+    row = _score(slot.engine, building, slot.truth_stamps, slot.truth_poses, slot.odom_poses, time.perf_counter() - t_wall,
+                 robot.now(), "gait", float(drift_scale), contacts.contacts)
     row["route_done"] = bool(follower.done)
-    row["walked_m"] = round(walked, 2)
+    row["walked_m"] = round(slot.walked_m, 2)
     return row
-
-
-def _interp_tick(ticks: list, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gait odometry, its covariance and the truth at time t, linear between the two ticks around t."""
-    for j in range(len(ticks) - 1, 0, -1):
-        if ticks[j - 1][0] <= t:
-            break
-    else:
-        j = 1
-    (ta, oa, ca, ra), (tb, ob, cb, rb) = ticks[j - 1], ticks[min(j, len(ticks) - 1)]
-    s = 0.0 if tb <= ta else min(max((t - ta) / (tb - ta), 0.0), 1.0)
-    return se2.interpolate(oa, ob, s), ca + s * (cb - ca), se2.interpolate(ra, rb, s)
