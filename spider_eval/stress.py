@@ -43,6 +43,7 @@ from scipy import ndimage
 import se2
 from spider.session.metrics import ate_rmse_m, map_scores
 from spider_sim.worlds.buildings import Building, clip_route
+from spider.robot.hal import TICK_S
 
 
 @dataclass(frozen=True)
@@ -181,7 +182,7 @@ class KinematicRecord:
 
 
 def record_kinematic(building: Building, seed: int = 0, speed_mps: float = 0.15, turn_rate_rps: float = 0.5,
-                     dt_s: float = 0.02, max_route_m: float | None = None, still_s: float = 1.0) -> KinematicRecord:
+                     dt_s: float = TICK_S, max_route_m: float | None = None, still_s: float = 1.0) -> KinematicRecord:
     """The sim part of a kinematic walk: move the body along the route, cast the lidar, draw the drift noise."""
     from spider.robot.description import load_description
     from spider_sim.lidar import SweepingLidar
@@ -269,7 +270,7 @@ def replay_kinematic(building: Building, record: KinematicRecord, drift_scale: f
 
 
 def kinematic_walk(building: Building, seed: int = 0, drift_scale: float = 1.0, speed_mps: float = 0.15,
-                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = 0.02,
+                   turn_rate_rps: float = 0.5, drift: GaitDrift | None = None, dt_s: float = TICK_S,
                    max_route_m: float | None = None, still_s: float = 1.0) -> dict:
     """Move the body along the route (no physics), lidar casting in the scene, SLAM on drifting odometry -> scores.
 

@@ -69,7 +69,7 @@ def _explore_task(world: str, rule: str, limit_s: float, seed: int, finish_s: fl
 def validate(args: argparse.Namespace) -> None:
     """Every name checked before Ray starts (clear errors naming the valid choices)."""
     from nav.explorer import RULES
-    from spider_sim.worlds.world import builtin_worlds
+    from spider.session.backends import builtin_sim_worlds as builtin_worlds
 
     for w in list(args.worlds) + list(args.explore_worlds):
         if w not in builtin_worlds() and not (w.startswith("gen") and w[3:].isdigit()):

@@ -152,9 +152,9 @@ def localizer_for(args: argparse.Namespace, opts: RunOptions, threaded: bool) ->
     if args.initial_pose:
         start = parse_pose(args.initial_pose)
     elif opts.backend == "sim":
-        from spider_sim.worlds.world import load_world
+        from spider.session.backends import load_sim_world
 
-        start = np.asarray(load_world(opts.world or DEFAULT_WORLD).spawn, dtype=float)
+        start = np.asarray(load_sim_world(opts.world or DEFAULT_WORLD).spawn, dtype=float)
     else:
         start = np.zeros(3)
     return localizer_from_options(args.map, start, args.global_, threaded, opts.seed)

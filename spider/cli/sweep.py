@@ -60,7 +60,7 @@ def base_timing(desc) -> dict[str, list[float]]:
 
 def gait_trial(config: dict[str, Any]) -> dict[str, Any]:
     """One Ray Tune trial: pattern-relative config -> measured gait (a flat dict of numbers)."""
-    from spider_sim.envs.gait_eval import evaluate_gait
+    from spider.session.backends import evaluate_gait_in_sim as evaluate_gait
 
     cycle_s, duty = config["base_timing"][config["pattern"]]
     duty = min(max(duty + config["duty_offset"], 0.3), 0.95)

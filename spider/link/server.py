@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from spider.robot.hal import Robot
+from spider.robot.hal import CONTROL_RATE_HZ, Robot
 from spider.errors import ConfigError
 from spider.link.protocol import MsgType, Signer, Verifier, description_fingerprint, parse_lidar_mode
 from spider.link.scan_chunks import scan_to_chunks
@@ -49,7 +49,7 @@ class LinkServer:
     """
 
     def __init__(self, robot: Robot, key: bytes, bind: tuple[str, int] = ("127.0.0.1", 0), *,
-                 watchdog: WatchdogConfig | None = None, rate_hz: float = 50.0, status_hz: float = 20.0,
+                 watchdog: WatchdogConfig | None = None, rate_hz: float = CONTROL_RATE_HZ, status_hz: float = 20.0,
                  range_margin_rad: float = 0.1, max_clock_skew_s: float = 60.0,
                  truth: Callable[[], Any] | None = None, backend_name: str = ""):
         self.robot, self.backend_name = robot, backend_name

@@ -55,6 +55,7 @@ import se2  # compose/relative/inverse take the scalar fast path on single poses
 from spider.observers import ros2_schemas
 from spider.errors import ConfigError
 from spider.observers.recorder import plain
+from spider.robot.hal import CONTROL_RATE_HZ
 
 FORMAT, VERSION = "spider-mcap", 1
 SCAN_EVENT_TOPIC = "/spider/scan_event"
@@ -131,7 +132,7 @@ class McapRecorder:
     """Writes the loop's snapshots to ``path`` (.mcap, created with its folder) as the topics above."""
 
     def __init__(self, path: str | Path, description: Any, world: str | None, spawn: Any, seed: int,
-                 rate_hz: float = 50.0, map_period_s: float = 5.0, chunk_size: int = 1 << 20) -> None:
+                 rate_hz: float = CONTROL_RATE_HZ, map_period_s: float = 5.0, chunk_size: int = 1 << 20) -> None:
         import mcap
         from mcap.writer import CompressionType, Writer
 
@@ -318,7 +319,7 @@ class MsgpackObserver:
 
 
 def open_recorder(path: str | Path | None, description: Any, world: str | None, spawn: Any, seed: int,
-                  rate_hz: float = 50.0) -> Any:
+                  rate_hz: float = CONTROL_RATE_HZ) -> Any:
     """The state-stream observer that records to ``path``, chosen by suffix (.mcap or .msgpack); None -> None."""
     if path is None:
         return None

@@ -26,6 +26,7 @@ import msgpack
 import numpy as np
 
 from slam.spider_log import FORMAT, VERSION  # one format definition for writer and reader
+from spider.robot.hal import CONTROL_RATE_HZ
 
 
 class NullRecorder:
@@ -65,7 +66,7 @@ class MsgpackRecorder:
     name = "recorder"  # its time is the "log" stage of metrics.json
 
     def __init__(self, path: str | Path, description: Any, world: str | None, spawn: np.ndarray, seed: int,
-                 rate_hz: float = 50.0) -> None:
+                 rate_hz: float = CONTROL_RATE_HZ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")

@@ -13,8 +13,9 @@ from typing import Any, Callable
 
 from gait.commands import ServoPower
 from spider.runtime.vocabulary import Command
+from spider.robot.hal import TICK_S
 
-DT = 0.02  # control tick [s] (50 Hz, the PCA9685 frame)
+DT = TICK_S  # control tick [s] (50 Hz, the PCA9685 frame)
 
 
 @dataclass

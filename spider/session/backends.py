@@ -1,4 +1,9 @@
-"""Open a robot backend by name: ``sim``, ``real`` or ``udp://HOST:PORT`` (imports are lazy)."""
+"""Open a robot backend by name: ``sim``, ``real`` or ``udp://HOST:PORT`` (imports are lazy).
+
+The one place of the product (with the CLI's serve and calibrate) that names spider_sim or
+spider_real: the sim's worlds and its gait trials are opened here too, so everything else stays
+importable on a PC without MuJoCo and on a Pi without the sim (tests/test_layers.py).
+"""
 
 from __future__ import annotations
 
@@ -25,3 +30,24 @@ def open_robot(backend: str = "sim", **options: Any) -> Robot:
 
         return StationRobot(backend, **options)
     raise ConfigError(f"unknown backend '{backend}'; choose one of: {BACKENDS}")
+
+
+def load_sim_world(name_or_path: Any) -> Any:
+    """A sim world (spider_sim.worlds.world.World) by built-in name or map YAML path."""
+    from spider_sim.worlds.world import load_world
+
+    return load_world(name_or_path)
+
+
+def builtin_sim_worlds() -> list[str]:
+    """Names of the sim's built-in worlds."""
+    from spider_sim.worlds.world import builtin_worlds
+
+    return list(builtin_worlds())
+
+
+def evaluate_gait_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """One gait trial in the twin (spider_sim.envs.gait_eval.evaluate_gait): what `spider sweep` runs per trial."""
+    from spider_sim.envs.gait_eval import evaluate_gait
+
+    return evaluate_gait(*args, **kwargs)

@@ -110,9 +110,9 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     else:
         world_name = opts.world or DEFAULT_WORLD
         if sim:
-            from spider_sim.worlds.world import load_world
+            from spider.session.backends import load_sim_world
 
-            world = load_world(world_name)
+            world = load_sim_world(world_name)
     script = None
     if scripted and opts.commands:
         script = ScriptSource.from_file(opts.commands)
