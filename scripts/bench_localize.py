@@ -125,7 +125,7 @@ def kidnap_target(grid, pose: np.ndarray, rng: np.random.Generator, ahead: np.nd
     """A pose jump_m from ``pose`` (random direction and heading) from which the rest of the route
     (``ahead``: (M, 3) relative poses, route_ahead) keeps ``clearance_m`` from the walls. A twin that
     walks into a wall after the kidnapping, its gait odometry saying it walks on, is another experiment
-    than the kidnapping (measured: most failures of the first version, which only looked 3 m ahead)."""
+    than the kidnapping (measured: most failures of a rule that only looked 3 m ahead)."""
     from scipy import ndimage
 
     import se2
@@ -224,7 +224,7 @@ def kidnap_only(seed: int, world: str) -> dict:
         return Stop() if t >= clear.get("stop_at", np.inf) else route(t)
 
     def carry_away() -> None:
-        if os.environ.get("BENCH_KIDNAP_RULE") == "ahead3m":  # the first version's rule: 3 m straight ahead clear
+        if os.environ.get("BENCH_KIDNAP_RULE") == "ahead3m":  # the older rule: 3 m straight ahead clear
             ahead = np.column_stack([np.arange(0.0, 3.01, 0.1), np.zeros(31), np.zeros(31)])
             target, clear["route_clear_s"] = kidnap_target(grid, np.array(robot.true_pose()), rng, ahead), 0.0
             robot.teleport(*target)

@@ -7,7 +7,7 @@ machine it follows the load, so cpu_realtime_factor divides by the process's CPU
 (user + system, time.process_time). BLAS/OpenMP/numba thread pools are pinned to 1 (THREAD_ENV); global
 SLAM runs on one worker thread beside the front end (slam/global_worker.py: the same trajectory as in
 step), so cpu_s counts both threads and main_thread_cpu_s the front end's; --in-step runs everything in
-the one main thread (main_thread_cpu_s = cpu_s), as before session 4.
+the one main thread (main_thread_cpu_s = cpu_s).
   .venv/bin/python scripts/bench_slam.py                       # all datasets in data/datasets
   .venv/bin/python scripts/bench_slam.py --only mit-csail --no-odometry
   .venv/bin/python scripts/bench_slam.py --only intel --in-step   # global SLAM in the main thread

@@ -7,7 +7,7 @@ package", ACM TOMS 2005) carried over from scalars to the 3x3 blocks of an SE(2)
 Why not a library: on Intel's graph (6.3k nodes, 19.5k edges; the factor is only ~1.7x the matrix)
 scipy's SuperLU took ~25 ms per factorisation and qdldl (scalar LDL, PyPI) ~15 ms, almost all of it
 per-entry index work; the same elimination on 3x3 blocks does a ninth of it, ~3 ms (docs/slam.md,
-"Speed, session 4"). The symbolic part (elimination tree, column counts) depends only on the
+the pose-graph speed section). The symbolic part (elimination tree, column counts) depends only on the
 pattern, so it is computed once per graph structure and reused by every Levenberg-Marquardt step.
 The caller orders the blocks (fill-reducing order); pivots are not permuted (H is positive definite).
 

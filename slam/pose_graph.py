@@ -10,10 +10,9 @@ e_theta = wrap(theta_j - theta_i - theta_z). Each Levenberg-Marquardt iteration:
      are marked) removed, free nodes in a minimum-degree order of the node graph;
   4. (H + lambda diag(H)) dx = -b solved by a block LDL^T (slam/block_ldl.py) whose symbolic part is
      kept while the graph does not grow; the step is kept if the robust cost drops, else lambda grows.
-Solver choice: until session 4 of round two, scipy's SuperLU on the scalar matrix, with the structure
-and ordering rebuilt for every solve; on Intel's graph (6.3k nodes, 19.5k edges) that was ~25 ms per
-factorisation and ~20 ms of numpy Jacobians and assembly per step, a quarter of the whole SLAM time.
-The factor is only ~1.7x as dense as H, so per-entry index work dominated: the same elimination on the
+Solver choice: scipy's SuperLU on the scalar matrix, with the structure and ordering rebuilt for
+every solve, costs ~25 ms per factorisation on Intel's graph (6.3k nodes, 19.5k edges) and ~20 ms of
+numpy Jacobians and assembly per step, a quarter of the whole SLAM time. The factor is only ~1.7x as dense as H, so per-entry index work dominated: the same elimination on the
 3x3 blocks takes ~5-10 ms and the compiled assembly ~3 ms (tests/test_pose_graph_solver.py checks the
 step against the old formulation). gtsam or CHOLMOD (scikit-sparse has no wheel; cholespy was slower
 here, it redoes the analysis per call) would add a compiled dependency for no gain at these sizes.
