@@ -303,14 +303,14 @@ def intel_task(_: object = None) -> dict:
     from localization import AmclConfig
     from slam import evaluation
     from spider.cli.localize import CARMEN_MAX_RANGE_M, localize_scans
-    from spider.cli.slam import load_scans, run_engine
+    from slam.logs import load_scans, replay
 
     log, rel = DATASETS / "intel.log.gz", DATASETS / "intel.relations"
     if not log.is_file():
         return {"skipped": f"{log} not found (set SPIDER_DATASETS)"}
     kind, scans, start = load_scans(log)
     relations = evaluation.read_relations(rel)
-    engine, timing = run_engine(kind, scans, start, progress=False)
+    engine, timing = replay(kind, scans, start, progress=None)
     s_stamps, s_poses = engine.trajectory()
     grid = engine.occupancy_map(0.05)
     out = {"scans": len(scans), "slam": evaluation.relations_error(s_stamps, s_poses, *relations), "slam_wall_s": timing["wall_s"]}

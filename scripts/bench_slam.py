@@ -101,14 +101,16 @@ def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | Non
     import numpy as np
 
     from slam.evaluation import evaluate_relations_file
-    from spider.cli.slam import load_scans, run_engine
+    from tqdm import tqdm
+    from slam.logs import load_scans, replay
 
     reference_before = reference_cpu_s()
     t0 = time.perf_counter()
     kind, scans, start = load_scans(log, max_scans)
     load_s = time.perf_counter() - t0
     cpu0, thread0 = time.process_time(), time.thread_time()
-    engine, metrics = run_engine(kind, scans, start, use_odometry=use_odometry, progress=True, global_thread=global_thread)
+    engine, metrics = replay(kind, scans, start, use_odometry=use_odometry, progress=lambda it: tqdm(it, desc="slam", unit="scan", file=sys.stderr, mininterval=0.5),
+                             global_thread=global_thread)
     cpu_s, thread_s = time.process_time() - cpu0, time.thread_time() - thread0
     stamps, poses = engine.trajectory()
     r = evaluate_relations_file(stamps, poses, relations)

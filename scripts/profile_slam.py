@@ -121,13 +121,15 @@ def main() -> int:
 
     mmap_fixed = fixed_mmap_threshold()
     counts = instrument()
-    from spider.cli.slam import load_scans, run_engine
+    from tqdm import tqdm
+    from slam.logs import load_scans, replay
 
     t0 = time.process_time()
     kind, scans, start = load_scans(args.log, args.max_scans)
     CPU["load_log"] = time.process_time() - t0
     t0, w0 = time.process_time(), time.perf_counter()
-    engine, metrics = run_engine(kind, scans, start, progress=True, global_thread=False)  # one thread: CPU per stage
+    engine, metrics = replay(kind, scans, start, progress=lambda it: tqdm(it, desc="slam", unit="scan", file=sys.stderr, mininterval=0.5),
+                             global_thread=False)  # one thread: CPU per stage
     CPU["slam.total"], wall = time.process_time() - t0, time.perf_counter() - w0
     if not args.no_map:
         t0 = time.process_time()

@@ -15,6 +15,7 @@ Everything is a pure function of the seed.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -349,13 +350,18 @@ def run_slam(made: dict, progress: bool = False, config=None) -> dict:  # noqa: 
     import time
 
     from slam.evaluation import evaluate_relations_file
-    from spider.cli.slam import load_scans, run_engine
+    from slam.logs import load_scans, replay
 
     log: SyntheticLog = made["synthetic"]
     kind, scans, start = load_scans(Path(made["log"]))
     cpu0 = time.process_time()
     if config is None:
-        engine, metrics = run_engine(kind, scans, start, use_odometry=True, progress=progress)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = lambda it: tqdm(it, desc="slam", unit="scan", file=sys.stderr, mininterval=0.5)  # noqa: E731
+        engine, metrics = replay(kind, scans, start, use_odometry=True, progress=bar)
     else:
         from slam import SlamEngine
 

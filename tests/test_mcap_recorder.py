@@ -227,11 +227,11 @@ def test_replaying_the_recording_gives_the_live_slam_trajectory(recorded, tmp_pa
     live_stamps, live_poses = live.trajectory()
     assert len(stamps) == len(live_stamps)
     # TUM text keeps ~1e-9 of a stamp; compare the engine itself to the tolerance asked for
-    from spider.cli.slam import load_scans, run_engine
+    from slam.logs import load_scans, replay
 
     kind, log_scans, start = load_scans(path)
     assert kind == "mcap" and np.array_equal(start, spawn)
-    engine, _ = run_engine(kind, log_scans, start, progress=False)
+    engine, _ = replay(kind, log_scans, start, progress=None)
     r_stamps, r_poses = engine.trajectory()
     np.testing.assert_array_equal(r_stamps, live_stamps)
     np.testing.assert_allclose(r_poses, live_poses, atol=1e-9, rtol=0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from slam import SlamConfig, SlamEngine
-from spider.cli.slam import load_scans
+from slam.logs import load_scans
 
 INTEL = Path(__file__).resolve().parents[1] / "data" / "datasets" / "intel.log.gz"
 

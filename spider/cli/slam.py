@@ -46,66 +46,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def load_scans(path: Path, max_scans: int | None = None) -> tuple[str, list[Any], Any]:
-    """Parse a whole log -> (kind 'carmen' | 'mcap' | 'spider', scans in file order, initial pose (3,))."""
-    import numpy as np
+    """slam.logs.load_scans, with the cut-short warning on stderr."""
+    from slam.logs import load_scans as load
 
-    from slam import carmen, mcap_log, spider_log
-
-    try:
-        if not path.is_file():
-            raise ConfigError(f"log not found: {path}")
-        if mcap_log.is_mcap(path):
-            header, scans = mcap_log.load_log(path)
-            kind, start = "mcap", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
-            if header.get("truncated"):
-                print(f"spider slam: warning: {path} was cut short (the recorder was not closed); "
-                      f"replaying the {len(scans)} scans before the cut", file=sys.stderr)
-        elif spider_log.is_spider_log(path):
-            header, scans = spider_log.load_log(path)
-            kind, start = "spider", np.asarray(header.get("spawn") or np.zeros(3), dtype=float).reshape(3)
-        else:
-            scans, _odom = carmen.load_log(path)
-            kind, start = "carmen", np.zeros(3)
-    except (carmen.CarmenFormatError, spider_log.SpiderLogError, mcap_log.McapLogError) as exc:
-        raise ConfigError(str(exc)) from exc
-    if max_scans is not None:
-        if max_scans < 1:
-            raise ConfigError(f"--max-scans must be >= 1, got {max_scans}")
-        scans = scans[:max_scans]
-    return kind, scans, start
+    return load(path, max_scans, on_truncated=lambda msg: print(f"spider slam: warning: {msg}", file=sys.stderr))
 
 
-def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = True, progress: bool = True,
-               global_thread: bool = True) -> tuple[Any, dict]:
-    """Feed every scan to a SlamEngine, finish it -> (engine, timing dict: scans, wall_s, data_s, ...).
-
-    global_thread: global SLAM on a worker thread beside the front end (slam/global_worker.py; the same
-    trajectory, on two cores); False runs it in step (one thread, for per-stage CPU profiles).
-    """
-    import numpy as np
+def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = True, progress: bool = True) -> tuple[Any, dict]:
+    """slam.logs.replay with a progress bar on stderr."""
     from tqdm import tqdm
 
-    from slam import SlamConfig, SlamEngine
+    from slam.logs import replay
 
-    if kind == "carmen":
-        config = SlamConfig.for_carmen() if use_odometry else SlamConfig.for_carmen_no_odometry()
-    else:
-        config = SlamConfig.for_lidar_360()
-    if not use_odometry:
-        config = config.with_changes(use_odometry=False)
-    engine = SlamEngine(config, initial_pose=start, global_thread=global_thread)
-    t0 = time.perf_counter()
-    for scan in tqdm(scans, desc="slam", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
-        odom = scan.odom_pose if use_odometry else None
-        engine.add_scan(scan, odom_pose=odom, odom_cov=getattr(scan, "odom_cov", None))  # CARMEN scans have no covariance
-    engine.finish()
-    wall = time.perf_counter() - t0
-    stamps = np.array([s.stamp for s in scans])
-    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
-    return engine, {
-        "scans": len(scans), "wall_s": wall, "scans_per_s": len(scans) / max(wall, 1e-9), "data_s": data_s,
-        "realtime_factor": data_s / max(wall, 1e-9), "loop_closures": int(engine.loop_closures),
-    }
+    bar = (lambda it: tqdm(it, desc="slam", unit="scan", file=sys.stderr, mininterval=0.5)) if progress else None
+    return replay(kind, scans, start, use_odometry, progress=bar)
 
 
 def run(args: argparse.Namespace) -> int:
