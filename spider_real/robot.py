@@ -47,6 +47,9 @@ class RealRobot:
                  lidar_timeout_s: float = 1.0, ramp_stagger_s: float = 0.15, hold_before_off_s: float = 0.2,
                  configure: bool = True):
         self.description = description if description is not None else load_description()
+        if self.description.faults:  # refused before any bus is opened
+            where = f" ({self.description.source})" if self.description.source else ""
+            raise ConfigError(f"faults describe a twin's robot; the real backend takes a description without a faults: section{where}")
         self.layer = ServoLayer(self.description)
         self.neutral = neutral_joints(self.description)
         self._i2c, self._i2c_frequency_hz = i2c, i2c_frequency_hz

@@ -17,23 +17,28 @@ Sim-only extras (ground truth for evaluation code, never on the contract): ``tru
 ``true_pose_3d``, ``body_rpy``, ``body_height``, ``joint_positions``, ``joint_velocities``,
 ``actuator_torques``, ``foot_contacts``, ``foot_sites``, ``servo_targets``, ``model``, ``data``,
 ``collisions`` (contacts of the robot with walls and boxes), ``place_box`` (movable obstacles) and
-``teleport`` (the kidnapped-robot test: carry the robot elsewhere).
+``teleport`` (the kidnapped-robot test: carry the robot elsewhere), ``faults`` and ``inject_fault``
+(damage switched on mid-run; the description's faults are built into the model, see spider_sim/faults.py).
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Iterable
 
 import mujoco
 import numpy as np
 
 from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
+from spider.robot.faults import Fault, parse_faults
 from spider.robot.hal import LidarModeInfo, LidarScan
 from spider.robot.lidar_mode import RATE_RANGE_HZ, check_rate, check_sector, cut_sector, samples_per_rev
 from spider.robot.servo import ServoLayer, pca9685_frequency
-from spider_sim.scene import build_scene
+from spider_sim import faults as fault_model
+from spider_sim.faults import FaultSites
+from spider_sim.scene import PREFIX, build_scene
 from spider_sim.spider_model import ACTUATOR_GROUP
 
 mj_step = mujoco.mj_step
@@ -61,7 +66,12 @@ class SimRobot:
         self.world = world
         self.model, self.ids = build_scene(self.description, world, wall_height_m)
         self._foot_of_geom = np.full(self.model.ngeom, 8)  # (ngeom,) geom id -> leg index, 8: not a foot
-        self._foot_of_geom[self.ids.foot_geom] = np.arange(8)
+        has_foot = self.ids.foot_geom >= 0  # a missing leg (a fault in the description) has no foot geom
+        self._foot_of_geom[self.ids.foot_geom[has_foot]] = np.flatnonzero(has_foot)
+        tibias = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"{PREFIX}{leg}_tibia") for leg in self.description.leg_names]
+        self._fault_sites = FaultSites(self.ids.actuator, np.array(tibias), self.ids.foot_geom)
+        self._as_built = fault_model.snapshot(self.model)  # reset() undoes switched-on faults from this
+        self._switched_on: tuple[Fault, ...] = ()
         robot_bodies = np.flatnonzero(self.model.body_rootid == self.model.body_rootid[self.ids.body])
         self._robot_geom = np.isin(self.model.geom_bodyid, robot_bodies)  # (ngeom,) geoms of the spider
         floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
@@ -147,19 +157,30 @@ class SimRobot:
         self.set_servo_power(False)
 
     # sim-only -------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seed: int | None = None, faults: Iterable[Fault | dict] = ()) -> None:
         """Back to the spawn pose, neutral joints, servo power off, time 0; reseeds the lidar (and
-        puts it back in the description's mode: its rate, 360 deg)."""
+        puts it back in the description's mode: its rate, 360 deg).
+
+        The robot is the description's again (faults switched on by ``inject_fault`` are undone),
+        with ``faults`` (entries as in the description) on top from the first step: stuck and
+        offset joints start where their servo holds them.
+        """
         if seed is not None:
             self.seed = int(seed)
         m, d, ids = self.model, self.data, self.ids
+        fault_model.restore(m, d, self._as_built)
+        self._switched_on = ()
+        for fault in faults:
+            self.inject_fault(fault)
         mujoco.mj_resetData(m, d)
         self.servo = ServoLayer(self.description)
         q0 = neutral_joints(self.description)
-        d.qpos[ids.joint_qpos] = q0
         target = self.servo.ticks_to_joints(self.servo.joints_to_ticks(q0))
+        d.qpos[ids.joint_qpos] = q0
         d.ctrl[ids.ctrl] = target
         d.act[ids.act] = q0
+        if self.faults:
+            self._start_where_held(q0)
         self._pending: np.ndarray | None = None
         self._powered = True
         self.set_servo_power(False)
@@ -172,6 +193,37 @@ class SimRobot:
 
             rng = np.random.default_rng(self.seed)
             self._lidar = SweepingLidar(m, d, self.description.lidar, ids.lidar_site, rng)
+
+    def _start_where_held(self, q0: np.ndarray) -> None:
+        """Stuck joints start at their angle, offset joints at their offset (no jump on the first step)."""
+        m, d, ids = self.model, self.data, self.ids
+        for f in self.faults:
+            if f.joint is None or f.kind not in ("stuck", "offset"):
+                continue
+            i, k = f.leg_index, f.joint_index
+            lo, hi = self.description.joint_lower_rad[i, k], self.description.joint_upper_rad[i, k]
+            q = np.deg2rad(f.value) if f.kind == "stuck" else q0[i, k] + np.deg2rad(f.value)
+            d.qpos[ids.joint_qpos[i, k]] = np.clip(q, lo, hi)
+            if f.kind == "stuck":
+                d.act[ids.act[i, k]] = q
+
+    @property
+    def faults(self) -> tuple[Fault, ...]:
+        """The faults acting now: the description's, then those switched on since the last reset."""
+        return tuple(self.description.faults) + self._switched_on
+
+    def inject_fault(self, fault: Fault | dict) -> Fault:
+        """Sim only: switch a fault on mid-run (from the next physics step); ``reset`` switches it off.
+
+        ``fault`` is a Fault or an entry as in the description (``{servo: L2.femur, kind: limp}``);
+        a bad entry, or a second fault on a servo or leg that has one, raises ConfigError and
+        changes nothing. ``missing`` mid-run turns the tibia's and foot's geoms inert (no contacts,
+        invisible) and the tibia's mass into the horn's (see spider_sim/faults.py).
+        """
+        *_, new = parse_faults(self.faults + (fault,), self.description.joint_limits_deg())
+        fault_model.switch_on(self.model, self.data, self._fault_sites, new)
+        self._switched_on += (new,)
+        return new
 
     @property
     def servo_power(self) -> bool:

@@ -34,7 +34,7 @@ class SceneIds(NamedTuple):
     act: np.ndarray  # (8, 3) act index of each servo (its slew-limited setpoint)
     actuator: np.ndarray  # (8, 3) actuator id of each servo
     foot_site: np.ndarray  # (8,) site ids foot_L1..foot_R4
-    foot_geom: np.ndarray  # (8,) geom ids of the foot spheres
+    foot_geom: np.ndarray  # (8,) geom ids of the foot spheres (-1: a missing leg, built without)
     lidar_site: int  # site id of the lidar's scan origin
     spawn: tuple[float, float, float]  # x [m], y [m], yaw [rad] the body started at
 
@@ -93,7 +93,8 @@ def scene_ids(model: mujoco.MjModel, desc: RobotDescription, spawn: tuple[float,
         act=model.actuator_actadr[actuators].reshape(8, 3),
         actuator=actuators.reshape(8, 3),
         foot_site=np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"foot_{leg}") for leg in desc.leg_names]),
-        foot_geom=np.array([ident(mujoco.mjtObj.mjOBJ_GEOM, f"foot_{leg}") for leg in desc.leg_names]),
+        # -1 where a missing leg (a fault of the description) was built without its foot
+        foot_geom=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{PREFIX}foot_{leg}") for leg in desc.leg_names]),
         lidar_site=ident(mujoco.mjtObj.mjOBJ_SITE, "lidar"),
         spawn=spawn,
     )

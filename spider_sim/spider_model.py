@@ -12,6 +12,8 @@ rotation about -y by +q turns x towards +z.
 Servos: one `pid` actuator per joint (MuJoCo >= 3.12) with kp from the description, kv from
 ``dampratio``, ``slewmax`` = no-load speed (the setpoint, an activation, moves at most that fast)
 and ``forcerange`` = +-stall torque. Joint damping, armature and frictionloss model the gearbox.
+The description's faults change these per servo or leg (spider_sim/faults.py): a missing leg is
+built without its tibia capsule and foot geom (its tibia body is the horn, its foot site stays).
 
 Collisions: only the feet, the body box and the lidar housing collide, and only with the world
 (robot geoms contype 2 / conaffinity 1, world geoms contype 1 / conaffinity 1). Every robot geom is
@@ -28,6 +30,7 @@ import mujoco
 import numpy as np
 
 from spider.robot.description import JOINT_NAMES, RobotDescription
+from spider_sim.faults import fault_at, horn_only, servo_fault_spec
 
 TIMESTEP_S = 0.002
 # Constraint solver: CG. It solves the same convex problem as Newton (converging in one warm-started
@@ -68,6 +71,8 @@ def _add_leg(spec: mujoco.MjSpec, parent: mujoco.MjsBody, desc: RobotDescription
     lengths = {"coxa": desc.coxa_m, "femur": desc.femur_m, "tibia": desc.tibia_m}
     masses = {"coxa": desc.coxa_mass_kg, "femur": desc.femur_mass_kg, "tibia": desc.tibia_mass_kg}
     pos, quat = list(desc.mount_m[i]), yaw_quat(desc.yaw_rad[i])
+    leg_fault = fault_at(desc, i, None)
+    missing = leg_fault is not None and leg_fault.kind == "missing"
     body = parent
     for k, joint in enumerate(JOINT_NAMES):
         name = f"{leg}_{joint}"
@@ -78,17 +83,25 @@ def _add_leg(spec: mujoco.MjSpec, parent: mujoco.MjsBody, desc: RobotDescription
         hinge.damping = [desc.joint_damping, 0.0, 0.0]  # MuJoCo 4: linear term first, then polynomial terms
         hinge.armature, hinge.frictionloss = desc.joint_armature, desc.joint_frictionloss
         length = lengths[joint]
-        _robot_geom(body, name, mujoco.mjtGeom.mjGEOM_CAPSULE, [SEGMENT_RADIUS_M[joint]], masses[joint], COLORS["leg"], False, fromto=[0, 0, 0, length, 0, 0])
+        if joint == "tibia" and missing:
+            horn_only(body)
+        else:
+            _robot_geom(body, name, mujoco.mjtGeom.mjGEOM_CAPSULE, [SEGMENT_RADIUS_M[joint]], masses[joint], COLORS["leg"], False, fromto=[0, 0, 0, length, 0, 0])
         servo = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         servo.set_to_pid(kp=desc.servo.position_gain_nm_per_rad, dampratio=desc.servo.dampratio, slewmax=desc.servo.no_load_speed_rad_s, inheritrange=1.0, ctrlspec=POSITION_INPUT)
         servo.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         servo.forcerange = [-desc.servo.stall_torque_nm, desc.servo.stall_torque_nm]
         servo.group = ACTUATOR_GROUP
+        servo_fault_spec(servo, fault_at(desc, i, k), desc)
         pos, quat = [length, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     # The foot: a massless rubber ball (its mass is in tibia_mass_kg) centred at the tibia's end.
-    foot = _robot_geom(body, f"foot_{leg}", mujoco.mjtGeom.mjGEOM_SPHERE, [desc.foot_radius_m], 0.0, COLORS["foot"], True, pos=[desc.tibia_m, 0, 0])
-    foot.friction, foot.condim = list(desc.foot_friction), FOOT_CONDIM
-    foot.priority = 1  # the foot's friction wins over the floor's in a contact
+    # A missing leg has none; its foot site stays, a marker of where the foot would be.
+    if not missing:
+        foot = _robot_geom(body, f"foot_{leg}", mujoco.mjtGeom.mjGEOM_SPHERE, [desc.foot_radius_m], 0.0, COLORS["foot"], True, pos=[desc.tibia_m, 0, 0])
+        foot.friction, foot.condim = list(desc.foot_friction), FOOT_CONDIM
+        if leg_fault is not None and leg_fault.kind == "friction":
+            foot.friction[0] = leg_fault.value
+        foot.priority = 1  # the foot's friction wins over the floor's in a contact
     body.add_site(name=f"foot_{leg}", pos=[desc.tibia_m, 0, 0], size=[0.004, 0, 0])
 
 

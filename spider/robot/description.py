@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 import yaml
@@ -17,6 +17,9 @@ from gait.kinematics import LegGeometry, leg_ik, neutral_feet
 from gait.params import GaitParams, gait_params_from
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
+
+if TYPE_CHECKING:
+    from spider.robot.faults import Fault
 
 LEG_NAMES = ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")
 JOINT_NAMES = ("coxa", "femur", "tibia")
@@ -97,6 +100,18 @@ class RobotDescription:
     trim_deg: np.ndarray  # (8, 3) calibration, servo degrees
     gait_defaults: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None
+    faults: tuple["Fault", ...] = ()  # a twin's damage (spider/robot/faults.py); empty for a real robot
+
+    def joint_limits_deg(self) -> tuple[tuple[float, float], ...]:
+        """(lower, upper) [deg] per joint kind, coxa/femur/tibia (the same on every leg)."""
+        lo, hi = np.rad2deg(self.joint_lower_rad[0]), np.rad2deg(self.joint_upper_rad[0])
+        return tuple((float(a), float(b)) for a, b in zip(lo, hi))
+
+    def with_faults(self, entries: Iterable[Any] | None) -> "RobotDescription":
+        """A copy whose faults are ``entries`` (mappings as in the YAML, or Faults; None or []: none), validated."""
+        from spider.robot.faults import parse_faults
+
+        return replace(self, faults=parse_faults(entries, self.joint_limits_deg()))
 
     def geometry(self) -> LegGeometry:
         """The kinematic model as plain arrays for the gait layer."""
@@ -178,6 +193,7 @@ def parse_description(raw: dict, source: Path | None = None) -> RobotDescription
     ones = np.ones((8, 3))
     mid = _get(defaults, "joint_at_mid_deg", "servo_defaults")
     trim = _array(_get(_get(raw, "calibration", "top level"), "trim_deg", "calibration"), (8, 3), "calibration.trim_deg")
+    faults_raw = raw.get("faults")
     gait = raw.get("gait") or {}
     if not isinstance(gait, dict):
         raise ConfigError(f"robot description: 'gait' must be a mapping of gait settings, got {gait!r}")
@@ -240,7 +256,9 @@ def parse_description(raw: dict, source: Path | None = None) -> RobotDescription
         desc.gait_params()  # the gait: section is checked here, at load time, not deep inside a run
     except ValueError as exc:
         raise ConfigError(f"robot description{' ' + str(source) if source else ''}: gait: {exc}") from None
-    return desc
+    from spider.robot.faults import parse_faults  # here: faults.py reads this module's names
+
+    return replace(desc, faults=parse_faults(faults_raw, desc.joint_limits_deg(), str(source) if source else None))
 
 
 def load_description(path: str | Path | None = None) -> RobotDescription:
