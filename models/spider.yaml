@@ -107,3 +107,14 @@ gait:
   patterns:
     ripple: {cycle_time_s: 1.2, duty_factor: 0.75}
     wave: {cycle_time_s: 2.4, duty_factor: 0.875}
+# faults: (optional) damage of a twin's robot, honoured by the sim backend (spider_sim/faults.py);
+# the real backend refuses a description that has any. One fault per servo and one per leg; names
+# as in servo_map, units in the keys (spider/robot/faults.py, docs/robot.md "Faults"):
+# faults:
+#   - {servo: L2.femur, kind: limp}                       # no holding torque (stripped gears, dead channel)
+#   - {servo: L2.tibia, kind: stuck, at_deg: -60}         # holds this joint angle whatever it is told
+#   - {servo: R1.coxa, kind: weak, torque_fraction: 0.3}  # stall torque scaled, (0, 1]
+#   - {servo: R1.femur, kind: slow, speed_fraction: 0.5}  # no-load speed scaled, (0, 1]
+#   - {servo: L1.femur, kind: offset, offset_deg: 8}      # horn one spline off: sits 8 deg from what it is told, [-45, 45]
+#   - {leg: R3, kind: missing}                            # tibia and foot gone, femur stays
+#   - {leg: L4, kind: friction, sliding: 0.3}             # a worn foot: sliding friction, (0, 2]

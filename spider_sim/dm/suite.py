@@ -16,9 +16,10 @@ ALL_TASKS = ("walk",)
 
 
 def walk(time_limit_s: float = DEFAULT_TIME_LIMIT_S, random_state: Any = None, world: Any = None, description: Any = None,
-         environment_kwargs: dict[str, Any] | None = None, **task_kwargs: Any) -> composer.Environment:
-    """The spider walking +x at 0.1 m/s on a flat floor (or in ``world``), 10 s episodes."""
-    task = Walk(SpiderWalker(description=description), SpiderArena(world=world), **task_kwargs)
+         faults: Any = None, environment_kwargs: dict[str, Any] | None = None, **task_kwargs: Any) -> composer.Environment:
+    """The spider walking +x at 0.1 m/s on a flat floor (or in ``world``), 10 s episodes; ``faults`` as the gym envs'
+    (a list as in the description's ``faults:``, or a sampler ``rng -> list`` drawn each episode)."""
+    task = Walk(SpiderWalker(description=description, faults=faults), SpiderArena(world=world), **task_kwargs)
     return composer.Environment(task, time_limit=time_limit_s, random_state=random_state,
                                 strip_singleton_obs_buffer_dim=True, **(environment_kwargs or {}))
 
@@ -28,7 +29,7 @@ def load(task_name: str, task_kwargs: dict[str, Any] | None = None, environment_
     """Like ``dm_control.suite.load(domain, task)`` for the one domain here: ``load("walk", random_state=0)``.
 
     ``task_kwargs`` (or keyword arguments) go to the task builder: ``time_limit_s``, ``random_state``,
-    ``world``, ``description``, ``target_speed_mps``, ``heading_rad``, ``healthy_z_range``, ``max_tilt_rad``.
+    ``world``, ``description``, ``faults``, ``target_speed_mps``, ``heading_rad``, ``healthy_z_range``, ``max_tilt_rad``.
     """
     builders = {"walk": walk}
     if task_name not in builders:

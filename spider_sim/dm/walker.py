@@ -9,25 +9,41 @@ validated (NaN or a wrong shape raises, nothing changes), clamped to the limits 
 ``clamp_events``), quantised to PCA9685 ticks; the ``pid`` servos then limit speed and torque.
 With the suite's 20 ms control step (one 50 Hz PWM period) a target takes effect at the start of
 the period, as on the robot and in SimRobot.
+
+``faults``: a list as in the description's ``faults:`` section is built into the MJCF with the
+description's own (a missing leg has no tibia or foot geom); a sampler ``rng -> list`` is drawn
+each episode (rng seeded from the episode's random state) and switched on in the compiled model
+(spider_sim/faults.py), the model itself staying the same.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 from dm_control.locomotion.walkers import base
 
+from spider.errors import ConfigError
 from spider.robot.description import RobotDescription, load_description, neutral_joints
+from spider.robot.faults import Fault, parse_faults
 from spider.robot.servo import ServoLayer
+from spider_sim import faults as fault_model
+from spider_sim.faults import STUCK_HALF_RANGE_RAD, FaultSites
 from spider_sim.spider_model import build_spider_spec, joint_names
 
 
 class SpiderWalker(base.Walker):
     """The 8-legged, 24-servo spider (joint-target actions in radians)."""
 
-    def _build(self, description: RobotDescription | None = None, name: str = "spider", joint_noise_rad: float = 0.01):
+    def _build(self, description: RobotDescription | None = None, name: str = "spider", joint_noise_rad: float = 0.01,
+               faults: Any = None):
         self.desc = description if isinstance(description, RobotDescription) else load_description(description)
+        self._fault_sampler = faults if callable(faults) else None
+        if faults is not None and not callable(faults):  # a fixed list is built into the MJCF, as the description's
+            self.desc = self.desc.with_faults((*self.desc.faults, *faults))
+        self.faults: tuple[Fault, ...] = self.desc.faults
         root = mjcf.from_xml_string(build_spider_spec(self.desc).to_xml())
         root.model = name
         root.find("joint", "root").remove()  # the task's attachment frame gets the free joint
@@ -42,7 +58,13 @@ class SpiderWalker(base.Walker):
         lo, hi = self.desc.joint_lower_rad.ravel(), self.desc.joint_upper_rad.ravel()
         for joint, actuator, a, b in zip(self._joints, self._actuators, lo, hi):  # full precision (to_xml writes 6 digits)
             joint.range = actuator.ctrlrange = [float(a), float(b)]
-        self._feet = [root.find("geom", f"foot_{leg}") for leg in self.desc.leg_names]
+        for f in self.desc.faults:  # a stuck servo's setpoint range is its angle
+            if f.kind == "stuck":
+                at = float(np.deg2rad(f.value))
+                self._actuators[3 * f.leg_index + f.joint_index].ctrlrange = [at - STUCK_HALF_RANGE_RAD, at + STUCK_HALF_RANGE_RAD]
+        self._feet = [root.find("geom", f"foot_{leg}") for leg in self.desc.leg_names]  # None: a missing leg's
+        self._tibias = [root.find("body", f"{leg}_tibia") for leg in self.desc.leg_names]
+        self._as_built: dict[str, np.ndarray] | None = None
         self._body = root.find("body", "body")
         self.spawn_height_m = float(self._body.pos[2])  # the body's centre at the stance height [m]
         self._body.pos = [0.0, 0.0, 0.0]  # the free joint's position is the body's, as in SimRobot
@@ -71,7 +93,7 @@ class SpiderWalker(base.Walker):
 
     @property
     def ground_contact_geoms(self):
-        return tuple(self._feet)
+        return tuple(f for f in self._feet if f is not None)
 
     @property
     def clamp_events(self) -> int:
@@ -84,8 +106,29 @@ class SpiderWalker(base.Walker):
         ticks = self.servo.joints_to_ticks(np.asarray(action, dtype=float).reshape(8, 3))
         physics.bind(self._actuators).ctrl = self.servo.ticks_to_joints(ticks).ravel()
 
+    def _switch_faults(self, physics, random_state) -> None:
+        """The sampler's faults for this episode, switched on in the compiled model after undoing the last episode's."""
+        model, data = physics.model.ptr, physics.data.ptr
+        if self._as_built is None:
+            self._as_built = fault_model.snapshot(model)
+        fault_model.restore(model, data, self._as_built)
+        rng = np.random.default_rng(random_state.randint(2**32))
+        try:
+            drawn = parse_faults((*self.desc.faults, *self._fault_sampler(rng)), self.desc.joint_limits_deg())
+        except ConfigError as exc:
+            raise ConfigError(f"the faults sampler returned a bad list: {exc}") from None
+        feet = np.array([-1 if f is None else int(physics.bind(f).element_id) for f in self._feet])
+        sites = FaultSites(np.asarray(physics.bind(self._actuators).element_id).reshape(8, 3),
+                           np.asarray(physics.bind(self._tibias).element_id), feet)
+        for fault in drawn[len(self.desc.faults):]:
+            fault_model.switch_on(model, data, sites, fault)
+        self.faults = drawn
+
     def initialize_episode(self, physics, random_state):
-        """Neutral stance (plus uniform joint noise of ``joint_noise_rad``), servos holding it, a fresh servo layer."""
+        """Neutral stance (plus uniform joint noise of ``joint_noise_rad``), servos holding it, a fresh servo layer;
+        with a faults sampler, this episode's faults switched on first."""
+        if self._fault_sampler is not None:
+            self._switch_faults(physics, random_state)
         self.servo = ServoLayer(self.desc)
         s = self.joint_noise_rad
         q = self.q_neutral.ravel() + random_state.uniform(-s, s, size=24)
@@ -97,7 +140,7 @@ class SpiderWalker(base.Walker):
 
     def foot_contacts(self, physics) -> np.ndarray:
         """(8,) 1.0 where a foot touches anything."""
-        ids = physics.bind(self._feet).element_id
+        ids = np.array([-1 if f is None else physics.bind(f).element_id for f in self._feet])  # -1 never touches
         c = physics.data.contact
         touching = np.isin(ids, c.geom1) | np.isin(ids, c.geom2)
         return touching.astype(np.float64)

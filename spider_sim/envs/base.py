@@ -6,13 +6,20 @@ targets take the robot's own path, ``SimRobot.command_joints``: ``spider.robot.s
 validates, clamps to the joint limits and quantises to PCA9685 ticks, the target latches at the
 start of the next 50 Hz PWM period, and the MJCF's ``pid`` servos limit speed (slewmax) and torque
 (forcerange). So a target sequence means the same here as on the robot.
+
+``faults=`` damages the twin per episode, at reset, on top of the description's own faults: a
+list as in the description's ``faults:`` section, or a sampler ``rng -> list`` called with the
+env's ``np_random`` at each reset (domain randomisation over damage, seeded by ``reset(seed=)``).
+They are switched on in the compiled model (SimRobot.reset(faults=), spider_sim/faults.py), so
+the model, the renderer and the spaces stay the same across episodes; ``env.unwrapped.faults``
+and the reset ``info["faults"]`` name the faults acting this episode.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import gymnasium as gym
 import mujoco
@@ -21,10 +28,13 @@ from gymnasium import spaces
 
 from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
+from spider.robot.faults import Fault, parse_faults
 from spider_sim.envs.observation import BASE_STRUCTURE, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
 from spider_sim.robot import SimRobot
 
+# faults=: entries as in the description's faults: section (or Faults), or a sampler rng -> such a list
+FaultsArg = Sequence[Any] | Callable[[np.random.Generator], Sequence[Any]] | None
 DEFAULT_CAMERA_CONFIG = {"distance": 0.9, "elevation": -25.0, "azimuth": 135.0}
 RENDER_MODES = ["human", "rgb_array", "depth_array"]
 
@@ -61,6 +71,7 @@ class SpiderEnv(gym.Env):
         camera_name: str | None = None,
         default_camera_config: dict[str, Any] | None = None,
         observation_parts: str | tuple[str, ...] | list[str] | None = None,
+        faults: FaultsArg = None,
     ):
         if int(frame_skip) < 1:
             raise ConfigError(f"frame_skip must be >= 1, got {frame_skip}")
@@ -69,6 +80,10 @@ class SpiderEnv(gym.Env):
         if render_mode == "human" and not has_display():
             raise ConfigError("render_mode 'human' needs a display; headless, use 'rgb_array' or 'depth_array' with MUJOCO_GL=egl")
         desc = description if isinstance(description, RobotDescription) else load_description(description)
+        if faults is not None and not callable(faults):  # a bad list fails at make(), not at the first reset
+            faults = parse_faults((*desc.faults, *faults), desc.joint_limits_deg())[len(desc.faults):]
+        self._faults_arg = faults
+        self.faults: tuple[Fault, ...] = desc.faults  # acting this episode (the description's, then the episode's)
         self.robot = SimRobot(world=world, description=desc, lidar=False)
         self.desc, self.model, self.data, self.ids = desc, self.robot.model, self.robot.data, self.robot.ids
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, int(width))
@@ -216,7 +231,8 @@ class SpiderEnv(gym.Env):
         super().reset(seed=seed)
         if options and "target_heading_rad" in options:
             self.target_heading_rad = float(options["target_heading_rad"])
-        self.robot.reset()
+        self.robot.reset(faults=self._episode_faults())
+        self.faults = self.robot.faults
         self.robot.set_servo_power(True)
         self._steps = 0
         d, ids, s = self.data, self.ids, self._reset_noise_scale
@@ -226,7 +242,20 @@ class SpiderEnv(gym.Env):
         self._last_action = np.asarray(self._task_reset(), dtype=np.float64)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), {**self._state_info(), **self._task_info()}
+        return self._observation(), {**self._state_info(), **self._task_info(), "faults": tuple(str(f) for f in self.faults)}
+
+    def _episode_faults(self) -> tuple[Fault, ...]:
+        """This episode's faults on top of the description's: the fixed list, or the sampler's draw."""
+        arg = self._faults_arg
+        if arg is None:
+            return ()
+        if not callable(arg):
+            return arg
+        drawn = arg(self.np_random)
+        try:
+            return parse_faults(drawn, self.desc.joint_limits_deg())
+        except ConfigError as exc:
+            raise ConfigError(f"the faults sampler returned a bad list: {exc}") from None
 
     def render(self):
         if self.render_mode is None:

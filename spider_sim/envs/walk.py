@@ -107,6 +107,7 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
     | `healthy_z_range`          | (float, float) | `(0.05, 0.30)` | healthy body heights [m] (standing: 0.11)        |
     | `max_tilt_rad`             | float       | `1.0`         | largest healthy body tilt [rad]                       |
     | `reset_noise_scale`        | float       | `0.01`        | s of the starting state noise                         |
+    | `faults`                   | list / callable | `None`  | damage per episode on top of the description's: entries as in its `faults:` section (`[{"servo": "L2.femur", "kind": "limp"}]`), or a sampler `rng -> list` called at each reset; `info["faults"]` names them |
     | `observation_parts`        | str / list  | `None`        | keep only these parts (canonical order); `"robot"`: only what the real robot knows too (its commands: `joint_targets`, `last_action`) |
     | `render_mode`              | str         | `None`        | `human`, `rgb_array` or `depth_array`                 |
     | `width`, `height`          | int         | `480`         | image size [px]                                       |
