@@ -21,10 +21,13 @@ import pytest
 import yaml
 
 import spider_sim  # noqa: F401  (registers the envs)
+from gait.engine import GaitEngine
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
 from spider.robot.description import load_description, neutral_joints
 from spider.robot.faults import Fault, parse_faults
+from spider.runtime.drive import drive, power_on
+from spider.runtime.vocabulary import forward
 from spider_real.emulators.pca9685_bus import FakeI2CBus
 from spider_real.robot import RealRobot
 from spider_sim.faults import HORN_MASS_KG
@@ -323,12 +326,16 @@ def test_the_real_backend_refuses_a_description_with_faults_before_touching_the_
 
 def test_spider_run_on_the_real_backend_refuses_a_damaged_description_in_one_line(tmp_path):
     damaged = write_description(tmp_path / "damaged.yaml", [{"leg": "R3", "kind": "missing"}])
+    commands = tmp_path / "walk.txt"
+    commands.write_text("0 power_on\n1 forward 0.1\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT), BLINKA_SKIP_DEPENDENCY_CHECK="1")
     done = subprocess.run([sys.executable, "-m", "tests.fakes.real_backend_cli", str(tmp_path / "bus.json"), "run", "--backend", "real",
-                           "--no-lidar", "--description", str(damaged), "--duration", "1", "--out", str(tmp_path / "out"), "--quiet"],
+                           "--no-lidar", "--description", str(damaged), "--commands", str(commands), "--duration", "1",
+                           "--out", str(tmp_path / "out"), "--quiet"],
                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     assert done.stderr.strip().splitlines() == [f"spider run: error: {REFUSAL} ({damaged})"]
+    assert all(ticks is None for ticks in json.loads((tmp_path / "bus.json").read_text()).values())  # no servo ever pulsed
 
 
 # -- envs and the dm task -------------------------------------------------------------------------
@@ -425,13 +432,16 @@ def test_spider_serve_serves_a_damaged_twin_to_a_station_with_the_nominal_descri
         url = next(w for w in line.split() if w.startswith("udp://"))
         station = open_robot(url, key_file=str(key_file), connect_timeout_s=20.0)  # the fingerprint leaves faults out
         try:
-            station.set_servo_power(True)
-            station.command_joints(Q0)
-            station.sleep_until(station.now() + 1.0)
-            assert station.status()["link_ok"] and station.status()["trips"] == {}
+            gait = GaitEngine(DESC.geometry(), DESC.gait_params())
+            power_on(station, gait, 0.02)
+            start = np.asarray(station.status()["truth"], dtype=float)
+            drive(station, gait, lambda t: forward(), 4.0, 0.02)
+            end, status = np.asarray(station.status()["truth"], dtype=float), station.status()
         finally:
             station.close()
     finally:
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
     assert proc.returncode == 143 and "stopped" in err and "Traceback" not in err, err
+    assert status["link_ok"] and status["trips"] == {}
+    assert np.hypot(*(end[:2] - start[:2])) > 0.15  # the seven-legged twin walks for the station
