@@ -168,10 +168,11 @@ class SimRobot:
         if seed is not None:
             self.seed = int(seed)
         m, d, ids = self.model, self.data, self.ids
+        extra = parse_faults(faults, self.description.joint_limits_deg(), existing=self.description.faults)  # all checked first
         fault_model.restore(m, d, self._as_built)
-        self._switched_on = ()
-        for fault in faults:
-            self.inject_fault(fault)
+        for fault in extra:
+            fault_model.switch_on(m, d, self._fault_sites, fault)
+        self._switched_on = extra
         mujoco.mj_resetData(m, d)
         self.servo = ServoLayer(self.description)
         q0 = neutral_joints(self.description)
@@ -217,10 +218,10 @@ class SimRobot:
 
         ``fault`` is a Fault or an entry as in the description (``{servo: L2.femur, kind: limp}``);
         a bad entry, or a second fault on a servo or leg that has one, raises ConfigError and
-        changes nothing. ``missing`` mid-run turns the tibia's and foot's geoms inert (no contacts,
+        changes nothing. A stuck servo slews to its angle at its speed; ``missing`` mid-run turns the tibia's and foot's geoms inert (no contacts,
         invisible) and the tibia's mass into the horn's (see spider_sim/faults.py).
         """
-        *_, new = parse_faults(self.faults + (fault,), self.description.joint_limits_deg())
+        (new,) = parse_faults([fault], self.description.joint_limits_deg(), existing=self.faults)
         fault_model.switch_on(self.model, self.data, self._fault_sites, new)
         self._switched_on += (new,)
         return new

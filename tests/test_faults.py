@@ -297,12 +297,15 @@ def test_a_leg_lost_mid_run_loses_its_contacts_and_mass_and_reset_brings_it_back
 def test_a_second_fault_on_a_faulty_servo_is_refused_and_changes_nothing():
     robot = standing([{"servo": "L2.femur", "kind": "limp"}])
     before = robot.model.actuator_biasprm.copy()
-    with pytest.raises(ConfigError, match="L2.femur already has a fault"):
+    with pytest.raises(ConfigError, match=r"faults\[0\] \{servo: L2.femur, kind: offset, offset_deg: 5\}: L2.femur already has a fault \(already acting\)"):
         robot.inject_fault({"servo": "L2.femur", "kind": "offset", "offset_deg": 5})
     with pytest.raises(ConfigError, match="unknown kind 'broken'"):
         robot.inject_fault({"servo": "L3.femur", "kind": "broken"})
+    t = robot.now()
+    with pytest.raises(ConfigError, match=r"faults\[1\] \{leg: L0, kind: missing\}: unknown leg 'L0'"):
+        robot.reset(faults=[{"servo": "L3.femur", "kind": "limp"}, {"leg": "L0", "kind": "missing"}])
     np.testing.assert_array_equal(robot.model.actuator_biasprm, before)
-    assert len(robot.faults) == 1
+    assert len(robot.faults) == 1 and robot.now() == t
 
 
 def test_reset_with_faults_starts_stuck_joints_at_their_angle():

@@ -142,9 +142,10 @@ def parse_fault(entry: Any, joint_limits_deg: Sequence[tuple[float, float]] | No
 
 
 def parse_faults(entries: Iterable[Any] | None, joint_limits_deg: Sequence[tuple[float, float]] | None = None,
-                 source: str | None = None) -> tuple[Fault, ...]:
+                 source: str | None = None, existing: Sequence[Fault] = ()) -> tuple[Fault, ...]:
     """A list of entries (mappings or Faults; None: no faults) -> validated Faults.
 
+    ``existing``: faults already acting (the description's), which the entries may not double.
     Raises one ConfigError naming ``source`` (the description file, when there is one) and the entry.
     """
     prefix = f"robot description {source}: " if source else ""
@@ -153,15 +154,16 @@ def parse_faults(entries: Iterable[Any] | None, joint_limits_deg: Sequence[tuple
     if isinstance(entries, (dict, str, Fault)) or not isinstance(entries, Iterable):
         raise ConfigError(f"{prefix}faults must be a list of entries like {{servo: L2.femur, kind: limp}}, got {entries!r}")
     out: list[Fault] = []
-    taken: dict[str, int] = {}
+    taken: dict[str, str] = {f.target: "already acting" for f in existing}
     for i, entry in enumerate(entries):
+        shown = _show(entry.to_dict() if isinstance(entry, Fault) else entry)  # as the user wrote it
         try:
             fault = parse_fault(entry, joint_limits_deg)
         except ValueError as exc:
-            raise ConfigError(f"{prefix}faults[{i}] {_show(entry if not isinstance(entry, Fault) else entry.to_dict())}: {exc}") from None
+            raise ConfigError(f"{prefix}faults[{i}] {shown}: {exc}") from None
         if fault.target in taken:
-            raise ConfigError(f"{prefix}faults[{i}] {_show(fault.to_dict())}: {fault.target} already has a fault "
-                              f"(faults[{taken[fault.target]}]); one fault per servo and per leg")
-        taken[fault.target] = i
+            raise ConfigError(f"{prefix}faults[{i}] {shown}: {fault.target} already has a fault "
+                              f"({taken[fault.target]}); one fault per servo and per leg")
+        taken[fault.target] = f"faults[{i}]"
         out.append(fault)
     return tuple(out)

@@ -114,15 +114,15 @@ class SpiderWalker(base.Walker):
         fault_model.restore(model, data, self._as_built)
         rng = np.random.default_rng(random_state.randint(2**32))
         try:
-            drawn = parse_faults((*self.desc.faults, *self._fault_sampler(rng)), self.desc.joint_limits_deg())
+            drawn = parse_faults(self._fault_sampler(rng), self.desc.joint_limits_deg(), existing=self.desc.faults)
         except ConfigError as exc:
             raise ConfigError(f"the faults sampler returned a bad list: {exc}") from None
         feet = np.array([-1 if f is None else int(physics.bind(f).element_id) for f in self._feet])
         sites = FaultSites(np.asarray(physics.bind(self._actuators).element_id).reshape(8, 3),
                            np.asarray(physics.bind(self._tibias).element_id), feet)
-        for fault in drawn[len(self.desc.faults):]:
+        for fault in drawn:
             fault_model.switch_on(model, data, sites, fault)
-        self.faults = drawn
+        self.faults = self.desc.faults + drawn
 
     def initialize_episode(self, physics, random_state):
         """Neutral stance (plus uniform joint noise of ``joint_noise_rad``), servos holding it, a fresh servo layer;

@@ -81,7 +81,7 @@ class SpiderEnv(gym.Env):
             raise ConfigError("render_mode 'human' needs a display; headless, use 'rgb_array' or 'depth_array' with MUJOCO_GL=egl")
         desc = description if isinstance(description, RobotDescription) else load_description(description)
         if faults is not None and not callable(faults):  # a bad list fails at make(), not at the first reset
-            faults = parse_faults((*desc.faults, *faults), desc.joint_limits_deg())[len(desc.faults):]
+            faults = parse_faults(faults, desc.joint_limits_deg(), existing=desc.faults)
         self._faults_arg = faults
         self.faults: tuple[Fault, ...] = desc.faults  # acting this episode (the description's, then the episode's)
         self.robot = SimRobot(world=world, description=desc, lidar=False)
@@ -253,7 +253,7 @@ class SpiderEnv(gym.Env):
             return arg
         drawn = arg(self.np_random)
         try:
-            return parse_faults(drawn, self.desc.joint_limits_deg())
+            return parse_faults(drawn, self.desc.joint_limits_deg(), existing=self.desc.faults)
         except ConfigError as exc:
             raise ConfigError(f"the faults sampler returned a bad list: {exc}") from None
 
