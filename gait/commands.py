@@ -1,4 +1,4 @@
-"""The gait's commands, as plain frozen dataclasses (walk, stop, servo power, single leg, pattern, posture).
+"""The gait's commands, as plain frozen dataclasses (walk, stop, servo power, single leg, pattern, posture, lost legs).
 
 Every command source (command files, keyboard, link, navigator) produces these and the gait engine
 consumes them. They live in the gait layer so that gait never imports spider (docs/design.md layers);
@@ -67,8 +67,37 @@ class Posture:
     pitch: float = 0.0
 
 
-GaitCommand = Union[Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture]
-GAIT_COMMANDS = (Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture)
+@dataclass(frozen=True)
+class LegLost:
+    """Leg 0..7 no longer supports the body: fold it clear and walk on the others (gait/lost_legs.py).
+
+    Taken while standing: a walking robot stops first, folds the leg, then walks on. Repeating it
+    changes nothing.
+    """
+
+    leg: int
+
+
+@dataclass(frozen=True)
+class LegRestored:
+    """Leg 0..7 works again: put it down at neutral and walk on all the working legs (repeating it changes nothing)."""
+
+    leg: int
+
+
+GaitCommand = Union[Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture, LegLost, LegRestored]
+GAIT_COMMANDS = (Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture, LegLost, LegRestored)
+
+LEG_NAMES = ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")  # legs 0..7, as in the description's servo_map
+
+
+def leg_index(leg: object) -> int:
+    """Leg index 0..7 from an index or a name (L1..L4, R1..R4, any case); ValueError naming the valid ones."""
+    if isinstance(leg, str) and leg.strip().upper() in LEG_NAMES:
+        return LEG_NAMES.index(leg.strip().upper())
+    if isinstance(leg, (int, np.integer)) and not isinstance(leg, bool) and 0 <= int(leg) < 8:
+        return int(leg)
+    raise ValueError(f"unknown leg {leg!r}; legs are {' '.join(LEG_NAMES)} (or 0..7)")
 
 
 def is_gait_command(command: object) -> bool:

@@ -5,6 +5,13 @@ phase, move stance feet with the ground and swing feet along their lift/land cur
 frame), place the body over the feet (posture), and solve leg IK. Modes: stand, walk, stopping
 (finish the cycle, feet down at neutral, as the original SingleLegGait's pre-stop/stopping states),
 single (one leg driven, seven stand), recover (that leg swings back to neutral), limp (power off).
+
+Lost legs (``GaitParams.lost_legs``, LegLost / LegRestored): a lost leg is folded clear and never
+put down, the working legs walk a re-phased pattern (gait/lost_legs.py) and the body shifts in x, y
+along a schedule that keeps the CoM inside the support polygon (gait/body.py). A change of the lost
+set is taken while standing: a walking robot stops, folds (or puts down) the leg, then walks on.
+Every tick the static stability margin of the body origin over the stance feet is computed
+(gait/stability.py) and exposed as ``stability_margin_m``.
 """
 
 from __future__ import annotations
@@ -12,15 +19,17 @@ from __future__ import annotations
 import numpy as np
 
 from gait import commands as cmd
-from gait.body import feet_in_body, feet_in_walk, posture_pose
+from gait.body import ShiftSchedule, feet_in_body, feet_in_walk, posture_pose, shift_at, shift_schedule
 from gait.foot_trajectory import (
     foot_velocity, hermite5_point, return_swing, slew_point, stance_step, swing_height, touchdown_targets,
 )
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
 from gait.limits import limit_twist, slew_twist
+from gait.lost_legs import FaultPattern, fault_pattern, folded_q, working_legs
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import leg_phases, pattern
+from gait.stability import stability_margin
 from gait.transitions import entry_phase
 
 _MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nominal time left
@@ -31,7 +40,8 @@ _ZERO_TWIST.flags.writeable = False
 class GaitEngine:
     """Omnidirectional eight-leg gait over a LegGeometry; ``step(command, dt) -> q (8, 3) [rad]``.
 
-    A new engine assumes the robot stands at neutral (the sim spawns so). ``start_limp=True``
+    A new engine assumes the robot stands at neutral (the sim spawns so), with the legs of
+    ``params.lost_legs`` already folded. ``start_limp=True``
     assumes it lies unpowered (the real robot at boot): the first ServoPower(True) then stands it
     up from lying (sit pose, then the body height slews up) instead of snapping to neutral.
     """
@@ -41,6 +51,16 @@ class GaitEngine:
         self.neutral = neutral_feet(geom, params.stance_foot_radius_m, params.body_height_m, params.foot_ball_m)  # (8, 3)
         self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
         self.mode = "stand"
+        self.lost = ~working_legs(params.lost_legs)  # (8,) bool: folded, never put down
+        self.fault: FaultPattern | None = None  # the re-phased pattern while legs are lost
+        self._lost_request: frozenset[int] | None = None  # a new lost set, taken at the next standing moment
+        self._fold_q = np.tile(folded_q(geom), (8, 1))  # (8, 3) commanded joints of the lost legs [rad]
+        self.shift = np.zeros(2)  # body shift (x, y) in the walking frame [m] (0 while no leg is lost)
+        self._shift_goal = np.zeros(2)
+        self._entry_phi: float | None = None  # walking start with lost legs: the entry phase being shifted to
+        self._schedule_key: tuple | None = None
+        self._schedule: ShiftSchedule | None = None
+        self.stability_margin_m = float("nan")  # static stability margin of this tick [m] (NaN while limp)
         self._set_pattern(params.pattern)
         self.phi = 0.0
         self.phases = np.zeros(8)  # (8,) per-leg cycle phase in [0, 1)
@@ -61,7 +81,7 @@ class GaitEngine:
         self._single_request: tuple[int, str, np.ndarray] | None = None
         self._single_q = np.zeros(3)
         self._recover_t = 0.0
-        self._recover_leg = 0
+        self._recover_legs = np.zeros(8, dtype=bool)
         self.ik_clamped_ticks = 0  # leg-ticks whose foot target was out of reach
         self.odom = GaitOdometry(
             params.odom_sigma_xy_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_m, params.odom_sigma_yaw_per_sqrt_rad
@@ -70,7 +90,9 @@ class GaitEngine:
         self.q = np.zeros((8, 3))
         if start_limp:
             self.mode = "limp"
+        self.in_stance &= ~self.lost
         self._solve()
+        self._update_margin()
 
     # ---- public API -------------------------------------------------------------------------
     def step(self, command: cmd.GaitCommand | None, dt: float) -> np.ndarray:
@@ -87,8 +109,13 @@ class GaitEngine:
             self._recover(dt)
         if self.mode == "stand":
             self._from_stand()
+        if self.lost.any() or self.shift.any():
+            self._fold(dt)
+            self._slew_shift(dt)
+        self.in_stance &= ~self.lost
         self.odom.integrate(self.twist, dt)
         self._solve()
+        self._update_margin()
         return self.q.copy()
 
     def odometry(self) -> tuple[np.ndarray, np.ndarray]:
@@ -98,7 +125,12 @@ class GaitEngine:
     @property
     def body_pose(self) -> np.ndarray:
         """Body pose (6,) relative to the walking frame (x, y, z, roll, pitch, yaw)."""
-        return posture_pose(self.height_m, self.params.body_height_m, self.lean[0], self.lean[1])
+        return posture_pose(self.height_m, self.params.body_height_m, self.lean[0], self.lean[1], self.shift[0], self.shift[1])
+
+    @property
+    def lost_legs(self) -> tuple[int, ...]:
+        """The legs (0..7) folded now (a pending LegLost / LegRestored is taken at the next standing moment)."""
+        return tuple(np.flatnonzero(self.lost).tolist())
 
     @property
     def pattern_name(self) -> str:
@@ -127,7 +159,11 @@ class GaitEngine:
             self._request_leg(c)
         elif isinstance(c, cmd.SetPattern):
             pattern(c.name)  # validates
-            if c.name == self.pattern.name:
+            if self.lost.any() or self._lost_request is not None:
+                self._base_pattern, self._pending_pattern = c.name, None  # the re-phased pattern rules until every leg works
+                if not self.lost.any() and self.mode not in ("walk", "stopping"):
+                    self._set_pattern(c.name)
+            elif c.name == self.pattern.name:
                 self._pending_pattern = None  # repeated every tick by a source, or a switch taken back
             elif self.mode in ("walk", "stopping"):
                 self._pending_pattern = c.name  # taken at the next moment with every foot down
@@ -138,10 +174,27 @@ class GaitEngine:
             if not np.all(np.isfinite(target)) or target[0] <= 0:
                 raise ValueError(f"Posture needs a positive height and finite lean, got {c}")
             self._posture_target = target
+        elif isinstance(c, (cmd.LegLost, cmd.LegRestored)):
+            self._request_lost(c)
         else:
             raise ValueError(
-                f"unknown command {c!r}; expected one of Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture"
+                f"unknown command {c!r}; expected one of Walk, Stop, ServoPower, LegJoints, LegFoot, SetPattern, Posture, "
+                "LegLost, LegRestored"
             )
+
+    def _request_lost(self, c: cmd.LegLost | cmd.LegRestored) -> None:
+        """Validate the new lost set now (ValueError, nothing changed); take it at the next standing moment."""
+        leg = cmd.leg_index(c.leg)
+        current = self._lost_request if self._lost_request is not None else frozenset(self.lost_legs)
+        new = current | {leg} if isinstance(c, cmd.LegLost) else current - {leg}
+        if new == current:
+            return  # repeated every tick by a source that holds it
+        if new:
+            self._fault_for(new)  # too many lost legs: ValueError before anything changes
+        self._lost_request = None if new == frozenset(self.lost_legs) else new
+        if self.mode == "single":
+            self._single_request = None
+            self._release_leg()
 
     def _power(self, on: bool) -> None:
         if not on:
@@ -157,6 +210,8 @@ class GaitEngine:
     def _request_leg(self, c: cmd.LegJoints | cmd.LegFoot) -> None:
         if not (isinstance(c.leg, (int, np.integer)) and 0 <= int(c.leg) < 8):
             raise ValueError(f"leg must be 0..7 (L1 L2 L3 L4 R1 R2 R3 R4), got {c.leg!r}")
+        if self.lost[int(c.leg)]:
+            raise ValueError(f"leg {cmd.LEG_NAMES[int(c.leg)]} is lost (folded); send LegRestored({int(c.leg)}) first")
         kind = "joints" if isinstance(c, cmd.LegJoints) else "foot"
         target = cmd.as_vector3(c.q3 if kind == "joints" else c.xyz_body, kind)
         self.target_twist = np.zeros(3)
@@ -172,15 +227,86 @@ class GaitEngine:
     def _release_leg(self) -> None:
         """Leave single-leg mode: the driven leg swings back to neutral (mode recover)."""
         if self.mode == "single" and self._single is not None:
-            leg = self._single[0]
-            self.mode, self._recover_t, self._recover_leg = "recover", 0.0, leg
-            self._lift_xy[leg] = self.feet[leg, :2]
-            self._lift_z[leg] = self.feet[leg, 2]
+            legs = np.zeros(8, dtype=bool)
+            legs[self._single[0]] = True
+            self._start_recover(legs)
             self._single = None
 
+    def _start_recover(self, legs: np.ndarray) -> None:
+        """Mode recover: the ``legs`` (8,) bool swing from where they are down to neutral."""
+        self.mode, self._recover_t, self._recover_legs = "recover", 0.0, legs.copy()
+        self._lift_xy[legs] = self.feet[legs, :2]
+        self._lift_z[legs] = self.feet[legs, 2]
+
     def _set_pattern(self, name: str) -> None:
-        self.pattern = pattern(name)
-        self.cycle_time_s, self.duty = self.params.cycle(name)
+        """Make ``name`` the pattern of the intact robot; while legs are lost the re-phased one stays in force."""
+        self._base_pattern = name
+        if self.lost.any():
+            self.fault = self._fault_for(frozenset(self.lost_legs))
+            self.pattern = self.fault.pattern
+            self.cycle_time_s, self.duty = self.pattern.cycle_time_s, self.pattern.duty_factor
+        else:
+            self.fault = None
+            self.pattern = pattern(name)
+            self.cycle_time_s, self.duty = self.params.cycle(name)
+
+    def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
+        cycle_s, duty = self.params.cycle(self._base_pattern)
+        return fault_pattern(lost, self.neutral[:, :2], (1.0 - duty) * cycle_s, self.params)
+
+    def _take_lost(self, new: frozenset[int]) -> None:
+        """Standing: fold the newly lost legs (from where they are), put restored ones down at neutral."""
+        mask = ~working_legs(new)
+        newly, restored = mask & ~self.lost, self.lost & ~mask
+        self._fold_q[newly] = self.q[newly]
+        self.lost = mask
+        self._set_pattern(self._base_pattern)
+        self._schedule_key = None
+        if restored.any():
+            self._start_recover(restored)
+
+    def _fold(self, dt: float) -> None:
+        """Lost legs slew to the folded pose at the single-leg joint speed."""
+        step = self.params.joint_speed_rad_s * dt
+        target = folded_q(self.geom)
+        self._fold_q[self.lost] += np.clip(target - self._fold_q[self.lost], -step, step)
+
+    def _folded(self) -> bool:
+        return bool(np.all(np.abs(self._fold_q[self.lost] - folded_q(self.geom)) < 1e-6))
+
+    def shift_schedule(self) -> ShiftSchedule:
+        """The body shift planned over the cycle for the current target twist (gait/body.py), recomputed when it changes."""
+        p, ahead = self.params, self._limited_target()
+        key = (ahead.tobytes(), self.lost.tobytes(), self.duty, self.cycle_time_s, p.max_body_shift_m, p.body_shift_speed_mps)
+        if key != self._schedule_key:
+            self._schedule = shift_schedule(self.pattern.offsets, self.duty, self.cycle_time_s, ~self.lost, self.neutral[:, :2],
+                                            ahead, p.swing_end_velocity_frac, p.max_body_shift_m, p.body_shift_speed_mps)
+            self._schedule_key = key
+        return self._schedule
+
+    def _slew_shift(self, dt: float) -> None:
+        """The body shift follows its schedule while walking with lost legs, its entry goal before, else returns to 0."""
+        if self.lost.any() and self.mode in ("walk", "stopping"):
+            goal = shift_at(self.phi, self.shift_schedule())
+        elif self.lost.any() and self.mode == "stand" and self._entry_phi is not None:
+            goal = self._shift_goal
+        else:
+            goal = np.zeros(2)
+        self.shift = slew_point(self.shift, goal, 2.0 * self.params.body_shift_speed_mps, dt)  # the schedule moves at half this
+
+    def _update_margin(self) -> None:
+        """The static stability margin of this tick: the body origin over the feet that support it."""
+        if self.mode == "limp":
+            self.stability_margin_m = float("nan")
+            return
+        support = ~self.lost
+        if self.mode in ("walk", "stopping"):
+            support &= self.in_stance
+        elif self.mode == "single" and self._single is not None:
+            support[self._single[0]] = False
+        elif self.mode == "recover":
+            support &= ~self._recover_legs
+        self.stability_margin_m = stability_margin(self.shift, self.feet[support, :2])
 
     # ---- slews --------------------------------------------------------------------------------
     def _slew_posture(self, dt: float) -> None:
@@ -202,30 +328,55 @@ class GaitEngine:
         Keyed on values, not on events: a caller may also set ``duty``, ``cycle_time_s`` or ``params`` directly.
         """
         p, d, T = self.params, self.duty, self.cycle_time_s
-        key = (*self.target_twist.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
+        wanted = self._wanted_twist()
+        key = (*wanted.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
         if key != self._targets_key:
-            ahead = limit_twist(self.target_twist, self.neutral[:, :2], d, T, p)
+            ahead = limit_twist(wanted, self.neutral[:, :2], d, T, p)
             touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
             ahead.flags.writeable = touch.flags.writeable = False  # shared between ticks
             self._targets_key, self._targets_value = key, (ahead, touch)
         return self._targets_value
 
+    def _wanted_twist(self) -> np.ndarray:
+        """The target twist, or zero while a change of the lost legs waits for the robot to stand."""
+        return self.target_twist if self._lost_request is None else _ZERO_TWIST
+
     def _slew_twist(self, dt: float) -> None:
         want = self._limited_target() if self.mode in ("walk", "stopping") else _ZERO_TWIST
         self.twist = slew_twist(self.twist, want, dt, self.params)
-        if self.mode == "walk" and not self.target_twist.any():
+        walking = self._wanted_twist().any()
+        if self.mode == "walk" and not walking:
             self.mode = "stopping"
-        elif self.mode == "stopping" and self.target_twist.any():
+        elif self.mode == "stopping" and walking:
             self.mode = "walk"
 
     # ---- walking ------------------------------------------------------------------------------
     def _from_stand(self) -> None:
+        if self._lost_request is not None:
+            self._take_lost(self._lost_request)
+            self._lost_request = None
+            self._entry_phi = None
+            if self.mode != "stand":
+                return
         if self._single_request is not None:
             self._single, self._single_request = self._single_request, None
             self._single_q = self.q[self._single[0]].copy()
             self.mode = "single"
-        elif self.target_twist.any() and abs(self._posture_target[0] - self.height_m) < 0.002:
-            self.phi = self._entry_phase(np.zeros(8, dtype=bool))
+            self._entry_phi = None
+        elif not self.target_twist.any():
+            self._entry_phi = None
+        elif abs(self._posture_target[0] - self.height_m) < 0.002:
+            if self.lost.any():  # fold first, then shift the body to where the schedule starts, then walk
+                if not self._folded():
+                    return
+                if self._entry_phi is None:
+                    self._entry_phi = self._entry_phase(np.zeros(8, dtype=bool))
+                    self._shift_goal = shift_at(self._entry_phi, self.shift_schedule())
+                if np.abs(self.shift - self._shift_goal).max() > 1e-4:
+                    return
+                self.phi, self._entry_phi = self._entry_phi, None
+            else:
+                self.phi = self._entry_phase(np.zeros(8, dtype=bool))
             self.phases = leg_phases(self.phi - 1e-9, self.pattern.offsets)  # legs in swing lift on the first tick
             self.phases = np.where(self.phases >= self.duty, self.duty - 1e-9, self.phases)
             self.mode = "walk"
@@ -237,7 +388,8 @@ class GaitEngine:
         old = self.phases
         self.phi = (self.phi + dt / T) % 1.0
         p = leg_phases(self.phi, self.pattern.offsets)
-        swinging = ~self.in_stance
+        work = ~self.lost  # lost legs neither land, stand nor lift
+        swinging = ~self.in_stance & work
         targets = self._targets()[1]  # touch down where the twist is heading (8, 2)
         # touch-down: the swing phase wrapped past 1
         down = swinging & (p < old)
@@ -245,7 +397,7 @@ class GaitEngine:
             self.feet[down, :2] = targets[down]
             self.feet[down, 2] = self.neutral[down, 2]
             swinging &= ~down
-        crossing = (old < d) & (p >= d)
+        crossing = (old < d) & (p >= d) & work
         # pattern switch at a moment with every foot down
         if self._pending_pattern is not None and not swinging.any():
             self._set_pattern(self._pending_pattern)
@@ -253,10 +405,10 @@ class GaitEngine:
             T, d = self.cycle_time_s, self.duty
             self.phi = self._entry_phase(down)
             p = leg_phases(self.phi, self.pattern.offsets)
-            crossing = p >= d
+            crossing = (p >= d) & work
             targets = self._targets()[1]  # the new pattern's limits
         # stance feet move with the ground
-        planted = ~swinging
+        planted = ~swinging & work
         np.copyto(self.feet[:, :2], stance_step(self.feet[:, :2], self.twist, dt), where=planted[:, None])
         self._roll_feet(planted)
         # lift-off (a stopping foot already at neutral stays down; too short a swing waits a cycle)
@@ -280,10 +432,10 @@ class GaitEngine:
                 s = (phase[i] - lift_phase[i]) / span if phase[i] >= lift_phase[i] else 1.0
                 x, y = hermite5_point(lift_xy[i], lift_v[i], touch[i], v1[i], span * T, s)
                 self.feet[i] = (x, y, ground_z[i] + swing_height(s, self.params.step_height_m))
-        self.phases, self.in_stance = p, ~swinging
+        self.phases, self.in_stance = p, ~swinging & work
         if self.mode == "stopping" and not self.twist.any() and not swinging.any():
             settled = np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) <= self.params.settle_tol_m
-            if settled.all():
+            if settled[work].all():
                 self.mode = "stand"
 
     def _roll_feet(self, planted: np.ndarray) -> None:
@@ -306,7 +458,7 @@ class GaitEngine:
 
     def _entry_phase(self, just_down: np.ndarray) -> float:
         return entry_phase(self.pattern, self.duty, self.cycle_time_s, self.feet[:, :2], self.neutral[:, :2],
-                           self._limited_target(), self.params.swing_end_velocity_frac, just_down)
+                           self._limited_target(), self.params.swing_end_velocity_frac, just_down, legs=~self.lost)
 
     # ---- one leg ------------------------------------------------------------------------------
     def _drive_single(self, dt: float) -> None:
@@ -322,14 +474,16 @@ class GaitEngine:
             self.feet[leg] = slew_point(self.feet[leg], goal, self.params.leg_speed_mps, dt)
 
     def _recover(self, dt: float) -> None:
-        """The released leg swings back to neutral in one nominal swing time, then the robot stands."""
-        leg = self._recover_leg
+        """The released (or restored) legs swing back to neutral in one nominal swing time, then the robot stands."""
         self._recover_t += dt
         s = min(self._recover_t / ((1.0 - self.duty) * self.cycle_time_s), 1.0)
-        start = np.array([*self._lift_xy[leg], self._lift_z[leg]])
-        self.feet[leg] = return_swing(start, self.neutral[leg], s, self.params.step_height_m)
+        for leg in np.flatnonzero(self._recover_legs).tolist():
+            start = np.array([*self._lift_xy[leg], self._lift_z[leg]])
+            self.feet[leg] = return_swing(start, self.neutral[leg], s, self.params.step_height_m)
         if s >= 1.0:
-            self.feet = self.neutral.copy()
+            work = ~self.lost
+            self.feet[work] = self.neutral[work]
+            self.in_stance[work] = True
             self.mode = "stand"
 
     # ---- output -------------------------------------------------------------------------------
@@ -339,5 +493,10 @@ class GaitEngine:
         if self.mode == "single" and self._single is not None and self._single[1] == "joints":
             q[self._single[0]] = self._single_q
             ok[self._single[0]] = True
+        if self.lost.any():  # held folded: the joints are the command, the foot follows by FK
+            lost = self.lost
+            q[lost], ok[lost] = self._fold_q[lost], True
+            self.foot_targets[lost] = foot_positions(self.geom, q)[lost]
+            self.feet[lost] = feet_in_walk(self.foot_targets[lost], self.body_pose)
         self.ik_clamped_ticks += len(ok) - int(np.count_nonzero(ok))
         self.q = q

@@ -10,6 +10,7 @@ import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from gait.commands import LEG_NAMES
 from gait.phase import PATTERNS, pattern
 
 
@@ -43,6 +44,10 @@ class GaitParams:
     odom_sigma_xy_per_sqrt_m: float = 0.05
     odom_sigma_yaw_per_sqrt_m: float = 0.05
     odom_sigma_yaw_per_sqrt_rad: float = 0.1
+    lost_legs: tuple[int, ...] = ()  # legs (0..7) folded and never put down; the rest walk re-phased (gait/lost_legs.py)
+    max_body_shift_m: float = 0.05  # body shift limit in x and y that keeps the CoM in the support polygon
+    body_shift_speed_mps: float = 0.10  # how fast the body shift may move
+    fault_min_margin_m: float = 0.015  # a re-phased pattern must keep this planned margin, also at its full forward stride
 
     def cycle(self, name: str) -> tuple[float, float]:
         """(cycle_time_s, duty_factor) of the named pattern."""
@@ -50,8 +55,9 @@ class GaitParams:
         return self.timing[name]
 
 
-_SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern"}
-_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns"})
+_SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern",
+                                                   "lost_legs"}
+_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs"})
 _NONNEGATIVE = {"odom_sigma_xy_per_sqrt_m", "odom_sigma_yaw_per_sqrt_m", "odom_sigma_yaw_per_sqrt_rad", "swing_end_velocity_frac",
                 "step_height_m"}  # may be 0; every other number must be > 0
 
@@ -80,7 +86,8 @@ def gait_params_from(
     """GaitParams from the description's ``gait:`` mapping plus the stance values.
 
     ``cycle_time_s`` and ``duty_factor`` apply to the default ``pattern``; a ``patterns:`` mapping
-    (name -> {cycle_time_s, duty_factor}) sets any pattern's timing. Every setting is checked:
+    (name -> {cycle_time_s, duty_factor}) sets any pattern's timing; ``lost_legs`` lists leg names
+    (L1..L4, R1..R4 as in the servo_map) the gait folds and walks without. Every setting is checked:
     an unknown key, a value of the wrong type or out of range raises ValueError naming the key
     (the description loader turns it into a ConfigError naming the file).
     """
@@ -117,4 +124,24 @@ def gait_params_from(
     old = timing[params.pattern]
     timing[params.pattern] = _timing("", raw.get("cycle_time_s", old[0]), raw.get("duty_factor", old[1]))
     params.timing = timing
+    if "lost_legs" in raw:
+        params.lost_legs = _lost_legs(raw["lost_legs"])
     return params
+
+
+def _lost_legs(value: Any) -> tuple[int, ...]:
+    """``lost_legs: [L3, R2]`` -> sorted leg indices; ValueError naming the bad entry (names as in the servo_map)."""
+    if value is None:
+        return ()
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"gait setting 'lost_legs' must be a list of leg names ({' '.join(LEG_NAMES)}), got {value!r}")
+    legs = []
+    for entry in value:
+        if not isinstance(entry, str) or entry.strip().upper() not in LEG_NAMES:
+            raise ValueError(f"gait setting 'lost_legs': unknown leg {entry!r}; legs are {' '.join(LEG_NAMES)}")
+        legs.append(LEG_NAMES.index(entry.strip().upper()))
+    if len(set(legs)) != len(legs):
+        raise ValueError(f"gait setting 'lost_legs' names a leg twice: {value!r}")
+    if len(legs) > 3:
+        raise ValueError(f"gait setting 'lost_legs': at most 3 legs can be lost (a statically stable gait needs 5), got {value!r}")
+    return tuple(sorted(legs))

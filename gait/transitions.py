@@ -30,16 +30,21 @@ def expected_feet(phases: np.ndarray, neutral_xy: np.ndarray, twist: np.ndarray,
 
 
 def entry_phase(pattern: Pattern, duty: float, cycle_time_s: float, feet_xy: np.ndarray, neutral_xy: np.ndarray,
-                twist: np.ndarray, end_velocity_frac: float, just_down: np.ndarray) -> float:
-    """Cycle phase in [0, 1) at which to (re)enter ``pattern`` with the feet at ``feet_xy`` (8, 2)."""
+                twist: np.ndarray, end_velocity_frac: float, just_down: np.ndarray, legs: np.ndarray | None = None) -> float:
+    """Cycle phase in [0, 1) at which to (re)enter ``pattern`` with the feet at ``feet_xy`` (8, 2).
+
+    ``legs`` (8,) bool: the legs that walk (None: all); lost legs are left out of the cost.
+    """
     vel = foot_velocity(neutral_xy, twist)
     scale = max(float(np.linalg.norm(vel, axis=1).max()) * duty * cycle_time_s, 0.01)  # stride [m]
     candidates = np.unique(np.concatenate([(duty - pattern.offsets) % 1.0, np.linspace(0.0, 1.0, 97)[:-1]]))  # (K,)
     ph = leg_phases(candidates[:, None], pattern.offsets)  # (K, 8)
     swing = ph >= duty
     expect = expected_feet(ph, neutral_xy, twist, duty, cycle_time_s, end_velocity_frac)  # (K, 8, 2)
-    cost = np.linalg.norm(feet_xy - expect, axis=-1).sum(axis=1) / scale
+    legs = np.ones(8, dtype=bool) if legs is None else np.asarray(legs, dtype=bool)
+    cost = (np.linalg.norm(feet_xy - expect, axis=-1) * legs).sum(axis=1) / scale
     too_late = (1.0 - ph) < MIN_START_SWING * (1.0 - duty) - 1e-9
+    swing = swing & legs
     cost += 100.0 * np.sum(swing & (just_down | too_late), axis=1) + 1e-3 * np.sum(swing, axis=1)
     # Symmetric patterns tie at the start (tetrapod: phi and phi + 0.5 mirror each other; wave: four phases):
     # argmin takes the first minimum of the ascending candidates, so round-off decides among equal costs

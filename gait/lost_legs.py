@@ -1,0 +1,162 @@
+"""The gait for the legs that work: lost legs folded clear, the remaining five to seven re-phased.
+
+A lost leg (broken, limp, or gone) is held folded, ``FOLDED_Q_RAD`` (femur up, tibia tucked: the
+foot about 7 cm above the floor at the nominal height), and never put down. The legs that remain
+walk a *re-phased periodic pattern*, not a free gait: a periodic pattern has a fixed rhythm, so
+its stability can be checked for the whole cycle once, when a leg is lost (a free gait decides
+each step online and can only promise the next one), and it is what the engine, the odometry and
+the limits already use.
+
+The patterns ("rolling n x w"): the n working legs in a cyclic order, leg ``order[j]`` lifting at
+cycle phase j/n and swinging for w/n of the cycle, so exactly w legs swing at any time and one
+lifts as another lands (duty (n - w)/n, a wave for w = 1, ripple-like for w = 2, tetrapod-like for
+w = n/2). Fewer legs in swing means more support but, at the servos' swing speed, a slower walk
+(the swing-speed limit allows vx <= v_swing w/(n - w)), so the rule takes the largest w for
+which some order keeps the CoM inside the support polygon with ``min_margin_m`` to spare:
+
+- no two physically adjacent legs (same side, neighbouring mounts) ever swing together;
+- for every order, the body shift at each lift/land switch is the best one inside both support
+  polygons (gait/body.py, the feet at neutral), and the order's score is the least margin over
+  the cycle; the best order wins (exhaustive over the (n-1)! cyclic orders: 720 for seven legs).
+
+With the description's geometry that gives, for any one leg lost, seven legs with three in swing
+(duty 4/7, 0.195 m/s at the swing limit; margin 0.108 m at neutral) and, for L2 + L3 lost, six
+legs with two in swing (duty 2/3; 0.071 m). When no w reaches ``min_margin_m`` (three legs lost on
+one side cannot be statically stable within the body shift limit) the best-scoring pattern is
+taken anyway and its margin says how far off it is. The cycle keeps the swing time of the
+configured pattern, so a foot's swing is as fast as in the intact gait.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from gait.body import best_shifts, shift_grid, shift_schedule
+from gait.kinematics import LegGeometry
+from gait.limits import limit_twist
+from gait.params import GaitParams
+from gait.phase import Pattern
+from gait.stability import margin_grid, support_polygon
+
+FOLDED_Q_RAD = np.radians([0.0, 80.0, -140.0])  # (coxa, femur, tibia): knee high, foot tucked under it
+ADJACENT = frozenset({(0, 1), (1, 2), (2, 3), (4, 5), (5, 6), (6, 7)})  # neighbouring mounts on one side
+MIN_LEGS = 5  # fewer working legs than this: no statically stable pattern is attempted
+
+
+class FaultPattern(NamedTuple):
+    """A re-phased pattern for the working legs and what the rule found for it."""
+
+    pattern: Pattern  # offsets (8,) (lost legs: 0, unused), duty, cycle time
+    order: tuple[int, ...]  # the working legs in lift-off order
+    n_swing: int  # w: legs in swing at any time
+    margin_m: float  # least stability margin over the cycle at neutral feet, with the best body shift [m]
+
+
+def folded_q(geom: LegGeometry) -> np.ndarray:
+    """The folded pose (3,) [rad] of a lost leg within the joint limits."""
+    return np.clip(FOLDED_Q_RAD, geom.lower, geom.upper)
+
+
+def working_legs(lost) -> np.ndarray:
+    """(8,) bool: True for the legs not in ``lost`` (leg indices 0..7)."""
+    mask = np.ones(8, dtype=bool)
+    mask[list(lost)] = False
+    return mask
+
+
+def rolling_offsets(order: tuple[int, ...], n_swing: int) -> tuple[np.ndarray, float]:
+    """Phase offsets (8,) and duty of the rolling pattern: ``order[j]`` lifts at phi = j/n, w = ``n_swing`` swing at once."""
+    n = len(order)
+    duty = (n - n_swing) / n
+    offsets = np.zeros(8)
+    for j, leg in enumerate(order):
+        offsets[leg] = (duty - j / n) % 1.0
+    return offsets, duty
+
+
+def swing_sets(order: tuple[int, ...], n_swing: int) -> list[frozenset[int]]:
+    """The legs in swing in each of the n slots of the cycle (slot k: phi in [k/n, (k+1)/n))."""
+    n = len(order)
+    return [frozenset(order[(k - j) % n] for j in range(n_swing)) for k in range(n)]
+
+
+_CACHE: dict[tuple, FaultPattern] = {}
+_SHORTLIST = 6  # orders per w, best at neutral, that are also planned at the design speed
+
+
+def fault_pattern(lost, neutral_xy: np.ndarray, swing_time_s: float, params: GaitParams) -> FaultPattern:
+    """The re-phased pattern for the legs not in ``lost`` (module docstring); ValueError if fewer than MIN_LEGS remain.
+
+    ``neutral_xy`` (8, 2) [m]: the neutral feet; ``swing_time_s``: each foot's swing time [s]; the body
+    shift limits, the margin to keep and the speed limits come from ``params``. Cached: the search
+    runs once per lost set and setting.
+    """
+    lost = tuple(sorted({int(i) for i in lost}))
+    working = [i for i in range(8) if i not in lost]
+    if len(working) < MIN_LEGS:
+        raise ValueError(f"{len(lost)} legs lost; at most {8 - MIN_LEGS} can be (a statically stable gait needs {MIN_LEGS} legs)")
+    neutral_xy = np.asarray(neutral_xy, dtype=float)
+    p = params
+    key = (lost, neutral_xy.tobytes(), swing_time_s, p.max_body_shift_m, p.body_shift_speed_mps, p.fault_min_margin_m,
+           p.max_speed_mps, p.max_stride_m, p.max_swing_speed_mps, p.swing_end_velocity_frac)
+    if key not in _CACHE:
+        _CACHE[key] = _search(working, neutral_xy, swing_time_s, p)
+    return _CACHE[key]
+
+
+def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: GaitParams) -> FaultPattern:
+    n = len(working)
+    grid = shift_grid(p.max_body_shift_m)
+    grids: dict[frozenset[int], np.ndarray] = {}
+
+    def polygon_margins(stance: frozenset[int]) -> np.ndarray:
+        if stance not in grids:
+            grids[stance] = margin_grid(grid, support_polygon(neutral_xy[sorted(stance)]))
+        return grids[stance]
+
+    best: tuple[float, tuple[int, ...], int] | None = None
+    for w in range(n // 2, 0, -1):
+        cycle_s = swing_time_s * n / w
+        steps = np.full(n, p.body_shift_speed_mps * cycle_s / n)
+        scored = []
+        for rest in itertools.permutations(working[1:]):
+            order = (working[0], *rest)
+            swings = swing_sets(order, w)
+            if any((a, b) in ADJACENT for s in swings for a in s for b in s):
+                continue
+            stance = [frozenset(working) - s for s in swings]
+            margins = np.stack([np.minimum(polygon_margins(stance[k - 1]), polygon_margins(stance[k])) for k in range(n)])
+            idx, least = best_shifts(margins, grid, steps)
+            scored.append((round(least, 4), round(float(margins[np.arange(n), idx].mean()), 4), order))
+        scored.sort(key=lambda item: (-item[0], -item[1]))  # stable: ties keep the enumeration order
+        for neutral_margin, _, order in scored[:_SHORTLIST]:
+            least = min(neutral_margin, _margin_at_speed(order, w, cycle_s, neutral_xy, p))
+            if best is None or least > best[0] + 1e-9:
+                best = (least, order, w)
+        if best is not None and best[2] == w and best[0] >= p.fault_min_margin_m:
+            break  # the fastest w that keeps the margin
+    assert best is not None  # w = 1 always has an order (no two legs swing together)
+    least, order, w = best
+    offsets, duty = rolling_offsets(order, w)
+    return FaultPattern(Pattern(f"rolling{n}x{w}", offsets, duty, swing_time_s * n / w), order, w, least)
+
+
+def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy: np.ndarray, p: GaitParams) -> float:
+    """The planned margin of the pattern walking straight ahead as fast as its limits allow (the longest forward stride)."""
+    offsets, duty = rolling_offsets(order, w)
+    ahead = limit_twist(np.array([p.max_speed_mps, 0.0, 0.0]), neutral_xy, duty, cycle_s, p)
+    legs = np.isin(np.arange(8), order)
+    return shift_schedule(offsets, duty, cycle_s, legs, neutral_xy, ahead, p.swing_end_velocity_frac, p.max_body_shift_m,
+                          p.body_shift_speed_mps).margin_m
+
+
+def clearance_m(geom: LegGeometry, body_height_m: float, foot_ball_m: float) -> float:
+    """Height [m] of the folded foot's ball above a flat floor with the body level at ``body_height_m``."""
+    f, t = geom.femur, geom.tibia
+    q = folded_q(geom)
+    z = f * math.sin(q[1]) + t * math.sin(q[1] + q[2])
+    return body_height_m + z - foot_ball_m
