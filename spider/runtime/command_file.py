@@ -9,12 +9,15 @@ Format (one command per line, ``#`` starts a comment, blank lines are ignored)::
     26.3     stop
     30       goto 1.5 -0.5 1.57  # t goto X Y [YAW]: walk to (X, Y) [m], world frame, ending at YAW [rad]
     60       explore             # t explore: frontier exploration until the map is complete
+    70       leg_lost L3         # t leg_lost LEG / t leg_restored LEG: fold a leg and walk on the others (L1..L4, R1..R4)
 
 Times are seconds from the start of the run, non-decreasing; each command is held until the
 next line's time. WORD is one of forward, backward, rotate_left, rotate_right, stop, power_on,
 power_off (spider/runtime/vocabulary.py). ``goto`` and ``explore`` are loop commands (Goal, Explore): the
 command stack hands them to the navigator once, when their line starts, and the navigator walks
-while it has a goal. A malformed line raises ConfigError naming the file and line.
+while it has a goal. ``leg_lost`` and ``leg_restored`` are gait commands (LegLost, LegRestored):
+held like the others, and repeating them changes nothing. A malformed line raises ConfigError
+naming the file and line.
 """
 
 from __future__ import annotations
@@ -24,9 +27,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from spider.errors import ConfigError
-from spider.runtime.vocabulary import WORDS, Command, Explore, Goal, Walk, parse_word
+from spider.runtime.vocabulary import (
+    LEG_NAMES, WORDS, Command, Explore, Goal, LegLost, LegRestored, Walk, leg_index, parse_word,
+)
 
-FORMS = f"'t vx vy wz', 't WORD [SPEED]' with WORD one of {', '.join(WORDS)}, 't goto X Y [YAW]' or 't explore'"
+FORMS = (f"'t vx vy wz', 't WORD [SPEED]' with WORD one of {', '.join(WORDS)}, 't goto X Y [YAW]', 't explore' "
+         "or 't leg_lost|leg_restored LEG'")
+_LEG_WORDS = {"leg_lost": LegLost, "leg_restored": LegRestored}
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,13 @@ def parse_line(text: str) -> tuple[float, Command] | None:
         if len(values) not in (2, 3) or any(v is None for v in values):
             raise ValueError("goto takes X Y [m] and an optional YAW [rad], all finite numbers")
         return t, Goal(values[0], values[1], values[2] if len(values) == 3 else None)
+    if word in _LEG_WORDS:
+        if len(rest) != 2:
+            raise ValueError(f"{word} takes one leg name ({' '.join(LEG_NAMES)})")
+        try:
+            return t, _LEG_WORDS[word](leg_index(rest[1]))
+        except ValueError as exc:
+            raise ValueError(f"{word}: {exc}") from None
     if word == "explore":
         if len(rest) != 1:
             raise ValueError("explore takes no value")

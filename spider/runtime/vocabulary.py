@@ -12,13 +12,15 @@ from dataclasses import dataclass
 from typing import Union
 
 from gait.commands import (
-    GAIT_COMMANDS, GaitCommand, LegFoot, LegJoints, Posture, ServoPower, SetPattern, Stop, Walk, is_gait_command,
+    GAIT_COMMANDS, LEG_NAMES, GaitCommand, LegFoot, LegJoints, LegLost, LegRestored, Posture, ServoPower, SetPattern, Stop,
+    Walk, is_gait_command, leg_index,
 )
 from spider.errors import ConfigError
 
 __all__ = [
     "Command", "GaitCommand", "LoopCommand", "GAIT_COMMANDS", "LOOP_COMMANDS", "is_gait_command",
-    "LegFoot", "LegJoints", "Posture", "ServoPower", "SetPattern", "Stop", "Walk",
+    "LegFoot", "LegJoints", "LegLost", "LegRestored", "LEG_NAMES", "leg_index", "Posture", "ServoPower", "SetPattern",
+    "Stop", "Walk",
     "Goal", "Explore", "CancelGoal", "SetMapping", "LidarMode", "SetPose", "GlobalLocalize",
     "forward", "backward", "rotate_left", "rotate_right", "stop", "power_on", "power_off",
     "parse_word", "WORDS", "DEFAULT_SPEED_MPS", "DEFAULT_RATE_RAD_S",
