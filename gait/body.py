@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gait.phase import in_stance, leg_phases
-from gait.stability import margin_grid, support_polygon
+from gait.stability import margin_grids, support_polygon
 from gait.transitions import expected_feet
 
 
@@ -59,6 +59,9 @@ def posture_pose(height_m: float, nominal_height_m: float, roll: float, pitch: f
 # margin's headroom covers). Shifting the body in x, y then moves the CoM by the same amount.
 
 
+SHIFT_STEP_M = 0.005  # grid of candidate body shifts [m]
+
+
 class ShiftSchedule(NamedTuple):
     """A periodic body shift: ``points[k]`` (2,) [m] in the walking frame at cycle phase ``phis[k]``, linear between."""
 
@@ -100,7 +103,8 @@ def best_shifts(margins: np.ndarray, grid: np.ndarray, max_step_m: np.ndarray, s
 
 
 def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: np.ndarray, neutral_xy: np.ndarray,
-                   twist: np.ndarray, end_velocity_frac: float, max_shift_m: float, shift_speed_mps: float) -> ShiftSchedule:
+                   twist: np.ndarray, end_velocity_frac: float, max_shift_m: float, shift_speed_mps: float,
+                   step_m: float = SHIFT_STEP_M) -> ShiftSchedule:
     """The body shift over one cycle of a pattern that keeps the CoM inside the support polygon of the stance feet.
 
     The support changes only where a leg lifts or lands. At each such switch the shift must be
@@ -113,14 +117,13 @@ def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: 
     legs = np.asarray(legs, dtype=bool)
     phis = np.unique(np.round(((duty - offsets[legs]) % 1.0), 12))  # lift-off phases of the working legs
     eps = 1e-6
-    grid = shift_grid(max_shift_m)
+    grid = shift_grid(max_shift_m, step_m)
     feet = expected_feet(leg_phases(phis[:, None], offsets), neutral_xy, twist, duty, cycle_time_s, end_velocity_frac)
     before = in_stance(leg_phases(phis[:, None] - eps, offsets), duty) & legs
     after = in_stance(leg_phases(phis[:, None] + eps, offsets), duty) & legs
-    margins = np.stack([
-        np.minimum(margin_grid(grid, support_polygon(f[b])), margin_grid(grid, support_polygon(f[a])))
-        for f, b, a in zip(feet, before, after)
-    ])
+    hulls = [support_polygon(f[b]) for f, b in zip(feet, before)] + [support_polygon(f[a]) for f, a in zip(feet, after)]
+    both = margin_grids(grid, hulls)
+    margins = np.minimum(both[: len(phis)], both[len(phis):])  # (K, M)
     gaps = (np.roll(phis, -1) - phis) % 1.0
     gaps[gaps == 0.0] = 1.0  # one switch per cycle
     idx, margin = best_shifts(margins, grid, shift_speed_mps * gaps * cycle_time_s)

@@ -33,6 +33,7 @@ from gait.stability import stability_margin
 from gait.transitions import entry_phase
 
 _MIN_SWING = 0.4  # a swing never starts with less than this fraction of its nominal time left
+_SCHEDULE_TWIST_STEP = np.array([0.01, 0.01, 0.02])  # the body shift is planned for the twist rounded to this (m/s, m/s, rad/s)
 _ZERO_TWIST = np.zeros(3)
 _ZERO_TWIST.flags.writeable = False
 
@@ -276,7 +277,8 @@ class GaitEngine:
 
     def shift_schedule(self) -> ShiftSchedule:
         """The body shift planned over the cycle for the current target twist (gait/body.py), recomputed when it changes."""
-        p, ahead = self.params, self._limited_target()
+        p = self.params
+        ahead = np.round(self._limited_target() / _SCHEDULE_TWIST_STEP) * _SCHEDULE_TWIST_STEP  # replanned per step, not per tick
         key = (ahead.tobytes(), self.lost.tobytes(), self.duty, self.cycle_time_s, p.max_body_shift_m, p.body_shift_speed_mps)
         if key != self._schedule_key:
             self._schedule = shift_schedule(self.pattern.offsets, self.duty, self.cycle_time_s, ~self.lost, self.neutral[:, :2],

@@ -115,7 +115,7 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
 
     def polygon_margins(stance: frozenset[int]) -> np.ndarray:
         if stance not in grids:
-            grids[stance] = margin_grid(grid, support_polygon(neutral_xy[sorted(stance)]))
+            grids[stance] = margin_grid(grid, support_polygon(neutral_xy[sorted(stance)]), exact_outside=False)
         return grids[stance]
 
     best: tuple[float, tuple[int, ...], int] | None = None

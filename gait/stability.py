@@ -47,11 +47,14 @@ def support_polygon(feet_xy: np.ndarray) -> np.ndarray:
     return np.array(hull, dtype=float)
 
 
-def margin_grid(points_xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
+def margin_grid(points_xy: np.ndarray, hull: np.ndarray, exact_outside: bool = True) -> np.ndarray:
     """Signed margin (M,) of each of the points (M, 2) in the convex ``hull`` (K, 2) from ``support_polygon``.
 
     Inside: the smallest distance to an edge line (for a convex polygon that is the distance to the
     boundary). Outside, or for a degenerate hull: minus the distance to the hull's boundary.
+    ``exact_outside=False`` (planners): outside a proper polygon, the most violated edge line's
+    signed distance instead, which has the right sign, is concave like the inside margin, and costs
+    a fraction of the exact distance.
     """
     pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
     hull = np.asarray(hull, dtype=float).reshape(-1, 2)
@@ -62,17 +65,51 @@ def margin_grid(points_xy: np.ndarray, hull: np.ndarray) -> np.ndarray:
     a = hull
     b = np.roll(hull, -1, axis=0) if len(hull) >= 3 else hull[::-1]
     edge = b - a  # (K, 2)
-    length = np.linalg.norm(edge, axis=1)  # (K,)
+    length = np.sqrt(edge[:, 0] ** 2 + edge[:, 1] ** 2)  # (K,)
+    if len(hull) >= 3:
+        # signed distance to each edge line, positive on the left (inside of a CCW polygon)
+        nx, ny = -edge[:, 1] / length, edge[:, 0] / length
+        line = pts[:, :1] * nx + pts[:, 1:] * ny - (a[:, 0] * nx + a[:, 1] * ny)  # (M, K)
+        inside = line.min(axis=1)
+        if not exact_outside or inside.min() >= 0.0:
+            return inside
+        out = inside < 0.0
+        result = inside.copy()
+        result[out] = -_segment_distance(pts[out], a, edge, length)
+        return result
+    return -_segment_distance(pts, a, edge, length)
+
+
+def margin_grids(points_xy: np.ndarray, hulls: list[np.ndarray]) -> np.ndarray:
+    """``margin_grid(points, hull, exact_outside=False)`` for many hulls at once -> (H, M); one numpy pass for the planners."""
+    pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    proper = [i for i, h in enumerate(hulls) if len(h) >= 3]
+    out = np.empty((len(hulls), len(pts)))
+    for i in set(range(len(hulls))) - set(proper):
+        out[i] = margin_grid(pts, hulls[i], exact_outside=False)
+    if proper:
+        k_max = max(len(hulls[i]) for i in proper)
+        lines = []  # per hull, k_max rows (nx, ny, c): inside where nx x + ny y - c >= 0; plain floats, the hulls are tiny
+        for i in proper:
+            a = hulls[i].tolist()
+            rows = []
+            for j, (ax, ay) in enumerate(a):
+                bx, by = a[(j + 1) % len(a)]
+                length = math.hypot(bx - ax, by - ay)
+                nx, ny = -(by - ay) / length, (bx - ax) / length
+                rows.append((nx, ny, nx * ax + ny * ay))
+            lines.append(rows + rows[:1] * (k_max - len(rows)))  # the first edge repeated: the same line changes no minimum
+        arr = np.array(lines)  # (H', k_max, 3)
+        x, y = pts[None, :, None, 0], pts[None, :, None, 1]
+        out[proper] = (x * arr[:, None, :, 0] + y * arr[:, None, :, 1] - arr[:, None, :, 2]).min(axis=2)
+    return out
+
+
+def _segment_distance(pts: np.ndarray, a: np.ndarray, edge: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Distance (M,) of points (M, 2) to the nearest of the segments a + s edge, s in [0, 1] (K segments)."""
     rel = pts[:, None, :] - a[None, :, :]  # (M, K, 2)
-    # distance to each edge segment
     s = np.clip(np.einsum("mkj,kj->mk", rel, edge) / (length**2)[None, :], 0.0, 1.0)
-    seg = np.linalg.norm(rel - s[..., None] * edge[None, :, :], axis=2).min(axis=1)  # (M,)
-    if len(hull) < 3:
-        return -seg
-    # signed distance to each edge line, positive on the left (inside of a CCW polygon)
-    line = (edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]) / length[None, :]  # (M, K)
-    inside = line.min(axis=1)
-    return np.where(inside >= 0.0, inside, -seg)
+    return np.linalg.norm(rel - s[..., None] * edge[None, :, :], axis=2).min(axis=1)
 
 
 def stability_margin(com_xy, feet_xy: np.ndarray) -> float:
