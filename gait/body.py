@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gait.kinematics import Reach, out_of_reach
 from gait.phase import in_stance, leg_phases
 from gait.stability import margin_grids, support_polygon
 from gait.transitions import expected_feet
@@ -60,6 +61,7 @@ def posture_pose(height_m: float, nominal_height_m: float, roll: float, pitch: f
 
 
 SHIFT_STEP_M = 0.005  # grid of candidate body shifts [m]
+_REACH_PENALTY_M = 1.0  # subtracted from the margin of a shift that puts a stance foot out of reach
 
 
 class ShiftSchedule(NamedTuple):
@@ -104,7 +106,7 @@ def best_shifts(margins: np.ndarray, grid: np.ndarray, max_step_m: np.ndarray, s
 
 def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: np.ndarray, neutral_xy: np.ndarray,
                    twist: np.ndarray, end_velocity_frac: float, max_shift_m: float, shift_speed_mps: float,
-                   step_m: float = SHIFT_STEP_M) -> ShiftSchedule:
+                   step_m: float = SHIFT_STEP_M, reach: Reach | None = None) -> ShiftSchedule:
     """The body shift over one cycle of a pattern that keeps the CoM inside the support polygon of the stance feet.
 
     The support changes only where a leg lifts or lands. At each such switch the shift must be
@@ -112,7 +114,8 @@ def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: 
     puts them); between switches it moves linearly. For straight steady walking the stance feet
     and the shift both move linearly, so the margin, a concave function of their relative
     position, is least at the switches: the planned ``margin_m`` bounds the whole cycle.
-    ``legs`` (8,) bool: the legs that walk (the lost ones never support).
+    ``legs`` (8,) bool: the legs that walk (the lost ones never support). With ``reach``, shifts that
+    would put a stance foot out of reach at a switch are taken only if no other shift is left.
     """
     legs = np.asarray(legs, dtype=bool)
     phis = np.unique(np.round(((duty - offsets[legs]) % 1.0), 12))  # lift-off phases of the working legs
@@ -124,6 +127,10 @@ def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: 
     hulls = [support_polygon(f[b]) for f, b in zip(feet, before)] + [support_polygon(f[a]) for f, a in zip(feet, after)]
     both = margin_grids(grid, hulls)
     margins = np.minimum(both[: len(phis)], both[len(phis):])  # (K, M)
+    if reach is not None:
+        body_feet = feet[:, None, :, :] - grid[None, :, None, :]  # (K, M, 8, 2): the feet seen from each shifted body
+        stance = (before | after)[:, None, :]  # (K, 1, 8)
+        margins = margins - _REACH_PENALTY_M * out_of_reach(reach, body_feet, stance)
     gaps = (np.roll(phis, -1) - phis) % 1.0
     gaps[gaps == 0.0] = 1.0  # one switch per cycle
     idx, margin = best_shifts(margins, grid, shift_speed_mps * gaps * cycle_time_s)

@@ -23,9 +23,9 @@ from gait.body import ShiftSchedule, feet_in_body, feet_in_walk, posture_pose, s
 from gait.foot_trajectory import (
     foot_velocity, hermite5_point, return_swing, slew_point, stance_step, swing_height, touchdown_targets,
 )
-from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet
+from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet, planar_reach
 from gait.limits import limit_twist, slew_twist
-from gait.lost_legs import FaultPattern, fault_pattern, folded_q, working_legs
+from gait.lost_legs import MIN_LEGS, FaultPattern, fault_pattern, folded_q, working_legs
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import leg_phases, pattern
@@ -51,6 +51,7 @@ class GaitEngine:
         self.geom, self.params = geom, params
         self.neutral = neutral_feet(geom, params.stance_foot_radius_m, params.body_height_m, params.foot_ball_m)  # (8, 3)
         self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
+        self.reach = planar_reach(geom, float(self.neutral[0, 2] - geom.mount[0, 2]))  # where a stance foot can be
         self.mode = "stand"
         self.lost = ~working_legs(params.lost_legs)  # (8,) bool: folded, never put down
         self.fault: FaultPattern | None = None  # the re-phased pattern while legs are lost
@@ -184,14 +185,17 @@ class GaitEngine:
             )
 
     def _request_lost(self, c: cmd.LegLost | cmd.LegRestored) -> None:
-        """Validate the new lost set now (ValueError, nothing changed); take it at the next standing moment."""
+        """Validate the new lost set now (ValueError, nothing changed); take it at the next standing moment.
+
+        The pattern search (a fraction of a second, once per lost set) runs then too, never mid-stride.
+        """
         leg = cmd.leg_index(c.leg)
         current = self._lost_request if self._lost_request is not None else frozenset(self.lost_legs)
         new = current | {leg} if isinstance(c, cmd.LegLost) else current - {leg}
         if new == current:
             return  # repeated every tick by a source that holds it
-        if new:
-            self._fault_for(new)  # too many lost legs: ValueError before anything changes
+        if len(new) > 8 - MIN_LEGS:  # before anything changes; the pattern search itself runs when standing
+            raise ValueError(f"{len(new)} legs lost; at most {8 - MIN_LEGS} can be (a statically stable gait needs {MIN_LEGS} legs)")
         self._lost_request = None if new == frozenset(self.lost_legs) else new
         if self.mode == "single":
             self._single_request = None
@@ -253,7 +257,7 @@ class GaitEngine:
 
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
         cycle_s, duty = self.params.cycle(self._base_pattern)
-        return fault_pattern(lost, self.neutral[:, :2], (1.0 - duty) * cycle_s, self.params)
+        return fault_pattern(lost, self.neutral[:, :2], (1.0 - duty) * cycle_s, self.params, self.reach)
 
     def _take_lost(self, new: frozenset[int]) -> None:
         """Standing: fold the newly lost legs (from where they are), put restored ones down at neutral."""
@@ -282,7 +286,8 @@ class GaitEngine:
         key = (ahead.tobytes(), self.lost.tobytes(), self.duty, self.cycle_time_s, p.max_body_shift_m, p.body_shift_speed_mps)
         if key != self._schedule_key:
             self._schedule = shift_schedule(self.pattern.offsets, self.duty, self.cycle_time_s, ~self.lost, self.neutral[:, :2],
-                                            ahead, p.swing_end_velocity_frac, p.max_body_shift_m, p.body_shift_speed_mps)
+                                            ahead, p.swing_end_velocity_frac, p.max_body_shift_m, p.body_shift_speed_mps,
+                                            reach=self.reach)
             self._schedule_key = key
         return self._schedule
 

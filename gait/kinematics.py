@@ -170,3 +170,40 @@ def neutral_feet(geom: LegGeometry, foot_radius_m: float, body_height_m: float, 
     feet = geom.mount + out
     feet[:, 2] = geom.mount[:, 2] - body_height_m + foot_ball_m
     return feet
+
+
+class Reach(NamedTuple):
+    """Where each foot can stand at one height: a radial interval from its coxa axis and the coxa's angle range."""
+
+    mount_xy: np.ndarray  # (8, 2) coxa axes in the body frame [m]
+    yaw: np.ndarray  # (8,) leg directions at q_coxa = 0 [rad]
+    r_min_m: float  # horizontal distance from the coxa axis [m]
+    r_max_m: float
+    coxa_lo: float  # [rad]
+    coxa_hi: float
+
+
+def planar_reach(geom: LegGeometry, foot_z_m: float, step_m: float = 0.001) -> Reach:
+    """The reach of every leg for feet at body-frame height ``foot_z_m`` (legs share segments and limits).
+
+    Sampled along a leg's direction with ``leg_ik``, so it is exactly the in-limit set at that height
+    (to ``step_m``); the coxa turns the leg plane without changing it.
+    """
+    r = np.arange(0.0, geom.coxa + geom.femur + geom.tibia, step_m)
+    one = geom._replace(mount=np.repeat(geom.mount[:1], len(r), axis=0), yaw=np.full(len(r), geom.yaw[0]))
+    feet = one.mount + np.stack([r * np.cos(geom.yaw[0]), r * np.sin(geom.yaw[0]), np.full(len(r), foot_z_m)], axis=1)
+    _, ok = leg_ik(one, feet)
+    if not ok.any():
+        raise ValueError(f"no foot position is reachable at height {foot_z_m} m")
+    inside = r[ok]
+    return Reach(geom.mount[:, :2].copy(), geom.yaw.copy(), float(inside.min()), float(inside.max()),
+                 float(geom.lower[0]), float(geom.upper[0]))
+
+
+def out_of_reach(reach: Reach, feet_xy: np.ndarray, legs: np.ndarray) -> np.ndarray:
+    """(...,) bool: some foot of ``legs`` ((..., 8) bool, broadcast), at ``feet_xy`` (..., 8, 2) in the body frame, is out of ``reach``."""
+    rel = np.asarray(feet_xy, dtype=float) - reach.mount_xy
+    r = np.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2)
+    bearing = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - reach.yaw)
+    bad = (r < reach.r_min_m) | (r > reach.r_max_m) | (bearing < reach.coxa_lo) | (bearing > reach.coxa_hi)
+    return np.any(bad & np.asarray(legs, dtype=bool), axis=-1)

@@ -35,8 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gait.body import best_shifts, shift_grid, shift_schedule
-from gait.kinematics import LegGeometry
+from gait.body import _REACH_PENALTY_M, best_shifts, shift_grid, shift_schedule
+from gait.kinematics import LegGeometry, Reach, out_of_reach
 from gait.limits import limit_twist
 from gait.params import GaitParams
 from gait.phase import Pattern
@@ -88,11 +88,12 @@ _CACHE: dict[tuple, FaultPattern] = {}
 _SHORTLIST = 6  # orders per w, best at neutral, that are also planned at the design speed
 
 
-def fault_pattern(lost, neutral_xy: np.ndarray, swing_time_s: float, params: GaitParams) -> FaultPattern:
+def fault_pattern(lost, neutral_xy: np.ndarray, swing_time_s: float, params: GaitParams, reach: Reach | None = None) -> FaultPattern:
     """The re-phased pattern for the legs not in ``lost`` (module docstring); ValueError if fewer than MIN_LEGS remain.
 
     ``neutral_xy`` (8, 2) [m]: the neutral feet; ``swing_time_s``: each foot's swing time [s]; the body
-    shift limits, the margin to keep and the speed limits come from ``params``. Cached: the search
+    shift limits, the margin to keep and the speed limits come from ``params``; with ``reach`` the
+    body shifts keep the stance feet within it where they can. Cached: the search
     runs once per lost set and setting.
     """
     lost = tuple(sorted({int(i) for i in lost}))
@@ -102,13 +103,13 @@ def fault_pattern(lost, neutral_xy: np.ndarray, swing_time_s: float, params: Gai
     neutral_xy = np.asarray(neutral_xy, dtype=float)
     p = params
     key = (lost, neutral_xy.tobytes(), swing_time_s, p.max_body_shift_m, p.body_shift_speed_mps, p.fault_min_margin_m,
-           p.max_speed_mps, p.max_stride_m, p.max_swing_speed_mps, p.swing_end_velocity_frac)
+           p.max_speed_mps, p.max_stride_m, p.max_swing_speed_mps, p.swing_end_velocity_frac, reach and repr(reach))
     if key not in _CACHE:
-        _CACHE[key] = _search(working, neutral_xy, swing_time_s, p)
+        _CACHE[key] = _search(working, neutral_xy, swing_time_s, p, reach)
     return _CACHE[key]
 
 
-def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: GaitParams) -> FaultPattern:
+def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: GaitParams, reach: Reach | None) -> FaultPattern:
     n = len(working)
     grid = shift_grid(p.max_body_shift_m)
     grids: dict[frozenset[int], np.ndarray] = {}
@@ -116,6 +117,9 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
     def polygon_margins(stance: frozenset[int]) -> np.ndarray:
         if stance not in grids:
             grids[stance] = margin_grid(grid, support_polygon(neutral_xy[sorted(stance)]), exact_outside=False)
+            if reach is not None:
+                legs = np.isin(np.arange(8), sorted(stance))
+                grids[stance] -= _REACH_PENALTY_M * out_of_reach(reach, neutral_xy[None, :, :] - grid[:, None, :], legs)
         return grids[stance]
 
     best: tuple[float, tuple[int, ...], int] | None = None
@@ -134,7 +138,7 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
             scored.append((round(least, 4), round(float(margins[np.arange(n), idx].mean()), 4), order))
         scored.sort(key=lambda item: (-item[0], -item[1]))  # stable: ties keep the enumeration order
         for neutral_margin, _, order in scored[:_SHORTLIST]:
-            least = min(neutral_margin, _margin_at_speed(order, w, cycle_s, neutral_xy, p))
+            least = min(neutral_margin, _margin_at_speed(order, w, cycle_s, neutral_xy, p, reach))
             if best is None or least > best[0] + 1e-9:
                 best = (least, order, w)
         if best is not None and best[2] == w and best[0] >= p.fault_min_margin_m:
@@ -145,13 +149,14 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
     return FaultPattern(Pattern(f"rolling{n}x{w}", offsets, duty, swing_time_s * n / w), order, w, least)
 
 
-def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy: np.ndarray, p: GaitParams) -> float:
+def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy: np.ndarray, p: GaitParams,
+                     reach: Reach | None) -> float:
     """The planned margin of the pattern walking straight ahead as fast as its limits allow (the longest forward stride)."""
     offsets, duty = rolling_offsets(order, w)
     ahead = limit_twist(np.array([p.max_speed_mps, 0.0, 0.0]), neutral_xy, duty, cycle_s, p)
     legs = np.isin(np.arange(8), order)
     return shift_schedule(offsets, duty, cycle_s, legs, neutral_xy, ahead, p.swing_end_velocity_frac, p.max_body_shift_m,
-                          p.body_shift_speed_mps).margin_m
+                          p.body_shift_speed_mps, reach=reach).margin_m
 
 
 def clearance_m(geom: LegGeometry, body_height_m: float, foot_ball_m: float) -> float:
