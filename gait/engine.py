@@ -280,9 +280,11 @@ class GaitEngine:
         return bool(np.all(np.abs(self._fold_q[self.lost] - folded_q(self.geom)) < 1e-6))
 
     def shift_schedule(self) -> ShiftSchedule:
-        """The body shift planned over the cycle for the current target twist (gait/body.py), recomputed when it changes."""
+        """The body shift planned over the cycle (gait/body.py) for the executed twist while walking (the target's
+        before), so a speed ramp is planned at the stride it takes; recomputed when that twist moves by a step."""
         p = self.params
-        ahead = np.round(self._limited_target() / _SCHEDULE_TWIST_STEP) * _SCHEDULE_TWIST_STEP  # replanned per step, not per tick
+        twist = self.twist if self.mode in ("walk", "stopping") else self._limited_target()  # the stride the feet take now
+        ahead = np.round(twist / _SCHEDULE_TWIST_STEP) * _SCHEDULE_TWIST_STEP  # replanned per step of it, not per tick
         key = (ahead.tobytes(), self.lost.tobytes(), self.duty, self.cycle_time_s, p.max_body_shift_m, p.body_shift_speed_mps)
         if key != self._schedule_key:
             self._schedule = shift_schedule(self.pattern.offsets, self.duty, self.cycle_time_s, ~self.lost, self.neutral[:, :2],
