@@ -19,12 +19,16 @@ which some order keeps the CoM inside the support polygon with ``min_margin_m`` 
   polygons (gait/body.py, the feet at neutral), and the order's score is the least margin over
   the cycle; the best order wins (exhaustive over the (n-1)! cyclic orders: 720 for seven legs).
 
+- the order's margin must also hold walking straight ahead at its longest stride (the shift
+  planned for it, gait/body.py), and the body shifts keep every stance foot within reach.
+
 With the description's geometry that gives, for any one leg lost, seven legs with three in swing
-(duty 4/7, 0.195 m/s at the swing limit; margin 0.108 m at neutral) and, for L2 + L3 lost, six
-legs with two in swing (duty 2/3; 0.071 m). When no w reaches ``min_margin_m`` (three legs lost on
-one side cannot be statically stable within the body shift limit) the best-scoring pattern is
-taken anyway and its margin says how far off it is. The cycle keeps the swing time of the
-configured pattern, so a foot's swing is as fast as in the intact gait.
+(duty 4/7, 0.195 m/s at the swing limit; planned margin 0.070-0.078 m at that speed) and, for
+L2 + L3 lost, six legs with two in swing (duty 2/3, 0.13 m/s; 0.028 m). When no w reaches
+``min_margin_m`` (three legs lost on one side cannot be statically stable within the body shift
+limit) the best-scoring pattern is taken anyway, the one with more support on a tie, and its
+margin says how far off it is. The cycle keeps the swing time of the configured pattern, so a
+foot's swing is as fast as in the intact gait.
 """
 
 from __future__ import annotations
@@ -122,7 +126,7 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
                 grids[stance] -= _REACH_PENALTY_M * out_of_reach(reach, neutral_xy[None, :, :] - grid[:, None, :], legs)
         return grids[stance]
 
-    best: tuple[float, tuple[int, ...], int] | None = None
+    best: tuple[float, tuple[int, ...], int] | None = None  # (least margin, order, w); ties go to the smaller w (more support)
     for w in range(n // 2, 0, -1):
         cycle_s = swing_time_s * n / w
         steps = np.full(n, p.body_shift_speed_mps * cycle_s / n)
@@ -139,7 +143,7 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
         scored.sort(key=lambda item: (-item[0], -item[1]))  # stable: ties keep the enumeration order
         for neutral_margin, _, order in scored[:_SHORTLIST]:
             least = min(neutral_margin, _margin_at_speed(order, w, cycle_s, neutral_xy, p, reach))
-            if best is None or least > best[0] + 1e-9:
+            if best is None or least > best[0] + 1e-9 or (best[2] != w and least > best[0] - 1e-9):
                 best = (least, order, w)
         if best is not None and best[2] == w and best[0] >= p.fault_min_margin_m:
             break  # the fastest w that keeps the margin
