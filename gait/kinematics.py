@@ -201,7 +201,7 @@ def planar_reach(geom: LegGeometry, foot_z_m: float, step_m: float = 0.001) -> R
 
 
 def out_of_reach(reach: Reach, feet_xy: np.ndarray, legs: np.ndarray) -> np.ndarray:
-    """(...,) bool: some foot of ``legs`` ((..., 8) bool, broadcast), at ``feet_xy`` (..., 8, 2) in the body frame, is out of ``reach``."""
+    """(...,) bool: some foot of ``legs`` ((..., 8) bool, broadcast) at ``feet_xy`` (..., 8, 2), body frame, is out of ``reach``."""
     rel = np.asarray(feet_xy, dtype=float) - reach.mount_xy
     r = np.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2)
     bearing = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - reach.yaw)

@@ -238,7 +238,10 @@ SETTLE_S = 1.5
 
 
 def _walk_twin(lost):
-    """Walk the twin forward at 0.2 m/s commanded with ``lost`` folded: (forward distance after SETTLE_S [m], trace, margins, lowest folded foot z)."""
+    """Walk the twin at 0.2 m/s commanded with ``lost`` folded.
+
+    Returns (forward distance after SETTLE_S [m], trace, per-tick margins, per-tick lowest folded foot centre z [m]).
+    """
     robot, _ = make_sim()
     d = robot.description
     engine = GaitEngine(d.geometry(), replace(d.gait_params(), lost_legs=tuple(lost)))
