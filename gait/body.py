@@ -61,7 +61,7 @@ def posture_pose(height_m: float, nominal_height_m: float, roll: float, pitch: f
 
 
 SHIFT_STEP_M = 0.005  # grid of candidate body shifts [m]
-_REACH_PENALTY_M = 1.0  # subtracted from the margin of a shift that puts a stance foot out of reach
+REACH_PENALTY_M = 1.0  # subtracted from the margin of a shift that puts a stance foot out of reach
 
 
 class ShiftSchedule(NamedTuple):
@@ -130,7 +130,7 @@ def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: 
     if reach is not None:
         body_feet = feet[:, None, :, :] - grid[None, :, None, :]  # (K, M, 8, 2): the feet seen from each shifted body
         stance = (before | after)[:, None, :]  # (K, 1, 8)
-        margins = margins - _REACH_PENALTY_M * out_of_reach(reach, body_feet, stance)
+        margins = margins - REACH_PENALTY_M * out_of_reach(reach, body_feet, stance)
     gaps = (np.roll(phis, -1) - phis) % 1.0
     gaps[gaps == 0.0] = 1.0  # one switch per cycle
     idx, margin = best_shifts(margins, grid, shift_speed_mps * gaps * cycle_time_s)

@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gait.body import _REACH_PENALTY_M, best_shifts, shift_grid, shift_schedule
+from gait.body import REACH_PENALTY_M, best_shifts, shift_grid, shift_schedule
 from gait.kinematics import LegGeometry, Reach, out_of_reach
 from gait.limits import limit_twist
 from gait.params import GaitParams
@@ -123,7 +123,7 @@ def _search(working: list[int], neutral_xy: np.ndarray, swing_time_s: float, p: 
             grids[stance] = margin_grid(grid, support_polygon(neutral_xy[sorted(stance)]), exact_outside=False)
             if reach is not None:
                 legs = np.isin(np.arange(8), sorted(stance))
-                grids[stance] -= _REACH_PENALTY_M * out_of_reach(reach, neutral_xy[None, :, :] - grid[:, None, :], legs)
+                grids[stance] -= REACH_PENALTY_M * out_of_reach(reach, neutral_xy[None, :, :] - grid[:, None, :], legs)
         return grids[stance]
 
     best: tuple[float, tuple[int, ...], int] | None = None  # (least margin, order, w); ties go to the smaller w (more support)
