@@ -112,6 +112,7 @@ class RunRecord:
     cpu_s: float = 0.0  # CPU time of this process during the loop (all its threads) [s]
     stages: StageTimes = field(default_factory=StageTimes)
     ignored: list[LoopCommand] = field(default_factory=list)  # loop commands nothing here could act on
+    min_stability_margin_m: float = math.inf  # least static stability margin while powered and standing [m]
 
 
 # ---- the loop -----------------------------------------------------------------------------------
@@ -349,10 +350,13 @@ class ControlLoop:
         latest = self._slam_latest
         pose = odom if latest is None else se2.compose(latest.pose, se2.relative(self._odom_at_slam, odom_gait))
         rec, est = self.record, self.estimator
+        margin = float(self.gait.stability_margin_m)
+        if self.powered and self.gait.height_m >= 0.9 * self.gait.params.body_height_m and margin == margin:
+            rec.min_stability_margin_m = min(rec.min_stability_margin_m, margin)
         status = {
             "elapsed_s": t - self.t_start, "ticks": rec.ticks, "overruns": rec.overruns, "dropped_scans": est.dropped,
             "loop_closures": est.loop_closures, "falls": rec.falls, "distance_m": self.distance_m,
-            "note": self.stack.status,
+            "stability_margin_m": margin, "note": self.stack.status,
         }
         if self._backend_status:
             status["backend"] = self._backend_status

@@ -16,6 +16,7 @@ show the map (maps are not made for nobody: in step they cost tick time).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -216,6 +217,7 @@ def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, di
         "loop_closures": est.loop_closures,
         "distance_m": round(session.loop.distance_m, 4),
         "falls": rec.falls,
+        "min_stability_margin_m": round(rec.min_stability_margin_m, 4) if math.isfinite(rec.min_stability_margin_m) else None,
         "ticks": rec.ticks,
         "tick_overruns": rec.overruns if session.pace != "sim" else None,
         "ik_clamped_ticks": int(getattr(session.gait, "ik_clamped_ticks", 0)),
