@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from spider.cli.inputs import OUTPUT_DIR
 from spider.errors import ConfigError
 
 HELP = "run the navigation scenario suite (goals across worlds, exploration) in parallel on Ray"
@@ -23,6 +24,7 @@ EXAMPLES = """examples:
   spider eval --out runs/eval                                   # room, office, loop, gen0: 5 goals each, both exploration rules
   spider eval --worlds office gen1 --goals 10 --seeds 0 1 2     # world x seed x goals
   spider eval --no-explore --goals 3 --num-cpus 2
+  spider eval --no-goto --explore-worlds office gen2                # exploration only
   spider eval --address ray://head:10001 --seeds 0 1 2 3 4 5 6 7   # an existing Ray cluster
 """
 
@@ -39,13 +41,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=[0], help="sim seeds (each world x seed is one scenario)")
     p.add_argument("--goals", type=int, default=5, help="random goals per goto scenario (default 5)")
     p.add_argument("--min-goal-distance-m", type=float, default=3.0, help="each goal at least this far from the last (default 3 m)")
+    p.add_argument("--no-goto", action="store_true", help="skip the goto scenarios (exploration only)")
     p.add_argument("--no-explore", action="store_true", help="skip the exploration scenarios")
     p.add_argument("--explore-worlds", nargs="+", default=["office"], help="worlds to explore (default office)")
     p.add_argument("--rules", nargs="+", default=["gain", "explore_lite"], help="exploration rules (default: both)")
     p.add_argument("--explore-limit-s", type=float, default=600.0, help="sim seconds per exploration run (default 600)")
     p.add_argument("--finish-s", type=float, default=0.0,
                    help="sim seconds more for a run still exploring at the limit to end by itself and walk home (default 0)")
-    p.add_argument("--out", type=Path, default=Path("runs/eval"), help="output directory")
+    p.add_argument("--out", type=OUTPUT_DIR, default=Path("runs/eval"), help="output directory")
     p.add_argument("--address", default=None, help="Ray cluster to join (e.g. auto, ray://HOST:10001); default: start a local Ray")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
 
@@ -77,8 +80,19 @@ def validate(args: argparse.Namespace) -> None:
     bad = sorted(set(args.rules) - set(RULES))
     if bad:
         raise ConfigError(f"unknown exploration rule(s) {', '.join(bad)}; choose from: {', '.join(RULES)}")
-    if args.goals < 0 or args.explore_limit_s <= 0 or args.finish_s < 0:
-        raise ConfigError("--goals must be >= 0, --explore-limit-s > 0 and --finish-s >= 0")
+    if args.goals < 1:
+        raise ConfigError(f"--goals must be >= 1 (random goals per goto scenario), got {args.goals}; "
+                          "to run only the exploration scenarios give --no-goto")
+    if args.no_goto and args.no_explore:
+        raise ConfigError("--no-goto and --no-explore together leave no scenario to run")
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise ConfigError(f"--num-cpus must be >= 1 (each scenario takes one CPU), got {args.num_cpus}")
+    if not args.min_goal_distance_m >= 0:
+        raise ConfigError(f"--min-goal-distance-m must be >= 0 m, got {args.min_goal_distance_m:g}")
+    if not args.explore_limit_s > 0:
+        raise ConfigError(f"--explore-limit-s must be > 0 s, got {args.explore_limit_s:g}")
+    if not args.finish_s >= 0:
+        raise ConfigError(f"--finish-s must be >= 0 s, got {args.finish_s:g}")
 
 
 def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
@@ -92,7 +106,7 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
         goto = ray.remote(num_cpus=1)(_goto_task)
         explore = ray.remote(num_cpus=1)(_explore_task)
         refs: dict[Any, str] = {}
-        if args.goals:
+        if not args.no_goto:
             for w in args.worlds:
                 for s in args.seeds:
                     refs[goto.remote(w, args.goals, s, args.min_goal_distance_m)] = "goto"
@@ -174,6 +188,7 @@ def write_plot(goals: list[dict], runs: list[dict], path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from spider.cli.sweep import on_loopback
 
+    validate(args)  # before Ray starts (a Ray left waiting on zero CPUs hangs and outlives a kill)
     if on_loopback(args.address):
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
@@ -181,7 +196,6 @@ def run(args: argparse.Namespace) -> int:
         import ray  # noqa: F401
     except ImportError as exc:
         raise ConfigError(f"spider eval needs the [scale] extra (ray, matplotlib): pip install 'spider-twin[scale]' ({exc.name} missing)") from exc
-    validate(args)
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")  # a busy machine starts the raylet slowly
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,13 +1,15 @@
 """`spider localize LOG --map MAP.yaml --out DIR`: Monte Carlo localisation over a recorded log, offline.
 
-LOG is a CARMEN log (.log/.clf, plain or .gz) or a spider msgpack log (`spider run --record FILE`),
-detected from the content; MAP is any map_server YAML (ours from `spider run` / `spider slam`, or
+LOG is a CARMEN log (.log/.clf, plain or .gz), an MCAP recording (`spider run --record run.mcap`, or a
+ROS 2 bag with LaserScan and Odometry: slam/mcap_log.py) or a spider msgpack log (`spider run --record
+run.msgpack`), detected from the content; MAP is any map_server YAML (ours from `spider run` / `spider slam`, or
 one made elsewhere). The filter starts at --initial-pose, or spread over the map with --global;
 by default at the log's start pose (the spawn of a spider log, the origin for CARMEN: where
 `spider slam` starts its map). Everything is checked before anything runs. Outputs, as a mapping
 run's: trajectory.tum (the estimate at every scan), ground_truth.tum (sim logs), metrics.json
-(ATE and convergence time when the log has ground truth, Kuemmerle relations with --relations,
-particle counts, update cost) and config.json (the effective AmclConfig).
+(ATE and convergence time when the log has ground truth: a sim recording, MCAP or msgpack; Kuemmerle
+relations with --relations; particle counts, update cost; ``map_mismatch`` when the scans never fit
+the map, see spider/estimators/localization_runner.py) and config.json (the effective AmclConfig).
 """
 
 from __future__ import annotations
@@ -18,9 +20,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from spider.cli.inputs import OUTPUT_DIR, text_input
+from spider.cli.slam import RELATIONS
 from spider.errors import ConfigError
 
-HELP = "localise on a saved map over a CARMEN or spider log; write trajectory.tum, metrics.json"
+MAP_YAML = text_input("a map YAML (image, resolution, origin), not the map's image")
+
+HELP = "localise on a saved map over a CARMEN log, an MCAP recording or a spider msgpack log; write trajectory.tum, metrics.json"
 EXAMPLES = """examples:
   spider run --world office --record runs/walk/log.msgpack --out runs/walk     # a log and its map
   spider localize runs/walk/log.msgpack --map runs/walk/map.yaml --out runs/walk-loc
@@ -34,13 +40,13 @@ CARMEN_MAX_RANGE_M = 25.0  # as SlamConfig.for_carmen
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz) or spider msgpack log")
-    p.add_argument("--map", type=Path, required=True, help="map YAML (map_server / Nav2 format)")
-    p.add_argument("--out", type=Path, required=True, help="output directory (created; files in it are replaced)")
+    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
+    p.add_argument("--map", type=MAP_YAML, required=True, help="map YAML (map_server / Nav2 format)")
+    p.add_argument("--out", type=OUTPUT_DIR, required=True, help="output directory (created; files in it are replaced)")
     start = p.add_mutually_exclusive_group()
     start.add_argument("--initial-pose", default=None, metavar="X,Y,YAW", help="start pose [m, m, rad] in the map frame")
     start.add_argument("--global", dest="global_", action="store_true", help="global localisation: start spread over the free space")
-    p.add_argument("--relations", type=Path, default=None, metavar="FILE", help="Kuemmerle .relations file: relations error in metrics.json")
+    p.add_argument("--relations", type=RELATIONS, default=None, metavar="FILE", help="Kuemmerle .relations file: relations error in metrics.json")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
     p.add_argument("--nav2", action="store_true", help="Nav2 AMCL's default parameters instead of ours")
     p.add_argument("--refine", choices=("auto", "off", "field", "icp"), default="auto",
@@ -51,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_map_arguments(parser: argparse.ArgumentParser) -> None:
     """`spider run`'s localisation flags (for the lead to add to run.py): --map, --initial-pose, --global."""
-    parser.add_argument("--map", type=Path, default=None, help="localise on this saved map (YAML) instead of mapping")
+    parser.add_argument("--map", type=MAP_YAML, default=None, help="localise on this saved map (YAML) instead of mapping")
     start = parser.add_mutually_exclusive_group()
     start.add_argument("--initial-pose", default=None, metavar="X,Y,YAW", help="with --map: start pose [m, m, rad] (default: the spawn in the sim, the origin on the robot)")
     start.add_argument("--global", dest="global_", action="store_true", help="with --map: global localisation from a uniform spread")
@@ -154,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         grid = load_map(args.map)
     except MapFormatError as exc:
         raise ConfigError(str(exc)) from exc
-    if kind == "spider" and any(s.odom_pose is None for s in scans):
+    if kind in ("spider", "mcap") and any(s.odom_pose is None for s in scans):
         raise ConfigError(f"{args.log}: the log has scans without odometry (localisation needs the gait odometry)")
     from spider.cli.slam import read_relations_arg
 
@@ -169,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     if args.refine != "auto":
         config = config.with_(refine=args.refine != "off", **({"refine_method": args.refine} if args.refine != "off" else {}))
     truth = None
-    if kind == "spider" and all(s.truth_pose is not None for s in scans):
+    if kind in ("spider", "mcap") and scans and all(s.truth_pose is not None for s in scans):
         truth = np.array([s.truth_pose for s in scans])
     runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth)
     stamps, poses = runner.trajectory()

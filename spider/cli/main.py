@@ -6,7 +6,9 @@ Each command module defines ``HELP`` (one line), ``EXAMPLES`` (worked examples f
 An error of ours (a ``SpiderError``, or a ``ValueError`` raised by the project's own code: gait
 and slam are libraries and raise ValueError) ends the command with one ``spider CMD: error: ...``
 line on stderr and exit code 2, no traceback; ``SPIDER_TRACEBACK=1`` shows it anyway. Anything
-else (a bug) keeps its traceback.
+else (a bug) keeps its traceback. A value argparse refuses (spider/cli/inputs.py checks files, folders,
+addresses and backends while parsing) is the same one line, ``spider CMD: error: argument --FLAG: ...``;
+the usage is in ``--help``.
 """
 
 from __future__ import annotations
@@ -32,8 +34,15 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line error (no usage block before it); subcommands inherit it."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spider", description="Spider twin: 8-legged robot, its MuJoCo twin, gait and SLAM.")
+    parser = _Parser(prog="spider", description="Spider twin: 8-legged robot, its MuJoCo twin, gait and SLAM.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in COMMANDS.items():
         try:
@@ -73,8 +82,10 @@ def is_our_error(exc: BaseException) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from spider.cli.inputs import join_negative_values
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.command is None:
         parser.print_help()
         return 2

@@ -11,15 +11,18 @@ EXAMPLES = """examples:
   spider pair --out robot1.key --robot pi@robot1.local
 
 The file holds 32 random bytes as 64 hex digits, mode 0600. Both ends need the same file:
-copy it to the robot, then `spider serve` there and `spider run --backend udp://ROBOT:7770` here
-print the same fingerprint.
+copy it to the robot, then `spider serve` there and `spider run`, `spider teleop` or `spider station`
+with `--backend udp://ROBOT:7770` here print the same fingerprint ("key ..."). Over udp:// a --key
+file that does not exist is an error (it is never made there: a new key could not match the robot's).
 """
 
 ROBOT_KEY = ".config/spider/link.key"  # where `spider serve` looks by default, relative to the robot user's home
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default=None, metavar="FILE",
+    from spider.cli.inputs import OUTPUT_FILE
+
+    parser.add_argument("--out", type=OUTPUT_FILE, default=None, metavar="FILE",
                         help="key file to write (default $SPIDER_LINK_KEY, else ~/.config/spider/link.key)")
     parser.add_argument("--force", action="store_true", help="replace an existing key file")
     parser.add_argument("--robot", default="pi@robot.local", metavar="USER@HOST",

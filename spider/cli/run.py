@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from spider.cli.inputs import BACKEND, OUTPUT_DIR, text_input
 from spider.session.options import DEFAULT_WORLD, RunOptions
 
 HELP = "run the robot: commands -> gait -> robot -> lidar -> SLAM; writes map, trajectories and metrics"
@@ -31,7 +32,7 @@ the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_run_arguments(parser)
     src = parser.add_mutually_exclusive_group()
-    src.add_argument("--commands", type=Path, default=None, help="command file to drive the robot")
+    src.add_argument("--commands", type=text_input("a command file (text lines 't command')"), default=None, help="command file to drive the robot")
     src.add_argument("--route", default=None, help="built-in route (default: the world's own, room_loop in room, office_loop in office)")
     parser.add_argument("--duration", type=float, default=None, help="robot seconds to run (default: until the last command line)")
     parser.add_argument("--realtime", action="store_true", help="hold the sim to the wall clock (SLAM then runs beside the loop)")
@@ -45,14 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags `spider run` and `spider teleop` share: backend, world, seed, outputs, viewer, log, link key."""
-    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
+    parser.add_argument("--backend", type=BACKEND, default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
     parser.add_argument("--world", default=None, help=f"sim world: built-in name or a map YAML (default: {DEFAULT_WORLD})")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
+    parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     viz = parser.add_mutually_exclusive_group()
     viz.add_argument("--rrd", type=Path, default=None, help="record a Rerun file (headless)")
     viz.add_argument("--viz", action="store_true", help="open the Rerun viewer live")
-    parser.add_argument("--record", type=Path, default=None, help="msgpack log of scans, commands and (sim) ground truth, for `spider slam`")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="record the run for `spider slam` / `spider localize`, by suffix: .mcap (MCAP, ROS 2 messages for Foxglove) "
+                             "or .msgpack (the older spider log): scans, odometry, commands and (sim) ground truth")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
     parser.add_argument("--lidar-port", default=None, help="RPLidar serial port (real only; default /dev/ttyUSB0)")

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
 import sys
 
 HELP = "host a backend (the real robot on the Pi, or the sim) on UDP for the paired station"
 EXAMPLES = """examples:
   spider serve                                   # on the Pi: real robot on 0.0.0.0:7770, key ~/.config/spider/link.key
-  spider serve --backend sim --bind 127.0.0.1:7770 --world room   # the twin behind the link, paced by the wall clock
+  spider serve --backend sim --bind 127.0.0.1:7770   # the twin (room world, as run and station) behind the link
   spider serve --lidar-port /dev/ttyAMA0 --power-down-after 3
   # then on the station: spider run --backend udp://ROBOT:7770   (same key file on both ends: docs/robot.md)
 
@@ -20,18 +21,14 @@ stays off until the station sends power off, then on. Ctrl-C or SIGTERM powers t
 """
 
 
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got '{text}'")
-    return host or "0.0.0.0", int(port)
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from spider.cli.inputs import host_port
+    from spider.session.options import DEFAULT_WORLD
+
     parser.add_argument("--backend", choices=("real", "sim"), default="real", help="what to host (default: real)")
-    parser.add_argument("--bind", type=_host_port, default=("0.0.0.0", 7770), help="HOST:PORT to listen on (default 0.0.0.0:7770; port 0: any free)")
+    parser.add_argument("--bind", type=host_port("0.0.0.0"), default=("0.0.0.0", 7770), help="HOST:PORT to listen on (default 0.0.0.0:7770; port 0: any free)")
     parser.add_argument("--key", default=None, help="link key file (default ~/.config/spider/link.key, created with mode 0600 if missing)")
-    parser.add_argument("--world", default=None, help="sim world: built-in name or map YAML (sim only)")
+    parser.add_argument("--world", default=None, help=f"sim world: built-in name or map YAML (sim only; default {DEFAULT_WORLD}, as run and station)")
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
     parser.add_argument("--lidar-port", default="/dev/ttyUSB0", help="RPLidar serial port (real only; default /dev/ttyUSB0)")
     parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
@@ -59,13 +56,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(str(exc)) from exc
     if args.backend == "real" and args.world is not None:
         raise ConfigError("--world applies to --backend sim only")
+    from spider.link.address import check_bindable
+    from spider.session.options import DEFAULT_WORLD
+
+    check_bindable(*args.bind, socket.SOCK_DGRAM, flag="--bind")  # the port is free and the address ours, before the robot opens
     key = load_key(args.key)
     desc = load_description(args.description)
     if args.backend == "sim":
-        options = {"seed": args.seed, "description": desc}
-        if args.world is not None:
-            options["world"] = args.world
-        robot = open_robot("sim", **options)
+        robot = open_robot("sim", seed=args.seed, description=desc, world=args.world or DEFAULT_WORLD)
     else:
         robot = open_robot("real", description=desc, lidar_port=None if args.no_lidar else args.lidar_port)
     with powered_down_on_exit(robot):

@@ -22,7 +22,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from spider.cli.inputs import OUTPUT_DIR, text_input
 from spider.errors import ConfigError
+
+RELATIONS = text_input("a Kuemmerle .relations file (text lines of relative poses)")
 
 HELP = "run SLAM over a CARMEN log, an MCAP recording or a spider msgpack log; write trajectory.tum, map.yaml/pgm/png, metrics.json"
 EXAMPLES = """examples:
@@ -36,10 +39,10 @@ EXAMPLES = """examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
-    p.add_argument("--out", type=Path, required=True, help="output directory (created; files in it are replaced)")
+    p.add_argument("--out", type=OUTPUT_DIR, required=True, help="output directory (created; files in it are replaced)")
     p.add_argument("--no-odometry", action="store_true", help="ignore the log's odometry (scan matching only)")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")
-    p.add_argument("--relations", type=Path, default=None, metavar="FILE",
+    p.add_argument("--relations", type=RELATIONS, default=None, metavar="FILE",
                    help="Kuemmerle .relations file: adds trans_mean/std, rot_mean_deg/std to metrics.json")
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell] (default 0.05)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

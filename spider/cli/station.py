@@ -20,20 +20,15 @@ every page and socket is refused. One browser drives at a time; others watch unt
 """
 
 
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got '{text}'")
-    return host.strip("[]") or "127.0.0.1", int(port)
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
+    from spider.cli.inputs import BACKEND, OUTPUT_DIR, host_port
+
+    parser.add_argument("--backend", type=BACKEND, default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
     parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
-    parser.add_argument("--bind", type=_host_port, default=("127.0.0.1", 8080), help="HOST:PORT of the web page (default 127.0.0.1:8080; port 0: any free)")
+    parser.add_argument("--bind", type=host_port("127.0.0.1"), default=("127.0.0.1", 8080), help="HOST:PORT of the web page (default 127.0.0.1:8080; port 0: any free)")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: ./runs/<timestamp>/)")
+    parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
     from spider.cli.localize import add_map_arguments
 
@@ -96,8 +91,13 @@ def finish(session: Any, write_outputs: bool = True) -> dict | None:
 def run(args: argparse.Namespace) -> int:
     import threading
 
+    from spider.errors import ConfigError
+    from spider.link.address import check_bindable
     from spider.station.server import ServerThread
 
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration must be > 0 s, got {args.duration:g}")
+    check_bindable(*args.bind, reuse_address=True, flag="--bind")  # the port is free and the address ours, before the robot opens
     session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args)
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()

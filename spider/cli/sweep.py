@@ -10,10 +10,12 @@ spider/GaitTune-v0 with zero residuals and measures speed, cost of transport and
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 from typing import Any
 
+from spider.cli.inputs import OUTPUT_DIR
 from spider.errors import ConfigError
 from spider.session.sweep_report import COLUMNS, METRICS
 
@@ -40,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration-s", type=float, default=6.0, help="measured walking time per trial [s]")
     p.add_argument("--warmup-s", type=float, default=1.0, help="start-up time before measuring [s]")
     p.add_argument("--metric", choices=sorted(METRICS), default="score", help="what 'best' means (default score)")
-    p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output directory")
+    p.add_argument("--out", type=OUTPUT_DIR, default=Path("runs/sweep"), help="output directory")
     p.add_argument("--address", default=None, help="Ray cluster to join (e.g. auto, ray://HOST:10001); default: start a local Ray")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)")
     p.add_argument("--cpus-per-trial", type=float, default=1.0, help="Ray CPUs per trial (default 1)")
@@ -129,7 +131,36 @@ def on_loopback(address: str | None) -> bool:
     return host in ("localhost", "::1") or host.startswith("127.")
 
 
+RANGES = {"--cycle-scale": "cycle_scale", "--duty-offset": "duty_offset", "--step-height-m": "step_height_m",
+          "--speed-mps": "speed_mps"}
+POSITIVE_RANGES = ("--cycle-scale", "--step-height-m", "--speed-mps")  # a gait needs a cycle, a step and a speed
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Every number checked before Ray starts: a negative trial length would 'measure' NaN speeds, and a
+    reversed range is Ray's traceback."""
+    if args.samples < 1:
+        raise ConfigError(f"--samples must be >= 1, got {args.samples}")
+    if not args.duration_s > 0:
+        raise ConfigError(f"--duration-s must be > 0 s (walking time measured per trial), got {args.duration_s:g}")
+    if not args.warmup_s >= 0:
+        raise ConfigError(f"--warmup-s must be >= 0 s, got {args.warmup_s:g}")
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise ConfigError(f"--num-cpus must be >= 1, got {args.num_cpus}")
+    if not args.cpus_per_trial > 0:
+        raise ConfigError(f"--cpus-per-trial must be > 0, got {args.cpus_per_trial:g}")
+    for flag, name in RANGES.items():
+        low, high = getattr(args, name)
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise ConfigError(f"{flag} MIN MAX: both must be finite numbers, got {low:g} {high:g}")
+        if low > high:
+            raise ConfigError(f"{flag} MIN MAX: MIN {low:g} is above MAX {high:g}")
+        if flag in POSITIVE_RANGES and not low > 0:
+            raise ConfigError(f"{flag} MIN MAX: both must be > 0, got {low:g} {high:g}")
+
+
 def run(args: argparse.Namespace) -> int:
+    validate(args)
     if on_loopback(args.address):  # one machine: Ray on loopback (it would bind and dial the outward IP)
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
@@ -137,8 +168,6 @@ def run(args: argparse.Namespace) -> int:
         import ray  # noqa: F401
     except ImportError as exc:
         raise ConfigError(f"spider sweep needs the [scale] extra (ray[tune], matplotlib): pip install 'spider-twin[scale]' ({exc.name} missing)") from exc
-    if args.samples < 1:
-        raise ConfigError("--samples must be at least 1")
     from spider.robot.description import load_description
     from spider.session.sweep_report import best_gait, best_row, gait_section, replace_gait_section, write_plot, write_table
 

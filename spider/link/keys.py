@@ -1,7 +1,9 @@
 """The key a station and its robot share: a file of 32 random bytes (hex), owner-only permissions.
 
-Pairing = the same key file on both ends (docs/robot.md; ``spider pair`` makes one). The first use
-creates the file at the default location (``$SPIDER_LINK_KEY``, else ``$XDG_CONFIG_HOME/spider/link.key``,
+Pairing = the same key file on both ends (docs/robot.md; ``spider pair`` makes one). The station side
+(``StationRobot``) only reads a key: a missing file is an error naming it, never a new key that
+could not match the robot's. ``load_key`` on the robot (``spider serve``) creates a missing file on first use
+at the given path or the default location (``$SPIDER_LINK_KEY``, else ``$XDG_CONFIG_HOME/spider/link.key``,
 i.e. ``~/.config/spider/link.key``) with mode 0600 in a 0700 directory; a key file readable by others is refused, as ssh refuses keys.
 """
 
@@ -51,7 +53,9 @@ def load_key(path: str | Path | None = None, *, create: bool = True) -> bytes:
     p = Path(path).expanduser() if path is not None else default_key_path()
     if not p.exists():
         if not create:
-            raise ConfigError(f"link key file {p} does not exist; copy the robot's key there (docs/robot.md, pairing)")
+            make = "spider pair" if path is None else f"spider pair --out {p}"
+            raise ConfigError(f"link key file {p} does not exist; check the path, or make a key with `{make}` "
+                              "and copy it to the robot (docs/robot.md, pairing)")
         return create_key(p)
     mode = stat.S_IMODE(p.stat().st_mode)
     if mode & 0o077:

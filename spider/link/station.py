@@ -24,7 +24,6 @@ import socket
 import threading
 import time
 from collections import deque
-from urllib.parse import urlparse
 
 import numpy as np
 
@@ -32,6 +31,7 @@ from spider.robot.description import RobotDescription, load_description
 from spider.errors import BackendError, ConfigError
 from spider.robot.hal import LidarModeInfo, LidarScan
 from spider.robot.lidar_mode import check_sector
+from spider.link.address import parse_udp_url
 from spider.link.keys import fingerprint, load_key
 from spider.link.protocol import Message, MsgType, Signer, Verifier, description_fingerprint, lidar_mode_body
 from spider.link.scan_chunks import ScanAssembler
@@ -39,10 +39,8 @@ from spider.robot.servo import validate_joint_targets
 
 
 def parse_url(url: str) -> tuple[str, int]:
-    u = urlparse(url)
-    if u.scheme != "udp" or not u.hostname or not u.port:
-        raise ConfigError(f"link backend must look like udp://HOST:PORT, got '{url}'")
-    return u.hostname, u.port
+    """udp://HOST:PORT -> (host, port), checked as every address of the CLI is (spider/link/address.py)."""
+    return parse_udp_url(url)
 
 
 class StationRobot:
@@ -50,7 +48,8 @@ class StationRobot:
 
     Args:
         url: udp://HOST:PORT of ``spider serve``.
-        key: the shared key (bytes); default read from ``key_file`` (default location if None).
+        key: the shared key (bytes); default read from ``key_file`` (default location if None), which must
+            exist: the station never makes a key (``spider pair`` does), a mistyped path is an error.
         description: the robot description (default models/spider.yaml; must match the robot's).
         link_timeout_s: silence after which the link counts as lost.
         connect_timeout_s: how long the constructor waits for the robot's first status.
@@ -63,7 +62,7 @@ class StationRobot:
         self.url = url
         self.address = parse_url(url)
         self.description = description if description is not None else load_description()
-        self.key = key if key is not None else load_key(key_file)
+        self.key = key if key is not None else load_key(key_file, create=False)  # a new key could never match the robot's
         self.link_timeout_s = link_timeout_s
         self.signer, self.verifier = Signer(self.key), Verifier(self.key, max_clock_skew_s=max_clock_skew_s)
         self.assembler = ScanAssembler()

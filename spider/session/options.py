@@ -8,6 +8,7 @@ pose of odometry and SLAM (the world's spawn in the sim, the origin on the robot
 from __future__ import annotations
 
 import datetime as _dt
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,11 @@ def open_backend(opts: RunOptions, world: Any) -> tuple[Any, Any]:
     if opts.backend.startswith("udp://"):
         if options:
             raise ConfigError("--description applies to sim and real; over udp:// the robot's own description is used")
-        return open_robot(opts.backend, key_file=opts.key), np.zeros(3)
+        robot = open_robot(opts.backend, key_file=opts.key)
+        from spider.link.keys import fingerprint  # `spider serve` prints the same: the check that both ends are paired
+
+        print(f"spider: linked to the robot at {opts.backend} (key {fingerprint(robot.key)})", file=sys.stderr, flush=True)
+        return robot, np.zeros(3)
     if opts.no_lidar:
         options["lidar_port"] = None
     elif opts.lidar_port is not None:
