@@ -9,7 +9,9 @@ Per scan (robot-frame end points with the odometry pose at the scan's stamp):
      (particle_filter.py, KLD-sized);
   3. lost: the fraction of the beams within lost_hit_m of a wall at the estimate, below
      lost_hit_fraction or below lost_hit_ratio of its running value for lost_after_s, re-initialises
-     globally on that scan (uniform particles beside the cloud). Unlike AMCL's w_slow / w_fast
+     globally on that scan (uniform particles beside the cloud). The same fraction tells whether the
+     map matches the place at all (map_match.py: never high in the first mismatch_after_s ->
+     ``map_check.mismatch``, reported, nothing changed). Unlike AMCL's w_slow / w_fast
      injection, which reacts to a dip of the mean likelihood, a momentary misfit (people, clutter)
      injects nothing: on the Intel log the AMCL rule made false jumps (0.265 m relations error);
   4. refine (optional): a correlative search (slam/correlative_matcher.py, optional) and a continuous
@@ -35,6 +37,7 @@ from localization.likelihood_field import LikelihoodField, subsample_beams
 from localization.motion_model import OmniMotionModel
 from localization.particle_filter import ParticleFilter
 from localization.local_window import LocalWindow
+from localization.map_match import MapMatchCheck
 from localization.pose_fusion import OdometryNoise, correct, predict
 from localization.scan_refine import FieldRefiner, MapRefiner
 from slam.correlative_matcher import match, max_grid_levels, to_uint8
@@ -101,6 +104,8 @@ class Amcl:
         self._low_since: float | None = None  # stamp since which the scan fits the estimate badly
         self._hits = 0.0
         self._hits_ref: float | None = None  # running hit fraction while the fit is good
+        self.map_check = MapMatchCheck(cfg.mismatch_hit_fraction, cfg.mismatch_after_s, cfg.mismatch_min_updates,
+                                       cfg.mismatch_window, cfg.lost_hit_m)  # does the map match at all (reports only)
         self.latest: Estimate | None = None
 
     # ---- (re)initialisation ----------------------------------------------------------------
@@ -161,7 +166,10 @@ class Amcl:
             if len(beams):
                 self.pf.weigh(self.field.log_likelihood(self.pf.particles, beams), len(beams), self.field.best)
             self._best, self._n_clusters = self.pf.best_cluster()
-            if self._lost(float(stamp), beams):
+            lost = self._lost(float(stamp), beams)
+            if len(beams):
+                self.map_check.update(float(stamp), self._hits)
+            if lost:
                 # lost: spread particles over the whole map beside the cloud and weigh them on this scan
                 self.pf.add_uniform(cfg.global_particles)
                 if len(beams):

@@ -37,6 +37,13 @@ class AmclConfig:
     #                               world's corridors fit a wrong pose 90 deg off with 0.7-0.85 of the beams)
     lost_hit_rate: float = 0.02  # rate of that running average per update (about 9 s at 5.5 updates/s); frozen while low
     lost_after_s: float = 1.5  # [s] of scans below the fraction before re-initialising; again after as long (0: off)
+    # map match check (not in AMCL; map_match.py): reports, never acts. The map does not match the place when the
+    # running median of the last mismatch_window hit fractions (within lost_hit_m) has not reached
+    # mismatch_hit_fraction in the first mismatch_after_s and mismatch_min_updates filter updates
+    mismatch_hit_fraction: float = 0.85  # matching maps in the twin: 0.95-1.0 within 4 s; wrong ones at most 0.58-0.77
+    mismatch_after_s: float = 10.0  # [s] of scan time from the first update (0: off)
+    mismatch_min_updates: int = 20
+    mismatch_window: int = 5
     # motion model (Nav2 omni model, "nav2_amcl::OmniMotionModel"): variances per unit of motion
     alpha1: float = 0.2  # rotation noise from rotation
     alpha2: float = 0.2  # rotation noise from translation

@@ -10,6 +10,8 @@ run's: trajectory.tum (the estimate at every scan), ground_truth.tum (sim logs),
 (ATE and convergence time when the log has ground truth: a sim recording, MCAP or msgpack; Kuemmerle
 relations with --relations; particle counts, update cost; ``map_mismatch`` when the scans never fit
 the map, see spider/estimators/localization_runner.py) and config.json (the effective AmclConfig).
+Exit code 0, or 4 (EXIT_MAP_MISMATCH) when the map does not match: a warning line said so during the
+run, the outputs are written, and metrics.json says why (``map_mismatch_reason``).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ EXAMPLES = """examples:
 """
 
 CARMEN_MAX_RANGE_M = 25.0  # as SlamConfig.for_carmen
+EXIT_MAP_MISMATCH = 4  # `spider localize` and `spider run --map`: outputs written, but the map does not match the place
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -92,8 +95,8 @@ def convergence_s(stamps: Any, poses: Any, truth: Any, tol_m: float = 0.2, tol_r
 
 
 def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed: int = 0, progress: bool = False,
-                   truth: Any = None) -> tuple[Any, dict]:
-    """Run the in-step runner over scans (with .odom_pose) -> (runner, metrics)."""
+                   truth: Any = None, warn: Any = None) -> tuple[Any, dict]:
+    """Run the in-step runner over scans (with .odom_pose) -> (runner, metrics). ``warn``: see InStepLocalization."""
     import numpy as np
     from tqdm import tqdm
 
@@ -101,7 +104,7 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
     from spider.runtime.stream import ScanEvent
 
     try:
-        runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed)
+        runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed, warn=warn)
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     cov = np.eye(3) * 1e-4
@@ -117,8 +120,9 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
 
 
 def filter_metrics(runner: Any, stamps: Any, poses: Any, truth: Any = None) -> dict:
-    """metrics.json's localisation part: filter updates, particle counts, update cost, injections and,
-    with ground truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
+    """metrics.json's localisation part: filter updates, particle counts, update cost, injections, whether
+    the map matched (``map_mismatch``, ``map_mismatch_reason``: localization/map_match.py) and, with ground
+    truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
     import numpy as np
 
     res = runner.results
@@ -132,6 +136,8 @@ def filter_metrics(runner: Any, stamps: Any, poses: Any, truth: Any = None) -> d
         "update_ms": {"median": float(np.median(cost)), "p95": float(np.percentile(cost, 95)), "max": float(cost.max())} if len(cost) else None,
         "injected_particles": int(runner.amcl.pf.injected),
         "refined_fraction": float(np.mean([r.refined for r in res])) if res else 0.0,
+        "map_mismatch": bool(runner.map_mismatch),
+        "map_mismatch_reason": runner.map_mismatch_reason,
     }
     if truth is not None and len(stamps):
         import se2
@@ -177,7 +183,10 @@ def run(args: argparse.Namespace) -> int:
     truth = None
     if kind in ("spider", "mcap") and scans and all(s.truth_pose is not None for s in scans):
         truth = np.array([s.truth_pose for s in scans])
-    runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth)
+    from spider.estimators.localization_runner import stderr_warning
+
+    runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth,
+                                     warn=stderr_warning("spider localize", args.map))
     stamps, poses = runner.trajectory()
     metrics.update({"log": str(args.log), "kind": kind, "map": str(args.map), "start": "global" if initial is None else list(map(float, initial))})
     if relations is not None:
@@ -194,5 +203,7 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; ATE {metrics['ate_rmse_m']:.4f} m, converged after {metrics['converged_s']} s"
     if relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
+    if metrics["map_mismatch"]:
+        summary += "; THE MAP DOES NOT MATCH (metrics.json: map_mismatch)"
     print(f"spider localize: {summary} -> {args.out}", file=sys.stderr)
-    return 0
+    return EXIT_MAP_MISMATCH if metrics["map_mismatch"] else 0

@@ -9,6 +9,10 @@ line on stderr and exit code 2, no traceback; ``SPIDER_TRACEBACK=1`` shows it an
 else (a bug) keeps its traceback. A value argparse refuses (spider/cli/inputs.py checks files, folders,
 addresses and backends while parsing) is the same one line, ``spider CMD: error: argument --FLAG: ...``;
 the usage is in ``--help``.
+
+Exit codes: 0 done; 2 bad input (nothing started); 4 localised on a map that does not match the place
+(`spider run --map`, `spider localize`: outputs written, metrics.json localization.map_mismatch);
+130 Ctrl-C.
 """
 
 from __future__ import annotations

@@ -109,7 +109,9 @@ def run(args: argparse.Namespace) -> int:
         run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
         config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
-    return 0
+    from spider.cli.localize import EXIT_MAP_MISMATCH
+
+    return EXIT_MAP_MISMATCH if run_metrics.get("localization", {}).get("map_mismatch") else 0  # documented in spider/cli/main.py
 
 
 def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:

@@ -7,13 +7,20 @@ SetPose / GlobalLocalize and ``extra()`` (the particle cloud, estimate and covar
 clock the filter runs in a worker thread fed through a bounded queue (spider/estimators/worker.py,
 shared with the SLAM runner; full: the oldest scan is dropped and counted); commands go through
 the same queue, so they apply in order with the scans.
+
+A map that does not match the place (another building, the wrong resolution: localization/map_match.py)
+is said once, when the filter's map check decides it: one line through ``warn`` (the CLI's: a
+``spider: warning: ...`` line on stderr), and ``map_mismatch`` / ``map_mismatch_reason`` for the
+run's metrics (spider/cli/localize.py's filter_metrics). The filter carries on; the commands that
+localise end with exit code 4 (spider/cli/main.py).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -55,9 +62,12 @@ class InStepLocalization:
     dropped = 0  # in step nothing is dropped
 
     def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
-                 initial_cov: np.ndarray | None = None, seed: int = 0) -> None:
-        """``initial_pose`` None: global localisation from a uniform spread over the free space."""
+                 initial_cov: np.ndarray | None = None, seed: int = 0, warn: Callable[[str], None] | None = None) -> None:
+        """``initial_pose`` None: global localisation from a uniform spread over the free space.
+        ``warn``: called once with a line of text when the map turns out not to match (None: silent)."""
         self.amcl = Amcl(grid, config, seed)
+        self.warn = warn
+        self._warned = False
         if initial_pose is None:
             self.amcl.global_localization()
         else:
@@ -96,6 +106,15 @@ class InStepLocalization:
     def finish(self) -> None:
         pass
 
+    @property
+    def map_mismatch(self) -> bool:
+        """The scans never fitted the map in the check's first seconds (localization/map_match.py)."""
+        return self.amcl.map_check.mismatch
+
+    @property
+    def map_mismatch_reason(self) -> str | None:
+        return self.amcl.map_check.reason
+
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """(stamps (N,), poses (N, 3)) of every scan processed."""
         if not self.results:
@@ -127,6 +146,10 @@ class InStepLocalization:
         est = self.amcl.add_scan(float(scan.stamp), pts, odom)
         self.results.append(est)
         self.latest = est
+        if self.amcl.map_check.mismatch and not self._warned:
+            self._warned = True
+            if self.warn is not None:
+                self.warn(f"the map does not match: {self.amcl.map_check.reason}")
         if est.updated:
             pf = self.amcl.pf
             self._view = LocalizationView(est.stamp, pf.particles.copy(), pf.weights.copy(), est.pose.copy(),
@@ -140,8 +163,9 @@ class ThreadedLocalization(InStepLocalization):
     threaded = True
 
     def __init__(self, grid: GridMap, config: AmclConfig | None = None, initial_pose: np.ndarray | None = None,
-                 initial_cov: np.ndarray | None = None, seed: int = 0, queue_size: int = 4) -> None:
-        super().__init__(grid, config, initial_pose, initial_cov, seed)
+                 initial_cov: np.ndarray | None = None, seed: int = 0, queue_size: int = 4,
+                 warn: Callable[[str], None] | None = None) -> None:
+        super().__init__(grid, config, initial_pose, initial_cov, seed, warn)
         self.worker = EstimatorWorker("localization", self._work_item, queue_size=queue_size, label="localisation")
 
     @property
@@ -173,11 +197,19 @@ class ThreadedLocalization(InStepLocalization):
 
 def make_localization_runner(grid: GridMap, threaded: bool, config: AmclConfig | None = None,
                              initial_pose: np.ndarray | None = None, seed: int = 0,
-                             queue_size: int = 4) -> InStepLocalization:
+                             queue_size: int = 4, warn: Callable[[str], None] | None = None) -> InStepLocalization:
     """In step for deterministic headless sim runs, threaded when paced by the wall clock."""
     if threaded:
-        return ThreadedLocalization(grid, config, initial_pose, seed=seed, queue_size=queue_size)
-    return InStepLocalization(grid, config, initial_pose, seed=seed)
+        return ThreadedLocalization(grid, config, initial_pose, seed=seed, queue_size=queue_size, warn=warn)
+    return InStepLocalization(grid, config, initial_pose, seed=seed, warn=warn)
+
+
+def stderr_warning(prog: str, map_path: Any) -> Callable[[str], None]:
+    """``warn`` for the CLI: one ``PROG: warning: MAP: ...`` line on stderr."""
+    def warn(text: str) -> None:
+        print(f"{prog}: warning: {map_path}: {text}", file=sys.stderr, flush=True)
+
+    return warn
 
 
 def localizer_from_options(map_yaml: Any, initial_pose: np.ndarray | None, global_localization: bool, threaded: bool,
@@ -198,6 +230,6 @@ def localizer_from_options(map_yaml: Any, initial_pose: np.ndarray | None, globa
         raise ConfigError(str(exc)) from exc
     start = None if global_localization else np.asarray(initial_pose if initial_pose is not None else np.zeros(3), dtype=float)
     try:
-        return make_localization_runner(grid, threaded, config, start, seed)
+        return make_localization_runner(grid, threaded, config, start, seed, warn=stderr_warning("spider", map_yaml))
     except ValueError as exc:
         raise ConfigError(f"{map_yaml}: {exc}") from exc
