@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         server = LinkServer(robot, key, args.bind, watchdog=watchdog, rate_hz=args.rate,
                             max_clock_skew_s=args.max_clock_skew, backend_name=args.backend)
         host, port = server.address
-        print(f"spider serve: {args.backend} robot on udp://{host}:{port} (key {fingerprint(key)})", flush=True)
+        where = f" in world {args.world or DEFAULT_WORLD}" if args.backend == "sim" else ""
+        print(f"spider serve: {args.backend} robot{where} on udp://{host}:{port} (key {fingerprint(key)})", flush=True)
         from spider.session.realtime import prepare_wall_clock_process, realtime_priority
 
         prepare_wall_clock_process()  # the link's tick follows the wall clock as the station's loop does
