@@ -8,8 +8,9 @@ an empty folder), {port} a TCP port this test listens on. No traffic leaves the 
 unbindable address fails locally (EADDRNOTAVAIL), ``.invalid`` is refused without a DNS query, and
 the only datagrams go to 127.0.0.1.
 
-The wrong map: a 12 s run in the office world localising on the room's map says so (a warning line,
-``map_mismatch`` in metrics.json, exit code 4); the office's own map gives no such flag.
+The wrong map: a 12 s run in the office world localising on the room's map, or on the office's map with
+the wrong resolution, says so (a warning line, ``map_mismatch`` in metrics.json, exit code 4); the
+office's own map gives no such flag.
 """
 
 from __future__ import annotations
@@ -90,6 +91,8 @@ CASES = [
      "spider run: error: argument --commands: {tmp}/dir is a directory, not a file", ["out"]),
     ("map-a-directory", ["run", "--map", "{tmp}/dir", "--out", "{tmp}/out"], 2,
      "spider run: error: argument --map: {tmp}/dir is a directory, not a file", ["out"]),
+    ("slam-log-a-directory", ["slam", "{tmp}/dir", "--out", "{tmp}/out"], 2,
+     "spider slam: error: argument log: {tmp}/dir is a directory, not a file", ["out"]),
     ("commands-missing", ["run", "--commands", "{tmp}/none.txt", "--out", "{tmp}/out"], 2,
      "spider run: error: argument --commands: {tmp}/none.txt not found", ["out"]),
 ]
@@ -158,6 +161,14 @@ def test_localising_on_the_room_s_map_in_the_office_says_the_map_does_not_match(
     assert "no pose on the map explained the scans" in first and "is it the map of this place, at its resolution?" in first
     assert loc["map_mismatch"] is True and "no pose on the map explained the scans" in loc["map_mismatch_reason"]
     assert loc["ate_rmse_m"] > 1.0  # it really was lost: the flag is not a false alarm
+
+    coarse = tmp_path / "coarse"  # the office's own map with the wrong resolution: the same image at 0.1 m/cell
+    coarse.mkdir()
+    (coarse / "office.pgm").write_bytes((WORLDS_DIR / "office.pgm").read_bytes())
+    (coarse / "office.yaml").write_text((WORLDS_DIR / "office.yaml").read_text().replace("resolution: 0.05", "resolution: 0.1"))
+    rc, err, loc = _localise_in_the_office(coarse / "office.yaml", tmp_path / "coarse-run", capsys)
+    assert rc == 4 and err.startswith(f"spider: warning: {coarse / 'office.yaml'}: the map does not match"), err
+    assert loc["map_mismatch"] is True
 
     rc, err, loc = _localise_in_the_office(WORLDS_DIR / "office.yaml", tmp_path / "right", capsys)
     assert rc == 0 and "warning" not in err, err

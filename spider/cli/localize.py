@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from spider.cli.inputs import OUTPUT_DIR, text_input
+from spider.cli.inputs import INPUT_FILE, OUTPUT_DIR, text_input
 from spider.cli.slam import RELATIONS
 from spider.errors import ConfigError
 
@@ -43,7 +43,7 @@ EXIT_MAP_MISMATCH = 4  # `spider localize` and `spider run --map`: outputs writt
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
+    p.add_argument("log", type=INPUT_FILE, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
     p.add_argument("--map", type=MAP_YAML, required=True, help="map YAML (map_server / Nav2 format)")
     p.add_argument("--out", type=OUTPUT_DIR, required=True, help="output directory (created; files in it are replaced)")
     start = p.add_mutually_exclusive_group()

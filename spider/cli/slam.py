@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from spider.cli.inputs import OUTPUT_DIR, text_input
+from spider.cli.inputs import INPUT_FILE, OUTPUT_DIR, text_input
 from spider.errors import ConfigError
 
 RELATIONS = text_input("a Kuemmerle .relations file (text lines of relative poses)")
@@ -38,7 +38,7 @@ EXAMPLES = """examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=Path, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
+    p.add_argument("log", type=INPUT_FILE, help="CARMEN .log/.clf (optionally .gz), MCAP recording (.mcap) or spider msgpack log")
     p.add_argument("--out", type=OUTPUT_DIR, required=True, help="output directory (created; files in it are replaced)")
     p.add_argument("--no-odometry", action="store_true", help="ignore the log's odometry (scan matching only)")
     p.add_argument("--max-scans", type=int, default=None, metavar="N", help="use only the first N scans")

@@ -93,11 +93,11 @@ def run(args: argparse.Namespace) -> int:
 
     from spider.errors import ConfigError
     from spider.link.address import check_bindable
-    from spider.station.server import ServerThread
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration:g}")
     check_bindable(*args.bind, reuse_address=True, flag="--bind")  # the port is free and the address ours, before the robot opens
+    from spider.station.server import ServerThread
     session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args)
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()
