@@ -43,6 +43,11 @@ CASES = [
     ("pgm-as-map", ["run", "--map", "{tmp}/map.pgm", "--out", "{tmp}/out"], 2,
      "spider run: error: argument --map: {tmp}/map.pgm is not a text file (byte 0x80 at offset 11); "
      "expected a map YAML (image, resolution, origin), not the map's image", ["out"]),
+    ("pgm-as-world", ["run", "--world", "{tmp}/map.pgm", "--out", "{tmp}/out"], 2,
+     "spider run: error: argument --world: {tmp}/map.pgm is not a text file (byte 0x80 at offset 11); "
+     "expected a world map YAML (image, resolution, origin), not the map's image", ["out"]),
+    ("world-a-directory", ["station", "--world", "{tmp}/dir"], 2,
+     "spider station: error: argument --world: {tmp}/dir is a directory, not a file", []),
     ("pgm-as-localize-map", ["localize", "{tmp}/file", "--map", "{tmp}/map.pgm", "--out", "{tmp}/out"], 2,
      "spider localize: error: argument --map: {tmp}/map.pgm is not a text file (byte 0x80 at offset 11); "
      "expected a map YAML (image, resolution, origin), not the map's image", ["out"]),

@@ -102,6 +102,16 @@ def backend(text: str) -> str:
     raise ConfigError(f"unknown backend '{text}' ({BACKEND_CHOICES})")
 
 
+WORLD_FILE_SUFFIXES = (".yaml", ".yml", ".pgm", ".png")
+
+
+def world(text: str) -> str:
+    """A built-in world's name (checked when the world loads) or a world map YAML, checked here as a text file."""
+    if "/" in text or text.lower().endswith(WORLD_FILE_SUFFIXES):
+        text_file(text, "a world map YAML (image, resolution, origin), not the map's image")
+    return text
+
+
 def host_port(default_host: str) -> Callable[[str], object]:
     """An argparse type for a listening HOST:PORT (``--bind``); ':PORT' means ``default_host``."""
     from spider.link.address import parse_host_port
@@ -110,6 +120,7 @@ def host_port(default_host: str) -> Callable[[str], object]:
 
 
 BACKEND = _typed(backend, "backend")
+WORLD = _typed(world, "world")
 INPUT_FILE = _typed(input_file, "file")
 OUTPUT_DIR = _typed(output_dir, "directory")
 OUTPUT_FILE = _typed(output_file, "file")

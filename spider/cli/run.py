@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from spider.cli.inputs import BACKEND, OUTPUT_DIR, text_input
+from spider.cli.inputs import BACKEND, OUTPUT_DIR, WORLD, text_input
 from spider.session.options import DEFAULT_WORLD, RunOptions
 
 HELP = "run the robot: commands -> gait -> robot -> lidar -> SLAM; writes map, trajectories and metrics"
@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags `spider run` and `spider teleop` share: backend, world, seed, outputs, viewer, log, link key."""
     parser.add_argument("--backend", type=BACKEND, default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
-    parser.add_argument("--world", default=None, help=f"sim world: built-in name or a map YAML (default: {DEFAULT_WORLD})")
+    parser.add_argument("--world", type=WORLD, default=None, help=f"sim world: built-in name or a map YAML (default: {DEFAULT_WORLD})")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random in the sim (default 0)")
     parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     viz = parser.add_mutually_exclusive_group()

@@ -22,13 +22,13 @@ stays off until the station sends power off, then on. Ctrl-C or SIGTERM powers t
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from spider.cli.inputs import host_port
+    from spider.cli.inputs import WORLD, host_port
     from spider.session.options import DEFAULT_WORLD
 
     parser.add_argument("--backend", choices=("real", "sim"), default="real", help="what to host (default: real)")
     parser.add_argument("--bind", type=host_port("0.0.0.0"), default=("0.0.0.0", 7770), help="HOST:PORT to listen on (default 0.0.0.0:7770; port 0: any free)")
     parser.add_argument("--key", default=None, help="link key file (default ~/.config/spider/link.key, created with mode 0600 if missing)")
-    parser.add_argument("--world", default=None, help=f"sim world: built-in name or map YAML (sim only; default {DEFAULT_WORLD}, as run and station)")
+    parser.add_argument("--world", type=WORLD, default=None, help=f"sim world: built-in name or map YAML (sim only; default {DEFAULT_WORLD}, as run and station)")
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
     parser.add_argument("--lidar-port", default="/dev/ttyUSB0", help="RPLidar serial port (real only; default /dev/ttyUSB0)")
     parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")

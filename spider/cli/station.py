@@ -21,10 +21,10 @@ every page and socket is refused. One browser drives at a time; others watch unt
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from spider.cli.inputs import BACKEND, OUTPUT_DIR, host_port
+    from spider.cli.inputs import BACKEND, OUTPUT_DIR, WORLD, host_port
 
     parser.add_argument("--backend", type=BACKEND, default="sim", help="sim, real or udp://HOST:PORT (default: sim)")
-    parser.add_argument("--world", default=None, help="sim world: built-in name or a map YAML (default: room)")
+    parser.add_argument("--world", type=WORLD, default=None, help="sim world: built-in name or a map YAML (default: room)")
     parser.add_argument("--seed", type=int, default=0, help="sim seed (default 0)")
     parser.add_argument("--bind", type=host_port("127.0.0.1"), default=("127.0.0.1", 8080), help="HOST:PORT of the web page (default 127.0.0.1:8080; port 0: any free)")
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
