@@ -44,6 +44,7 @@ def test_a_negative_coordinate_may_follow_its_flag(argv, attr, value, tmp_path, 
     """argparse alone takes '-0.45,2.0' for an option ("expected one argument"); main joins it to its flag."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    (tmp_path / "log").write_text("")
     args = build_parser().parse_args(join_negative_values(argv))
     assert getattr(args, attr) == value
     assert join_negative_values(["run", "--speed", "-3"]) == ["run", "--speed", "-3"]  # a lone number argparse takes itself
