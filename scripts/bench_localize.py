@@ -302,7 +302,9 @@ def intel_task(_: object = None) -> dict:
     """SLAM's map of the Intel log, then localisation on it (ours and Nav2's defaults): relations errors."""
     from localization import AmclConfig
     from slam import evaluation
-    from spider.cli.localize import CARMEN_MAX_RANGE_M, localize_scans
+    from spider.cli.localize import CARMEN_MAX_RANGE_M
+    from spider.estimators.localization_runner import localize_scans
+    from spider.session.metrics import localization_metrics
     from slam.logs import load_scans, replay
 
     log, rel = DATASETS / "intel.log.gz", DATASETS / "intel.relations"
@@ -319,6 +321,7 @@ def intel_task(_: object = None) -> dict:
                       ("ours_no_refinement", AmclConfig(**carmen)),
                       ("nav2", AmclConfig.nav2_defaults().with_(**carmen))):
         runner, m = localize_scans(scans, grid, cfg, start, seed=0)
+        m.update(localization_metrics(runner, *runner.trajectory()))
         stamps, poses = runner.trajectory()
         out[name] = {**evaluation.relations_error(stamps, poses, *relations), "wall_s": m["wall_s"],
                      "realtime_factor": m["realtime_factor"], "particles": m["particles"], "update_ms": m["update_ms"]}

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -79,77 +78,6 @@ def parse_pose(text: str) -> Any:
     return pose
 
 
-def convergence_s(stamps: Any, poses: Any, truth: Any, tol_m: float = 0.2, tol_rad: float = 0.0872664626) -> float | None:
-    """Seconds from the first scan until the estimate is within tol of the truth and stays there; None if never."""
-    import numpy as np
-
-    import se2
-
-    d = se2.relative(truth, poses)
-    ok = (np.hypot(d[:, 0], d[:, 1]) <= tol_m) & (np.abs(d[:, 2]) <= tol_rad)
-    if not len(ok) or not ok[-1]:
-        return None
-    bad = np.nonzero(~ok)[0]
-    start = bad[-1] + 1 if len(bad) else 0
-    return float(stamps[start] - stamps[0])
-
-
-def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed: int = 0, progress: bool = False,
-                   truth: Any = None, warn: Any = None) -> tuple[Any, dict]:
-    """Run the in-step runner over scans (with .odom_pose) -> (runner, metrics). ``warn``: see InStepLocalization."""
-    import numpy as np
-    from tqdm import tqdm
-
-    from spider.estimators.localization_runner import InStepLocalization
-    from spider.runtime.stream import ScanEvent
-
-    try:
-        runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed, warn=warn)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from exc
-    cov = np.eye(3) * 1e-4
-    t0, cpu0 = time.perf_counter(), time.thread_time()
-    for scan in tqdm(scans, desc="localize", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
-        runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
-    wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
-    stamps, poses = runner.trajectory()
-    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
-    metrics = {"scans": len(runner.results), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
-               "realtime_factor": data_s / max(wall, 1e-9), **filter_metrics(runner, stamps, poses, truth)}
-    return runner, metrics
-
-
-def filter_metrics(runner: Any, stamps: Any, poses: Any, truth: Any = None) -> dict:
-    """metrics.json's localisation part: filter updates, particle counts, update cost, injections, whether
-    the map matched (``map_mismatch``, ``map_mismatch_reason``: localization/map_match.py) and, with ground
-    truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
-    import numpy as np
-
-    res = runner.results
-    upd = [r for r in res if r.updated]
-    counts = np.array([r.n_particles for r in res])
-    cost = np.array([r.update_s for r in upd]) * 1e3
-    metrics = {
-        "filter_updates": len(upd),
-        "particles": {"min": int(counts.min()), "median": float(np.median(counts)), "max": int(counts.max()),
-                      "final": int(counts[-1])} if len(counts) else None,
-        "update_ms": {"median": float(np.median(cost)), "p95": float(np.percentile(cost, 95)), "max": float(cost.max())} if len(cost) else None,
-        "injected_particles": int(runner.amcl.pf.injected),
-        "refined_fraction": float(np.mean([r.refined for r in res])) if res else 0.0,
-        "map_mismatch": bool(runner.map_mismatch),
-        "map_mismatch_reason": runner.map_mismatch_reason,
-    }
-    if truth is not None and len(stamps):
-        import se2
-        from spider.session import metrics as M
-
-        metrics["ate_rmse_m"] = M.ate_rmse_m(stamps, poses, stamps, truth)
-        d = se2.relative(truth, poses)
-        metrics["yaw_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2))))
-        metrics["converged_s"] = convergence_s(stamps, poses, truth)
-    return metrics
-
-
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -185,9 +113,19 @@ def run(args: argparse.Namespace) -> int:
         truth = np.array([s.truth_pose for s in scans])
     from spider.estimators.localization_runner import stderr_warning
 
-    runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth,
-                                     warn=stderr_warning("spider localize", args.map))
+    from tqdm import tqdm
+
+    from spider.estimators.localization_runner import localize_scans
+    from spider.session.metrics import localization_metrics
+
+    bar = (lambda it: tqdm(it, desc="localize", unit="scan", file=sys.stderr, mininterval=0.5)) if not args.quiet else None
+    try:
+        runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=bar,
+                                         warn=stderr_warning("spider localize", args.map))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
     stamps, poses = runner.trajectory()
+    metrics.update(localization_metrics(runner, stamps, poses, truth))
     metrics.update({"log": str(args.log), "kind": kind, "map": str(args.map), "start": "global" if initial is None else list(map(float, initial))})
     if relations is not None:
         scored = evaluation.relations_error(stamps, poses, *relations)

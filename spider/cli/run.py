@@ -102,11 +102,11 @@ def run(args: argparse.Namespace) -> int:
     if nav is not None:
         run_metrics.update(nav_setup.navigation_metrics(nav, ev))
     if estimator is not None:
-        from spider.cli.localize import filter_metrics
+        from spider.session.metrics import localization_metrics
 
         stamps, poses = session.trajectory
         truth = np.asarray(record.truth_at_scan).reshape(-1, 3) if session.world is not None else None
-        run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
+        run_metrics["localization"] = localization_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
         config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
     from spider.cli.localize import EXIT_MAP_MISMATCH

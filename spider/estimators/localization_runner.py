@@ -11,7 +11,7 @@ the same queue, so they apply in order with the scans.
 A map that does not match the place (another building, the wrong resolution: localization/map_match.py)
 is said once, when the filter's map check decides it: one line through ``warn`` (the CLI's: a
 ``spider: warning: ...`` line on stderr), and ``map_mismatch`` / ``map_mismatch_reason`` for the
-run's metrics (spider/cli/localize.py's filter_metrics). The filter carries on; the commands that
+run's metrics (spider/session/metrics.py's localization_metrics). The filter carries on; the commands that
 localise end with exit code 4 (spider/cli/main.py).
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -30,6 +30,7 @@ import se2
 from slam.map_io import GridMap
 from slam.preprocess import scan_to_points
 from spider.estimators.worker import EstimatorWorker
+from spider.runtime.stream import ScanEvent
 
 
 @dataclass(frozen=True)
@@ -233,3 +234,22 @@ def localizer_from_options(map_yaml: Any, initial_pose: np.ndarray | None, globa
         return make_localization_runner(grid, threaded, config, start, seed, warn=stderr_warning("spider", map_yaml))
     except ValueError as exc:
         raise ConfigError(f"{map_yaml}: {exc}") from exc
+
+
+def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed: int = 0,
+                   progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None, warn: Any = None) -> tuple[InStepLocalization, dict]:
+    """Replay logged scans (with ``.odom_pose``) through the in-step runner -> (runner, timing: scans, wall_s, cpu_s, realtime_factor).
+
+    What `spider localize` and the localisation benchmark run on a log. ``progress`` wraps the scans
+    for a progress bar; ``warn``: see InStepLocalization. Raises ValueError for a bad map or config.
+    """
+    runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed, warn=warn)
+    cov = np.eye(3) * 1e-4
+    t0, cpu0 = time.perf_counter(), time.thread_time()
+    for scan in (progress(scans) if progress is not None else scans):
+        runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
+    stamps, _ = runner.trajectory()
+    data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
+    return runner, {"scans": len(runner.results), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+                    "realtime_factor": data_s / max(wall, 1e-9)}

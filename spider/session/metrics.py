@@ -15,10 +15,13 @@ the coarser of the two grids.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+import se2
 from slam.evaluation import absolute_trajectory_error
 from slam.map_io import GridMap
 
@@ -81,3 +84,40 @@ def _nearest(reference: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Euclidean distance [m] from each query point (K, 2) to the nearest reference point (M, 2)."""
     dist, _ = cKDTree(reference).query(query)
     return dist
+
+
+def convergence_s(stamps: np.ndarray, poses: np.ndarray, truth: np.ndarray, tol_m: float = 0.2, tol_rad: float = 0.0872664626) -> float | None:
+    """Seconds from the first scan until the estimate is within tol of the truth and stays there; None if never."""
+    d = se2.relative(truth, poses)
+    ok = (np.hypot(d[:, 0], d[:, 1]) <= tol_m) & (np.abs(d[:, 2]) <= tol_rad)
+    if not len(ok) or not ok[-1]:
+        return None
+    bad = np.nonzero(~ok)[0]
+    start = bad[-1] + 1 if len(bad) else 0
+    return float(stamps[start] - stamps[0])
+
+
+def localization_metrics(runner: Any, stamps: np.ndarray, poses: np.ndarray, truth: np.ndarray | None = None) -> dict:
+    """metrics.json's localisation part: filter updates, particle counts, update cost, injections, whether
+    the map matched (``map_mismatch``, ``map_mismatch_reason``: localization/map_match.py) and, with ground
+    truth (N, 3) at ``stamps``, ATE, yaw RMS and the convergence time."""
+    res = runner.results
+    upd = [r for r in res if r.updated]
+    counts = np.array([r.n_particles for r in res])
+    cost = np.array([r.update_s for r in upd]) * 1e3
+    metrics = {
+        "filter_updates": len(upd),
+        "particles": {"min": int(counts.min()), "median": float(np.median(counts)), "max": int(counts.max()),
+                      "final": int(counts[-1])} if len(counts) else None,
+        "update_ms": {"median": float(np.median(cost)), "p95": float(np.percentile(cost, 95)), "max": float(cost.max())} if len(cost) else None,
+        "injected_particles": int(runner.amcl.pf.injected),
+        "refined_fraction": float(np.mean([r.refined for r in res])) if res else 0.0,
+        "map_mismatch": bool(runner.map_mismatch),
+        "map_mismatch_reason": runner.map_mismatch_reason,
+    }
+    if truth is not None and len(stamps):
+        metrics["ate_rmse_m"] = ate_rmse_m(stamps, poses, stamps, truth)
+        d = se2.relative(truth, poses)
+        metrics["yaw_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2))))
+        metrics["converged_s"] = convergence_s(stamps, poses, truth)
+    return metrics
