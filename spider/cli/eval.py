@@ -5,6 +5,8 @@ rule explored from scratch (``explore``): spider_eval/nav_scenarios.py, the same
 scripts/bench_nav.py. Each scenario is one Ray task (one CPU). Outputs in --out: ``goals.csv``
 (one row per goal), ``explore.csv`` (one row per exploration run), ``summary.json`` and
 ``eval.png`` (path ratio per goal and coverage against sim time). Needs the [scale] extra (ray, matplotlib).
+A stop signal (Ctrl-C, SIGTERM, SIGHUP) stops waiting, shuts the local Ray down (no process left
+behind) and writes the scenarios finished so far (summary.json "interrupted" names the signal).
 """
 
 from __future__ import annotations
@@ -87,7 +89,10 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
 
     from spider.cli.sweep import init_ray
 
+    from spider.robot.lifecycle import deferred, reinstall_stop_handlers, stop_signal
+
     started = init_ray(args.address, args.num_cpus)
+    reinstall_stop_handlers()  # ray.init put its own SIGTERM handler (sys.exit) in place of ours
     try:
         goto = ray.remote(num_cpus=1)(_goto_task)
         explore = ray.remote(num_cpus=1)(_explore_task)
@@ -103,16 +108,18 @@ def run_suite(args: argparse.Namespace) -> tuple[list[dict], list[dict]]:
                         refs[explore.remote(w, rule, args.explore_limit_s, s, args.finish_s)] = "explore"
         goals, runs = [], []
         pending = list(refs)
-        with tqdm(total=len(pending), desc="scenarios", file=__import__("sys").stderr) as bar:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
+        # a stop signal ends the wait (polled twice a second): the scenarios finished so far are the suite's result
+        with deferred(), tqdm(total=len(pending), desc="scenarios", file=__import__("sys").stderr) as bar:
+            while pending and stop_signal() is None:
+                done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
                 for ref in done:
                     res = ray.get(ref)
                     (goals.extend(res) if refs[ref] == "goto" else runs.append(res))
                     bar.update(1)
     finally:
         if started:
-            ray.shutdown()
+            with deferred(insistent_raises=False):  # the local Ray's processes end with us, whatever signal comes
+                ray.shutdown()
     return goals, runs
 
 
@@ -186,11 +193,15 @@ def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")  # a busy machine starts the raylet slowly
     args.out.mkdir(parents=True, exist_ok=True)
     goals, runs = run_suite(args)
-    write_csv(goals, GOAL_COLUMNS, args.out / "goals.csv")
-    write_csv(runs, EXPLORE_COLUMNS, args.out / "explore.csv")
-    s = summary(goals, runs)
-    (args.out / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
-    write_plot(goals, runs, args.out / "eval.png")
+    from spider.robot.lifecycle import deferred, stop_signal
+
+    with deferred():  # a stop signal from now on does not cost the outputs
+        write_csv(goals, GOAL_COLUMNS, args.out / "goals.csv")
+        write_csv(runs, EXPLORE_COLUMNS, args.out / "explore.csv")
+        s = summary(goals, runs)
+        s["interrupted"] = stop_signal()  # the signal that ended the suite early ('SIGTERM', ...), or null
+        (args.out / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+        write_plot(goals, runs, args.out / "eval.png")
     rate = "n/a" if s["success_rate"] is None else f"{100 * s['success_rate']:.0f} %"
     print(f"{len(goals)} goals: success {rate}, collisions {s['collisions']}; {len(runs)} exploration runs -> "
           f"{args.out}/goals.csv, explore.csv, summary.json, eval.png")

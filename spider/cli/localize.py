@@ -7,7 +7,9 @@ by default at the log's start pose (the spawn of a spider log, the origin for CA
 `spider slam` starts its map). Everything is checked before anything runs. Outputs, as a mapping
 run's: trajectory.tum (the estimate at every scan), ground_truth.tum (sim logs), metrics.json
 (ATE and convergence time when the log has ground truth, Kuemmerle relations with --relations,
-particle counts, update cost) and config.json (the effective AmclConfig).
+particle counts, update cost) and config.json (the effective AmclConfig). A stop signal (Ctrl-C,
+SIGTERM, SIGHUP) ends the feed between two scans; the outputs cover the scans so far and
+metrics.json's "interrupted" names the signal (exit code 128 + its number).
 """
 
 from __future__ import annotations
@@ -92,6 +94,7 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
     from tqdm import tqdm
 
     from spider.estimators.localization_runner import InStepLocalization
+    from spider.robot.lifecycle import deferred, stop_signal
     from spider.runtime.stream import ScanEvent
 
     try:
@@ -100,13 +103,21 @@ def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed:
         raise ConfigError(str(exc)) from exc
     cov = np.eye(3) * 1e-4
     t0, cpu0 = time.perf_counter(), time.thread_time()
-    for scan in tqdm(scans, desc="localize", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
-        runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
+    fed = 0
+    with deferred():  # a stop signal ends the feed between two scans (spider/robot/lifecycle.py)
+        for scan in tqdm(scans, desc="localize", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
+            if stop_signal() is not None:
+                break
+            runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
+            fed += 1
     wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
+    if truth is not None:
+        truth = truth[:fed]
     stamps, poses = runner.trajectory()
     data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
     metrics = {"scans": len(runner.results), "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
-               "realtime_factor": data_s / max(wall, 1e-9), **filter_metrics(runner, stamps, poses, truth)}
+               "realtime_factor": data_s / max(wall, 1e-9), "interrupted": stop_signal(),
+               **filter_metrics(runner, stamps, poses, truth)}
     return runner, metrics
 
 
@@ -142,12 +153,11 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from localization import AmclConfig, load_map
-    from slam import evaluation
     from slam.map_io import MapFormatError
-    from slam.tum import write_tum
     from spider.cli.slam import load_scans
-    from spider.session.outputs import write_json
+    from spider.session.memory import fix_mmap_threshold
 
+    fix_mmap_threshold()  # large freed buffers back to the OS (spider/session/memory.py)
     # everything that can be wrong is checked first
     kind, scans, start = load_scans(args.log, args.max_scans)
     try:
@@ -171,8 +181,24 @@ def run(args: argparse.Namespace) -> int:
     truth = None
     if kind == "spider" and all(s.truth_pose is not None for s in scans):
         truth = np.array([s.truth_pose for s in scans])
+    from spider.robot.lifecycle import deferred
+
     runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=not args.quiet, truth=truth)
+    with deferred():  # a stop signal from now on does not cost the outputs
+        _write_outputs(args, runner, metrics, kind, config, initial, relations, truth)
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, runner: Any, metrics: dict, kind: str, config: Any, initial: Any,
+                   relations: Any, truth: Any) -> None:
+    """Relations scores, trajectory.tum (ground_truth.tum), metrics.json, config.json; the summary line."""
+    from slam import evaluation
+    from slam.tum import write_tum
+    from spider.session.outputs import write_json
+
     stamps, poses = runner.trajectory()
+    if truth is not None:
+        truth = truth[:len(stamps)]
     metrics.update({"log": str(args.log), "kind": kind, "map": str(args.map), "start": "global" if initial is None else list(map(float, initial))})
     if relations is not None:
         scored = evaluation.relations_error(stamps, poses, *relations)
@@ -188,5 +214,6 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; ATE {metrics['ate_rmse_m']:.4f} m, converged after {metrics['converged_s']} s"
     if relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
+    if metrics["interrupted"]:
+        summary = f"stopped early by {metrics['interrupted']}: " + summary
     print(f"spider localize: {summary} -> {args.out}", file=sys.stderr)
-    return 0

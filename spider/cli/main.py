@@ -7,6 +7,11 @@ An error of ours (a ``SpiderError``, or a ``ValueError`` raised by the project's
 and slam are libraries and raise ValueError) ends the command with one ``spider CMD: error: ...``
 line on stderr and exit code 2, no traceback; ``SPIDER_TRACEBACK=1`` shows it anyway. Anything
 else (a bug) keeps its traceback.
+
+Every command runs inside ``spider.robot.lifecycle.stop_signals()``: SIGINT, SIGTERM and SIGHUP end it
+the way Ctrl-C does (its interrupt path writes the outputs, the servos are powered down), then it
+exits with 128 + the signal's number (130, 143, 129, as a shell reports them) after one line on
+stderr, ``spider CMD: interrupted by SIGTERM``.
 """
 
 from __future__ import annotations
@@ -78,16 +83,31 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from spider.robot.lifecycle import stop_signals
+
+    with stop_signals():
+        return _run_command(args)
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    """The command's exit code; a stop signal's 128 + n when one ended (or arrived during) the command."""
+    from spider.robot.lifecycle import signals_received, stop_exit_code, stop_signal
+
     try:
-        return int(args._module.run(args) or 0)
+        code = int(args._module.run(args) or 0)
     except (SpiderError, ValueError) as exc:
         if not is_our_error(exc) or os.environ.get("SPIDER_TRACEBACK"):
             raise
         print(f"spider {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"spider {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt:  # the command had no interrupt path there, or a second signal cut its outputs short
+        again = " again: the outputs may be incomplete" if signals_received() > 1 else ""
+        print(f"spider {args.command}: interrupted by {stop_signal() or 'SIGINT'}{again}", file=sys.stderr, flush=True)
+        return stop_exit_code() or 130
+    if stop_signal() is not None:  # its interrupt path wrote the outputs
+        print(f"spider {args.command}: interrupted by {stop_signal()}", file=sys.stderr, flush=True)
+        return stop_exit_code() or 130
+    return code
 
 
 if __name__ == "__main__":

@@ -24,8 +24,9 @@ EXAMPLES = """examples:
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
-each command is held until the next line. On the real backend the servos are powered down however
-the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
+each command is held until the next line. Ctrl-C, SIGTERM and SIGHUP end the run early: the outputs
+are written (metrics.json "interrupted" names the signal) and the exit code is 128 + the signal's
+number. On the real backend the servos are powered down however the run ends.
 """
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,11 +72,10 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
 def run(args: argparse.Namespace) -> int:
     """`spider run`: maps (SLAM) or, with --map, localises; with a navigator when --goal/--explore or
     goto/explore lines ask for one."""
-    import numpy as np
-
     from spider.session import nav_setup
     from spider.robot.description import load_description
-    from spider.session.session import build, collect, write
+    from spider.robot.lifecycle import deferred
+    from spider.session.session import build
 
     opts = options_from_args(args)
     threaded = opts.realtime or opts.backend != "sim"
@@ -94,7 +94,18 @@ def run(args: argparse.Namespace) -> int:
         from spider.observers.localization_viz import LocalizationViz
 
         session.stream.attach(LocalizationViz(estimator.latest_map))  # logs into the run's recording
-    record = _run_loop(session, wall_clock=threaded, mapping=estimator is None)
+    record = _run_loop(session, wall_clock=threaded, mapping=estimator is None)  # a stop signal ends it early
+    with deferred():  # and, arriving from now on, does not cost the outputs (spider/robot/lifecycle.py)
+        _write_run(args, session, record, nav, ev, estimator)
+    return 0
+
+
+def _write_run(args: argparse.Namespace, session: Any, record: Any, nav: Any, ev: Any, estimator: Any) -> None:
+    import numpy as np
+
+    from spider.session import nav_setup
+    from spider.session.session import collect, write
+
     run_metrics, config = collect(session, record)
     if nav is not None:
         run_metrics.update(nav_setup.navigation_metrics(nav, ev))
@@ -106,7 +117,6 @@ def run(args: argparse.Namespace) -> int:
         run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
         config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
-    return 0
 
 
 def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:

@@ -16,7 +16,8 @@ EXAMPLES = """examples:
 Every datagram is signed with the shared key (created on first use); unsigned, wrongly signed,
 replayed, malformed or out-of-range datagrams are dropped and counted. No valid command for
 --hold-after seconds: the robot holds; for --power-down-after: it sits down and switches off, and
-stays off until the station sends power off, then on. Ctrl-C or SIGTERM powers the servos off.
+stays off until the station sends power off, then on. Ctrl-C, SIGTERM or SIGHUP powers the servos off
+and ends it with exit code 128 + the signal's number.
 """
 
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from spider.link.keys import fingerprint, load_key
     from spider.link.server import LinkServer
     from spider.link.watchdog import WatchdogConfig
-    from spider.robot.lifecycle import powered_down_on_exit
+    from spider.robot.lifecycle import deferred, powered_down_on_exit
 
     try:
         watchdog = WatchdogConfig(args.hold_after, args.power_down_after, args.sit_down)
@@ -80,9 +81,10 @@ def run(args: argparse.Namespace) -> int:
             with realtime_priority() as got:
                 print(f"spider serve: loop thread {got}", file=sys.stderr, flush=True)
                 server.serve(args.duration)
-        finally:
-            server.close()
-            status = server.status()
-            summary = {k: status[k] for k in ("rx", "applied", "trips", "scans", "overruns", "send_errors")}
-            print("spider serve: stopped " + json.dumps(summary), file=sys.stderr, flush=True)
+        finally:  # a stop signal unwinds to here (spider/robot/lifecycle.py); the summary is not cut short
+            with deferred():
+                server.close()
+                status = server.status()
+                summary = {k: status[k] for k in ("rx", "applied", "trips", "scans", "overruns", "send_errors")}
+                print("spider serve: stopped " + json.dumps(summary), file=sys.stderr, flush=True)
     return 0

@@ -5,7 +5,9 @@ LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM), an MCAP 
 bag with a sensor_msgs/LaserScan and nav_msgs/Odometry, see slam/mcap_log.py) or an older spider
 msgpack log (`spider run --record run.msgpack`); the kind is detected from the content. The whole log (and the
 relations file) is parsed before anything runs, and the outputs are written to a temporary folder
-and moved into DIR at the end, so bad input leaves DIR untouched. Outputs: trajectory.tum (a pose
+and moved into DIR at the end, so bad input leaves DIR untouched. A stop signal (Ctrl-C, SIGTERM,
+SIGHUP) ends the feed between two scans: the map of the scans so far is finished and written, and
+metrics.json's "interrupted" names the signal (exit code 128 + its number). Outputs: trajectory.tum (a pose
 for every scan, stamp = the scan's stamp), map.yaml/map.pgm/map.png (Nav2 conventions),
 metrics.json and config.json (the effective SlamConfig), written by spider.session.outputs.write_json
 (strict JSON: a number that is not there, e.g. relations that match nothing, is null, never NaN).
@@ -86,6 +88,7 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
     from tqdm import tqdm
 
     from slam import SlamConfig, SlamEngine
+    from spider.robot.lifecycle import deferred, stop_signal
 
     if kind == "carmen":
         config = SlamConfig.for_carmen() if use_odometry else SlamConfig.for_carmen_no_odometry()
@@ -95,29 +98,48 @@ def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = Tru
         config = config.with_changes(use_odometry=False)
     engine = SlamEngine(config, initial_pose=start, global_thread=global_thread)
     t0 = time.perf_counter()
-    for scan in tqdm(scans, desc="slam", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
-        odom = scan.odom_pose if use_odometry else None
-        engine.add_scan(scan, odom_pose=odom, odom_cov=getattr(scan, "odom_cov", None))  # CARMEN scans have no covariance
-    engine.finish()
+    fed = 0
+    with deferred():  # a stop signal ends the feed between two scans, and the map of those is finished as at the end
+        for scan in tqdm(scans, desc="slam", unit="scan", file=sys.stderr, disable=not progress, mininterval=0.5):
+            if stop_signal() is not None:
+                break
+            odom = scan.odom_pose if use_odometry else None
+            engine.add_scan(scan, odom_pose=odom, odom_cov=getattr(scan, "odom_cov", None))  # CARMEN scans have no covariance
+            fed += 1
+        engine.finish()
     wall = time.perf_counter() - t0
+    scans = scans[:fed]
     stamps = np.array([s.stamp for s in scans])
     data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
     return engine, {
         "scans": len(scans), "wall_s": wall, "scans_per_s": len(scans) / max(wall, 1e-9), "data_s": data_s,
         "realtime_factor": data_s / max(wall, 1e-9), "loop_closures": int(engine.loop_closures),
+        "interrupted": stop_signal(),  # the stop signal that ended the feed early ('SIGTERM', ...), or None
     }
 
 
 def run(args: argparse.Namespace) -> int:
-    from slam import evaluation, tum
-    from slam.map_io import write_map
-    from spider.session.outputs import write_json
+    from spider.session.memory import fix_mmap_threshold
 
+    fix_mmap_threshold()  # before the log is parsed: peak memory within 1 GB on the hospital log (memory.py says why)
     kind, scans, start = load_scans(args.log, args.max_scans)
     relations = read_relations_arg(args.relations)
     if not args.resolution > 0:
         raise ConfigError(f"--resolution must be > 0, got {args.resolution}")
+    from spider.robot.lifecycle import deferred
+
     engine, metrics = run_engine(kind, scans, start, use_odometry=not args.no_odometry, progress=not args.quiet)
+    with deferred():  # a stop signal from now on does not cost the outputs
+        _write_outputs(args, engine, metrics, kind, relations)
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, engine: Any, metrics: dict, kind: str, relations: Any) -> None:
+    """Relations scores, then every output into a temporary folder moved into --out; the summary line."""
+    from slam import evaluation, tum
+    from slam.map_io import write_map
+    from spider.session.outputs import write_json
+
     stamps, poses = engine.trajectory()
     metrics.update({"log": str(args.log), "kind": kind, "odometry": not args.no_odometry})
     if relations is not None:
@@ -140,8 +162,9 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; relations: none of {metrics['relations_missing']} matched a scan stamp (statistics null)"
     elif relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
+    if metrics["interrupted"]:
+        summary = f"stopped early by {metrics['interrupted']}: " + summary
     print(f"spider slam: {summary} -> {args.out}", file=sys.stderr)
-    return 0
 
 
 def read_relations_arg(path: Any) -> Any:

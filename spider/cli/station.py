@@ -16,7 +16,8 @@ EXAMPLES = """examples:
 
 The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
 every page and socket is refused. One browser drives at a time; others watch until they press
-"take control". Ctrl-C ends the run and writes the usual outputs (map, trajectories, metrics).
+"take control". Ctrl-C, SIGTERM or SIGHUP ends the run and writes the usual outputs (map, trajectories,
+metrics.json saying which signal); the exit code is then 128 + the signal's number.
 """
 
 
@@ -111,13 +112,16 @@ def run(args: argparse.Namespace) -> int:
         timer.start()
     from spider.session.realtime import realtime_priority
 
+    from spider.robot.lifecycle import deferred
+
     try:
         with realtime_priority() as got:  # this thread runs the loop
             session.extra_config["loop_thread"] = got
-            session.run()
+            session.run()  # a stop signal (Ctrl-C, SIGTERM, SIGHUP) ends it as --duration does
     finally:
-        server.stop()
-        metrics = finish(session) or {}
-        print(f"spider station: stopped; outputs in {session.out_dir} (ticks {metrics.get('ticks')}, overruns {metrics.get('tick_overruns')})",
-              file=sys.stderr, flush=True)
+        with deferred():  # the session's outputs are written however the loop ended
+            server.stop()
+            metrics = finish(session) or {}
+            print(f"spider station: stopped; outputs in {session.out_dir} (ticks {metrics.get('ticks')}, overruns {metrics.get('tick_overruns')})",
+                  file=sys.stderr, flush=True)
     return 0

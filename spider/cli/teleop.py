@@ -16,6 +16,7 @@ examples:
   spider teleop --world office --rrd drive.rrd --out runs/drive
   spider teleop --backend udp://192.168.1.50:7770 --viz
 The run ends with Ctrl-C (or Ctrl-D); then the map, trajectories and metrics are written as by `spider run`.
+SIGTERM or SIGHUP (a kill, a closed SSH session) end it the same way, with exit code 128 + the signal's number.
 """
 
 
@@ -25,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from spider.robot.lifecycle import deferred
     from spider.runtime.command_source import KeyboardSource, TerminalKeys
     from spider.session.options import RunOptions
     from spider.session.session import execute
@@ -40,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         out_dir, metrics = execute(opts, persons=[KeyboardSource(keys, echo=keys.status_line)], echo=None, scripted=False)
     finally:
-        keys.close()
+        with deferred(insistent_raises=False):  # the terminal is restored whatever signal comes
+            keys.close()
     for line in summary_lines(metrics, str(out_dir)):
         print(line)
     return 0

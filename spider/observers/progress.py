@@ -80,7 +80,8 @@ def summary_lines(metrics: dict, out_dir: str) -> list[str]:
             f"{get('map_precision', '.2f')}, recall {get('map_recall', '.2f')}, chamfer {get('map_chamfer_m', '.3f')} m"
         )
     if metrics.get("interrupted"):
-        lines.insert(0, "interrupted (Ctrl-C): the outputs cover the run so far")
+        name = metrics["interrupted"] if isinstance(metrics["interrupted"], str) else "SIGINT"
+        lines.insert(0, f"interrupted by {name}: the outputs cover the run so far")
     if metrics.get("dropped_scans"):
         lines.append(f"SLAM dropped {metrics['dropped_scans']} scans (queue full)")
     lines.append(f"results in {out_dir}")

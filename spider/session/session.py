@@ -24,12 +24,27 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from spider.robot import lifecycle
 from spider.runtime.command_source import CommandSource, CommandStack, Navigator, ScriptSource
 from spider.errors import ConfigError
 from spider.runtime.loop import ControlLoop, LoopConfig, PoseEstimator, RunRecord, stage_dict
 from spider.runtime.stream import StateStream
 from spider.session.options import DEFAULT_WORLD, RunOptions, default_out_dir, default_route, open_backend
 
+
+
+class _StopSignalSource:
+    """A command source with no opinion that is ``done`` once a stop signal came (spider.robot.lifecycle): the
+    loop then ends after its current tick, as at the end of its duration."""
+
+    name = "stop-signal"
+
+    def command(self, t: float) -> None:
+        return None
+
+    @property
+    def done(self) -> bool:
+        return lifecycle.stop_signal() is not None
 
 
 @dataclass
@@ -67,15 +82,41 @@ class Session:
         cfg.map_period_s = min(cfg.map_period_s, float(map_period_s))
         cfg.debug_period_s = min(cfg.debug_period_s, float(debug_period_s))
 
-    def run(self) -> RunRecord:
-        """Run the loop; the robot is closed (servos off) and the observers closed however it ends."""
-        from spider.robot.lifecycle import powered_down_on_exit  # backend-agnostic: closes any spider.robot.hal.Robot
+    @property
+    def interrupted(self) -> str | None:
+        """Which stop signal ended the run early ('SIGINT', 'SIGTERM', 'SIGHUP'), or None (it ran to its end).
 
+        A Ctrl-C outside ``spider.robot.lifecycle.stop_signals`` (a library caller) is a plain
+        KeyboardInterrupt: 'SIGINT'."""
+        from spider.robot.lifecycle import stop_signal
+
+        if self.record is None or not self.record.interrupted:
+            return None
+        return stop_signal() or "SIGINT"
+
+    def run(self) -> RunRecord:
+        """Run the loop; the robot is closed (servos off) and the observers closed however it ends.
+
+        A stop signal ends the run as the end of its duration does (the loop stops ticking, the record
+        says ``interrupted``), wherever it comes: in a tick, before the first or during the power-down."""
+        from spider.robot.lifecycle import deferred, powered_down_on_exit  # backend-agnostic: closes any spider.robot.hal.Robot
+
+        stop = _StopSignalSource()
+        self.stack.sources.append(stop)
         try:
-            with powered_down_on_exit(self.robot):
+            # a stop signal ends the loop between two ticks (the stack is done), never inside a SLAM update;
+            # a second one raises, and the loop ends where it is (its own except KeyboardInterrupt)
+            with deferred(), powered_down_on_exit(self.robot):
                 self.record = self.loop.run()
+        except KeyboardInterrupt:  # outside the ticks (before the first, in the power-down): the run so far is the run
+            self.record = self.loop.record
+            self.record.interrupted = True
         finally:
-            self.stream.close()
+            self.stack.sources.remove(stop)
+            with deferred():
+                self.stream.close()
+        if stop.done:
+            self.record.interrupted = True
         st = self.record.stages
         rec = self.recorder
         st.log = self.stream.busy_s.get(getattr(rec, "name", type(rec).__name__), 0.0) if rec is not None else 0.0
@@ -184,9 +225,21 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
 
 def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, dict]:
     """Finish the estimator (final optimisation, map), hand the viewer the result; (run metrics, config)."""
+    from spider.robot.lifecycle import deferred
+
+    with deferred():  # a stop signal now must not cost the run's map: it is recorded, the command exits 128 + n after
+        return _collect(session, record)
+
+
+def _collect(session: Session, record: RunRecord | None) -> tuple[dict, dict]:
     from spider.session.outputs import MAP_RESOLUTION_M
 
     rec = record if record is not None else session.record
+    if rec is None:  # session.run() never returned (a stop signal before the loop started, or an error): the run so far
+        from spider.robot.lifecycle import stop_signal
+
+        rec = session.record = session.loop.record
+        rec.interrupted = rec.interrupted or stop_signal() is not None
     est, opts = session.estimator, session.opts
     t0, cpu0 = time.perf_counter(), time.process_time()
     est.finish()
@@ -214,7 +267,7 @@ def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, di
         "ticks": rec.ticks,
         "tick_overruns": rec.overruns if session.pace != "sim" else None,
         "ik_clamped_ticks": int(getattr(session.gait, "ik_clamped_ticks", 0)),
-        "interrupted": rec.interrupted,
+        "interrupted": session.interrupted,  # the stop signal's name, or null
         "ignored_loop_commands": len(rec.ignored),
         "stage_wall_s": {**{k: round(v, 4) for k, v in stage_dict(rec.stages).items()},
                          "slam_engine": round(float(getattr(est, "busy_s", 0.0)), 4), "slam_finish": round(session.finish_s, 4)},
@@ -252,12 +305,20 @@ def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, di
 def write(session: Session, record: RunRecord | None = None, run_metrics: dict | None = None, config: dict | None = None,
           echo: Callable[[str], Any] | None = print) -> dict:
     """Write the run's outputs (map, trajectories, metrics.json, config.json); ``collect`` first if not given."""
+    from spider.robot.lifecycle import deferred
+
+    with deferred():
+        return _write(session, record, run_metrics, config, echo)
+
+
+def _write(session: Session, record: RunRecord | None, run_metrics: dict | None, config: dict | None,
+           echo: Callable[[str], Any] | None) -> dict:
     from spider.session.outputs import write_outputs
     from spider.observers.progress import summary_lines
 
-    rec = record if record is not None else session.record
     if run_metrics is None or config is None:
-        run_metrics, config = collect(session, rec)
+        run_metrics, config = collect(session, record)
+    rec = record if record is not None else session.record
     stamps, poses = session.trajectory
     sim = session.world is not None
     metrics = write_outputs(
