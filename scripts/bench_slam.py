@@ -78,20 +78,12 @@ def reference_cpu_s(repeats: int = 5) -> float:
     return best
 
 
-def fixed_mmap_threshold(threshold_bytes: int = 128 * 1024) -> bool:
-    """Fix glibc's mmap threshold (mallopt M_MMAP_THRESHOLD) so freed large buffers go back to the OS.
+def fixed_mmap_threshold() -> bool:
+    """What `spider slam` does first (spider/session/memory.py says why), so peak_rss_mb is the product's."""
+    sys.path.insert(0, str(REPO))
+    from spider.session.memory import fix_mmap_threshold
 
-    glibc raises the threshold to the size of every mmapped block freed (up to 32 MB), after which the
-    loop-closure search's precomputed grids and rebuilt submaps (5-30 MB each, allocated and freed all
-    run long) come from the heap and stay there, fragmented: about 80 MB more peak on the hospital log.
-    A long-running SLAM process should do the same. False where there is no glibc.
-    """
-    import ctypes
-
-    try:
-        return bool(ctypes.CDLL(None).mallopt(-3, int(threshold_bytes)))  # M_MMAP_THRESHOLD = -3
-    except (OSError, AttributeError):
-        return False
+    return fix_mmap_threshold()
 
 
 def run_one(log: Path, relations: Path, use_odometry: bool, max_scans: int | None, global_thread: bool = True) -> dict:

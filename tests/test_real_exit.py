@@ -56,9 +56,8 @@ def _finish(proc: subprocess.Popen, timeout_s: float = 240.0) -> str:
         raise AssertionError(f"still running {timeout_s} s after the signal: {proc.communicate()[1][-2000:]}") from None
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGHUP, 128 + signal.SIGHUP),
-                                       (signal.SIGINT, 0)])
-def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(tmp_path, sig, code):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(tmp_path, sig):
     commands = tmp_path / "walk.txt"
     commands.write_text("0 power_on\n1 forward 0.1\n")
     proc, state = _start(tmp_path, "run", "--backend", "real", "--no-lidar", "--commands", str(commands), "--duration", "600",
@@ -69,9 +68,9 @@ def test_spider_run_on_the_real_backend_powers_every_channel_off_when_signalled(
     err = _finish(proc)
     channels = _state(state)
     assert len(channels) == 32 and all(v is None for v in channels.values()), (channels, err)  # all 32 full-off
-    assert proc.returncode == code, err
-    if sig == signal.SIGINT:  # Ctrl-C ends the run normally: the outputs are written
-        assert json.loads((tmp_path / "out" / "metrics.json").read_text())["interrupted"] is True
+    assert proc.returncode == 128 + sig, err
+    # every stop signal ends the run as Ctrl-C does: the outputs are written and say which signal it was
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["interrupted"] == signal.Signals(sig).name
 
 
 def test_spider_run_on_the_real_backend_powers_off_at_its_normal_end(tmp_path):
