@@ -5,7 +5,9 @@
     python3 dev.py test [pytest options]      # the whole test suite
     python3 dev.py spider ...                 # any spider subcommand inside the venv
 
-The venv is (re)installed when pyproject.toml changes (its hash is kept in .venv/.installed).
+The venv is (re)installed when pyproject.toml changes (its hash is kept in .venv/.installed); after
+an install the numba kernels are compiled into their on-disk cache (`python -m spider.session.warmup`,
+about a minute), so the first run is as fast as the second.
 """
 
 from __future__ import annotations
@@ -23,13 +25,14 @@ EXTRAS = "real,scale,rl,dev"
 PY = VENV / "bin" / "python"
 
 
-def ensure_venv() -> None:
+def ensure_venv() -> bool:
+    """The venv, (re)installed when pyproject.toml changed; True when this call installed it."""
     if sys.version_info < (3, 11):
         sys.exit(f"Python >= 3.11 is needed, this is {sys.version.split()[0]}")
     stamp = VENV / ".installed"
     want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + EXTRAS.encode()).hexdigest()
     if stamp.exists() and stamp.read_text() == want and PY.exists():
-        return
+        return False
     if not PY.exists():
         print(f"dev.py: creating {VENV}", flush=True)
         venv.EnvBuilder(with_pip=True).create(VENV)
@@ -37,6 +40,16 @@ def ensure_venv() -> None:
     subprocess.check_call([str(PY), "-m", "pip", "install", "-q", "--upgrade", "pip"])
     subprocess.check_call([str(PY), "-m", "pip", "install", "-q", "-e", f"{ROOT}[{EXTRAS}]"])
     stamp.write_text(want)
+    return True
+
+
+def compile_kernels(env: dict) -> None:
+    """Fill numba's on-disk cache now (spider/session/warmup.py), so the first run is as fast as the second.
+
+    A failure here costs nothing but time: the kernels then compile on first use, as before."""
+    code = subprocess.call([str(PY), "-m", "spider.session.warmup"], cwd=str(ROOT), env=env)
+    if code != 0:
+        print(f"dev.py: warning: the kernel warm-up exited {code}; the first run compiles them instead", flush=True)
 
 
 def ensure_chromium() -> None:
@@ -53,8 +66,10 @@ def main() -> int:
     if len(sys.argv) < 2 or sys.argv[1] not in ("run", "test", "spider"):
         print(__doc__)
         return 2
-    ensure_venv()
+    installed = ensure_venv()
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), BLINKA_SKIP_DEPENDENCY_CHECK="1")
+    if installed:
+        compile_kernels(env)
     what, rest = sys.argv[1], sys.argv[2:]
     cwd = os.getcwd()
     if what == "test":
