@@ -97,7 +97,7 @@ def test_spider_run_realtime_stopped_by_a_signal_writes_its_outputs_and_exits_12
     assert_one_clean_line(cmd, "run", sig)
     metrics = _metrics(out / "metrics.json")
     assert metrics["interrupted"] == signal.Signals(sig).name and 3.0 <= metrics["sim_s"] < 60.0 and metrics["scans"] >= 10
-    for name in ("map.yaml", "map.pgm", "trajectory.tum", "odometry.tum", "ground_truth.tum", "config.json"):
+    for name in ("map.yaml", "map.pgm", "trajectory.tum", "odometry.tum", "ground_truth.tum", "trajectory.png", "config.json"):
         assert (out / name).is_file(), name
     assert "interrupted by " + signal.Signals(sig).name in cmd.stdout  # the summary says so
     assert (tmp_path / "run.mcap").stat().st_size > 10_000  # the recording was closed, not cut
