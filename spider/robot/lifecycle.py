@@ -5,9 +5,11 @@ SIGHUP (Ctrl-C, ``kill`` or a service manager's stop, a closed SSH session) into
 ``Interrupted`` (a ``KeyboardInterrupt`` carrying the signal's name), raised in the main thread. Every
 ``except KeyboardInterrupt`` that ends a run early (the control loop's, a command's own) therefore
 handles all three alike, and the command exits with 128 + the signal's number, as a shell reports a
-process killed by it. ``deferred()`` marks the end of a run (final optimisation, writing the outputs,
-the power-down): a signal arriving there is recorded and the work goes on; a second one while
-outputs are written raises (a person pressing Ctrl-C again means it), never during a power-down.
+process killed by it. ``deferred()`` marks work a signal must not cut in the middle: the control
+loop (it ends after the tick in progress, spider/session/session.py), an offline feed (`spider slam`
+and `localize` stop between two scans), the final optimisation and the outputs, the power-down. A
+signal arriving there is recorded (``stop_signal()``) and the work notices it or goes on to its
+end; a second one raises after all (a person pressing Ctrl-C again means it), never in a power-down.
 
 ``powered_down_on_exit(robot)`` closes the robot (servos off) however its body ends; ``atexit``
 covers an interpreter exit that bypasses it. Used outside ``stop_signals`` (a library user, a test),

@@ -88,32 +88,28 @@ class Session:
 
         A Ctrl-C outside ``spider.robot.lifecycle.stop_signals`` (a library caller) is a plain
         KeyboardInterrupt: 'SIGINT'."""
-        from spider.robot.lifecycle import stop_signal
-
         if self.record is None or not self.record.interrupted:
             return None
-        return stop_signal() or "SIGINT"
+        return lifecycle.stop_signal() or "SIGINT"
 
     def run(self) -> RunRecord:
         """Run the loop; the robot is closed (servos off) and the observers closed however it ends.
 
         A stop signal ends the run as the end of its duration does (the loop stops ticking, the record
         says ``interrupted``), wherever it comes: in a tick, before the first or during the power-down."""
-        from spider.robot.lifecycle import deferred, powered_down_on_exit  # backend-agnostic: closes any spider.robot.hal.Robot
-
         stop = _StopSignalSource()
         self.stack.sources.append(stop)
         try:
             # a stop signal ends the loop between two ticks (the stack is done), never inside a SLAM update;
             # a second one raises, and the loop ends where it is (its own except KeyboardInterrupt)
-            with deferred(), powered_down_on_exit(self.robot):
+            with lifecycle.deferred(), lifecycle.powered_down_on_exit(self.robot):  # closes any spider.robot.hal.Robot
                 self.record = self.loop.run()
         except KeyboardInterrupt:  # outside the ticks (before the first, in the power-down): the run so far is the run
             self.record = self.loop.record
             self.record.interrupted = True
         finally:
             self.stack.sources.remove(stop)
-            with deferred():
+            with lifecycle.deferred():
                 self.stream.close()
         if stop.done:
             self.record.interrupted = True
@@ -225,9 +221,7 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
 
 def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, dict]:
     """Finish the estimator (final optimisation, map), hand the viewer the result; (run metrics, config)."""
-    from spider.robot.lifecycle import deferred
-
-    with deferred():  # a stop signal now must not cost the run's map: it is recorded, the command exits 128 + n after
+    with lifecycle.deferred():  # a stop signal now must not cost the run's map: it is recorded, the command exits 128 + n after
         return _collect(session, record)
 
 
@@ -236,10 +230,8 @@ def _collect(session: Session, record: RunRecord | None) -> tuple[dict, dict]:
 
     rec = record if record is not None else session.record
     if rec is None:  # session.run() never returned (a stop signal before the loop started, or an error): the run so far
-        from spider.robot.lifecycle import stop_signal
-
         rec = session.record = session.loop.record
-        rec.interrupted = rec.interrupted or stop_signal() is not None
+        rec.interrupted = rec.interrupted or lifecycle.stop_signal() is not None
     est, opts = session.estimator, session.opts
     t0, cpu0 = time.perf_counter(), time.process_time()
     est.finish()
@@ -305,9 +297,7 @@ def _collect(session: Session, record: RunRecord | None) -> tuple[dict, dict]:
 def write(session: Session, record: RunRecord | None = None, run_metrics: dict | None = None, config: dict | None = None,
           echo: Callable[[str], Any] | None = print) -> dict:
     """Write the run's outputs (map, trajectories, metrics.json, config.json); ``collect`` first if not given."""
-    from spider.robot.lifecycle import deferred
-
-    with deferred():
+    with lifecycle.deferred():
         return _write(session, record, run_metrics, config, echo)
 
 

@@ -33,6 +33,8 @@ def _spider(*argv: str) -> None:
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
         code = main(list(argv))
+    if code > 128:  # a stop signal ended it (spider/robot/lifecycle.py)
+        raise KeyboardInterrupt
     if code != 0:
         raise RuntimeError(f"warm-up: spider {' '.join(argv)} exited {code}:\n{out.getvalue()[-2000:]}")
 
@@ -65,7 +67,11 @@ def compile_kernels() -> float:
 
 def main() -> int:
     print("spider: compiling the numba kernels into their on-disk cache (once after install)", flush=True)
-    seconds = compile_kernels()
+    try:
+        seconds = compile_kernels()
+    except KeyboardInterrupt:
+        print("spider: warm-up interrupted; the kernels not compiled yet compile on first use", flush=True)
+        return 130
     print(f"spider: kernels ready in {seconds:.1f} s", flush=True)
     return 0
 
