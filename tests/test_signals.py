@@ -232,3 +232,48 @@ def test_spider_eval_on_sigterm_shuts_ray_down_writes_the_summary_and_exits_143(
     summary = _metrics(out / "summary.json")
     assert summary["interrupted"] == "SIGTERM" and summary["goals"] == 0
     assert (out / "goals.csv").read_text().startswith("world,seed,goal")
+
+
+def _signal_self(sig: int) -> None:
+    """Deliver ``sig`` to this process and give the main thread the chance to run its handler."""
+    os.kill(os.getpid(), sig)
+    for _ in range(100):
+        time.sleep(0.01)
+
+
+def test_in_a_deferred_block_the_first_signal_is_recorded_and_a_second_raises():
+    from spider.robot.lifecycle import Interrupted, deferred, stop_exit_code, stop_signal, stop_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with stop_signals():
+        with deferred():
+            _signal_self(signal.SIGTERM)  # recorded, the work goes on
+            assert stop_signal() == "SIGTERM" and stop_exit_code() == 143
+            with pytest.raises(Interrupted) as info:
+                _signal_self(signal.SIGHUP)  # a second one means it
+        assert info.value.name == "SIGHUP" and stop_signal() == "SIGTERM"  # the first one names the exit
+    assert signal.getsignal(signal.SIGTERM) == before and stop_signal() is None
+
+
+def test_outside_a_deferred_block_a_signal_raises_and_a_power_down_is_never_cut():
+    from spider.robot.lifecycle import Interrupted, deferred, stop_signals
+
+    with stop_signals():
+        with pytest.raises(Interrupted) as info:
+            _signal_self(signal.SIGINT)
+        assert info.value.exit_code == 130 and isinstance(info.value, KeyboardInterrupt)  # handled as Ctrl-C
+        with deferred(insistent_raises=False):
+            _signal_self(signal.SIGTERM)
+            _signal_self(signal.SIGTERM)  # neither raises inside a power-down
+
+
+def test_a_signal_the_parent_ignored_stays_ignored():
+    from spider.robot.lifecycle import stop_signals
+
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as `nohup` starts a command
+    try:
+        with stop_signals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGHUP, previous)

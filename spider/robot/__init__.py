@@ -5,5 +5,6 @@
 - ``servo``: joint angle -> servo angle -> pulse -> PCA9685 ticks, clamping and NaN rejection.
 - ``lidar_mode``: the lidar's rate and sector, checked against what the backend can do.
 - ``fall``: when a body counts as fallen.
-- ``lifecycle``: servos powered down on every way out (end, error, Ctrl-C, SIGTERM, SIGHUP).
+- ``lifecycle``: stop signals (SIGINT, SIGTERM, SIGHUP) handled as Ctrl-C, the outputs still written;
+  servos powered down on every way out (end, error, signal).
 """

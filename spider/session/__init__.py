@@ -4,7 +4,9 @@
 - ``backends``: backends by name (sim, real, udp://HOST:PORT), imported lazily.
 - ``session``: ``build`` -> ``Session.run`` -> ``collect`` -> ``write``.
 - ``nav_setup``: the navigator, its task and observers from the navigation flags.
-- ``outputs``, ``metrics``: the files of DESIGN.md and metrics.json.
+- ``outputs``, ``metrics``, ``trajectory_figure``: the files of DESIGN.md, metrics.json, trajectory.png.
 - ``realtime``: the process measures for a loop held to the wall clock.
+- ``memory``: glibc's mmap threshold fixed for long SLAM processes (`spider slam`, `spider localize`).
+- ``warmup``: every numba kernel compiled into its on-disk cache ahead of the first run (dev.py).
 - ``sweep_report``: what a gait sweep leaves behind.
 """
