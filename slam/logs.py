@@ -54,12 +54,14 @@ def load_scans(path: Path, max_scans: int | None = None,
 
 
 def replay(kind: str, scans: list[Any], start: Any, use_odometry: bool = True,
-           progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None, global_thread: bool = True) -> tuple[Any, dict]:
+           progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None, global_thread: bool = True,
+           stop: Callable[[], bool] | None = None) -> tuple[Any, dict]:
     """Feed every scan to a SlamEngine, finish it -> (engine, timing dict: scans, wall_s, data_s, ...).
 
     ``progress``: wraps the scans for a progress bar (e.g. tqdm). ``global_thread``: global SLAM on a
     worker thread beside the front end (slam/global_worker.py; the same trajectory, on two cores);
-    False runs it in step (one thread, for per-stage CPU profiles).
+    False runs it in step (one thread, for per-stage CPU profiles). ``stop()``: asked before each
+    scan; True ends the feed there (a stop signal), and the scans so far are finished as at the end.
     """
     from slam import SlamConfig, SlamEngine
 
@@ -71,11 +73,16 @@ def replay(kind: str, scans: list[Any], start: Any, use_odometry: bool = True,
         config = config.with_changes(use_odometry=False)
     engine = SlamEngine(config, initial_pose=start, global_thread=global_thread)
     t0 = time.perf_counter()
+    fed = 0
     for scan in (progress(scans) if progress is not None else scans):
+        if stop is not None and stop():
+            break
         odom = scan.odom_pose if use_odometry else None
         engine.add_scan(scan, odom_pose=odom, odom_cov=getattr(scan, "odom_cov", None))  # CARMEN scans have no covariance
+        fed += 1
     engine.finish()
     wall = time.perf_counter() - t0
+    scans = scans[:fed]
     stamps = np.array([s.stamp for s in scans])
     data_s = float(stamps.max() - stamps.min()) if len(stamps) > 1 else 0.0
     return engine, {

@@ -11,7 +11,9 @@ run's: trajectory.tum (the estimate at every scan), ground_truth.tum (sim logs),
 relations with --relations; particle counts, update cost; ``map_mismatch`` when the scans never fit
 the map, see spider/estimators/localization_runner.py) and config.json (the effective AmclConfig).
 Exit code 0, or 4 (EXIT_MAP_MISMATCH) when the map does not match: a warning line said so during the
-run, the outputs are written, and metrics.json says why (``map_mismatch_reason``).
+run, the outputs are written, and metrics.json says why (``map_mismatch_reason``). A stop signal
+(Ctrl-C, SIGTERM, SIGHUP) ends the feed between two scans; the outputs cover the scans so far and
+metrics.json's "interrupted" names the signal (exit code 128 + its number).
 """
 
 from __future__ import annotations
@@ -82,12 +84,11 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from localization import AmclConfig, load_map
-    from slam import evaluation
     from slam.map_io import MapFormatError
-    from slam.tum import write_tum
     from spider.cli.slam import load_scans
-    from spider.session.outputs import write_json
+    from spider.session.memory import fix_mmap_threshold
 
+    fix_mmap_threshold()  # large freed buffers back to the OS (spider/session/memory.py)
     # everything that can be wrong is checked first
     kind, scans, start = load_scans(args.log, args.max_scans)
     try:
@@ -111,20 +112,35 @@ def run(args: argparse.Namespace) -> int:
     truth = None
     if kind in ("spider", "mcap") and scans and all(s.truth_pose is not None for s in scans):
         truth = np.array([s.truth_pose for s in scans])
-    from spider.estimators.localization_runner import stderr_warning
-
     from tqdm import tqdm
 
-    from spider.estimators.localization_runner import localize_scans
-    from spider.session.metrics import localization_metrics
+    from spider.estimators.localization_runner import localize_scans, stderr_warning
+    from spider.robot.lifecycle import deferred, stop_signal
 
     bar = (lambda it: tqdm(it, desc="localize", unit="scan", file=sys.stderr, mininterval=0.5)) if not args.quiet else None
-    try:
-        runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=bar,
-                                         warn=stderr_warning("spider localize", args.map))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from exc
+    with deferred():  # a stop signal ends the feed between two scans (spider/robot/lifecycle.py) ...
+        try:
+            runner, metrics = localize_scans(scans, grid, config, initial, args.seed, progress=bar,
+                                             warn=stderr_warning("spider localize", args.map),
+                                             stop=lambda: stop_signal() is not None)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        metrics["interrupted"] = stop_signal()
+        # ... and from now on does not cost the outputs
+        return _write_outputs(args, runner, metrics, kind, config, initial, relations, truth)
+
+
+def _write_outputs(args: argparse.Namespace, runner: Any, metrics: dict, kind: str, config: Any, initial: Any,
+                   relations: Any, truth: Any) -> int:
+    """Relations scores, trajectory.tum (ground_truth.tum), metrics.json, config.json; the summary line -> exit code."""
+    from slam import evaluation
+    from slam.tum import write_tum
+    from spider.session.metrics import localization_metrics
+    from spider.session.outputs import write_json
+
     stamps, poses = runner.trajectory()
+    if truth is not None:
+        truth = truth[:len(stamps)]
     metrics.update(localization_metrics(runner, stamps, poses, truth))
     metrics.update({"log": str(args.log), "kind": kind, "map": str(args.map), "start": "global" if initial is None else list(map(float, initial))})
     if relations is not None:
@@ -143,5 +159,7 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
     if metrics["map_mismatch"]:
         summary += "; THE MAP DOES NOT MATCH (metrics.json: map_mismatch)"
+    if metrics["interrupted"]:
+        summary = f"stopped early by {metrics['interrupted']}: " + summary
     print(f"spider localize: {summary} -> {args.out}", file=sys.stderr)
     return EXIT_MAP_MISMATCH if metrics["map_mismatch"] else 0

@@ -5,7 +5,9 @@ LOG is a CARMEN log (.log/.clf, plain or .gz: FLASER/ROBOTLASER1/ODOM), an MCAP 
 bag with a sensor_msgs/LaserScan and nav_msgs/Odometry, see slam/mcap_log.py) or an older spider
 msgpack log (`spider run --record run.msgpack`); the kind is detected from the content. The whole log (and the
 relations file) is parsed before anything runs, and the outputs are written to a temporary folder
-and moved into DIR at the end, so bad input leaves DIR untouched. Outputs: trajectory.tum (a pose
+and moved into DIR at the end, so bad input leaves DIR untouched. A stop signal (Ctrl-C, SIGTERM,
+SIGHUP) ends the feed between two scans: the map of the scans so far is finished and written, and
+metrics.json's "interrupted" names the signal (exit code 128 + its number). Outputs: trajectory.tum (a pose
 for every scan, stamp = the scan's stamp), map.yaml/map.pgm/map.png (Nav2 conventions),
 metrics.json and config.json (the effective SlamConfig), written by spider.session.outputs.write_json
 (strict JSON: a number that is not there, e.g. relations that match nothing, is null, never NaN).
@@ -56,25 +58,42 @@ def load_scans(path: Path, max_scans: int | None = None) -> tuple[str, list[Any]
 
 
 def run_engine(kind: str, scans: list[Any], start: Any, use_odometry: bool = True, progress: bool = True) -> tuple[Any, dict]:
-    """slam.logs.replay with a progress bar on stderr."""
+    """slam.logs.replay with a progress bar on stderr; a stop signal ends the feed between two scans
+    (spider/robot/lifecycle.py) and the scans so far are finished as at the end."""
     from tqdm import tqdm
 
     from slam.logs import replay
+    from spider.robot.lifecycle import deferred, stop_signal
 
     bar = (lambda it: tqdm(it, desc="slam", unit="scan", file=sys.stderr, mininterval=0.5)) if progress else None
-    return replay(kind, scans, start, use_odometry, progress=bar)
+    with deferred():
+        engine, timing = replay(kind, scans, start, use_odometry, progress=bar, stop=lambda: stop_signal() is not None)
+    timing["interrupted"] = stop_signal()  # the stop signal that ended the feed early ('SIGTERM', ...), or None
+    return engine, timing
 
 
 def run(args: argparse.Namespace) -> int:
-    from slam import evaluation, tum
-    from slam.map_io import write_map
-    from spider.session.outputs import write_json
+    from spider.session.memory import fix_mmap_threshold
 
+    fix_mmap_threshold()  # before the log is parsed: peak memory within 1 GB on the hospital log (memory.py says why)
     kind, scans, start = load_scans(args.log, args.max_scans)
     relations = read_relations_arg(args.relations)
     if not args.resolution > 0:
         raise ConfigError(f"--resolution must be > 0, got {args.resolution}")
+    from spider.robot.lifecycle import deferred
+
     engine, metrics = run_engine(kind, scans, start, use_odometry=not args.no_odometry, progress=not args.quiet)
+    with deferred():  # a stop signal from now on does not cost the outputs
+        _write_outputs(args, engine, metrics, kind, relations)
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, engine: Any, metrics: dict, kind: str, relations: Any) -> None:
+    """Relations scores, then every output into a temporary folder moved into --out; the summary line."""
+    from slam import evaluation, tum
+    from slam.map_io import write_map
+    from spider.session.outputs import write_json
+
     stamps, poses = engine.trajectory()
     metrics.update({"log": str(args.log), "kind": kind, "odometry": not args.no_odometry})
     if relations is not None:
@@ -97,8 +116,9 @@ def run(args: argparse.Namespace) -> int:
         summary += f"; relations: none of {metrics['relations_missing']} matched a scan stamp (statistics null)"
     elif relations is not None:
         summary += f"; relations {metrics['trans_mean']:.4f} m / {metrics['rot_mean_deg']:.3f} deg"
+    if metrics["interrupted"]:
+        summary = f"stopped early by {metrics['interrupted']}: " + summary
     print(f"spider slam: {summary} -> {args.out}", file=sys.stderr)
-    return 0
 
 
 def read_relations_arg(path: Any) -> Any:

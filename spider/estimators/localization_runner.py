@@ -237,16 +237,20 @@ def localizer_from_options(map_yaml: Any, initial_pose: np.ndarray | None, globa
 
 
 def localize_scans(scans: list, grid: Any, config: Any, initial_pose: Any, seed: int = 0,
-                   progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None, warn: Any = None) -> tuple[InStepLocalization, dict]:
+                   progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None, warn: Any = None,
+                   stop: Callable[[], bool] | None = None) -> tuple[InStepLocalization, dict]:
     """Replay logged scans (with ``.odom_pose``) through the in-step runner -> (runner, timing: scans, wall_s, cpu_s, realtime_factor).
 
     What `spider localize` and the localisation benchmark run on a log. ``progress`` wraps the scans
-    for a progress bar; ``warn``: see InStepLocalization. Raises ValueError for a bad map or config.
+    for a progress bar; ``warn``: see InStepLocalization; ``stop()``: asked before each scan, True
+    ends the feed there (a stop signal). Raises ValueError for a bad map or config.
     """
     runner = InStepLocalization(grid, config, initial_pose=initial_pose, seed=seed, warn=warn)
     cov = np.eye(3) * 1e-4
     t0, cpu0 = time.perf_counter(), time.thread_time()
     for scan in (progress(scans) if progress is not None else scans):
+        if stop is not None and stop():
+            break
         runner.submit(ScanEvent(scan, np.asarray(scan.odom_pose, dtype=float), cov))
     wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
     stamps, _ = runner.trajectory()
