@@ -8,7 +8,8 @@ while d <= inflation_radius, else 0. Distances come from scipy.ndimage's exact E
 transform, which does in C what a hand-written brushfire would do in Python.
 
 Unknown space is a choice of the planner (``allow_unknown``): the costmap keeps it as 255 and says
-so. Updates are incremental: a new map of the same (or a grown, cell-aligned) frame re-inflates
+so; ``dist_m`` is measured for unknown cells too, so the planner can keep a path through unknown
+space off the known walls. Updates are incremental: a new map of the same (or a grown, cell-aligned) frame re-inflates
 only the window around the cells whose lethal/unknown state changed; a new frame that does not
 align is rebuilt whole.
 
@@ -92,6 +93,8 @@ class Costmap:
         self.version = 0  # bumped whenever ``cost`` changes (planners cache what they derive from it)
         self._mult_cache = None  # nav.planner's step multipliers of this version
         self._coarse_cache = None  # nav.planner's max-pooled copy of this version
+        self._unknown_cache = None  # nav.planner's costs of unknown cells of this version
+        self.dist_resolution = 0.0  # cell size ``dist_m`` was measured on, when not ``resolution`` (a pooled copy)
 
     # ---- geometry ---------------------------------------------------------------------------
     @property

@@ -4,10 +4,17 @@ Step cost: the step's length [m] times (1 + cost_weight * cost / 252) of the cel
 so the search trades length against clearance as NavFn/Smac do with their cost factor; the
 octile distance is an admissible heuristic (the multiplier is >= 1), so the path is optimal for
 that cost. Inscribed (253) and lethal (254) cells are walls; unknown (255) is a wall unless
-``allow_unknown`` (exploration). Diagonal steps may not cut a wall's corner.
+``allow_unknown`` (Nav2's NavFn/Smac default: goals on a map still being made, and exploration).
+An allowed unknown cell costs ``unknown_multiplier`` times what a known free cell at the same
+distance from the nearest known wall costs, and is a wall within the robot's radius of one: a
+path through unknown space keeps the clearance a known path keeps. Diagonal steps may not cut a
+wall's corner.
 
 A goal outside the map, inside an obstacle or unreachable is rejected with a reason; like NavFn's
 ``tolerance`` the nearest reachable cell is offered (and used when it is within ``tolerance_m``).
+Reasons: ``goal_in_obstacle`` (the goal cell is lethal or inscribed, also an unknown cell within the
+robot's radius of a known wall), ``goal_in_unknown`` (unknown and not ``allow_unknown``),
+``outside_map``, ``unreachable`` (walls close every way), ``start_outside_map``, ``start_in_obstacle``.
 Written in numba because a binary-heap A* in Python is ~100x slower: a 40 x 40 m map at 5 cm is
 640 000 cells, and scipy's csgraph Dijkstra has no heuristic and needs the graph built first.
 """
@@ -20,7 +27,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from nav.costmap import INSCRIBED, LETHAL, MAX_INFLATED, UNKNOWN, Costmap
+from nav.costmap import INSCRIBED, LETHAL, MAX_INFLATED, UNKNOWN, Costmap, cost_from_distance
 
 SQRT2 = math.sqrt(2.0)
 # Tie-breaking: among cells of equal f, expand the one nearer the goal first. Without it A* expands
@@ -35,7 +42,7 @@ DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
 class PlannerConfig:
     cost_weight: float = 3.0  # how much an inflated cell's cost lengthens a step (0: shortest path)
     unknown_multiplier: float = 1.5  # step multiplier in unknown cells when they are allowed
-    allow_unknown: bool = False  # Nav2 NavFn's allow_unknown (goals: False; exploration: True)
+    allow_unknown: bool = False  # Nav2 NavFn's allow_unknown (the navigator: True on a live map and exploring, False on a saved map)
     tolerance_m: float = 0.0  # NavFn's tolerance: plan to the nearest reachable cell within this of the goal
     escape_m: float = 0.35  # the start may lie in the inscribed zone: cells within this of it are passable
     smooth: bool = True
@@ -59,12 +66,50 @@ class Plan:
     goal_used: np.ndarray | None = None  # (2,) the goal actually planned to
 
 
-def step_multipliers(cost: np.ndarray, allow_unknown: bool, cost_weight: float, unknown_mult: float) -> np.ndarray:
-    """Per-cell step multiplier (H, W) float32: 1 + cost_weight * cost / 252, unknown_mult or -1 (a wall)."""
+def step_multipliers(cost: np.ndarray, allow_unknown: bool, cost_weight: float, unknown_mult: float,
+                     unknown_cost: np.ndarray | None = None) -> np.ndarray:
+    """Per-cell step multiplier (H, W) float32: 1 + cost_weight * cost / 252, or -1 (a wall).
+
+    Allowed unknown cells: ``unknown_mult`` times the multiplier of ``unknown_cost`` (H, W) uint8, the
+    inflated cost the cell would have if it were free (253: a wall); without it, ``unknown_mult``."""
     m = (1.0 + cost_weight * cost.astype(np.float32) / MAX_INFLATED).astype(np.float32)
     m[cost >= INSCRIBED] = -1.0
-    m[cost == UNKNOWN] = unknown_mult if allow_unknown else -1.0
+    unknown = cost == UNKNOWN
+    if not allow_unknown:
+        m[unknown] = -1.0
+    elif unknown_cost is None:
+        m[unknown] = unknown_mult
+    else:
+        uc = unknown_cost[unknown]
+        m[unknown] = np.where(uc >= INSCRIBED, -1.0, unknown_mult * (1.0 + cost_weight * uc.astype(np.float32) / MAX_INFLATED))
     return m
+
+
+def unknown_costs(costmap: Costmap) -> np.ndarray:
+    """(H, W) uint8: the inflated cost every cell would have if it were free (known walls only), cached per version.
+
+    What an allowed unknown cell costs (and whether it is within the robot's radius of a known wall)."""
+    cache = getattr(costmap, "_unknown_cache", None)
+    if cache is not None and cache[0] == costmap.version:
+        return cache[1]
+    res = getattr(costmap, "dist_resolution", 0.0) or costmap.resolution
+    none = np.zeros(costmap.cost.shape, bool)
+    uc = cost_from_distance(costmap.dist_m, costmap.cfg, res, none, none)
+    uc[costmap.cost == LETHAL] = LETHAL
+    costmap._unknown_cache = (costmap.version, uc)
+    return uc
+
+
+def effective_costs(costmap: Costmap, allow_unknown: bool) -> np.ndarray:
+    """The costs a path is checked against: unknown cells (when allowed) at their ``unknown_costs``."""
+    if not allow_unknown:
+        return costmap.cost
+    unknown = costmap.cost == UNKNOWN
+    if not unknown.any():
+        return costmap.cost
+    out = costmap.cost.copy()
+    out[unknown] = unknown_costs(costmap)[unknown]
+    return out
 
 
 def _multipliers_of(costmap: Costmap, cfg: "PlannerConfig") -> np.ndarray:
@@ -72,20 +117,24 @@ def _multipliers_of(costmap: Costmap, cfg: "PlannerConfig") -> np.ndarray:
     key = (costmap.version, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier)
     cache = getattr(costmap, "_mult_cache", None)
     if cache is None or cache[0] != key:
-        cache = (key, step_multipliers(costmap.cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier))
+        uc = unknown_costs(costmap) if cfg.allow_unknown else None
+        cache = (key, step_multipliers(costmap.cost, cfg.allow_unknown, cfg.cost_weight, cfg.unknown_multiplier, uc))
         costmap._mult_cache = cache
     return cache[1]
 
 
-def _with_escape(mult: np.ndarray, cost: np.ndarray, sr: int, sc: int, escape_cells: int, cost_weight: float) -> np.ndarray:
-    """The inscribed cells within ``escape_cells`` of the start become passable (the robot may start near a wall)."""
+def _with_escape(mult: np.ndarray, cost: np.ndarray, sr: int, sc: int, escape_cells: int, cost_weight: float,
+                 allow_unknown: bool = False) -> np.ndarray:
+    """The inscribed cells (and allowed unknown cells walled by a near wall) within ``escape_cells`` of the
+    start become passable (the robot may start near a wall)."""
     r0, r1 = max(sr - escape_cells, 0), sr + escape_cells + 1
     c0, c1 = max(sc - escape_cells, 0), sc + escape_cells + 1
     win = cost[r0:r1, c0:c1]
-    if not (win == INSCRIBED).any():
+    near = (win == INSCRIBED) | ((win == UNKNOWN) & (mult[r0:r1, c0:c1] < 0) if allow_unknown else False)
+    if not near.any():
         return mult
     mult = mult.copy()
-    mult[r0:r1, c0:c1][win == INSCRIBED] = 1.0 + cost_weight
+    mult[r0:r1, c0:c1][near] = 1.0 + cost_weight
     return mult
 
 
@@ -273,14 +322,16 @@ def distance_field(costmap: Costmap, start_xy, cfg: PlannerConfig | None = None)
     if not costmap.inside(rc):
         return np.full(costmap.shape, np.inf)
     mult = _with_escape(_multipliers_of(costmap, cfg), costmap.cost,
-                        int(rc[0]), int(rc[1]), int(round(cfg.escape_m / costmap.resolution)), cfg.cost_weight)
+                        int(rc[0]), int(rc[1]), int(round(cfg.escape_m / costmap.resolution)), cfg.cost_weight, cfg.allow_unknown)
     g, _, _, _ = _search(mult, int(rc[0]), int(rc[1]), -1, -1, False)
     return g.reshape(costmap.shape) * costmap.resolution
 
 
 def coarse_costmap(costmap: Costmap, factor: int) -> Costmap:
     """The costmap max-pooled by ``factor`` (Nav2 Smac's downsample_costmap): a coarse cell is as costly as
-    its costliest fine cell, so a coarse path only crosses fine cells that are passable. Cached per version."""
+    its costliest fine cell, so a coarse path only crosses fine cells that are passable. A wall (inscribed
+    or lethal) in a coarse cell outranks unknown in it (unknown is 255, above lethal: a plain max would make a
+    wall with unknown space behind it passable). Distances are min-pooled. Cached per version."""
     cache = getattr(costmap, "_coarse_cache", None)
     if cache is not None and cache[0] == (costmap.version, factor):
         return cache[1]
@@ -288,9 +339,16 @@ def coarse_costmap(costmap: Costmap, factor: int) -> Costmap:
     H, W = -(-h // factor), -(-w // factor)
     pad = np.full((H * factor, W * factor), UNKNOWN, dtype=np.uint8)
     pad[:h, :w] = costmap.cost
+    dist = np.zeros((H * factor, W * factor), np.float32)
+    dist[:h, :w] = costmap.dist_m
+    blocks = pad.reshape(H, factor, W, factor)
+    known = np.where(blocks == UNKNOWN, 0, blocks).max(axis=(1, 3)).astype(np.uint8)
+    any_unknown = (blocks == UNKNOWN).any(axis=(1, 3))
     coarse = Costmap(costmap.cfg)
     coarse.resolution, coarse.origin = costmap.resolution * factor, costmap.origin.copy()
-    coarse.cost = pad.reshape(H, factor, W, factor).max(axis=(1, 3))
+    coarse.cost = np.where((known < INSCRIBED) & any_unknown, UNKNOWN, known).astype(np.uint8)
+    coarse.dist_m = dist.reshape(H, factor, W, factor).min(axis=(1, 3))
+    coarse.dist_resolution = costmap.resolution  # the distances are the fine grid's
     coarse.version = costmap.version
     costmap._coarse_cache = ((costmap.version, factor), coarse)
     return coarse
@@ -328,7 +386,7 @@ def _plan_on(search: Costmap, fine: Costmap, factor: int, start_xy: np.ndarray, 
     s, gcell = search.world_to_cell(start_xy), search.world_to_cell(goal_xy)
     cost = search.cost
     escape = int(round(cfg.escape_m / search.resolution))
-    mult = _with_escape(_multipliers_of(search, cfg), cost, int(s[0]), int(s[1]), escape, cfg.cost_weight)
+    mult = _with_escape(_multipliers_of(search, cfg), cost, int(s[0]), int(s[1]), escape, cfg.cost_weight, cfg.allow_unknown)
     goal_inside = bool(search.inside(gcell))
     goal_ok = goal_inside and mult[gcell[0], gcell[1]] >= 0
     w = search.shape[1]
@@ -340,7 +398,8 @@ def _plan_on(search: Costmap, fine: Costmap, factor: int, start_xy: np.ndarray, 
         reason = "unreachable"
     else:
         fc = fine.world_to_cell(goal_xy)
-        reason = "outside_map" if not fine.inside(fc) else ("goal_in_obstacle" if fine.cost[fc[0], fc[1]] != UNKNOWN else "goal_in_unknown")
+        reason = ("outside_map" if not fine.inside(fc) else
+                  "goal_in_unknown" if fine.cost[fc[0], fc[1]] == UNKNOWN and not cfg.allow_unknown else "goal_in_obstacle")
         g, parent, _, expanded = _search(mult, int(s[0]), int(s[1]), -1, -1, False)
     # nearest reachable cell to the goal (NavFn's tolerance)
     reach = np.flatnonzero(np.isfinite(g))
@@ -366,7 +425,7 @@ def _fine_cells(parent: np.ndarray, goal_idx: int, w: int, factor: int, fine_sha
 
 def _finish(costmap: Costmap, cfg: PlannerConfig, cells: np.ndarray, g_goal: float, expanded: int, start_xy, goal_xy) -> Plan:
     if cfg.smooth and len(cells) > 2:
-        keep = _shortcut(costmap.cost, cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10, 120)
+        keep = _shortcut(effective_costs(costmap, cfg.allow_unknown), cells[:, 0].copy(), cells[:, 1].copy(), cfg.allow_unknown, 10, 120)
         cells = cells[keep]
     pts = costmap.cell_to_world(cells)
     pts[0] = start_xy

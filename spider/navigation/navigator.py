@@ -10,9 +10,24 @@ It watches the state stream in two ways:
   planning. Headless sim runs may run that work in step instead (``threaded=False``): the same
   code, deterministic for a seed (DESIGN.md).
 
-States: idle -> planning -> following (-> blocked -> recovering) -> succeeded | failed. Exploration
-runs goals chosen by the explorer, then one goal back to the start. ``status_dict()`` is what goes
-into ``Snapshot.nav`` and metrics.json.
+States: idle -> planning -> following (-> blocked -> recovering) -> succeeded | failed | canceled.
+Exploration runs goals chosen by the explorer, then one goal back to the start. ``status_dict()`` is
+what goes into ``Snapshot.nav`` and metrics.json.
+
+Goals on a map still being made (the live SLAM map, as Nav2 with slam_toolbox): the planner may
+cross unknown space (Nav2's ``allow_unknown: true``, at a higher cost, keeping off known walls) and
+replans as the map grows; a goal beyond the map's current extent (by at most
+``goal_max_outside_m``) grows the planning grid with unknown cells around it. On a saved map
+(``static_map``) unknown space stays a wall, as the map will not learn more. A goal always ends:
+
+- ``outside_map`` at once (beyond a saved map, or farther than ``goal_max_outside_m`` beyond the live one);
+- on a saved map, any reason the first plan fails with (``goal_in_obstacle``, ``unreachable``, ...) at once;
+- on the live map, ``fail_after_plans`` failed plans in a row (about that many replan periods): the map
+  showed the goal inside an obstacle or walled off (``goal_in_obstacle``, ``unreachable``);
+- ``no_progress`` when the robot came no nearer the goal (by ``progress_m``) and moved no farther than
+  ``progress_moved_m`` for ``no_progress_timeout_s``, whatever the state (Nav2's progress checker);
+- ``stuck`` when the recovery behaviours are used up; ``canceled`` by a person, a new goal or a command
+  line that takes over.
 """
 
 from __future__ import annotations
@@ -34,7 +49,7 @@ from nav.recovery import Behaviour, Recovery, RecoveryConfig
 import se2
 from spider.runtime.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
 
-FINAL_REASONS = ("outside_map", "goal_in_obstacle", "start_outside_map", "start_in_obstacle", "no_map")
+IMMEDIATE_REASONS = ("outside_map", "start_outside_map", "no_map")  # plan failures that end a goal at once
 
 
 def footprint_radius_m(desc: Any) -> float:
@@ -67,6 +82,13 @@ class NavConfig:
     explore_time_limit_s: float = math.inf
     min_creep_mps: float = 0.02  # slower than this because of an obstacle ahead counts as blocked
     explore_min_s: float = 5.0  # "nothing left to explore" is believed only after this long (the first maps are thin)
+    goal_allow_unknown: bool = True  # goals on the live map may be planned through unknown space (Nav2's default)
+    goal_max_outside_m: float = 30.0  # a goal up to this far beyond the live map's extent grows the planning grid [m]
+    goal_frame_margin_m: float = 2.0  # unknown cells kept around such a goal to plan around it [m]
+    fail_after_plans: int = 5  # failed plans in a row that end a goal (live map; a saved map: the first)
+    no_progress_timeout_s: float = 45.0  # no progress this long ends a goal (no_progress) [s]
+    progress_m: float = 0.25  # nearer the goal by this counts as progress [m]
+    progress_moved_m: float = 1.0  # this far from where the last progress was counts as progress (a detour) [m]
 
     @classmethod
     def for_robot(cls, desc: Any, margin_m: float = 0.03, **kw: Any) -> "NavConfig":
@@ -142,6 +164,14 @@ class Navigator:
         # worker-side state
         self._map_seq = -1
         self._explore_map_seq = -1
+        self._grid: Any = None  # the latest map the costmap was built from
+        self._frame: tuple | None = None  # (origin (2,), (rows, cols), resolution) of the planning grid
+        self._goal_box: tuple | None = None  # (lo (2,), hi (2,)) [m]: what the planning grid must hold for the goal
+        self._boxed_seq = -1
+        self._plan_fails = 0
+        self._goal_progress: tuple | None = None  # (best distance to the goal [m], time, (x, y) there)
+        self.walked_m = 0.0  # distance walked while the navigator watched [m]
+        self._walked_prev: tuple | None = None
         self._no_frontier = 0
         self._no_frontier_seq = -1
         self._explore_last_t = -math.inf
@@ -170,7 +200,7 @@ class Navigator:
     def handle(self, command: LoopCommand) -> None:
         """Goal, Explore or CancelGoal (from the command stack)."""
         if isinstance(command, CancelGoal):
-            self._end("canceled", "canceled")
+            self.cancel("canceled")
             return
         if isinstance(command, Explore):
             with self._lock:
@@ -203,6 +233,8 @@ class Navigator:
         self._replan = True
         self._fail = None
         self.state, self.reason = "planning", ""
+        self._plan_fails = 0
+        self._goal_progress = None
         self.checker.reset()
         self.recovery.reset()
         self._behaviour, self._blocked_since = None, None
@@ -220,6 +252,8 @@ class Navigator:
         self._raise_worker_error()
         if not self.active:
             return None
+        if self.goal is not None and self.pose is not None and not (self.exploring and not self.returning):
+            self._watch_progress(t)
         with self._lock:
             fail, p = self._fail, self._plan
         if fail is not None:
@@ -305,6 +339,20 @@ class Navigator:
         self._speed = 0.0
         return Walk(0.0, 0.0, 0.0)
 
+    def _watch_progress(self, t: float) -> None:
+        """End a goal (``no_progress``) that came no nearer and made no detour for ``no_progress_timeout_s``."""
+        g, cfg = self.goal, self.cfg
+        xy = self.pose[:2]
+        d = math.hypot(g.x - xy[0], g.y - xy[1])
+        gp = self._goal_progress
+        if gp is None or d < gp[0] - cfg.progress_m or math.hypot(*(xy - gp[2])) > cfg.progress_moved_m:
+            self._goal_progress = (d if gp is None else min(d, gp[0]), t, xy.copy())
+        elif t - gp[1] > cfg.no_progress_timeout_s:
+            with self._lock:
+                if self._fail is None:
+                    self._fail = (f"no_progress: no nearer than {gp[0]:.2f} m and no detour for {cfg.no_progress_timeout_s:g} s"
+                                  + (f" (last plan: {self.reason})" if self.reason else ""))
+
     def _check_progress(self, t: float) -> None:
         rem = self.controller.remaining_m
         best, since = self._progress
@@ -372,6 +420,10 @@ class Navigator:
             return
         self._finish_goal(status, reason)
 
+    def cancel(self, reason: str = "canceled") -> None:
+        """Drop the goal or exploration (the robot stands); ``reason`` goes into its record."""
+        self._end("canceled", reason)
+
     # ---- the stream ---------------------------------------------------------------------------
     def attach(self, stream: Any) -> "Navigator":
         """Watch the loop's state stream: inline for the pose and scans, a subscription for the worker."""
@@ -385,8 +437,10 @@ class Navigator:
     def publish(self, snap: Any) -> None:
         """Inline observer (inside the tick): pose, the latest scan's points, path length walked."""
         pose = np.asarray(snap.pose, dtype=float)
-        if self.pose is not None and self.goals and self.goals[-1]["status"] == "active":
-            self.goals[-1]["path_m"] += float(math.hypot(*(pose[:2] - self.pose[:2])))
+        step = self._walked_step(snap)
+        self.walked_m += step
+        if self.goals and self.goals[-1]["status"] == "active":
+            self.goals[-1]["path_m"] += step
         self.pose = pose
         self.t = float(snap.t)
         if self.exploring:
@@ -399,6 +453,20 @@ class Navigator:
             self._scan_pose = pose.copy()
         if not self.threaded and self.active:
             self.step(snap)
+
+    def _walked_step(self, snap: Any) -> float:
+        """Distance walked since the last snapshot [m]: the loop's own measure (``status['distance_m']``: the
+        sim's truth, the robot's pose at its scans) when it publishes one, else the gait odometry's. Never the
+        pose estimate's steps, which add up every SLAM correction of a robot standing still."""
+        st = snap.status if isinstance(getattr(snap, "status", None), dict) else {}
+        if "distance_m" in st:
+            key, value = "loop", float(st["distance_m"])
+        else:
+            key, value = "odom", np.asarray(snap.odom, dtype=float)[:2]
+        prev, self._walked_prev = self._walked_prev, (key, value)
+        if prev is None or prev[0] != key:
+            return 0.0
+        return max(value - prev[1], 0.0) if key == "loop" else float(math.hypot(*(value - prev[1])))
 
     def close(self) -> None:
         self._stop = True
@@ -450,10 +518,14 @@ class Navigator:
     def _update_costmap(self, snap: Any) -> None:
         grid = self.static_map if self.static_map is not None else snap.map
         seq = 0 if self.static_map is not None else snap.map_seq
-        if grid is not None and seq != self._map_seq:
-            self._map_seq = seq
-            self.costmap.update_map(grid.data, grid.resolution, grid.origin)
-            self._last_map = grid.data
+        new_map = grid is not None and seq != self._map_seq
+        if new_map:
+            self._map_seq, self._grid = seq, grid
+        boxed = self._grid is not None and self._want_goal_box(self._grid)
+        if new_map or boxed:
+            data, origin = self._planning_grid(self._grid)
+            self.costmap.update_map(data, self._grid.resolution, origin)
+            self._last_map = data
             self.counters["costmap_updates"] += 1
         ev = snap.latest_scan
         if ev is not None and snap.scan_seq != self._scan_seq and self.costmap.cost.size:
@@ -463,14 +535,79 @@ class Navigator:
                                  self.costmap.resolution, self.cfg.obstacles)
             self.costmap.set_obstacles(mark)
 
+    def _map_box(self, grid: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) corners of a map's extent [m]."""
+        lo = np.asarray(grid.origin, dtype=float)[:2]
+        return lo, lo + np.array([grid.data.shape[1], grid.data.shape[0]]) * grid.resolution
+
+    def _beyond_map_m(self, grid: Any, xy: tuple[float, float]) -> float:
+        """How far [m] a point lies outside a map's extent (0 inside)."""
+        lo, hi = self._map_box(grid)
+        p = np.asarray(xy, dtype=float)
+        return float(np.hypot(*np.maximum(np.maximum(lo - p, p - hi), 0.0)))
+
+    def _want_goal_box(self, grid: Any) -> bool:
+        """(worker) Make the planning grid hold a new goal on the live map (and room around it); True when it grew."""
+        with self._lock:
+            goal, seq, exploring = self.goal, self._goal_seq, self.exploring and not self.returning
+        if self.static_map is not None or goal is None or exploring or seq == self._boxed_seq:
+            return False
+        self._boxed_seq = seq
+        if self._beyond_map_m(grid, (goal.x, goal.y)) > self.cfg.goal_max_outside_m:
+            return False  # _plan_to fails it (outside_map)
+        m = self.cfg.goal_frame_margin_m
+        g = np.array([goal.x, goal.y])
+        box = (g - m, g + m)
+        lo, hi = self._map_box(grid)
+        if self._frame is not None:
+            f_lo, (rows, cols), res = self._frame
+            lo, hi = np.minimum(lo, f_lo), np.maximum(hi, f_lo + np.array([cols, rows]) * res)
+        if np.all(box[0] >= lo) and np.all(box[1] <= hi):
+            return False  # already inside the planning grid
+        self._goal_box = box if self._goal_box is None else (np.minimum(self._goal_box[0], box[0]), np.maximum(self._goal_box[1], box[1]))
+        return True
+
+    def _planning_grid(self, grid: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(data, origin) the costmap is built on: the map, grown in whole cells with unknown (-1) to hold the
+        goals' boxes and the previous planning grid (the grid only grows: the costmap then updates in place)."""
+        res = float(grid.resolution)
+        data = np.asarray(grid.data)
+        lo, hi = self._map_box(grid)
+        los, his = [lo], [hi]
+        f = self._frame
+        if f is not None and abs(f[2] - res) < 1e-9:
+            off = (f[0] - lo) / res
+            if np.all(np.abs(off - np.round(off)) < 1e-3):
+                los.append(f[0])
+                his.append(f[0] + np.array([f[1][1], f[1][0]]) * res)
+        if self._goal_box is not None:
+            los.append(self._goal_box[0])
+            his.append(self._goal_box[1])
+        n_lo = np.ceil(np.round((lo - np.min(los, axis=0)) / res, 6)).astype(int)  # cells added below / left
+        n_hi = np.ceil(np.round((np.max(his, axis=0) - hi) / res, 6)).astype(int)
+        origin = lo - n_lo * res
+        shape = (data.shape[0] + n_lo[1] + n_hi[1], data.shape[1] + n_lo[0] + n_hi[0])
+        self._frame = (origin, shape, res)
+        if shape == data.shape:
+            return data, lo
+        out = np.full(shape, -1, dtype=data.dtype)
+        out[n_lo[1]:n_lo[1] + data.shape[0], n_lo[0]:n_lo[0] + data.shape[1]] = data
+        return out, origin
+
     def _plan_to(self, goal: Goal, pose: np.ndarray, t: float, seq: int) -> Plan:
+        from dataclasses import replace
+
         cfg = self.cfg.planner
         if self.exploring and not self.returning:
-            from dataclasses import replace
-
             cfg = replace(cfg, tolerance_m=self.cfg.explore_goal_tolerance_m, allow_unknown=self.cfg.explore_allow_unknown)
+        elif self.static_map is None:
+            cfg = replace(cfg, allow_unknown=self.cfg.goal_allow_unknown)
         t0 = time.perf_counter()
-        res = plan(self.costmap, pose[:2], (goal.x, goal.y), cfg)
+        beyond = self._beyond_map_m(self._grid, (goal.x, goal.y)) if self.static_map is None and self._grid is not None else 0.0
+        if beyond > self.cfg.goal_max_outside_m:
+            res = Plan(False, np.zeros((0, 2)), "outside_map")
+        else:
+            res = plan(self.costmap, pose[:2], (goal.x, goal.y), cfg)
         ms = (time.perf_counter() - t0) * 1e3
         self.counters["plans"] += 1
         self.counters["plans_in_loop_thread"] += threading.get_ident() == self._loop_thread
@@ -484,6 +621,7 @@ class Navigator:
                 return res
             self._replan = False
             if res.ok:
+                self._plan_fails = 0
                 gx, gy = res.goal_used
                 self._plan = PlanOut(self.counters["plans"], seq, res.path, res.clearance_m, np.array([gx, gy]), goal.yaw, t)
                 if self.goals and self.goals[-1]["status"] == "active" and self.goals[-1]["plan_m"] is None:
@@ -498,15 +636,19 @@ class Navigator:
                     self.counters["blacklisted"] += 1
                     self._record_goal("failed", msg)
                     self.goal, self._plan, self._replan = None, None, True
-                elif res.reason in FINAL_REASONS and first:
-                    self._fail = msg  # a goal that can never work: fail at once, the robot stays
-                elif res.reason in FINAL_REASONS or res.reason == "unreachable":
-                    if first:
-                        self._fail = msg
-                    else:
+                else:
+                    self._plan_fails += 1
+                    if beyond > self.cfg.goal_max_outside_m:
+                        msg += f" ({beyond:.1f} m beyond the map, more than goal_max_outside_m {self.cfg.goal_max_outside_m:g} m)"
+                    if (res.reason in IMMEDIATE_REASONS or (first and self.static_map is not None)
+                            or self._plan_fails >= self.cfg.fail_after_plans):
+                        self._fail = msg  # a goal that cannot work (a saved map knows at once; a live one after a few maps)
+                    elif self._plan is not None or self.state not in ("planning",):
                         self._plan = None  # lost the way (an obstacle closed it): the control side recovers
                         self.reason = msg
                         self.state = "blocked"
+                    else:
+                        self.reason = msg  # still planning: the map may yet show a way
         return res
 
     def _explore_step(self, pose: np.ndarray, t: float, seq: int, goal: Goal | None) -> None:
@@ -576,9 +718,12 @@ class Navigator:
 
     def _build_status(self, p: PlanOut | None) -> dict:
         g = self.goal
+        last = self.goals[-1] if self.goals else None
         return {
             "state": self.state,
             "reason": self.reason,
+            "goal_status": None if last is None else last["status"],  # the latest goal: active, succeeded, failed, canceled
+            "goal_reason": "" if last is None else last["reason"],  # why it failed or was canceled ("" otherwise)
             "goal": None if g is None else [g.x, g.y, g.yaw],
             "exploring": self.exploring,
             "returning": self.returning,
