@@ -62,9 +62,9 @@ def test_navigator_beats_the_script_while_active_and_a_script_goal_reaches_it_on
     assert stack.command(2.0) == Walk(vx=0.2) and stack.source_name == "navigator"
     assert stack.command(3.0) == Walk(vx=0.2)  # the goal line is an event once, not per tick
     assert nav.handled == [Goal(1.5, -0.5, 1.57)]
-    assert stack.command(4.0) == Walk(vx=0.2)  # a later script line does not beat an active navigator
-    nav.handle(CancelGoal())  # goal reached
-    assert stack.command(4.1) == Walk(wz=0.3) and stack.source_name == "<commands>"
+    assert stack.command(3.9) == Walk(vx=0.2)
+    assert stack.command(4.0) == Walk(wz=0.3) and stack.source_name == "<commands>"  # the next line takes over at its time
+    assert nav.handled == [Goal(1.5, -0.5, 1.57), CancelGoal()] and not nav.active  # ... and cancels the goal it superseded
     assert stack.pop_events() == []  # Goal went to the navigator, not to the loop
 
 

@@ -24,7 +24,9 @@ EXAMPLES = """examples:
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
-each command is held until the next line. On the real backend the servos are powered down however
+each command is held until the next line (a gait line cancels the file's own goto/explore still
+under way). Exit codes: 0 done, 2 bad input (one line on stderr), 3 the --goal was not reached
+(failed: in an obstacle, unreachable, no progress; or --duration ran out). On the real backend the servos are powered down however
 the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 """
 
@@ -106,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         run_metrics["localization"] = filter_metrics(estimator, stamps, poses, _truth_at(record, stamps, truth))
         config["localization"] = {"map": str(args.map), "global": bool(args.global_), "initial_pose": args.initial_pose}
     write(session, record, run_metrics, config)
-    return 0
+    return nav_setup.exit_code(nav, task, run_metrics)
 
 
 def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:

@@ -63,6 +63,21 @@ class Progress:
         self._bar.close()
 
 
+GOAL_OUTCOMES = (("failed", "failed"), ("canceled", "canceled"), ("active", "not finished"))
+
+
+def goals_line(goals: list[dict]) -> str:
+    """``goals: 1 reached, 1 failed: (5.50, 4.00) goal_in_obstacle; ...``: every goal not reached, with its reason
+    (a goal still active when the run ended: "the run ended first")."""
+    parts = [f"{sum(1 for g in goals if g.get('status') == 'succeeded')} reached"]
+    for status, label in GOAL_OUTCOMES:
+        these = [g for g in goals if g.get("status") == status]
+        if these:
+            why = "; ".join(f"({g['goal'][0]:.2f}, {g['goal'][1]:.2f}) {g.get('reason') or 'the run ended first'}" for g in these)
+            parts.append(f"{len(these)} {label}: {why}")
+    return "goals: " + ", ".join(parts)
+
+
 def summary_lines(metrics: dict, out_dir: str) -> list[str]:
     """The end-of-run summary: what was measured and where the results are."""
     def get(key: str, fmt: str) -> str:
@@ -83,5 +98,7 @@ def summary_lines(metrics: dict, out_dir: str) -> list[str]:
         lines.insert(0, "interrupted (Ctrl-C): the outputs cover the run so far")
     if metrics.get("dropped_scans"):
         lines.append(f"SLAM dropped {metrics['dropped_scans']} scans (queue full)")
+    if metrics.get("goals"):
+        lines.append(goals_line(metrics["goals"]))
     lines.append(f"results in {out_dir}")
     return lines

@@ -16,6 +16,12 @@ to end. A source may also have ``events() -> list[LoopCommand]``: one-shot comma
 A loop command held by a source (a command-file line ``t goto X Y``) is an event once, when the
 source starts holding it, and leaves that source without a gait opinion until its next line.
 Goal, Explore and CancelGoal go to the navigator; the rest come out of ``pop_events()`` for the loop.
+
+A command file is a timeline: its next gait line (``t forward``, ``t stop``, ...) takes over at its
+time, so a ``goto`` or ``explore`` the same source gave and the navigator has not finished is
+canceled then ("superseded by the next command line"), as a new goal preempts the current one in
+Nav2. Loop-command lines (mapping, lidar mode) do not interrupt it; goals given by a person (the
+station, ``--goal``) are not canceled by a script.
 """
 
 from __future__ import annotations
@@ -76,6 +82,7 @@ class CommandStack:
         self.navigator = navigator
         self._last: dict[int, Command | None] = {}
         self._events: list[LoopCommand] = []
+        self._nav_owner: int | None = None  # id() of the source whose Goal/Explore the navigator holds
         self.source_name = "none"  # who gave the command of the last tick
         self.status = ""
 
@@ -92,19 +99,31 @@ class CommandStack:
         self._last[id(src)] = c
         events = getattr(src, "events", None)
         for e in (events() if events is not None else ()):
-            self._event(e)
+            self._event(e, src)
         if c is None:
             return None
         if not is_gait_command(c):
             if changed:
-                self._event(c)
+                self._event(c, src)
             return None
-        if person and changed and isinstance(c, (Stop, ServoPower)) and self.navigator is not None and self.navigator.active:
-            self.navigator.handle(CancelGoal())  # a person's Stop always wins
+        nav_busy = self.navigator is not None and self.navigator.active
+        if person and changed and isinstance(c, (Stop, ServoPower)) and nav_busy:
+            self._cancel("canceled by a person")  # a person's Stop always wins
+        elif not person and changed and nav_busy and self._nav_owner == id(src):
+            self._cancel("superseded by the next command line")  # the file's next line takes over at its time
         return c
 
-    def _event(self, e: LoopCommand) -> None:
+    def _cancel(self, reason: str) -> None:
+        cancel = getattr(self.navigator, "cancel", None)
+        if cancel is not None:
+            cancel(reason)
+        else:
+            self.navigator.handle(CancelGoal())
+        self._nav_owner = None
+
+    def _event(self, e: LoopCommand, src: CommandSource | None = None) -> None:
         if isinstance(e, NAV_COMMANDS) and self.navigator is not None:
+            self._nav_owner = None if isinstance(e, CancelGoal) or src is None else id(src)
             self.navigator.handle(e)
         else:
             self._events.append(e)

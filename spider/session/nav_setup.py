@@ -20,7 +20,8 @@ from spider.errors import ConfigError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal", default=None, metavar="X,Y[,YAW]",
-                        help="walk to (X, Y) [m] in the world frame (ending at YAW [rad]), then end the run")
+                        help="walk to (X, Y) [m] in the world frame (ending at YAW [rad]), then end the run; exit code 3 "
+                             "when it was not reached (failed, or --duration ran out), the summary says why")
     parser.add_argument("--explore", action="store_true", help="explore the unknown world until no frontier is left, return to the start, end")
     parser.add_argument("--explore-rule", default="gain", help="frontier rule: gain (ours, default) or explore_lite (the baseline)")
     parser.add_argument("--nav-map", type=Path, default=None, help="plan on this saved map (map YAML) instead of the live SLAM map")
@@ -77,6 +78,21 @@ def attach_navigation(session: Any, navigator: Any, map_period_s: float = 2.0) -
         session.stream.attach(ev)
         return ev
     return None
+
+
+GOAL_NOT_REACHED = 3  # `spider run --goal`'s exit code when its goal was not reached
+
+
+def exit_code(navigator: Any, task: Any, run_metrics: dict) -> int:
+    """`spider run`'s exit code: ``GOAL_NOT_REACHED`` (3) when ``--goal``'s goal failed, was canceled or was still
+    under way when the run ended (the summary line says why); else 0. An interrupted run keeps 0 (its outputs
+    say so)."""
+    from spider.runtime.vocabulary import Goal
+
+    if navigator is None or task is None or not isinstance(getattr(task, "task", None), Goal) or run_metrics.get("interrupted"):
+        return 0
+    goals = [g for g in navigator.goals if g.get("kind") == "goal"]
+    return 0 if goals and goals[-1]["status"] == "succeeded" else GOAL_NOT_REACHED
 
 
 def navigation_metrics(navigator: Any, evaluation: Any = None) -> dict:
