@@ -9,6 +9,12 @@ Prints ONE JSON object (progress on stderr):
   starting where the last ended. Per goal: success, collisions, path walked (truth) against the
   shortest path on the true map (robot centre, footprint radius kept), time against that shortest
   path at the gait's top speed. Goals: success >= 95 %, collisions 0, mean path ratio <= 1.2.
+- ``unknown``: goals in buildings never mapped before: ``--unknown-worlds`` generated offices (seeds
+  ``--unknown-seed``.., none of them the goals tier's), each one fresh sim session that starts with an
+  empty map, SLAM live and no saved map, walking its share of ``--unknown-goals`` random goals in a row
+  (the first ones lie in unknown space, planned through it and replanned as the map grows). Scored as
+  ``goals`` (shortest path on the true map): success >= 95 %, collisions 0, mean path ratio <= 1.3; time
+  reported (sim time per goal, and the tier's wall and sim time).
 - ``planning``: A* + smoothing on a generated 40 x 40 m office at 5 cm (640 000 cells), random
   pairs >= 20 m apart: median, p90 and max wall time [ms], and CPU time of this process (the
   machine is shared: CPU time is what the plan itself costs). Goal <= 100 ms.
@@ -19,7 +25,8 @@ Prints ONE JSON object (progress on stderr):
   its start (``returned_home``, a reached goal); a run still going at the limit gets ``--finish-s``
   more to end and walk home (coverage is scored at the limit). Goal >= 95 % within 10 min of sim time.
 
-Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--skip goals,planning]
+Usage: python scripts/bench_nav.py [--pairs 50] [--explore-limit 600] [--workers 2] [--skip goals,unknown,planning]
+       [--unknown-goals 50] [--unknown-worlds 10] [--unknown-seed 100]
        [--rules gain explore_lite] [--figure exploration.png]
 """
 
@@ -81,6 +88,28 @@ def planning_benchmark(pairs: int = 20, seed: int = 0) -> dict:
             "costmap_full_ms": full_ms, "costmap_incremental_ms": inc_ms, "incremental_kind": kind}
 
 
+UNKNOWN_TARGETS = {"success_rate": 0.95, "collisions": 0, "path_ratio_mean": 1.3}
+
+
+def goals_summary(goals: list[dict], worlds: list[str]) -> dict:
+    """Success, collisions, path and time ratios of goal results (``goto_scenario``'s dicts)."""
+    ok = [g for g in goals if g["success"]]
+    ratios = [g["path_ratio"] for g in ok if g["path_ratio"]]
+    tratios = [g["time_ratio"] for g in ok if g["time_ratio"]]
+    return {
+        "pairs": len(goals), "success_rate": len(ok) / len(goals), "collisions": int(sum(g["collisions"] for g in goals)),
+        "path_ratio_mean": float(np.mean(ratios)) if ratios else None, "path_ratio_max": float(np.max(ratios)) if ratios else None,
+        "time_ratio_mean": float(np.mean(tratios)) if tratios else None,
+        "time_s_mean": float(np.mean([g["time_s"] for g in ok])) if ok else None,
+        "time_s_max": float(np.max([g["time_s"] for g in ok])) if ok else None,
+        "walked_m_total": float(sum(g["walked_m"] for g in goals)),
+        "min_clearance_m": float(min(g["world_min_clearance_m"] for g in goals)),
+        "failures": [{k: g[k] for k in ("world", "start", "goal", "status", "reason", "end_error_m")} for g in goals if not g["success"]],
+        "per_world": {w: {"pairs": sum(1 for g in goals if g["world"] == w), "success": sum(1 for g in goals if g["world"] == w and g["success"])}
+                      for w in worlds},
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=50)
@@ -88,7 +117,10 @@ def main() -> None:
     ap.add_argument("--explore-limit", type=float, default=600.0, help="sim seconds per exploration run")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--skip", default="", help="comma list of parts to skip: goals, planning, exploration")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: goals, unknown, planning, exploration")
+    ap.add_argument("--unknown-goals", type=int, default=50, help="goals of the unknown-building tier (all its worlds together)")
+    ap.add_argument("--unknown-worlds", type=int, default=10, help="generated worlds of the unknown-building tier")
+    ap.add_argument("--unknown-seed", type=int, default=100, help="seed of its first world (genSEED, genSEED+1, ...)")
     ap.add_argument("--rules", nargs="+", default=["gain", "explore_lite"],
                     help="exploration rules to run: gain, explore_lite, or RULE:KEY=VALUE,... (ExplorerConfig overrides)")
     ap.add_argument("--explore-world", default="office", help="world to explore (built-in name or genN)")
@@ -118,24 +150,28 @@ def main() -> None:
             for i, (w, n) in enumerate(zip(worlds, per)):
                 if n:
                     jobs.append(("goals", pool.submit(goto_scenario, w, n, args.seed + i)))
-        goals, explore = [], []
+        unknown_worlds = [f"gen{args.unknown_seed + i}" for i in range(args.unknown_worlds)]
+        if "unknown" not in skip:
+            k = len(unknown_worlds)
+            for i, w in enumerate(unknown_worlds):
+                n = args.unknown_goals // k + (i < args.unknown_goals % k)
+                if n:
+                    jobs.append(("unknown", pool.submit(goto_scenario, w, n, args.unknown_seed + i, 3.0, False)))
+        goals, unknown, explore = [], [], []
+        t_unknown = time.perf_counter()
         for kind, fut in [(k, f) for k, f in jobs]:
             res = fut.result()
-            (goals.extend(res) if kind == "goals" else explore.append(res))
+            {"goals": goals, "unknown": unknown}[kind].extend(res) if kind != "explore" else explore.append(res)
+        unknown_wall_s = time.perf_counter() - t_unknown
     if goals:
-        ok = [g for g in goals if g["success"]]
-        ratios = [g["path_ratio"] for g in ok if g["path_ratio"]]
-        tratios = [g["time_ratio"] for g in ok if g["time_ratio"]]
-        out["goals"] = {
-            "pairs": len(goals), "success_rate": len(ok) / len(goals), "collisions": int(sum(g["collisions"] for g in goals)),
-            "path_ratio_mean": float(np.mean(ratios)) if ratios else None, "path_ratio_max": float(np.max(ratios)) if ratios else None,
-            "time_ratio_mean": float(np.mean(tratios)) if tratios else None,
-            "time_s_mean": float(np.mean([g["time_s"] for g in ok])) if ok else None,
-            "min_clearance_m": float(min(g["world_min_clearance_m"] for g in goals)),
-            "failures": [{k: g[k] for k in ("world", "start", "goal", "status", "reason", "end_error_m")} for g in goals if not g["success"]],
-            "per_world": {w: {"pairs": sum(1 for g in goals if g["world"] == w), "success": sum(1 for g in goals if g["world"] == w and g["success"])}
-                          for w in worlds},
-        }
+        out["goals"] = goals_summary(goals, worlds)
+    if unknown:
+        u = goals_summary(unknown, unknown_worlds)
+        u.update(sim_s_total=float(sum(g["time_s"] for g in unknown)), wall_s=unknown_wall_s if not goals and not explore else None,
+                 targets=UNKNOWN_TARGETS,
+                 met=bool(u["success_rate"] >= UNKNOWN_TARGETS["success_rate"] and u["collisions"] == 0
+                          and u["path_ratio_mean"] is not None and u["path_ratio_mean"] <= UNKNOWN_TARGETS["path_ratio_mean"]))
+        out["unknown"] = u
     if explore:
         for e in explore:  # the coverage-vs-time table of the README
             cvt = e.get("coverage_vs_time") or []

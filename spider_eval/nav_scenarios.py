@@ -52,14 +52,18 @@ def random_goals(world, n: int, seed: int, cfg, start_xy, min_dist_m: float = 3.
     return goals
 
 
-def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -> list[dict]:
-    """One sim session in world ``name`` walking ``n_goals`` random goals in a row."""
+def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0, static_map: bool = True) -> list[dict]:
+    """One sim session in world ``name`` walking ``n_goals`` random goals in a row.
+
+    ``static_map``: plan on the world's floor plan as a saved map (``--nav-map``); False: on the live SLAM
+    map only, the world never mapped before (the run starts with an empty map: the first goals lie in
+    unknown space). The shortest path each goal is scored against is planned on the true map either way."""
     from spider.runtime.vocabulary import Goal
     from nav.planner import PlannerConfig, plan
     from spider_eval.harness import NavHarness
 
     world = world_by_name(name)
-    h = NavHarness(world, seed=seed, static_map=True)
+    h = NavHarness(world, seed=seed, static_map=static_map, map_period_s=2.0)
     cfg = h.nav.cfg.costmap
     top = h.nav.controller.max_speed
     cm = true_costmap(world, cfg)
@@ -82,14 +86,15 @@ def goto_scenario(name: str, n_goals: int, seed: int, min_dist_m: float = 3.0) -
         walked = float(np.hypot(*np.diff(tr[:, :2], axis=0).T).sum())
         end_err = float(np.hypot(tr[-1, 0] - gx, tr[-1, 1] - gy))
         out.append({
-            "world": name, "goal": [gx, gy], "start": start.tolist(), "status": rec["status"], "reason": rec["reason"],
+            "world": name, "map": "saved" if static_map else "live", "goal": [gx, gy], "start": start.tolist(),
+            "status": rec["status"], "reason": rec["reason"],
             "success": rec["status"] == "succeeded" and end_err < 0.25, "end_error_m": end_err,
             "time_s": h.record.t[-1] - t0, "walked_m": walked, "shortest_m": best.length_m if best.ok else None,
             "path_ratio": walked / best.length_m if best.ok and best.length_m > 0 else None,
             "time_ratio": (h.record.t[-1] - t0) / (best.length_m / top) if best.ok and best.length_m > 0 else None,
             "collisions": h.record.collisions - c0,
         })
-        print(f"[goals] {name} -> ({gx:.1f}, {gy:.1f}) {rec['status']} {rec['reason']} walked {walked:.1f} m "
+        print(f"[goals{'' if static_map else ' live'}] {name} -> ({gx:.1f}, {gy:.1f}) {rec['status']} {rec['reason']} walked {walked:.1f} m "
               f"best {best.length_m:.1f} m in {h.record.t[-1] - t0:.0f} s", file=sys.stderr)
         if out[-1]["collisions"]:
             print(f"[goals] collisions: {sorted(h.record.collision_pairs)}", file=sys.stderr)

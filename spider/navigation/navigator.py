@@ -441,6 +441,8 @@ class Navigator:
         self.walked_m += step
         if self.goals and self.goals[-1]["status"] == "active":
             self.goals[-1]["path_m"] += step
+            if self.goals[-1].get("start", 0) is None:  # a goal given before the first pose
+                self.goals[-1]["start"] = [float(v) for v in pose]
         self.pose = pose
         self.t = float(snap.t)
         if self.exploring:
