@@ -98,3 +98,74 @@ def test_the_coarse_grid_keeps_a_wall_with_unknown_space_on_both_sides_a_wall():
     assert (coarse.cost[:, 10] >= 253).all()  # the pooled wall column (cells 20, 21: lethal + unknown) stays a wall
     res = plan(cm, (0.5, 1.0), (1.8, 1.0), PlannerConfig(allow_unknown=True, downsampling_factor=2))
     assert not res.ok and res.reason == "unreachable"
+
+
+# ---- the navigator's bounds, fed the loop's snapshots directly ---------------------------------------------------
+def _room_map():
+    """A 6 x 4 m room at 5 cm, walls on its border, all of it seen free."""
+    from slam.map_io import GridMap
+
+    data = np.zeros((80, 120), np.int8)
+    data[:2, :] = data[-2:, :] = data[:, :2] = data[:, -2:] = 100
+    return GridMap(data, 0.05, (0.0, 0.0, 0.0))
+
+
+def _drive(nav, poses, grid, dt: float = 0.02, map_seq: int = 1):
+    """Publish one Snapshot per pose (the robot at that pose, the map ``grid``) and ask for the tick's command."""
+    from spider.runtime.stream import Snapshot
+    from spider.runtime.vocabulary import Stop
+
+    for i, pose in enumerate(poses):
+        t = i * dt
+        snap = Snapshot(t=t, tick=i, command=Stop(), source="test", q=np.zeros((8, 3)), phases=np.zeros(8), powered=True,
+                        pose=np.asarray(pose, float), odom=np.asarray(pose, float), map=grid, map_seq=map_seq)
+        nav.publish(snap)
+        nav.command(t)
+        if not nav.active:
+            return t
+    return None
+
+
+def _navigator(**kw):
+    from spider.navigation.navigator import NavConfig, Navigator
+    from spider.robot.description import load_description
+
+    cfg = NavConfig.for_robot(load_description())
+    for k, v in kw.items():
+        setattr(cfg, k, v)
+    return Navigator(cfg, threaded=False)
+
+
+def test_a_goal_that_makes_no_progress_fails_after_the_timeout_with_that_reason():
+    from spider.runtime.vocabulary import Goal
+
+    nav = _navigator(no_progress_timeout_s=6.0)
+    nav.handle(Goal(5.0, 2.0))
+    t_end = _drive(nav, [(1.0, 2.0, 0.0)] * 600, _room_map())  # held where it is (its feet slip): 12 s
+    assert t_end is not None and 6.0 < t_end < 7.0
+    assert nav.goals[-1]["status"] == "failed" and nav.goals[-1]["reason"].startswith("no_progress")
+    assert nav.status_dict()["goal_status"] == "failed" and nav.status_dict()["goal_reason"].startswith("no_progress")
+    # walking towards it is progress: the same timeout does not end it
+    nav.handle(Goal(5.0, 2.0))
+    assert _drive(nav, [(1.0 + 0.2 * 0.02 * i, 2.0, 0.0) for i in range(500)], _room_map()) is None
+    assert nav.active and nav.status_dict()["goal_status"] == "active"
+
+
+def test_a_goal_beyond_the_live_map_is_planned_through_unknown_space_unless_it_is_far_beyond():
+    from spider.runtime.vocabulary import Goal
+
+    nav = _navigator()
+    nav.handle(Goal(9.0, 2.0))  # 3 m east of the room's east wall: no door there yet, but the map may grow
+    _drive(nav, [(1.0, 2.0, 0.0)] * 5, _room_map())
+    assert nav.active and nav.reason.startswith("unreachable")  # walled in on this map: not failed at once
+    _drive(nav, [(1.0, 2.0, 0.0)] * 500, _room_map())
+    assert nav.goals[-1]["status"] == "failed" and nav.goals[-1]["reason"].startswith("unreachable")  # the map never opened
+    door = _room_map()
+    door.data[30:50, -2:] = 0  # a 1 m door in the east wall
+    nav.handle(Goal(9.0, 2.0))
+    _drive(nav, [(1.0, 2.0, 0.0)] * 5, door, map_seq=2)
+    assert nav.state == "following" and nav._plan.path[-1] == pytest.approx([9.0, 2.0])
+    assert nav.costmap.shape[1] * nav.costmap.resolution >= 9.0 + nav.cfg.goal_frame_margin_m - 0.05  # the grid grew
+    nav.handle(Goal(60.0, 2.0))  # 54 m beyond the map: refused at once
+    _drive(nav, [(1.0, 2.0, 0.0)] * 5, door, map_seq=2)
+    assert nav.goals[-1]["status"] == "failed" and nav.goals[-1]["reason"].startswith("outside_map")
