@@ -458,13 +458,15 @@ class Navigator:
 
     def _walked_step(self, snap: Any) -> float:
         """Distance walked since the last snapshot [m]: the loop's own measure (``status['distance_m']``: the
-        sim's truth, the robot's pose at its scans) when it publishes one, else the gait odometry's. Never the
-        pose estimate's steps, which add up every SLAM correction of a robot standing still."""
+        sim's truth, the robot's pose at its scans) when it publishes one, else the gait odometry's. Not the
+        pose estimate's steps, which add up every SLAM correction of a robot standing still (only a caller
+        that gives neither gets those)."""
         st = snap.status if isinstance(getattr(snap, "status", None), dict) else {}
+        odom = getattr(snap, "odom", None)
         if "distance_m" in st:
             key, value = "loop", float(st["distance_m"])
         else:
-            key, value = "odom", np.asarray(snap.odom, dtype=float)[:2]
+            key, value = ("odom", np.asarray(odom, dtype=float)[:2]) if odom is not None else ("pose", np.asarray(snap.pose, dtype=float)[:2])
         prev, self._walked_prev = self._walked_prev, (key, value)
         if prev is None or prev[0] != key:
             return 0.0
