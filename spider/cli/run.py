@@ -26,7 +26,8 @@ command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_le
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
 each command is held until the next line (a gait line cancels the file's own goto/explore still
 under way). Exit codes: 0 done, 2 bad input (one line on stderr), 3 the --goal was not reached
-(failed: in an obstacle, unreachable, no progress; or --duration ran out). On the real backend the servos are powered down however
+(failed: in an obstacle, unreachable, no progress; or --duration ran out).
+On the real backend the servos are powered down however
 the run ends (its end, an error, Ctrl-C, SIGTERM, SIGHUP).
 """
 
