@@ -15,7 +15,8 @@ the way Ctrl-C does (its interrupt path writes the outputs, the servos are power
 exits with 128 + the signal's number (130, 143, 129, as a shell reports them) after one line on
 stderr, ``spider CMD: interrupted by SIGTERM``.
 
-Exit codes: 0 done; 2 bad input (nothing started); 4 localised on a map that does not match the place
+Exit codes: 0 done; 2 bad input (nothing started); 3 `spider run --goal`: the goal was not reached
+(failed with a reason, or still under way at --duration); 4 localised on a map that does not match the place
 (`spider run --map`, `spider localize`: outputs written, metrics.json localization.map_mismatch);
 128 + n a stop signal n (130 SIGINT / Ctrl-C, 143 SIGTERM, 129 SIGHUP: outputs written).
 """

@@ -25,9 +25,12 @@ EXAMPLES = """examples:
 
 command file lines: 't vx vy wz' or 't WORD [SPEED]' (forward backward rotate_left rotate_right
 stop power_on power_off), 't goto X Y [YAW]' and 't explore' (for the navigator), '#' comments;
-each command is held until the next line. Ctrl-C, SIGTERM and SIGHUP end the run early: the outputs
-are written (metrics.json "interrupted" names the signal) and the exit code is 128 + the signal's
-number. On the real backend the servos are powered down however the run ends.
+each command is held until the next line (a gait line cancels the file's own goto/explore still
+under way). Exit codes: 0 done, 2 bad input (one line on stderr), 3 the --goal was not reached
+(failed: in an obstacle, unreachable, no progress; or --duration ran out), 4 localised on a map that
+does not match (--map). Ctrl-C, SIGTERM and SIGHUP end the run early: the outputs are written
+(metrics.json "interrupted" names the signal) and the exit code is 128 + the signal's number. On the
+real backend the servos are powered down however the run ends.
 """
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -99,10 +102,10 @@ def run(args: argparse.Namespace) -> int:
         session.stream.attach(LocalizationViz(estimator.latest_map))  # logs into the run's recording
     record = _run_loop(session, wall_clock=threaded, mapping=estimator is None)  # a stop signal ends it early
     with deferred():  # and, arriving from now on, does not cost the outputs (spider/robot/lifecycle.py)
-        return _write_run(args, session, record, nav, ev, estimator)
+        return _write_run(args, session, record, nav, task, ev, estimator)
 
 
-def _write_run(args: argparse.Namespace, session: Any, record: Any, nav: Any, ev: Any, estimator: Any) -> int:
+def _write_run(args: argparse.Namespace, session: Any, record: Any, nav: Any, task: Any, ev: Any, estimator: Any) -> int:
     """Metrics (navigation, localisation) and the outputs -> the exit code (spider/cli/main.py)."""
     import numpy as np
 
@@ -122,7 +125,9 @@ def _write_run(args: argparse.Namespace, session: Any, record: Any, nav: Any, ev
     write(session, record, run_metrics, config)
     from spider.cli.localize import EXIT_MAP_MISMATCH
 
-    return EXIT_MAP_MISMATCH if run_metrics.get("localization", {}).get("map_mismatch") else 0  # documented in spider/cli/main.py
+    if run_metrics.get("localization", {}).get("map_mismatch"):
+        return EXIT_MAP_MISMATCH
+    return nav_setup.exit_code(nav, task, run_metrics)  # documented in spider/cli/main.py
 
 
 def _run_loop(session: Any, wall_clock: bool, mapping: bool) -> Any:
