@@ -183,7 +183,8 @@ def test_spider_teleop_on_sighup_restores_the_terminal_writes_its_outputs_and_ex
     assert os.waitstatus_to_exitcode(status) == 129, shown[-3000:]
     assert "Traceback" not in shown and "spider teleop: interrupted by SIGHUP" in shown
     metrics = _metrics(out / "metrics.json")
-    assert metrics["interrupted"] == "SIGHUP" and metrics["ticks"] > 100 and metrics["scans"] > 5 and (out / "map.yaml").is_file()
+    # 3 s of walking: 150 ticks on a quiet machine; a loaded one holds the wall clock with fewer (realtime pace)
+    assert metrics["interrupted"] == "SIGHUP" and metrics["ticks"] > 25 and metrics["scans"] > 1 and (out / "map.yaml").is_file()
 
 
 @pytest.fixture(scope="module")
