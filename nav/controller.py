@@ -40,7 +40,6 @@ class ControllerConfig:
     curvature_slowdown: float = 0.6  # speed fraction lost over a 90 deg turn of the path ahead
     yaw_gain: float = 1.5  # [1/s] wz = gain * yaw error
     robot_radius_m: float = 0.29
-    max_decel: float = 0.4  # [m/s^2] for the stop-in-free-space cap
 
 
 @dataclass(frozen=True)
@@ -106,13 +105,12 @@ class PurePursuit:
         self._idx = i0 + k
         return self._idx
 
-    def compute(self, pose: np.ndarray, goal_yaw: float | None, speed_now: float, free_ahead_m: float = math.inf,
-                xy_reached: bool = False) -> np.ndarray:
+    def compute(self, pose: np.ndarray, goal_yaw: float | None, speed_now: float, xy_reached: bool = False) -> np.ndarray:
         """Body twist (vx, vy, wz) [m/s, m/s, rad/s] for this tick.
 
-        ``speed_now``: the executed speed (for the lookahead); ``free_ahead_m``: free distance the
-        scan leaves in the direction of travel (the cap keeps a stop inside it); ``xy_reached``:
-        the goal checker has the position, only the yaw is left.
+        ``speed_now``: the executed speed (for the lookahead); ``xy_reached``: the goal checker has the
+        position, only the yaw is left. The scan's free distance caps the result in the navigator
+        (nav/obstacles.py ``stoppable_speed``, the one "never faster than you can stop" rule).
         """
         cfg = self.cfg
         x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
@@ -149,9 +147,6 @@ class PurePursuit:
         # approach: slow down over the last stretch of the path
         if remaining < cfg.approach_velocity_scaling_dist:
             v = min(v, max(self.max_speed * remaining / cfg.approach_velocity_scaling_dist, cfg.min_approach_linear_velocity))
-        # never faster than what stops inside the free distance the scan shows
-        if math.isfinite(free_ahead_m):
-            v = min(v, math.sqrt(max(2.0 * cfg.max_decel * max(free_ahead_m, 0.0), 0.0)))
         if dist < 1e-6:
             self.last = {"v": 0.0, "carrot": carrot}
             return np.array([0.0, 0.0, wz])

@@ -31,13 +31,6 @@ class ObstacleConfig:
     clear_gap_m: float = 0.15  # rays stop clearing this short of their return [m]
 
 
-def scan_points(angles: np.ndarray, ranges: np.ndarray, min_range_m: float = 0.15, max_range_m: float = math.inf) -> np.ndarray:
-    """Valid returns (N, 2) [m] in the sensor frame (= body frame: the lidar sits on the body's z axis)."""
-    ok = np.isfinite(ranges) & (ranges >= min_range_m) & (ranges <= max_range_m)
-    r, a = ranges[ok], angles[ok]
-    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-
-
 def free_distance(points: np.ndarray, direction: np.ndarray, radius_m: float) -> float:
     """How far [m] a circle of ``radius_m`` at the origin can move along ``direction`` (2,) before it touches a point.
 
@@ -64,6 +57,12 @@ def stopping_distance(speed_mps: float, cfg: ObstacleConfig) -> float:
     """Distance [m] covered before the robot stands: latency at speed, then braking, plus the margin."""
     v = abs(speed_mps)
     return v * cfg.latency_s + v * v / (2.0 * cfg.max_decel_mps2) + cfg.stop_margin_m
+
+
+def stoppable_speed(free_m: float, cfg: ObstacleConfig) -> float:
+    """The one "never faster than you can stop" rule: the speed [m/s] that brakes to a stand within
+    ``free_m`` [m] of free distance less the stop margin, at the gait's deceleration."""
+    return math.sqrt(2.0 * cfg.max_decel_mps2 * max(free_m - cfg.stop_margin_m, 0.0))
 
 
 @numba.njit(cache=True, nogil=True)

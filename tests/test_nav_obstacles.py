@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
+from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, stoppable_speed, stopping_distance
+from slam.preprocess import scan_to_points
 from nav.recovery import Recovery, RecoveryConfig
 from spider.robot.description import load_description
 from spider.navigation.navigator import NavConfig
@@ -29,10 +30,18 @@ def test_stopping_distance_grows_with_speed():
     assert stopping_distance(0.25, cfg) == pytest.approx(0.25 * 0.2 + 0.0625 + 0.05)
 
 
+def test_stoppable_speed_brakes_within_the_free_distance_less_the_margin():
+    cfg = ObstacleConfig()
+    assert stoppable_speed(cfg.stop_margin_m, cfg) == 0.0 and stoppable_speed(0.0, cfg) == 0.0
+    v = stoppable_speed(0.3, cfg)  # braking from v at max_decel covers exactly the free distance less the margin
+    assert v * v / (2.0 * cfg.max_decel_mps2) == pytest.approx(0.3 - cfg.stop_margin_m)
+
+
 def test_scan_points_drop_invalid_and_near_returns():
+    """The navigator's obstacle points are slam.preprocess's (one scan -> points for the whole stack)."""
     a = np.array([0.0, np.pi / 2, np.pi, 0.1])
     r = np.array([1.0, np.nan, 0.1, 2.0])
-    pts = scan_points(a, r, min_range_m=0.15)
+    pts = scan_to_points(a, r, min_range_m=0.15, max_range_m=np.inf)
     np.testing.assert_allclose(pts, [[1.0, 0.0], [2.0 * np.cos(0.1), 2.0 * np.sin(0.1)]])
 
 

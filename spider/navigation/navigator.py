@@ -43,10 +43,11 @@ import numpy as np
 from nav.controller import ControllerConfig, GoalChecker, GoalCheckerConfig, PurePursuit
 from nav.costmap import Costmap, CostmapConfig
 from nav.explorer import Explorer, ExplorerConfig
-from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, scan_points, stopping_distance
+from nav.obstacles import ObstacleConfig, free_distance, raytrace_scan, stoppable_speed, stopping_distance
 from nav.planner import Plan, PlannerConfig, plan
 from nav.recovery import Behaviour, Recovery, RecoveryConfig
 import se2
+from slam.preprocess import scan_to_points  # the one scan -> points (range gate; the lidar sits on the body axis)
 from spider.runtime.vocabulary import CancelGoal, Explore, GaitCommand, Goal, LoopCommand, Stop, Walk
 from spider.robot.footprint import footprint_radius_m
 
@@ -292,7 +293,7 @@ class Navigator:
             if free < need:
                 return self._blocked(t, twist)
             # not faster than what stops within the free distance
-            v, cap = math.hypot(twist[0], twist[1]), math.sqrt(2.0 * self.cfg.obstacles.max_decel_mps2 * max(free - self.cfg.obstacles.stop_margin_m, 0.0))
+            v, cap = math.hypot(twist[0], twist[1]), stoppable_speed(free, self.cfg.obstacles)
             if v > cap:
                 if cap < self.cfg.min_creep_mps:  # would only creep: as good as blocked (recovers after a while)
                     return self._blocked(t, twist)
@@ -440,7 +441,7 @@ class Navigator:
         if ev is not None and snap.scan_seq != getattr(self, "_inline_scan_seq", -1):
             self._inline_scan_seq = snap.scan_seq
             s = ev.scan
-            self._scan_pts = scan_points(s.angles, s.ranges, self.cfg.obstacles.min_range_m, 4.0)
+            self._scan_pts = scan_to_points(s.angles, s.ranges, min_range_m=self.cfg.obstacles.min_range_m, max_range_m=4.0)
             self._scan_pose = pose.copy()
         if not self.threaded and self.active:
             self.step(snap)
