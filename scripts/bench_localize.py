@@ -1,7 +1,7 @@
 """Benchmark localisation on saved maps (issue 13): one JSON object on stdout, progress on stderr.
 
 Per seed (20 by default) in the built-in worlds (office, room, loop in turn), each on the twin
-(SimRobot + gait engine, the world's built-in route; spider_eval/loc_harness.py):
+(SimRobot + gait engine on `spider run`'s ControlLoop, the world's built-in route; spider_eval/loc_harness.py):
   tracking   from the true pose, on the map a mapping run saved (one mapping run per world,
              seed 1000): ATE [m], yaw RMS [deg]; ours, ours + scan-to-map refinement (distance-field
              Gauss-Newton), Nav2 AMCL defaults, all three on the same scans

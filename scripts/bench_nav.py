@@ -4,8 +4,9 @@ Prints ONE JSON object (progress on stderr):
 
 - ``goals``: random reachable start/goal pairs (>= 3 m apart on the true map) across the built-in
   worlds (room, office, loop) and generated office-like worlds (spider_sim/worlds/floorplan.py: rooms,
-  corridor, doors 0.85-1.1 m). Each world runs one sim session (SimRobot + gait + SLAM + navigator
-  on the world's floor plan as the saved map); its goals are walked one after the other, each
+  corridor, doors 0.85-1.1 m). Each world runs one sim session on `spider run`'s own
+  loop (spider_eval/harness.py: session.build with the navigator, SLAM in step, the world's floor
+  plan as the saved map); its goals are walked one after the other, each
   starting where the last ended. Per goal: success, collisions, path walked (truth) against the
   shortest path on the true map (robot centre, footprint radius kept), time against that shortest
   path at the gait's top speed. Goals: success >= 95 %, collisions 0, mean path ratio <= 1.2.
