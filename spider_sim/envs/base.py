@@ -17,6 +17,7 @@ and the reset ``info["faults"]`` name the faults acting this episode.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -29,14 +30,23 @@ from gymnasium import spaces
 from spider.robot.description import RobotDescription, load_description, neutral_joints
 from spider.errors import ConfigError
 from spider.robot.faults import Fault, parse_faults
-from spider_sim.envs.observation import BASE_STRUCTURE, select_parts
+from spider_sim.envs.observation import BASE_STRUCTURE, ObservationLayout, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
+from spider_sim.envs.support import com_xy, contact_margin, mass_weights, robot_bodies
 from spider_sim.robot import SimRobot
 
 # faults=: entries as in the description's faults: section (or Faults), or a sampler rng -> such a list
 FaultsArg = Sequence[Any] | Callable[[np.random.Generator], Sequence[Any]] | None
 DEFAULT_CAMERA_CONFIG = {"distance": 0.9, "elevation": -25.0, "azimuth": 135.0}
 RENDER_MODES = ["human", "rgb_array", "depth_array"]
+
+
+def quat_rpy(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Roll, pitch, yaw [rad] (ZYX Euler angles) of a unit quaternion: SimRobot.body_rpy on plain floats."""
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def has_display() -> bool:
@@ -115,9 +125,13 @@ class SpiderEnv(gym.Env):
         self.mujoco_renderer = MujocoRenderer(self.model, self.data, cam, self.width, self.height, 1000, camera_id, camera_name)
         full = {**BASE_STRUCTURE, "last_action": self.action_dim, **self._task_structure()}
         self.observation_structure, self._obs_index = select_parts(full, observation_parts)
+        self._layout = ObservationLayout(full, self.ids)
         n_obs = sum(self.observation_structure.values())
         self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
+        self._bodies = robot_bodies(self.model, self.ids.body)  # the spider's bodies: its CoM
+        self._mass_weights = mass_weights(self.model, self._bodies)
+        self._contacts = np.zeros(8, dtype=bool)  # feet touching, read once per step (observation and margin)
 
     # -- what the task defines ----------------------------------------------------------------
     def _targets(self, action: np.ndarray) -> np.ndarray:
@@ -131,8 +145,8 @@ class SpiderEnv(gym.Env):
     def _task_structure(self) -> dict[str, int]:
         return {}
 
-    def _task_observation(self) -> list[np.ndarray]:
-        return []
+    def _task_observation(self, out: np.ndarray) -> None:
+        """Write the task's observation parts into ``out`` (their concatenation, in structure order)."""
 
     def _task_info(self) -> dict[str, Any]:
         return {}
@@ -144,30 +158,26 @@ class SpiderEnv(gym.Env):
         return self._step_s * self.frame_skip
 
     def _simulate(self) -> float:
-        """Advance ``frame_skip`` physics steps; returns the servos' mechanical work sum |tau w| dt [J]."""
-        force, speed, robot, step_s = self._force, self._speed, self.robot, self._step_s
-        work = 0.0
+        """Advance ``frame_skip`` physics steps; returns the servos' mechanical work sum |tau w| dt [J].
+
+        One ``sleep_until`` per physics step: the latching of a pending target stays the robot's
+        (SimRobot), and the work needs each step's torques and speeds.
+        """
+        force, speed, sleep, step_s = self._force, self._speed, self.robot.sleep_until, self._step_s
+        work, steps = 0.0, self._steps
         for _ in range(self.frame_skip):
-            self._steps += 1
-            robot.sleep_until(self._steps * step_s)  # latches a pending target on a PWM period
+            steps += 1
+            sleep(steps * step_s)  # latches a pending target on a PWM period
             work += float(np.abs(force).dot(np.abs(speed)))
+        self._steps = steps
         return work * step_s
 
     def _observation(self) -> np.ndarray:
-        d, ids, r = self.data, self.ids, self.ids.root_qpos
-        rot = d.xmat[ids.body].reshape(3, 3)
-        v = ids.root_dof
-        parts = [
-            d.qpos[r + 2 : r + 7],  # body height [m], orientation quaternion (w, x, y, z)
-            rot.T @ d.qvel[v : v + 3],  # body linear velocity in the body frame [m/s]
-            d.qvel[v + 3 : v + 6],  # body angular velocity in the body frame [rad/s]
-            d.ctrl[ids.ctrl].ravel(),  # quantised joint targets the servos hold [rad]
-            d.qpos[ids.joint_qpos].ravel(),  # joint positions [rad]
-            d.qvel[self._dof],  # joint velocities [rad/s]
-            self.robot.foot_contacts().astype(np.float64),  # 1 where a foot touches anything
-            self._last_action,
-        ]
-        obs = np.concatenate(parts + self._task_observation())
+        """The full observation (layout: observation.ObservationLayout), then the selected parts."""
+        lay, d = self._layout, self.data
+        obs = lay.fill(d, self._contacts, self._last_action)
+        if lay.task is not None:
+            self._task_observation(obs[lay.task])
         return obs if self._obs_index is None else obs[self._obs_index]
 
     def observation_slices(self) -> dict[str, slice]:
@@ -184,45 +194,51 @@ class SpiderEnv(gym.Env):
         return healthy(self.data, self.ids.body, self.ids.root_qpos, self._healthy_z_range, self._max_tilt_rad)
 
     def _state_info(self) -> dict[str, Any]:
-        x, y, z = self.data.qpos[self.ids.root_qpos : self.ids.root_qpos + 3]
+        x, y, z = self.data.qpos[self.ids.root_qpos : self.ids.root_qpos + 3].tolist()
         sx, sy, _ = self.ids.spawn
-        roll, pitch, yaw = self.robot.body_rpy()
+        roll, pitch, yaw = quat_rpy(*self.data.xquat[self.ids.body].tolist())
         return {
-            "x_position": float(x),
-            "y_position": float(y),
-            "z_position": float(z),
-            "distance_from_origin": float(np.hypot(x - sx, y - sy)),
-            "roll": float(roll),
-            "pitch": float(pitch),
-            "yaw": float(yaw),
+            "x_position": x,
+            "y_position": y,
+            "z_position": z,
+            "distance_from_origin": math.hypot(x - sx, y - sy),
+            "roll": roll,
+            "pitch": pitch,
+            "yaw": yaw,
         }
+
+    def _margins(self) -> dict[str, float]:
+        """The static stability margin: the twin's (feet in contact, CoM; see support.py) and the task's."""
+        d = self.data
+        measured = contact_margin(com_xy(d, self._bodies, self._mass_weights), d.site_xpos[self.ids.foot_site], self._contacts)
+        return {"stability_margin_m": measured, "contact_stability_margin_m": measured}
 
     # -- gymnasium API ------------------------------------------------------------------------
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.action_dim), -1.0, 1.0)
-        r = self.ids.root_qpos
-        xy_before = self.data.qpos[r : r + 2].copy()
-        clamp_before = self.robot.servo.clamp_events
+        a = np.asarray(action, dtype=np.float64).reshape(self.action_dim)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip's result (NaN stays NaN), without its overhead
+        qpos, r, servo = self.data.qpos, self.ids.root_qpos, self.robot.servo
+        x0, y0 = qpos[r : r + 2].tolist()
+        clamp_before = servo.clamp_events
         self.robot.command_joints(self._targets(a))  # the servo layer: validate, clamp, quantise
         work_j = self._simulate()
-        velocity = (self.data.qpos[r : r + 2] - xy_before) / self.dt  # (2,) world frame [m/s]
-        v_heading = heading_velocity(velocity, self.target_heading_rad)
+        self._contacts = self.robot.foot_contacts()
+        dt = self.dt
+        x1, y1 = qpos[r : r + 2].tolist()
+        vx, vy = (x1 - x0) / dt, (y1 - y0) / dt  # world frame [m/s]
+        v_heading = heading_velocity((vx, vy), self.target_heading_rad)
         is_healthy = self.is_healthy
-        terms = reward_terms(self.weights, v_heading, a, self._last_action, work_j / self.dt, is_healthy)
-        reward = float(sum(terms.values()))
+        power_w = work_j / dt
+        terms = reward_terms(self.weights, v_heading, a, self._last_action, power_w, is_healthy)
+        reward = terms["reward_forward"] + terms["reward_ctrl"] + terms["reward_energy"] + terms["reward_survive"]
         self._last_action = a
         terminated = (not is_healthy) and self._terminate_when_unhealthy
-        info = {
-            **self._state_info(),
-            "x_velocity": float(velocity[0]),
-            "y_velocity": float(velocity[1]),
-            "heading_velocity": v_heading,
-            "power_w": work_j / self.dt,
-            "work_j": work_j,
-            "clamped_joints": self.robot.servo.clamp_events - clamp_before,
-            **terms,
-            **self._task_info(),
-        }
+        info = self._state_info()
+        info.update(x_velocity=vx, y_velocity=vy, heading_velocity=v_heading, power_w=power_w, work_j=work_j,
+                    clamped_joints=servo.clamp_events - clamp_before)
+        info.update(terms)
+        info.update(self._margins())
+        info.update(self._task_info())
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, False, info  # truncation: TimeLimit wrapper
@@ -239,10 +255,13 @@ class SpiderEnv(gym.Env):
         d.qpos[ids.joint_qpos] += self.np_random.uniform(-s, s, size=(8, 3))
         d.qvel[:] = s * self.np_random.standard_normal(self.model.nv)
         mujoco.mj_forward(self.model, d)
+        self._mass_weights = mass_weights(self.model, self._bodies)  # a missing leg's tibia weighs a horn
+        self._contacts = self.robot.foot_contacts()
         self._last_action = np.asarray(self._task_reset(), dtype=np.float64)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), {**self._state_info(), **self._task_info(), "faults": tuple(str(f) for f in self.faults)}
+        info = {**self._state_info(), **self._margins(), **self._task_info(), "faults": tuple(str(f) for f in self.faults)}
+        return self._observation(), info
 
     def _episode_faults(self) -> tuple[Fault, ...]:
         """This episode's faults on top of the description's: the fixed list, or the sampler's draw."""

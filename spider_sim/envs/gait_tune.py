@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -184,9 +185,17 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     def _task_structure(self) -> dict[str, int]:
         return {"gait_phase": 2, "gait_params": 6, "gait_targets": 24, "gait_stance": 8}
 
-    def _task_observation(self) -> list[np.ndarray]:
-        phi = 2 * np.pi * self.engine.phi
-        return [np.array([np.sin(phi), np.cos(phi)]), self._effective.copy(), self._gait_q.ravel(), self.engine.in_stance.astype(np.float64)]
+    def _task_observation(self, out: np.ndarray) -> None:
+        phi = 2 * math.pi * self.engine.phi
+        out[0], out[1] = math.sin(phi), math.cos(phi)
+        out[2:8] = self._effective
+        out[8:32] = self._gait_q.ravel()
+        out[32:40] = self.engine.in_stance
+
+    def _margins(self) -> dict[str, float]:
+        """``stability_margin_m``: the engine's margin of this tick (its planned stance feet and body shift, as the
+        robot's stream reports it; NaN while limp); ``contact_stability_margin_m``: the twin's, as in Walk-v0."""
+        return {**super()._margins(), "stability_margin_m": float(self.engine.stability_margin_m)}
 
     def _task_info(self) -> dict[str, Any]:
         return {

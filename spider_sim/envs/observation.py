@@ -43,3 +43,45 @@ def select_parts(full: dict[str, int], parts: str | tuple[str, ...] | list[str] 
             kept[name] = size
         start += size
     return kept, np.concatenate(index)
+
+
+class ObservationLayout:
+    """Where each base part of the full observation comes from: index arrays resolved once, one
+    gather per MjData field per step instead of a list of small arrays to concatenate.
+
+    The base parts, in ``BASE_STRUCTURE`` order: the free joint's z and quaternion (qpos), the body's
+    linear velocity rotated into the body frame (``xmat.T @ qvel``), its angular velocity (qvel, body
+    frame already), the servos' quantised setpoints (ctrl), the hinges' qpos and qvel, the foot
+    contacts and the last action; the task's parts follow at ``task`` (None: the task has none).
+    """
+
+    def __init__(self, full: dict[str, int], ids) -> None:
+        at, start = {}, 0
+        for name, size in full.items():
+            at[name] = np.arange(start, start + size)
+            start += size
+        self.size = start
+        r, v = ids.root_qpos, ids.root_dof
+        self.qpos_dst = np.concatenate([at["body_height"], at["body_orientation"], at["joint_positions"]])
+        self.qpos_src = np.concatenate([np.arange(r + 2, r + 7), ids.joint_qpos.ravel()])
+        self.qvel_dst = np.concatenate([at["body_angular_velocity"], at["joint_velocities"]])
+        self.qvel_src = np.concatenate([np.arange(v + 3, v + 6), ids.joint_dof.ravel()])
+        self.ctrl_dst, self.ctrl_src = at["joint_targets"], ids.ctrl.ravel()
+        self.linear = slice(int(at["body_linear_velocity"][0]), int(at["body_linear_velocity"][-1]) + 1)
+        self.contacts = slice(int(at["foot_contacts"][0]), int(at["foot_contacts"][-1]) + 1)
+        last = at["last_action"]
+        self.last_action = slice(int(last[0]), int(last[-1]) + 1)
+        self.task = slice(self.last_action.stop, start) if start > self.last_action.stop else None
+        self.body, self.root_dof = int(ids.body), int(v)
+
+    def fill(self, d, contacts: np.ndarray, last_action: np.ndarray) -> np.ndarray:
+        """A new full observation (size,) with the base parts written; the task's part is left to the task."""
+        obs = np.empty(self.size)
+        qvel, v = d.qvel, self.root_dof
+        obs[self.qpos_dst] = d.qpos[self.qpos_src]
+        obs[self.qvel_dst] = qvel[self.qvel_src]
+        obs[self.ctrl_dst] = d.ctrl[self.ctrl_src]
+        obs[self.linear] = d.xmat[self.body].reshape(3, 3).T @ qvel[v : v + 3]  # world -> body frame
+        obs[self.contacts] = contacts
+        obs[self.last_action] = last_action
+        return obs

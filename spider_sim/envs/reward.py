@@ -8,11 +8,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
-
 
 
 class RewardWeights(NamedTuple):
@@ -24,9 +24,13 @@ class RewardWeights(NamedTuple):
     survive: float  # per healthy step
 
 
-def heading_velocity(velocity_xy: np.ndarray, heading_rad: float) -> float:
-    """Body velocity (2,) [m/s] projected on the target heading (world frame) [m/s]."""
-    return float(velocity_xy[0] * np.cos(heading_rad) + velocity_xy[1] * np.sin(heading_rad))
+def heading_velocity(velocity_xy, heading_rad: float) -> float:
+    """Body velocity (vx, vy) [m/s] projected on the target heading (world frame) [m/s]."""
+    return float(velocity_xy[0]) * math.cos(heading_rad) + float(velocity_xy[1]) * math.sin(heading_rad)
+
+
+def _squared_norm(v: np.ndarray) -> float:
+    return float(v.dot(v))
 
 
 def reward_terms(
@@ -35,24 +39,25 @@ def reward_terms(
     """The named reward terms of one step; the reward is their sum."""
     return {
         "reward_forward": w.forward * v_heading,
-        "reward_ctrl": -w.ctrl * float(np.sum(np.square(action - last_action))),
+        "reward_ctrl": -w.ctrl * _squared_norm(action - last_action),
         "reward_energy": -w.energy * float(power_w),
         "reward_survive": w.survive if is_healthy else 0.0,
     }
 
 
-_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+_DIVERGED = np.array([mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC,
+                      mujoco.mjtWarning.mjWARN_BADCTRL], dtype=int)
 
 
 def diverged(data: mujoco.MjData) -> bool:
     """True once MuJoCo met a NaN/inf/huge state since the last mj_resetData (it then resets the data itself)."""
-    return any(data.warning[w].number > 0 for w in _DIVERGED)
+    return bool(data.warning.number[_DIVERGED].any())
 
 
 def healthy(data: mujoco.MjData, body: int, root_qpos: int, z_range: tuple[float, float], max_tilt_rad: float) -> bool:
     """True while the state is finite, the body height is in ``z_range`` [m] and its tilt <= ``max_tilt_rad``."""
     if diverged(data) or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return False
-    z = data.qpos[root_qpos + 2]
-    up_z = data.xmat[body][8]  # world z component of the body's z axis = cos(tilt)
-    return bool(z_range[0] <= z <= z_range[1] and up_z >= np.cos(max_tilt_rad))
+    z = float(data.qpos[root_qpos + 2])
+    up_z = float(data.xmat[body, 8])  # world z component of the body's z axis = cos(tilt)
+    return z_range[0] <= z <= z_range[1] and up_z >= math.cos(max_tilt_rad)
