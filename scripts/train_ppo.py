@@ -10,6 +10,14 @@ alone), Walk-v0's neutral action (standing). Walk-v0 from scratch needs millions
 GaitTune-v0 starts from a walking gait; 50 000 steps with PPO's default exploration noise made it
 worse (return 944 against the gait alone's 1179, 0.93 vs 0.98 m per 10 s episode), with
 ``--policy-kwargs '{"log_std_init": -2}'`` slightly better (1207, 1.03 m). docs/envs.md has the table.
+
+Damage: ``--faults random-leg`` draws one single-leg fault per episode (a leg missing or a servo
+limp; spider_sim/envs/fault_samplers.py) in training and evaluation, and on GaitTune-v0 also
+evaluates ``fault_aware``: the fault-aware gait (``lost_legs="faulty"``, zero residuals), on the
+same seeds and so the same faults. ``--eval-only`` evaluates without training (``--model`` a saved one).
+
+    .venv/bin/python scripts/train_ppo.py --env spider/GaitTune-v0 --faults random-leg --steps 50000 \\
+        --eval-episodes 10 --policy-kwargs '{"log_std_init": -2}' --out runs/ppo_faults
 """
 
 from __future__ import annotations
@@ -69,29 +77,46 @@ def train(
 
 
 def _rollouts(act, env_id: str, episodes: int, seed: int, max_steps: int, env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
-    """Run ``act(obs, env) -> action`` for ``episodes`` episodes (seeds seed, seed + 1, ...)."""
+    """Run ``act(obs, env) -> action`` for ``episodes`` episodes (seeds seed, seed + 1, ...).
+
+    Per episode: the return, the length, the distance along x (the target heading), the forward
+    speed (that distance over the episode's duration), the heading drift |yaw change| [deg]
+    (unwrapped step by step), whether it fell (terminated) and the faults it met.
+    """
     env = make_env(env_id, seed, **(env_kwargs or {}))
-    returns, lengths, distances = [], [], []
+    returns, lengths, distances, drifts, falls, faults = [], [], [], [], [], []
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
-        x0, total, n = info["x_position"], 0.0, 0
+        x0, yaw, turn, total, n, fell = info["x_position"], info["yaw"], 0.0, 0.0, 0, False
         for n in range(1, max_steps + 1):
             obs, reward, terminated, truncated, info = env.step(act(obs, env))
             total += float(reward)
+            turn += (info["yaw"] - yaw + np.pi) % (2 * np.pi) - np.pi
+            yaw = info["yaw"]
             if terminated or truncated:
+                fell = bool(terminated)
                 break
         returns.append(total)
         lengths.append(n)
         distances.append(info["x_position"] - x0)
+        drifts.append(abs(np.degrees(turn)))
+        falls.append(fell)
+        faults.append([str(f) for f in env.unwrapped.faults])
     dt = env.unwrapped.dt
     env.close()
+    speeds = np.array(distances) / (np.array(lengths) * dt)
     return {
         "mean_return": float(np.mean(returns)),
         "mean_length": float(np.mean(lengths)),
         "mean_distance_m": float(np.mean(distances)),
-        "mean_speed_mps": float(np.mean(np.array(distances) / (np.array(lengths) * dt))),
+        "mean_speed_mps": float(np.mean(speeds)),
+        "mean_heading_drift_deg": float(np.mean(drifts)),
+        "falls": int(sum(falls)),
         "returns": [round(r, 1) for r in returns],
         "distances_m": [round(d, 3) for d in distances],
+        "speeds_mps": [round(float(v), 4) for v in speeds],
+        "heading_drifts_deg": [round(float(d), 2) for d in drifts],
+        "faults": faults,
     }
 
 
@@ -116,7 +141,16 @@ def evaluate_baseline(env_id: str = "spider/Walk-v0", episodes: int = 2, seed: i
     return _rollouts(act, env_id, episodes, seed, max_steps, env_kwargs)
 
 
+def evaluate_fault_aware(episodes: int = 2, seed: int = 100, max_steps: int = 1000,
+                         env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The fault-aware gait on the same episodes: GaitTune-v0 with ``lost_legs="faulty"`` (the engine folds the
+    leg each episode's fault disables and walks the re-phased pattern of the legs left) and zero residuals."""
+    return evaluate_baseline("spider/GaitTune-v0", episodes, seed, max_steps, {**(env_kwargs or {}), "lost_legs": "faulty"})
+
+
 def main(argv: list[str] | None = None) -> int:
+    from spider_sim.envs.fault_samplers import SAMPLERS
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="spider/Walk-v0", help="spider/Walk-v0 or spider/GaitTune-v0")
     parser.add_argument("--timesteps", "--steps", type=int, default=100_000, help="training steps (all envs together)")
@@ -130,21 +164,43 @@ def main(argv: list[str] | None = None) -> int:
                         help='keyword arguments of the env, e.g. \'{"frame_skip": 10, "observation_parts": "robot"}\'')
     parser.add_argument("--policy-kwargs", type=json.loads, default=None, metavar="JSON",
                         help='PPO MlpPolicy keyword arguments, e.g. \'{"log_std_init": -2}\' (less exploration noise)')
+    parser.add_argument("--faults", choices=sorted(SAMPLERS), default=None,
+                        help="a fault sampler drawn at each reset, in training and evaluation (random-leg: one leg "
+                             "missing or one servo limp); GaitTune-v0 then also evaluates the fault-aware gait")
+    parser.add_argument("--eval-only", action="store_true",
+                        help="no training: evaluate --model (if given) and the baselines on the evaluation episodes")
+    parser.add_argument("--model", type=Path, default=None, help="with --eval-only: a saved model.zip to evaluate")
     args = parser.parse_args(argv)
-    start = time.perf_counter()
-    with contextlib.redirect_stdout(sys.stderr):  # SB3's progress tables: stdout keeps only the JSON summary
-        path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed,
-                     env_kwargs=args.env_kwargs, verbose=1, policy_kwargs=args.policy_kwargs)
-    seconds = time.perf_counter() - start
-    summary = {"model": str(path), "env": args.env, "env_kwargs": args.env_kwargs, "policy_kwargs": args.policy_kwargs,
-               "timesteps": args.timesteps,
-               "train_s": round(seconds, 1), "train_steps_per_s": round(args.timesteps / seconds, 1),
-               "policy": evaluate(path, args.env, args.eval_episodes, env_kwargs=args.env_kwargs),
-               "baseline": evaluate_baseline(args.env, args.eval_episodes, env_kwargs=args.env_kwargs)}
-    print(f"policy   return {summary['policy']['mean_return']:.1f}, {summary['policy']['mean_distance_m']:.3f} m/episode; "
-          f"baseline ({'zero action: the gait alone' if 'GaitTune' in args.env else 'neutral action: standing'}) "
-          f"return {summary['baseline']['mean_return']:.1f}, {summary['baseline']['mean_distance_m']:.3f} m/episode",
-          file=sys.stderr)
+    if args.model is not None and not args.eval_only:
+        parser.error("--model goes with --eval-only (training saves its own model to --out)")
+    if args.model is not None and not args.model.is_file():
+        parser.error(f"--model {args.model}: no such file")
+    env_kwargs = dict(args.env_kwargs)
+    if args.faults:
+        env_kwargs["faults"] = SAMPLERS[args.faults]
+    summary: dict[str, Any] = {"env": args.env, "env_kwargs": args.env_kwargs, "faults": args.faults,
+                               "policy_kwargs": args.policy_kwargs, "eval_episodes": args.eval_episodes, "eval_seeds": [
+                                   100, 100 + args.eval_episodes - 1]}
+    path = args.model
+    if not args.eval_only:
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(sys.stderr):  # SB3's progress tables: stdout keeps only the JSON summary
+            path = train(args.out, args.env, args.timesteps, args.n_envs, args.n_steps, args.batch_size, args.seed,
+                         env_kwargs=env_kwargs, verbose=1, policy_kwargs=args.policy_kwargs)
+        seconds = time.perf_counter() - start
+        summary.update({"timesteps": args.timesteps, "train_s": round(seconds, 1),
+                        "train_steps_per_s": round(args.timesteps / seconds, 1)})
+    if path is not None:
+        summary["model"] = str(path)
+        summary["policy"] = evaluate(path, args.env, args.eval_episodes, env_kwargs=env_kwargs)
+    summary["baseline"] = evaluate_baseline(args.env, args.eval_episodes, env_kwargs=env_kwargs)
+    if args.faults and "GaitTune" in args.env:
+        summary["fault_aware"] = evaluate_fault_aware(args.eval_episodes, env_kwargs=env_kwargs)
+    for name in ("policy", "baseline", "fault_aware"):
+        if name in summary:
+            r = summary[name]
+            print(f"{name:12s} return {r['mean_return']:.1f}, {r['mean_speed_mps']:.4f} m/s, heading drift "
+                  f"{r['mean_heading_drift_deg']:.1f} deg/episode, {r['falls']} falls", file=sys.stderr)
     print(json.dumps(summary))
     return 0
 

@@ -16,6 +16,7 @@ from spider.errors import ConfigError
 from spider_sim.envs.base import SpiderEnv
 
 ACTION_MODES = ("both", "params", "joints")
+FOLDED_FAULT_KINDS = ("missing", "limp")  # lost_legs="faulty" folds the legs with these faults
 PARAM_NAMES = ("cycle_time_s", "duty_factor", "step_height_m", "body_height_m", "roll_rad", "pitch_rad")
 
 
@@ -107,12 +108,13 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         lean_range_rad: float = 0.15,
         joint_residual_range_rad: float = 0.2,
         min_cycle_time_s: float = 0.2,
+        lost_legs: str | list[str] | tuple[str, ...] | None = None,
         **kwargs: Any,
     ):
         utils.EzPickle.__init__(
             self, action_mode, command_vx_mps, command_vy_mps, command_wz_rad_s, pattern, cycle_time_s, duty_factor,
             step_height_m, body_height_m, cycle_time_range_s, duty_factor_range, step_height_range_m,
-            body_height_range_m, lean_range_rad, joint_residual_range_rad, min_cycle_time_s, **kwargs,
+            body_height_range_m, lean_range_rad, joint_residual_range_rad, min_cycle_time_s, lost_legs, **kwargs,
         )
         if action_mode not in ACTION_MODES:
             raise ConfigError(f"unknown action_mode '{action_mode}'; choose one of: {', '.join(ACTION_MODES)}")
@@ -126,6 +128,9 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         self._param_scale = np.array([cycle_time_range_s, duty_factor_range, step_height_range_m, body_height_range_m, lean_range_rad, lean_range_rad], dtype=float)
         self._joint_scale = float(joint_residual_range_rad)
         self._min_cycle_time_s = float(min_cycle_time_s)
+        if isinstance(lost_legs, str) and lost_legs != "faulty":
+            raise ConfigError(f"GaitTune-v0: lost_legs must be a list of leg names or 'faulty', got {lost_legs!r}")
+        self._lost_legs = lost_legs
         super().__init__(**kwargs)
         self._task_reset()  # base_params, engine, _effective, _gait_q
 
@@ -140,6 +145,10 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
             patterns[own] = {**patterns.get(own, {}), **timing}
             raw["patterns"] = patterns
         raw.update({k: v for k, v in self._overrides.items() if v is not None})
+        if self._lost_legs == "faulty":  # the fault-aware gait: fold the legs this episode's damage disables
+            raw["lost_legs"] = sorted({f.leg for f in self.faults if f.kind in FOLDED_FAULT_KINDS})
+        elif self._lost_legs is not None:
+            raw["lost_legs"] = list(self._lost_legs)
         height = self.desc.stance_body_height_m if self._body_height_m is None else float(self._body_height_m)
         try:
             return gait_params_from(raw, self.desc.stance_foot_radius_m, height, self.desc.foot_radius_m)
