@@ -33,7 +33,7 @@ from spider.robot.faults import Fault, parse_faults
 from spider_sim.envs.observation import BASE_STRUCTURE, ObservationLayout, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
 from spider_sim.envs.support import com_xy, contact_margin, mass_weights, robot_bodies
-from spider_sim.robot import SimRobot
+from spider_sim.envs.twin import EnvTwin
 
 # faults=: entries as in the description's faults: section (or Faults), or a sampler rng -> such a list
 FaultsArg = Sequence[Any] | Callable[[np.random.Generator], Sequence[Any]] | None
@@ -94,7 +94,7 @@ class SpiderEnv(gym.Env):
             faults = parse_faults(faults, desc.joint_limits_deg(), existing=desc.faults)
         self._faults_arg = faults
         self.faults: tuple[Fault, ...] = desc.faults  # acting this episode (the description's, then the episode's)
-        self.robot = SimRobot(world=world, description=desc, lidar=False)
+        self.robot = EnvTwin(world=world, description=desc)
         self.desc, self.model, self.data, self.ids = desc, self.robot.model, self.robot.data, self.robot.ids
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, int(width))
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, int(height))
@@ -109,9 +109,7 @@ class SpiderEnv(gym.Env):
         self._dof = self.ids.joint_dof.ravel()  # (24,)
         if self.model.nu != 24:
             raise ConfigError(f"the scene must have exactly the 24 servo actuators, found {self.model.nu}")
-        self._force, self._speed = self.data.actuator_force, self.data.actuator_velocity  # live views (nu,)
         self._step_s = float(self.model.opt.timestep)
-        self._steps = 0  # physics steps since reset
         self._last_action = np.zeros(self.action_dim)
         # Headless, "human" is left out of this instance's modes (GLFW would abort the process).
         modes = RENDER_MODES if has_display() else [m for m in RENDER_MODES if m != "human"]
@@ -158,19 +156,8 @@ class SpiderEnv(gym.Env):
         return self._step_s * self.frame_skip
 
     def _simulate(self) -> float:
-        """Advance ``frame_skip`` physics steps; returns the servos' mechanical work sum |tau w| dt [J].
-
-        One ``sleep_until`` per physics step: the latching of a pending target stays the robot's
-        (SimRobot), and the work needs each step's torques and speeds.
-        """
-        force, speed, sleep, step_s = self._force, self._speed, self.robot.sleep_until, self._step_s
-        work, steps = 0.0, self._steps
-        for _ in range(self.frame_skip):
-            steps += 1
-            sleep(steps * step_s)  # latches a pending target on a PWM period
-            work += float(np.abs(force).dot(np.abs(speed)))
-        self._steps = steps
-        return work * step_s
+        """Advance ``frame_skip`` physics steps; returns the servos' mechanical work sum |tau w| dt [J]."""
+        return self.robot.advance(self.frame_skip)  # one compiled call (twin.py), latching as sleep_until
 
     def _observation(self) -> np.ndarray:
         """The full observation (layout: observation.ObservationLayout), then the selected parts."""
@@ -250,7 +237,6 @@ class SpiderEnv(gym.Env):
         self.robot.reset(faults=self._episode_faults())
         self.faults = self.robot.faults
         self.robot.set_servo_power(True)
-        self._steps = 0
         d, ids, s = self.data, self.ids, self._reset_noise_scale
         d.qpos[ids.joint_qpos] += self.np_random.uniform(-s, s, size=(8, 3))
         d.qvel[:] = s * self.np_random.standard_normal(self.model.nv)

@@ -12,6 +12,7 @@ import math
 from typing import NamedTuple
 
 import mujoco
+import numba
 import numpy as np
 
 
@@ -54,10 +55,23 @@ def diverged(data: mujoco.MjData) -> bool:
     return bool(data.warning.number[_DIVERGED].any())
 
 
+@numba.njit(cache=True)
+def _healthy(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray, z: float, up_z: float, z_lo: float, z_hi: float,
+             cos_tilt: float) -> bool:
+    for w in _DIVERGED:
+        if warnings[w] > 0:
+            return False
+    for v in qpos:
+        if not math.isfinite(v):
+            return False
+    for v in qvel:
+        if not math.isfinite(v):
+            return False
+    return z_lo <= z <= z_hi and up_z >= cos_tilt
+
+
 def healthy(data: mujoco.MjData, body: int, root_qpos: int, z_range: tuple[float, float], max_tilt_rad: float) -> bool:
-    """True while the state is finite, the body height is in ``z_range`` [m] and its tilt <= ``max_tilt_rad``."""
-    if diverged(data) or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-        return False
-    z = float(data.qpos[root_qpos + 2])
-    up_z = float(data.xmat[body, 8])  # world z component of the body's z axis = cos(tilt)
-    return z_range[0] <= z <= z_range[1] and up_z >= math.cos(max_tilt_rad)
+    """True while the state is finite (and MuJoCo flagged no divergence), the body height is in ``z_range`` [m]
+    and its tilt <= ``max_tilt_rad`` (up_z, the world z component of the body's z axis, is cos(tilt))."""
+    return bool(_healthy(data.qpos, data.qvel, data.warning.number, float(data.qpos[root_qpos + 2]), float(data.xmat[body, 8]),
+                         z_range[0], z_range[1], math.cos(max_tilt_rad)))

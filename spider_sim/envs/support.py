@@ -19,9 +19,10 @@ from __future__ import annotations
 import math
 
 import mujoco
+import numba
 import numpy as np
 
-from gait.stability import support_polygon
+EPS_AREA = 1e-12  # [m^2] gait.stability's _EPS_AREA: cross products below it count as collinear
 
 
 def robot_bodies(model: mujoco.MjModel, body: int) -> np.ndarray:
@@ -40,6 +41,7 @@ def com_xy(data: mujoco.MjData, bodies: np.ndarray, weights: np.ndarray) -> np.n
     return weights @ data.xipos[bodies, :2]
 
 
+@numba.njit(cache=True)
 def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
     ex, ey = bx - ax, by - ay
     length2 = ex * ex + ey * ey
@@ -47,31 +49,74 @@ def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by:
     return math.hypot(px - ax - s * ex, py - ay - s * ey)
 
 
-def signed_margin(px: float, py: float, hull: list[list[float]]) -> float:
-    """Margin [m] of the point (px, py) in a counter-clockwise convex hull (from ``support_polygon``, as a list).
+@numba.njit(cache=True)
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
-    Inside: the distance to the nearest edge line; outside, or a hull of 1-2 points: minus the
-    distance to the boundary; no point at all: -inf (``gait.stability.margin_grid``'s definition).
+
+@numba.njit(cache=True)
+def hull_margin(px: float, py: float, points: np.ndarray) -> float:
+    """Static stability margin [m] of (px, py) over the support polygon of ``points`` (N, 2).
+
+    ``gait.stability.stability_margin`` compiled: the same hull (Andrew's monotone chain over the
+    sorted distinct points, dropping turns with cross product <= 1e-12 m^2; collinear points: the
+    two extreme ones) and the same signed distance (inside: to the nearest edge line; outside or
+    a hull of 1-2 points: minus the distance to the boundary; no point: -inf).
     """
-    k = len(hull)
-    if k == 0:
+    n = points.shape[0]
+    if n == 0:
         return -math.inf
-    if k == 1:
-        return -math.hypot(px - hull[0][0], py - hull[0][1])
-    if k == 2:
-        return -_segment_distance(px, py, *hull[0], *hull[1])
+    pts = np.empty((n, 2))  # the distinct points in lexicographic order (sorted(set(...)))
+    m = 0
+    for i in range(n):
+        x, y = points[i, 0], points[i, 1]
+        j = m
+        while j > 0 and (pts[j - 1, 0] > x or (pts[j - 1, 0] == x and pts[j - 1, 1] > y)):
+            j -= 1
+        if j > 0 and pts[j - 1, 0] == x and pts[j - 1, 1] == y:
+            continue
+        for k in range(m, j, -1):
+            pts[k] = pts[k - 1]
+        pts[j, 0], pts[j, 1] = x, y
+        m += 1
+    if m == 1:
+        return -math.hypot(px - pts[0, 0], py - pts[0, 1])
+    if m == 2:
+        return -_segment_distance(px, py, pts[0, 0], pts[0, 1], pts[1, 0], pts[1, 1])
+    lower, upper = np.empty((m, 2)), np.empty((m, 2))
+    nl = 0
+    for i in range(m):
+        while nl >= 2 and _cross(lower[nl - 2, 0], lower[nl - 2, 1], lower[nl - 1, 0], lower[nl - 1, 1], pts[i, 0], pts[i, 1]) <= EPS_AREA:
+            nl -= 1
+        lower[nl] = pts[i]
+        nl += 1
+    nu = 0
+    for i in range(m - 1, -1, -1):
+        while nu >= 2 and _cross(upper[nu - 2, 0], upper[nu - 2, 1], upper[nu - 1, 0], upper[nu - 1, 1], pts[i, 0], pts[i, 1]) <= EPS_AREA:
+            nu -= 1
+        upper[nu] = pts[i]
+        nu += 1
+    size = nl - 1 + nu - 1  # lower[:-1] + upper[:-1]
+    verts = np.empty((max(size, 1), 2))
+    verts[: nl - 1] = lower[: nl - 1]
+    verts[nl - 1 : size] = upper[: nu - 1]
+    if size < 3:  # all collinear: the two extreme points
+        return -_segment_distance(px, py, pts[0, 0], pts[0, 1], pts[m - 1, 0], pts[m - 1, 1])
     inside = math.inf
-    for i in range(k):
-        ax, ay = hull[i]
-        bx, by = hull[(i + 1) % k]
-        ex, ey = bx - ax, by - ay
+    for i in range(size):
+        ax, ay = verts[i, 0], verts[i, 1]
+        j = (i + 1) % size
+        ex, ey = verts[j, 0] - ax, verts[j, 1] - ay
         inside = min(inside, (ex * (py - ay) - ey * (px - ax)) / math.hypot(ex, ey))
     if inside >= 0.0:
         return inside
-    return -min(_segment_distance(px, py, *hull[i], *hull[(i + 1) % k]) for i in range(k))
+    out = math.inf
+    for i in range(size):
+        j = (i + 1) % size
+        out = min(out, _segment_distance(px, py, verts[i, 0], verts[i, 1], verts[j, 0], verts[j, 1]))
+    return -out
 
 
 def contact_margin(com: np.ndarray, feet_xyz: np.ndarray, contacts: np.ndarray) -> float:
     """Static stability margin [m] of ``com`` (2,) over the feet (8, 3) whose ``contacts`` (8,) are set."""
-    hull = support_polygon(feet_xyz[contacts, :2]).tolist()
-    return signed_margin(float(com[0]), float(com[1]), hull)
+    return float(hull_margin(float(com[0]), float(com[1]), np.ascontiguousarray(feet_xyz[contacts, :2])))
