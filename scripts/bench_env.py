@@ -1,6 +1,6 @@
 """Benchmark the spider envs against Gymnasium's Ant-v5 in the same run; prints one JSON object.
 
-    .venv/bin/python scripts/bench_env.py [--steps 3000]
+    .venv/bin/python scripts/bench_env.py [--steps 3000] [--repeats 5]
 
 Keys: ``env_steps_per_s`` (spider/Walk-v0, one env, frame_skip 5 = 10 ms of sim per step, random
 actions, resets on episode end, through gymnasium.make's wrappers), ``vec_env_steps_per_s`` (total
@@ -9,7 +9,10 @@ residuals: the gait engine's cost included), ``ant_v5_steps_per_s`` (Ant-v5 the 
 ``walk_vs_ant`` (ratio), ``vec_env_1_worker_steps_per_s`` (the same async env with one worker:
 its inter-process overhead, the base of the 2-worker speed-up), ``ant_v5_vec_env_steps_per_s``
 (Ant-v5 in the same 2-worker async env: how far this machine lets any env scale), and the machine (cores, load average at the start: the numbers are
-noisy by 15-50% on a shared 2-core machine).
+noisy by 15-50% on a shared 2-core machine). ``walk_vs_ant`` is the median over ``--repeats``
+interleaved pairs (Walk-v0 then Ant-v5, ``--steps`` each, the same two envs throughout), with
+``walk_vs_ant_min``/``_max`` and every pair's ratio in ``walk_vs_ant_runs``: the machine's load
+changes within seconds, and a pair measured back to back shares it.
 """
 
 from __future__ import annotations
@@ -28,23 +31,46 @@ import numpy as np
 import spider_sim  # noqa: F401  (registers the spider envs)
 
 
-def single_env_rate(env_id: str, steps: int, zero_action: bool = False, **kwargs) -> float:
-    """Env steps per wall second of one env (random or zero actions, reset at episode end)."""
+def make_stepper(env_id: str, steps: int, zero_action: bool = False, **kwargs):
+    """One env and its fixed action sequence (random or zero); returns (env, run) where ``run()`` is the
+    steps per wall second of one pass over the actions (resetting at episode end)."""
     env = gym.make(env_id, **kwargs)
     env.action_space.seed(0)
     env.reset(seed=0)
     zero = np.zeros(env.action_space.shape, env.action_space.dtype)
     actions = [zero if zero_action else env.action_space.sample() for _ in range(steps)]
-    for a in actions[:50]:  # warm up
-        env.step(a)
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    rate = steps / (time.perf_counter() - start)
+
+    def run(batch=actions) -> float:
+        start = time.perf_counter()
+        for a in batch:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return len(batch) / (time.perf_counter() - start)
+
+    run(actions[:50])  # warm up
+    return env, run
+
+
+def single_env_rate(env_id: str, steps: int, zero_action: bool = False, **kwargs) -> float:
+    """Env steps per wall second of one env (random or zero actions, reset at episode end)."""
+    env, run = make_stepper(env_id, steps, zero_action, **kwargs)
+    rate = run()
     env.close()
     return rate
+
+
+def interleaved_ratio(steps: int, repeats: int) -> tuple[list[float], list[float]]:
+    """Walk-v0 and Ant-v5 rates measured in ``repeats`` back-to-back pairs."""
+    walk_env, walk = make_stepper("spider/Walk-v0", steps)
+    ant_env, ant = make_stepper("Ant-v5", steps)
+    walks, ants = [], []
+    for _ in range(repeats):
+        walks.append(walk())
+        ants.append(ant())
+    walk_env.close()
+    ant_env.close()
+    return walks, ants
 
 
 def vec_env_rate(env_id: str, steps: int, num_envs: int = 2) -> float:
@@ -67,12 +93,13 @@ def vec_env_rate(env_id: str, steps: int, num_envs: int = 2) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="env steps per measurement")
+    parser.add_argument("--repeats", type=int, default=5, help="interleaved Walk-v0 / Ant-v5 pairs")
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
-    print(f"load average {load:.2f}; measuring Ant-v5 ...", file=sys.stderr)
-    ant = single_env_rate("Ant-v5", args.steps)
-    print("spider/Walk-v0 ...", file=sys.stderr)
-    walk = single_env_rate("spider/Walk-v0", args.steps)
+    print(f"load average {load:.2f}; spider/Walk-v0 and Ant-v5, {args.repeats} interleaved pairs ...", file=sys.stderr)
+    walks, ants = interleaved_ratio(args.steps, args.repeats)
+    ratios = [w / a for w, a in zip(walks, ants)]
+    walk, ant = float(np.median(walks)), float(np.median(ants))
     walk_fs10 = single_env_rate("spider/Walk-v0", args.steps // 2, frame_skip=10)
     print("spider/GaitTune-v0 ...", file=sys.stderr)
     tune = single_env_rate("spider/GaitTune-v0", args.steps, zero_action=True)
@@ -87,13 +114,17 @@ def main(argv: list[str] | None = None) -> int:
         "vec_speedup": round(vec / walk, 2),
         "vec_env_1_worker_steps_per_s": round(vec1, 1),
         "ant_v5_steps_per_s": round(ant, 1),
-        "walk_vs_ant": round(walk / ant, 2),
+        "walk_vs_ant": round(float(np.median(ratios)), 3),
+        "walk_vs_ant_min": round(min(ratios), 3),
+        "walk_vs_ant_max": round(max(ratios), 3),
+        "walk_vs_ant_runs": [round(r, 3) for r in ratios],
         "ant_v5_vec_env_steps_per_s": round(ant_vec, 1),
         "env_steps_per_s_frame_skip_10": round(walk_fs10, 1),
         "gait_tune_steps_per_s": round(tune, 1),
         "frame_skip": 5,
         "sim_s_per_step": 0.01,
         "steps": args.steps,
+        "repeats": args.repeats,
         "cpu_count": os.cpu_count(),
         "load_average_1min_at_start": round(load, 2),
     }

@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/ppo"))
     parser.add_argument("--eval-episodes", type=int, default=2)
+    parser.add_argument("--eval-max-steps", type=int, default=1000, help="steps per evaluation episode at most")
     parser.add_argument("--env-kwargs", type=json.loads, default={}, metavar="JSON",
                         help='keyword arguments of the env, e.g. \'{"frame_skip": 10, "observation_parts": "robot"}\'')
     parser.add_argument("--policy-kwargs", type=json.loads, default=None, metavar="JSON",
@@ -192,10 +193,10 @@ def main(argv: list[str] | None = None) -> int:
                         "train_steps_per_s": round(args.timesteps / seconds, 1)})
     if path is not None:
         summary["model"] = str(path)
-        summary["policy"] = evaluate(path, args.env, args.eval_episodes, env_kwargs=env_kwargs)
-    summary["baseline"] = evaluate_baseline(args.env, args.eval_episodes, env_kwargs=env_kwargs)
+        summary["policy"] = evaluate(path, args.env, args.eval_episodes, max_steps=args.eval_max_steps, env_kwargs=env_kwargs)
+    summary["baseline"] = evaluate_baseline(args.env, args.eval_episodes, max_steps=args.eval_max_steps, env_kwargs=env_kwargs)
     if args.faults and "GaitTune" in args.env:
-        summary["fault_aware"] = evaluate_fault_aware(args.eval_episodes, env_kwargs=env_kwargs)
+        summary["fault_aware"] = evaluate_fault_aware(args.eval_episodes, max_steps=args.eval_max_steps, env_kwargs=env_kwargs)
     for name in ("policy", "baseline", "fault_aware"):
         if name in summary:
             r = summary[name]

@@ -101,3 +101,16 @@ def test_a_world_arena_has_the_worlds_walls_and_spawn_and_unknown_tasks_are_refu
         load("run")
     with pytest.raises(ConfigError, match="target_speed_mps"):
         load("walk", target_speed_mps=0.0)
+
+
+def test_the_stability_margin_is_observed_and_shrinks_when_a_leg_is_missing():
+    def standing_margin(faults):
+        env = load("walk", random_state=0, faults=faults)
+        env.reset()
+        for _ in range(20):
+            ts = env.step(env.task.walker.q_neutral.ravel())
+        return float(ts.observation["spider/stability_margin"][0])
+
+    intact, without_l1 = standing_margin(None), standing_margin([{"leg": "L1", "kind": "missing"}])
+    assert intact > 0.15  # the CoM near the centre of the eight feet
+    assert 0.0 < without_l1 < intact - 0.03  # the front-left corner of the polygon is gone

@@ -246,3 +246,55 @@ def test_human_rendering_without_a_display_is_refused_with_a_clear_error(monkeyp
     with pytest.raises(ConfigError, match="rgb_array"):
         gym.make("spider/Walk-v0", render_mode="human")
     assert "human" not in gym.make("spider/Walk-v0").unwrapped.metadata["render_modes"]
+
+
+def _margin_from_gait_stability(u):
+    """The twin's margin recomputed independently: gait.stability over SimRobot's contacts, foot sites and CoM."""
+    import mujoco
+
+    from gait.stability import stability_margin
+
+    d = u.data
+    mujoco.mj_comPos(u.model, d)  # subtree_com for the current poses
+    feet = u.robot.foot_sites()[u.robot.foot_contacts(), :2]
+    return stability_margin(d.subtree_com[u.ids.body, :2], feet)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_a_random_single_leg_fault_sampler_resets_steps_and_reports_the_stability_margin(env_id):
+    from spider_sim.envs.fault_samplers import random_leg_fault
+
+    kwargs = {"lost_legs": "faulty"} if env_id == "spider/GaitTune-v0" else {}
+    env = gym.make(env_id, faults=random_leg_fault, **kwargs)
+    u = env.unwrapped
+    drawn = set()
+    for seed in (1, 2, 3, 4):
+        _, info = env.reset(seed=seed)
+        assert len(info["faults"]) == 1 and np.isfinite(info["stability_margin_m"])
+        drawn.add(info["faults"][0])
+        action = u.neutral_action if env_id == "spider/Walk-v0" else np.zeros(env.action_space.shape, np.float32)
+        for _ in range(40):
+            _, _, terminated, _, info = env.step(action)
+            assert not terminated
+        assert info["contact_stability_margin_m"] == pytest.approx(_margin_from_gait_stability(u), abs=1e-9)
+        if env_id == "spider/Walk-v0":
+            assert info["stability_margin_m"] == info["contact_stability_margin_m"] > 0.1  # standing on 7 or 8 feet
+        else:  # the engine's margin: its planned support polygon of the legs left, positive while walking
+            assert info["stability_margin_m"] == pytest.approx(u.engine.stability_margin_m) and info["stability_margin_m"] > 0
+            assert u.engine.lost_legs == (u.desc.leg_names.index(u.faults[-1].leg),)
+    assert len(drawn) > 1  # different seeds, different damage
+    env.close()
+
+
+def test_the_margin_goes_negative_when_the_feet_under_the_com_leave_the_floor():
+    env = gym.make("spider/Walk-v0")
+    u = env.unwrapped
+    env.reset(seed=0)
+    standing = [env.step(u.neutral_action)[4]["stability_margin_m"] for _ in range(20)]
+    lifted = u.neutral_action.copy()
+    for leg in range(8):
+        if leg not in (0, 4):  # only L1 and R1 (the front pair) stay down: the CoM is behind their line
+            lifted[3 * leg + 1] = 1.0
+    margins = [env.step(lifted)[4]["stability_margin_m"] for _ in range(15)]
+    assert standing[-1] > 0.1 and min(margins) < 0.0
+    env.close()

@@ -46,3 +46,18 @@ def test_ppo_learns_a_few_hundred_steps_then_saves_and_loads(tmp_path):
     np.testing.assert_array_equal(action, again)
     summary = script.evaluate(path, episodes=1, max_steps=50)
     assert summary["mean_length"] > 0 and np.isfinite(summary["mean_return"])
+
+
+def test_fault_aware_baseline_meets_the_same_random_faults_as_the_plain_gait(capsys):
+    import json
+
+    script = _load_script()
+    code = script.main(["--env", "spider/GaitTune-v0", "--faults", "random-leg", "--eval-only", "--eval-episodes", "3",
+                        "--eval-max-steps", "60"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    plain, aware = summary["baseline"], summary["fault_aware"]
+    assert plain["faults"] == aware["faults"] and len(plain["faults"]) == 3  # seeds 100-102 draw the same damage
+    assert all(len(f) == 1 for f in plain["faults"]) and len({f[0] for f in plain["faults"]}) > 1
+    assert plain["mean_length"] == aware["mean_length"] == 60 and "policy" not in summary
+    assert all(np.isfinite(v) for v in aware["speeds_mps"] + aware["heading_drifts_deg"])

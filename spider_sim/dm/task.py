@@ -35,6 +35,7 @@ class Walk(composer.Task):
         for obs in walker.observables.proprioception + walker.observables.kinematic_sensors:
             obs.enabled = True
         walker.observables.body_height.enabled = True
+        walker.observables.stability_margin.enabled = True
         self.target_speed_mps, self.heading_rad = float(target_speed_mps), float(heading_rad)
         self._z_range, self._max_tilt_rad = (float(healthy_z_range[0]), float(healthy_z_range[1])), float(max_tilt_rad)
         self.set_timesteps(control_timestep=control_timestep_s, physics_timestep=TIMESTEP_S)

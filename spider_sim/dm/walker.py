@@ -30,6 +30,7 @@ from spider.robot.description import RobotDescription, load_description, neutral
 from spider.robot.faults import Fault, parse_faults
 from spider.robot.servo import ServoLayer
 from spider_sim import faults as fault_model
+from spider_sim.envs.support import contact_margin
 from spider_sim.faults import STUCK_HALF_RANGE_RAD, FaultSites
 from spider_sim.spider_model import build_spider_spec, joint_names
 
@@ -138,6 +139,16 @@ class SpiderWalker(base.Walker):
         physics.bind(self._actuators).ctrl = target
         physics.bind(self._actuators).act = q  # the pid servos' slewed setpoint starts at the horn angle
 
+    def stability_margin(self, physics) -> np.ndarray:
+        """(1,) the gym envs' contact margin: the robot's CoM (subtree_com of the root body, current after a
+        dm_control step) over the centres of the feet in contact, world frame [m]."""
+        contacts = self.foot_contacts(physics).astype(bool)
+        feet = np.zeros((8, 3))
+        present = [i for i, f in enumerate(self._feet) if f is not None]
+        feet[present] = physics.bind([self._feet[i] for i in present]).xpos
+        com = physics.bind(self._body).subtree_com[:2]
+        return np.array([contact_margin(com, feet, contacts)])
+
     def foot_contacts(self, physics) -> np.ndarray:
         """(8,) 1.0 where a foot touches anything."""
         ids = np.array([-1 if f is None else physics.bind(f).element_id for f in self._feet])  # -1 never touches
@@ -160,6 +171,11 @@ class SpiderObservables(base.WalkerObservables):
     @composer.observable
     def foot_contacts(self):
         return observable.Generic(self._entity.foot_contacts)
+
+    @composer.observable
+    def stability_margin(self):
+        """(1,) static stability margin [m]: the CoM over the feet touching now (spider_sim/envs/support.py; -inf: no foot down)."""
+        return observable.Generic(self._entity.stability_margin)
 
     @composer.observable
     def body_height(self):
