@@ -298,3 +298,22 @@ def test_the_margin_goes_negative_when_the_feet_under_the_com_leave_the_floor():
     margins = [env.step(lifted)[4]["stability_margin_m"] for _ in range(15)]
     assert standing[-1] > 0.1 and min(margins) < 0.0
     env.close()
+
+
+def test_the_compiled_margin_equals_gait_stability_on_random_and_degenerate_feet():
+    from gait.stability import stability_margin
+    from spider_sim.envs.support import hull_margin
+
+    rng = np.random.default_rng(0)
+    for trial in range(3000):
+        feet = rng.uniform(-0.2, 0.2, (int(rng.integers(0, 9)), 2))
+        if trial % 5 == 0 and len(feet) >= 2:
+            feet[:, 1] = 0.5 * feet[:, 0]  # all on one line
+        if trial % 7 == 0 and len(feet) >= 2:
+            feet[1] = feet[0]  # a repeated point
+        if trial % 11 == 0:
+            feet = np.round(feet, 2)  # ties in x
+        com = rng.uniform(-0.3, 0.3, 2)
+        want = stability_margin(com, feet)
+        got = hull_margin(float(com[0]), float(com[1]), feet)
+        assert got == want if np.isinf(want) else got == pytest.approx(want, abs=1e-12)

@@ -32,7 +32,8 @@ from spider.errors import ConfigError
 from spider.robot.faults import Fault, parse_faults
 from spider_sim.envs.observation import BASE_STRUCTURE, ObservationLayout, select_parts
 from spider_sim.envs.reward import RewardWeights, heading_velocity, healthy, reward_terms
-from spider_sim.envs.support import com_xy, contact_margin, mass_weights, robot_bodies
+from spider_sim.envs.readout import TwinReadout
+from spider_sim.envs.support import mass_weights, robot_bodies
 from spider_sim.envs.twin import EnvTwin
 
 # faults=: entries as in the description's faults: section (or Faults), or a sampler rng -> such a list
@@ -129,7 +130,8 @@ class SpiderEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
         self._bodies = robot_bodies(self.model, self.ids.body)  # the spider's bodies: its CoM
         self._mass_weights = mass_weights(self.model, self._bodies)
-        self._contacts = np.zeros(8, dtype=bool)  # feet touching, read once per step (observation and margin)
+        self._readout = TwinReadout(self, self._layout)  # base observation, health and contact margin in one call
+        self._margin = float("nan")  # the twin's contact stability margin now [m]
 
     # -- what the task defines ----------------------------------------------------------------
     def _targets(self, action: np.ndarray) -> np.ndarray:
@@ -160,12 +162,16 @@ class SpiderEnv(gym.Env):
         return self.robot.advance(self.frame_skip)  # one compiled call (twin.py), latching as sleep_until
 
     def _observation(self) -> np.ndarray:
-        """The full observation (layout: observation.ObservationLayout), then the selected parts."""
-        lay, d = self._layout, self.data
-        obs = lay.fill(d, self._contacts, self._last_action)
-        if lay.task is not None:
-            self._task_observation(obs[lay.task])
-        return obs if self._obs_index is None else obs[self._obs_index]
+        """The observation now (the selected parts); also refreshes the contact margin."""
+        full, _, self._margin = self._readout.read(self._last_action)
+        return self._finish_observation(full)
+
+    def _finish_observation(self, full: np.ndarray) -> np.ndarray:
+        """The task's parts written into the full observation, then the selected parts."""
+        task = self._layout.task
+        if task is not None:
+            self._task_observation(full[task])
+        return full if self._obs_index is None else full[self._obs_index]
 
     def observation_slices(self) -> dict[str, slice]:
         """Where each ``observation_structure`` part sits in the observation vector."""
@@ -196,25 +202,22 @@ class SpiderEnv(gym.Env):
 
     def _margins(self) -> dict[str, float]:
         """The static stability margin: the twin's (feet in contact, CoM; see support.py) and the task's."""
-        d = self.data
-        measured = contact_margin(com_xy(d, self._bodies, self._mass_weights), d.site_xpos[self.ids.foot_site], self._contacts)
-        return {"stability_margin_m": measured, "contact_stability_margin_m": measured}
+        return {"stability_margin_m": self._margin, "contact_stability_margin_m": self._margin}
 
     # -- gymnasium API ------------------------------------------------------------------------
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64).reshape(self.action_dim)
-        a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip's result (NaN stays NaN), without its overhead
+        # np.clip(action as float64, -1, 1) in two ufuncs (NaN stays NaN); reshape: one action of action_dim
+        a = np.minimum(np.maximum(action, -1.0, dtype=np.float64), 1.0).reshape(self.action_dim)
         qpos, r, servo = self.data.qpos, self.ids.root_qpos, self.robot.servo
         x0, y0 = qpos[r : r + 2].tolist()
         clamp_before = servo.clamp_events
         self.robot.command_joints(self._targets(a))  # the servo layer: validate, clamp, quantise
         work_j = self._simulate()
-        self._contacts = self.robot.foot_contacts()
+        full, is_healthy, self._margin = self._readout.read(a)  # the observation's last_action: a
         dt = self.dt
         x1, y1 = qpos[r : r + 2].tolist()
         vx, vy = (x1 - x0) / dt, (y1 - y0) / dt  # world frame [m/s]
         v_heading = heading_velocity((vx, vy), self.target_heading_rad)
-        is_healthy = self.is_healthy
         power_w = work_j / dt
         terms = reward_terms(self.weights, v_heading, a, self._last_action, power_w, is_healthy)
         reward = terms["reward_forward"] + terms["reward_ctrl"] + terms["reward_energy"] + terms["reward_survive"]
@@ -228,7 +231,7 @@ class SpiderEnv(gym.Env):
         info.update(self._task_info())
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, False, info  # truncation: TimeLimit wrapper
+        return self._finish_observation(full), reward, terminated, False, info  # truncation: TimeLimit wrapper
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -242,12 +245,12 @@ class SpiderEnv(gym.Env):
         d.qvel[:] = s * self.np_random.standard_normal(self.model.nv)
         mujoco.mj_forward(self.model, d)
         self._mass_weights = mass_weights(self.model, self._bodies)  # a missing leg's tibia weighs a horn
-        self._contacts = self.robot.foot_contacts()
         self._last_action = np.asarray(self._task_reset(), dtype=np.float64)
         if self.render_mode == "human":
             self.render()
+        obs = self._observation()
         info = {**self._state_info(), **self._margins(), **self._task_info(), "faults": tuple(str(f) for f in self.faults)}
-        return self._observation(), info
+        return obs, info
 
     def _episode_faults(self) -> tuple[Fault, ...]:
         """This episode's faults on top of the description's: the fixed list, or the sampler's draw."""

@@ -46,8 +46,8 @@ def select_parts(full: dict[str, int], parts: str | tuple[str, ...] | list[str] 
 
 
 class ObservationLayout:
-    """Where each base part of the full observation comes from: index arrays resolved once, one
-    gather per MjData field per step instead of a list of small arrays to concatenate.
+    """Where each base part of the full observation comes from: index arrays resolved once, for the
+    compiled gather of spider_sim/envs/readout.py (instead of a list of small arrays to concatenate).
 
     The base parts, in ``BASE_STRUCTURE`` order: the free joint's z and quaternion (qpos), the body's
     linear velocity rotated into the body frame (``xmat.T @ qvel``), its angular velocity (qvel, body
@@ -73,15 +73,3 @@ class ObservationLayout:
         self.last_action = slice(int(last[0]), int(last[-1]) + 1)
         self.task = slice(self.last_action.stop, start) if start > self.last_action.stop else None
         self.body, self.root_dof = int(ids.body), int(v)
-
-    def fill(self, d, contacts: np.ndarray, last_action: np.ndarray) -> np.ndarray:
-        """A new full observation (size,) with the base parts written; the task's part is left to the task."""
-        obs = np.empty(self.size)
-        qvel, v = d.qvel, self.root_dof
-        obs[self.qpos_dst] = d.qpos[self.qpos_src]
-        obs[self.qvel_dst] = qvel[self.qvel_src]
-        obs[self.ctrl_dst] = d.ctrl[self.ctrl_src]
-        obs[self.linear] = d.xmat[self.body].reshape(3, 3).T @ qvel[v : v + 3]  # world -> body frame
-        obs[self.contacts] = contacts
-        obs[self.last_action] = last_action
-        return obs

@@ -56,7 +56,7 @@ def diverged(data: mujoco.MjData) -> bool:
 
 
 @numba.njit(cache=True)
-def _healthy(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray, z: float, up_z: float, z_lo: float, z_hi: float,
+def healthy_kernel(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray, z: float, up_z: float, z_lo: float, z_hi: float,
              cos_tilt: float) -> bool:
     for w in _DIVERGED:
         if warnings[w] > 0:
@@ -73,5 +73,5 @@ def _healthy(qpos: np.ndarray, qvel: np.ndarray, warnings: np.ndarray, z: float,
 def healthy(data: mujoco.MjData, body: int, root_qpos: int, z_range: tuple[float, float], max_tilt_rad: float) -> bool:
     """True while the state is finite (and MuJoCo flagged no divergence), the body height is in ``z_range`` [m]
     and its tilt <= ``max_tilt_rad`` (up_z, the world z component of the body's z axis, is cos(tilt))."""
-    return bool(_healthy(data.qpos, data.qvel, data.warning.number, float(data.qpos[root_qpos + 2]), float(data.xmat[body, 8]),
+    return bool(healthy_kernel(data.qpos, data.qvel, data.warning.number, float(data.qpos[root_qpos + 2]), float(data.xmat[body, 8]),
                          z_range[0], z_range[1], math.cos(max_tilt_rad)))

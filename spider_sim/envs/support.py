@@ -4,11 +4,12 @@ The gait engine knows a planned margin (its stance feet, its body shift); a poli
 joints itself (Walk-v0, or joint residuals in GaitTune-v0) has none, so the envs measure it in the
 twin: the support polygon (``gait.stability.support_polygon``) of the foot centres (x, y) of the
 feet in contact (``SimRobot.foot_contacts``: the last physics step's contacts) and the whole
-robot's centre of mass, both in the world frame. The margin is ``gait.stability``'s (McGhee and
-Frank): positive inside, minus the distance to the polygon outside, never positive with fewer than
-three feet, -inf with none. ``signed_margin`` computes it on plain floats for one point, the
-outside and degenerate cases included: a flailing Walk-v0 policy spends most steps there, where
-``gait.stability.stability_margin`` takes its numpy path (about 100 us a call against 2 us).
+robot's centre of mass, both in the world frame. The margin is ``gait.stability.stability_margin``
+(McGhee and Frank): positive inside, minus the distance to the polygon outside, never positive
+with fewer than three feet, -inf with none. ``hull_margin`` is that function compiled (the same
+hull and distances; tests/test_envs.py checks them equal): every env step computes it, and a
+flailing Walk-v0 policy spends most steps outside the polygon, where the Python version takes
+its numpy path (about 100 us a call; compiled, under 1 us).
 
 The CoM is the mass-weighted mean of the robot's body CoMs (``xipos``, current after
 ``mj_kinematics``), with the masses read at each reset: a missing leg switched on changes the tibia's.
@@ -34,11 +35,6 @@ def mass_weights(model: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:
     """(B,) each body's share of the total mass: the weights of the CoM."""
     mass = model.body_mass[bodies]
     return mass / mass.sum()
-
-
-def com_xy(data: mujoco.MjData, bodies: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The robot's centre of mass projected on the floor (2,) [m], world frame."""
-    return weights @ data.xipos[bodies, :2]
 
 
 @numba.njit(cache=True)
