@@ -66,7 +66,10 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
 
     ## Info
     Walk-v0's keys plus ``gait_mode`` (stand, walk, ...), ``gait_phase`` and the effective
-    ``cycle_time_s``, ``duty_factor``, ``step_height_m``.
+    ``cycle_time_s``, ``duty_factor``, ``step_height_m``. Here ``stability_margin_m`` is the gait
+    engine's margin of the tick (its planned stance feet and body shift, what the robot's stream
+    reports; NaN while limp) and ``contact_stability_margin_m`` the twin's, measured as in Walk-v0:
+    the two differ when joint residuals or an unmodelled fault move the feet off the plan.
 
     ## Arguments
     Walk-v0's arguments (``description``, ``world``, ``frame_skip``, reward weights, thresholds,
@@ -85,6 +88,7 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     | `body_height_m`             | float | stance    | base body height [m]                                         |
     | `cycle_time_range_s` ... `joint_residual_range_rad` | float | see the action table | residual scales |
     | `min_cycle_time_s`          | float | `0.2`     | shortest cycle time the residual may reach [s]              |
+    | `lost_legs`                 | list / str | `None` | legs the engine folds and walks without (`["L3"]`, as the description's `gait: lost_legs`); `"faulty"`: each episode, the legs of its `missing` and `limp` faults (the fault-aware gait) |
 
     ## Version History
     * v0: initial version.

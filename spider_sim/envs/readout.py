@@ -72,14 +72,31 @@ class TwinReadout:
         self._foot_of_geom[ids.foot_geom[has_foot]] = np.flatnonzero(has_foot)
         self._data = d
         self.contacts = np.zeros(8, dtype=bool)  # the feet touching anything after the last read
+        self._kernel = None
+
+    def _args(self, contact_geom: np.ndarray, last_action: np.ndarray, obs: np.ndarray) -> tuple:
+        e = self.env
+        lo, hi = e._healthy_z_range
+        return (*self._views, contact_geom, self._foot_of_geom, self.contacts, last_action, obs, *self._index, float(lo),
+                float(hi), math.cos(e._max_tilt_rad), e._bodies, e._mass_weights, self._foot_site, self._feet)
+
+    def _entry(self, last_action: np.ndarray):
+        """The compiled overload's entry point: numba's dispatcher would resolve ~30 argument types per call,
+        several times the kernel's own cost. Compiled for a strided contact array (MjData's contacts are
+        strided; with 0 or 1 contact numba would call them C-contiguous: the strided form takes both)."""
+        strided = np.zeros((2, 80), np.int32)[:, :2]
+        args = self._args(strided, np.asarray(last_action, np.float64), np.empty(self.layout.size))
+        _read(*args)  # compiles or loads the cache
+        try:
+            return _read.overloads[tuple(numba.typeof(a) for a in args)].entry_point
+        except (AttributeError, KeyError):
+            return _read
 
     def read(self, last_action: np.ndarray) -> tuple[np.ndarray, bool, float]:
         """(a new full observation with the base parts written, healthy, contact stability margin [m]);
         ``contacts`` holds the feet in contact."""
-        e = self.env
+        if self._kernel is None:
+            self._kernel = self._entry(last_action)
         obs = np.empty(self.layout.size)
-        lo, hi = e._healthy_z_range
-        ok, margin = _read(*self._views, self._data.contact.geom, self._foot_of_geom, self.contacts, last_action, obs,
-                           *self._index, lo, hi, math.cos(e._max_tilt_rad), e._bodies, e._mass_weights, self._foot_site,
-                           self._feet)
+        ok, margin = self._kernel(*self._args(self._data.contact.geom, last_action, obs))
         return obs, bool(ok), float(margin)

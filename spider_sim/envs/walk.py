@@ -87,8 +87,12 @@ class WalkEnv(SpiderEnv, utils.EzPickle):
     ## Info
     ``x_position, y_position, z_position`` [m], ``distance_from_origin`` (from the spawn) [m], ``roll,
     pitch, yaw`` [rad], ``x_velocity, y_velocity, heading_velocity`` [m/s], ``power_w`` [W], ``work_j``
-    [J], ``clamped_joints`` (targets the servo layer clamped this step) and the four ``reward_*`` terms;
-    ``reset`` returns the state keys.
+    [J], ``clamped_joints`` (targets the servo layer clamped this step), the four ``reward_*`` terms and
+    ``stability_margin_m`` [m], the static stability margin the twin has now: the robot's centre of mass
+    over the support polygon of the feet in contact (``gait.stability``'s definition: positive inside,
+    minus the distance outside, <= 0 with fewer than three feet down, -inf with none; see
+    spider_sim/envs/support.py), also as ``contact_stability_margin_m`` (the key both envs share);
+    ``reset`` returns the state keys, the margins and ``faults``.
 
     ## Arguments
     ``gymnasium.make("spider/Walk-v0", frame_skip=10, world="office", ...)``
