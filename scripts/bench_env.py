@@ -12,7 +12,10 @@ its inter-process overhead, the base of the 2-worker speed-up), ``ant_v5_vec_env
 noisy by 15-50% on a shared 2-core machine). ``walk_vs_ant`` is the median over ``--repeats``
 interleaved pairs (Walk-v0 then Ant-v5, ``--steps`` each, the same two envs throughout), with
 ``walk_vs_ant_min``/``_max`` and every pair's ratio in ``walk_vs_ant_runs``: the machine's load
-changes within seconds, and a pair measured back to back shares it.
+changes within seconds, and a pair measured back to back shares it. ``walk_vs_ant_cpu`` (and its
+``_min``, ``_max``, ``_runs``) is the same ratio of steps per CPU second of the stepping thread
+(``time.thread_time``): time the scheduler gives other processes drops out of it, which on a
+machine at load 20 moves a wall-clock pair by a factor of two either way.
 """
 
 from __future__ import annotations
@@ -32,21 +35,22 @@ import spider_sim  # noqa: F401  (registers the spider envs)
 
 
 def make_stepper(env_id: str, steps: int, zero_action: bool = False, **kwargs):
-    """One env and its fixed action sequence (random or zero); returns (env, run) where ``run()`` is the
-    steps per wall second of one pass over the actions (resetting at episode end)."""
+    """One env and its fixed action sequence (random or zero); returns (env, run) where ``run()`` gives
+    (steps per wall second, steps per CPU second of this thread) of one pass over the actions
+    (resetting at episode end)."""
     env = gym.make(env_id, **kwargs)
     env.action_space.seed(0)
     env.reset(seed=0)
     zero = np.zeros(env.action_space.shape, env.action_space.dtype)
     actions = [zero if zero_action else env.action_space.sample() for _ in range(steps)]
 
-    def run(batch=actions) -> float:
-        start = time.perf_counter()
+    def run(batch=actions) -> tuple[float, float]:
+        start, cpu = time.perf_counter(), time.thread_time()
         for a in batch:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        return len(batch) / (time.perf_counter() - start)
+        return len(batch) / (time.perf_counter() - start), len(batch) / (time.thread_time() - cpu)
 
     run(actions[:50])  # warm up
     return env, run
@@ -55,13 +59,13 @@ def make_stepper(env_id: str, steps: int, zero_action: bool = False, **kwargs):
 def single_env_rate(env_id: str, steps: int, zero_action: bool = False, **kwargs) -> float:
     """Env steps per wall second of one env (random or zero actions, reset at episode end)."""
     env, run = make_stepper(env_id, steps, zero_action, **kwargs)
-    rate = run()
+    rate = run()[0]
     env.close()
     return rate
 
 
-def interleaved_ratio(steps: int, repeats: int) -> tuple[list[float], list[float]]:
-    """Walk-v0 and Ant-v5 rates measured in ``repeats`` back-to-back pairs."""
+def interleaved_ratio(steps: int, repeats: int) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """Walk-v0 and Ant-v5 (wall, CPU) rates measured in ``repeats`` back-to-back pairs."""
     walk_env, walk = make_stepper("spider/Walk-v0", steps)
     ant_env, ant = make_stepper("Ant-v5", steps)
     walks, ants = [], []
@@ -98,8 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0]
     print(f"load average {load:.2f}; spider/Walk-v0 and Ant-v5, {args.repeats} interleaved pairs ...", file=sys.stderr)
     walks, ants = interleaved_ratio(args.steps, args.repeats)
-    ratios = [w / a for w, a in zip(walks, ants)]
-    walk, ant = float(np.median(walks)), float(np.median(ants))
+    ratios = [w[0] / a[0] for w, a in zip(walks, ants)]
+    cpu_ratios = [w[1] / a[1] for w, a in zip(walks, ants)]
+    walk, ant = float(np.median([w[0] for w in walks])), float(np.median([a[0] for a in ants]))
     walk_fs10 = single_env_rate("spider/Walk-v0", args.steps // 2, frame_skip=10)
     print("spider/GaitTune-v0 ...", file=sys.stderr)
     tune = single_env_rate("spider/GaitTune-v0", args.steps, zero_action=True)
@@ -118,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
         "walk_vs_ant_min": round(min(ratios), 3),
         "walk_vs_ant_max": round(max(ratios), 3),
         "walk_vs_ant_runs": [round(r, 3) for r in ratios],
+        "walk_vs_ant_cpu": round(float(np.median(cpu_ratios)), 3),
+        "walk_vs_ant_cpu_min": round(min(cpu_ratios), 3),
+        "walk_vs_ant_cpu_max": round(max(cpu_ratios), 3),
+        "walk_vs_ant_cpu_runs": [round(r, 3) for r in cpu_ratios],
         "ant_v5_vec_env_steps_per_s": round(ant_vec, 1),
         "env_steps_per_s_frame_skip_10": round(walk_fs10, 1),
         "gait_tune_steps_per_s": round(tune, 1),
