@@ -5,7 +5,9 @@ the twin (dm_control's split: the SimRobot is the robot in its arena, the env is
 targets take the robot's own path, ``SimRobot.command_joints``: ``spider.robot.servo.ServoLayer``
 validates, clamps to the joint limits and quantises to PCA9685 ticks, the target latches at the
 start of the next 50 Hz PWM period, and the MJCF's ``pid`` servos limit speed (slewmax) and torque
-(forcerange). So a target sequence means the same here as on the robot.
+(forcerange). So a target sequence means the same here as on the robot. The twin is an
+``EnvTwin`` (twin.py: a SimRobot that runs an env step's physics in one compiled call) and the
+state is read back in one more (readout.py); tests/test_env_step_values.py pins the numbers.
 
 ``faults=`` damages the twin per episode, at reset, on top of the description's own faults: a
 list as in the description's ``faults:`` section, or a sampler ``rng -> list`` called with the
