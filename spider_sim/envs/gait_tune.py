@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,7 @@ from spider.errors import ConfigError
 from spider_sim.envs.base import SpiderEnv
 
 ACTION_MODES = ("both", "params", "joints")
+FOLDED_FAULT_KINDS = ("missing", "limp")  # lost_legs="faulty" folds the legs with these faults
 PARAM_NAMES = ("cycle_time_s", "duty_factor", "step_height_m", "body_height_m", "roll_rad", "pitch_rad")
 
 
@@ -64,7 +66,10 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
 
     ## Info
     Walk-v0's keys plus ``gait_mode`` (stand, walk, ...), ``gait_phase`` and the effective
-    ``cycle_time_s``, ``duty_factor``, ``step_height_m``.
+    ``cycle_time_s``, ``duty_factor``, ``step_height_m``. Here ``stability_margin_m`` is the gait
+    engine's margin of the tick (its planned stance feet and body shift, what the robot's stream
+    reports; NaN while limp) and ``contact_stability_margin_m`` the twin's, measured as in Walk-v0:
+    the two differ when joint residuals or an unmodelled fault move the feet off the plan.
 
     ## Arguments
     Walk-v0's arguments (``description``, ``world``, ``frame_skip``, reward weights, thresholds,
@@ -83,6 +88,7 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     | `body_height_m`             | float | stance    | base body height [m]                                         |
     | `cycle_time_range_s` ... `joint_residual_range_rad` | float | see the action table | residual scales |
     | `min_cycle_time_s`          | float | `0.2`     | shortest cycle time the residual may reach [s]              |
+    | `lost_legs`                 | list / str | `None` | legs the engine folds and walks without (`["L3"]`, as the description's `gait: lost_legs`); `"faulty"`: each episode, the legs of its `missing` and `limp` faults (the fault-aware gait) |
 
     ## Version History
     * v0: initial version.
@@ -106,12 +112,13 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         lean_range_rad: float = 0.15,
         joint_residual_range_rad: float = 0.2,
         min_cycle_time_s: float = 0.2,
+        lost_legs: str | list[str] | tuple[str, ...] | None = None,
         **kwargs: Any,
     ):
         utils.EzPickle.__init__(
             self, action_mode, command_vx_mps, command_vy_mps, command_wz_rad_s, pattern, cycle_time_s, duty_factor,
             step_height_m, body_height_m, cycle_time_range_s, duty_factor_range, step_height_range_m,
-            body_height_range_m, lean_range_rad, joint_residual_range_rad, min_cycle_time_s, **kwargs,
+            body_height_range_m, lean_range_rad, joint_residual_range_rad, min_cycle_time_s, lost_legs, **kwargs,
         )
         if action_mode not in ACTION_MODES:
             raise ConfigError(f"unknown action_mode '{action_mode}'; choose one of: {', '.join(ACTION_MODES)}")
@@ -125,6 +132,9 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
         self._param_scale = np.array([cycle_time_range_s, duty_factor_range, step_height_range_m, body_height_range_m, lean_range_rad, lean_range_rad], dtype=float)
         self._joint_scale = float(joint_residual_range_rad)
         self._min_cycle_time_s = float(min_cycle_time_s)
+        if isinstance(lost_legs, str) and lost_legs != "faulty":
+            raise ConfigError(f"GaitTune-v0: lost_legs must be a list of leg names or 'faulty', got {lost_legs!r}")
+        self._lost_legs = lost_legs
         super().__init__(**kwargs)
         self._task_reset()  # base_params, engine, _effective, _gait_q
 
@@ -139,6 +149,10 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
             patterns[own] = {**patterns.get(own, {}), **timing}
             raw["patterns"] = patterns
         raw.update({k: v for k, v in self._overrides.items() if v is not None})
+        if self._lost_legs == "faulty":  # the fault-aware gait: fold the legs this episode's damage disables
+            raw["lost_legs"] = sorted({f.leg for f in self.faults if f.kind in FOLDED_FAULT_KINDS})
+        elif self._lost_legs is not None:
+            raw["lost_legs"] = list(self._lost_legs)
         height = self.desc.stance_body_height_m if self._body_height_m is None else float(self._body_height_m)
         try:
             return gait_params_from(raw, self.desc.stance_foot_radius_m, height, self.desc.foot_radius_m)
@@ -184,9 +198,17 @@ class GaitTuneEnv(SpiderEnv, utils.EzPickle):
     def _task_structure(self) -> dict[str, int]:
         return {"gait_phase": 2, "gait_params": 6, "gait_targets": 24, "gait_stance": 8}
 
-    def _task_observation(self) -> list[np.ndarray]:
-        phi = 2 * np.pi * self.engine.phi
-        return [np.array([np.sin(phi), np.cos(phi)]), self._effective.copy(), self._gait_q.ravel(), self.engine.in_stance.astype(np.float64)]
+    def _task_observation(self, out: np.ndarray) -> None:
+        phi = 2 * math.pi * self.engine.phi
+        out[0], out[1] = math.sin(phi), math.cos(phi)
+        out[2:8] = self._effective
+        out[8:32] = self._gait_q.ravel()
+        out[32:40] = self.engine.in_stance
+
+    def _margins(self) -> dict[str, float]:
+        """``stability_margin_m``: the engine's margin of this tick (its planned stance feet and body shift, as the
+        robot's stream reports it; NaN while limp); ``contact_stability_margin_m``: the twin's, as in Walk-v0."""
+        return {**super()._margins(), "stability_margin_m": float(self.engine.stability_margin_m)}
 
     def _task_info(self) -> dict[str, Any]:
         return {
