@@ -1,0 +1,340 @@
+"""Diagnosis: replay the shadow twin's window under every single-fault hypothesis and rank them.
+
+The window (spider/twin/window.py's ``TwinWindow``, read by attribute: the backends do not import
+spider.twin) holds the joint targets the robot was sent, its servo power, the nominal shadow's
+state at the window start and the estimator's poses. Each hypothesis is the nominal twin with one
+fault switched on (spider_sim/faults.py's ``switch_on``, so every hypothesis is the same compiled
+model with a few fields changed and ``mujoco.rollout`` can step them all in C threads):
+
+    "L3.femur limp"     that servo holds no torque
+    "L3.femur stuck"    that servo holds the joint's angle at the window start
+    "L3 missing"        tibia and foot gone
+    "left feet slip"    the four left feet (or right, or all eight) at sliding friction SLIP_SLIDING
+    "obstacle front"    an unmapped slab in contact in front (left, right, back) of the body
+    "nominal"           nothing wrong
+
+The servo model is the twin's own: the ``pid`` actuators (slew limit, stall torque) are in the
+model, the targets go through the ServoLayer's quantisation and are latched on 20 ms PWM periods
+exactly as ``SimRobot.sleep_until`` does. What the window does not carry is the servo's slewing
+setpoint (the actuator activation); it is rebuilt as the quantised first target (the setpoint has
+caught up with it whenever the servo is not at its speed limit), and the measured effect of that
+choice is in docs/design.md ("Diagnosis").
+
+Score: the predicted body motion relative to the window start against the measured one (the
+estimator's poses relative to their first), at every tick, under a Gaussian whose standard
+deviation grows with the time since the start:
+
+    sigma_xy(t)  = sqrt(EST_SIGMA_M^2   + (DRIFT_M_PER_S * t)^2)
+    sigma_yaw(t) = sqrt(EST_SIGMA_RAD^2 + (DRIFT_RAD_PER_S * t)^2)
+
+EST_SIGMA_* is SLAM-like pose jitter (a relative pose carries it twice); DRIFT_* is the nominal
+twin's own residual rate (replaying a nominal walk from a rebuilt start state, see the design
+note). Consecutive ticks are not independent (the residual is smooth), so each tick counts for
+TICK_S / CORRELATION_S of an independent sample. Probabilities are the softmax of the
+log-likelihoods: the normalised likelihood under a uniform prior over the hypotheses.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import threading
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from spider.errors import ConfigError
+from spider.robot.description import JOINT_NAMES, RobotDescription
+from spider.robot.faults import Fault, parse_faults
+from spider.robot.hal import TICK_S
+from spider.robot.servo import ServoLayer
+from spider_sim import faults as fault_model
+from spider_sim.faults import FaultSites
+from spider_sim.scene import PREFIX, SceneIds, build_scene_spec, scene_ids
+from spider_sim.spider_model import ACTUATOR_GROUP
+
+SLIP_SLIDING = 0.2  # a slipping foot's sliding friction in the hypotheses (the intact rubber foot: 1.0)
+SIDES = ("front", "left", "right", "back")  # where an unmapped obstacle can touch, in the body frame at the window start
+SIDE_DIRECTIONS = {"front": 0.0, "left": math.pi / 2, "right": -math.pi / 2, "back": math.pi}
+OBSTACLE_HALF_M = (0.05, 0.5, 0.25)  # the hypothesis' obstacle: a slab 10 cm thick, 1 m wide, 0.5 m high
+OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured progress) and the slab
+PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
+EST_SIGMA_M = 0.005  # estimator pose jitter (SLAM-like), per axis [m]
+EST_SIGMA_RAD = math.radians(0.5)
+DRIFT_M_PER_S = 0.004  # the nominal twin's residual growth against the robot [m/s]
+DRIFT_RAD_PER_S = math.radians(0.4)
+CORRELATION_S = 0.5  # the residual's correlation time: one independent sample per this much time
+MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One explanation of the window: ``faults`` switched on in the nominal twin, or an obstacle on ``obstacle``'s side."""
+
+    label: str
+    faults: tuple[Fault, ...] = ()
+    obstacle: str | None = None  # one of SIDES
+
+
+@dataclass
+class _Scene:
+    """The rollout's scene: the nominal robot on a flat floor, with one obstacle slab (parked far away)."""
+
+    model: mujoco.MjModel
+    ids: SceneIds
+    sites: FaultSites
+    slab: int  # geom id of the obstacle slab
+
+
+_scenes: dict[int, tuple[RobotDescription, _Scene]] = {}
+_scenes_lock = threading.Lock()
+
+
+def _scene(description: RobotDescription) -> _Scene:
+    """Built once per description (compiling costs ~50 ms; a diagnosis copies the model)."""
+    with _scenes_lock:
+        hit = _scenes.get(id(description))
+        if hit is not None and hit[0] is description:
+            return hit[1]
+        nominal = description.with_faults(None)  # faults are switched on per hypothesis, on the same model
+        spec, spawn = build_scene_spec(nominal, None)
+        spec.worldbody.add_geom(name="diagnosis_obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(OBSTACLE_HALF_M),
+                                pos=[PARKED_M, PARKED_M, OBSTACLE_HALF_M[2]], group=0)
+        model = spec.compile()
+        ids = scene_ids(model, nominal, spawn)
+        tibias = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{PREFIX}{leg}_tibia") for leg in nominal.leg_names])
+        slab = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "diagnosis_obstacle")
+        scene = _Scene(model, ids, FaultSites(ids.actuator, tibias, ids.foot_geom), slab)
+        if len(_scenes) > 8:
+            _scenes.clear()
+        _scenes[id(description)] = (description, scene)
+        return scene
+
+
+# -- the window ---------------------------------------------------------------------------------
+def _array(window: Any, name: str) -> np.ndarray:
+    if not hasattr(window, name):
+        raise ConfigError(f"diagnosis: the window has no '{name}' (a spider.twin.window.TwinWindow is expected)")
+    try:
+        out = np.asarray(getattr(window, name), dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"diagnosis: window.{name} is not numeric") from None
+    if not np.all(np.isfinite(out)):
+        raise ConfigError(f"diagnosis: window.{name} has NaN or infinite values")
+    return out
+
+
+def check_window(description: RobotDescription, window: Any) -> dict[str, np.ndarray]:
+    """The window's arrays, checked against the twin; one ConfigError naming the bad field."""
+    scene = _scene(description)
+    m = scene.model
+    t = _array(window, "t")
+    if t.ndim != 1 or len(t) < MIN_TICKS:
+        raise ConfigError(f"diagnosis: window.t must be (T,) with T >= {MIN_TICKS} ticks, got shape {t.shape}")
+    if np.any(np.diff(t) <= 0):
+        raise ConfigError("diagnosis: window.t must increase strictly")
+    n = len(t)
+    shapes = {"q_targets": (n, 8, 3), "est_poses": (n, 3), "start_qpos": (m.nq,), "start_qvel": (m.nv,)}
+    out = {"t": t}
+    for name, shape in shapes.items():
+        arr = _array(window, name)
+        if arr.shape != shape:
+            raise ConfigError(f"diagnosis: window.{name} must have shape {shape}, got {arr.shape}")
+        out[name] = arr
+    powered = np.asarray(getattr(window, "powered", None))
+    if powered.shape != (n,):
+        raise ConfigError(f"diagnosis: window.powered must have shape ({n},), got {powered.shape}")
+    out["powered"] = powered.astype(bool)
+    return out
+
+
+# -- the hypotheses ----------------------------------------------------------------------------
+def default_hypotheses(description: RobotDescription, window: Any) -> list[Hypothesis]:
+    """Each servo limp, each servo stuck at its angle at the window start, each leg missing, low foot
+    friction on the left, the right and all feet, an unmapped obstacle in contact (front, left, right,
+    back), plus 'nominal': 64 for a description without faults.
+
+    Hypotheses that would double a fault the description already has are left out (the twin
+    believes in the description: its faults act in every hypothesis).
+    """
+    w = check_window(description, window)
+    ids = _scene(description).ids
+    lo, hi = np.rad2deg(description.joint_lower_rad), np.rad2deg(description.joint_upper_rad)
+    taken = {f.target for f in description.faults}
+    out: list[Hypothesis] = [Hypothesis("nominal")]
+    for i, leg in enumerate(description.leg_names):
+        for k, joint in enumerate(JOINT_NAMES):
+            if f"{leg}.{joint}" in taken:
+                continue
+            at = float(np.clip(np.rad2deg(w["start_qpos"][ids.joint_qpos[i, k]]), lo[i, k], hi[i, k]))
+            out.append(Hypothesis(f"{leg}.{joint} limp", (Fault("limp", leg, joint),)))
+            out.append(Hypothesis(f"{leg}.{joint} stuck", (Fault("stuck", leg, joint, at),)))
+    for leg in description.leg_names:
+        if leg not in taken:
+            out.append(Hypothesis(f"{leg} missing", (Fault("missing", leg),)))
+    for side, prefix in (("left", "L"), ("right", "R"), ("all", "")):
+        legs = [leg for leg in description.leg_names if leg.startswith(prefix) and leg not in taken]
+        if legs:
+            out.append(Hypothesis(f"{side} feet slip", tuple(Fault("friction", leg, None, SLIP_SLIDING) for leg in legs)))
+    out += [Hypothesis(f"obstacle {side}", obstacle=side) for side in SIDES]
+    return out
+
+
+hypotheses = default_hypotheses  # the shadow twin's name for it; ``diagnose`` takes a list under the same name
+
+
+# -- replay ------------------------------------------------------------------------------------
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def relative_motion(poses: np.ndarray) -> np.ndarray:
+    """(..., T, 3) SE(2) poses -> each relative to the first, in the first's frame (dx, dy, dyaw)."""
+    d = poses - poses[..., :1, :]
+    c, s = np.cos(poses[..., :1, 2]), np.sin(poses[..., :1, 2])
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], np.angle(np.exp(1j * d[..., 2]))], axis=-1)
+
+
+def _controls(description: RobotDescription, w: dict[str, np.ndarray], steps: int, dt: float, latch: int, scene: _Scene) -> np.ndarray:
+    """(steps, nu) setpoints: each tick's quantised target, latched at the PWM period it was sent in."""
+    servo = ServoLayer(description)
+    quantised = np.stack([servo.ticks_to_joints(servo.joints_to_ticks(q)) for q in w["q_targets"]])
+    period_start = w["t"][0] + (np.arange(steps) // latch) * latch * dt
+    tick = np.clip(np.searchsorted(w["t"], period_start + 1e-9, side="right") - 1, 0, len(w["t"]) - 1)
+    ctrl = np.zeros((steps, scene.model.nu))
+    ctrl[:, scene.ids.ctrl.ravel()] = quantised[tick].reshape(steps, -1)
+    return ctrl
+
+
+def body_reach(model: mujoco.MjModel, data: mujoco.MjData, ids: SceneIds, heading: float) -> float:
+    """How far the robot's colliding geoms (feet, body box, lidar) reach from the body centre along ``heading`` [m]."""
+    robot_bodies = np.flatnonzero(model.body_rootid == model.body_rootid[ids.body])
+    g = np.flatnonzero(np.isin(model.geom_bodyid, robot_bodies) & (model.geom_contype != 0))
+    u = np.array([math.cos(heading), math.sin(heading)])
+    centres = data.geom_xpos[g, :2] - data.xpos[ids.body, :2]
+    return float(np.max(centres @ u + model.geom_rbound[g]))
+
+
+def _place_slab(model: mujoco.MjModel, scene: _Scene, side: str, w: dict[str, np.ndarray]) -> None:
+    """The slab touches the robot's reach on ``side`` beyond the farthest the estimator saw it go that way."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = w["start_qpos"]
+    mujoco.mj_kinematics(model, data)
+    x0, y0 = data.xpos[scene.ids.body, :2]
+    heading = float(_yaw(data.xquat[scene.ids.body])) + SIDE_DIRECTIONS[side]
+    way = np.array([math.cos(SIDE_DIRECTIONS[side]), math.sin(SIDE_DIRECTIONS[side])])
+    moved = float(np.max(relative_motion(w["est_poses"])[:, :2] @ way))
+    d = body_reach(model, data, scene.ids, heading) + max(0.0, moved) + OBSTACLE_MARGIN_M + OBSTACLE_HALF_M[0]
+    model.geom_pos[scene.slab] = (x0 + d * math.cos(heading), y0 + d * math.sin(heading), OBSTACLE_HALF_M[2])
+    model.geom_quat[scene.slab] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+
+
+def _initial_state(model: mujoco.MjModel, scene: _Scene, w: dict[str, np.ndarray], hyp: Hypothesis) -> np.ndarray:
+    data = mujoco.MjData(model)
+    data.qpos[:] = w["start_qpos"]
+    data.qvel[:] = w["start_qvel"]
+    servo_held = w["q_targets"][0] if w["powered"][0] else data.qpos[scene.ids.joint_qpos]
+    data.act[scene.ids.act] = servo_held
+    for f in hyp.faults:
+        if f.kind == "stuck":  # the burnt servo holds where the joint was
+            data.act[scene.ids.act[f.leg_index, f.joint_index]] = math.radians(f.value)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    return state
+
+
+def hypothesis_model(description: RobotDescription, hyp: Hypothesis, window: Any) -> mujoco.MjModel:
+    """The nominal rollout model with ``hyp`` switched on (what ``diagnose`` replays; a viewer can load it)."""
+    return _build(_scene(description), hyp, check_window(description, window))
+
+
+def _build(scene: _Scene, hyp: Hypothesis, w: dict[str, np.ndarray]) -> mujoco.MjModel:
+    model = copy.copy(scene.model)
+    data = mujoco.MjData(model)
+    for f in hyp.faults:
+        fault_model.switch_on(model, data, scene.sites, f)
+    if hyp.obstacle is not None:
+        _place_slab(model, scene, hyp.obstacle, w)
+    return model
+
+
+def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis], workers: int = 2) -> np.ndarray:
+    """Predicted body poses (H, T, 3) at the window's ticks under each hypothesis, from its start state."""
+    w = check_window(description, window)
+    scene = _scene(description)
+    dt = float(scene.model.opt.timestep)
+    latch = max(1, round(TICK_S / dt))
+    offsets = np.round((w["t"] - w["t"][0]) / dt).astype(int)  # physics step of each tick
+    steps = int(offsets[-1])
+    models = [_build(scene, h, w) for h in hyps]
+    states = np.stack([_initial_state(m, scene, w, h) for m, h in zip(models, hyps)])
+    ctrl = _controls(description, w, steps, dt, latch, scene)
+    # servo power: one rollout per run of ticks at the same power (the model option cannot change mid-rollout)
+    step_power = w["powered"][np.clip(np.searchsorted(offsets, np.arange(steps), side="right") - 1, 0, len(offsets) - 1)]
+    cuts = [0] + [int(j) for j in np.flatnonzero(np.diff(step_power)) + 1] + [steps]
+    nstate = states.shape[1]
+    root = 1 + scene.ids.root_qpos  # FULLPHYSICS: time, qpos, qvel, act
+    poses = np.empty((len(hyps), steps + 1, 3))
+    poses[:, 0] = _pose(states, root)
+    act0 = 1 + scene.model.nq + scene.model.nv
+    datas = [mujoco.MjData(models[0]) for _ in range(max(1, workers))]
+    with mujoco.rollout.Rollout(nthread=max(1, workers) if workers > 1 else 0) as pool:
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            on = bool(step_power[a])
+            for m in models:
+                m.opt.disableactuator = 0 if on else (1 << ACTUATOR_GROUP)
+            if on and a > 0:  # power on: the servos hold where the horns are (SimRobot.set_servo_power)
+                states[:, act0 + scene.ids.act.ravel()] = states[:, 1 + scene.ids.joint_qpos.ravel()]
+            out = np.empty((len(hyps), b - a, nstate))
+            pool.rollout(models, datas, states, ctrl[None, a:b], state=out)
+            poses[:, a + 1:b + 1] = _pose(out, root)
+            states = out[:, -1].copy()
+    bad = ~np.all(np.isfinite(poses), axis=(1, 2))
+    poses[bad] = np.nan
+    return poses[:, offsets]
+
+
+def _pose(states: np.ndarray, root: int) -> np.ndarray:
+    return np.stack([states[..., root], states[..., root + 1], _yaw(states[..., root + 3:root + 7])], axis=-1)
+
+
+def log_likelihoods(predicted: np.ndarray, t: np.ndarray, est_poses: np.ndarray) -> np.ndarray:
+    """(H,) log-likelihood of the measured relative motion under each hypothesis' predicted poses (H, T, 3)."""
+    r = relative_motion(predicted) - relative_motion(est_poses)[None]
+    r[..., 2] = np.angle(np.exp(1j * r[..., 2]))
+    age = t - t[0]
+    var_xy = 2 * EST_SIGMA_M ** 2 + (DRIFT_M_PER_S * age) ** 2
+    var_yaw = 2 * EST_SIGMA_RAD ** 2 + (DRIFT_RAD_PER_S * age) ** 2
+    chi2 = (r[..., 0] ** 2 + r[..., 1] ** 2) / var_xy + r[..., 2] ** 2 / var_yaw
+    weight = np.diff(t, prepend=t[0])[None] / CORRELATION_S
+    out = -0.5 * np.sum(chi2 * weight, axis=1)
+    return np.where(np.isfinite(out), out, -np.inf)
+
+
+def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hypothesis] | None = None,
+             workers: int = 2) -> list[tuple[str, float]]:
+    """Ranked [(label, probability)], best first, probabilities summing to 1.
+
+    Labels as "L3.femur limp", "L3.tibia stuck", "L3 missing", "left feet slip", "obstacle front",
+    "nominal". ``workers``: rollout threads (1: on the calling thread).
+    """
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ConfigError(f"diagnosis: workers must be an integer >= 1, got {workers!r}")
+    hyps = list(default_hypotheses(description, window) if hypotheses is None else hypotheses)
+    if not hyps or not all(isinstance(h, Hypothesis) for h in hyps):
+        raise ConfigError("diagnosis: hypotheses must be a non-empty list of Hypothesis")
+    w = check_window(description, window)
+    predicted = replay(description, window, hyps, workers)
+    ll = log_likelihoods(predicted, w["t"], w["est_poses"])
+    if not np.any(np.isfinite(ll)):
+        p = np.full(len(hyps), 1.0 / len(hyps))
+    else:
+        p = np.exp(ll - np.max(ll))
+        p /= p.sum()
+    order = np.argsort(-p, kind="stable")
+    return [(hyps[i].label, float(p[i])) for i in order]
