@@ -12,15 +12,17 @@ scan-matching SLAM's jitter on a good map: a few mm, a fraction of a degree).
 
 An obstacle is a movable box (spider_sim/worlds/world.py's MovableBox) put down ``ahead_m`` in
 front of the body (or left, right, behind) at the window start: not in the map, the robot walks
-into it.
+into it. The floor is open (spider_sim's open_floor: no walls), so nothing else is touched.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from gait.commands import ServoPower, Walk
@@ -43,6 +45,7 @@ class WalkedWindow:
     truth: str  # the label the diagnosis should give: "L3.femur limp", "obstacle front", "nominal", ...
     true_poses: np.ndarray  # (T, 3)
     start_act: np.ndarray  # the servo setpoints (activations) at the window start, which the window does not carry
+    wall_ticks: int  # ticks of the window with the robot touching a wall of the world (0: the floor plan stayed clear)
 
 
 def walk_window(description: RobotDescription, truth: str = "nominal", command: Walk = Walk(vx=0.1), lead_s: float = 3.0,
@@ -53,10 +56,9 @@ def walk_window(description: RobotDescription, truth: str = "nominal", command: 
     "all feet slip" / "left feet slip" / "right feet slip", "obstacle front" (left, right, back).
     """
     from spider_sim.robot import SimRobot
-    from spider_sim.worlds.world import MovableBox, load_world
 
-    world = replace(load_world("office"), movable=(MovableBox(0.2, 0.4, 0.4),))
-    robot = SimRobot(world=world, seed=seed, description=description, lidar=False)
+    robot = SimRobot(world=open_floor(float(np.random.default_rng(seed).uniform(-math.pi, math.pi))), seed=seed,
+                     description=description, lidar=False)
     gait = GaitEngine(description.geometry(), description.gait_params())
     robot.command_joints(gait.step(ServoPower(True), TICK_S))
     robot.set_servo_power(True)
@@ -70,16 +72,27 @@ def walk_window(description: RobotDescription, truth: str = "nominal", command: 
     _switch_on(robot, description, truth)
     n = int(round(window_s / TICK_S))
     t, q, poses, powered = np.empty(n), np.empty((n, 8, 3)), np.empty((n, 3)), np.ones(n, dtype=bool)
+    walls = 0
     for k in range(n):
         t[k] = robot.now()
         poses[k] = robot.true_pose()
         q[k] = gait.step(None, TICK_S)
         robot.command_joints(q[k])
         robot.sleep_until(t0 + (k + 1) * TICK_S)
+        walls += any(w.startswith("wall_") for _, w in robot.collisions())
     rng = np.random.default_rng(seed)
     est = poses + rng.normal(size=poses.shape) * (est_noise[0], est_noise[0], est_noise[1])
     fields = dict(t=t, q_targets=q, powered=powered, start_qpos=qpos, start_qvel=qvel, est_poses=est)
-    return WalkedWindow(fields, truth, poses, act)
+    return WalkedWindow(fields, truth, poses, act, walls)
+
+
+def open_floor(spawn_yaw: float = 0.0) -> Any:
+    """A 20 m x 20 m floor without walls, spawn at the centre facing ``spawn_yaw`` [rad], one movable box (hidden)."""
+    from slam.map_io import GridMap
+    from spider_sim.worlds.world import MovableBox, World
+
+    grid = GridMap(np.zeros((400, 400), dtype=np.int8), 0.05, (-10.0, -10.0, 0.0))
+    return World("open_floor", Path("open_floor.yaml"), grid, (0.0, 0.0, spawn_yaw), movable=(MovableBox(0.2, 0.4, 0.4),))
 
 
 def _switch_on(robot: Any, description: RobotDescription, truth: str) -> None:
@@ -104,7 +117,12 @@ def _switch_on(robot: Any, description: RobotDescription, truth: str) -> None:
                 robot.inject_fault({"leg": leg, "kind": "friction", "sliding": SLIPPERY_SLIDING})
         return
     if kind == "missing":
+        # switch_on's mj_setConst puts data.qpos back to the model's qpos0 (it computes the constants there):
+        # keep the walking robot where it is
+        qpos = robot.data.qpos.copy()
         robot.inject_fault({"leg": what, "kind": "missing"})
+        robot.data.qpos[:] = qpos
+        mujoco.mj_kinematics(robot.model, robot.data)
         return
     if kind == "limp":
         robot.inject_fault({"servo": what, "kind": "limp"})
