@@ -62,11 +62,6 @@ SIDE_DIRECTIONS = {"front": 0.0, "left": math.pi / 2, "right": -math.pi / 2, "ba
 OBSTACLE_HALF_M = (0.05, 0.5, 0.25)  # the hypothesis' obstacle: a slab 10 cm thick, 1 m wide, 0.5 m high
 OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured progress) and the slab
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
-EST_SIGMA_M = 0.005  # estimator pose jitter (SLAM-like), per axis [m]
-EST_SIGMA_RAD = math.radians(0.5)
-DRIFT_M_PER_S = 0.004  # the nominal twin's residual growth against the robot [m/s]
-DRIFT_RAD_PER_S = math.radians(0.4)
-CORRELATION_S = 0.5  # the residual's correlation time: one independent sample per this much time
 MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
 
 
@@ -303,25 +298,63 @@ def _pose(states: np.ndarray, root: int) -> np.ndarray:
     return np.stack([states[..., root], states[..., root + 1], _yaw(states[..., root + 3:root + 7])], axis=-1)
 
 
-def log_likelihoods(predicted: np.ndarray, t: np.ndarray, est_poses: np.ndarray) -> np.ndarray:
-    """(H,) log-likelihood of the measured relative motion under each hypothesis' predicted poses (H, T, 3)."""
-    r = relative_motion(predicted) - relative_motion(est_poses)[None]
-    r[..., 2] = np.angle(np.exp(1j * r[..., 2]))
+@dataclass(frozen=True)
+class NoiseModel:
+    """How far the measured motion may stray from the right hypothesis' prediction (see the module docstring)."""
+
+    est_m: float = 0.003  # estimator jitter per axis, per tick [m]
+    est_rad: float = math.radians(0.3)  # estimator heading jitter [rad]
+    drift_m_per_s: float = 0.0005  # the nominal twin's residual growth [m/s]
+    drift_rad_per_s: float = math.radians(0.02)  # [rad/s]
+    correlation_s: float = 0.2  # one independent sample per this much time (a 5.5 Hz lidar's scan period)
+
+
+SIM_NOISE = NoiseModel()  # measured in the twin (docs/design.md, "Diagnosis")
+
+
+def log_likelihoods(predicted: np.ndarray, t: np.ndarray, est_poses: np.ndarray, noise: NoiseModel = SIM_NOISE) -> np.ndarray:
+    """(H,) log-likelihood of the measured relative motion under each hypothesis' predicted poses (H, T, 3).
+
+    The start pose is a nuisance: the prediction starts at the shadow's anchor, the measurement at
+    its first (noisy) estimate. A small SE(2) offset of the predicted path (prior: the estimator's
+    jitter) is fitted in closed form (one Gauss-Newton step, exact in translation) and the residual
+    scored after it, so one noisy first pose does not bias every tick.
+    """
+    pred = relative_motion(predicted)  # (H, T, 3)
+    r0 = pred - relative_motion(est_poses)[None]
+    r0[..., 2] = np.angle(np.exp(1j * r0[..., 2]))
     age = t - t[0]
-    var_xy = 2 * EST_SIGMA_M ** 2 + (DRIFT_M_PER_S * age) ** 2
-    var_yaw = 2 * EST_SIGMA_RAD ** 2 + (DRIFT_RAD_PER_S * age) ** 2
-    chi2 = (r[..., 0] ** 2 + r[..., 1] ** 2) / var_xy + r[..., 2] ** 2 / var_yaw
-    weight = np.diff(t, prepend=t[0])[None] / CORRELATION_S
-    out = -0.5 * np.sum(chi2 * weight, axis=1)
-    return np.where(np.isfinite(out), out, -np.inf)
+    weight = np.diff(t, prepend=t[0] - (t[1] - t[0])) / noise.correlation_s
+    w_xy = weight / (noise.est_m ** 2 + (noise.drift_m_per_s * age) ** 2)  # (T,)
+    w_yaw = weight / (noise.est_rad ** 2 + (noise.drift_rad_per_s * age) ** 2)
+    # r(a) = r0 + J a, a = (ax, ay, atheta): J = [[1, 0, -y], [0, 1, x], [0, 0, 1]]
+    x, y = pred[..., 0], pred[..., 1]
+    H = np.zeros(pred.shape[:1] + (3, 3))
+    H[:, 0, 0] = H[:, 1, 1] = np.sum(w_xy)
+    H[:, 0, 2] = H[:, 2, 0] = -np.sum(w_xy * y, axis=1)
+    H[:, 1, 2] = H[:, 2, 1] = np.sum(w_xy * x, axis=1)
+    H[:, 2, 2] = np.sum(w_xy * (x * x + y * y), axis=1) + np.sum(w_yaw)
+    H += np.diag([1 / noise.est_m ** 2, 1 / noise.est_m ** 2, 1 / noise.est_rad ** 2])  # the prior on the offset
+    g = np.stack([np.sum(w_xy * r0[..., 0], axis=1), np.sum(w_xy * r0[..., 1], axis=1),
+                  np.sum(w_xy * (-y * r0[..., 0] + x * r0[..., 1]), axis=1) + np.sum(w_yaw * r0[..., 2], axis=1)], axis=1)
+    ok = np.all(np.isfinite(g), axis=1)
+    a = np.zeros_like(g)
+    a[ok] = -np.linalg.solve(H[ok], g[ok][..., None])[..., 0]
+    r = r0 + np.stack([a[:, None, 0] - a[:, None, 2] * y, a[:, None, 1] + a[:, None, 2] * x,
+                       np.broadcast_to(a[:, None, 2], x.shape)], axis=-1)
+    chi2 = np.sum(w_xy * (r[..., 0] ** 2 + r[..., 1] ** 2) + w_yaw * r[..., 2] ** 2, axis=1)
+    chi2 += (a[:, 0] ** 2 + a[:, 1] ** 2) / noise.est_m ** 2 + a[:, 2] ** 2 / noise.est_rad ** 2
+    out = -0.5 * chi2
+    return np.where(np.isfinite(out) & ok, out, -np.inf)
 
 
 def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hypothesis] | None = None,
-             workers: int = 2) -> list[tuple[str, float]]:
+             workers: int = 2, noise: NoiseModel = SIM_NOISE) -> list[tuple[str, float]]:
     """Ranked [(label, probability)], best first, probabilities summing to 1.
 
     Labels as "L3.femur limp", "L3.tibia stuck", "L3 missing", "left feet slip", "obstacle front",
-    "nominal". ``workers``: rollout threads (1: on the calling thread).
+    "nominal". ``workers``: rollout threads (1: on the calling thread). ``noise``: the twin's
+    noise against the robot (the default is the sim's, SIM_NOISE; a real robot's is larger).
     """
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError(f"diagnosis: workers must be an integer >= 1, got {workers!r}")
@@ -330,7 +363,7 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
         raise ConfigError("diagnosis: hypotheses must be a non-empty list of Hypothesis")
     w = check_window(description, window)
     predicted = replay(description, window, hyps, workers)
-    ll = log_likelihoods(predicted, w["t"], w["est_poses"])
+    ll = log_likelihoods(predicted, w["t"], w["est_poses"], noise)
     if not np.any(np.isfinite(ll)):
         p = np.full(len(hyps), 1.0 / len(hyps))
     else:

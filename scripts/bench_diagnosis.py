@@ -1,0 +1,104 @@
+"""Benchmark the diagnosis (issue 22): is the true single fault ranked first, and how long does a diagnosis take.
+
+Usage: ``python scripts/bench_diagnosis.py [--window-s 5] [--workers 2] [--limit N]``
+Prints ONE JSON object on stdout (a progress bar on stderr).
+
+The suite: each of the 24 servos limp, each of the 8 legs missing, 6 servos stuck (one of each
+joint kind on each side), a slippery floor (every foot at sliding 0.25; the hypotheses use 0.2), an
+unmapped box walked into (0.4 x 0.8 m; the hypotheses use a 1 m slab), and 3 nominal walks ('nominal'
+should win). Each window (spider_sim/diagnosis_walk.py): the twin walks nominally for 3-4 s (the
+gait phase differs from case to case), the fault is switched on (``inject_fault``; the box put
+down 10 cm beyond the body's reach), and the next ``--window-s`` are diagnosed: the joint targets
+sent, the TRUE body poses plus white estimator noise (3 mm per axis, 0.3 deg) as est_poses, the
+start state the twin's own at the window start (the fault has not acted yet: the state of a nominal
+twin run in parallel on the same targets). Commands cycle through forward 0.1 m/s, forward 0.15 m/s
+turning 0.2 rad/s, and a diagonal 0.05/0.05 m/s; the spawn heading differs per case.
+
+Reported: top1 / top3 (fraction of the fault cases whose true label is first / in the first three),
+the rank and probability of each case, the nominal cases' result, and per diagnosis the wall and
+CPU time (median, max) with the number of hypotheses; the machine's load average beside them (the
+2 cores are shared: CPU seconds / workers is the wall time an idle machine would give).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+STUCK = ["L1.femur", "L2.tibia", "L3.coxa", "R1.tibia", "R2.femur", "R4.coxa"]
+
+
+def suite(legs: list[str], joints: tuple[str, ...]) -> list[str]:
+    out = [f"{leg}.{joint} limp" for leg in legs for joint in joints]
+    out += [f"{leg} missing" for leg in legs]
+    out += [f"{servo} stuck" for servo in STUCK]
+    out += ["all feet slip", "obstacle front"]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--window-s", type=float, default=5.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--limit", type=int, default=None, help="only the first N fault cases (a quick look)")
+    args = ap.parse_args()
+
+    from tqdm import tqdm
+
+    from gait.commands import Walk
+    from spider.robot.description import JOINT_NAMES, load_description
+    from spider.twin.window import TwinWindow
+    from spider_sim.diagnosis import diagnose, hypotheses, relative_motion
+    from spider_sim.diagnosis_walk import EST_NOISE_M, EST_NOISE_RAD, walk_window
+
+    desc = load_description()
+    commands = [Walk(vx=0.1), Walk(vx=0.15, wz=0.2), Walk(vx=0.05, vy=0.05)]
+    faults = suite(list(desc.leg_names), JOINT_NAMES)[: args.limit]
+    cases = faults + ["nominal"] * 3
+    load_start = os.getloadavg()
+    rows = []
+    for k, truth in enumerate(tqdm(cases, desc="diagnosis", unit="case", file=sys.stderr)):
+        cmd = commands[k % len(commands)]
+        walked = walk_window(desc, truth, command=cmd, lead_s=3.0 + 0.37 * (k % 3), window_s=args.window_s, seed=k)
+        window = TwinWindow(**walked.fields)
+        n_hyp = len(hypotheses(desc, window))
+        wall, cpu = time.perf_counter(), time.process_time()
+        ranked = diagnose(desc, window, workers=args.workers)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        labels = [label for label, _ in ranked]
+        rank = labels.index(truth) + 1
+        moved = relative_motion(walked.true_poses)[-1]
+        rows.append({"truth": truth, "command": [cmd.vx, cmd.vy, cmd.wz], "rank": rank, "p_true": round(ranked[rank - 1][1], 4),
+                     "top3": [[label, round(p, 4)] for label, p in ranked[:3]], "hypotheses": n_hyp,
+                     "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "moved_m": round(float((moved[0] ** 2 + moved[1] ** 2) ** 0.5), 3),
+                     "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks})
+    fault_rows = [r for r in rows if r["truth"] != "nominal"]
+    nominal_rows = [r for r in rows if r["truth"] == "nominal"]
+    walls = [r["wall_s"] for r in rows]
+    cpus = [r["cpu_s"] for r in rows]
+    out = {
+        "cases": len(fault_rows),
+        "top1": round(sum(r["rank"] == 1 for r in fault_rows) / max(1, len(fault_rows)), 4),
+        "top3": round(sum(r["rank"] <= 3 for r in fault_rows) / max(1, len(fault_rows)), 4),
+        "nominal_first": sum(r["rank"] == 1 for r in nominal_rows), "nominal_cases": len(nominal_rows),
+        "misranked": [{"truth": r["truth"], "rank": r["rank"], "top3": r["top3"]} for r in fault_rows if r["rank"] > 1],
+        "hypotheses": max(r["hypotheses"] for r in rows), "window_s": args.window_s, "workers": args.workers,
+        "wall_s": {"median": round(statistics.median(walls), 3), "max": round(max(walls), 3)},
+        "cpu_s": {"median": round(statistics.median(cpus), 3), "max": round(max(cpus), 3)},
+        "est_noise": {"m": EST_NOISE_M, "deg": round(EST_NOISE_RAD * 57.29578, 3)},
+        "load_average": {"start": [round(v, 2) for v in load_start], "end": [round(v, 2) for v in os.getloadavg()]},
+        "cores": os.cpu_count(),
+        "rows": rows,
+    }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""The diagnosis (spider_sim/diagnosis.py): a window walked in the twin with a fault switched on is
+replayed under every single-fault hypothesis, and the true fault comes first.
+
+Windows are 4 s (the benchmark's are 5 s) with the estimator's noise of spider_sim/diagnosis_walk.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from gait.commands import Walk
+from spider.errors import ConfigError
+from spider.robot.description import JOINT_NAMES, load_description
+from spider.twin.window import TwinWindow
+from spider_sim.diagnosis import Hypothesis, diagnose, hypotheses, relative_motion, replay
+from spider_sim.diagnosis_walk import walk_window
+
+DESC = load_description()
+WINDOW_S = 4.0
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return walk_window(DESC, "nominal", window_s=WINDOW_S, seed=1)
+
+
+def window_of(walked) -> TwinWindow:
+    return TwinWindow(**walked.fields)
+
+
+def test_the_hypotheses_are_every_single_fault_with_the_exact_labels(nominal):
+    labels = [h.label for h in hypotheses(DESC, window_of(nominal))]
+    servos = [f"{leg}.{joint}" for leg in DESC.leg_names for joint in JOINT_NAMES]
+    expected = (["nominal"] + [f"{s} {kind}" for s in servos for kind in ("limp", "stuck")]
+                + [f"{leg} missing" for leg in DESC.leg_names] + ["left feet slip", "right feet slip", "all feet slip"]
+                + [f"obstacle {side}" for side in ("front", "left", "right", "back")])
+    assert labels == expected and len(labels) == 64 and len(set(labels)) == 64
+
+
+def test_a_stuck_hypothesis_holds_the_joint_angle_at_the_window_start(nominal):
+    window = window_of(nominal)
+    (stuck,) = [h for h in hypotheses(DESC, window) if h.label == "L2.tibia stuck"]
+    q = window.start_qpos[7:].reshape(8, 3)  # the freejoint first, then the 24 hinges in (leg, joint) order
+    assert stuck.faults[0].value == pytest.approx(math.degrees(q[1, 2]))
+
+
+def test_a_fault_the_description_has_is_no_hypothesis(nominal):
+    damaged = DESC.with_faults([{"servo": "L2.femur", "kind": "limp"}, {"leg": "R3", "kind": "missing"}])
+    labels = {h.label for h in hypotheses(damaged, window_of(nominal))}
+    assert "L2.femur limp" not in labels and "L2.femur stuck" not in labels and "R3 missing" not in labels
+    assert "L2.tibia limp" in labels and len(labels) == 64 - 3
+
+
+def test_the_replay_is_the_twin_itself(nominal):
+    """The same targets from the same start: the nominal replay follows the walked twin to a millimetre
+    (servo slew and stall limits, quantisation and PWM latching all in the rollout)."""
+    window = window_of(nominal)
+    (predicted,) = replay(DESC, window, [Hypothesis("nominal")])
+    error = relative_motion(predicted) - relative_motion(nominal.true_poses)
+    assert np.hypot(error[:, 0], error[:, 1]).max() < 0.001 and np.abs(error[:, 2]).max() < math.radians(0.1)
+    assert relative_motion(nominal.true_poses)[-1, 0] > 0.3  # it did walk (0.1 m/s for 4 s)
+
+
+def test_a_nominal_walk_is_diagnosed_nominal(nominal):
+    ranked = diagnose(DESC, window_of(nominal))
+    assert ranked[0][0] == "nominal"
+    assert len(ranked) == 64 and sum(p for _, p in ranked) == pytest.approx(1.0)
+    assert [p for _, p in ranked] == sorted((p for _, p in ranked), reverse=True)
+
+
+@pytest.mark.parametrize("truth, command, seed", [
+    ("L3.femur limp", Walk(vx=0.1), 2),
+    ("R2 missing", Walk(vx=0.15, wz=0.2), 3),
+    ("L2.tibia stuck", Walk(vx=0.1), 4),
+])
+def test_the_injected_fault_is_ranked_first(truth, command, seed):
+    walked = walk_window(DESC, truth, command=command, window_s=WINDOW_S, seed=seed)
+    ranked = diagnose(DESC, window_of(walked))
+    assert ranked[0][0] == truth, ranked[:3]
+    assert ranked[0][1] > 0.2
+
+
+# -- bad input ------------------------------------------------------------------------------------
+def bad(window: TwinWindow, **change) -> TwinWindow:
+    return dataclasses.replace(window, **change)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda w: {"q_targets": w.q_targets[:, :, :2]},
+     "diagnosis: window.q_targets must have shape (200, 8, 3), got (200, 8, 2)"),
+    (lambda w: {"est_poses": np.where(np.arange(200)[:, None] == 5, np.nan, w.est_poses)},
+     "diagnosis: window.est_poses has NaN or infinite values"),
+    (lambda w: {"start_qpos": w.start_qpos[:-1]}, "diagnosis: window.start_qpos must have shape (31,), got (30,)"),
+    (lambda w: {"t": w.t[::-1].copy()}, "diagnosis: window.t must increase strictly"),
+    (lambda w: {"t": w.t[:5], "q_targets": w.q_targets[:5]}, "diagnosis: window.t must be (T,) with T >= 10 ticks, got shape (5,)"),
+    (lambda w: {"powered": w.powered[:3]}, "diagnosis: window.powered must have shape (200,), got (3,)"),
+])
+def test_a_bad_window_is_one_config_error_naming_the_field(nominal, change, message):
+    window = window_of(nominal)
+    with pytest.raises(ConfigError) as err:
+        diagnose(DESC, bad(window, **change(window)))
+    assert str(err.value) == message
+
+
+def test_bad_workers_or_hypotheses_are_one_config_error(nominal):
+    window = window_of(nominal)
+    with pytest.raises(ConfigError, match=r"^diagnosis: workers must be an integer >= 1, got 0$"):
+        diagnose(DESC, window, workers=0)
+    with pytest.raises(ConfigError, match=r"^diagnosis: hypotheses must be a non-empty list of Hypothesis$"):
+        diagnose(DESC, window, hypotheses=["L1 missing"])
+    with pytest.raises(ConfigError, match=r"^diagnosis: the window has no 't' \(a spider.twin.window.TwinWindow is expected\)$"):
+        diagnose(DESC, object())
