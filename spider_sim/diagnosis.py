@@ -20,18 +20,24 @@ setpoint (the actuator activation); it is rebuilt as the quantised first target 
 caught up with it whenever the servo is not at its speed limit), and the measured effect of that
 choice is in docs/design.md ("Diagnosis").
 
-Score: the predicted body motion relative to the window start against the measured one (the
-estimator's poses relative to their first), at every tick, under a Gaussian whose standard
-deviation grows with the time since the start:
+Score (``log_likelihoods``, ``NoiseModel``): the predicted body motion relative to the window
+start against the measured one (the estimator's poses relative to their first), at every tick,
+under a Gaussian whose standard deviation grows with the time t since the start:
 
-    sigma_xy(t)  = sqrt(EST_SIGMA_M^2   + (DRIFT_M_PER_S * t)^2)
-    sigma_yaw(t) = sqrt(EST_SIGMA_RAD^2 + (DRIFT_RAD_PER_S * t)^2)
+    sigma_xy(t)  = sqrt(est_m^2   + (drift_m_per_s * t)^2)
+    sigma_yaw(t) = sqrt(est_rad^2 + (drift_rad_per_s * t)^2)
 
-EST_SIGMA_* is SLAM-like pose jitter (a relative pose carries it twice); DRIFT_* is the nominal
-twin's own residual rate (replaying a nominal walk from a rebuilt start state, see the design
-note). Consecutive ticks are not independent (the residual is smooth), so each tick counts for
-TICK_S / CORRELATION_S of an independent sample. Probabilities are the softmax of the
-log-likelihoods: the normalised likelihood under a uniform prior over the hypotheses.
+est_* is the estimator's jitter (SLAM-like: a few mm, a fraction of a degree); drift_* is the
+nominal twin's own residual growth (measured by replaying nominal walks, docs/design.md). The
+first estimate is as noisy as any other, so the anchor is a nuisance: a small SE(2) offset of the
+predicted path, with the estimator's jitter as its prior, is fitted before scoring. Consecutive
+ticks are not independent (SLAM corrects once per scan), so each counts for TICK_S / correlation_s
+of a sample: this sets how sharp the probabilities are, not the ranking. Probabilities are the
+softmax of the log-posteriors: the likelihood times a prior that gives 'nominal' NOMINAL_PRIOR and
+shares the rest uniformly among the faults.
+
+Not scored yet: the window's scans against its grid (the estimator's poses already come from
+matching them; an unmapped obstacle's echo would add evidence for the obstacle hypotheses).
 """
 
 from __future__ import annotations
@@ -62,6 +68,8 @@ SIDE_DIRECTIONS = {"front": 0.0, "left": math.pi / 2, "right": -math.pi / 2, "ba
 OBSTACLE_HALF_M = (0.05, 0.5, 0.25)  # the hypothesis' obstacle: a slab 10 cm thick, 1 m wide, 0.5 m high
 OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured progress) and the slab
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
+NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 63): hypotheses the window
+#   cannot tell from nominal (an obstacle behind a robot walking forward) lose to it
 MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
 
 
@@ -348,6 +356,15 @@ def log_likelihoods(predicted: np.ndarray, t: np.ndarray, est_poses: np.ndarray,
     return np.where(np.isfinite(out) & ok, out, -np.inf)
 
 
+def log_prior(hyps: Sequence[Hypothesis]) -> np.ndarray:
+    """(H,) log prior: 'nominal' NOMINAL_PRIOR, the rest share what is left (a tie goes to the simpler answer)."""
+    nominal = np.array([not h.faults and h.obstacle is None for h in hyps])
+    n_nominal, n_other = int(nominal.sum()), int((~nominal).sum())
+    if n_nominal == 0 or n_other == 0:
+        return np.zeros(len(hyps))
+    return np.where(nominal, math.log(NOMINAL_PRIOR / n_nominal), math.log((1 - NOMINAL_PRIOR) / n_other))
+
+
 def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hypothesis] | None = None,
              workers: int = 2, noise: NoiseModel = SIM_NOISE) -> list[tuple[str, float]]:
     """Ranked [(label, probability)], best first, probabilities summing to 1.
@@ -363,7 +380,7 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
         raise ConfigError("diagnosis: hypotheses must be a non-empty list of Hypothesis")
     w = check_window(description, window)
     predicted = replay(description, window, hyps, workers)
-    ll = log_likelihoods(predicted, w["t"], w["est_poses"], noise)
+    ll = log_likelihoods(predicted, w["t"], w["est_poses"], noise) + log_prior(hyps)
     if not np.any(np.isfinite(ll)):
         p = np.full(len(hyps), 1.0 / len(hyps))
     else:
