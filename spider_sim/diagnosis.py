@@ -46,7 +46,7 @@ import copy
 import math
 import threading
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import mujoco
 import mujoco.rollout
@@ -70,7 +70,9 @@ OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured pro
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
 NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 63): hypotheses the window
 #   cannot tell from nominal (an obstacle behind a robot walking forward) lose to it
-MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
+MIN_TICKS = 10
+CHECKPOINT_S = 1.0  # how often ``diagnose`` drops the hopeless hypotheses
+PRUNE_MARGIN = 30.0  # ... those this far (in log-posterior) below the best so far: p < 1e-13 by then  # a window shorter than this (0.2 s) says nothing
 
 
 @dataclass(frozen=True)
@@ -266,8 +268,13 @@ def _build(scene: _Scene, hyp: Hypothesis, w: dict[str, np.ndarray]) -> mujoco.M
     return model
 
 
-def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis], workers: int = 2) -> np.ndarray:
-    """Predicted body poses (H, T, 3) at the window's ticks under each hypothesis, from its start state."""
+def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis], workers: int = 2,
+           checkpoint: Callable[[int, np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """Predicted body poses (H, T, 3) at the window's ticks under each hypothesis, from its start state.
+
+    ``checkpoint(k, poses)``, asked every CHECKPOINT_S with the poses of the first k ticks (H, k, 3),
+    returns which hypotheses to go on with (H,) bool; the others stop there (NaN from then on).
+    """
     w = check_window(description, window)
     scene = _scene(description)
     dt = float(scene.model.opt.timestep)
@@ -279,27 +286,40 @@ def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis
     ctrl = _controls(description, w, steps, dt, latch, scene)
     # servo power: one rollout per run of ticks at the same power (the model option cannot change mid-rollout)
     step_power = w["powered"][np.clip(np.searchsorted(offsets, np.arange(steps), side="right") - 1, 0, len(offsets) - 1)]
-    cuts = [0] + [int(j) for j in np.flatnonzero(np.diff(step_power)) + 1] + [steps]
+    power_cuts = {int(j) for j in np.flatnonzero(np.diff(step_power)) + 1}
+    checks = set()
+    if checkpoint is not None:  # at ticks, so the poses asked about are all there
+        every = max(1, round(CHECKPOINT_S / dt))
+        checks = {int(offsets[np.searchsorted(offsets, j)]) for j in range(every, steps, every)} - {steps}
+    cuts = sorted({0, steps} | power_cuts | checks)
     nstate = states.shape[1]
     root = 1 + scene.ids.root_qpos  # FULLPHYSICS: time, qpos, qvel, act
-    poses = np.empty((len(hyps), steps + 1, 3))
+    poses = np.full((len(hyps), steps + 1, 3), np.nan)
     poses[:, 0] = _pose(states, root)
     act0 = 1 + scene.model.nq + scene.model.nv
+    alive = np.arange(len(hyps))
     datas = [mujoco.MjData(models[0]) for _ in range(max(1, workers))]
     with mujoco.rollout.Rollout(nthread=max(1, workers) if workers > 1 else 0) as pool:
         for a, b in zip(cuts[:-1], cuts[1:]):
             on = bool(step_power[a])
             for m in models:
                 m.opt.disableactuator = 0 if on else (1 << ACTUATOR_GROUP)
-            if on and a > 0:  # power on: the servos hold where the horns are (SimRobot.set_servo_power)
+            if on and a in power_cuts:  # power on: the servos hold where the horns are (SimRobot.set_servo_power)
                 states[:, act0 + scene.ids.act.ravel()] = states[:, 1 + scene.ids.joint_qpos.ravel()]
-            out = np.empty((len(hyps), b - a, nstate))
-            pool.rollout(models, datas, states, ctrl[None, a:b], state=out)
-            poses[:, a + 1:b + 1] = _pose(out, root)
+            out = np.empty((len(alive), b - a, nstate))
+            pool.rollout([models[i] for i in alive], datas, states, ctrl[None, a:b], state=out)
+            poses[alive, a + 1:b + 1] = _pose(out, root)
             states = out[:, -1].copy()
-    bad = ~np.all(np.isfinite(poses), axis=(1, 2))
-    poses[bad] = np.nan
-    return poses[:, offsets]
+            if b in checks:
+                k = int(np.searchsorted(offsets, b)) + 1
+                keep = np.asarray(checkpoint(k, poses[:, offsets[:k]]), dtype=bool)[alive]
+                alive, states = alive[keep], states[keep]
+                if len(alive) == 0:
+                    break
+    bad = ~np.all(np.isfinite(poses[:, offsets]), axis=(1, 2))
+    out_poses = poses[:, offsets]
+    out_poses[bad & np.isin(np.arange(len(hyps)), alive)] = np.nan  # a replay that blew up explains nothing
+    return out_poses
 
 
 def _pose(states: np.ndarray, root: int) -> np.ndarray:
@@ -379,12 +399,26 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
     if not hyps or not all(isinstance(h, Hypothesis) for h in hyps):
         raise ConfigError("diagnosis: hypotheses must be a non-empty list of Hypothesis")
     w = check_window(description, window)
-    predicted = replay(description, window, hyps, workers)
-    ll = log_likelihoods(predicted, w["t"], w["est_poses"], noise) + log_prior(hyps)
+    prior = log_prior(hyps)
+    partial = np.full(len(hyps), -np.inf)  # each hypothesis' log-posterior when last asked
+
+    def prune(k: int, poses: np.ndarray) -> np.ndarray:
+        going = np.all(np.isfinite(poses[:, -1]), axis=1)
+        score = np.full(len(hyps), -np.inf)
+        score[going] = log_likelihoods(poses[going], w["t"][:k], w["est_poses"][:k], noise) + prior[going]
+        partial[going] = score[going]
+        return going & (score >= np.max(score) - PRUNE_MARGIN)
+
+    predicted = replay(description, window, hyps, workers, checkpoint=prune if PRUNE_MARGIN is not None else None)
+    finished = np.all(np.isfinite(predicted), axis=(1, 2))
+    ll = np.full(len(hyps), -np.inf)
+    if finished.any():
+        ll[finished] = log_likelihoods(predicted[finished], w["t"], w["est_poses"], noise) + prior[finished]
     if not np.any(np.isfinite(ll)):
         p = np.full(len(hyps), 1.0 / len(hyps))
     else:
         p = np.exp(ll - np.max(ll))
         p /= p.sum()
-    order = np.argsort(-p, kind="stable")
+    # best first; the pruned (p = 0) after the rest, by how well they did until they stopped
+    order = np.lexsort((-np.where(finished, -np.inf, partial), -np.where(finished, ll, -np.inf)))
     return [(hyps[i].label, float(p[i])) for i in order]

@@ -65,6 +65,22 @@ def test_the_replay_is_the_twin_itself(nominal):
     assert relative_motion(nominal.true_poses)[-1, 0] > 0.3  # it did walk (0.1 m/s for 4 s)
 
 
+def test_a_replay_cut_at_checkpoints_is_the_same_replay_and_the_dropped_stop(nominal):
+    window = window_of(nominal)
+    hyps = [h for h in hypotheses(DESC, window) if h.label in ("nominal", "L1 missing", "R2.femur limp")]
+    whole = replay(DESC, window, hyps)
+    asked = []
+
+    def drop_the_last(k, poses):
+        asked.append((k, poses.shape))
+        return np.array([True, True, False])
+
+    cut = replay(DESC, window, hyps, checkpoint=drop_the_last)
+    assert asked == [(51, (3, 51, 3)), (101, (3, 101, 3)), (151, (3, 151, 3))]  # once a second of the 4 s
+    assert np.abs(cut[:2] - whole[:2]).max() < 1e-3  # rollouts restarted from their states: the same physics
+    assert np.all(np.isfinite(cut[2, :51])) and np.all(np.isnan(cut[2, 51:]))
+
+
 def test_a_nominal_walk_is_diagnosed_nominal(nominal):
     ranked = diagnose(DESC, window_of(nominal))
     assert ranked[0][0] == "nominal"
