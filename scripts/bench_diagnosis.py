@@ -1,6 +1,6 @@
 """Benchmark the diagnosis (issue 22): is the true single fault ranked first, and how long does a diagnosis take.
 
-Usage: ``python scripts/bench_diagnosis.py [--window-s 5] [--workers 2] [--limit N]``
+Usage: ``python scripts/bench_diagnosis.py [--window-s 5] [--workers 2] [--limit N] [--only 'L3 missing,nominal']``
 Prints ONE JSON object on stdout (a progress bar on stderr).
 
 The suite: each of the 24 servos limp, each of the 8 legs missing, 6 servos stuck (one of each
@@ -48,6 +48,7 @@ def main() -> None:
     ap.add_argument("--window-s", type=float, default=5.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="only the first N fault cases (a quick look)")
+    ap.add_argument("--only", default=None, help="only these cases, comma-separated labels ('L3 missing,nominal')")
     args = ap.parse_args()
 
     from tqdm import tqdm
@@ -62,6 +63,12 @@ def main() -> None:
     commands = [Walk(vx=0.1), Walk(vx=0.15, wz=0.2), Walk(vx=0.05, vy=0.05)]
     faults = suite(list(desc.leg_names), JOINT_NAMES)[: args.limit]
     cases = faults + ["nominal"] * 3
+    if args.only:
+        wanted = [c.strip() for c in args.only.split(",")]
+        unknown = [c for c in wanted if c not in cases]
+        if unknown:
+            ap.error(f"--only: unknown case '{unknown[0]}'")
+        cases = wanted
     load_start = os.getloadavg()
     rows = []
     for k, truth in enumerate(tqdm(cases, desc="diagnosis", unit="case", file=sys.stderr)):

@@ -67,6 +67,8 @@ SIDES = ("front", "left", "right", "back")  # where an unmapped obstacle can tou
 SIDE_DIRECTIONS = {"front": 0.0, "left": math.pi / 2, "right": -math.pi / 2, "back": math.pi}
 OBSTACLE_HALF_M = (0.05, 0.5, 0.25)  # the hypothesis' obstacle: a slab 10 cm thick, 1 m wide, 0.5 m high
 OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured progress) and the slab
+OBSTACLE_VARIANTS = 5  # distances tried per side when the robot went that way (0, 1/4, ... 1 of the progress)
+OBSTACLE_STEP_M = 0.01  # ... by more than this; else one, at the progress
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
 NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 63): hypotheses the window
 #   cannot tell from nominal (an obstacle behind a robot walking forward) lose to it
@@ -82,6 +84,7 @@ class Hypothesis:
     label: str
     faults: tuple[Fault, ...] = ()
     obstacle: str | None = None  # one of SIDES
+    beyond: float = 1.0  # the obstacle's distance: the body's reach plus this fraction of the measured progress that way
 
 
 @dataclass
@@ -106,8 +109,10 @@ def _scene(description: RobotDescription) -> _Scene:
             return hit[1]
         nominal = description.with_faults(None)  # faults are switched on per hypothesis, on the same model
         spec, spawn = build_scene_spec(nominal, None)
+        # built turned (any angle but 0): a geom built in its body's orientation keeps it (MuJoCo's
+        # geom_sameframe), and the slab is turned per hypothesis in the compiled model
         spec.worldbody.add_geom(name="diagnosis_obstacle", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(OBSTACLE_HALF_M),
-                                pos=[PARKED_M, PARKED_M, OBSTACLE_HALF_M[2]], group=0)
+                                pos=[PARKED_M, PARKED_M, OBSTACLE_HALF_M[2]], quat=[math.cos(0.25), 0.0, 0.0, math.sin(0.25)], group=0)
         model = spec.compile()
         ids = scene_ids(model, nominal, spawn)
         tibias = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{PREFIX}{leg}_tibia") for leg in nominal.leg_names])
@@ -184,8 +189,16 @@ def default_hypotheses(description: RobotDescription, window: Any) -> list[Hypot
         legs = [leg for leg in description.leg_names if leg.startswith(prefix) and leg not in taken]
         if legs:
             out.append(Hypothesis(f"{side} feet slip", tuple(Fault("friction", leg, None, SLIP_SLIDING) for leg in legs)))
-    out += [Hypothesis(f"obstacle {side}", obstacle=side) for side in SIDES]
+    for side in SIDES:  # where along its way the robot met it: variants of one label, weighed as one
+        fractions = np.linspace(0.0, 1.0, OBSTACLE_VARIANTS) if _progress(w, side) > OBSTACLE_STEP_M else [1.0]
+        out += [Hypothesis(f"obstacle {side}", obstacle=side, beyond=float(f)) for f in fractions]
     return out
+
+
+def _progress(w: dict[str, np.ndarray], side: str) -> float:
+    """The farthest the estimator saw the body go towards ``side`` of its start pose [m]."""
+    way = np.array([math.cos(SIDE_DIRECTIONS[side]), math.sin(SIDE_DIRECTIONS[side])])
+    return max(0.0, float(np.max(relative_motion(w["est_poses"])[:, :2] @ way)))
 
 
 hypotheses = default_hypotheses  # the shadow twin's name for it; ``diagnose`` takes a list under the same name
@@ -224,16 +237,14 @@ def body_reach(model: mujoco.MjModel, data: mujoco.MjData, ids: SceneIds, headin
     return float(np.max(centres @ u + model.geom_rbound[g]))
 
 
-def _place_slab(model: mujoco.MjModel, scene: _Scene, side: str, w: dict[str, np.ndarray]) -> None:
-    """The slab touches the robot's reach on ``side`` beyond the farthest the estimator saw it go that way."""
+def _place_slab(model: mujoco.MjModel, scene: _Scene, side: str, beyond: float, w: dict[str, np.ndarray]) -> None:
+    """The slab on ``side``: the robot's reach there plus ``beyond`` x the farthest the estimator saw it go that way."""
     data = mujoco.MjData(model)
     data.qpos[:] = w["start_qpos"]
     mujoco.mj_kinematics(model, data)
     x0, y0 = data.xpos[scene.ids.body, :2]
     heading = float(_yaw(data.xquat[scene.ids.body])) + SIDE_DIRECTIONS[side]
-    way = np.array([math.cos(SIDE_DIRECTIONS[side]), math.sin(SIDE_DIRECTIONS[side])])
-    moved = float(np.max(relative_motion(w["est_poses"])[:, :2] @ way))
-    d = body_reach(model, data, scene.ids, heading) + max(0.0, moved) + OBSTACLE_MARGIN_M + OBSTACLE_HALF_M[0]
+    d = body_reach(model, data, scene.ids, heading) + beyond * _progress(w, side) + OBSTACLE_MARGIN_M + OBSTACLE_HALF_M[0]
     model.geom_pos[scene.slab] = (x0 + d * math.cos(heading), y0 + d * math.sin(heading), OBSTACLE_HALF_M[2])
     model.geom_quat[scene.slab] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
 
@@ -264,7 +275,7 @@ def _build(scene: _Scene, hyp: Hypothesis, w: dict[str, np.ndarray]) -> mujoco.M
     for f in hyp.faults:
         fault_model.switch_on(model, data, scene.sites, f)
     if hyp.obstacle is not None:
-        _place_slab(model, scene, hyp.obstacle, w)
+        _place_slab(model, scene, hyp.obstacle, hyp.beyond, w)
     return model
 
 
@@ -377,12 +388,17 @@ def log_likelihoods(predicted: np.ndarray, t: np.ndarray, est_poses: np.ndarray,
 
 
 def log_prior(hyps: Sequence[Hypothesis]) -> np.ndarray:
-    """(H,) log prior: 'nominal' NOMINAL_PRIOR, the rest share what is left (a tie goes to the simpler answer)."""
+    """(H,) log prior: 'nominal' NOMINAL_PRIOR, the other labels share what is left; a label's variants split its share.
+
+    A tie goes to the simpler answer.
+    """
+    labels = [h.label for h in hyps]
     nominal = np.array([not h.faults and h.obstacle is None for h in hyps])
-    n_nominal, n_other = int(nominal.sum()), int((~nominal).sum())
+    count = np.array([labels.count(label) for label in labels], dtype=float)
+    n_nominal, n_other = len(set(np.array(labels)[nominal])), len(set(np.array(labels)[~nominal]))
     if n_nominal == 0 or n_other == 0:
-        return np.zeros(len(hyps))
-    return np.where(nominal, math.log(NOMINAL_PRIOR / n_nominal), math.log((1 - NOMINAL_PRIOR) / n_other))
+        return -np.log(len(set(labels)) * count)
+    return np.where(nominal, math.log(NOMINAL_PRIOR / n_nominal), math.log((1 - NOMINAL_PRIOR) / n_other)) - np.log(count)
 
 
 def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hypothesis] | None = None,
@@ -414,11 +430,16 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
     ll = np.full(len(hyps), -np.inf)
     if finished.any():
         ll[finished] = log_likelihoods(predicted[finished], w["t"], w["est_poses"], noise) + prior[finished]
+    labels = list(dict.fromkeys(h.label for h in hyps))  # a label's variants (obstacle distances) are one answer
+    of = np.array([labels.index(h.label) for h in hyps])
     if not np.any(np.isfinite(ll)):
-        p = np.full(len(hyps), 1.0 / len(hyps))
+        p = np.full(len(labels), 1.0 / len(labels))
     else:
-        p = np.exp(ll - np.max(ll))
+        p = np.bincount(of, weights=np.exp(ll - np.max(ll)), minlength=len(labels))
         p /= p.sum()
+    done = np.bincount(of, weights=finished, minlength=len(labels)) > 0
+    best_partial = np.full(len(labels), -np.inf)
+    np.maximum.at(best_partial, of, partial)
     # best first; the pruned (p = 0) after the rest, by how well they did until they stopped
-    order = np.lexsort((-np.where(finished, -np.inf, partial), -np.where(finished, ll, -np.inf)))
-    return [(hyps[i].label, float(p[i])) for i in order]
+    order = np.lexsort((-np.where(done, -np.inf, best_partial), -np.where(done, p, -np.inf)))
+    return [(labels[i], float(p[i])) for i in order]

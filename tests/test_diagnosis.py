@@ -33,12 +33,16 @@ def window_of(walked) -> TwinWindow:
 
 
 def test_the_hypotheses_are_every_single_fault_with_the_exact_labels(nominal):
-    labels = [h.label for h in hypotheses(DESC, window_of(nominal))]
+    hyps = hypotheses(DESC, window_of(nominal))
+    labels = list(dict.fromkeys(h.label for h in hyps))
     servos = [f"{leg}.{joint}" for leg in DESC.leg_names for joint in JOINT_NAMES]
     expected = (["nominal"] + [f"{s} {kind}" for s in servos for kind in ("limp", "stuck")]
                 + [f"{leg} missing" for leg in DESC.leg_names] + ["left feet slip", "right feet slip", "all feet slip"]
                 + [f"obstacle {side}" for side in ("front", "left", "right", "back")])
-    assert labels == expected and len(labels) == 64 and len(set(labels)) == 64
+    assert labels == expected and len(labels) == 64
+    # the robot walked forward: the obstacle in front is tried at 5 distances along the way, the others where it stood
+    front = [h.beyond for h in hyps if h.label == "obstacle front"]
+    assert front == [0.0, 0.25, 0.5, 0.75, 1.0] and len(hyps) == 64 + 4
 
 
 def test_a_stuck_hypothesis_holds_the_joint_angle_at_the_window_start(nominal):
@@ -50,7 +54,7 @@ def test_a_stuck_hypothesis_holds_the_joint_angle_at_the_window_start(nominal):
 
 def test_a_fault_the_description_has_is_no_hypothesis(nominal):
     damaged = DESC.with_faults([{"servo": "L2.femur", "kind": "limp"}, {"leg": "R3", "kind": "missing"}])
-    labels = {h.label for h in hypotheses(damaged, window_of(nominal))}
+    labels = {h.label for h in hypotheses(damaged, window_of(nominal))}  # (a set: the obstacle's variants are one)
     assert "L2.femur limp" not in labels and "L2.femur stuck" not in labels and "R3 missing" not in labels
     assert "L2.tibia limp" in labels and len(labels) == 64 - 3
 
