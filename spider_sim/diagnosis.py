@@ -68,7 +68,7 @@ SIDE_DIRECTIONS = {"front": 0.0, "left": math.pi / 2, "right": -math.pi / 2, "ba
 OBSTACLE_HALF_M = (0.05, 0.5, 0.25)  # the hypothesis' obstacle: a slab 10 cm thick, 1 m wide, 0.5 m high
 OBSTACLE_MARGIN_M = 0.005  # gap between the body's reach (plus the measured progress) and the slab
 OBSTACLE_VARIANTS = 5  # distances tried per side when the robot went that way (0, 1/4, ... 1 of the progress)
-OBSTACLE_STEP_M = 0.01  # ... by more than this; else one, at the progress
+OBSTACLE_STEP_M = 0.02  # ... by more than this (estimator jitter and gait sway stay below); else one, at the progress
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
 NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 63): hypotheses the window
 #   cannot tell from nominal (an obstacle behind a robot walking forward) lose to it

@@ -41,8 +41,8 @@ def test_the_hypotheses_are_every_single_fault_with_the_exact_labels(nominal):
                 + [f"obstacle {side}" for side in ("front", "left", "right", "back")])
     assert labels == expected and len(labels) == 64
     # the robot walked forward: the obstacle in front is tried at 5 distances along the way, the others where it stood
-    front = [h.beyond for h in hyps if h.label == "obstacle front"]
-    assert front == [0.0, 0.25, 0.5, 0.75, 1.0] and len(hyps) == 64 + 4
+    distances = {side: [h.beyond for h in hyps if h.label == f"obstacle {side}"] for side in ("front", "left", "right", "back")}
+    assert distances == {"front": [0.0, 0.25, 0.5, 0.75, 1.0], "left": [1.0], "right": [1.0], "back": [1.0]}
 
 
 def test_a_stuck_hypothesis_holds_the_joint_angle_at_the_window_start(nominal):
