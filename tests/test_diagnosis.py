@@ -1,7 +1,7 @@
 """The diagnosis (spider_sim/diagnosis.py): a window walked in the twin with a fault switched on is
 replayed under every single-fault hypothesis, and the true fault comes first.
 
-Windows are 4 s (the benchmark's are 5 s) with the estimator's noise of spider_sim/diagnosis_walk.py.
+Windows are 3 s (the benchmark's are 5 s) with the estimator's noise of spider_sim/diagnosis_walk.py.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from spider_sim.diagnosis import Hypothesis, diagnose, hypotheses, relative_moti
 from spider_sim.diagnosis_walk import walk_window
 
 DESC = load_description()
-WINDOW_S = 4.0
+WINDOW_S = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_the_replay_is_the_twin_itself(nominal):
     (predicted,) = replay(DESC, window, [Hypothesis("nominal")])
     error = relative_motion(predicted) - relative_motion(nominal.true_poses)
     assert np.hypot(error[:, 0], error[:, 1]).max() < 0.001 and np.abs(error[:, 2]).max() < math.radians(0.1)
-    assert relative_motion(nominal.true_poses)[-1, 0] > 0.3  # it did walk (0.1 m/s for 4 s)
+    assert relative_motion(nominal.true_poses)[-1, 0] > 0.25  # it did walk (0.1 m/s for 3 s)
 
 
 def test_a_replay_cut_at_checkpoints_is_the_same_replay_and_the_dropped_stop(nominal):
@@ -80,7 +80,7 @@ def test_a_replay_cut_at_checkpoints_is_the_same_replay_and_the_dropped_stop(nom
         return np.array([True, True, False])
 
     cut = replay(DESC, window, hyps, checkpoint=drop_the_last)
-    assert asked == [(51, (3, 51, 3)), (101, (3, 101, 3)), (151, (3, 151, 3))]  # once a second of the 4 s
+    assert asked == [(51, (3, 51, 3)), (101, (3, 101, 3))]  # once a second of the 3 s
     assert np.abs(cut[:2] - whole[:2]).max() < 1e-3  # rollouts restarted from their states: the same physics
     assert np.all(np.isfinite(cut[2, :51])) and np.all(np.isnan(cut[2, 51:]))
 
@@ -96,6 +96,7 @@ def test_a_nominal_walk_is_diagnosed_nominal(nominal):
     ("L3.femur limp", Walk(vx=0.1), 2),
     ("R2 missing", Walk(vx=0.15, wz=0.2), 3),
     ("L2.tibia stuck", Walk(vx=0.1), 4),
+    ("obstacle front", Walk(vx=0.1), 5),  # a box walked into is a collision, not damage
 ])
 def test_the_injected_fault_is_ranked_first(truth, command, seed):
     walked = walk_window(DESC, truth, command=command, window_s=WINDOW_S, seed=seed)
@@ -111,13 +112,13 @@ def bad(window: TwinWindow, **change) -> TwinWindow:
 
 @pytest.mark.parametrize("change, message", [
     (lambda w: {"q_targets": w.q_targets[:, :, :2]},
-     "diagnosis: window.q_targets must have shape (200, 8, 3), got (200, 8, 2)"),
-    (lambda w: {"est_poses": np.where(np.arange(200)[:, None] == 5, np.nan, w.est_poses)},
+     "diagnosis: window.q_targets must have shape (150, 8, 3), got (150, 8, 2)"),
+    (lambda w: {"est_poses": np.where(np.arange(150)[:, None] == 5, np.nan, w.est_poses)},
      "diagnosis: window.est_poses has NaN or infinite values"),
     (lambda w: {"start_qpos": w.start_qpos[:-1]}, "diagnosis: window.start_qpos must have shape (31,), got (30,)"),
     (lambda w: {"t": w.t[::-1].copy()}, "diagnosis: window.t must increase strictly"),
     (lambda w: {"t": w.t[:5], "q_targets": w.q_targets[:5]}, "diagnosis: window.t must be (T,) with T >= 10 ticks, got shape (5,)"),
-    (lambda w: {"powered": w.powered[:3]}, "diagnosis: window.powered must have shape (200,), got (3,)"),
+    (lambda w: {"powered": w.powered[:3]}, "diagnosis: window.powered must have shape (150,), got (3,)"),
 ])
 def test_a_bad_window_is_one_config_error_naming_the_field(nominal, change, message):
     window = window_of(nominal)
