@@ -54,7 +54,7 @@ import numpy as np
 
 from spider.errors import ConfigError
 from spider.robot.description import JOINT_NAMES, RobotDescription
-from spider.robot.faults import Fault, parse_faults
+from spider.robot.faults import Fault
 from spider.robot.hal import TICK_S
 from spider.robot.servo import ServoLayer
 from spider_sim import faults as fault_model
@@ -72,9 +72,9 @@ OBSTACLE_STEP_M = 0.02  # ... by more than this (estimator jitter and gait sway 
 PARKED_M = 1000.0  # where the slab waits in hypotheses without an obstacle
 NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 63): hypotheses the window
 #   cannot tell from nominal (an obstacle behind a robot walking forward) lose to it
-MIN_TICKS = 10
-CHECKPOINT_S = 1.0  # how often ``diagnose`` drops the hopeless hypotheses
-PRUNE_MARGIN = 30.0  # ... those this far (in log-posterior) below the best so far: p < 1e-13 by then  # a window shorter than this (0.2 s) says nothing
+MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
+CHECKPOINT_S = 1.0  # the replay runs in pieces this long (bounded memory); ``diagnose`` drops the hopeless then
+PRUNE_MARGIN = 30.0  # ... those this far (in log-posterior) below the best so far: p < 1e-13 by then
 
 
 @dataclass(frozen=True)
@@ -298,10 +298,8 @@ def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis
     # servo power: one rollout per run of ticks at the same power (the model option cannot change mid-rollout)
     step_power = w["powered"][np.clip(np.searchsorted(offsets, np.arange(steps), side="right") - 1, 0, len(offsets) - 1)]
     power_cuts = {int(j) for j in np.flatnonzero(np.diff(step_power)) + 1}
-    checks = set()
-    if checkpoint is not None:  # at ticks, so the poses asked about are all there
-        every = max(1, round(CHECKPOINT_S / dt))
-        checks = {int(offsets[np.searchsorted(offsets, j)]) for j in range(every, steps, every)} - {steps}
+    every = max(1, round(CHECKPOINT_S / dt))  # pieces end at ticks, so the poses a checkpoint is asked about are all there
+    checks = {int(offsets[np.searchsorted(offsets, j)]) for j in range(every, steps, every)} - {steps}
     cuts = sorted({0, steps} | power_cuts | checks)
     nstate = states.shape[1]
     root = 1 + scene.ids.root_qpos  # FULLPHYSICS: time, qpos, qvel, act
@@ -321,7 +319,7 @@ def replay(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis
             pool.rollout([models[i] for i in alive], datas, states, ctrl[None, a:b], state=out)
             poses[alive, a + 1:b + 1] = _pose(out, root)
             states = out[:, -1].copy()
-            if b in checks:
+            if b in checks and checkpoint is not None:
                 k = int(np.searchsorted(offsets, b)) + 1
                 keep = np.asarray(checkpoint(k, poses[:, offsets[:k]]), dtype=bool)[alive]
                 alive, states = alive[keep], states[keep]

@@ -49,11 +49,13 @@ class WalkedWindow:
 
 
 def walk_window(description: RobotDescription, truth: str = "nominal", command: Walk = Walk(vx=0.1), lead_s: float = 3.0,
-                window_s: float = 5.0, seed: int = 0, est_noise: tuple[float, float] = (EST_NOISE_M, EST_NOISE_RAD)) -> WalkedWindow:
+                window_s: float = 5.0, seed: int = 0, est_noise: tuple[float, float] = (EST_NOISE_M, EST_NOISE_RAD),
+                power_off: tuple[float, float] | None = None) -> WalkedWindow:
     """Walk the nominal ``description`` with ``command``, switch on ``truth`` at ``lead_s``, record ``window_s``.
 
     ``truth``: "nominal", "L3.femur limp", "L3.tibia stuck" (at its angle then), "L3 missing",
     "all feet slip" / "left feet slip" / "right feet slip", "obstacle front" (left, right, back).
+    ``power_off``: (from, to) [s] into the window the servos are off (limp; the gait keeps commanding).
     """
     from spider_sim.robot import SimRobot
 
@@ -76,6 +78,9 @@ def walk_window(description: RobotDescription, truth: str = "nominal", command: 
     for k in range(n):
         t[k] = robot.now()
         poses[k] = robot.true_pose()
+        if power_off is not None:
+            powered[k] = not power_off[0] - 1e-9 <= t[k] - t0 < power_off[1] - 1e-9
+            robot.set_servo_power(bool(powered[k]))
         q[k] = gait.step(None, TICK_S)
         robot.command_joints(q[k])
         robot.sleep_until(t0 + (k + 1) * TICK_S)

@@ -69,6 +69,17 @@ def test_the_replay_is_the_twin_itself(nominal):
     assert relative_motion(nominal.true_poses)[-1, 0] > 0.25  # it did walk (0.1 m/s for 3 s)
 
 
+def test_the_replay_follows_the_servo_power_off_and_on_again():
+    """Limp from 1 s to 2 s (the body sinks, the gait keeps commanding), then the servos hold where the horns are."""
+    walked = walk_window(DESC, "nominal", window_s=WINDOW_S, seed=6, power_off=(1.0, 2.0))
+    window = window_of(walked)
+    assert window.powered.sum() == 100 and not window.powered[50:100].any()
+    assert relative_motion(walked.true_poses)[-1, 0] < 0.25  # a limp second costs progress (powered all along: 0.31 m)
+    (predicted,) = replay(DESC, window, [Hypothesis("nominal")])
+    error = relative_motion(predicted) - relative_motion(walked.true_poses)
+    assert np.hypot(error[:, 0], error[:, 1]).max() < 0.001 and np.abs(error[:, 2]).max() < math.radians(0.1)
+
+
 def test_a_replay_cut_at_checkpoints_is_the_same_replay_and_the_dropped_stop(nominal):
     window = window_of(nominal)
     hyps = [h for h in hypotheses(DESC, window) if h.label in ("nominal", "L1 missing", "R2.femur limp")]
