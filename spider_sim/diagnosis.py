@@ -95,6 +95,7 @@ class _Scene:
     ids: SceneIds
     sites: FaultSites
     slab: int  # geom id of the obstacle slab
+    faults: tuple[Fault, ...]  # the description's, switched on in ``model`` (the mid-run form: one size signature)
 
 
 _scenes: dict[int, tuple[RobotDescription, _Scene]] = {}
@@ -107,7 +108,7 @@ def _scene(description: RobotDescription) -> _Scene:
         hit = _scenes.get(id(description))
         if hit is not None and hit[0] is description:
             return hit[1]
-        nominal = description.with_faults(None)  # faults are switched on per hypothesis, on the same model
+        nominal = description.with_faults(None)  # faults are switched on in the compiled model, below and per hypothesis
         spec, spawn = build_scene_spec(nominal, None)
         # built turned (any angle but 0): a geom built in its body's orientation keeps it (MuJoCo's
         # geom_sameframe), and the slab is turned per hypothesis in the compiled model
@@ -117,7 +118,10 @@ def _scene(description: RobotDescription) -> _Scene:
         ids = scene_ids(model, nominal, spawn)
         tibias = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{PREFIX}{leg}_tibia") for leg in nominal.leg_names])
         slab = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "diagnosis_obstacle")
-        scene = _Scene(model, ids, FaultSites(ids.actuator, tibias, ids.foot_geom), slab)
+        scene = _Scene(model, ids, FaultSites(ids.actuator, tibias, ids.foot_geom), slab, tuple(description.faults))
+        data = mujoco.MjData(model)
+        for fault in scene.faults:  # the description's own faults act in every hypothesis
+            fault_model.switch_on(model, data, scene.sites, fault)
         if len(_scenes) > 8:
             _scenes.clear()
         _scenes[id(description)] = (description, scene)
@@ -255,8 +259,8 @@ def _initial_state(model: mujoco.MjModel, scene: _Scene, w: dict[str, np.ndarray
     data.qvel[:] = w["start_qvel"]
     servo_held = w["q_targets"][0] if w["powered"][0] else data.qpos[scene.ids.joint_qpos]
     data.act[scene.ids.act] = servo_held
-    for f in hyp.faults:
-        if f.kind == "stuck":  # the burnt servo holds where the joint was
+    for f in scene.faults + hyp.faults:
+        if f.kind == "stuck":  # the burnt servo holds its angle
             data.act[scene.ids.act[f.leg_index, f.joint_index]] = math.radians(f.value)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty(mujoco.mj_stateSize(model, spec))

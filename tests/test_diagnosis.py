@@ -59,6 +59,18 @@ def test_a_fault_the_description_has_is_no_hypothesis(nominal):
     assert "L2.tibia limp" in labels and len(labels) == 64 - 3
 
 
+def test_the_descriptions_own_fault_acts_in_every_replay():
+    damaged = DESC.with_faults([{"servo": "L2.femur", "kind": "limp"}])
+    walked = walk_window(damaged, "nominal", window_s=WINDOW_S, seed=7)  # the damaged twin, nothing new
+    window = window_of(walked)
+    replays = replay(damaged, window, [Hypothesis("nominal")])
+    nominal_twin = replay(DESC, window, [Hypothesis("nominal")])
+    error = relative_motion(replays[0]) - relative_motion(walked.true_poses)
+    assert np.hypot(error[:, 0], error[:, 1]).max() < 0.001
+    off = relative_motion(nominal_twin[0]) - relative_motion(walked.true_poses)
+    assert np.hypot(off[:, 0], off[:, 1]).max() > 0.005  # the intact twin would have gone elsewhere
+
+
 def test_the_replay_is_the_twin_itself(nominal):
     """The same targets from the same start: the nominal replay follows the walked twin to a millimetre
     (servo slew and stall limits, quantisation and PWM latching all in the rollout)."""
