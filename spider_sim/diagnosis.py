@@ -16,8 +16,8 @@ model with a few fields changed and ``mujoco.rollout`` can step them all in C th
 The servo model is the twin's own: the ``pid`` actuators (slew limit, stall torque) are in the
 model, the targets go through the ServoLayer's quantisation and are latched on 20 ms PWM periods
 exactly as ``SimRobot.sleep_until`` does. What the window does not carry is the servo's slewing
-setpoint (the actuator activation); it is rebuilt as the quantised first target (the setpoint has
-caught up with it whenever the servo is not at its speed limit), and the measured effect of that
+setpoint (the actuator activation); it is rebuilt as the first target (the setpoint has caught up
+with it whenever the servo is not at its speed limit), and the measured effect of that
 choice is in docs/design.md ("Diagnosis").
 
 Score (``log_likelihoods``, ``NoiseModel``): the predicted body motion relative to the window
@@ -169,7 +169,9 @@ def check_window(description: RobotDescription, window: Any) -> dict[str, np.nda
 def default_hypotheses(description: RobotDescription, window: Any) -> list[Hypothesis]:
     """Each servo limp, each servo stuck at its angle at the window start, each leg missing, low foot
     friction on the left, the right and all feet, an unmapped obstacle in contact (front, left, right,
-    back), plus 'nominal': 64 for a description without faults.
+    back), plus 'nominal': 64 labels for a description without faults. An obstacle on a side the
+    robot went more than OBSTACLE_STEP_M towards is tried at OBSTACLE_VARIANTS distances, entries
+    sharing its label (``diagnose`` sums them into one answer).
 
     Hypotheses that would double a fault the description already has are left out (the twin
     believes in the description: its faults act in every hypothesis).
