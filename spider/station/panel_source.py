@@ -9,12 +9,16 @@ the browser never queues motion. What the panel holds:
   while the person keeps the servos off (as the keyboard source does);
 - one-shot gait commands (ServoPower(True), SetPattern, Posture): given on one tick, then the
   held command again;
-- loop events (SetMapping, LidarMode, Goal, SetPose, GlobalLocalize) from ``events()``.
+- loop events (SetMapping, LidarMode, Goal, CancelGoal, SetPose, GlobalLocalize) from ``events()``;
+- the panel's settings (drive speed and turn rate, gait pattern, body height, roll, pitch): what
+  the person last chose, so a reloaded or a watching page shows the robot's state, not defaults.
 
 Stop gives Stop for ``STOP_HOLD_S`` (long enough for the stack to cancel a navigator goal), then
 the panel is idle (``None``: the navigator or a script may drive). The watchdog: a controlling page
 that has sent nothing (its heartbeat is 10 Hz) for ``WATCHDOG_S`` or that disconnected holds Stop,
-the link watchdog's rule.
+the link watchdog's rule. Every stop the person at the page did not ask for (watchdog, page closed,
+control taken, a watching page's STOP) is announced: ``stopped`` (seq, why, by) goes to every page, so a
+latched button un-latches and the page says why the robot stopped.
 """
 
 from __future__ import annotations
@@ -27,12 +31,13 @@ import numpy as np
 
 from gait.kinematics import LegGeometry, foot_positions, leg_ik
 from spider.runtime.vocabulary import (
-    Command, GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern,
+    CancelGoal, Command, GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern,
     SetPose, Stop, Walk,
 )
 
 WATCHDOG_S = 0.5
 STOP_HOLD_S = 0.5
+STOP_WHY = ("watchdog", "closed", "take_over", "watcher")  # why a stop was not the controlling person's own
 
 
 class PanelSource:
@@ -53,6 +58,8 @@ class PanelSource:
         self.watchdog_trips = 0
         self.watchdog_tripped = False
         self.commands_taken = 0
+        self.stopped = {"seq": 0, "why": None, "by": None, "wall_s": None}  # the last stop not asked for by the controller
+        self.settings = {"speed_mps": 0.1, "turn_rad_s": 0.5, "pattern": None, "height_m": None, "roll": 0.0, "pitch": 0.0}
 
     # ---- server side (web thread) ------------------------------------------------------------
     def heard(self) -> None:
@@ -61,14 +68,28 @@ class PanelSource:
             self._last_heard = self._clock()
             self.watchdog_tripped = False
 
-    def controller_gone(self) -> None:
-        """The controlling page closed or control moved to another page: stop now."""
+    def controller_gone(self, why: str = "closed", by: int | None = None) -> None:
+        """The controlling page closed (``closed``) or page ``by`` took control (``take_over``): stop now."""
         with self._lock:
             self._last_heard = None
             if self._moving():
                 self._hold(Stop(), STOP_HOLD_S)
                 self.watchdog_trips += 1
                 self.watchdog_tripped = True
+                self._announce(why, by)
+
+    def stop_from_watcher(self, by: int) -> None:
+        """A watching page pressed STOP: it cannot drive, but any page may stop the robot (an e-stop is for everyone)."""
+        with self._lock:
+            moving = self._moving()
+            self._hold(Stop(), STOP_HOLD_S)
+            if moving:
+                self._announce("watcher", by)
+
+    @property
+    def walking(self) -> bool:
+        """The panel holds a Walk (a button held or latched, the joystick): what a latched button shows."""
+        return isinstance(self._held, Walk)
 
     def submit(self, kind: str, p: dict) -> dict | None:
         """A checked message from the controlling page; returns a reply for the page or None."""
@@ -91,8 +112,10 @@ class PanelSource:
                     self._hold(ServoPower(False), float("inf"))
             elif kind == "pattern":
                 self._oneshot.append(SetPattern(p["name"]))
+                self.settings["pattern"] = p["name"]
             elif kind == "posture":
                 self._oneshot.append(Posture(p["height_m"], p["roll"], p["pitch"]))
+                self.settings.update(height_m=p["height_m"], roll=p["roll"], pitch=p["pitch"])
             elif kind == "leg_foot":
                 target = np.asarray(p["xyz"], dtype=float)
                 reached, ok = self.reachable_foot(p["leg"], target)
@@ -106,6 +129,10 @@ class PanelSource:
                 self._events.append(LidarMode(p["rate_hz"], p["sector"]))
             elif kind == "goal":
                 self._events.append(Goal(p["x"], p["y"], p["yaw"]))
+            elif kind == "cancel_goal":
+                self._events.append(CancelGoal())
+            elif kind == "drive_settings":
+                self.settings.update(speed_mps=p["speed_mps"], turn_rad_s=p["turn_rad_s"])
             elif kind == "set_pose":
                 self._events.append(SetPose(p["x"], p["y"], p["yaw"]))
             elif kind == "global_localize":
@@ -127,6 +154,7 @@ class PanelSource:
                 self._hold(Stop(), STOP_HOLD_S)  # the page went quiet: the link watchdog's rule
                 self.watchdog_trips += 1
                 self.watchdog_tripped = True
+                self._announce("watchdog", None)
             if self._oneshot:
                 c = self._oneshot.pop(0)
             else:
@@ -145,6 +173,9 @@ class PanelSource:
     def _hold(self, c: Command, for_s: float) -> None:
         self._held = c
         self._held_until = self._clock() + for_s
+
+    def _announce(self, why: str, by: int | None) -> None:
+        self.stopped = {"seq": self.stopped["seq"] + 1, "why": why, "by": by, "wall_s": time.time()}
 
     def _moving(self) -> bool:
         return isinstance(self._held, (Walk, LegFoot, LegJoints))

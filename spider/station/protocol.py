@@ -95,6 +95,8 @@ FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "mapping": (("on",), ()),
     "lidar_mode": (("rate_hz", "sector"), ()),
     "goal": (("x", "y"), ("yaw",)),
+    "cancel_goal": ((), ()),
+    "drive_settings": (("speed_mps", "turn_rad_s"), ()),
     "set_pose": (("x", "y", "yaw"), ()),
     "global_localize": ((), ()),
     "save_map": ((), ()),
@@ -133,6 +135,8 @@ def _check(kind: str, p: dict, lim: Limits) -> dict:
         if math.hypot(out["vx"], out["vy"]) > lim.max_speed_mps + 1e-9:
             raise Rejected("out_of_range", f"speed {math.hypot(out['vx'], out['vy']):.3f} m/s > {lim.max_speed_mps:g}")
         return out
+    if kind == "drive_settings":  # the speeds the drive buttons and keys use (kept by the server for every page)
+        return {"speed_mps": _num(p, "speed_mps", 0.0, lim.max_speed_mps), "turn_rad_s": _num(p, "turn_rad_s", 0.0, lim.max_yaw_rate_rad_s)}
     if kind in ("power", "mapping"):
         return {"on": _bool(p, "on")}
     if kind == "pattern":

@@ -4,7 +4,10 @@ It only translates: the loop's state stream -> each browser's socket (one bounde
 subscription per client, throttled to ``STATE_HZ``; map and matcher grids when new, at most
 ``MAP_HZ``), and checked browser messages -> the panel command source. Access (``TokenGate``): a
 random token in the printed URL, then a cookie; every page, file and socket without it gets 403.
-One controlling browser at a time (``take_control``); the others watch.
+One controlling browser at a time (``take_control``); the others watch, and may only press STOP (an
+e-stop is for everyone, as on a teach pendant). ``RunHistory`` (an inline observer of the stream)
+keeps the trail from the run's start, the loop closures and the lidar mode outcomes, so a page
+opened late shows the whole run.
 
 Why this stack: Starlette and uvicorn are the well-kept ASGI pair under FastAPI (HTTP, cookies,
 static files, websockets via the ``websockets`` library), so no HTTP or websocket framing is
@@ -37,6 +40,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from slam.map_io import write_map
 from spider.robot.servo import ServoLayer
 from spider.station import protocol, views
+from spider.station.history import RunHistory
 from spider.station.panel_source import PanelSource
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -111,8 +115,17 @@ class Station:
         self._lock = threading.Lock()
         self._cache: dict[str, tuple[int, str | None]] = {}  # kind -> (seq, encoded frame) shared by clients
         self.sim = hasattr(session.robot, "true_pose")
+        estimator = getattr(session, "estimator", None)
+        self.mode = "localization" if callable(getattr(estimator, "extra", None)) else "mapping"  # a localiser publishes particles
+        self.history = session.stream.attach(RunHistory())
+        gait = getattr(session, "gait", None)
+        if gait is not None:  # the panel's settings start from the robot's own
+            panel.settings["pattern"] = panel.settings["pattern"] or gait.pattern_name
+            if panel.settings["height_m"] is None:
+                panel.settings["height_m"] = float(gait.params.body_height_m)
         routes = [
             Route("/", self.index), Route("/download/{name}", self.download), WebSocketRoute("/ws", self.socket),
+            Route("/favicon.ico", self.favicon),
             Mount("/static", StaticFiles(directory=STATIC), name="static"),
         ]
         self.app = TokenGate(Starlette(routes=routes), self.token)
@@ -120,6 +133,9 @@ class Station:
     # ---- HTTP -------------------------------------------------------------------------------
     async def index(self, request: Any) -> Response:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
+
+    async def favicon(self, request: Any) -> Response:
+        return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml")
 
     async def download(self, request: Any) -> Response:
         name = request.path_params["name"]
@@ -141,6 +157,9 @@ class Station:
         hello = views.hello(self.desc, self.geom, self.limits, cid, self.sim)
         mode = getattr(self.session.robot, "lidar_mode", None)  # the mode at start (the loop's status has it once changed)
         hello["lidar_mode"] = views.plain(mode()) if mode is not None else None
+        hello["mode"] = self.mode
+        hello["history"] = self.history.view()
+        hello["settings"] = dict(self.panel.settings)
         await ws.send_text(protocol.encode("hello", hello))
         sender = asyncio.create_task(self._send_loop(client))
         try:
@@ -152,7 +171,7 @@ class Station:
                 self.clients.pop(cid, None)
                 if self.controller == cid:
                     self.controller = None
-                    self.panel.controller_gone()  # the controlling page went away: stop
+                    self.panel.controller_gone("closed", cid)  # the controlling page went away: stop
 
     async def _receive_loop(self, c: Client) -> None:
         while True:
@@ -172,7 +191,9 @@ class Station:
                 self._take_control(c.id)
                 continue
             if c.id != self.controller:
-                if kind != "ping":
+                if kind == "stop":  # any page may stop the robot; only the controlling page drives
+                    self.panel.stop_from_watcher(c.id)
+                elif kind != "ping":
                     self._reject(c, protocol.Rejected("not_in_control", f"{kind}: this page is watching; press 'take control'"))
                     await self._send(c, "rejected", {"kind": "not_in_control", "reason": "watching: press 'take control'"})
                 continue
@@ -189,7 +210,7 @@ class Station:
         with self._lock:
             if self.controller != cid:
                 if self.controller is not None:
-                    self.panel.controller_gone()  # the robot stops when control changes hands
+                    self.panel.controller_gone("take_over", cid)  # the robot stops when control changes hands
                 self.controller = cid
             self.panel.heard()
 
@@ -263,7 +284,9 @@ class Station:
         p = self.panel
         return {"you": c.id, "controller": self.controller, "in_control": c.id == self.controller, "clients": len(self.clients),
                 "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()), "last_rejection": self.last_rejection,
-                "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status}
+                "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status,
+                "walking": p.walking, "stopped": dict(p.stopped), "settings": dict(p.settings), "lidar": self.history.lidar_view(),
+                "mode": self.mode}
 
     def _save_map(self) -> dict:
         snap = self.session.stream.latest

@@ -101,7 +101,12 @@ def grid_map(snap: Any) -> dict | None:
 
 
 def debug(snap: Any) -> dict | None:
-    """The matcher's correlation grid (probabilities) and score grid of the latest match as grey PNGs."""
+    """The matcher's correlation grid (probabilities) and score grid of the latest match as grey PNGs.
+
+    The page captions them with what they are and their scale: the correlation grid is the submap's
+    occupancy probability (black 0 .. white 1), ``correlation_shape`` cells of ``resolution`` m; the score
+    grid is the match score over the x/y shifts of +-``window_m`` at the best angle, stretched from
+    ``score_min`` (black) to ``score_max`` (white)."""
     d = snap.debug
     if not d or d.get("correlation_grid") is None:
         return None
@@ -110,10 +115,15 @@ def debug(snap: Any) -> dict | None:
     span = float(np.ptp(score)) if score.size else 0.0
     score_px = (255 * (score - score.min()) / span) if span > 0 else np.zeros_like(score)
     lc = d.get("loop_closures", 0)
+    res = d.get("resolution")
+    win = (score.shape[0] - 1) // 2
     return {"seq": int(snap.debug_seq), "correlation_png": _png((255 * np.clip(corr, 0, 1))[::-1].astype(np.uint8)),
-            "score_png": _png(score_px[::-1].astype(np.uint8)), "resolution": d.get("resolution"),
+            "score_png": _png(score_px[::-1].astype(np.uint8)), "resolution": res,
             "origin": list(d.get("correlation_grid_origin") or (0.0, 0.0)), "loop_closures": lc if isinstance(lc, int) else len(lc),
-            "score_max": round(float(score.max()), 4) if score.size else None}
+            "score_max": round(float(score.max()), 4) if score.size else None,
+            "score_min": round(float(score.min()), 4) if score.size else None,
+            "correlation_shape": [int(corr.shape[0]), int(corr.shape[1])], "score_shape": [int(score.shape[0]), int(score.shape[1])],
+            "window_m": None if res is None else round(win * float(res), 4), "submap": plain(d.get("submap_index"))}
 
 
 def _localization(loc: Any) -> dict:

@@ -36,6 +36,9 @@
     draw();
   }
   cv.addEventListener("pointerdown", (ev) => {
+    if (!station.inControl) { station.notice("watching: press 'take control' to drive from this page"); return; }
+    const st = station.last.state;
+    if (st && !st.powered) { station.notice("not walking: the servos are off (press 'servos ON')"); return; }
     const b = cv.getBoundingClientRect(), py = (ev.clientY - b.top) * cv.height / b.height;
     joy.mode = py >= STRIP.y - 4 ? "strip" : "pad"; joy.active = true; cv.setPointerCapture(ev.pointerId);
     update(ev); send(); joy.timer = setInterval(send, 100);

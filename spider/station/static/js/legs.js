@@ -97,16 +97,26 @@
   }
   legs.select = function (L) {
     legs.selected = L; el("leg-sel").textContent = L === null ? "click a foot" : station.hello.leg_names[L];
-    const s = station.last.state; if (!s || L === null) return;
+    for (let j = 0; j < 3; j++) station.block(el("q" + j), L === null);
+    const s = station.last.state;
+    if (!s || L === null) { for (let j = 0; j < 3; j++) el("q" + j + "-v").textContent = "select a leg"; return; }
     const g = G();
-    for (let j = 0; j < 3; j++) Object.assign(el("q" + j), { min: g.lower[j], max: g.upper[j], value: s.q[L][j] });
+    for (let j = 0; j < 3; j++) {
+      Object.assign(el("q" + j), { min: g.lower[j], max: g.upper[j], value: s.q[L][j] });
+      el("q" + j + "-v").textContent = (s.q[L][j] * 180 / Math.PI).toFixed(1) + "°";
+    }
+    el("leg-msg").textContent = `${station.hello.leg_names[L]} selected: drag its foot (top view: x, y; side view: reach, height) or move the joint sliders`;
+    el("leg-msg").className = "hint";
   };
   top.addEventListener("pointerdown", (ev) => {
     const s = station.last.state; if (!s) return;
     const b = top.getBoundingClientRect(), px = (ev.clientX - b.left) * top.width / b.width, py = (ev.clientY - b.top) * top.height / b.height;
     let best = null, bd = 18;
     for (let L = 0; L < 8; L++) { const f = topPx(s.feet[L][0], s.feet[L][1]); const d = Math.hypot(f[0] - px, f[1] - py); if (d < bd) { bd = d; best = L; } }
-    if (best !== null) { if (best !== legs.selected) legs.select(best); legs.dragging = { view: "top", z: s.feet[best][2] }; top.setPointerCapture(ev.pointerId); }
+    if (best === null) return;
+    if (best !== legs.selected) legs.select(best);
+    if (!station.inControl) { station.notice("watching: press 'take control' to move a leg"); return; }  // a watcher may look, not move
+    legs.dragging = { view: "top", z: s.feet[best][2] }; top.setPointerCapture(ev.pointerId);
   });
   top.addEventListener("pointermove", (ev) => {
     if (!legs.dragging || legs.dragging.view !== "top") return;
@@ -118,7 +128,7 @@
     const b = top.getBoundingClientRect(), [x, y] = topXY((ev.clientX - b.left) * top.width / b.width, (ev.clientY - b.top) * top.height / b.height);
     sendFoot([x, y, legs.dragging.z], true); legs.dragging = null;
   });
-  side.addEventListener("pointerdown", (ev) => { if (legs.selected !== null) { legs.dragging = { view: "side", h: legs.heading(legs.selected) }; side.setPointerCapture(ev.pointerId); sideMove(ev, false); } });
+  side.addEventListener("pointerdown", (ev) => { if (legs.selected !== null && station.inControl) { legs.dragging = { view: "side", h: legs.heading(legs.selected) }; side.setPointerCapture(ev.pointerId); sideMove(ev, false); } });
   function sideMove(ev, force) {
     const b = side.getBoundingClientRect(), [r, z] = sideRZ((ev.clientX - b.left) * side.width / b.width, (ev.clientY - b.top) * side.height / b.height);
     const m = G().mount[legs.selected], h = legs.dragging.h;

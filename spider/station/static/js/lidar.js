@@ -30,9 +30,11 @@
   };
   station.on("hello", (h) => { view.range_m = Math.min(6, h.lidar.max_range_m); });
   station.on("state", (s) => {
-    const m = (s.status && s.status.lidar_mode) || (station.hello && station.hello.lidar_mode), err = s.status && s.status.refused;
+    // the refusal is shown while it is the latest outcome: a later accepted request clears it (spider/station/history.py)
+    const lid = s.panel.lidar || {}, m = (s.status && s.status.lidar_mode) || (station.hello && station.hello.lidar_mode);
+    const err = lid.last === "refused" ? lid.refused : null;
     el("lidar-mode").className = "hint" + (err ? " warn" : "");
-    const refused = err ? ` — last request refused: ${err}` : "";
+    const refused = (err ? ` — last request refused: ${err}` : "") + (lid.refusals ? ` (${lid.refusals} refused so far)` : "");
     if (!m) { el("lidar-mode").textContent = "mode: not reported yet (or no lidar mode on this backend)" + refused; return; }
     const sec = m.sector ? m.sector.map((a) => (a * 180 / Math.PI).toFixed(0)).join("..") + "°" : "360°";
     // LidarModeInfo (spider.robot.hal): rate_hz, sector, samples_per_rev, adjustable, note ("rate fixed on A1" ...)
