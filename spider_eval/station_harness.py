@@ -124,9 +124,9 @@ def browser():
             b.close()
 
 
-def open_panel(b, base: str, token: str):
-    """A new page (own cookie jar) on the panel, logged in with the token, connected."""
-    ctx = b.new_context(viewport={"width": 1500, "height": 1100})
+def open_panel(b, base: str, token: str, width: int = 1280, height: int = 720):
+    """A new page (own cookie jar) on the panel, logged in with the token, connected (a laptop's 1280x720 by default)."""
+    ctx = b.new_context(viewport={"width": width, "height": height})
     page = ctx.new_page()
     page.goto(f"{base}/?token={token}")
     page.wait_for_function("window.station && station.last.state && station.hello", timeout=30000)

@@ -183,3 +183,77 @@ def test_views_turn_a_snapshot_into_json_frames_with_no_nan_and_the_servo_clamp_
     assert json.loads(frames["scan"])[1]["ranges"][3] is None
     m = json.loads(frames["map"])[1]
     assert (m["width"], m["height"], m["walls"]) == (30, 20, 30)
+
+
+def test_cancel_goal_and_drive_settings_are_checked_and_reach_the_loop_and_the_panel():
+    from spider.runtime.vocabulary import CancelGoal
+
+    assert protocol.decode('["cancel_goal", {}]', LIMITS) == ("cancel_goal", {})
+    with pytest.raises(protocol.Rejected) as exc:
+        protocol.decode('["cancel_goal", {"now": true}]', LIMITS)
+    assert exc.value.kind == "unknown_field"
+    for bad in ('["drive_settings", {"speed_mps": 0.5, "turn_rad_s": 0.5}]', '["drive_settings", {"speed_mps": 0.1, "turn_rad_s": -1}]'):
+        with pytest.raises(protocol.Rejected) as exc:
+            protocol.decode(bad, LIMITS)
+        assert exc.value.kind == "out_of_range"
+    src, _ = panel()
+    src.submit("cancel_goal", {})
+    assert src.events() == [CancelGoal()]
+    # what the person set is kept for pages that open later (a reload, a watching page)
+    src.submit(*protocol.decode('["drive_settings", {"speed_mps": 0.2, "turn_rad_s": 0.7}]', LIMITS))
+    src.submit("posture", {"height_m": 0.1, "roll": 0.05, "pitch": 0.0})
+    src.submit("pattern", {"name": "ripple"})
+    assert src.settings == {"speed_mps": 0.2, "turn_rad_s": 0.7, "pattern": "ripple", "height_m": 0.1, "roll": 0.05, "pitch": 0.0}
+
+
+def test_every_stop_the_driving_person_did_not_ask_for_is_announced_with_why_and_who():
+    src, clock = panel()
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    assert src.walking and src.stopped["seq"] == 0
+    clock.t += WATCHDOG_S + 0.01
+    assert src.command(0.0) == Stop() and not src.walking
+    assert (src.stopped["seq"], src.stopped["why"]) == (1, "watchdog")
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    src.controller_gone("take_over", 3)
+    assert (src.stopped["seq"], src.stopped["why"], src.stopped["by"]) == (2, "take_over", 3)
+    src.controller_gone("closed", 3)  # standing already: nothing stopped, nothing announced
+    assert src.stopped["seq"] == 2
+    src.heard()
+    src.submit("walk", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+    src.stop_from_watcher(4)  # any page's STOP stops the robot
+    assert src.command(0.0) == Stop() and (src.stopped["seq"], src.stopped["why"], src.stopped["by"]) == (3, "watcher", 4)
+    src.submit("stop", {})  # the driving person's own stop is not announced
+    assert src.stopped["seq"] == 3
+
+
+def _snap(t, pose, status=None):
+    from spider.runtime.stream import Snapshot
+
+    return Snapshot(t=t, tick=int(t * 50), command=Stop(), source="", q=np.zeros((8, 3)), phases=np.zeros(8), powered=True,
+                    pose=np.asarray(pose, dtype=float), odom=np.zeros(3), status=status or {})
+
+
+def test_run_history_keeps_the_trail_splits_it_at_a_jump_and_counts_lidar_refusals_until_one_is_accepted():
+    from spider.station.history import JUMP_M, TRAIL_STEP_M, RunHistory
+
+    h = RunHistory()
+    t = 0.0
+    for i in range(101):  # 1 m along x at 5 mm a tick
+        t += 0.02
+        h.publish(_snap(t, [0.005 * i, 0.0, 0.0], {"loop_closures": 1 if i > 50 else 0}))
+    h.publish(_snap(t + 0.02, [3.0, 2.0, 0.0], {"loop_closures": 1}))  # a set pose: a jump, not a path
+    h.publish(_snap(t + 0.04, [3.0, 2.0 + TRAIL_STEP_M, 0.0], {"loop_closures": 1}))
+    v = h.view()
+    assert len(v["trail"]) == 2 and v["jumps"] == 1 and v["jump_m"] == JUMP_M
+    first = np.array(v["trail"][0])
+    assert first[0].tolist() == [0.0, 0.0] and abs(first[-1, 0] - 0.5) < TRAIL_STEP_M and len(first) == 26  # every 2 cm
+    assert v["trail"][1] == [[3.0, 2.0], [3.0, 2.02]]
+    assert v["closures"] == [[0.255, 0.0]]  # where the robot was when SLAM closed the loop
+    # the loop formats each refusal anew (an f-string): equal text, a new object
+    refusal_a, refusal_b, mode = "".join(["LidarMode(12 Hz)", ": refused"]), "".join(["LidarMode(12 Hz)", ": refused"]), object()
+    for status in ({"refused": refusal_a}, {"refused": refusal_a}, {"refused": refusal_b}):  # a new refusal is a new object
+        h.publish(_snap(9.0, [3.0, 2.02, 0.0], status))
+    assert h.lidar_view() == {"requests": 2, "refusals": 2, "last": "refused", "refused": refusal_b}
+    h.publish(_snap(9.02, [3.0, 2.02, 0.0], {"refused": refusal_b, "lidar_mode": mode}))  # a later request accepted
+    h.publish(_snap(9.04, [3.0, 2.02, 0.0], {"refused": refusal_b, "lidar_mode": mode}))
+    assert h.lidar_view() == {"requests": 3, "refusals": 2, "last": "accepted", "refused": None}

@@ -76,7 +76,7 @@ class RunHistory:
             self._count += 1
             return
         last = self.segments[-1][-1]
-        if math.hypot(xy[0] - last[0], xy[1] - last[1]) >= TRAIL_STEP_M:
+        if math.hypot(xy[0] - last[0], xy[1] - last[1]) >= TRAIL_STEP_M - 1e-9:
             self.segments[-1].append(xy)
             self._count += 1
             if self._count > MAX_POINTS:

@@ -69,6 +69,7 @@
   });
   el("stop").addEventListener("click", () => drive.stop());
   let settingsSent = 0, settingsTimer = null;
+  const edited = {};  // slider id -> when this page last changed it
   function sendSettings() {  // the server keeps them: a reload and the watching pages show the same speeds
     clearTimeout(settingsTimer);
     const now = performance.now();
@@ -76,8 +77,8 @@
     settingsSent = now;
     station.send("drive_settings", { speed_mps: speed(), turn_rad_s: turn() });
   }
-  el("speed").oninput = el("turn").oninput = () => {
-    show(); sendSettings();
+  el("speed").oninput = el("turn").oninput = (ev) => {
+    edited[ev.target.id] = performance.now(); show(); sendSettings();
     if (drive.latched) drive.walk(DIRS[drive.latched.dataset.drive]);
   };
   document.addEventListener("keydown", (ev) => {
@@ -88,7 +89,8 @@
     if (!station.inControl) return;
     if (KEYS[k]) { if (drive.walk(KEYS[k])) drive.keyDir = KEYS[k]; return; }
     if (SPEED_KEYS[k]) {
-      el("speed").value = speed() * SPEED_KEYS[k][0]; el("turn").value = turn() * SPEED_KEYS[k][1]; show(); sendSettings();
+      el("speed").value = speed() * SPEED_KEYS[k][0]; el("turn").value = turn() * SPEED_KEYS[k][1];
+      edited.speed = edited.turn = performance.now(); show(); sendSettings();
       if (drive.keyDir) drive.walk(drive.keyDir);
       return;
     }
@@ -105,14 +107,16 @@
   el("pattern").onchange = () => station.send("pattern", { name: el("pattern").value });
   const POSTURE = ["height", "roll", "pitch"];
   function showPosture() { POSTURE.forEach((id) => (el(id + "-v").textContent = parseFloat(el(id).value).toFixed(3) + (id === "height" ? " m" : " rad"))); }
-  function posture() {
+  function posture(ev) {
+    if (ev) edited[ev.target.id] = performance.now();
     station.send("posture", { height_m: parseFloat(el("height").value), roll: parseFloat(el("roll").value), pitch: parseFloat(el("pitch").value) });
     showPosture();
   }
   POSTURE.forEach((id) => (el(id).oninput = posture));
   function applySettings(st) {  // the server's settings, except on a slider the person is moving right now
     if (!st) return;
-    const busy = (e) => station.inControl && document.activeElement === e && e.matches(":active");
+    // a slider being moved, or moved in the last 0.6 s (its new value is on its way to the server), keeps its value
+    const busy = (e) => station.inControl && ((document.activeElement === e && e.matches(":active")) || performance.now() - (edited[e.id] || -1e9) < 600);
     const put = (id, v) => { const e = el(id); if (v !== null && v !== undefined && !busy(e) && Math.abs(parseFloat(e.value) - v) > 1e-6) e.value = v; };
     put("speed", st.speed_mps); put("turn", st.turn_rad_s); put("height", st.height_m); put("roll", st.roll); put("pitch", st.pitch);
     if (st.pattern && el("pattern").value !== st.pattern && document.activeElement !== el("pattern")) el("pattern").value = st.pattern;
