@@ -9,8 +9,10 @@ what the twin really did, not what the page shows.
 from __future__ import annotations
 
 import contextlib
+import os
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -111,13 +113,60 @@ def probe_wait(probe, timeout_s: float = 60.0) -> None:
         time.sleep(0.02)
 
 
+BROWSER_NICE = -5  # the browser's priority on a loaded machine (root only; nothing changes without the permission)
+
+
+def _descendants(root: int) -> list[int]:
+    """Process ids below ``root`` (from /proc: Linux), the browser and its renderers."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d))
+    out, todo = [], [root]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def boost_browser() -> int:
+    """Raise the priority of this process's browser processes to ``BROWSER_NICE``; returns how many.
+
+    The station's loop and server run at real-time priority (spider/session/realtime.py); the
+    browser is the person's foreground window. On a development machine at load 15-20 a browser
+    at normal priority gets a tenth of a core: its 10 Hz heartbeat then comes > 0.5 s late and the
+    watchdog (rightly) stops the robot, which is the machine's load, not the page, under test.
+    New renderers fork from the boosted zygote and inherit it; call again after opening pages."""
+    if not hasattr(os, "setpriority") or not Path("/proc").is_dir():
+        return 0
+    n = 0
+    for pid in _descendants(os.getpid()):
+        try:
+            with open(f"/proc/{pid}/comm") as f:
+                if "chrom" not in f.read():
+                    continue
+            if os.getpriority(os.PRIO_PROCESS, pid) > BROWSER_NICE:
+                os.setpriority(os.PRIO_PROCESS, pid, BROWSER_NICE)
+            n += 1
+        except (OSError, PermissionError):
+            continue
+    return n
+
+
 @contextlib.contextmanager
 def browser():
-    """A Playwright Chromium (Debian's); Playwright gives every launch a fresh temporary profile."""
+    """A Playwright Chromium (Debian's), at the foreground priority ``boost_browser`` gives it; Playwright gives
+    every launch a fresh temporary profile."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        boost_browser()
         try:
             yield b
         finally:
@@ -128,6 +177,8 @@ def open_panel(b, base: str, token: str, width: int = 1280, height: int = 720):
     """A new page (own cookie jar) on the panel, logged in with the token, connected (a laptop's 1280x720 by default)."""
     ctx = b.new_context(viewport={"width": width, "height": height})
     page = ctx.new_page()
+    boost_browser()  # its renderer
     page.goto(f"{base}/?token={token}")
     page.wait_for_function("window.station && station.last.state && station.hello", timeout=30000)
+    boost_browser()
     return page

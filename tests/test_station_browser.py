@@ -49,11 +49,16 @@ def show(page, selector):
         window.scrollBy(0, -document.querySelector('header').getBoundingClientRect().height - 4); }""", selector)
 
 
-def on_screen(page, selector) -> bool:
-    box = page.locator(selector).bounding_box()
-    vp = page.viewport_size
-    return box is not None and box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= vp["width"] + 0.5 \
+def boxes(page, selectors) -> dict:
+    """Each selector's box in the window (one round trip: a loaded machine answers each slowly)."""
+    return page.evaluate("""(sels) => Object.fromEntries(sels.map((s) => { const b = document.querySelector(s).getBoundingClientRect();
+        return [s, {x: b.x, y: b.y, width: b.width, height: b.height}]; }))""", list(selectors))
+
+
+def inside(box, vp) -> bool:
+    return box["width"] > 0 and box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= vp["width"] + 0.5 \
         and box["y"] + box["height"] <= vp["height"] + 0.5
+
 
 
 def cycle_s(session) -> float:
@@ -115,11 +120,14 @@ def test_drive_map_and_status_are_on_the_first_screen_labelled_with_a_legend_and
     try:
         to_top(page)
         page.wait_for_function("station.map.scaleBar && station.last.state.panel", timeout=10000)
-        for sel in ("#drive-panel .grid3", "#speed", "#map", "#map-legend", "#robot-info", "#goal-info", "#cancel-goal", "#status", "#stop", "#power"):
-            assert on_screen(page, sel), (sel, page.locator(sel).bounding_box(), width, height)
-        box = page.locator("#map").bounding_box()
+        got = boxes(page, ("#drive-panel .grid3", "#speed", "#map", "#map-legend", "#robot-info", "#goal-info", "#cancel-goal", "#status",
+                           "#stop", "#power"))
+        for sel, box in got.items():
+            assert inside(box, {"width": width, "height": height}), (sel, box, width, height)
+        box = got["#map"]
         assert box["width"] >= 0.45 * width and box["height"] >= 0.6 * height, box  # the map is the big thing
-        labels = [page.locator(f"[data-drive={d}]").inner_text() for d in ("forward", "backward", "strafe_left", "strafe_right", "rotate_left", "rotate_right", "stop")]
+        labels = page.evaluate("""(ds) => ds.map((d) => document.querySelector(`[data-drive=${d}]`).innerText)""",
+                               ["forward", "backward", "strafe_left", "strafe_right", "rotate_left", "rotate_right", "stop"])
         for want, got in zip(("forward", "backward", "strafe left", "strafe right", "turn left", "turn right", "stop"), labels):
             assert want in got, labels
         legend = page.locator("#map-legend").inner_text()
@@ -141,8 +149,10 @@ def test_on_a_phone_the_page_is_one_column_drive_then_map_and_a_tap_walks_the_ro
     phone = open_panel(rig["browser"], rig["base"], rig["station"].token, 390, 844)
     try:
         assert phone.evaluate("document.documentElement.scrollWidth") <= 390  # no sideways scrolling
-        assert on_screen(phone, "#drive-panel .grid3") and on_screen(phone, "#stop") and on_screen(phone, "#take-control")
-        d, m = phone.locator("#drive-panel").bounding_box(), phone.locator("#map").bounding_box()
+        got = boxes(phone, ("#drive-panel .grid3", "#stop", "#take-control", "#drive-panel", "#map"))
+        for sel in ("#drive-panel .grid3", "#stop", "#take-control"):
+            assert inside(got[sel], {"width": 390, "height": 844}), (sel, got[sel])
+        d, m = got["#drive-panel"], got["#map"]
         assert m["y"] >= d["y"] + d["height"] - 1 and 300 <= m["width"] <= 390 and m["height"] >= 200, (d, m)
         # the phone takes control and walks the twin with a tap (touch screens send the same pointer events)
         phone.click("#take-control")

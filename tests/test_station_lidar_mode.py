@@ -30,9 +30,20 @@ def test_scan_rate_and_sector_from_the_panel_reach_the_sim_lidar_and_slam_tracks
         page = open_panel(b, base, station.token)
         probe.wait_sim(2.0)
         before = session.robot.lidar_mode().samples_per_rev
+        # 12 Hz passes the panel's check (1-15 Hz, any RPLidar) but the sim's A1 turns 2-10 Hz: refused, said and counted
+        page.locator("#lidar-rate").scroll_into_view_if_needed()
+        page.fill("#lidar-rate", "12")
+        page.click("#lidar-apply")
+        page.wait_for_function("document.getElementById('lidar-mode').textContent.includes('refused')", timeout=10000)
+        assert session.robot.lidar_mode().samples_per_rev == before
+        assert "refused 1" in page.locator("#status").inner_text()
         page.fill("#lidar-rate", "10")
         page.click("#lidar-apply")
         page.wait_for_function("document.getElementById('lidar-mode').textContent.includes('10.0 Hz')", timeout=10000)
+        # the later accepted request clears the refusal; the count stays
+        text = page.locator("#lidar-mode").inner_text()
+        assert "last request refused" not in text and "1 refused so far" in text, text
+        assert "refused 1" in page.locator("#status").inner_text() and "last accepted" in page.locator("#status").inner_text()
         probe.wait_sim(1.0)
         after = session.robot.lidar_mode().samples_per_rev
         assert after < 0.7 * before, (before, after)  # the RPLidar's fixed sample rate over a faster turn

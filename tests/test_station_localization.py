@@ -52,3 +52,48 @@ def test_set_pose_and_global_localisation_from_the_panel_reach_the_localiser(tmp
             while time.monotonic() < end and est.amcl.updates == updates:
                 _pump(ws, 0.3)
             assert spread == [est.amcl.config.global_particles] and est.amcl.updates > updates
+
+
+def test_in_localisation_mode_the_page_says_so_and_a_set_pose_drag_moves_the_estimate_without_drawing_the_jump(tmp_path):
+    from spider_eval.station_harness import browser, open_panel
+
+    args = argparse.Namespace(map=WORLDS_DIR / "office.yaml", initial_pose="3.0,4.0,0.0", global_=False)
+    with running_station(tmp_path, world="office", map_args=args) as (station, session, probe, base), browser() as b:
+        est = session.estimator
+        page = open_panel(b, base, station.token)
+        page.wait_for_function("station.map.img && station.last.state.localization", timeout=30000)
+        # the page names the mode: the button gates the localiser's scans, no SLAM counters, no matcher grids
+        assert page.locator("#mapping").inner_text() == "pause localisation"
+        status = page.locator("#status").inner_text()
+        assert "localising" in status and "mapping on" not in status and "loop closures" not in status
+        assert "localising on a saved map" in page.locator("#mode-badge").inner_text()
+        assert page.locator("#slam-msg").is_visible() and "AMCL" in page.locator("#slam-msg").inner_text()
+        assert page.locator("#legend-particles").is_visible()
+        page.click("#mapping")
+        page.wait_for_function("document.getElementById('status').textContent.includes('PAUSED')", timeout=10000)
+        assert not session.stream.latest.mapping and page.locator("#mapping").inner_text() == "resume localisation"
+        page.click("#mapping")
+        page.wait_for_function("station.last.state.mapping", timeout=10000)
+        # shift-drag on the map (RViz's 2D pose estimate): from the true position along the true heading
+        truth = np.asarray(session.robot.true_pose())
+        assert _error_m(est, truth[:2]) > 1.5
+        segments = page.evaluate("station.map.trail.length")
+        a = page.evaluate(f"station.map.worldToClient({truth[0]}, {truth[1]})")
+        z = page.evaluate(f"station.map.worldToClient({truth[0] + 0.6 * math.cos(truth[2])}, {truth[1] + 0.6 * math.sin(truth[2])})")
+        page.keyboard.down("Shift")
+        page.mouse.move(a["x"], a["y"])
+        page.mouse.down()
+        page.mouse.move(z["x"], z["y"], steps=6)
+        page.mouse.up()
+        page.keyboard.up("Shift")
+        assert "pose estimate sent" in page.locator("#map-msg").inner_text()
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and _error_m(est, truth[:2]) > 0.25:
+            time.sleep(0.1)
+        assert _error_m(est, truth[:2]) < 0.25
+        # the jump starts a new trail segment (on the page and in the server's history): it is not drawn as a path
+        page.wait_for_function(f"station.map.trail.length > {segments}", timeout=10000)
+        trail = page.evaluate("station.map.trail")
+        jump_m = station.history.view()["jump_m"]
+        assert all(float(np.max(np.hypot(*np.diff(np.asarray(s), axis=0).T))) <= jump_m for s in trail if len(s) > 1)
+        assert station.history.view()["jumps"] >= 1

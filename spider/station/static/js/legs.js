@@ -150,5 +150,14 @@
     el("leg-msg").textContent = r.clamped ? `unreachable: ${f(r.target)} clamped to ${f(r.reached)}` : `foot target ${f(r.target)} (reachable)`;
     el("leg-msg").className = "hint " + (r.clamped ? "warn" : "");
   });
-  station.on("state", (s) => { if (!G()) return; drawTop(s); drawSide(s); servoTable(s); });
+  // drawn at <= 10 Hz (the servo table at <= 4 Hz), and only while on screen: at 30 Hz these views
+  // were most of the page's work, and a busy page's heartbeat comes late (the watchdog stops the robot)
+  let onScreen = true, drawnAt = 0, tableAt = 0;
+  new IntersectionObserver((es) => { onScreen = es[es.length - 1].isIntersecting; }).observe(el("legs-panel"));
+  station.on("state", (s) => {
+    const now = performance.now();
+    if (!G() || !onScreen || now - drawnAt < (legs.dragging ? 50 : 100)) return;
+    drawnAt = now; drawTop(s); drawSide(s);
+    if (now - tableAt >= 250) { tableAt = now; servoTable(s); }
+  });
 })();

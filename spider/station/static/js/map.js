@@ -23,6 +23,8 @@
     if (cv.width !== w || cv.height !== h) { cv.width = w; cv.height = h; if (view.auto) fit(); draw(); }
   }
   new ResizeObserver(resize).observe(el("map-box"));
+  view.onScreen = true;  // scrolled away (a phone): not redrawn at 10 Hz
+  new IntersectionObserver((es) => { view.onScreen = es[es.length - 1].isIntersecting; if (view.onScreen) draw(); }).observe(el("map-box"));
   // what a map cell is at a world point: "wall", "free", "unknown" or "outside" (the Nav2 pixels of the last map)
   view.cellAt = (x, y) => {
     const m = view.map; if (!m || !view.cells) return "outside";
@@ -155,7 +157,7 @@
     el("mapping").title = localising() ? "scans to the localiser on (resume) or off (pause)" : "scans to SLAM on (start) or off (stop)";
     if (view.auto && !view.img) fit();
     const now = performance.now();
-    if (!(now - (view.drawnAt || 0) < 100)) { view.drawnAt = now; draw(); }  // the map at <= 10 Hz: it is the big canvas
+    if (view.onScreen && !(now - (view.drawnAt || 0) < 100)) { view.drawnAt = now; draw(); }  // the map at <= 10 Hz: it is the big canvas
   });
   function say(text, warn) { el("map-msg").textContent = text; el("map-msg").className = "hint wide" + (warn ? " warn" : ""); }
   const NOT_LOCALISING = "does nothing while mapping: SLAM estimates the pose itself. It works when localising on a saved map (spider station --map MAP.yaml).";

@@ -38,9 +38,9 @@ const station = {
   // a message in the header (why the robot stopped, why a click did nothing); stays for ms
   notice(text, kind, ms) {
     const n = document.getElementById("notice");
-    n.textContent = text; n.hidden = false; n.className = "notice" + (kind === "info" ? " info" : "");
+    n.textContent = text; n.title = text; n.className = "notice shown" + (kind === "info" ? " info" : "");
     clearTimeout(this._noticeTimer);
-    this._noticeTimer = setTimeout(() => { n.hidden = true; }, ms || 10000);
+    this._noticeTimer = setTimeout(() => { n.classList.remove("shown"); }, ms || 10000);
   },
   emit(type, payload) { for (const fn of this.handlers[type] || []) { try { fn(payload); } catch (e) { console.error(type, e); } } },
 };

@@ -32,6 +32,9 @@
     if (rate.t !== null && s.t > rate.t + 1) { rate.hz = (s.tick - rate.tick) / (s.t - rate.t); rate.t = s.t; rate.tick = s.tick; }
     if (rate.t === null) { rate.t = s.t; rate.tick = s.tick; }
     const [v, w] = speed(s);
+    const now = performance.now();  // the text at <= 10 Hz: nobody reads faster, and a busy page's heartbeat comes late
+    if (now - (rate.shownAt || 0) < 100) return;
+    rate.shownAt = now;
     el("robot-info").textContent = [
       `pose    x ${s.pose[0].toFixed(2)} m  y ${s.pose[1].toFixed(2)} m  heading ${deg(s.pose[2])}`,
       `speed   ${v.toFixed(2)} m/s  turning ${w.toFixed(2)} rad/s`,
