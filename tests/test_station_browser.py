@@ -49,6 +49,13 @@ def show(page, selector):
         window.scrollBy(0, -document.querySelector('header').getBoundingClientRect().height - 4); }""", selector)
 
 
+def why(page, station) -> dict:
+    """What the page and the server say, for a failing assertion's message."""
+    return {"notice": page.evaluate("document.getElementById('notice').textContent"), "drive_msg": page.evaluate("document.getElementById('drive-msg').textContent"),
+            "stopped": dict(station.panel.stopped), "watchdog_trips": station.panel.watchdog_trips, "walking": station.panel.walking,
+            "command": station.session.stream.latest.command}
+
+
 def boxes(page, selectors) -> dict:
     """Each selector's box in the window (one round trip: a loaded machine answers each slowly)."""
     return page.evaluate("""(sels) => Object.fromEntries(sels.map((s) => { const b = document.querySelector(s).getBoundingClientRect();
@@ -160,7 +167,7 @@ def test_on_a_phone_the_page_is_one_column_drive_then_map_and_a_tap_walks_the_ro
         wait_standing(probe, session)
         phone.click("[data-drive=forward]")
         probe.wait_sim(2.0)
-        assert moved_during(probe, 1.0) > 0.02
+        assert moved_during(probe, 1.0) > 0.02, why(phone, rig["station"])
         phone.click("#stop")
         probe.wait_sim(cycle_s(session))
         assert moved_during(probe, 1.0) < 0.01
@@ -182,14 +189,13 @@ def test_holding_forward_walks_at_least_0_3_m_in_5_s_and_stop_stops_within_one_c
     _, end, _ = probe.latest()
     page.mouse.up()  # held longer than a click: releasing stops
     walked = float(np.hypot(*(end[:2] - start[:2])))
-    assert walked >= 0.3, (walked, page.locator("#notice").inner_text(), rig["station"].panel.stopped, page.locator("#drive-msg").inner_text(),
-                           page.evaluate("station.last.state.panel"), session.stream.latest.command, start, end)
+    assert walked >= 0.3, (walked, why(page, rig["station"]))
     probe.wait_sim(cycle_s(session))
     assert moved_during(probe, 1.0) < 0.01
     # click to latch, then the always-on-screen stop (space bar)
     page.click("[data-drive=forward]")
     probe.wait_sim(2.0)
-    assert moved_during(probe, 0.5) > 0.02  # still walking after the click: latched
+    assert moved_during(probe, 0.5) > 0.02, why(page, rig["station"])  # still walking after the click: latched
     page.keyboard.press(" ")
     probe.wait_sim(cycle_s(session))
     assert moved_during(probe, 1.0) < 0.01
@@ -495,7 +501,7 @@ def test_a_silent_page_trips_the_watchdog_the_robot_stops_the_button_unlatches_a
     # so the next click walks (it used to un-latch and send Stop)
     page.click("[data-drive=forward]")
     probe.wait_sim(1.5)
-    assert moved_during(probe, 0.5) > 0.02
+    assert moved_during(probe, 0.5) > 0.02, why(page, rig["station"])
     page.keyboard.press(" ")
     probe.wait_sim(cycle_s(session))
 
@@ -550,7 +556,7 @@ def test_a_second_browser_watches_with_controls_disabled_its_stop_stops_and_a_ta
     # the driving page walks; the watching page's STOP stops it, and the driving page says who stopped it
     page.click("[data-drive=forward]")
     probe.wait_sim(1.5)
-    assert moved_during(probe, 0.5) > 0.02
+    assert moved_during(probe, 0.5) > 0.02, why(page, rig["station"])
     second.click("#stop")
     probe.wait_sim(cycle_s(session))
     assert moved_during(probe, 1.0) < 0.01
@@ -568,7 +574,7 @@ def test_a_second_browser_watches_with_controls_disabled_its_stop_stops_and_a_ta
     assert page.locator("[data-drive=forward].latched").count() == 0 and page.locator("[data-drive=forward]").is_disabled()
     second.click("[data-drive=forward]")
     probe.wait_sim(1.5)
-    assert moved_during(probe, 0.5) > 0.02
+    assert moved_during(probe, 0.5) > 0.02, why(second, rig["station"])
     second.context.close()  # the controlling page goes away
     probe.wait_sim(cycle_s(session))
     assert moved_during(probe, 1.0) < 0.01

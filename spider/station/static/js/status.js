@@ -43,31 +43,31 @@
     ].join("\n");
     const st = s.status || {}, link = st.backend || st.link, loc = h.mode === "localization";
     const lines = [
-      `robot time   ${s.t.toFixed(2)} s   tick ${s.tick}   loop ${rate.hz.toFixed(1)} Hz`,
-      `overruns     ${st.overruns ?? "-"}`,
+      `time       ${s.t.toFixed(2)} s  tick ${s.tick}  loop ${rate.hz.toFixed(1)} Hz`,
+      `overruns   ${st.overruns ?? "-"}`,
     ];
     if (loc) {  // the estimator is the localiser: no SLAM counters, the "mapping" flag gates its scans
       const L = s.localization || {};
-      lines.push(`localising   on the saved map: ${s.mapping ? "scans in" : "PAUSED (no scans to the localiser)"}  scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}`);
-      lines.push(`             ${L.pose ? "estimate " + L.pose.map((x) => x.toFixed(2)).join(" ") : "no estimate yet"}`);
+      lines.push(`localising on the saved map: ${s.mapping ? "scans in" : "PAUSED (no scans to the localiser)"}  scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}`);
+      lines.push(`           ${L.pose ? "estimate " + L.pose.map((x) => x.toFixed(2)).join(" ") : "no estimate yet"}`);
     } else {
-      lines.push(`SLAM         ${s.mapping ? "mapping on" : "mapping OFF (scans not used)"}  scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}  loop closures ${st.loop_closures ?? "-"}`);
+      lines.push(`SLAM       ${s.mapping ? "mapping on" : "mapping OFF (scans not used)"}  scans ${s.scan_seq}  dropped ${st.dropped_scans ?? "-"}  loop closures ${st.loop_closures ?? "-"}`);
     }
-    if (s.truth) lines.push(`sim truth    ${s.truth.pose.map((x) => x.toFixed(3)).join(" ")}  z ${s.truth.z.toFixed(3)}  falls ${st.falls ?? 0}`);
+    if (s.truth) lines.push(`sim truth  ${s.truth.pose.map((x) => x.toFixed(3)).join(" ")}  z ${s.truth.z.toFixed(3)}  falls ${st.falls ?? 0}`);
     if (s.nav) {
       const why = s.nav.reason && s.nav.reason !== s.nav.state ? ` (${s.nav.reason})` : "";
-      lines.push(`navigation   ${s.nav.state ?? ""}${why}`);
+      lines.push(`navigation ${s.nav.state ?? ""}${why}`);
     }
     const lid = p.lidar || {};
-    lines.push(`lidar mode   requests ${lid.requests ?? 0}  refused ${lid.refusals ?? 0}${lid.last ? "  last " + lid.last : ""}`);
+    lines.push(`lidar mode requests ${lid.requests ?? 0}  refused ${lid.refusals ?? 0}${lid.last ? "  last " + lid.last : ""}`);
     if (link) {
       const rx = link.rx || {}, srx = link.station_rx || {};
-      lines.push(`link         ${link.link_ok ? "ok" : "LOST"}  robot rx ${JSON.stringify(rx)}`);
-      lines.push(`             station rx ${JSON.stringify(srx)}  watchdog ${JSON.stringify(link.trips || {})}`);
+      lines.push(`link       ${link.link_ok ? "ok" : "LOST"}  robot rx ${JSON.stringify(rx)}`);
+      lines.push(`           station rx ${JSON.stringify(srx)}  watchdog ${JSON.stringify(link.trips || {})}`);
     }
-    lines.push(`panel        browsers ${p.clients}  watchdog trips ${p.watchdog_trips}${p.watchdog_tripped ? " (tripped: the robot was stopped)" : ""}`);
-    lines.push(`rejected     ${p.rejected_total}  ${JSON.stringify(p.rejected)}`);
-    if (p.last_rejection) lines.push(`             last: ${p.last_rejection}`);
+    lines.push(`panel      browsers ${p.clients}  watchdog trips ${p.watchdog_trips}${p.watchdog_tripped ? " (tripped: the robot was stopped)" : ""}`);
+    lines.push(`rejected   ${p.rejected_total}  ${JSON.stringify(p.rejected)}`);
+    if (p.last_rejection) lines.push(`           last: ${p.last_rejection}`);
     el("status").textContent = lines.join("\n");
   });
 })();
