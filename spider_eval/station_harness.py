@@ -113,7 +113,8 @@ def probe_wait(probe, timeout_s: float = 60.0) -> None:
         time.sleep(0.02)
 
 
-BROWSER_NICE = -5  # the browser's priority on a loaded machine (root only; nothing changes without the permission)
+BROWSER_FIFO = 1  # the browser at the priority of the station's own non-loop threads (spider/session/realtime.py)
+BROWSER_NICE = -5  # without the permission for SCHED_FIFO: a higher share at least
 
 
 def _descendants(root: int) -> list[int]:
@@ -135,14 +136,16 @@ def _descendants(root: int) -> list[int]:
 
 
 def boost_browser() -> int:
-    """Raise the priority of this process's browser processes to ``BROWSER_NICE``; returns how many.
+    """Run this process's browser processes at SCHED_FIFO ``BROWSER_FIFO`` (else nice ``BROWSER_NICE``); returns how many.
 
-    The station's loop and server run at real-time priority (spider/session/realtime.py); the
-    browser is the person's foreground window. On a development machine at load 15-20 a browser
-    at normal priority gets a tenth of a core: its 10 Hz heartbeat then comes > 0.5 s late and the
-    watchdog (rightly) stops the robot, which is the machine's load, not the page, under test.
-    New renderers fork from the boosted zygote and inherit it; call again after opening pages."""
-    if not hasattr(os, "setpriority") or not Path("/proc").is_dir():
+    The station's loop runs at SCHED_FIFO 10 and its other threads (server, SLAM, navigator) at
+    SCHED_FIFO 1. A browser on the same machine at normal priority waits behind them: measured at
+    load 20-27 over 25 s of turning, its 10 Hz heartbeat reached the server at 6.8 Hz with gaps up to
+    0.67 s, and the watchdog (rightly) stopped the robot; at SCHED_FIFO 1 the largest gap was 0.19 s.
+    The tests are about the page, not about that contention (docs/station.md says what a person
+    does: the same `chrt -f 1`, or the browser on another machine). New renderers fork from the
+    boosted zygote and inherit it; call again after opening pages. Needs root or CAP_SYS_NICE."""
+    if not hasattr(os, "sched_setscheduler") or not Path("/proc").is_dir():
         return 0
     n = 0
     for pid in _descendants(os.getpid()):
@@ -150,18 +153,22 @@ def boost_browser() -> int:
             with open(f"/proc/{pid}/comm") as f:
                 if "chrom" not in f.read():
                     continue
-            if os.getpriority(os.PRIO_PROCESS, pid) > BROWSER_NICE:
-                os.setpriority(os.PRIO_PROCESS, pid, BROWSER_NICE)
+            if os.sched_getscheduler(pid) != os.SCHED_FIFO:
+                try:
+                    os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(BROWSER_FIFO))
+                except PermissionError:
+                    if os.getpriority(os.PRIO_PROCESS, pid) > BROWSER_NICE:
+                        os.setpriority(os.PRIO_PROCESS, pid, BROWSER_NICE)
             n += 1
-        except (OSError, PermissionError):
+        except OSError:
             continue
     return n
 
 
 @contextlib.contextmanager
 def browser():
-    """A Playwright Chromium (Debian's), at the foreground priority ``boost_browser`` gives it; Playwright gives
-    every launch a fresh temporary profile."""
+    """A Playwright Chromium (Debian's), at the priority ``boost_browser`` gives it; Playwright gives every launch a
+    fresh temporary profile."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:

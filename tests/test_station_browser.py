@@ -424,7 +424,7 @@ def test_a_map_click_in_unknown_space_is_a_goal_its_status_shows_beside_the_map_
     page.wait_for_function("document.getElementById('goal-info').textContent.includes('following') && "
                            "!document.getElementById('cancel-goal').disabled", timeout=10000)
     probe.wait_sim(2.0)
-    assert moved_during(probe, 1.0) > 0.02  # walking to the goal
+    assert moved_during(probe, 1.0) > 0.02, (why(page, rig["station"]), session.stream.latest.source, nav.status)  # walking to the goal
     page.wait_for_function("station.map.trail.flat().length > 5", timeout=5000)
     page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
     page.click("#cancel-goal")
