@@ -151,6 +151,171 @@ def test_drive_map_and_status_are_on_the_first_screen_labelled_with_a_legend_and
             page.context.close()
 
 
+def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw_with_captions(rig):
+    page, probe, session = rig["page"], rig["probe"], rig["session"]
+    to_top(page)
+    wait_standing(probe, session)
+    page.click("[data-drive=rotate_left]")  # latched: turn in place
+    probe.wait_sim(20.0)
+    page.keyboard.press(" ")
+    page.wait_for_function("station.map.img && station.slamDebug.drawn >= 2 && station.lidar.drawn > 100", timeout=20000)
+    page.click("#mapping")  # stop mapping: the map holds still while its pixels are compared
+    page.wait_for_function("!station.last.state.mapping", timeout=10000)
+    assert not session.stream.latest.mapping
+    time.sleep(1.5)
+    # the map the page has drawn (its last map frame: the SLAM map's Nav2 pixels) and where its walls are
+    m = page.evaluate("(() => { const m = station.map.map; return [m.png, m.origin, m.resolution, m.seq]; })()")
+    px = np.asarray(Image.open(io.BytesIO(base64.b64decode(m[0]))))
+    assert m[3] >= 1 and px.ndim == 2
+    rows, cols = np.nonzero(px == 0)  # wall pixels, top row first
+    h = px.shape[0]
+    walls = np.stack([m[1][0] + (cols + 0.5) * m[2], m[1][1] + (h - rows - 0.5) * m[2]], axis=1)
+    assert len(walls) > 50
+    page.uncheck("#map-scan")  # the scan layer off: its points sit right on the walls
+    pts = page.evaluate("(pts) => pts.map(([x, y]) => { const p = station.map.worldToCanvas(x, y); return [Math.floor(p[0]), Math.floor(p[1])]; })",
+                        walls[:: max(1, len(walls) // 200)].tolist())
+    w, h = page.evaluate("[document.getElementById('map').width, document.getElementById('map').height]")
+    dark = page.evaluate("""(pts) => { const cv = document.getElementById('map'), g = cv.getContext('2d');
+        return pts.filter(([x, y]) => { if (x < 0 || y < 0 || x >= cv.width || y >= cv.height) return false;
+          const d = g.getImageData(x, y, 1, 1).data; return d[0] < 30 && d[1] < 30 && d[2] < 40; }).length; }""", pts)
+    inside = sum(0 <= x < w and 0 <= y < h for x, y in pts)
+    assert inside > 20 and dark >= 0.8 * inside, (dark, inside)  # a few may sit under the drawn scan or robot
+    green = page.evaluate("""(() => { const d = document.getElementById('lidar').getContext('2d').getImageData(0, 0, 300, 300).data;
+        let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i + 1] > 200 && d[i] < 120) n++; return n; })()""")
+    assert green > 300
+    for cid in ("correlation", "score"):
+        distinct = page.evaluate(f"""(() => {{ const d = document.getElementById('{cid}').getContext('2d').getImageData(0, 0, 200, 200).data;
+            const s = new Set(); for (let i = 0; i < d.length; i += 4) s.add(d[i]); return s.size; }})()""")
+        assert distinct > 8, (cid, distinct)
+    # each grid is captioned with what it shows and its scale, from the matcher's own numbers
+    d = page.evaluate("station.last.debug")
+    cap = page.locator("#correlation-cap").inner_text()
+    assert "submap" in cap and "probability" in cap and f"{d['correlation_shape'][1]} x {d['correlation_shape'][0]} cells" in cap
+    cap = page.locator("#score-cap").inner_text()
+    assert "score" in cap and f"black {d['score_min']}" in cap and f"white {d['score_max']}" in cap and "±" in cap
+    page.check("#map-scan")
+    page.click("#mapping")
+    page.wait_for_function("station.last.state.mapping", timeout=10000)
+    # save the map: ROS map_server files into the run folder, and a download
+    page.click("#save-map")
+    page.wait_for_selector("#saved a", timeout=10000)
+    yaml_text = page.request.get(rig["base"] + "/download/station_map.yaml").text()
+    assert "resolution" in yaml_text and (Path(session.out_dir) / "station_map.pgm").is_file()
+    assert httpx.get(rig["base"] + "/download/station_map.yaml").status_code == 403  # not without the cookie
+    # the links are readable on the dark panel: light text (WCAG contrast >= 4.5 against the panel)
+    rgb = page.evaluate("getComputedStyle(document.querySelector('#saved a')).color")
+    bg = page.evaluate("getComputedStyle(document.getElementById('map-panel')).backgroundColor")
+    assert contrast(rgb, bg) >= 4.5, (rgb, bg)
+
+
+def _luminance(css: str) -> float:
+    r, g, b = (int(v) / 255 for v in css[css.index("(") + 1:css.index(")")].split(",")[:3])
+    lin = [c / 12.92 if c <= 0.03928 else ((c + 0.055) / 1.055) ** 2.4 for c in (r, g, b)]
+    return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
+
+def contrast(fg: str, bg: str) -> float:
+    a, b = sorted((_luminance(fg), _luminance(bg)), reverse=True)
+    return (a + 0.05) / (b + 0.05)
+
+
+def _cell(page, kind: str, near_m: tuple[float, float], toward: float = 0.0):
+    """World (x, y, distance) of a map cell of ``kind`` ("unknown" / "free") between near_m from the robot, inside the map
+    canvas, the one whose bearing is nearest the robot's heading + ``toward`` [rad] (0: ahead, pi: behind)."""
+    return page.evaluate("""([kind, lo, hi, toward]) => { const v = station.map, m = v.map, p = station.last.state.pose, cv = document.getElementById('map');
+        let best = null;
+        for (let r = 0; r < m.height; r += 2) for (let c = 0; c < m.width; c += 2) {
+          const x = m.origin[0] + (c + 0.5) * m.resolution, y = m.origin[1] + (m.height - r - 0.5) * m.resolution;
+          const d = Math.hypot(x - p[0], y - p[1]); if (d < lo || d > hi || v.cellAt(x, y) !== kind) continue;
+          let clear = true;  // free goals: 0.4 m off walls, and in sight of the robot with 0.3 m to spare (a straight walk)
+          if (kind === 'free') {
+            for (let k = 0; k < 24 && clear; k++) for (const rr of [0.1, 0.2, 0.3, 0.4])
+              if (v.cellAt(x + rr * Math.cos(k * Math.PI / 12), y + rr * Math.sin(k * Math.PI / 12)) !== 'free') clear = false;
+            for (let f = 0.2; f <= 1 && clear; f += 0.05) for (const [ox, oy] of [[0, 0], [0.3, 0], [-0.3, 0], [0, 0.3], [0, -0.3]])
+              if (v.cellAt(p[0] + f * (x - p[0]) + ox, p[1] + f * (y - p[1]) + oy) !== 'free') clear = false;
+          }
+          const b = Math.atan2(y - p[1], x - p[0]) - p[2] - toward, q = v.worldToCanvas(x, y), off = Math.abs(Math.atan2(Math.sin(b), Math.cos(b)));
+          if (clear && q[0] > 20 && q[1] > 20 && q[0] < cv.width - 20 && q[1] < cv.height - 40 && (!best || off < best[3])) best = [x, y, d, off];
+        }
+        return best && best.slice(0, 3); }""", [kind, near_m[0], near_m[1], toward])
+
+
+def _nav_goal_text(page) -> str:
+    return page.locator("#goal-info").inner_text()
+
+
+def test_a_map_click_in_unknown_space_is_a_goal_its_status_shows_beside_the_map_and_cancel_goal_stops_the_robot(rig):
+    page, probe, session = rig["page"], rig["probe"], rig["session"]
+    nav = session.stack.navigator
+    to_top(page)
+    wait_standing(probe, session)
+    assert page.locator("#cancel-goal").is_disabled()  # nothing to cancel
+    # a click in grey unknown space is sent as a goal (as Nav2's allow_unknown: the navigator decides)
+    x, y, _ = _cell(page, "unknown", (1.0, 6.0))
+    at = page.evaluate(f"station.map.worldToClient({x}, {y})")
+    n0 = len(nav.goals)
+    page.mouse.click(at["x"], at["y"])
+    assert "unknown space" in page.locator("#map-msg").inner_text()
+    end = time.monotonic() + 10.0
+    while len(nav.goals) == n0 and time.monotonic() < end:
+        time.sleep(0.05)
+    assert len(nav.goals) > n0, "the map click did not reach the navigator"
+    assert np.hypot(nav.goals[-1]["goal"][0] - x, nav.goals[-1]["goal"][1] - y) < 0.05
+    # the page says what the navigator says about it: its state while active, or how it ended and why
+    end, shown = time.monotonic() + 10.0, ""
+    while time.monotonic() < end:
+        rec, state, reason = dict(nav.goals[-1]), nav.state, nav.reason
+        shown = _nav_goal_text(page)
+        want = state if nav.active else rec["status"]
+        if want in shown and (not reason or reason == want or reason in shown):
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"page shows {shown!r}; navigator {state} ({reason})")
+    # a goal in free space 1-1.6 m away, in sight, behind the robot (the later tests walk ahead): the robot walks there;
+    # "cancel goal" stops it
+    x, y, _ = _cell(page, "free", (1.0, 1.6), math.pi)
+    at = page.evaluate(f"station.map.worldToClient({x}, {y})")
+    page.mouse.click(at["x"], at["y"])
+    end = time.monotonic() + 30.0
+    while nav.state != "following" and time.monotonic() < end:
+        time.sleep(0.05)
+    assert nav.state == "following", (nav.state, nav.reason)
+    page.wait_for_function("document.getElementById('goal-info').textContent.includes('following') && "
+                           "!document.getElementById('cancel-goal').disabled", timeout=10000)
+    probe.wait_sim(2.0)
+    assert moved_during(probe, 1.0) > 0.02, (session.stream.latest.command, session.stream.latest.pose, (x, y), nav.status, nav.counters)  # walking
+    page.wait_for_function("station.map.trail.flat().length > 5", timeout=5000)
+    page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
+    page.click("#cancel-goal")
+    end = time.monotonic() + 10.0
+    while nav.active and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not nav.active and nav.state == "canceled"
+    probe.wait_sim(cycle_s(session))
+    assert moved_during(probe, 1.0) < 0.01
+    page.wait_for_function("document.getElementById('goal-info').textContent.includes('canceled')", timeout=10000)
+    text = _nav_goal_text(page)
+    assert text.count("canceled") == 1, text  # once: never "canceled canceled"
+    assert "canceled" in page.locator("#goal-list").inner_text() and "canceled canceled" not in page.locator("#status").inner_text()
+    assert page.locator("#cancel-goal").is_disabled()
+
+
+def test_in_mapping_mode_global_localisation_and_set_pose_say_why_they_do_nothing(rig):
+    page, probe, session = rig["page"], rig["probe"], rig["session"]
+    to_top(page)
+    taken = rig["station"].panel.commands_taken
+    page.click("#global-loc")
+    assert "global localisation does nothing while mapping" in page.locator("#map-msg").inner_text()
+    assert "--map" in page.locator("#map-msg").inner_text()
+    box = page.locator("#map").bounding_box()
+    page.keyboard.down("Shift")
+    _drag(page, {"x": box["x"] + 100, "y": box["y"] + 100}, {"x": box["x"] + 160, "y": box["y"] + 100})
+    page.keyboard.up("Shift")
+    assert "set pose does nothing while mapping" in page.locator("#map-msg").inner_text()
+    assert rig["station"].panel.commands_taken == taken  # nothing was sent
+
+
 def test_on_a_phone_the_page_is_one_column_drive_then_map_and_a_tap_walks_the_robot(rig):
     page, probe, session = rig["page"], rig["probe"], rig["session"]
     phone = open_panel(rig["browser"], rig["base"], rig["station"].token, 390, 844)
@@ -295,165 +460,6 @@ def test_dragging_a_foot_moves_it_in_the_sim_within_1_cm_and_an_unreachable_targ
     page.keyboard.press(" ")  # leave single-leg mode
     probe.wait_sim(2.0)
     to_top(page)
-
-
-def test_after_20_s_of_walking_map_lidar_and_matcher_views_draw_with_captions(rig):
-    page, probe, session = rig["page"], rig["probe"], rig["session"]
-    to_top(page)
-    wait_standing(probe, session)
-    page.click("[data-drive=rotate_left]")  # latched: turn in place
-    probe.wait_sim(20.0)
-    page.keyboard.press(" ")
-    page.wait_for_function("station.map.img && station.slamDebug.drawn >= 2 && station.lidar.drawn > 100", timeout=20000)
-    page.click("#mapping")  # stop mapping: the map holds still while its pixels are compared
-    page.wait_for_function("!station.last.state.mapping", timeout=10000)
-    assert not session.stream.latest.mapping
-    time.sleep(1.5)
-    # the map the page has drawn (its last map frame: the SLAM map's Nav2 pixels) and where its walls are
-    m = page.evaluate("(() => { const m = station.map.map; return [m.png, m.origin, m.resolution, m.seq]; })()")
-    px = np.asarray(Image.open(io.BytesIO(base64.b64decode(m[0]))))
-    assert m[3] >= 1 and px.ndim == 2
-    rows, cols = np.nonzero(px == 0)  # wall pixels, top row first
-    h = px.shape[0]
-    walls = np.stack([m[1][0] + (cols + 0.5) * m[2], m[1][1] + (h - rows - 0.5) * m[2]], axis=1)
-    assert len(walls) > 50
-    page.uncheck("#map-scan")  # the scan layer off: its points sit right on the walls
-    pts = page.evaluate("(pts) => pts.map(([x, y]) => { const p = station.map.worldToCanvas(x, y); return [Math.floor(p[0]), Math.floor(p[1])]; })",
-                        walls[:: max(1, len(walls) // 200)].tolist())
-    w, h = page.evaluate("[document.getElementById('map').width, document.getElementById('map').height]")
-    dark = page.evaluate("""(pts) => { const cv = document.getElementById('map'), g = cv.getContext('2d');
-        return pts.filter(([x, y]) => { if (x < 0 || y < 0 || x >= cv.width || y >= cv.height) return false;
-          const d = g.getImageData(x, y, 1, 1).data; return d[0] < 30 && d[1] < 30 && d[2] < 40; }).length; }""", pts)
-    inside = sum(0 <= x < w and 0 <= y < h for x, y in pts)
-    assert inside > 20 and dark >= 0.8 * inside, (dark, inside)  # a few may sit under the drawn scan or robot
-    green = page.evaluate("""(() => { const d = document.getElementById('lidar').getContext('2d').getImageData(0, 0, 300, 300).data;
-        let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i + 1] > 200 && d[i] < 120) n++; return n; })()""")
-    assert green > 300
-    for cid in ("correlation", "score"):
-        distinct = page.evaluate(f"""(() => {{ const d = document.getElementById('{cid}').getContext('2d').getImageData(0, 0, 200, 200).data;
-            const s = new Set(); for (let i = 0; i < d.length; i += 4) s.add(d[i]); return s.size; }})()""")
-        assert distinct > 8, (cid, distinct)
-    # each grid is captioned with what it shows and its scale, from the matcher's own numbers
-    d = page.evaluate("station.last.debug")
-    cap = page.locator("#correlation-cap").inner_text()
-    assert "submap" in cap and "probability" in cap and f"{d['correlation_shape'][1]} x {d['correlation_shape'][0]} cells" in cap
-    cap = page.locator("#score-cap").inner_text()
-    assert "score" in cap and f"black {d['score_min']}" in cap and f"white {d['score_max']}" in cap and "±" in cap
-    page.check("#map-scan")
-    page.click("#mapping")
-    page.wait_for_function("station.last.state.mapping", timeout=10000)
-    # save the map: ROS map_server files into the run folder, and a download
-    page.click("#save-map")
-    page.wait_for_selector("#saved a", timeout=10000)
-    yaml_text = page.request.get(rig["base"] + "/download/station_map.yaml").text()
-    assert "resolution" in yaml_text and (Path(session.out_dir) / "station_map.pgm").is_file()
-    assert httpx.get(rig["base"] + "/download/station_map.yaml").status_code == 403  # not without the cookie
-    # the links are readable on the dark panel: light text (WCAG contrast >= 4.5 against the panel)
-    rgb = page.evaluate("getComputedStyle(document.querySelector('#saved a')).color")
-    bg = page.evaluate("getComputedStyle(document.getElementById('map-panel')).backgroundColor")
-    assert contrast(rgb, bg) >= 4.5, (rgb, bg)
-
-
-def _luminance(css: str) -> float:
-    r, g, b = (int(v) / 255 for v in css[css.index("(") + 1:css.index(")")].split(",")[:3])
-    lin = [c / 12.92 if c <= 0.03928 else ((c + 0.055) / 1.055) ** 2.4 for c in (r, g, b)]
-    return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
-
-
-def contrast(fg: str, bg: str) -> float:
-    a, b = sorted((_luminance(fg), _luminance(bg)), reverse=True)
-    return (a + 0.05) / (b + 0.05)
-
-
-def _cell(page, kind: str, near_m: tuple[float, float]):
-    """World (x, y) of a map cell of ``kind`` ("unknown" / "free") between near_m from the robot, inside the map canvas."""
-    return page.evaluate("""([kind, lo, hi]) => { const v = station.map, m = v.map, p = station.last.state.pose, cv = document.getElementById('map');
-        let best = null;
-        for (let r = 0; r < m.height; r += 2) for (let c = 0; c < m.width; c += 2) {
-          const x = m.origin[0] + (c + 0.5) * m.resolution, y = m.origin[1] + (m.height - r - 0.5) * m.resolution;
-          const d = Math.hypot(x - p[0], y - p[1]); if (d < lo || d > hi || v.cellAt(x, y) !== kind) continue;
-          let clear = true;  // keep off walls by 0.35 m (free goals: the robot's footprint and the inflation)
-          if (kind === 'free') for (let k = 0; k < 24 && clear; k++) for (const rr of [0.12, 0.24, 0.35])
-            if (v.cellAt(x + rr * Math.cos(k * Math.PI / 12), y + rr * Math.sin(k * Math.PI / 12)) !== 'free') clear = false;
-          const q = v.worldToCanvas(x, y);
-          if (clear && q[0] > 20 && q[1] > 20 && q[0] < cv.width - 20 && q[1] < cv.height - 40) best = best || [x, y, d];
-        }
-        return best; }""", [kind, near_m[0], near_m[1]])
-
-
-def _nav_goal_text(page) -> str:
-    return page.locator("#goal-info").inner_text()
-
-
-def test_a_map_click_in_unknown_space_is_a_goal_its_status_shows_beside_the_map_and_cancel_goal_stops_the_robot(rig):
-    page, probe, session = rig["page"], rig["probe"], rig["session"]
-    nav = session.stack.navigator
-    to_top(page)
-    wait_standing(probe, session)
-    assert page.locator("#cancel-goal").is_disabled()  # nothing to cancel
-    # a click in grey unknown space is sent as a goal (as Nav2's allow_unknown: the navigator decides)
-    x, y, _ = _cell(page, "unknown", (1.0, 6.0))
-    at = page.evaluate(f"station.map.worldToClient({x}, {y})")
-    n0 = len(nav.goals)
-    page.mouse.click(at["x"], at["y"])
-    assert "unknown space" in page.locator("#map-msg").inner_text()
-    end = time.monotonic() + 10.0
-    while len(nav.goals) == n0 and time.monotonic() < end:
-        time.sleep(0.05)
-    assert len(nav.goals) > n0, "the map click did not reach the navigator"
-    assert np.hypot(nav.goals[-1]["goal"][0] - x, nav.goals[-1]["goal"][1] - y) < 0.05
-    # the page says what the navigator says about it: its state while active, or how it ended and why
-    end, shown = time.monotonic() + 10.0, ""
-    while time.monotonic() < end:
-        rec, state, reason = dict(nav.goals[-1]), nav.state, nav.reason
-        shown = _nav_goal_text(page)
-        want = state if nav.active else rec["status"]
-        if want in shown and (not reason or reason == want or reason in shown):
-            break
-        time.sleep(0.1)
-    else:
-        raise AssertionError(f"page shows {shown!r}; navigator {state} ({reason})")
-    # a goal in free space 1.2-2.5 m away: the robot walks there; "cancel goal" stops it
-    x, y, _ = _cell(page, "free", (1.2, 2.5))
-    at = page.evaluate(f"station.map.worldToClient({x}, {y})")
-    page.mouse.click(at["x"], at["y"])
-    end = time.monotonic() + 30.0
-    while nav.state != "following" and time.monotonic() < end:
-        time.sleep(0.05)
-    assert nav.state == "following", (nav.state, nav.reason)
-    page.wait_for_function("document.getElementById('goal-info').textContent.includes('following') && "
-                           "!document.getElementById('cancel-goal').disabled", timeout=10000)
-    probe.wait_sim(2.0)
-    assert moved_during(probe, 1.0) > 0.02, (why(page, rig["station"]), session.stream.latest.source, nav.status)  # walking to the goal
-    page.wait_for_function("station.map.trail.flat().length > 5", timeout=5000)
-    page.screenshot(path=str(DOCS / "station.png"), full_page=True)  # the picture in docs/station.md and the README
-    page.click("#cancel-goal")
-    end = time.monotonic() + 10.0
-    while nav.active and time.monotonic() < end:
-        time.sleep(0.05)
-    assert not nav.active and nav.state == "canceled"
-    probe.wait_sim(cycle_s(session))
-    assert moved_during(probe, 1.0) < 0.01
-    page.wait_for_function("document.getElementById('goal-info').textContent.includes('canceled')", timeout=10000)
-    text = _nav_goal_text(page)
-    assert text.count("canceled") == 1, text  # once: never "canceled canceled"
-    assert "canceled" in page.locator("#goal-list").inner_text() and "canceled canceled" not in page.locator("#status").inner_text()
-    assert page.locator("#cancel-goal").is_disabled()
-
-
-def test_in_mapping_mode_global_localisation_and_set_pose_say_why_they_do_nothing(rig):
-    page, probe, session = rig["page"], rig["probe"], rig["session"]
-    to_top(page)
-    taken = rig["station"].panel.commands_taken
-    page.click("#global-loc")
-    assert "global localisation does nothing while mapping" in page.locator("#map-msg").inner_text()
-    assert "--map" in page.locator("#map-msg").inner_text()
-    box = page.locator("#map").bounding_box()
-    page.keyboard.down("Shift")
-    _drag(page, {"x": box["x"] + 100, "y": box["y"] + 100}, {"x": box["x"] + 160, "y": box["y"] + 100})
-    page.keyboard.up("Shift")
-    assert "set pose does nothing while mapping" in page.locator("#map-msg").inner_text()
-    assert rig["station"].panel.commands_taken == taken  # nothing was sent
 
 
 def test_malformed_socket_messages_are_rejected_counted_and_shown_and_no_joint_goes_beyond_its_limits(rig):
