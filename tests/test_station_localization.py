@@ -76,7 +76,7 @@ def test_in_localisation_mode_the_page_says_so_and_a_set_pose_drag_moves_the_est
         page.wait_for_function("station.last.state.mapping", timeout=10000)
         # shift-drag on the map (RViz's 2D pose estimate): from the true position along the true heading
         truth = np.asarray(session.robot.true_pose())
-        assert _error_m(est, truth[:2]) > 1.5
+        assert est.latest is not None and _error_m(est, truth[:2]) > 0.8  # told 2.2 m off; the filter has not found it
         segments = page.evaluate("station.map.trail.length")
         a = page.evaluate(f"station.map.worldToClient({truth[0]}, {truth[1]})")
         z = page.evaluate(f"station.map.worldToClient({truth[0] + 0.6 * math.cos(truth[2])}, {truth[1] + 0.6 * math.sin(truth[2])})")

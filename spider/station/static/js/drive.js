@@ -44,7 +44,11 @@
     station.send("walk", { vx: d[0] * s / Math.max(n, 1), vy: d[1] * s / Math.max(n, 1), wz: d[2] * w });
     return true;
   };
-  drive.stop = function () { unlatch(); drive.keyDir = null; station.send("stop", {}); };
+  drive.stop = function () {
+    const was = drive.latched || drive.held || drive.keyDir;
+    unlatch(); drive.keyDir = null; station.send("stop", {});
+    if (was) say("stopped: hold a button to walk, click to latch");
+  };
   document.querySelectorAll("[data-drive]").forEach((b) => {
     const d = DIRS[b.dataset.drive];
     let down = 0;

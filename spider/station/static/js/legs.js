@@ -156,7 +156,7 @@
   new IntersectionObserver((es) => { onScreen = es[es.length - 1].isIntersecting; }).observe(el("legs-panel"));
   station.on("state", (s) => {
     const now = performance.now();
-    if (!G() || !onScreen || now - drawnAt < (legs.dragging ? 50 : 100)) return;
+    if (!G() || (!onScreen && drawnAt) || now - drawnAt < (legs.dragging ? 50 : 100)) return;  // drawn once even off screen
     drawnAt = now; drawTop(s); drawSide(s);
     if (now - tableAt >= 250) { tableAt = now; servoTable(s); }
   });
