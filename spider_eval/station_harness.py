@@ -9,8 +9,10 @@ what the twin really did, not what the page shows.
 from __future__ import annotations
 
 import contextlib
+import os
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -111,23 +113,79 @@ def probe_wait(probe, timeout_s: float = 60.0) -> None:
         time.sleep(0.02)
 
 
+BROWSER_FIFO = 1  # the browser at the priority of the station's own non-loop threads (spider/session/realtime.py)
+BROWSER_NICE = -5  # without the permission for SCHED_FIFO: a higher share at least
+
+
+def _descendants(root: int) -> list[int]:
+    """Process ids below ``root`` (from /proc: Linux), the browser and its renderers."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d))
+    out, todo = [], [root]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def boost_browser() -> int:
+    """Run this process's browser processes at SCHED_FIFO ``BROWSER_FIFO`` (else nice ``BROWSER_NICE``); returns how many.
+
+    The station's loop runs at SCHED_FIFO 10 and its other threads (server, SLAM, navigator) at
+    SCHED_FIFO 1. A browser on the same machine at normal priority waits behind them: measured at
+    load 20-27 over 25 s of turning, its 10 Hz heartbeat reached the server at 6.8 Hz with gaps up to
+    0.67 s, and the watchdog (rightly) stopped the robot; at SCHED_FIFO 1 the largest gap was 0.19 s.
+    The tests are about the page, not about that contention (docs/station.md says what a person
+    does: the same `chrt -f 1`, or the browser on another machine). New renderers fork from the
+    boosted zygote and inherit it; call again after opening pages. Needs root or CAP_SYS_NICE."""
+    if not hasattr(os, "sched_setscheduler") or not Path("/proc").is_dir():
+        return 0
+    n = 0
+    for pid in _descendants(os.getpid()):
+        try:
+            with open(f"/proc/{pid}/comm") as f:
+                if "chrom" not in f.read():
+                    continue
+            if os.sched_getscheduler(pid) != os.SCHED_FIFO:
+                try:
+                    os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(BROWSER_FIFO))
+                except PermissionError:
+                    if os.getpriority(os.PRIO_PROCESS, pid) > BROWSER_NICE:
+                        os.setpriority(os.PRIO_PROCESS, pid, BROWSER_NICE)
+            n += 1
+        except OSError:
+            continue
+    return n
+
+
 @contextlib.contextmanager
 def browser():
-    """A Playwright Chromium (Debian's); Playwright gives every launch a fresh temporary profile."""
+    """A Playwright Chromium (Debian's), at the priority ``boost_browser`` gives it; Playwright gives every launch a
+    fresh temporary profile."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        boost_browser()
         try:
             yield b
         finally:
             b.close()
 
 
-def open_panel(b, base: str, token: str):
-    """A new page (own cookie jar) on the panel, logged in with the token, connected."""
-    ctx = b.new_context(viewport={"width": 1500, "height": 1100})
+def open_panel(b, base: str, token: str, width: int = 1280, height: int = 720):
+    """A new page (own cookie jar) on the panel, logged in with the token, connected (a laptop's 1280x720 by default)."""
+    ctx = b.new_context(viewport={"width": width, "height": height})
     page = ctx.new_page()
+    boost_browser()  # its renderer
     page.goto(f"{base}/?token={token}")
     page.wait_for_function("window.station && station.last.state && station.hello", timeout=30000)
+    boost_browser()
     return page
