@@ -84,6 +84,17 @@ class FaultSites(NamedTuple):
     foot_geom: np.ndarray  # (8,) foot geom ids (-1: built without, a missing leg)
 
 
+def _set_const(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """``mj_setConst`` without losing the run: it recomputes the derived masses at qpos0 and leaves
+    ``data`` there, so the state is kept around it (a leg lost mid-walk must not teleport the body)."""
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    mujoco.mj_setConst(model, data)
+    mujoco.mj_setState(model, data, state, spec)
+    mujoco.mj_forward(model, data)
+
+
 def snapshot(model: mujoco.MjModel) -> dict[str, np.ndarray]:
     """Copies of the fields faults write (the model as built)."""
     return {name: getattr(model, name).copy() for name in MUTABLE_FIELDS}
@@ -95,7 +106,7 @@ def restore(model: mujoco.MjModel, data: mujoco.MjData, snap: dict[str, np.ndarr
     for name, value in snap.items():
         getattr(model, name)[:] = value
     if masses_changed:
-        mujoco.mj_setConst(model, data)
+        _set_const(model, data)
 
 
 def switch_on(model: mujoco.MjModel, data: mujoco.MjData, sites: FaultSites, fault: Fault) -> None:
@@ -128,4 +139,4 @@ def switch_on(model: mujoco.MjModel, data: mujoco.MjData, sites: FaultSites, fau
         model.body_mass[body] = HORN_MASS_KG
         model.body_inertia[body] = HORN_INERTIA_KG_M2
         model.body_ipos[body] = 0.0
-        mujoco.mj_setConst(model, data)
+        _set_const(model, data)

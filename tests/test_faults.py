@@ -448,3 +448,17 @@ def test_spider_serve_serves_a_damaged_twin_to_a_station_with_the_nominal_descri
     assert proc.returncode == 143 and "stopped" in err and "Traceback" not in err, err
     assert status["link_ok"] and status["trips"] == {}
     assert np.hypot(*(end[:2] - start[:2])) > 0.15  # the seven-legged twin walks for the station
+
+
+def test_a_leg_lost_mid_run_keeps_the_robot_where_it_is():
+    """Switching a missing leg on recomputes the model's masses (mj_setConst), which by itself puts the
+    state at qpos0: the robot would jump back to its start. The state is kept around it."""
+    from spider_sim.robot import SimRobot
+
+    robot = SimRobot(world="room", seed=0, lidar=False)
+    robot.sleep_until(0.5)
+    qpos, qvel = robot.data.qpos.copy(), robot.data.qvel.copy()
+    robot.inject_fault(parse_faults([{"leg": "R3", "kind": "missing"}])[0])
+    np.testing.assert_array_equal(robot.data.qpos, qpos)
+    np.testing.assert_array_equal(robot.data.qvel, qvel)
+    robot.close()
