@@ -1,0 +1,279 @@
+"""The shadow twin: an observer of the state stream that predicts what the robot should do and says when it does not.
+
+It subscribes to the stream (a bounded queue: when it falls behind the oldest snapshots are dropped
+and counted, the loop never waits) and, in its own thread, feeds every snapshot's joint targets and
+servo power (``Snapshot.q``, ``Snapshot.powered``) tick for tick to a nominal ``Predictor``. Over a
+rolling window (``Thresholds.window_s``) it compares the predicted motion with the estimator's
+(``Snapshot.pose``: SLAM or localisation plus odometry since its last scan), both re-anchored at
+the window's first tick (spider/twin/residual.py), and raises alarms by the rule of
+spider/twin/alarm.py. On an alarm it hands the last ``diagnosis_window_s`` to a diagnosis in a
+worker thread (replays under fault hypotheses; spider_sim/diagnosis.py in the sim) and goes on.
+
+A gap in the snapshots (drops) steps the predictor over the gap with the newest targets and starts
+a fresh window: a residual is never computed across ticks the predictor did not see.
+
+``status_dict()`` is what the loop puts into ``Snapshot.twin`` each tick (a prebuilt dict, swapped
+whole by the twin's thread, so reading it costs the loop nothing). Its keys:
+
+- ``residual``: the newest window's residual (translation_m, heading_rad, along_m, lateral_m, per
+  metre and per second, span_s, pred_m, est_m) or None before the first full window;
+- ``series``: the last ``series_s`` of residuals, ``{"t": [...], "translation_m": [...], "heading_deg": [...]}``;
+- ``predicted_path`` / ``estimated_path``: the window's paths [[x, y], ...] in the world frame, the
+  prediction re-anchored on the estimate at the window's start (for the map view);
+- ``alarm``: the alarm in force ``{"t_s", "kind", "detail"}`` or None; ``alarm_line``: one line for a status bar;
+- ``diagnosis``: ``{"t_s", "ranked": [{"fault", "p"}, ...]}``, ``{"state": "running"|"unavailable"|"failed", ...}`` or None;
+- ``leg``: the leg the best hypothesis names ("L3") or None, for the legs view;
+- ``alarms``: how many so far; ``dropped``, ``gaps``: snapshots lost and windows restarted; ``thresholds``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Any, Callable
+
+import numpy as np
+
+from spider.runtime.stream import Snapshot, StateStream
+from spider.twin.alarm import Thresholds, classify, front_range_m, moving
+from spider.twin.predictor import Predictor
+from spider.twin.residual import anchored_path, window_residual
+from spider.twin.window import TwinWindow
+
+Diagnose = Callable[[TwinWindow], list]  # window -> ranked [(label, probability)], best first
+
+
+class ShadowTwin:
+    """The nominal twin beside the loop. ``start()`` its thread; ``close()`` drains the queue and stops it."""
+
+    name = "shadow"
+
+    def __init__(self, predictor: Predictor, stream: StateStream | None = None, thresholds: Thresholds | None = None,
+                 diagnose: Diagnose | None = None, footprint_m: float = 0.35, maxlen: int = 1000,
+                 diagnosis_window_s: float = 5.0, series_s: float = 20.0, unavailable: str = "diagnosis unavailable") -> None:
+        self.predictor, self.th = predictor, thresholds or Thresholds()
+        self.diagnose, self.footprint_m, self.unavailable = diagnose, float(footprint_m), unavailable
+        self.sub = stream.subscribe(maxlen) if stream is not None else None
+        keep_s = max(self.th.window_s, diagnosis_window_s) + 0.5
+        self.diagnosis_window_s = float(diagnosis_window_s)
+        self._keep_s, self._series_s = keep_s, float(series_s)
+        self._hist: deque[tuple] = deque()  # (t, q, powered, pred (3,), est (3,), qpos, qvel), oldest first
+        self._series: deque[tuple[float, float, float]] = deque()
+        self._last: Snapshot | None = None
+        self._over_since: float | None = None
+        self._quiet_since: dict[str, float] = {}
+        self._active: dict | None = None
+        self._front = float("inf")
+        self.alarms: list[dict] = []
+        self.diagnoses: list[dict] = []
+        self.residuals: list[dict] = []  # one per full window (for metrics' distribution)
+        self.gaps = 0
+        self.processed = 0
+        self.cpu_s = 0.0  # CPU time of this twin's work (predictor, residual, alarm) [s]
+        self.sim_s = 0.0  # robot time it has followed [s]
+        self._diag_thread: threading.Thread | None = None
+        self._diag_state: dict | None = None
+        self._status: dict = self._build_status(None, None)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # ---- the thread -----------------------------------------------------------------------------
+    def start(self) -> "ShadowTwin":
+        if self.sub is None:
+            raise RuntimeError("ShadowTwin.start needs a stream to subscribe to")
+        self._thread = threading.Thread(target=self._run, name="shadow-twin", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while True:
+            snap = self.sub.get(timeout=0.1)
+            if snap is None:
+                if self.sub.closed or self._stop.is_set():
+                    for s in self.sub.drain():
+                        self.process(s)
+                    return
+                continue
+            self.process(snap)
+
+    def close(self, timeout_s: float = 60.0) -> None:
+        """Process what is queued, stop the thread, wait for a running diagnosis."""
+        self._stop.set()
+        if self.sub is not None:
+            self.sub.close()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        if self._diag_thread is not None:
+            self._diag_thread.join(timeout_s)
+
+    @property
+    def dropped(self) -> int:
+        return self.sub.dropped if self.sub is not None else 0
+
+    # ---- one snapshot -----------------------------------------------------------------------------
+    def process(self, snap: Snapshot) -> None:
+        """Step the predictor with this tick's targets, compare, maybe alarm (also usable inline)."""
+        c0 = time.thread_time()
+        last = self._last
+        dt = snap.t - last.t if last is not None else 0.02
+        gap = last is not None and snap.tick != last.tick + 1
+        if gap:
+            self.gaps += 1
+            self._hist.clear()
+            self._over_since = None
+        pred = self.predictor.step(snap.q, snap.powered, max(dt, 1e-6))
+        qpos, qvel = self.predictor.state()
+        self._last = snap
+        self.processed += 1
+        self.sim_s += max(dt, 0.0)
+        if snap.latest_scan is not None:
+            self._scan = snap.latest_scan
+        hist = self._hist
+        hist.append((snap.t, snap.q, snap.powered, pred, np.asarray(snap.pose, dtype=float), qpos, qvel))
+        while hist and hist[0][0] < snap.t - self._keep_s:
+            hist.popleft()
+        res, paths = self._compare(snap)
+        self.cpu_s += time.thread_time() - c0
+        self._status = self._build_status(res, paths)
+
+    def _window(self, span_s: float) -> list[tuple]:
+        t_end = self._hist[-1][0]
+        return [h for h in self._hist if h[0] >= t_end - span_s - 1e-9]
+
+    def _compare(self, snap: Snapshot) -> tuple[dict | None, tuple | None]:
+        th = self.th
+        win = self._window(th.window_s)
+        if win[-1][0] - win[0][0] < th.window_s - 0.03 or not all(h[2] for h in win):
+            self._over_since = None
+            return None, None
+        t = np.array([h[0] for h in win])
+        pred = np.array([h[3] for h in win])
+        est = np.array([h[4] for h in win])
+        res = window_residual(t, pred, est)
+        self.residuals.append({"t": snap.t, **{k: res[k] for k in ("translation_m", "heading_rad", "along_m", "lateral_m", "pred_m")},
+                               "moving": moving(res, th)})
+        self._series.append((snap.t, res["translation_m"], float(np.rad2deg(res["heading_rad"]))))
+        while self._series and self._series[0][0] < snap.t - self._series_s:
+            self._series.popleft()
+        paths = (anchored_path(pred, est[0]), est)
+        found = None
+        if moving(res, th):
+            d_dir = float(np.arctan2(*(_direction(pred)[::-1])))
+            scan = getattr(self, "_scan", None)
+            self._front = front_range_m(scan.scan.angles, scan.scan.ranges, d_dir) if scan is not None else float("inf")
+            found = classify(res, th, self._front, self.footprint_m)
+        self._alarm_rule(snap.t, found)
+        return res, paths
+
+    def _alarm_rule(self, t: float, found: tuple[str, str] | None) -> None:
+        th = self.th
+        if found is None:
+            self._over_since = None
+            if self._active is not None and t - self._active.get("_last_over", t) >= th.clear_s:
+                self._active = None
+            return
+        if self._over_since is None:
+            self._over_since = t
+        if t - self._over_since < th.sustain_s - 1e-9:
+            return
+        kind, detail = found
+        if self._active is not None and self._active["kind"] == kind:
+            self._active["_last_over"] = t
+            return
+        alarm = {"t_s": round(float(t), 3), "kind": kind, "detail": detail}
+        self.alarms.append(alarm)
+        self._active = {**alarm, "_last_over": t}
+        self._start_diagnosis(t)
+
+    # ---- diagnosis ----------------------------------------------------------------------------------
+    def _start_diagnosis(self, t: float) -> None:
+        if self.diagnose is None:
+            self._diag_state = {"state": "unavailable", "t_s": round(float(t), 3), "detail": self.unavailable}
+            return
+        if self._diag_thread is not None and self._diag_thread.is_alive():
+            return  # one at a time: the running one answers for this alarm too
+        window = self.window(self.diagnosis_window_s)
+        self._diag_state = {"state": "running", "t_s": round(float(t), 3)}
+
+        def work() -> None:
+            try:
+                ranked = [{"fault": str(f), "p": round(float(p), 4)} for f, p in self.diagnose(window)]
+                entry = {"t_s": round(float(t), 3), "ranked": ranked}
+                self.diagnoses.append(entry)
+                self._diag_state = entry
+            except Exception as exc:  # a diagnosis that fails must not take the twin down: reported, not raised
+                self._diag_state = {"state": "failed", "t_s": round(float(t), 3), "detail": f"{type(exc).__name__}: {exc}"}
+
+        self._diag_thread = threading.Thread(target=work, name="shadow-diagnosis", daemon=True)
+        self._diag_thread.start()
+
+    def window(self, span_s: float) -> TwinWindow:
+        """The last ``span_s`` of targets and estimates, from the shadow's state at its first tick re-anchored on the estimate."""
+        win = self._window(span_s)
+        first = win[0]
+        qpos = self.predictor.anchored(first[5], first[4])
+        scan_pairs = ()
+        return TwinWindow(t=np.array([h[0] for h in win]), q_targets=np.array([h[1] for h in win]),
+                          powered=np.array([h[2] for h in win], dtype=bool), start_qpos=qpos, start_qvel=first[6].copy(),
+                          est_poses=np.array([h[4] for h in win]), scans=scan_pairs,
+                          grid=self._last.map if self._last is not None else None)
+
+    # ---- what others read -----------------------------------------------------------------------------
+    def _build_status(self, res: dict | None, paths: tuple | None) -> dict:
+        active = None if self._active is None else {k: v for k, v in self._active.items() if not k.startswith("_")}
+        diag = self._diag_state
+        leg = None
+        if diag is not None and diag.get("ranked"):
+            leg = str(diag["ranked"][0]["fault"]).split(".")[0].split(" ")[0]
+        line = None
+        if active is not None:
+            line = f"{active['kind']} at {active['t_s']:.1f} s: {active['detail']}"
+            if diag is not None and diag.get("ranked"):
+                line += "; " + ", ".join(f"{r['fault']} ({r['p']:.2f})" for r in diag["ranked"][:3])
+            elif diag is not None:
+                line += f"; diagnosis {diag.get('state')}"
+        s = self._series
+        return {
+            "residual": None if res is None else {k: round(float(v), 5) for k, v in res.items()},
+            "series": {"t": [round(a, 3) for a, _, _ in s], "translation_m": [round(b, 4) for _, b, _ in s],
+                       "heading_deg": [round(c, 3) for _, _, c in s]},
+            "predicted_path": [] if paths is None else np.round(paths[0][::5, :2], 3).tolist(),
+            "estimated_path": [] if paths is None else np.round(paths[1][::5, :2], 3).tolist(),
+            "alarm": active, "alarm_line": line, "diagnosis": diag, "leg": leg,
+            "alarms": len(self.alarms), "dropped": self.dropped, "gaps": self.gaps,
+        }
+
+    def status_dict(self) -> dict:
+        return self._status
+
+    def metrics(self) -> dict:
+        """metrics.json's "twin": alarms, diagnosis, residual (its distribution over full moving windows), cost."""
+        moving_res = [r for r in self.residuals if r["moving"]]
+
+        def stats(key: str, f=abs) -> dict:
+            v = np.array([f(r[key]) for r in moving_res]) if moving_res else np.zeros(0)
+            return {"p50": round(float(np.percentile(v, 50)), 5), "p99": round(float(np.percentile(v, 99)), 5),
+                    "max": round(float(v.max()), 5)} if len(v) else {"p50": None, "p99": None, "max": None}
+
+        return {
+            "alarms": list(self.alarms),
+            "diagnosis": list(self.diagnoses),
+            "residual": {"windows": len(moving_res), "translation_m": stats("translation_m"),
+                         "heading_rad": stats("heading_rad"), "lateral_m": stats("lateral_m"),
+                         "shortfall_m": stats("along_m", lambda a: max(-a, 0.0))},
+            "diagnosis_state": None if self._diag_state is None else self._diag_state.get("state", "done"),
+            "thresholds": self.th.to_dict(),
+            "dropped": self.dropped, "gaps": self.gaps, "processed": self.processed,
+            "cpu_s": round(self.cpu_s, 4), "sim_s": round(self.sim_s, 3),
+            "cpu_per_sim_s": round(self.cpu_s / self.sim_s, 5) if self.sim_s > 0 else None,
+        }
+
+
+def _direction(pred: np.ndarray) -> np.ndarray:
+    """Predicted direction of travel over the window in its first pose's body frame (2,)."""
+    import se2
+
+    d = se2.relative(pred[0], pred[-1])[:2]
+    n = float(np.hypot(*d))
+    return d / n if n > 1e-6 else np.array([1.0, 0.0])

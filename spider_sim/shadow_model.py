@@ -1,0 +1,76 @@
+"""The shadow twin's predictor: a second MuJoCo twin, built from the NOMINAL description, without a lidar.
+
+It takes the joint targets the robot was sent through the same servo layer (clamping, 12-bit
+quantisation, targets latched on PWM periods) and predicts the body's motion on a flat floor. It
+needs body motion only, so it has no lidar and no walls, and it steps at 4 ms instead of the
+robot twin's 2 ms: measured over 10 s of walking and turning (0.15 m/s, 0.2 rad/s) the 4 ms model
+ends 6 mm and 0.5 deg from the 2 ms one, at 3.1 % of a core instead of 4.2 % per sim second
+(spider_sim/shadow_model.py's docstring is the record; scripts/bench_twin.py measures the whole twin).
+Being a slightly different model than the robot's twin also keeps the sim's noise measure honest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spider.robot.description import RobotDescription, load_description
+from spider_sim.robot import SimRobot
+
+SHADOW_TIMESTEP_S = 0.004
+
+
+class ShadowModel:
+    """spider.twin.predictor.Predictor over a lidar-less SimRobot on a flat floor."""
+
+    def __init__(self, description: RobotDescription | None = None, timestep_s: float = SHADOW_TIMESTEP_S) -> None:
+        desc = description if description is not None else load_description()
+        self.description = desc
+        self.sim = SimRobot(world=None, lidar=False, description=desc)
+        self.sim.model.opt.timestep = float(timestep_s)
+        self.sim.dt = float(timestep_s)
+        self.sim.latch_steps = max(1, round(0.02 / timestep_s))
+        self.sim.reset(0)
+        self._t = 0.0
+
+    def step(self, q_targets: np.ndarray, powered: bool, dt: float) -> np.ndarray:
+        """The loop's order: targets out, then the power switch, then the physics up to the next tick."""
+        sim = self.sim
+        sim.command_joints(q_targets)
+        if bool(powered) != sim.servo_power:
+            sim.set_servo_power(bool(powered))
+        self._t += float(dt)
+        sim.sleep_until(self._t)
+        return self.pose()
+
+    def pose(self) -> np.ndarray:
+        return np.array(self.sim.true_pose())
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.sim.data.qpos.copy(), self.sim.data.qvel.copy()
+
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        import mujoco
+
+        self.sim.data.qpos[:] = qpos
+        self.sim.data.qvel[:] = qvel
+        mujoco.mj_forward(self.sim.model, self.sim.data)
+
+    def reanchor(self, pose: np.ndarray) -> None:
+        x, y, yaw = (float(v) for v in pose)
+        self.sim.teleport(x, y, yaw)
+
+    def anchored(self, qpos: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """``qpos`` with the body carried to ``pose`` (3,) [m, m, rad] (height, tilt, joints kept): a window's start state."""
+        import mujoco
+
+        out = np.array(qpos, dtype=float)
+        adr = self.sim.ids.root_qpos
+        w, x, y, z = out[adr + 3:adr + 7]
+        yaw0 = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        dyaw = float(pose[2]) - float(yaw0)
+        dq = np.array([np.cos(dyaw / 2), 0.0, 0.0, np.sin(dyaw / 2)])
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, dq, out[adr + 3:adr + 7].copy())
+        out[adr:adr + 2] = pose[:2]
+        out[adr + 3:adr + 7] = quat
+        return out
