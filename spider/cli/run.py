@@ -57,6 +57,18 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real (default models/spider.yaml)")
     parser.add_argument("--lidar-port", default=None, help="RPLidar serial port (real only; default /dev/ttyUSB0)")
     parser.add_argument("--no-lidar", action="store_true", help="run the real robot without its lidar")
+    add_shadow_arguments(parser)
+
+
+def add_shadow_arguments(parser: argparse.ArgumentParser) -> None:
+    """--shadow / --no-shadow and --shadow-description (`spider run`, `spider teleop`, `spider station`)."""
+    shadow = parser.add_mutually_exclusive_group()
+    shadow.add_argument("--shadow", dest="shadow", action="store_true", default=None,
+                        help="run the shadow twin: a nominal twin fed the same joint targets, alarms on damage, slip, "
+                             "collision (default: on for real and udp://, off for sim)")
+    shadow.add_argument("--no-shadow", dest="shadow", action="store_false", help="no shadow twin")
+    parser.add_argument("--shadow-description", type=Path, default=None,
+                        help="the shadow's nominal robot description (default models/spider.yaml; its faults are ignored)")
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
@@ -64,7 +76,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         backend=args.backend, world=args.world, commands=args.commands, route=args.route, duration_s=args.duration,
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
         progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
-        no_lidar=args.no_lidar,
+        no_lidar=args.no_lidar, shadow=args.shadow, shadow_description=args.shadow_description,
     )
 
 

@@ -127,16 +127,18 @@ class ControlLoop:
         stream: the state stream the snapshots go out on.
         spawn_pose: (3,) the world pose the estimator and the odometry start at.
         truth: sim ground truth, or None off the sim (then falls are not counted).
+        twin: anything with ``status_dict() -> dict`` (the shadow twin; the navigator's status protocol), put into ``Snapshot.twin``.
     """
 
     def __init__(self, robot: Robot, gait: GaitLike, stack: CommandStackLike, estimator: PoseEstimator,
                  stream: StateStream, spawn_pose: np.ndarray, config: LoopConfig | None = None,
-                 truth: TruthProvider | None = None) -> None:
+                 truth: TruthProvider | None = None, twin: NavigatorStatus | None = None) -> None:
         self.robot, self.gait, self.stack, self.estimator, self.stream = robot, gait, stack, estimator, stream
         self.spawn = np.asarray(spawn_pose, dtype=float)
         self.config = config or LoopConfig()
         self.dt = 1.0 / self.config.rate_hz
         self.truth = truth
+        self.twin = twin
         self.pace = make_pace(self.config.pace, self.dt)
         self.record = RunRecord(falls=0 if truth is not None else None)
         self.record.tick_work_s = self.pace.tick_work_s
@@ -369,7 +371,7 @@ class ControlLoop:
             map=self._map, map_seq=self._map_seq, debug=self._debug, debug_seq=self._debug_seq, mapping=self.mapping,
             nav=self._nav.status_dict() if self._nav is not None else None,
             localization=self._view.extra() if self._view is not None else None,
-            status=status, truth=self.feed.truth_now,
+            status=status, truth=self.feed.truth_now, twin=self.twin.status_dict() if self.twin is not None else None,
         )
 
 

@@ -87,6 +87,7 @@ class Snapshot:
     localization: Any = None  # what the estimator shows beside its pose (ReportsView.extra: a localiser's particles)
     status: dict = field(default_factory=dict)  # counters: overruns, dropped_scans, loop_closures, falls, link ...
     truth: Truth | None = None  # sim only, explicit
+    twin: dict | None = None  # shadow twin status (residual, alarm, diagnosis: spider/twin/shadow.py) when one runs
 
 
 class Observer(Protocol):

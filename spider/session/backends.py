@@ -51,3 +51,22 @@ def evaluate_gait_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
     from spider_sim.envs.gait_eval import evaluate_gait
 
     return evaluate_gait(*args, **kwargs)
+
+
+def open_shadow_predictor(description: Any) -> Any:
+    """The shadow twin's predictor: a nominal MuJoCo twin without a lidar (spider_sim/shadow_model.py)."""
+    try:
+        from spider_sim.shadow_model import ShadowModel
+    except ImportError as exc:
+        raise ConfigError(f"--shadow needs the MuJoCo twin on this machine ({exc}); run with --no-shadow") from exc
+    return ShadowModel(description)
+
+
+def shadow_diagnoser(description: Any) -> Any:
+    """``window -> ranked [(label, p)]`` replaying fault hypotheses in the sim (spider_sim/diagnosis.py), or None when
+    that module is not there (the twin then reports "diagnosis unavailable")."""
+    try:
+        from spider_sim.diagnosis import diagnose
+    except ImportError:
+        return None
+    return lambda window: diagnose(description, window)

@@ -47,6 +47,13 @@ class RunOptions:
     description: Path | None = None  # robot description YAML (sim, real); None: models/spider.yaml
     lidar_port: str | None = None  # real only; None: the backend's default (/dev/ttyUSB0)
     no_lidar: bool = False  # real only: run without the lidar
+    shadow: bool | None = None  # the shadow twin beside the loop; None: on for real and udp://, off for sim
+    shadow_description: Path | None = None  # the shadow's NOMINAL description; None: models/spider.yaml, faults dropped
+
+
+def shadow_on(opts: "RunOptions") -> bool:
+    """--shadow / --no-shadow, else the default: on for the robot (real, udp://), off in the sim."""
+    return opts.shadow if opts.shadow is not None else opts.backend != "sim"
 
 
 def default_out_dir(base: Path | None = None) -> Path:

@@ -29,7 +29,7 @@ from spider.errors import ConfigError
 from spider.runtime.loop import ControlLoop, LoopConfig, RunRecord, stage_dict
 from spider.runtime.protocols import HasTrajectory, MakesFinalMap, PoseEstimator
 from spider.runtime.stream import StateStream
-from spider.session.options import DEFAULT_WORLD, RunOptions, default_out_dir, default_route, open_backend
+from spider.session.options import DEFAULT_WORLD, RunOptions, default_out_dir, default_route, open_backend, shadow_on
 
 
 
@@ -55,6 +55,7 @@ class Session:
     viewer: Any  # the Rerun viewer observer (spider.observers.viz.NullViewer when none)
     recorder: Any = None  # the --record observer (spider.observers.mcap_recorder.open_recorder), or None
     slam_config: Any = None  # slam.SlamConfig of the SLAM runner build made (None for a given estimator)
+    twin: Any = None  # the shadow twin (spider.twin.shadow.ShadowTwin) when --shadow, else None
     record: RunRecord | None = None
     trajectory: tuple[np.ndarray, np.ndarray] | None = None  # (stamps (N,), poses (N, 3)) after collect
     final_map: Any = None  # slam.GridMap after collect
@@ -72,11 +73,15 @@ class Session:
         """Run the loop; the robot is closed (servos off) and the observers closed however it ends."""
         from spider.robot.lifecycle import powered_down_on_exit  # backend-agnostic: closes any spider.robot.hal.Robot
 
+        if self.twin is not None:
+            self.twin.start()
         try:
             with powered_down_on_exit(self.robot):
                 self.record = self.loop.run()
         finally:
             self.stream.close()
+            if self.twin is not None:
+                self.twin.close()  # it processes what is queued first
         st = self.record.stages
         rec = self.recorder
         st.log = self.stream.busy_s.get(getattr(rec, "name", type(rec).__name__), 0.0) if rec is not None else 0.0
@@ -130,13 +135,42 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
             raise ConfigError(f"--record {opts.record}: unknown recording format {Path(opts.record).suffix or '(no suffix)'!r}; "
                               f"valid: {', '.join(SUFFIXES)} (MCAP for Foxglove / ROS 2, msgpack: the older spider log)")
     out_dir = Path(opts.out) if opts.out is not None else default_out_dir()
+    shadow_desc = _shadow_description(opts)  # checked before the robot starts
     robot, spawn = open_backend(opts, world)
     try:
-        return _assemble(opts, robot, spawn, world, world_name if sim else None, script, persons, navigator, estimator,
-                         duration_s, out_dir)
+        session = _assemble(opts, robot, spawn, world, world_name if sim else None, script, persons, navigator, estimator,
+                            duration_s, out_dir)
+        if shadow_desc is not None:
+            session.twin = _make_twin(session, shadow_desc)
+        return session
     except BaseException:
         robot.close()
         raise
+
+
+def _shadow_description(opts: RunOptions) -> Any:
+    """The shadow's nominal description when the shadow runs (faults dropped: it is what the robot should be), else None."""
+    if opts.shadow_description is not None and not shadow_on(opts):
+        raise ConfigError("--shadow-description needs the shadow twin (--shadow; it is off by default in the sim)")
+    if not shadow_on(opts):
+        return None
+    from spider.robot.description import load_description
+
+    return load_description(opts.shadow_description).with_faults(None)
+
+
+def _make_twin(session: "Session", description: Any) -> Any:
+    """The shadow twin on the session's stream, its status in every snapshot (``Snapshot.twin``)."""
+    from spider.robot.footprint import footprint_radius_m
+    from spider.session.backends import open_shadow_predictor, shadow_diagnoser
+    from spider.twin.shadow import ShadowTwin
+
+    twin = ShadowTwin(open_shadow_predictor(description), session.stream, diagnose=shadow_diagnoser(description),
+                      footprint_m=footprint_radius_m(description))
+    session.loop.twin = twin
+    session.extra_config["shadow"] = {"description": str(description.source) if description.source else None,
+                                      "thresholds": twin.th.to_dict()}
+    return twin
 
 
 def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: str | None, script: ScriptSource | None,
@@ -224,6 +258,8 @@ def collect(session: Session, record: RunRecord | None = None) -> tuple[dict, di
         "stage_wall_s": {**{k: round(v, 4) for k, v in stage_dict(rec.stages).items()},
                          "slam_engine": round(float(getattr(est, "busy_s", 0.0)), 4), "slam_finish": round(session.finish_s, 4)},
     }
+    if session.twin is not None:
+        run_metrics["twin"] = session.twin.metrics()
     script = session.script
     desc = session.robot.description
     config = {

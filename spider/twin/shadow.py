@@ -159,7 +159,7 @@ class ShadowTwin:
         paths = (anchored_path(pred, est[0]), est)
         found = None
         if moving(res, th):
-            d_dir = float(np.arctan2(*(_direction(pred)[::-1])))
+            d_dir = float(np.arctan2(*(_direction(pred[-25:])[::-1])))  # the last 0.5 s: about the body's frame now
             scan = getattr(self, "_scan", None)
             self._front = front_range_m(scan.scan.angles, scan.scan.ranges, d_dir) if scan is not None else float("inf")
             found = classify(res, th, self._front, self.footprint_m)
