@@ -136,7 +136,7 @@ def trial(job: dict) -> dict:
         session.loop.at(t_f, switch)
     if job.get("box"):
         def drop(loop):
-            x, y, yaw = loop.truth.robot.true_pose() if hasattr(loop.truth, "robot") else session.robot.true_pose()
+            x, y, yaw = session.robot.true_pose()
             session.robot.place_box(0, x + 0.55 * math.cos(yaw), y + 0.55 * math.sin(yaw), yaw)
         session.loop.at(t_f, drop)
     wall0 = time.perf_counter()

@@ -136,9 +136,10 @@ def test_spider_runtime_adds_only_spider_robot():
     assert not offenders("spider.runtime", ("se2", "gait", "spider.robot", *SHARED))
 
 
-def test_estimators_navigation_observers_and_link_stay_apart():
-    """Each may use the pure libraries, spider.robot and spider.runtime, never one another, the session, station or CLI."""
-    parts = ("spider.estimators", "spider.navigation", "spider.observers", "spider.link")
+def test_estimators_navigation_observers_link_and_twin_stay_apart():
+    """Each may use the pure libraries, spider.robot and spider.runtime, never one another, the session, station or CLI
+    (the shadow twin gets its predictor and diagnosis from the session: it never names a backend)."""
+    parts = ("spider.estimators", "spider.navigation", "spider.observers", "spider.link", "spider.twin")
     base = ("se2", "gait", "slam", "nav", "localization", "spider.robot", "spider.runtime", *SHARED)
     bad = [b for p in parts for b in offenders(p, base)]
     assert not bad, bad

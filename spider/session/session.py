@@ -73,7 +73,7 @@ class Session:
         """Run the loop; the robot is closed (servos off) and the observers closed however it ends."""
         from spider.robot.lifecycle import powered_down_on_exit  # backend-agnostic: closes any spider.robot.hal.Robot
 
-        if self.twin is not None:
+        if self.twin is not None and self.twin.sub is not None:
             self.twin.start()
         try:
             with powered_down_on_exit(self.robot):
@@ -165,8 +165,11 @@ def _make_twin(session: "Session", description: Any) -> Any:
     from spider.session.backends import open_shadow_predictor, shadow_diagnoser
     from spider.twin.shadow import ShadowTwin
 
-    twin = ShadowTwin(open_shadow_predictor(description), session.stream, diagnose=shadow_diagnoser(description),
-                      footprint_m=footprint_radius_m(description))
+    # beside the loop in its own thread when the wall clock paces it; in step in a headless sim run (deterministic)
+    twin = ShadowTwin(open_shadow_predictor(description), session.stream if session.threaded else None,
+                      diagnose=shadow_diagnoser(description), footprint_m=footprint_radius_m(description))
+    if not session.threaded:
+        session.stream.attach(twin)
     session.loop.twin = twin
     session.extra_config["shadow"] = {"description": str(description.source) if description.source else None,
                                       "thresholds": twin.th.to_dict()}

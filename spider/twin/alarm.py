@@ -25,7 +25,7 @@ import numpy as np
 class Thresholds:
     """Alarm thresholds over one residual window; units in the names."""
 
-    window_s: float = 3.0  # rolling window the motions are compared over [s]
+    window_s: float = 5.0  # rolling window the motions are compared over [s]
     heading_rad: float = np.deg2rad(4.0)  # |heading residual| over a full window
     lateral_m: float = 0.06  # sideways residual over a full window
     shortfall_m: float = 0.08  # the robot went this much less far than predicted

@@ -45,7 +45,11 @@ Diagnose = Callable[[TwinWindow], list]  # window -> ranked [(label, probability
 
 
 class ShadowTwin:
-    """The nominal twin beside the loop. ``start()`` its thread; ``close()`` drains the queue and stops it."""
+    """The nominal twin beside the loop. ``start()`` its thread; ``close()`` drains the queue and stops it.
+
+    Without a ``stream`` it is an inline observer (``stream.attach(twin)``): what a headless sim run in
+    step uses, where no wall clock is held, so the twin is deterministic for a seed as SLAM in step is.
+    """
 
     name = "shadow"
 
@@ -54,12 +58,13 @@ class ShadowTwin:
                  diagnosis_window_s: float = 5.0, series_s: float = 20.0, unavailable: str = "diagnosis unavailable") -> None:
         self.predictor, self.th = predictor, thresholds or Thresholds()
         self.diagnose, self.footprint_m, self.unavailable = diagnose, float(footprint_m), unavailable
-        self.sub = stream.subscribe(maxlen) if stream is not None else None
+        self.sub = stream.subscribe(maxlen) if stream is not None else None  # None: attached inline (publish)
         keep_s = max(self.th.window_s, diagnosis_window_s) + 0.5
         self.diagnosis_window_s = float(diagnosis_window_s)
         self._keep_s, self._series_s = keep_s, float(series_s)
         self._hist: deque[tuple] = deque()  # (t, q, powered, pred (3,), est (3,), qpos, qvel), oldest first
         self._series: deque[tuple[float, float, float]] = deque()
+        self._est: deque[tuple[float, np.ndarray]] = deque()  # (stamp, pose) of each new estimator pose of a scan
         self._last: Snapshot | None = None
         self._over_since: float | None = None
         self._quiet_since: dict[str, float] = {}
@@ -85,6 +90,10 @@ class ShadowTwin:
         self._thread = threading.Thread(target=self._run, name="shadow-twin", daemon=True)
         self._thread.start()
         return self
+
+    def publish(self, snap: Snapshot) -> None:
+        """Inline (``stream.attach``): headless sim runs in step, deterministic like SLAM in step."""
+        self.process(snap)
 
     def _run(self) -> None:
         while True:
@@ -121,6 +130,7 @@ class ShadowTwin:
         if gap:
             self.gaps += 1
             self._hist.clear()
+            self._est.clear()
             self._over_since = None
         pred = self.predictor.step(snap.q, snap.powered, max(dt, 1e-6))
         qpos, qvel = self.predictor.state()
@@ -133,6 +143,11 @@ class ShadowTwin:
         hist.append((snap.t, snap.q, snap.powered, pred, np.asarray(snap.pose, dtype=float), qpos, qvel))
         while hist and hist[0][0] < snap.t - self._keep_s:
             hist.popleft()
+        est = self._est
+        if snap.slam_pose is not None and (not est or snap.slam_stamp > est[-1][0]):
+            est.append((float(snap.slam_stamp), np.asarray(snap.slam_pose, dtype=float)))
+        while est and est[0][0] < snap.t - self._keep_s:
+            est.popleft()
         res, paths = self._compare(snap)
         self.cpu_s += time.thread_time() - c0
         self._status = self._build_status(res, paths)
@@ -142,24 +157,30 @@ class ShadowTwin:
         return [h for h in self._hist if h[0] >= t_end - span_s - 1e-9]
 
     def _compare(self, snap: Snapshot) -> tuple[dict | None, tuple | None]:
+        """The window's residual at the estimator's own stamps (its poses of scans, no odometry extrapolation
+        between them: at a reversal that lags the body by up to a scan period), the prediction interpolated there."""
         th = self.th
         win = self._window(th.window_s)
-        if win[-1][0] - win[0][0] < th.window_s - 0.03 or not all(h[2] for h in win):
+        est = [e for e in self._est if e[0] >= snap.t - th.window_s - 1e-9]
+        if (win[-1][0] - win[0][0] < th.window_s - 0.03 or not all(h[2] for h in win) or len(est) < 2
+                or est[-1][0] - est[0][0] < th.window_s - 0.5 or est[0][0] < win[0][0] - 1e-9):
             self._over_since = None
             return None, None
-        t = np.array([h[0] for h in win])
-        pred = np.array([h[3] for h in win])
-        est = np.array([h[4] for h in win])
-        res = window_residual(t, pred, est)
+        t_tick = np.array([h[0] for h in win])
+        pred_tick = np.array([h[3] for h in win])
+        t = np.array([e[0] for e in est])
+        est_poses = np.array([e[1] for e in est])
+        pred = _interp_poses(t, t_tick, pred_tick)
+        res = window_residual(t, pred, est_poses)
         self.residuals.append({"t": snap.t, **{k: res[k] for k in ("translation_m", "heading_rad", "along_m", "lateral_m", "pred_m")},
                                "moving": moving(res, th)})
         self._series.append((snap.t, res["translation_m"], float(np.rad2deg(res["heading_rad"]))))
         while self._series and self._series[0][0] < snap.t - self._series_s:
             self._series.popleft()
-        paths = (anchored_path(pred, est[0]), est)
+        paths = (anchored_path(pred_tick, est_poses[0]), est_poses)
         found = None
         if moving(res, th):
-            d_dir = float(np.arctan2(*(_direction(pred[-25:])[::-1])))  # the last 0.5 s: about the body's frame now
+            d_dir = float(np.arctan2(*(_direction(pred_tick[-25:])[::-1])))  # the last 0.5 s: about the body's frame now
             scan = getattr(self, "_scan", None)
             self._front = front_range_m(scan.scan.angles, scan.scan.ranges, d_dir) if scan is not None else float("inf")
             found = classify(res, th, self._front, self.footprint_m)
@@ -268,6 +289,14 @@ class ShadowTwin:
             "cpu_s": round(self.cpu_s, 4), "sim_s": round(self.sim_s, 3),
             "cpu_per_sim_s": round(self.cpu_s / self.sim_s, 5) if self.sim_s > 0 else None,
         }
+
+
+def _interp_poses(t: np.ndarray, t_ref: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Poses (T_ref, 3) at times ``t_ref`` linearly interpolated at ``t`` (heading unwrapped first)."""
+    yaw = np.unwrap(poses[:, 2])
+    out = np.stack([np.interp(t, t_ref, poses[:, 0]), np.interp(t, t_ref, poses[:, 1]), np.interp(t, t_ref, yaw)], axis=1)
+    out[:, 2] = (out[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    return out
 
 
 def _direction(pred: np.ndarray) -> np.ndarray:

@@ -1,0 +1,139 @@
+"""The shadow twin: a nominal twin fed the robot's joint targets sees damage, tells a collision from it, never delays a tick."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from spider.link.keys import load_key
+from spider.paths import DEFAULT_DESCRIPTION, ROOT
+from spider.runtime.stream import StateStream
+from spider.session.options import RunOptions
+from spider.session.session import build
+from spider.twin.shadow import ShadowTwin
+from spider_sim.shadow_model import ShadowModel
+from spider_sim.worlds.world import MovableBox, World, load_world
+
+ENV = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
+
+
+def description_with(tmp_path, faults, name):
+    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
+    if faults:
+        raw["faults"] = faults
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+def run_over_the_link(tmp_path, description, name, duration_s=16.0):
+    """`spider serve --backend sim --description D` on loopback, `spider run --backend udp://...` (shadow on by default)."""
+    key = tmp_path / "link.key"
+    load_key(key)
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "spider.cli.main", "serve", "--backend", "sim", "--bind", "127.0.0.1:0", "--world", "room",
+         "--key", str(key), "--description", str(description), "--duration", "120"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        line = serve.stdout.readline()
+        assert "udp://127.0.0.1:" in line, line + serve.stderr.read()
+        url = next(w for w in line.split() if w.startswith("udp://"))
+        out = tmp_path / f"run_{name}"
+        run = subprocess.run([sys.executable, "-m", "spider.cli.main", "run", "--backend", url, "--key", str(key),
+                              "--route", "room_loop", "--duration", str(duration_s), "--quiet", "--out", str(out)],
+                             capture_output=True, text=True, env=ENV, timeout=240)
+        assert run.returncode == 0, run.stderr
+    finally:
+        serve.send_signal(signal.SIGTERM)
+        serve.communicate(timeout=30)
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_over_the_link_a_limp_femur_raises_a_damage_alarm_and_a_nominal_robot_none(tmp_path):
+    limp = description_with(tmp_path, [{"servo": "L2.femur", "kind": "limp"}], "limp")
+    nominal = description_with(tmp_path, [], "nominal")
+    damaged = run_over_the_link(tmp_path, limp, "limp")["twin"]
+    healthy = run_over_the_link(tmp_path, nominal, "nominal")["twin"]
+    assert set(damaged) >= {"alarms", "diagnosis", "residual"}
+    assert damaged["alarms"], damaged["residual"]
+    first = damaged["alarms"][0]
+    assert set(first) == {"t_s", "kind", "detail"} and first["kind"] == "damage", first
+    assert first["t_s"] < 12.0  # the route walks from 1 s; the first full window is at about 4 s
+    if damaged["diagnosis"]:  # once spider_sim/diagnosis.py is there, it names the leg
+        assert damaged["diagnosis"][0]["ranked"][0]["fault"].startswith("L2"), damaged["diagnosis"]
+    else:
+        assert damaged["diagnosis_state"] in ("unavailable", "running", "failed")
+    assert healthy["alarms"] == [], healthy["alarms"]
+    assert healthy["residual"]["windows"] > 100 and healthy["processed"] > 0.8 * 16 * 50
+
+
+def test_a_box_put_in_the_path_is_a_collision_not_damage(tmp_path):
+    room = load_world("room")
+    world = World(name="room_box", yaml_path=room.yaml_path, grid=room.grid, spawn=room.spawn, movable=(MovableBox(0.25, 0.25, 0.4),))
+    opts = RunOptions(backend="sim", route="room_loop", duration_s=16.0, seed=1, out=tmp_path / "box", progress=False, shadow=True)
+    session = build(opts, world=world)
+
+    def drop(loop):
+        x, y, yaw = session.robot.true_pose()
+        session.robot.place_box(0, x + 0.55 * math.cos(yaw), y + 0.55 * math.sin(yaw), yaw)
+
+    session.loop.at(9.0, drop)
+    session.run()
+    alarms = session.twin.metrics()["alarms"]
+    assert alarms and all(a["t_s"] >= 9.0 for a in alarms), alarms
+    assert alarms[0]["kind"] == "collision", alarms
+    assert "obstacle" in alarms[0]["detail"]
+    assert not [a for a in alarms if a["kind"] == "damage"], alarms
+
+
+def test_the_shadow_never_delays_a_tick_a_slow_reader_loses_snapshots_counted(tmp_path):
+    """The twin reads a bounded queue: in a sim run faster than it, it drops (counted) and restarts its window;
+    the run itself is the same as without it (same ground truth at every scan)."""
+    def run(shadow):
+        opts = RunOptions(backend="sim", route="room_loop", duration_s=6.0, seed=2, out=tmp_path / f"s{shadow}", progress=False,
+                          shadow=False)
+        session = build(opts)
+        twin = None
+        if shadow:
+            twin = ShadowTwin(ShadowModel(), session.stream, maxlen=1)
+            session.loop.twin = twin
+            twin.start()
+        session.run()
+        if twin is not None:
+            twin.close()
+        return np.asarray(session.loop.record.truth_at_scan), twin
+
+    alone, _ = run(False)
+    beside, twin = run(True)
+    assert twin.dropped > 0 and twin.gaps > 0 and twin.processed + twin.dropped == 6.0 * 50
+    np.testing.assert_array_equal(alone, beside)
+
+
+def test_in_a_realtime_run_the_shadow_adds_no_overruns(tmp_path):
+    def overruns(flag):
+        out = tmp_path / flag
+        r = subprocess.run([sys.executable, "-m", "spider.cli.main", "run", "--realtime", flag, "--duration", "8", "--quiet",
+                            "--out", str(out)], capture_output=True, text=True, env=ENV, timeout=120)
+        assert r.returncode == 0, r.stderr
+        return json.loads((out / "metrics.json").read_text())
+
+    without, with_ = overruns("--no-shadow"), overruns("--shadow")
+    assert "twin" not in without and with_["twin"]["dropped"] == 0
+    assert with_["tick_overruns"] <= without["tick_overruns"] + 2, (with_["tick_overruns"], without["tick_overruns"])
+    assert with_["twin"]["cpu_per_sim_s"] < 0.15
+
+
+def test_a_shadow_description_without_the_shadow_is_one_clean_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "spider.cli.main", "run", "--shadow-description", "models/spider.yaml",
+                        "--duration", "1", "--quiet", "--out", str(tmp_path / "x")], capture_output=True, text=True, env=ENV,
+                       timeout=60, cwd=ROOT)
+    assert r.returncode == 2
+    assert r.stderr.splitlines()[0] == ("spider run: error: --shadow-description needs the shadow twin "
+                                        "(--shadow; it is off by default in the sim)")
+    assert not (tmp_path / "x").exists()
