@@ -25,6 +25,8 @@ Topics (type; when):
   /slam/pose            geometry_msgs/PoseStamped  new SLAM pose (stamp = its scan's stamp), map frame
   /map                  nav_msgs/OccupancyGrid   new SLAM map, at most every ``map_period_s`` of robot time, and the last at close
   /ground_truth/pose    geometry_msgs/PoseStamped  sim only, every tick: true body pose (3D), map frame
+  /spider/twin          spider_msgs/TwinStatus   with the shadow twin: its residual at most every 0.1 s of robot
+                                                 time, and at once when the alarm or the diagnosis changes
 
 Why two scan channels: a LaserScan assumes angle_min + i * angle_increment and ray times
 stamp + i * time_increment, in float32. Our revolutions have per-sample angles (the RPLidar
@@ -68,7 +70,8 @@ def _typestore() -> Any:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    store.register(get_types_from_msg(ros2_schemas.own_definition("spider_msgs/ScanEvent"), "spider_msgs/msg/ScanEvent"))
+    for own in ("spider_msgs/ScanEvent", "spider_msgs/TwinStatus"):
+        store.register(get_types_from_msg(ros2_schemas.own_definition(own), ros2_schemas.schema_name(own)))
     for name in ros2_schemas.TYPES:  # generate every serialiser now, not in the first tick that needs it
         store.get_msgdef(ros2_schemas.schema_name(name))
     return store
@@ -105,7 +108,7 @@ class _Messages:
         self.Odometry, self.JointState = t["nav_msgs/msg/Odometry"], t["sensor_msgs/msg/JointState"]
         self.LaserScan, self.String = t["sensor_msgs/msg/LaserScan"], t["std_msgs/msg/String"]
         self.MapMetaData, self.OccupancyGrid = t["nav_msgs/msg/MapMetaData"], t["nav_msgs/msg/OccupancyGrid"]
-        self.ScanEvent = t["spider_msgs/msg/ScanEvent"]
+        self.ScanEvent, self.TwinStatus = t["spider_msgs/msg/ScanEvent"], t["spider_msgs/msg/TwinStatus"]
         self.zero36 = np.zeros(36)
 
     def time(self, ns: int) -> Any:
@@ -207,6 +210,29 @@ class McapRecorder:
             self._pending_map = (snap.t, snap.map)
         if self._pending_map is not None and (self._map_t is None or snap.t - self._map_t >= self._map_period_s - 1e-9):
             self._write_map(ns)
+        twin = getattr(snap, "twin", None)
+        if twin is not None:
+            self._twin(ns, snap.t, twin)
+
+    def _twin(self, ns: int, t: float, twin: dict) -> None:
+        """/spider/twin: the residual at most every 0.1 s; an alarm or a diagnosis as soon as it changes."""
+        alarm, diag = twin.get("alarm"), twin.get("diagnosis")
+        key = (None if alarm is None else (alarm["t_s"], alarm["kind"]), None if diag is None else (diag.get("t_s"), diag.get("state")))
+        last_t, last_key = getattr(self, "_twin_last", (None, None))
+        if last_t is not None and t - last_t < 0.1 - 1e-9 and key == last_key:
+            return
+        self._twin_last = (t, key)
+        res = twin.get("residual") or {}
+        ranked = (diag or {}).get("ranked") or []
+        state = "" if diag is None else str(diag.get("state", "done"))
+        self._write("/spider/twin", "spider_msgs/TwinStatus", self.m.TwinStatus(
+            header=self.m.header(ns, "map"), has_residual=bool(res),
+            **{k: float(res.get(k, 0.0)) for k in ("span_s", "translation_m", "heading_rad", "along_m", "lateral_m",
+                                                   "translation_per_m", "heading_per_s", "pred_m")},
+            alarm=alarm is not None, alarm_kind="" if alarm is None else alarm["kind"],
+            alarm_t_s=0.0 if alarm is None else float(alarm["t_s"]), alarm_detail="" if alarm is None else alarm["detail"],
+            diagnosis_state=state, diagnosis=[str(r["fault"]) for r in ranked],
+            diagnosis_p=np.array([float(r["p"]) for r in ranked], dtype=float)), ns)
 
     def _command(self, ns: int, command: Any) -> None:
         m = self.m

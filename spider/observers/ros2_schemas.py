@@ -50,6 +50,25 @@ _DEFS = {
         "float64[9] odom_cov             # covariance of the motion since the previous scan, row major\n"
         "bool has_truth                  # sim: truth holds the ground-truth pose at stamp\n"
         "float64[3] truth                # map frame: x [m], y [m], yaw [rad]\n"),
+    "spider_msgs/TwinStatus": (
+        "# The shadow twin's view (spider/twin/shadow.py): predicted vs estimated motion over its window, alarm, diagnosis.\n"
+        "std_msgs/Header header          # stamp: the tick's robot time\n"
+        "bool has_residual               # false until the first full window\n"
+        "float64 span_s                  # window the motions are compared over [s]\n"
+        "float64 translation_m           # end-point distance of predicted and estimated motion [m]\n"
+        "float64 heading_rad             # estimated minus predicted turn [rad], CCW positive\n"
+        "float64 along_m                 # along the predicted travel [m]; negative: fell short\n"
+        "float64 lateral_m               # sideways [m]\n"
+        "float64 translation_per_m       # per metre the prediction walked\n"
+        "float64 heading_per_s           # [rad/s]\n"
+        "float64 pred_m                  # the prediction's path length in the window [m]\n"
+        "bool alarm                      # an alarm is in force\n"
+        "string alarm_kind               # damage, slip or collision; empty when none\n"
+        "float64 alarm_t_s               # robot time it was raised [s]\n"
+        "string alarm_detail\n"
+        "string diagnosis_state          # empty, running, unavailable, failed or done\n"
+        "string[] diagnosis              # ranked fault hypotheses, best first (\"L3.femur limp\")\n"
+        "float64[] diagnosis_p           # their probabilities\n"),
 }
 
 # what each type uses (direct and indirect), in the order the definitions are appended
@@ -69,6 +88,7 @@ _USES = {
     "nav_msgs/MapMetaData": ["builtin_interfaces/Time", "geometry_msgs/Pose"],
     "nav_msgs/OccupancyGrid": ["std_msgs/Header", "nav_msgs/MapMetaData"],
     "spider_msgs/ScanEvent": ["std_msgs/Header"],
+    "spider_msgs/TwinStatus": ["std_msgs/Header"],
 }
 
 

@@ -149,8 +149,28 @@ class RerunViewer:
                 image = snap.debug.get(key)
                 if image is not None and np.size(image) > 0:
                     self.rr.log(f"slam/{key}", self.rr.Image(_to_u8(image)))
+        if snap.twin is not None and t + 1e-9 >= getattr(self, "_next_twin", -np.inf):
+            self._next_twin = t + 0.5
+            self._twin(t, snap.twin)
         if self._plot_t[-1] - self._plot_t[0] >= self._flush_s:
             self._flush()
+
+    def _twin(self, t: float, twin: dict) -> None:
+        """The shadow twin (2 Hz): its window's predicted and estimated paths, the residual plots, each new alarm as a log line."""
+        rr = self.rr
+        rr.set_time("robot_time", duration=t)
+        for name, color in (("predicted", (230, 60, 200)), ("estimated", (40, 120, 230))):
+            path = np.asarray(twin.get(f"{name}_path") or np.zeros((0, 2)), float).reshape(-1, 2)
+            if len(path) > 1:
+                rr.log(f"world/twin/{name}", rr.LineStrips3D([_lift(path, 0.03)], radii=0.008, colors=[color]))
+        res = twin.get("residual")
+        if res:
+            rr.log("plots/twin/translation_m", rr.Scalars(float(res["translation_m"])))
+            rr.log("plots/twin/heading_deg", rr.Scalars(float(np.rad2deg(res["heading_rad"]))))
+        alarm = twin.get("alarm")
+        if alarm is not None and alarm.get("t_s") != getattr(self, "_twin_alarm_t", None):
+            self._twin_alarm_t = alarm.get("t_s")
+            rr.log("twin/alarms", rr.TextLog(twin.get("alarm_line") or alarm["detail"], level="WARN"))
 
     def _body(self, snap: Any) -> None:
         """Body pose (sim ground truth, else the pose estimate at standing height) and the legs."""
@@ -273,6 +293,7 @@ def _blueprint() -> Any:
     return rrb.Blueprint(rrb.Horizontal(
         world,
         rrb.Vertical(rrb.TimeSeriesView(origin="plots/gait_phase"), rrb.TimeSeriesView(origin="plots/servo_targets"),
+                     rrb.TimeSeriesView(origin="plots/twin", name="shadow twin residual"),
                      rrb.Horizontal(rrb.Spatial2DView(origin="slam/correlation_grid"), rrb.Spatial2DView(origin="slam/score_grid"))),
         column_shares=[2, 1]))
 

@@ -26,10 +26,10 @@ class Thresholds:
     """Alarm thresholds over one residual window; units in the names."""
 
     window_s: float = 5.0  # rolling window the motions are compared over [s]
-    heading_rad: float = np.deg2rad(4.0)  # |heading residual| over a full window
-    lateral_m: float = 0.06  # sideways residual over a full window
-    shortfall_m: float = 0.08  # the robot went this much less far than predicted
-    sustain_s: float = 0.4  # the condition holds this long before it is an alarm
+    heading_rad: float = 0.03  # |heading drift| over a full window (1.7 deg; nominal max 0.021)
+    lateral_m: float = 0.06  # sideways drift over a full window (nominal max 0.040, strafing)
+    shortfall_m: float = 0.05  # the robot went this much less far than predicted (nominal max 0.025)
+    sustain_s: float = 0.3  # the condition holds this long before it is an alarm
     clear_s: float = 3.0  # quiet this long before a new alarm of the same kind
     min_motion_m: float = 0.03  # the prediction moved at least this far (or turned min_turn_rad) in the window
     min_turn_rad: float = 0.05

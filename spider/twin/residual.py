@@ -27,33 +27,47 @@ def path_length_m(poses: np.ndarray) -> float:
 
 
 def window_residual(t: np.ndarray, pred: np.ndarray, est: np.ndarray) -> dict[str, float]:
-    """Residual of one window: ticks ``t`` (T,) [s], predicted and estimated poses (T, 3) each.
+    """Residual of one window: stamps ``t`` (T,) [s], predicted and estimated poses (T, 3) at them.
 
-    ``translation_m``: end-point distance of the two motions, both expressed from the window's first
-    pose of the estimate; ``heading_rad``: signed (estimate minus prediction, CCW positive);
-    ``along_m`` / ``lateral_m``: the translation split in the predicted direction of travel (negative
-    along: the robot went less far than predicted, as against a wall or on ice); per metre (the
-    prediction's path length, at least 0.1 m) and per second (the window's span).
+    Both motions are expressed from their own first pose (re-anchored), and the residual series
+    e(t) = estimated - predicted motion (x, y in the window's start frame, heading unwrapped) is
+    fitted with a straight line: ``heading_rad``, ``along_m``, ``lateral_m`` and ``translation_m`` are its
+    slope times the window's span. Why a fit and not the end points: SLAM's pose jitters scan to scan
+    (up to 0.04 rad while turning, measured), and the end-point difference carries two of those
+    jitters where the slope averages every scan of the window; damage, a slip or a wall is a drift
+    that keeps growing, which is what a slope measures. ``along_m`` is in the predicted direction of
+    travel (negative: the robot went less far than predicted, as against a box or on ice),
+    ``lateral_m`` across it; per metre (the prediction's path length, at least 0.1 m) and per second.
+    The end-point values are kept beside them (``*_end``) for display.
     """
     t, pred, est = np.asarray(t, float), np.asarray(pred, float), np.asarray(est, float)
     span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
-    d_pred = se2.relative(pred[0], pred[-1])  # motion in the start body frame
-    d_est = se2.relative(est[0], est[-1])
-    err = d_est[:2] - d_pred[:2]
+    rp = se2.relative(pred[0], pred)  # (T, 3) motion since the window's start, in its start frame
+    re = se2.relative(est[0], est)
+    e = np.column_stack([re[:, :2] - rp[:, :2], np.unwrap(re[:, 2]) - np.unwrap(rp[:, 2])])
+    if len(t) >= 3 and span > 0:
+        tc = t - t.mean()
+        drift = (tc @ (e - e.mean(axis=0))) / float(tc @ tc) * span  # (3,) least-squares slope x span
+    else:
+        drift = e[-1] if len(e) else np.zeros(3)
+    d_pred = rp[-1, :2]
     pred_len = path_length_m(pred)
-    heading = float(se2.wrap(d_est[2] - d_pred[2]))
-    direction = d_pred[:2] / max(float(np.hypot(*d_pred[:2])), 1e-9)
-    along = float(err @ direction) if np.hypot(*d_pred[:2]) > 1e-3 else 0.0
-    trans = float(np.hypot(*err))
+    moved = float(np.hypot(*d_pred))
+    direction = d_pred / moved if moved > 1e-3 else np.array([1.0, 0.0])
+    along = float(drift[:2] @ direction) if moved > 1e-3 else 0.0
+    trans = float(np.hypot(*drift[:2]))
+    heading = float(drift[2])
     return {
         "span_s": span,
         "pred_m": pred_len,
         "est_m": path_length_m(est),
         "translation_m": trans,
         "heading_rad": heading,
-        "pred_turn_rad": float(d_pred[2]),
+        "pred_turn_rad": float(rp[-1, 2]),
         "along_m": along,
         "lateral_m": float(np.sqrt(max(trans * trans - along * along, 0.0))),
+        "translation_end_m": float(np.hypot(*e[-1, :2])),
+        "heading_end_rad": float(e[-1, 2]),
         "translation_per_m": trans / max(pred_len, 0.1),
         "heading_per_m": abs(heading) / max(pred_len, 0.1),
         "translation_per_s": trans / span if span > 0 else 0.0,
