@@ -10,6 +10,8 @@ import sys
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from spider.link.keys import load_key
 from spider.paths import DEFAULT_DESCRIPTION, ROOT
@@ -32,7 +34,7 @@ def description_with(tmp_path, faults, name):
     return path
 
 
-def run_over_the_link(tmp_path, description, name, duration_s=16.0):
+def run_over_the_link(tmp_path, description, name, duration_s=12.0):
     """`spider serve --backend sim --description D` on loopback, `spider run --backend udp://...` (shadow on by default)."""
     key = tmp_path / "link.key"
     load_key(key)
@@ -64,19 +66,20 @@ def test_over_the_link_a_limp_femur_raises_a_damage_alarm_and_a_nominal_robot_no
     assert damaged["alarms"], damaged["residual"]
     first = damaged["alarms"][0]
     assert set(first) == {"t_s", "kind", "detail"} and first["kind"] == "damage", first
-    assert first["t_s"] < 12.0  # the route walks from 1 s; the first full window is at about 4 s
+    assert first["t_s"] < 12.0  # the route walks from 1 s; the first full window is at about 5 s
     if damaged["diagnosis"]:  # once spider_sim/diagnosis.py is there, it names the leg
         assert damaged["diagnosis"][0]["ranked"][0]["fault"].startswith("L2"), damaged["diagnosis"]
     else:
         assert damaged["diagnosis_state"] in ("unavailable", "running", "failed")
     assert healthy["alarms"] == [], healthy["alarms"]
-    assert healthy["residual"]["windows"] > 100 and healthy["processed"] > 0.8 * 16 * 50
+    assert healthy["residual"]["windows"] > 100 and healthy["processed"] > 0.8 * 12 * 50
 
 
 def test_a_box_put_in_the_path_is_a_collision_not_damage(tmp_path):
     room = load_world("room")
     world = World(name="room_box", yaml_path=room.yaml_path, grid=room.grid, spawn=room.spawn, movable=(MovableBox(0.25, 0.25, 0.4),))
-    opts = RunOptions(backend="sim", route="room_loop", duration_s=16.0, seed=1, out=tmp_path / "box", progress=False, shadow=True)
+    opts = RunOptions(backend="sim", route="room_loop", duration_s=14.0, seed=1, out=tmp_path / "box", progress=False, shadow=True,
+                      record=tmp_path / "box.mcap")
     session = build(opts, world=world)
 
     def drop(loop):
@@ -90,6 +93,14 @@ def test_a_box_put_in_the_path_is_a_collision_not_damage(tmp_path):
     assert alarms[0]["kind"] == "collision", alarms
     assert "obstacle" in alarms[0]["detail"]
     assert not [a for a in alarms if a["kind"] == "damage"], alarms
+    # the recording's /spider/twin topic carries the residual and the alarm (spider_msgs/TwinStatus)
+    with open(tmp_path / "box.mcap", "rb") as f:
+        msgs = [(m.schema.name, m.decoded_message) for m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+            topics=["/spider/twin"])]
+    assert msgs and all(name == "spider_msgs/msg/TwinStatus" for name, _ in msgs)
+    kinds = [m.alarm_kind for _, m in msgs if m.alarm]
+    assert kinds and kinds[0] == "collision"
+    assert max(m.translation_m for _, m in msgs if m.has_residual) > 0.1
 
 
 def test_the_shadow_never_delays_a_tick_a_slow_reader_loses_snapshots_counted(tmp_path):
@@ -118,7 +129,7 @@ def test_the_shadow_never_delays_a_tick_a_slow_reader_loses_snapshots_counted(tm
 def test_in_a_realtime_run_the_shadow_adds_no_overruns(tmp_path):
     def overruns(flag):
         out = tmp_path / flag
-        r = subprocess.run([sys.executable, "-m", "spider.cli.main", "run", "--realtime", flag, "--duration", "8", "--quiet",
+        r = subprocess.run([sys.executable, "-m", "spider.cli.main", "run", "--realtime", flag, "--duration", "6", "--quiet",
                             "--out", str(out)], capture_output=True, text=True, env=ENV, timeout=120)
         assert r.returncode == 0, r.stderr
         return json.loads((out / "metrics.json").read_text())

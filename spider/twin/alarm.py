@@ -6,8 +6,9 @@ the largest nominal window residual times a safety margin. A residual must stay 
 for ``sustain_s`` before it is an alarm, so one bad SLAM match is not one.
 
 The rule, in this order:
-- **collision**: the robot went less far than predicted (along-track shortfall) and the latest scan
-  shows something within ``front_m`` of the body in the predicted direction of travel;
+- **collision**: the residual is over a threshold (or the robot fell short by half the shortfall
+  threshold) and the latest scan shows something within ``front_m`` beyond the footprint in the
+  predicted direction of travel: what it walked into turns it as much as it stops it;
 - **damage**: the heading or the lateral residual is over its threshold (a limp, stuck or missing
   leg turns the robot or pushes it sideways while it walks);
 - **slip**: only the along-track shortfall is over its threshold, with nothing in front (the feet
@@ -57,10 +58,11 @@ def classify(res: dict, th: Thresholds, front_m: float, footprint_m: float) -> t
     """(kind, detail) when this window's residual is over a threshold, else None. ``front_m``: nearest return ahead [m]."""
     heading, lateral, along = res["heading_rad"], res["lateral_m"], res["along_m"]
     blocked = front_m <= footprint_m + th.front_m
-    if along <= -th.shortfall_m * 0.5 and blocked:
-        return "collision", (f"walked {-along:.2f} m less than predicted in {res['span_s']:.1f} s; "
-                             f"obstacle {front_m:.2f} m ahead")
-    if abs(heading) >= th.heading_rad or lateral >= th.lateral_m:
+    turned = abs(heading) >= th.heading_rad or lateral >= th.lateral_m
+    if blocked and (turned or along <= -th.shortfall_m * 0.5):
+        return "collision", (f"walked {max(-along, 0.0):.2f} m less than predicted and turned {np.rad2deg(abs(heading)):.1f} deg "
+                             f"in {res['span_s']:.1f} s; obstacle {front_m:.2f} m ahead")
+    if turned:
         side = "left" if heading > 0 else "right"
         return "damage", (f"unexplained turn {np.rad2deg(abs(heading)):.1f} deg to the {side} and {lateral:.2f} m sideways "
                           f"in {res['span_s']:.1f} s ({res['pred_m']:.2f} m walked)")

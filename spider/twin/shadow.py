@@ -64,6 +64,7 @@ class ShadowTwin:
         self._keep_s, self._series_s = keep_s, float(series_s)
         self._hist: deque[tuple] = deque()  # (t, q, powered, pred (3,), est (3,), qpos, qvel), oldest first
         self._series: deque[tuple[float, float, float]] = deque()
+        self._scans: deque[tuple[float, Any]] = deque()  # (stamp, LidarScan) of the kept span, for a diagnosis
         self._est: deque[tuple[float, np.ndarray]] = deque()  # (stamp, pose) of each new estimator pose of a scan
         self._last: Snapshot | None = None
         self._over_since: float | None = None
@@ -139,6 +140,10 @@ class ShadowTwin:
         self.sim_s += max(dt, 0.0)
         if snap.latest_scan is not None:
             self._scan = snap.latest_scan
+        for event in snap.scans:
+            self._scans.append((float(event.scan.stamp), event.scan))
+        while self._scans and self._scans[0][0] < snap.t - self._keep_s:
+            self._scans.popleft()
         hist = self._hist
         hist.append((snap.t, snap.q, snap.powered, pred, np.asarray(snap.pose, dtype=float), qpos, qvel))
         while hist and hist[0][0] < snap.t - self._keep_s:
@@ -234,7 +239,7 @@ class ShadowTwin:
         win = self._window(span_s)
         first = win[0]
         qpos = self.predictor.anchored(first[5], first[4])
-        scan_pairs = ()
+        scan_pairs = tuple((st, sc) for st, sc in self._scans if st >= first[0] - 1e-9)
         return TwinWindow(t=np.array([h[0] for h in win]), q_targets=np.array([h[1] for h in win]),
                           powered=np.array([h[2] for h in win], dtype=bool), start_qpos=qpos, start_qvel=first[6].copy(),
                           est_poses=np.array([h[4] for h in win]), scans=scan_pairs,
