@@ -66,7 +66,7 @@ def test_over_the_link_a_limp_femur_raises_a_damage_alarm_and_a_nominal_robot_no
     assert damaged["alarms"], damaged["residual"]
     first = damaged["alarms"][0]
     assert set(first) == {"t_s", "kind", "detail"} and first["kind"] == "damage", first
-    assert first["t_s"] < 12.0  # the route walks from 1 s; the first full window is at about 5 s
+    assert first["t_s"] - damaged["start_t_s"] < 12.0  # robot time; the route walks from 1 s, the first full window at about 5 s
     if damaged["diagnosis"]:  # once spider_sim/diagnosis.py is there, it names the leg
         assert damaged["diagnosis"][0]["ranked"][0]["fault"].startswith("L2"), damaged["diagnosis"]
     else:

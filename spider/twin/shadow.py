@@ -76,6 +76,7 @@ class ShadowTwin:
         self.residuals: list[dict] = []  # one per full window (for metrics' distribution)
         self.gaps = 0
         self.processed = 0
+        self.start_t: float | None = None  # robot time of the first snapshot it saw [s] (the robot's clock need not start at 0)
         self.cpu_s = 0.0  # CPU time of this twin's work (predictor, residual, alarm) [s]
         self.sim_s = 0.0  # robot time it has followed [s]
         self._diag_thread: threading.Thread | None = None
@@ -135,6 +136,8 @@ class ShadowTwin:
             self._over_since = None
         pred = self.predictor.step(snap.q, snap.powered, max(dt, 1e-6))
         qpos, qvel = self.predictor.state()
+        if self.start_t is None:
+            self.start_t = float(snap.t)
         self._last = snap
         self.processed += 1
         self.sim_s += max(dt, 0.0)
@@ -290,7 +293,7 @@ class ShadowTwin:
                          "shortfall_m": stats("along_m", lambda a: max(-a, 0.0))},
             "diagnosis_state": None if self._diag_state is None else self._diag_state.get("state", "done"),
             "thresholds": self.th.to_dict(),
-            "dropped": self.dropped, "gaps": self.gaps, "processed": self.processed,
+            "start_t_s": self.start_t, "dropped": self.dropped, "gaps": self.gaps, "processed": self.processed,
             "cpu_s": round(self.cpu_s, 4), "sim_s": round(self.sim_s, 3),
             "cpu_per_sim_s": round(self.cpu_s / self.sim_s, 5) if self.sim_s > 0 else None,
         }
