@@ -165,8 +165,17 @@ def _make_twin(session: "Session", description: Any) -> Any:
     from spider.session.backends import open_shadow_predictor, shadow_diagnoser
     from spider.twin.shadow import ShadowTwin
 
+    try:
+        predictor = open_shadow_predictor(description)
+    except ConfigError as exc:
+        if session.opts.shadow:  # asked for: an error before the robot moves
+            raise
+        # on by default (real, udp://): a robot computer without MuJoCo still runs, and says why it has no shadow
+        print(f"spider: warning: no shadow twin: {exc}", file=sys.stderr, flush=True)
+        session.extra_config["shadow"] = {"off": str(exc)}
+        return None
     # beside the loop in its own thread when the wall clock paces it; in step in a headless sim run (deterministic)
-    twin = ShadowTwin(open_shadow_predictor(description), session.stream if session.threaded else None,
+    twin = ShadowTwin(predictor, session.stream if session.threaded else None,
                       diagnose=shadow_diagnoser(description), footprint_m=footprint_radius_m(description))
     if not session.threaded:
         session.stream.attach(twin)
