@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 WORLDS = (("room", "room_loop"), ("office", "office_loop"), ("loop", "loop_corridor"))
+GENERATED = "gen"  # a generated office (spider_sim/worlds/floorplan.py, seed = the trial's): walks east along its corridor
 LEGS = ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")
 JOINTS = ("coxa", "femur", "tibia")
 STUCK = (("L1.femur", 20), ("R2.tibia", -80), ("L3.coxa", 25), ("R4.femur", -10), ("L4.tibia", -40), ("R1.coxa", -25))
@@ -116,13 +117,28 @@ def trial(job: dict) -> dict:
     world_name, route = job["world"], job.get("route")
     world = None
     persons = []
+    if world_name == GENERATED:
+        from gait.commands import ServoPower, Stop, Walk
+        from spider_sim.worlds.floorplan import generated_world
+
+        world = generated_world(name=f"gen_office_{job['seed']}", seed=job["seed"], furniture=0)
+        if job.get("nominal"):  # along the corridor and back, at drawn speeds, with stops
+            rng = np.random.default_rng(job["seed"])
+            segs = [(0.02, ServoPower(True)), (2.0, Stop())]
+            while sum(d for d, _ in segs) < job["duration_s"]:
+                v, d = float(rng.uniform(0.05, 0.2)), float(rng.uniform(3.0, 8.0))
+                segs += [(d, Walk(v, 0.0, 0.0)), (float(rng.uniform(0.5, 3.0)), Stop()), (d, Walk(-v, 0.0, 0.0)), (1.0, Stop())]
+            persons = [_Segments(segs)]
+        else:
+            persons = [_Segments([(0.02, ServoPower(True)), (1.0, Stop()), (job["duration_s"], Walk(0.15, 0.0, 0.0))])]
+        route = None
     if job.get("box"):
         from spider_sim.worlds.world import MovableBox, World, load_world
 
         base = load_world(world_name)
         world = World(name=f"{world_name}_box", yaml_path=base.yaml_path, grid=base.grid, spawn=base.spawn,
                       movable=(MovableBox(0.25, 0.25, 0.4),))
-    if job.get("nominal"):
+    if job.get("nominal") and world_name != GENERATED:
         persons = [_Segments(nominal_segments(job["seed"], job["duration_s"]))]
         route = None
     opts = RunOptions(backend="sim", world=None if world is not None else world_name, route=route, duration_s=job["duration_s"],
@@ -162,16 +178,17 @@ def jobs_for(args: argparse.Namespace) -> list[dict]:
         keep = {"L2.femur limp", "R3.tibia limp", "L1.coxa limp", "L3 missing", "R2.tibia stuck -80", "L2+L3 missing",
                 "slippery floor", "unmapped box"}
         suite = [s for s in suite if s["name"] in keep]
+    worlds = WORLDS + ((GENERATED, None),) if args.generated else WORLDS
     jobs = []
     for i, s in enumerate(suite):
-        world, route = WORLDS[i % len(WORLDS)]
+        world, route = worlds[i % len(worlds)]
         if s.get("box"):
             world, route = "room", "room_loop"
         jobs.append({**s, "kind": "fault", "world": world, "route": route, "seed": i, "fault_at": args.fault_at,
                      "duration_s": args.fault_at + 5.5, "keep_series": args.series})
     n_nominal = max(1, int(round(args.nominal_s / args.nominal_run_s)))
     for k in range(n_nominal):
-        world = WORLDS[k % len(WORLDS)][0]
+        world = worlds[k % len(worlds)][0]
         jobs.append({"name": f"nominal {world} {k}", "kind": "nominal", "nominal": True, "world": world, "seed": 100 + k,
                      "duration_s": args.nominal_run_s, "keep_series": args.series})
     return jobs
@@ -221,13 +238,18 @@ def main() -> int:
     p.add_argument("--fault-at", type=float, default=10.0, help="sim time the fault is switched on [s]")
     p.add_argument("--series", action="store_true", help="keep every window's residual in the output (threshold tuning)")
     p.add_argument("--only", choices=["faults", "nominal"], default=None)
+    p.add_argument("--generated", action="store_true", help="generated offices too (walked along the corridor)")
+    p.add_argument("--generated-only", action="store_true", help="only the trials in generated offices")
     args = p.parse_args()
+    args.generated = args.generated or args.generated_only
     if args.quick:
         args.nominal_s = min(args.nominal_s, 120.0)
         args.nominal_run_s = min(args.nominal_run_s, 60.0)
     jobs = jobs_for(args)
     if args.only:
         jobs = [j for j in jobs if j["kind"] == ("fault" if args.only == "faults" else "nominal")]
+    if args.generated_only:
+        jobs = [j for j in jobs if j["world"] == GENERATED]
     results = []
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
