@@ -55,9 +55,11 @@ class ShadowTwin:
 
     def __init__(self, predictor: Predictor, stream: StateStream | None = None, thresholds: Thresholds | None = None,
                  diagnose: Diagnose | None = None, footprint_m: float = 0.35, maxlen: int = 1000,
-                 diagnosis_window_s: float = 5.0, series_s: float = 20.0, unavailable: str = "diagnosis unavailable") -> None:
+                 diagnosis_window_s: float = 5.0, series_s: float = 20.0, unavailable: str = "diagnosis unavailable",
+                 compare_every: int = 5) -> None:
         self.predictor, self.th = predictor, thresholds or Thresholds()
         self.diagnose, self.footprint_m, self.unavailable = diagnose, float(footprint_m), unavailable
+        self.compare_every = max(1, int(compare_every))  # ticks between residuals (5: 10 Hz at 50 Hz)
         self.sub = stream.subscribe(maxlen) if stream is not None else None  # None: attached inline (publish)
         keep_s = max(self.th.window_s, diagnosis_window_s) + 0.5
         self.diagnosis_window_s = float(diagnosis_window_s)
@@ -156,9 +158,10 @@ class ShadowTwin:
             est.append((float(snap.slam_stamp), np.asarray(snap.slam_pose, dtype=float)))
         while est and est[0][0] < snap.t - self._keep_s:
             est.popleft()
-        res, paths = self._compare(snap)
+        if self.processed % self.compare_every == 0:  # the residual at 10 Hz: a drift over seconds needs no more
+            res, paths = self._compare(snap)
+            self._status = self._build_status(res, paths)
         self.cpu_s += time.thread_time() - c0
-        self._status = self._build_status(res, paths)
 
     def _window(self, span_s: float) -> list[tuple]:
         t_end = self._hist[-1][0]
