@@ -72,7 +72,7 @@ def test_over_the_link_a_limp_femur_raises_a_damage_alarm_and_a_nominal_robot_no
     else:
         assert damaged["diagnosis_state"] in ("unavailable", "running", "failed")
     assert healthy["alarms"] == [], healthy["alarms"]
-    assert healthy["residual"]["windows"] > 100 and healthy["processed"] > 0.8 * 12 * 50
+    assert healthy["residual"]["windows"] > 40 and healthy["processed"] > 0.8 * 12 * 50  # a residual at 10 Hz from about 5 s
 
 
 def test_a_box_put_in_the_path_is_a_collision_not_damage(tmp_path):
