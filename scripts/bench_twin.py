@@ -155,12 +155,28 @@ def trial(job: dict) -> dict:
             x, y, yaw = session.robot.true_pose()
             session.robot.place_box(0, x + 0.55 * math.cos(yaw), y + 0.55 * math.sin(yaw), yaw)
         session.loop.at(t_f, drop)
+    contacts: list[float] = []  # robot times the robot touched a wall or a box (sim truth): a collision there is no false alarm
+
+    class _Contacts:
+        name = "contacts"
+        last = 0
+
+        def publish(self, snap):  # noqa: ANN001
+            n = len(session.loop.truth.contact_pairs())  # the sim's truth: robot geoms touching walls or boxes now
+            if n and not self.last:
+                contacts.append(round(float(snap.t), 2))
+            self.last = n
+
+        def close(self) -> None:
+            pass
+
+    session.stream.attach(_Contacts())
     wall0 = time.perf_counter()
     session.run()
     m = session.twin.metrics()
     out = {"name": job["name"], "world": world_name, "seed": job["seed"], "sim_s": m["sim_s"], "wall_s": round(time.perf_counter() - wall0, 2),
            "cpu_s": m["cpu_s"], "alarms": m["alarms"], "residual": m["residual"], "dropped": m["dropped"], "gaps": m["gaps"],
-           "falls": session.loop.record.falls}
+           "falls": session.loop.record.falls, "contacts": contacts[:200]}
     if t_f is not None:
         before = [a for a in m["alarms"] if a["t_s"] < t_f]
         after = [a for a in m["alarms"] if t_f <= a["t_s"] <= t_f + 5.0 + 1e-6]
@@ -194,6 +210,11 @@ def jobs_for(args: argparse.Namespace) -> list[dict]:
     return jobs
 
 
+def after_contact(alarm: dict, contacts: list[float], before_s: float = 1.0, after_s: float = 6.0) -> bool:
+    """The alarm came while or just after the robot touched a wall (a real collision, not a false alarm)."""
+    return any(c - before_s <= alarm["t_s"] <= c + after_s for c in contacts)
+
+
 def summarize(results: list[dict]) -> dict:
     faults = [r for r in results if "fault_at" in r]
     nominal = [r for r in results if "fault_at" not in r]
@@ -218,7 +239,10 @@ def summarize(results: list[dict]) -> dict:
         },
         "false_alarms": {
             "sim_s": round(sum(r["sim_s"] for r in nominal), 1), "alarms": sum(len(r["alarms"]) for r in nominal),
-            "alarm_list": [{"run": r["name"], **a} for r in nominal for a in r["alarms"]],
+            "false_alarms": sum(not after_contact(a, r.get("contacts", [])) for r in nominal for a in r["alarms"]),
+            "runs_with_wall_contact": sum(bool(r.get("contacts")) for r in nominal),
+            "alarm_list": [{"run": r["name"], "at_wall_contact": after_contact(a, r.get("contacts", [])), **a}
+                           for r in nominal for a in r["alarms"]],
             "residual_max": {k: round(max((v[2] for v in vs), default=float("nan")), 5) for k, vs in res.items()},
             "residual_p99_max": {k: round(max((v[1] for v in vs), default=float("nan")), 5) for k, vs in res.items()},
             "residual_p50_median": {k: round(float(np.median([v[0] for v in vs])), 5) if vs else None for k, vs in res.items()},
@@ -238,6 +262,7 @@ def main() -> int:
     p.add_argument("--fault-at", type=float, default=10.0, help="sim time the fault is switched on [s]")
     p.add_argument("--series", action="store_true", help="keep every window's residual in the output (threshold tuning)")
     p.add_argument("--only", choices=["faults", "nominal"], default=None)
+    p.add_argument("--seeds", default=None, help="only the nominal runs of these seeds (comma separated), e.g. to re-check alarms")
     p.add_argument("--generated", action="store_true", help="generated offices too (walked along the corridor)")
     p.add_argument("--generated-only", action="store_true", help="only the trials in generated offices")
     args = p.parse_args()
@@ -248,6 +273,9 @@ def main() -> int:
     jobs = jobs_for(args)
     if args.only:
         jobs = [j for j in jobs if j["kind"] == ("fault" if args.only == "faults" else "nominal")]
+    if args.seeds:
+        keep = {int(v) for v in args.seeds.split(",")}
+        jobs = [j for j in jobs if j["kind"] == "nominal" and j["seed"] in keep]
     if args.generated_only:
         jobs = [j for j in jobs if j["world"] == GENERATED]
     results = []
