@@ -12,6 +12,11 @@ along a schedule that keeps the CoM inside the support polygon (gait/body.py). A
 set is taken while standing: a walking robot stops, folds (or puts down) the leg, then walks on.
 Every tick the static stability margin of the body origin over the stance feet is computed
 (gait/stability.py) and exposed as ``stability_margin_m``.
+
+The "custom" pattern (``pattern: custom`` with a ``custom:`` block, gait.params.CustomGait) gives
+every leg its own phase offset, duty, stride scale and neutral placement, and holds a body shift:
+what a gait repertoire (MAP-Elites) searches over. Its placement is fixed for the engine's life;
+lost legs override its rhythm with the re-phased pattern, as for any other.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from gait.limits import limit_twist, slew_twist
 from gait.lost_legs import MIN_LEGS, FaultPattern, fault_pattern, folded_q, working_legs
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
-from gait.phase import leg_phases, pattern
+from gait.phase import CUSTOM, custom_pattern, leg_phases, pattern
 from gait.stability import stability_margin
 from gait.transitions import entry_phase
 
@@ -50,6 +55,11 @@ class GaitEngine:
     def __init__(self, geom: LegGeometry, params: GaitParams, start_limp: bool = False) -> None:
         self.geom, self.params = geom, params
         self.neutral = neutral_feet(geom, params.stance_foot_radius_m, params.body_height_m, params.foot_ball_m)  # (8, 3)
+        self._custom = params.custom if params.pattern == CUSTOM else None
+        self._leg_duty: np.ndarray | None = None  # (8,) per-leg duty of the custom pattern while it walks, else None
+        self._stride_scale: np.ndarray | None = None  # (8,) per-leg stance stroke scale of the custom pattern
+        if self._custom is not None:
+            self.neutral = _placed(geom, self.neutral, self._custom)
         self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
         self.reach = planar_reach(geom, float(self.neutral[0, 2] - geom.mount[0, 2]))  # where a stance foot can be
         self.mode = "stand"
@@ -111,7 +121,7 @@ class GaitEngine:
             self._recover(dt)
         if self.mode == "stand":
             self._from_stand()
-        if self.lost.any() or self.shift.any():
+        if self.lost.any() or self.shift.any() or self._custom is not None:
             self._fold(dt)
             self._slew_shift(dt)
         self.in_stance &= ~self.lost
@@ -160,7 +170,8 @@ class GaitEngine:
         elif isinstance(c, (cmd.LegJoints, cmd.LegFoot)):
             self._request_leg(c)
         elif isinstance(c, cmd.SetPattern):
-            pattern(c.name)  # validates
+            if not (c.name == CUSTOM and self._custom is not None):
+                pattern(c.name)  # validates
             if self.lost.any() or self._lost_request is not None:
                 self._base_pattern, self._pending_pattern = c.name, None  # the re-phased pattern rules until every leg works
                 if not self.lost.any() and self.mode not in ("walk", "stopping"):
@@ -250,10 +261,20 @@ class GaitEngine:
             self.fault = self._fault_for(frozenset(self.lost_legs))
             self.pattern = self.fault.pattern
             self.cycle_time_s, self.duty = self.pattern.cycle_time_s, self.pattern.duty_factor
+            self._leg_duty = self._stride_scale = None
+        elif name == CUSTOM and self._custom is not None:
+            self.fault = None
+            c = self._custom
+            self.cycle_time_s = self.params.cycle(name)[0]
+            self.pattern = custom_pattern(c.offsets, c.mean_duty, self.cycle_time_s)
+            self._leg_duty, self._stride_scale = np.array(c.duty), np.array(c.stride_scale)
+            self.duty = float(self._leg_duty.max())  # the longest stance sets the stride and swing-speed limits
+            return
         else:
             self.fault = None
             self.pattern = pattern(name)
             self.cycle_time_s, self.duty = self.params.cycle(name)
+        self._leg_duty = self._stride_scale = None
 
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
         cycle_s, duty = self.params.cycle(self._base_pattern)
@@ -299,6 +320,8 @@ class GaitEngine:
             goal = shift_at(self.phi, self.shift_schedule())
         elif self.lost.any() and self.mode == "stand" and self._entry_phi is not None:
             goal = self._shift_goal
+        elif self._custom is not None and not self.lost.any() and self.mode in ("walk", "stopping"):
+            goal = np.array(self._custom.body_shift_m)
         else:
             goal = np.zeros(2)
         self.shift = slew_point(self.shift, goal, 2.0 * self.params.body_shift_speed_mps, dt)  # the schedule moves at half this
@@ -341,7 +364,10 @@ class GaitEngine:
         key = (*wanted.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
         if key != self._targets_key:
             ahead = limit_twist(wanted, self.neutral[:, :2], d, T, p)
-            touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
+            if self._leg_duty is None:
+                touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
+            else:  # each leg's own stance time and stroke
+                touch = touchdown_targets(self.neutral[:, :2], ahead, (self._leg_duty * self._stride_scale * T)[:, None])
             ahead.flags.writeable = touch.flags.writeable = False  # shared between ticks
             self._targets_key, self._targets_value = key, (ahead, touch)
         return self._targets_value
@@ -387,13 +413,14 @@ class GaitEngine:
             else:
                 self.phi = self._entry_phase(np.zeros(8, dtype=bool))
             self.phases = leg_phases(self.phi - 1e-9, self.pattern.offsets)  # legs in swing lift on the first tick
-            self.phases = np.where(self.phases >= self.duty, self.duty - 1e-9, self.phases)
+            d = self.duty if self._leg_duty is None else self._leg_duty
+            self.phases = np.where(self.phases >= d, d - 1e-9, self.phases)
             self.mode = "walk"
 
     def _walk(self, dt: float) -> None:
         """One walking tick. Stance moves all eight legs at once and writes back under the mask (np.copyto);
         the few swing feet are evaluated leg by leg in floats: on arrays this small, numpy costs per call."""
-        T, d = self.cycle_time_s, self.duty
+        T, d = self.cycle_time_s, (self.duty if self._leg_duty is None else self._leg_duty)
         old = self.phases
         self.phi = (self.phi + dt / T) % 1.0
         p = leg_phases(self.phi, self.pattern.offsets)
@@ -411,14 +438,17 @@ class GaitEngine:
         if self._pending_pattern is not None and not swinging.any():
             self._set_pattern(self._pending_pattern)
             self._pending_pattern = None
-            T, d = self.cycle_time_s, self.duty
+            T, d = self.cycle_time_s, (self.duty if self._leg_duty is None else self._leg_duty)
             self.phi = self._entry_phase(down)
             p = leg_phases(self.phi, self.pattern.offsets)
             crossing = (p >= d) & work
             targets = self._targets()[1]  # the new pattern's limits
         # stance feet move with the ground
         planted = ~swinging & work
-        np.copyto(self.feet[:, :2], stance_step(self.feet[:, :2], self.twist, dt), where=planted[:, None])
+        moved = stance_step(self.feet[:, :2], self.twist, dt)
+        if self._stride_scale is not None:  # a custom leg strokes faster or slower than the body moves
+            moved = self.feet[:, :2] + self._stride_scale[:, None] * (moved - self.feet[:, :2])
+        np.copyto(self.feet[:, :2], moved, where=planted[:, None])
         self._roll_feet(planted)
         # lift-off (a stopping foot already at neutral stays down; too short a swing waits a cycle)
         lift = planted & crossing & ~down & ((1.0 - p) >= _MIN_SWING * (1.0 - d))
@@ -427,13 +457,18 @@ class GaitEngine:
                 lift &= np.linalg.norm(self.feet[:, :2] - self.neutral[:, :2], axis=1) > self.params.settle_tol_m
             self._lift_xy[lift] = self.feet[lift, :2]
             self._lift_v[lift] = self.params.swing_end_velocity_frac * foot_velocity(self.feet[lift, :2], self.twist)
+            if self._stride_scale is not None:
+                self._lift_v[lift] *= self._stride_scale[lift, None]
             self._lift_z[lift] = self.neutral[lift, 2]
             self._lift_phase[lift] = p[lift]
             swinging |= lift
         # swing feet along their curves
         legs = np.flatnonzero(swinging).tolist()
         if legs:
-            v1 = (self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)).tolist()
+            v1 = self.params.swing_end_velocity_frac * foot_velocity(targets, self.twist)
+            if self._stride_scale is not None:
+                v1 = v1 * self._stride_scale[:, None]
+            v1 = v1.tolist()
             lift_xy, lift_v, lift_phase = self._lift_xy.tolist(), self._lift_v.tolist(), self._lift_phase.tolist()
             phase, touch, ground_z = p.tolist(), targets.tolist(), self.neutral[:, 2].tolist()
             for i in legs:
@@ -509,3 +544,14 @@ class GaitEngine:
             self.feet[lost] = feet_in_walk(self.foot_targets[lost], self.body_pose)
         self.ik_clamped_ticks += len(ok) - int(np.count_nonzero(ok))
         self.q = q
+
+
+def _placed(geom: LegGeometry, neutral: np.ndarray, custom) -> np.ndarray:
+    """Neutral feet (8, 3) moved out from (radius) and around (angle) their coxa axes by the custom placement."""
+    rel = neutral[:, :2] - geom.mount[:, :2]
+    radius = np.hypot(rel[:, 0], rel[:, 1]) + np.asarray(custom.radius_offset_m)
+    angle = np.arctan2(rel[:, 1], rel[:, 0]) + np.radians(custom.angle_offset_deg)
+    out = neutral.copy()
+    out[:, 0] = geom.mount[:, 0] + radius * np.cos(angle)
+    out[:, 1] = geom.mount[:, 1] + radius * np.sin(angle)
+    return out

@@ -11,11 +11,41 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from gait.commands import LEG_NAMES
-from gait.phase import PATTERNS, pattern
+from gait.phase import CUSTOM, PATTERNS, pattern
 
 
 def _default_timing() -> dict[str, tuple[float, float]]:
     return {name: (p.cycle_time_s, p.duty_factor) for name, p in PATTERNS.items()}
+
+
+@dataclass(frozen=True)
+class CustomGait:
+    """The "custom" pattern: every leg's own rhythm, stride and placement (what a gait repertoire searches).
+
+    Per leg (L1..R4): ``offsets`` phase offsets in [0, 1), ``duty`` stance fraction in (0, 1),
+    ``stride_scale`` the leg's stance stroke as a multiple of the body's motion (1: no slip; != 1 pushes
+    harder or softer on that side, which turns the body open loop, the way a damaged robot needs),
+    ``radius_offset_m`` / ``angle_offset_deg`` its neutral foot moved out from and around its coxa axis.
+    ``body_shift_m`` (x, y) holds the body off centre over the feet while walking.
+    """
+
+    offsets: tuple[float, ...] = (0.0,) * 8
+    duty: tuple[float, ...] = (0.5,) * 8
+    stride_scale: tuple[float, ...] = (1.0,) * 8
+    radius_offset_m: tuple[float, ...] = (0.0,) * 8
+    angle_offset_deg: tuple[float, ...] = (0.0,) * 8
+    body_shift_m: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def mean_duty(self) -> float:
+        return float(sum(self.duty) / len(self.duty))
+
+
+CUSTOM_KEYS = ("offsets", "duty", "stride_scale", "radius_offset_m", "angle_offset_deg", "body_shift_m", "body_height_m")
+_CUSTOM_RANGES = {  # key -> (lowest, highest) accepted
+    "offsets": (0.0, 1.0), "duty": (0.05, 0.95), "stride_scale": (0.0, 2.0), "radius_offset_m": (-0.05, 0.05),
+    "angle_offset_deg": (-30.0, 30.0), "body_shift_m": (-0.05, 0.05),
+}
 
 
 @dataclass
@@ -48,16 +78,19 @@ class GaitParams:
     max_body_shift_m: float = 0.05  # body shift limit in x and y that keeps the CoM in the support polygon
     body_shift_speed_mps: float = 0.10  # how fast the body shift may move
     fault_min_margin_m: float = 0.015  # a re-phased pattern must keep this planned margin, also at its full forward stride
+    custom: CustomGait | None = None  # the "custom" pattern's per-leg settings (gait: custom: ...), None: no custom pattern
 
     def cycle(self, name: str) -> tuple[float, float]:
-        """(cycle_time_s, duty_factor) of the named pattern."""
+        """(cycle_time_s, duty_factor) of the named pattern (the custom one's duty: its legs' mean)."""
+        if name == CUSTOM and self.custom is not None:
+            return self.timing.get(CUSTOM, (1.0, self.custom.mean_duty))
         pattern(name)
         return self.timing[name]
 
 
 _SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern",
-                                                   "lost_legs"}
-_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs"})
+                                                   "lost_legs", "custom"}
+_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs", "custom"})
 _NONNEGATIVE = {"odom_sigma_xy_per_sqrt_m", "odom_sigma_yaw_per_sqrt_m", "odom_sigma_yaw_per_sqrt_rad", "swing_end_velocity_frac",
                 "step_height_m"}  # may be 0; every other number must be > 0
 
@@ -102,14 +135,26 @@ def gait_params_from(
     )
     for key in sorted(_SCALARS & set(raw)):
         setattr(params, key, _number(key, raw[key], lo_open=key not in _NONNEGATIVE))
+    if "custom" in raw:
+        params.custom, height = _custom(raw["custom"])
+        if height is not None:
+            params.body_height_m = height
     if "pattern" in raw:
         if not isinstance(raw["pattern"], str):
             raise ValueError(f"gait setting 'pattern' must be a pattern name ({', '.join(PATTERNS)}), got {raw['pattern']!r}")
         params.pattern = raw["pattern"]
-    try:
-        pattern(params.pattern)
-    except ValueError as exc:
-        raise ValueError(f"gait setting 'pattern': {exc}") from None
+    if params.pattern == CUSTOM:
+        if params.custom is None:
+            raise ValueError("gait setting 'pattern: custom' needs a 'custom:' mapping (offsets, duty, ... per leg)")
+        c = params.custom
+        params.timing = {**params.timing, CUSTOM: _timing("", raw.get("cycle_time_s", 1.0), c.mean_duty)}
+        if "duty_factor" in raw:
+            raise ValueError("gait setting 'duty_factor' does not apply to the custom pattern: give custom.duty per leg")
+    else:
+        try:
+            pattern(params.pattern)
+        except ValueError as exc:
+            raise ValueError(f"gait setting 'pattern': {exc}") from None
     timing = dict(params.timing)
     entries = raw.get("patterns", {}) or {}
     if not isinstance(entries, dict):
@@ -121,8 +166,9 @@ def gait_params_from(
             raise ValueError(f"gait setting 'patterns.{name}' must be a mapping with cycle_time_s and/or duty_factor, got {entry!r}")
         old = timing[name]
         timing[name] = _timing(f"patterns.{name}.", entry.get("cycle_time_s", old[0]), entry.get("duty_factor", old[1]))
-    old = timing[params.pattern]
-    timing[params.pattern] = _timing("", raw.get("cycle_time_s", old[0]), raw.get("duty_factor", old[1]))
+    if params.pattern != CUSTOM:
+        old = timing[params.pattern]
+        timing[params.pattern] = _timing("", raw.get("cycle_time_s", old[0]), raw.get("duty_factor", old[1]))
     params.timing = timing
     if "lost_legs" in raw:
         params.lost_legs = _lost_legs(raw["lost_legs"])
@@ -145,3 +191,48 @@ def _lost_legs(value: Any) -> tuple[int, ...]:
     if len(legs) > 3:
         raise ValueError(f"gait setting 'lost_legs': at most 3 legs can be lost (a statically stable gait needs 5), got {value!r}")
     return tuple(sorted(legs))
+
+
+def _custom(value: Any) -> tuple[CustomGait, float | None]:
+    """``custom: {offsets: [8], duty: [8], ...}`` -> (CustomGait, body_height_m or None); ValueError naming the key."""
+    if not isinstance(value, dict):
+        raise ValueError(f"gait setting 'custom' must be a mapping of {', '.join(CUSTOM_KEYS)}, got {value!r}")
+    unknown = sorted(set(value) - set(CUSTOM_KEYS))
+    if unknown:
+        raise ValueError(f"unknown gait setting(s) custom.{', custom.'.join(unknown)}; valid: {', '.join(CUSTOM_KEYS)}")
+    out: dict[str, tuple[float, ...]] = {}
+    for key, (lo, hi) in _CUSTOM_RANGES.items():
+        if key not in value:
+            continue
+        n = 2 if key == "body_shift_m" else 8
+        entry = value[key]
+        if not isinstance(entry, (list, tuple)) or len(entry) != n:
+            raise ValueError(f"gait setting 'custom.{key}' must be a list of {n} numbers, got {entry!r}")
+        nums = []
+        for v in entry:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(float(v)) or not lo <= float(v) <= hi:
+                raise ValueError(f"gait setting 'custom.{key}' entries must be numbers in [{lo:g}, {hi:g}], got {v!r}")
+            nums.append(float(v))
+        out[key] = tuple(nums)
+    if "offsets" in out:
+        out["offsets"] = tuple(v % 1.0 for v in out["offsets"])
+    height = _number("custom.body_height_m", value["body_height_m"]) if "body_height_m" in value else None
+    return CustomGait(**out), height
+
+
+def merge_gait_settings(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``override`` (a ``gait:`` mapping) over ``base`` (the description's); when it changes the pattern, the base's
+    top-level cycle_time_s / duty_factor move under ``patterns:`` to the pattern they belong to."""
+    raw = dict(base or {})
+    own = raw.get("pattern", "tetrapod")
+    chosen = override.get("pattern", own)
+    if chosen != own:
+        timing = {k: raw.pop(k) for k in ("cycle_time_s", "duty_factor") if k in raw}
+        if own != CUSTOM and timing:
+            patterns = {name: dict(v) for name, v in dict(raw.get("patterns") or {}).items()}
+            patterns[own] = {**patterns.get(own, {}), **timing}
+            raw["patterns"] = patterns
+        if own == CUSTOM:
+            raw.pop("custom", None)
+    raw.update(override)
+    return raw

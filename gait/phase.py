@@ -46,6 +46,14 @@ PATTERNS: dict[str, Pattern] = {
 }
 
 
+CUSTOM = "custom"  # the pattern whose per-leg offsets and duties come from the gait settings (gait.params.CustomGait)
+
+
+def custom_pattern(offsets, duty_factor: float, cycle_time_s: float) -> Pattern:
+    """The "custom" pattern for per-leg ``offsets`` (8,); ``duty_factor`` is the legs' mean (each leg has its own)."""
+    return Pattern(CUSTOM, np.asarray(offsets, dtype=float) % 1.0, float(duty_factor), float(cycle_time_s))
+
+
 def pattern(name: str) -> Pattern:
     """The named pattern or ValueError naming the valid ones."""
     if name not in PATTERNS:

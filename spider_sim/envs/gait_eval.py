@@ -83,3 +83,93 @@ def evaluate_gait(
         "fell": bool(fell),
         "score": gait_score(speed, cot, tilt_deg, fell, tilt_limit_deg),
     }
+
+
+# ---- one repertoire evaluation (MAP-Elites): the twin's physics only ----------------------------------------
+HEADING_PENALTY_M_PER_RAD = 0.5  # performance loses this much speed [m/s] per rad/s of mean turn rate
+_ROBOTS: dict[Any, Any] = {}  # description id -> SimRobot, one per process: built once, reset per evaluation
+
+
+def _robot_for(description: Any) -> Any:
+    from spider_sim.robot import SimRobot
+
+    key = id(description) if description is not None else None
+    robot = _ROBOTS.get(key)
+    if robot is None:
+        robot = _ROBOTS[key] = SimRobot(world=None, seed=0, description=description, lidar=False)
+    return robot
+
+
+def walk_performance(forward_m: float, turn_rad: float, duration_s: float, fell: bool) -> float:
+    """Straight forward speed with a penalty for turning: v - k |yaw rate|; a fall scores -inf (never an elite)."""
+    if fell:
+        return float("-inf")
+    return float(forward_m / duration_s - HEADING_PENALTY_M_PER_RAD * abs(turn_rad) / duration_s)
+
+
+def evaluate_gait_settings(
+    gait: dict[str, Any],
+    description: Any = None,
+    faults: Any = (),
+    command_vx_mps: float = 0.2,
+    duration_s: float = 3.0,
+    warmup_s: float = 1.0,
+    settle_s: float = 0.4,
+) -> dict[str, Any]:
+    """Walk one ``gait:`` mapping (merged over the description's) forward on a flat floor, no lidar, and measure it.
+
+    The cheapest honest trial for a repertoire: the robot is built once per process and reset;
+    ``faults`` (entries as in the description) are switched on at the reset. Over ``duration_s``
+    after ``warmup_s`` of walking (ground truth, the twin's own):
+
+        forward_m   displacement along the heading at the window's start;  turn_rad  yaw change
+        contact     (8,) fraction of the window each foot touched the floor (Cully's leg-contact descriptor)
+        performance walk_performance(forward_m, turn_rad, duration_s, fell)
+    """
+    from gait import commands as cmd
+    from gait.engine import GaitEngine
+    from gait.params import gait_params_from, merge_gait_settings
+    from spider.robot.fall import fell as fell_of
+    from spider.runtime.drive import DT, drive
+
+    desc = description
+    robot = _robot_for(desc)
+    desc = robot.description
+    params = gait_params_from(merge_gait_settings(desc.gait_defaults, gait), desc.stance_foot_radius_m, desc.stance_body_height_m,
+                              desc.foot_radius_m)
+    engine = GaitEngine(desc.geometry(), params)
+    robot.reset(0, faults=faults)
+    robot.command_joints(engine.q)
+    robot.set_servo_power(True)
+    drive(robot, engine, None, settle_s)
+    drive(robot, engine, cmd.Walk(float(command_vx_mps)), warmup_s)
+    x0, y0, yaw0 = robot.true_pose()
+    n = int(round(duration_s / DT))
+    contacts = np.zeros(8)
+    heights, rpys = np.empty(n), np.empty((n, 3))
+    yaw_prev, turn = yaw0, 0.0
+    k_done = 0
+
+    def sample(k: int) -> None:
+        nonlocal yaw_prev, turn, k_done
+        contacts[:] += robot.foot_contacts()
+        heights[k], rpys[k] = robot.body_height(), robot.body_rpy()
+        yaw = robot.true_pose()[2]
+        turn += (yaw - yaw_prev + np.pi) % (2 * np.pi) - np.pi
+        yaw_prev = yaw
+        k_done = k + 1
+
+    drive(robot, engine, None, duration_s, on_tick=sample,
+          until=lambda: heights[k_done - 1] < 0.03 if k_done else False)
+    x1, y1, _ = robot.true_pose()
+    fell = fell_of(heights[:k_done], rpys[:k_done]) or k_done < n
+    forward = (x1 - x0) * np.cos(yaw0) + (y1 - y0) * np.sin(yaw0)
+    return {
+        "forward_m": float(forward),
+        "speed_mps": float(forward / duration_s),
+        "turn_rad": float(turn),
+        "drift_deg_per_m": float(np.degrees(turn) / max(float(np.hypot(x1 - x0, y1 - y0)), 1e-6)),
+        "contact": (contacts / max(k_done, 1)).tolist(),
+        "fell": bool(fell),
+        "performance": walk_performance(float(forward), float(turn), duration_s, bool(fell)),
+    }
