@@ -29,6 +29,8 @@ COMMANDS = {
     "pair": "spider.cli.pair",
     "station": "spider.cli.station",
     "eval": "spider.cli.eval",
+    "repertoire": "spider.cli.repertoire",
+    "adapt": "spider.cli.adapt",
 }
 
 

@@ -51,3 +51,10 @@ def evaluate_gait_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
     from spider_sim.envs.gait_eval import evaluate_gait
 
     return evaluate_gait(*args, **kwargs)
+
+
+def evaluate_gait_settings_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """One repertoire evaluation in the twin (spider_sim.envs.gait_eval.evaluate_gait_settings): physics only, no lidar."""
+    from spider_sim.envs.gait_eval import evaluate_gait_settings
+
+    return evaluate_gait_settings(*args, **kwargs)
