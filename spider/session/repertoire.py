@@ -152,10 +152,19 @@ def run_repertoire(cfg: RepertoireConfig, out: Path, resume: bool = False, progr
                 if on_checkpoint is not None:
                     on_checkpoint(archive)
             submit(actor)
+    except ray.exceptions.RayError as exc:
+        save_archive(archive, path, **numbers())
+        from spider.errors import ConfigError
+
+        raise ConfigError(f"Ray failed after {archive.evaluations} evaluations ({type(exc).__name__}); the archive so far is "
+                          f"in {path}: --resume continues from it") from None
     finally:
         bar.close()
         for actor in actors:
-            ray.kill(actor)
+            try:
+                ray.kill(actor)
+            except Exception:  # noqa: BLE001 - a dead cluster has nothing left to kill
+                pass
     extra = numbers()
     save_archive(archive, path, **extra)
     return archive, extra

@@ -86,7 +86,8 @@ class Session:
 
 
 def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator: Navigator | None = None,
-          estimator: PoseEstimator | None = None, scripted: bool | None = None, world: Any = None) -> Session:
+          estimator: PoseEstimator | None = None, scripted: bool | None = None, world: Any = None,
+          gait: dict | None = None) -> Session:
     """Validate ``opts`` (spider.session.options.RunOptions), open the backend, put the stack together.
 
     ``persons``: person sources of the stack (keyboard, station), first wins. ``navigator``: turns
@@ -95,8 +96,9 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     names one (--commands, --route), or when there is neither a person nor a navigator (plain
     `spider run`: the world's built-in route); a station or teleop without --commands/--route
     runs without a script. ``world``: a loaded ``spider_sim.worlds.world.World`` instead of
-    ``opts.world`` (evaluation's generated worlds). Raises ConfigError before the robot starts when
-    something is wrong.
+    ``opts.world`` (evaluation's generated worlds). ``gait``: a ``gait:`` mapping merged over the
+    robot description's (`spider adapt`'s trials; it works over udp:// too, where the description is
+    the robot's). Raises ConfigError before the robot starts when something is wrong.
     """
     persons = list(persons)
     if scripted is None:
@@ -134,7 +136,7 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
     robot, spawn = open_backend(opts, world)
     try:
         return _assemble(opts, robot, spawn, world, world_name if sim else None, script, persons, navigator, estimator,
-                         duration_s, out_dir)
+                         duration_s, out_dir, gait)
     except BaseException:
         robot.close()
         raise
@@ -142,7 +144,7 @@ def build(opts: RunOptions, *, persons: Iterable[CommandSource] = (), navigator:
 
 def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: str | None, script: ScriptSource | None,
               persons: list, navigator: Navigator | None, estimator: PoseEstimator | None, duration_s: float,
-              out_dir: Path) -> Session:
+              out_dir: Path, gait_settings: dict | None = None) -> Session:
     """The parts around an open robot."""
     from gait.engine import GaitEngine
     from spider.observers.mcap_recorder import McapRecorder, open_recorder
@@ -151,7 +153,17 @@ def _assemble(opts: Any, robot: Any, spawn: np.ndarray, world: Any, world_name: 
 
     sim = world is not None
     desc = robot.description
-    gait = GaitEngine(desc.geometry(), desc.gait_params())
+    if gait_settings:
+        from gait.params import gait_params_from, merge_gait_settings
+
+        try:
+            params = gait_params_from(merge_gait_settings(desc.gait_defaults, gait_settings), desc.stance_foot_radius_m,
+                                      desc.stance_body_height_m, desc.foot_radius_m)
+        except ValueError as exc:
+            raise ConfigError(f"gait settings: {exc}") from None
+    else:
+        params = desc.gait_params()
+    gait = GaitEngine(desc.geometry(), params)
     threaded = opts.realtime or not sim
     slam_config = None
     if estimator is None:
