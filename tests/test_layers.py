@@ -144,6 +144,14 @@ def test_estimators_navigation_observers_and_link_stay_apart():
     assert not bad, bad
 
 
+def test_adaptation_is_a_library_over_the_pure_layers_spider_robot_and_spider_runtime():
+    """MAP-Elites, the GP and ITE know no session, station, CLI, estimator, observer or backend: trials are run for them."""
+    base = ("se2", "gait", "slam", "nav", "localization", "spider.robot", "spider.runtime", *SHARED)
+    assert files_of("spider.adaptation")
+    bad = offenders("spider.adaptation", base)
+    assert not bad, bad
+
+
 def test_only_the_backend_opener_and_serve_calibrate_name_the_backends_and_only_lazily():
     allowed_files = {"spider/session/backends.py", "spider/cli/serve.py", "spider/cli/calibrate.py"}
     bad = []

@@ -100,6 +100,20 @@ def _robot_for(description: Any) -> Any:
     return robot
 
 
+def _drive(robot: Any, engine: Any, command: Any, duration_s: float, on_tick: Any = None, until: Any = None) -> None:
+    """Tick engine -> robot at the control rate for ``duration_s`` (``command`` on the first tick), as the loop does."""
+    from spider.robot.hal import TICK_S
+
+    t0 = robot.now()
+    for k in range(int(round(duration_s / TICK_S))):
+        robot.command_joints(engine.step(command if k == 0 else None, TICK_S))
+        robot.sleep_until(t0 + (k + 1) * TICK_S)
+        if on_tick is not None:
+            on_tick(k)
+        if until is not None and until():
+            break
+
+
 def walk_performance(forward_m: float, turn_rad: float, duration_s: float, fell: bool) -> float:
     """Straight forward speed with a penalty for turning: v - k |yaw rate|; a fall scores -inf (never an elite)."""
     if fell:
@@ -130,7 +144,7 @@ def evaluate_gait_settings(
     from gait.engine import GaitEngine
     from gait.params import gait_params_from, merge_gait_settings
     from spider.robot.fall import fell as fell_of
-    from spider.runtime.drive import DT, drive
+    from spider.robot.hal import TICK_S as DT
 
     desc = description
     robot = _robot_for(desc)
@@ -141,8 +155,8 @@ def evaluate_gait_settings(
     robot.reset(0, faults=faults)
     robot.command_joints(engine.q)
     robot.set_servo_power(True)
-    drive(robot, engine, None, settle_s)
-    drive(robot, engine, cmd.Walk(float(command_vx_mps)), warmup_s)
+    _drive(robot, engine, None, settle_s)
+    _drive(robot, engine, cmd.Walk(float(command_vx_mps)), warmup_s)
     x0, y0, yaw0 = robot.true_pose()
     n = int(round(duration_s / DT))
     contacts = np.zeros(8)
@@ -159,7 +173,7 @@ def evaluate_gait_settings(
         yaw_prev = yaw
         k_done = k + 1
 
-    drive(robot, engine, None, duration_s, on_tick=sample,
+    _drive(robot, engine, None, duration_s, on_tick=sample,
           until=lambda: heights[k_done - 1] < 0.03 if k_done else False)
     x1, y1, _ = robot.true_pose()
     fell = fell_of(heights[:k_done], rpys[:k_done]) or k_done < n
