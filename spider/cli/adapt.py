@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from spider.adaptation.specs import lost_legs_of
     from spider.paths import DEFAULT_DESCRIPTION
     from spider.robot.description import load_description
-    from spider.session.adapt_trial import run_trial
+    from spider.session.adapt_trial import run_adaptation
     from spider.session.options import RunOptions
 
     if not args.budget_s > 0 or args.max_trials < 1 or not 0 < args.alpha <= 1 or not args.walk_s > 1 or not args.speed_mps > 0:
@@ -82,18 +82,9 @@ def run(args: argparse.Namespace) -> int:
     adaptation = Adaptation(candidates, alpha=args.alpha, max_trials=args.max_trials, budget_s=args.budget_s, first=first)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    interrupted = False
-    try:
-        while (index := adaptation.propose()) is not None:
-            c = candidates[index]
-            n = len(adaptation.trials) + 1
-            r = run_trial(opts, c.gait, args.out / "trials" / f"{n:02d}", speed_mps=args.speed_mps, walk_s=args.walk_s)
-            adaptation.tell(index, r["performance"], r["speed_mps"], r["turn_rad"], r["robot_s"], detail=r)
-            print(f"trial {n}: {c.label}: predicted {c.prior:.3f}, measured {r['performance']:.3f} m/s "
-                  f"(speed {r['speed_mps']:.3f} m/s, turn {r['turn_rad']:+.3f} rad) {r['robot_s']:.0f} s", file=sys.stderr)
-    except KeyboardInterrupt:
-        adaptation.stop("interrupted")
-        interrupted = True
+    run_adaptation(adaptation, opts, args.out, speed_mps=args.speed_mps, walk_s=args.walk_s,
+                   echo=lambda line: print(line, file=sys.stderr))
+    interrupted = adaptation.reason == "interrupted"
     best = adaptation.best
     summary = write_outputs(adaptation, desc, base_path, args, time.perf_counter() - t0)
     if best is None:

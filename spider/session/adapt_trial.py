@@ -66,3 +66,23 @@ def run_trial(opts: Any, gait: dict[str, Any], out_dir: Path, speed_mps: float =
     m = measure(stamps, poses, POWER_ON_S + warmup_s, POWER_ON_S + walk_s)
     back = measure(stamps, poses, POWER_ON_S + walk_s + PAUSE_S, POWER_ON_S + 2 * walk_s + PAUSE_S)
     return {**m, "robot_s": float(record.sim_s), "return_speed_mps": back["speed_mps"], "scans_mapped": int(len(stamps))}
+
+
+def run_adaptation(adaptation: Any, opts: Any, out_dir: Path, speed_mps: float = 0.2, walk_s: float = 4.0,
+                   echo: Any = None) -> Any:
+    """Drive an ``Adaptation`` (spider/adaptation/ite.py) to its end on the robot of ``opts``: propose, run, tell.
+
+    Ctrl-C ends it as a person's Stop does (``adaptation.stop``); the trials so far stay. Returns the adaptation.
+    """
+    try:
+        while (index := adaptation.propose()) is not None:
+            c = adaptation.candidates[index]
+            n = len(adaptation.trials) + 1
+            r = run_trial(opts, c.gait, Path(out_dir) / "trials" / f"{n:02d}", speed_mps=speed_mps, walk_s=walk_s)
+            adaptation.tell(index, r["performance"], r["speed_mps"], r["turn_rad"], r["robot_s"], detail=r)
+            if echo is not None:
+                echo(f"trial {n}: {c.label}: predicted {c.prior:.3f}, measured {r['performance']:.3f} m/s "
+                     f"(speed {r['speed_mps']:.3f} m/s, turn {r['turn_rad']:+.3f} rad) {r['robot_s']:.0f} s")
+    except KeyboardInterrupt:
+        adaptation.stop("interrupted")
+    return adaptation
