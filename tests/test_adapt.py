@@ -77,7 +77,10 @@ def test_the_trial_measure_is_speed_along_the_start_heading_with_the_turn_penalt
     poses = np.stack([0.1 * t, np.zeros_like(t), 0.05 * t], axis=1)
     m = measure(t, poses, 1.0, 3.0)
     assert m["speed_mps"] == pytest.approx(0.1 * np.cos(0.05), rel=1e-6) and m["turn_rad"] == pytest.approx(0.1)
-    assert m["performance"] == pytest.approx(m["speed_mps"] - 0.5 * 0.1 / 2.0)
+    assert m["performance"] == pytest.approx(m["speed_mps"] - 2.0 * 0.1 / 2.0)
+    from spider_sim.envs.gait_eval import walk_performance  # the repertoire scores its twin walks the same way
+
+    assert walk_performance(0.2 * 2.0, 0.1, 2.0, False) == pytest.approx(0.2 - 2.0 * 0.1 / 2.0)
 
 
 @pytest.fixture(scope="module")

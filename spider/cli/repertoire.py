@@ -26,7 +26,7 @@ EXAMPLES = """examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory (archive.npz, map.png, summary.json)")
     p.add_argument("--evaluations", type=int, default=20000, help="total evaluations, counting a resumed checkpoint's (default 20000)")
-    p.add_argument("--initial", type=int, default=200, help="random genomes before variation starts (default 200)")
+    p.add_argument("--initial", type=int, default=50, help="random genomes before variation starts (default 50)")
     p.add_argument("--checkpoint-every", type=int, default=500, help="write archive.npz every N evaluations (default 500)")
     p.add_argument("--resume", action="store_true", help="continue from --out/archive.npz")
     p.add_argument("--faults", default=None, metavar="SPEC",

@@ -6,7 +6,7 @@ walk back ``walk_s`` (so the robot stays near its start, inside the area it has 
 What is measured is the robot's own estimate, the SLAM trajectory, never the sim's ground truth:
 over the forward leg after ``warmup_s``, the displacement along the heading at the window's start
 and the heading change, scored like the repertoire (spider_sim's walk_performance: speed minus
-0.5 m/s per rad/s of turn). On the robot each trial is its own session: the servos power down
+2 m/s per rad/s of turn). On the robot each trial is its own session: the servos power down
 between trials and SLAM restarts at the robot's current pose.
 """
 
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-HEADING_PENALTY_M_PER_RAD = 0.5  # as the repertoire's performance (spider_sim.envs.gait_eval.walk_performance)
+HEADING_PENALTY_M_PER_RAD = 2.0  # as the repertoire's performance (spider_sim.envs.gait_eval.walk_performance; a test checks they agree)
 POWER_ON_S = 1.0  # from power_on to the first walk (the stand-up)
 PAUSE_S = 1.0  # standing between the forward and the return leg, and at the end
 

@@ -30,7 +30,7 @@ class RepertoireConfig:
     """What one repertoire run searches with and how each trial walks."""
 
     evaluations: int = 20000  # total, counting the ones a resumed checkpoint already has
-    initial: int = 200  # uniform random genomes before variation starts (plus the robot's own patterns)
+    initial: int = 50  # uniform random genomes before variation starts (plus the robot's own patterns)
     checkpoint_every: int = 500
     command_vx_mps: float = 0.2
     duration_s: float = 3.0
@@ -152,6 +152,9 @@ def run_repertoire(cfg: RepertoireConfig, out: Path, resume: bool = False, progr
                 if on_checkpoint is not None:
                     on_checkpoint(archive)
             submit(actor)
+    except KeyboardInterrupt:
+        save_archive(archive, path, **numbers())  # Ctrl-C keeps what was found: --resume continues
+        raise
     except ray.exceptions.RayError as exc:
         save_archive(archive, path, **numbers())
         from spider.errors import ConfigError

@@ -86,7 +86,7 @@ def evaluate_gait(
 
 
 # ---- one repertoire evaluation (MAP-Elites): the twin's physics only ----------------------------------------
-HEADING_PENALTY_M_PER_RAD = 0.5  # performance loses this much speed [m/s] per rad/s of mean turn rate
+HEADING_PENALTY_M_PER_RAD = 2.0  # performance loses this much speed [m/s] per rad/s of mean turn rate: 6 deg/m at 0.2 m/s costs 21 %
 _ROBOTS: dict[Any, Any] = {}  # description id -> SimRobot, one per process: built once, reset per evaluation
 
 
