@@ -48,8 +48,12 @@ def measure(stamps: np.ndarray, poses: np.ndarray, t0: float, t1: float) -> dict
 
 
 def run_trial(opts: Any, gait: dict[str, Any], out_dir: Path, speed_mps: float = 0.2, walk_s: float = 4.0,
-              warmup_s: float = 1.0) -> dict[str, Any]:
-    """Run one trial (``opts``: spider.session.options.RunOptions naming the backend); what SLAM measured."""
+              warmup_s: float = 1.0, persons: Any = ()) -> dict[str, Any]:
+    """Run one trial (``opts``: spider.session.options.RunOptions naming the backend); what SLAM measured.
+
+    ``persons``: person command sources (the station's) that outrank the trial's script, so a person's
+    Stop stops the robot at once, mid-trial; the caller then calls ``Adaptation.stop()``.
+    """
     from spider.session.session import build
 
     out_dir = Path(out_dir)
@@ -57,7 +61,7 @@ def run_trial(opts: Any, gait: dict[str, Any], out_dir: Path, speed_mps: float =
     script = out_dir / "commands.txt"
     script.write_text(trial_script(speed_mps, walk_s))
     trial_opts = replace(opts, commands=script, route=None, duration_s=None, out=out_dir, progress=False)
-    session = build(trial_opts, gait=gait)
+    session = build(trial_opts, persons=list(persons), scripted=True, gait=gait)
     record = session.run()
     est = session.estimator
     est.finish()
@@ -69,7 +73,7 @@ def run_trial(opts: Any, gait: dict[str, Any], out_dir: Path, speed_mps: float =
 
 
 def run_adaptation(adaptation: Any, opts: Any, out_dir: Path, speed_mps: float = 0.2, walk_s: float = 4.0,
-                   echo: Any = None) -> Any:
+                   echo: Any = None, persons: Any = ()) -> Any:
     """Drive an ``Adaptation`` (spider/adaptation/ite.py) to its end on the robot of ``opts``: propose, run, tell.
 
     Ctrl-C ends it as a person's Stop does (``adaptation.stop``); the trials so far stay. Returns the adaptation.
@@ -78,7 +82,10 @@ def run_adaptation(adaptation: Any, opts: Any, out_dir: Path, speed_mps: float =
         while (index := adaptation.propose()) is not None:
             c = adaptation.candidates[index]
             n = len(adaptation.trials) + 1
-            r = run_trial(opts, c.gait, Path(out_dir) / "trials" / f"{n:02d}", speed_mps=speed_mps, walk_s=walk_s)
+            r = run_trial(opts, c.gait, Path(out_dir) / "trials" / f"{n:02d}", speed_mps=speed_mps, walk_s=walk_s,
+                          persons=persons)
+            if adaptation.done:  # stopped by a person during the trial: that trial does not count
+                break
             adaptation.tell(index, r["performance"], r["speed_mps"], r["turn_rad"], r["robot_s"], detail=r)
             if echo is not None:
                 echo(f"trial {n}: {c.label}: predicted {c.prior:.3f}, measured {r['performance']:.3f} m/s "
