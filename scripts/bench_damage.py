@@ -88,10 +88,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="keep the trials here (default: a temporary folder)")
     args = ap.parse_args()
     t_start = time.perf_counter()
-    archive, _ = load_archive(args.repertoire / "archive.npz")
+    archive, extra = load_archive(args.repertoire / "archive.npz")
     base = from_archive(archive)
-    summary_path = args.repertoire / "summary.json"
-    repertoire = json.loads(summary_path.read_text()) if summary_path.is_file() else {"cells_filled": len(archive)}
+    wall, cpu = float(extra.get("wall_s", np.nan)), float(extra.get("cpu_s", np.nan))
+    repertoire = {"cells_filled": len(archive), "evaluations": archive.evaluations, "wall_s": round(wall, 1),
+                  "cpu_s": round(cpu, 1), "workers": int(extra.get("workers", 0)),
+                  "evaluations_per_cpu_s": round(archive.evaluations / cpu, 3) if cpu > 0 else None}
     intact = judge({}, load_description(), args.hold_s, args.speed)
     _log(f"intact: {intact}")
     root = args.out or Path(tempfile.mkdtemp(prefix="bench_damage_"))
@@ -132,8 +134,7 @@ def main() -> None:
         "met": sum(r["meets_target"] for r in rows), "of": len(rows),
         "adaptation_robot_s": {"median": float(np.median(robot_s)), "worst": float(np.max(robot_s))},
         "adaptation_trials": {"median": float(np.median(trials)), "worst": int(np.max(trials))},
-        "repertoire": {k: repertoire.get(k) for k in ("cells_filled", "evaluations", "wall_s", "cpu_s", "workers",
-                                                        "evaluations_per_cpu_s")},
+        "repertoire": repertoire,
         "wall_s": round(time.perf_counter() - t_start, 1),
     }
     print(json.dumps(out, indent=2))
