@@ -54,11 +54,9 @@ def test_stop_always_wins_and_the_budget_and_trial_limits_hold():
     a.stop()
     assert a.done and a.propose() is None and a.reason == "stopped by a person"
     b = Adaptation(_candidates([0.3, 0.3, 0.3, 0.3]), budget_s=25.0, alpha=1.0)
-    for _ in range(3):
-        b.tell(b.propose(), 0.01, 0.01, 0.0, 10.0)
-        if b.done:
-            break
-    assert b.done and "budget" in b.reason and len(b.trials) == 3
+    while (k := b.propose()) is not None:
+        b.tell(k, 0.01, 0.01, 0.0, 10.0)
+    assert "budget" in b.reason and len(b.trials) == 2 and b.robot_s <= 25.0  # a third 10 s trial would overrun it
     c = Adaptation(_candidates([0.3] * 5), max_trials=2, alpha=1.0)
     c.tell(c.propose(), 0.0, 0.0, 0.0, 1.0), c.tell(c.propose(), 0.0, 0.0, 0.0, 1.0)
     assert c.done and "2 trials" in c.reason
@@ -111,7 +109,7 @@ def test_adapt_on_a_damaged_twin_writes_a_gait_that_walks_faster_than_the_intact
             "--repertoire", str(small_repertoire), "--out", str(out)]
     assert main(argv) == 0
     summary = json.loads((out / "adapt.json").read_text())
-    assert 1 <= summary["trials"] <= 15 and summary["robot_s"] <= 30 + 9.5  # the budget is checked between trials
+    assert 1 <= summary["trials"] <= 15 and summary["robot_s"] <= 30
     adapted = load_description(out / "description.yaml")  # what `spider run --description` loads
     assert adapted.faults == load_description(damaged).faults
     adapted.gait_params()

@@ -5,8 +5,9 @@ its performance predicted in the twin, plus any seeded from a diagnosis) and the
 ``propose()`` picks the untried candidate with the highest upper confidence bound mu + kappa sigma
 of the GP posterior (spider/adaptation/gp.py); ``tell()`` records what the robot measured. It stops when
 the best measured performance reaches ``alpha`` x the best posterior mean of the untried
-candidates (nothing left is predicted to do much better), when the trials or the robot-time budget
-run out, or when ``stop()`` is called: a person's Stop always wins (the station drives this object
+candidates (nothing left is predicted to do much better), when the trials run out or the next
+trial (taken to last as long as the last one) would overrun the robot-time budget, or when
+``stop()`` is called: a person's Stop always wins (the station drives this object
 the same way the CLI does: propose, run the trial, tell, until ``done``). The chosen gait is the
 best measured one.
 
@@ -90,8 +91,9 @@ class Adaptation:
             return self.reason
         if len(self.trials) >= self.max_trials:
             self.reason = f"{len(self.trials)} trials (the most allowed)"
-        elif self.trials and self.robot_s >= self.budget_s:
-            self.reason = f"robot-time budget spent ({self.robot_s:.0f} of {self.budget_s:.0f} s)"
+        elif self.trials and self.robot_s + self.trials[-1].robot_s > self.budget_s + 1e-9:  # the next would overrun it
+            self.reason = (f"robot-time budget spent ({self.robot_s:.0f} of {self.budget_s:.0f} s, "
+                           f"a trial takes {self.trials[-1].robot_s:.0f} s)")
         elif len({t.index for t in self.trials}) >= len(self.candidates):
             self.reason = "every candidate tried"
         elif self.trials:
