@@ -119,7 +119,8 @@ def main() -> None:
         after = judge(chosen.gait, desc, args.hold_s, args.speed)
         ratio = after["speed_mps"] / intact["speed_mps"]
         three = len(legs) == 3
-        ok = (not after["fell"] and ratio >= 0.4) if three else (not after["fell"] and ratio >= 0.85 and abs(after["drift_deg_per_m"]) <= 2.0)
+        straight = abs(after["drift_deg_per_m"]) <= 2.0
+        ok = not after["fell"] and (ratio >= 0.4 if three else ratio >= 0.85 and straight)
         row = {"case": name, "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 1),
                "stopped": adaptation.reason, "chosen": chosen.label, "measured_by_slam_mps": round(best.performance, 4),
                "intact_gait_on_damage": before, "adapted": after, "speed_ratio": round(ratio, 3), "meets_target": bool(ok),

@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         import matplotlib  # noqa: F401
         import ray
     except ImportError as exc:
-        raise ConfigError(f"spider repertoire needs the [scale] extra (ray, matplotlib): pip install 'spider-twin[scale]' ({exc.name} missing)") from exc
+        raise ConfigError("spider repertoire needs the [scale] extra (ray, matplotlib): "
+                          f"pip install 'spider-twin[scale]' ({exc.name} missing)") from exc
     if args.evaluations < 1:
         raise ConfigError(f"--evaluations must be at least 1, got {args.evaluations}")
     if args.checkpoint_every < 1:

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-HEADING_PENALTY_M_PER_RAD = 2.0  # as the repertoire's performance (spider_sim.envs.gait_eval.walk_performance; a test checks they agree)
+# as the repertoire's performance (spider_sim.envs.gait_eval.walk_performance; tests/test_adapt.py keeps them equal)
+HEADING_PENALTY_M_PER_RAD = 2.0
 POWER_ON_S = 1.0  # from power_on to the first walk (the stand-up)
 PAUSE_S = 1.0  # standing between the forward and the return leg, and at the end
 
