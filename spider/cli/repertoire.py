@@ -73,7 +73,11 @@ def run(args: argparse.Namespace) -> int:
                            command_vx_mps=args.speed_mps, duration_s=args.duration_s, warmup_s=args.warmup_s, seed=args.seed,
                            description=str(args.description.resolve()) if args.description else None, faults=faults)
     args.out.mkdir(parents=True, exist_ok=True)
-    started = init_ray(args.address, args.num_cpus)
+    try:
+        started = init_ray(args.address, args.num_cpus)
+    except Exception as exc:  # noqa: BLE001 - Ray raises plain Exceptions (a node that timed out starting, an unreachable address)
+        raise ConfigError(f"could not {'join Ray at ' + args.address if args.address else 'start a local Ray'}: "
+                          f"{' '.join(str(exc).split())[:300]}") from None
     try:
         archive, numbers = run_repertoire(cfg, args.out, resume=args.resume, progress=not args.no_progress)
     finally:
