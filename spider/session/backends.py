@@ -70,3 +70,10 @@ def shadow_diagnoser(description: Any) -> Any:
     except ImportError:
         return None
     return lambda window: diagnose(description, window)
+
+
+def evaluate_gait_settings_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """One repertoire evaluation in the twin (spider_sim.envs.gait_eval.evaluate_gait_settings): physics only, no lidar."""
+    from spider_sim.envs.gait_eval import evaluate_gait_settings
+
+    return evaluate_gait_settings(*args, **kwargs)
