@@ -23,6 +23,12 @@ def _state(path: Path) -> dict:
         return {}
 
 
+def _default_stop_signals() -> None:
+    """The child's stop signals at their defaults (a runner under nohup would hand down an ignored SIGHUP)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
     state = tmp_path / "bus.json"
     env = dict(os.environ, PYTHONPATH=str(ROOT), BLINKA_SKIP_DEPENDENCY_CHECK="1")
@@ -30,7 +36,7 @@ def _start(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
     # shell inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler (Ctrl-C would do nothing)
     proc = subprocess.Popen([sys.executable, "-m", "tests.fakes.real_backend_cli", str(state), *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=_default_stop_signals)
     return proc, state
 
 

@@ -21,6 +21,14 @@ INTEL = ROOT / "data" / "datasets" / "intel.log.gz"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
 
 
+def _default_stop_signals() -> None:
+    """In the child: the stop signals at their defaults. A test runner started under nohup (SIGHUP ignored)
+    or from a shell that ignores SIGINT in background jobs hands the ignore down, and the product keeps an
+    ignored signal ignored (spider/robot/lifecycle.py): the signal this test sends would never arrive."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 class Command:
     """A `spider` command in its own process; stdout and stderr read as they come (tqdm's \\r updates too)."""
 
@@ -29,7 +37,7 @@ class Command:
         # ignored, and an ignored signal stays ignored in the child (as `nohup` relies on for SIGHUP)
         self.proc = subprocess.Popen([sys.executable, "-m", "spider.cli.main", *args], cwd=ROOT, env=ENV,
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                                     preexec_fn=_default_stop_signals)
         self.out, self.err = bytearray(), bytearray()
         self._readers = [threading.Thread(target=self._read, args=(f, buf), daemon=True)
                          for f, buf in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
@@ -151,7 +159,7 @@ def test_spider_teleop_on_sighup_restores_the_terminal_writes_its_outputs_and_ex
     pid, master = pty.fork()
     if pid == 0:  # the child: spider teleop on the pty's slave end
         os.environ.update(ENV)
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        _default_stop_signals()
         os.execv(sys.executable, [sys.executable, "-m", "spider.cli.main", "teleop", "--out", str(out)])
     fcntl.ioctl(master, termios.TIOCSWINSZ, struct.pack("HHHH", 50, 160, 0, 0))
     text, t0, sent, walking, signalled = b"", time.monotonic(), False, None, False
