@@ -77,7 +77,7 @@ def test_eval_explore_table_says_how_each_exploration_ended(tmp_path):
     pytest.importorskip("ray")
     from spider.cli import eval as ev
 
-    args = eval_args(tmp_path, goals=0, explore_worlds=["room"], rules=["gain"], explore_limit_s=20, num_cpus=1)
+    args = eval_args(tmp_path, no_goto=True, explore_worlds=["room"], rules=["gain"], explore_limit_s=20, num_cpus=1)
     assert ev.run(args) == 0
     rows = list(csv.DictReader((tmp_path / "explore.csv").open()))
     assert len(rows) == 1 and rows[0]["rule"] == "gain" and rows[0]["limit_s"] == "20.0"
