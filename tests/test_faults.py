@@ -431,7 +431,7 @@ def test_spider_serve_serves_a_damaged_twin_to_a_station_with_the_nominal_descri
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         line = proc.stdout.readline()
-        assert "sim robot on udp://127.0.0.1:" in line, line + proc.stderr.read()
+        assert "sim robot in world room on udp://127.0.0.1:" in line, line + proc.stderr.read()
         url = next(w for w in line.split() if w.startswith("udp://"))
         station = open_robot(url, key_file=str(key_file), connect_timeout_s=20.0)  # the fingerprint leaves faults out
         try:

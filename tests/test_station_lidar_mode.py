@@ -43,7 +43,9 @@ def test_scan_rate_and_sector_from_the_panel_reach_the_sim_lidar_and_slam_tracks
         # the later accepted request clears the refusal; the count stays
         text = page.locator("#lidar-mode").inner_text()
         assert "last request refused" not in text and "1 refused so far" in text, text
-        assert "refused 1" in page.locator("#status").inner_text() and "last accepted" in page.locator("#status").inner_text()
+        # the status text is redrawn at most 10 Hz: wait for it to catch up with the mode line
+        page.wait_for_function("document.getElementById('status').innerText.includes('last accepted')", timeout=10000)
+        assert "refused 1" in page.locator("#status").inner_text()
         probe.wait_sim(1.0)
         after = session.robot.lidar_mode().samples_per_rev
         assert after < 0.7 * before, (before, after)  # the RPLidar's fixed sample rate over a faster turn

@@ -42,6 +42,7 @@ def _spider(*argv: str) -> None:
 def compile_kernels() -> float:
     """Run each kernel once through short sim runs (mapping, exploring, localising) and an offline
     localisation with ICP refinement; returns the wall seconds it took."""
+    from spider.session.backends import step_sim_env
     from spider.session.realtime import warm_up_slam
 
     t0 = time.perf_counter()
@@ -62,6 +63,7 @@ def compile_kernels() -> float:
         if log.is_file():  # in a clone; an installed wheel has no data/
             _spider("slam", str(log), "--max-scans", "300", "--out", str(d / "slam"), "--quiet")
         warm_up_slam()  # the pose graph's solver (a 3 s run closes no loop) and the matcher's threaded path
+        step_sim_env()  # the Gymnasium envs' compiled physics step and readout (spider_sim/envs)
     return time.perf_counter() - t0
 
 

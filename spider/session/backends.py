@@ -77,3 +77,15 @@ def evaluate_gait_settings_in_sim(*args: Any, **kwargs: Any) -> dict[str, Any]:
     from spider_sim.envs.gait_eval import evaluate_gait_settings
 
     return evaluate_gait_settings(*args, **kwargs)
+
+
+def step_sim_env() -> None:
+    """One reset and step of spider/Walk-v0, so its compiled kernels are in numba's cache (the warm-up)."""
+    import gymnasium as gym
+
+    import spider_sim  # noqa: F401  (registers the envs)
+
+    env = gym.make("spider/Walk-v0")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.close()
