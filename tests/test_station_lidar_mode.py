@@ -36,7 +36,7 @@ def test_scan_rate_and_sector_from_the_panel_reach_the_sim_lidar_and_slam_tracks
         page.click("#lidar-apply")
         page.wait_for_function("document.getElementById('lidar-mode').textContent.includes('refused')", timeout=10000)
         assert session.robot.lidar_mode().samples_per_rev == before
-        assert "refused 1" in page.locator("#status").inner_text()
+        page.wait_for_function("document.getElementById('status').innerText.includes('refused 1')", timeout=10000)  # redrawn at <= 10 Hz
         page.fill("#lidar-rate", "10")
         page.click("#lidar-apply")
         page.wait_for_function("document.getElementById('lidar-mode').textContent.includes('10.0 Hz')", timeout=10000)
