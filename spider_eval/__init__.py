@@ -6,4 +6,5 @@
 - ``stress``, ``carmen_stress``, ``walk_cache``: SLAM stress suites in generated buildings.
 - ``trace``: the gait trace of the walking tests and the gait benchmark.
 - ``station_harness``: the station's browser-test harness.
+- ``slot``: the estimator-slot defaults of evaluation estimators that make no map.
 """

@@ -22,6 +22,7 @@ from spider.runtime.loop import ControlLoop, LoopConfig
 from spider.runtime.stream import ScanEvent, Snapshot, StateStream
 from spider.runtime.truth import SimTruth
 from spider.runtime.vocabulary import Command
+from spider_eval.slot import PosesOnly
 
 DT = TICK_S
 
@@ -77,12 +78,8 @@ class FunctionSource:
         return self._command(t)
 
 
-class EstimatorSlot:
+class EstimatorSlot(PosesOnly):
     """Any object with ``submit`` and ``latest`` (a bare engine wrapper, a tee of runners) in the loop's estimator slot."""
-
-    latest_map = None
-    loop_closures = 0
-    dropped = 0
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
@@ -93,15 +90,6 @@ class EstimatorSlot:
 
     def submit(self, event: ScanEvent) -> None:
         self.inner.submit(event)
-
-    def request_map(self, resolution_m: float) -> None:
-        pass
-
-    def debug(self) -> dict:
-        return {}
-
-    def finish(self) -> None:
-        pass
 
 
 class ScanLog:

@@ -42,6 +42,7 @@ from scipy import ndimage
 
 import se2
 from spider.session.metrics import ate_rmse_m, map_scores
+from spider_eval.slot import PosesOnly
 from spider_sim.worlds.buildings import Building, clip_route
 from spider.robot.hal import TICK_S
 
@@ -333,16 +334,13 @@ class RouteFollowerSource:
         return None if t <= self.settle_s else self.follower.command(np.asarray(self.robot.true_pose(), dtype=float))
 
 
-class DriftedOdometry:
+class DriftedOdometry(PosesOnly):
     """The estimator slot of a stress walk: SLAM on the loop's scan events with their odometry error scaled.
 
     Each scan's odometry increment since the previous scan is compared with the true increment (the
     event's truth at the same stamps); its error (SE(2) log) is multiplied by ``k`` before the
     engine sees it, and the increment covariance by k^2 (k = 1: the gait's own odometry, unchanged).
     """
-
-    latest_map = None
-    dropped = 0
 
     def __init__(self, engine: Any, k: float) -> None:
         self.engine, self.k = engine, float(k)
@@ -375,15 +373,6 @@ class DriftedOdometry:
         self.truth_poses.append(tr)
         self.odom_poses.append(inj)
         self._prev = (o, tr, inj)
-
-    def request_map(self, resolution_m: float) -> None:
-        pass
-
-    def debug(self) -> dict:
-        return {}
-
-    def finish(self) -> None:
-        pass
 
 
 class _WallContacts:
