@@ -103,6 +103,16 @@ def test_a_box_put_in_the_path_is_a_collision_not_damage(tmp_path):
     assert max(m.translation_m for _, m in msgs if m.has_residual) > 0.1
 
 
+class SlowShadowModel(ShadowModel):
+    """A predictor far slower than the sim (100 ms a tick, ~200x real time behind): its reader must fall behind."""
+
+    def step(self, q_targets, powered, dt):  # noqa: ANN001, ANN201
+        import time
+
+        time.sleep(0.1)
+        return super().step(q_targets, powered, dt)
+
+
 def test_the_shadow_never_delays_a_tick_a_slow_reader_loses_snapshots_counted(tmp_path):
     """The twin reads a bounded queue: in a sim run faster than it, it drops (counted) and restarts its window;
     the run itself is the same as without it (same ground truth at every scan)."""
@@ -112,7 +122,7 @@ def test_the_shadow_never_delays_a_tick_a_slow_reader_loses_snapshots_counted(tm
         session = build(opts)
         twin = None
         if shadow:
-            twin = ShadowTwin(ShadowModel(), session.stream, maxlen=1)
+            twin = ShadowTwin(SlowShadowModel(), session.stream, maxlen=1)
             session.loop.twin = twin
             twin.start()
         session.run()
