@@ -12,27 +12,7 @@ import numpy as np
 from spider.runtime.loop import ControlLoop
 from spider.runtime.vocabulary import Goal, LidarMode, SetMapping
 from spider_eval.harness import NavHarness
-
-
-class Panel:
-    """A person source that only sends loop commands at given run times (as the station's buttons do)."""
-
-    name = "panel"
-    done = False
-
-    def __init__(self, plan) -> None:
-        self.plan, self._sent, self.t = list(plan), 0, 0.0
-
-    def command(self, t: float):
-        self.t = t
-        return None  # never drives: the navigator walks
-
-    def events(self):
-        out = []
-        while self._sent < len(self.plan) and self.plan[self._sent][0] <= self.t:
-            out.append(self.plan[self._sent][1])
-            self._sent += 1
-        return out
+from tests.test_command_stack import Events as Panel  # a person source that only sends loop commands at given times
 
 
 def test_mapping_off_and_a_lidar_mode_during_a_goto_take_effect():
