@@ -13,6 +13,7 @@ EXAMPLES = """examples:
   spider station --world office --bind 127.0.0.1:8080
   spider station --backend udp://ROBOT:7770        # the robot over the link (spider serve on the Pi)
   spider station --bind 0.0.0.0:8080               # reachable from other machines (prints a warning)
+  spider station --description damaged.yaml --repertoire runs/repertoire   # the "adapt" button on a damaged twin
 
 The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
 every page and socket is refused. One browser drives at a time; others watch until they press
@@ -31,6 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML (default models/spider.yaml)")
+    parser.add_argument("--repertoire", type=Path, default=None,
+                        help="gait repertoire for the \"adapt\" button: a `spider repertoire` folder (default runs/repertoire, "
+                             "as `spider adapt`; without one the button is disabled)")
+    parser.add_argument("--adapt-budget-s", type=float, default=120.0, help="robot time an adaptation may take [s] (default 120)")
     from spider.cli.localize import add_map_arguments
     from spider.cli.run import add_shadow_arguments
 
@@ -39,10 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None,
-          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None) -> Any:
+          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None,
+          description: Path | None = None, repertoire: Path | None = None, adapt: Any = None) -> Any:
     """(session, station): the run (spider.session.session: robot, stack with the panel as its person, state
     stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
-    The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
+    The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C. ``repertoire`` (None: the default
+    folder, if it is there) feeds the "adapt" button; ``adapt``: its spider.station.adapt_runner.AdaptConfig."""
     from spider.session import session as sessions
     from spider.session.options import RunOptions
     from spider.station.panel_source import PanelSource
@@ -56,8 +64,9 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
     opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False,
-                      shadow=shadow, shadow_description=shadow_description)
-    desc0 = load_description()
+                      shadow=shadow, shadow_description=shadow_description, description=description)
+    candidates, unavailable = load_repertoire(repertoire)  # a bad --repertoire fails here, before the robot opens
+    desc0 = load_description(description)
     params = desc0.gait_params()
     # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
     nav = Navigator(NavConfig.for_robot(desc0), params.max_speed_mps, params.max_yaw_rate_rad_s, threaded=True)
@@ -72,9 +81,39 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     session.extra_config["station"] = True
     desc = session.robot.description
     panel.geom = desc.geometry()
-    station = Station(session, panel, limits_for(desc, desc.gait_params()))
+    from spider.station.adapt_runner import AdaptConfig, AdaptRunner
+
+    runner = AdaptRunner(session, panel, candidates, adapt or AdaptConfig(), repertoire=repertoire or DEFAULT_REPERTOIRE,
+                         unavailable=unavailable, description_path=description)
+    station = Station(session, panel, limits_for(desc, desc.gait_params()), adapt=runner)
     prepare_wall_clock_process()  # heap frozen (a full GC would hold the GIL ~0.1 s), 1 ms GIL switches (spider/session/realtime.py)
     return session, station
+
+
+DEFAULT_REPERTOIRE = Path("runs/repertoire")  # as `spider adapt --repertoire`
+
+
+def load_repertoire(path: Path | None) -> tuple[list, str]:
+    """(candidate gaits, why there are none) for the "adapt" button. A named folder must hold a usable archive
+    (ConfigError); the default folder may be missing (the button is disabled and its tooltip says how to get one)."""
+    from spider.adaptation.candidates import from_archive
+    from spider.adaptation.map_elites import load_archive
+    from spider.errors import ConfigError
+
+    folder = DEFAULT_REPERTOIRE if path is None else Path(path)
+    how = "build one with `spider repertoire --out runs/repertoire`, or start the station with --repertoire DIR"
+    if not (folder / "archive.npz").is_file():
+        if path is not None:
+            raise ConfigError(f"--repertoire {path}: no archive.npz there (build one with `spider repertoire --out DIR`)")
+        return [], f"no gait repertoire in {folder}: {how}"
+    try:
+        archive, _ = load_archive(folder / "archive.npz")
+    except ValueError as exc:
+        raise ConfigError(f"--repertoire: {exc}") from None
+    candidates = from_archive(archive)
+    if not candidates and path is not None:
+        raise ConfigError(f"--repertoire {path}: no elite walked forward in the twin; nothing to adapt from")
+    return candidates, "" if candidates else f"the repertoire in {folder} has no gait that walked forward: {how}"
 
 
 def finish(session: Any, write_outputs: bool = True) -> dict | None:
@@ -100,10 +139,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration:g}")
+    if not args.adapt_budget_s > 0:
+        raise ConfigError(f"--adapt-budget-s must be > 0 s, got {args.adapt_budget_s:g}")
     check_bindable(*args.bind, reuse_address=True, flag="--bind")  # the port is free and the address ours, before the robot opens
+    from spider.station.adapt_runner import AdaptConfig
     from spider.station.server import ServerThread
     session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args,
-                             shadow=args.shadow, shadow_description=args.shadow_description)
+                             shadow=args.shadow, shadow_description=args.shadow_description, description=args.description,
+                             repertoire=args.repertoire, adapt=AdaptConfig(budget_s=args.adapt_budget_s))
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()
     if host not in ("127.0.0.1", "localhost", "::1"):

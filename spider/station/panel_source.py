@@ -60,6 +60,11 @@ class PanelSource:
         self.commands_taken = 0
         self.stopped = {"seq": 0, "why": None, "by": None, "wall_s": None}  # the last stop not asked for by the controller
         self.settings = {"speed_mps": 0.1, "turn_rad_s": 0.5, "pattern": None, "height_m": None, "roll": 0.0, "pitch": 0.0}
+        # something drives the robot on the person's behalf (the station's adaptation): it counts as moving, so the
+        # watchdog, a closed page and a take-over stop it; ``interventions`` counts every command and stop the panel
+        # holds, so that driver can see the person (or the watchdog) step in and end itself
+        self.autonomous: Callable[[], bool] = lambda: False
+        self.interventions = 0
 
     # ---- server side (web thread) ------------------------------------------------------------
     def heard(self) -> None:
@@ -98,6 +103,8 @@ class PanelSource:
             self._last_heard = self._clock()
             self.watchdog_tripped = False
             self.commands_taken += 1
+            if kind not in ("drive_settings", "mapping", "lidar_mode"):
+                self.interventions += 1  # the person acts on the robot: an adaptation under way ends
             if kind == "walk":
                 v = (p["vx"], p["vy"], p["wz"])
                 self._hold(Walk(*v) if any(v) else Stop(), float("inf") if any(v) else STOP_HOLD_S)
@@ -171,6 +178,7 @@ class PanelSource:
 
     # ---- helpers (hold the lock) -------------------------------------------------------------
     def _hold(self, c: Command, for_s: float) -> None:
+        self.interventions += 1
         self._held = c
         self._held_until = self._clock() + for_s
 
@@ -178,4 +186,4 @@ class PanelSource:
         self.stopped = {"seq": self.stopped["seq"] + 1, "why": why, "by": by, "wall_s": time.time()}
 
     def _moving(self) -> bool:
-        return isinstance(self._held, (Walk, LegFoot, LegJoints))
+        return isinstance(self._held, (Walk, LegFoot, LegJoints)) or self.autonomous()

@@ -100,6 +100,7 @@ FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "set_pose": (("x", "y", "yaw"), ()),
     "global_localize": ((), ()),
     "save_map": ((), ()),
+    "adapt": ((), ()),  # start the adaptation (spider/station/adapt_runner.py); the drive's Stop ends it
 }
 
 

@@ -47,7 +47,7 @@ STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "spider_station_token"
 STATE_HZ = 30.0  # aim above the 20 Hz promised: a loaded machine loses a few
 MAP_HZ = 2.0
-SAVED_FILES = ("station_map.yaml", "station_map.pgm", "station_map.png")
+SAVED_FILES = ("station_map.yaml", "station_map.pgm", "station_map.png", "adapt_gait.yaml", "adapt_description.yaml", "adapt.json")
 
 
 class TokenGate:
@@ -101,8 +101,10 @@ class Station:
     optionally ``.out_dir`` (where "save map" writes). ``panel`` is the PanelSource the loop reads.
     """
 
-    def __init__(self, session: Any, panel: PanelSource, limits: protocol.Limits, token: str | None = None) -> None:
+    def __init__(self, session: Any, panel: PanelSource, limits: protocol.Limits, token: str | None = None,
+                 adapt: Any = None) -> None:
         self.session, self.panel, self.limits = session, panel, limits
+        self.adapt = adapt  # spider.station.adapt_runner.AdaptRunner: the "adapt" button (None: no button)
         self.desc = session.robot.description
         self.geom = self.desc.geometry()
         self.servo = ServoLayer(self.desc)
@@ -141,7 +143,7 @@ class Station:
         name = request.path_params["name"]
         out = getattr(self.session, "out_dir", None)
         if name not in SAVED_FILES or out is None or not (Path(out) / name).is_file():
-            return PlainTextResponse("404: save the map first", status_code=404)
+            return PlainTextResponse("404: save the map (or run adapt) first", status_code=404)
         return FileResponse(Path(out) / name, filename=name)
 
     # ---- sockets ----------------------------------------------------------------------------
@@ -160,6 +162,7 @@ class Station:
         hello["mode"] = self.mode
         hello["history"] = self.history.view()
         hello["settings"] = dict(self.panel.settings)
+        hello["adapt"] = self.adapt.hello() if self.adapt is not None else None
         await ws.send_text(protocol.encode("hello", hello))
         sender = asyncio.create_task(self._send_loop(client))
         try:
@@ -201,6 +204,9 @@ class Station:
                 self.panel.heard()
             elif kind == "save_map":
                 await self._send(c, "saved", await anyio.to_thread.run_sync(self._save_map))
+            elif kind == "adapt":
+                reply = self.adapt.start() if self.adapt is not None else {"ok": False, "reason": "no adaptation in this station"}
+                await self._send(c, "adapt", reply)
             else:
                 reply = self.panel.submit(kind, payload)
                 if reply is not None:
@@ -286,7 +292,7 @@ class Station:
                 "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()), "last_rejection": self.last_rejection,
                 "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status,
                 "walking": p.walking, "stopped": dict(p.stopped), "settings": dict(p.settings), "lidar": self.history.lidar_view(),
-                "mode": self.mode}
+                "mode": self.mode, "adapt": self.adapt.view() if self.adapt is not None else None}
 
     def _save_map(self) -> dict:
         snap = self.session.stream.latest
