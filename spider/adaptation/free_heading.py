@@ -3,9 +3,9 @@
 An adaptation trial on the robot walks ``need_m`` out along its heading and back. It must stay in
 the area already mapped, so before each trial the heading is chosen on the live occupancy grid:
 the robot's footprint (a disc of ``radius_m``) swept along the ray must cover only cells known to be
-free (``0 <= value < free_thresh``: unknown space and walls both end a ray). Known-free rather than
-"not occupied", as a person watching would expect: the robot never walks where its own lidar has
-not looked. Plain functions over the grid's arrays (int8, -1 unknown, 0..100, row 0 = lowest y).
+free (``0 <= value < free_thresh``, the navigator's free: unknown space and walls both end a ray).
+Known-free rather than "not occupied", as a person watching would expect: the robot never walks
+where its own lidar has not looked. Plain functions over the grid's arrays (int8, -1 unknown, 0..100, row 0 = lowest y).
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-FREE_THRESH = 25  # occupancy percent below which a cell is known free (map_saver's trinary free_thresh 0.196)
+FREE_THRESH = 50  # occupancy percent below which a cell is free: the navigator's costmap rule (nav/costmap.py), "more
+# likely free than not", which a live SLAM map gives a cell after its first lidar miss (40)
 
 
 def safe_centres(data: np.ndarray, resolution: float, radius_m: float, free_thresh: int = FREE_THRESH) -> np.ndarray:

@@ -61,11 +61,11 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     from spider.robot.description import load_description
     from spider.navigation.navigator import NavConfig, Navigator
 
+    candidates, unavailable = load_repertoire(repertoire)  # a bad --repertoire fails here, before anything opens
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
     opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False,
                       shadow=shadow, shadow_description=shadow_description, description=description)
-    candidates, unavailable = load_repertoire(repertoire)  # a bad --repertoire fails here, before the robot opens
     desc0 = load_description(description)
     params = desc0.gait_params()
     # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it

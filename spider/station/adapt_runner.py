@@ -47,6 +47,7 @@ from spider.adaptation.free_heading import choose_heading, is_safe, safe_centres
 from spider.runtime.vocabulary import Stop, Walk
 
 OUTPUT_FILES = ("adapt_gait.yaml", "adapt_description.yaml", "adapt.json")
+PHASE_LABELS = {"settle": "coming to a stand", "stand": "standing", "swap": "taking the gait", "turn": "turning toward the free space"}
 STOP_WHY = {"watchdog": "the page went quiet: watchdog", "closed": "the driving page was closed",
             "take_over": "another page took control", "watcher": "STOP on a watching page"}
 
@@ -141,8 +142,10 @@ class AdaptSource:
             self.slam.append((float(snap.slam_stamp), np.array(snap.slam_pose, dtype=float)))
         if self.t0 is None:
             self.t0 = now
-            self.marks[f"{plan[self.i][0]}:{self.i}"] = now
-            self.status = f"adapt: {plan[self.i][0]}"
+            phase = plan[self.i]
+            self.marks[f"{phase[0]}:{self.i}"] = now
+            label = PHASE_LABELS[phase[0]] if phase[0] != "walk" else ("walking out" if phase[1] > 0 else "walking back")
+            self.status = f"adapt: {label}"
         done, c = self._phase(plan[self.i], now - self.t0, now, snap, loop)
         if done:
             self.marks[f"end:{self.i}"] = now
