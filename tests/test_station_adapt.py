@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -185,11 +186,32 @@ def test_adapt_tries_gaits_on_the_station_robot_inside_the_mapped_area_and_the_c
     assert mine["speed_mps"] > old["speed_mps"] + 0.01, (mine, old, trials)
 
 
-def test_stop_mid_trial_ends_the_adaptation_the_robot_stands_within_1_s_and_nothing_restarts_it(rig):
+def centre(page, selector):
+    box = page.locator(selector).bounding_box()
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+
+def test_facing_a_near_wall_the_trial_turns_to_free_space_first_and_stop_mid_trial_ends_it_within_1_s_for_good(rig):
     page, station, session, probe = rig["page"], rig["station"], rig["session"], rig["probe"]
     runner = station.adapt
+    # the person turns the robot toward the room's west wall (-x, about 1.5 m away): not free for a 1.4 m walk
+    page.evaluate("window.scrollTo(0, 0)")
+    page.mouse.move(*centre(page, "[data-drive=rotate_left]"))
+    page.mouse.down()
+    wait_for(lambda: abs(session.stream.latest.pose[2]) > 2.8, 90, "did not turn around")
+    page.mouse.up()
+    probe.wait_sim(1.5)
+    runner.cfg = replace(runner.cfg, walk_s=6.0)  # a longer trial: 1.4 m, more than the wall leaves ahead
+    snap = session.stream.latest
+    need = runner.cfg.speed_mps * runner.cfg.walk_s + runner.cfg.margin_m
+    ahead = choose_heading(snap.map.data, snap.map.resolution, tuple(snap.map.origin), snap.pose, need, runner.radius_m)[1]["ahead_m"]
+    assert ahead < need, ahead
+    t_click = probe.latest()[0]
     page.click("#adapt")
-    page.wait_for_function("station.adapt.text.includes('walking out')", timeout=60000)  # mid-trial: walking out
+    page.wait_for_function("station.adapt.text.includes('turning toward the free space')", timeout=30000)
+    page.wait_for_function("station.adapt.text.includes('walking out')", timeout=90000)  # mid-trial: walking out
+    heading = runner.view()["heading"]
+    assert abs(float(np.angle(np.exp(1j * (session.stream.latest.pose[2] - heading))))) < 0.15  # it faces the chosen heading
     probe.wait_sim(1.0)
     _, a, _ = probe.latest()
     probe.wait_sim(0.5)
@@ -209,4 +231,7 @@ def test_stop_mid_trial_ends_the_adaptation_the_robot_stands_within_1_s_and_noth
     assert moved < 0.01, (moved, view)
     assert runner.view()["state"] == "stopped" and not runner.source.active
     assert session.gait.mode == "stand"
+    t, poses = truth_since(probe, t_click)  # and it stayed inside the area it had mapped
+    clear = np.array([free_clearance(runner.start_map, p[:2]) for p in poses])
+    assert clear.min() >= runner.radius_m - 0.06, (clear.min(), runner.radius_m)
     shot(rig, "adapt_stopped")

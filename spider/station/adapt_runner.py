@@ -162,8 +162,9 @@ class AdaptSource:
             return loop.gait.standing_still or dt >= cfg.settle_s, Stop()
         if kind == "stand":
             return dt >= phase[1], Stop()
-        if kind == "swap":
+        if kind == "swap":  # ("swap", params, label)
             swap_gait(self.runner.session, phase[1])
+            self.runner.gait_label = phase[2]
             return True, Stop()
         if kind == "turn":
             err = _wrap(phase[1] - float(snap.pose[2])) if snap is not None else 0.0
@@ -212,6 +213,7 @@ class AdaptRunner:
         self._view: dict[str, Any] = {"state": "idle"}
         self.baseline = (0, 0)  # the panel's (interventions, stopped seq) when the adaptation started
         self.start_map = None  # the map when the person pressed adapt (the area it had mapped)
+        self.gait_label = "the robot's own gait"  # what the robot walks with now
 
     # ---- the page -----------------------------------------------------------------------------
     def hello(self) -> dict:
@@ -301,7 +303,7 @@ class AdaptRunner:
                 plan = [("settle",)]
                 if abs(_wrap(heading - float(snap.pose[2]))) > c.turn_tolerance_rad:
                     plan += [("turn", heading), ("settle",)]
-                plan += [("swap", gait_params_for(self.desc, cand.gait)), ("stand", 0.5), ("walk", c.speed_mps, c.walk_s),
+                plan += [("swap", gait_params_for(self.desc, cand.gait), f"trial {k}'s gait, {cand.label}"), ("stand", 0.5), ("walk", c.speed_mps, c.walk_s),
                          ("settle",), ("stand", c.pause_s), ("walk", -c.speed_mps, c.walk_s), ("settle",), ("stand", c.pause_s)]
                 self.source.execute(plan)
                 if not self._wait():
@@ -354,7 +356,7 @@ class AdaptRunner:
         applied = None
         if a.best is not None and not stopped and not self.panel.done:
             cand = a.candidates[a.best.index]
-            self.source.execute([("settle",), ("swap", gait_params_for(self.desc, cand.gait)), ("settle",)])
+            self.source.execute([("settle",), ("swap", gait_params_for(self.desc, cand.gait), cand.label), ("settle",)])
             if self._wait():
                 applied = cand.label
             else:
@@ -362,7 +364,7 @@ class AdaptRunner:
                 stopped = True
         downloads = self._write(a)
         self._set(state="stopped" if stopped else "done", reason=a.reason, applied=applied, downloads=downloads,
-                  trials=self._history(), best=self._best(), robot_s=round(a.robot_s, 1), phase="")
+                  trials=self._history(), best=self._best(), robot_s=round(a.robot_s, 1), phase="", gait_now=self.gait_label)
 
     def _write(self, a: Any) -> list[str]:
         """adapt.json, and for the best trial the gait section and the description with it, in the run folder."""

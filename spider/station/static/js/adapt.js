@@ -24,6 +24,7 @@
   station.on("state", (s) => {
     const a = s.panel && s.panel.adapt;
     if (!a) return;
+    if (view.state === "running" && a.state !== "running") station.notice(`adaptation ${a.state === "done" ? "ended" : "stopped"}: ${a.reason}`, a.state === "done" ? "info" : "", 8000);
     view.state = a.state;
     station.block(el("adapt"), !available || a.state === "running");
     if (a.state === "idle") return;
@@ -35,12 +36,14 @@
       if (a.descriptor) lines.push(`<small>leg contact ${a.descriptor.map((v) => v.toFixed(2)).join(" ")}</small>`);
     } else {
       const cls = a.state === "done" ? "st-succeeded" : "st-canceled";
-      lines.push(`<span class="status ${cls}">${a.state === "done" ? "adapted" : "stopped"}</span> after ${trials.length} trial(s), ${a.robot_s || 0} s`);
+      const during = a.state === "stopped" && a.trial > trials.length ? ` during trial ${a.trial} (${esc(a.behaviour || "")})` : "";
+      lines.push(`<span class="status ${cls}">${a.state === "done" ? "adapted" : "stopped"}</span>${during} after ${trials.length} finished trial(s), ${a.robot_s || 0} s`);
     }
     if (last) lines.push(`trial ${last.trial} measured ${mps(last.performance_mps)} (speed ${mps(last.speed_mps)})${last.guarded ? ", cut short at the map's edge" : ""}`);
     lines.push(`prior's best left: ${mps(a.prior_best_mps)}` + (a.best ? `; best measured: ${esc(a.best.label)} ${mps(a.best.performance_mps)}` : ""));
     if (a.reason) lines.push(`why it ended: ${esc(a.reason)}`);
     if (a.applied) lines.push(`the robot now walks with ${esc(a.applied)}`);
+    else if (a.state === "stopped" && a.gait_now) lines.push(`the robot stands and keeps ${esc(a.gait_now)}; press adapt to start again`);
     const html = lines.join("<br>");
     if (el("adapt-info").innerHTML !== html) el("adapt-info").innerHTML = html;
     view.text = el("adapt-info").textContent;
