@@ -235,3 +235,44 @@ def test_facing_a_near_wall_the_trial_turns_to_free_space_first_and_stop_mid_tri
     clear = np.array([free_clearance(runner.start_map, p[:2]) for p in poses])
     assert clear.min() >= runner.radius_m - 0.06, (clear.min(), runner.radius_m)
     shot(rig, "adapt_stopped")
+
+
+def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watchers_stop_each_end_it(tmp_path):
+    """The panel counts the adaptation's walking as moving, so every stop rule of the panel applies to it, and ends it."""
+    from spider.adaptation.ite import Candidate
+    from spider.session.options import RunOptions
+    from spider.session.session import build
+    from spider.station.adapt_runner import AdaptRunner
+    from spider.station.panel_source import WATCHDOG_S, PanelSource
+    from spider.runtime.vocabulary import Stop
+
+    clock = [100.0]
+    panel = PanelSource(None, clock=lambda: clock[0])
+    session = build(RunOptions(backend="sim", out=tmp_path / "run", progress=False), persons=[panel])
+    try:
+        runner = AdaptRunner(session, panel, [Candidate({"pattern": "tetrapod"}, np.full(8, 0.5), 0.1, "c0")])
+        assert runner.source in session.stack.sources and session.stack.sources[-1] is runner.source  # the lowest rank
+
+        def adapting():
+            runner.baseline = (panel.interventions, panel.stopped["seq"])
+            runner.source.execute([("stand", 60.0)])
+            assert panel.autonomous()
+
+        cases = [("watchdog", lambda: clock.__setitem__(0, clock[0] + WATCHDOG_S + 0.1)),
+                 ("the driving page was closed", lambda: panel.controller_gone("closed", None)),
+                 ("another page took control", lambda: panel.controller_gone("take_over", 2)),
+                 ("STOP on a watching page", lambda: panel.stop_from_watcher(3))]
+        for why, act in cases:
+            panel.heard()
+            adapting()
+            act()
+            assert panel.command(0.0) == Stop()  # the panel (a person source, above the adaptation) holds Stop
+            assert runner.source.command(0.0) == Stop()
+            assert runner.source.aborted is not None and runner.source.aborted.startswith("stopped by the person (")
+            assert why in runner.source.aborted and not runner.source.active and not panel.autonomous()
+        panel.heard()
+        adapting()
+        panel.submit("stop", {})  # the drive panel's own Stop
+        assert runner.source.command(0.0) == Stop() and runner.source.aborted == "stopped by the person"
+    finally:
+        session.robot.close()
