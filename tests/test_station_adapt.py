@@ -276,3 +276,17 @@ def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watcher
         assert runner.source.command(0.0) == Stop() and runner.source.aborted == "stopped by the person"
     finally:
         session.robot.close()
+
+
+def test_without_a_repertoire_the_adapt_button_is_disabled_and_its_tooltip_says_how_to_get_one(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no runs/repertoire here: the default folder `spider adapt` uses is missing
+    with running_station(tmp_path) as (station, session, probe, base):
+        with browser() as b:
+            page = open_panel(b, base, station.token)
+            page.wait_for_function("document.getElementById('adapt').title.length > 0", timeout=10000)
+            assert page.evaluate("document.getElementById('adapt').disabled") is True
+            tip = page.evaluate("document.getElementById('adapt').title")
+            assert tip == ("no gait repertoire in runs/repertoire: build one with `spider repertoire --out runs/repertoire`, "
+                           "or start the station with --repertoire DIR"), tip
+            assert "spider repertoire --out" in page.locator("#adapt-info").inner_text()
+            assert station.adapt.start() == {"ok": False, "reason": tip}  # nor does a message start it

@@ -162,7 +162,12 @@ class AdaptSource:
             return loop.gait.standing_still or dt >= cfg.settle_s, Stop()
         if kind == "stand":
             return dt >= phase[1], Stop()
-        if kind == "swap":  # ("swap", params, label)
+        if kind == "swap":  # ("swap", params, label): only while the robot stands, never mid-stride
+            if loop.gait.mode != "stand":
+                if dt < cfg.settle_s:
+                    return False, Stop()
+                self.abort("the robot did not come to a stand to change its gait")
+                return True, Stop()
             swap_gait(self.runner.session, phase[1])
             self.runner.gait_label = phase[2]
             return True, Stop()
@@ -253,6 +258,8 @@ class AdaptRunner:
         snap = self.session.stream.latest
         if snap is None or not snap.powered:
             return {"ok": False, "reason": "servos are off: switch them on first"}
+        if self.panel.walking:
+            return {"ok": False, "reason": "the robot is being driven from the panel: stop it first"}
         if snap.map is None:
             return {"ok": False, "reason": "no map yet: wait for SLAM's first map"}
         nav = snap.nav or {}
