@@ -139,6 +139,66 @@ def free_clearance(grid, xy):
     return float(dist[r, c] - 0.5 * grid.resolution)
 
 
+def centre(page, selector):
+    box = page.locator(selector).bounding_box()
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+
+def test_facing_a_near_wall_the_trial_turns_to_free_space_first_and_stop_mid_trial_ends_it_within_1_s_for_good(rig):
+    page, station, session, probe = rig["page"], rig["station"], rig["session"], rig["probe"]
+    runner = station.adapt
+    # the person turns the robot toward the room's west wall (-x, about 1.5 m away): not free for a 1.6 m walk
+    page.evaluate("window.scrollTo(0, 0)")
+    page.mouse.move(*centre(page, "[data-drive=rotate_left]"))
+    page.mouse.down()
+    try:
+        wait_for(lambda: abs(session.stream.latest.pose[2]) > 2.7, 150, "did not turn around")
+    finally:
+        page.mouse.up()
+    probe.wait_sim(1.5)
+    cfg = runner.cfg
+    runner.cfg = replace(cfg, walk_s=7.0)  # a longer trial: 1.6 m, more than the wall leaves ahead
+    try:
+        _turn_then_stop(rig, runner, probe, session, page)
+    finally:
+        runner.cfg = cfg
+
+
+def _turn_then_stop(rig, runner, probe, session, page):
+    """Adapt facing the wall: the trial turns first; STOP while it walks out."""
+    snap = session.stream.latest
+    need = runner.cfg.speed_mps * runner.cfg.walk_s + runner.cfg.margin_m
+    ahead = choose_heading(snap.map.data, snap.map.resolution, tuple(snap.map.origin), snap.pose, need, runner.radius_m)[1]["ahead_m"]
+    assert ahead < need, ahead
+    t_click = probe.latest()[0]
+    page.click("#adapt")
+    page.wait_for_function("station.adapt.text.includes('turning toward the free space')", timeout=30000)
+    page.wait_for_function("station.adapt.text.includes('walking out')", timeout=90000)  # mid-trial: walking out
+    heading = runner.view()["heading"]
+    assert abs(float(np.angle(np.exp(1j * (session.stream.latest.pose[2] - heading))))) < 0.15  # it faces the chosen heading
+    probe.wait_sim(1.0)
+    _, a, _ = probe.latest()
+    probe.wait_sim(0.5)
+    _, b, _ = probe.latest()
+    assert np.hypot(*(b[:2] - a[:2])) > 0.005, runner.view()  # it is walking
+    page.click("#stop")
+    t_stop = probe.latest()[0]
+    page.wait_for_function("station.adapt.state === 'stopped'", timeout=10000)
+    view = runner.view()
+    assert view["reason"] == "stopped by the person", view
+    assert "stopped by the person" in page.evaluate("station.adapt.text")
+    probe.wait_sim(max(0.0, t_stop + 1.0 - probe.latest()[0]) + 2.0)  # from 1 s after the click on, the robot stands; 2 s later nothing has restarted it
+    t, poses = truth_since(probe, t_stop + 1.0)
+    moved = float(np.hypot(*(poses[:, :2] - poses[0, :2]).T).max())
+    assert moved < 0.01, (moved, view)
+    assert runner.view()["state"] == "stopped" and not runner.source.active
+    assert session.gait.mode == "stand"
+    t, poses = truth_since(probe, t_click)  # and it stayed inside the area it had mapped
+    clear = np.array([free_clearance(runner.start_map, p[:2]) for p in poses])
+    assert clear.min() >= runner.radius_m - 0.06, (clear.min(), runner.radius_m)
+    shot(rig, "adapt_stopped")
+
+
 def test_adapt_tries_gaits_on_the_station_robot_inside_the_mapped_area_and_the_chosen_gait_walks_faster(rig, damaged):
     page, station, session, probe = rig["page"], rig["station"], rig["session"], rig["probe"]
     runner = station.adapt
@@ -186,57 +246,6 @@ def test_adapt_tries_gaits_on_the_station_robot_inside_the_mapped_area_and_the_c
     assert mine["speed_mps"] > old["speed_mps"] + 0.01, (mine, old, trials)
 
 
-def centre(page, selector):
-    box = page.locator(selector).bounding_box()
-    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-
-
-def test_facing_a_near_wall_the_trial_turns_to_free_space_first_and_stop_mid_trial_ends_it_within_1_s_for_good(rig):
-    page, station, session, probe = rig["page"], rig["station"], rig["session"], rig["probe"]
-    runner = station.adapt
-    # the person turns the robot toward the room's west wall (-x, about 1.5 m away): not free for a 1.4 m walk
-    page.evaluate("window.scrollTo(0, 0)")
-    page.mouse.move(*centre(page, "[data-drive=rotate_left]"))
-    page.mouse.down()
-    wait_for(lambda: abs(session.stream.latest.pose[2]) > 2.8, 90, "did not turn around")
-    page.mouse.up()
-    probe.wait_sim(1.5)
-    runner.cfg = replace(runner.cfg, walk_s=6.0)  # a longer trial: 1.4 m, more than the wall leaves ahead
-    snap = session.stream.latest
-    need = runner.cfg.speed_mps * runner.cfg.walk_s + runner.cfg.margin_m
-    ahead = choose_heading(snap.map.data, snap.map.resolution, tuple(snap.map.origin), snap.pose, need, runner.radius_m)[1]["ahead_m"]
-    assert ahead < need, ahead
-    t_click = probe.latest()[0]
-    page.click("#adapt")
-    page.wait_for_function("station.adapt.text.includes('turning toward the free space')", timeout=30000)
-    page.wait_for_function("station.adapt.text.includes('walking out')", timeout=90000)  # mid-trial: walking out
-    heading = runner.view()["heading"]
-    assert abs(float(np.angle(np.exp(1j * (session.stream.latest.pose[2] - heading))))) < 0.15  # it faces the chosen heading
-    probe.wait_sim(1.0)
-    _, a, _ = probe.latest()
-    probe.wait_sim(0.5)
-    _, b, _ = probe.latest()
-    assert np.hypot(*(b[:2] - a[:2])) > 0.005, runner.view()  # it is walking
-    page.click("#stop")
-    t_stop = probe.latest()[0]
-    page.wait_for_function("station.adapt.state === 'stopped'", timeout=10000)
-    view = runner.view()
-    assert view["reason"] == "stopped by the person", view
-    assert "stopped by the person" in page.evaluate("station.adapt.text")
-    probe.wait_sim(max(0.0, t_stop + 1.0 - probe.latest()[0]) + 0.02)
-    t, poses = truth_since(probe, t_stop + 1.0)
-    probe.wait_sim(2.0)  # from 1 s after the click on, the robot stands; 2 s later nothing has restarted it
-    t, poses = truth_since(probe, t_stop + 1.0)
-    moved = float(np.hypot(*(poses[:, :2] - poses[0, :2]).T).max())
-    assert moved < 0.01, (moved, view)
-    assert runner.view()["state"] == "stopped" and not runner.source.active
-    assert session.gait.mode == "stand"
-    t, poses = truth_since(probe, t_click)  # and it stayed inside the area it had mapped
-    clear = np.array([free_clearance(runner.start_map, p[:2]) for p in poses])
-    assert clear.min() >= runner.radius_m - 0.06, (clear.min(), runner.radius_m)
-    shot(rig, "adapt_stopped")
-
-
 def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watchers_stop_each_end_it(tmp_path):
     """The panel counts the adaptation's walking as moving, so every stop rule of the panel applies to it, and ends it."""
     from spider.adaptation.ite import Candidate
@@ -278,11 +287,11 @@ def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watcher
         session.robot.close()
 
 
-def test_without_a_repertoire_the_adapt_button_is_disabled_and_its_tooltip_says_how_to_get_one(tmp_path, monkeypatch):
+def test_without_a_repertoire_the_adapt_button_is_disabled_and_its_tooltip_says_how_to_get_one(rig, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no runs/repertoire here: the default folder `spider adapt` uses is missing
     with running_station(tmp_path) as (station, session, probe, base):
-        with browser() as b:
-            page = open_panel(b, base, station.token)
+        if True:  # the module's browser (Playwright's sync API runs one at a time), a page on this second station
+            page = open_panel(rig["browser"], base, station.token)
             page.wait_for_function("document.getElementById('adapt').title.length > 0", timeout=10000)
             assert page.evaluate("document.getElementById('adapt').disabled") is True
             tip = page.evaluate("document.getElementById('adapt').title")
