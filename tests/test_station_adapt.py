@@ -243,7 +243,7 @@ def test_adapt_tries_gaits_on_the_station_robot_inside_the_mapped_area_and_the_c
     mine = evaluate_gait_settings({}, description=adapted, duration_s=8.0, warmup_s=1.0)
     old = evaluate_gait_settings({}, description=load_description(damaged), duration_s=8.0, warmup_s=1.0)
     assert not mine["fell"]
-    assert mine["speed_mps"] > old["speed_mps"] + 0.01, (mine, old, trials)
+    assert mine["speed_mps"] > old["speed_mps"] + 0.01 and mine["performance"] > old["performance"], (mine, old, trials)
 
 
 def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watchers_stop_each_end_it(tmp_path):

@@ -103,7 +103,7 @@ class PanelSource:
             self._last_heard = self._clock()
             self.watchdog_tripped = False
             self.commands_taken += 1
-            if kind not in ("drive_settings", "mapping", "lidar_mode"):
+            if kind not in ("drive_settings", "lidar_mode"):
                 self.interventions += 1  # the person acts on the robot: an adaptation under way ends
             if kind == "walk":
                 v = (p["vx"], p["vy"], p["wz"])
