@@ -179,6 +179,13 @@ class ControlLoop:
     def odom(self):  # noqa: ANN201 - the feed's PoseHistory of gait odometry (its start frame)
         return self.feed.odom
 
+    def replace_gait(self, gait: GaitLike) -> None:
+        """Walk on with another gait engine from the next tick (call it on the loop's thread, robot standing).
+
+        The loop and its scan feed read odometry from the same engine, so both are switched at once;
+        the caller hands the new engine the old one's odometry so SLAM's priors go on without a jump."""
+        self.gait = self.feed.gait = gait
+
     # ---- runs ---------------------------------------------------------------------------------
     def at(self, t_s: float, action: Action) -> None:
         """Run ``action(loop)`` once at the top of the first tick at or after run time ``t_s`` [s]."""

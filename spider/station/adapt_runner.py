@@ -83,7 +83,8 @@ def swap_gait(session: Any, params: Any) -> GaitEngine:
     new = GaitEngine(old.geom, params)
     new.odom = old.odom  # the same integrated odometry: SLAM's priors go on without a jump
     new.height_m, new.lean = float(old.height_m), np.array(old.lean, dtype=float)  # slews to the new height from here
-    loop.gait = loop.feed.gait = session.gait = new
+    loop.replace_gait(new)
+    session.gait = new
     return new
 
 
