@@ -13,6 +13,7 @@ EXAMPLES = """examples:
   spider station --world office --bind 127.0.0.1:8080
   spider station --backend udp://ROBOT:7770        # the robot over the link (spider serve on the Pi)
   spider station --bind 0.0.0.0:8080               # reachable from other machines (prints a warning)
+  spider station --shadow --description limp.yaml  # the shadow twin's residual, alarm and diagnosis on a faulty twin
 
 The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
 every page and socket is refused. One browser drives at a time; others watch until they press
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real, faults too in the sim (default models/spider.yaml)")
     from spider.cli.localize import add_map_arguments
     from spider.cli.run import add_shadow_arguments
 
@@ -39,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None,
-          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None) -> Any:
+          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None,
+          description: Path | None = None) -> Any:
     """(session, station): the run (spider.session.session: robot, stack with the panel as its person, state
     stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
     The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
@@ -56,8 +59,8 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
     opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False,
-                      shadow=shadow, shadow_description=shadow_description)
-    desc0 = load_description()
+                      shadow=shadow, shadow_description=shadow_description, description=description)
+    desc0 = load_description(description)
     params = desc0.gait_params()
     # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
     nav = Navigator(NavConfig.for_robot(desc0), params.max_speed_mps, params.max_yaw_rate_rad_s, threaded=True)
@@ -103,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     check_bindable(*args.bind, reuse_address=True, flag="--bind")  # the port is free and the address ours, before the robot opens
     from spider.station.server import ServerThread
     session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args,
-                             shadow=args.shadow, shadow_description=args.shadow_description)
+                             shadow=args.shadow, shadow_description=args.shadow_description, description=args.description)
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()
     if host not in ("127.0.0.1", "localhost", "::1"):

@@ -358,7 +358,7 @@ class ControlLoop:
         status = {
             "elapsed_s": t - self.t_start, "ticks": rec.ticks, "overruns": rec.overruns, "dropped_scans": est.dropped,
             "loop_closures": est.loop_closures, "falls": rec.falls, "distance_m": self.distance_m,
-            "stability_margin_m": margin, "note": self.stack.status,
+            "stability_margin_m": margin, "lost_legs": list(self.gait.lost_legs), "note": self.stack.status,
         }
         if self._backend_status:
             status["backend"] = self._backend_status

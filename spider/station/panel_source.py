@@ -10,6 +10,12 @@ the browser never queues motion. What the panel holds:
 - one-shot gait commands (ServoPower(True), SetPattern, Posture): given on one tick, then the
   held command again;
 - loop events (SetMapping, LidarMode, Goal, CancelGoal, SetPose, GlobalLocalize) from ``events()``;
+- lost legs (LegLost / LegRestored, one-shot gait commands): the set the person asked for, checked
+  here as the gait would (at most ``8 - MIN_LEGS`` lost); a lost leg takes no single-leg command
+  (the gait refuses one with a ValueError, which would end the loop);
+- the acknowledged shadow-twin alarm (its time and kind): kept here, not in a page, so a reload or a
+  second page agrees; a new alarm has a new time and shows again (as an acknowledged alarm in a
+  SCADA alarm list stays listed until it clears, and a new one is unacknowledged);
 - the panel's settings (drive speed and turn rate, gait pattern, body height, roll, pitch): what
   the person last chose, so a reloaded or a watching page shows the robot's state, not defaults.
 
@@ -30,9 +36,10 @@ from typing import Callable
 import numpy as np
 
 from gait.kinematics import LegGeometry, foot_positions, leg_ik
+from gait.lost_legs import MIN_LEGS
 from spider.runtime.vocabulary import (
-    CancelGoal, Command, GlobalLocalize, Goal, LegFoot, LegJoints, LidarMode, LoopCommand, Posture, ServoPower, SetMapping, SetPattern,
-    SetPose, Stop, Walk,
+    LEG_NAMES, CancelGoal, Command, GlobalLocalize, Goal, LegFoot, LegJoints, LegLost, LegRestored, LidarMode, LoopCommand, Posture,
+    ServoPower, SetMapping, SetPattern, SetPose, Stop, Walk,
 )
 
 WATCHDOG_S = 0.5
@@ -59,6 +66,9 @@ class PanelSource:
         self.watchdog_tripped = False
         self.commands_taken = 0
         self.stopped = {"seq": 0, "why": None, "by": None, "wall_s": None}  # the last stop not asked for by the controller
+        self.lost: set[int] = set()  # the legs the person marked lost (the gait folds them at its next standing moment)
+        self.gait_lost: Callable[[], tuple[int, ...]] = tuple  # the legs the gait has folded now (set by the station)
+        self.acknowledged: dict | None = None  # {"t_s", "kind"} of the last twin alarm acknowledged
         self.settings = {"speed_mps": 0.1, "turn_rad_s": 0.5, "pattern": None, "height_m": None, "roll": 0.0, "pitch": 0.0}
 
     # ---- server side (web thread) ------------------------------------------------------------
@@ -116,6 +126,8 @@ class PanelSource:
             elif kind == "posture":
                 self._oneshot.append(Posture(p["height_m"], p["roll"], p["pitch"]))
                 self.settings.update(height_m=p["height_m"], roll=p["roll"], pitch=p["pitch"])
+            elif kind in ("leg_foot", "leg_joints") and (p["leg"] in self.lost or p["leg"] in self.gait_lost()):
+                reply = {"leg": p["leg"], "refused": f"{LEG_NAMES[p['leg']]} is lost (folded): restore it first"}
             elif kind == "leg_foot":
                 target = np.asarray(p["xyz"], dtype=float)
                 reached, ok = self.reachable_foot(p["leg"], target)
@@ -123,6 +135,10 @@ class PanelSource:
                 reply = {"leg": p["leg"], "target": target.tolist(), "reached": reached.tolist(), "clamped": not ok}
             elif kind == "leg_joints":
                 self._hold(LegJoints(p["leg"], tuple(float(v) for v in p["q"])), float("inf"))
+            elif kind == "leg_lost":
+                reply = self._leg_lost(p["leg"], p["lost"])
+            elif kind == "ack_alarm":
+                self.acknowledged = {"t_s": p["t_s"], "kind": p["kind"]}
             elif kind == "mapping":
                 self._events.append(SetMapping(p["on"]))
             elif kind == "lidar_mode":
@@ -138,6 +154,19 @@ class PanelSource:
             elif kind == "global_localize":
                 self._events.append(GlobalLocalize())
         return reply
+
+    def _leg_lost(self, leg: int, lost: bool) -> dict:
+        """Mark ``leg`` lost (folded) or restored; refused when fewer than MIN_LEGS would remain (holds the lock)."""
+        new = self.lost | {leg} if lost else self.lost - {leg}
+        if len(new) > 8 - MIN_LEGS:
+            names = " ".join(LEG_NAMES[i] for i in sorted(self.lost))
+            return {"leg": leg, "lost": lost, "lost_legs": sorted(self.lost),
+                    "refused": f"{names} are lost already: at most {8 - MIN_LEGS} legs can be (a stable gait needs {MIN_LEGS})"}
+        self.lost = new
+        self._oneshot.append(LegLost(leg) if lost else LegRestored(leg))
+        if isinstance(self._held, (LegFoot, LegJoints)):  # the gait leaves single-leg mode for it: stand
+            self._hold(Stop(), STOP_HOLD_S)
+        return {"leg": leg, "lost": lost, "lost_legs": sorted(self.lost), "refused": None}
 
     def reachable_foot(self, leg: int, target: np.ndarray) -> tuple[np.ndarray, bool]:
         """The foot point the leg will really go to (the target, or the nearest reachable point) and whether it is the target."""

@@ -20,6 +20,7 @@ import numpy as np
 MAX_MESSAGE_BYTES = 4096  # larger frames are rejected by the app (the transport closes at TRANSPORT_MAX_BYTES)
 TRANSPORT_MAX_BYTES = 64 * 1024  # uvicorn/websockets close the socket (code 1009) beyond this
 PATTERN_NAMES = ("tetrapod", "ripple", "wave")
+ALARM_KINDS = ("damage", "slip", "collision")  # the shadow twin's alarm kinds (spider/twin/alarm.py)
 
 
 class Rejected(ValueError):
@@ -100,6 +101,8 @@ FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "set_pose": (("x", "y", "yaw"), ()),
     "global_localize": ((), ()),
     "save_map": ((), ()),
+    "leg_lost": (("leg", "lost"), ()),  # lost: true -> LegLost(leg), false -> LegRestored(leg)
+    "ack_alarm": (("t_s", "kind"), ()),  # the twin's alarm in force, named by its time and kind
 }
 
 
@@ -165,6 +168,12 @@ def _check(kind: str, p: dict, lim: Limits) -> dict:
             if not 0 < sector[1] - sector[0] <= 2 * math.pi + 1e-9:
                 raise Rejected("out_of_range", "sector must be [start, end] with 0 < end - start <= 2 pi")
         return {"rate_hz": rate, "sector": sector}
+    if kind == "leg_lost":
+        return {"leg": _int(p, "leg", 0, 7), "lost": _bool(p, "lost")}
+    if kind == "ack_alarm":
+        if p["kind"] not in ALARM_KINDS:
+            raise Rejected("out_of_range", f"kind must be one of {', '.join(ALARM_KINDS)}")
+        return {"t_s": _num(p, "t_s", -1e12, 1e12), "kind": p["kind"]}
     if kind in ("goal", "set_pose"):
         b = lim.world_box_m
         out = {"x": _num(p, "x", -b, b), "y": _num(p, "y", -b, b)}

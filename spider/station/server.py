@@ -120,6 +120,7 @@ class Station:
         self.history = session.stream.attach(RunHistory())
         gait = getattr(session, "gait", None)
         if gait is not None:  # the panel's settings start from the robot's own
+            panel.lost, panel.gait_lost = set(gait.lost_legs), lambda: tuple(gait.lost_legs)
             panel.settings["pattern"] = panel.settings["pattern"] or gait.pattern_name
             if panel.settings["height_m"] is None:
                 panel.settings["height_m"] = float(gait.params.body_height_m)
@@ -160,6 +161,7 @@ class Station:
         hello["mode"] = self.mode
         hello["history"] = self.history.view()
         hello["settings"] = dict(self.panel.settings)
+        hello["twin"] = views.twin_hello(getattr(self.session, "twin", None))
         await ws.send_text(protocol.encode("hello", hello))
         sender = asyncio.create_task(self._send_loop(client))
         try:
@@ -204,7 +206,7 @@ class Station:
             else:
                 reply = self.panel.submit(kind, payload)
                 if reply is not None:
-                    await self._send(c, "leg", reply)
+                    await self._send(c, "leg_lost" if kind == "leg_lost" else "leg", reply)
 
     def _take_control(self, cid: int) -> None:
         with self._lock:
@@ -286,7 +288,7 @@ class Station:
                 "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()), "last_rejection": self.last_rejection,
                 "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status,
                 "walking": p.walking, "stopped": dict(p.stopped), "settings": dict(p.settings), "lidar": self.history.lidar_view(),
-                "mode": self.mode}
+                "mode": self.mode, "lost_requested": sorted(p.lost), "twin_ack": p.acknowledged}
 
     def _save_map(self) -> dict:
         snap = self.session.stream.latest

@@ -76,9 +76,27 @@ def state(snap: Any, geom: LegGeometry, servo: ServoLayer) -> dict:
         out["truth"] = {"pose": _r(snap.truth.pose), "z": round(float(snap.truth.position[2]), 4), "fallen": bool(snap.truth.fallen)}
     if snap.localization is not None:
         out["localization"] = _localization(snap.localization)
+    if snap.twin is not None:
+        out["twin"] = twin(snap.twin)
     if snap.nav is not None:
         out["nav"] = plain(snap.nav if isinstance(snap.nav, dict) else getattr(snap.nav, "__dict__", str(snap.nav)))
     return out
+
+
+def twin(status: dict) -> dict:
+    """The shadow twin's status (spider/twin/shadow.py ``status_dict``) for the page: the diagnosis cut to its top three."""
+    out = dict(status)
+    diag = out.get("diagnosis")
+    if isinstance(diag, dict) and diag.get("ranked"):
+        out["diagnosis"] = {**diag, "ranked": diag["ranked"][:3]}
+    return plain(out)
+
+
+def twin_hello(shadow: Any) -> dict | None:
+    """Once per page: None when the run has no shadow twin (the page says "twin off"), else its alarm thresholds."""
+    if shadow is None:
+        return None
+    return {"thresholds": shadow.th.to_dict()}
 
 
 def scan(snap: Any) -> dict | None:
