@@ -7,7 +7,9 @@
   const el = (id) => document.getElementById(id);
   const top = el("legs-top"), side = el("legs-side"), gt = top.getContext("2d"), gs = side.getContext("2d");
   const T = { s: 380, cx: 150, cy: 150 }, S = { s: 600, ox: 40, oy: 80 };
-  const legs = { selected: null, target: null, reached: null, clamped: false, dragging: null };
+  const legs = { selected: null, target: null, reached: null, clamped: false, dragging: null, looks: [] };
+  // legs.looks: functions (leg, state) -> {stroke, fill, tag} or null (legs_lost.js: a lost leg grey, twin.js: the alarm's leg red)
+  const look = (L, s) => { for (const f of legs.looks) { const v = f(L, s); if (v) return v; } return null; };
   station.legs = legs;
   const G = () => station.hello && station.hello.geometry;
   // body frame (x forward, y left) <-> top canvas; leg plane (r out, z up) <-> side canvas
@@ -49,11 +51,12 @@
       }
     }
     for (let L = 0; L < 8; L++) {
-      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected;
-      gt.strokeStyle = sel ? "#fc6" : (s.phases[L] !== undefined ? "#8ac" : "#8ac"); gt.lineWidth = sel ? 4 : 3;
+      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected, lk = look(L, s);
+      gt.strokeStyle = sel ? "#fc6" : (lk ? lk.stroke : "#8ac"); gt.lineWidth = sel || (lk && lk.wide) ? 4 : 3;
       gt.beginPath(); c.forEach((p, i) => (i ? gt.lineTo : gt.moveTo).call(gt, ...topPx(p[0], p[1]))); gt.stroke();
-      gt.fillStyle = sel ? "#fc6" : "#cde"; gt.beginPath(); gt.arc(...topPx(c[3][0], c[3][1]), 5, 0, 2 * Math.PI); gt.fill();
-      gt.fillText(station.hello.leg_names[L], ...topPx(c[3][0] + 0.0, c[3][1] + (c[3][1] > 0 ? 0.03 : -0.05)));
+      gt.fillStyle = sel ? "#fc6" : (lk ? lk.fill : "#cde"); gt.beginPath(); gt.arc(...topPx(c[3][0], c[3][1]), 5, 0, 2 * Math.PI); gt.fill();
+      if (lk) gt.fillStyle = lk.fill;
+      gt.fillText(station.hello.leg_names[L] + (lk && lk.tag ? " " + lk.tag : ""), ...topPx(c[3][0] + 0.0, c[3][1] + (c[3][1] > 0 ? 0.03 : -0.05)));
     }
     drawTargets(gt, (p) => topPx(p[0], p[1]));
   }
@@ -145,6 +148,7 @@
     };
   }
   station.on("leg", (r) => {
+    if (r.refused) { el("leg-msg").textContent = r.refused; el("leg-msg").className = "hint warn"; return; }
     legs.target = r.target; legs.reached = r.reached; legs.clamped = r.clamped; legs.targetLeg = r.leg;
     const f = (p) => "(" + p.map((v) => (v * 1000).toFixed(0)).join(", ") + ") mm";
     el("leg-msg").textContent = r.clamped ? `unreachable: ${f(r.target)} clamped to ${f(r.reached)}` : `foot target ${f(r.target)} (reachable)`;

@@ -9,7 +9,7 @@
   const el = (id) => document.getElementById(id);
   const cv = el("map"), g = cv.getContext("2d");
   const view = { scale: 60, cx: 0, cy: 0, auto: true, img: null, map: null, cells: null, trail: [], closures: [], lc: null, goal: null,
-                 drawn: 0, jump_m: 0.25, step_m: 0.02, grid_m: 1 };
+                 drawn: 0, jump_m: 0.25, step_m: 0.02, grid_m: 1, overlays: [] };  // overlays: fn(g, view, state) drawn over the trail (twin.js)
   station.map = view;
   const COLORS = { traj: "#38f", plan: "#fc6", goal: "#fc6", scan: "#4f8", lc: "#f0f", robot: "#fc6", particles: "rgba(255,80,80,0.6)", frontier: "#0cf" };
   view.worldToCanvas = (x, y) => [cv.width / 2 + (x - view.cx) * view.scale, cv.height / 2 - (y - view.cy) * view.scale];
@@ -107,6 +107,7 @@
     drawGrid();
     g.strokeStyle = COLORS.traj; g.lineWidth = 2;
     for (const seg of view.trail) { g.beginPath(); seg.forEach((p, i) => (i ? g.lineTo : g.moveTo).call(g, ...view.worldToCanvas(p[0], p[1]))); g.stroke(); }
+    for (const f of view.overlays) { try { f(g, view, s); } catch (e) { console.error("map overlay", e); } }
     g.fillStyle = COLORS.lc; for (const p of view.closures) { const q = view.worldToCanvas(p[0], p[1]); g.fillRect(q[0] - 4, q[1] - 4, 8, 8); }
     if (s) {
       if (s.localization && s.localization.particles) {

@@ -45,6 +45,8 @@
     const lines = [
       `time       ${s.t.toFixed(2)} s  tick ${s.tick}  loop ${rate.hz.toFixed(1)} Hz`,
       `overruns   ${st.overruns ?? "-"}`,
+      `stability  margin ${st.stability_margin_m == null ? "- (servos off)" : (st.stability_margin_m * 1000).toFixed(0) + " mm"}` +
+        `  lost legs ${(st.lost_legs || []).length ? st.lost_legs.map((L) => (h.leg_names || [])[L]).join(" ") : "none"}`,
     ];
     if (loc) {  // the estimator is the localiser: no SLAM counters, the "mapping" flag gates its scans
       const L = s.localization || {};

@@ -1,0 +1,136 @@
+// The shadow twin (spider/twin/shadow.py, state.twin): what a nominal robot fed the same joint targets
+// would have done against what the estimator saw. On the map, the twin's rolling window: the predicted
+// path (re-anchored on the estimate at the window's start) and the estimated one, in the world frame
+// as the trail. Below the map, the residual over the last ~20 s (translation [m], heading [deg]) with
+// the alarm thresholds as dashed lines. Beside the map, the alarm in force (kind, time, detail) and the
+// diagnosis's top three; the leg its best hypothesis names is highlighted in the legs view until the
+// alarm is acknowledged. The acknowledgement is kept by the server (a reload or a second page agrees);
+// a new alarm (another time or kind) shows again. A run without a shadow twin says "twin off".
+"use strict";
+(function () {
+  const el = (id) => document.getElementById(id);
+  const plot = el("twin-plot"), gp = plot.getContext("2d");
+  const COLORS = { pred: "#f80", est: "#c6f", trans: "#6cf", heading: "#fc6", limit: "#f66" };
+  const twin = { on: false, th: null, last: null, alarmLeg: null, acked: false, drawn: { predicted: 0, estimated: 0, translation: 0, heading: 0 } };
+  station.twin = twin;
+  const fmtFault = (f) => String(f).replace(".", " ");
+  const same = (a, b) => a && b && a.kind === b.kind && Math.abs(a.t_s - b.t_s) < 1e-6;
+  station.on("hello", (h) => {
+    twin.on = !!h.twin; twin.th = h.twin ? h.twin.thresholds : null;
+    document.querySelectorAll(".twin-on").forEach((e) => { e.hidden = !twin.on; });
+    el("twin-state").textContent = twin.on ? "waiting for the first window" : "twin off";
+    el("twin-state").title = twin.on ? "" : "this run has no shadow twin (spider station --shadow)";
+    el("twin-state").className = "";
+    if (!twin.on) { el("twin-alarm").hidden = true; setLeg(null); }
+  });
+  // the map: the window's predicted and estimated paths
+  station.map.overlays.push((g, view) => {
+    const tw = twin.last; twin.drawn.predicted = twin.drawn.estimated = 0;
+    if (!tw) return;
+    const line = (pts, color, dash, width) => {
+      if (!pts || pts.length < 2) return 0;
+      g.strokeStyle = color; g.lineWidth = width; g.setLineDash(dash); g.beginPath();
+      pts.forEach((p, i) => (i ? g.lineTo : g.moveTo).call(g, ...view.worldToCanvas(p[0], p[1]))); g.stroke(); g.setLineDash([]);
+      return pts.length;
+    };
+    twin.drawn.estimated = line(tw.estimated_path, COLORS.est, [], 3);
+    twin.drawn.predicted = line(tw.predicted_path, COLORS.pred, [6, 3], 2.5);
+  });
+  // the residual strip: two rows sharing the time axis (now at the right edge)
+  function resize() {
+    const box = el("twin-plot-box"), w = Math.max(100, Math.floor(box.clientWidth)), h = Math.max(60, Math.floor(box.clientHeight));
+    if (plot.width !== w || plot.height !== h) { plot.width = w; plot.height = h; drawPlot(); }
+  }
+  new ResizeObserver(resize).observe(el("twin-plot-box"));
+  const SPAN_S = 20;
+  function drawPlot() {
+    const W = plot.width, H = plot.height, tw = twin.last, th = twin.th;
+    gp.fillStyle = "#0d0f11"; gp.fillRect(0, 0, W, H);
+    twin.drawn.translation = twin.drawn.heading = 0;
+    if (!th) return;
+    const left = 64, right = W - 8, rowH = (H - 18) / 2, s = tw ? tw.series : null;
+    const tNow = s && s.t.length ? s.t[s.t.length - 1] : (station.last.state ? station.last.state.t : 0);
+    const x = (t) => right - (tNow - t) / SPAN_S * (right - left);
+    const rows = [
+      { key: "translation_m", name: "translation", unit: "m", color: COLORS.trans, y0: 2, lo: 0,
+        limits: [[th.shortfall_m, `shortfall ${th.shortfall_m} m`], [th.lateral_m, `sideways ${th.lateral_m} m`]], min: 0.08, fmt: (v) => v.toFixed(2) },
+      { key: "heading_deg", name: "heading", unit: "°", color: COLORS.heading, y0: 2 + rowH + 2, sym: true,
+        limits: [[th.heading_rad * 180 / Math.PI, `±${(th.heading_rad * 180 / Math.PI).toFixed(1)}°`], [-th.heading_rad * 180 / Math.PI, ""]], min: 2.5, fmt: (v) => v.toFixed(1) },
+    ];
+    gp.font = "11px sans-serif";
+    for (const r of rows) {
+      const vals = s ? s[r.key] : [], big = Math.max(r.min, 1.15 * Math.max(0, ...vals.map(Math.abs)));
+      const lo = r.sym ? -big : 0, hi = big, y = (v) => r.y0 + rowH - (v - lo) / (hi - lo) * rowH;
+      gp.strokeStyle = "#333"; gp.lineWidth = 1; gp.strokeRect(left + 0.5, r.y0 + 0.5, right - left, rowH);
+      if (r.sym) { gp.strokeStyle = "#444"; gp.beginPath(); gp.moveTo(left, y(0)); gp.lineTo(right, y(0)); gp.stroke(); }
+      gp.strokeStyle = COLORS.limit; gp.setLineDash([5, 3]); gp.fillStyle = COLORS.limit;
+      for (const [v, label] of r.limits) {
+        gp.beginPath(); gp.moveTo(left, y(v)); gp.lineTo(right, y(v)); gp.stroke();
+        if (label) gp.fillText(label, right - gp.measureText(label).width - 4 - (r.key === "translation_m" && v === th.lateral_m ? 110 : 0), y(v) - 3);
+      }
+      gp.setLineDash([]);
+      gp.fillStyle = r.color; gp.fillText(r.name, 4, r.y0 + 12); gp.fillStyle = "#9ab"; gp.fillText(`[${r.unit}]`, 4, r.y0 + 25);
+      gp.fillText(r.fmt(hi), left - gp.measureText(r.fmt(hi)).width - 3, r.y0 + 10);
+      gp.fillText(r.fmt(lo), left - gp.measureText(r.fmt(lo)).width - 3, r.y0 + rowH);
+      if (!s || !s.t.length) continue;
+      gp.strokeStyle = r.color; gp.lineWidth = 2; gp.beginPath(); let n = 0;
+      for (let i = 0; i < s.t.length; i++) { if (tNow - s.t[i] > SPAN_S) continue; (n++ ? gp.lineTo : gp.moveTo).call(gp, x(s.t[i]), y(vals[i])); }
+      gp.stroke(); twin.drawn[r.name] = n;
+      if (n === 1) { gp.fillStyle = r.color; gp.fillRect(x(s.t[s.t.length - 1]) - 2, y(vals[vals.length - 1]) - 2, 4, 4); }
+    }
+    gp.fillStyle = "#9ab";
+    const axis = `residual over the twin's ${th.window_s.toFixed(0)} s window, last ${SPAN_S} s of robot time (now at the right)`;
+    gp.fillText(axis, left, H - 4);
+    gp.fillText("now", right - 20, H - 4);
+    gp.fillText(`-${SPAN_S} s`, left - 30, H - 4);
+    plot.dataset.points = String(twin.drawn.translation);
+  }
+  twin.drawPlot = drawPlot;
+  // the highlight in the legs view: the alarm's leg red, with its tag
+  function setLeg(name) {
+    twin.alarmLeg = name;
+    el("legs-top").dataset.alarmLeg = name || "";
+    el("twin-leg").textContent = name ? `${name}: twin alarm` : "";
+  }
+  station.legs.looks.push((L) => (twin.alarmLeg && station.hello.leg_names[L] === twin.alarmLeg ? { stroke: "#f44", fill: "#f77", tag: "(alarm)", wide: true } : null));
+  el("twin-ack").onclick = () => { const a = twin.last && twin.last.alarm; if (a) station.send("ack_alarm", { t_s: a.t_s, kind: a.kind }); };
+  function alarmText(tw) {
+    const a = tw.alarm, d = tw.diagnosis;
+    el("twin-alarm-text").innerHTML = "";
+    const k = document.createElement("span"); k.className = "kind"; k.textContent = a.kind;
+    el("twin-alarm-text").append(k, ` at ${a.t_s.toFixed(1)} s: ${a.detail}`);
+    let diag = "";
+    if (d && d.ranked && d.ranked.length) diag = "diagnosis: " + d.ranked.slice(0, 3).map((r) => `${fmtFault(r.fault)} ${r.p.toFixed(2)}`).join(", ");
+    else if (d && d.state === "running") diag = "diagnosis running (replaying the last seconds under each fault)…";
+    else if (d && d.state) diag = `diagnosis ${d.state}${d.detail ? ": " + d.detail : ""}`;
+    el("twin-diagnosis").textContent = diag;
+    return diag;
+  }
+  let shownAt = 0;
+  station.on("state", (s) => {
+    if (!twin.on) return;
+    const tw = s.twin || null; twin.last = tw;
+    const now = performance.now();
+    if (now - shownAt < 100) return;  // the text and the strip at <= 10 Hz: the twin's residual is 10 Hz
+    shownAt = now;
+    const a = tw && tw.alarm, ack = s.panel.twin_ack;
+    twin.acked = !!(a && same(a, ack));
+    const box = el("twin-alarm");
+    if (a) {
+      const diag = alarmText(tw);
+      box.hidden = false; box.dataset.kind = a.kind; box.dataset.t = String(a.t_s);
+      box.classList.toggle("acked", twin.acked);
+      el("twin-ack").hidden = twin.acked;
+      if (twin.acked) el("twin-alarm-text").append(" (acknowledged)");
+      box.title = diag;
+    } else { box.hidden = true; box.dataset.kind = ""; }
+    const names = station.hello.leg_names;
+    setLeg(a && !twin.acked && tw.leg && names.includes(tw.leg) ? tw.leg : null);
+    const st = el("twin-state"), r = tw && tw.residual;
+    if (a) { st.textContent = twin.acked ? `${a.kind} (acknowledged)` : `${a.kind.toUpperCase()} alarm`; st.className = twin.acked ? "" : "alarm"; }
+    else if (r) { st.textContent = `quiet: ${r.translation_m.toFixed(3)} m, ${(r.heading_rad * 180 / Math.PI).toFixed(1)}° over ${r.span_s.toFixed(0)} s`; st.className = "quiet"; }
+    else { st.textContent = "waiting for a full window of walking"; st.className = ""; }
+    if (tw && (tw.dropped || tw.gaps)) st.textContent += `  (dropped ${tw.dropped}, gaps ${tw.gaps})`;
+    drawPlot();
+  });
+})();
