@@ -286,7 +286,7 @@ def test_a_map_click_in_unknown_space_is_a_goal_its_status_shows_beside_the_map_
     probe.wait_sim(2.0)
     assert moved_during(probe, 1.0) > 0.02, (session.stream.latest.command, session.stream.latest.pose, (x, y), nav.status, nav.counters)  # walking
     page.wait_for_function("station.map.trail.flat().length > 5", timeout=5000)
-    page.screenshot(path=str(DOCS / "station.png"))  # the picture in docs/station.md and the README: a laptop's first screen
+    page.screenshot(path=str(rig["shots"] / "station_goal.png"))  # docs/station.png is the twin's alarm now (tests/test_station_twin.py)
     page.screenshot(path=str(rig["shots"] / "station_1280_full.png"), full_page=True)
     page.click("#cancel-goal")
     end = time.monotonic() + 10.0

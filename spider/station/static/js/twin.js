@@ -48,41 +48,47 @@
     gp.fillStyle = "#0d0f11"; gp.fillRect(0, 0, W, H);
     twin.drawn.translation = twin.drawn.heading = 0;
     if (!th) return;
-    const left = 64, right = W - 8, rowH = (H - 18) / 2, s = tw ? tw.series : null;
+    const left = 46, right = W - 6, top = 3, foot = 15, rowH = (H - top - foot - 4) / 2, s = tw ? tw.series : null;
     const tNow = s && s.t.length ? s.t[s.t.length - 1] : (station.last.state ? station.last.state.t : 0);
     const x = (t) => right - (tNow - t) / SPAN_S * (right - left);
+    const hdg = th.heading_rad * 180 / Math.PI;
+    // each limit: value, label, label above (-1) or below (+1) its line
     const rows = [
-      { key: "translation_m", name: "translation", unit: "m", color: COLORS.trans, y0: 2, lo: 0,
-        limits: [[th.shortfall_m, `shortfall ${th.shortfall_m} m`], [th.lateral_m, `sideways ${th.lateral_m} m`]], min: 0.08, fmt: (v) => v.toFixed(2) },
-      { key: "heading_deg", name: "heading", unit: "°", color: COLORS.heading, y0: 2 + rowH + 2, sym: true,
-        limits: [[th.heading_rad * 180 / Math.PI, `±${(th.heading_rad * 180 / Math.PI).toFixed(1)}°`], [-th.heading_rad * 180 / Math.PI, ""]], min: 2.5, fmt: (v) => v.toFixed(1) },
+      { key: "translation_m", name: "translation", title: "translation residual [m]", color: COLORS.trans, y0: top, min: 0.1, fmt: (v) => v.toFixed(2),
+        limits: [[th.lateral_m, `sideways ${th.lateral_m} m`, -1], [th.shortfall_m, `shortfall ${th.shortfall_m} m`, 1]] },
+      { key: "heading_deg", name: "heading", title: "heading residual [°]", color: COLORS.heading, y0: top + rowH + 4, sym: true, min: 3, fmt: (v) => v.toFixed(1),
+        limits: [[hdg, `+${hdg.toFixed(1)}°`, -1], [-hdg, `−${hdg.toFixed(1)}°`, 1]] },
     ];
-    gp.font = "11px sans-serif";
+    gp.font = "11px sans-serif"; gp.textBaseline = "alphabetic";
+    const label = (text, px, py, color, alignRight) => {
+      const w = gp.measureText(text).width, x0 = alignRight ? px - w : px;
+      gp.fillStyle = "rgba(13,15,17,0.8)"; gp.fillRect(x0 - 2, py - 10, w + 4, 12);
+      gp.fillStyle = color; gp.fillText(text, x0, py);
+    };
     for (const r of rows) {
       const vals = s ? s[r.key] : [], big = Math.max(r.min, 1.15 * Math.max(0, ...vals.map(Math.abs)));
       const lo = r.sym ? -big : 0, hi = big, y = (v) => r.y0 + rowH - (v - lo) / (hi - lo) * rowH;
       gp.strokeStyle = "#333"; gp.lineWidth = 1; gp.strokeRect(left + 0.5, r.y0 + 0.5, right - left, rowH);
       if (r.sym) { gp.strokeStyle = "#444"; gp.beginPath(); gp.moveTo(left, y(0)); gp.lineTo(right, y(0)); gp.stroke(); }
-      gp.strokeStyle = COLORS.limit; gp.setLineDash([5, 3]); gp.fillStyle = COLORS.limit;
-      for (const [v, label] of r.limits) {
-        gp.beginPath(); gp.moveTo(left, y(v)); gp.lineTo(right, y(v)); gp.stroke();
-        if (label) gp.fillText(label, right - gp.measureText(label).width - 4 - (r.key === "translation_m" && v === th.lateral_m ? 110 : 0), y(v) - 3);
-      }
+      gp.strokeStyle = COLORS.limit; gp.setLineDash([5, 3]);
+      for (const [v] of r.limits) { gp.beginPath(); gp.moveTo(left, y(v)); gp.lineTo(right, y(v)); gp.stroke(); }
       gp.setLineDash([]);
-      gp.fillStyle = r.color; gp.fillText(r.name, 4, r.y0 + 12); gp.fillStyle = "#9ab"; gp.fillText(`[${r.unit}]`, 4, r.y0 + 25);
-      gp.fillText(r.fmt(hi), left - gp.measureText(r.fmt(hi)).width - 3, r.y0 + 10);
-      gp.fillText(r.fmt(lo), left - gp.measureText(r.fmt(lo)).width - 3, r.y0 + rowH);
-      if (!s || !s.t.length) continue;
-      gp.strokeStyle = r.color; gp.lineWidth = 2; gp.beginPath(); let n = 0;
-      for (let i = 0; i < s.t.length; i++) { if (tNow - s.t[i] > SPAN_S) continue; (n++ ? gp.lineTo : gp.moveTo).call(gp, x(s.t[i]), y(vals[i])); }
-      gp.stroke(); twin.drawn[r.name] = n;
-      if (n === 1) { gp.fillStyle = r.color; gp.fillRect(x(s.t[s.t.length - 1]) - 2, y(vals[vals.length - 1]) - 2, 4, 4); }
+      if (s && s.t.length) {
+        gp.strokeStyle = r.color; gp.lineWidth = 2; gp.beginPath(); let n = 0;
+        for (let i = 0; i < s.t.length; i++) { if (tNow - s.t[i] > SPAN_S) continue; (n++ ? gp.lineTo : gp.moveTo).call(gp, x(s.t[i]), y(vals[i])); }
+        gp.stroke(); twin.drawn[r.name] = n;
+        if (n === 1) { gp.fillStyle = r.color; gp.fillRect(x(s.t[s.t.length - 1]) - 2, y(vals[vals.length - 1]) - 2, 4, 4); }
+      }
+      for (const [v, text, side] of r.limits) label(text, right - 4, side < 0 ? y(v) - 3 : y(v) + 12, COLORS.limit, true);
+      label(r.title, left + 4, r.y0 + 12, r.color, false);
+      gp.fillStyle = "#9ab";
+      for (const v of r.sym ? [hi, 0, lo] : [hi, 0]) { const t = r.fmt(v); gp.fillText(t, left - gp.measureText(t).width - 4, Math.min(Math.max(y(v) + 4, r.y0 + 10), r.y0 + rowH)); }
     }
     gp.fillStyle = "#9ab";
-    const axis = `residual over the twin's ${th.window_s.toFixed(0)} s window, last ${SPAN_S} s of robot time (now at the right)`;
-    gp.fillText(axis, left, H - 4);
-    gp.fillText("now", right - 20, H - 4);
-    gp.fillText(`-${SPAN_S} s`, left - 30, H - 4);
+    gp.fillText(`−${SPAN_S} s`, left, H - 3);
+    const mid = `each point: one ${th.window_s.toFixed(0)} s window of the twin; robot time`;
+    gp.fillText(mid, (left + right - gp.measureText(mid).width) / 2, H - 3);
+    gp.fillText("now", right - gp.measureText("now").width, H - 3);
     plot.dataset.points = String(twin.drawn.translation);
   }
   twin.drawPlot = drawPlot;
@@ -128,7 +134,7 @@
     setLeg(a && !twin.acked && tw.leg && names.includes(tw.leg) ? tw.leg : null);
     const st = el("twin-state"), r = tw && tw.residual;
     if (a) { st.textContent = twin.acked ? `${a.kind} (acknowledged)` : `${a.kind.toUpperCase()} alarm`; st.className = twin.acked ? "" : "alarm"; }
-    else if (r) { st.textContent = `quiet: ${r.translation_m.toFixed(3)} m, ${(r.heading_rad * 180 / Math.PI).toFixed(1)}° over ${r.span_s.toFixed(0)} s`; st.className = "quiet"; }
+    else if (r) { st.textContent = `quiet: ${r.translation_m.toFixed(3)} m, ${Math.abs(r.heading_rad * 180 / Math.PI).toFixed(1)}° over ${r.span_s.toFixed(0)} s`; st.className = "quiet"; }
     else { st.textContent = "waiting for a full window of walking"; st.className = ""; }
     if (tw && (tw.dropped || tw.gaps)) st.textContent += `  (dropped ${tw.dropped}, gaps ${tw.gaps})`;
     drawPlot();

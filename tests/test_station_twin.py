@@ -1,0 +1,220 @@
+"""The shadow twin and lost legs in the station, through a real headless Chromium at 1280x720, as a person uses them.
+
+A damaged twin (L3's femur servo limp) with the shadow twin on: the person latches "forward", the
+alarm line says damage and the diagnosis names L3, the L3 leg is highlighted in the legs view, the
+twin's paths and residual strip have points; "acknowledge" clears the highlight, and a reload (a
+second page too) agrees. A nominal twin walking forward as long: no alarm line. Marking L2 lost from
+the legs view folds it: in the twin (sim truth, read in the loop's tick) L2's foot leaves the floor
+and stays off while the robot walks; restoring puts it back on the floor.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from spider.paths import DEFAULT_DESCRIPTION
+from spider_eval.station_harness import browser, open_panel, running_station
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+WALK_S = 25.0  # sim seconds of walking forward in both runs (the damaged one alarms within about 10 s)
+
+
+def description_with(tmp_path, faults, name):
+    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
+    if faults:
+        raw["faults"] = faults
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+class Feet:
+    """Inline observer (loop thread): each tick's sim time, foot centre heights [m] and foot contacts (sim truth)."""
+
+    def __init__(self, robot) -> None:
+        self.robot, self.lock = robot, threading.Lock()
+        self.t, self.z, self.contact = [], [], []
+
+    def publish(self, snap) -> None:
+        z, c = self.robot.foot_sites()[:, 2].copy(), self.robot.foot_contacts().copy()
+        with self.lock:
+            self.t.append(snap.t)
+            self.z.append(z)
+            self.contact.append(c)
+
+    def close(self) -> None:
+        pass
+
+    def since(self, t0: float):
+        with self.lock:
+            keep = [i for i, t in enumerate(self.t) if t >= t0]
+            return np.array([self.z[i] for i in keep]), np.array([self.contact[i] for i in keep])
+
+
+def stand(page, probe, session, timeout_s=30.0):
+    page.keyboard.press(" ")
+    end = time.monotonic() + timeout_s
+    while session.gait.mode != "stand":
+        assert time.monotonic() < end, session.gait.mode
+        time.sleep(0.05)
+
+
+def latch_forward(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    page.click("[data-drive=forward]")
+    page.wait_for_function("station.last.state.panel.walking", timeout=10000)
+
+
+@pytest.fixture(scope="module")
+def damaged(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("twin_damaged")
+    desc = description_with(tmp, [{"servo": "L3.femur", "kind": "limp"}], "limp_l3")
+    with running_station(tmp, shadow=True, description=desc) as (station, session, probe, base):
+        with browser() as b:
+            yield {"station": station, "session": session, "probe": probe, "base": base, "browser": b,
+                   "page": open_panel(b, base, station.token), "shots": tmp_path_factory.mktemp("twin_shots")}
+
+
+@pytest.fixture(scope="module")
+def nominal(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("twin_nominal")
+    with running_station(tmp, shadow=True) as (station, session, probe, base):
+        feet = session.stream.attach(Feet(session.robot))
+        with browser() as b:
+            yield {"station": station, "session": session, "probe": probe, "base": base, "browser": b, "feet": feet,
+                   "page": open_panel(b, base, station.token), "shots": tmp_path_factory.mktemp("nominal_shots")}
+
+
+def alarm_leg(page) -> str:
+    return page.evaluate("document.getElementById('legs-top').dataset.alarmLeg || ''")
+
+
+def test_a_limp_l3_femur_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowledge_clears_its_highlight(damaged):
+    page, probe, session, station = damaged["page"], damaged["probe"], damaged["session"], damaged["station"]
+    assert page.locator("#twin-state").inner_text() != "twin off"
+    assert page.locator("#twin-alarm").is_hidden() and alarm_leg(page) == ""
+    t0 = probe.latest()[0]
+    latch_forward(page)
+    page.wait_for_selector("#twin-alarm", state="visible", timeout=120000)
+    t_alarm = probe.latest()[0]
+    assert t_alarm - t0 < WALK_S, (t0, t_alarm)
+    text = page.locator("#twin-alarm-text").inner_text()
+    assert text.lower().startswith("damage at ") and " s: " in text, text
+    assert page.locator("#twin-alarm").get_attribute("data-kind") == "damage"
+    # the diagnosis (replays in a worker thread: tens of seconds on a loaded machine) names L3; its leg is highlighted
+    page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=240000)
+    diag = page.locator("#twin-diagnosis").inner_text()
+    ranked = session.stream.latest.twin["diagnosis"]["ranked"]
+    assert ranked[0]["fault"].startswith("L3"), ranked[:3]
+    assert diag.startswith(f"diagnosis: {ranked[0]['fault'].replace('.', ' ')} {ranked[0]['p']:.2f}, "), (diag, ranked[:3])
+    assert diag.count(",") == 2, diag  # the top three
+    page.wait_for_function("document.getElementById('legs-top').dataset.alarmLeg === 'L3'", timeout=10000)
+    assert page.locator("#twin-leg").inner_text() == "L3: twin alarm"
+    # the twin's window on the map and the residual strip have points
+    drawn = page.evaluate("station.twin.drawn")
+    assert drawn["predicted"] >= 5 and drawn["estimated"] >= 5, drawn
+    assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10, drawn
+    assert page.locator("#twin-plot-box").is_visible() and "twin predicted" in page.locator("#map-legend").inner_text()
+    page.evaluate("window.scrollTo(0, 0)")
+    page.screenshot(path=str(DOCS / "station.png"))  # docs/station.md and the README: the first screen with the twin's alarm
+    page.screenshot(path=str(damaged["shots"] / "twin_alarm_full.png"), full_page=True)
+    # acknowledge: the highlight goes, the alarm stays listed as acknowledged; the server keeps it
+    alarm = dict(session.stream.latest.twin["alarm"])
+    page.click("#twin-ack")
+    page.wait_for_function("document.getElementById('legs-top').dataset.alarmLeg === ''", timeout=10000)
+    assert station.panel.acknowledged == {"t_s": alarm["t_s"], "kind": alarm["kind"]}
+    assert "(acknowledged)" in page.locator("#twin-alarm-text").inner_text() and page.locator("#twin-ack").is_hidden()
+    assert page.locator("#twin-leg").inner_text() == ""
+    page.reload()
+    page.wait_for_function("window.station && station.last.state && station.hello", timeout=30000)
+    other = open_panel(damaged["browser"], damaged["base"], station.token)  # a second page (watching) agrees
+    try:
+        for p in (page, other):
+            p.wait_for_function("station.twin.last && station.twin.last.alarm && document.getElementById('twin-alarm-text').textContent.length > 0",
+                                timeout=10000)
+            p.wait_for_timeout(500)  # a few state frames
+            same = p.evaluate("station.twin.last.alarm.t_s") == alarm["t_s"]
+            if same:  # the alarm acknowledged is still the one in force
+                assert alarm_leg(p) == "" and "(acknowledged)" in p.locator("#twin-alarm-text").inner_text()
+                assert p.locator("#twin-alarm.acked").count() == 1
+        other.screenshot(path=str(damaged["shots"] / "twin_acked_second_page.png"))
+    finally:
+        other.context.close()
+    # a new alarm shows again: stand until the alarm clears, walk again
+    stand(page, probe, session)
+    page.wait_for_selector("#twin-alarm", state="hidden", timeout=60000)
+    latch_forward(page)
+    page.wait_for_function("(t) => station.twin.last && station.twin.last.alarm && station.twin.last.alarm.t_s !== t", arg=alarm["t_s"],
+                           timeout=120000)
+    page.wait_for_timeout(300)
+    assert page.locator("#twin-alarm.acked").count() == 0 and page.locator("#twin-ack").is_visible()
+    assert "(acknowledged)" not in page.locator("#twin-alarm-text").inner_text()
+    stand(page, probe, session)
+
+
+def test_a_nominal_robot_walking_forward_as_long_shows_no_alarm_line(nominal):
+    page, probe, session = nominal["page"], nominal["probe"], nominal["session"]
+    page.wait_for_function("document.getElementById('twin-state').textContent !== 'twin off'", timeout=10000)
+    page.evaluate("""station.twin.seen = 0; station.on('state', (s) => {
+        if (!document.getElementById('twin-alarm').hidden) station.twin.seen++; })""")
+    latch_forward(page)
+    probe.wait_sim(WALK_S, timeout_s=240)
+    twin = session.stream.latest.twin
+    assert twin["residual"] is not None and twin["alarms"] == 0, twin["alarm"]
+    assert page.evaluate("station.twin.seen") == 0 and page.locator("#twin-alarm").is_hidden()
+    assert page.locator("#twin-state").inner_text().startswith("quiet: ")
+    assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10
+    page.screenshot(path=str(nominal["shots"] / "twin_quiet.png"))
+    stand(page, probe, session)
+
+
+def test_marking_l2_lost_from_the_legs_view_lifts_its_foot_off_the_floor_while_walking_and_restoring_puts_it_back(nominal):
+    page, probe, session, feet = nominal["page"], nominal["probe"], nominal["session"], nominal["feet"]
+    leg = 1  # L2
+    page.evaluate("document.getElementById('legs-top').scrollIntoView({block: 'center'})")
+    assert page.locator("#leg-lost").is_disabled()  # select a leg first
+    foot = page.evaluate(f"station.last.state.feet[{leg}]")
+    at = page.evaluate(f"station.legs.topToClient({foot[0]}, {foot[1]})")
+    page.mouse.click(at["x"], at["y"])
+    page.keyboard.press(" ")  # a click on a foot holds it where it is (single-leg mode): stand again
+    assert page.evaluate("station.legs.selected") == leg
+    page.wait_for_function("document.getElementById('leg-lost').textContent === 'mark L2 lost' && !document.getElementById('leg-lost').disabled",
+                           timeout=10000)
+    page.click("#leg-lost")
+    page.wait_for_function("document.getElementById('leg-lost').textContent === 'restore L2'", timeout=10000)
+    page.wait_for_function("station.last.state.status.lost_legs.includes(1)", timeout=30000)
+    page.wait_for_function("document.getElementById('lost-info').textContent === 'lost: L2'", timeout=5000)
+    assert page.locator("#q1").is_disabled()  # a folded leg is not driven by hand
+    assert "lost legs L2" in page.locator("#status").inner_text() and "margin " in page.locator("#status").inner_text()
+    page.wait_for_timeout(1500)  # the fold slews at the single-leg joint speed
+    page.evaluate("document.getElementById('legs-panel').scrollIntoView({block: 'start'})")
+    page.screenshot(path=str(nominal["shots"] / "l2_lost_legs_view.png"))
+    t0 = probe.latest()[0]
+    start = probe.latest()[1]
+    latch_forward(page)
+    probe.wait_sim(6.0, timeout_s=120)
+    z, contact = feet.since(t0 + 1.0)
+    walked = float(np.hypot(*(probe.latest()[1][:2] - start[:2])))
+    assert walked > 0.3, walked
+    assert z[:, leg].min() > 0.03 and not contact[:, leg].any(), (z[:, leg].min(), contact[:, leg].sum())
+    assert contact[:, [0, 2, 3]].any(axis=0).all()  # the other left legs still step
+    margin = page.evaluate("station.last.state.status.stability_margin_m")
+    assert margin is not None and margin > 0, margin
+    stand(page, probe, session)
+    # restore it: back on the floor, walking on all eight
+    page.click("#leg-lost")
+    page.wait_for_function("document.getElementById('leg-lost').textContent === 'mark L2 lost'", timeout=10000)
+    page.wait_for_function("!station.last.state.status.lost_legs.includes(1)", timeout=30000)
+    t1 = probe.latest()[0]
+    latch_forward(page)
+    probe.wait_sim(6.0, timeout_s=120)
+    z, contact = feet.since(t1 + 1.0)
+    assert contact[:, leg].mean() > 0.3 and z[:, leg].min() < 0.02, (contact[:, leg].mean(), z[:, leg].min())
+    page.wait_for_function("document.getElementById('lost-info').textContent === 'no leg lost'", timeout=5000)
+    stand(page, probe, session)
