@@ -257,3 +257,49 @@ def test_run_history_keeps_the_trail_splits_it_at_a_jump_and_counts_lidar_refusa
     h.publish(_snap(9.02, [3.0, 2.02, 0.0], {"refused": refusal_b, "lidar_mode": mode}))  # a later request accepted
     h.publish(_snap(9.04, [3.0, 2.02, 0.0], {"refused": refusal_b, "lidar_mode": mode}))
     assert h.lidar_view() == {"requests": 3, "refusals": 2, "last": "accepted", "refused": None}
+
+
+@pytest.mark.parametrize("raw, kind", [
+    ('["leg_lost", {"leg": 8, "lost": true}]', "out_of_range"), ('["leg_lost", {"leg": 1, "lost": 1}]', "wrong_type"),
+    ('["leg_lost", {"leg": 1}]', "missing_field"), ('["ack_alarm", {"t_s": 3.2, "kind": "fire"}]', "out_of_range"),
+    ('["ack_alarm", {"t_s": NaN, "kind": "damage"}]', "not_finite"), ('["ack_alarm", {"kind": "damage"}]', "missing_field"),
+])
+def test_bad_lost_leg_and_acknowledge_messages_are_rejected(raw, kind):
+    with pytest.raises(protocol.Rejected) as exc:
+        protocol.decode(raw, LIMITS)
+    assert exc.value.kind == kind
+
+
+def test_marking_legs_lost_gives_the_gait_leg_lost_once_a_fourth_is_refused_and_a_lost_leg_takes_no_single_leg_command():
+    from spider.runtime.vocabulary import LegLost, LegRestored
+
+    src, _ = panel()
+    src.submit("leg_foot", {"leg": 1, "xyz": tuple(foot_positions(DESC.geometry(), neutral_joints(DESC))[1])})
+    assert isinstance(src.command(0.0), LegFoot)
+    r = src.submit("leg_lost", {"leg": 1, "lost": True})
+    assert r == {"leg": 1, "lost": True, "lost_legs": [1], "refused": None}
+    assert src.command(0.0) == LegLost(1)  # once, then the single-leg hold is gone: the gait leaves single-leg mode for it
+    assert isinstance(src.command(0.0), Stop)
+    refused = src.submit("leg_joints", {"leg": 1, "q": (0.0, 0.0, 0.0)})
+    assert refused == {"leg": 1, "refused": "L2 is lost (folded): restore it first"} and isinstance(src.command(0.0), Stop)
+    for leg in (2, 5):
+        assert src.submit("leg_lost", {"leg": leg, "lost": True})["refused"] is None
+    fourth = src.submit("leg_lost", {"leg": 6, "lost": True})
+    assert fourth["refused"] == "L2 L3 R2 are lost already: at most 3 legs can be (a stable gait needs 5)" and src.lost == {1, 2, 5}
+    assert [src.command(0.0) for _ in range(2)] == [LegLost(2), LegLost(5)]
+    assert src.submit("leg_lost", {"leg": 1, "lost": False})["lost_legs"] == [2, 5] and src.command(0.0) == LegRestored(1)
+    src.gait_lost = lambda: (1,)  # restored but not yet put down by the gait: still no single-leg command for it
+    assert src.submit("leg_foot", {"leg": 1, "xyz": (0.2, 0.1, -0.1)})["refused"].startswith("L2 is lost")
+
+
+def test_an_acknowledged_alarm_is_kept_by_the_panel_and_the_twin_status_goes_out_with_the_diagnosis_cut_to_three():
+    from spider.station import views
+
+    src, _ = panel()
+    kind, p = protocol.decode('["ack_alarm", {"t_s": 12.5, "kind": "damage"}]', LIMITS)
+    assert src.submit(kind, p) is None and src.acknowledged == {"t_s": 12.5, "kind": "damage"}
+    ranked = [{"fault": f"L{i % 4 + 1}.femur limp", "p": 1.0 / 64} for i in range(64)]
+    out = views.twin({"alarm": {"t_s": 12.5, "kind": "damage", "detail": "x"}, "diagnosis": {"t_s": 12.5, "ranked": ranked},
+                      "residual": {"translation_m": np.float64("nan")}, "leg": "L1"})
+    assert len(out["diagnosis"]["ranked"]) == 3 and out["residual"]["translation_m"] is None and out["leg"] == "L1"
+    assert views.twin_hello(None) is None
