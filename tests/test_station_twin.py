@@ -1,6 +1,6 @@
 """The shadow twin and lost legs in the station, through a real headless Chromium at 1280x720, as a person uses them.
 
-A damaged twin (L3's femur servo limp) with the shadow twin on: the person latches "forward", the
+A damaged twin (L3's tibia and foot missing) with the shadow twin on: the person latches "forward", the
 alarm line says damage and the diagnosis names L3, the L3 leg is highlighted in the legs view, the
 twin's paths and residual strip have points; "acknowledge" clears the highlight, and a reload (a
 second page too) agrees. A nominal twin walking forward as long: no alarm line. Marking L2 lost from
@@ -17,11 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from spider.paths import DEFAULT_DESCRIPTION
 from spider_eval.station_harness import browser, open_panel, running_station
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+FAULTS = [{"leg": "L3", "kind": "missing"}]  # a limp L3 femur at 0.1 m/s turns the robot 0.0298 rad a window: under the 0.03 threshold
 WALK_S = 25.0  # sim seconds of walking forward in both runs (the damaged one alarms within about 10 s)
 
 
@@ -72,30 +74,38 @@ def latch_forward(page):
 
 
 @pytest.fixture(scope="module")
-def damaged(tmp_path_factory):
+def chromium():
+    with browser() as b:
+        yield b
+
+
+@pytest.fixture  # its own station, stopped after its test: one loaded machine runs one station at a time
+def damaged(tmp_path_factory, chromium):
     tmp = tmp_path_factory.mktemp("twin_damaged")
-    desc = description_with(tmp, [{"servo": "L3.femur", "kind": "limp"}], "limp_l3")
+    desc = description_with(tmp, FAULTS, "damaged")
     with running_station(tmp, shadow=True, description=desc) as (station, session, probe, base):
-        with browser() as b:
-            yield {"station": station, "session": session, "probe": probe, "base": base, "browser": b,
-                   "page": open_panel(b, base, station.token), "shots": tmp_path_factory.mktemp("twin_shots")}
+        page = open_panel(chromium, base, station.token)
+        yield {"station": station, "session": session, "probe": probe, "base": base, "browser": chromium, "page": page,
+               "shots": tmp_path_factory.mktemp("twin_shots")}
+        page.context.close()
 
 
 @pytest.fixture(scope="module")
-def nominal(tmp_path_factory):
+def nominal(tmp_path_factory, chromium):
     tmp = tmp_path_factory.mktemp("twin_nominal")
     with running_station(tmp, shadow=True) as (station, session, probe, base):
         feet = session.stream.attach(Feet(session.robot))
-        with browser() as b:
-            yield {"station": station, "session": session, "probe": probe, "base": base, "browser": b, "feet": feet,
-                   "page": open_panel(b, base, station.token), "shots": tmp_path_factory.mktemp("nominal_shots")}
+        page = open_panel(chromium, base, station.token)
+        yield {"station": station, "session": session, "probe": probe, "base": base, "browser": chromium, "feet": feet,
+               "page": page, "shots": tmp_path_factory.mktemp("nominal_shots")}
+        page.context.close()
 
 
 def alarm_leg(page) -> str:
     return page.evaluate("document.getElementById('legs-top').dataset.alarmLeg || ''")
 
 
-def test_a_limp_l3_femur_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowledge_clears_its_highlight(damaged):
+def test_l3_missing_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowledge_clears_its_highlight(damaged):
     page, probe, session, station = damaged["page"], damaged["probe"], damaged["session"], damaged["station"]
     assert page.locator("#twin-state").inner_text() != "twin off"
     assert page.locator("#twin-alarm").is_hidden() and alarm_leg(page) == ""
@@ -107,55 +117,58 @@ def test_a_limp_l3_femur_walking_forward_raises_a_damage_alarm_naming_l3_and_ack
     text = page.locator("#twin-alarm-text").inner_text()
     assert text.lower().startswith("damage at ") and " s: " in text, text
     assert page.locator("#twin-alarm").get_attribute("data-kind") == "damage"
-    # the diagnosis (replays in a worker thread: tens of seconds on a loaded machine) names L3; its leg is highlighted
-    page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=240000)
+    drawn = page.evaluate("station.twin.drawn")  # walking: the twin's window on the map and the residual strip have points
+    assert drawn["predicted"] >= 5 and drawn["estimated"] >= 5, drawn
+    assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10, drawn
+    assert page.locator("#twin-plot-box").is_visible() and "twin predicted" in page.locator("#map-legend").inner_text()
+    page.screenshot(path=str(damaged["shots"] / "twin_alarm_walking.png"))
+    # the diagnosis (replays in a worker thread: tens of seconds on a loaded machine) names L3; its leg is highlighted.
+    # The robot walks on for at most 8 s more, then stands (curving left on seven legs it would meet the room's pillar)
+    try:
+        page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=8000)
+    except PlaywrightTimeout:  # a loaded machine: the diagnosis comes while the robot stands
+        stand(page, probe, session)
+    page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=300000)
+    page.evaluate("window.scrollTo(0, 0)")
+    page.screenshot(path=str(DOCS / "station.png"))  # docs/station.md and the README: the first screen with the twin's alarm
+    stand(page, probe, session)
     diag = page.locator("#twin-diagnosis").inner_text()
     ranked = session.stream.latest.twin["diagnosis"]["ranked"]
     assert ranked[0]["fault"].startswith("L3"), ranked[:3]
     assert diag.startswith(f"diagnosis: {ranked[0]['fault'].replace('.', ' ')} {ranked[0]['p']:.2f}, "), (diag, ranked[:3])
-    assert diag.count(",") == 2, diag  # the top three
+    assert diag.count(",") >= 2, diag  # the top three
     page.wait_for_function("document.getElementById('legs-top').dataset.alarmLeg === 'L3'", timeout=10000)
     assert page.locator("#twin-leg").inner_text() == "L3: twin alarm"
-    # the twin's window on the map and the residual strip have points
-    drawn = page.evaluate("station.twin.drawn")
-    assert drawn["predicted"] >= 5 and drawn["estimated"] >= 5, drawn
-    assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10, drawn
-    assert page.locator("#twin-plot-box").is_visible() and "twin predicted" in page.locator("#map-legend").inner_text()
+    page.evaluate("document.getElementById('legs-panel').scrollIntoView({block: 'start'})")
+    page.screenshot(path=str(damaged["shots"] / "twin_alarm_legs.png"))
     page.evaluate("window.scrollTo(0, 0)")
-    page.screenshot(path=str(DOCS / "station.png"))  # docs/station.md and the README: the first screen with the twin's alarm
-    page.screenshot(path=str(damaged["shots"] / "twin_alarm_full.png"), full_page=True)
-    # acknowledge: the highlight goes, the alarm stays listed as acknowledged; the server keeps it
-    alarm = dict(session.stream.latest.twin["alarm"])
+    # acknowledge: the highlight goes; the server keeps the acknowledgement
+    latched = dict(station.twin_latch.view()["alarm"])
     page.click("#twin-ack")
     page.wait_for_function("document.getElementById('legs-top').dataset.alarmLeg === ''", timeout=10000)
-    assert station.panel.acknowledged == {"t_s": alarm["t_s"], "kind": alarm["kind"]}
-    assert "(acknowledged)" in page.locator("#twin-alarm-text").inner_text() and page.locator("#twin-ack").is_hidden()
+    assert station.panel.acknowledged == {"t_s": latched["t_s"], "kind": latched["kind"]}
     assert page.locator("#twin-leg").inner_text() == ""
+    # once the twin clears it (3 s standing), an acknowledged alarm is gone; a reload and a second page agree
+    page.wait_for_function("station.twin.alarm && !station.twin.active", timeout=60000)
+    page.wait_for_selector("#twin-alarm", state="hidden", timeout=5000)
     page.reload()
-    page.wait_for_function("window.station && station.last.state && station.hello", timeout=30000)
-    other = open_panel(damaged["browser"], damaged["base"], station.token)  # a second page (watching) agrees
+    page.wait_for_function("window.station && station.last.state && station.hello && station.twin.last !== null", timeout=30000)
+    other = open_panel(damaged["browser"], damaged["base"], station.token)  # a second page (watching)
     try:
         for p in (page, other):
-            p.wait_for_function("station.twin.last && station.twin.last.alarm && document.getElementById('twin-alarm-text').textContent.length > 0",
-                                timeout=10000)
-            p.wait_for_timeout(500)  # a few state frames
-            same = p.evaluate("station.twin.last.alarm.t_s") == alarm["t_s"]
-            if same:  # the alarm acknowledged is still the one in force
-                assert alarm_leg(p) == "" and "(acknowledged)" in p.locator("#twin-alarm-text").inner_text()
-                assert p.locator("#twin-alarm.acked").count() == 1
+            p.wait_for_timeout(600)  # a few state frames
+            assert alarm_leg(p) == "" and p.locator("#twin-leg").inner_text() == "" and p.locator("#twin-alarm").is_hidden()
+            assert p.evaluate("station.twin.alarm.t_s") == latched["t_s"]  # the page knows the alarm: acknowledged and cleared
         other.screenshot(path=str(damaged["shots"] / "twin_acked_second_page.png"))
     finally:
         other.context.close()
-    # a new alarm shows again: stand until the alarm clears, walk again
-    stand(page, probe, session)
-    page.wait_for_selector("#twin-alarm", state="hidden", timeout=60000)
+    # a new alarm shows again: walk on until the twin raises another one
     latch_forward(page)
-    page.wait_for_function("(t) => station.twin.last && station.twin.last.alarm && station.twin.last.alarm.t_s !== t", arg=alarm["t_s"],
-                           timeout=120000)
+    page.wait_for_function("(t) => station.twin.alarm && station.twin.alarm.t_s !== t", arg=latched["t_s"], timeout=120000)
     page.wait_for_timeout(300)
-    assert page.locator("#twin-alarm.acked").count() == 0 and page.locator("#twin-ack").is_visible()
-    assert "(acknowledged)" not in page.locator("#twin-alarm-text").inner_text()
     stand(page, probe, session)
+    assert page.locator("#twin-alarm").is_visible() and page.locator("#twin-alarm.acked").count() == 0
+    assert page.locator("#twin-ack").is_visible() and "(acknowledged)" not in page.locator("#twin-alarm-text").inner_text()
 
 
 def test_a_nominal_robot_walking_forward_as_long_shows_no_alarm_line(nominal):

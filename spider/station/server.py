@@ -42,6 +42,7 @@ from spider.robot.servo import ServoLayer
 from spider.station import protocol, views
 from spider.station.history import RunHistory
 from spider.station.panel_source import PanelSource
+from spider.station.twin_latch import TwinLatch
 
 STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "spider_station_token"
@@ -118,6 +119,7 @@ class Station:
         estimator = getattr(session, "estimator", None)
         self.mode = "localization" if callable(getattr(estimator, "extra", None)) else "mapping"  # a localiser publishes particles
         self.history = session.stream.attach(RunHistory())
+        self.twin_latch = session.stream.attach(TwinLatch())  # the twin's last alarm until acknowledged and cleared
         gait = getattr(session, "gait", None)
         if gait is not None:  # the panel's settings start from the robot's own
             panel.lost, panel.gait_lost = set(gait.lost_legs), lambda: tuple(gait.lost_legs)
@@ -288,7 +290,8 @@ class Station:
                 "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()), "last_rejection": self.last_rejection,
                 "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status,
                 "walking": p.walking, "stopped": dict(p.stopped), "settings": dict(p.settings), "lidar": self.history.lidar_view(),
-                "mode": self.mode, "lost_requested": sorted(p.lost), "twin_ack": p.acknowledged}
+                "mode": self.mode, "lost_requested": sorted(p.lost), "twin_ack": p.acknowledged,
+                "twin_alarm": self.twin_latch.view()}
 
     def _save_map(self) -> dict:
         snap = self.session.stream.latest

@@ -4,7 +4,9 @@
 // as the trail. Below the map, the residual over the last ~20 s (translation [m], heading [deg]) with
 // the alarm thresholds as dashed lines. Beside the map, the alarm in force (kind, time, detail) and the
 // diagnosis's top three; the leg its best hypothesis names is highlighted in the legs view until the
-// alarm is acknowledged. The acknowledgement is kept by the server (a reload or a second page agrees);
+// alarm is acknowledged. The server latches the last alarm (spider/station/twin_latch.py): it stays
+// listed after the twin clears it until it is acknowledged, and an acknowledged alarm still in force
+// stays listed, greyed. The acknowledgement is kept by the server (a reload or a second page agrees);
 // a new alarm (another time or kind) shows again. A run without a shadow twin says "twin off".
 "use strict";
 (function () {
@@ -99,14 +101,15 @@
     el("twin-leg").textContent = name ? `${name}: twin alarm` : "";
   }
   station.legs.looks.push((L) => (twin.alarmLeg && station.hello.leg_names[L] === twin.alarmLeg ? { stroke: "#f44", fill: "#f77", tag: "(alarm)", wide: true } : null));
-  el("twin-ack").onclick = () => { const a = twin.last && twin.last.alarm; if (a) station.send("ack_alarm", { t_s: a.t_s, kind: a.kind }); };
-  function alarmText(tw) {
-    const a = tw.alarm, d = tw.diagnosis;
+  el("twin-ack").onclick = () => { const a = twin.alarm; if (a) station.send("ack_alarm", { t_s: a.t_s, kind: a.kind }); };
+  function alarmText(tw, a) {
+    const d = tw.diagnosis;
     el("twin-alarm-text").innerHTML = "";
     const k = document.createElement("span"); k.className = "kind"; k.textContent = a.kind;
     el("twin-alarm-text").append(k, ` at ${a.t_s.toFixed(1)} s: ${a.detail}`);
     let diag = "";
-    if (d && d.ranked && d.ranked.length) diag = "diagnosis: " + d.ranked.slice(0, 3).map((r) => `${fmtFault(r.fault)} ${r.p.toFixed(2)}`).join(", ");
+    const of = d && d.t_s !== undefined && Math.abs(d.t_s - a.t_s) > 1e-6 ? ` (of the alarm at ${d.t_s.toFixed(1)} s)` : "";
+    if (d && d.ranked && d.ranked.length) diag = "diagnosis: " + d.ranked.slice(0, 3).map((r) => `${fmtFault(r.fault)} ${r.p.toFixed(2)}`).join(", ") + of;
     else if (d && d.state === "running") diag = "diagnosis running (replaying the last seconds under each fault)…";
     else if (d && d.state) diag = `diagnosis ${d.state}${d.detail ? ": " + d.detail : ""}`;
     el("twin-diagnosis").textContent = diag;
@@ -119,21 +122,25 @@
     const now = performance.now();
     if (now - shownAt < 100) return;  // the text and the strip at <= 10 Hz: the twin's residual is 10 Hz
     shownAt = now;
-    const a = tw && tw.alarm, ack = s.panel.twin_ack;
+    // the server's latch: the last alarm raised, in force or cleared; shown until acknowledged and cleared (ISA-18.2)
+    const latch = s.panel.twin_alarm, a = latch && latch.alarm, ack = s.panel.twin_ack;
+    twin.alarm = a; twin.active = !!(latch && latch.active);
     twin.acked = !!(a && same(a, ack));
-    const box = el("twin-alarm");
-    if (a) {
-      const diag = alarmText(tw);
+    const shown = !!a && (twin.active || !twin.acked), box = el("twin-alarm");
+    if (shown) {
+      const diag = alarmText(tw || {}, a);
       box.hidden = false; box.dataset.kind = a.kind; box.dataset.t = String(a.t_s);
       box.classList.toggle("acked", twin.acked);
       el("twin-ack").hidden = twin.acked;
+      if (!twin.active) el("twin-alarm-text").append(" (cleared)");
       if (twin.acked) el("twin-alarm-text").append(" (acknowledged)");
       box.title = diag;
     } else { box.hidden = true; box.dataset.kind = ""; }
+    twin.shown = shown;
     const names = station.hello.leg_names;
-    setLeg(a && !twin.acked && tw.leg && names.includes(tw.leg) ? tw.leg : null);
+    setLeg(shown && !twin.acked && tw && tw.leg && names.includes(tw.leg) ? tw.leg : null);
     const st = el("twin-state"), r = tw && tw.residual;
-    if (a) { st.textContent = twin.acked ? `${a.kind} (acknowledged)` : `${a.kind.toUpperCase()} alarm`; st.className = twin.acked ? "" : "alarm"; }
+    if (shown) { st.textContent = twin.acked ? `${a.kind} (acknowledged)` : `${a.kind.toUpperCase()} alarm${twin.active ? "" : " (cleared)"}`; st.className = twin.acked ? "" : "alarm"; }
     else if (r) { st.textContent = `quiet: ${r.translation_m.toFixed(3)} m, ${Math.abs(r.heading_rad * 180 / Math.PI).toFixed(1)}° over ${r.span_s.toFixed(0)} s`; st.className = "quiet"; }
     else { st.textContent = "waiting for a full window of walking"; st.className = ""; }
     if (tw && (tw.dropped || tw.gaps)) st.textContent += `  (dropped ${tw.dropped}, gaps ${tw.gaps})`;
