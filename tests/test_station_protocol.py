@@ -303,3 +303,21 @@ def test_an_acknowledged_alarm_is_kept_by_the_panel_and_the_twin_status_goes_out
                       "residual": {"translation_m": np.float64("nan")}, "leg": "L1"})
     assert len(out["diagnosis"]["ranked"]) == 3 and out["residual"]["translation_m"] is None and out["leg"] == "L1"
     assert views.twin_hello(None) is None
+
+
+def test_the_twin_latch_keeps_the_last_alarm_after_the_twin_clears_it_and_takes_a_new_one():
+    from types import SimpleNamespace
+
+    from spider.station.twin_latch import TwinLatch
+
+    latch = TwinLatch()
+    seen = lambda alarm: latch.publish(SimpleNamespace(twin={"alarm": alarm}))  # noqa: E731
+    latch.publish(SimpleNamespace(twin=None))
+    assert latch.view() is None
+    first = {"t_s": 5.6, "kind": "damage", "detail": "unexplained turn"}
+    seen(first)
+    assert latch.view() == {"alarm": first, "active": True}
+    seen(None)  # the twin cleared it: still latched, no longer in force
+    assert latch.view() == {"alarm": first, "active": False}
+    seen(dict(first, t_s=12.6, kind="collision"))
+    assert latch.view()["alarm"]["kind"] == "collision" and latch.view()["active"] and latch.raised == 2
