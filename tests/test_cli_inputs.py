@@ -62,6 +62,8 @@ CASES = [
     ("udp-host-unknown", ["run", "--backend", "udp://no.such.host.invalid:7770"], 2,
      "spider run: error: argument --backend: 'udp://no.such.host.invalid:7770': host no.such.host.invalid does not resolve "
      "(.invalid is a reserved domain)", []),
+    ("station-description-missing", ["station", "--description", "{tmp}/no.yaml", "--bind", "127.0.0.1:0", "--out", "{tmp}/out"], 2,
+     "spider station: error: robot description not found: {tmp}/no.yaml", ["out"]),
     ("station-udp-port-zero", ["station", "--backend", "udp://127.0.0.1:0"], 2,
      "spider station: error: argument --backend: 'udp://127.0.0.1:0': port 0 is out of range (1-65535)", []),
     ("pair-out-a-directory", ["pair", "--out", "{tmp}/dir"], 2,

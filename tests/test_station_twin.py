@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from spider.paths import DEFAULT_DESCRIPTION
 from spider_eval.station_harness import browser, open_panel, running_station
@@ -105,6 +104,7 @@ def alarm_leg(page) -> str:
     return page.evaluate("document.getElementById('legs-top').dataset.alarmLeg || ''")
 
 
+@pytest.mark.timeout(1800)  # the diagnosis's wall time on a loaded machine (see below)
 def test_l3_missing_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowledge_clears_its_highlight(damaged):
     page, probe, session, station = damaged["page"], damaged["probe"], damaged["session"], damaged["station"]
     assert page.locator("#twin-state").inner_text() != "twin off"
@@ -121,17 +121,27 @@ def test_l3_missing_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowle
     assert drawn["predicted"] >= 5 and drawn["estimated"] >= 5, drawn
     assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10, drawn
     assert page.locator("#twin-plot-box").is_visible() and "twin predicted" in page.locator("#map-legend").inner_text()
-    page.screenshot(path=str(damaged["shots"] / "twin_alarm_walking.png"))
-    # the diagnosis (replays in a worker thread: tens of seconds on a loaded machine) names L3; its leg is highlighted.
-    # The robot walks on for at most 8 s more, then stands (curving left on seven legs it would meet the room's pillar)
-    try:
-        page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=8000)
-    except PlaywrightTimeout:  # a loaded machine: the diagnosis comes while the robot stands
-        stand(page, probe, session)
-    page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=300000)
-    page.evaluate("window.scrollTo(0, 0)")
+    page.click("#map-centre")  # as a person looks closer: the twin's 5 s window is half a metre
+    box = page.locator("#map").bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    for _ in range(6):
+        page.mouse.wheel(0, -100)
+    page.wait_for_timeout(300)
     page.screenshot(path=str(DOCS / "station.png"))  # docs/station.md and the README: the first screen with the twin's alarm
+    # the diagnosis replays the last 5 s under 64 hypotheses in a worker thread: seconds of CPU, minutes of wall time when
+    # the machine is loaded (the station's own real-time threads come first). The person stands the robot and closes the
+    # page meanwhile (a headless browser drawing the panel at 10 Hz is most of a core); the server keeps the alarm.
     stand(page, probe, session)
+    page.goto("about:blank")
+    end = time.monotonic() + 1200
+    while not (session.stream.latest.twin.get("diagnosis") or {}).get("ranked"):
+        assert time.monotonic() < end, session.stream.latest.twin.get("diagnosis")
+        time.sleep(1.0)
+    page.goto(damaged["base"] + "/")
+    page.wait_for_function("window.station && station.last.state && station.hello && station.twin.last", timeout=60000)
+    # standing 3 s, the twin clears the alarm: the server keeps it listed, unacknowledged
+    page.wait_for_function("document.getElementById('twin-alarm-text').textContent.includes('(cleared)')", timeout=30000)
+    page.wait_for_function("document.getElementById('twin-diagnosis').textContent.startsWith('diagnosis: ')", timeout=10000)
     diag = page.locator("#twin-diagnosis").inner_text()
     ranked = session.stream.latest.twin["diagnosis"]["ranked"]
     assert ranked[0]["fault"].startswith("L3"), ranked[:3]

@@ -81,8 +81,10 @@
         gp.stroke(); twin.drawn[r.name] = n;
         if (n === 1) { gp.fillStyle = r.color; gp.fillRect(x(s.t[s.t.length - 1]) - 2, y(vals[vals.length - 1]) - 2, 4, 4); }
       }
-      for (const [v, text, side] of r.limits) label(text, right - 4, side < 0 ? y(v) - 3 : y(v) + 12, COLORS.limit, true);
+      // captions on the left part (the newest data is at the right edge): the row's title, then the limits past it
       label(r.title, left + 4, r.y0 + 12, r.color, false);
+      const lx = left + Math.max(gp.measureText(r.title).width + 20, 0.3 * (right - left));
+      for (const [v, text, side] of r.limits) label(text, lx, side < 0 ? y(v) - 3 : y(v) + 12, COLORS.limit, false);
       gp.fillStyle = "#9ab";
       for (const v of r.sym ? [hi, 0, lo] : [hi, 0]) { const t = r.fmt(v); gp.fillText(t, left - gp.measureText(t).width - 4, Math.min(Math.max(y(v) + 4, r.y0 + 10), r.y0 + rowH)); }
     }
