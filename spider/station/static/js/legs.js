@@ -40,7 +40,8 @@
     const [bl, bw] = g.body_size; const [x0, y0] = topPx(bl / 2, bw / 2);
     gt.fillStyle = "#334"; gt.fillRect(x0, y0, bw * T.s, bl * T.s);
     gt.fillStyle = "#9ab"; gt.fillText("front", T.cx - 12, y0 - 4);
-    if (legs.selected !== null) {  // reachable region of the selected leg at its foot height
+    const selLook = legs.selected !== null ? look(legs.selected, s) : null;
+    if (legs.selected !== null && !(selLook && selLook.noReach)) {  // reachable region of the selected leg at its foot height
       const L = legs.selected, m = g.mount[L], z = s.feet[L][2] - m[2], [lo, hi] = reachAt(z);
       if (isFinite(lo)) {
         gt.fillStyle = "rgba(60,160,90,0.18)"; gt.beginPath();
@@ -51,12 +52,17 @@
       }
     }
     for (let L = 0; L < 8; L++) {
-      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected, lk = look(L, s);
-      gt.strokeStyle = sel ? "#fc6" : (lk ? lk.stroke : "#8ac"); gt.lineWidth = sel || (lk && lk.wide) ? 4 : 3;
+      // a look (lost grey, alarm red) keeps its colour when selected; the selection is then a yellow ring on the foot
+      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected, lk = look(L, s), f = topPx(c[3][0], c[3][1]);
+      gt.strokeStyle = lk ? lk.stroke : sel ? "#fc6" : "#8ac"; gt.lineWidth = sel || (lk && lk.wide) ? 4 : 3;
       gt.beginPath(); c.forEach((p, i) => (i ? gt.lineTo : gt.moveTo).call(gt, ...topPx(p[0], p[1]))); gt.stroke();
-      gt.fillStyle = sel ? "#fc6" : (lk ? lk.fill : "#cde"); gt.beginPath(); gt.arc(...topPx(c[3][0], c[3][1]), 5, 0, 2 * Math.PI); gt.fill();
-      if (lk) gt.fillStyle = lk.fill;
-      gt.fillText(station.hello.leg_names[L] + (lk && lk.tag ? " " + lk.tag : ""), ...topPx(c[3][0] + 0.0, c[3][1] + (c[3][1] > 0 ? 0.03 : -0.05)));
+      gt.fillStyle = lk ? lk.fill : sel ? "#fc6" : "#cde"; gt.beginPath(); gt.arc(...f, 5, 0, 2 * Math.PI); gt.fill();
+      if (sel && lk) { gt.strokeStyle = "#fc6"; gt.lineWidth = 2; gt.beginPath(); gt.arc(...f, 8, 0, 2 * Math.PI); gt.stroke(); }
+      const left = c[3][1] > 0, tx = f[0] + (left ? -10 : 10);  // the name beside the foot, away from the body; a tag under it
+      gt.textAlign = left ? "right" : "left"; gt.fillStyle = sel ? "#fc6" : lk ? lk.fill : "#cde";
+      gt.fillText(station.hello.leg_names[L], tx, f[1] + 4);
+      if (lk && lk.tag) gt.fillText(lk.tag, tx, f[1] + 16);
+      gt.textAlign = "left";
     }
     drawTargets(gt, (p) => topPx(p[0], p[1]));
   }

@@ -10,8 +10,8 @@
   const folded = (s) => (s && s.status && s.status.lost_legs) || [];
   const asked = (s) => (s && s.panel && s.panel.lost_requested) || [];
   legs.looks.unshift((L, s) => {
-    if (folded(s).includes(L)) return { stroke: "#555", fill: "#888", tag: "lost" };
-    if (asked(s).includes(L)) return { stroke: "#777", fill: "#aaa", tag: "folding" };
+    if (folded(s).includes(L)) return { stroke: "#5a5a5a", fill: "#999", tag: "lost", noReach: true };
+    if (asked(s).includes(L)) return { stroke: "#777", fill: "#aaa", tag: "folding", noReach: true };
     return null;
   });
   function refresh(s) {

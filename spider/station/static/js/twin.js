@@ -102,7 +102,7 @@
     el("legs-top").dataset.alarmLeg = name || "";
     el("twin-leg").textContent = name ? `${name}: twin alarm` : "";
   }
-  station.legs.looks.push((L) => (twin.alarmLeg && station.hello.leg_names[L] === twin.alarmLeg ? { stroke: "#f44", fill: "#f77", tag: "(alarm)", wide: true } : null));
+  station.legs.looks.push((L) => (twin.alarmLeg && station.hello.leg_names[L] === twin.alarmLeg ? { stroke: "#f44", fill: "#f77", tag: "twin alarm", wide: true } : null));
   el("twin-ack").onclick = () => { const a = twin.alarm; if (a) station.send("ack_alarm", { t_s: a.t_s, kind: a.kind }); };
   function alarmText(tw, a) {
     const d = tw.diagnosis;
@@ -145,6 +145,7 @@
     if (shown) { st.textContent = twin.acked ? `${a.kind} (acknowledged)` : `${a.kind.toUpperCase()} alarm${twin.active ? "" : " (cleared)"}`; st.className = twin.acked ? "" : "alarm"; }
     else if (r) { st.textContent = `quiet: ${r.translation_m.toFixed(3)} m, ${Math.abs(r.heading_rad * 180 / Math.PI).toFixed(1)}° over ${r.span_s.toFixed(0)} s`; st.className = "quiet"; }
     else { st.textContent = "waiting for a full window of walking"; st.className = ""; }
+    if (!shown && tw && tw.alarms) st.textContent += `  (${tw.alarms} alarm${tw.alarms > 1 ? "s" : ""} so far)`;
     if (tw && (tw.dropped || tw.gaps)) st.textContent += `  (dropped ${tw.dropped}, gaps ${tw.gaps})`;
     drawPlot();
   });
