@@ -67,7 +67,8 @@
     drawTargets(gt, (p) => topPx(p[0], p[1]));
   }
   function drawTargets(g2, px) {
-    if (legs.target && legs.reached && legs.targetLeg === legs.selected) {
+    const lk = legs.selected !== null && station.last.state ? look(legs.selected, station.last.state) : null;
+    if (legs.target && legs.reached && legs.targetLeg === legs.selected && !(lk && lk.noReach)) {  // a folded leg has no target
       g2.strokeStyle = "#f55"; g2.lineWidth = 2; const [a, b] = px(legs.target);
       g2.beginPath(); g2.moveTo(a - 5, b - 5); g2.lineTo(a + 5, b + 5); g2.moveTo(a + 5, b - 5); g2.lineTo(a - 5, b + 5); g2.stroke();
       g2.fillStyle = legs.clamped ? "#f90" : "#5f5"; g2.beginPath(); g2.arc(...px(legs.reached), 3, 0, 2 * Math.PI); g2.fill();
