@@ -14,6 +14,7 @@ EXAMPLES = """examples:
   spider station --backend udp://ROBOT:7770        # the robot over the link (spider serve on the Pi)
   spider station --bind 0.0.0.0:8080               # reachable from other machines (prints a warning)
   spider station --description damaged.yaml --repertoire runs/repertoire   # the "adapt" button on a damaged twin
+  spider station --shadow --description limp.yaml  # the shadow twin's residual, alarm and diagnosis on a faulty twin
 
 The URL carries an access token (as Jupyter): the first visit turns it into a cookie; without it
 every page and socket is refused. One browser drives at a time; others watch until they press
@@ -32,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key", default=None, help="link key file for udp:// (default ~/.config/spider/link.key)")
     parser.add_argument("--out", type=OUTPUT_DIR, default=None, help="output folder (default: ./runs/<timestamp>/)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
-    parser.add_argument("--description", type=Path, default=None, help="robot description YAML (default models/spider.yaml)")
+    parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real, faults too in the sim (default models/spider.yaml)")
     parser.add_argument("--repertoire", type=Path, default=None,
                         help="gait repertoire for the \"adapt\" button: a `spider repertoire` folder (default runs/repertoire, "
                              "as `spider adapt`; without one the button is disabled)")

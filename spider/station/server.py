@@ -42,6 +42,7 @@ from spider.robot.servo import ServoLayer
 from spider.station import protocol, views
 from spider.station.history import RunHistory
 from spider.station.panel_source import PanelSource
+from spider.station.twin_latch import TwinLatch
 
 STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "spider_station_token"
@@ -120,8 +121,10 @@ class Station:
         estimator = getattr(session, "estimator", None)
         self.mode = "localization" if callable(getattr(estimator, "extra", None)) else "mapping"  # a localiser publishes particles
         self.history = session.stream.attach(RunHistory())
+        self.twin_latch = session.stream.attach(TwinLatch())  # the twin's last alarm until acknowledged and cleared
         gait = getattr(session, "gait", None)
         if gait is not None:  # the panel's settings start from the robot's own
+            panel.lost, panel.gait_lost = set(gait.lost_legs), lambda: tuple(gait.lost_legs)
             panel.settings["pattern"] = panel.settings["pattern"] or gait.pattern_name
             if panel.settings["height_m"] is None:
                 panel.settings["height_m"] = float(gait.params.body_height_m)
@@ -163,6 +166,7 @@ class Station:
         hello["history"] = self.history.view()
         hello["settings"] = dict(self.panel.settings)
         hello["adapt"] = self.adapt.hello() if self.adapt is not None else None
+        hello["twin"] = views.twin_hello(getattr(self.session, "twin", None))
         await ws.send_text(protocol.encode("hello", hello))
         sender = asyncio.create_task(self._send_loop(client))
         try:
@@ -210,7 +214,7 @@ class Station:
             else:
                 reply = self.panel.submit(kind, payload)
                 if reply is not None:
-                    await self._send(c, "leg", reply)
+                    await self._send(c, "leg_lost" if kind == "leg_lost" else "leg", reply)
 
     def _take_control(self, cid: int) -> None:
         with self._lock:
@@ -292,7 +296,8 @@ class Station:
                 "rejected": dict(self.rejected), "rejected_total": sum(self.rejected.values()), "last_rejection": self.last_rejection,
                 "watchdog_trips": p.watchdog_trips, "watchdog_tripped": p.watchdog_tripped, "held": p.status,
                 "walking": p.walking, "stopped": dict(p.stopped), "settings": dict(p.settings), "lidar": self.history.lidar_view(),
-                "mode": self.mode, "adapt": self.adapt.view() if self.adapt is not None else None}
+                "mode": self.mode, "adapt": self.adapt.view() if self.adapt is not None else None,
+                "lost_requested": sorted(p.lost), "twin_ack": p.acknowledged, "twin_alarm": self.twin_latch.view()}
 
     def _save_map(self) -> dict:
         snap = self.session.stream.latest

@@ -7,7 +7,9 @@
   const el = (id) => document.getElementById(id);
   const top = el("legs-top"), side = el("legs-side"), gt = top.getContext("2d"), gs = side.getContext("2d");
   const T = { s: 380, cx: 150, cy: 150 }, S = { s: 600, ox: 40, oy: 80 };
-  const legs = { selected: null, target: null, reached: null, clamped: false, dragging: null };
+  const legs = { selected: null, target: null, reached: null, clamped: false, dragging: null, looks: [] };
+  // legs.looks: functions (leg, state) -> {stroke, fill, tag} or null (legs_lost.js: a lost leg grey, twin.js: the alarm's leg red)
+  const look = (L, s) => { for (const f of legs.looks) { const v = f(L, s); if (v) return v; } return null; };
   station.legs = legs;
   const G = () => station.hello && station.hello.geometry;
   // body frame (x forward, y left) <-> top canvas; leg plane (r out, z up) <-> side canvas
@@ -38,7 +40,8 @@
     const [bl, bw] = g.body_size; const [x0, y0] = topPx(bl / 2, bw / 2);
     gt.fillStyle = "#334"; gt.fillRect(x0, y0, bw * T.s, bl * T.s);
     gt.fillStyle = "#9ab"; gt.fillText("front", T.cx - 12, y0 - 4);
-    if (legs.selected !== null) {  // reachable region of the selected leg at its foot height
+    const selLook = legs.selected !== null ? look(legs.selected, s) : null;
+    if (legs.selected !== null && !(selLook && selLook.noReach)) {  // reachable region of the selected leg at its foot height
       const L = legs.selected, m = g.mount[L], z = s.feet[L][2] - m[2], [lo, hi] = reachAt(z);
       if (isFinite(lo)) {
         gt.fillStyle = "rgba(60,160,90,0.18)"; gt.beginPath();
@@ -49,16 +52,23 @@
       }
     }
     for (let L = 0; L < 8; L++) {
-      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected;
-      gt.strokeStyle = sel ? "#fc6" : (s.phases[L] !== undefined ? "#8ac" : "#8ac"); gt.lineWidth = sel ? 4 : 3;
+      // a look (lost grey, alarm red) keeps its colour when selected; the selection is then a yellow ring on the foot
+      const c = chain(L, s.q[L]).xyz, sel = L === legs.selected, lk = look(L, s), f = topPx(c[3][0], c[3][1]);
+      gt.strokeStyle = lk ? lk.stroke : sel ? "#fc6" : "#8ac"; gt.lineWidth = sel || (lk && lk.wide) ? 4 : 3;
       gt.beginPath(); c.forEach((p, i) => (i ? gt.lineTo : gt.moveTo).call(gt, ...topPx(p[0], p[1]))); gt.stroke();
-      gt.fillStyle = sel ? "#fc6" : "#cde"; gt.beginPath(); gt.arc(...topPx(c[3][0], c[3][1]), 5, 0, 2 * Math.PI); gt.fill();
-      gt.fillText(station.hello.leg_names[L], ...topPx(c[3][0] + 0.0, c[3][1] + (c[3][1] > 0 ? 0.03 : -0.05)));
+      gt.fillStyle = lk ? lk.fill : sel ? "#fc6" : "#cde"; gt.beginPath(); gt.arc(...f, 5, 0, 2 * Math.PI); gt.fill();
+      if (sel && lk) { gt.strokeStyle = "#fc6"; gt.lineWidth = 2; gt.beginPath(); gt.arc(...f, 8, 0, 2 * Math.PI); gt.stroke(); }
+      const left = c[3][1] > 0, tx = f[0] + (left ? -10 : 10);  // the name beside the foot, away from the body; a tag under it
+      gt.textAlign = left ? "right" : "left"; gt.fillStyle = sel ? "#fc6" : lk ? lk.fill : "#cde";
+      gt.fillText(station.hello.leg_names[L], tx, f[1] + 4);
+      if (lk && lk.tag) gt.fillText(lk.tag, tx, f[1] + 16);
+      gt.textAlign = "left";
     }
     drawTargets(gt, (p) => topPx(p[0], p[1]));
   }
   function drawTargets(g2, px) {
-    if (legs.target && legs.reached && legs.targetLeg === legs.selected) {
+    const lk = legs.selected !== null && station.last.state ? look(legs.selected, station.last.state) : null;
+    if (legs.target && legs.reached && legs.targetLeg === legs.selected && !(lk && lk.noReach)) {  // a folded leg has no target
       g2.strokeStyle = "#f55"; g2.lineWidth = 2; const [a, b] = px(legs.target);
       g2.beginPath(); g2.moveTo(a - 5, b - 5); g2.lineTo(a + 5, b + 5); g2.moveTo(a + 5, b - 5); g2.lineTo(a - 5, b + 5); g2.stroke();
       g2.fillStyle = legs.clamped ? "#f90" : "#5f5"; g2.beginPath(); g2.arc(...px(legs.reached), 3, 0, 2 * Math.PI); g2.fill();
@@ -145,6 +155,7 @@
     };
   }
   station.on("leg", (r) => {
+    if (r.refused) { el("leg-msg").textContent = r.refused; el("leg-msg").className = "hint warn"; return; }
     legs.target = r.target; legs.reached = r.reached; legs.clamped = r.clamped; legs.targetLeg = r.leg;
     const f = (p) => "(" + p.map((v) => (v * 1000).toFixed(0)).join(", ") + ") mm";
     el("leg-msg").textContent = r.clamped ? `unreachable: ${f(r.target)} clamped to ${f(r.reached)}` : `foot target ${f(r.target)} (reachable)`;
