@@ -269,12 +269,14 @@ class GaitEngine:
             self.pattern = custom_pattern(c.offsets, c.mean_duty, self.cycle_time_s)
             self._leg_duty, self._stride_scale = np.array(c.duty), np.array(c.stride_scale)
             self.duty = float(self._leg_duty.max())  # the longest stance sets the stride and swing-speed limits
-            return
         else:
             self.fault = None
             self.pattern = pattern(name)
             self.cycle_time_s, self.duty = self.params.cycle(name)
-        self._leg_duty = self._stride_scale = None
+            self._leg_duty = self._stride_scale = None
+        if self.params.heading_trim:  # the heading trim is an overlay on whatever stroke the pattern has
+            base = np.ones(8) if self._stride_scale is None else self._stride_scale
+            self._stride_scale = base * trim_scale(self.params.heading_trim)
 
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
         cycle_s, duty = self.params.cycle(self._base_pattern)
@@ -364,10 +366,11 @@ class GaitEngine:
         key = (*wanted.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
         if key != self._targets_key:
             ahead = limit_twist(wanted, self.neutral[:, :2], d, T, p)
-            if self._leg_duty is None:
+            if self._stride_scale is None:
                 touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
             else:  # each leg's own stance time and stroke
-                touch = touchdown_targets(self.neutral[:, :2], ahead, (self._leg_duty * self._stride_scale * T)[:, None])
+                duty = d if self._leg_duty is None else self._leg_duty
+                touch = touchdown_targets(self.neutral[:, :2], ahead, (duty * self._stride_scale * T)[:, None])
             ahead.flags.writeable = touch.flags.writeable = False  # shared between ticks
             self._targets_key, self._targets_value = key, (ahead, touch)
         return self._targets_value
@@ -544,6 +547,15 @@ class GaitEngine:
             self.feet[lost] = feet_in_walk(self.foot_targets[lost], self.body_pose)
         self.ik_clamped_ticks += len(ok) - int(np.count_nonzero(ok))
         self.q = q
+
+
+def trim_scale(trim: float) -> np.ndarray:
+    """Per-leg stance stroke scale (8,) of a heading trim: left legs (L1..L4) 1 - trim, right legs (R1..R4) 1 + trim.
+
+    The right feet then push the ground back faster than the left ones: the body yaws left (CCW,
+    positive in ROS) by about trim x speed / half the track, while the feet slip by the difference.
+    """
+    return np.concatenate([np.full(4, 1.0 - trim), np.full(4, 1.0 + trim)])
 
 
 def _placed(geom: LegGeometry, neutral: np.ndarray, custom) -> np.ndarray:

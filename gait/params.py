@@ -79,6 +79,7 @@ class GaitParams:
     body_shift_speed_mps: float = 0.10  # how fast the body shift may move
     fault_min_margin_m: float = 0.015  # a re-phased pattern must keep this planned margin, also at its full forward stride
     custom: CustomGait | None = None  # the "custom" pattern's per-leg settings (gait: custom: ...), None: no custom pattern
+    heading_trim: float = 0.0  # left/right stance stroke overlay on any pattern: left x (1 - t), right x (1 + t); > 0 turns left
 
     def cycle(self, name: str) -> tuple[float, float]:
         """(cycle_time_s, duty_factor) of the named pattern (the custom one's duty: its legs' mean)."""
@@ -89,8 +90,9 @@ class GaitParams:
 
 
 _SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern",
-                                                   "lost_legs", "custom"}
-_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs", "custom"})
+                                                   "lost_legs", "custom", "heading_trim"}
+_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs", "custom", "heading_trim"})
+MAX_HEADING_TRIM = 0.3  # |heading_trim| accepted: beyond it the slipping feet cost more speed than the turn is worth
 _NONNEGATIVE = {"odom_sigma_xy_per_sqrt_m", "odom_sigma_yaw_per_sqrt_m", "odom_sigma_yaw_per_sqrt_rad", "swing_end_velocity_frac",
                 "step_height_m"}  # may be 0; every other number must be > 0
 
@@ -172,7 +174,17 @@ def gait_params_from(
     params.timing = timing
     if "lost_legs" in raw:
         params.lost_legs = _lost_legs(raw["lost_legs"])
+    if "heading_trim" in raw:
+        params.heading_trim = _heading_trim(raw["heading_trim"])
     return params
+
+
+def _heading_trim(value: Any) -> float:
+    """``heading_trim: t`` -> t in [-MAX_HEADING_TRIM, MAX_HEADING_TRIM]; ValueError naming the setting."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)) \
+            or abs(float(value)) > MAX_HEADING_TRIM:
+        raise ValueError(f"gait setting 'heading_trim' must be a number in [-{MAX_HEADING_TRIM:g}, {MAX_HEADING_TRIM:g}], got {value!r}")
+    return float(value)
 
 
 def _lost_legs(value: Any) -> tuple[int, ...]:

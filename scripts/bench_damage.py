@@ -48,7 +48,13 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def cases(quick: bool) -> list[tuple[str, tuple[str, ...]]]:
+def cases(quick: bool, only: list[str] | None = None) -> list[tuple[str, tuple[str, ...]]]:
+    if only:
+        picked = []
+        for name in only:
+            legs, _, kind = name.partition(" ")
+            picked.append((kind or "missing", tuple(legs.split("+"))))
+        return picked
     if quick:
         return QUICK
     return [(k, (leg,)) for k, leg in SINGLE] + [("missing", p) for p in PAIRS] + [("missing", t) for t in THREE]
@@ -80,6 +86,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repertoire", type=Path, required=True, help="a `spider repertoire` folder (archive.npz, summary.json)")
     ap.add_argument("--quick", action="store_true", help="three cases: L3, L2+L3, L1+L2+L3 missing")
+    ap.add_argument("--cases", nargs="+", default=None, metavar="CASE", help='only these cases, e.g. "R1 limp" "L2+L3"')
     ap.add_argument("--no-seed", action="store_true", help="adapt blind (no diagnosis seed)")
     ap.add_argument("--hold-s", type=float, default=10.0, help="ground-truth walk of the chosen gait [s]")
     ap.add_argument("--speed", type=float, default=0.2, help="commanded forward speed [m/s]")
@@ -98,7 +105,7 @@ def main() -> None:
     _log(f"intact: {intact}")
     root = args.out or Path(tempfile.mkdtemp(prefix="bench_damage_"))
     rows = []
-    for kind, legs in cases(args.quick):
+    for kind, legs in cases(args.quick, args.cases):
         name = "+".join(legs) + f" {kind}"
         folder = root / name.replace(" ", "_").replace("+", "")
         folder.mkdir(parents=True, exist_ok=True)
@@ -116,13 +123,14 @@ def main() -> None:
         best = adaptation.best
         chosen = candidates[best.index]
         before = judge({}, desc, args.hold_s, args.speed)
-        after = judge(chosen.gait, desc, args.hold_s, args.speed)
+        after = judge(adaptation.best_gait, desc, args.hold_s, args.speed)
         ratio = after["speed_mps"] / intact["speed_mps"]
         three = len(legs) == 3
         straight = abs(after["drift_deg_per_m"]) <= 2.0
         ok = not after["fell"] and (ratio >= 0.4 if three else ratio >= 0.85 and straight)
         row = {"case": name, "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 1),
-               "stopped": adaptation.reason, "chosen": chosen.label, "measured_by_slam_mps": round(best.performance, 4),
+               "stopped": adaptation.reason, "chosen": chosen.label, "heading_trim": round(best.heading_trim, 4),
+               "measured_by_slam_mps": round(best.performance, 4), "measured_drift_deg_per_m": round(best.drift_deg_per_m, 2),
                "intact_gait_on_damage": before, "adapted": after, "speed_ratio": round(ratio, 3), "meets_target": bool(ok),
                "wall_s": round(time.perf_counter() - t0, 1)}
         rows.append(row)

@@ -103,17 +103,18 @@ def write_outputs(adaptation, desc, base_path: Path, args: argparse.Namespace, w
     best = adaptation.best
     trials = [{"label": adaptation.candidates[t.index].label, "predicted_mps": round(adaptation.candidates[t.index].prior, 4),
                "performance_mps": round(t.performance, 4), "speed_mps": round(t.speed_mps, 4), "turn_rad": round(t.turn_rad, 4),
-               "robot_s": round(t.robot_s, 2)} for t in adaptation.trials]
+               "robot_s": round(t.robot_s, 2), "drift_deg_per_m": round(t.drift_deg_per_m, 3),
+               "heading_trim": round(t.heading_trim, 4)} for t in adaptation.trials]
     summary = {
         "backend": args.backend, "repertoire": str(args.repertoire), "candidates": len(adaptation.candidates),
         "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 2), "wall_s": round(wall_s, 2),
         "stopped": adaptation.reason, "history": trials,
-        "chosen": None if best is None else {**trials[adaptation.trials.index(best)], "gait": adaptation.candidates[best.index].gait},
+        "chosen": None if best is None else {**trials[adaptation.trials.index(best)], "gait": adaptation.best_gait},
     }
     (args.out / "adapt.json").write_text(json.dumps(summary, indent=2) + "\n")
     if best is not None:
         c = adaptation.candidates[best.index]
-        section = gait_section(merge_gait_settings(desc.gait_defaults, c.gait),
+        section = gait_section(merge_gait_settings(desc.gait_defaults, adaptation.best_gait),
                                f"`spider adapt`: {c.label}, {best.performance:.3f} m/s measured by SLAM")
         (args.out / "gait.yaml").write_text(section)
         shutil.copyfile(base_path, args.out / "description.yaml")

@@ -6,7 +6,7 @@ walk back ``walk_s`` (so the robot stays near its start, inside the area it has 
 What is measured is the robot's own estimate, the SLAM trajectory, never the sim's ground truth:
 over the forward leg after ``warmup_s``, the displacement along the heading at the window's start
 and the heading change, scored like the repertoire (spider_sim's walk_performance: speed minus
-2 m/s per rad/s of turn). On the robot each trial is its own session: the servos power down
+2 m/s per rad/s of turn), and the heading drift per metre the adaptation trims against. On the robot each trial is its own session: the servos power down
 between trials and SLAM restarts at the robot's current pose.
 """
 
@@ -33,10 +33,11 @@ def trial_script(speed_mps: float, walk_s: float) -> str:
 
 
 def measure(stamps: np.ndarray, poses: np.ndarray, t0: float, t1: float) -> dict[str, float]:
-    """Speed along the start heading and heading change of an estimated trajectory between t0 and t1 [s]."""
+    """Speed along the start heading, heading change and drift (deg per metre forward) of an estimated trajectory between t0 and t1 [s]."""
     inside = np.flatnonzero((stamps >= t0) & (stamps <= t1))
     if len(inside) < 2:
-        return {"speed_mps": float("nan"), "turn_rad": float("nan"), "performance": float("nan"), "window_s": 0.0}
+        return {"speed_mps": float("nan"), "turn_rad": float("nan"), "performance": float("nan"), "window_s": 0.0,
+                "drift_deg_per_m": float("nan")}
     a, b = inside[0], inside[-1]
     span = float(stamps[b] - stamps[a])
     yaw0 = poses[a, 2]
@@ -44,7 +45,8 @@ def measure(stamps: np.ndarray, poses: np.ndarray, t0: float, t1: float) -> dict
     forward = float(d[0] * np.cos(yaw0) + d[1] * np.sin(yaw0))
     turn = float(np.sum((np.diff(poses[a:b + 1, 2]) + np.pi) % (2 * np.pi) - np.pi))
     speed = forward / span
-    return {"speed_mps": speed, "turn_rad": turn, "window_s": span,
+    drift = float(np.degrees(turn) / forward) if abs(forward) > 1e-3 else float("nan")
+    return {"speed_mps": speed, "turn_rad": turn, "window_s": span, "drift_deg_per_m": drift,
             "performance": speed - HEADING_PENALTY_M_PER_RAD * abs(turn) / span}
 
 
@@ -83,14 +85,17 @@ def run_adaptation(adaptation: Any, opts: Any, out_dir: Path, speed_mps: float =
         while (index := adaptation.propose()) is not None:
             c = adaptation.candidates[index]
             n = len(adaptation.trials) + 1
-            r = run_trial(opts, c.gait, Path(out_dir) / "trials" / f"{n:02d}", speed_mps=speed_mps, walk_s=walk_s,
+            gait = adaptation.gait_of(index)
+            r = run_trial(opts, gait, Path(out_dir) / "trials" / f"{n:02d}", speed_mps=speed_mps, walk_s=walk_s,
                           persons=persons)
             if adaptation.done:  # stopped by a person during the trial: that trial does not count
                 break
-            adaptation.tell(index, r["performance"], r["speed_mps"], r["turn_rad"], r["robot_s"], detail=r)
+            t = adaptation.tell(index, r["performance"], r["speed_mps"], r["turn_rad"], r["robot_s"], detail=r,
+                                drift_deg_per_m=r["drift_deg_per_m"])
             if echo is not None:
-                echo(f"trial {n}: {c.label}: predicted {c.prior:.3f}, measured {r['performance']:.3f} m/s "
-                     f"(speed {r['speed_mps']:.3f} m/s, turn {r['turn_rad']:+.3f} rad) {r['robot_s']:.0f} s")
+                trim = f", trim {t.heading_trim:+.3f}" if t.heading_trim else ""
+                echo(f"trial {n}: {c.label}{trim}: predicted {c.prior:.3f}, measured {t.performance:.3f} m/s "
+                     f"(speed {r['speed_mps']:.3f} m/s, drift {r['drift_deg_per_m']:+.2f} deg/m) {r['robot_s']:.0f} s")
     except KeyboardInterrupt:
         adaptation.stop("interrupted")
     return adaptation
