@@ -21,6 +21,8 @@ lost legs override its rhythm with the re-phased pattern, as for any other.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from gait import commands as cmd
@@ -65,6 +67,7 @@ class GaitEngine:
         self.mode = "stand"
         self.lost = ~working_legs(params.lost_legs)  # (8,) bool: folded, never put down
         self.fault: FaultPattern | None = None  # the re-phased pattern while legs are lost
+        self._fault_limits: tuple[GaitParams, GaitParams] | None = None  # (params, params with the re-phased swing limit)
         self._lost_request: frozenset[int] | None = None  # a new lost set, taken at the next standing moment
         self._fold_q = np.tile(folded_q(geom), (8, 1))  # (8, 3) commanded joints of the lost legs [rad]
         self.shift = np.zeros(2)  # body shift (x, y) in the walking frame [m] (0 while no leg is lost)
@@ -279,8 +282,16 @@ class GaitEngine:
             self._stride_scale = base * trim_scale(self.params.heading_trim)
 
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
-        cycle_s, duty = self.params.cycle(self._base_pattern)
-        return fault_pattern(lost, self.neutral[:, :2], (1.0 - duty) * cycle_s, self.params, self.reach)
+        return fault_pattern(lost, self.neutral[:, :2], self.params.fault_swing_time_s, self._limits(True), self.reach)
+
+    def _limits(self, lost: bool) -> GaitParams:
+        """The params whose limits bound the twist: a re-phased pattern swings at ``fault_max_swing_speed_mps``."""
+        p = self.params
+        if not lost or p.fault_max_swing_speed_mps == p.max_swing_speed_mps:
+            return p
+        if self._fault_limits is None or self._fault_limits[0] is not p:
+            self._fault_limits = (p, replace(p, max_swing_speed_mps=p.fault_max_swing_speed_mps))
+        return self._fault_limits[1]
 
     def _take_lost(self, new: frozenset[int]) -> None:
         """Standing: fold the newly lost legs (from where they are), put restored ones down at neutral."""
@@ -361,7 +372,7 @@ class GaitEngine:
 
         Keyed on values, not on events: a caller may also set ``duty``, ``cycle_time_s`` or ``params`` directly.
         """
-        p, d, T = self.params, self.duty, self.cycle_time_s
+        p, d, T = self._limits(self.fault is not None), self.duty, self.cycle_time_s
         wanted = self._wanted_twist()
         key = (*wanted.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
         if key != self._targets_key:

@@ -78,6 +78,8 @@ class GaitParams:
     max_body_shift_m: float = 0.05  # body shift limit in x and y that keeps the CoM in the support polygon
     body_shift_speed_mps: float = 0.10  # how fast the body shift may move
     fault_min_margin_m: float = 0.015  # a re-phased pattern must keep this planned margin, also at its full forward stride
+    fault_swing_time_s: float = 0.25  # each foot's swing in a re-phased pattern (fewer legs: shorter, faster swings)
+    fault_max_swing_speed_mps: float = 0.50  # the swing-speed limit of a re-phased pattern (the servos' speed, not the tuned 0.26)
     custom: CustomGait | None = None  # the "custom" pattern's per-leg settings (gait: custom: ...), None: no custom pattern
     heading_trim: float = 0.0  # left/right stance stroke overlay on any pattern: left x (1 - t), right x (1 + t); > 0 turns left
 
