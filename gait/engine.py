@@ -32,7 +32,7 @@ from gait.foot_trajectory import (
 )
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet, planar_reach
 from gait.limits import limit_twist, slew_twist
-from gait.lost_legs import MIN_LEGS, FaultPattern, fault_pattern, folded_q, working_legs
+from gait.lost_legs import MIN_LEGS, FaultPattern, drag_q, fault_pattern, folded_q, working_legs
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import CUSTOM, custom_pattern, leg_phases, pattern
@@ -70,6 +70,7 @@ class GaitEngine:
         self._fault_limits: tuple[GaitParams, GaitParams] | None = None  # (params, params with the re-phased swing limit)
         self._lost_request: frozenset[int] | None = None  # a new lost set, taken at the next standing moment
         self._fold_q = np.tile(folded_q(geom), (8, 1))  # (8, 3) commanded joints of the lost legs [rad]
+        self.dragging = np.isin(np.arange(8), params.dragging_legs)  # (8,) bool: lost legs that cannot be lifted
         self.shift = np.zeros(2)  # body shift (x, y) in the walking frame [m] (0 while no leg is lost)
         self._shift_goal = np.zeros(2)
         self._entry_phi: float | None = None  # walking start with lost legs: the entry phase being shifted to
@@ -307,11 +308,23 @@ class GaitEngine:
     def _fold(self, dt: float) -> None:
         """Lost legs slew to the folded pose at the single-leg joint speed."""
         step = self.params.joint_speed_rad_s * dt
-        target = folded_q(self.geom)
-        self._fold_q[self.lost] += np.clip(target - self._fold_q[self.lost], -step, step)
+        target = self._fold_targets()
+        self._fold_q[self.lost] += np.clip(target[self.lost] - self._fold_q[self.lost], -step, step)
+
+    def _fold_targets(self) -> np.ndarray:
+        """(8, 3) the pose each lost leg is held in: folded, or for a dragging leg trailing the walk (gait/lost_legs.py)."""
+        fold = folded_q(self.geom)
+        target = np.tile(fold, (8, 1))
+        drag = self.dragging & self.lost
+        if drag.any():
+            v = self.target_twist[:2] if self.target_twist[:2].any() else self.twist[:2]
+            heading = float(np.arctan2(v[1], v[0])) if np.hypot(v[0], v[1]) > 1e-3 else None
+            for leg in np.flatnonzero(drag).tolist():
+                target[leg] = drag_q(self.geom, leg, fold, heading)
+        return target
 
     def _folded(self) -> bool:
-        return bool(np.all(np.abs(self._fold_q[self.lost] - folded_q(self.geom)) < 1e-6))
+        return bool(np.all(np.abs(self._fold_q[self.lost] - self._fold_targets()[self.lost]) < 1e-6))
 
     def shift_schedule(self) -> ShiftSchedule:
         """The body shift planned over the cycle (gait/body.py) for the executed twist while walking (the target's

@@ -163,6 +163,23 @@ def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy:
                           p.body_shift_speed_mps, reach=reach).margin_m
 
 
+def drag_q(geom: LegGeometry, leg: int, fold: np.ndarray, walk_heading_rad: float | None) -> np.ndarray:
+    """The pose (3,) [rad] commanded to a lost leg that cannot be lifted (its femur limp): it drags on the floor.
+
+    The coxa turns the leg to trail behind the walking direction (``walk_heading_rad`` in the body
+    frame; None: standing, the coxa straight), as far as its limits allow, so the foot is towed
+    along the leg rather than scraped sideways; femur and tibia are told the folded pose (the
+    femur cannot hold it, the tibia tucks the foot in).
+    """
+    q = np.array(fold, dtype=float)
+    if walk_heading_rad is not None:
+        trail = (walk_heading_rad + math.pi - float(geom.yaw[leg]) + math.pi) % (2 * math.pi) - math.pi
+        q[0] = float(np.clip(trail, geom.lower[0], geom.upper[0]))
+    else:
+        q[0] = float(np.clip(0.0, geom.lower[0], geom.upper[0]))
+    return q
+
+
 def clearance_m(geom: LegGeometry, body_height_m: float, foot_ball_m: float) -> float:
     """Height [m] of the folded foot's ball above a flat floor with the body level at ``body_height_m``."""
     f, t = geom.femur, geom.tibia

@@ -75,6 +75,7 @@ class GaitParams:
     odom_sigma_yaw_per_sqrt_m: float = 0.05
     odom_sigma_yaw_per_sqrt_rad: float = 0.1
     lost_legs: tuple[int, ...] = ()  # legs (0..7) folded and never put down; the rest walk re-phased (gait/lost_legs.py)
+    dragging_legs: tuple[int, ...] = ()  # lost legs that cannot be lifted (femur limp): trailed, coxa along the walk
     max_body_shift_m: float = 0.05  # body shift limit in x and y that keeps the CoM in the support polygon
     body_shift_speed_mps: float = 0.10  # how fast the body shift may move
     fault_min_margin_m: float = 0.015  # a re-phased pattern must keep this planned margin, also at its full forward stride
@@ -92,8 +93,9 @@ class GaitParams:
 
 
 _SCALARS = {f.name for f in fields(GaitParams)} - {"timing", "stance_foot_radius_m", "body_height_m", "foot_ball_m", "pattern",
-                                                   "lost_legs", "custom", "heading_trim"}
-_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs", "custom", "heading_trim"})
+                                                   "lost_legs", "custom", "heading_trim", "dragging_legs"}
+_KEYS = sorted(_SCALARS | {"pattern", "cycle_time_s", "duty_factor", "patterns", "lost_legs", "custom", "heading_trim",
+                           "dragging_legs"})
 MAX_HEADING_TRIM = 0.3  # |heading_trim| accepted: beyond it the slipping feet cost more speed than the turn is worth
 _NONNEGATIVE = {"odom_sigma_xy_per_sqrt_m", "odom_sigma_yaw_per_sqrt_m", "odom_sigma_yaw_per_sqrt_rad", "swing_end_velocity_frac",
                 "step_height_m"}  # may be 0; every other number must be > 0
@@ -176,6 +178,9 @@ def gait_params_from(
     params.timing = timing
     if "lost_legs" in raw:
         params.lost_legs = _lost_legs(raw["lost_legs"])
+    if "dragging_legs" in raw:  # a leg that drags is lost too: it never supports
+        params.dragging_legs = _lost_legs(raw["dragging_legs"], "dragging_legs")
+        params.lost_legs = _lost_legs([LEG_NAMES[i] for i in sorted(set(params.lost_legs) | set(params.dragging_legs))])
     if "heading_trim" in raw:
         params.heading_trim = _heading_trim(raw["heading_trim"])
     return params
@@ -189,21 +194,21 @@ def _heading_trim(value: Any) -> float:
     return float(value)
 
 
-def _lost_legs(value: Any) -> tuple[int, ...]:
+def _lost_legs(value: Any, key: str = "lost_legs") -> tuple[int, ...]:
     """``lost_legs: [L3, R2]`` -> sorted leg indices; ValueError naming the bad entry (names as in the servo_map)."""
     if value is None:
         return ()
     if not isinstance(value, (list, tuple)):
-        raise ValueError(f"gait setting 'lost_legs' must be a list of leg names ({' '.join(LEG_NAMES)}), got {value!r}")
+        raise ValueError(f"gait setting '{key}' must be a list of leg names ({' '.join(LEG_NAMES)}), got {value!r}")
     legs = []
     for entry in value:
         if not isinstance(entry, str) or entry.strip().upper() not in LEG_NAMES:
-            raise ValueError(f"gait setting 'lost_legs': unknown leg {entry!r}; legs are {' '.join(LEG_NAMES)}")
+            raise ValueError(f"gait setting '{key}': unknown leg {entry!r}; legs are {' '.join(LEG_NAMES)}")
         legs.append(LEG_NAMES.index(entry.strip().upper()))
     if len(set(legs)) != len(legs):
-        raise ValueError(f"gait setting 'lost_legs' names a leg twice: {value!r}")
+        raise ValueError(f"gait setting '{key}' names a leg twice: {value!r}")
     if len(legs) > 3:
-        raise ValueError(f"gait setting 'lost_legs': at most 3 legs can be lost (a statically stable gait needs 5), got {value!r}")
+        raise ValueError(f"gait setting '{key}': at most 3 legs can be lost (a statically stable gait needs 5), got {value!r}")
     return tuple(sorted(legs))
 
 

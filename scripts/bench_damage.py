@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from spider.adaptation.candidates import fault_aware, from_archive  # noqa: E402
 from spider.adaptation.ite import Adaptation  # noqa: E402
 from spider.adaptation.map_elites import load_archive  # noqa: E402
-from spider.adaptation.specs import lost_legs_of  # noqa: E402
+from spider.adaptation.specs import drag_notes, dragging_of, lost_legs_of  # noqa: E402
 from spider.paths import DEFAULT_DESCRIPTION  # noqa: E402
 from spider.robot.description import LEG_NAMES, load_description  # noqa: E402
 from spider.session.adapt_trial import run_adaptation  # noqa: E402
@@ -114,7 +114,8 @@ def main() -> None:
         candidates = list(base)
         first = None
         if not args.no_seed:
-            candidates.append(fault_aware(desc, lost_legs_of(labels_of(kind, legs)), prior=max(c.prior for c in base)))
+            labels = labels_of(kind, legs)
+            candidates.append(fault_aware(desc, lost_legs_of(labels), prior=max(c.prior for c in base), dragging=dragging_of(labels)))
             first = len(candidates) - 1
         adaptation = Adaptation(candidates, budget_s=args.budget_s, first=first)
         opts = RunOptions(backend="sim", description=path)
@@ -129,7 +130,8 @@ def main() -> None:
         straight = abs(after["drift_deg_per_m"]) <= 2.0
         ok = not after["fell"] and (ratio >= 0.4 if three else ratio >= 0.85 and straight)
         row = {"case": name, "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 1),
-               "stopped": adaptation.reason, "chosen": chosen.label, "heading_trim": round(best.heading_trim, 4),
+               "stopped": adaptation.reason, "notes": [] if args.no_seed else drag_notes(dragging_of(labels_of(kind, legs))),
+               "chosen": chosen.label, "heading_trim": round(best.heading_trim, 4),
                "measured_by_slam_mps": round(best.performance, 4), "measured_drift_deg_per_m": round(best.drift_deg_per_m, 2),
                "intact_gait_on_damage": before, "adapted": after, "speed_ratio": round(ratio, 3), "meets_target": bool(ok),
                "wall_s": round(time.perf_counter() - t0, 1)}

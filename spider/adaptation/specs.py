@@ -41,6 +41,31 @@ def faults_from_spec(spec: str | None, desc: Any) -> tuple:
     return parse_faults(raw, desc.joint_limits_deg(), source=source)
 
 
+LIFTING_JOINT = "femur"  # the joint that lifts a leg: limp or stuck, the leg cannot be folded clear and drags
+
+
+def dragging_of(labels: Iterable[str]) -> dict[str, str]:
+    """Diagnosis labels -> {leg: why} for the lost legs that cannot be lifted (``"L2.femur limp"`` -> ``{"L2": "femur limp"}``).
+
+    A folded posture needs the femur to hold the leg up against gravity; with the femur limp (no
+    torque) or stuck the foot stays on the floor whatever the gait tells it, so the gait must plan
+    around its drag instead of assuming the leg is clear. Labels are checked by ``lost_legs_of``.
+    """
+    out: dict[str, str] = {}
+    for label in labels:
+        words = str(label).replace(",", " ").split()
+        if len(words) >= 2 and "." in words[0] and words[1] in ("limp", "stuck"):
+            leg, joint = words[0].upper().split(".", 1)
+            if joint.lower() == LIFTING_JOINT and leg in LEG_NAMES:
+                out.setdefault(leg, f"{LIFTING_JOINT} {words[1]}")
+    return out
+
+
+def drag_notes(dragging: dict[str, str]) -> list[str]:
+    """One line per dragging leg, as the adaptation reports it: ``L2 drags: femur limp, cannot be lifted``."""
+    return [f"{leg} drags: {why}, cannot be lifted" for leg, why in dragging.items()]
+
+
 def lost_legs_of(labels: Iterable[str]) -> tuple[str, ...]:
     """Diagnosis labels (``"L3 missing"``, ``"R2.femur limp"``) -> the legs to walk without; ConfigError on a bad label."""
     legs: list[str] = []

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from spider.adaptation.candidates import fault_aware, from_archive
     from spider.adaptation.ite import Adaptation
     from spider.adaptation.map_elites import load_archive
-    from spider.adaptation.specs import lost_legs_of
+    from spider.adaptation.specs import drag_notes, dragging_of, lost_legs_of
     from spider.paths import DEFAULT_DESCRIPTION
     from spider.robot.description import load_description
     from spider.session.adapt_trial import run_adaptation
@@ -75,8 +75,11 @@ def run(args: argparse.Namespace) -> int:
     base_path = args.description if args.description is not None else DEFAULT_DESCRIPTION
     desc = load_description(args.description)
     first = None
+    dragging = dragging_of(args.seed_diagnosis)
+    for note in drag_notes(dragging):  # said before any trial: the gait trails the leg and trims against its drag
+        print(f"spider adapt: {note}; walking without it, its coxa trailing", file=sys.stderr)
     if lost:
-        candidates.append(fault_aware(desc, lost, prior=max(c.prior for c in candidates)))
+        candidates.append(fault_aware(desc, lost, prior=max(c.prior for c in candidates), dragging=dragging))
         first = len(candidates) - 1
     opts = RunOptions(backend=args.backend, world=args.world, seed=args.seed, key=args.key, description=args.description)
     adaptation = Adaptation(candidates, alpha=args.alpha, max_trials=args.max_trials, budget_s=args.budget_s, first=first)
@@ -86,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
                    echo=lambda line: print(line, file=sys.stderr))
     interrupted = adaptation.reason == "interrupted"
     best = adaptation.best
-    summary = write_outputs(adaptation, desc, base_path, args, time.perf_counter() - t0)
+    summary = write_outputs(adaptation, desc, base_path, args, time.perf_counter() - t0, notes=drag_notes(dragging))
     if best is None:
         print("no trial finished", file=sys.stderr)
         return 130 if interrupted else 1
@@ -95,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     return 130 if interrupted else 0
 
 
-def write_outputs(adaptation, desc, base_path: Path, args: argparse.Namespace, wall_s: float) -> dict:
+def write_outputs(adaptation, desc, base_path: Path, args: argparse.Namespace, wall_s: float, notes: list[str] = ()) -> dict:
     """adapt.json, and for the best trial gait.yaml and description.yaml (the base description with it merged)."""
     from gait.params import merge_gait_settings
     from spider.session.sweep_report import gait_section, replace_gait_section
@@ -108,7 +111,7 @@ def write_outputs(adaptation, desc, base_path: Path, args: argparse.Namespace, w
     summary = {
         "backend": args.backend, "repertoire": str(args.repertoire), "candidates": len(adaptation.candidates),
         "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 2), "wall_s": round(wall_s, 2),
-        "stopped": adaptation.reason, "history": trials,
+        "stopped": adaptation.reason, "notes": list(notes), "history": trials,
         "chosen": None if best is None else {**trials[adaptation.trials.index(best)], "gait": adaptation.best_gait},
     }
     (args.out / "adapt.json").write_text(json.dumps(summary, indent=2) + "\n")
