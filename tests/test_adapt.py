@@ -12,7 +12,8 @@ import pytest
 from spider.adaptation.gp import posterior
 from spider.adaptation.ite import Adaptation, Candidate
 from spider.adaptation.map_elites import Archive, save_archive
-from spider.adaptation.specs import lost_legs_of
+from spider.adaptation.ite import TRIM_GAIN_DEG_PER_M
+from spider.adaptation.specs import drag_notes, dragging_of, lost_legs_of
 from spider.cli.main import main
 from spider.errors import ConfigError
 from spider.paths import DEFAULT_DESCRIPTION
@@ -76,9 +77,50 @@ def test_the_trial_measure_is_speed_along_the_start_heading_with_the_turn_penalt
     m = measure(t, poses, 1.0, 3.0)
     assert m["speed_mps"] == pytest.approx(0.1 * np.cos(0.05), rel=1e-6) and m["turn_rad"] == pytest.approx(0.1)
     assert m["performance"] == pytest.approx(m["speed_mps"] - 2.0 * 0.1 / 2.0)
+    assert m["drift_deg_per_m"] == pytest.approx(np.degrees(0.1) / (0.2 * np.cos(0.05)), rel=1e-6)
     from spider_sim.envs.gait_eval import walk_performance  # the repertoire scores its twin walks the same way
 
     assert walk_performance(0.2 * 2.0, 0.1, 2.0, False) == pytest.approx(0.2 - 2.0 * 0.1 / 2.0)
+
+
+def test_a_fast_drifting_trial_is_trimmed_from_its_measured_drift_and_only_a_straight_one_stops_it():
+    a = Adaptation(_candidates([0.2, 0.1, 0.05]), alpha=0.9)
+    k = a.propose()
+    a.tell(k, 0.19, 0.2, 0.05, 10.0, drift_deg_per_m=5.0)  # fast enough to stop on, but it turns 5 deg/m
+    assert not a.done and a.propose() == k  # the same candidate again, trimmed
+    trim = a.gait_of(k)["heading_trim"]
+    assert trim == pytest.approx(-5.0 / TRIM_GAIN_DEG_PER_M, abs=1e-4) and a.gait_of(k)["pattern"] == "tetrapod"
+    a.tell(k, 0.19, 0.2, 0.01, 10.0, drift_deg_per_m=2.0)  # better, not yet straight: the secant gain sets the next
+    secant = (2.0 - 5.0) / trim
+    assert a.propose() == k and a.gait_of(k)["heading_trim"] == pytest.approx(trim - 2.0 / secant, abs=1e-4)
+    a.tell(k, 0.195, 0.195, 0.0, 10.0, drift_deg_per_m=0.3)
+    assert a.done and "+0.30 deg/m" in a.reason
+    assert a.best_gait == {"pattern": "tetrapod", "heading_trim": a.best.heading_trim} and a.best.drift_deg_per_m == 0.3
+    assert [t.performance for t in a.trials][0] == pytest.approx(0.19 - 0.02 * (5.0 - 1.0))  # the score counts the drift
+
+
+def test_the_heading_trim_turns_the_twin_and_the_adaptation_trims_a_measured_drift_away():
+    """R1 + R2 missing, the intact tetrapod turns right; the adaptation's trims (nominal gain, then secant) straighten it."""
+    faults = [{"leg": "R1", "kind": "missing"}, {"leg": "R2", "kind": "missing"}]
+    left = evaluate_gait_settings({"heading_trim": 0.05}, duration_s=3.0)
+    right = evaluate_gait_settings({"heading_trim": -0.05}, duration_s=3.0)
+    assert left["drift_deg_per_m"] > 4.0 and right["drift_deg_per_m"] < -4.0
+    a = Adaptation([Candidate({}, np.full(8, 0.5), 0.2, "tetrapod")], max_trials=4)
+    walks = []
+    while (k := a.propose()) is not None:
+        r = evaluate_gait_settings(a.gait_of(k), faults=faults, duration_s=4.0)
+        walks.append(r)
+        a.tell(k, r["performance"], r["speed_mps"], r["turn_rad"], 4.0, drift_deg_per_m=r["drift_deg_per_m"])
+    assert walks[0]["drift_deg_per_m"] < -3.0 and 2 <= len(walks) <= 4
+    assert abs(walks[-1]["drift_deg_per_m"]) <= 1.0 and walks[-1]["speed_mps"] > 0.9 * walks[0]["speed_mps"], walks
+    assert a.best_gait["heading_trim"] > 0.0  # a right turn is trimmed with a left one
+
+
+def test_a_limp_femur_means_the_leg_drags_and_is_said_so():
+    labels = ["L2.femur limp", "R3 missing", "L4.tibia limp", "R1.femur stuck at_deg=-30"]
+    assert lost_legs_of(labels) == ("L2", "R3", "L4", "R1")
+    assert dragging_of(labels) == {"L2": "femur limp", "R1": "femur stuck"}  # a limp tibia still folds: the femur lifts it
+    assert drag_notes(dragging_of(labels)) == ["L2 drags: femur limp, cannot be lifted", "R1 drags: femur stuck, cannot be lifted"]
 
 
 @pytest.fixture(scope="module")

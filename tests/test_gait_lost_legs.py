@@ -15,11 +15,12 @@ import yaml
 
 from gait import commands as cmd
 from gait.engine import GaitEngine
-from gait.lost_legs import ADJACENT, clearance_m, fault_pattern, folded_q
+from gait.lost_legs import ADJACENT, clearance_m, drag_q, fault_pattern, folded_q
 from gait.params import gait_params_from
 from gait.phase import in_stance, leg_phases
 from gait.stability import stability_margin, support_polygon
 from spider.errors import ConfigError
+from spider.robot.fall import fell
 from spider.paths import DEFAULT_DESCRIPTION
 from spider.robot.description import load_description
 from spider.runtime.command_file import parse_commands
@@ -272,10 +273,78 @@ def intact_forward_m() -> float:
 @pytest.mark.parametrize("lost", CASES, ids=_case_id)
 def test_the_twin_walks_on_without_the_lost_legs(lost, intact_forward_m) -> None:
     forward, trace, margins, lowest = _walk_twin(lost)
-    fraction = 0.85 if len(lost) == 1 else 0.5  # L2 + L3: six legs, two in swing (duty 2/3) walk at 0.13 m/s
+    fraction = 0.85  # the issue's goal for one and for two lost legs (six legs, two in swing, 0.25 s swings)
     assert forward > fraction * intact_forward_m, f"{forward:.3f} m vs intact {intact_forward_m:.3f} m"
     assert not trace.fell()
     assert min(margins) > 0.0
     contacts = np.asarray(trace.contacts)
     assert not contacts[:, list(lost)].any(), "a folded foot touched something"
     assert min(lowest) > DESC.foot_radius_m + 0.03  # the foot ball's bottom stays 3 cm above the floor
+
+
+# ---- two lost legs: faster swings, the margin kept -------------------------------------------------
+PAIRS = [(a, b) for a in range(8) for b in range(a + 1, 8)]
+
+
+@pytest.mark.parametrize("lost", PAIRS, ids=_case_id)
+def test_every_pair_lost_walks_at_the_full_command_with_the_margin_positive_on_every_tick(lost) -> None:
+    e, margins = _engine(lost), []
+    _ticks(e, cmd.Walk(0.2), 3.0, lambda eng: margins.append(eng.stability_margin_m))
+    assert e.twist[0] == pytest.approx(0.2)  # no limit cuts the command (it was 0.13 m/s with 0.4 s swings)
+    assert min(margins) > 0.0 and e.fault.margin_m >= DESC.gait_params().fault_min_margin_m
+
+
+@pytest.mark.parametrize("lost", [(0, 5), (0, 2), (4, 6)], ids=_case_id)
+def test_the_twin_walks_on_two_lost_legs_at_85_percent_of_the_intact_speed(lost, intact_forward_m) -> None:
+    from spider_sim.envs.gait_eval import evaluate_gait_settings
+
+    faults = [{"leg": NAMES[i], "kind": "missing"} for i in lost]
+    r = evaluate_gait_settings({"lost_legs": [NAMES[i] for i in lost]}, faults=faults, duration_s=WALK_S - SETTLE_S)
+    intact = intact_forward_m / (WALK_S - SETTLE_S)
+    assert not r["fell"] and r["speed_mps"] >= 0.85 * intact, (r["speed_mps"], intact)
+
+
+# ---- a leg that cannot be lifted -----------------------------------------------------------------
+def test_a_dragging_leg_trails_the_walk_within_its_coxa_limits() -> None:
+    geom, fold = DESC.geometry(), folded_q(DESC.geometry())
+    lo, hi = np.degrees(geom.lower[0]), np.degrees(geom.upper[0])
+    assert np.degrees(drag_q(geom, 3, fold, 0.0)[0]) == pytest.approx(45.0)  # L4 (135 deg) turned to point straight back
+    assert np.degrees(drag_q(geom, 1, fold, 0.0)[0]) == pytest.approx(hi)  # L2 (75 deg): as far back as the coxa goes
+    assert np.degrees(drag_q(geom, 5, fold, 0.0)[0]) == pytest.approx(lo)  # R2 (-75 deg): the mirror
+    assert np.degrees(drag_q(geom, 1, fold, np.pi)[0]) == pytest.approx(lo)  # walking backwards it trails forward
+    assert drag_q(geom, 1, fold, None)[0] == 0.0 and np.allclose(drag_q(geom, 1, fold, 0.0)[1:], fold[1:])
+    p = gait_params_from({"dragging_legs": ["L2"], "lost_legs": ["R3"]}, 0.15, 0.11, 0.012)
+    assert p.dragging_legs == (1,) and p.lost_legs == (1, 6)  # a dragging leg is lost: it never supports
+
+
+def test_a_limp_femur_cannot_hold_the_fold_and_the_gait_walks_on_trailing_it(intact_forward_m) -> None:
+    """L2.femur limp in the twin: the femur hangs instead of folding up; the gait says the leg drags, trails its coxa
+    along the walk, never counts it as support, and walks at 85 % of the intact speed without a fall."""
+    from spider_sim.envs.gait_eval import _drive, _robot_for
+
+    robot = _robot_for(None)
+    d = robot.description
+    e = GaitEngine(d.geometry(), replace(d.gait_params(), lost_legs=(1,), dragging_legs=(1,)))
+    robot.reset(0, faults=[{"servo": "L2.femur", "kind": "limp"}])
+    robot.command_joints(e.q)
+    robot.set_servo_power(True)
+    _drive(robot, e, None, 0.6)
+    q, margins, support, poses, heights, rpys = [], [], [], [], [], []
+
+    def sample(_k: int) -> None:
+        q.append(robot.joint_positions()[1].copy())
+        margins.append(e.stability_margin_m)
+        support.append(bool(e.in_stance[1]))
+        poses.append(robot.true_pose())
+        heights.append(robot.body_height())
+        rpys.append(robot.body_rpy())
+
+    _drive(robot, e, cmd.Walk(0.2), WALK_S, on_tick=sample)
+    q = np.degrees(np.array(q))
+    assert q[:, 1].max() < 80.0 - 60.0, "the limp femur was lifted to the fold"  # told 80 deg, it hangs
+    assert abs(q[-50:, 0].mean() - np.degrees(d.geometry().upper[0])) < 5.0  # the coxa trails (the coxa still works)
+    assert not any(support) and min(margins) > 0.0
+    pose, k = np.asarray(poses), int(round(SETTLE_S / DT))
+    forward = float(np.dot(pose[-1, :2] - pose[k, :2], [np.cos(pose[k, 2]), np.sin(pose[k, 2])]))
+    assert forward > 0.85 * intact_forward_m, (forward, intact_forward_m)
+    assert not fell(np.array(heights), np.array(rpys))

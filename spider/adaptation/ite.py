@@ -118,7 +118,7 @@ class Adaptation:
         gait = dict(self.candidates[index].gait)
         trim = float(self.trims[index])
         if trim:
-            gait["heading_trim"] = round(trim, 4)
+            gait["heading_trim"] = trim
         return gait
 
     @property
@@ -134,7 +134,8 @@ class Adaptation:
             self.reason = (f"robot-time budget spent ({self.robot_s:.0f} of {self.budget_s:.0f} s, "
                            f"a trial takes {self.trials[-1].robot_s:.0f} s)")
         elif len({t.index for t in self.trials}) >= len(self.candidates):
-            self.reason = "every candidate tried"
+            if self._retrim is None or self.straight(self.best):  # a pending trim is still worth its trial
+                self.reason = "every candidate tried"
         elif self.trials:
             mu, _ = self.predict()
             untried = np.ones(len(mu), dtype=bool)
@@ -175,7 +176,7 @@ class Adaptation:
         perf = float(performance) if np.isfinite(performance) else -1.0  # a fall or a lost estimate: as bad as it gets
         drift = float(drift_deg_per_m)
         excess = max(abs(drift) - self.max_drift, 0.0) if np.isfinite(drift) else 0.0
-        trial = Trial(index, perf - self.drift_cost * excess, float(speed_mps), float(turn_rad), float(robot_s), dict(detail or {}),
+        trial = Trial(index, max(perf - self.drift_cost * excess, -1.0), float(speed_mps), float(turn_rad), float(robot_s), dict(detail or {}),
                       drift, float(self.trims[index]), self.gait_of(index))
         self.trials.append(trial)
         self._retrim = None
@@ -198,4 +199,4 @@ class Adaptation:
             secant = (last.drift_deg_per_m - mine[-2].drift_deg_per_m) / (last.heading_trim - mine[-2].heading_trim)
             if 0.3 * TRIM_GAIN_DEG_PER_M <= secant <= 3.0 * TRIM_GAIN_DEG_PER_M:
                 gain = secant
-        return float(np.clip(last.heading_trim - last.drift_deg_per_m / gain, -MAX_TRIM, MAX_TRIM))
+        return round(float(np.clip(last.heading_trim - last.drift_deg_per_m / gain, -MAX_TRIM, MAX_TRIM)), 4)
