@@ -82,6 +82,48 @@ def judge(gait: dict, desc, hold_s: float, speed: float) -> dict:
     return {"speed_mps": round(r["speed_mps"], 4), "drift_deg_per_m": round(r["drift_deg_per_m"], 2), "fell": r["fell"]}
 
 
+_BASE: dict[Path, list] = {}  # the repertoire's candidates, loaded once per process
+
+
+def adapt_case(job: tuple) -> dict:
+    """Adapt one damage case exactly as `spider adapt` does, then judge the chosen gait on ground truth."""
+    kind, legs, args, root, intact_mps = job
+    if args.repertoire not in _BASE:
+        _BASE[args.repertoire] = from_archive(load_archive(args.repertoire / "archive.npz")[0])
+    base = _BASE[args.repertoire]
+    name = "+".join(legs) + f" {kind}"
+    folder = root / name.replace(" ", "_").replace("+", "")
+    folder.mkdir(parents=True, exist_ok=True)
+    path = damaged_description(faults_of(kind, legs), folder)
+    desc = load_description(path)
+    candidates = list(base)
+    first = None
+    labels = labels_of(kind, legs)
+    if not args.no_seed:
+        candidates.append(fault_aware(desc, lost_legs_of(labels), prior=max(c.prior for c in base), dragging=dragging_of(labels)))
+        first = len(candidates) - 1
+    adaptation = Adaptation(candidates, budget_s=args.budget_s, first=first)
+    opts = RunOptions(backend="sim", description=path)
+    t0 = time.perf_counter()
+    run_adaptation(adaptation, opts, folder, speed_mps=args.speed, walk_s=args.walk_s, echo=lambda line: _log(f"{name}: {line}"))
+    best = adaptation.best
+    chosen = candidates[best.index]
+    before = judge({}, desc, args.hold_s, args.speed)
+    after = judge(adaptation.best_gait, desc, args.hold_s, args.speed)
+    ratio = after["speed_mps"] / intact_mps
+    three = len(legs) == 3
+    straight = abs(after["drift_deg_per_m"]) <= 2.0
+    ok = not after["fell"] and (ratio >= 0.4 if three else ratio >= 0.85 and straight)
+    row = {"case": name, "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 1),
+           "stopped": adaptation.reason, "notes": [] if args.no_seed else drag_notes(dragging_of(labels)),
+           "chosen": chosen.label, "heading_trim": round(best.heading_trim, 4),
+           "measured_by_slam_mps": round(best.performance, 4), "measured_drift_deg_per_m": round(best.drift_deg_per_m, 2),
+           "intact_gait_on_damage": before, "adapted": after, "speed_ratio": round(ratio, 3), "meets_target": bool(ok),
+           "wall_s": round(time.perf_counter() - t0, 1)}
+    _log(json.dumps(row))
+    return row
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repertoire", type=Path, required=True, help="a `spider repertoire` folder (archive.npz, summary.json)")
@@ -92,11 +134,11 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=0.2, help="commanded forward speed [m/s]")
     ap.add_argument("--budget-s", type=float, default=120.0, help="robot time per adaptation [s]")
     ap.add_argument("--walk-s", type=float, default=4.0, help="each trial's walk out (and back) [s]")
+    ap.add_argument("--workers", type=int, default=1, help="cases adapted in parallel processes")
     ap.add_argument("--out", type=Path, default=None, help="keep the trials here (default: a temporary folder)")
     args = ap.parse_args()
     t_start = time.perf_counter()
     archive, extra = load_archive(args.repertoire / "archive.npz")
-    base = from_archive(archive)
     wall, cpu = float(extra.get("wall_s", np.nan)), float(extra.get("cpu_s", np.nan))
     repertoire = {"cells_filled": len(archive), "evaluations": archive.evaluations, "wall_s": round(wall, 1),
                   "cpu_s": round(cpu, 1), "workers": int(extra.get("workers", 0)),
@@ -104,39 +146,15 @@ def main() -> None:
     intact = judge({}, load_description(), args.hold_s, args.speed)
     _log(f"intact: {intact}")
     root = args.out or Path(tempfile.mkdtemp(prefix="bench_damage_"))
-    rows = []
-    for kind, legs in cases(args.quick, args.cases):
-        name = "+".join(legs) + f" {kind}"
-        folder = root / name.replace(" ", "_").replace("+", "")
-        folder.mkdir(parents=True, exist_ok=True)
-        path = damaged_description(faults_of(kind, legs), folder)
-        desc = load_description(path)
-        candidates = list(base)
-        first = None
-        if not args.no_seed:
-            labels = labels_of(kind, legs)
-            candidates.append(fault_aware(desc, lost_legs_of(labels), prior=max(c.prior for c in base), dragging=dragging_of(labels)))
-            first = len(candidates) - 1
-        adaptation = Adaptation(candidates, budget_s=args.budget_s, first=first)
-        opts = RunOptions(backend="sim", description=path)
-        t0 = time.perf_counter()
-        run_adaptation(adaptation, opts, folder, speed_mps=args.speed, walk_s=args.walk_s, echo=_log)
-        best = adaptation.best
-        chosen = candidates[best.index]
-        before = judge({}, desc, args.hold_s, args.speed)
-        after = judge(adaptation.best_gait, desc, args.hold_s, args.speed)
-        ratio = after["speed_mps"] / intact["speed_mps"]
-        three = len(legs) == 3
-        straight = abs(after["drift_deg_per_m"]) <= 2.0
-        ok = not after["fell"] and (ratio >= 0.4 if three else ratio >= 0.85 and straight)
-        row = {"case": name, "trials": len(adaptation.trials), "robot_s": round(adaptation.robot_s, 1),
-               "stopped": adaptation.reason, "notes": [] if args.no_seed else drag_notes(dragging_of(labels_of(kind, legs))),
-               "chosen": chosen.label, "heading_trim": round(best.heading_trim, 4),
-               "measured_by_slam_mps": round(best.performance, 4), "measured_drift_deg_per_m": round(best.drift_deg_per_m, 2),
-               "intact_gait_on_damage": before, "adapted": after, "speed_ratio": round(ratio, 3), "meets_target": bool(ok),
-               "wall_s": round(time.perf_counter() - t0, 1)}
-        rows.append(row)
-        _log(json.dumps(row))
+    jobs = [(kind, legs, args, root, intact["speed_mps"]) for kind, legs in cases(args.quick, args.cases)]
+    if args.workers > 1:  # each case is its own damaged twin: independent processes, results in case order
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            rows = list(pool.map(adapt_case, jobs))
+    else:
+        rows = [adapt_case(job) for job in jobs]
     robot_s = [r["robot_s"] for r in rows]
     trials = [r["trials"] for r in rows]
     out = {
