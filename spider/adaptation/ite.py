@@ -13,11 +13,12 @@ tell, until ``done``). The chosen gait is the best measured one, with its headin
 
 Heading drift counts twice. A trial's score (what the GP learns and the choice ranks) is the
 repertoire's performance (speed minus 2 m/s per rad/s of turn) less ``drift_cost`` m/s per deg/m of
-drift beyond the tolerance. And a trial whose speed is enough to stop on but drifts is followed by a
+drift beyond the tolerance (up to 10 deg/m of it). And a trial whose speed is enough to stop on but drifts is followed by a
 *trim trial* of the same candidate: the gait with a ``heading_trim`` (gait/params.py, a left/right
 stance stroke overlay that leaves the candidate's own parameters and descriptor alone) set from
 the drift SLAM measured: t' = t - drift / gain, the gain first ``TRIM_GAIN_DEG_PER_M`` and then the
-secant of the candidate's own trims. At most ``max_trims`` trims per candidate.
+secant of the candidate's own trims. At most ``max_trims`` trims per candidate, and none for a gait
+turning more than 20 deg/m (that is a spin a stroke trim cannot undo).
 
 Defaults: alpha 0.9 and a Matern 5/2 kernel of length 0.4 in descriptor units as in the paper;
 the kernel amplitude sigma is 0.1 m/s (the spread of the repertoire's speeds) and ``kappa`` = 1
@@ -37,6 +38,8 @@ from spider.adaptation.gp import posterior
 
 TRIM_GAIN_DEG_PER_M = 170.0  # drift per unit heading_trim, measured on the intact tetrapod at 0.2 m/s in the twin
 MAX_TRIM = 0.3  # as gait.params.MAX_HEADING_TRIM
+TRIMMABLE_DRIFT_DEG_PER_M = 20.0  # a gait that turns faster than this is spinning, not drifting: it is not trimmed
+DRIFT_EXCESS_CAP_DEG_PER_M = 10.0  # the score's drift term stops growing here (the turn term already sinks a spin)
 
 
 @dataclass
@@ -175,19 +178,20 @@ class Adaptation:
         index = int(index)
         perf = float(performance) if np.isfinite(performance) else -1.0  # a fall or a lost estimate: as bad as it gets
         drift = float(drift_deg_per_m)
-        excess = max(abs(drift) - self.max_drift, 0.0) if np.isfinite(drift) else 0.0
-        trial = Trial(index, max(perf - self.drift_cost * excess, -1.0), float(speed_mps), float(turn_rad), float(robot_s), dict(detail or {}),
+        excess = min(max(abs(drift) - self.max_drift, 0.0), DRIFT_EXCESS_CAP_DEG_PER_M) if np.isfinite(drift) else 0.0
+        trial = Trial(index, perf - self.drift_cost * excess, float(speed_mps), float(turn_rad), float(robot_s), dict(detail or {}),
                       drift, float(self.trims[index]), self.gait_of(index))
         self.trials.append(trial)
         self._retrim = None
-        if excess > 0.0 and perf > -1.0:
+        if excess > 0.0 and abs(drift) <= TRIMMABLE_DRIFT_DEG_PER_M:
             mine = [t for t in self.trials if t.index == index]
             mu, _ = self.predict()
             untried = np.ones(len(mu), dtype=bool)
             untried[[t.index for t in self.trials]] = False
             bar = self.alpha * float(mu[untried].max()) if untried.any() else -np.inf
-            if len(mine) <= self.max_trims and float(speed_mps) >= bar:  # the speed is what a trim keeps
-                self.trims[index] = self._next_trim(mine)
+            trim = self._next_trim(mine)
+            if len(mine) <= self.max_trims and float(speed_mps) >= bar and trim != trial.heading_trim:  # the speed is what a trim keeps
+                self.trims[index] = trim
                 self._retrim = index
         return trial
 
