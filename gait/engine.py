@@ -11,7 +11,12 @@ put down, the working legs walk a re-phased pattern (gait/lost_legs.py) and the 
 along a schedule that keeps the CoM inside the support polygon (gait/body.py). A change of the lost
 set is taken while standing: a walking robot stops, folds (or puts down) the leg, then walks on.
 Every tick the static stability margin of the body origin over the stance feet is computed
-(gait/stability.py) and exposed as ``stability_margin_m``.
+(gait/stability.py) and exposed as ``stability_margin_m``. A dragging leg (``dragging_legs``, a lost
+leg whose femur cannot lift it) is trailed with its coxa along the walk instead of folded.
+
+The heading trim (``heading_trim`` t) overlays any pattern: the left legs' stance stroke is scaled
+by 1 - t and the right legs' by 1 + t (on top of a custom pattern's own stride scales), which turns
+the body open loop against a damaged robot's drift; the commanded twist and the odometry are unchanged.
 
 The "custom" pattern (``pattern: custom`` with a ``custom:`` block, gait.params.CustomGait) gives
 every leg its own phase offset, duty, stride scale and neutral placement, and holds a body shift:

@@ -22,13 +22,21 @@ which some order keeps the CoM inside the support polygon with ``min_margin_m`` 
 - the order's margin must also hold walking straight ahead at its longest stride (the shift
   planned for it, gait/body.py), and the body shifts keep every stance foot within reach.
 
+Each foot swings in ``fault_swing_time_s`` (0.25 s) under a swing-speed limit of
+``fault_max_swing_speed_mps`` (0.5 m/s) instead of the intact gait's 0.4 s and 0.26 m/s: with fewer
+legs the duty is longer, and at the intact limits six legs with two in swing (duty 2/3) could not
+pass 0.13 m/s. The DS3218s' no-load speed (6.5 rad/s, modelled in the twin) allows it; the twin's
+walks measure it (89-102 % of the intact speed for every pair lost, scripts/bench_damage.py).
 With the description's geometry that gives, for any one leg lost, seven legs with three in swing
-(duty 4/7, 0.195 m/s at the swing limit; planned margin 0.070-0.078 m at that speed) and, for
-L2 + L3 lost, six legs with two in swing (duty 2/3, 0.13 m/s; 0.028 m). When no w reaches
-``min_margin_m`` (three legs lost on one side cannot be statically stable within the body shift
-limit) the best-scoring pattern is taken anyway, the one with more support on a tie, and its
-margin says how far off it is. The cycle keeps the swing time of the configured pattern, so a
-foot's swing is as fast as in the intact gait.
+(duty 4/7, cycle 0.58 s; planned margin 0.071-0.080 m) and, for two lost, six legs with two in swing
+(duty 2/3, cycle 0.75 s; 0.016-0.062 m), or three for L2 + R2 and L3 + R3 (duty 1/2; 0.018, 0.021 m),
+all at the full 0.2 m/s command. When no w reaches ``min_margin_m`` (three legs lost on one side
+cannot be statically stable: with the side's last leg in the air the CoM is outside every polygon
+of the other side's feet, which stay outboard of their mounts) the best-scoring pattern is taken
+anyway, the one with more support on a tie, and its margin says how far off it is.
+
+A lost leg that cannot be lifted (``dragging_legs``: its femur limp or stuck, spider.adaptation.specs)
+is not folded but trailed: ``drag_q`` turns its coxa to point behind the walking direction.
 """
 
 from __future__ import annotations
