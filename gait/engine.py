@@ -11,7 +11,12 @@ put down, the working legs walk a re-phased pattern (gait/lost_legs.py) and the 
 along a schedule that keeps the CoM inside the support polygon (gait/body.py). A change of the lost
 set is taken while standing: a walking robot stops, folds (or puts down) the leg, then walks on.
 Every tick the static stability margin of the body origin over the stance feet is computed
-(gait/stability.py) and exposed as ``stability_margin_m``.
+(gait/stability.py) and exposed as ``stability_margin_m``. A dragging leg (``dragging_legs``, a lost
+leg whose femur cannot lift it) is trailed with its coxa along the walk instead of folded.
+
+The heading trim (``heading_trim`` t) overlays any pattern: the left legs' stance stroke is scaled
+by 1 - t and the right legs' by 1 + t (on top of a custom pattern's own stride scales), which turns
+the body open loop against a damaged robot's drift; the commanded twist and the odometry are unchanged.
 
 The "custom" pattern (``pattern: custom`` with a ``custom:`` block, gait.params.CustomGait) gives
 every leg its own phase offset, duty, stride scale and neutral placement, and holds a body shift:
@@ -20,6 +25,8 @@ lost legs override its rhythm with the re-phased pattern, as for any other.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -30,7 +37,7 @@ from gait.foot_trajectory import (
 )
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet, planar_reach
 from gait.limits import limit_twist, slew_twist
-from gait.lost_legs import MIN_LEGS, FaultPattern, fault_pattern, folded_q, working_legs
+from gait.lost_legs import MIN_LEGS, FaultPattern, drag_q, fault_pattern, folded_q, working_legs
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import CUSTOM, custom_pattern, leg_phases, pattern
@@ -65,8 +72,10 @@ class GaitEngine:
         self.mode = "stand"
         self.lost = ~working_legs(params.lost_legs)  # (8,) bool: folded, never put down
         self.fault: FaultPattern | None = None  # the re-phased pattern while legs are lost
+        self._fault_limits: tuple[GaitParams, GaitParams] | None = None  # (params, params with the re-phased swing limit)
         self._lost_request: frozenset[int] | None = None  # a new lost set, taken at the next standing moment
         self._fold_q = np.tile(folded_q(geom), (8, 1))  # (8, 3) commanded joints of the lost legs [rad]
+        self.dragging = np.isin(np.arange(8), params.dragging_legs)  # (8,) bool: lost legs that cannot be lifted
         self.shift = np.zeros(2)  # body shift (x, y) in the walking frame [m] (0 while no leg is lost)
         self._shift_goal = np.zeros(2)
         self._entry_phi: float | None = None  # walking start with lost legs: the entry phase being shifted to
@@ -269,16 +278,26 @@ class GaitEngine:
             self.pattern = custom_pattern(c.offsets, c.mean_duty, self.cycle_time_s)
             self._leg_duty, self._stride_scale = np.array(c.duty), np.array(c.stride_scale)
             self.duty = float(self._leg_duty.max())  # the longest stance sets the stride and swing-speed limits
-            return
         else:
             self.fault = None
             self.pattern = pattern(name)
             self.cycle_time_s, self.duty = self.params.cycle(name)
-        self._leg_duty = self._stride_scale = None
+            self._leg_duty = self._stride_scale = None
+        if self.params.heading_trim:  # the heading trim is an overlay on whatever stroke the pattern has
+            base = np.ones(8) if self._stride_scale is None else self._stride_scale
+            self._stride_scale = base * trim_scale(self.params.heading_trim)
 
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
-        cycle_s, duty = self.params.cycle(self._base_pattern)
-        return fault_pattern(lost, self.neutral[:, :2], (1.0 - duty) * cycle_s, self.params, self.reach)
+        return fault_pattern(lost, self.neutral[:, :2], self.params.fault_swing_time_s, self._limits(True), self.reach)
+
+    def _limits(self, lost: bool) -> GaitParams:
+        """The params whose limits bound the twist: a re-phased pattern swings at ``fault_max_swing_speed_mps``."""
+        p = self.params
+        if not lost or p.fault_max_swing_speed_mps == p.max_swing_speed_mps:
+            return p
+        if self._fault_limits is None or self._fault_limits[0] is not p:
+            self._fault_limits = (p, replace(p, max_swing_speed_mps=p.fault_max_swing_speed_mps))
+        return self._fault_limits[1]
 
     def _take_lost(self, new: frozenset[int]) -> None:
         """Standing: fold the newly lost legs (from where they are), put restored ones down at neutral."""
@@ -294,11 +313,23 @@ class GaitEngine:
     def _fold(self, dt: float) -> None:
         """Lost legs slew to the folded pose at the single-leg joint speed."""
         step = self.params.joint_speed_rad_s * dt
-        target = folded_q(self.geom)
-        self._fold_q[self.lost] += np.clip(target - self._fold_q[self.lost], -step, step)
+        target = self._fold_targets()
+        self._fold_q[self.lost] += np.clip(target[self.lost] - self._fold_q[self.lost], -step, step)
+
+    def _fold_targets(self) -> np.ndarray:
+        """(8, 3) the pose each lost leg is held in: folded, or for a dragging leg trailing the walk (gait/lost_legs.py)."""
+        fold = folded_q(self.geom)
+        target = np.tile(fold, (8, 1))
+        drag = self.dragging & self.lost
+        if drag.any():
+            v = self.target_twist[:2] if self.target_twist[:2].any() else self.twist[:2]
+            heading = float(np.arctan2(v[1], v[0])) if np.hypot(v[0], v[1]) > 1e-3 else None
+            for leg in np.flatnonzero(drag).tolist():
+                target[leg] = drag_q(self.geom, leg, fold, heading)
+        return target
 
     def _folded(self) -> bool:
-        return bool(np.all(np.abs(self._fold_q[self.lost] - folded_q(self.geom)) < 1e-6))
+        return bool(np.all(np.abs(self._fold_q[self.lost] - self._fold_targets()[self.lost]) < 1e-6))
 
     def shift_schedule(self) -> ShiftSchedule:
         """The body shift planned over the cycle (gait/body.py) for the executed twist while walking (the target's
@@ -359,15 +390,16 @@ class GaitEngine:
 
         Keyed on values, not on events: a caller may also set ``duty``, ``cycle_time_s`` or ``params`` directly.
         """
-        p, d, T = self.params, self.duty, self.cycle_time_s
+        p, d, T = self._limits(self.fault is not None), self.duty, self.cycle_time_s
         wanted = self._wanted_twist()
         key = (*wanted.tolist(), d, T, p.max_speed_mps, p.max_yaw_rate_rad_s, p.max_stride_m, p.max_swing_speed_mps)
         if key != self._targets_key:
             ahead = limit_twist(wanted, self.neutral[:, :2], d, T, p)
-            if self._leg_duty is None:
+            if self._stride_scale is None:
                 touch = touchdown_targets(self.neutral[:, :2], ahead, d * T)  # stance centred on neutral
             else:  # each leg's own stance time and stroke
-                touch = touchdown_targets(self.neutral[:, :2], ahead, (self._leg_duty * self._stride_scale * T)[:, None])
+                duty = d if self._leg_duty is None else self._leg_duty
+                touch = touchdown_targets(self.neutral[:, :2], ahead, (duty * self._stride_scale * T)[:, None])
             ahead.flags.writeable = touch.flags.writeable = False  # shared between ticks
             self._targets_key, self._targets_value = key, (ahead, touch)
         return self._targets_value
@@ -544,6 +576,15 @@ class GaitEngine:
             self.feet[lost] = feet_in_walk(self.foot_targets[lost], self.body_pose)
         self.ik_clamped_ticks += len(ok) - int(np.count_nonzero(ok))
         self.q = q
+
+
+def trim_scale(trim: float) -> np.ndarray:
+    """Per-leg stance stroke scale (8,) of a heading trim: left legs (L1..L4) 1 - trim, right legs (R1..R4) 1 + trim.
+
+    The right feet then push the ground back faster than the left ones: the body yaws left (CCW,
+    positive in ROS) by about trim x speed / half the track, while the feet slip by the difference.
+    """
+    return np.concatenate([np.full(4, 1.0 - trim), np.full(4, 1.0 + trim)])
 
 
 def _placed(geom: LegGeometry, neutral: np.ndarray, custom) -> np.ndarray:

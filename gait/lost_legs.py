@@ -22,13 +22,21 @@ which some order keeps the CoM inside the support polygon with ``min_margin_m`` 
 - the order's margin must also hold walking straight ahead at its longest stride (the shift
   planned for it, gait/body.py), and the body shifts keep every stance foot within reach.
 
+Each foot swings in ``fault_swing_time_s`` (0.25 s) under a swing-speed limit of
+``fault_max_swing_speed_mps`` (0.5 m/s) instead of the intact gait's 0.4 s and 0.26 m/s: with fewer
+legs the duty is longer, and at the intact limits six legs with two in swing (duty 2/3) could not
+pass 0.13 m/s. The DS3218s' no-load speed (6.5 rad/s, modelled in the twin) allows it; the twin's
+walks measure it (89-102 % of the intact speed for every pair lost, scripts/bench_damage.py).
 With the description's geometry that gives, for any one leg lost, seven legs with three in swing
-(duty 4/7, 0.195 m/s at the swing limit; planned margin 0.070-0.078 m at that speed) and, for
-L2 + L3 lost, six legs with two in swing (duty 2/3, 0.13 m/s; 0.028 m). When no w reaches
-``min_margin_m`` (three legs lost on one side cannot be statically stable within the body shift
-limit) the best-scoring pattern is taken anyway, the one with more support on a tie, and its
-margin says how far off it is. The cycle keeps the swing time of the configured pattern, so a
-foot's swing is as fast as in the intact gait.
+(duty 4/7, cycle 0.58 s; planned margin 0.071-0.080 m) and, for two lost, six legs with two in swing
+(duty 2/3, cycle 0.75 s; 0.016-0.062 m), or three for L2 + R2 and L3 + R3 (duty 1/2; 0.018, 0.021 m),
+all at the full 0.2 m/s command. When no w reaches ``min_margin_m`` (three legs lost on one side
+cannot be statically stable: with the side's last leg in the air the CoM is outside every polygon
+of the other side's feet, which stay outboard of their mounts) the best-scoring pattern is taken
+anyway, the one with more support on a tie, and its margin says how far off it is.
+
+A lost leg that cannot be lifted (``dragging_legs``: its femur limp or stuck, spider.adaptation.specs)
+is not folded but trailed: ``drag_q`` turns its coxa to point behind the walking direction.
 """
 
 from __future__ import annotations
@@ -161,6 +169,23 @@ def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy:
     legs = np.isin(np.arange(8), order)
     return shift_schedule(offsets, duty, cycle_s, legs, neutral_xy, ahead, p.swing_end_velocity_frac, p.max_body_shift_m,
                           p.body_shift_speed_mps, reach=reach).margin_m
+
+
+def drag_q(geom: LegGeometry, leg: int, fold: np.ndarray, walk_heading_rad: float | None) -> np.ndarray:
+    """The pose (3,) [rad] commanded to a lost leg that cannot be lifted (its femur limp): it drags on the floor.
+
+    The coxa turns the leg to trail behind the walking direction (``walk_heading_rad`` in the body
+    frame; None: standing, the coxa straight), as far as its limits allow, so the foot is towed
+    along the leg rather than scraped sideways; femur and tibia are told the folded pose (the
+    femur cannot hold it, the tibia tucks the foot in).
+    """
+    q = np.array(fold, dtype=float)
+    if walk_heading_rad is not None:
+        trail = (walk_heading_rad + math.pi - float(geom.yaw[leg]) + math.pi) % (2 * math.pi) - math.pi
+        q[0] = float(np.clip(trail, geom.lower[0], geom.upper[0]))
+    else:
+        q[0] = float(np.clip(0.0, geom.lower[0], geom.upper[0]))
+    return q
 
 
 def clearance_m(geom: LegGeometry, body_height_m: float, foot_ball_m: float) -> float:
