@@ -10,6 +10,7 @@ and stays off while the robot walks; restoring puts it back on the floor.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from pathlib import Path
@@ -119,7 +120,8 @@ def test_l3_missing_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowle
     assert page.locator("#twin-alarm").get_attribute("data-kind") == "damage"
     drawn = page.evaluate("station.twin.drawn")  # walking: the twin's window on the map and the residual strip have points
     assert drawn["predicted"] >= 5 and drawn["estimated"] >= 5, drawn
-    assert int(page.locator("#twin-plot").get_attribute("data-points")) >= 10, drawn
+    # the strip gains a point per residual window (0.5 s): the alarm can come before ten of them on a quiet machine
+    page.wait_for_function("Number(document.querySelector('#twin-plot').dataset.points) >= 10", timeout=60000)
     assert page.locator("#twin-plot-box").is_visible() and "twin predicted" in page.locator("#map-legend").inner_text()
     page.click("#map-centre")  # as a person looks closer: the twin's 5 s window is half a metre
     box = page.locator("#map").bounding_box()
@@ -127,7 +129,9 @@ def test_l3_missing_walking_forward_raises_a_damage_alarm_naming_l3_and_acknowle
     for _ in range(6):
         page.mouse.wheel(0, -100)
     page.wait_for_timeout(300)
-    page.screenshot(path=str(DOCS / "station.png"))  # docs/station.md and the README: the first screen with the twin's alarm
+    # docs/station.md and the README show this screen: SPIDER_DOCS_SHOTS=1 refreshes docs/station.png, else it goes to tmp
+    shot = DOCS / "station.png" if os.environ.get("SPIDER_DOCS_SHOTS") else damaged["shots"] / "station_twin_alarm.png"
+    page.screenshot(path=str(shot))
     # the diagnosis replays the last 5 s under 64 hypotheses in a worker thread: seconds of CPU, minutes of wall time when
     # the machine is loaded (the station's own real-time threads come first). The person stands the robot and closes the
     # page meanwhile (a headless browser drawing the panel at 10 Hz is most of a core); the server keeps the alarm.
