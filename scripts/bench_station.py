@@ -17,6 +17,10 @@
 - loop_thread: the scheduling the loop's thread got (SCHED_FIFO 10 when permitted, as `spider station`).
 - server_cpu_pct_one_browser: CPU time of the web server's threads (uvicorn's event loop and its
   worker threads: every thread but the loop, SLAM and this script's) per wall second, one browser.
+- twin_in_station: `spider station --shadow` on the sim, one browser, the robot walking forward
+  (the page's latched Forward) for --twin-seconds of wall time: the shadow twin's own CPU (its
+  thread's time: predictor, residual, alarm; spider/twin/shadow.py) per wall second, in % of one
+  core (issue 22's budget: 15 %), with its dropped snapshots and the loop's overruns meanwhile.
 """
 
 from __future__ import annotations
@@ -166,6 +170,24 @@ def bench_sim(args, tmp: Path) -> dict:
     return out
 
 
+def bench_twin_in_station(args, tmp: Path) -> dict:
+    with running_station(tmp / "twin", shadow=True) as (station, session, probe, base), browser() as b:
+        page = open_panel(b, base, station.token)
+        time.sleep(3.0)
+        twin = session.twin
+        page.click("[data-drive=forward]")  # latched: the robot walks until Stop
+        page.wait_for_function("station.last.state.panel.walking", timeout=10000)
+        print(f"bench_station: the shadow twin, walking, {args.twin_seconds} s", file=sys.stderr, flush=True)
+        c0, w0, ov0, d0, load0 = twin.cpu_s, time.perf_counter(), overruns(session), twin.dropped, os.getloadavg()[0]
+        time.sleep(args.twin_seconds)
+        wall = time.perf_counter() - w0
+        out = {"wall_s": round(wall, 1), "twin_cpu_pct_of_a_core": round(100 * (twin.cpu_s - c0) / wall, 2),
+               "twin_dropped": twin.dropped - d0, "tick_overruns": overruns(session) - ov0,
+               "alarms": len(twin.metrics().get("alarms", [])), "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
+        page.keyboard.press(" ")
+        return {"twin_in_station": out}
+
+
 def bench_link(args, tmp: Path) -> dict:
     from spider.link.keys import load_key
 
@@ -193,11 +215,15 @@ def main() -> int:
     ap.add_argument("--cpu-seconds", type=float, default=20.0, help="server CPU window with one browser [wall s] (default 20)")
     ap.add_argument("--clicks", type=int, default=100, help="clicks per backend (default 100)")
     ap.add_argument("--no-link", action="store_true", help="skip the udp:// part")
+    ap.add_argument("--twin-seconds", type=float, default=30.0, help="the shadow twin's CPU in the station, walking [wall s] (default 30)")
+    ap.add_argument("--only-twin", action="store_true", help="only the shadow twin's part")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         result = {"host_cpus": os.cpu_count(), "load_avg_1min": round(os.getloadavg()[0], 2)}
-        result.update(bench_sim(args, Path(d)))
-        if not args.no_link:
+        if not args.only_twin:
+            result.update(bench_sim(args, Path(d)))
+        result.update(bench_twin_in_station(args, Path(d)))
+        if not args.no_link and not args.only_twin:
             result.update(bench_link(args, Path(d)))
         result["load_avg_1min_end"] = round(os.getloadavg()[0], 2)
     print(json.dumps(result))

@@ -288,14 +288,17 @@ def test_while_adapt_drives_the_watchdog_a_closed_page_a_take_over_and_a_watcher
 
 
 def test_without_a_repertoire_the_adapt_button_is_disabled_and_its_tooltip_says_how_to_get_one(rig, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # no runs/repertoire here: the default folder `spider adapt` uses is missing
+    monkeypatch.chdir(tmp_path)  # no runs/repertoire here, and (below) no shipped data/repertoire: an install without it
+    import spider.paths
+
+    monkeypatch.setattr(spider.paths, "REPERTOIRE_DIR", tmp_path / "data" / "repertoire")
     with running_station(tmp_path) as (station, session, probe, base):
         if True:  # the module's browser (Playwright's sync API runs one at a time), a page on this second station
             page = open_panel(rig["browser"], base, station.token)
             page.wait_for_function("document.getElementById('adapt').title.length > 0", timeout=10000)
             assert page.evaluate("document.getElementById('adapt').disabled") is True
             tip = page.evaluate("document.getElementById('adapt').title")
-            assert tip == ("no gait repertoire in runs/repertoire: build one with `spider repertoire --out runs/repertoire`, "
+            assert tip == (f"no gait repertoire in {tmp_path / 'data' / 'repertoire'}: build one with `spider repertoire --out runs/repertoire`, "
                            "or start the station with --repertoire DIR"), tip
             assert "spider repertoire --out" in page.locator("#adapt-info").inner_text()
             assert station.adapt.start() == {"ok": False, "reason": tip}  # nor does a message start it

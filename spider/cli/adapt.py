@@ -34,8 +34,9 @@ EXAMPLES = """examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", default="sim", help="sim, real or udp://HOST:PORT (default sim)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--repertoire", type=Path, default=Path("runs/repertoire"),
-                   help="a `spider repertoire` output folder (its archive.npz; default runs/repertoire)")
+    p.add_argument("--repertoire", type=Path, default=None,
+                   help="a `spider repertoire` output folder (its archive.npz; default runs/repertoire if it is there, "
+                        "else the repertoire shipped in data/repertoire)")
     p.add_argument("--budget-s", type=float, default=120.0, help="robot time the trials may take [s] (default 120)")
     p.add_argument("--max-trials", type=int, default=15, help="most trials (default 15)")
     p.add_argument("--alpha", type=float, default=0.9, help="stop when measured >= alpha x best prediction (default 0.9)")
@@ -62,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.budget_s > 0 or args.max_trials < 1 or not 0 < args.alpha <= 1 or not args.walk_s > 1 or not args.speed_mps > 0:
         raise ConfigError("--budget-s and --speed-mps must be > 0, --walk-s > 1, --max-trials >= 1 and --alpha in (0, 1]")
     lost = lost_legs_of(args.seed_diagnosis)
+    if args.repertoire is None:
+        from spider.paths import default_repertoire
+
+        args.repertoire = default_repertoire()
     archive_path = args.repertoire / "archive.npz"
     if not archive_path.is_file():
         raise ConfigError(f"--repertoire {args.repertoire}: no archive.npz there (build one with `spider repertoire --out DIR`)")

@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds (default: until Ctrl-C)")
     parser.add_argument("--description", type=Path, default=None, help="robot description YAML for sim and real, faults too in the sim (default models/spider.yaml)")
     parser.add_argument("--repertoire", type=Path, default=None,
-                        help="gait repertoire for the \"adapt\" button: a `spider repertoire` folder (default runs/repertoire, "
-                             "as `spider adapt`; without one the button is disabled)")
+                        help="gait repertoire for the \"adapt\" button: a `spider repertoire` folder (default as `spider adapt`: "
+                             "runs/repertoire if it is there, else data/repertoire; without one the button is disabled)")
     parser.add_argument("--adapt-budget-s", type=float, default=120.0, help="robot time an adaptation may take [s] (default 120)")
     from spider.cli.localize import add_map_arguments
     from spider.cli.run import add_shadow_arguments
@@ -82,16 +82,16 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     session.extra_config["station"] = True
     desc = session.robot.description
     panel.geom = desc.geometry()
+    from spider.paths import default_repertoire
     from spider.station.adapt_runner import AdaptConfig, AdaptRunner
 
-    runner = AdaptRunner(session, panel, candidates, adapt or AdaptConfig(), repertoire=repertoire or DEFAULT_REPERTOIRE,
+    runner = AdaptRunner(session, panel, candidates, adapt or AdaptConfig(), repertoire=repertoire or default_repertoire(),
                          unavailable=unavailable, description_path=description)
     station = Station(session, panel, limits_for(desc, desc.gait_params()), adapt=runner)
     prepare_wall_clock_process()  # heap frozen (a full GC would hold the GIL ~0.1 s), 1 ms GIL switches (spider/session/realtime.py)
     return session, station
 
 
-DEFAULT_REPERTOIRE = Path("runs/repertoire")  # as `spider adapt --repertoire`
 
 
 def load_repertoire(path: Path | None) -> tuple[list, str]:
@@ -101,8 +101,11 @@ def load_repertoire(path: Path | None) -> tuple[list, str]:
     from spider.adaptation.map_elites import load_archive
     from spider.errors import ConfigError
 
-    folder = DEFAULT_REPERTOIRE if path is None else Path(path)
+    from spider.paths import default_repertoire
+
+    folder = default_repertoire() if path is None else Path(path)
     how = "build one with `spider repertoire --out runs/repertoire`, or start the station with --repertoire DIR"
+    # (the shipped data/repertoire is the fallback; only a checkout without it reaches "no gait repertoire")
     if not (folder / "archive.npz").is_file():
         if path is not None:
             raise ConfigError(f"--repertoire {path}: no archive.npz there (build one with `spider repertoire --out DIR`)")
