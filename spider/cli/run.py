@@ -68,7 +68,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_shadow_arguments(parser: argparse.ArgumentParser) -> None:
-    """--shadow / --no-shadow and --shadow-description (`spider run`, `spider teleop`, `spider station`)."""
+    """--shadow / --no-shadow, --shadow-description and --adapt (`spider run`, `spider teleop`, `spider station`)."""
     shadow = parser.add_mutually_exclusive_group()
     shadow.add_argument("--shadow", dest="shadow", action="store_true", default=None,
                         help="run the shadow twin: a nominal twin fed the same joint targets, alarms on damage, slip, "
@@ -76,6 +76,9 @@ def add_shadow_arguments(parser: argparse.ArgumentParser) -> None:
     shadow.add_argument("--no-shadow", dest="shadow", action="store_false", help="no shadow twin")
     parser.add_argument("--shadow-description", type=Path, default=None,
                         help="the shadow's nominal robot description (default models/spider.yaml; its faults are ignored)")
+    parser.add_argument("--adapt", action="store_true",
+                        help="take the shadow twin's offers on its own: a diagnosis naming a leg's fault makes the gait "
+                             "walk without that leg (LegLost); needs the shadow")
 
 
 def options_from_args(args: argparse.Namespace) -> RunOptions:
@@ -84,6 +87,7 @@ def options_from_args(args: argparse.Namespace) -> RunOptions:
         seed=args.seed, out=args.out, rrd=args.rrd, viz=args.viz, realtime=args.realtime, record=args.record,
         progress=not args.quiet, key=args.key, description=args.description, lidar_port=args.lidar_port,
         no_lidar=args.no_lidar, shadow=args.shadow, shadow_description=args.shadow_description,
+        adapt=args.adapt,
     )
 
 

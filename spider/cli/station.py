@@ -34,12 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from spider.cli.localize import add_map_arguments
     from spider.cli.run import add_shadow_arguments
 
-    add_shadow_arguments(parser)  # --shadow / --no-shadow, --shadow-description
+    add_shadow_arguments(parser)  # --shadow / --no-shadow, --shadow-description, --adapt
     add_map_arguments(parser)  # --map MAP.yaml [--initial-pose X,Y,YAW | --global]: localise instead of mapping
 
 
 def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: str | None = None, out: Path | None = None,
-          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None) -> Any:
+          map_args: argparse.Namespace | None = None, shadow: bool | None = None, shadow_description: Path | None = None,
+          adapt: bool = False) -> Any:
     """(session, station): the run (spider.session.session: robot, stack with the panel as its person, state
     stream, loop paced by the wall clock with SLAM beside it) and the panel's server side.
     The loop ends when ``station.panel.done`` is set (``--duration``) or on Ctrl-C."""
@@ -56,7 +57,7 @@ def build(backend: str = "sim", world: str | None = None, seed: int = 0, key: st
     warm_up_slam()  # numba compiles (or loads) the matcher now, not in the first seconds of the loop
     panel = PanelSource(None)
     opts = RunOptions(backend=backend, world=world, seed=seed, out=out, key=key, realtime=True, progress=False,
-                      shadow=shadow, shadow_description=shadow_description)
+                      shadow=shadow, shadow_description=shadow_description, adapt=adapt)
     desc0 = load_description()
     params = desc0.gait_params()
     # a map click is a Goal: the navigator plans beside the loop (its own thread), the panel's Stop cancels it
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     check_bindable(*args.bind, reuse_address=True, flag="--bind")  # the port is free and the address ours, before the robot opens
     from spider.station.server import ServerThread
     session, station = build(args.backend, args.world, args.seed, args.key, args.out, map_args=args,
-                             shadow=args.shadow, shadow_description=args.shadow_description)
+                             shadow=args.shadow, shadow_description=args.shadow_description, adapt=args.adapt)
     host, port = args.bind
     server = ServerThread(station.app, host, port).start()
     if host not in ("127.0.0.1", "localhost", "::1"):

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         backend=args.backend, world=args.world, duration_s=args.duration if args.duration else float("inf"), seed=args.seed,
         out=args.out, rrd=args.rrd, viz=args.viz, realtime=True, record=args.record, key=args.key, progress=False,
         description=args.description, lidar_port=args.lidar_port, no_lidar=args.no_lidar,
-        shadow=args.shadow, shadow_description=args.shadow_description,
+        shadow=args.shadow, shadow_description=args.shadow_description, adapt=args.adapt,
     )
     print(help_text(), end="", flush=True)  # before raw mode: the terminal still turns "\n" into "\r\n"
     keys = TerminalKeys()  # raw mode until the run ends

@@ -33,6 +33,7 @@ from typing import Callable
 import numpy as np
 
 import se2
+from gait.lost_legs import MIN_LEGS
 from spider.errors import SpiderError
 from spider.robot.hal import CONTROL_RATE_HZ, BackendStatus, LidarModeControl, Robot
 from spider.runtime.pacing import make_pace
@@ -41,7 +42,9 @@ from spider.runtime.protocols import (
 )
 from spider.runtime.scan_feed import ScanFeed
 from spider.runtime.stream import ScanEvent, Snapshot, StateStream
-from spider.runtime.vocabulary import Command, GlobalLocalize, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose
+from spider.runtime.vocabulary import (
+    Command, GlobalLocalize, LegLost, LidarMode, LoopCommand, ServoPower, SetMapping, SetPose, leg_index,
+)
 
 Action = Callable[["ControlLoop"], object]  # something evaluation does to the run at a given time
 
@@ -61,6 +64,7 @@ class LoopConfig:
     map_resolution_m: float = 0.05
     debug_period_s: float = math.inf  # robot time between reads of the matcher's debug grids [s]; inf: never
     status_period_s: float = 1.0  # robot time between reads of the backend's status() [s]
+    adapt: bool = False  # take the twin's offers on its own (--adapt): "walk without L3" becomes LegLost(L3)
 
 
 @dataclass
@@ -113,6 +117,7 @@ class RunRecord:
     stages: StageTimes = field(default_factory=StageTimes)
     ignored: list[LoopCommand] = field(default_factory=list)  # loop commands nothing here could act on
     min_stability_margin_m: float = math.inf  # least static stability margin while powered and standing [m]
+    adapted: list[dict] = field(default_factory=list)  # offers of the twin taken (--adapt): {t_s, action, leg, diagnosis_t_s}
 
 
 # ---- the loop -----------------------------------------------------------------------------------
@@ -128,7 +133,8 @@ class ControlLoop:
         stream: the state stream the snapshots go out on.
         spawn_pose: (3,) the world pose the estimator and the odometry start at.
         truth: sim ground truth, or None off the sim (then falls are not counted).
-        twin: anything with ``status_dict() -> dict`` (the shadow twin; the navigator's status protocol), put into ``Snapshot.twin``.
+        twin: anything with ``status_dict() -> dict`` (the shadow twin; the navigator's status protocol), put into ``Snapshot.twin``;
+            with ``config.adapt`` its diagnosis' ``offer`` is taken (``_adapt``).
     """
 
     def __init__(self, robot: Robot, gait: GaitLike, stack: CommandStackLike, estimator: PoseEstimator,
@@ -173,6 +179,7 @@ class ControlLoop:
         self._backend_status: dict = {}
         self._lidar_mode: object = None  # what the backend's set_lidar_mode last returned
         self._refusal: str | None = None  # why the last loop command was refused
+        self._diagnosis_seen: object = None  # the twin's diagnosis entry whose offer was last looked at (--adapt)
         self._next_map = self._next_debug = self._next_status = -math.inf
 
     @property
@@ -245,7 +252,31 @@ class ControlLoop:
         if self._k == 0 and self.config.power_on_at_start and not isinstance(command, ServoPower):
             command = ServoPower(True)  # the first tick switches the servos on
         self._dispatch(self.stack.pop_events())
+        if self.config.adapt and self.twin is not None and self._k > 0:
+            command = self._adapt(t, command)
         return command
+
+    def _adapt(self, t: float, command: Command | None) -> Command | None:
+        """--adapt: a new diagnosis offering "walk without L3" makes this tick's command LegLost(L3), once.
+
+        The stack's gait command is held by its source and given again next tick, so the one tick it
+        yields costs nothing; the gait stops, folds the leg and walks on (gait/engine.py). An offer the
+        gait cannot take (too few legs left) is refused and said in the status, as a refused loop command is.
+        """
+        diag = self.twin.status_dict().get("diagnosis")
+        if not isinstance(diag, dict) or diag is self._diagnosis_seen or not diag.get("offer"):
+            return command
+        self._diagnosis_seen = diag
+        offer = diag["offer"]
+        leg = leg_index(offer["leg"])
+        if leg in self.gait.lost_legs:
+            return command  # taken already (a later diagnosis naming the same leg)
+        if len(set(self.gait.lost_legs) | {leg}) > 8 - MIN_LEGS:
+            self._refusal = f"{offer['action']}: refused, a statically stable gait needs {MIN_LEGS} legs"
+            return command
+        self.record.adapted.append({"t_s": round(float(t), 3), "action": str(offer["action"]), "leg": str(offer["leg"]),
+                                    "diagnosis_t_s": diag.get("t_s")})
+        return LegLost(leg)
 
     def _actuate(self, command: Command | None, q: np.ndarray) -> None:
         """Joint targets to the robot; a power switch after the gait's sit/limp pose went out."""
@@ -366,6 +397,8 @@ class ControlLoop:
             status["lidar_mode"] = self._lidar_mode
         if self._refusal is not None:
             status["refused"] = self._refusal
+        if rec.adapted:
+            status["adapted"] = rec.adapted
         return Snapshot(
             t=t, tick=rec.ticks, command=command, source=self.stack.source_name, q=q,
             phases=np.array(self.gait.phases, dtype=float), powered=self.powered, pose=pose, odom=odom, scans=scans,

@@ -24,6 +24,7 @@ class GaitLike(Protocol):
     phases: np.ndarray  # (8,) leg phases [0, 1)
     params: Any  # has body_height_m: the standing height [m]
     stability_margin_m: float  # static stability margin now [m] (CoM to the support polygon's edge; NaN while limp)
+    lost_legs: tuple[int, ...]  # legs (0..7) folded now (LegLost)
 
     def step(self, command: Command | None, dt: float) -> np.ndarray:
         """Advance ``dt`` [s] under ``command`` -> joint targets (8, 3) [rad] (a fresh array)."""

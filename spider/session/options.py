@@ -50,6 +50,7 @@ class RunOptions:
     no_lidar: bool = False  # real only: run without the lidar
     shadow: bool | None = None  # the shadow twin beside the loop; None: on for real and udp://, off for sim
     shadow_description: Path | None = None  # the shadow's NOMINAL description; None: models/spider.yaml, faults dropped
+    adapt: bool = False  # take the shadow twin's offers on its own ("walk without L3": LegLost); needs the shadow
 
 
 def shadow_on(opts: "RunOptions") -> bool:

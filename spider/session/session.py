@@ -192,6 +192,8 @@ def _shadow_description(opts: RunOptions) -> Any:
     """The shadow's nominal description when the shadow runs (faults dropped: it is what the robot should be), else None."""
     if opts.shadow_description is not None and not shadow_on(opts):
         raise ConfigError("--shadow-description needs the shadow twin (--shadow; it is off by default in the sim)")
+    if opts.adapt and not shadow_on(opts):
+        raise ConfigError("--adapt needs the shadow twin (--shadow; it is off by default in the sim)")
     if not shadow_on(opts):
         return None
     from spider.robot.description import load_description
@@ -208,7 +210,7 @@ def _make_twin(session: "Session", description: Any) -> Any:
     try:
         predictor = open_shadow_predictor(description)
     except ConfigError as exc:
-        if session.opts.shadow:  # asked for: an error before the robot moves
+        if session.opts.shadow or session.opts.adapt:  # asked for: an error before the robot moves
             raise
         # on by default (real, udp://): a robot computer without MuJoCo still runs, and says why it has no shadow
         print(f"spider: warning: no shadow twin: {exc}", file=sys.stderr, flush=True)
@@ -220,6 +222,7 @@ def _make_twin(session: "Session", description: Any) -> Any:
     if not session.threaded:
         session.stream.attach(twin)
     session.loop.twin = twin
+    session.loop.config.adapt = bool(session.opts.adapt)  # the loop takes the diagnosis' offers (LegLost)
     session.extra_config["shadow"] = {"description": str(description.source) if description.source else None,
                                       "thresholds": twin.th.to_dict()}
     return twin
@@ -330,7 +333,7 @@ def _collect(session: Session, record: RunRecord | None) -> tuple[dict, dict]:
                          "slam_engine": round(float(getattr(est, "busy_s", 0.0)), 4), "slam_finish": round(session.finish_s, 4)},
     }
     if session.twin is not None:
-        run_metrics["twin"] = session.twin.metrics()
+        run_metrics["twin"] = {**session.twin.metrics(), "adapted": list(rec.adapted)}  # offers the loop took (--adapt)
     script = session.script
     desc = session.robot.description
     config = {

@@ -7,7 +7,9 @@ rolling window (``Thresholds.window_s``) it compares the predicted motion with t
 (``Snapshot.pose``: SLAM or localisation plus odometry since its last scan), both re-anchored at
 the window's first tick (spider/twin/residual.py), and raises alarms by the rule of
 spider/twin/alarm.py. On an alarm it hands the last ``diagnosis_window_s`` to a diagnosis in a
-worker thread (replays under fault hypotheses; spider_sim/diagnosis.py in the sim) and goes on.
+worker thread (replays under fault hypotheses; spider_sim/diagnosis.py in the sim) and goes on; inline (in
+step, no wall clock) the diagnosis runs in the tick of the alarm, so its answer comes at the same robot time
+for a seed. A diagnosis whose best answer is a fault of one leg offers to walk without it (spider/twin/offer.py).
 
 A gap in the snapshots (drops) steps the predictor over the gap with the newest targets and starts
 a fresh window: a residual is never computed across ticks the predictor did not see.
@@ -21,7 +23,7 @@ whole by the twin's thread, so reading it costs the loop nothing). Its keys:
 - ``predicted_path`` / ``estimated_path``: the window's paths [[x, y], ...] in the world frame, the
   prediction re-anchored on the estimate at the window's start (for the map view);
 - ``alarm``: the alarm in force ``{"t_s", "kind", "detail"}`` or None; ``alarm_line``: one line for a status bar;
-- ``diagnosis``: ``{"t_s", "ranked": [{"fault", "p"}, ...]}``, ``{"state": "running"|"unavailable"|"failed", ...}`` or None;
+- ``diagnosis``: ``{"t_s", "ranked": [{"fault", "p"}, ...], "offer": {"action": "walk without L3", "leg", ...} | None}``, ``{"state": "running"|"unavailable"|"failed", ...}`` or None;
 - ``leg``: the leg the best hypothesis names ("L3") or None, for the legs view;
 - ``alarms``: how many so far; ``dropped``, ``gaps``: snapshots lost and windows restarted; ``thresholds``.
 """
@@ -37,6 +39,7 @@ import numpy as np
 
 from spider.runtime.stream import Snapshot, StateStream
 from spider.twin.alarm import Thresholds, classify, front_range_m, moving
+from spider.twin.offer import offer
 from spider.twin.predictor import Predictor
 from spider.twin.residual import anchored_path, window_residual
 from spider.twin.window import TwinWindow
@@ -231,12 +234,15 @@ class ShadowTwin:
         def work() -> None:
             try:
                 ranked = [{"fault": str(f), "p": round(float(p), 4)} for f, p in self.diagnose(window)]
-                entry = {"t_s": round(float(t), 3), "ranked": ranked}
+                entry = {"t_s": round(float(t), 3), "ranked": ranked, "offer": offer(ranked)}
                 self.diagnoses.append(entry)
                 self._diag_state = entry
             except Exception as exc:  # a diagnosis that fails must not take the twin down: reported, not raised
                 self._diag_state = {"state": "failed", "t_s": round(float(t), 3), "detail": f"{type(exc).__name__}: {exc}"}
 
+        if self.sub is None:  # in step (headless sim): robot time waits for it, as for SLAM in step, so a seed's run is one run
+            work()
+            return
         self._diag_thread = threading.Thread(target=work, name="shadow-diagnosis", daemon=True)
         self._diag_thread.start()
 
