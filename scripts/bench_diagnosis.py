@@ -17,7 +17,9 @@ turning 0.2 rad/s, and a diagonal 0.05/0.05 m/s; the spawn heading differs per c
 Reported: top1 / top3 (fraction of the fault cases whose true label is first / in the first three),
 the rank and probability of each case, the nominal cases' result, and per diagnosis the wall and
 CPU time (median, max) with the number of hypotheses; the machine's load average beside them (the
-2 cores are shared: CPU seconds / workers is the wall time an idle machine would give).
+2 cores are shared: CPU seconds / workers is the wall time an idle machine would give). Each window
+carries the twin lidar's scans of its span and the floor's map, so the diagnosis' scan term is in
+(``--no-scans``: the motion alone).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="only the first N fault cases (a quick look)")
     ap.add_argument("--only", default=None, help="only these cases, comma-separated labels ('L3 missing,nominal')")
+    ap.add_argument("--no-scans", action="store_true", help="score the motion alone (no scan term)")
     args = ap.parse_args()
 
     from tqdm import tqdm
@@ -56,7 +59,7 @@ def main() -> None:
     from gait.commands import Walk
     from spider.robot.description import JOINT_NAMES, load_description
     from spider.twin.window import TwinWindow
-    from spider_sim.diagnosis import diagnose, hypotheses, relative_motion
+    from spider_sim.diagnosis import COARSE_S, FINE_KEEP, diagnose, hypotheses, relative_motion
     from spider_sim.diagnosis_walk import EST_NOISE_M, EST_NOISE_RAD, walk_window
 
     desc = load_description()
@@ -77,7 +80,7 @@ def main() -> None:
         window = TwinWindow(**walked.fields)
         n_hyp = len(hypotheses(desc, window))
         wall, cpu = time.perf_counter(), time.process_time()
-        ranked = diagnose(desc, window, workers=args.workers)
+        ranked = diagnose(desc, window, workers=args.workers, scans=not args.no_scans)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         labels = [label for label, _ in ranked]
         rank = labels.index(truth) + 1
@@ -85,7 +88,7 @@ def main() -> None:
         rows.append({"truth": truth, "command": [cmd.vx, cmd.vy, cmd.wz], "rank": rank, "p_true": round(ranked[rank - 1][1], 4),
                      "top3": [[label, round(p, 4)] for label, p in ranked[:3]], "hypotheses": n_hyp,
                      "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "moved_m": round(float((moved[0] ** 2 + moved[1] ** 2) ** 0.5), 3),
-                     "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks})
+                     "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks, "scans": len(window.scans)})
     fault_rows = [r for r in rows if r["truth"] != "nominal"]
     nominal_rows = [r for r in rows if r["truth"] == "nominal"]
     walls = [r["wall_s"] for r in rows]
@@ -97,6 +100,7 @@ def main() -> None:
         "nominal_first": sum(r["rank"] == 1 for r in nominal_rows), "nominal_cases": len(nominal_rows),
         "misranked": [{"truth": r["truth"], "rank": r["rank"], "top3": r["top3"]} for r in fault_rows if r["rank"] > 1],
         "hypotheses": max(r["hypotheses"] for r in rows), "window_s": args.window_s, "workers": args.workers,
+        "scan_term": not args.no_scans, "coarse_s": COARSE_S, "fine_keep": FINE_KEEP,
         "wall_s": {"median": round(statistics.median(walls), 3), "max": round(max(walls), 3)},
         "cpu_s": {"median": round(statistics.median(cpus), 3), "max": round(max(cpus), 3)},
         "est_noise": {"m": EST_NOISE_M, "deg": round(EST_NOISE_RAD * 57.29578, 3)},

@@ -36,8 +36,12 @@ of a sample: this sets how sharp the probabilities are, not the ranking. Probabi
 softmax of the log-posteriors: the likelihood times a prior that gives 'nominal' NOMINAL_PRIOR and
 shares the rest uniformly among the faults.
 
-Not scored yet: the window's scans against its grid (the estimator's poses already come from
-matching them; an unmapped obstacle's echo would add evidence for the obstacle hypotheses).
+Second term (spider_sim/diagnosis_scan.py): the window's last full scan against the world each
+hypothesis predicts around its replayed poses (the estimator's map, plus the hypothesis' slab): an
+unmapped obstacle's echo is evidence for the obstacle hypotheses and against damage.
+
+Cost (coarse to fine): every hypothesis is replayed for the first COARSE_S, and only the best
+FINE_KEEP go on to the window's end; those far behind (PRUNE_MARGIN) stop at any checkpoint.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from spider.robot.description import JOINT_NAMES, RobotDescription
 from spider.robot.faults import Fault
 from spider.robot.hal import TICK_S
 from spider.robot.servo import ServoLayer
+from spider_sim import diagnosis_scan
 from spider_sim import faults as fault_model
 from spider_sim.faults import FaultSites
 from spider_sim.scene import PREFIX, SceneIds, build_scene_spec, scene_ids
@@ -75,6 +80,8 @@ NOMINAL_PRIOR = 0.1  # prior of 'nominal' (about 7 times a single fault's among 
 MIN_TICKS = 10  # a window shorter than this (0.2 s) says nothing
 CHECKPOINT_S = 1.0  # the replay runs in pieces this long (bounded memory); ``diagnose`` drops the hopeless then
 PRUNE_MARGIN = 30.0  # ... those this far (in log-posterior) below the best so far: p < 1e-13 by then
+COARSE_S = 2.0  # coarse to fine: every hypothesis is replayed this long (two gait cycles), then only ...
+FINE_KEEP = 16  # ... the best this many go on to the window's end (docs/design.md, "Diagnosis": what it costs and loses)
 
 
 @dataclass(frozen=True)
@@ -243,15 +250,21 @@ def body_reach(model: mujoco.MjModel, data: mujoco.MjData, ids: SceneIds, headin
     return float(np.max(centres @ u + model.geom_rbound[g]))
 
 
-def _place_slab(model: mujoco.MjModel, scene: _Scene, side: str, beyond: float, w: dict[str, np.ndarray]) -> None:
-    """The slab on ``side``: the robot's reach there plus ``beyond`` x the farthest the estimator saw it go that way."""
+def slab_pose(model: mujoco.MjModel, scene: _Scene, side: str, beyond: float, w: dict[str, np.ndarray]) -> tuple[float, float, float]:
+    """The slab's centre and heading (x, y, heading) in the world on ``side``: the robot's reach there plus
+    ``beyond`` x the farthest the estimator saw it go that way."""
     data = mujoco.MjData(model)
     data.qpos[:] = w["start_qpos"]
     mujoco.mj_kinematics(model, data)
     x0, y0 = data.xpos[scene.ids.body, :2]
     heading = float(_yaw(data.xquat[scene.ids.body])) + SIDE_DIRECTIONS[side]
     d = body_reach(model, data, scene.ids, heading) + beyond * _progress(w, side) + OBSTACLE_MARGIN_M + OBSTACLE_HALF_M[0]
-    model.geom_pos[scene.slab] = (x0 + d * math.cos(heading), y0 + d * math.sin(heading), OBSTACLE_HALF_M[2])
+    return float(x0 + d * math.cos(heading)), float(y0 + d * math.sin(heading)), heading
+
+
+def _place_slab(model: mujoco.MjModel, scene: _Scene, side: str, beyond: float, w: dict[str, np.ndarray]) -> None:
+    x, y, heading = slab_pose(model, scene, side, beyond, w)
+    model.geom_pos[scene.slab] = (x, y, OBSTACLE_HALF_M[2])
     model.geom_quat[scene.slab] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
 
 
@@ -405,13 +418,29 @@ def log_prior(hyps: Sequence[Hypothesis]) -> np.ndarray:
     return np.where(nominal, math.log(NOMINAL_PRIOR / n_nominal), math.log((1 - NOMINAL_PRIOR) / n_other)) - np.log(count)
 
 
+def scan_terms(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis], predicted: np.ndarray) -> np.ndarray:
+    """(H,) the scan term (spider_sim/diagnosis_scan.py) of the window's last full scan under each hypothesis'
+    predicted poses (H, T, 3); zeros when the window has no such scan."""
+    w = check_window(description, window)
+    scan = diagnosis_scan.last_scan(tuple(getattr(window, "scans", ()) or ()), w["t"])
+    if scan is None:
+        return np.zeros(len(hyps))
+    scene = _scene(description)
+    slabs = [None if h.obstacle is None else slab_pose(scene.model, scene, h.obstacle, h.beyond, w) for h in hyps]
+    lidar = description.lidar
+    return diagnosis_scan.scan_log_likelihoods(scan, w["t"], predicted, slabs, diagnosis_scan.distance_field(getattr(window, "grid", None)),
+                                               np.asarray(lidar.mount_m, dtype=float), float(lidar.range_min_m),
+                                               float(lidar.range_max_m), OBSTACLE_HALF_M)
+
+
 def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hypothesis] | None = None,
-             workers: int = 2, noise: NoiseModel = SIM_NOISE) -> list[tuple[str, float]]:
+             workers: int = 2, noise: NoiseModel = SIM_NOISE, scans: bool = True) -> list[tuple[str, float]]:
     """Ranked [(label, probability)], best first, probabilities summing to 1.
 
     Labels as "L3.femur limp", "L3.tibia stuck", "L3 missing", "left feet slip", "obstacle front",
     "nominal". ``workers``: rollout threads (1: on the calling thread). ``noise``: the twin's
-    noise against the robot (the default is the sim's, SIM_NOISE; a real robot's is larger).
+    noise against the robot (the default is the sim's, SIM_NOISE; a real robot's is larger). ``scans``:
+    add the scan term when the window has scans (False: the motion alone).
     """
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError(f"diagnosis: workers must be an integer >= 1, got {workers!r}")
@@ -419,6 +448,7 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
     if not hyps or not all(isinstance(h, Hypothesis) for h in hyps):
         raise ConfigError("diagnosis: hypotheses must be a non-empty list of Hypothesis")
     w = check_window(description, window)
+    scans = scans and bool(getattr(window, "scans", ()))
     prior = log_prior(hyps)
     partial = np.full(len(hyps), -np.inf)  # each hypothesis' log-posterior when last asked
 
@@ -427,13 +457,18 @@ def diagnose(description: RobotDescription, window: Any, hypotheses: Sequence[Hy
         score = np.full(len(hyps), -np.inf)
         score[going] = log_likelihoods(poses[going], w["t"][:k], w["est_poses"][:k], noise) + prior[going]
         partial[going] = score[going]
-        return going & (score >= np.max(score) - PRUNE_MARGIN)
+        keep = going & (score >= np.max(score) - PRUNE_MARGIN)
+        if w["t"][k - 1] - w["t"][0] >= COARSE_S - 1e-9 and keep.sum() > FINE_KEEP:  # the fine pass: the best few only
+            keep &= score >= np.sort(score)[-FINE_KEEP]
+        return keep
 
     predicted = replay(description, window, hyps, workers, checkpoint=prune if PRUNE_MARGIN is not None else None)
     finished = np.all(np.isfinite(predicted), axis=(1, 2))
     ll = np.full(len(hyps), -np.inf)
     if finished.any():
         ll[finished] = log_likelihoods(predicted[finished], w["t"], w["est_poses"], noise) + prior[finished]
+        if scans:
+            ll[finished] += scan_terms(description, window, [h for h, f in zip(hyps, finished) if f], predicted[finished])
     labels = list(dict.fromkeys(h.label for h in hyps))  # a label's variants (obstacle distances) are one answer
     of = np.array([labels.index(h.label) for h in hyps])
     if not np.any(np.isfinite(ll)):

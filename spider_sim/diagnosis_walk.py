@@ -50,17 +50,19 @@ class WalkedWindow:
 
 def walk_window(description: RobotDescription, truth: str = "nominal", command: Walk = Walk(vx=0.1), lead_s: float = 3.0,
                 window_s: float = 5.0, seed: int = 0, est_noise: tuple[float, float] = (EST_NOISE_M, EST_NOISE_RAD),
-                power_off: tuple[float, float] | None = None) -> WalkedWindow:
+                power_off: tuple[float, float] | None = None, lidar: bool = True) -> WalkedWindow:
     """Walk the nominal ``description`` with ``command``, switch on ``truth`` at ``lead_s``, record ``window_s``.
 
     ``truth``: "nominal", "L3.femur limp", "L3.tibia stuck" (at its angle then), "L3 missing",
     "all feet slip" / "left feet slip" / "right feet slip", "obstacle front" (left, right, back).
     ``power_off``: (from, to) [s] into the window the servos are off (limp; the gait keeps commanding).
+    ``lidar``: the twin's lidar sweeps (the physics is the same either way) and the window carries the
+    scans of its span and the floor's map (without the box: it is not in the map), as the shadow's does.
     """
     from spider_sim.robot import SimRobot
 
     robot = SimRobot(world=open_floor(float(np.random.default_rng(seed).uniform(-math.pi, math.pi))), seed=seed,
-                     description=description, lidar=False)
+                     description=description, lidar=lidar)
     gait = GaitEngine(description.geometry(), description.gait_params())
     robot.command_joints(gait.step(ServoPower(True), TICK_S))
     robot.set_servo_power(True)
@@ -75,6 +77,8 @@ def walk_window(description: RobotDescription, truth: str = "nominal", command: 
     n = int(round(window_s / TICK_S))
     t, q, poses, powered = np.empty(n), np.empty((n, 8, 3)), np.empty((n, 3)), np.ones(n, dtype=bool)
     walls = 0
+    robot.scans()  # the lead's scans are not the window's
+    scans: list[tuple[float, Any]] = []
     for k in range(n):
         t[k] = robot.now()
         poses[k] = robot.true_pose()
@@ -85,9 +89,11 @@ def walk_window(description: RobotDescription, truth: str = "nominal", command: 
         robot.command_joints(q[k])
         robot.sleep_until(t0 + (k + 1) * TICK_S)
         walls += any(w.startswith("wall_") for _, w in robot.collisions())
+        scans += [(float(scan.stamp), scan) for scan in robot.scans()]
     rng = np.random.default_rng(seed)
     est = poses + rng.normal(size=poses.shape) * (est_noise[0], est_noise[0], est_noise[1])
-    fields = dict(t=t, q_targets=q, powered=powered, start_qpos=qpos, start_qvel=qvel, est_poses=est)
+    fields = dict(t=t, q_targets=q, powered=powered, start_qpos=qpos, start_qvel=qvel, est_poses=est, scans=tuple(scans),
+                  grid=robot.world.grid if lidar else None)
     return WalkedWindow(fields, truth, poses, act, walls)
 
 

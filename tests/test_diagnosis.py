@@ -16,7 +16,7 @@ from gait.commands import Walk
 from spider.errors import ConfigError
 from spider.robot.description import JOINT_NAMES, load_description
 from spider.twin.window import TwinWindow
-from spider_sim.diagnosis import Hypothesis, diagnose, hypotheses, relative_motion, replay
+from spider_sim.diagnosis import Hypothesis, diagnose, hypotheses, relative_motion, replay, scan_terms
 from spider_sim.diagnosis_walk import walk_window
 
 DESC = load_description()
@@ -158,3 +158,49 @@ def test_bad_workers_or_hypotheses_are_one_config_error(nominal):
         diagnose(DESC, window, hypotheses=["L1 missing"])
     with pytest.raises(ConfigError, match=r"^diagnosis: the window has no 't' \(a spider.twin.window.TwinWindow is expected\)$"):
         diagnose(DESC, object())
+
+
+# -- the scan term --------------------------------------------------------------------------------
+def test_the_window_carries_the_scans_of_its_span_and_the_map(nominal):
+    window = window_of(nominal)
+    stamps = [stamp for stamp, _ in window.scans]
+    assert len(stamps) >= 5 * WINDOW_S - 1  # the twin's lidar turns at 5.5 Hz
+    assert window.t[0] - 0.2 <= stamps[0] and stamps[-1] <= window.t[-1]
+    assert window.grid is not None and not (np.asarray(window.grid.data) > 50).any()  # the open floor: no walls
+
+
+def test_the_box_walked_into_is_in_the_scan_and_only_the_obstacle_in_front_explains_it():
+    walked = walk_window(DESC, "obstacle front", window_s=WINDOW_S, seed=5)
+    window = window_of(walked)
+    hyps = hypotheses(DESC, window)
+    terms = scan_terms(DESC, window, hyps, replay(DESC, window, hyps))
+    front = max(term for h, term in zip(hyps, terms) if h.label == "obstacle front")
+    others = max(term for h, term in zip(hyps, terms) if h.label != "obstacle front")
+    assert front > others + 5.0, (front, others)  # its echo lies on the front slab, nowhere else
+    damage = [term for h, term in zip(hyps, terms) if h.faults]
+    assert max(damage) - min(damage) < 0.5  # no fault explains a box in an empty map: the term does not pick among them
+
+
+def test_without_anything_to_see_the_scan_term_says_nothing(nominal):
+    window = window_of(nominal)
+    hyps = [h for h in hypotheses(DESC, window) if h.obstacle is None]
+    terms = scan_terms(DESC, window, hyps, replay(DESC, window, hyps))
+    assert np.all(terms == 0.0) or np.ptp(terms) == 0.0  # no returns on the open floor: every hypothesis alike
+
+
+def test_a_wall_in_the_map_scores_the_pose_that_sees_it_where_it_is():
+    """The likelihood field itself: returns on a mapped wall fit the pose they were taken from, and not one 10 cm off."""
+    from slam.map_io import GridMap
+    from spider_sim.diagnosis_scan import distance_field, scan_log_likelihoods
+
+    data = np.zeros((100, 100), dtype=np.int8)
+    data[:, 60] = 100  # a wall at x = 3.0 m (cells of 5 cm from x = 0)
+    field = distance_field(GridMap(data, 0.05, (0.0, 0.0, 0.0)))
+    angles = np.linspace(-0.5, 0.5, 21)
+    ranges = (3.0 + 0.025 - 1.0) / np.cos(angles)  # from (1, 2.5), facing the wall's near face
+    scan = dataclasses.make_dataclass("Scan", ["stamp", "angles", "ranges", "offsets"])(0.0, angles, ranges, np.zeros(21))
+    t = np.array([0.0, 0.1])
+    at = np.array([[1.0, 2.5, 0.0]] * 2)
+    off = at + [0.1, 0.0, 0.0]
+    ll = scan_log_likelihoods(scan, t, np.stack([at, off]), [None, None], field, np.zeros(3), 0.15, 12.0, (0.05, 0.5))
+    assert ll[0] > ll[1] + 5.0
