@@ -420,15 +420,16 @@ def log_prior(hyps: Sequence[Hypothesis]) -> np.ndarray:
 
 def scan_terms(description: RobotDescription, window: Any, hyps: Sequence[Hypothesis], predicted: np.ndarray) -> np.ndarray:
     """(H,) the scan term (spider_sim/diagnosis_scan.py) of the window's last full scan under each hypothesis'
-    predicted poses (H, T, 3); zeros when the window has no such scan."""
+    predicted poses (H, T, 3); zeros when the window has no such scan or no map."""
     w = check_window(description, window)
     scan = diagnosis_scan.last_scan(tuple(getattr(window, "scans", ()) or ()), w["t"])
-    if scan is None:
+    grid = getattr(window, "grid", None)
+    if scan is None or grid is None:  # without the map a wall not yet mapped and a new obstacle look alike: no term
         return np.zeros(len(hyps))
     scene = _scene(description)
     slabs = [None if h.obstacle is None else slab_pose(scene.model, scene, h.obstacle, h.beyond, w) for h in hyps]
     lidar = description.lidar
-    return diagnosis_scan.scan_log_likelihoods(scan, w["t"], predicted, slabs, diagnosis_scan.distance_field(getattr(window, "grid", None)),
+    return diagnosis_scan.scan_log_likelihoods(scan, w["t"], predicted, slabs, diagnosis_scan.distance_field(grid),
                                                np.asarray(lidar.mount_m, dtype=float), float(lidar.range_min_m),
                                                float(lidar.range_max_m), OBSTACLE_HALF_M)
 

@@ -2,8 +2,8 @@
 
 Each hypothesis predicts where the body is during the last full scan of the window (its replayed
 poses, at every beam's own time: the scan is de-skewed by the hypothesis' own motion) and what is
-around it: the map the estimator has (``window.grid``; without one, the rollout's own world, an
-empty floor) plus, for an obstacle hypothesis, its slab. The measured returns are scored against
+around it: the map the estimator has (``window.grid``) plus, for an obstacle hypothesis, its slab.
+Without a map there is no term: a wall not mapped yet and a new obstacle would look alike. The measured returns are scored against
 that predicted world with the likelihood-field range model (Thrun, Burgard, Fox, "Probabilistic
 Robotics" 6.4; nav2_amcl's default ``likelihood_field``): per return at distance d from the
 nearest predicted surface, p = Z_HIT exp(-d^2 / 2 SIGMA_HIT_M^2) + Z_RAND / range_max. It is the

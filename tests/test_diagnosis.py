@@ -173,12 +173,15 @@ def test_the_box_walked_into_is_in_the_scan_and_only_the_obstacle_in_front_expla
     walked = walk_window(DESC, "obstacle front", window_s=WINDOW_S, seed=5)
     window = window_of(walked)
     hyps = hypotheses(DESC, window)
-    terms = scan_terms(DESC, window, hyps, replay(DESC, window, hyps))
+    predicted = replay(DESC, window, hyps)
+    terms = scan_terms(DESC, window, hyps, predicted)
     front = max(term for h, term in zip(hyps, terms) if h.label == "obstacle front")
     others = max(term for h, term in zip(hyps, terms) if h.label != "obstacle front")
     assert front > others + 5.0, (front, others)  # its echo lies on the front slab, nowhere else
     damage = [term for h, term in zip(hyps, terms) if h.faults]
     assert max(damage) - min(damage) < 0.5  # no fault explains a box in an empty map: the term does not pick among them
+    # without the map a wall not mapped yet and a new box look alike: no term
+    assert np.all(scan_terms(DESC, dataclasses.replace(window, grid=None), hyps, predicted) == 0.0)
 
 
 def test_without_anything_to_see_the_scan_term_says_nothing(nominal):

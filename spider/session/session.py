@@ -223,6 +223,7 @@ def _make_twin(session: "Session", description: Any) -> Any:
         session.stream.attach(twin)
     session.loop.twin = twin
     session.loop.config.adapt = bool(session.opts.adapt)  # the loop takes the diagnosis' offers (LegLost)
+    session.want_maps(map_period_s=5.0, debug_period_s=math.inf)  # the diagnosis scores the scans against the estimator's map
     session.extra_config["shadow"] = {"description": str(description.source) if description.source else None,
                                       "thresholds": twin.th.to_dict()}
     return twin
