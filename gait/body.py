@@ -106,7 +106,8 @@ def best_shifts(margins: np.ndarray, grid: np.ndarray, max_step_m: np.ndarray, s
 
 def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: np.ndarray, neutral_xy: np.ndarray,
                    twist: np.ndarray, end_velocity_frac: float, max_shift_m: float, shift_speed_mps: float,
-                   step_m: float = SHIFT_STEP_M, reach: Reach | None = None) -> ShiftSchedule:
+                   step_m: float = SHIFT_STEP_M, reach: Reach | None = None,
+                   counted_down: np.ndarray | None = None) -> ShiftSchedule:
     """The body shift over one cycle of a pattern that keeps the CoM inside the support polygon of the stance feet.
 
     The support changes only where a leg lifts or lands. At each such switch the shift must be
@@ -116,14 +117,17 @@ def shift_schedule(offsets: np.ndarray, duty: float, cycle_time_s: float, legs: 
     position, is least at the switches: the planned ``margin_m`` bounds the whole cycle.
     ``legs`` (8,) bool: the legs that walk (the lost ones never support). With ``reach``, shifts that
     would put a stance foot out of reach at a switch are taken only if no other shift is left.
+    ``counted_down`` (8,) bool: legs planned as support even in swing (a leg whose swing no shift can make statically
+    stable, gait/lost_legs.py ``one_side``: the plan then keeps the margin for the rest of the cycle).
     """
     legs = np.asarray(legs, dtype=bool)
     phis = np.unique(np.round(((duty - offsets[legs]) % 1.0), 12))  # lift-off phases of the working legs
     eps = 1e-6
     grid = shift_grid(max_shift_m, step_m)
     feet = expected_feet(leg_phases(phis[:, None], offsets), neutral_xy, twist, duty, cycle_time_s, end_velocity_frac)
-    before = in_stance(leg_phases(phis[:, None] - eps, offsets), duty) & legs
-    after = in_stance(leg_phases(phis[:, None] + eps, offsets), duty) & legs
+    down = np.zeros(8, dtype=bool) if counted_down is None else np.asarray(counted_down, dtype=bool)
+    before = (in_stance(leg_phases(phis[:, None] - eps, offsets), duty) | down) & legs
+    after = (in_stance(leg_phases(phis[:, None] + eps, offsets), duty) | down) & legs
     hulls = [support_polygon(f[b]) for f, b in zip(feet, before)] + [support_polygon(f[a]) for f, a in zip(feet, after)]
     both = margin_grids(grid, hulls)
     margins = np.minimum(both[: len(phis)], both[len(phis):])  # (K, M)

@@ -37,7 +37,8 @@ from gait.foot_trajectory import (
 )
 from gait.kinematics import LegGeometry, foot_positions, leg_ik, neutral_feet, planar_reach
 from gait.limits import limit_twist, slew_twist
-from gait.lost_legs import MIN_LEGS, FaultPattern, drag_q, fault_pattern, folded_q, working_legs
+from gait.lost_legs import (MIN_LEGS, FaultPattern, drag_q, fault_pattern, folded_q, one_side, one_side_neutral, one_side_params,
+                            one_side_pattern, working_legs)
 from gait.odometry import GaitOdometry
 from gait.params import GaitParams
 from gait.phase import CUSTOM, custom_pattern, leg_phases, pattern
@@ -67,6 +68,8 @@ class GaitEngine:
         self._stride_scale: np.ndarray | None = None  # (8,) per-leg stance stroke scale of the custom pattern
         if self._custom is not None:
             self.neutral = _placed(geom, self.neutral, self._custom)
+        self._base_neutral, self._base_params = self.neutral, params  # what one_side_* change while 3 legs of a side are lost
+        self.neutral, self.params = self._one_side(params.lost_legs)
         self.feet = self.neutral.copy()  # (8, 3) foot centres in the walking frame [m]
         self.reach = planar_reach(geom, float(self.neutral[0, 2] - geom.mount[0, 2]))  # where a stance foot can be
         self.mode = "stand"
@@ -287,7 +290,15 @@ class GaitEngine:
             base = np.ones(8) if self._stride_scale is None else self._stride_scale
             self._stride_scale = base * trim_scale(self.params.heading_trim)
 
+    def _one_side(self, lost) -> tuple[np.ndarray, GaitParams]:
+        """(neutral, params) for the lost set: the base ones, or for three legs of one side the dynamic wave's."""
+        if one_side(lost) is None:
+            return self._base_neutral, self._base_params
+        return one_side_neutral(self.geom, self._base_neutral, lost), one_side_params(self._base_params)
+
     def _fault_for(self, lost: frozenset[int]) -> FaultPattern:
+        if one_side(lost) is not None:
+            return one_side_pattern(lost, self.neutral[:, :2], self._limits(True), self.reach)
         return fault_pattern(lost, self.neutral[:, :2], self.params.fault_swing_time_s, self._limits(True), self.reach)
 
     def _limits(self, lost: bool) -> GaitParams:
@@ -305,6 +316,7 @@ class GaitEngine:
         newly, restored = mask & ~self.lost, self.lost & ~mask
         self._fold_q[newly] = self.q[newly]
         self.lost = mask
+        self.neutral, self.params = self._one_side(self.lost_legs)
         self._set_pattern(self._base_pattern)
         self._schedule_key = None
         if restored.any():
@@ -341,9 +353,16 @@ class GaitEngine:
         if key != self._schedule_key:
             self._schedule = shift_schedule(self.pattern.offsets, self.duty, self.cycle_time_s, ~self.lost, self.neutral[:, :2],
                                             ahead, p.swing_end_velocity_frac, p.max_body_shift_m, p.body_shift_speed_mps,
-                                            reach=self.reach)
+                                            reach=self.reach, counted_down=self._counted_down())
             self._schedule_key = key
         return self._schedule
+
+    def _counted_down(self) -> np.ndarray | None:
+        """Three legs of one side lost: the side's last leg counts as support in the body-shift plan (its swing cannot be
+        made statically stable, gait/lost_legs.py), so the plan keeps the margin over the rest of the cycle."""
+        if self.fault is None or one_side(self.lost_legs) is None:
+            return None
+        return np.arange(8) == self.fault.order[0]
 
     def _slew_shift(self, dt: float) -> None:
         """The body shift follows its schedule while walking with lost legs, its entry goal before, else returns to 0."""

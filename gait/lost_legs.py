@@ -35,6 +35,18 @@ cannot be statically stable: with the side's last leg in the air the CoM is outs
 of the other side's feet, which stay outboard of their mounts) the best-scoring pattern is taken
 anyway, the one with more support on a tie, and its margin says how far off it is.
 
+Three legs lost on one side (``one_side``) have no statically stable gait at all: the intact side's
+feet stay on their side of the mounts (the coxa limits), so with the lost side's last leg in the air
+the CoM is some 6 cm outside every polygon they form. That case walks a *dynamic* wave instead
+(``one_side_pattern``): the lost side's last leg swings first and fastest (0.2 s), then the intact
+side from rear to front; the intact side's front and rear feet are turned along the body to their
+coxa limits (``one_side_neutral``) so the line the robot rocks about while that leg is up is as
+close under the CoM as the legs allow, the middle ones placed 3 cm further out, and the body may
+shift 10 cm towards the intact side (``one_side_params``). The robot rolls a few degrees onto the
+lifted side and the leg lands before it tips: the margin is negative only while that leg swings,
+and the engine reports it so. The twin measures 46 % of the intact speed at 0.2 m/s commanded for
+L1 + L2 + L3 and for R1 + R2 + R3 lost, no fall, rolling under 8 deg (scripts/bench_damage.py).
+
 A lost leg that cannot be lifted (``dragging_legs``: its femur limp or stuck, spider.adaptation.specs)
 is not folded but trailed: ``drag_q`` turns its coxa to point behind the walking direction.
 """
@@ -169,6 +181,68 @@ def _margin_at_speed(order: tuple[int, ...], w: int, cycle_s: float, neutral_xy:
     legs = np.isin(np.arange(8), order)
     return shift_schedule(offsets, duty, cycle_s, legs, neutral_xy, ahead, p.swing_end_velocity_frac, p.max_body_shift_m,
                           p.body_shift_speed_mps, reach=reach).margin_m
+
+
+ONE_SIDE_TURN_DEG = 48.0  # intact front/rear coxa turned along the body (its limit is 50 deg; 2 deg of headroom)
+ONE_SIDE_OUT_M = 0.03  # intact middle feet placed this much further out (the body shifts towards them)
+ONE_SIDE_SETTINGS = {"max_body_shift_m": 0.10, "fault_swing_time_s": 0.20, "fault_max_swing_speed_mps": 0.80}
+
+
+def one_side(lost) -> str | None:
+    """"L" or "R" when ``lost`` is exactly three legs of that side (legs 0..3 left, 4..7 right), else None."""
+    lost = {int(i) for i in lost}
+    if len(lost) != 3:
+        return None
+    if lost <= {0, 1, 2, 3}:
+        return "L"
+    if lost <= {4, 5, 6, 7}:
+        return "R"
+    return None
+
+
+def one_side_neutral(geom: LegGeometry, neutral: np.ndarray, lost) -> np.ndarray:
+    """Neutral feet (8, 3) for three legs lost on one side: the intact side's front and rear feet turned along the body
+    towards the lost side's last leg, its middle feet placed ``ONE_SIDE_OUT_M`` further out (module docstring)."""
+    side = one_side(lost)
+    out = np.array(neutral, dtype=float)
+    if side is None:
+        return out
+    intact = (4, 5, 6, 7) if side == "L" else (0, 1, 2, 3)
+    sign = 1.0 if side == "L" else -1.0  # the turn towards the lost side: counter-clockwise for the right front leg
+    turn = {intact[0]: sign * ONE_SIDE_TURN_DEG, intact[3]: -sign * ONE_SIDE_TURN_DEG}
+    for leg in intact:
+        rel = out[leg, :2] - geom.mount[leg, :2]
+        radius = math.hypot(rel[0], rel[1]) + (ONE_SIDE_OUT_M if leg in intact[1:3] else 0.0)
+        angle = math.atan2(rel[1], rel[0]) + math.radians(turn.get(leg, 0.0))
+        out[leg, :2] = geom.mount[leg, :2] + radius * np.array([math.cos(angle), math.sin(angle)])
+    return out
+
+
+def one_side_params(params: GaitParams) -> GaitParams:
+    """``params`` with the body shift, swing time and swing-speed limit of the one-side wave (``ONE_SIDE_SETTINGS``);
+    a setting the description asks for beyond them is kept."""
+    from dataclasses import replace
+
+    return replace(params, **{k: max(v, getattr(params, k)) if k != "fault_swing_time_s" else min(v, getattr(params, k))
+                              for k, v in ONE_SIDE_SETTINGS.items()})
+
+
+def one_side_pattern(lost, neutral_xy: np.ndarray, params: GaitParams, reach: Reach | None = None) -> FaultPattern:
+    """The wave for three legs lost on one side: that side's last leg, then the intact side rear to front, one in swing.
+
+    ``params``: ``one_side_params``' (its swing time sets the cycle); the margin reported is the planned one
+    walking straight ahead at the longest stride, negative (module docstring).
+    """
+    side = one_side(lost)
+    if side is None:
+        raise ValueError(f"not three legs of one side: {sorted(lost)}")
+    own = [i for i in ((0, 1, 2, 3) if side == "L" else (4, 5, 6, 7)) if i not in {int(j) for j in lost}]
+    intact = (7, 6, 5, 4) if side == "L" else (3, 2, 1, 0)
+    order = (own[0], *intact)
+    offsets, duty = rolling_offsets(order, 1)
+    cycle_s = params.fault_swing_time_s * len(order)
+    margin = _margin_at_speed(order, 1, cycle_s, np.asarray(neutral_xy, dtype=float), params, reach)
+    return FaultPattern(Pattern("wave5", offsets, duty, cycle_s), order, 1, margin)
 
 
 def drag_q(geom: LegGeometry, leg: int, fold: np.ndarray, walk_heading_rad: float | None) -> np.ndarray:

@@ -348,3 +348,46 @@ def test_a_limp_femur_cannot_hold_the_fold_and_the_gait_walks_on_trailing_it(int
     forward = float(np.dot(pose[-1, :2] - pose[k, :2], [np.cos(pose[k, 2]), np.sin(pose[k, 2])]))
     assert forward > 0.85 * intact_forward_m, (forward, intact_forward_m)
     assert not fell(np.array(heights), np.array(rpys))
+
+
+# ---- three legs lost on one side: the dynamic wave -------------------------------------------------
+ONE_SIDE = [(0, 1, 2), (4, 5, 6)]
+ONE_SIDE_WALK_S = 10.0
+
+
+@pytest.mark.parametrize("lost", ONE_SIDE, ids=_case_id)
+def test_three_legs_lost_on_one_side_walk_the_twin_at_40_percent_of_the_intact_speed_without_a_fall(lost, intact_forward_m) -> None:
+    """No static pattern exists (gait/lost_legs.py): the margin is negative while the lost side's last leg swings and
+    while the intact side's front leg does (the feet it leaves cannot hold the CoM either), positive on every other
+    tick; the body rolls onto the lost side by under 12 deg and the leg lands before it tips."""
+    from spider_sim.envs.gait_eval import _drive, _robot_for
+
+    robot = _robot_for(None)
+    d = robot.description
+    e = GaitEngine(d.geometry(), replace(d.gait_params(), lost_legs=lost))
+    last = next(i for i in (range(4) if lost[0] == 0 else range(4, 8)) if i not in lost)
+    assert e.pattern_name == "wave5" and e.fault.order[0] == last and e.fault.margin_m < 0.0
+    robot.reset(0, faults=[{"leg": NAMES[i], "kind": "missing"} for i in lost])
+    robot.command_joints(e.q)
+    robot.set_servo_power(True)
+    _drive(robot, e, None, 1.0)
+    front = e.fault.order[-1]  # the intact side's front leg: the wave's last
+    margins, last_up, poses, heights, rpys = [], [], [], [], []
+
+    def sample(_k: int) -> None:
+        margins.append(e.stability_margin_m)
+        last_up.append(not bool(e.in_stance[last] and e.in_stance[front]))
+        poses.append(robot.true_pose())
+        heights.append(robot.body_height())
+        rpys.append(robot.body_rpy())
+
+    _drive(robot, e, cmd.Walk(0.2), ONE_SIDE_WALK_S + SETTLE_S, on_tick=sample)
+    margins, last_up = np.array(margins), np.array(last_up)
+    assert not fell(np.array(heights), np.array(rpys))
+    assert np.abs(np.degrees(np.array(rpys)[:, 0])).max() < 12.0
+    assert last_up.any() and margins[~last_up].min() > 0.0  # statically stable whenever those two legs are down
+    assert np.mean(margins > 0.0) >= 0.55
+    pose, k = np.asarray(poses), int(round(SETTLE_S / DT))
+    forward = float(np.dot(pose[-1, :2] - pose[k, :2], [np.cos(pose[k, 2]), np.sin(pose[k, 2])])) / ONE_SIDE_WALK_S
+    intact = intact_forward_m / (WALK_S - SETTLE_S)
+    assert forward >= 0.40 * intact, (forward, intact)
