@@ -42,10 +42,13 @@ the CoM is some 6 cm outside every polygon they form. That case walks a *dynamic
 side from rear to front; the intact side's front and rear feet are turned along the body to their
 coxa limits (``one_side_neutral``) so the line the robot rocks about while that leg is up is as
 close under the CoM as the legs allow, the middle ones placed 3 cm further out, and the body may
-shift 10 cm towards the intact side (``one_side_params``). The robot rolls a few degrees onto the
-lifted side and the leg lands before it tips: the margin is negative only while that leg swings,
-and the engine reports it so. The twin measures 46 % of the intact speed at 0.2 m/s commanded for
-L1 + L2 + L3 and for R1 + R2 + R3 lost, no fall, rolling under 8 deg (scripts/bench_damage.py).
+shift 10 cm towards the intact side (``one_side_params``). The body-shift plan counts that leg as
+support (gait/body.py ``counted_down``) so it keeps the margin over the rest of the cycle. The robot
+rolls a few degrees onto the lifted side and the leg lands before it tips: the margin is negative
+while that leg swings and while the intact front leg does (the four feet it leaves do not hold the
+CoM either), positive otherwise, and the engine reports it so. The twin measures 46-47 % of the
+intact speed at 0.2 m/s commanded for L1 + L2 + L3 and for R1 + R2 + R3 lost, no fall, rolling
+about 8 deg (scripts/bench_damage.py).
 
 A lost leg that cannot be lifted (``dragging_legs``: its femur limp or stuck, spider.adaptation.specs)
 is not folded but trailed: ``drag_q`` turns its coxa to point behind the walking direction.

@@ -356,7 +356,7 @@ ONE_SIDE_WALK_S = 10.0
 
 
 @pytest.mark.parametrize("lost", ONE_SIDE, ids=_case_id)
-def test_three_legs_lost_on_one_side_walk_the_twin_at_40_percent_of_the_intact_speed_without_a_fall(lost, intact_forward_m) -> None:
+def test_three_legs_lost_on_one_side_walk_the_twin_at_40_percent_of_intact_without_a_fall(lost, intact_forward_m) -> None:
     """No static pattern exists (gait/lost_legs.py): the margin is negative while the lost side's last leg swings and
     while the intact side's front leg does (the feet it leaves cannot hold the CoM either), positive on every other
     tick; the body rolls onto the lost side by under 12 deg and the leg lands before it tips."""
