@@ -171,6 +171,8 @@ def trial(job: dict) -> dict:
             pass
 
     session.stream.attach(_Contacts())
+    if job.get("keep_series"):
+        session.twin.trace = []
     wall0 = time.perf_counter()
     session.run()
     m = session.twin.metrics()
@@ -185,6 +187,7 @@ def trial(job: dict) -> dict:
                    expect=job.get("expect", "damage"))
     if job.get("keep_series"):
         out["series"] = [(r["t"], r["heading_rad"], r["lateral_m"], r["along_m"], r["moving"]) for r in session.twin.residuals]
+        out["trace"] = session.twin.trace
     return out
 
 

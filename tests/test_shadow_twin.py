@@ -158,3 +158,35 @@ def test_a_shadow_description_without_the_shadow_is_one_clean_error(tmp_path):
     assert r.stderr.splitlines()[0] == ("spider run: error: --shadow-description needs the shadow twin "
                                         "(--shadow; it is off by default in the sim)")
     assert not (tmp_path / "x").exists()
+
+
+def run_with_fault_at(tmp_path, faults, t_fault, duration_s, route="room_loop", seed=3):
+    """A sim session with the shadow twin in step; ``faults`` switched on mid-walk at ``t_fault`` (robot time)."""
+    opts = RunOptions(backend="sim", route=route, duration_s=duration_s, seed=seed, out=tmp_path / "run", progress=False, shadow=True)
+    session = build(opts)
+
+    def switch(loop):
+        for f in faults:
+            loop.robot.inject_fault(f)
+
+    session.loop.at(t_fault, switch)
+    session.run()
+    return session.twin.metrics()
+
+
+def test_a_slippery_floor_mid_walk_is_a_slip_within_5_s(tmp_path):
+    """Every foot's sliding friction 0.15 from 10 s: the feet keep cycling, the robot goes less far, it does not turn."""
+    m = run_with_fault_at(tmp_path, [{"leg": leg, "kind": "friction", "sliding": 0.15}
+                                     for leg in ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")], 10.0, 15.5)
+    alarms = m["alarms"]
+    assert alarms and all(a["t_s"] >= 10.0 for a in alarms), alarms
+    assert alarms[0]["t_s"] <= 15.0 and alarms[0]["kind"] == "slip", alarms
+    assert not [a for a in alarms if a["kind"] == "damage"], alarms
+
+
+def test_a_weak_rear_leg_limp_mid_walk_is_damage_within_5_s(tmp_path):
+    """A limp rear coxa turns the robot little (under the old 0.03 rad per 5 s); the sequential test still sees it."""
+    m = run_with_fault_at(tmp_path, [{"servo": "R4.coxa", "kind": "limp"}], 10.0, 15.5)
+    alarms = m["alarms"]
+    assert alarms and all(a["t_s"] >= 10.0 for a in alarms), alarms
+    assert alarms[0]["t_s"] <= 15.0 and alarms[0]["kind"] == "damage", alarms

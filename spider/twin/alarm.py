@@ -1,18 +1,24 @@
 """When the residual is damage, a slip or a collision: thresholds from the twin's own noise, and the rule.
 
 Thresholds (``Thresholds``' defaults) are set from the residual's distribution in NOMINAL walking,
-measured by scripts/bench_twin.py --noise (see docs/design.md, "The shadow twin", for the numbers):
-the largest nominal window residual times a safety margin. A residual must stay over a threshold
-for ``sustain_s`` before it is an alarm, so one bad SLAM match is not one.
+measured by scripts/bench_twin.py --series (docs/design.md, "The shadow twin", has the numbers):
+the largest nominal window residual times a margin. Each residual is normalised by its threshold
+and the window is over when one of them is >= 1 OR their sum is >= ``combined`` (1.3): a weak fault
+shows a little in heading AND in shortfall, where no nominal window is high in both at once
+(nominal sum at most 1.09). A residual must stay over for ``sustain_s`` before it is an alarm, so
+one bad SLAM match is not one.
 
 The rule, in this order:
-- **collision**: the residual is over a threshold (or the robot fell short by half the shortfall
-  threshold) and the latest scan shows something within ``front_m`` beyond the footprint in the
-  predicted direction of travel: what it walked into turns it as much as it stops it;
-- **damage**: the heading or the lateral residual is over its threshold (a limp, stuck or missing
-  leg turns the robot or pushes it sideways while it walks);
-- **slip**: only the along-track shortfall is over its threshold, with nothing in front (the feet
-  slide: a slippery floor).
+- **collision**: over, and the latest scan shows something within ``front_m`` beyond the footprint
+  in the predicted direction of travel (what it walked into turns it as much as it stops it); while
+  a collision alarm is in force, anything that close in ANY direction keeps it a collision (the
+  robot pushing along a wall or a box turns and slides: that is still the collision, not damage);
+- **slip**: the along-track shortfall dominates, the heading and sideways drift are each under half
+  their threshold, and the shortfall is at most ``slip_max_fraction`` of the predicted travel (the feet
+  slide on every leg alike: the robot goes a little less far and does not turn; a lost rear leg or a
+  dragging body falls short by far more, measured 19-58 % against 2.4 % for sliding friction 0.15);
+- **damage**: everything else over threshold (a limp, stuck or missing leg turns the robot or pushes
+  it sideways while it walks, or makes it drag).
 """
 
 from __future__ import annotations
@@ -27,9 +33,13 @@ class Thresholds:
     """Alarm thresholds over one residual window; units in the names."""
 
     window_s: float = 5.0  # rolling window the motions are compared over [s]
-    heading_rad: float = 0.03  # |heading drift| over a full window (1.7 deg; nominal max 0.021)
-    lateral_m: float = 0.06  # sideways drift over a full window (nominal max 0.040, strafing)
-    shortfall_m: float = 0.05  # the robot went this much less far than predicted (nominal max 0.025)
+    turn_gain: float = 0.99  # the predicted turn is scaled by this before comparing (nominal twin turns 0.97 % more)
+    heading_rad: float = 0.025  # |heading drift| over a full window (1.4 deg; nominal max 0.0175 with the turn gain)
+    lateral_m: float = 0.05  # sideways drift over a full window (nominal max 0.040, strafing)
+    shortfall_m: float = 0.025  # the robot went this much less far than predicted (nominal max 0.015)
+    combined: float = 1.3  # sum of the three residuals, each over its threshold (nominal max 1.09)
+    slip_max_fraction: float = 0.1  # a slip falls short by at most this fraction of the predicted travel
+    recent_s: float = 1.5  # the span the recent shortfall rate is fitted over [s]
     sustain_s: float = 0.3  # the condition holds this long before it is an alarm
     clear_s: float = 3.0  # quiet this long before a new alarm of the same kind
     min_motion_m: float = 0.03  # the prediction moved at least this far (or turned min_turn_rad) in the window
@@ -54,18 +64,41 @@ def front_range_m(angles: np.ndarray, ranges: np.ndarray, heading_rad: float, ha
     return float(np.min(r[sel])) if np.any(sel) else float("inf")
 
 
-def classify(res: dict, th: Thresholds, front_m: float, footprint_m: float) -> tuple[str, str] | None:
-    """(kind, detail) when this window's residual is over a threshold, else None. ``front_m``: nearest return ahead [m]."""
+def scores(res: dict, th: Thresholds) -> tuple[float, float, float]:
+    """(heading, lateral, shortfall) residuals of a window, each over its threshold (1 = at the threshold)."""
+    return abs(res["heading_rad"]) / th.heading_rad, res["lateral_m"] / th.lateral_m, max(-res["along_m"], 0.0) / th.shortfall_m
+
+
+def over(res: dict, th: Thresholds) -> bool:
+    """One normalised residual at its threshold, or their sum at ``combined``."""
+    z = scores(res, th)
+    return max(z) >= 1.0 or sum(z) >= th.combined
+
+
+def classify(res: dict, th: Thresholds, front_m: float, footprint_m: float, near_m: float = float("inf"),
+             colliding: bool = False, recent: dict | None = None) -> tuple[str, str] | None:
+    """(kind, detail) when this window's residual is over, else None.
+
+    ``front_m``: nearest return ahead [m]; ``near_m``: nearest return in any direction [m];
+    ``colliding``: a collision alarm is in force; ``recent``: the residual of the last ``recent_s``
+    (the shortfall RATE now: a fault switched on a second ago shows a small fraction of the whole
+    window's travel, so a slip is also told by the recent fraction).
+    """
+    if not over(res, th):
+        return None
     heading, lateral, along = res["heading_rad"], res["lateral_m"], res["along_m"]
-    blocked = front_m <= footprint_m + th.front_m
-    turned = abs(heading) >= th.heading_rad or lateral >= th.lateral_m
-    if blocked and (turned or along <= -th.shortfall_m * 0.5):
+    zh, zl, zs = scores(res, th)
+    reach = footprint_m + th.front_m
+    if front_m <= reach or (colliding and near_m <= reach):
+        where = f"obstacle {front_m:.2f} m ahead" if front_m <= reach else f"obstacle {near_m:.2f} m away"
         return "collision", (f"walked {max(-along, 0.0):.2f} m less than predicted and turned {np.rad2deg(abs(heading)):.1f} deg "
-                             f"in {res['span_s']:.1f} s; obstacle {front_m:.2f} m ahead")
-    if turned:
-        side = "left" if heading > 0 else "right"
-        return "damage", (f"unexplained turn {np.rad2deg(abs(heading)):.1f} deg to the {side} and {lateral:.2f} m sideways "
-                          f"in {res['span_s']:.1f} s ({res['pred_m']:.2f} m walked)")
-    if along <= -th.shortfall_m:
-        return "slip", f"walked {-along:.2f} m less than predicted in {res['span_s']:.1f} s, nothing ahead"
-    return None
+                             f"in {res['span_s']:.1f} s; {where}")
+    fraction = -along / max(res["pred_m"], 1e-6)
+    if recent is not None and recent["pred_m"] >= th.min_motion_m * 0.5:
+        fraction = max(fraction, -recent["along_m"] / recent["pred_m"])
+    if zs >= max(zh, zl) and zh < 0.5 and zl < 0.5 and fraction <= th.slip_max_fraction:
+        return "slip", (f"walked {-along:.2f} m less than predicted ({-along / max(res['pred_m'], 1e-6):.0%} of "
+                        f"{res['pred_m']:.2f} m) in {res['span_s']:.1f} s and turned {np.rad2deg(abs(heading)):.1f} deg, nothing ahead")
+    side = "left" if heading > 0 else "right"
+    return "damage", (f"unexplained turn {np.rad2deg(abs(heading)):.1f} deg to the {side}, {lateral:.2f} m sideways and "
+                      f"{max(-along, 0.0):.2f} m short in {res['span_s']:.1f} s ({res['pred_m']:.2f} m walked)")

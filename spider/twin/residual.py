@@ -26,8 +26,12 @@ def path_length_m(poses: np.ndarray) -> float:
     return float(np.sum(np.hypot(*np.diff(p[:, :2], axis=0).T))) if len(p) > 1 else 0.0
 
 
-def window_residual(t: np.ndarray, pred: np.ndarray, est: np.ndarray) -> dict[str, float]:
+def window_residual(t: np.ndarray, pred: np.ndarray, est: np.ndarray, turn_gain: float = 1.0) -> dict[str, float]:
     """Residual of one window: stamps ``t`` (T,) [s], predicted and estimated poses (T, 3) at them.
+
+    ``turn_gain`` scales the predicted turn before it is compared: the nominal twin turns a fixed
+    fraction more than the robot and its estimator do (a model is not the robot), and without the
+    gain that scale error is the largest part of the nominal heading residual (see alarm.Thresholds).
 
     Both motions are expressed from their own first pose (re-anchored), and the residual series
     e(t) = estimated - predicted motion (x, y in the window's start frame, heading unwrapped) is
@@ -44,7 +48,7 @@ def window_residual(t: np.ndarray, pred: np.ndarray, est: np.ndarray) -> dict[st
     span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     rp = se2.relative(pred[0], pred)  # (T, 3) motion since the window's start, in its start frame
     re = se2.relative(est[0], est)
-    e = np.column_stack([re[:, :2] - rp[:, :2], np.unwrap(re[:, 2]) - np.unwrap(rp[:, 2])])
+    e = np.column_stack([re[:, :2] - rp[:, :2], np.unwrap(re[:, 2]) - float(turn_gain) * np.unwrap(rp[:, 2])])
     if len(t) >= 3 and span > 0:
         tc = t - t.mean()
         drift = (tc @ (e - e.mean(axis=0))) / float(tc @ tc) * span  # (3,) least-squares slope x span

@@ -76,6 +76,7 @@ class ShadowTwin:
         self.alarms: list[dict] = []
         self.diagnoses: list[dict] = []
         self.residuals: list[dict] = []  # one per full window (for metrics' distribution)
+        self.trace: list | None = None  # set to [] to keep (t, pred (3,), new estimator (stamp, pose) or None) per tick: offline tuning
         self.gaps = 0
         self.processed = 0
         self.start_t: float | None = None  # robot time of the first snapshot it saw [s] (the robot's clock need not start at 0)
@@ -158,6 +159,10 @@ class ShadowTwin:
             est.append((float(snap.slam_stamp), np.asarray(snap.slam_pose, dtype=float)))
         while est and est[0][0] < snap.t - self._keep_s:
             est.popleft()
+        if self.trace is not None:
+            new = est[-1] if est and est[-1][0] == getattr(snap, "slam_stamp", None) else None
+            self.trace.append((float(snap.t), [round(float(v), 5) for v in pred], bool(snap.powered),
+                               None if new is None else (new[0], [round(float(v), 5) for v in new[1]]), round(self._front, 3)))
         if self.processed % self.compare_every == 0:  # the residual at 10 Hz: a drift over seconds needs no more
             res, paths = self._compare(snap)
             self._status = self._build_status(res, paths)
@@ -182,7 +187,7 @@ class ShadowTwin:
         t = np.array([e[0] for e in est])
         est_poses = np.array([e[1] for e in est])
         pred = _interp_poses(t, t_tick, pred_tick)
-        res = window_residual(t, pred, est_poses)
+        res = window_residual(t, pred, est_poses, self.th.turn_gain)
         self.residuals.append({"t": snap.t, **{k: res[k] for k in ("translation_m", "heading_rad", "along_m", "lateral_m", "pred_m")},
                                "moving": moving(res, th)})
         self._series.append((snap.t, res["translation_m"], float(np.rad2deg(res["heading_rad"]))))
@@ -194,7 +199,11 @@ class ShadowTwin:
             d_dir = float(np.arctan2(*(_direction(pred_tick[-25:])[::-1])))  # the last 0.5 s: about the body's frame now
             scan = getattr(self, "_scan", None)
             self._front = front_range_m(scan.scan.angles, scan.scan.ranges, d_dir) if scan is not None else float("inf")
-            found = classify(res, th, self._front, self.footprint_m)
+            near = front_range_m(scan.scan.angles, scan.scan.ranges, 0.0, np.pi) if scan is not None else float("inf")
+            colliding = self._active is not None and self._active["kind"] == "collision"
+            k = int(np.searchsorted(t, t[-1] - th.recent_s - 1e-9))
+            recent = window_residual(t[k:], pred[k:], est_poses[k:], th.turn_gain) if len(t) - k >= 4 else None
+            found = classify(res, th, self._front, self.footprint_m, near, colliding, recent)
         self._alarm_rule(snap.t, found)
         return res, paths
 
