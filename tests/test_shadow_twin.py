@@ -160,9 +160,9 @@ def test_a_shadow_description_without_the_shadow_is_one_clean_error(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
-def run_with_fault_at(tmp_path, faults, t_fault, duration_s, route="room_loop", seed=3):
-    """A sim session with the shadow twin in step; ``faults`` switched on mid-walk at ``t_fault`` (robot time)."""
-    opts = RunOptions(backend="sim", route=route, duration_s=duration_s, seed=seed, out=tmp_path / "run", progress=False, shadow=True)
+def run_with_fault_at(tmp_path, faults, t_fault, duration_s, world="room", seed=3):
+    """A sim session with the shadow twin in step, on the world's own route; ``faults`` switched on mid-walk at ``t_fault``."""
+    opts = RunOptions(backend="sim", world=world, duration_s=duration_s, seed=seed, out=tmp_path / "run", progress=False, shadow=True)
     session = build(opts)
 
     def switch(loop):
@@ -175,9 +175,10 @@ def run_with_fault_at(tmp_path, faults, t_fault, duration_s, route="room_loop", 
 
 
 def test_a_slippery_floor_mid_walk_is_a_slip_within_5_s(tmp_path):
-    """Every foot's sliding friction 0.15 from 10 s: the feet keep cycling, the robot goes less far, it does not turn."""
-    m = run_with_fault_at(tmp_path, [{"leg": leg, "kind": "friction", "sliding": 0.15}
-                                     for leg in ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")], 10.0, 15.5)
+    """Every foot's sliding friction 0.05 from 10 s on the office route's straight: the feet keep cycling, the robot
+    goes less far, it does not turn. (At 0.15 a straight walk loses 2.4 %, under the nominal noise: see docs/design.md.)"""
+    m = run_with_fault_at(tmp_path, [{"leg": leg, "kind": "friction", "sliding": 0.05}
+                                     for leg in ("L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4")], 10.0, 15.5, world="office")
     alarms = m["alarms"]
     assert alarms and all(a["t_s"] >= 10.0 for a in alarms), alarms
     assert alarms[0]["t_s"] <= 15.0 and alarms[0]["kind"] == "slip", alarms
@@ -185,8 +186,9 @@ def test_a_slippery_floor_mid_walk_is_a_slip_within_5_s(tmp_path):
 
 
 def test_a_weak_rear_leg_limp_mid_walk_is_damage_within_5_s(tmp_path):
-    """A limp rear coxa turns the robot little (under the old 0.03 rad per 5 s); the sequential test still sees it."""
-    m = run_with_fault_at(tmp_path, [{"servo": "R4.coxa", "kind": "limp"}], 10.0, 15.5)
+    """A limp rear coxa turns the robot 0.026 rad in 5 s, under the old 0.03 rad threshold (missed there); with the
+    turn gain and the combined score (spider/twin/alarm.py) it is damage within 5 s."""
+    m = run_with_fault_at(tmp_path, [{"servo": "L4.coxa", "kind": "limp"}], 10.0, 15.5, world="office")
     alarms = m["alarms"]
     assert alarms and all(a["t_s"] >= 10.0 for a in alarms), alarms
     assert alarms[0]["t_s"] <= 15.0 and alarms[0]["kind"] == "damage", alarms

@@ -14,9 +14,13 @@ The rule, in this order:
   a collision alarm is in force, anything that close in ANY direction keeps it a collision (the
   robot pushing along a wall or a box turns and slides: that is still the collision, not damage);
 - **slip**: the along-track shortfall dominates, the heading and sideways drift are each under half
-  their threshold, and the shortfall is at most ``slip_max_fraction`` of the predicted travel (the feet
-  slide on every leg alike: the robot goes a little less far and does not turn; a lost rear leg or a
-  dragging body falls short by far more, measured 19-58 % against 2.4 % for sliding friction 0.15);
+  their threshold, and the shortfall is at most ``slip_max_fraction`` of the predicted travel, over
+  the window and over its last ``recent_s`` (the feet slide on every leg alike: the robot goes a
+  little less far and does not turn; a lost rear leg or a dragging body falls short by far more,
+  measured 19-58 % against 2.4 % for sliding friction 0.15). Walking a curve on a slippery floor
+  the robot also turns a little less than predicted, which the body's motion cannot tell from a
+  weak leg on the outer side (tried: calling a small under-turn a slip made five right-side limps
+  on a left-turning route slips); that case is damage here and the scan is the evidence left;
 - **damage**: everything else over threshold (a limp, stuck or missing leg turns the robot or pushes
   it sideways while it walks, or makes it drag).
 """
