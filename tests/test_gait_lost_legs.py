@@ -391,3 +391,20 @@ def test_three_legs_lost_on_one_side_walk_the_twin_at_40_percent_of_intact_witho
     forward = float(np.dot(pose[-1, :2] - pose[k, :2], [np.cos(pose[k, 2]), np.sin(pose[k, 2])])) / ONE_SIDE_WALK_S
     intact = intact_forward_m / (WALK_S - SETTLE_S)
     assert forward >= 0.40 * intact, (forward, intact)
+
+
+def test_a_run_with_a_dragging_leg_says_so_in_its_metrics(tmp_path) -> None:
+    """`spider run` with `gait: dragging_legs: [L2]`: metrics.json names the lost leg and says it drags."""
+    import json
+
+    from spider.cli.main import main
+
+    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
+    raw.setdefault("gait", {})["dragging_legs"] = ["L2"]
+    desc = tmp_path / "drag.yaml"
+    desc.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "run"
+    assert main(["run", "--description", str(desc), "--duration", "3", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["lost_legs"] == ["L2"]
+    assert m["dragging_legs"] == ["L2 drags: cannot be lifted, trailed along the walk"]

@@ -397,6 +397,8 @@ class ControlLoop:
             "elapsed_s": t - self.t_start, "ticks": rec.ticks, "overruns": rec.overruns, "dropped_scans": est.dropped,
             "loop_closures": est.loop_closures, "falls": rec.falls, "distance_m": self.distance_m,
             "stability_margin_m": margin, "lost_legs": list(self.gait.lost_legs), "note": self.stack.status,
+            # lost legs that cannot be lifted (femur limp or stuck): trailed along the walk, never support
+            "dragging_legs": [leg for leg in self.gait.lost_legs if leg in self.gait.params.dragging_legs],
         }
         if self._backend_status:
             status["backend"] = self._backend_status

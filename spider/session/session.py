@@ -325,6 +325,7 @@ def _collect(session: Session, record: RunRecord | None) -> tuple[dict, dict]:
         "distance_m": round(session.loop.distance_m, 4),
         "falls": rec.falls,
         "min_stability_margin_m": round(rec.min_stability_margin_m, 4) if math.isfinite(rec.min_stability_margin_m) else None,
+        **_legs_at_end(session.gait),
         "ticks": rec.ticks,
         "tick_overruns": rec.overruns if session.pace != "sim" else None,
         "ik_clamped_ticks": int(getattr(session.gait, "ik_clamped_ticks", 0)),
@@ -403,3 +404,12 @@ def execute(opts: RunOptions, persons: Any = (), echo=print, scripted: bool | No
     session = build(opts, persons=persons, scripted=scripted)
     record = session.run()
     return session.out_dir, write(session, record, echo=echo)
+
+
+def _legs_at_end(gait: Any) -> dict:
+    """metrics.json's lost legs at the run's end, and those of them that drag (a limp femur cannot lift its leg)."""
+    from spider.robot.description import LEG_NAMES
+
+    lost = [LEG_NAMES[i] for i in gait.lost_legs]
+    drag = [LEG_NAMES[i] for i in gait.lost_legs if i in gait.params.dragging_legs]
+    return {"lost_legs": lost, "dragging_legs": [f"{leg} drags: cannot be lifted, trailed along the walk" for leg in drag]}
