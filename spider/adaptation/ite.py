@@ -13,8 +13,8 @@ tell, until ``done``). The chosen gait is the best measured one, with its headin
 
 Heading drift counts twice. A trial's score (what the GP learns and the choice ranks) is the
 repertoire's performance (speed minus 2 m/s per rad/s of turn) less ``drift_cost`` m/s per deg/m of
-drift beyond the tolerance (up to 10 deg/m of it). And a trial whose speed is enough to stop on but drifts is followed by a
-*trim trial* of the same candidate: the gait with a ``heading_trim`` (gait/params.py, a left/right
+drift beyond the tolerance (up to 10 deg/m of it). And a trial whose speed is enough to stop on (or the diagnosis's
+seed, whatever its speed) but drifts is followed by a *trim trial* of the same candidate: the gait with a ``heading_trim`` (gait/params.py, a left/right
 stance stroke overlay that leaves the candidate's own parameters and descriptor alone) set from
 the drift SLAM measured: t' = t - drift / gain, the gain first ``TRIM_GAIN_DEG_PER_M`` and then the
 secant of the candidate's own trims. At most ``max_trims`` trims per candidate, and none for a gait
@@ -190,7 +190,10 @@ class Adaptation:
             untried[[t.index for t in self.trials]] = False
             bar = self.alpha * float(mu[untried].max()) if untried.any() else -np.inf
             trim = self._next_trim(mine)
-            if len(mine) <= self.max_trims and float(speed_mps) >= bar and trim != trial.heading_trim:  # the speed is what a trim keeps
+            # the speed is what a trim keeps; the diagnosis's seed (``first``) is trimmed whatever its speed: it is the gait
+            # made for this damage, and a prior built on the intact robot can set the bar beyond what the damage allows
+            fast = float(speed_mps) >= bar or index == self.first
+            if len(mine) <= self.max_trims and fast and trim != trial.heading_trim:
                 self.trims[index] = trim
                 self._retrim = index
         return trial
