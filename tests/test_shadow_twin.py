@@ -9,29 +9,20 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from spider.link.keys import load_key
-from spider.paths import DEFAULT_DESCRIPTION, ROOT
+from spider.paths import ROOT
 from spider.runtime.stream import StateStream
 from spider.session.options import RunOptions
 from spider.session.session import build
 from spider.twin.shadow import ShadowTwin
 from spider_sim.shadow_model import ShadowModel
 from spider_sim.worlds.world import MovableBox, World, load_world
+from fault_descriptions import description_with
 
 ENV = dict(os.environ, MUJOCO_GL="egl", BLINKA_SKIP_DEPENDENCY_CHECK="1")
-
-
-def description_with(tmp_path, faults, name):
-    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
-    if faults:
-        raw["faults"] = faults
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(raw, sort_keys=False))
-    return path
 
 
 def run_over_the_link(tmp_path, description, name, duration_s=12.0):

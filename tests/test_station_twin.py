@@ -17,23 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-from spider.paths import DEFAULT_DESCRIPTION
 from spider_eval.station_harness import browser, open_panel, running_station
+from fault_descriptions import description_with
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-FAULTS = [{"leg": "L3", "kind": "missing"}]  # a limp L3 femur at 0.1 m/s turns the robot 0.0298 rad a window: under the 0.03 threshold
+FAULTS = [{"leg": "L3", "kind": "missing"}]  # unambiguous at 0.1 m/s (a limp L3 femur turns the robot 0.0298 rad a window: borderline)
 WALK_S = 25.0  # sim seconds of walking forward in both runs (the damaged one alarms within about 10 s)
-
-
-def description_with(tmp_path, faults, name):
-    raw = yaml.safe_load(DEFAULT_DESCRIPTION.read_text())
-    if faults:
-        raw["faults"] = faults
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(raw, sort_keys=False))
-    return path
 
 
 class Feet:
