@@ -243,6 +243,17 @@ def test_spider_eval_on_sigterm_shuts_ray_down_writes_the_summary_and_exits_143(
     assert (out / "goals.csv").read_text().startswith("world,seed,goal")
 
 
+@pytest.fixture
+def stop_signals_not_ignored():
+    """SIGINT, SIGTERM, SIGHUP at Python's defaults for an in-process test, whatever this pytest inherited (a shell's
+    `cmd &` starts it with SIGINT ignored, `nohup` with SIGHUP ignored; stop_signals rightly leaves those alone)."""
+    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL, signal.SIGHUP: signal.SIG_DFL}
+    before = {sig: signal.signal(sig, handler) for sig, handler in defaults.items()}
+    yield
+    for sig, handler in before.items():
+        signal.signal(sig, handler)
+
+
 def _signal_self(sig: int) -> None:
     """Deliver ``sig`` to this process and give the main thread the chance to run its handler."""
     os.kill(os.getpid(), sig)
@@ -250,7 +261,7 @@ def _signal_self(sig: int) -> None:
         time.sleep(0.01)
 
 
-def test_in_a_deferred_block_the_first_signal_is_recorded_and_a_second_raises():
+def test_in_a_deferred_block_the_first_signal_is_recorded_and_a_second_raises(stop_signals_not_ignored):
     from spider.robot.lifecycle import Interrupted, deferred, stop_exit_code, stop_signal, stop_signals
 
     before = signal.getsignal(signal.SIGTERM)
@@ -264,7 +275,7 @@ def test_in_a_deferred_block_the_first_signal_is_recorded_and_a_second_raises():
     assert signal.getsignal(signal.SIGTERM) == before and stop_signal() is None
 
 
-def test_outside_a_deferred_block_a_signal_raises_and_a_power_down_is_never_cut():
+def test_outside_a_deferred_block_a_signal_raises_and_a_power_down_is_never_cut(stop_signals_not_ignored):
     from spider.robot.lifecycle import Interrupted, deferred, stop_signals
 
     with stop_signals():
@@ -276,7 +287,7 @@ def test_outside_a_deferred_block_a_signal_raises_and_a_power_down_is_never_cut(
             _signal_self(signal.SIGTERM)  # neither raises inside a power-down
 
 
-def test_a_signal_the_parent_ignored_stays_ignored():
+def test_a_signal_the_parent_ignored_stays_ignored(stop_signals_not_ignored):
     from spider.robot.lifecycle import stop_signals
 
     previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as `nohup` starts a command
