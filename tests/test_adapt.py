@@ -151,7 +151,8 @@ def test_adapt_on_a_damaged_twin_writes_a_gait_that_walks_faster_than_the_intact
             "--repertoire", str(small_repertoire), "--out", str(out)]
     assert main(argv) == 0
     summary = json.loads((out / "adapt.json").read_text())
-    assert 1 <= summary["trials"] <= 15 and summary["robot_s"] <= 30
+    assert summary["trials"] > 0, summary  # it walked at least one trial
+    assert summary["trials"] <= 15 and summary["robot_s"] <= 30, summary  # within --max-trials' default and --budget-s
     adapted = load_description(out / "description.yaml")  # what `spider run --description` loads
     assert adapted.faults == load_description(damaged).faults
     adapted.gait_params()

@@ -217,7 +217,8 @@ def test_adapt_tries_gaits_on_the_station_robot_inside_the_mapped_area_and_the_c
     assert view["state"] == "done", view
     assert "adapted" in text and "why it ended" in text and "prior's best left" in text and "measured" in text, text
     trials = view["trials"]
-    assert 1 <= len(trials) <= 15 and view["robot_s"] <= 40.0, view
+    assert len(trials) > 0, view  # it walked at least one trial
+    assert len(trials) <= 15 and view["robot_s"] <= 40.0, view  # within the trial limit and the test's budget
     # the robot stayed inside the area it had mapped when adapt was pressed: its footprint (the real one, from the truth)
     # within the free cells of that map, up to SLAM's few centimetres
     t, poses = truth_since(probe, t_click)
