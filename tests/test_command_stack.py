@@ -13,6 +13,7 @@ from spider.errors import ConfigError
 from spider.robot.hal import LidarScan
 from spider.runtime.loop import ControlLoop, LoopConfig
 from spider.runtime.stream import StateStream
+from spider_eval.slot import PosesOnly
 from spider.runtime.vocabulary import CancelGoal, Explore, Goal, LidarMode, SetMapping, SetPose, Stop, Walk
 
 
@@ -135,28 +136,16 @@ class PaperRobot:
         pass
 
 
-class Localiser:
+class Localiser(PosesOnly):
     """An estimator that counts scans and takes SetPose (the localisation slot)."""
 
     latest = None
-    latest_map = None
-    loop_closures = 0
-    dropped = 0
 
     def __init__(self) -> None:
         self.submitted, self.handled = [], []
 
     def submit(self, event) -> None:
         self.submitted.append(event.scan.stamp)
-
-    def request_map(self, resolution_m: float) -> None:
-        pass
-
-    def debug(self) -> dict:
-        return {}
-
-    def finish(self) -> None:
-        pass
 
     def handle(self, command) -> None:
         self.handled.append(command)
