@@ -208,7 +208,9 @@ def test_marking_l2_lost_from_the_legs_view_lifts_its_foot_off_the_floor_while_w
     page.wait_for_function("station.last.state.status.lost_legs.includes(1)", timeout=30000)
     page.wait_for_function("document.getElementById('lost-info').textContent === 'lost: L2'", timeout=5000)
     assert page.locator("#q1").is_disabled()  # a folded leg is not driven by hand
-    assert "lost legs L2" in page.locator("#status").inner_text() and "margin " in page.locator("#status").inner_text()
+    # the status text redraws at 10 Hz at most: wait for the redraw that has the folded leg
+    page.wait_for_function("document.getElementById('status').innerText.includes('lost legs L2')", timeout=10000)
+    assert "margin " in page.locator("#status").inner_text()
     page.wait_for_timeout(1500)  # the fold slews at the single-leg joint speed
     page.evaluate("document.getElementById('legs-panel').scrollIntoView({block: 'start'})")
     page.screenshot(path=str(nominal["shots"] / "l2_lost_legs_view.png"))
