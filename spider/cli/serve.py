@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from spider.link.keys import fingerprint, load_key
     from spider.link.server import LinkServer
     from spider.link.watchdog import WatchdogConfig
-    from spider.robot.lifecycle import deferred, powered_down_on_exit
+    from spider.robot.lifecycle import deferred, powered_down_on_exit, stop_signal
 
     try:
         watchdog = WatchdogConfig(args.hold_after, args.power_down_after, args.sit_down)
@@ -77,9 +77,12 @@ def run(args: argparse.Namespace) -> int:
 
         prepare_wall_clock_process()  # the link's tick follows the wall clock as the station's loop does
         try:
-            with realtime_priority() as got:
+            # a stop signal is recorded, not raised mid-tick, and the loop ends after the tick in progress, as
+            # `spider run`'s does: raised, it could land in a C callback (numba's compiler calls back into
+            # Python) that swallows the exception, and the server would serve on (seen in CI)
+            with realtime_priority() as got, deferred():
                 print(f"spider serve: loop thread {got}", file=sys.stderr, flush=True)
-                server.serve(args.duration)
+                server.serve(args.duration, should_stop=lambda: stop_signal() is not None)
         finally:  # a stop signal unwinds to here (spider/robot/lifecycle.py); the summary is not cut short
             with deferred():
                 server.close()

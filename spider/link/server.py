@@ -90,12 +90,12 @@ class LinkServer:
         self.sock.close()
 
     # the loop ----------------------------------------------------------------------------
-    def serve(self, duration_s: float | None = None) -> None:
-        """Run until ``stop()`` or ``duration_s`` of wall time. Does not close the robot."""
+    def serve(self, duration_s: float | None = None, should_stop: Callable[[], bool] | None = None) -> None:
+        """Run until ``stop()``, ``should_stop()`` (asked once a tick) or ``duration_s`` of wall time. Does not close the robot."""
         robot, dt = self.robot, self.dt
         end = math.inf if duration_s is None else time.monotonic() + duration_s
         wall_next, robot_next, k = time.monotonic() + dt, robot.now() + dt, 0
-        while not self._stop.is_set() and time.monotonic() < end:
+        while not self._stop.is_set() and time.monotonic() < end and not (should_stop is not None and should_stop()):
             # an overrun as spider/runtime/loop.py and ROS's Rate.sleep count one: the wait for the tick is reached
             # after the tick is due; more than a period behind, the schedule starts again from now, so one
             # stall is one overrun, not one per tick run back to back to catch up
