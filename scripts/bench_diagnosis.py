@@ -14,7 +14,15 @@ start state the twin's own at the window start (the fault has not acted yet: the
 twin run in parallel on the same targets). Commands cycle through forward 0.1 m/s, forward 0.15 m/s
 turning 0.2 rad/s, and a diagonal 0.05/0.05 m/s; the spawn heading differs per case.
 
-Reported: top1 / top3 (fraction of the fault cases whose true label is first / in the first three),
+Observable: the diagnosis is asked only when the shadow's residual is over its thresholds (spider/twin/alarm.py),
+so each fault case is also walked without its fault (same seed, command and lead: the physics is
+deterministic) and the fault's own effect is the residual of the faulty TRUE motion against that
+nominal one over the window (``effect``: the alarm's normalised scores). A fault whose effect is under
+every threshold (``over`` false) moves the robot as a sound one does: no alarm asks for it and no
+motion can name it; such cases are listed (``unobservable``) and left out of ``top1`` / ``top3``, which are
+also given over every case (``top1_all`` / ``top3_all``).
+
+Reported: top1 / top3 (fraction of the observable fault cases whose true label is first / in the first three),
 the rank and probability of each case, the nominal cases' result, and per diagnosis the wall and
 CPU time (median, max) with the number of hypotheses; the machine's load average beside them (the
 2 cores are shared: CPU seconds / workers is the wall time an idle machine would give). Each window
@@ -61,6 +69,10 @@ def main() -> None:
     from spider.twin.window import TwinWindow
     from spider_sim.diagnosis import COARSE_S, FINE_KEEP, diagnose, hypotheses, relative_motion
     from spider_sim.diagnosis_walk import EST_NOISE_M, EST_NOISE_RAD, walk_window
+    from spider.twin.alarm import Thresholds, over, scores
+    from spider.twin.residual import window_residual
+
+    th = Thresholds()
 
     desc = load_description()
     commands = [Walk(vx=0.1), Walk(vx=0.15, wz=0.2), Walk(vx=0.05, vy=0.05)]
@@ -77,6 +89,8 @@ def main() -> None:
     for k, truth in enumerate(tqdm(cases, desc="diagnosis", unit="case", file=sys.stderr)):
         cmd = commands[k % len(commands)]
         walked = walk_window(desc, truth, command=cmd, lead_s=3.0 + 0.37 * (k % 3), window_s=args.window_s, seed=k)
+        sound = walk_window(desc, "nominal", command=cmd, lead_s=3.0 + 0.37 * (k % 3), window_s=args.window_s, seed=k, lidar=False)
+        effect = window_residual(walked.fields["t"], sound.true_poses, walked.true_poses)  # the fault's own effect on the motion
         window = TwinWindow(**walked.fields)
         n_hyp = len(hypotheses(desc, window))
         wall, cpu = time.perf_counter(), time.process_time()
@@ -88,17 +102,24 @@ def main() -> None:
         rows.append({"truth": truth, "command": [cmd.vx, cmd.vy, cmd.wz], "rank": rank, "p_true": round(ranked[rank - 1][1], 4),
                      "top3": [[label, round(p, 4)] for label, p in ranked[:3]], "hypotheses": n_hyp,
                      "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "moved_m": round(float((moved[0] ** 2 + moved[1] ** 2) ** 0.5), 3),
-                     "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks, "scans": len(window.scans)})
-    fault_rows = [r for r in rows if r["truth"] != "nominal"]
+                     "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks, "scans": len(window.scans),
+                     "effect": [round(z, 3) for z in scores(effect, th)], "observable": truth == "nominal" or over(effect, th)})
+    every_fault = [r for r in rows if r["truth"] != "nominal"]
+    fault_rows = [r for r in every_fault if r["observable"]]
     nominal_rows = [r for r in rows if r["truth"] == "nominal"]
     walls = [r["wall_s"] for r in rows]
     cpus = [r["cpu_s"] for r in rows]
     out = {
-        "cases": len(fault_rows),
+        "cases": len(fault_rows), "cases_all": len(every_fault),
+        "unobservable": [{"truth": r["truth"], "command": r["command"], "effect": r["effect"], "rank": r["rank"]}
+                         for r in every_fault if not r["observable"]],
+        "top1_all": round(sum(r["rank"] == 1 for r in every_fault) / max(1, len(every_fault)), 4),
+        "top3_all": round(sum(r["rank"] <= 3 for r in every_fault) / max(1, len(every_fault)), 4),
         "top1": round(sum(r["rank"] == 1 for r in fault_rows) / max(1, len(fault_rows)), 4),
         "top3": round(sum(r["rank"] <= 3 for r in fault_rows) / max(1, len(fault_rows)), 4),
         "nominal_first": sum(r["rank"] == 1 for r in nominal_rows), "nominal_cases": len(nominal_rows),
-        "misranked": [{"truth": r["truth"], "rank": r["rank"], "top3": r["top3"]} for r in fault_rows if r["rank"] > 1],
+        "misranked": [{"truth": r["truth"], "rank": r["rank"], "top3": r["top3"], "observable": r["observable"]}
+                      for r in every_fault if r["rank"] > 1],
         "hypotheses": max(r["hypotheses"] for r in rows), "window_s": args.window_s, "workers": args.workers,
         "scan_term": not args.no_scans, "coarse_s": COARSE_S, "fine_keep": FINE_KEEP,
         "wall_s": {"median": round(statistics.median(walls), 3), "max": round(max(walls), 3)},

@@ -16,7 +16,7 @@ import numpy as np
 from spider.robot.description import RobotDescription, load_description
 from spider_sim.robot import SimRobot
 
-SHADOW_TIMESTEP_S = 0.004
+SHADOW_TIMESTEP_S = 0.002
 
 
 class ShadowModel:

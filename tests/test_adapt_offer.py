@@ -67,7 +67,8 @@ def walk(tmp_path, adapt):
     commands = tmp_path / "forward.txt"
     commands.write_text("0 forward 0.2\n")
     session = build(RunOptions(backend="sim", world="office", description=damaged_description(tmp_path), commands=commands,
-                               duration_s=RUN_S, progress=False, shadow=True, adapt=adapt, out=tmp_path / f"run_{adapt}"))
+                               duration_s=RUN_S, progress=False, shadow=True, adapt=adapt, out=tmp_path / f"run_{adapt}",
+                               record=tmp_path / f"run_{adapt}.mcap"))
     probes, twin_seen = [], []
     l3 = session.robot.description.leg_names.index("L3")
 
@@ -81,6 +82,15 @@ def walk(tmp_path, adapt):
     record = session.run()
     metrics, _ = collect(session, record)
     return metrics["twin"], np.array(probes), twin_seen, session.robot.description.foot_radius_m
+
+
+def twin_messages(path):
+    """The decoded spider_msgs/TwinStatus messages of a recording's /spider/twin."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as f:
+        return [m.decoded_message for m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/spider/twin"])]
 
 
 def drift_deg_per_m(probes, t0):
@@ -98,11 +108,17 @@ def test_adapt_takes_the_offer_the_leg_stays_up_and_the_robot_walks_straight(tmp
     (taken,) = adapted["adapted"]
     assert taken["action"] == "walk without L3" and taken["leg"] == "L3" and taken["diagnosis_t_s"] == first["t_s"]
     assert any(s and s[0]["action"] == "walk without L3" for s in seen)  # on the stream too
+    offers = [(m.offer, m.offer_leg, m.offer_p, m.offer_taken) for m in twin_messages(tmp_path / "run_True.mcap")]
+    assert ("walk without L3", "L3") in {o[:2] for o in offers}  # and in the recording's /spider/twin
+    assert [o for o in offers if o[3]] and all(o[1] == "L3" and o[2] >= 0.5 for o in offers if o[3])
     t_fold = taken["t_s"] + SETTLE_S
     assert probes[probes[:, 0] >= t_fold, 4].min() > foot_radius + 0.02, "the folded L3 foot came down"
+    # walking on seven legs is what the shadow predicts too: no alarm once a window has passed since the fold
+    assert not [a for a in adapted["alarms"] if a["t_s"] > t_fold + 5.0], adapted["alarms"]
 
     plain, probes_plain, _, _ = walk(tmp_path, adapt=False)
     assert plain["diagnosis"][0]["offer"]["leg"] == "L3" and plain["adapted"] == []  # offered, not taken
+    assert not [m for m in twin_messages(tmp_path / "run_False.mcap") if m.offer_taken]
     assert probes_plain[probes_plain[:, 0] >= t_fold, 4].min() < foot_radius + 0.005  # the limp leg walks on the floor
     with_adapt, without = drift_deg_per_m(probes, t_fold), drift_deg_per_m(probes_plain, t_fold)
     assert with_adapt < 0.25 * without, (with_adapt, without)

@@ -212,18 +212,21 @@ class McapRecorder:
             self._write_map(ns)
         twin = getattr(snap, "twin", None)
         if twin is not None:
-            self._twin(ns, snap.t, twin)
+            self._twin(ns, snap.t, twin, (getattr(snap, "status", None) or {}).get("adapted") or [])
 
-    def _twin(self, ns: int, t: float, twin: dict) -> None:
-        """/spider/twin: the residual at most every 0.1 s; an alarm or a diagnosis as soon as it changes."""
+    def _twin(self, ns: int, t: float, twin: dict, adapted: list) -> None:
+        """/spider/twin: the residual at most every 0.1 s; an alarm, a diagnosis or an offer taken as soon as it changes.
+        ``adapted``: the offers the loop took (``status["adapted"]``, --adapt)."""
         alarm, diag = twin.get("alarm"), twin.get("diagnosis")
-        key = (None if alarm is None else (alarm["t_s"], alarm["kind"]), None if diag is None else (diag.get("t_s"), diag.get("state")))
+        key = (None if alarm is None else (alarm["t_s"], alarm["kind"]), None if diag is None else (diag.get("t_s"), diag.get("state")),
+               len(adapted))
         last_t, last_key = getattr(self, "_twin_last", (None, None))
         if last_t is not None and t - last_t < 0.1 - 1e-9 and key == last_key:
             return
         self._twin_last = (t, key)
         res = twin.get("residual") or {}
         ranked = (diag or {}).get("ranked") or []
+        off = (diag or {}).get("offer") or {}
         state = "" if diag is None else str(diag.get("state", "done"))
         self._write("/spider/twin", "spider_msgs/TwinStatus", self.m.TwinStatus(
             header=self.m.header(ns, "map"), has_residual=bool(res),
@@ -232,7 +235,9 @@ class McapRecorder:
             alarm=alarm is not None, alarm_kind="" if alarm is None else alarm["kind"],
             alarm_t_s=0.0 if alarm is None else float(alarm["t_s"]), alarm_detail="" if alarm is None else alarm["detail"],
             diagnosis_state=state, diagnosis=[str(r["fault"]) for r in ranked],
-            diagnosis_p=np.array([float(r["p"]) for r in ranked], dtype=float)), ns)
+            diagnosis_p=np.array([float(r["p"]) for r in ranked], dtype=float),
+            offer=str(off.get("action", "")), offer_leg=str(off.get("leg", "")), offer_p=float(off.get("p", 0.0)),
+            offer_taken=bool(off) and any(a.get("leg") == off.get("leg") for a in adapted)), ns)
 
     def _command(self, ns: int, command: Any) -> None:
         m = self.m

@@ -68,7 +68,11 @@ _DEFS = {
         "string alarm_detail\n"
         "string diagnosis_state          # empty, running, unavailable, failed or done\n"
         "string[] diagnosis              # ranked fault hypotheses, best first (\"L3.femur limp\")\n"
-        "float64[] diagnosis_p           # their probabilities\n"),
+        "float64[] diagnosis_p           # their probabilities\n"
+        "string offer                    # what the diagnosis offers (\"walk without L3\"), empty when nothing\n"
+        "string offer_leg                # the leg it would fold (\"L3\"), empty when none\n"
+        "float64 offer_p                 # that leg's summed probability\n"
+        "bool offer_taken                # --adapt took it (the loop issued LegLost)\n"),
 }
 
 # what each type uses (direct and indirect), in the order the definitions are appended

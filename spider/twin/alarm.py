@@ -34,14 +34,19 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Alarm thresholds over one residual window; units in the names."""
+    """Alarm thresholds over one residual window; units in the names (docs/design.md has how they were measured)."""
 
     window_s: float = 5.0  # rolling window the motions are compared over [s]
-    turn_gain: float = 0.99  # the predicted turn is scaled by this before comparing (nominal twin turns 0.97 % more)
-    heading_rad: float = 0.025  # |heading drift| over a full window (1.4 deg; nominal max 0.0175 with the turn gain)
+    turn_gain: float = 1.0  # the predicted turn is scaled by this before comparing (a model that turns more than the robot)
+    heading_rad: float = 0.025  # |heading drift| over a full window, at most (an unsteady window: turns reversed, started, stopped)
     lateral_m: float = 0.05  # sideways drift over a full window (nominal max 0.040, strafing)
-    shortfall_m: float = 0.025  # the robot went this much less far than predicted (nominal max 0.015)
-    combined: float = 1.3  # sum of the three residuals, each over its threshold (nominal max 1.09)
+    shortfall_m: float = 0.025  # the robot went this much less far than predicted, at most (starts, stops, reversals)
+    steady_heading_rad: float = 0.010  # ... in a window whose turn rate does not change (nominal max 0.0064)
+    heading_per_turn_change: float = 0.04  # [rad per rad/s]: added per summed turn-rate change in the window
+    steady_shortfall_m: float = 0.008  # ... in a window whose speed does not change (nominal max 0.0035)
+    shortfall_per_speed_change: float = 0.04  # [m per m/s]: added per summed speed change in the window
+    steady_min_m: float = 0.25  # the steady values apply once the prediction walked this far in the window [m]
+    combined: float = 1.5  # sum of the three residuals, each over its threshold (nominal max 1.36)
     slip_max_fraction: float = 0.1  # a slip falls short by at most this fraction of the predicted travel
     recent_s: float = 1.5  # the span the recent shortfall rate is fitted over [s]
     sustain_s: float = 0.3  # the condition holds this long before it is an alarm
@@ -52,6 +57,23 @@ class Thresholds:
 
     def to_dict(self) -> dict:
         return {k: float(v) for k, v in asdict(self).items()}
+
+
+def window_thresholds(res: dict, th: Thresholds) -> tuple[float, float, float]:
+    """(heading [rad], lateral [m], shortfall [m]) thresholds for this window.
+
+    The estimator's error over a window grows with how much the motion changes in it (measured:
+    the nominal heading residual's maximum rises from 0.006 rad in windows of constant turn rate to
+    0.022 rad with turn-in-place reversals; the shortfall's from 0.004 m at constant speed to 0.014 m
+    at starts and reversals). So each threshold is its steady value plus a slope times the window's
+    summed change of predicted twist (``pred_dw``, ``pred_dv``: spider/twin/residual.py's
+    ``twist_changes``), capped at the unconditioned threshold. A window without them gets the caps."""
+    if res.get("pred_m", 0.0) < th.steady_min_m:  # slow or turning in place: the caps (SLAM's error is not in proportion)
+        return th.heading_rad, th.lateral_m, th.shortfall_m
+    dw, dv = float(res.get("pred_dw", float("inf"))), float(res.get("pred_dv", float("inf")))
+    heading = min(th.heading_rad, th.steady_heading_rad + th.heading_per_turn_change * dw)
+    shortfall = min(th.shortfall_m, th.steady_shortfall_m + th.shortfall_per_speed_change * dv)
+    return heading, th.lateral_m, shortfall
 
 
 def moving(res: dict, th: Thresholds) -> bool:
@@ -69,8 +91,9 @@ def front_range_m(angles: np.ndarray, ranges: np.ndarray, heading_rad: float, ha
 
 
 def scores(res: dict, th: Thresholds) -> tuple[float, float, float]:
-    """(heading, lateral, shortfall) residuals of a window, each over its threshold (1 = at the threshold)."""
-    return abs(res["heading_rad"]) / th.heading_rad, res["lateral_m"] / th.lateral_m, max(-res["along_m"], 0.0) / th.shortfall_m
+    """(heading, lateral, shortfall) residuals of a window, each over its threshold for the window (1 = at it)."""
+    h, lat, short = window_thresholds(res, th)
+    return abs(res["heading_rad"]) / h, res["lateral_m"] / lat, max(-res["along_m"], 0.0) / short
 
 
 def over(res: dict, th: Thresholds) -> bool:

@@ -77,3 +77,29 @@ def window_residual(t: np.ndarray, pred: np.ndarray, est: np.ndarray, turn_gain:
         "translation_per_s": trans / span if span > 0 else 0.0,
         "heading_per_s": abs(heading) / span if span > 0 else 0.0,
     }
+
+
+def twist_changes(t: np.ndarray, poses: np.ndarray, block_s: float = 0.5) -> tuple[float, float]:
+    """How unsteady a path (T, 3) at stamps ``t`` is: the summed change of its block twists.
+
+    The path is cut into ``block_s`` blocks; each block's twist (vx, vy in its start frame [m/s], wz
+    [rad/s]) is differenced with the next one's. Returns (dv, dw): the summed |change| of the
+    translational twist (|dvx| + |dvy|) [m/s] and of the turn rate [rad/s]. A steady walk, straight
+    or on a constant curve, gives about 0; a start, a stop or a reversal gives about its speed step.
+    Why: the estimator's error over a window grows with how much the motion changes in it (SLAM lags
+    a change of motion by up to a scan), so the thresholds grow with this (spider/twin/alarm.py).
+    """
+    t, poses = np.asarray(t, float), np.asarray(poses, float)
+    if len(t) < 3 or t[-1] - t[0] < 2 * block_s:
+        return 0.0, 0.0
+    edges = np.arange(t[0], t[-1] + 1e-9, block_s)
+    k = np.searchsorted(t, edges - 1e-9)
+    k = np.unique(np.minimum(k, len(t) - 1))
+    a, b = poses[k[:-1]], poses[k[1:]]
+    dt = (t[k[1:]] - t[k[:-1]])[:, None]
+    tw = se2.relative(a, b) / np.maximum(dt, 1e-6)
+    if len(tw) < 2:
+        return 0.0, 0.0
+    d = np.abs(np.diff(tw, axis=0))
+    return float(d[:, 0].sum() + d[:, 1].sum()), float(d[:, 2].sum())
+

@@ -39,9 +39,9 @@ import numpy as np
 
 from spider.runtime.stream import Snapshot, StateStream
 from spider.twin.alarm import Thresholds, classify, front_range_m, moving
-from spider.twin.offer import offer
+from spider.twin.offer import diagnosed_kind, offer
 from spider.twin.predictor import Predictor
-from spider.twin.residual import anchored_path, window_residual
+from spider.twin.residual import anchored_path, twist_changes, window_residual
 from spider.twin.window import TwinWindow
 
 Diagnose = Callable[[TwinWindow], list]  # window -> ranked [(label, probability)], best first
@@ -191,6 +191,7 @@ class ShadowTwin:
         est_poses = np.array([e[1] for e in est])
         pred = _interp_poses(t, t_tick, pred_tick)
         res = window_residual(t, pred, est_poses, self.th.turn_gain)
+        res["pred_dv"], res["pred_dw"] = twist_changes(t_tick, pred_tick)  # how unsteady the window is: its thresholds (alarm.py)
         self.residuals.append({"t": snap.t, **{k: res[k] for k in ("translation_m", "heading_rad", "along_m", "lateral_m", "pred_m")},
                                "moving": moving(res, th)})
         self._series.append((snap.t, res["translation_m"], float(np.rad2deg(res["heading_rad"]))))
@@ -206,6 +207,8 @@ class ShadowTwin:
             colliding = self._active is not None and self._active["kind"] == "collision"
             k = int(np.searchsorted(t, t[-1] - th.recent_s - 1e-9))
             recent = window_residual(t[k:], pred[k:], est_poses[k:], th.turn_gain) if len(t) - k >= 4 else None
+            if recent is not None:
+                recent["pred_dv"], recent["pred_dw"] = res["pred_dv"], res["pred_dw"]
             found = classify(res, th, self._front, self.footprint_m, near, colliding, recent)
         self._alarm_rule(snap.t, found)
         return res, paths
@@ -222,7 +225,9 @@ class ShadowTwin:
         if t - self._over_since < th.sustain_s - 1e-9:
             return
         kind, detail = found
-        if self._active is not None and self._active["kind"] == kind:
+        if self._active is not None and (self._active["kind"] == kind or kind != "collision"):
+            # one episode, one alarm: a slip that grows into a shortfall the rule calls damage (or back) is the same
+            # event, and the diagnosis settles its kind; only something new in the robot's way is a new alarm
             self._active["_last_over"] = t
             return
         alarm = {"t_s": round(float(t), 3), "kind": kind, "detail": detail}
@@ -245,6 +250,7 @@ class ShadowTwin:
                 ranked = [{"fault": str(f), "p": round(float(p), 4)} for f, p in self.diagnose(window)]
                 entry = {"t_s": round(float(t), 3), "ranked": ranked, "offer": offer(ranked)}
                 self.diagnoses.append(entry)
+                self._settle_kind(t, ranked)
                 self._diag_state = entry
             except Exception as exc:  # a diagnosis that fails must not take the twin down: reported, not raised
                 self._diag_state = {"state": "failed", "t_s": round(float(t), 3), "detail": f"{type(exc).__name__}: {exc}"}
@@ -254,6 +260,22 @@ class ShadowTwin:
             return
         self._diag_thread = threading.Thread(target=work, name="shadow-diagnosis", daemon=True)
         self._diag_thread.start()
+
+    def _settle_kind(self, t: float, ranked: list[dict]) -> None:
+        """The diagnosis names what the motion alone could not tell apart: a very slippery floor and a rear leg
+        that drags both fall short without turning. When its best hypothesis is of another kind (a leg fault:
+        damage; feet slipping: slip; an obstacle: collision; 'nominal': no opinion) the alarm of ``t`` takes that
+        kind, keeping the motion's first guess as ``detected_kind``. A collision stays one: the scan showed it. Entries are replaced whole, never edited in
+        place (other threads read them)."""
+        kind = diagnosed_kind(ranked[0]["fault"]) if ranked else None
+        for i, alarm in enumerate(self.alarms):
+            if alarm["t_s"] == round(float(t), 3) and kind is not None and alarm["kind"] not in (kind, "collision"):
+                settled = {**alarm, "kind": kind, "detected_kind": alarm["kind"],
+                           "detail": f"{alarm['detail']}; diagnosis: {ranked[0]['fault']}"}
+                self.alarms[i] = settled
+                active = self._active
+                if active is not None and active["t_s"] == alarm["t_s"]:
+                    self._active = {**active, **settled}
 
     def window(self, span_s: float) -> TwinWindow:
         """The last ``span_s`` of targets and estimates, from the shadow's state at its first tick re-anchored on the estimate."""
