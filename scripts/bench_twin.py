@@ -208,7 +208,7 @@ def jobs_for(args: argparse.Namespace) -> list[dict]:
     n_nominal = max(1, int(round(args.nominal_s / args.nominal_run_s)))
     for k in range(n_nominal):
         world = worlds[k % len(worlds)][0]
-        jobs.append({"name": f"nominal {world} {k}", "kind": "nominal", "nominal": True, "world": world, "seed": 100 + k,
+        jobs.append({"name": f"nominal {world} {k}", "kind": "nominal", "nominal": True, "world": world, "seed": args.nominal_seed0 + k,
                      "duration_s": args.nominal_run_s, "keep_series": args.series})
     return jobs
 
@@ -265,6 +265,8 @@ def main() -> int:
     p.add_argument("--fault-at", type=float, default=10.0, help="sim time the fault is switched on [s]")
     p.add_argument("--series", action="store_true", help="keep every window's residual in the output (threshold tuning)")
     p.add_argument("--only", choices=["faults", "nominal"], default=None)
+    p.add_argument("--nominal-seed0", type=int, default=100,
+                   help="the nominal runs' first seed (default 100, what the thresholds were set on; another draws new scripts)")
     p.add_argument("--seeds", default=None, help="only the nominal runs of these seeds (comma separated), e.g. to re-check alarms")
     p.add_argument("--generated", action="store_true", help="generated offices too (walked along the corridor)")
     p.add_argument("--generated-only", action="store_true", help="only the trials in generated offices")

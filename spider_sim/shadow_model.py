@@ -2,11 +2,18 @@
 
 It takes the joint targets the robot was sent through the same servo layer (clamping, 12-bit
 quantisation, targets latched on PWM periods) and predicts the body's motion on a flat floor. It
-needs body motion only, so it has no lidar and no walls, and it steps at 4 ms instead of the
-robot twin's 2 ms: measured over 10 s of walking and turning (0.15 m/s, 0.2 rad/s) the 4 ms model
-ends 6 mm and 0.5 deg from the 2 ms one, at 3.1 % of a core instead of 4.2 % per sim second
-(spider_sim/shadow_model.py's docstring is the record; scripts/bench_twin.py measures the whole twin).
-Being a slightly different model than the robot's twin also keeps the sim's noise measure honest.
+needs body motion only, so it has no lidar and no walls. It steps at the robot twin's 2 ms. At 4 ms
+(first chosen: 3.1 % of a core instead of 4.2 % per sim second) the integration error was larger than
+the faults it is there to see. The seven-leg gait, with its faster swings, turned 1.3 deg/m more than
+the 2 ms robot (-2.0 against -0.69 deg/m, L3 folded, 0.2 m/s, spider_sim/shadow_model.py's record).
+After `--adapt` that showed as 0.021 rad per 5 s window against a 0.025 rad threshold, and alarms
+came back. On the eight-leg gaits it was most of the nominal heading residual: a 0.97 % turn scale
+error that a turn gain had to cancel.
+
+In the sim the shadow is therefore the robot's own model, and what is left of the residual is the
+estimator (SLAM) and the world. A real robot adds its model error (servo backlash, a foot's real
+friction). Its thresholds are to be measured on its own nominal walks, the way
+scripts/bench_twin.py --series measures the twin's (docs/design.md).
 """
 
 from __future__ import annotations

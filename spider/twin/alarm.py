@@ -1,12 +1,18 @@
 """When the residual is damage, a slip or a collision: thresholds from the twin's own noise, and the rule.
 
 Thresholds (``Thresholds``' defaults) are set from the residual's distribution in NOMINAL walking,
-measured by scripts/bench_twin.py --series (docs/design.md, "The shadow twin", has the numbers):
-the largest nominal window residual times a margin. Each residual is normalised by its threshold
-and the window is over when one of them is >= 1 OR their sum is >= ``combined`` (1.3): a weak fault
-shows a little in heading AND in shortfall, where no nominal window is high in both at once
-(nominal sum at most 1.09). A residual must stay over for ``sustain_s`` before it is an alarm, so
-one bad SLAM match is not one.
+measured by scripts/bench_twin.py --series (docs/design.md, "The shadow twin", has the numbers).
+The estimator's error over a window grows with how much the motion changes in it, so each window
+gets its own thresholds (``window_thresholds``). A steady value (constant speed and turn rate)
+rises with the window's summed change of predicted twist, up to the unconditioned cap. Measured
+nominal maxima: heading 0.008 rad steady against 0.022 rad with turn-in-place reversals. The
+shortfall is 0.004 m steady against 0.014 m at starts and reversals, but one SLAM jump of 2.4 cm
+in a steady walk sets its steady threshold. Each residual is normalised by its threshold. The
+window is over when one of them is >= 1 OR their sum is >= ``combined`` (2.0; nominal sum at most
+1.7). A residual must stay over for ``sustain_s`` before it is an alarm, so one
+bad SLAM match is not one. An alarm stays one alarm while the residual stays over (a slip growing
+into what the rule calls damage is the same episode); only a collision, something new in the way,
+opens another.
 
 The rule, in this order:
 - **collision**: over, and the latest scan shows something within ``front_m`` beyond the footprint
@@ -17,10 +23,13 @@ The rule, in this order:
   their threshold, and the shortfall is at most ``slip_max_fraction`` of the predicted travel, over
   the window and over its last ``recent_s`` (the feet slide on every leg alike: the robot goes a
   little less far and does not turn; a lost rear leg or a dragging body falls short by far more,
-  measured 19-58 % against 2.4 % for sliding friction 0.15). Walking a curve on a slippery floor
+  measured 9-20 % over the last 1.5 s within a second of the alarm, against 2 % for sliding friction 0.15). Walking a curve on a slippery floor
   the robot also turns a little less than predicted, which the body's motion cannot tell from a
   weak leg on the outer side (tried: calling a small under-turn a slip made five right-side limps
-  on a left-turning route slips); that case is damage here and the scan is the evidence left;
+  on a left-turning route slips); that case is damage here. Nor can it tell a slippery floor
+  from a limp rear femur walking straight (both about 2 % short, no turn): that is a slip here.
+  The diagnosis, which replays both, names them, with no better separation (tried: letting it
+  settle the kind turned one-side limps into "right feet slip" and the floor into a leg fault);
 - **damage**: everything else over threshold (a limp, stuck or missing leg turns the robot or pushes
   it sideways while it walks, or makes it drag).
 """
@@ -41,13 +50,13 @@ class Thresholds:
     heading_rad: float = 0.025  # |heading drift| over a full window, at most (an unsteady window: turns reversed, started, stopped)
     lateral_m: float = 0.05  # sideways drift over a full window (nominal max 0.040, strafing)
     shortfall_m: float = 0.025  # the robot went this much less far than predicted, at most (starts, stops, reversals)
-    steady_heading_rad: float = 0.010  # ... in a window whose turn rate does not change (nominal max 0.0064)
-    heading_per_turn_change: float = 0.04  # [rad per rad/s]: added per summed turn-rate change in the window
-    steady_shortfall_m: float = 0.008  # ... in a window whose speed does not change (nominal max 0.0035)
+    steady_heading_rad: float = 0.012  # ... in a window whose turn rate does not change (nominal max 0.008)
+    heading_per_turn_change: float = 0.05  # [rad per rad/s]: added per summed turn-rate change in the window
+    steady_shortfall_m: float = 0.021  # ... in a window whose speed does not change (nominal max 0.019: a SLAM jump)
     shortfall_per_speed_change: float = 0.04  # [m per m/s]: added per summed speed change in the window
     steady_min_m: float = 0.25  # the steady values apply once the prediction walked this far in the window [m]
-    combined: float = 1.5  # sum of the three residuals, each over its threshold (nominal max 1.36)
-    slip_max_fraction: float = 0.1  # a slip falls short by at most this fraction of the predicted travel
+    combined: float = 2.0  # sum of the three residuals, each over its threshold (nominal max 1.7)
+    slip_max_fraction: float = 0.05  # a slip falls short by at most this fraction of the predicted travel
     recent_s: float = 1.5  # the span the recent shortfall rate is fitted over [s]
     sustain_s: float = 0.3  # the condition holds this long before it is an alarm
     clear_s: float = 3.0  # quiet this long before a new alarm of the same kind

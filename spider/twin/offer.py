@@ -47,16 +47,3 @@ def offer(ranked: Sequence[tuple[str, float]] | Iterable[dict]) -> dict | None:
         return None
     return {"action": f"walk without {leg}", "command": f"leg_lost {leg}", "leg": leg, "p": round(min(p, 1.0), 4)}
 
-
-def diagnosed_kind(label: str) -> str | None:
-    """The alarm kind a hypothesis label stands for: a leg's fault "damage", "... feet slip" "slip",
-    "obstacle ..." "collision"; 'nominal' (or anything else) None."""
-    label = str(label)
-    if fault_leg(label) is not None:
-        return "damage"
-    if label.endswith(" slip"):
-        return "slip"
-    if label.startswith("obstacle"):
-        return "collision"
-    return None
-

@@ -6,10 +6,11 @@ servo power (``Snapshot.q``, ``Snapshot.powered``) tick for tick to a nominal ``
 rolling window (``Thresholds.window_s``) it compares the predicted motion with the estimator's
 (``Snapshot.pose``: SLAM or localisation plus odometry since its last scan), both re-anchored at
 the window's first tick (spider/twin/residual.py), and raises alarms by the rule of
-spider/twin/alarm.py. On an alarm it hands the last ``diagnosis_window_s`` to a diagnosis in a
-worker thread (replays under fault hypotheses; spider_sim/diagnosis.py in the sim) and goes on; inline (in
-step, no wall clock) the diagnosis runs in the tick of the alarm, so its answer comes at the same robot time
-for a seed. A diagnosis whose best answer is a fault of one leg offers to walk without it (spider/twin/offer.py).
+spider/twin/alarm.py. ``diagnosis_delay_s`` (2 s) of robot time after an alarm it hands the last
+``diagnosis_window_s`` to a diagnosis in a worker thread (replays under fault hypotheses;
+spider_sim/diagnosis.py in the sim) and goes on; inline (in step, no wall clock) the diagnosis runs in
+that tick, so its answer comes at the same robot time for a seed. The delay lets the window hold the
+fault: an alarm comes 1-3 s after a fault begins. A diagnosis whose best answer is a fault of one leg offers to walk without it (spider/twin/offer.py).
 
 A gap in the snapshots (drops) steps the predictor over the gap with the newest targets and starts
 a fresh window: a residual is never computed across ticks the predictor did not see.
@@ -39,7 +40,7 @@ import numpy as np
 
 from spider.runtime.stream import Snapshot, StateStream
 from spider.twin.alarm import Thresholds, classify, front_range_m, moving
-from spider.twin.offer import diagnosed_kind, offer
+from spider.twin.offer import offer
 from spider.twin.predictor import Predictor
 from spider.twin.residual import anchored_path, twist_changes, window_residual
 from spider.twin.window import TwinWindow
@@ -59,13 +60,18 @@ class ShadowTwin:
     def __init__(self, predictor: Predictor, stream: StateStream | None = None, thresholds: Thresholds | None = None,
                  diagnose: Diagnose | None = None, footprint_m: float = 0.35, maxlen: int = 1000,
                  diagnosis_window_s: float = 5.0, series_s: float = 20.0, unavailable: str = "diagnosis unavailable",
-                 compare_every: int = 5) -> None:
+                 compare_every: int = 5, diagnosis_delay_s: float = 2.0) -> None:
         self.predictor, self.th = predictor, thresholds or Thresholds()
         self.diagnose, self.footprint_m, self.unavailable = diagnose, float(footprint_m), unavailable
         self.compare_every = max(1, int(compare_every))  # ticks between residuals (5: 10 Hz at 50 Hz)
         self.sub = stream.subscribe(maxlen) if stream is not None else None  # None: attached inline (publish)
         keep_s = max(self.th.window_s, diagnosis_window_s) + 0.5
         self.diagnosis_window_s = float(diagnosis_window_s)
+        # the diagnosis takes its window this long after the alarm: a fault raised 1-2 s after it began holds only
+        # that much of the window, and every hypothesis (on from the window's start) explains it poorly; 2 s later
+        # the window holds 3-4 s of it (robot time; the loop never waits for it either way)
+        self.diagnosis_delay_s = float(diagnosis_delay_s)
+        self._diag_due: tuple[float, float] | None = None  # (alarm's t, robot time its diagnosis takes the window)
         self._keep_s, self._series_s = keep_s, float(series_s)
         self._hist: deque[tuple] = deque()  # (t, q, powered, pred (3,), est (3,), qpos, qvel), oldest first
         self._series: deque[tuple[float, float, float]] = deque()
@@ -121,6 +127,9 @@ class ShadowTwin:
             self.sub.close()
         if self._thread is not None:
             self._thread.join(timeout_s)
+        if self._diag_due is not None and self._hist:  # the run ended before the diagnosis was due: it runs on what there is
+            t_alarm, self._diag_due = self._diag_due[0], None
+            self._start_diagnosis(t_alarm)
         if self._diag_thread is not None:
             self._diag_thread.join(timeout_s)
 
@@ -168,6 +177,9 @@ class ShadowTwin:
                                None if new is None else (new[0], [round(float(v), 5) for v in new[1]]), round(self._front, 3)))
         if self.processed % self.compare_every == 0:  # the residual at 10 Hz: a drift over seconds needs no more
             res, paths = self._compare(snap)
+            if self._diag_due is not None and snap.t >= self._diag_due[1] - 1e-9:
+                t_alarm, self._diag_due = self._diag_due[0], None
+                self._start_diagnosis(t_alarm)
             self._status = self._build_status(res, paths)
         self.cpu_s += time.thread_time() - c0
 
@@ -227,13 +239,17 @@ class ShadowTwin:
         kind, detail = found
         if self._active is not None and (self._active["kind"] == kind or kind != "collision"):
             # one episode, one alarm: a slip that grows into a shortfall the rule calls damage (or back) is the same
-            # event, and the diagnosis settles its kind; only something new in the robot's way is a new alarm
+            # event; only something new in the robot's way is a new alarm
             self._active["_last_over"] = t
             return
         alarm = {"t_s": round(float(t), 3), "kind": kind, "detail": detail}
         self.alarms.append(alarm)
         self._active = {**alarm, "_last_over": t}
-        self._start_diagnosis(t)
+        if self.diagnose is None:
+            self._start_diagnosis(t)  # says "unavailable" at once
+        elif self._diag_due is None and not (self._diag_thread is not None and self._diag_thread.is_alive()):
+            self._diag_due = (t, t + self.diagnosis_delay_s)
+            self._diag_state = {"state": "running", "t_s": round(float(t), 3)}
 
     # ---- diagnosis ----------------------------------------------------------------------------------
     def _start_diagnosis(self, t: float) -> None:
@@ -250,7 +266,6 @@ class ShadowTwin:
                 ranked = [{"fault": str(f), "p": round(float(p), 4)} for f, p in self.diagnose(window)]
                 entry = {"t_s": round(float(t), 3), "ranked": ranked, "offer": offer(ranked)}
                 self.diagnoses.append(entry)
-                self._settle_kind(t, ranked)
                 self._diag_state = entry
             except Exception as exc:  # a diagnosis that fails must not take the twin down: reported, not raised
                 self._diag_state = {"state": "failed", "t_s": round(float(t), 3), "detail": f"{type(exc).__name__}: {exc}"}
@@ -260,22 +275,6 @@ class ShadowTwin:
             return
         self._diag_thread = threading.Thread(target=work, name="shadow-diagnosis", daemon=True)
         self._diag_thread.start()
-
-    def _settle_kind(self, t: float, ranked: list[dict]) -> None:
-        """The diagnosis names what the motion alone could not tell apart: a very slippery floor and a rear leg
-        that drags both fall short without turning. When its best hypothesis is of another kind (a leg fault:
-        damage; feet slipping: slip; an obstacle: collision; 'nominal': no opinion) the alarm of ``t`` takes that
-        kind, keeping the motion's first guess as ``detected_kind``. A collision stays one: the scan showed it. Entries are replaced whole, never edited in
-        place (other threads read them)."""
-        kind = diagnosed_kind(ranked[0]["fault"]) if ranked else None
-        for i, alarm in enumerate(self.alarms):
-            if alarm["t_s"] == round(float(t), 3) and kind is not None and alarm["kind"] not in (kind, "collision"):
-                settled = {**alarm, "kind": kind, "detected_kind": alarm["kind"],
-                           "detail": f"{alarm['detail']}; diagnosis: {ranked[0]['fault']}"}
-                self.alarms[i] = settled
-                active = self._active
-                if active is not None and active["t_s"] == alarm["t_s"]:
-                    self._active = {**active, **settled}
 
     def window(self, span_s: float) -> TwinWindow:
         """The last ``span_s`` of targets and estimates, from the shadow's state at its first tick re-anchored on the estimate."""
