@@ -14,13 +14,14 @@ start state the twin's own at the window start (the fault has not acted yet: the
 twin run in parallel on the same targets). Commands cycle through forward 0.1 m/s, forward 0.15 m/s
 turning 0.2 rad/s, and a diagonal 0.05/0.05 m/s; the spawn heading differs per case.
 
-Observable: the diagnosis is asked only when the shadow's residual is over its thresholds (spider/twin/alarm.py),
-so each fault case is also walked without its fault (same seed, command and lead: the physics is
-deterministic) and the fault's own effect is the residual of the faulty TRUE motion against that
-nominal one over the window (``effect``: the alarm's normalised scores). A fault whose effect is under
-every threshold (``over`` false) moves the robot as a sound one does: no alarm asks for it and no
-motion can name it; such cases are listed (``unobservable``) and left out of ``top1`` / ``top3``, which are
-also given over every case (``top1_all`` / ``top3_all``).
+Observable: each fault case is also walked without its fault (same seed, command and lead: the
+physics is deterministic), and the fault's own effect is the drift of the faulty TRUE motion against
+that nominal one over the window (``effect``: translation [m] and heading [rad], spider/twin/residual.py's
+least-squares drift). A drift fitted through the window's estimates carries the estimator's noise:
+its standard deviation is the per-tick noise times sqrt(12 / ticks), 0.66 mm and 0.07 deg here. A
+fault whose effect is under three of those in both moves the robot as a sound one does, within what
+the estimates can show: no motion can name it. Such cases are listed (``unobservable``) and left out
+of ``top1`` / ``top3``, which are also given over every case (``top1_all`` / ``top3_all``).
 
 Reported: top1 / top3 (fraction of the observable fault cases whose true label is first / in the first three),
 the rank and probability of each case, the nominal cases' result, and per diagnosis the wall and
@@ -53,6 +54,14 @@ def suite(legs: list[str], joints: tuple[str, ...]) -> list[str]:
     return out
 
 
+def observable(effect: dict, ticks: int, sigmas: float = 3.0) -> bool:
+    """The fault's drift over the window exceeds ``sigmas`` of the estimator noise's drift in translation or heading."""
+    from spider_sim.diagnosis_walk import EST_NOISE_M, EST_NOISE_RAD
+
+    scale = (12.0 / max(ticks, 3)) ** 0.5  # a least-squares slope x span through white noise
+    return effect["translation_m"] >= sigmas * EST_NOISE_M * scale or abs(effect["heading_rad"]) >= sigmas * EST_NOISE_RAD * scale
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--window-s", type=float, default=5.0)
@@ -69,10 +78,7 @@ def main() -> None:
     from spider.twin.window import TwinWindow
     from spider_sim.diagnosis import COARSE_S, FINE_KEEP, diagnose, hypotheses, relative_motion
     from spider_sim.diagnosis_walk import EST_NOISE_M, EST_NOISE_RAD, walk_window
-    from spider.twin.alarm import Thresholds, over, scores
     from spider.twin.residual import window_residual
-
-    th = Thresholds()
 
     desc = load_description()
     commands = [Walk(vx=0.1), Walk(vx=0.15, wz=0.2), Walk(vx=0.05, vy=0.05)]
@@ -103,7 +109,8 @@ def main() -> None:
                      "top3": [[label, round(p, 4)] for label, p in ranked[:3]], "hypotheses": n_hyp,
                      "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "moved_m": round(float((moved[0] ** 2 + moved[1] ** 2) ** 0.5), 3),
                      "turned_deg": round(float(abs(moved[2])) * 57.29578, 2), "wall_ticks": walked.wall_ticks, "scans": len(window.scans),
-                     "effect": [round(z, 3) for z in scores(effect, th)], "observable": truth == "nominal" or over(effect, th)})
+                     "effect": {"translation_m": round(effect["translation_m"], 5), "heading_rad": round(effect["heading_rad"], 5)},
+                     "observable": truth == "nominal" or observable(effect, len(walked.fields["t"]))})
     every_fault = [r for r in rows if r["truth"] != "nominal"]
     fault_rows = [r for r in every_fault if r["observable"]]
     nominal_rows = [r for r in rows if r["truth"] == "nominal"]

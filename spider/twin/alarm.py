@@ -23,7 +23,8 @@ The rule, in this order:
   their threshold, and the shortfall is at most ``slip_max_fraction`` of the predicted travel, over
   the window and over its last ``recent_s`` (the feet slide on every leg alike: the robot goes a
   little less far and does not turn; a lost rear leg or a dragging body falls short by far more,
-  measured 9-20 % over the last 1.5 s within a second of the alarm, against 2 % for sliding friction 0.15). Walking a curve on a slippery floor
+  measured 9-20 % over the last 1.5 s within a second of its shortfall being over, more by the alarm,
+  against 2 % for sliding friction 0.15). Walking a curve on a slippery floor
   the robot also turns a little less than predicted, which the body's motion cannot tell from a
   weak leg on the outer side (tried: calling a small under-turn a slip made five right-side limps
   on a left-turning route slips); that case is damage here. Nor can it tell a slippery floor
@@ -56,7 +57,7 @@ class Thresholds:
     shortfall_per_speed_change: float = 0.04  # [m per m/s]: added per summed speed change in the window
     steady_min_m: float = 0.25  # the steady values apply once the prediction walked this far in the window [m]
     combined: float = 2.0  # sum of the three residuals, each over its threshold (nominal max 1.7)
-    slip_max_fraction: float = 0.05  # a slip falls short by at most this fraction of the predicted travel
+    slip_max_fraction: float = 0.1  # a slip falls short by at most this fraction of the predicted travel
     recent_s: float = 1.5  # the span the recent shortfall rate is fitted over [s]
     sustain_s: float = 0.3  # the condition holds this long before it is an alarm
     clear_s: float = 3.0  # quiet this long before a new alarm of the same kind

@@ -19,7 +19,8 @@ a fresh window: a residual is never computed across ticks the predictor did not 
 whole by the twin's thread, so reading it costs the loop nothing). Its keys:
 
 - ``residual``: the newest window's residual (translation_m, heading_rad, along_m, lateral_m, per
-  metre and per second, span_s, pred_m, est_m) or None before the first full window;
+  metre and per second, span_s, pred_m, est_m; pred_dv, pred_dw and the window's own
+  ``threshold_heading_rad`` / ``threshold_lateral_m`` / ``threshold_shortfall_m``) or None before the first full window;
 - ``series``: the last ``series_s`` of residuals, ``{"t": [...], "translation_m": [...], "heading_deg": [...]}``;
 - ``predicted_path`` / ``estimated_path``: the window's paths [[x, y], ...] in the world frame, the
   prediction re-anchored on the estimate at the window's start (for the map view);
@@ -39,7 +40,7 @@ from typing import Any, Callable
 import numpy as np
 
 from spider.runtime.stream import Snapshot, StateStream
-from spider.twin.alarm import Thresholds, classify, front_range_m, moving
+from spider.twin.alarm import Thresholds, classify, front_range_m, moving, window_thresholds
 from spider.twin.offer import offer
 from spider.twin.predictor import Predictor
 from spider.twin.residual import anchored_path, twist_changes, window_residual
@@ -204,6 +205,7 @@ class ShadowTwin:
         pred = _interp_poses(t, t_tick, pred_tick)
         res = window_residual(t, pred, est_poses, self.th.turn_gain)
         res["pred_dv"], res["pred_dw"] = twist_changes(t_tick, pred_tick)  # how unsteady the window is: its thresholds (alarm.py)
+        res["threshold_heading_rad"], res["threshold_lateral_m"], res["threshold_shortfall_m"] = window_thresholds(res, th)
         self.residuals.append({"t": snap.t, **{k: res[k] for k in ("translation_m", "heading_rad", "along_m", "lateral_m", "pred_m")},
                                "moving": moving(res, th)})
         self._series.append((snap.t, res["translation_m"], float(np.rad2deg(res["heading_rad"]))))

@@ -53,11 +53,14 @@
     const left = 46, right = W - 6, top = 3, foot = 15, rowH = (H - top - foot - 4) / 2, s = tw ? tw.series : null;
     const tNow = s && s.t.length ? s.t[s.t.length - 1] : (station.last.state ? station.last.state.t : 0);
     const x = (t) => right - (tNow - t) / SPAN_S * (right - left);
-    const hdg = th.heading_rad * 180 / Math.PI;
+    // the newest window's own thresholds (they follow how steady the walk is: spider/twin/alarm.py), else the caps
+    const wr = tw && tw.residual ? tw.residual : {}, pick = (k, cap) => (wr["threshold_" + k] != null ? wr["threshold_" + k] : cap);
+    const thLat = pick("lateral_m", th.lateral_m), thShort = pick("shortfall_m", th.shortfall_m);
+    const hdg = pick("heading_rad", th.heading_rad) * 180 / Math.PI;
     // each limit: value, label, label above (-1) or below (+1) its line
     const rows = [
       { key: "translation_m", name: "translation", title: "translation residual [m]", color: COLORS.trans, y0: top, min: 0.1, fmt: (v) => v.toFixed(2),
-        limits: [[th.lateral_m, `sideways ${th.lateral_m} m`, -1], [th.shortfall_m, `shortfall ${th.shortfall_m} m`, 1]] },
+        limits: [[thLat, `sideways ${thLat.toFixed(3)} m`, -1], [thShort, `shortfall ${thShort.toFixed(3)} m`, 1]] },
       { key: "heading_deg", name: "heading", title: "heading residual [°]", color: COLORS.heading, y0: top + rowH + 4, sym: true, min: 3, fmt: (v) => v.toFixed(1),
         limits: [[hdg, `+${hdg.toFixed(1)}°`, -1], [-hdg, `−${hdg.toFixed(1)}°`, 1]] },
     ];
