@@ -5,7 +5,7 @@ quantisation, targets latched on PWM periods) and predicts the body's motion on 
 needs body motion only, so it has no lidar and no walls. It steps at the robot twin's 2 ms. At 4 ms
 (first chosen: 3.1 % of a core instead of 4.2 % per sim second) the integration error was larger than
 the faults it is there to see. The seven-leg gait, with its faster swings, turned 1.3 deg/m more than
-the 2 ms robot (-2.0 against -0.69 deg/m, L3 folded, 0.2 m/s, spider_sim/shadow_model.py's record).
+the 2 ms robot (-2.0 against -0.69 deg/m, L3 folded, 0.2 m/s, on an open floor; 3 ms: -1.23).
 After `--adapt` that showed as 0.021 rad per 5 s window against a 0.025 rad threshold, and alarms
 came back. On the eight-leg gaits it was most of the nominal heading residual: a 0.97 % turn scale
 error that a turn gain had to cancel.
@@ -22,8 +22,9 @@ import numpy as np
 
 from spider.robot.description import RobotDescription, load_description
 from spider_sim.robot import SimRobot
+from spider_sim.spider_model import TIMESTEP_S
 
-SHADOW_TIMESTEP_S = 0.002
+SHADOW_TIMESTEP_S = TIMESTEP_S  # the robot twin's own step (the module docstring says why not coarser)
 
 
 class ShadowModel:

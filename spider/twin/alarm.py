@@ -73,7 +73,7 @@ def window_thresholds(res: dict, th: Thresholds) -> tuple[float, float, float]:
     """(heading [rad], lateral [m], shortfall [m]) thresholds for this window.
 
     The estimator's error over a window grows with how much the motion changes in it (measured:
-    the nominal heading residual's maximum rises from 0.006 rad in windows of constant turn rate to
+    the nominal heading residual's maximum rises from 0.008 rad in windows of constant turn rate to
     0.022 rad with turn-in-place reversals; the shortfall's from 0.004 m at constant speed to 0.014 m
     at starts and reversals). So each threshold is its steady value plus a slope times the window's
     summed change of predicted twist (``pred_dw``, ``pred_dv``: spider/twin/residual.py's

@@ -46,4 +46,3 @@ def offer(ranked: Sequence[tuple[str, float]] | Iterable[dict]) -> dict | None:
     if p < MIN_P:
         return None
     return {"action": f"walk without {leg}", "command": f"leg_lost {leg}", "leg": leg, "p": round(min(p, 1.0), 4)}
-

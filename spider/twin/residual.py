@@ -102,4 +102,3 @@ def twist_changes(t: np.ndarray, poses: np.ndarray, block_s: float = 0.5) -> tup
         return 0.0, 0.0
     d = np.abs(np.diff(tw, axis=0))
     return float(d[:, 0].sum() + d[:, 1].sum()), float(d[:, 2].sum())
-

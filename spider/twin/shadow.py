@@ -221,8 +221,6 @@ class ShadowTwin:
             colliding = self._active is not None and self._active["kind"] == "collision"
             k = int(np.searchsorted(t, t[-1] - th.recent_s - 1e-9))
             recent = window_residual(t[k:], pred[k:], est_poses[k:], th.turn_gain) if len(t) - k >= 4 else None
-            if recent is not None:
-                recent["pred_dv"], recent["pred_dw"] = res["pred_dv"], res["pred_dw"]
             found = classify(res, th, self._front, self.footprint_m, near, colliding, recent)
         self._alarm_rule(snap.t, found)
         return res, paths
